@@ -1,0 +1,1 @@
+"""Shared fixtures. Tests use small simulated sequences (16 beams, a few seconds)."""

@@ -1,0 +1,3 @@
+"""PALoc: prior-assisted ground-truth trajectory generation and SLAM evaluation."""
+
+__version__ = "0.1.0"

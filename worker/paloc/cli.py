@@ -1,0 +1,35 @@
+"""The ``paloc`` command line: one typer app, one module per subcommand under ``commands/``.
+
+Command modules import heavy libraries (open3d, gtsam) inside the command body, so that
+``paloc --help`` stays fast. Expected failures (``PalocError``) print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from paloc.errors import PalocError
+
+app = typer.Typer(
+    name="paloc",
+    help="Prior-map-assisted ground-truth trajectories and SLAM evaluation.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Each subcommand module registers here: app.command("name")(module.function)
+
+
+def main() -> None:
+    try:
+        app(standalone_mode=True)
+    except PalocError as error:
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

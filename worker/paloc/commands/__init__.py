@@ -1,0 +1,1 @@
+"""Subcommands of the ``paloc`` CLI, one per module."""

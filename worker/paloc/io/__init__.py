@@ -1,0 +1,1 @@
+"""Readers and writers shared by the engine, the evaluator and the service."""
