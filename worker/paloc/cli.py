@@ -20,6 +20,16 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+
+@app.command("version")
+def version() -> None:
+    """Print the package version."""
+    from paloc import __version__
+
+    typer.echo(__version__)
+
+
 # Each subcommand module registers here: app.command("name")(module.function)
 
 
