@@ -22,6 +22,11 @@ app = typer.Typer(
 
 
 
+@app.callback()
+def _root() -> None:
+    """Prior-map-assisted ground-truth trajectories and SLAM evaluation."""
+
+
 @app.command("version")
 def version() -> None:
     """Print the package version."""
