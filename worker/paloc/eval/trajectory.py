@@ -1,0 +1,146 @@
+"""A timed 6-DoF trajectory: the one pose container that evaluation, I/O and the engine share.
+
+Positions and quaternions are stored as flat arrays (not 4x4 matrices) because metrics and
+writers are vectorised over them; quaternions are xyzw (scipy and TUM order), normalised on
+construction. Timestamps must be finite and strictly increasing, so association can use
+``searchsorted`` and a bad file fails here, with a message, instead of producing wrong numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from paloc.errors import PalocError
+
+
+class TrajectoryError(PalocError):
+    """A trajectory is malformed (shape, NaN, unsorted time); the message names what and where."""
+
+    def __init__(self, problem: str, source: str | None = None):
+        self.problem = problem
+        self.source = source
+        super().__init__(f"{source}: {problem}" if source else problem)
+
+
+@dataclass
+class Trajectory:
+    timestamps: np.ndarray  # (N,) float64 seconds, strictly increasing
+    positions: np.ndarray  # (N, 3) float64 metres
+    quaternions: np.ndarray  # (N, 4) float64 xyzw, unit norm
+    source: str | None = field(default=None, compare=False)  # file/topic, used in messages
+
+    def __post_init__(self) -> None:
+        self.timestamps = np.ascontiguousarray(self.timestamps, dtype=np.float64).reshape(-1)
+        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
+        self.quaternions = np.ascontiguousarray(self.quaternions, dtype=np.float64)
+        self._validate()
+
+    def _validate(self) -> None:
+        n = self.timestamps.shape[0]
+        if self.positions.shape != (n, 3):
+            raise TrajectoryError(f"positions have shape {self.positions.shape}, expected ({n}, 3)",
+                                  self.source)
+        if self.quaternions.shape != (n, 4):
+            raise TrajectoryError(
+                f"quaternions have shape {self.quaternions.shape}, expected ({n}, 4)", self.source)
+        for name, arr in (("timestamps", self.timestamps), ("positions", self.positions),
+                          ("quaternions", self.quaternions)):
+            bad = ~np.isfinite(arr.reshape(n, -1)).all(axis=1) if n else np.zeros(0, bool)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise TrajectoryError(
+                    f"{int(bad.sum())} of {n} poses have non-finite {name} (first at pose {i})",
+                    self.source)
+        norms = np.linalg.norm(self.quaternions, axis=1)
+        if n and (norms < 1e-6).any():
+            i = int(np.argmax(norms < 1e-6))
+            raise TrajectoryError(f"pose {i} has a zero quaternion", self.source)
+        if n:
+            self.quaternions = self.quaternions / norms[:, None]
+        if n > 1:
+            dt = np.diff(self.timestamps)
+            if (dt <= 0).any():
+                i = int(np.argmax(dt <= 0))
+                raise TrajectoryError(
+                    f"timestamps must be strictly increasing: pose {i + 1} at "
+                    f"{self.timestamps[i + 1]:.9f} s follows {self.timestamps[i]:.9f} s "
+                    f"({int((dt <= 0).sum())} such steps)", self.source)
+
+    def __len__(self) -> int:
+        return int(self.timestamps.shape[0])
+
+    @classmethod
+    def from_matrices(cls, timestamps: np.ndarray, T: np.ndarray,
+                      source: str | None = None) -> Trajectory:
+        """Build from (N, 4, 4) homogeneous poses (world <- body)."""
+        T = np.asarray(T, dtype=np.float64)
+        if T.ndim != 3 or T.shape[1:] != (4, 4):
+            raise TrajectoryError(f"pose matrices have shape {T.shape}, expected (N, 4, 4)", source)
+        if len(T) == 0:
+            return cls(np.asarray(timestamps, float), np.zeros((0, 3)), np.zeros((0, 4)), source)
+        if not np.isfinite(T).all():
+            raise TrajectoryError("pose matrices contain non-finite values", source)
+        quats = Rotation.from_matrix(T[:, :3, :3]).as_quat()
+        return cls(timestamps, T[:, :3, 3].copy(), quats, source)
+
+    @classmethod
+    def from_rotations(cls, timestamps: np.ndarray, positions: np.ndarray, rotations: Rotation,
+                       source: str | None = None) -> Trajectory:
+        return cls(timestamps, positions, rotations.as_quat().reshape(-1, 4), source)
+
+    @property
+    def rotations(self) -> Rotation:
+        return Rotation.from_quat(self.quaternions)
+
+    def rotation_matrices(self) -> np.ndarray:
+        """(N, 3, 3); computed from the quaternions each call."""
+        if len(self) == 0:
+            return np.zeros((0, 3, 3))
+        return self.rotations.as_matrix()
+
+    def matrices(self) -> np.ndarray:
+        """(N, 4, 4) homogeneous poses."""
+        T = np.zeros((len(self), 4, 4))
+        T[:, :3, :3] = self.rotation_matrices()
+        T[:, :3, 3] = self.positions
+        T[:, 3, 3] = 1.0
+        return T
+
+    @property
+    def quaternions_wxyz(self) -> np.ndarray:
+        return self.quaternions[:, [3, 0, 1, 2]]
+
+    @property
+    def duration(self) -> float:
+        return float(self.timestamps[-1] - self.timestamps[0]) if len(self) else 0.0
+
+    @property
+    def path_length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+    def subset(self, index: np.ndarray) -> Trajectory:
+        """Poses at ``index`` (an int array or boolean mask), in the given (sorted) order."""
+        return Trajectory(self.timestamps[index], self.positions[index],
+                          self.quaternions[index], self.source)
+
+    def shifted(self, offset: float) -> Trajectory:
+        """The same poses with ``offset`` seconds added to every timestamp."""
+        return Trajectory(self.timestamps + offset, self.positions, self.quaternions, self.source)
+
+    def transformed(self, T: np.ndarray, scale: float = 1.0) -> Trajectory:
+        """Left-multiply every pose by the similarity (s, R, t): p' = s R p + t, R' = R R_i."""
+        T = np.asarray(T, dtype=np.float64)
+        R, t = T[:3, :3], T[:3, 3]
+        pos = scale * self.positions @ R.T + t
+        rot = Rotation.from_matrix(R) * self.rotations if len(self) else None
+        quats = rot.as_quat().reshape(-1, 4) if rot is not None else self.quaternions
+        return Trajectory(self.timestamps, pos, quats, self.source)
+
+    def span_text(self) -> str:
+        """'[a, b] s (N poses)' for error messages."""
+        if len(self) == 0:
+            return "no poses"
+        return f"[{self.timestamps[0]:.6f}, {self.timestamps[-1]:.6f}] s ({len(self)} poses)"
