@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Installs everything (scripts/install.sh) and runs the main job on demo data:
+# simulates a short corridor sequence with its prior map and inspects both.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install.sh
+DEMO=data/demo
+if [[ ! -f "$DEMO/metadata.json" ]]; then
+  .venv/bin/paloc simulate --scene corridor --platform handheld --lidar vlp16 --seconds 20 --out "$DEMO"
+fi
+.venv/bin/paloc inspect "$DEMO"/*.bag
+.venv/bin/paloc inspect "$DEMO/map.pcd"

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs everything PALoc-GT needs on a fresh Debian machine: the system libraries the wheels
+# link against (open3d needs libusb-1.0-0 and libgomp1), then a venv at .venv with the package.
+# Idempotent: a second run only checks. Set PALOC_SKIP_APT=1 where apt is not available.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1)
+if [[ "${PALOC_EXTRA_APT:-}" != "" ]]; then
+  read -r -a extra <<<"$PALOC_EXTRA_APT"
+  SYSTEM_PACKAGES+=("${extra[@]}")
+fi
+
+missing=()
+for pkg in "${SYSTEM_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
+done
+if [[ ${#missing[@]} -gt 0 && "${PALOC_SKIP_APT:-0}" != "1" ]]; then
+  echo "installing system packages: ${missing[*]}"
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  $SUDO apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+PYTHON="${PYTHON:-python3.11}"
+command -v "$PYTHON" >/dev/null || PYTHON=python3
+if [[ ! -x .venv/bin/python ]]; then
+  "$PYTHON" -m venv .venv
+fi
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e ".[test]"
+echo "installed: $(.venv/bin/paloc version) in .venv"
