@@ -1,0 +1,190 @@
+"""Engine configuration: pydantic models, YAML presets per sensor, and a stable hash.
+
+Every field has a default that works on a 10 Hz spinning LiDAR indoors; presets only override
+what differs per sensor. The documentation of each default lives in docs/engine.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from paloc.errors import ConfigError, InputFileError
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class InputConfig(_Strict):
+    lidar_topic: str | None = None  # None: the only PointCloud2 topic in the bag
+    imu_topic: str | None = None  # None: the only Imu topic; absent IMU allowed unless required
+    require_imu: bool = False
+    # 4x4 LiDAR->IMU(body) transform, row-major; None: read metadata.json next to the bag, else I
+    T_imu_lidar: list[list[float]] | None = None
+    min_range: float = 0.5
+    max_range: float = 80.0
+    min_points: int = 200  # scans with fewer valid points are skipped with a warning
+    start: float | None = None  # seconds from the bag start
+    stop: float | None = None
+
+
+class OdometryConfig(_Strict):
+    source: Literal["kiss_icp", "external"] = "kiss_icp"
+    voxel_size: float = 0.5  # KISS-ICP map voxel; scans are subsampled at 0.5x and 1.5x of it
+    max_points_per_voxel: int = 20
+    initial_threshold: float = 2.0
+    min_motion_th: float = 0.1
+    deskew: bool = True  # per-point times; IMU rotation when an IMU exists
+    odom_topic: str | None = None  # external: nav_msgs/Odometry topic
+    cloud_topic: str | None = None  # external: registered (body-frame) cloud topic
+    sigma_rot: float = 0.002  # rad per frame, between-factor noise
+    sigma_trans: float = 0.01  # m per frame
+
+
+class MapFactorConfig(_Strict):
+    enabled: bool = True
+    map_voxel: float = 0.2  # prior map is downsampled once at load
+    scan_voxel: float = 0.4  # scan points used for registration
+    normal_neighbors: int = 10
+    max_correspondence: float = 1.0  # m
+    max_iterations: int = 15
+    min_inliers: int = 100
+    min_fitness: float = 0.3  # inlier share of the scan points; below: factor skipped
+    robust: Literal["huber", "cauchy", "none"] = "cauchy"
+    robust_k: float = 3.0  # on the whitened 6-DoF error (sigma units)
+    point_kernel: float = 0.1  # m, Cauchy scale on point-to-plane residuals when building H
+    sigma_floor_trans: float = 0.005  # m, lower bound on factor sigmas (map/model error)
+    sigma_floor_rot: float = 0.001  # rad
+    degeneracy: bool = True  # False: always a full 6-DoF prior (ablation)
+    de_thres: float = 0.02  # stage 1: spectrum measure D_e of eq. (1)
+    eig_thres: float = 0.02  # per-direction normalised eigenvalue floor
+    s_thres: float = 0.1  # stage 2: N_i / N_max below this flags translation axis i
+    char_length: float = 5.0  # m, scales rotation eigenvalues to translation units
+
+
+class ZuptConfig(_Strict):
+    enabled: bool = True
+    acc_std: float = 0.05  # m/s^2, std of |acc| over the frame below this -> still
+    gyr_std: float = 0.01  # rad/s, and mean |gyr| below gyr_mean
+    gyr_mean: float = 0.02
+    odom_trans: float = 0.005  # m per frame from the front end
+    odom_rot: float = 0.003  # rad per frame
+    sigma_vel: float = 0.001  # m/s, ZV
+    sigma_nm_rot: float = 1e-4  # rad, NM
+    sigma_nm_trans: float = 1e-3  # m, NM
+    gravity: bool = True  # NG during stationary frames
+    sigma_gravity: float = 0.01  # on e_dir and e_mag
+    gravity_prior_sigma: float = 0.02  # g state prior around (0,0,-1): map is levelled
+
+
+class ImuConfig(_Strict):
+    enabled: bool = True  # CombinedImuFactor between frames when an IMU exists
+    gravity: float = 9.81
+    acc_noise: float = 2e-3  # m/s^2/sqrt(Hz)
+    gyr_noise: float = 2e-4  # rad/s/sqrt(Hz)
+    acc_bias_walk: float = 1e-4
+    gyr_bias_walk: float = 1e-5
+    integration_sigma: float = 1e-4
+    bias_prior_acc: float = 0.1
+    bias_prior_gyr: float = 0.01
+
+
+class InitConfig(_Strict):
+    grid_step: float = 2.0  # m between position hypotheses
+    yaw_steps: int = 12
+    height: float = 1.0  # m above each detected floor
+    coarse_voxel: float = 0.8
+    max_hypotheses_refined: int = 8
+    min_fitness: float = 0.6  # inlier share at 0.3 m after refinement
+    max_rmse: float = 0.15  # m
+    accel_window: float = 0.5  # s of IMU at the start used for roll/pitch
+
+
+class GraphConfig(_Strict):
+    relinearize_threshold: float = 0.01
+    relinearize_skip: int = 1
+    batch_smoothing: bool = True
+    batch_max_iterations: int = 30
+    prior_sigma_rot: float = 0.01
+    prior_sigma_trans: float = 0.05
+
+
+class OutputConfig(_Strict):
+    map_voxel: float = 0.1
+    assemble_map: bool = True
+    map_every: int = 1  # use every n-th scan for the assembled map
+
+
+class EngineConfig(_Strict):
+    preset: str | None = None
+    input: InputConfig = Field(default_factory=InputConfig)
+    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
+    map_factor: MapFactorConfig = Field(default_factory=MapFactorConfig)
+    zupt: ZuptConfig = Field(default_factory=ZuptConfig)
+    imu: ImuConfig = Field(default_factory=ImuConfig)
+    init: InitConfig = Field(default_factory=InitConfig)
+    graph: GraphConfig = Field(default_factory=GraphConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+    num_threads: int = 2
+
+    def config_hash(self) -> str:
+        """Short sha256 of the canonical JSON, recorded in run.json to tell runs apart."""
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _deep_merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as error:
+        raise InputFileError(path, f"cannot read config ({error.strerror})") from error
+    except yaml.YAMLError as error:
+        raise InputFileError(path, f"not valid YAML ({error})") from error
+    if not isinstance(data, dict):
+        raise InputFileError(path, "config must be a YAML mapping")
+    return data
+
+
+def list_presets() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+
+
+def load_config(
+    path: str | Path | None = None, preset: str | None = None, overrides: dict | None = None
+) -> EngineConfig:
+    """Defaults <- preset <- file <- overrides. The file may name a preset itself."""
+    data: dict = {}
+    file_data = _read_yaml(Path(path)) if path else {}
+    preset = preset or file_data.get("preset")
+    if preset:
+        preset_path = PRESET_DIR / f"{preset}.yaml"
+        if not preset_path.exists():
+            raise ConfigError("preset", f"unknown preset {preset!r}; known: {list_presets()}")
+        data = _deep_merge(data, _read_yaml(preset_path))
+    data = _deep_merge(data, file_data)
+    data = _deep_merge(data, overrides or {})
+    data["preset"] = preset
+    try:
+        return EngineConfig.model_validate(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        field = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(field, first["msg"]) from error
