@@ -1,0 +1,255 @@
+"""Write ROS1 ``.bag`` and ROS2 (MCAP or SQLite) bags with standard message types only.
+
+Used by the simulator and the tests, so that every sequence the project produces can be read
+by ROS tools and by ``SequenceReader`` alike. ROS1 goes to one ``.bag`` file; ``mcap`` and
+``sqlite`` go to a ROS2 bag directory ``path/`` holding ``metadata.yaml`` and
+``<name>.mcap`` / ``<name>.db3``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.base import Nodetype
+
+from paloc.errors import ConfigError
+from paloc.io.pointcloud2 import dtype_to_fields
+
+FORMATS = ("ros1", "mcap", "sqlite")
+_SUFFIX_FORMAT = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite"}
+_NUMERIC = {
+    "bool": np.bool_,
+    "int8": np.int8,
+    "uint8": np.uint8,
+    "byte": np.uint8,
+    "char": np.uint8,
+    "int16": np.int16,
+    "uint16": np.uint16,
+    "int32": np.int32,
+    "uint32": np.uint32,
+    "int64": np.int64,
+    "uint64": np.uint64,
+    "float32": np.float32,
+    "float64": np.float64,
+}
+_TIME_TYPES = ("builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration")
+
+
+def format_of(path: str | Path) -> str:
+    """Bag format implied by a path's suffix (``.bag`` ros1, ``.mcap``, ``.db3`` sqlite)."""
+    fmt = _SUFFIX_FORMAT.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise ConfigError("format", f"cannot tell the bag format of {path}; give one of {FORMATS}")
+    return fmt
+
+
+class BagWriter:
+    """Context manager: ``with BagWriter(path, "mcap") as w: w.write_imu(...)``.
+
+    ``fmt`` is ``ros1``, ``mcap`` or ``sqlite`` (default: from the suffix). An existing
+    ``path`` is an error unless ``overwrite``. Stamps are int nanoseconds; each message is
+    recorded at its header stamp.
+    """
+
+    def __init__(self, path: str | Path, fmt: str | None = None, overwrite: bool = False):
+        self.path = Path(path)
+        self.fmt = fmt or format_of(self.path)
+        if self.fmt not in FORMATS:
+            raise ConfigError(
+                "format", f"unknown bag format {self.fmt!r}; expected one of {FORMATS}"
+            )
+        if self.path.exists():
+            if not overwrite:
+                raise ConfigError("output", f"{self.path} exists already")
+            if self.path.is_dir():
+                shutil.rmtree(self.path)
+            else:
+                self.path.unlink()
+        self.is_ros1 = self.fmt == "ros1"
+        self.typestore = get_typestore(Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE)
+        self._serialize = (
+            self.typestore.serialize_ros1 if self.is_ros1 else self.typestore.serialize_cdr
+        )
+        self._writer: Any = None
+        self._connections: dict[tuple[str, str], Any] = {}
+        self._seq: dict[str, int] = {}
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def __enter__(self) -> BagWriter:
+        if self.is_ros1:
+            from rosbags.rosbag1 import Writer
+
+            self._writer = Writer(self.path)
+        else:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+
+            plugin = StoragePlugin.MCAP if self.fmt == "mcap" else StoragePlugin.SQLITE3
+            self._writer = Writer(self.path, version=8, storage_plugin=plugin)
+        self._writer.__enter__()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.__exit__(exc_type, exc, tb)
+
+    # -- message construction ----------------------------------------------------------------
+    def header(self, stamp_ns: int, frame_id: str, topic: str = "") -> Any:
+        """std_msgs/Header for this format (ROS1 headers carry a per-topic seq)."""
+        types = self.typestore.types
+        stamp = types["builtin_interfaces/msg/Time"](
+            sec=int(stamp_ns) // 1_000_000_000, nanosec=int(stamp_ns) % 1_000_000_000
+        )
+        if self.is_ros1:
+            seq = self._seq.get(topic, 0)
+            self._seq[topic] = seq + 1
+            return types["std_msgs/msg/Header"](seq=seq, stamp=stamp, frame_id=frame_id)
+        return types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+
+    def build(self, msgtype: str, values: dict | None = None) -> Any:
+        """A message of ``msgtype`` from a (nested) dict; missing fields get zero defaults.
+
+        Time/Duration fields also accept int nanoseconds.
+        """
+        values = dict(values or {})
+        if msgtype not in self.typestore.fielddefs:
+            raise ConfigError("msgtype", f"unknown message type {msgtype!r}")
+        _, fields = self.typestore.fielddefs[msgtype]
+        names = {name for name, _ in fields}
+        if unknown := set(values) - names:
+            raise ConfigError("msg", f"{msgtype} has no field(s) {sorted(unknown)}")
+        kwargs = {name: self._value(desc, values.get(name)) for name, desc in fields}
+        return self.typestore.types[msgtype](**kwargs)
+
+    def _value(self, desc: tuple, value: Any) -> Any:
+        kind, detail = desc
+        if kind == Nodetype.BASE:
+            typ = detail[0]
+            if typ == "string":
+                return "" if value is None else str(value)
+            return _NUMERIC[typ](0 if value is None else value).item()
+        if kind == Nodetype.NAME:
+            if value is None or isinstance(value, dict):
+                return self.build(detail, value)
+            if detail in _TIME_TYPES and isinstance(value, int | np.integer):
+                ns = int(value)
+                return self.typestore.types[detail](
+                    sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000
+                )
+            return value
+        (sub_kind, sub_detail), length = detail
+        if sub_kind == Nodetype.BASE and sub_detail[0] in _NUMERIC:
+            dtype = _NUMERIC[sub_detail[0]]
+            if value is None:
+                return np.zeros(length if kind == Nodetype.ARRAY else 0, dtype=dtype)
+            return np.asarray(value, dtype=dtype).reshape(-1)
+        items = [] if value is None else list(value)
+        if kind == Nodetype.ARRAY and value is None:
+            items = [None] * length
+        return [self._value((sub_kind, sub_detail), v) for v in items]
+
+    # -- writing ---------------------------------------------------------------------------
+    def _connection(self, topic: str, msgtype: str) -> Any:
+        key = (topic, msgtype)
+        if key not in self._connections:
+            if self._writer is None:
+                raise RuntimeError("BagWriter is not open; use it as a context manager")
+            self._connections[key] = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore
+            )
+        return self._connections[key]
+
+    def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any, frame_id: str = "") -> None:
+        """Write any standard message: a message object of ``self.typestore`` or a dict.
+
+        A dict without ``header`` gets one from ``stamp_ns``/``frame_id`` if the type has one.
+        """
+        if isinstance(msg, dict):
+            msg = dict(msg)
+            has_header = any(n == "header" for n, _ in self.typestore.fielddefs[msgtype][1])
+            if has_header and "header" not in msg:
+                msg["header"] = self.header(stamp_ns, frame_id, topic)
+            msg = self.build(msgtype, msg)
+        conn = self._connection(topic, msgtype)
+        self._writer.write(conn, int(stamp_ns), self._serialize(msg, msgtype))
+
+    def write_pointcloud2(
+        self, topic: str, stamp_ns: int, frame_id: str, cloud: np.ndarray
+    ) -> None:
+        """sensor_msgs/PointCloud2 from a structured array, (H, W) organized or (N,)."""
+        cloud = np.asarray(cloud)
+        if cloud.ndim == 1:
+            height, width = 1, cloud.shape[0]
+        elif cloud.ndim == 2:
+            height, width = cloud.shape
+        else:
+            raise ValueError(f"cloud must be (N,) or (H, W), got shape {cloud.shape}")
+        fields, point_step, bigendian = dtype_to_fields(cloud.dtype)
+        names = cloud.dtype.names
+        dense = all(k in names for k in ("x", "y", "z")) and bool(
+            np.isfinite(cloud["x"]).all()
+            and np.isfinite(cloud["y"]).all()
+            and np.isfinite(cloud["z"]).all()
+        )
+        point_field = self.typestore.types["sensor_msgs/msg/PointField"]
+        msg = self.typestore.types["sensor_msgs/msg/PointCloud2"](
+            header=self.header(stamp_ns, frame_id, topic),
+            height=height,
+            width=width,
+            fields=[
+                point_field(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
+                for f in fields
+            ],
+            is_bigendian=bigendian,
+            point_step=point_step,
+            row_step=point_step * width,
+            data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
+            is_dense=dense,
+        )
+        self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg)
+
+    def write_imu(
+        self, topic: str, stamp_ns: int, frame_id: str, acc: np.ndarray, gyr: np.ndarray
+    ) -> None:
+        """sensor_msgs/Imu without orientation (orientation_covariance[0] = -1, as REP 145)."""
+        types = self.typestore.types
+        vec = types["geometry_msgs/msg/Vector3"]
+        ocov = np.zeros(9)
+        ocov[0] = -1.0
+        msg = types["sensor_msgs/msg/Imu"](
+            header=self.header(stamp_ns, frame_id, topic),
+            orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=ocov,
+            angular_velocity=vec(x=float(gyr[0]), y=float(gyr[1]), z=float(gyr[2])),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=vec(x=float(acc[0]), y=float(acc[1]), z=float(acc[2])),
+            linear_acceleration_covariance=np.zeros(9),
+        )
+        self.write(topic, "sensor_msgs/msg/Imu", stamp_ns, msg)
+
+    def write_imu_batch(
+        self,
+        topic: str,
+        stamps_ns: np.ndarray,
+        frame_id: str,
+        acc: np.ndarray,
+        gyr: np.ndarray,
+    ) -> None:
+        """Many Imu samples: ``stamps_ns`` (M,) int, ``acc``/``gyr`` (M, 3)."""
+        stamps = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+        acc = np.asarray(acc, dtype=np.float64).reshape(-1, 3)
+        gyr = np.asarray(gyr, dtype=np.float64).reshape(-1, 3)
+        if not (len(stamps) == len(acc) == len(gyr)):
+            raise ValueError(f"stamps {len(stamps)}, acc {len(acc)}, gyr {len(gyr)} differ")
+        for stamp, a, g in zip(stamps.tolist(), acc, gyr, strict=True):
+            self.write_imu(topic, stamp, frame_id, a, g)

@@ -1,0 +1,260 @@
+"""sensor_msgs/PointCloud2 <-> numpy structured arrays, and decoding into a ``Scan``.
+
+The message's ``data`` is viewed (not copied) through a structured dtype built from its
+``fields``/``point_step``/``row_step``; only xyz, time, intensity and ring are extracted.
+Per-point time is normalised to float64 seconds relative to the header stamp, whatever
+the driver's convention (see ``TIME_CONVENTIONS`` and docs/readers.md).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.lib.recfunctions import structured_to_unstructured
+
+from paloc.errors import InputFileError
+from paloc.io.types import Scan
+
+log = logging.getLogger(__name__)
+
+# sensor_msgs/PointField datatype -> numpy type (little endian; byte order applied later)
+_NP_OF_DATATYPE = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+_DATATYPE_OF_NP = {(np.dtype(t).kind, np.dtype(t).itemsize): d for d, t in _NP_OF_DATATYPE.items()}
+DATATYPE_NAMES = {
+    1: "int8",
+    2: "uint8",
+    3: "int16",
+    4: "uint16",
+    5: "int32",
+    6: "uint32",
+    7: "float32",
+    8: "float64",
+}
+
+#: time field names, in the order they are looked for
+TIME_FIELD_NAMES = ("t", "time", "timestamp", "offset_time", "time_offset", "ts")
+RING_FIELD_NAMES = ("ring", "line", "channel", "laser_id")
+DEFAULT_SWEEP_PERIOD = 0.1
+
+
+class PointFieldSpec(NamedTuple):
+    """One sensor_msgs/PointField: name, byte offset, datatype 1..8, element count."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+@dataclass(frozen=True)
+class TimeConvention:
+    """How a cloud stores per-point time: field, unit ('s'/'ns'), reference."""
+
+    field: str | None
+    unit: str | None = None  # "s" or "ns"
+    reference: str = "uniform"  # "relative" (to the header stamp), "absolute", or "uniform"
+
+    @property
+    def label(self) -> str:
+        if self.field is None:
+            return "none (uniform over the sweep)"
+        return f"{self.field}: {self.reference} {self.unit}"
+
+
+def dtype_to_fields(dtype: np.dtype) -> tuple[list[PointFieldSpec], int, bool]:
+    """PointFields, point_step and is_bigendian of a flat structured dtype."""
+    dtype = np.dtype(dtype)
+    if dtype.names is None:
+        raise ValueError(f"not a structured dtype: {dtype}")
+    fields: list[PointFieldSpec] = []
+    orders = set()
+    for name in dtype.names:
+        sub, offset = dtype.fields[name][:2]
+        base, count = (sub.subdtype[0], int(np.prod(sub.subdtype[1]))) if sub.subdtype else (sub, 1)
+        if base.names is not None:
+            raise ValueError(f"nested structured field {name!r} cannot be a PointField")
+        key = (base.kind, base.itemsize)
+        if key not in _DATATYPE_OF_NP:
+            raise ValueError(f"field {name!r} has type {base} which PointField cannot carry")
+        if base.itemsize > 1:
+            orders.add(base.str[0])  # "<" or ">"
+        fields.append(PointFieldSpec(name, int(offset), _DATATYPE_OF_NP[key], count))
+    if len(orders) > 1:
+        raise ValueError("mixed byte orders in one point dtype")
+    fields.sort(key=lambda f: f.offset)
+    return fields, int(dtype.itemsize), orders == {">"}
+
+
+def _field_attr(field: Any, name: str) -> Any:
+    return field[name] if isinstance(field, dict) else getattr(field, name)
+
+
+def fields_to_dtype(
+    fields: list[Any], point_step: int, is_bigendian: bool = False, source: str = "PointCloud2"
+) -> np.dtype:
+    """Structured dtype (itemsize = point_step) of PointField-like objects or tuples."""
+    order = ">" if is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for f in fields:
+        if isinstance(f, tuple):
+            f = PointFieldSpec(*f)
+        name, offset = str(_field_attr(f, "name")), int(_field_attr(f, "offset"))
+        datatype, count = int(_field_attr(f, "datatype")), int(_field_attr(f, "count"))
+        if datatype not in _NP_OF_DATATYPE:
+            raise InputFileError(source, f"point field {name!r} has invalid datatype {datatype}")
+        if name in names:  # some drivers repeat a field; the first one wins
+            log.warning("%s: duplicate point field %r ignored", source, name)
+            continue
+        fmt = np.dtype(order + _NP_OF_DATATYPE[datatype])
+        if count > 1:
+            fmt = np.dtype((fmt, (count,)))
+        if offset < 0 or offset + fmt.itemsize > point_step:
+            raise InputFileError(
+                source,
+                f"point field {name!r} (offset {offset}) lies outside point_step {point_step}",
+            )
+        names.append(name)
+        formats.append(fmt)
+        offsets.append(offset)
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(point_step)}
+    )
+
+
+def cloud_view(msg: Any, source: str = "PointCloud2") -> np.ndarray:
+    """Zero-copy (height, width) structured view of ``msg.data``; honours row_step padding."""
+    height, width = int(msg.height), int(msg.width)
+    point_step, row_step = int(msg.point_step), int(msg.row_step)
+    dtype = fields_to_dtype(list(msg.fields), point_step, bool(msg.is_bigendian), source)
+    buf = np.asarray(msg.data, dtype=np.uint8) if not isinstance(msg.data, bytes) else msg.data
+    nbytes = len(buf)
+    if row_step < width * point_step:
+        row_step = width * point_step  # some writers leave row_step 0
+    need = (height - 1) * row_step + width * point_step if height and width else 0
+    if nbytes < need:
+        raise InputFileError(source, f"PointCloud2 data has {nbytes} bytes, header needs {need}")
+    return np.ndarray((height, width), dtype=dtype, buffer=buf, strides=(row_step, point_step))
+
+
+def _xyz(cloud: np.ndarray) -> np.ndarray:
+    """(H, W, 3) x, y, z; a view into the message when they are adjacent same-typed fields."""
+    return structured_to_unstructured(cloud[["x", "y", "z"]])
+
+
+def time_convention(dtype: np.dtype, sample: np.ndarray | None = None) -> TimeConvention:
+    """Which field holds per-point time and in what unit/reference.
+
+    Integer fields are nanoseconds relative to the header stamp (Ouster ``t``, Livox
+    ``offset_time``). Float fields are told apart by magnitude of ``sample`` (finite values
+    of the field): > 1e15 absolute ns, > 1e6 absolute s, > 1e3 relative ns, else relative s.
+    Without a sample, ``timestamp`` is taken as absolute seconds, others as relative seconds.
+    """
+    names = dtype.names or ()
+    field = next((n for n in TIME_FIELD_NAMES if n in names), None)
+    if field is None:
+        return TimeConvention(None)
+    base = dtype.fields[field][0]
+    if base.kind in "iu":
+        return TimeConvention(field, "ns", "relative")
+    if sample is not None:
+        finite = sample[np.isfinite(sample)]
+        if finite.size:
+            mag = float(np.max(np.abs(finite)))
+            if mag > 1e15:
+                return TimeConvention(field, "ns", "absolute")
+            if mag > 1e6:
+                return TimeConvention(field, "s", "absolute")
+            if mag > 1e3:
+                return TimeConvention(field, "ns", "relative")
+            return TimeConvention(field, "s", "relative")
+    return TimeConvention(field, "s", "absolute" if field == "timestamp" else "relative")
+
+
+def relative_times(
+    values: np.ndarray, conv: TimeConvention, stamp_sec: int, stamp_nanosec: int
+) -> np.ndarray:
+    """float64 seconds relative to the header stamp; absolute inputs are differenced exactly."""
+    v = values.astype(np.float64)
+    if conv.reference == "relative":
+        return v * 1e-9 if conv.unit == "ns" else v
+    if conv.unit == "ns":  # float64 absolute ns: subtract the stamp before scaling
+        return (v - float(stamp_sec) * 1e9 - float(stamp_nanosec)) * 1e-9
+    return (v - float(stamp_sec)) - stamp_nanosec * 1e-9
+
+
+def uniform_times(xyz: np.ndarray, period: float) -> np.ndarray:
+    """Synthesised per-point times for a cloud without a time field, shape ``xyz.shape[:-1]``.
+
+    Organized (H, W): by column, t = col / W * period. Unorganized: by azimuth, clockwise
+    seen from above (the spin of Velodyne/Ouster/Hesai heads) from the first finite point.
+    """
+    if xyz.shape[0] > 1:  # organized
+        width = xyz.shape[1]
+        return np.broadcast_to(np.arange(width) * (period / max(width, 1)), xyz.shape[:2]).copy()
+    flat = xyz.reshape(-1, 3)
+    az = np.arctan2(flat[:, 1].astype(np.float64), flat[:, 0].astype(np.float64))
+    finite = np.isfinite(az)
+    if not finite.any():
+        return np.zeros(xyz.shape[:-1])
+    az0 = az[np.argmax(finite)]
+    frac = np.mod(az0 - az, 2 * np.pi) / (2 * np.pi)
+    return (np.nan_to_num(frac) * period).reshape(xyz.shape[:-1])
+
+
+def decode_pointcloud2(
+    msg: Any, sweep_period: float | None = None, source: str = "PointCloud2"
+) -> Scan:
+    """Decode a PointCloud2 (rosbags message) into a ``Scan`` with finite points only.
+
+    ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time.
+    ``source`` names the topic/file in errors and warnings.
+    """
+    cloud = cloud_view(msg, source)
+    names = cloud.dtype.names
+    if not all(k in names for k in ("x", "y", "z")):
+        raise InputFileError(source, f"PointCloud2 has no x/y/z fields (fields: {list(names)})")
+    stamp_sec, stamp_ns = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+    xyz = _xyz(cloud)
+    conv = time_convention(cloud.dtype)
+    if conv.field is not None and cloud.dtype.fields[conv.field][0].kind == "f":
+        conv = time_convention(cloud.dtype, cloud[conv.field].ravel()[:64])
+    if conv.field is None:
+        log.warning(
+            "%s: PointCloud2 has no per-point time field (fields: %s); assuming times "
+            "uniform over a %.3f s sweep",
+            source,
+            list(names),
+            sweep_period or DEFAULT_SWEEP_PERIOD,
+        )
+        times = uniform_times(xyz, sweep_period or DEFAULT_SWEEP_PERIOD)
+    else:
+        times = relative_times(cloud[conv.field], conv, stamp_sec, stamp_ns)
+    xyz = xyz.reshape(-1, 3)
+    times = times.reshape(-1)
+    keep = np.isfinite(xyz).all(axis=1) & np.isfinite(times)
+    n_keep = int(np.count_nonzero(keep))
+    all_kept = n_keep == keep.size
+    flat = cloud.reshape(-1)
+
+    def pick(a: np.ndarray) -> np.ndarray:
+        return a if all_kept else a[keep]
+
+    points = np.ascontiguousarray(pick(xyz), dtype=xyz.dtype.newbyteorder("="))
+    intensity = ring = None
+    if "intensity" in names:
+        intensity = pick(flat["intensity"]).astype(np.float32)
+    ring_name = next((n for n in RING_FIELD_NAMES if n in names), None)
+    if ring_name is not None:
+        ring = pick(flat[ring_name]).astype(np.uint16)
+    return Scan(
+        stamp=stamp_sec + stamp_ns * 1e-9,
+        points=points,
+        times=pick(times),
+        intensity=intensity,
+        ring=ring,
+        dropped=int(keep.size - n_keep),
+        time_field=conv.field,
+    )
