@@ -67,7 +67,7 @@ class MapFactorConfig(_Strict):
     de_thres: float = 0.02  # stage 1: spectrum measure D_e of eq. (1)
     eig_thres: float = 0.02  # per-direction normalised eigenvalue floor
     s_thres: float = 0.1  # stage 2: N_i / N_max below this flags translation axis i
-    char_length: float = 5.0  # m, scales rotation eigenvalues to translation units
+    char_length: float = 3.0  # m, scales rotation eigenvalues to translation units
 
 
 class ZuptConfig(_Strict):
