@@ -173,6 +173,14 @@ def time_convention(dtype: np.dtype, sample: np.ndarray | None = None) -> TimeCo
     return TimeConvention(field, "s", "absolute" if field == "timestamp" else "relative")
 
 
+def cloud_time_convention(cloud: np.ndarray) -> TimeConvention:
+    """``time_convention`` of a cloud view, using its first time values to tell float units."""
+    conv = time_convention(cloud.dtype)
+    if conv.field is not None and cloud.dtype.fields[conv.field][0].kind == "f":
+        conv = time_convention(cloud.dtype, cloud[conv.field].ravel()[:64])
+    return conv
+
+
 def relative_times(
     values: np.ndarray, conv: TimeConvention, stamp_sec: int, stamp_nanosec: int
 ) -> np.ndarray:
@@ -218,9 +226,7 @@ def decode_pointcloud2(
         raise InputFileError(source, f"PointCloud2 has no x/y/z fields (fields: {list(names)})")
     stamp_sec, stamp_ns = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
     xyz = _xyz(cloud)
-    conv = time_convention(cloud.dtype)
-    if conv.field is not None and cloud.dtype.fields[conv.field][0].kind == "f":
-        conv = time_convention(cloud.dtype, cloud[conv.field].ravel()[:64])
+    conv = cloud_time_convention(cloud)
     if conv.field is None:
         log.warning(
             "%s: PointCloud2 has no per-point time field (fields: %s); assuming times "

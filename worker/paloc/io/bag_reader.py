@@ -1,0 +1,394 @@
+"""Stream LiDAR scans, IMU samples and other messages out of ROS1/ROS2 bags.
+
+One reader (rosbags' ``AnyReader``) for ROS1 ``.bag``, ROS2 bag directories, ``.db3`` and
+``.mcap`` files. Messages are deserialized one at a time, so a bag is never held in memory;
+counts and time spans come from the bag index. Any failure of the bag itself (missing,
+not a bag, truncated, corrupt) becomes an ``InputFileError``.
+"""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from paloc.errors import ConfigError, InputFileError
+from paloc.io.pointcloud2 import (
+    DATATYPE_NAMES,
+    cloud_time_convention,
+    cloud_view,
+    decode_pointcloud2,
+)
+from paloc.io.types import ImuData, Scan, TopicInfo
+
+log = logging.getLogger(__name__)
+
+POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+IMU = "sensor_msgs/msg/Imu"
+# words in topic names of clouds that are outputs of some processing, not the raw sensor
+_MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
+RATE_SAMPLE = 20  # intervals used to estimate a topic's rate when the index has no times
+_PROCESSED = ("deskew", "registered", "map", "filtered", "downsampl", "local", "global", "undist")
+
+
+@dataclass
+class SequenceInfo:
+    """What ``paloc inspect`` shows and a run needs to be configured."""
+
+    path: str
+    format: str  # "ros1", "ros2-dir", "mcap" or "sqlite"
+    start: float  # s, first message (record time)
+    end: float  # s, last message
+    topics: list[TopicInfo]
+    lidar_topic: str | None
+    imu_topic: str | None
+    scan_count: int
+    imu_count: int
+    point_fields: list[dict] = field(default_factory=list)  # name, datatype, offset, count
+    time_field: str | None = None
+    time_convention: str | None = None
+    points_per_scan: int | None = None
+    organized: bool | None = None
+    frame_id: str | None = None
+
+    @property
+    def duration(self) -> float:
+        return max(0.0, self.end - self.start)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["duration"] = self.duration
+        return out
+
+
+def _bag_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions the bag libraries raise on files that are not (complete) bags."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.serde import SerdeError
+
+    errors: list[type[BaseException]] = [
+        AnyReaderError,
+        Reader1Error,
+        Reader2Error,
+        SerdeError,
+        OSError,
+        EOFError,
+        struct.error,
+        sqlite3.DatabaseError,
+        UnicodeDecodeError,
+    ]
+    try:
+        from mcap.exceptions import McapError
+
+        errors.append(McapError)
+    except ImportError:  # pragma: no cover - mcap is a dependency
+        pass
+    try:
+        from backports.zstd import ZstdError
+
+        errors.append(ZstdError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(errors)
+
+
+def bag_format(path: Path) -> str:
+    """ros1 / ros2-dir / mcap / sqlite, from the path; error if it cannot be a bag."""
+    if not path.exists():
+        raise InputFileError(path, "no such file or directory")
+    if path.is_dir():
+        if not (path / "metadata.yaml").is_file():
+            raise InputFileError(path, "directory is not a ROS2 bag (no metadata.yaml)")
+        return "ros2-dir"
+    fmt = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite"}.get(path.suffix.lower())
+    if fmt is None:
+        raise InputFileError(
+            path, "not a bag (expected a .bag, .mcap or .db3 file or a ROS2 bag directory)"
+        )
+    if path.stat().st_size == 0:
+        raise InputFileError(path, "empty file")
+    with path.open("rb") as f:
+        head = f.read(16)
+    magic = _MAGIC[fmt]
+    if not head.startswith(magic):
+        raise InputFileError(path, f"not a {fmt} bag (the file does not start with {magic!r})")
+    return fmt
+
+
+def _stamp_ns(msg: Any, fallback_ns: int) -> int:
+    header = getattr(msg, "header", None)
+    if header is None:
+        return fallback_ns
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class SequenceReader:
+    """Scans, IMU and other messages of one recording.
+
+    ``lidar_topic``/``imu_topic`` override the automatic choice (the PointCloud2 / Imu topic
+    with the most messages, preferring raw sensor topics). ``require_lidar=False`` lets a bag
+    without any PointCloud2 open (for inspect or external odometry). ``sweep_period`` is only
+    used for clouds without per-point time.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        lidar_topic: str | None = None,
+        imu_topic: str | None = None,
+        require_lidar: bool = True,
+        sweep_period: float | None = None,
+    ):
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = Path(path)
+        self.format = bag_format(self.path)
+        self.sweep_period = sweep_period
+        self._errors = _bag_errors()
+        store = Stores.ROS1_NOETIC if self.format == "ros1" else Stores.ROS2_HUMBLE
+        with self._guard("corrupt or truncated bag"):
+            self._reader = AnyReader([self.path], default_typestore=get_typestore(store))
+            self._reader.open()
+        try:
+            self._topics = self._topic_infos()
+            self.lidar_topic = self._choose(lidar_topic, POINTCLOUD2, "lidar_topic", require_lidar)
+            self.imu_topic = self._choose(imu_topic, IMU, "imu_topic", False)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def __enter__(self) -> SequenceReader:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        reader, self._reader = getattr(self, "_reader", None), None
+        if reader is not None and reader.stack is not None:
+            reader.close()
+
+    @contextmanager
+    def _guard(self, what: str) -> Iterator[None]:
+        """Turn the bag libraries' errors into one-line InputFileErrors."""
+        try:
+            yield
+        except self._errors as err:
+            detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            hint = ""
+            if self.format == "ros1" and "index" in detail.lower():
+                hint = " (an unindexed ROS1 bag can be repaired with `rosbag reindex`)"
+            raise InputFileError(self.path, f"{what}: {detail}{hint}") from None
+
+    # -- topics ---------------------------------------------------------------------------
+    def _topic_infos(self) -> list[TopicInfo]:
+        """Topics with counts from the index; rates only where the index has every time."""
+        reader = self._reader
+        indexes = getattr(reader.readers[0], "indexes", None)  # ROS1: per-message times
+        by_topic: dict[str, list[Any]] = {}
+        for conn in reader.connections:
+            by_topic.setdefault(conn.topic, []).append(conn)
+        out = []
+        for topic, conns in sorted(by_topic.items()):
+            count = sum(c.msgcount for c in conns)
+            rate = None
+            if indexes is not None and count > 1:
+                times = [e.time for c in conns for e in indexes.get(c.id, ())]
+                span = (max(times) - min(times)) * 1e-9
+                rate = (count - 1) / span if span > 0 else None
+            extra = {"rate_from": "index" if rate else None, "connections": len(conns)}
+            out.append(TopicInfo(topic, conns[0].msgtype, count, rate, extra))
+        return out
+
+    def _estimate_rates(self, leading: int = RATE_SAMPLE) -> None:
+        """Fill missing rates from the record times of each topic's first messages.
+
+        ROS2 storages index per-topic counts but not per-topic times; reading the first
+        ``leading`` + 1 raw messages of a topic is cheap (no deserialization).
+        """
+        for info in self._topics:
+            if info.rate_hz is not None or info.count < 2:
+                continue
+            conns = self._connections(info.name)
+            times = []
+            with self._guard(f"cannot read {info.name}"):
+                iterator = self._reader.messages(connections=conns)
+                for _, t_ns, _ in iterator:
+                    times.append(t_ns)
+                    if len(times) > leading:
+                        break
+                iterator.close()
+            if len(times) > 1 and times[-1] > times[0]:
+                info.rate_hz = (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)
+                info.extra["rate_from"] = f"first {len(times)} messages"
+
+    @property
+    def topics(self) -> list[TopicInfo]:
+        return list(self._topics)
+
+    def _choose(
+        self, override: str | None, msgtype: str, option: str, required: bool
+    ) -> str | None:
+        candidates = [t for t in self._topics if t.msgtype == msgtype]
+        listing = ", ".join(f"{t.name} ({t.msgtype})" for t in self._topics) or "none"
+        if override is not None:
+            match = next((t for t in self._topics if t.name == override), None)
+            if match is None:
+                raise ConfigError(
+                    option, f"topic {override!r} is not in {self.path}; topics: {listing}"
+                )
+            if match.msgtype != msgtype:
+                raise ConfigError(
+                    option, f"topic {override!r} has type {match.msgtype}, expected {msgtype}"
+                )
+            return override
+        if not candidates:
+            if required:
+                hint = ""
+                if any("livox" in t.msgtype.lower() for t in self._topics):
+                    hint = " (Livox CustomMsg is not supported: convert it to PointCloud2)"
+                raise InputFileError(self.path, f"no {msgtype} topic{hint}; topics: {listing}")
+            return None
+
+        def score(t: TopicInfo) -> tuple:
+            raw = not any(w in t.name.lower() for w in _PROCESSED)
+            return (raw, t.count, t.name)
+
+        best = max(candidates, key=score)
+        if len(candidates) > 1:
+            log.info(
+                "%s: several %s topics (%s); using %s (override with --%s)",
+                self.path,
+                msgtype,
+                ", ".join(t.name for t in candidates),
+                best.name,
+                option.replace("_", "-"),
+            )
+        return best.name
+
+    def _connections(self, topic: str) -> list[Any]:
+        conns = [c for c in self._reader.connections if c.topic == topic]
+        if not conns:
+            names = ", ".join(t.name for t in self._topics)
+            raise ConfigError("topic", f"topic {topic!r} is not in {self.path}; topics: {names}")
+        return conns
+
+    # -- streaming ------------------------------------------------------------------------
+    def _raw(
+        self, topic: str, start: float | None = None, stop: float | None = None
+    ) -> Iterator[tuple[int, Any]]:
+        """(record time ns, deserialized message), one at a time, in time order."""
+        if self._reader is None:
+            raise RuntimeError("SequenceReader is closed")
+        conns = self._connections(topic)
+        start_ns = None if start is None else int(round(start * 1e9))
+        stop_ns = None if stop is None else int(round(stop * 1e9))
+        with self._guard(f"cannot read {topic}"):
+            iterator = self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+        while True:
+            with self._guard(f"cannot read {topic}"):
+                item = next(iterator, None)
+                if item is None:
+                    return
+                conn, t_ns, raw = item
+                msg = self._reader.deserialize(raw, conn.msgtype)
+            yield t_ns, msg
+
+    def messages(
+        self, topic: str, start: float | None = None, stop: float | None = None
+    ) -> Iterator[tuple[float, Any]]:
+        """(stamp s, message) of any topic; stamp = header stamp, else record time."""
+        for t_ns, msg in self._raw(topic, start, stop):
+            yield _stamp_ns(msg, t_ns) * 1e-9, msg
+
+    def scans(
+        self, topic: str | None = None, start: float | None = None, stop: float | None = None
+    ) -> Iterator[Scan]:
+        """Decoded scans of the LiDAR topic with record time in [start, stop) (absolute s)."""
+        topic = topic or self.lidar_topic
+        if topic is None:
+            raise InputFileError(self.path, "no PointCloud2 topic to read scans from")
+        for _, msg in self._raw(topic, start, stop):
+            yield decode_pointcloud2(msg, self.sweep_period, source=f"{self.path}:{topic}")
+
+    def imu(self, topic: str | None = None) -> ImuData:
+        """All IMU samples, sorted by header stamp, decoded into preallocated arrays."""
+        topic = topic or self.imu_topic
+        if topic is None:
+            log.warning("%s: no sensor_msgs/Imu topic; continuing without IMU", self.path)
+            return ImuData.empty()
+        count = sum(c.msgcount for c in self._connections(topic))
+        t = np.empty(count, dtype=np.int64)
+        acc = np.empty((count, 3))
+        gyr = np.empty((count, 3))
+        n = 0
+        for t_ns, msg in self._raw(topic):
+            if n == count:  # the index undercounted; grow
+                t, acc, gyr = (np.resize(a, (2 * count + 1,) + a.shape[1:]) for a in (t, acc, gyr))
+                count = len(t)
+            la, av = msg.linear_acceleration, msg.angular_velocity
+            t[n] = _stamp_ns(msg, t_ns)
+            acc[n] = (la.x, la.y, la.z)
+            gyr[n] = (av.x, av.y, av.z)
+            n += 1
+        t, acc, gyr = t[:n], acc[:n], gyr[:n]
+        if n > 1 and np.any(np.diff(t) < 0):
+            log.warning("%s: %s stamps are not monotonic; sorting them", self.path, topic)
+            order = np.argsort(t, kind="stable")
+            t, acc, gyr = t[order], acc[order], gyr[order]
+        return ImuData(t * 1e-9, acc, gyr)
+
+    # -- summary --------------------------------------------------------------------------
+    def info(self) -> SequenceInfo:
+        """Topics, chosen topics, time span, counts and the LiDAR point layout (one peek)."""
+        reader = self._reader
+        self._estimate_rates()
+        counts = {t.name: t.count for t in self._topics}
+        has_msgs = bool(reader.connections) and reader.message_count > 0
+        info = SequenceInfo(
+            path=str(self.path),
+            format=self.format,
+            start=reader.start_time * 1e-9 if has_msgs else 0.0,
+            end=reader.end_time * 1e-9 if has_msgs else 0.0,
+            topics=self.topics,
+            lidar_topic=self.lidar_topic,
+            imu_topic=self.imu_topic,
+            scan_count=counts.get(self.lidar_topic, 0) if self.lidar_topic else 0,
+            imu_count=counts.get(self.imu_topic, 0) if self.imu_topic else 0,
+        )
+        if self.lidar_topic is not None and info.scan_count:
+            _, msg = next(self._raw(self.lidar_topic))
+            cloud = cloud_view(msg, source=f"{self.path}:{self.lidar_topic}")
+            info.point_fields = [
+                {
+                    "name": f.name,
+                    "datatype": DATATYPE_NAMES.get(int(f.datatype), str(f.datatype)),
+                    "offset": int(f.offset),
+                    "count": int(f.count),
+                }
+                for f in msg.fields
+            ]
+            conv = cloud_time_convention(cloud)
+            info.time_field = conv.field
+            info.time_convention = conv.label
+            info.points_per_scan = int(msg.height) * int(msg.width)
+            info.organized = int(msg.height) > 1
+            info.frame_id = str(msg.header.frame_id)
+        return info
