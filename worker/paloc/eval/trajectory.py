@@ -121,23 +121,37 @@ class Trajectory:
     def path_length(self) -> float:
         return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
 
+    def _with(self, timestamps: np.ndarray | None = None, positions: np.ndarray | None = None,
+              quaternions: np.ndarray | None = None) -> Trajectory:
+        """A copy with some arrays replaced, skipping validation (inputs derive from valid data)."""
+        out = object.__new__(Trajectory)
+        out.timestamps = self.timestamps if timestamps is None else timestamps
+        out.positions = self.positions if positions is None else positions
+        out.quaternions = self.quaternions if quaternions is None else quaternions
+        out.source = self.source
+        return out
+
     def subset(self, index: np.ndarray) -> Trajectory:
-        """Poses at ``index`` (an int array or boolean mask), in the given (sorted) order."""
-        return Trajectory(self.timestamps[index], self.positions[index],
-                          self.quaternions[index], self.source)
+        """Poses at ``index`` (int array or mask).
+
+        Association may pick one pose twice (as evo does), so the result may repeat a stamp;
+        that is why this does not re-validate.
+        """
+        return self._with(self.timestamps[index], self.positions[index], self.quaternions[index])
 
     def shifted(self, offset: float) -> Trajectory:
         """The same poses with ``offset`` seconds added to every timestamp."""
-        return Trajectory(self.timestamps + offset, self.positions, self.quaternions, self.source)
+        return self._with(timestamps=self.timestamps + offset)
 
     def transformed(self, T: np.ndarray, scale: float = 1.0) -> Trajectory:
         """Left-multiply every pose by the similarity (s, R, t): p' = s R p + t, R' = R R_i."""
         T = np.asarray(T, dtype=np.float64)
         R, t = T[:3, :3], T[:3, 3]
-        pos = scale * self.positions @ R.T + t
-        rot = Rotation.from_matrix(R) * self.rotations if len(self) else None
-        quats = rot.as_quat().reshape(-1, 4) if rot is not None else self.quaternions
-        return Trajectory(self.timestamps, pos, quats, self.source)
+        pos = (scale * self.positions) @ R.T + t
+        if len(self) == 0:
+            return self._with(positions=pos)
+        quats = (Rotation.from_matrix(R) * self.rotations).as_quat().reshape(-1, 4)
+        return self._with(positions=pos, quaternions=quats)
 
     def span_text(self) -> str:
         """'[a, b] s (N poses)' for error messages."""

@@ -1,0 +1,137 @@
+"""Cross-check of association, alignment, APE and RPE against evo 1.38.1 (the reference).
+
+evo is used here only, never in paloc. Its ape()/rpe() mutate their inputs, hence deepcopy.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from evo.core import metrics as evo_metrics
+from evo.core import sync
+from evo.core.trajectory import PoseTrajectory3D
+from evo.main_ape import ape as evo_ape
+from evo.main_rpe import rpe as evo_rpe
+from paloc.eval.alignment import compute_alignment
+from paloc.eval.ape import ape
+from paloc.eval.rpe import rpe
+from paloc.eval.sync import associate
+from paloc.eval.trajectory import Trajectory
+from scipy.spatial.transform import Rotation
+
+PR = evo_metrics.PoseRelation
+Unit = evo_metrics.Unit
+RELATIONS = {
+    "translation": PR.translation_part,
+    "rotation_angle_deg": PR.rotation_angle_deg,
+    "rotation_angle_rad": PR.rotation_angle_rad,
+    "rotation_part": PR.rotation_part,
+    "full": PR.full_transformation,
+}
+STATS = ("rmse", "mean", "median", "std", "min", "max", "sse")
+
+
+def make_pair(seed: int, n: int = 400) -> tuple[Trajectory, Trajectory]:
+    """A wobbly helix reference and a noisy, drifting, rigidly offset estimate with jittered
+    stamps at a different rate (so association drops and re-pairs poses)."""
+    rng = np.random.default_rng(seed)
+    t = 100.0 + np.arange(n) * 0.1
+    a = t * 0.3
+    pos = np.column_stack([10 * np.cos(a), 10 * np.sin(a), 0.5 * t + 0.2 * np.sin(3 * a)])
+    rot = Rotation.from_euler("zyx", np.column_stack([a, 0.1 * np.sin(a), 0.05 * np.cos(2 * a)]))
+    ref = Trajectory.from_rotations(t, pos, rot)
+    m = int(n * 0.9)
+    te = 100.0 + np.sort(rng.uniform(0, n * 0.1, m))
+    te = np.unique(np.round(te, 6))
+    pe = np.column_stack([np.interp(te, t, pos[:, k]) for k in range(3)])
+    pe += rng.normal(0, 0.05, pe.shape) + np.outer(te - te[0], [0.002, -0.001, 0.0005])
+    re = Rotation.from_rotvec(rng.normal(0, 0.01, (len(te), 3))) * Rotation.from_euler(
+        "z", np.interp(te, t, a)[:, None])
+    off = Rotation.from_euler("zyx", [0.7, 0.1, -0.2])
+    pe = 1.3 * pe @ off.as_matrix().T + [5.0, -3.0, 1.0]
+    est = Trajectory.from_rotations(te, pe, off * re)
+    return ref, est
+
+
+def to_evo(traj: Trajectory) -> PoseTrajectory3D:
+    return PoseTrajectory3D(positions_xyz=traj.positions.copy(),
+                            orientations_quat_wxyz=traj.quaternions_wxyz.copy(),
+                            timestamps=traj.timestamps.copy())
+
+
+def assert_stats(ours: dict, theirs: dict) -> None:
+    for key in STATS:
+        assert ours[key] == pytest.approx(theirs[key], rel=1e-9, abs=1e-9), key
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("max_diff", [0.01, 0.05])
+def test_association_matches_evo(seed: int, max_diff: float) -> None:
+    ref, est = make_pair(seed)
+    ours = associate(ref, est, max_diff=max_diff, offset=0.013)
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=max_diff,
+                                       offset_2=0.013)
+    assert ours.n_matched == r.num_poses > 10
+    np.testing.assert_array_equal(ours.ref.timestamps, r.timestamps)
+    np.testing.assert_array_equal(ours.est.timestamps, e.timestamps)
+
+
+@pytest.mark.parametrize("align,n_align", [("none", None), ("se3", None), ("sim3", None),
+                                           ("origin", None), ("se3", 20), ("sim3", 50)])
+@pytest.mark.parametrize("relation", list(RELATIONS))
+def test_ape_matches_evo(align: str, n_align: int | None, relation: str) -> None:
+    ref, est = make_pair(3)
+    assoc = associate(ref, est, max_diff=0.03)
+    al = compute_alignment(assoc.ref, assoc.est, align, n_align)
+    ours = ape(assoc.ref, al.apply(assoc.est), relation)
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=0.03)
+    res = evo_ape(copy.deepcopy(r), copy.deepcopy(e), RELATIONS[relation],
+                  align=align in ("se3", "sim3"), correct_scale=align == "sim3",
+                  n_to_align=n_align or -1, align_origin=align == "origin")
+    assert_stats(ours.stats, res.stats)
+    np.testing.assert_allclose(ours.error, res.np_arrays["error_array"], rtol=1e-9, atol=1e-9)
+    if align in ("se3", "sim3"):
+        np.testing.assert_allclose(al.matrix, res.np_arrays["alignment_transformation_sim3"],
+                                   atol=1e-9)
+
+
+RPE_CASES = [(1, "f"), (7, "f"), (1.0, "m"), (4.0, "m")]
+
+
+@pytest.mark.parametrize("delta,unit", RPE_CASES)
+@pytest.mark.parametrize("all_pairs", [False, True])
+@pytest.mark.parametrize("from_ref", [False, True])
+@pytest.mark.parametrize("relation", ["translation", "rotation_angle_deg", "full"])
+def test_rpe_matches_evo(delta: float, unit: str, all_pairs: bool, from_ref: bool,
+                         relation: str) -> None:
+    ref, est = make_pair(5)
+    assoc = associate(ref, est, max_diff=0.03)
+    al = compute_alignment(assoc.ref, assoc.est, "sim3")
+    ours = rpe(assoc.ref, al.apply(assoc.est), relation, delta, unit, all_pairs, from_ref)
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=0.03)
+    res = evo_rpe(copy.deepcopy(r), copy.deepcopy(e), RELATIONS[relation], delta=delta,
+                  delta_unit=Unit.frames if unit == "f" else Unit.meters, all_pairs=all_pairs,
+                  pairs_from_reference=from_ref, align=True, correct_scale=True)
+    assert len(ours.error) == len(res.np_arrays["error_array"]) > 5
+    assert_stats(ours.stats, res.stats)
+    np.testing.assert_allclose(ours.error, res.np_arrays["error_array"], rtol=1e-9, atol=1e-9)
+
+
+def test_rpe_metres_on_stationary_stretches_matches_evo() -> None:
+    """Repeated positions make runs of equal path distance: the all_pairs tie rule matters."""
+    ref, est = make_pair(7, n=200)
+    hold = np.repeat(np.arange(0, 200, 4), 4)[:200]
+    ref = Trajectory(ref.timestamps, ref.positions[hold], ref.quaternions[hold])
+    est_pos = np.column_stack([np.interp(est.timestamps, ref.timestamps, ref.positions[:, k])
+                               for k in range(3)])
+    est = Trajectory(est.timestamps, est_pos, est.quaternions)
+    assoc = associate(ref, est, max_diff=0.05)
+    for all_pairs in (False, True):
+        ours = rpe(assoc.ref, assoc.est, "translation", 2.4, "m", all_pairs, True)
+        r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=0.05)
+        res = evo_rpe(copy.deepcopy(r), copy.deepcopy(e), PR.translation_part, delta=2.4,
+                      delta_unit=Unit.meters, all_pairs=all_pairs, pairs_from_reference=True)
+        assert len(ours.error) == len(res.np_arrays["error_array"]) > 5
+        assert_stats(ours.stats, res.stats)

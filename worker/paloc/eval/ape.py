@@ -1,0 +1,41 @@
+"""Absolute pose error (APE/ATE) of matched, already aligned poses.
+
+E_i = P_i⁻¹ Q_i with P the estimate and Q the reference (Kümmerle et al.; as evo). Its
+translation norm equals ‖p_est − p_ref‖ because rotations keep lengths; that difference is
+also reported per axis (signed, in the reference frame) so a constant offset is visible.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from paloc.eval.pose_error import relative, scalar_error
+from paloc.eval.stats import statistics
+from paloc.eval.trajectory import Trajectory
+
+
+@dataclass
+class APEResult:
+    relation: str
+    error: np.ndarray  # (N,) per matched pose
+    stats: dict
+
+
+def ape(ref: Trajectory, est: Trajectory, relation: str = "translation") -> APEResult:
+    if len(ref) != len(est):
+        raise ValueError(f"APE needs matched poses, got {len(ref)} vs {len(est)}")
+    if relation == "translation":
+        error = np.linalg.norm(est.positions - ref.positions, axis=1)
+    else:
+        R, t = relative(est.rotation_matrices(), est.positions,
+                        ref.rotation_matrices(), ref.positions)
+        error = scalar_error(R, t, relation)
+    return APEResult(relation, error, statistics(error))
+
+
+def ape_per_axis(ref: Trajectory, est: Trajectory) -> dict[str, dict]:
+    """Statistics of the signed position difference est − ref along x, y, z."""
+    diff = est.positions - ref.positions
+    return {axis: statistics(diff[:, k]) for k, axis in enumerate("xyz")}

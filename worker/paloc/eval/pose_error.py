@@ -1,0 +1,42 @@
+"""Error of one pose relative to another, batched: the building block of APE and RPE.
+
+For error poses E = [R_E t_E; 0 1] the scalar errors are
+- translation: ‖t_E‖ (m);
+- rotation angle: the angle of R_E, |log(R_E)| (deg or rad);
+- rotation part: ‖R_E − I‖_F (unitless);
+- full: ‖E − I‖_F = sqrt(‖R_E − I‖_F² + ‖t_E‖²) (unitless).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+RELATIONS = ("translation", "rotation_angle_deg", "rotation_angle_rad", "rotation_part", "full")
+UNITS = {"translation": "m", "rotation_angle_deg": "deg", "rotation_angle_rad": "rad",
+         "rotation_part": "", "full": ""}
+
+
+def relative(Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray, tb: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """A⁻¹B for batches of rotations (n,3,3) and translations (n,3)."""
+    R = np.einsum("nji,njk->nik", Ra, Rb)
+    t = np.einsum("nji,nj->ni", Ra, tb - ta)
+    return R, t
+
+
+def scalar_error(R: np.ndarray, t: np.ndarray, relation: str) -> np.ndarray:
+    """One of ``RELATIONS`` per error pose (R (n,3,3), t (n,3))."""
+    if relation == "translation":
+        return np.linalg.norm(t, axis=1)
+    if relation in ("rotation_angle_deg", "rotation_angle_rad"):
+        if len(R) == 0:
+            return np.zeros(0)
+        angle = Rotation.from_matrix(R).magnitude()
+        return np.rad2deg(angle) if relation == "rotation_angle_deg" else angle
+    rot_part = np.linalg.norm(R - np.eye(3), axis=(1, 2))
+    if relation == "rotation_part":
+        return rot_part
+    if relation == "full":
+        return np.sqrt(rot_part**2 + np.einsum("ni,ni->n", t, t))
+    raise ValueError(f"unknown pose relation {relation!r}; choose one of {RELATIONS}")

@@ -1,0 +1,123 @@
+"""One trajectory evaluation: offset -> association -> alignment -> APE, RPE, KITTI drift.
+
+This is the function the CLI and the service call. Every choice that changes the numbers
+(alignment, poses used for it, max time difference, offset and whether it was estimated,
+RPE pair selection) is stored in the result next to the numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from paloc.errors import ConfigError
+from paloc.eval.alignment import METHODS, Alignment, compute_alignment
+from paloc.eval.ape import APEResult, ape, ape_per_axis
+from paloc.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
+from paloc.eval.pose_error import UNITS
+from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe
+from paloc.eval.sync import Association, associate
+from paloc.eval.time_offset import OffsetEstimate, estimate_time_offset
+from paloc.eval.trajectory import Trajectory
+
+APE_RELATIONS = ("translation", "rotation_angle_deg", "full")
+RPE_RELATIONS = ("translation", "rotation_angle_deg")
+
+
+@dataclass
+class TrajectoryEvalOptions:
+    align: str = "none"
+    n_align: int | None = None  # first N matched poses for se3/sim3; None = all
+    t_max_diff: float = 0.01
+    t_offset: float | str = 0.0  # seconds added to the estimate's stamps, or "auto"
+    offset_search_s: float = 1.0
+    rpe_deltas: tuple[float, ...] = (1.0,)
+    rpe_unit: str = "f"
+    rpe_all_pairs: bool = False
+    rpe_pairs_from_reference: bool = False
+    rel_delta_tol: float = 0.1
+    kitti_lengths: tuple[float, ...] = KITTI_LENGTHS
+
+    def validate(self) -> None:
+        if self.align not in METHODS:
+            raise ConfigError("align", f"unknown method {self.align!r}; choose one of {METHODS}")
+        if self.rpe_unit not in DELTA_UNITS:
+            raise ConfigError("rpe_unit", f"{self.rpe_unit!r}; choose f (frames) or m (metres)")
+        if isinstance(self.t_offset, str) and self.t_offset != "auto":
+            raise ConfigError("t_offset", f"{self.t_offset!r}; give seconds or 'auto'")
+        if not self.t_max_diff >= 0:
+            raise ConfigError("t_max_diff", f"must be >= 0 s, got {self.t_max_diff}")
+        if self.n_align is not None and self.n_align != -1 and self.n_align < 3:
+            raise ConfigError("n_align", f"needs at least 3 poses, got {self.n_align}")
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class TrajectoryEvaluation:
+    options: TrajectoryEvalOptions
+    association: Association
+    alignment: Alignment
+    offset_estimate: OffsetEstimate | None
+    est_aligned: Trajectory  # matched estimate after alignment
+    ape: dict[str, APEResult]
+    ape_axes: dict[str, dict]
+    rpe: dict[str, list[RPEResult]]  # relation -> one result per delta
+    kitti: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-ready body of the ``trajectory`` section of a report (no per-pose arrays)."""
+        return {
+            "options": self.options.to_dict(),
+            "association": self.association.summary(),
+            "time_offset": {
+                "offset_s": self.association.offset,
+                "estimated": self.offset_estimate is not None,
+                **({"estimate": self.offset_estimate.to_dict()} if self.offset_estimate else {}),
+            },
+            "alignment": self.alignment.to_dict(),
+            "ape": {rel: {"unit": UNITS[rel], **res.stats} for rel, res in self.ape.items()},
+            "ape_translation_per_axis": self.ape_axes,
+            "rpe": {rel: [{"delta": r.delta, "delta_unit": r.delta_unit,
+                           "all_pairs": r.all_pairs,
+                           "pairs_from": "reference" if r.pairs_from_reference else "estimate",
+                           "unit": UNITS[rel], **r.stats} for r in results]
+                    for rel, results in self.rpe.items()},
+            "kitti_drift": self.kitti,
+        }
+
+
+def evaluate_trajectories(ref: Trajectory, est: Trajectory,
+                          options: TrajectoryEvalOptions | None = None) -> TrajectoryEvaluation:
+    opts = options or TrajectoryEvalOptions()
+    opts.validate()
+    offset_estimate = None
+    if opts.t_offset == "auto":
+        offset_estimate = estimate_time_offset(ref, est, opts.align, opts.offset_search_s)
+        offset = offset_estimate.offset
+    else:
+        offset = float(opts.t_offset)
+    need = 3 if opts.align in ("se3", "sim3") else 1
+    assoc = associate(ref, est, opts.t_max_diff, offset, min_matches=need)
+    alignment = compute_alignment(assoc.ref, assoc.est, opts.align, opts.n_align)
+    est_aligned = alignment.apply(assoc.est)
+    ape_results = {rel: ape(assoc.ref, est_aligned, rel) for rel in APE_RELATIONS}
+    rpe_results: dict[str, list[RPEResult]] = {rel: [] for rel in RPE_RELATIONS}
+    for delta in opts.rpe_deltas:
+        for rel in RPE_RELATIONS:
+            rpe_results[rel].append(rpe(assoc.ref, est_aligned, rel, delta, opts.rpe_unit,
+                                        opts.rpe_all_pairs, opts.rpe_pairs_from_reference,
+                                        opts.rel_delta_tol))
+    kitti = kitti_drift(assoc.ref, est_aligned, opts.kitti_lengths)
+    return TrajectoryEvaluation(opts, assoc, alignment, offset_estimate, est_aligned,
+                                ape_results, ape_axes=ape_per_axis(assoc.ref, est_aligned),
+                                rpe=rpe_results, kitti=kitti)
+
+
+def per_pose_table(ev: TrajectoryEvaluation) -> dict[str, np.ndarray]:
+    """Per matched pose arrays for plots and CSV export."""
+    return {"t": ev.association.ref.timestamps,
+            "ape_translation_m": ev.ape["translation"].error,
+            "ape_rotation_deg": ev.ape["rotation_angle_deg"].error}
