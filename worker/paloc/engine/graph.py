@@ -1,0 +1,250 @@
+"""The PALoc factor graph (Fig. 2): one state per LiDAR frame, ISAM2 online, LM batch at the end.
+
+States: X(k) body pose in the map frame; with an IMU also V(k) velocity and B(k) biases; one
+gravity direction G(0) shared by all NG factors. Factors: prior on X(0) from the initial
+alignment, LO (BetweenFactorPose3), IM (CombinedImuFactor), ZV (V(k) = 0), NM (identity
+between X(k-1), X(k)), NG (gravity_factor), DM (robust Gaussian prior from map_factor).
+Every factor is also kept in ``self.graph`` so the batch pass sees the whole problem.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, G, V, X
+
+from paloc.engine.config import EngineConfig
+from paloc.engine.gravity_factor import make_gravity_factor
+
+
+def _diag(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
+    return gtsam.noiseModel.Diagonal.Sigmas(np.array([rot] * 3 + [trans] * 3))
+
+
+def robust(cfg_name: str, k: float, base):
+    if cfg_name == "huber":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
+    if cfg_name == "cauchy":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
+    return base
+
+
+@dataclass
+class GraphStats:
+    factors: dict[str, int] = field(default_factory=dict)
+    isam_ms: list[float] = field(default_factory=list)
+
+    def count(self, name: str) -> None:
+        self.factors[name] = self.factors.get(name, 0) + 1
+
+
+class PalocGraph:
+    def __init__(self, cfg: EngineConfig, use_imu: bool):
+        self.cfg = cfg
+        self.use_imu = use_imu
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(cfg.graph.relinearize_threshold)
+        params.relinearizeSkip = cfg.graph.relinearize_skip
+        self.isam = gtsam.ISAM2(params)
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.initial = gtsam.Values()
+        self.new_factors = gtsam.NonlinearFactorGraph()
+        self.new_values = gtsam.Values()
+        self.estimate = gtsam.Values()
+        self.n = 0
+        self.stamps: list[float] = []
+        self.has_gravity = False
+        self.stats = GraphStats()
+
+    # -- building ---------------------------------------------------------------------------
+    def _add(self, name: str, factor) -> None:
+        self.new_factors.add(factor)
+        self.graph.add(factor)
+        self.stats.count(name)
+
+    def _insert(self, key: int, value) -> None:
+        self.new_values.insert(key, value)
+        self.initial.insert(key, value)
+
+    def add_first(self, stamp: float, T0: np.ndarray, cov0: np.ndarray | None = None) -> None:
+        g = self.cfg.graph
+        noise = (
+            gtsam.noiseModel.Gaussian.Covariance(cov0)
+            if cov0 is not None
+            else _diag(g.prior_sigma_rot, g.prior_sigma_trans)
+        )
+        self._insert(X(0), gtsam.Pose3(T0))
+        self._add("prior", gtsam.PriorFactorPose3(X(0), gtsam.Pose3(T0), noise))
+        if self.use_imu:
+            self._insert(V(0), np.zeros(3))
+            self._insert(B(0), gtsam.imuBias.ConstantBias())
+            self._add(
+                "prior",
+                gtsam.PriorFactorVector(
+                    V(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
+                ),
+            )
+            ic = self.cfg.imu
+            bias_sig = np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
+            self._add(
+                "prior",
+                gtsam.PriorFactorConstantBias(
+                    B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(bias_sig)
+                ),
+            )
+        self.stamps.append(stamp)
+        self.n = 1
+
+    def add_frame(
+        self,
+        stamp: float,
+        T_guess: np.ndarray,
+        odom_delta: np.ndarray,
+        velocity_guess: np.ndarray,
+        pim=None,
+    ) -> int:
+        """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given)."""
+        k = self.n
+        oc = self.cfg.odometry
+        self._insert(X(k), gtsam.Pose3(T_guess))
+        self._add(
+            "odometry",
+            gtsam.BetweenFactorPose3(
+                X(k - 1), X(k), gtsam.Pose3(odom_delta), _diag(oc.sigma_rot, oc.sigma_trans)
+            ),
+        )
+        if self.use_imu:
+            bias = self.bias(k - 1)
+            self._insert(V(k), np.asarray(velocity_guess, float))
+            self._insert(B(k), bias)
+            if pim is not None:
+                self._add(
+                    "imu",
+                    gtsam.CombinedImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim),
+                )
+            else:  # keep V and B constrained when the IMU has a gap
+                self._add(
+                    "bias_hold",
+                    gtsam.BetweenFactorConstantBias(
+                        B(k - 1),
+                        B(k),
+                        gtsam.imuBias.ConstantBias(),
+                        gtsam.noiseModel.Isotropic.Sigma(6, 1e-3),
+                    ),
+                )
+                self._add(
+                    "vel_hold",
+                    gtsam.PriorFactorVector(
+                        V(k),
+                        np.asarray(velocity_guess, float),
+                        gtsam.noiseModel.Isotropic.Sigma(3, 1.0),
+                    ),
+                )
+        self.stamps.append(stamp)
+        self.n = k + 1
+        return k
+
+    def add_map_factor(self, k: int, T_meas: np.ndarray, information: np.ndarray) -> None:
+        mc = self.cfg.map_factor
+        base = gtsam.noiseModel.Gaussian.Information(information)
+        noise = robust(mc.robust, mc.robust_k, base)
+        self._add("map", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_meas), noise))
+
+    def add_zupt(self, k: int, acc_mean: np.ndarray | None) -> None:
+        """ZV + NM for frame k (stationary since k-1), NG when an accelerometer mean is known."""
+        zc = self.cfg.zupt
+        if self.use_imu:
+            self._add(
+                "zv",
+                gtsam.PriorFactorVector(
+                    V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, zc.sigma_vel)
+                ),
+            )
+        if k > 0:
+            self._add(
+                "nm",
+                gtsam.BetweenFactorPose3(
+                    X(k - 1), X(k), gtsam.Pose3(), _diag(zc.sigma_nm_rot, zc.sigma_nm_trans)
+                ),
+            )
+        if zc.gravity and acc_mean is not None and np.linalg.norm(acc_mean) > 1.0:
+            if not self.has_gravity:
+                self._insert(G(0), np.array([0.0, 0.0, -1.0]))
+                self._add(
+                    "prior",
+                    gtsam.PriorFactorPoint3(
+                        G(0),
+                        np.array([0.0, 0.0, -1.0]),
+                        gtsam.noiseModel.Isotropic.Sigma(3, zc.gravity_prior_sigma),
+                    ),
+                )
+                self.has_gravity = True
+            self._add("ng", make_gravity_factor(X(k), G(0), acc_mean, zc.sigma_gravity))
+
+    # -- solving ----------------------------------------------------------------------------
+    def update(self) -> None:
+        t0 = time.perf_counter()
+        self.isam.update(self.new_factors, self.new_values)
+        self.new_factors = gtsam.NonlinearFactorGraph()
+        self.new_values = gtsam.Values()
+        self.estimate = self.isam.calculateEstimate()
+        self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
+
+    def pose(self, k: int) -> np.ndarray:
+        if self.estimate.exists(X(k)):
+            return self.estimate.atPose3(X(k)).matrix()
+        return self.initial.atPose3(X(k)).matrix()
+
+    def velocity(self, k: int) -> np.ndarray:
+        if self.use_imu and self.estimate.exists(V(k)):
+            return self.estimate.atVector(V(k))
+        return np.zeros(3)
+
+    def bias(self, k: int) -> gtsam.imuBias.ConstantBias:
+        if self.estimate.exists(B(k)):
+            return self.estimate.atConstantBias(B(k))
+        if self.initial.exists(B(k)):
+            return self.initial.atConstantBias(B(k))
+        return gtsam.imuBias.ConstantBias()
+
+    def smooth(self) -> tuple[gtsam.Values, dict]:
+        """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate."""
+        t0 = time.perf_counter()
+        start = self.isam.calculateEstimate()
+        info: dict = {"batch": False}
+        if self.cfg.graph.batch_smoothing and self.n > 1:
+            params = gtsam.LevenbergMarquardtParams()
+            params.setMaxIterations(self.cfg.graph.batch_max_iterations)
+            opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
+            result = opt.optimize()
+            info = {
+                "batch": True,
+                "iterations": int(opt.iterations()),
+                "error_before": float(self.graph.error(start)),
+                "error_after": float(self.graph.error(result)),
+            }
+        else:
+            result = start
+        info["ms"] = (time.perf_counter() - t0) * 1e3
+        self.estimate = result
+        return result, info
+
+    def poses(self, values: gtsam.Values | None = None) -> np.ndarray:
+        values = values or self.estimate
+        return np.stack([values.atPose3(X(k)).matrix() for k in range(self.n)])
+
+    def covariances(self, values: gtsam.Values | None = None) -> np.ndarray:
+        """(N, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent."""
+        values = values or self.estimate
+        marginals = gtsam.Marginals(self.graph, values)
+        return np.stack([marginals.marginalCovariance(X(k)) for k in range(self.n)])
+
+    def gravity(self) -> np.ndarray | None:
+        return (
+            self.estimate.atPoint3(G(0))
+            if self.has_gravity and self.estimate.exists(G(0))
+            else None
+        )

@@ -1,0 +1,221 @@
+"""Initial pose of the first frame in the prior map: automatic global search or refinement.
+
+Automatic: roll and pitch come from gravity (the accelerometer at the start; level without an
+IMU), so the search is over position and yaw only. Position hypotheses lie on a grid over the
+map's floors (points with upward normals, histogrammed in z), at ``height`` above each floor;
+each is tried at ``yaw_steps`` yaws. All hypotheses are pre-scored in ONE batched
+nearest-neighbour query (share of a coarse scan subset within 0.8 m of the map), the best few are
+refined by coarse-to-fine point-to-plane ICP, and the winner is accepted only if its inlier
+share and rmse pass the thresholds. A given pose skips the search and goes straight to the
+refinement and the same test. Failure is a ``PalocError`` that says what was tried.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import small_gicp
+from scipy.spatial.transform import Rotation
+
+from paloc.engine.config import InitConfig
+from paloc.engine.map_factor import PriorMap
+from paloc.errors import PalocError
+
+
+class InitialisationError(PalocError):
+    """No initial pose passed the verification test."""
+
+
+@dataclass
+class InitResult:
+    T: np.ndarray
+    method: str  # "automatic" | "given"
+    fitness: float
+    rmse: float
+    hypotheses: int
+    refined: int
+    runner_up_fitness: float | None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["T"] = np.asarray(self.T).round(6).tolist()
+        return d
+
+
+def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
+    """Rotation that maps the measured 'up' (specific force at rest) onto world +z, zero yaw."""
+    if acc_body is None or np.linalg.norm(acc_body) < 1.0:
+        return np.eye(3)
+    up = acc_body / np.linalg.norm(acc_body)
+    rot, _ = Rotation.align_vectors([[0, 0, 1.0]], [up])
+    yaw = rot.as_euler("ZYX")[0]
+    return (Rotation.from_euler("Z", -yaw) * rot).as_matrix()
+
+
+def floor_heights(prior: PriorMap, bin_size: float = 0.1, min_share: float = 0.02) -> np.ndarray:
+    """z of horizontal surfaces facing up that hold a noticeable share of the map."""
+    up = np.abs(prior.normals[:, 2]) > 0.9
+    z = prior.points[up, 2]
+    if z.size == 0:
+        return np.array([float(np.median(prior.points[:, 2]))])
+    edges = np.arange(z.min() - bin_size, z.max() + 2 * bin_size, bin_size)
+    hist, edges = np.histogram(z, edges)
+    peaks = [
+        i
+        for i in range(len(hist))
+        if hist[i] >= min_share * z.size and hist[i] == hist[max(0, i - 3) : i + 4].max()
+    ]
+    return np.array([(edges[i] + edges[i + 1]) / 2 for i in peaks])
+
+
+def _candidates(prior: PriorMap, cfg: InitConfig) -> np.ndarray:
+    """(M, 3) positions above floor points on a grid (one per occupied cell and floor)."""
+    up = np.abs(prior.normals[:, 2]) > 0.9
+    floor_pts = prior.points[up]
+    out = []
+    for h in floor_heights(prior):
+        # only floors: the sensor is above them, so keep surfaces with map points above too
+        near = floor_pts[np.abs(floor_pts[:, 2] - h) < 0.15]
+        if len(near) == 0:
+            continue
+        cells = np.unique(np.floor(near[:, :2] / cfg.grid_step).astype(np.int64), axis=0)
+        xy = (cells + 0.5) * cfg.grid_step
+        out.append(np.column_stack([xy, np.full(len(xy), h + cfg.height)]))
+    return np.vstack(out) if out else np.zeros((0, 3))
+
+
+def _inlier_stats(prior: PriorMap, pts: np.ndarray, T: np.ndarray, tol: float):
+    world = pts @ T[:3, :3].T + T[:3, 3]
+    _, sq = prior.nearest(world)
+    d = np.sqrt(np.maximum(sq, 0))
+    ok = d < tol
+    fitness = float(ok.mean())
+    rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else float("inf")
+    return fitness, rmse
+
+
+def _icp(
+    prior: PriorMap,
+    src: small_gicp.PointCloud,
+    T: np.ndarray,
+    dist: float,
+    iters: int,
+    threads: int,
+):
+    res = small_gicp.align(
+        prior.cloud,
+        src,
+        prior.tree,
+        init_T_target_source=T,
+        registration_type="PLANE_ICP",
+        max_correspondence_distance=dist,
+        num_threads=threads,
+        max_iterations=iters,
+    )
+    return np.asarray(res.T_target_source)
+
+
+def refine(prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, cfg: InitConfig, threads: int):
+    """Coarse-to-fine ICP from T; returns (T, fitness, rmse) measured at 0.3 m."""
+    coarse = _downsample(scan_body, cfg.coarse_voxel)
+    fine = _downsample(scan_body, cfg.coarse_voxel / 2.5)
+    for pts, dist in ((coarse, 2.0), (coarse, 1.0), (fine, 0.5), (fine, 0.25)):
+        T = _icp(prior, small_gicp.PointCloud(pts), T, dist, 20, threads)
+    fitness, rmse = _inlier_stats(prior, fine, T, 0.3)
+    return T, fitness, rmse
+
+
+def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    cloud = small_gicp.voxelgrid_sampling(np.ascontiguousarray(points, np.float64), voxel)
+    return np.asarray(cloud.points())[:, :3]
+
+
+def initialise(
+    prior: PriorMap,
+    scan_body: np.ndarray,
+    cfg: InitConfig,
+    acc_body: np.ndarray | None = None,
+    given: np.ndarray | None = None,
+    threads: int = 2,
+) -> InitResult:
+    if given is not None:
+        T, fit, rmse = refine(prior, scan_body, np.asarray(given, float), cfg, threads)
+        if fit < cfg.min_fitness or rmse > cfg.max_rmse:
+            raise InitialisationError(
+                f"initial pose: the given pose does not fit the map after refinement "
+                f"(inlier share {fit:.2f} < {cfg.min_fitness} or rmse {rmse:.3f} m > {cfg.max_rmse})"
+            )
+        return InitResult(T, "given", fit, rmse, 1, 1, None)
+
+    R0 = level_rotation(acc_body)
+    centers = _candidates(prior, cfg)
+    if len(centers) == 0:
+        raise InitialisationError("initial pose: the map has no floor-like surface to search over")
+    yaws = np.arange(cfg.yaw_steps) * 2 * np.pi / cfg.yaw_steps
+    Rs = np.stack([Rotation.from_euler("Z", y).as_matrix() @ R0 for y in yaws])
+    coarse = _downsample(scan_body, cfg.coarse_voxel)
+    rng = np.random.default_rng(0)
+    probe = coarse[rng.choice(len(coarse), size=min(len(coarse), 96), replace=False)]
+    # (yaw, point, 3) rotated probe, then broadcast over centres: one NN query for everything
+    rotated = np.einsum("yij,pj->ypi", Rs, probe)
+    scores = np.zeros((len(centers), len(yaws)))
+    chunk = max(1, 400_000 // (rotated.shape[0] * rotated.shape[1]))
+    for c0 in range(0, len(centers), chunk):
+        c = centers[c0 : c0 + chunk]
+        world = rotated[None] + c[:, None, None, :]
+        _, sq = prior.nearest(world.reshape(-1, 3))
+        ok = (np.asarray(sq) < 0.8**2).reshape(len(c), len(yaws), -1)
+        scores[c0 : c0 + chunk] = ok.mean(axis=2)
+    order = np.argsort(scores.ravel())[::-1][: cfg.max_hypotheses_refined]
+    results = []
+    for flat in order:
+        ci, yi = np.unravel_index(flat, scores.shape)
+        T = np.eye(4)
+        T[:3, :3] = Rs[yi]
+        T[:3, 3] = centers[ci]
+        results.append(refine(prior, scan_body, T, cfg, threads))
+    results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
+    T, fit, rmse = results[0]
+    runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
+    if fit < cfg.min_fitness or rmse > cfg.max_rmse:
+        raise InitialisationError(
+            f"initial pose: no hypothesis fits the map ({scores.size} tried, best inlier share "
+            f"{fit:.2f} < {cfg.min_fitness} or rmse {rmse:.3f} m > {cfg.max_rmse}); does the map "
+            "cover the start of the sequence? Give --initial-pose to help"
+        )
+    return InitResult(T, "automatic", fit, rmse, int(scores.size), len(order), runner)
+
+
+def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.ndarray | None:
+    """'x y z roll pitch yaw' (m, rad) or a 4x4 text file -> 4x4 body pose in the map."""
+    from paloc.errors import ConfigError, InputFileError
+
+    if text is not None and path is not None:
+        raise ConfigError("--initial-pose", "give either --initial-pose or --initial-pose-file")
+    if text is not None:
+        try:
+            vals = [float(v) for v in text.replace(",", " ").split()]
+        except ValueError as error:
+            raise ConfigError("--initial-pose", f"not numbers: {text!r}") from error
+        if len(vals) != 6:
+            raise ConfigError(
+                "--initial-pose", f"need 6 numbers 'x y z roll pitch yaw', got {len(vals)}"
+            )
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("ZYX", vals[5:2:-1]).as_matrix()
+        T[:3, 3] = vals[:3]
+        return T
+    if path is not None:
+        try:
+            T = np.loadtxt(path, dtype=float).reshape(-1)
+        except (OSError, ValueError) as error:
+            raise InputFileError(path, f"cannot read a 4x4 matrix ({error})") from error
+        if T.size not in (12, 16):
+            raise InputFileError(path, f"expected a 4x4 (or 3x4) matrix, got {T.size} numbers")
+        M = np.eye(4)
+        M[: T.size // 4] = T.reshape(-1, 4)
+        if not np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-3):
+            raise InputFileError(path, "the rotation part is not orthonormal")
+        return M
+    return None

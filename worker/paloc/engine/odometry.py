@@ -1,0 +1,161 @@
+"""Front-end LiDAR odometry, loosely coupled to the graph: relative poses + deskewed scans.
+
+``KissOdometry`` is KISS-ICP's registration, adaptive threshold and voxel-hash local map
+(the ``kiss_icp`` package) driven with our own deskewing (IMU rotation + constant velocity,
+``deskew.py``) and an IMU-rotated prediction, all in the body (IMU) frame so the poses are
+body poses. ``ExternalOdometry`` replays odometry recorded in the bag instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from paloc.engine.config import OdometryConfig
+from paloc.engine.deskew import deskew, rotation_between
+from paloc.io.types import ImuData, Scan
+
+
+@dataclass
+class OdometryStep:
+    stamp: float
+    T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp``
+    points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
+
+
+def _log_rot(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+class KissOdometry:
+    """KISS-ICP scan-to-local-map ICP on body-frame, motion-compensated scans."""
+
+    def __init__(
+        self,
+        cfg: OdometryConfig,
+        T_imu_lidar: np.ndarray,
+        min_range: float,
+        max_range: float,
+        imu: ImuData | None = None,
+        threads: int = 2,
+    ):
+        from kiss_icp.config import KISSConfig
+        from kiss_icp.mapping import get_voxel_hash_map
+        from kiss_icp.registration import get_registration
+        from kiss_icp.threshold import get_threshold_estimator
+
+        kcfg = KISSConfig()
+        kcfg.data.max_range = max_range
+        kcfg.data.min_range = min_range
+        kcfg.data.deskew = False
+        kcfg.mapping.voxel_size = cfg.voxel_size
+        kcfg.mapping.max_points_per_voxel = cfg.max_points_per_voxel
+        kcfg.adaptive_threshold.initial_threshold = cfg.initial_threshold
+        kcfg.adaptive_threshold.min_motion_th = cfg.min_motion_th
+        kcfg.registration.max_num_threads = threads
+        self.kcfg = kcfg
+        self.cfg = cfg
+        self.registration = get_registration(kcfg)
+        self.local_map = get_voxel_hash_map(kcfg)
+        self.threshold = get_threshold_estimator(kcfg)
+        self.T_imu_lidar = T_imu_lidar
+        self.imu = imu if imu is not None and len(imu) > 1 else None
+        self.min_range, self.max_range = min_range, max_range
+        self.last_pose = np.eye(4)
+        self.last_delta = np.eye(4)
+        self.last_stamp: float | None = None
+        self.last_dt = 0.1
+
+    def _velocities(self) -> tuple[np.ndarray, np.ndarray]:
+        dt = max(self.last_dt, 1e-3)
+        return self.last_delta[:3, 3] / dt, _log_rot(self.last_delta[:3, :3]) / dt
+
+    def prediction(self, stamp: float) -> np.ndarray:
+        """Relative motion since the last frame: constant velocity, gyro rotation if any."""
+        if self.last_stamp is None:
+            return np.eye(4)
+        dt = stamp - self.last_stamp
+        v, w = self._velocities()
+        from scipy.spatial.transform import Rotation
+
+        delta = np.eye(4)
+        R = rotation_between(self.imu, self.last_stamp, stamp) if self.imu is not None else None
+        delta[:3, :3] = R if R is not None else Rotation.from_rotvec(w * dt).as_matrix()
+        delta[:3, 3] = v * dt
+        return delta
+
+    def step(self, scan: Scan) -> OdometryStep:
+        from kiss_icp.voxelization import voxel_down_sample
+
+        pts = np.asarray(scan.points, dtype=np.float64)
+        rng = np.linalg.norm(pts, axis=1)
+        keep = (rng > self.min_range) & (rng < self.max_range)
+        pts, times = pts[keep], scan.times[keep]
+        v, w = self._velocities()
+        if self.cfg.deskew:
+            body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
+        else:
+            body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
+        vs = self.kcfg.mapping.voxel_size
+        frame = voxel_down_sample(body, vs * 0.5)
+        source = voxel_down_sample(frame, vs * 1.5)
+        sigma = self.threshold.get_threshold()
+        guess = self.last_pose @ self.prediction(scan.stamp)
+        new_pose = self.registration.align_points_to_map(
+            points=source,
+            voxel_map=self.local_map,
+            initial_guess=guess,
+            max_correspondance_distance=3 * sigma,
+            kernel=sigma,
+        )
+        self.threshold.update_model_deviation(np.linalg.inv(guess) @ new_pose)
+        self.local_map.update(frame, new_pose)
+        if self.last_stamp is not None:
+            self.last_dt = scan.stamp - self.last_stamp
+        self.last_delta = np.linalg.inv(self.last_pose) @ new_pose
+        self.last_pose = new_pose
+        self.last_stamp = scan.stamp
+        return OdometryStep(scan.stamp, new_pose, body)
+
+
+class ExternalOdometry:
+    """Odometry recorded in the bag: nav_msgs/Odometry poses + a registered cloud topic.
+
+    The cloud is taken as already deskewed and in the body frame at its stamp (FAST-LIO's
+    ``/cloud_registered_body``); each cloud is paired with the odometry message closest in time.
+    """
+
+    def __init__(self, reader, cfg: OdometryConfig, max_gap: float = 0.05):
+        from paloc.errors import ConfigError
+
+        if not cfg.odom_topic or not cfg.cloud_topic:
+            raise ConfigError(
+                "odometry.odom_topic", "external odometry needs odom_topic and cloud_topic"
+            )
+        stamps, poses = [], []
+        for stamp, msg in reader.messages(cfg.odom_topic):
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            from scipy.spatial.transform import Rotation
+
+            T = np.eye(4)
+            T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+            T[:3, 3] = (p.x, p.y, p.z)
+            stamps.append(stamp)
+            poses.append(T)
+        if not stamps:
+            raise ConfigError("odometry.odom_topic", f"no messages on {cfg.odom_topic}")
+        self.stamps = np.asarray(stamps)
+        self.poses = np.asarray(poses)
+        self.reader = reader
+        self.cfg = cfg
+        self.max_gap = max_gap
+
+    def steps(self, start: float | None = None, stop: float | None = None):
+        for scan in self.reader.scans(self.cfg.cloud_topic, start, stop):
+            i = int(np.argmin(np.abs(self.stamps - scan.stamp)))
+            if abs(self.stamps[i] - scan.stamp) > self.max_gap:
+                continue
+            yield OdometryStep(scan.stamp, self.poses[i], np.asarray(scan.points, np.float64))
