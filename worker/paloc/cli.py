@@ -36,6 +36,7 @@ def version() -> None:
 
 
 # Each subcommand module registers here: app.command("name")(module.function)
+app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]).inspect)
 
 
 def main() -> None:
