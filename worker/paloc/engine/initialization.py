@@ -144,7 +144,8 @@ def initialise(
         if fit < cfg.min_fitness or rmse > cfg.max_rmse:
             raise InitialisationError(
                 f"initial pose: the given pose does not fit the map after refinement "
-                f"(inlier share {fit:.2f} < {cfg.min_fitness} or rmse {rmse:.3f} m > {cfg.max_rmse})"
+                f"(inlier share {fit:.2f} < {cfg.min_fitness} "
+                f"or rmse {rmse:.3f} m > {cfg.max_rmse})"
             )
         return InitResult(T, "given", fit, rmse, 1, 1, None)
 

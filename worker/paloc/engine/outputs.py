@@ -1,0 +1,151 @@
+"""Run outputs, written so that an unfinished run never looks finished.
+
+Every file is first written under a ``.partial`` name in the output directory and renamed only
+after all of them exist; ``run.json`` (status, config, versions, timings) is written last, and on
+failure or cancellation it is the only file that appears, with the status and the error.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+TRAJECTORY_FILES = (
+    "trajectory.tum",
+    "trajectory.kitti",
+    "times.txt",
+    "covariance.npy",
+    "diagnostics.csv",
+    "odometry.tum",
+    "map.pcd",
+)
+
+DIAG_COLUMNS = [
+    "frame",
+    "t",
+    "points",
+    "map_mode",
+    "map_reason",
+    "inliers",
+    "fitness",
+    "residual",
+    "d_e",
+    "eig0",
+    "eig1",
+    "eig2",
+    "eig3",
+    "eig4",
+    "eig5",
+    "n_x",
+    "n_y",
+    "n_z",
+    "s_x",
+    "s_y",
+    "s_z",
+    "flagged_axes",
+    "kept_rank",
+    "stationary",
+    "imu_still",
+    "ms_deskew_odom",
+    "ms_map",
+    "ms_graph",
+    "ms_total",
+]
+
+
+def package_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in ("paloc", "gtsam", "small_gicp", "kiss-icp", "open3d", "numpy", "rosbags"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
+class OutputWriter:
+    """Stages files in ``out_dir`` as ``<name>.partial`` and commits them together."""
+
+    def __init__(self, out_dir: str | Path):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.staged: list[str] = []
+        for name in (*TRAJECTORY_FILES, "run.json"):  # stale results of an older run
+            (self.dir / name).unlink(missing_ok=True)
+
+    def _tmp(self, name: str) -> Path:
+        self.staged.append(name)
+        return self.dir / f"{name}.partial"
+
+    def trajectory(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+        from paloc.eval.trajectory import Trajectory
+        from paloc.io.trajectory_io import write_kitti, write_tum
+
+        traj = Trajectory.from_matrices(np.asarray(stamps), np.asarray(poses))
+        write_tum(self._tmp("trajectory.tum"), traj)
+        write_kitti(self._tmp("trajectory.kitti"), traj, self._tmp("times.txt"))
+
+    def odometry(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+        from paloc.eval.trajectory import Trajectory
+        from paloc.io.trajectory_io import write_tum
+
+        write_tum(self._tmp("odometry.tum"), Trajectory.from_matrices(stamps, poses))
+
+    def covariance(self, cov: np.ndarray) -> None:
+        with open(self._tmp("covariance.npy"), "wb") as fh:
+            np.save(fh, np.asarray(cov, dtype=np.float64))
+
+    def diagnostics(self, rows: list[dict]) -> None:
+        with open(self._tmp("diagnostics.csv"), "w", newline="") as fh:
+            writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+
+    def point_map(self, points: np.ndarray) -> None:
+        import open3d as o3d
+
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+        tmp = self._tmp("map.pcd")
+        # open3d picks the writer from the extension, so write under .pcd and move
+        staging = self.dir / "map.partial.pcd"
+        if not o3d.io.write_point_cloud(str(staging), pcd, write_ascii=False, compressed=False):
+            raise OSError(f"{staging}: open3d could not write the map")
+        os.replace(staging, tmp)
+
+    def commit(self, run_info: dict) -> None:
+        """Rename every staged file into place, then write run.json (status=finished)."""
+        for name in self.staged:
+            os.replace(self.dir / f"{name}.partial", self.dir / name)
+        run_info = {**run_info, "status": run_info.get("status", "finished"), "files": self.staged}
+        self.write_run_json(run_info)
+
+    def abort(self, run_info: dict) -> None:
+        """Drop staged files; run.json records why (status failed/cancelled)."""
+        for name in self.staged:
+            (self.dir / f"{name}.partial").unlink(missing_ok=True)
+        (self.dir / "map.partial.pcd").unlink(missing_ok=True)
+        self.staged = []
+        self.write_run_json(run_info)
+
+    def write_run_json(self, run_info: dict) -> None:
+        run_info = {**run_info, "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        tmp = self.dir / "run.json.partial"
+        tmp.write_text(json.dumps(run_info, indent=2, default=_json_default))
+        os.replace(tmp, self.dir / "run.json")
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj)}")

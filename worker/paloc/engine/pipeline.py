@@ -1,0 +1,335 @@
+"""PALoc end to end (Fig. 3): reader -> odometry (deskew) -> initialisation -> map factor ->
+graph (LO, IM, ZV/NM, NG, DM) -> batch smoothing -> outputs.
+
+``run`` is the one entry point for the CLI and the worker service: it takes a progress
+callback ``progress(done, total)`` and a cancel check ``cancel() -> bool`` polled every frame.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import resource
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from paloc.engine.config import EngineConfig, load_config
+from paloc.errors import ConfigError, InputFileError, PalocError
+
+log = logging.getLogger(__name__)
+
+
+class RunCancelledError(PalocError):
+    """The caller's cancel check returned True."""
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    frames: int
+    stamps: np.ndarray
+    poses: np.ndarray
+    odometry: np.ndarray
+    diagnostics: list[dict]
+    run_info: dict
+    warnings: list[str] = field(default_factory=list)
+
+
+def _extrinsic(cfg: EngineConfig, bag: Path) -> tuple[np.ndarray, str]:
+    """LiDAR->IMU transform: config, else metadata.json next to the bag, else identity."""
+    if cfg.input.T_imu_lidar is not None:
+        T = np.asarray(cfg.input.T_imu_lidar, dtype=float)
+        if T.shape != (4, 4):
+            raise ConfigError("input.T_imu_lidar", f"must be 4x4, got shape {T.shape}")
+        return T, "config"
+    meta = bag.parent / "metadata.json"
+    if meta.is_file():
+        try:
+            data = json.loads(meta.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise InputFileError(meta, f"not valid JSON ({error})") from error
+        if "T_imu_lidar" in data:
+            return np.asarray(data["T_imu_lidar"], dtype=float).reshape(4, 4), str(meta)
+    return np.eye(4), "identity (none given)"
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3
+
+
+def run(
+    bag: str | Path,
+    map_path: str | Path,
+    out_dir: str | Path,
+    config: EngineConfig | str | Path | None = None,
+    preset: str | None = None,
+    initial_pose: np.ndarray | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> RunResult:
+    from paloc.engine.outputs import OutputWriter, package_versions
+
+    t_start = time.perf_counter()
+    cfg = config if isinstance(config, EngineConfig) else load_config(config, preset)
+    writer = OutputWriter(out_dir)
+    run_info: dict = {
+        "status": "running",
+        "bag": str(bag),
+        "map": str(map_path),
+        "config": cfg.model_dump(mode="json"),
+        "config_hash": cfg.config_hash(),
+        "versions": package_versions(),
+    }
+    writer.write_run_json(run_info)
+    try:
+        result = _run(
+            Path(bag), Path(map_path), cfg, writer, run_info, initial_pose, progress, cancel
+        )
+    except BaseException as error:
+        run_info["status"] = "cancelled" if isinstance(error, RunCancelledError) else "failed"
+        run_info["error"] = str(error) or type(error).__name__
+        run_info["timing"] = {"total_s": time.perf_counter() - t_start}
+        writer.abort(run_info)
+        raise
+    run_info["timing"]["total_s"] = time.perf_counter() - t_start
+    run_info["status"] = "finished"
+    writer.commit(run_info)
+    result.run_info = run_info
+    return result
+
+
+def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -> RunResult:
+    import small_gicp
+
+    from paloc.engine.graph import PalocGraph
+    from paloc.engine.imu_factor import preintegrate, preintegration_params
+    from paloc.engine.initialization import initialise
+    from paloc.engine.map_factor import MapMatcher, PriorMap
+    from paloc.engine.odometry import KissOdometry
+    from paloc.engine.zupt import detect
+    from paloc.io.bag_reader import SequenceReader
+    from paloc.io.map_loader import load_map
+
+    threads = cfg.num_threads
+    warnings: list[str] = []
+    timing: dict = {}
+    t0 = time.perf_counter()
+    reader = SequenceReader(bag, lidar_topic=cfg.input.lidar_topic, imu_topic=cfg.input.imu_topic)
+    info = reader.info()
+    imu = reader.imu() if reader.imu_topic else None
+    if imu is not None and len(imu) < 2:
+        imu = None
+    if imu is None and cfg.input.require_imu:
+        raise ConfigError(
+            "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
+        )
+    T_imu_lidar, extr_src = _extrinsic(cfg, bag)
+    run_info["input"] = {
+        "lidar_topic": reader.lidar_topic,
+        "imu_topic": reader.imu_topic if imu is not None else None,
+        "scans": info.scan_count,
+        "imu_samples": 0 if imu is None else len(imu),
+        "T_imu_lidar": T_imu_lidar.tolist(),
+        "T_imu_lidar_source": extr_src,
+    }
+    timing["read_setup_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    pmap = load_map(map_path)
+    prior = PriorMap(
+        pmap.points, cfg.map_factor.map_voxel, cfg.map_factor.normal_neighbors, threads
+    )
+    if len(prior) < 100:
+        raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
+    timing["map_setup_s"] = time.perf_counter() - t0
+    run_info["map_points"] = {"raw": len(pmap), "downsampled": len(prior)}
+
+    start = info.start + cfg.input.start if cfg.input.start is not None else None
+    stop = info.start + cfg.input.stop if cfg.input.stop is not None else None
+    total = info.scan_count
+    use_imu = imu is not None and cfg.imu.enabled
+    odo = KissOdometry(
+        cfg.odometry, T_imu_lidar, cfg.input.min_range, cfg.input.max_range, imu, threads
+    )
+    matcher = MapMatcher(prior, cfg.map_factor, threads)
+    graph = PalocGraph(cfg, use_imu=use_imu)
+    pim_params = preintegration_params(cfg.imu) if use_imu else None
+
+    stamps: list[float] = []
+    odo_poses: list[np.ndarray] = []
+    map_clouds: list[np.ndarray] = []
+    diag: list[dict] = []
+    k = -1
+    done = 0
+    for scan in reader.scans(start=start, stop=stop):
+        done += 1
+        if cancel is not None and cancel():
+            raise RunCancelledError(f"cancelled after {done - 1} of {total} frames")
+        t_frame = time.perf_counter()
+        rng = np.linalg.norm(scan.points, axis=1) if len(scan) else np.zeros(0)
+        valid = int(np.sum((rng > cfg.input.min_range) & (rng < cfg.input.max_range)))
+        if valid < cfg.input.min_points:
+            msg = (
+                f"scan at {scan.stamp:.3f} s has {valid} valid points "
+                f"(< {cfg.input.min_points}); skipped"
+            )
+            log.warning(msg)
+            warnings.append(msg)
+            diag.append({"frame": -1, "t": scan.stamp, "points": valid, "map_mode": "scan_skipped"})
+            if progress:
+                progress(done, total)
+            continue
+        step = odo.step(scan)
+        ms_odom = _ms(t_frame)
+        row: dict = {"t": f"{scan.stamp:.9f}", "points": valid}
+        t_map = time.perf_counter()
+        if k < 0:
+            acc0 = None
+            if imu is not None:
+                w = imu.window(
+                    scan.stamp - cfg.init.accel_window / 2, scan.stamp + cfg.init.accel_window / 2
+                )
+                acc0 = w.acc.mean(axis=0) if len(w) else None
+            init = initialise(prior, step.points, cfg.init, acc0, initial_pose, threads)
+            run_info["initialisation"] = init.to_dict()
+            k = 0
+            graph.add_first(scan.stamp, init.T)
+            T_guess = init.T
+            row["stationary"] = ""
+        else:
+            delta = np.linalg.inv(odo_poses[-1]) @ step.T
+            T_prev = graph.pose(k)
+            T_guess = T_prev @ delta
+            dt = max(scan.stamp - stamps[-1], 1e-3)
+            v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
+            pim = None
+            if use_imu:
+                pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
+            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim)
+            window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
+            z = detect(cfg.zupt, window, delta)
+            if z.stationary:
+                graph.add_zupt(k, z.acc_mean)
+            row["stationary"] = int(z.stationary)
+            row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
+        t_map = time.perf_counter()
+        if cfg.map_factor.enabled:
+            m = matcher.match(step.points, T_guess)
+            if m.mode != "skipped":
+                graph.add_map_factor(k, m.T, m.information)
+            row.update(_map_row(m))
+        else:
+            row["map_mode"] = "disabled"
+        ms_map = _ms(t_map)
+        t_graph = time.perf_counter()
+        graph.update()
+        ms_graph = _ms(t_graph)
+        row.update(
+            frame=k,
+            ms_deskew_odom=round(ms_odom, 2),
+            ms_map=round(ms_map, 2),
+            ms_graph=round(ms_graph, 2),
+            ms_total=round(_ms(t_frame), 2),
+        )
+        diag.append(row)
+        stamps.append(scan.stamp)
+        odo_poses.append(step.T)
+        if cfg.output.assemble_map and k % max(cfg.output.map_every, 1) == 0:
+            cloud = small_gicp.voxelgrid_sampling(step.points, cfg.output.map_voxel)
+            map_clouds.append(np.asarray(cloud.points())[:, :3].astype(np.float32))
+        else:
+            map_clouds.append(np.zeros((0, 3), np.float32))
+        if progress:
+            progress(done, total)
+    reader.close()
+    if k < 0:
+        raise InputFileError(
+            bag, f"no usable scan on {reader.lidar_topic} (all had too few points or none in range)"
+        )
+
+    t0 = time.perf_counter()
+    values, smooth_info = graph.smooth()
+    poses = graph.poses(values)
+    try:
+        cov = graph.covariances(values)
+    except RuntimeError as error:  # an indeterminate direction; keep the run, flag it
+        warnings.append(f"marginal covariances failed: {error}")
+        cov = np.full((len(poses), 6, 6), np.nan)
+    timing["smoothing_s"] = time.perf_counter() - t0
+
+    stamps_a = np.asarray(stamps)
+    T_map_odom = poses[0] @ np.linalg.inv(odo_poses[0])
+    odo_map = np.einsum("ij,njk->nik", T_map_odom, np.asarray(odo_poses))
+    writer.trajectory(stamps_a, poses)
+    writer.odometry(stamps_a, odo_map)
+    writer.covariance(cov)
+    writer.diagnostics(diag)
+    if cfg.output.assemble_map:
+        t0 = time.perf_counter()
+        parts = [
+            c @ P[:3, :3].T.astype(np.float32) + P[:3, 3].astype(np.float32)
+            for c, P in zip(map_clouds, poses, strict=True)
+            if len(c)
+        ]
+        merged = np.vstack(parts).astype(np.float64) if parts else np.zeros((0, 3))
+        merged = np.asarray(small_gicp.voxelgrid_sampling(merged, cfg.output.map_voxel).points())[
+            :, :3
+        ]
+        writer.point_map(merged)
+        timing["map_assembly_s"] = time.perf_counter() - t0
+
+    modes = [r.get("map_mode") for r in diag]
+    frames = len(stamps)
+    stage = {
+        name: float(np.mean([r[name] for r in diag if name in r]))
+        for name in ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
+    }
+    timing.update(
+        frames=frames,
+        per_frame_ms=stage,
+        peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        smoothing=smooth_info,
+    )
+    skipped = modes.count("skipped")
+    if frames and skipped > 0.5 * frames:
+        warnings.append(
+            f"map factor skipped on {skipped} of {frames} frames: does the map cover the sequence?"
+        )
+    run_info.update(
+        frames=frames,
+        map_factor={m: modes.count(m) for m in ("full", "partial", "skipped", "scan_skipped")},
+        factors=graph.stats.factors,
+        gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
+        warnings=warnings,
+        timing=timing,
+    )
+    return RunResult(Path(writer.dir), frames, stamps_a, poses, odo_map, diag, run_info, warnings)
+
+
+def _map_row(m) -> dict:
+    row = {
+        "map_mode": m.mode,
+        "map_reason": m.reason,
+        "inliers": m.inliers,
+        "fitness": round(m.fitness, 4),
+        "residual": "" if m.mode == "skipped" else round(m.residual, 5),
+    }
+    d = m.degeneracy
+    if d is not None:
+        row.update({f"eig{i}": f"{v:.5g}" for i, v in enumerate(d.eigenvalues)})
+        row.update(
+            d_e=f"{d.d_e:.5g}",
+            n_x=int(d.counts[0]),
+            n_y=int(d.counts[1]),
+            n_z=int(d.counts[2]),
+            s_x=round(float(d.ratios[0]), 4),
+            s_y=round(float(d.ratios[1]), 4),
+            s_z=round(float(d.ratios[2]), 4),
+            flagged_axes="".join(d.axis_flags),
+            kept_rank=d.kept_rank,
+        )
+    return row
