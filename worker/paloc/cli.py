@@ -37,6 +37,7 @@ def version() -> None:
 
 # Each subcommand module registers here: app.command("name")(module.function)
 app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]).inspect)
+app.command("run")(__import__("paloc.commands.run", fromlist=["run"]).run)
 
 
 def main() -> None:

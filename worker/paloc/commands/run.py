@@ -1,0 +1,75 @@
+"""``paloc run``: a prior-map-assisted trajectory from a bag, with a progress bar."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def run(
+    bag: Annotated[Path, typer.Argument(help="ROS1 .bag, ROS2 bag directory, .mcap or .db3")],
+    map: Annotated[Path, typer.Option("--map", help="prior map (PCD, PLY, LAS/LAZ, E57)")],
+    out: Annotated[Path, typer.Option("--out", help="output directory")],
+    config: Annotated[Path | None, typer.Option("--config", help="engine config YAML")] = None,
+    preset: Annotated[
+        str | None,
+        typer.Option("--preset", help="sensor preset: os1-128, os1-64, vlp16, hesai, livox"),
+    ] = None,
+    initial_pose: Annotated[
+        str | None,
+        typer.Option("--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame'),
+    ] = None,
+    initial_pose_file: Annotated[
+        Path | None, typer.Option("--initial-pose-file", help="4x4 body pose of the first frame")
+    ] = None,
+) -> None:
+    """Estimate the body trajectory of BAG in the frame of the prior MAP."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from paloc.engine.config import load_config
+    from paloc.engine.initialization import parse_initial_pose
+    from paloc.engine.pipeline import run as run_pipeline
+
+    cfg = load_config(config, preset)
+    T0 = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
+    with Progress(
+        TextColumn("[bold]paloc run"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]:.1f} frames/s"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    ) as bar:
+        task = bar.add_task("frames", total=None, rate=0.0)
+        import time
+
+        t0 = time.perf_counter()
+
+        def progress(done: int, total: int) -> None:
+            rate = done / max(time.perf_counter() - t0, 1e-6)
+            bar.update(task, completed=done, total=total, rate=rate)
+
+        result = run_pipeline(bag, map, out, cfg, initial_pose=T0, progress=progress)
+    info = result.run_info
+    init = info.get("initialisation", {})
+    modes = info.get("map_factor", {})
+    timing = info.get("timing", {})
+    typer.echo(
+        f"{result.frames} poses -> {out}/trajectory.tum  "
+        f"(init {init.get('method')}: fitness {init.get('fitness', 0):.2f}, "
+        f"rmse {init.get('rmse', 0):.3f} m; map factor full {modes.get('full', 0)} / "
+        f"partial {modes.get('partial', 0)} / skipped {modes.get('skipped', 0)}; "
+        f"{timing.get('frames', 0) / max(timing.get('total_s', 1e-9), 1e-9):.1f} frames/s)"
+    )
+    for warning in result.warnings:
+        typer.echo(f"warning: {warning}", err=True)
