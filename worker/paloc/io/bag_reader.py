@@ -385,7 +385,8 @@ class SequenceReader:
                 }
                 for f in msg.fields
             ]
-            conv = cloud_time_convention(cloud)
+            stamp = int(msg.header.stamp.sec) + int(msg.header.stamp.nanosec) * 1e-9
+            conv = cloud_time_convention(cloud, stamp)
             info.time_field = conv.field
             info.time_convention = conv.label
             info.points_per_scan = int(msg.height) * int(msg.width)

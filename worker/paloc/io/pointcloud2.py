@@ -38,6 +38,7 @@ DATATYPE_NAMES = {
 TIME_FIELD_NAMES = ("t", "time", "timestamp", "offset_time", "time_offset", "ts")
 RING_FIELD_NAMES = ("ring", "line", "channel", "laser_id")
 DEFAULT_SWEEP_PERIOD = 0.1
+_NEAR = 10.0  # s: per-point times lie within this of the header stamp (sweeps are < 1 s)
 
 
 class PointFieldSpec(NamedTuple):
@@ -144,40 +145,48 @@ def _xyz(cloud: np.ndarray) -> np.ndarray:
     return structured_to_unstructured(cloud[["x", "y", "z"]])
 
 
-def time_convention(dtype: np.dtype, sample: np.ndarray | None = None) -> TimeConvention:
+def time_convention(
+    dtype: np.dtype, sample: np.ndarray | None = None, stamp: float | None = None
+) -> TimeConvention:
     """Which field holds per-point time and in what unit/reference.
 
     Integer fields are nanoseconds relative to the header stamp (Ouster ``t``, Livox
-    ``offset_time``). Float fields are told apart by magnitude of ``sample`` (finite values
-    of the field): > 1e15 absolute ns, > 1e6 absolute s, > 1e3 relative ns, else relative s.
-    Without a sample, ``timestamp`` is taken as absolute seconds, others as relative seconds.
+    ``offset_time``; PointField has no 64-bit integers). Float fields are told apart by
+    comparing ``sample`` (some values of the field) with the header ``stamp`` (s): within
+    ``_NEAR`` s of it -> absolute s; times 1e-9 within it -> absolute ns; magnitudes below
+    ``_NEAR`` -> relative s; else relative ns. When the stamp is so small that absolute and
+    relative seconds look alike (sim time), and without a sample, the field name decides:
+    ``timestamp`` absolute seconds, others relative seconds.
     """
     names = dtype.names or ()
     field = next((n for n in TIME_FIELD_NAMES if n in names), None)
     if field is None:
         return TimeConvention(None)
-    base = dtype.fields[field][0]
-    if base.kind in "iu":
+    if dtype.fields[field][0].kind in "iu":
         return TimeConvention(field, "ns", "relative")
-    if sample is not None:
-        finite = sample[np.isfinite(sample)]
-        if finite.size:
-            mag = float(np.max(np.abs(finite)))
-            if mag > 1e15:
-                return TimeConvention(field, "ns", "absolute")
-            if mag > 1e6:
-                return TimeConvention(field, "s", "absolute")
-            if mag > 1e3:
-                return TimeConvention(field, "ns", "relative")
-            return TimeConvention(field, "s", "relative")
-    return TimeConvention(field, "s", "absolute" if field == "timestamp" else "relative")
+    by_name = TimeConvention(field, "s", "absolute" if field == "timestamp" else "relative")
+    finite = np.zeros(0) if sample is None else sample[np.isfinite(sample)].astype(np.float64)
+    if finite.size == 0 or stamp is None:
+        return by_name
+    mid, mag = float(np.median(finite)), float(np.max(np.abs(finite)))
+    absolute_s = abs(mid - stamp) < _NEAR
+    relative_s = mag < _NEAR
+    if absolute_s and relative_s:
+        return by_name
+    if absolute_s:
+        return TimeConvention(field, "s", "absolute")
+    if relative_s:
+        return TimeConvention(field, "s", "relative")
+    if abs(mid * 1e-9 - stamp) < _NEAR:
+        return TimeConvention(field, "ns", "absolute")
+    return TimeConvention(field, "ns", "relative")
 
 
-def cloud_time_convention(cloud: np.ndarray) -> TimeConvention:
-    """``time_convention`` of a cloud view, using its first time values to tell float units."""
+def cloud_time_convention(cloud: np.ndarray, stamp: float | None) -> TimeConvention:
+    """``time_convention`` of a cloud view, looking at its first time values."""
     conv = time_convention(cloud.dtype)
     if conv.field is not None and cloud.dtype.fields[conv.field][0].kind == "f":
-        conv = time_convention(cloud.dtype, cloud[conv.field].ravel()[:64])
+        conv = time_convention(cloud.dtype, cloud[conv.field].ravel()[:64], stamp)
     return conv
 
 
@@ -226,7 +235,7 @@ def decode_pointcloud2(
         raise InputFileError(source, f"PointCloud2 has no x/y/z fields (fields: {list(names)})")
     stamp_sec, stamp_ns = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
     xyz = _xyz(cloud)
-    conv = cloud_time_convention(cloud)
+    conv = cloud_time_convention(cloud, stamp_sec + stamp_ns * 1e-9)
     if conv.field is None:
         log.warning(
             "%s: PointCloud2 has no per-point time field (fields: %s); assuming times "
