@@ -1,0 +1,203 @@
+"""Map accuracy and completeness of an estimated point cloud against a reference map (MapEval).
+
+With d_i the distance from estimated point i (after the alignment T) to its nearest reference
+point, g_k the distance from reference point k to its nearest estimated point, N_est / N_ref
+the point counts and N_corr = |{i : d_i ≤ icp_max_distance}|, for each threshold τ:
+
+- AC(τ)  = sqrt(Σ_{d_i ≤ τ} d_i² / N_corr)       (MapEval's "RMSE/AC": denominator N_corr)
+- COM(τ) = |{i : d_i ≤ τ}| / N_est                 (MapEval's "Comp", est -> reference)
+- coverage(τ) = |{k : g_k ≤ τ}| / N_ref            (reverse: share of the reference covered)
+- F(τ) = 2 COM · coverage / (COM + coverage)       (precision = COM, recall = coverage)
+- inlier mean / std of {d_i ≤ τ}
+- Chamfer = mean_i d_i + mean_k g_k                 (no threshold, MapEval's "full CD")
+
+Nearest neighbours: scipy cKDTree, queried in the other tree's leaf order (spatially
+coherent, ~3x faster than random order) and bounded at icp_max_distance; the few points
+beyond it are re-queried unbounded so Chamfer stays exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from paloc.errors import ConfigError, PalocError
+
+MAPEVAL_THRESHOLDS = (0.2, 0.1, 0.08, 0.05, 0.01)
+
+
+@dataclass
+class MapEvalOptions:
+    thresholds: tuple[float, ...] = MAPEVAL_THRESHOLDS
+    icp_max_distance: float = 1.0  # correspondence distance for N_corr and for ICP
+    voxel: float | None = None  # downsample both maps first (MapEval: 0.01 m)
+    icp: bool = False
+    icp_method: str = "GICP"  # small_gicp: ICP, PLANE_ICP, GICP, VGICP
+    icp_voxel: float = 0.1  # downsampling used inside ICP only
+    initial_transform: np.ndarray | None = None  # 4x4 applied to the estimate first
+    workers: int = -1
+
+    def validate(self) -> None:
+        if not self.thresholds or any(not t > 0 for t in self.thresholds):
+            raise ConfigError("thresholds", f"need positive values, got {list(self.thresholds)}")
+        if not self.icp_max_distance > 0:
+            raise ConfigError("icp_max_distance", f"must be > 0, got {self.icp_max_distance}")
+        if self.voxel is not None and not self.voxel > 0:
+            raise ConfigError("voxel", f"must be > 0, got {self.voxel}")
+        if self.icp_method not in ("ICP", "PLANE_ICP", "GICP", "VGICP"):
+            raise ConfigError("icp_method", f"{self.icp_method!r}; choose ICP, PLANE_ICP, GICP, "
+                                            "VGICP")
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["thresholds"] = list(self.thresholds)
+        if self.initial_transform is not None:
+            d["initial_transform"] = np.asarray(self.initial_transform).tolist()
+        return d
+
+
+@dataclass
+class MapEvaluation:
+    options: MapEvalOptions
+    transform: np.ndarray  # 4x4 applied to the estimate (initial, refined by ICP if asked)
+    n_est: int
+    n_ref: int
+    n_corr: int
+    d_est: np.ndarray  # (N_est,) est -> ref NN distance, in input order
+    d_ref: np.ndarray  # (N_ref,) ref -> est NN distance
+    per_threshold: list[dict]
+    chamfer: float
+    est_aligned: np.ndarray | None = None  # estimate after T (for the error-coloured map)
+    icp: dict | None = None
+    timings_s: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "options": self.options.to_dict(),
+            "transform": self.transform.tolist(),
+            "icp": self.icp,
+            "points": {"estimate": self.n_est, "reference": self.n_ref,
+                       "correspondences": self.n_corr},
+            "fitness": self.n_corr / self.n_est,
+            "chamfer_m": self.chamfer,
+            "mean_est_to_ref_m": float(self.d_est.mean()),
+            "mean_ref_to_est_m": float(self.d_ref.mean()),
+            "thresholds": self.per_threshold,
+            "timings_s": self.timings_s,
+        }
+
+
+def _check_points(points: np.ndarray, name: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] < 3:
+        raise PalocError(f"{name} map: points have shape {p.shape}, expected (N, 3)")
+    p = np.ascontiguousarray(p[:, :3])
+    finite = np.isfinite(p).all(axis=1)
+    if not finite.all():
+        raise PalocError(f"{name} map: {int((~finite).sum())} of {len(p)} points are not finite")
+    if len(p) == 0:
+        raise PalocError(f"{name} map has no points")
+    return p
+
+
+def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point per occupied voxel (the centroid), via small_gicp."""
+    import small_gicp
+
+    cloud = small_gicp.voxelgrid_sampling(points, voxel, num_threads=2)
+    return np.asarray(cloud.points())[:, :3].copy()
+
+
+def _nn_distances(tree, queries: np.ndarray, order: np.ndarray, bound: float,
+                  workers: int) -> np.ndarray:
+    """Exact NN distance of every query, in input order; ``order`` is a coherent query order."""
+    d = np.empty(len(queries))
+    d[order], _ = tree.query(queries[order], workers=workers, distance_upper_bound=bound)
+    far = ~np.isfinite(d)
+    if far.any():
+        d[far], _ = tree.query(queries[far], workers=workers)
+    return d
+
+
+def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEvalOptions) -> dict:
+    """small_gicp registration of the estimate onto the reference, starting from ``init``."""
+    import small_gicp
+
+    result = small_gicp.align(ref, est, init, registration_type=opts.icp_method,
+                              downsampling_resolution=opts.icp_voxel,
+                              max_correspondence_distance=opts.icp_max_distance,
+                              voxel_resolution=max(opts.icp_max_distance, opts.icp_voxel),
+                              num_threads=2, max_iterations=50)
+    return {"method": opts.icp_method, "converged": bool(result.converged),
+            "iterations": int(result.iterations), "num_inliers": int(result.num_inliers),
+            "error": float(result.error), "voxel_m": opts.icp_voxel,
+            "T": np.asarray(result.T_target_source)}
+
+
+def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
+                  options: MapEvalOptions | None = None) -> MapEvaluation:
+    """All metrics of the module docstring for an estimated map against a reference map."""
+    import time
+
+    from scipy.spatial import cKDTree
+
+    opts = options or MapEvalOptions()
+    opts.validate()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    ref = _check_points(ref_points, "reference")
+    est = _check_points(est_points, "estimated")
+    if opts.voxel:
+        ref, est = voxel_downsample(ref, opts.voxel), voxel_downsample(est, opts.voxel)
+        timings["voxel"] = time.perf_counter() - t0
+    T = np.eye(4) if opts.initial_transform is None else np.asarray(opts.initial_transform, float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ConfigError("initial_transform", f"must be a finite 4x4 matrix, got {T.shape}")
+    icp = None
+    if opts.icp:
+        t1 = time.perf_counter()
+        icp = refine_icp(ref, est, T, opts)
+        T = icp.pop("T")
+        timings["icp"] = time.perf_counter() - t1
+    est = est @ T[:3, :3].T + T[:3, 3]
+    t1 = time.perf_counter()
+    tree_ref = cKDTree(ref, balanced_tree=False, compact_nodes=False)
+    tree_est = cKDTree(est, balanced_tree=False, compact_nodes=False)
+    timings["kdtree"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    bound = opts.icp_max_distance
+    d_est = _nn_distances(tree_ref, est, tree_est.indices, bound, opts.workers)
+    d_ref = _nn_distances(tree_est, ref, tree_ref.indices, bound, opts.workers)
+    timings["nn"] = time.perf_counter() - t1
+    n_corr = int((d_est <= opts.icp_max_distance).sum())
+    per = [_threshold_metrics(d_est, d_ref, tau, n_corr) for tau in opts.thresholds]
+    timings["total"] = time.perf_counter() - t0
+    return MapEvaluation(opts, T, len(est), len(ref), n_corr, d_est, d_ref, per,
+                         float(d_est.mean() + d_ref.mean()), est, icp, timings)
+
+
+def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr: int) -> dict:
+    inl = d_est <= tau
+    n_in = int(inl.sum())
+    com = n_in / d_est.size
+    cov = float((d_ref <= tau).sum()) / d_ref.size
+    ac = float(np.sqrt(np.sum(d_est[inl] ** 2) / n_corr)) if n_corr else None
+    f = 2 * com * cov / (com + cov) if com + cov > 0 else 0.0
+    d_in = d_est[inl]
+    return {"tau_m": tau, "ac_m": ac, "com": com, "coverage": cov, "f_score": f,
+            "n_inliers": n_in,
+            "inlier_mean_m": float(d_in.mean()) if n_in else None,
+            "inlier_std_m": float(d_in.std()) if n_in else None}
+
+
+def write_error_map(path: str, points: np.ndarray, d: np.ndarray, clip: float) -> None:
+    """The estimated map coloured by its error (jet, 0 -> blue, ≥ ``clip`` -> red), PCD/PLY."""
+    import open3d as o3d
+    from matplotlib import colormaps
+
+    colours = colormaps["jet"](np.clip(d / clip, 0.0, 1.0))[:, :3]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.colors = o3d.utility.Vector3dVector(colours)
+    if not o3d.io.write_point_cloud(str(path), cloud):
+        raise PalocError(f"{path}: could not write the error-coloured map")
