@@ -38,6 +38,7 @@ DATATYPE_NAMES = {
 TIME_FIELD_NAMES = ("t", "time", "timestamp", "offset_time", "time_offset", "ts")
 RING_FIELD_NAMES = ("ring", "line", "channel", "laser_id")
 DEFAULT_SWEEP_PERIOD = 0.1
+_AZ_TOL = 1e-3  # rad
 _NEAR = 10.0  # s: per-point times lie within this of the header stamp (sweeps are < 1 s)
 
 
@@ -217,7 +218,8 @@ def uniform_times(xyz: np.ndarray, period: float) -> np.ndarray:
     if not finite.any():
         return np.zeros(xyz.shape[:-1])
     az0 = az[np.argmax(finite)]
-    frac = np.mod(az0 - az, 2 * np.pi) / (2 * np.pi)
+    # points a hair before the start azimuth (same firing column) are at t=0, not a turn later
+    frac = np.clip(np.mod(az0 - az + _AZ_TOL, 2 * np.pi) - _AZ_TOL, 0.0, None) / (2 * np.pi)
     return (np.nan_to_num(frac) * period).reshape(xyz.shape[:-1])
 
 

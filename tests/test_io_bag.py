@@ -1,0 +1,250 @@
+"""BagWriter -> SequenceReader round trips (ROS1, MCAP, SQLite) and every bad-bag error."""
+
+from __future__ import annotations
+
+import logging
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from paloc.errors import ConfigError, InputFileError
+from paloc.io.bag_reader import SequenceReader
+from paloc.io.bag_writer import BagWriter
+from paloc.sim.point_layouts import TIME_FIELDS, pack_points
+
+T0_NS = 1_700_000_000_000_000_000
+PERIOD = 0.1
+FORMATS = {"ros1": "seq.bag", "mcap": "seq_mcap", "sqlite": "seq_sqlite"}
+NO_TIME = np.dtype({"names": ["x", "y", "z", "intensity"], "formats": ["<f4"] * 4})
+ORGANIZED = {"ouster"}
+
+
+def sweep(layout: str, index: int, rows: int = 16, cols: int = 128, seed: int = 0):
+    """(structured cloud, stamp_ns, xyz (N, 3), t_rel (N,)) of one synthetic spinning sweep."""
+    rng = np.random.default_rng(seed + index)
+    t_col = np.arange(cols) / cols * PERIOD
+    az = -2 * np.pi * t_col / PERIOD  # clockwise
+    el = np.deg2rad(np.linspace(-15, 15, rows))[:, None]
+    rng_m = rng.uniform(2, 60, (rows, cols))
+    xyz = np.stack(
+        [rng_m * np.cos(el) * np.cos(az), rng_m * np.cos(el) * np.sin(az), rng_m * np.sin(el)], -1
+    )
+    xyz[rng.random((rows, cols)) < 0.05] = np.nan  # non-returns
+    stamp_ns = T0_NS + index * int(PERIOD * 1e9)
+    t = np.broadcast_to(t_col, (rows, cols))
+    if layout == "notime":
+        cloud = np.zeros(rows * cols, NO_TIME)
+        flat = xyz.reshape(-1, 3)
+        cloud["x"], cloud["y"], cloud["z"] = flat.T
+        order = np.argsort(np.tile(np.arange(cols), rows), kind="stable")  # azimuth order
+        return cloud[order], stamp_ns, flat[order], t.reshape(-1)[order]
+    if layout in ORGANIZED:
+        cloud = pack_points(layout, xyz, t_col, stamp_ns * 1e-9, intensity=rng_m)
+        return cloud, stamp_ns, xyz.reshape(-1, 3), t.reshape(-1)
+    cloud = pack_points(layout, xyz.reshape(-1, 3), t.reshape(-1), stamp_ns * 1e-9)
+    return cloud, stamp_ns, xyz.reshape(-1, 3), t.reshape(-1)
+
+
+def write_sequence(path, fmt, layout="ouster", scans=3, imu_rate=200, extra=None):
+    """Bag with /points (+ /imu and /odom); returns the written truth."""
+    truth = [sweep(layout, i) for i in range(scans)]
+    n_imu = int(scans * PERIOD * imu_rate)
+    imu_ns = T0_NS + np.arange(n_imu) * (int(1e9 / imu_rate) if imu_rate else 0)
+    rng = np.random.default_rng(7)
+    acc, gyr = rng.normal(0, 1, (n_imu, 3)) + [0, 0, 9.81], rng.normal(0, 0.1, (n_imu, 3))
+    with BagWriter(path, fmt) as writer:
+        for cloud, stamp_ns, _, _ in truth:
+            writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+        if imu_rate:
+            writer.write_imu_batch("/imu", imu_ns, "imu", acc, gyr)
+        for topic, cloud in (extra or {}).items():
+            writer.write_pointcloud2(topic, T0_NS, "lidar", cloud)
+        writer.write(
+            "/odom",
+            "nav_msgs/msg/Odometry",
+            T0_NS + 5,
+            {"child_frame_id": "base", "pose": {"pose": {"position": {"x": 1.5}}}},
+            frame_id="odom",
+        )
+    return truth, (imu_ns, acc, gyr)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    """One small ouster sequence per format."""
+    root = tmp_path_factory.mktemp("bags")
+    return {fmt: (root / name, write_sequence(root / name, fmt)) for fmt, name in FORMATS.items()}
+
+
+@pytest.mark.parametrize("layout", ["ouster", "velodyne", "hesai", "livox", "notime"])
+def test_layout_round_trip_in_all_formats(tmp_path, layout, caplog):
+    decoded = {}
+    for fmt, name in FORMATS.items():
+        truth, _ = write_sequence(tmp_path / name, fmt, layout=layout, imu_rate=0)
+        with caplog.at_level(logging.WARNING), SequenceReader(tmp_path / name) as reader:
+            scans = list(reader.scans())
+        assert len(scans) == len(truth)
+        for scan, (_, stamp_ns, xyz, t_rel) in zip(scans, truth, strict=True):
+            finite = np.isfinite(xyz).all(axis=1)
+            assert scan.stamp == pytest.approx(stamp_ns * 1e-9, abs=1e-6)
+            assert scan.dropped == int((~finite).sum()) > 0
+            np.testing.assert_array_equal(scan.points, xyz[finite].astype(np.float32))
+            np.testing.assert_allclose(scan.times, t_rel[finite], atol=1e-6, rtol=0)
+            assert scan.time_field == (None if layout == "notime" else TIME_FIELDS[layout][0])
+        decoded[fmt] = scans
+    for other in ("mcap", "sqlite"):
+        for a, b in zip(decoded["ros1"], decoded[other], strict=True):
+            np.testing.assert_array_equal(a.points, b.points)
+            np.testing.assert_array_equal(a.times, b.times)
+    if layout == "notime":
+        assert any("no per-point time" in r.message for r in caplog.records)
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_imu_round_trip(bags, fmt):
+    path, (_, (imu_ns, acc, gyr)) = bags[fmt]
+    with SequenceReader(path) as reader:
+        imu = reader.imu()
+    np.testing.assert_allclose(imu.t - T0_NS * 1e-9, (imu_ns - T0_NS) * 1e-9, atol=1e-6, rtol=0)
+    assert np.all(np.diff(imu.t) > 0)
+    np.testing.assert_array_equal(imu.acc, acc)
+    np.testing.assert_array_equal(imu.gyr, gyr)
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_info_reports_topics_rates_fields_and_counts(bags, fmt):
+    path, (truth, (imu_ns, _, _)) = bags[fmt]
+    with SequenceReader(path) as reader:
+        info = reader.info()
+    topics = {t.name: t for t in info.topics}
+    assert set(topics) == {"/points", "/imu", "/odom"}
+    assert topics["/points"].msgtype == "sensor_msgs/msg/PointCloud2"
+    assert topics["/imu"].count == len(imu_ns) == info.imu_count
+    assert topics["/imu"].rate_hz == pytest.approx(200, rel=1e-6)
+    assert topics["/points"].rate_hz == pytest.approx(10, rel=1e-6)
+    assert (info.lidar_topic, info.imu_topic) == ("/points", "/imu")
+    assert info.scan_count == len(truth)
+    assert [f["name"] for f in info.point_fields][:5] == ["x", "y", "z", "intensity", "t"]
+    assert info.time_field == "t" and "relative ns" in info.time_convention
+    assert info.organized and info.points_per_scan == 16 * 128
+    assert info.start == pytest.approx(T0_NS * 1e-9)
+    assert info.duration == pytest.approx(len(imu_ns) / 200 - 1 / 200, abs=1e-6)
+
+
+def test_messages_returns_other_types_with_header_stamp(bags):
+    path, _ = bags["mcap"]
+    with SequenceReader(path) as reader:
+        (stamp, odom), *rest = list(reader.messages("/odom"))
+    assert not rest
+    assert stamp == pytest.approx((T0_NS + 5) * 1e-9)
+    assert odom.pose.pose.position.x == 1.5 and odom.child_frame_id == "base"
+    assert odom.header.frame_id == "odom"
+
+
+def test_scans_time_window(bags):
+    path, (truth, _) = bags["ros1"]
+    with SequenceReader(path) as reader:
+        t1 = truth[1][1] * 1e-9
+        got = [s.stamp for s in reader.scans(start=t1 - 0.01, stop=t1 + 0.05)]
+    assert got == [pytest.approx(t1, abs=1e-6)]
+
+
+def test_auto_selection_prefers_raw_topic_and_override_works(tmp_path):
+    deskewed = sweep("velodyne", 0)[0]
+    path = tmp_path / "two.bag"
+    write_sequence(path, "ros1", scans=2, extra={"/deskewed_points": deskewed})
+    with SequenceReader(path) as reader:
+        assert reader.lidar_topic == "/points"
+    with SequenceReader(path, lidar_topic="/deskewed_points") as reader:
+        assert reader.lidar_topic == "/deskewed_points"
+        assert reader.info().time_field == "time"
+
+
+def test_wrong_topic_override_names_topic_and_lists_available(bags):
+    path, _ = bags["sqlite"]
+    with pytest.raises(ConfigError, match=r"'/velodyne_points'.*/imu.*/points"):
+        SequenceReader(path, lidar_topic="/velodyne_points")
+    with pytest.raises(ConfigError, match=r"'/imu' has type sensor_msgs/msg/Imu"):
+        SequenceReader(path, lidar_topic="/imu")
+    with pytest.raises(ConfigError, match="/no_imu"):
+        SequenceReader(path, imu_topic="/no_imu")
+
+
+def test_bag_without_pointcloud2(tmp_path):
+    path = tmp_path / "imu_only.bag"
+    with BagWriter(path) as writer:
+        writer.write_imu_batch(
+            "/imu", T0_NS + np.arange(10) * 5_000_000, "imu", np.zeros((10, 3)), np.zeros((10, 3))
+        )
+    with pytest.raises(InputFileError, match=r"no sensor_msgs/msg/PointCloud2 topic.*/imu"):
+        SequenceReader(path)
+    with SequenceReader(path, require_lidar=False) as reader:
+        info = reader.info()
+        assert info.lidar_topic is None and info.imu_count == 10
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_truncated_bag_is_an_input_error(tmp_path, bags, fmt):
+    path, _ = bags[fmt]
+    file = path if path.is_file() else next(path.glob("*.mcap"), None) or next(path.glob("*.db3"))
+    data = file.read_bytes()
+    cut = tmp_path / ("cut" + file.suffix)
+    cut.write_bytes(data[: len(data) // 2])
+    with (
+        pytest.raises(InputFileError, match=r"cut\.\w+: corrupt or truncated bag"),
+        SequenceReader(cut) as reader,
+    ):
+        list(reader.scans())
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap", ".db3"])
+def test_garbage_bytes_are_not_a_bag(tmp_path, suffix):
+    path = tmp_path / ("garbage" + suffix)
+    path.write_bytes(np.random.default_rng(1).bytes(4096))
+    with pytest.raises(InputFileError, match=r"garbage\.\w+: not a \w+ bag"):
+        SequenceReader(path)
+
+
+def test_missing_and_non_bag_paths(tmp_path):
+    with pytest.raises(InputFileError, match="no such file"):
+        SequenceReader(tmp_path / "missing.bag")
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(InputFileError, match="not a bag"):
+        SequenceReader(tmp_path / "notes.txt")
+    with pytest.raises(InputFileError, match="no metadata.yaml"):
+        SequenceReader(tmp_path)
+    (tmp_path / "empty.bag").write_bytes(b"")
+    with pytest.raises(InputFileError, match="empty file"):
+        SequenceReader(tmp_path / "empty.bag")
+
+
+def test_writer_refuses_to_overwrite_and_rejects_unknown_format(tmp_path, bags):
+    path, _ = bags["ros1"]
+    with pytest.raises(ConfigError, match="exists"):
+        BagWriter(path)
+    with pytest.raises(ConfigError, match="format"):
+        BagWriter(tmp_path / "x.bag", "rosbag3")
+
+
+def _peak_while_scanning(path, scans: int) -> tuple[int, int]:
+    with BagWriter(path, "mcap") as writer:
+        for i in range(scans):
+            cloud, stamp_ns, _, _ = sweep("ouster", i, rows=16, cols=512)
+            writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+    with SequenceReader(path) as reader:
+        tracemalloc.start()
+        count = sum(1 for _ in reader.scans())
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    assert count == scans
+    return peak, sum(f.stat().st_size for f in path.iterdir())
+
+
+def test_scans_stream_one_at_a_time(tmp_path):
+    """Peak memory while iterating does not grow with the bag and stays well below its size."""
+    peak_short, _ = _peak_while_scanning(tmp_path / "short", 10)
+    peak_long, long_bytes = _peak_while_scanning(tmp_path / "long", 40)
+    assert long_bytes > 15e6
+    assert peak_long < 1.2 * peak_short
+    assert peak_long < long_bytes / 3
