@@ -38,6 +38,8 @@ def version() -> None:
 # Each subcommand module registers here: app.command("name")(module.function)
 app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]).inspect)
 app.command("run")(__import__("paloc.commands.run", fromlist=["run"]).run)
+app.command("eval")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate)
+app.command("eval-map")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate_map)
 
 
 def main() -> None:

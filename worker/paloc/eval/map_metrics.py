@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.errors import ConfigError, PalocError
+from paloc.io.map_loader import voxel_downsample
 
 MAPEVAL_THRESHOLDS = (0.2, 0.1, 0.08, 0.05, 0.01)
 
@@ -99,14 +100,6 @@ def _check_points(points: np.ndarray, name: str) -> np.ndarray:
     if len(p) == 0:
         raise PalocError(f"{name} map has no points")
     return p
-
-
-def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One point per occupied voxel (the centroid), via small_gicp."""
-    import small_gicp
-
-    cloud = small_gicp.voxelgrid_sampling(points, voxel, num_threads=2)
-    return np.asarray(cloud.points())[:, :3].copy()
 
 
 def _nn_distances(tree, queries: np.ndarray, order: np.ndarray, bound: float,

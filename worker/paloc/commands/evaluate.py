@@ -1,0 +1,290 @@
+"""``paloc eval`` (trajectory ATE/RPE) and ``paloc eval-map`` (map ACC/COM) commands.
+
+Thin wrappers: parse options, call ``paloc.eval``, write the JSON report, plots and per-pose
+errors into ``--out``, and print a summary (or, with ``--json``, the report to stdout).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from paloc.errors import ConfigError, InputFileError
+
+
+def _floats(text: str, field: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.replace(" ", "").split(",") if v)
+    except ValueError:
+        raise ConfigError(field, f"expected comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise ConfigError(field, "no values given")
+    return values
+
+
+def _offset(text: str) -> float | str:
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError("t_offset", f"give seconds or 'auto', got {text!r}") from None
+
+
+def evaluate(
+    ref: Annotated[
+        Path, typer.Argument(help="Reference trajectory: TUM/KITTI/EuRoC file or a bag.")
+    ],
+    est: Annotated[
+        Path, typer.Argument(help="Estimated trajectory: TUM/KITTI/EuRoC file or a bag.")
+    ],
+    align: Annotated[
+        str, typer.Option(help="none | se3 | sim3 | origin (Umeyama for se3/sim3).")
+    ] = "none",
+    n_align: Annotated[
+        int, typer.Option(help="Use only the first N matched poses to align (-1: all).")
+    ] = -1,
+    t_max_diff: Annotated[
+        float, typer.Option(help="Max time difference for a pose pair (s).")
+    ] = 0.01,
+    t_offset: Annotated[
+        str, typer.Option(help="Seconds added to EST stamps, or 'auto' to estimate.")
+    ] = "0",
+    offset_search: Annotated[
+        float, typer.Option(help="Search range ±S (s) for --t-offset auto.")
+    ] = 1.0,
+    rpe_delta: Annotated[
+        str, typer.Option(help="RPE delta(s), comma-separated, e.g. '1,10,100'.")
+    ] = "1",
+    rpe_unit: Annotated[str, typer.Option(help="RPE delta unit: f (frames) or m (metres).")] = "f",
+    all_pairs: Annotated[
+        bool, typer.Option(help="RPE over all pairs, not consecutive ones.")
+    ] = False,
+    pairs_from_reference: Annotated[
+        bool,
+        typer.Option(
+            help="Choose RPE pairs on the reference path (default: the estimate, like evo)."
+        ),
+    ] = False,
+    ref_format: Annotated[str, typer.Option(help="auto | tum | kitti | euroc | bag")] = "auto",
+    est_format: Annotated[str, typer.Option(help="auto | tum | kitti | euroc | bag")] = "auto",
+    ref_topic: Annotated[
+        str | None, typer.Option(help="Pose topic if REF is a bag; TF: /tf:PARENT:CHILD.")
+    ] = None,
+    est_topic: Annotated[
+        str | None, typer.Option(help="Pose topic if EST is a bag; TF: /tf:PARENT:CHILD.")
+    ] = None,
+    ref_times: Annotated[Path | None, typer.Option(help="Times file for a KITTI REF.")] = None,
+    est_times: Annotated[Path | None, typer.Option(help="Times file for a KITTI EST.")] = None,
+    diagnostics: Annotated[
+        Path | None, typer.Option(help="Engine diagnostics CSV for a degeneracy plot.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Directory for report.json, errors.csv and plots.")
+    ] = None,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print the JSON report to stdout.")
+    ] = False,
+    plots: Annotated[bool, typer.Option(help="Write plots (PNG and SVG) into --out.")] = True,
+) -> None:
+    """Score an estimated trajectory against a reference: APE/ATE, RPE, KITTI drift."""
+    from paloc.eval.report import to_json, trajectory_report, write_json
+    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+    from paloc.io.trajectory_io import read_trajectory
+
+    opts = TrajectoryEvalOptions(
+        align=align,
+        n_align=None if n_align == -1 else n_align,
+        t_max_diff=t_max_diff,
+        t_offset=_offset(t_offset),
+        offset_search_s=offset_search,
+        rpe_deltas=_floats(rpe_delta, "rpe_delta"),
+        rpe_unit=rpe_unit,
+        rpe_all_pairs=all_pairs,
+        rpe_pairs_from_reference=pairs_from_reference,
+    )
+    opts.validate()
+    ref_traj = read_trajectory(ref, ref_format, ref_topic, ref_times)
+    est_traj = read_trajectory(est, est_format, est_topic, est_times)
+    ev = evaluate_trajectories(ref_traj, est_traj, opts)
+    inputs = {
+        "reference": {"path": str(ref), "topic": ref_topic, "poses": len(ref_traj)},
+        "estimate": {"path": str(est), "topic": est_topic, "poses": len(est_traj)},
+    }
+    report = trajectory_report(ev, inputs)
+    if out is not None:
+        files = _write_trajectory_outputs(ev, out, diagnostics, plots)
+        report["outputs"] = [str(f) for f in files]
+        write_json(out / "report.json", report)
+    if json_out:
+        typer.echo(to_json(report))
+    else:
+        _print_trajectory_summary(ev, out)
+
+
+def _write_trajectory_outputs(ev, out: Path, diagnostics: Path | None, plots: bool) -> list[Path]:
+    import numpy as np
+
+    from paloc.eval import plots as figures
+    from paloc.eval.trajectory_eval import per_pose_table
+    from paloc.io.trajectory_io import write_tum
+
+    out.mkdir(parents=True, exist_ok=True)
+    table = per_pose_table(ev)
+    errors = out / "errors.csv"
+    np.savetxt(
+        errors,
+        np.column_stack(list(table.values())),
+        delimiter=",",
+        fmt="%.9f",
+        header=",".join(table),
+        comments="",
+    )
+    aligned = out / "estimate_aligned.tum"
+    write_tum(aligned, ev.est_aligned)
+    files = [errors, aligned]
+    if plots:
+        files += figures.plot_trajectories_top(ev, out / "plots" / "trajectory_top")
+        files += figures.plot_error_over_time(ev, out / "plots" / "ape_over_time")
+        files += figures.plot_rpe_boxes(ev, out / "plots" / "rpe_boxes")
+        if diagnostics is not None:
+            files += figures.plot_degeneracy(diagnostics, out / "plots" / "degeneracy")
+    elif diagnostics is not None:
+        raise ConfigError("diagnostics", "the degeneracy timeline is a plot: drop --no-plots")
+    return files
+
+
+def _print_trajectory_summary(ev, out: Path | None) -> None:
+    a, al = ev.association, ev.alignment
+    lines = [
+        f"matched {a.n_matched} of {min(a.n_ref, a.n_est)} poses (reference {a.n_ref}, "
+        f"estimate {a.n_est}; max_diff {a.max_diff:g} s, offset {a.offset:.6g} s"
+        + (" estimated)" if ev.offset_estimate else ")"),
+        f"alignment: {al.method}"
+        + (f" on {al.n_used} poses, scale {al.scale:.6g}" if al.method in ("se3", "sim3") else ""),
+    ]
+    for key, label in (
+        ("translation", "APE translation (m)"),
+        ("rotation_angle_deg", "APE rotation [deg]"),
+    ):
+        s = ev.ape[key].stats
+        lines.append(
+            f"{label:24s} rmse {s['rmse']:.6g}  mean {s['mean']:.6g}  "
+            f"median {s['median']:.6g}  max {s['max']:.6g}"
+        )
+    for key, label in (
+        ("translation", "RPE translation (m)"),
+        ("rotation_angle_deg", "RPE rotation [deg]"),
+    ):
+        for r in ev.rpe[key]:
+            lines.append(
+                f"{label:24s} delta {r.delta:g} {r.delta_unit}: rmse "
+                f"{r.stats['rmse']:.6g}  mean {r.stats['mean']:.6g}  (n={r.stats['n']})"
+            )
+    if ev.kitti.get("available"):
+        lines.append(
+            f"KITTI drift: {ev.kitti['translation_pct']:.4g} %  "
+            f"{ev.kitti['rotation_deg_per_m']:.4g} deg/m"
+        )
+    if out is not None:
+        lines.append(f"report: {out / 'report.json'}")
+    typer.echo("\n".join(lines))
+
+
+def _read_matrix(path: Path):
+    import numpy as np
+
+    try:
+        T = np.loadtxt(path, dtype=float)
+    except (OSError, ValueError) as exc:
+        raise InputFileError(path, f"cannot read a 4x4 matrix: {exc}") from exc
+    if T.shape == (16,):
+        T = T.reshape(4, 4)
+    if T.shape == (3, 4):
+        T = np.vstack([T, [0, 0, 0, 1]])
+    if T.shape != (4, 4):
+        raise InputFileError(path, f"expected a 4x4 (or 3x4) matrix, got shape {T.shape}")
+    return T
+
+
+def evaluate_map(
+    ref_map: Annotated[Path, typer.Argument(help="Reference map (PCD/PLY/LAS/LAZ/E57).")],
+    est_map: Annotated[Path, typer.Argument(help="Estimated map (PCD/PLY/LAS/LAZ/E57).")],
+    thresholds: Annotated[str, typer.Option(help="Thresholds τ (m).")] = "0.2,0.1,0.08,0.05,0.01",
+    icp: Annotated[bool, typer.Option(help="Refine the alignment with small_gicp first.")] = False,
+    icp_method: Annotated[str, typer.Option(help="ICP | PLANE_ICP | GICP | VGICP")] = "GICP",
+    icp_max_distance: Annotated[
+        float, typer.Option(help="Correspondence distance (m) (N_corr, ICP).")
+    ] = 1.0,
+    icp_voxel: Annotated[float, typer.Option(help="Downsampling used inside ICP only (m).")] = 0.1,
+    voxel: Annotated[
+        float | None, typer.Option(help="Voxel-downsample both maps before scoring (m).")
+    ] = None,
+    init: Annotated[
+        Path | None, typer.Option(help="4x4 initial transform (estimate -> reference), text.")
+    ] = None,
+    error_map: Annotated[
+        str, typer.Option(help="Error-coloured map format: ply | pcd | none.")
+    ] = "ply",
+    out: Annotated[
+        Path | None, typer.Option(help="Directory for report.json, plots, the error map.")
+    ] = None,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print the JSON report to stdout.")
+    ] = False,
+    plots: Annotated[bool, typer.Option(help="Write the error histogram (PNG and SVG).")] = True,
+) -> None:
+    """Score an estimated map against a reference map: AC, COM, coverage, F-score, Chamfer."""
+    from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps, write_error_map
+    from paloc.eval.report import map_report, to_json, write_json
+    from paloc.io.map_loader import load_map
+
+    if error_map not in ("ply", "pcd", "none"):
+        raise ConfigError("error_map", f"{error_map!r}; choose ply, pcd or none")
+    opts = MapEvalOptions(
+        thresholds=_floats(thresholds, "thresholds"),
+        icp=icp,
+        icp_method=icp_method,
+        icp_max_distance=icp_max_distance,
+        icp_voxel=icp_voxel,
+        voxel=voxel,
+        initial_transform=_read_matrix(init) if init else None,
+    )
+    opts.validate()
+    ref_pm = load_map(ref_map)
+    est_pm = load_map(est_map)
+    mev = evaluate_maps(ref_pm.points, est_pm.points, opts)
+    report = map_report(
+        mev, {"reference": ref_pm.info.to_dict(), "estimate": est_pm.info.to_dict()}
+    )
+    if out is not None:
+        from paloc.eval.plots import plot_map_histogram
+
+        out.mkdir(parents=True, exist_ok=True)
+        files: list[Path] = []
+        if error_map != "none":
+            path = out / f"error_map.{error_map}"
+            write_error_map(str(path), mev.est_aligned, mev.d_est, max(opts.thresholds))
+            files.append(path)
+        if plots:
+            files += plot_map_histogram(mev, out / "plots" / "map_error_histogram")
+        report["outputs"] = [str(f) for f in files]
+        write_json(out / "report.json", report)
+    if json_out:
+        typer.echo(to_json(report))
+        return
+    lines = [
+        f"estimate {mev.n_est} points, reference {mev.n_ref}, correspondences "
+        f"{mev.n_corr} within {opts.icp_max_distance:g} m "
+        f"(fitness {mev.n_corr / mev.n_est:.4f})" + (", ICP refined" if icp else ""),
+        f"Chamfer {mev.chamfer:.6g} m",
+    ]
+    for row in mev.per_threshold:
+        ac = "n/a" if row["ac_m"] is None else f"{row['ac_m']:.6g} m"
+        lines.append(
+            f"tau {row['tau_m']:<5g} AC {ac:>12s}  COM {row['com']:.4f}  "
+            f"coverage {row['coverage']:.4f}  F {row['f_score']:.4f}"
+        )
+    typer.echo("\n".join(lines))
