@@ -40,6 +40,11 @@ app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]
 app.command("run")(__import__("paloc.commands.run", fromlist=["run"]).run)
 app.command("eval")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate)
 app.command("eval-map")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate_map)
+app.command("serve")(__import__("paloc.commands.serve", fromlist=["x"]).serve)
+app.command("worker")(__import__("paloc.commands.worker", fromlist=["x"]).worker)
+app.command("submit")(__import__("paloc.commands.submit", fromlist=["x"]).submit)
+app.command("score")(__import__("paloc.commands.score", fromlist=["x"]).score)
+app.add_typer(__import__("paloc.commands.admin", fromlist=["x"]).app, name="admin")
 
 
 def main() -> None:

@@ -1,0 +1,65 @@
+"""The FastAPI application: ``/healthz``, ``/api/v1/*``, ``/openapi.json``, and the web UI
+from ``web/`` at ``/`` when it has been built. Start with ``paloc serve`` or
+``uvicorn --factory paloc_server.app:create_app``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import APIRouter, Depends, FastAPI, HTTPException
+from fastapi.staticfiles import StaticFiles
+
+from paloc import __version__
+from paloc_server import errors
+from paloc_server.auth import current_user
+from paloc_server.config import Settings, get_settings
+from paloc_server.db import make_engine, make_sessionmaker, migrate
+from paloc_server.routes import evaluations, resources, runs, uploads, users
+from paloc_server.storage import Storage
+
+WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        migrate(app.state.engine, settings)
+        yield
+        app.state.engine.dispose()
+
+    app = FastAPI(title="PALoc-GT", version=__version__, lifespan=lifespan,
+                  description="Ground-truth trajectories from prior maps, and SLAM scoring.")
+    engine = make_engine(settings)
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = make_sessionmaker(engine)
+    app.state.storage = Storage(settings.storage_path)
+    errors.install(app)
+
+    @app.get("/healthz", tags=["health"], summary="Liveness (no auth)")
+    def healthz() -> dict[str, str]:
+        return {"status": "ok", "version": __version__}
+
+    api = APIRouter(prefix="/api/v1")
+    api.include_router(users.public)
+    protected = APIRouter(dependencies=[Depends(current_user)])
+    for router in (users.router, uploads.router, resources.sequences, resources.maps,
+                   runs.router, evaluations.router):
+        protected.include_router(router)
+    api.include_router(protected)
+
+    @api.api_route("/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+                   include_in_schema=False)
+    def unknown(path: str) -> None:
+        raise HTTPException(404, f"no such endpoint: /api/v1/{path}")
+
+    app.include_router(api)
+    web = settings.web_dir or WEB_DIR
+    if (web / "index.html").exists():
+        app.mount("/", StaticFiles(directory=web, html=True), name="web")
+    return app

@@ -1,0 +1,89 @@
+"""API tokens and passwords. Only hashes are stored: sha256 for random tokens, scrypt for
+passwords. Every route except ``/healthz`` and sign-in depends on ``current_user``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from paloc_server.models import ApiToken, User, utcnow
+
+TOKEN_PREFIX = "paloc_"
+_bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def new_token() -> str:
+    return TOKEN_PREFIX + secrets.token_urlsafe(32)
+
+
+def hash_password(password: str) -> str:
+    salt = secrets.token_bytes(16)
+    digest = hashlib.scrypt(password.encode(), salt=salt, n=2**14, r=8, p=1)
+    return f"scrypt${salt.hex()}${digest.hex()}"
+
+
+def check_password(password: str, stored: str | None) -> bool:
+    if not stored or not stored.startswith("scrypt$"):
+        return False
+    _, salt, digest = stored.split("$")
+    candidate = hashlib.scrypt(password.encode(), salt=bytes.fromhex(salt), n=2**14, r=8, p=1)
+    return hmac.compare_digest(candidate.hex(), digest)
+
+
+def issue_token(db: Session, user: User, name: str = "") -> str:
+    """Create a token for ``user``; the plain value is returned once and never stored."""
+    token = new_token()
+    db.add(ApiToken(user_id=user.id, name=name, token_hash=hash_token(token)))
+    db.flush()
+    return token
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    with request.app.state.sessionmaker() as session:
+        yield session
+
+
+DB = Annotated[Session, Depends(get_db)]
+
+
+def current_user(
+    db: DB, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> User:
+    if credentials is None or not credentials.credentials:
+        raise HTTPException(401, "missing API token", headers={"WWW-Authenticate": "Bearer"})
+    row = db.execute(
+        select(ApiToken, User)
+        .join(User, User.id == ApiToken.user_id)
+        .where(ApiToken.token_hash == hash_token(credentials.credentials), ~ApiToken.revoked)
+    ).first()
+    if row is None:
+        raise HTTPException(401, "invalid API token", headers={"WWW-Authenticate": "Bearer"})
+    token, user = row
+    token.last_used_at = utcnow()
+    db.commit()
+    return user
+
+
+CurrentUser = Annotated[User, Depends(current_user)]
+
+
+def require_admin(user: CurrentUser) -> User:
+    if user.role != "admin":
+        raise HTTPException(403, "admin role required")
+    return user
+
+
+AdminUser = Annotated[User, Depends(require_admin)]

@@ -1,0 +1,55 @@
+"""Demo content for ``paloc serve --demo``: a simulated sequence and its map, uploaded and
+queued for a user ``demo`` (password ``demo-password``), so the UI has something to show.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from paloc_server import crud
+from paloc_server.inspect_upload import inspect_file
+from paloc_server.models import Run, User
+from paloc_server.storage import Storage
+
+DEMO_USER, DEMO_PASSWORD = "demo", "demo-password"
+
+
+def ensure_demo_data(directory: Path, seconds: float = 8.0) -> tuple[Path, Path]:
+    """The demo bag and map in ``directory``, simulated first if they are not there."""
+    if not (directory / "metadata.json").exists():
+        from paloc.sim.simulate import SimConfig, simulate_sequence
+
+        simulate_sequence(SimConfig(scene="corridor", platform="handheld", lidar="vlp16",
+                                    seconds=seconds, seed=1), directory)
+    bags = sorted(p for p in directory.iterdir() if p.suffix in (".bag", ".mcap", ".db3"))
+    if not bags or not (directory / "map.pcd").exists():
+        raise FileNotFoundError(f"{directory}: no bag or map.pcd after simulation")
+    return bags[0], directory / "map.pcd"
+
+
+def _register(db: Session, storage: Storage, user: User, kind: str, path: Path):  # type: ignore[no-untyped-def]
+    key, digest = storage.put_file(path, suffix=path.suffix)
+    existing = crud.find_duplicate(db, kind, user.id, digest)
+    if existing is not None:
+        return existing
+    info = inspect_file(kind, storage.path(key), path.name)
+    return crud.add_resource(db, kind, user.id, f"demo {path.stem}", path.name, digest,
+                             path.stat().st_size, key, info)
+
+
+def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: int) -> int | None:
+    """Create the demo user, sequence, map and (once) a run; returns a new run id to queue."""
+    bag, map_path = ensure_demo_data(directory)
+    user = crud.user_by_name(db, DEMO_USER) or crud.create_user(db, DEMO_USER, "member",
+                                                                DEMO_PASSWORD)
+    sequence = _register(db, storage, user, "sequence", bag)
+    prior_map = _register(db, storage, user, "map", map_path)
+    db.commit()
+    if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:
+        return None
+    run = crud.create_run(db, user, sequence, prior_map, "vlp16", {}, None, max_attempts)
+    db.commit()
+    return run.id

@@ -1,0 +1,51 @@
+"""Every error leaves the API as JSON ``{"detail": ...}`` with a 4xx status.
+
+Input problems found by the engine or readers (``PalocError``) are 422; a bug is still a 500
+with a JSON body, logged with its traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from paloc.errors import PalocError
+from paloc_server.crud import ForbiddenError, NotFoundError
+from paloc_server.inspect_upload import RejectedError
+from paloc_server.uploads import TUS_VERSION, TusError
+
+log = logging.getLogger("paloc_server")
+
+
+def install(app: FastAPI) -> None:
+    def handler(status: int, headers: dict[str, str] | None = None):  # type: ignore[no-untyped-def]
+        async def respond(_request: Request, error: Exception) -> JSONResponse:
+            return JSONResponse({"detail": str(error)}, status_code=status, headers=headers)
+        return respond
+
+    app.add_exception_handler(NotFoundError, handler(404))
+    app.add_exception_handler(ForbiddenError, handler(403))
+    app.add_exception_handler(PalocError, handler(422))
+    app.add_exception_handler(RejectedError, handler(422))
+
+    async def tus_error(_request: Request, error: Exception) -> JSONResponse:
+        assert isinstance(error, TusError)
+        return JSONResponse({"detail": str(error)}, status_code=error.status,
+                            headers={"Tus-Resumable": TUS_VERSION})
+
+    async def not_found(request: Request, error: Exception) -> JSONResponse:
+        assert isinstance(error, StarletteHTTPException)
+        return JSONResponse({"detail": error.detail}, status_code=error.status_code,
+                            headers=getattr(error, "headers", None))
+
+    async def bug(request: Request, error: Exception) -> JSONResponse:
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return JSONResponse({"detail": f"internal error: {type(error).__name__}"},
+                            status_code=500)
+
+    app.add_exception_handler(TusError, tus_error)
+    app.add_exception_handler(StarletteHTTPException, not_found)
+    app.add_exception_handler(Exception, bug)

@@ -1,0 +1,135 @@
+"""Evaluations: score a SLAM trajectory (and optionally its map) against a run's ground
+truth; list them per run and rank them per sequence (leaderboard)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path as FsPath
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, HTTPException, Path, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from pydantic import ValidationError
+from sqlalchemy import select
+
+from paloc_server import crud
+from paloc_server.auth import DB, CurrentUser
+from paloc_server.models import Evaluation, PriorMap, Run, Sequence
+from paloc_server.routes.deps import SettingsDep, StorageDep
+from paloc_server.routes.runs import trajectory_path
+from paloc_server.schemas import EvaluationOut, LeaderboardEntry
+from paloc_server.scoring import ScoreParams, headline, score_map, score_trajectory
+
+router = APIRouter(tags=["evaluations"])
+Id = Path(ge=1, le=2**31 - 1)
+TRAJECTORY_SUFFIXES = {"tum": ".tum", "kitti": ".kitti", "euroc": ".csv"}
+
+
+def _spool(upload: UploadFile, limit: int, directory: FsPath, suffix: str) -> FsPath:
+    """Copy an uploaded form file to disk in bounded chunks, enforcing the size limit."""
+    target = directory / f"upload{suffix}"
+    size = 0
+    with open(target, "wb") as out:
+        while block := upload.file.read(1024 * 1024):
+            size += len(block)
+            if size > limit:
+                raise HTTPException(413, f"{upload.filename}: larger than {limit} bytes")
+            out.write(block)
+    if size == 0:
+        raise HTTPException(422, f"{upload.filename}: the file is empty")
+    return target
+
+
+def _suffix(filename: str | None, fmt: str, allowed: tuple[str, ...] | None = None) -> str:
+    suffix = FsPath(filename or "").suffix.lower()
+    if allowed is not None:
+        if suffix not in allowed:
+            raise HTTPException(415, f"map must be one of {', '.join(allowed)}")
+        return suffix
+    return TRAJECTORY_SUFFIXES.get(fmt, suffix if suffix in (".tum", ".txt", ".csv", ".kitti")
+                                   else ".txt")
+
+
+@router.post("/runs/{ident}/evaluations", response_model=EvaluationOut, status_code=201,
+             summary="Score a trajectory (TUM/KITTI/EuRoC) and optionally a map against a run")
+async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: SettingsDep,
+                 trajectory: Annotated[UploadFile, File(description="estimated trajectory")],
+                 ident: int = Id,
+                 label: Annotated[str, Form(max_length=255)] = "",
+                 params: Annotated[str, Form(max_length=4096,
+                                             description="ScoreParams as JSON")] = "{}",
+                 map: Annotated[UploadFile | None, File(description="estimated map")] = None,
+                 ) -> Evaluation:
+    run = crud.get_visible(db, Run, ident, user)
+    try:
+        score = ScoreParams.model_validate_json(params)
+    except ValidationError as error:
+        raise HTTPException(422, f"params: {error.errors()[0]['msg']}") from error
+    reference = trajectory_path(db, storage, run.id)
+    if run.state != "succeeded" or reference is None:
+        raise HTTPException(409, f"run {ident} has no ground truth yet (state {run.state})")
+    from paloc_server.inspect_upload import MAP_SUFFIXES
+
+    with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
+        tmpdir = FsPath(tmp)
+        est = await run_in_threadpool(_spool, trajectory, settings.max_small_upload_bytes,
+                                      tmpdir, _suffix(trajectory.filename, score.format))
+        inputs = {"run_id": run.id, "reference": "run trajectory_tum",
+                  "estimate": trajectory.filename, "label": label}
+        report = await run_in_threadpool(score_trajectory, reference, est, score, inputs)
+        traj_key, traj_sha = storage.put_file(est, suffix=est.suffix)
+        map_key = None
+        if map is not None and map.filename:
+            map_suffix = _suffix(map.filename, "", MAP_SUFFIXES)
+            est_map = await run_in_threadpool(_spool, map, settings.max_upload_bytes, tmpdir,
+                                              map_suffix)
+            prior = db.get(PriorMap, run.map_id)
+            report["map_evaluation"] = await run_in_threadpool(
+                score_map, storage.path(prior.storage_key), est_map, score,
+                {"reference": "run prior map", "estimate": map.filename})
+            map_key = storage.put_file(est_map, suffix=map_suffix)[0]
+    ate, _ = headline(report)
+    evaluation = Evaluation(owner_id=user.id, run_id=run.id, label=label, trajectory_key=traj_key,
+                            trajectory_sha256=traj_sha, map_key=map_key,
+                            params=score.model_dump(), report=report, ate_rmse=ate)
+    db.add(evaluation)
+    db.commit()
+    return evaluation
+
+
+def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
+    evaluation = db.get(Evaluation, ident)
+    if evaluation is None:
+        raise crud.NotFoundError("evaluation", ident)
+    if user.role != "admin" and evaluation.owner_id != user.id:
+        crud.get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
+    return evaluation
+
+
+@router.get("/evaluations/{ident}", response_model=EvaluationOut, summary="One evaluation")
+def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
+    return _visible_evaluation(db, ident, user)
+
+
+@router.get("/runs/{ident}/evaluations", response_model=list[EvaluationOut],
+            summary="Evaluations scored against a run")
+def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
+    crud.get_visible(db, Run, ident, user)
+    return list(db.scalars(select(Evaluation).where(Evaluation.run_id == ident)
+                           .order_by(Evaluation.id)))
+
+
+@router.get("/sequences/{ident}/leaderboard", response_model=list[LeaderboardEntry],
+            summary="Evaluations on a sequence's runs, best ATE first, one row per label")
+def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardEntry]:
+    crud.get_visible(db, Sequence, ident, user)
+    rows = db.scalars(select(Evaluation).join(Run, Run.id == Evaluation.run_id)
+                      .where(Run.sequence_id == ident, Evaluation.ate_rmse.is_not(None))
+                      .order_by(Evaluation.ate_rmse, Evaluation.id)).all()
+    best: dict[str, Evaluation] = {}
+    for row in rows:
+        best.setdefault(row.label or f"evaluation {row.id}", row)
+    return [LeaderboardEntry(rank=i + 1, evaluation_id=e.id, run_id=e.run_id, label=label,
+                             ate_rmse=e.ate_rmse, rpe_translation_rmse=headline(e.report)[1],
+                             created_at=e.created_at)
+            for i, (label, e) in enumerate(best.items())]

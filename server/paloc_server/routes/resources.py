@@ -1,0 +1,51 @@
+"""Sequences and prior maps: the same listing, detail, sharing and deletion routes for both.
+
+They are created through ``/uploads``; this module only reads, shares and deletes them.
+"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Path
+from sqlalchemy import select
+
+from paloc_server import crud
+from paloc_server.auth import DB, CurrentUser
+from paloc_server.models import PriorMap, Run, Sequence
+from paloc_server.schemas import ResourceOut, ShareCreate, ShareOut
+
+Id = Path(ge=1, le=2**31 - 1)
+
+
+def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: str) -> APIRouter:
+    router = APIRouter(prefix=prefix, tags=[tag])
+    column = Run.sequence_id if model is Sequence else Run.map_id
+
+    @router.get("", response_model=list[ResourceOut], summary=f"List {tag}")
+    def list_all(db: DB, user: CurrentUser) -> list[Sequence | PriorMap]:
+        stmt = crud.visible(select(model), model, user).order_by(model.id.desc()).limit(500)
+        return list(db.scalars(stmt))
+
+    @router.get("/{ident}", response_model=ResourceOut, summary=f"One of {tag}")
+    def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Sequence | PriorMap:
+        return crud.get_visible(db, model, ident, user)
+
+    @router.delete("/{ident}", status_code=204, summary=f"Delete one of {tag} (no runs)")
+    def delete_one(db: DB, user: CurrentUser, ident: int = Id) -> None:
+        obj = crud.get_owned(db, model, ident, user)
+        if db.scalar(select(Run.id).where(column == ident).limit(1)) is not None:
+            raise HTTPException(409, f"{tag} {ident} is used by runs")
+        db.delete(obj)
+        db.commit()
+
+    @router.post("/{ident}/shares", response_model=ShareOut, status_code=201,
+                 summary="Share read access with another user")
+    def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
+        row = crud.share(db, model, ident, user, body.username)
+        db.commit()
+        return ShareOut.model_validate(row)
+
+    return router
+
+
+sequences = resource_router(Sequence, "/sequences", "sequences")
+maps = resource_router(PriorMap, "/maps", "maps")

@@ -1,0 +1,63 @@
+"""Scoring an uploaded SLAM result against a run's ground truth with ``paloc.eval``.
+
+The reference trajectory is the run's ``trajectory_tum`` output; the reference map for the
+optional ACC/COM part is the run's prior map. Reports are the evaluation module's versioned
+JSON, so stored scores can be recomputed when the evaluator version changes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+
+class ScoreParams(BaseModel):
+    """Evaluation choices a client may set; recorded next to the numbers."""
+
+    format: str = Field(default="auto", pattern="^(auto|tum|kitti|euroc)$")
+    align: str = Field(default="se3", max_length=16)
+    n_align: int | None = Field(default=None, ge=3, le=10**9)
+    t_max_diff: float = Field(default=0.02, ge=0, le=10)
+    t_offset: float | str = 0.0
+    rpe_delta: float = Field(default=1.0, gt=0, le=10**6)
+    rpe_unit: str = Field(default="m", pattern="^(f|m)$")
+    map_voxel: float | None = Field(default=0.1, gt=0, le=10)
+    map_icp: bool = False
+
+
+def score_trajectory(reference: Path, estimate: Path, params: ScoreParams,
+                     inputs: dict[str, Any]) -> dict[str, Any]:
+    from paloc.eval.report import to_json, trajectory_report
+    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+    from paloc.io.trajectory_io import read_trajectory
+
+    ref = read_trajectory(reference, "tum")
+    est = read_trajectory(estimate, params.format)
+    options = TrajectoryEvalOptions(align=params.align, n_align=params.n_align,
+                                    t_max_diff=params.t_max_diff, t_offset=params.t_offset,
+                                    rpe_deltas=(params.rpe_delta,), rpe_unit=params.rpe_unit)
+    evaluation = evaluate_trajectories(ref, est, options)
+    return json.loads(to_json(trajectory_report(evaluation, inputs)))
+
+
+def score_map(reference_map: Path, estimate_map: Path, params: ScoreParams,
+              inputs: dict[str, Any]) -> dict[str, Any]:
+    from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps
+    from paloc.eval.report import map_report, to_json
+    from paloc.io.map_loader import load_map
+
+    ref = load_map(reference_map, voxel=params.map_voxel).points
+    est = load_map(estimate_map, voxel=params.map_voxel).points
+    evaluation = evaluate_maps(ref, est, MapEvalOptions(icp=params.map_icp))
+    return json.loads(to_json(map_report(evaluation, inputs)))
+
+
+def headline(report: dict[str, Any]) -> tuple[float | None, float | None]:
+    """(ATE translation RMSE, first RPE translation RMSE) of a trajectory report."""
+    traj = report.get("trajectory", {})
+    ate = traj.get("ape", {}).get("translation", {}).get("rmse")
+    rpe = (traj.get("rpe", {}).get("translation") or [{}])[0].get("rmse")
+    return ate, rpe

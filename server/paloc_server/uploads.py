@@ -1,0 +1,164 @@
+"""Resumable uploads (tus 1.0.0 core with the creation, termination and checksum extensions).
+
+The part file on the storage root is the state: its size is the offset, so an upload survives
+a dropped connection and a restarted API alike. Bytes are streamed to disk in bounded
+buffers. On the last byte the whole file is hashed, checked against the client's sha256,
+matched against earlier uploads (duplicates reuse the stored sequence or map), validated with
+the shared readers, and only then moved into content-addressed storage.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+from pathlib import Path
+
+from sqlalchemy.orm import Session
+
+from paloc_server import crud
+from paloc_server.inspect_upload import RejectedError, check_suffix, inspect_file
+from paloc_server.models import Upload
+from paloc_server.storage import Storage, sha256_file
+
+TUS_VERSION = "1.0.0"
+TUS_EXTENSIONS = "creation,termination,checksum"
+CHECKSUM_ALGORITHMS = "sha256,sha1,md5"
+BUFFER = 4 * 1024 * 1024
+
+
+class TusError(Exception):
+    def __init__(self, status: int, message: str):
+        self.status = status
+        super().__init__(message)
+
+
+def parse_metadata(header: str | None) -> dict[str, str]:
+    """``key base64value,key2 base64value2`` as in tus ``Upload-Metadata``."""
+    out: dict[str, str] = {}
+    for pair in (header or "").split(","):
+        pair = pair.strip()
+        if not pair:
+            continue
+        key, _, value = pair.partition(" ")
+        try:
+            out[key] = base64.b64decode(value, validate=True).decode() if value else ""
+        except (binascii.Error, UnicodeDecodeError) as error:
+            raise TusError(400, f"Upload-Metadata: {key} is not valid base64 text") from error
+    return out
+
+
+def parse_checksum(header: str | None) -> tuple[str, bytes] | None:
+    if not header:
+        return None
+    algorithm, _, value = header.strip().partition(" ")
+    if algorithm not in CHECKSUM_ALGORITHMS.split(","):
+        raise TusError(400, f"Upload-Checksum: unsupported algorithm {algorithm!r}")
+    try:
+        return algorithm, base64.b64decode(value, validate=True)
+    except binascii.Error as error:
+        raise TusError(400, "Upload-Checksum: value is not base64") from error
+
+
+def offset_of(storage: Storage, upload: Upload) -> int:
+    if upload.state != "uploading":
+        return upload.length
+    part = storage.upload_part(upload.id)
+    return part.stat().st_size if part.exists() else 0
+
+
+def validate_creation(kind: str | None, filename: str | None, length: int, max_bytes: int,
+                      sha256: str | None) -> str:
+    if kind not in ("sequence", "map"):
+        raise TusError(400, "Upload-Metadata: kind must be 'sequence' or 'map'")
+    if not filename:
+        raise TusError(400, "Upload-Metadata: filename is required")
+    if length > max_bytes:
+        raise TusError(413, f"Upload-Length {length} exceeds the limit of {max_bytes} bytes")
+    if sha256 is not None and (len(sha256) != 64 or any(c not in "0123456789abcdef"
+                                                        for c in sha256.lower())):
+        raise TusError(400, "Upload-Metadata: sha256 must be 64 hex digits")
+    try:
+        return check_suffix(kind, filename)
+    except RejectedError as error:
+        raise TusError(415, error.reason) from error
+
+
+class ChunkWriter:
+    """Appends one PATCH body to the part file with a bounded buffer."""
+
+    def __init__(self, part: Path, offset: int, length: int, checksum: tuple[str, bytes] | None):
+        self.part = part
+        self.start = offset
+        self.limit = length
+        self.handle = open(part, "ab")  # noqa: SIM115 - closed by close()
+        if self.handle.tell() != offset:
+            self.handle.close()
+            raise TusError(409, f"Upload-Offset {offset} does not match the stored offset")
+        self.buffer = bytearray()
+        self.written = offset
+        self.checksum = checksum
+        self.digest = hashlib.new(checksum[0]) if checksum else None
+
+    def add(self, data: bytes) -> bool:
+        """Buffer ``data``; True when the buffer should be flushed."""
+        if self.written + len(self.buffer) + len(data) > self.limit:
+            raise TusError(413, "the PATCH body goes past Upload-Length")
+        self.buffer += data
+        return len(self.buffer) >= BUFFER
+
+    def flush(self) -> None:
+        if self.buffer:
+            self.handle.write(self.buffer)
+            if self.digest:
+                self.digest.update(self.buffer)
+            self.written += len(self.buffer)
+            self.buffer = bytearray()
+
+    def close(self, complete: bool) -> int:
+        """Flush (if the body arrived whole) and close; returns the new offset."""
+        try:
+            self.flush()
+            self.handle.flush()
+            if complete and self.digest and self.digest.digest() != self.checksum[1]:
+                self.handle.truncate(self.start)
+                self.written = self.start
+                raise TusError(460, "Upload-Checksum does not match the PATCH body")
+        finally:
+            self.handle.close()
+        return self.written
+
+
+def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
+    """Verify, deduplicate, validate and register a fully received upload."""
+    part = storage.upload_part(upload.id)
+    digest = sha256_file(part)
+    upload.sha256 = digest
+    if upload.expected_sha256 and upload.expected_sha256.lower() != digest:
+        upload.state, upload.reason = "rejected", (
+            f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}")
+        part.unlink(missing_ok=True)
+        db.commit()
+        return upload
+    existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
+    if existing is not None:
+        upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
+        part.unlink(missing_ok=True)
+        db.commit()
+        return upload
+    suffix = Path(upload.filename).suffix.lower()
+    checked = part.with_name(f"{upload.id}{suffix}")
+    part.rename(checked)  # readers pick the format from the extension
+    try:
+        info = inspect_file(upload.kind, checked, upload.filename)
+    except RejectedError as error:
+        upload.state, upload.reason = "rejected", error.reason
+        checked.unlink(missing_ok=True)
+        db.commit()
+        return upload
+    key, _ = storage.put_file(checked, digest, move=True, suffix=suffix)
+    resource = crud.add_resource(db, upload.kind, upload.owner_id, upload.name, upload.filename,
+                                 digest, upload.length, key, info)
+    upload.state, upload.resource_id = "complete", resource.id
+    db.commit()
+    return upload

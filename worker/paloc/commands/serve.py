@@ -1,0 +1,61 @@
+"""``paloc serve``: API, web UI and one embedded worker on localhost, in one command."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def serve(
+    host: Annotated[str, typer.Option("--host")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port")] = 8000,
+    data_dir: Annotated[Path, typer.Option("--data-dir", envvar="PALOC_DATA_DIR",
+                                           help="database, queue and storage")] = Path(
+                                               "data/server"),
+    workers: Annotated[int, typer.Option("--workers", help="embedded worker slots (0: none)")] = 1,
+    demo: Annotated[bool, typer.Option("--demo", help="with a processed demo sequence")] = False,
+    demo_dir: Annotated[Path, typer.Option("--demo-dir")] = Path("data/demo"),
+) -> None:
+    """Serve the REST API (and web UI) and process runs with an embedded worker."""
+    os.environ["PALOC_DATA_DIR"] = str(data_dir.resolve())
+    import uvicorn
+
+    from paloc_server.config import get_settings
+    from paloc_server.db import make_engine, make_sessionmaker, migrate
+    from paloc_server.storage import Storage
+
+    settings = get_settings()
+    engine = make_engine(settings)
+    migrate(engine, settings)
+    worker = None
+    if workers > 0:
+        worker = subprocess.Popen([sys.executable, "-m", "paloc.cli", "worker",
+                                   "--concurrency", str(workers)], env=os.environ.copy())
+    try:
+        if demo:
+            from paloc.jobs.tasks import enqueue
+            from paloc_server.demo import DEMO_PASSWORD, DEMO_USER, prepare_demo
+
+            with make_sessionmaker(engine)() as db:
+                run_id = prepare_demo(db, Storage(settings.storage_path), demo_dir,
+                                      settings.max_attempts)
+            if run_id is not None:
+                enqueue(run_id)
+            typer.echo(f"demo: sign in as {DEMO_USER} / {DEMO_PASSWORD}", err=True)
+        engine.dispose()
+        typer.echo(f"serving on http://{host}:{port} (data in {data_dir})", err=True)
+        uvicorn.run("paloc_server.app:create_app", factory=True, host=host, port=port,
+                    log_level="info")
+    finally:
+        if worker is not None:
+            worker.send_signal(signal.SIGINT)
+            try:
+                worker.wait(10)
+            except subprocess.TimeoutExpired:
+                worker.kill()

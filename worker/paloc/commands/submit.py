@@ -1,0 +1,72 @@
+"""``paloc submit``: upload a bag and a map, start a run, optionally wait and download."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+Server = Annotated[str, typer.Option("--server", envvar="PALOC_SERVER", help="service URL")]
+Token = Annotated[str, typer.Option("--token", envvar="PALOC_TOKEN", help="API token")]
+OUTPUTS = ("trajectory_tum", "trajectory_kitti", "report", "diagnostics", "assembled_map")
+
+
+def _progress_line(run: dict) -> str:
+    p = run.get("progress") or {}
+    done, total = p.get("frames_done"), p.get("frames_total")
+    frames = f" {done}/{total} frames" if total else ""
+    eta = f" ETA {p['eta_s']:.0f} s" if p.get("eta_s") is not None else ""
+    return f"run {run['id']}: {run['state']} {p.get('stage') or ''}{frames}{eta}"
+
+
+def submit(
+    bag: Annotated[Path, typer.Argument(exists=True, dir_okay=False, help="bag to process")],
+    map: Annotated[Path, typer.Option("--map", exists=True, dir_okay=False, help="prior map")],
+    server: Server = "http://127.0.0.1:8000",
+    token: Token = "",
+    preset: Annotated[str, typer.Option("--preset", help="sensor preset")] = "",
+    wait: Annotated[bool, typer.Option("--wait", help="wait, then download results")] = False,
+    out: Annotated[Path, typer.Option("--out", help="where --wait puts results")] = Path("."),
+    timeout: Annotated[float | None, typer.Option("--timeout", help="seconds for --wait")] = None,
+) -> None:
+    """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
+    from paloc_server.client import Client, ServiceError
+
+    client = Client(server, token)
+    try:
+        def show(done: int, total: int) -> None:
+            typer.echo(f"\r  {done / 2**20:,.0f} / {total / 2**20:,.0f} MiB", nl=False, err=True)
+
+        typer.echo(f"uploading {bag.name}", err=True)
+        sequence = client.upload(bag, "sequence", progress=show)
+        typer.echo(f"\nuploading {map.name}", err=True)
+        prior_map = client.upload(map, "map", progress=show)
+        typer.echo("", err=True)
+        run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset)
+        typer.echo(f"run {run['id']} queued")
+        if not wait:
+            return
+        last = ""
+
+        def report(update: dict) -> None:
+            nonlocal last
+            line = _progress_line(update)
+            if line != last:
+                typer.echo(line, err=True)
+                last = line
+
+        run = client.wait(run["id"], report, timeout_s=timeout)
+        if run["state"] != "succeeded":
+            typer.echo(f"run {run['id']} {run['state']}: {run.get('error')}", err=True)
+            sys.exit(1)
+        for artifact in run["artifacts"]:
+            if artifact["kind"] in OUTPUTS:
+                path = client.download(run["id"], artifact["kind"], out / artifact["filename"])
+                typer.echo(f"{artifact['kind']}: {path}")
+    except ServiceError as error:
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(1)
+    finally:
+        client.close()

@@ -1,0 +1,80 @@
+"""Leases on runs, as conditional UPDATEs: a run is computed by at most one worker.
+
+Claiming moves ``queued`` to ``running`` and increments ``attempt``; the new attempt number
+is the lease. Every later write by the worker matches on (id, attempt, state='running'),
+so a worker whose run was re-queued by the reaper finds zero rows and stops.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from paloc_server.models import Run, RunAttempt, utcnow
+
+
+def claim(db: Session, run_id: int, worker: str, pid: int | None = None) -> int | None:
+    """Lease a queued run; returns the attempt number, or None if it is not claimable."""
+    current = db.scalar(select(Run.attempt).where(Run.id == run_id, Run.state == "queued"))
+    if current is None:
+        return None
+    now = utcnow()
+    result = db.execute(
+        update(Run)
+        .where(Run.id == run_id, Run.state == "queued", Run.attempt == current)
+        .values(state="running", attempt=current + 1, worker=worker, worker_pid=pid,
+                heartbeat_at=now, started_at=now, error=None,
+                progress={"stage": "starting"})
+    )
+    if result.rowcount != 1:
+        db.rollback()
+        return None
+    db.add(RunAttempt(run_id=run_id, attempt=current + 1, worker=worker, started_at=now))
+    db.commit()
+    return current + 1
+
+
+def _mine(run_id: int, attempt: int) -> tuple[Any, ...]:
+    return (Run.id == run_id, Run.attempt == attempt, Run.state == "running")
+
+
+def heartbeat(db: Session, run_id: int, attempt: int, progress: dict[str, Any] | None,
+              pid: int | None) -> bool:
+    """Refresh the lease; False means it was lost (reaped or cancelled elsewhere)."""
+    values: dict[str, Any] = {"heartbeat_at": utcnow()}
+    if progress is not None:
+        values["progress"] = progress
+    if pid is not None:
+        values["worker_pid"] = pid
+    ok = db.execute(update(Run).where(*_mine(run_id, attempt)).values(**values)).rowcount == 1
+    db.commit()
+    return ok
+
+
+def cancel_requested(db: Session, run_id: int, attempt: int) -> bool | None:
+    """True/False for a held lease, None if the lease is gone."""
+    row = db.execute(select(Run.cancel_requested).where(*_mine(run_id, attempt))).first()
+    db.rollback()
+    return None if row is None else bool(row[0])
+
+
+def end_attempt(db: Session, run_id: int, attempt: int, outcome: str,
+                error: str | None = None, log_key: str | None = None) -> None:
+    db.execute(update(RunAttempt)
+               .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
+               .values(finished_at=utcnow(), outcome=outcome, error=error, log_key=log_key))
+
+
+def finish(db: Session, run_id: int, attempt: int, state: str, error: str | None = None,
+           progress: dict[str, Any] | None = None) -> bool:
+    """Move a held run to a final (or back to queued) state in the caller's transaction."""
+    values: dict[str, Any] = {"state": state, "error": error, "heartbeat_at": None}
+    if state == "queued":
+        values.update(queued_at=utcnow(), worker=None, worker_pid=None)
+    else:
+        values["finished_at"] = utcnow()
+    if progress is not None:
+        values["progress"] = progress
+    return db.execute(update(Run).where(*_mine(run_id, attempt)).values(**values)).rowcount == 1

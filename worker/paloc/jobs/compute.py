@@ -1,0 +1,116 @@
+"""The computing child process: ``python -m paloc.jobs.compute WORK_DIR PARENT_PID``.
+
+It runs in its own process group (so cancel can kill it and anything it spawned), dies with
+its supervisor (PR_SET_PDEATHSIG plus a parent check in the cancel hook), reads ``job.json``,
+calls the engine, and reports through ``progress.json`` and ``error.json``. It never touches
+the database: only the supervisor, which holds the lease, may publish results.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib
+import os
+import signal
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from paloc.errors import PalocError
+from paloc.jobs.jsonfile import read_json, write_json
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except OSError:
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(70)
+
+
+class Reporter:
+    """Progress callback ``(done, total)`` for the engine; rate-limited atomic writes."""
+
+    def __init__(self, path: Path, parent_pid: int):
+        self.path = path
+        self.parent_pid = parent_pid
+        self.last = 0.0
+        self.stage_started = time.monotonic()
+        self.state: dict[str, Any] = {"stage": "loading"}
+        write_json(path, self.state)
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if self.state["stage"] != "localizing":
+            self.state["stage"] = "localizing"
+            self.stage_started = now
+        self.state.update(frames_done=int(done), frames_total=int(total),
+                          stage_elapsed_s=round(now - self.stage_started, 3))
+        if now - self.last >= 0.2 or done >= total:
+            self.last = now
+            write_json(self.path, self.state)
+
+    def cancelled(self) -> bool:
+        """The engine's cancel check: stop when the supervisor is gone."""
+        return os.getppid() != self.parent_pid
+
+
+def initial_pose_matrix(values: list[float] | None) -> np.ndarray | None:
+    """7 numbers (x y z qx qy qz qw) or 16 (row-major 4x4) to a 4x4 body pose."""
+    if values is None:
+        return None
+    from scipy.spatial.transform import Rotation
+
+    if len(values) == 16:
+        return np.asarray(values, dtype=float).reshape(4, 4)
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_quat(values[3:7]).as_matrix()
+    pose[:3, 3] = values[:3]
+    return pose
+
+
+def _load_engine(spec: str) -> Any:
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name or "run")
+
+
+def main(work: Path, parent_pid: int) -> int:
+    _die_with_parent(parent_pid)
+    job = read_json(work / "job.json")
+    if job is None:
+        write_json(work / "error.json", {"kind": "crash", "message": "job.json missing"})
+        return 1
+    reporter = Reporter(work / "progress.json", parent_pid)
+    out = work / "out"
+    out.mkdir(exist_ok=True)
+    try:
+        from paloc.engine.config import load_config
+
+        config = load_config(preset=job["preset"] or None, overrides=job["overrides"])
+        engine = _load_engine(job["engine"])
+        engine(Path(job["bag"]), Path(job["map"]), out, config,
+               initial_pose=initial_pose_matrix(job["initial_pose"]), progress=reporter,
+               cancel=reporter.cancelled)
+    except PalocError as error:
+        write_json(work / "error.json", {"kind": "input", "message": str(error)})
+        return 2
+    except BaseException as error:  # noqa: BLE001 - reported to the supervisor, then exit
+        traceback.print_exc()
+        write_json(work / "error.json", {"kind": "crash",
+                                         "message": f"{type(error).__name__}: {error}"})
+        return 1
+    reporter.state["stage"] = "done"
+    write_json(work / "progress.json", reporter.state)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(Path(sys.argv[1]), int(sys.argv[2])))

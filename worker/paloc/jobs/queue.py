@@ -1,0 +1,18 @@
+"""The huey instance: SqliteHuey next to the SQLite DB on one machine, RedisHuey when
+``PALOC_REDIS_URL`` is set. Tasks carry only a run id; huey keeps no results.
+"""
+
+from __future__ import annotations
+
+from huey import RedisHuey, SqliteHuey
+from huey.api import Huey
+
+from paloc_server.config import Settings
+
+
+def make_huey(settings: Settings) -> Huey:
+    if settings.redis_url:
+        return RedisHuey(settings.queue_name, url=settings.redis_url, results=False)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    return SqliteHuey(settings.queue_name, filename=str(settings.data_dir / "queue.db"),
+                      results=False)

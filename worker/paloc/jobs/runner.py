@@ -1,0 +1,198 @@
+"""Executes one run under a lease: child process group, heartbeat, cancel, retry, publish.
+
+The supervisor (a huey worker thread) claims the run, starts ``paloc.jobs.compute`` in a new
+session (its own process group), and every tick reads the child's progress, refreshes the
+heartbeat and checks the cancel flag. Cancel or a lost lease kills the whole group. A crash
+is retried up to ``max_attempts``; an input error (``PalocError``) fails at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import update
+
+from paloc.jobs import claim
+from paloc.jobs.context import JobContext, job_context
+from paloc.jobs.jsonfile import read_json, write_json
+from paloc.jobs.outputs import store_outputs
+from paloc_server.models import PriorMap, Run, Sequence
+
+log = logging.getLogger("paloc.jobs")
+TICK_S = 0.25
+KILL_GRACE_S = 2.0
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def kill_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the child's process group, SIGKILL it after a grace period."""
+    for sig, wait in ((signal.SIGTERM, KILL_GRACE_S), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(wait)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    with contextlib.suppress(ProcessLookupError):  # stragglers that outlived the leader
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+def with_eta(progress: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Add an ETA from frames done/total and the time spent in the current stage."""
+    if not progress:
+        return progress
+    done, total = progress.get("frames_done"), progress.get("frames_total")
+    elapsed = progress.get("stage_elapsed_s")
+    if done and total and elapsed and 0 < done <= total:
+        progress["eta_s"] = round(elapsed / done * (total - done), 1)
+    return progress
+
+
+def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
+    with ctx.sessions() as db:
+        run = db.get(Run, run_id)
+        sequence = db.get(Sequence, run.sequence_id)
+        prior_map = db.get(PriorMap, run.map_id)
+        work = ctx.storage.work_dir(run_id, attempt)
+        shutil.rmtree(work, ignore_errors=True)
+        work.mkdir(parents=True)
+        write_json(work / "job.json", {
+            "run_id": run_id, "attempt": attempt, "engine": ctx.settings.engine,
+            "bag": str(ctx.storage.path(sequence.storage_key)),
+            "map": str(ctx.storage.path(prior_map.storage_key)),
+            "preset": run.preset, "overrides": run.overrides, "initial_pose": run.initial_pose,
+        })
+    return work
+
+
+def _spawn(work: Path) -> subprocess.Popen:
+    with open(work / "log.txt", "ab") as logfile:
+        return subprocess.Popen(
+            [sys.executable, "-m", "paloc.jobs.compute", str(work), str(os.getpid())],
+            stdout=logfile, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True, cwd=work,
+        )
+
+
+def _supervise(ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen,
+               work: Path) -> str:
+    """Wait for the child; returns 'exited', 'cancelled' or 'lost'."""
+    last_beat = 0.0
+    while True:
+        if proc.poll() is not None:
+            return "exited"
+        with ctx.sessions() as db:
+            flag = claim.cancel_requested(db, run_id, attempt)
+            if flag is None:
+                kill_group(proc)
+                return "lost"
+            if flag:
+                kill_group(proc)
+                return "cancelled"
+            if time.monotonic() - last_beat >= ctx.settings.heartbeat_seconds:
+                last_beat = time.monotonic()
+                progress = with_eta(read_json(work / "progress.json"))
+                if not claim.heartbeat(db, run_id, attempt, progress, proc.pid):
+                    kill_group(proc)
+                    return "lost"
+        time.sleep(TICK_S)
+
+
+def _store_log(ctx: JobContext, work: Path) -> str | None:
+    path = work / "log.txt"
+    return ctx.storage.put_file(path, suffix=".txt")[0] if path.exists() else None
+
+
+def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path,
+              returncode: int | None) -> None:
+    log_key = _store_log(ctx, work)
+    progress = read_json(work / "progress.json")
+    with ctx.sessions() as db:
+        if outcome == "lost":
+            claim.end_attempt(db, run_id, attempt, "lost", "lease lost", log_key)
+            db.commit()
+            return
+        if outcome == "cancelled":
+            claim.finish(db, run_id, attempt, "cancelled", "cancelled by request",
+                         {**(progress or {}), "stage": "cancelled"})
+            claim.end_attempt(db, run_id, attempt, "cancelled", None, log_key)
+            db.commit()
+            return
+        if returncode == 0:
+            try:
+                artifacts = store_outputs(ctx.storage, work / "out", run_id, attempt)
+            except ValueError as error:
+                returncode, failure = 1, {"kind": "crash", "message": str(error)}
+            else:
+                if claim.finish(db, run_id, attempt, "succeeded", None,
+                                {**(progress or {}), "stage": "done"}):
+                    db.add_all(artifacts)
+                    claim.end_attempt(db, run_id, attempt, "succeeded", None, log_key)
+                db.commit()
+                return
+        else:
+            failure = read_json(work / "error.json") or {
+                "kind": "crash", "message": f"compute process exited with {returncode}"}
+        run = db.get(Run, run_id)
+        retry = failure["kind"] != "input" and attempt < run.max_attempts
+        state = "queued" if retry else "failed"
+        if claim.finish(db, run_id, attempt, state, failure["message"],
+                        {**(progress or {}), "stage": state}):
+            claim.end_attempt(db, run_id, attempt, "failed", failure["message"], log_key)
+        db.commit()
+    if retry:
+        from paloc.jobs.tasks import enqueue
+
+        enqueue(run_id)
+
+
+def execute(run_id: int) -> str | None:
+    """Compute ``run_id`` if it can be claimed; returns the outcome, or None if not claimed."""
+    ctx = job_context()
+    with ctx.sessions() as db:
+        attempt = claim.claim(db, run_id, worker_name())
+    if attempt is None:
+        return None
+    log.info("run %s attempt %s started", run_id, attempt)
+    work = _prepare(ctx, run_id, attempt)
+    proc = _spawn(work)
+    try:
+        outcome = _supervise(ctx, run_id, attempt, proc, work)
+    except BaseException:
+        kill_group(proc)
+        raise
+    _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
+    log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
+    return outcome
+
+
+def release_interrupted(run_id: int) -> None:
+    """Hand a run this process was computing back to the queue (graceful shutdown)."""
+    from paloc.jobs.tasks import enqueue
+
+    ctx = job_context()
+    with ctx.sessions() as db:
+        released = db.execute(
+            update(Run)
+            .where(Run.id == run_id, Run.state == "running", Run.worker == worker_name())
+            .values(state="queued", worker=None, worker_pid=None, heartbeat_at=None)
+        ).rowcount
+        db.commit()
+    if released:
+        enqueue(run_id)
