@@ -51,7 +51,7 @@ class OdometryConfig(_Strict):
 
 class MapFactorConfig(_Strict):
     enabled: bool = True
-    map_voxel: float = 0.2  # prior map is downsampled once at load
+    map_voxel: float = 0.1  # prior map is downsampled once at load
     scan_voxel: float = 0.4  # scan points used for registration
     normal_neighbors: int = 10
     max_correspondence: float = 1.0  # m

@@ -5,6 +5,11 @@ with R(t) the body rotation since the sweep start (gyro integration when an IMU 
 the constant-rate rotation of the previous frame) and v the body velocity of the previous
 frame (constant-velocity model, expressed in the body frame at the sweep start). The result
 is the scan as it would look from the pose at ``Scan.stamp``, which is the pose we estimate.
+
+Registration itself uses the scan referred to the middle of the sweep (``sweep_motion`` gives
+the body motion from the start to that instant): a velocity error then stretches the scan
+symmetrically instead of shifting it, so the registered pose does not feed the error back
+into the next velocity estimate (referring to the start makes that loop oscillate).
 """
 
 from __future__ import annotations
@@ -41,6 +46,19 @@ def rotation_between(imu: ImuData, t0: float, t1: float) -> np.ndarray | None:
         return None
     ts, R = rots
     return Slerp(ts, R)([min(t1, ts[-1])]).as_matrix()[0] if ts[-1] > ts[0] else np.eye(3)
+
+
+def sweep_motion(
+    stamp: float, t: float, velocity: np.ndarray, omega: np.ndarray, imu: ImuData | None
+) -> np.ndarray:
+    """4x4 body motion from the sweep start to ``stamp + t`` (same model as ``deskew``)."""
+    R = rotation_between(imu, stamp, stamp + t) if imu is not None and t > 0 else None
+    if R is None:
+        R = Rotation.from_rotvec(t * np.asarray(omega, float)).as_matrix()
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t * np.asarray(velocity, float)
+    return M
 
 
 def deskew(

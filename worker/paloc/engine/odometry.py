@@ -13,14 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from paloc.engine.config import OdometryConfig
-from paloc.engine.deskew import deskew, rotation_between
+from paloc.engine.deskew import deskew, rotation_between, sweep_motion
 from paloc.io.types import ImuData, Scan
 
 
 @dataclass
 class OdometryStep:
     stamp: float
-    T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp``
+    T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
     points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
 
 
@@ -74,7 +74,8 @@ class KissOdometry:
         return self.last_delta[:3, 3] / dt, _log_rot(self.last_delta[:3, :3]) / dt
 
     def prediction(self, stamp: float) -> np.ndarray:
-        """Relative motion since the last frame: constant velocity, gyro rotation if any."""
+        """Relative motion from the last registered instant to ``stamp``: constant velocity,
+        gyro rotation if any."""
         if self.last_stamp is None:
             return np.eye(4)
         dt = stamp - self.last_stamp
@@ -99,11 +100,16 @@ class KissOdometry:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
         else:
             body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
+        # register the scan referred to mid-sweep (see deskew.py), report the start pose
+        t_mid = 0.5 * float(times.max()) if self.cfg.deskew and len(times) else 0.0
+        M = sweep_motion(scan.stamp, t_mid, v, w, self.imu)
+        M_inv = np.linalg.inv(M)
+        body_mid = body @ M_inv[:3, :3].T + M_inv[:3, 3]
         vs = self.kcfg.mapping.voxel_size
-        frame = voxel_down_sample(body, vs * 0.5)
+        frame = voxel_down_sample(body_mid, vs * 0.5)
         source = voxel_down_sample(frame, vs * 1.5)
         sigma = self.threshold.get_threshold()
-        guess = self.last_pose @ self.prediction(scan.stamp)
+        guess = self.last_pose @ self.prediction(scan.stamp + t_mid)
         new_pose = self.registration.align_points_to_map(
             points=source,
             voxel_map=self.local_map,
@@ -114,11 +120,11 @@ class KissOdometry:
         self.threshold.update_model_deviation(np.linalg.inv(guess) @ new_pose)
         self.local_map.update(frame, new_pose)
         if self.last_stamp is not None:
-            self.last_dt = scan.stamp - self.last_stamp
+            self.last_dt = scan.stamp + t_mid - self.last_stamp
         self.last_delta = np.linalg.inv(self.last_pose) @ new_pose
         self.last_pose = new_pose
-        self.last_stamp = scan.stamp
-        return OdometryStep(scan.stamp, new_pose, body)
+        self.last_stamp = scan.stamp + t_mid  # time of last_pose (mid-sweep)
+        return OdometryStep(scan.stamp, new_pose @ M_inv, body)
 
 
 class ExternalOdometry:
