@@ -14,12 +14,13 @@ from evo.core import sync
 from evo.core.trajectory import PoseTrajectory3D
 from evo.main_ape import ape as evo_ape
 from evo.main_rpe import rpe as evo_rpe
+from scipy.spatial.transform import Rotation
+
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import associate
 from paloc.eval.trajectory import Trajectory
-from scipy.spatial.transform import Rotation
 
 PR = evo_metrics.PoseRelation
 Unit = evo_metrics.Unit
