@@ -248,3 +248,22 @@ def test_scans_stream_one_at_a_time(tmp_path):
     assert long_bytes > 15e6
     assert peak_long < 1.2 * peak_short
     assert peak_long < long_bytes / 3
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "mcap"])
+def test_imu_blocks_with_mixed_layouts_decode_exactly(tmp_path, fmt, monkeypatch):
+    """Frame ids of two lengths on one topic: numpy blocks cannot apply, the fallback must."""
+    path = tmp_path / ("mixed.bag" if fmt == "ros1" else "mixed")
+    rng = np.random.default_rng(5)
+    n = 50
+    acc, gyr = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    stamps = T0_NS + np.arange(n) * 2_500_000 + rng.integers(0, 999, n)
+    with BagWriter(path, fmt) as writer:
+        for i in range(n):
+            writer.write_imu("/imu", int(stamps[i]), "imu" if i % 2 else "imu_link", acc[i], gyr[i])
+    monkeypatch.setattr("paloc.io.bag_reader.IMU_BLOCK", 16)
+    with SequenceReader(path, require_lidar=False) as reader:
+        imu = reader.imu()
+    np.testing.assert_array_equal(imu.acc, acc)
+    np.testing.assert_array_equal(imu.gyr, gyr)
+    np.testing.assert_allclose(imu.t - T0_NS * 1e-9, (stamps - T0_NS) * 1e-9, atol=1e-6, rtol=0)

@@ -35,6 +35,7 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 IMU = "sensor_msgs/msg/Imu"
 # words in topic names of clouds that are outputs of some processing, not the raw sensor
 _MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
+IMU_BLOCK = 4096  # Imu messages parsed per numpy block
 RATE_SAMPLE = 20  # intervals used to estimate a topic's rate when the index has no times
 _PROCESSED = ("deskew", "registered", "map", "filtered", "downsampl", "local", "global", "undist")
 
@@ -130,6 +131,68 @@ def _stamp_ns(msg: Any, fallback_ns: int) -> int:
     if header is None:
         return fallback_ns
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _imu_offsets(first: np.ndarray, ros1: bool) -> tuple[int, int, int, int] | None:
+    """(stamp, frame_id length, angular_velocity, linear_acceleration) byte offsets of a
+    serialized sensor_msgs/Imu, which depend only on its frame_id length; None for
+    big-endian CDR.
+
+    ROS1: seq, sec, nsec, strlen, chars, then unaligned float64s. CDR: a 4-byte encapsulation
+    header, sec, nanosec, strlen, chars with NUL, then float64s aligned to 8 from byte 4.
+    After the header: orientation (32 B), its covariance (72), angular_velocity (24),
+    its covariance (72), linear_acceleration.
+    """
+    if len(first) < 16 or (not ros1 and first[1] != 1):
+        return None
+    chars = int(first[12:16].view("<u4")[0])
+    body = 16 + chars if ros1 else 4 + (12 + chars + 7) // 8 * 8
+    return 4, 12, body + 104, body + 200
+
+
+def _imu_row_matches(msg: Any, stamp: int, acc: np.ndarray, gyr: np.ndarray) -> bool:
+    la, av = msg.linear_acceleration, msg.angular_velocity
+    return (
+        stamp == _stamp_ns(msg, -1)
+        and acc.tolist() == [la.x, la.y, la.z]
+        and gyr.tolist() == [av.x, av.y, av.z]
+    )
+
+
+def imu_block(
+    raws: list[bytes], ros1: bool, reader: Any, msgtype: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps ns, acc, gyr) of serialized Imu messages.
+
+    Vectorised when all have one length and frame_id length and the first one parses the same
+    as rosbags' deserializer; otherwise each message is deserialized.
+    """
+    first = np.frombuffer(raws[0], np.uint8)
+    offsets = _imu_offsets(first, ros1) if msgtype == IMU else None
+    if offsets is not None and all(len(r) == len(first) for r in raws):
+        buf = np.frombuffer(b"".join(raws), np.uint8).reshape(len(raws), len(first))
+        stamp, strlen, gyr_at, acc_at = offsets
+        if acc_at + 24 <= buf.shape[1] and np.all(
+            buf[:, strlen : strlen + 4] == first[strlen : strlen + 4]
+        ):
+            secs = np.ascontiguousarray(buf[:, stamp : stamp + 8]).view("<u4").astype(np.int64)
+            stamps = secs[:, 0] * 1_000_000_000 + secs[:, 1]
+            gyr = np.ascontiguousarray(buf[:, gyr_at : gyr_at + 24]).view("<f8")
+            acc = np.ascontiguousarray(buf[:, acc_at : acc_at + 24]).view("<f8")
+            if all(
+                _imu_row_matches(reader.deserialize(raws[i], msgtype), stamps[i], acc[i], gyr[i])
+                for i in (0, len(raws) - 1)
+            ):
+                return stamps, acc, gyr
+    stamps = np.empty(len(raws), np.int64)
+    acc, gyr = np.empty((len(raws), 3)), np.empty((len(raws), 3))
+    for i, raw in enumerate(raws):
+        msg = reader.deserialize(raw, msgtype)
+        la, av = msg.linear_acceleration, msg.angular_velocity
+        stamps[i] = _stamp_ns(msg, 0)
+        acc[i] = (la.x, la.y, la.z)
+        gyr[i] = (av.x, av.y, av.z)
+    return stamps, acc, gyr
 
 
 class SequenceReader:
@@ -291,24 +354,26 @@ class SequenceReader:
         return conns
 
     # -- streaming ------------------------------------------------------------------------
-    def _raw(
+    def _raw_bytes(
         self, topic: str, start: float | None = None, stop: float | None = None
-    ) -> Iterator[tuple[int, Any]]:
-        """(record time ns, deserialized message), one at a time, in time order."""
+    ) -> Iterator[tuple[Any, int, bytes]]:
+        """(connection, record time ns, serialized message), in time order."""
         if self._reader is None:
             raise RuntimeError("SequenceReader is closed")
         conns = self._connections(topic)
         start_ns = None if start is None else int(round(start * 1e9))
         stop_ns = None if stop is None else int(round(stop * 1e9))
         with self._guard(f"cannot read {topic}"):
-            iterator = self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
-        while True:
-            with self._guard(f"cannot read {topic}"):
-                item = next(iterator, None)
-                if item is None:
-                    return
-                conn, t_ns, raw = item
-                msg = self._reader.deserialize(raw, conn.msgtype)
+            yield from self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+
+    def _raw(
+        self, topic: str, start: float | None = None, stop: float | None = None
+    ) -> Iterator[tuple[int, Any]]:
+        """(record time ns, deserialized message), one at a time, in time order."""
+        deserialize = self._reader.deserialize if self._reader is not None else None
+        for conn, t_ns, raw in self._raw_bytes(topic, start, stop):
+            with self._guard(f"cannot decode a {conn.msgtype} message of {topic}"):
+                msg = deserialize(raw, conn.msgtype)
             yield t_ns, msg
 
     def messages(
@@ -329,25 +394,44 @@ class SequenceReader:
             yield decode_pointcloud2(msg, self.sweep_period, source=f"{self.path}:{topic}")
 
     def imu(self, topic: str | None = None) -> ImuData:
-        """All IMU samples, sorted by header stamp, decoded into preallocated arrays."""
+        """All IMU samples, sorted by header stamp, decoded into preallocated arrays.
+
+        Blocks of raw messages are parsed with numpy at fixed offsets (``imu_block``), each
+        block checked against one deserialized message; a block that does not fit is
+        deserialized message by message.
+        """
         topic = topic or self.imu_topic
         if topic is None:
             log.warning("%s: no sensor_msgs/Imu topic; continuing without IMU", self.path)
             return ImuData.empty()
-        count = sum(c.msgcount for c in self._connections(topic))
-        t = np.empty(count, dtype=np.int64)
-        acc = np.empty((count, 3))
-        gyr = np.empty((count, 3))
+        capacity = sum(c.msgcount for c in self._connections(topic))
+        t = np.empty(capacity, dtype=np.int64)
+        acc = np.empty((capacity, 3))
+        gyr = np.empty((capacity, 3))
         n = 0
-        for t_ns, msg in self._raw(topic):
-            if n == count:  # the index undercounted; grow
-                t, acc, gyr = (np.resize(a, (2 * count + 1,) + a.shape[1:]) for a in (t, acc, gyr))
-                count = len(t)
-            la, av = msg.linear_acceleration, msg.angular_velocity
-            t[n] = _stamp_ns(msg, t_ns)
-            acc[n] = (la.x, la.y, la.z)
-            gyr[n] = (av.x, av.y, av.z)
-            n += 1
+        block: list[bytes] = []
+        msgtype = IMU
+
+        def flush() -> None:
+            nonlocal n, t, acc, gyr, capacity
+            if not block:
+                return
+            with self._guard(f"cannot decode a {msgtype} message of {topic}"):
+                parsed = imu_block(block, self.format == "ros1", self._reader, msgtype)
+            m = len(parsed[0])
+            if n + m > capacity:  # the index undercounted; grow
+                capacity = 2 * (n + m)
+                t, acc, gyr = (np.resize(a, (capacity,) + a.shape[1:]) for a in (t, acc, gyr))
+            t[n : n + m], acc[n : n + m], gyr[n : n + m] = parsed
+            n += m
+            block.clear()
+
+        for conn, _, raw in self._raw_bytes(topic):
+            msgtype = conn.msgtype
+            block.append(raw)
+            if len(block) == IMU_BLOCK:
+                flush()
+        flush()
         t, acc, gyr = t[:n], acc[:n], gyr[:n]
         if n > 1 and np.any(np.diff(t) < 0):
             log.warning("%s: %s stamps are not monotonic; sorting them", self.path, topic)

@@ -1,0 +1,136 @@
+"""Decoding throughput of SequenceReader for a 128-beam Ouster-like bag in each format.
+
+Synthesises ``--scans`` sweeps of 128 x 1024 points (ouster layout, 48 B/point, ~6.3 MB per
+message) plus 200 Hz IMU with ``BagWriter``, then times, per format:
+raw iteration (bag library only), ``scans()`` (deserialize + ``decode_pointcloud2``) and
+``imu()``, and measures the peak traced memory of ``scans()``. ``--write-docs`` replaces the
+results section of docs/readers.md.
+
+    .venv/bin/python benchmarks/bench_decode.py --scans 40 --write-docs
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import re
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+from paloc.io.bag_reader import SequenceReader
+from paloc.io.bag_writer import BagWriter
+from paloc.sim.point_layouts import pack_points
+
+ROWS, COLS, PERIOD, IMU_HZ = 128, 1024, 0.1, 200
+T0_NS = 1_700_000_000_000_000_000
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "readers.md"
+START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+
+
+def synth_sweep(index: int, rng: np.random.Generator) -> np.ndarray:
+    """An organized 128 x 1024 sweep of a room-sized scene with 3 % non-returns."""
+    az = np.pi - 2 * np.pi * np.arange(COLS) / COLS
+    el = np.deg2rad(np.linspace(22.5, -22.5, ROWS))[:, None]
+    r = rng.uniform(1.0, 40.0, (ROWS, COLS))
+    xyz = np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], -1)
+    xyz[rng.random((ROWS, COLS)) < 0.03] = np.nan
+    t_col = np.arange(COLS) / COLS * PERIOD
+    return pack_points("ouster", xyz, t_col, T0_NS * 1e-9 + index * PERIOD, intensity=r)
+
+
+def write_bag(path: Path, fmt: str, scans: int) -> None:
+    rng = np.random.default_rng(0)
+    n_imu = int(scans * PERIOD * IMU_HZ)
+    with BagWriter(path, fmt) as writer:
+        for i in range(scans):
+            cloud = synth_sweep(i, rng)
+            writer.write_pointcloud2("/os/points", T0_NS + i * 100_000_000, "os_lidar", cloud)
+        writer.write_imu_batch(
+            "/os/imu",
+            T0_NS + np.arange(n_imu) * (1_000_000_000 // IMU_HZ),
+            "os_imu",
+            rng.normal(0, 0.1, (n_imu, 3)) + [0, 0, 9.81],
+            rng.normal(0, 0.01, (n_imu, 3)),
+        )
+
+
+def measure(path: Path, fmt: str, scans: int) -> dict:
+    t = time.perf_counter()
+    write_bag(path, fmt, scans)
+    write_s = time.perf_counter() - t
+    with SequenceReader(path) as reader:
+        info = reader.info()
+        conns = [c for c in reader._reader.connections if c.topic == info.lidar_topic]
+        t = time.perf_counter()
+        nbytes = sum(len(raw) for _, _, raw in reader._reader.messages(connections=conns))
+        raw_s = time.perf_counter() - t
+
+        t = time.perf_counter()
+        points = sum(len(s) for s in reader.scans())
+        scan_s = time.perf_counter() - t
+
+        tracemalloc.start()
+        for _ in reader.scans(stop=info.start + 5 * PERIOD):
+            pass
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+
+        t = time.perf_counter()
+        imu = reader.imu()
+        imu_s = time.perf_counter() - t
+    return {
+        "format": fmt,
+        "MB": nbytes / 1e6,
+        "write_MBps": nbytes / 1e6 / write_s,
+        "raw_MBps": nbytes / 1e6 / raw_s,
+        "decode_MBps": nbytes / 1e6 / scan_s,
+        "scans_per_s": scans / scan_s,
+        "Mpts_per_s": points / 1e6 / scan_s,
+        "peak_MB": peak / 1e6,
+        "imu_per_s": len(imu) / imu_s,
+    }
+
+
+def table(rows: list[dict], scans: int) -> str:
+    head = (
+        f"{scans} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
+        f"{rows[0]['MB'] / scans:.1f} MB/scan), {int(scans * PERIOD * IMU_HZ)} IMU samples; "
+        f"Python {platform.python_version()}, {platform.machine()}, 1 process.\n\n"
+        "| format | bag MB | write MB/s | raw read MB/s | decode MB/s | scans/s | Mpoints/s "
+        "| peak MB (scans) | IMU msgs/s |\n|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = [
+        f"| {r['format']} | {r['MB']:.0f} | {r['write_MBps']:.0f} | {r['raw_MBps']:.0f} "
+        f"| {r['decode_MBps']:.0f} | {r['scans_per_s']:.1f} | {r['Mpts_per_s']:.1f} "
+        f"| {r['peak_MB']:.0f} | {r['imu_per_s']:.0f} |"
+        for r in rows
+    ]
+    return head + "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scans", type=int, default=40)
+    parser.add_argument("--formats", nargs="+", default=["ros1", "mcap", "sqlite"])
+    parser.add_argument("--write-docs", action="store_true")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for fmt in args.formats:
+            path = Path(tmp) / ("bench.bag" if fmt == "ros1" else f"bench_{fmt}")
+            rows.append(measure(path, fmt, args.scans))
+            print(rows[-1], flush=True)
+    text = table(rows, args.scans)
+    print(text)
+    if args.write_docs:
+        doc = DOCS.read_text()
+        block = f"{START}\n{text}{END}"
+        DOCS.write_text(re.sub(re.escape(START) + ".*?" + re.escape(END), block, doc, flags=re.S))
+
+
+if __name__ == "__main__":
+    main()
