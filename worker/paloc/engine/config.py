@@ -47,6 +47,7 @@ class OdometryConfig(_Strict):
     cloud_topic: str | None = None  # external: registered (body-frame) cloud topic
     sigma_rot: float = 0.002  # rad per frame, between-factor noise
     sigma_trans: float = 0.01  # m per frame
+    sigma_degenerate: float = 0.3  # per frame, along directions the scan cannot constrain
 
 
 class MapFactorConfig(_Strict):

@@ -105,16 +105,28 @@ class PalocGraph:
         odom_delta: np.ndarray,
         velocity_guess: np.ndarray,
         pim=None,
+        free_directions: np.ndarray | None = None,
     ) -> int:
-        """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given)."""
+        """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given).
+
+        ``free_directions`` (6, d): tangent directions in which this scan's geometry is
+        degenerate (from the map factor). The front end registered the same geometry, so its
+        relative pose is no better there: the odometry covariance is inflated along them by
+        ``odometry.sigma_degenerate`` and the IMU carries the state through.
+        """
         k = self.n
         oc = self.cfg.odometry
         self._insert(X(k), gtsam.Pose3(T_guess))
+        if free_directions is not None and free_directions.shape[1] and self.use_imu:
+            sig = np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3)
+            cov = np.diag(sig**2) + oc.sigma_degenerate**2 * free_directions @ free_directions.T
+            noise = gtsam.noiseModel.Gaussian.Covariance(cov)
+            self.stats.count("odometry_inflated")
+        else:
+            noise = _diag(oc.sigma_rot, oc.sigma_trans)
         self._add(
             "odometry",
-            gtsam.BetweenFactorPose3(
-                X(k - 1), X(k), gtsam.Pose3(odom_delta), _diag(oc.sigma_rot, oc.sigma_trans)
-            ),
+            gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(odom_delta), noise),
         )
         if self.use_imu:
             bias = self.bias(k - 1)

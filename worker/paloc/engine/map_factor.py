@@ -57,6 +57,7 @@ class MapMatch:
     residual: float  # weighted rms point-to-plane residual, m
     degeneracy: DegeneracyResult | None
     reason: str = ""
+    free_directions: np.ndarray | None = None  # (6, d) tangent directions the map leaves free
 
 
 def _se3_log(T: np.ndarray) -> np.ndarray:
@@ -145,13 +146,16 @@ class MapMatcher:
         if deg.kept_rank == 0:
             return self._skip(T_pred, inliers, fitness, "no well-conditioned direction")
         T_meas = T
+        free = None
         if mode == "partial":
             # keep the ICP correction only where the map constrains the pose
             xi = _se3_log(np.linalg.inv(T_pred) @ T)
             w_i, U = np.linalg.eigh(info)
-            strong = U[:, w_i > 1e-6 * w_i.max()]
+            strong_mask = w_i > 1e-6 * w_i.max()
+            strong = U[:, strong_mask]
+            free = U[:, ~strong_mask]
             T_meas = T_pred @ _se3_exp(strong @ (strong.T @ xi))
-        return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg)
+        return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg, free_directions=free)
 
     def _floor(self, info: np.ndarray) -> np.ndarray:
         """Cap the information with a model-error floor: Cov + diag(floor^2)."""

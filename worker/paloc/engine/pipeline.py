@@ -204,28 +204,30 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             delta = np.linalg.inv(odo_poses[-1]) @ step.T
             T_prev = graph.pose(k)
             T_guess = T_prev @ delta
+        t_map = time.perf_counter()
+        m = matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
+        ms_map = _ms(t_map)
+        t_graph = time.perf_counter()
+        if stamps:  # not the first frame
             dt = max(scan.stamp - stamps[-1], 1e-3)
             v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
             pim = None
             if use_imu:
                 pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
-            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim)
+            free = m.free_directions if m is not None else None
+            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, free)
             window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
             z = detect(cfg.zupt, window, delta)
             if z.stationary:
                 graph.add_zupt(k, z.acc_mean)
             row["stationary"] = int(z.stationary)
             row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
-        t_map = time.perf_counter()
-        if cfg.map_factor.enabled:
-            m = matcher.match(step.points, T_guess)
+        if m is not None:
             if m.mode != "skipped":
                 graph.add_map_factor(k, m.T, m.information)
             row.update(_map_row(m))
         else:
             row["map_mode"] = "disabled"
-        ms_map = _ms(t_map)
-        t_graph = time.perf_counter()
         graph.update()
         ms_graph = _ms(t_graph)
         row.update(
