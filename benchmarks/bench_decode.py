@@ -3,10 +3,10 @@
 Synthesises ``--scans`` sweeps of 128 x 1024 points (ouster layout, 48 B/point, ~6.3 MB per
 message) plus 200 Hz IMU with ``BagWriter``, then times, per format:
 raw iteration (bag library only), ``scans()`` (deserialize + ``decode_pointcloud2``) and
-``imu()``, and measures the peak traced memory of ``scans()``. ``--write-docs`` replaces the
-results section of docs/readers.md.
+``imu()`` (``--imu`` messages), and measures the peak traced memory of ``scans()``.
+``--write-docs`` replaces the results section of docs/readers.md.
 
-    .venv/bin/python benchmarks/bench_decode.py --scans 40 --write-docs
+    .venv/bin/python benchmarks/bench_decode.py --scans 40 --imu 24000 --write-docs
 """
 
 from __future__ import annotations
@@ -42,9 +42,8 @@ def synth_sweep(index: int, rng: np.random.Generator) -> np.ndarray:
     return pack_points("ouster", xyz, t_col, T0_NS * 1e-9 + index * PERIOD, intensity=r)
 
 
-def write_bag(path: Path, fmt: str, scans: int) -> None:
+def write_bag(path: Path, fmt: str, scans: int, n_imu: int) -> None:
     rng = np.random.default_rng(0)
-    n_imu = int(scans * PERIOD * IMU_HZ)
     with BagWriter(path, fmt) as writer:
         for i in range(scans):
             cloud = synth_sweep(i, rng)
@@ -58,9 +57,9 @@ def write_bag(path: Path, fmt: str, scans: int) -> None:
         )
 
 
-def measure(path: Path, fmt: str, scans: int) -> dict:
+def measure(path: Path, fmt: str, scans: int, n_imu: int) -> dict:
     t = time.perf_counter()
-    write_bag(path, fmt, scans)
+    write_bag(path, fmt, scans, n_imu)
     write_s = time.perf_counter() - t
     with SequenceReader(path) as reader:
         info = reader.info()
@@ -95,12 +94,13 @@ def measure(path: Path, fmt: str, scans: int) -> dict:
     }
 
 
-def table(rows: list[dict], scans: int) -> str:
+def table(rows: list[dict], scans: int, n_imu: int) -> str:
     head = (
         f"{scans} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
-        f"{rows[0]['MB'] / scans:.1f} MB/scan), {int(scans * PERIOD * IMU_HZ)} IMU samples; "
-        f"Python {platform.python_version()}, {platform.machine()}, 1 process.\n\n"
-        "| format | bag MB | write MB/s | raw read MB/s | decode MB/s | scans/s | Mpoints/s "
+        f"{rows[0]['MB'] / scans:.1f} MB/scan), {n_imu} IMU messages; Python "
+        f"{platform.python_version()}, {platform.machine()}, 1 process, bag in the page cache "
+        "(written just before).\n\n"
+        "| format | PointCloud2 MB | write MB/s | raw read MB/s | decode MB/s | scans/s | Mpoints/s "
         "| peak MB (scans) | IMU msgs/s |\n|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = [
@@ -115,6 +115,7 @@ def table(rows: list[dict], scans: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scans", type=int, default=40)
+    parser.add_argument("--imu", type=int, default=24000, help="IMU messages (200 Hz)")
     parser.add_argument("--formats", nargs="+", default=["ros1", "mcap", "sqlite"])
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
@@ -122,9 +123,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for fmt in args.formats:
             path = Path(tmp) / ("bench.bag" if fmt == "ros1" else f"bench_{fmt}")
-            rows.append(measure(path, fmt, args.scans))
+            rows.append(measure(path, fmt, args.scans, args.imu))
             print(rows[-1], flush=True)
-    text = table(rows, args.scans)
+    text = table(rows, args.scans, args.imu)
     print(text)
     if args.write_docs:
         doc = DOCS.read_text()

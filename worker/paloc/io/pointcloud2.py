@@ -249,9 +249,10 @@ def decode_pointcloud2(
         times = uniform_times(xyz, sweep_period or DEFAULT_SWEEP_PERIOD)
     else:
         times = relative_times(cloud[conv.field], conv, stamp_sec, stamp_ns)
-    xyz = xyz.reshape(-1, 3)
+    # one contiguous copy first: masks and boolean indexing are much faster than on strided views
+    xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
-    keep = np.isfinite(xyz).all(axis=1) & np.isfinite(times)
+    keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
     n_keep = int(np.count_nonzero(keep))
     all_kept = n_keep == keep.size
     flat = cloud.reshape(-1)
@@ -259,13 +260,13 @@ def decode_pointcloud2(
     def pick(a: np.ndarray) -> np.ndarray:
         return a if all_kept else a[keep]
 
-    points = np.ascontiguousarray(pick(xyz), dtype=xyz.dtype.newbyteorder("="))
+    points = pick(xyz)
     intensity = ring = None
     if "intensity" in names:
-        intensity = pick(flat["intensity"]).astype(np.float32)
+        intensity = pick(flat["intensity"].astype(np.float32))
     ring_name = next((n for n in RING_FIELD_NAMES if n in names), None)
     if ring_name is not None:
-        ring = pick(flat[ring_name]).astype(np.uint16)
+        ring = pick(flat[ring_name].astype(np.uint16))
     return Scan(
         stamp=stamp_sec + stamp_ns * 1e-9,
         points=points,
