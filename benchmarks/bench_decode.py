@@ -17,7 +17,9 @@ import re
 import tempfile
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,30 +59,32 @@ def write_bag(path: Path, fmt: str, scans: int, n_imu: int) -> None:
         )
 
 
-def measure(path: Path, fmt: str, scans: int, n_imu: int) -> dict:
+def best_of(repeat: int, func: Callable[[], Any]) -> tuple[float, Any]:
+    """Shortest wall time of ``repeat`` runs (the machine is shared) and the last result."""
+    times, result = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        result = func()
+        times.append(time.perf_counter() - t)
+    return min(times), result
+
+
+def measure(path: Path, fmt: str, scans: int, n_imu: int, repeat: int) -> dict:
     t = time.perf_counter()
     write_bag(path, fmt, scans, n_imu)
     write_s = time.perf_counter() - t
     with SequenceReader(path) as reader:
         info = reader.info()
-        conns = [c for c in reader._reader.connections if c.topic == info.lidar_topic]
-        t = time.perf_counter()
-        nbytes = sum(len(raw) for _, _, raw in reader._reader.messages(connections=conns))
-        raw_s = time.perf_counter() - t
-
-        t = time.perf_counter()
-        points = sum(len(s) for s in reader.scans())
-        scan_s = time.perf_counter() - t
+        topic = info.lidar_topic
+        raw_s, nbytes = best_of(repeat, lambda: sum(len(r) for _, _, r in reader._raw_bytes(topic)))
+        scan_s, points = best_of(repeat, lambda: sum(len(s) for s in reader.scans()))
+        imu_s, imu = best_of(repeat, reader.imu)
 
         tracemalloc.start()
         for _ in reader.scans(stop=info.start + 5 * PERIOD):
             pass
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-
-        t = time.perf_counter()
-        imu = reader.imu()
-        imu_s = time.perf_counter() - t
     return {
         "format": fmt,
         "MB": nbytes / 1e6,
@@ -94,14 +98,14 @@ def measure(path: Path, fmt: str, scans: int, n_imu: int) -> dict:
     }
 
 
-def table(rows: list[dict], scans: int, n_imu: int) -> str:
+def table(rows: list[dict], scans: int, n_imu: int, repeat: int) -> str:
     head = (
         f"{scans} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
         f"{rows[0]['MB'] / scans:.1f} MB/scan), {n_imu} IMU messages; Python "
         f"{platform.python_version()}, {platform.machine()}, 1 process, bag in the page cache "
-        "(written just before).\n\n"
-        "| format | PointCloud2 MB | write MB/s | raw read MB/s | decode MB/s | scans/s | Mpoints/s "
-        "| peak MB (scans) | IMU msgs/s |\n|---|---|---|---|---|---|---|---|---|\n"
+        f"(written just before), reads best of {repeat} on a shared 2-core machine.\n\n"
+        "| format | PointCloud2 MB | write MB/s | raw read MB/s | decode MB/s | scans/s "
+        "| Mpoints/s | peak MB (scans) | IMU msgs/s |\n|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = [
         f"| {r['format']} | {r['MB']:.0f} | {r['write_MBps']:.0f} | {r['raw_MBps']:.0f} "
@@ -116,6 +120,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scans", type=int, default=40)
     parser.add_argument("--imu", type=int, default=24000, help="IMU messages (200 Hz)")
+    parser.add_argument("--repeat", type=int, default=3, help="best of N timed reads")
     parser.add_argument("--formats", nargs="+", default=["ros1", "mcap", "sqlite"])
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
@@ -123,9 +128,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for fmt in args.formats:
             path = Path(tmp) / ("bench.bag" if fmt == "ros1" else f"bench_{fmt}")
-            rows.append(measure(path, fmt, args.scans, args.imu))
+            rows.append(measure(path, fmt, args.scans, args.imu, args.repeat))
             print(rows[-1], flush=True)
-    text = table(rows, args.scans, args.imu)
+    text = table(rows, args.scans, args.imu, args.repeat)
     print(text)
     if args.write_docs:
         doc = DOCS.read_text()
