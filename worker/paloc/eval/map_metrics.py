@@ -12,8 +12,8 @@ the point counts and N_corr = |{i : d_i ≤ icp_max_distance}|, for each thresho
 - Chamfer = mean_i d_i + mean_k g_k                 (no threshold, MapEval's "full CD")
 
 Nearest neighbours: scipy cKDTree, queried in the other tree's leaf order (spatially
-coherent, ~3x faster than random order) and bounded at icp_max_distance; the few points
-beyond it are re-queried unbounded so Chamfer stays exact.
+coherent, ~3x faster than random order) and bounded at the largest threshold; the points
+beyond it are re-queried unbounded, so every distance (and Chamfer) stays exact.
 """
 
 from __future__ import annotations
@@ -104,12 +104,18 @@ def _check_points(points: np.ndarray, name: str) -> np.ndarray:
 
 def _nn_distances(tree, queries: np.ndarray, order: np.ndarray, bound: float,
                   workers: int) -> np.ndarray:
-    """Exact NN distance of every query, in input order; ``order`` is a coherent query order."""
-    d = np.empty(len(queries))
-    d[order], _ = tree.query(queries[order], workers=workers, distance_upper_bound=bound)
-    far = ~np.isfinite(d)
+    """Exact NN distance of every query, in input order; ``order`` is a coherent query order.
+
+    First pass bounded at ``bound`` (the largest threshold: cheap, covers most points), then
+    the rest unbounded, so every distance is exact (Chamfer needs the far ones too).
+    """
+    q = queries[order]
+    d_sorted, _ = tree.query(q, workers=workers, distance_upper_bound=bound)
+    far = ~np.isfinite(d_sorted)
     if far.any():
-        d[far], _ = tree.query(queries[far], workers=workers)
+        d_sorted[far], _ = tree.query(q[far], workers=workers)
+    d = np.empty(len(queries))
+    d[order] = d_sorted
     return d
 
 
@@ -159,7 +165,7 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
     tree_est = cKDTree(est, balanced_tree=False, compact_nodes=False)
     timings["kdtree"] = time.perf_counter() - t1
     t1 = time.perf_counter()
-    bound = opts.icp_max_distance
+    bound = max(opts.thresholds) * (1 + 1e-9)
     d_est = _nn_distances(tree_ref, est, tree_est.indices, bound, opts.workers)
     d_ref = _nn_distances(tree_est, ref, tree_ref.indices, bound, opts.workers)
     timings["nn"] = time.perf_counter() - t1
