@@ -267,3 +267,33 @@ def test_imu_blocks_with_mixed_layouts_decode_exactly(tmp_path, fmt, monkeypatch
     np.testing.assert_array_equal(imu.acc, acc)
     np.testing.assert_array_equal(imu.gyr, gyr)
     np.testing.assert_allclose(imu.t - T0_NS * 1e-9, (stamps - T0_NS) * 1e-9, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("fmt", "compression"), [("ros1", "lz4"), ("ros1", "bz2"), ("mcap", "zstd"), ("sqlite", "zstd")]
+)
+def test_compressed_bags_decode_like_plain_ones(tmp_path, fmt, compression):
+    truth = [sweep("velodyne", i) for i in range(2)]
+    path = tmp_path / ("c.bag" if fmt == "ros1" else "c")
+    with BagWriter(path, fmt, compression=compression) as writer:
+        for cloud, stamp_ns, _, _ in truth:
+            writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+    with SequenceReader(path) as reader:
+        scans = list(reader.scans())
+    for scan, (cloud, _, xyz, _) in zip(scans, truth, strict=True):
+        finite = np.isfinite(xyz).all(axis=1)
+        np.testing.assert_array_equal(scan.points, xyz[finite].astype(np.float32))
+        np.testing.assert_array_equal(scan.times, cloud["time"][finite].astype(np.float64))
+    with pytest.raises(ConfigError, match="compression"):
+        BagWriter(tmp_path / "x.bag", compression="zstd")
+
+
+def test_directory_without_metadata_hints_at_the_storage_file(tmp_path, bags):
+    path, _ = bags["mcap"]
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "bare.mcap").write_bytes((path / f"{path.name}.mcap").read_bytes())
+    with pytest.raises(InputFileError, match="pass the storage file itself, e.g. bare.mcap"):
+        SequenceReader(bare)
+    with SequenceReader(bare / "bare.mcap") as reader:
+        assert reader.info().scan_count == 3

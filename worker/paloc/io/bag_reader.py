@@ -109,7 +109,9 @@ def bag_format(path: Path) -> str:
         raise InputFileError(path, "no such file or directory")
     if path.is_dir():
         if not (path / "metadata.yaml").is_file():
-            raise InputFileError(path, "directory is not a ROS2 bag (no metadata.yaml)")
+            inner = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
+            hint = f"; pass the storage file itself, e.g. {inner[0]}" if inner else ""
+            raise InputFileError(path, f"directory is not a ROS2 bag (no metadata.yaml){hint}")
         return "ros2-dir"
     fmt = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite"}.get(path.suffix.lower())
     if fmt is None:

@@ -52,11 +52,18 @@ class BagWriter:
     """Context manager: ``with BagWriter(path, "mcap") as w: w.write_imu(...)``.
 
     ``fmt`` is ``ros1``, ``mcap`` or ``sqlite`` (default: from the suffix). An existing
-    ``path`` is an error unless ``overwrite``. Stamps are int nanoseconds; each message is
+    ``path`` is an error unless ``overwrite``. ``compression``: ``lz4``/``bz2`` chunks for
+    ros1, ``zstd`` per message for ROS2. Stamps are int nanoseconds; each message is
     recorded at its header stamp.
     """
 
-    def __init__(self, path: str | Path, fmt: str | None = None, overwrite: bool = False):
+    def __init__(
+        self,
+        path: str | Path,
+        fmt: str | None = None,
+        overwrite: bool = False,
+        compression: str | None = None,
+    ):
         self.path = Path(path)
         self.fmt = fmt or format_of(self.path)
         if self.fmt not in FORMATS:
@@ -71,6 +78,12 @@ class BagWriter:
             else:
                 self.path.unlink()
         self.is_ros1 = self.fmt == "ros1"
+        allowed = ("lz4", "bz2") if self.is_ros1 else ("zstd",)
+        if compression is not None and compression not in allowed:
+            raise ConfigError(
+                "compression", f"{compression!r} is not one of {allowed} for {self.fmt} bags"
+            )
+        self.compression = compression
         self.typestore = get_typestore(Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE)
         self._serialize = (
             self.typestore.serialize_ros1 if self.is_ros1 else self.typestore.serialize_cdr
@@ -85,11 +98,15 @@ class BagWriter:
             from rosbags.rosbag1 import Writer
 
             self._writer = Writer(self.path)
+            if self.compression:
+                self._writer.set_compression(Writer.CompressionFormat[self.compression.upper()])
         else:
-            from rosbags.rosbag2 import StoragePlugin, Writer
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
             plugin = StoragePlugin.MCAP if self.fmt == "mcap" else StoragePlugin.SQLITE3
             self._writer = Writer(self.path, version=8, storage_plugin=plugin)
+            if self.compression:
+                self._writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
         self._writer.__enter__()
         return self
 
