@@ -13,6 +13,12 @@ def _fmt_rate(rate: float | None) -> str:
     return "-" if rate is None else f"{rate:.2f}"
 
 
+def _utc(stamp: float) -> str:
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(stamp, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
 def _print_bag(info: dict) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -20,7 +26,7 @@ def _print_bag(info: dict) -> None:
     console = Console()
     console.print(f"[bold]{info['path']}[/bold]  ({info['format']} bag)")
     console.print(
-        f"time span {info['start']:.3f} .. {info['end']:.3f} s  (duration {info['duration']:.2f} s)"
+        f"start {info['start']:.3f} s ({_utc(info['start'])}), duration {info['duration']:.2f} s"
     )
     topics = Table("topic", "type", "messages", "rate Hz", "use", title="topics")
     for t in info["topics"]:
