@@ -1,0 +1,229 @@
+"""Viewer scene and recording: built from a synthetic run directory written here, then the
+``.viser`` file is decoded and its nodes, animation and final state are checked."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from paloc.engine.outputs import DIAG_COLUMNS
+from paloc.errors import InputFileError
+from paloc.eval.trajectory import Trajectory
+from paloc.io.trajectory_io import write_tum
+
+PARTIAL = range(120, 170)  # a corridor along x: x unconstrained, the factor partial
+SKIPPED = range(200, 215)  # map factor dropped
+
+
+def _write_pcd(path: Path, points: np.ndarray) -> None:
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    assert o3d.io.write_point_cloud(str(path), cloud)
+
+
+def synthetic_map(spacing: float) -> np.ndarray:
+    """Ground 40 x 30 m and two long walls along x (the corridor at y = +-2)."""
+    g = np.arange(-20, 20, spacing)
+    gx, gy = np.meshgrid(g, np.arange(-15, 15, spacing))
+    ground = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    wx, wz = np.meshgrid(g, np.arange(0, 4, spacing))
+    walls = [np.column_stack([wx.ravel(), np.full(wx.size, y), wz.ravel()]) for y in (-2.5, 2.5)]
+    return np.vstack([ground, *walls])
+
+
+def write_run(root: Path, n: int = 300, spacing: float = 0.5) -> Path:
+    """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
+    map-factor frames, covariances, an assembled map with a growing offset, and run.json."""
+    run = root / "run"
+    run.mkdir(parents=True)
+    prior = synthetic_map(spacing)
+    _write_pcd(root / "prior.pcd", prior)
+    t = 100.0 + 0.1 * np.arange(n)
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pos = np.column_stack([12 * np.cos(a), 8 * np.sin(a), np.full(n, 1.0)])
+    yaw = a + np.pi / 2
+    quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)])
+    write_tum(run / "trajectory.tum", Trajectory(t, pos, quat))
+    drift = np.column_stack([0.004 * np.arange(n), np.zeros(n), 0.002 * np.arange(n)])
+    write_tum(run / "odometry.tum", Trajectory(t, pos + drift, quat))
+    np.save(run / "covariance.npy", np.tile(np.eye(6) * 1e-4, (n, 1, 1)))
+    rows = [{"frame": -1, "t": 99.95, "points": 3, "map_mode": "scan_skipped"}]
+    for k in range(n):
+        row = {"frame": k, "t": f"{t[k]:.9f}", "points": 14000, "map_mode": "full",
+               "s_x": 0.8, "s_y": 1.0, "s_z": 0.6, "flagged_axes": "", "kept_rank": 6}
+        if k in PARTIAL:
+            row.update(map_mode="partial", s_x=0.05, flagged_axes="x", kept_rank=5)
+        if k in SKIPPED:
+            row = {"frame": k, "t": f"{t[k]:.9f}", "points": 14000, "map_mode": "skipped",
+                   "map_reason": "few inliers"}
+        rows.append(row)
+    with open(run / "diagnostics.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    near = prior[np.linalg.norm(prior[:, :2], axis=1) < 14][::2]
+    offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
+    _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
+    (run / "run.json").write_text(json.dumps(
+        {"status": "finished", "map": str(root / "prior.pcd"), "frames": n}))
+    return run
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    return write_run(tmp_path_factory.mktemp("viewer"))
+
+
+@pytest.fixture(scope="module")
+def recording(run_dir, tmp_path_factory):
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.viser_file import read_viser
+
+    path = record_scene(run_dir, tmp_path_factory.mktemp("rec") / "scene.viser")
+    return path, read_viser(path)
+
+
+def test_load_run_matches_diagnostics_to_poses_by_frame(run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    assert len(run) == 300 and len(run.odometry) == 300
+    assert run.prior_map == run_dir.parent / "prior.pcd"
+    assert run.covariance.shape == (300, 6, 6)
+    modes = run.diagnostics.mode
+    assert (modes[list(PARTIAL)] == "partial").all() and (modes[list(SKIPPED)] == "skipped").all()
+    assert (modes == "full").sum() == 300 - len(PARTIAL) - len(SKIPPED)  # frame -1 row ignored
+    assert np.isnan(run.diagnostics.ratios[list(SKIPPED)]).all()
+    assert run.diagnostics.ratios[130].tolist() == [0.05, 1.0, 0.6]
+    assert run.diagnostics.flagged[130] == "x"
+
+
+def test_load_run_errors_name_the_file(tmp_path, run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    with pytest.raises(InputFileError, match="trajectory.tum"):
+        load_run(tmp_path)
+    with pytest.raises(InputFileError, match="nowhere.pcd: prior map not found"):
+        load_run(run_dir, tmp_path / "nowhere.pcd")
+
+
+def test_recording_has_every_layer(recording):
+    path, rec = recording
+    assert path.name == "scene.viser" and path.stat().st_size > 10_000
+    assert rec.version == "1.1.1"
+    clouds = set(rec.nodes("PointCloudMessage"))
+    assert {"/prior_map", "/assembled_map", "/map_factor/full", "/map_factor/partial",
+            "/map_factor/skipped"} <= clouds
+    lines = rec.nodes("LineSegmentsMessage")
+    assert "/odometry" in lines
+    assert sum(name.startswith("/trajectory/step_") for name in lines) == 100
+    assert rec.nodes("BatchedAxesMessage") == ["/poses"]
+    assert rec.nodes("BatchedMeshesMessage") == ["/degeneracy"]
+    assert "/body" in rec.nodes("FrameMessage")
+
+
+def test_recording_animates_to_the_last_pose(recording, run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    _, rec = recording
+    assert 29.0 < rec.duration < 31.0  # 300 poses at 10 Hz play in real time (+0.5 s hold)
+    anim = rec.after(0.0)
+    assert 200 <= len(anim) <= 300  # bounded: one visibility + body position/orientation per step
+    visible: dict[str, bool] = {}
+    body = None
+    for _, m in rec.messages:  # replay like the client: the last state wins
+        if m["type"] == "SetSceneNodeVisibilityMessage":
+            visible[m["name"]] = m["visible"]
+        if m["type"] == "SetPositionMessage" and m["name"] == "/body":
+            body = m["position"]
+    steps = [name for name in visible if name.startswith("/trajectory/step_")]
+    assert len(steps) == 100 and all(visible[name] for name in steps)
+    last = load_run(run_dir).trajectory.positions[-1]
+    np.testing.assert_allclose(body, last, atol=1e-6)
+    times = [t for t, _ in rec.messages]
+    assert times == sorted(times) and times[-1] < rec.duration
+
+
+def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    path = record_scene(run_dir, tmp_path / "small.viser",
+                        options=SceneOptions(max_map_points=2000, max_steps=10))
+    rec = read_viser(path)
+    prior = next(m for _, m in rec.messages if m.get("name") == "/prior_map"
+                 and m["type"] == "PointCloudMessage")
+    assert prior["props"]["precision"] == "float32"
+    n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
+    assert 500 < n_points <= 2000
+    assert len(rec.after(0.0)) <= 30
+
+
+def test_recording_is_deterministic(run_dir, recording, tmp_path):
+    from paloc.viewer.recording import record_scene
+
+    again = record_scene(run_dir, tmp_path / "again.viser")
+    assert again.read_bytes() == recording[0].read_bytes()
+
+
+def test_ellipsoids_are_flat_along_the_flagged_axis(run_dir):
+    from paloc.viewer.ellipsoids import degeneracy_ellipsoids
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    ell = degeneracy_ellipsoids(run, radius=1.0, max_count=1000)
+    assert len(ell) == 300 - len(SKIPPED)  # skipped frames have no analysis
+    assert not np.isin(ell.index, list(SKIPPED)).any()
+    partial = np.isin(ell.index, list(PARTIAL))
+    np.testing.assert_allclose(ell.scales[partial], [[0.08, 1.0, 0.6]] * partial.sum())
+    np.testing.assert_allclose(ell.scales[~partial], [[0.8, 1.0, 0.6]] * (~partial).sum())
+    assert (ell.colors[partial] != ell.colors[~partial][0]).any(axis=1).all()
+    np.testing.assert_allclose(ell.wxyzs, run.trajectory.quaternions_wxyz[ell.index])
+    assert len(degeneracy_ellipsoids(run, radius=1.0, max_count=50)) == 50
+
+
+def test_error_colors_go_from_blue_on_the_map_to_red_off_it():
+    from paloc.viewer.error_colors import distances_to, error_colors
+
+    ref = synthetic_map(0.25)
+    pts = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.1], [1.0, 1.0, 0.5]])
+    np.testing.assert_allclose(distances_to(ref, pts, 0.2), [0.0, 0.1, 0.2], atol=1e-9)
+    rgb = error_colors(ref, pts, 0.2).astype(int)
+    assert rgb[0, 2] > 100 and rgb[0, 0] == 0  # blue
+    assert rgb[2, 0] > 100 and rgb[2, 2] == 0  # red
+    assert rgb[1, 1] > 200  # mid-range is green-ish on jet
+
+
+def test_bounded_downsample_keeps_the_bound():
+    from paloc.viewer.downsample import bounded_downsample
+
+    pts = synthetic_map(0.05)  # ~0.5 M points
+    out, voxel = bounded_downsample(pts, 20_000)
+    assert 5_000 < len(out) <= 20_000 and voxel > 0.05
+    same, voxel0 = bounded_downsample(pts[:100], 20_000)
+    assert same is not None and len(same) == 100 and voxel0 == 0.0
+
+
+def test_client_dir_holds_the_prebuilt_viewer():
+    from paloc.viewer.client import client_dir, playback_url
+
+    index = client_dir() / "index.html"
+    assert index.stat().st_size > 100_000
+    assert b"<html" in index.read_bytes()[:2000].lower()
+    assert playback_url("/viewer/", "/api/runs/7/scene.viser") == (
+        "/viewer/index.html?playbackPath=/api/runs/7/scene.viser")
+
+
+def test_read_viser_rejects_other_files(tmp_path):
+    from paloc.viewer.viser_file import read_viser
+
+    bad = tmp_path / "x.viser"
+    bad.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00not zstd at all")
+    with pytest.raises(InputFileError, match="x.viser"):
+        read_viser(bad)

@@ -1,0 +1,61 @@
+"""``paloc view``: look at a run in 3D before trusting it, live or as a ``.viser`` recording."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def view(
+    run_dir: Annotated[Path, typer.Argument(help="Run output directory (has trajectory.tum).")],
+    map_path: Annotated[
+        Path | None, typer.Option("--map", help="Prior map; default: the map in run.json.")
+    ] = None,
+    host: Annotated[str, typer.Option(help="Address the live server listens on.")] = "127.0.0.1",
+    port: Annotated[
+        int, typer.Option(help="Live server port (0: any free port; busy: the next one).")
+    ] = 8080,
+    record: Annotated[
+        Path | None,
+        typer.Option("--record", help="Write a .viser recording here instead of serving."),
+    ] = None,
+    max_map_points: Annotated[int, typer.Option(help="Prior map points to show.")] = 300_000,
+    steps: Annotated[int, typer.Option(help="Animation steps in a recording.")] = 100,
+) -> None:
+    """Show the prior map, trajectory vs odometry, map-factor modes, degeneracy ellipsoids and
+    the error-coloured assembled map in a viser 3D viewer."""
+    import logging
+
+    from paloc.viewer.recording import load_prior, record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+
+    logging.getLogger("websockets").setLevel(logging.WARNING)
+    run = load_run(run_dir, map_path)
+    for warning in run.warnings:
+        typer.echo(f"warning: {warning}", err=True)
+    options = SceneOptions(max_map_points=max_map_points, max_steps=steps)
+    prior = load_prior(run)
+    if record is not None:
+        info = record_run(run, record, options, prior_points=prior)
+        typer.echo(
+            f"wrote {info.path} ({info.bytes / 1e6:.2f} MB, {info.duration:.1f} s playback, "
+            f"{info.stats.steps} steps, {info.seconds:.2f} s)"
+        )
+        return
+
+    from paloc.viewer.live import LiveViewer
+
+    viewer = LiveViewer(run, host, port, options, prior)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    typer.echo(f"viewer: http://{shown}:{viewer.port}/  (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.stop()

@@ -1,0 +1,31 @@
+"""Downsample a cloud to at most a given number of points, so a scene file stays a few MB
+whatever the size of the survey map.
+
+The voxel is grown, not guessed once: on surfaces the point count falls roughly with the
+square of the voxel size, so each pass scales the voxel by sqrt(count / target) and runs on
+the previous (smaller) result, which converges in one or two passes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.io.map_loader import voxel_downsample
+
+
+def bounded_downsample(
+    points: np.ndarray, max_points: int, voxel: float = 0.05, max_passes: int = 6
+) -> tuple[np.ndarray, float]:
+    """(points with len <= ``max_points``, voxel used; 0.0 if no downsampling was needed)."""
+    if max_points <= 0:
+        raise ValueError(f"max_points must be positive, got {max_points}")
+    if len(points) <= max_points:
+        return points, 0.0
+    out = points
+    for _ in range(max_passes):
+        out = voxel_downsample(out, voxel)
+        if len(out) <= max_points:
+            return out, voxel
+        voxel *= 1.05 * float(np.sqrt(len(out) / max_points))
+    stride = int(np.ceil(len(out) / max_points))  # degenerate shapes (a line of points)
+    return out[::stride], voxel

@@ -1,0 +1,34 @@
+"""Colour the assembled map by its distance to the prior map (the paper's Fig. 6 view):
+blue where the run's map lies on the prior map, red where it is ``clip`` metres or more off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def distances_to(reference: np.ndarray, points: np.ndarray, clip: float) -> np.ndarray:
+    """Nearest-neighbour distance of each point to ``reference``, capped at ``clip`` (m).
+
+    The cap bounds the KD-tree search, which is what keeps this fast on large maps.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(reference, balanced_tree=False, compact_nodes=False)
+    d, _ = tree.query(points, k=1, distance_upper_bound=clip, workers=-1)
+    return np.minimum(d, clip)
+
+
+def jet(values: np.ndarray) -> np.ndarray:
+    """(N,) in [0, 1] -> (N, 3) uint8 on matplotlib's jet colormap."""
+    from matplotlib import colormaps
+
+    rgb = colormaps["jet"](np.clip(values, 0.0, 1.0))[:, :3]
+    return (rgb * 255).round().astype(np.uint8)
+
+
+def error_colors(reference: np.ndarray, points: np.ndarray, clip: float) -> np.ndarray:
+    """(N, 3) uint8 colours of ``points`` by distance to ``reference`` (0 blue .. clip red)."""
+    if clip <= 0:
+        raise ValueError(f"clip must be positive, got {clip}")
+    return jet(distances_to(reference, points, clip) / clip)

@@ -1,0 +1,149 @@
+"""Read the files of a finished run directory into arrays the scene builder can use directly.
+
+Diagnostics rows are matched to poses by their ``frame`` column (the graph index), not by row
+order, because scans dropped for too few points appear in the CSV with frame -1 and no pose.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from paloc.errors import InputFileError
+from paloc.eval.trajectory import Trajectory
+
+MAP_MODES = ("full", "partial", "skipped")
+
+
+@dataclass
+class Diagnostics:
+    """Per-pose map-factor diagnostics, one entry per trajectory pose (index = graph frame)."""
+
+    mode: np.ndarray  # (N,) str: full / partial / skipped / disabled / "" (no row)
+    ratios: np.ndarray  # (N, 3) s_x, s_y, s_z in [0, 1]; NaN where no degeneracy analysis ran
+    flagged: np.ndarray  # (N,) str: the flagged translation axes, e.g. "x" or "xz"
+
+    @classmethod
+    def empty(cls, n: int) -> Diagnostics:
+        return cls(np.full(n, "", dtype=object), np.full((n, 3), np.nan), np.full(n, "", object))
+
+
+@dataclass
+class RunOutputs:
+    run_dir: Path
+    trajectory: Trajectory
+    odometry: Trajectory | None
+    covariance: np.ndarray | None  # (N, 6, 6) [rot, trans]
+    diagnostics: Diagnostics
+    assembled_map: np.ndarray | None  # (M, 3) float64
+    prior_map: Path | None
+    run_info: dict
+    warnings: list[str]
+
+    def __len__(self) -> int:
+        return len(self.trajectory)
+
+
+def _float(text: str | None) -> float:
+    try:
+        return float(text) if text not in (None, "") else np.nan
+    except ValueError:
+        return np.nan
+
+
+def read_diagnostics(path: Path, n: int) -> Diagnostics:
+    """Diagnostics CSV -> per-pose arrays of length ``n`` (poses without a row stay empty)."""
+    diag = Diagnostics.empty(n)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise InputFileError(path, f"cannot read diagnostics: {error}") from error
+    if rows and not {"frame", "map_mode"} <= set(rows[0]):
+        raise InputFileError(path, "diagnostics CSV has no 'frame'/'map_mode' columns")
+    for line, row in enumerate(rows, start=2):
+        try:
+            k = int(row["frame"])
+        except (TypeError, ValueError):
+            raise InputFileError(
+                path, f"line {line}: frame {row['frame']!r} is not an integer"
+            ) from None
+        if not 0 <= k < n:
+            continue  # scan_skipped rows (frame -1) have no pose
+        diag.mode[k] = row.get("map_mode") or ""
+        diag.ratios[k] = [_float(row.get(f"s_{a}")) for a in "xyz"]
+        diag.flagged[k] = row.get("flagged_axes") or ""
+    return diag
+
+
+def _read_points(path: Path) -> np.ndarray:
+    from paloc.io.map_loader import load_map
+
+    return load_map(path).points
+
+
+def load_run(run_dir: str | Path, map_path: str | Path | None = None) -> RunOutputs:
+    """Everything the viewer shows from ``run_dir``; only ``trajectory.tum`` is required.
+
+    The prior map is ``map_path`` if given, else the ``map`` recorded in ``run.json``; it is
+    returned as a path (not loaded) so the caller decides the resolution.
+    """
+    from paloc.io.trajectory_io import read_tum
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputFileError(run_dir, "not a run directory")
+    traj_path = run_dir / "trajectory.tum"
+    if not traj_path.is_file():
+        raise InputFileError(traj_path, "missing: the run has no trajectory (unfinished?)")
+    trajectory = read_tum(traj_path)
+    if len(trajectory) < 2:
+        raise InputFileError(traj_path, f"{len(trajectory)} pose(s); the viewer needs at least 2")
+    n = len(trajectory)
+
+    run_info: dict = {}
+    info_path = run_dir / "run.json"
+    if info_path.is_file():
+        try:
+            run_info = json.loads(info_path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise InputFileError(info_path, f"not valid JSON ({error})") from error
+
+    odo_path = run_dir / "odometry.tum"
+    odometry = read_tum(odo_path) if odo_path.is_file() else None
+
+    covariance = None
+    cov_path = run_dir / "covariance.npy"
+    if cov_path.is_file():
+        covariance = np.load(cov_path)
+        if covariance.shape != (n, 6, 6):
+            raise InputFileError(cov_path, f"shape {covariance.shape}, expected ({n}, 6, 6)")
+
+    diag_path = run_dir / "diagnostics.csv"
+    diagnostics = read_diagnostics(diag_path, n) if diag_path.is_file() else Diagnostics.empty(n)
+
+    map_file = run_dir / "map.pcd"
+    assembled = _read_points(map_file) if map_file.is_file() else None
+
+    warnings: list[str] = []
+    prior: Path | None = None
+    if map_path is not None:
+        prior = Path(map_path)
+        if not prior.is_file():
+            raise InputFileError(prior, "prior map not found")
+    elif run_info.get("map"):
+        recorded = Path(run_info["map"])
+        if recorded.is_file():
+            prior = recorded
+        else:  # the run is still worth viewing without it
+            warnings.append(f"prior map {recorded} (from run.json) not found; pass --map")
+    else:
+        warnings.append("no prior map: run.json does not name one; pass --map")
+    return RunOutputs(
+        run_dir, trajectory, odometry, covariance, diagnostics, assembled, prior, run_info,
+        warnings,
+    )

@@ -1,0 +1,187 @@
+"""Build the 3D scene of a run in a viser server, and move it through time.
+
+The same scene serves the recording (``recording.py``, played back with viser's timeline) and
+the live server (``live.py``, driven by a frame slider). Time is shown by a moving body frame
+and a growing trajectory; the trajectory is split into one line-segment node per animation
+step, all sent once up front, so advancing a step is a visibility toggle of one node instead of
+re-sending the whole polyline: the file then grows linearly, not quadratically, with the steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from paloc.viewer import palette
+from paloc.viewer.downsample import bounded_downsample
+from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
+from paloc.viewer.error_colors import error_colors
+from paloc.viewer.run_outputs import MAP_MODES, RunOutputs
+
+
+@dataclass
+class SceneOptions:
+    max_map_points: int = 300_000  # prior map, after bounded voxel downsampling
+    max_assembled_points: int = 200_000  # error-coloured assembled map
+    error_clip: float = 0.2  # m; distance shown as full red
+    max_steps: int = 100  # animation steps (trajectory chunks); 3 messages per step
+    max_axes: int = 150  # coordinate frames along the trajectory
+    max_ellipsoids: int = 150
+    line_px: float = 3.0  # trajectory thickness in screen pixels
+
+
+@dataclass
+class SceneStats:
+    prior_points: int = 0
+    prior_voxel: float = 0.0
+    assembled_points: int = 0
+    axes: int = 0
+    ellipsoids: int = 0
+    steps: int = 0
+    mode_counts: dict[str, int] = field(default_factory=dict)
+
+
+def polyline(points: np.ndarray) -> np.ndarray:
+    """(N, 3) vertices -> (N-1, 2, 3) float32 segments for ``add_line_segments``."""
+    p = np.asarray(points, dtype=np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def step_frames(n: int, max_steps: int) -> np.ndarray:
+    """Pose indices where animation steps end, 0 first and n-1 last (at most max_steps + 1)."""
+    return np.unique(np.linspace(0, n - 1, max(1, min(max_steps, n - 1)) + 1).round().astype(int))
+
+
+def scene_unit(positions: np.ndarray) -> float:
+    """A length (m) for marker sizes: about 1 % of the trajectory's extent."""
+    diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
+    return float(np.clip(diag / 100.0, 0.05, 2.0))
+
+
+class RunScene:
+    """Scene nodes of one run inside ``server``; ``show_until(k)`` moves it to pose ``k``."""
+
+    def __init__(
+        self,
+        server,
+        run: RunOutputs,
+        options: SceneOptions | None = None,
+        prior_points: np.ndarray | None = None,
+    ):
+        self.run = run
+        self.options = opt = options or SceneOptions()
+        self.stats = SceneStats()
+        self.layers: dict[str, list] = {}  # GUI label -> node handles, for visibility toggles
+        self._scene = scene = server.scene
+        traj = run.trajectory
+        self.n = n = len(traj)
+        self.unit = unit = scene_unit(traj.positions)
+        self._set_camera(server, traj.positions)
+
+        if prior_points is not None:
+            pts, voxel = bounded_downsample(prior_points, opt.max_map_points)
+            self.stats.prior_points, self.stats.prior_voxel = len(pts), voxel
+            self._layer("Prior map", scene.add_point_cloud(
+                "/prior_map", pts, palette.PRIOR_MAP, point_size=max(voxel, 0.04),
+                precision="float32",
+            ))
+        if run.assembled_map is not None and len(run.assembled_map):
+            pts, voxel = bounded_downsample(run.assembled_map, opt.max_assembled_points)
+            if prior_points is not None:
+                colors = error_colors(prior_points, pts, opt.error_clip)
+            else:
+                colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
+            self.stats.assembled_points = len(pts)
+            self._layer("Assembled map (error)", scene.add_point_cloud(
+                "/assembled_map", pts, colors, point_size=max(voxel, 0.05), precision="float32"
+            ))
+
+        if run.odometry is not None and len(run.odometry) > 1:
+            self._layer("Odometry", scene.add_line_segments(
+                "/odometry", polyline(run.odometry.positions), palette.ODOMETRY,
+                thickness=opt.line_px, thickness_units="screen",
+            ))
+        self._add_mode_markers(scene, unit)
+
+        axes = evenly(np.arange(n), opt.max_axes)
+        self.stats.axes = len(axes)
+        self._layer("Pose frames", scene.add_batched_axes(
+            "/poses", traj.quaternions_wxyz[axes], traj.positions[axes],
+            axes_length=1.5 * unit, axes_radius=0.1 * unit,
+        ))
+        ell = degeneracy_ellipsoids(run, radius=2.0 * unit, max_count=opt.max_ellipsoids)
+        self.stats.ellipsoids = len(ell)
+        if len(ell):
+            vertices, faces = icosphere(2)
+            self._layer("Degeneracy ellipsoids", scene.add_batched_meshes_simple(
+                "/degeneracy", vertices, faces, ell.wxyzs, ell.positions,
+                batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.6,
+            ))
+
+        # growing trajectory: one hidden node per step; the tail covers poses between steps
+        self.frames = step_frames(n, opt.max_steps)
+        self.stats.steps = len(self.frames) - 1
+        segments = polyline(traj.positions)
+        self._chunks = [
+            scene.add_line_segments(
+                f"/trajectory/step_{i:03d}", segments[a:b], palette.TRAJECTORY,
+                thickness=opt.line_px, thickness_units="screen", visible=False,
+            )
+            for i, (a, b) in enumerate(zip(self.frames[:-1], self.frames[1:], strict=True))
+        ]
+        self._segments = segments
+        self._tail = None
+        self.body = scene.add_frame(
+            "/body", axes_length=4.0 * unit, axes_radius=0.25 * unit, origin_radius=0.5 * unit,
+            position=traj.positions[0], wxyz=traj.quaternions_wxyz[0],
+        )
+        self.k = 0
+
+    def _layer(self, label: str, handle) -> None:
+        self.layers.setdefault(label, []).append(handle)
+
+    def _set_camera(self, server, positions: np.ndarray) -> None:
+        """Look at the trajectory from above and behind its start, the whole path in view."""
+        centre = positions.mean(axis=0)
+        diag = max(float(np.linalg.norm(np.ptp(positions, axis=0))), 2.0)
+        server.initial_camera.look_at = tuple(centre)
+        server.initial_camera.position = tuple(centre + diag * np.array([-0.45, -0.75, 0.7]))
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def _add_mode_markers(self, scene, unit: float) -> None:
+        modes = self.run.diagnostics.mode
+        for mode in MAP_MODES:
+            idx = np.flatnonzero(modes == mode)
+            self.stats.mode_counts[mode] = len(idx)
+            if len(idx):
+                self._layer(f"Map factor: {mode}", scene.add_point_cloud(
+                    f"/map_factor/{mode}", self.run.trajectory.positions[idx],
+                    palette.MODE[mode], point_size=(0.6 if mode == "full" else 1.2) * unit,
+                    point_shape="circle", precision="float32",
+                ))
+
+    def show_until(self, k: int) -> None:
+        """Body frame at pose ``k``, trajectory drawn up to it. Unchanged nodes send nothing."""
+        k = int(np.clip(k, 0, self.n - 1))
+        done = int(np.searchsorted(self.frames, k, side="right")) - 1  # steps fully drawn
+        for i, chunk in enumerate(self._chunks):
+            visible = i < done
+            if chunk.visible != visible:
+                chunk.visible = visible
+        start = int(self.frames[max(done, 0)])
+        if k > start:
+            if self._tail is None:
+                self._tail = self._scene.add_line_segments(
+                    "/trajectory/tail", self._segments[start:k], palette.TRAJECTORY,
+                    thickness=self.options.line_px, thickness_units="screen",
+                )
+            else:
+                self._tail.points = self._segments[start:k]
+                self._tail.visible = True
+        elif self._tail is not None and self._tail.visible:
+            self._tail.visible = False
+        traj = self.run.trajectory
+        self.body.position = traj.positions[k]
+        self.body.wxyz = traj.quaternions_wxyz[k]
+        self.k = k

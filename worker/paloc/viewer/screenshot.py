@@ -1,0 +1,123 @@
+"""Screenshot a viewer page in headless Chromium over the DevTools protocol.
+
+Chromium's own ``--screenshot`` flag waits for the page to go idle, which an animated playback
+never does (it hangs), so the page is driven over CDP instead: navigate, wait until the WebGL
+canvas exists plus a settle time for the software renderer, capture. Uses the websockets client
+that viser already depends on; no browser download.
+"""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import shutil
+import subprocess
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+FLAGS = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--hide-scrollbars",
+)
+
+
+def find_chromium() -> str | None:
+    for name in ("/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+class _Cdp:
+    """Blocking request/response over one page's DevTools websocket (events are skipped)."""
+
+    def __init__(self, ws_url: str):
+        from websockets.sync.client import connect
+
+        self.ws = connect(ws_url, max_size=None)
+        self._ids = itertools.count(1)
+
+    def call(self, method: str, timeout: float = 30.0, **params) -> dict:
+        msg_id = next(self._ids)
+        self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
+        deadline = time.monotonic() + timeout
+        while True:
+            reply = json.loads(self.ws.recv(timeout=max(deadline - time.monotonic(), 0.01)))
+            if reply.get("id") == msg_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply.get("result", {})
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+def _devtools_port(profile: Path, proc: subprocess.Popen, timeout: float) -> int:
+    marker = profile / "DevToolsActivePort"
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"chromium exited with code {proc.returncode}")
+        if marker.is_file() and marker.read_text().strip():
+            return int(marker.read_text().split()[0])
+        time.sleep(0.1)
+    raise TimeoutError("chromium did not open its DevTools port")
+
+
+def screenshot(
+    url: str,
+    out_path: str | Path,
+    width: int = 1280,
+    height: int = 800,
+    settle: float = 6.0,
+    timeout: float = 60.0,
+    chromium: str | None = None,
+) -> Path:
+    """PNG of ``url`` after the page's canvas appeared and ``settle`` seconds passed."""
+    chromium = chromium or find_chromium()
+    if chromium is None:
+        raise FileNotFoundError("no chromium found (apt-get install chromium)")
+    out_path = Path(out_path)
+    with tempfile.TemporaryDirectory(prefix="paloc-chromium-") as profile:
+        cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
+               "--remote-debugging-port=0", "about:blank"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            port = _devtools_port(Path(profile), proc, timeout)
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+                pages = [t for t in json.load(r) if t.get("type") == "page"]
+            cdp = _Cdp(pages[0]["webSocketDebuggerUrl"])
+            try:
+                cdp.call("Page.navigate", url=url)
+                deadline = time.monotonic() + timeout
+                check = "document.querySelector('canvas') !== null"
+                while not cdp.call("Runtime.evaluate", expression=check)["result"].get("value"):
+                    if time.monotonic() > deadline:
+                        raise TimeoutError(f"no canvas on {url} after {timeout:.0f} s")
+                    time.sleep(0.25)
+                time.sleep(settle)
+                png = cdp.call("Page.captureScreenshot", format="png", timeout=timeout)["data"]
+            finally:
+                cdp.close()
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_bytes(base64.b64decode(png))
+    return out_path
