@@ -136,3 +136,28 @@ def test_rpe_metres_on_stationary_stretches_matches_evo() -> None:
                       delta_unit=Unit.meters, all_pairs=all_pairs, pairs_from_reference=True)
         assert len(ours.error) == len(res.np_arrays["error_array"]) > 5
         assert_stats(ours.stats, res.stats)
+
+
+@pytest.mark.parametrize("align", ["none", "se3", "sim3", "origin"])
+def test_full_pipeline_matches_evo(align: str) -> None:
+    """evaluate_trajectories (offset, association, first-N alignment, APE, RPE in metres)
+    against the same chain in evo."""
+    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+
+    ref, est = make_pair(11)
+    n_align = 40 if align in ("se3", "sim3") else None
+    opts = TrajectoryEvalOptions(align=align, n_align=n_align, t_max_diff=0.02, t_offset=0.007,
+                                 rpe_deltas=(2.0,), rpe_unit="m", rpe_all_pairs=True)
+    ev = evaluate_trajectories(ref, est, opts)
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=0.02, offset_2=0.007)
+    kw = {"align": align in ("se3", "sim3"), "correct_scale": align == "sim3",
+          "n_to_align": n_align or -1, "align_origin": align == "origin"}
+    for rel, evo_rel in (("translation", PR.translation_part),
+                         ("rotation_angle_deg", PR.rotation_angle_deg)):
+        res = evo_ape(copy.deepcopy(r), copy.deepcopy(e), evo_rel, **kw)
+        assert_stats(ev.ape[rel].stats, res.stats)
+        res = evo_rpe(copy.deepcopy(r), copy.deepcopy(e), evo_rel, delta=2.0,
+                      delta_unit=Unit.meters, all_pairs=True, **kw)
+        assert_stats(ev.rpe[rel][0].stats, res.stats)
+    assert ev.association.n_matched == r.num_poses
+    assert ev.alignment.n_used == (n_align or (1 if align == "origin" else 0))
