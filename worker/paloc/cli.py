@@ -44,6 +44,7 @@ app.command("serve")(__import__("paloc.commands.serve", fromlist=["x"]).serve)
 app.command("worker")(__import__("paloc.commands.worker", fromlist=["x"]).worker)
 app.command("submit")(__import__("paloc.commands.submit", fromlist=["x"]).submit)
 app.command("score")(__import__("paloc.commands.score", fromlist=["x"]).score)
+app.command("simulate")(__import__("paloc.commands.simulate", fromlist=["x"]).simulate)
 app.command("view")(__import__("paloc.commands.view", fromlist=["x"]).view)
 app.add_typer(__import__("paloc.commands.admin", fromlist=["x"]).app, name="admin")
 
