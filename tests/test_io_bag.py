@@ -97,8 +97,10 @@ def test_layout_round_trip_in_all_formats(tmp_path, layout, caplog):
         for a, b in zip(decoded["ros1"], decoded[other], strict=True):
             np.testing.assert_array_equal(a.points, b.points)
             np.testing.assert_array_equal(a.times, b.times)
-    if layout == "notime":
-        assert any("no per-point time" in r.message for r in caplog.records)
+    if layout == "notime":  # one warning per stream, naming the bag and topic
+        warnings = [r.message for r in caplog.records if "no per-point time" in r.message]
+        assert len(warnings) == len(FORMATS)
+        assert all(":/points" in w for w in warnings)
 
 
 @pytest.mark.parametrize("fmt", sorted(FORMATS))

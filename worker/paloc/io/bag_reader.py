@@ -392,8 +392,9 @@ class SequenceReader:
         topic = topic or self.lidar_topic
         if topic is None:
             raise InputFileError(self.path, "no PointCloud2 topic to read scans from")
-        for _, msg in self._raw(topic, start, stop):
-            yield decode_pointcloud2(msg, self.sweep_period, source=f"{self.path}:{topic}")
+        source = f"{self.path}:{topic}"
+        for i, (_, msg) in enumerate(self._raw(topic, start, stop)):
+            yield decode_pointcloud2(msg, self.sweep_period, source, warn_no_time=i == 0)
 
     def imu(self, topic: str | None = None) -> ImuData:
         """All IMU samples, sorted by header stamp, decoded into preallocated arrays.

@@ -3,7 +3,7 @@
 The message's ``data`` is viewed (not copied) through a structured dtype built from its
 ``fields``/``point_step``/``row_step``; only xyz, time, intensity and ring are extracted.
 Per-point time is normalised to float64 seconds relative to the header stamp, whatever
-the driver's convention (see ``TIME_CONVENTIONS`` and docs/readers.md).
+the driver's convention (see ``time_convention`` and docs/readers.md).
 """
 
 from __future__ import annotations
@@ -23,16 +23,7 @@ log = logging.getLogger(__name__)
 # sensor_msgs/PointField datatype -> numpy type (little endian; byte order applied later)
 _NP_OF_DATATYPE = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 _DATATYPE_OF_NP = {(np.dtype(t).kind, np.dtype(t).itemsize): d for d, t in _NP_OF_DATATYPE.items()}
-DATATYPE_NAMES = {
-    1: "int8",
-    2: "uint8",
-    3: "int16",
-    4: "uint16",
-    5: "int32",
-    6: "uint32",
-    7: "float32",
-    8: "float64",
-}
+DATATYPE_NAMES = {d: np.dtype(t).name for d, t in _NP_OF_DATATYPE.items()}  # 7 -> "float32"
 
 #: time field names, in the order they are looked for
 TIME_FIELD_NAMES = ("t", "time", "timestamp", "offset_time", "time_offset", "ts")
@@ -224,11 +215,15 @@ def uniform_times(xyz: np.ndarray, period: float) -> np.ndarray:
 
 
 def decode_pointcloud2(
-    msg: Any, sweep_period: float | None = None, source: str = "PointCloud2"
+    msg: Any,
+    sweep_period: float | None = None,
+    source: str = "PointCloud2",
+    warn_no_time: bool = True,
 ) -> Scan:
     """Decode a PointCloud2 (rosbags message) into a ``Scan`` with finite points only.
 
-    ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time.
+    ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time;
+    that case is logged as a warning if ``warn_no_time`` (a stream warns on its first scan).
     ``source`` names the topic/file in errors and warnings.
     """
     cloud = cloud_view(msg, source)
@@ -238,7 +233,7 @@ def decode_pointcloud2(
     stamp_sec, stamp_ns = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
     xyz = _xyz(cloud)
     conv = cloud_time_convention(cloud, stamp_sec + stamp_ns * 1e-9)
-    if conv.field is None:
+    if conv.field is None and warn_no_time:
         log.warning(
             "%s: PointCloud2 has no per-point time field (fields: %s); assuming times "
             "uniform over a %.3f s sweep",
@@ -246,13 +241,14 @@ def decode_pointcloud2(
             list(names),
             sweep_period or DEFAULT_SWEEP_PERIOD,
         )
+    if conv.field is None:
         times = uniform_times(xyz, sweep_period or DEFAULT_SWEEP_PERIOD)
     else:
         times = relative_times(cloud[conv.field], conv, stamp_sec, stamp_ns)
     # one contiguous copy first: masks and boolean indexing are much faster than on strided views
     xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
-    keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
+    keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)  # NaN/inf propagate
     n_keep = int(np.count_nonzero(keep))
     all_kept = n_keep == keep.size
     flat = cloud.reshape(-1)
