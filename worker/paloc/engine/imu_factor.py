@@ -13,14 +13,20 @@ import numpy as np
 from paloc.engine.config import ImuConfig
 from paloc.io.types import ImuData
 
+# Bias random-walk floors: a navigation-grade walk (STIM300: 6.5e-7 rad/s^2/sqrt(Hz)) gives the
+# B(k)-B(k+1) link an information of ~1e13 per 0.1 s, and ISAM2's Cholesky then reports an
+# indeterminate system. The floors are still far below what the graph can resolve.
+ACC_BIAS_WALK_MIN = 1e-4
+GYR_BIAS_WALK_MIN = 1e-5
+
 
 def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationCombinedParams:
     p = gtsam.PreintegrationCombinedParams.MakeSharedU(cfg.gravity)
     p.setAccelerometerCovariance(np.eye(3) * cfg.acc_noise**2)
     p.setGyroscopeCovariance(np.eye(3) * cfg.gyr_noise**2)
     p.setIntegrationCovariance(np.eye(3) * cfg.integration_sigma**2)
-    p.setBiasAccCovariance(np.eye(3) * cfg.acc_bias_walk**2)
-    p.setBiasOmegaCovariance(np.eye(3) * cfg.gyr_bias_walk**2)
+    p.setBiasAccCovariance(np.eye(3) * max(cfg.acc_bias_walk, ACC_BIAS_WALK_MIN) ** 2)
+    p.setBiasOmegaCovariance(np.eye(3) * max(cfg.gyr_bias_walk, GYR_BIAS_WALK_MIN) ** 2)
     return p
 
 

@@ -1,10 +1,9 @@
 """Degeneracy-aware map factor (DM): scan-to-prior-map point-to-plane ICP -> partial prior.
 
 The map is downsampled, given normals and a KD-tree ONCE (``PriorMap``); every frame then
-costs one small_gicp PLANE_ICP plus one batched nearest-neighbour query. small_gicp gives
-the pose; the Hessian is rebuilt here from the final correspondences with a Cauchy kernel on
-the point residuals (robust to moved furniture and people) so that its meaning and ordering
-are ours: gtsam [rot, trans], right perturbation. Noise = (H / sigma_r^2)^-1 with sigma_r^2
+costs a few Gauss-Newton iterations, each one batched small_gicp KD-tree query plus vectorised
+numpy. Residuals carry a Cauchy kernel (robust to moved furniture and people), and the Hessian
+is built from the final correspondences, in gtsam's order [rot, trans], right perturbation. Noise = (H / sigma_r^2)^-1 with sigma_r^2
 the weighted residual variance, floored by a model-error sigma, restricted to the
 well-conditioned subspace by ``degeneracy.restrict_information``.
 """
@@ -93,6 +92,33 @@ class MapMatcher:
         r = np.einsum("ij,ij->i", n_w, world[ok_idx] - self.map.points[idx[ok_idx]])
         return src[ok_idx], n_w @ R, r
 
+    def register(self, src: np.ndarray, T: np.ndarray):
+        """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
+
+        small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
+        is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
+        on sparse 16-beam scans, so the iterations are ours; only the nearest-neighbour search
+        (one batched KD-tree query per iteration) is small_gicp's.
+        """
+        cfg = self.cfg
+        for _ in range(cfg.max_iterations):
+            p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
+            if len(r) < 6:
+                break
+            w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
+            J = point_to_plane_jacobians(p, n_b)
+            H = (J * w[:, None]).T @ J
+            g = (J * w[:, None]).T @ r
+            try:
+                dx = -np.linalg.solve(H + 1e-9 * np.trace(H) * np.eye(6), g)
+            except np.linalg.LinAlgError:
+                break
+            T = T @ _se3_exp(dx)
+            if np.linalg.norm(dx[:3]) < 1e-5 and np.linalg.norm(dx[3:]) < 1e-4:
+                break
+        p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
+        return T, p, n_b, r
+
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
         src = np.asarray(
@@ -103,19 +129,7 @@ class MapMatcher:
         n_src = len(src)
         if n_src < cfg.min_inliers:
             return self._skip(T_pred, 0, 0.0, f"{n_src} scan points after downsampling")
-        source = small_gicp.PointCloud(src)
-        result = small_gicp.align(
-            self.map.cloud,
-            source,
-            self.map.tree,
-            init_T_target_source=T_pred,
-            registration_type="PLANE_ICP",
-            max_correspondence_distance=cfg.max_correspondence,
-            num_threads=self.threads,
-            max_iterations=cfg.max_iterations,
-        )
-        T = np.asarray(result.T_target_source)
-        p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
+        T, p, n_b, r = self.register(src, T_pred)
         inliers = len(r)
         fitness = inliers / n_src
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:

@@ -1,0 +1,199 @@
+"""Accuracy of the PALoc engine on the simulated suite, against two baselines (Table I style).
+
+For each scene x platform x LiDAR: simulate (cached), run PALoc, then on the same data
+  - odometry alone: the front end (KISS-ICP with our deskew), SE(3)-aligned to the GT;
+  - map-only ICP: per-frame point-to-plane ICP of the deskewed scan against the prior map, each
+    frame started from the previous ICP pose times the odometry increment, no graph;
+and print ATE (no alignment for PALoc and ICP, which live in the map frame) and RPE (1 frame).
+``--ablations`` adds, on the corridor and a stationary-heavy sequence, DM without degeneracy
+handling, without ZV/NM/NG, and without the IMU factor.
+
+    .venv/bin/python benchmarks/bench_engine.py --seconds 30 --out /tmp/bench_engine
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from paloc.engine.config import EngineConfig, load_config
+from paloc.eval.alignment import compute_alignment
+from paloc.eval.ape import ape
+from paloc.eval.rpe import rpe
+from paloc.eval.sync import associate
+from paloc.eval.trajectory import Trajectory
+from paloc.io.trajectory_io import read_tum
+
+SCENES = ("mcr", "corridor", "multilevel", "campus")
+PLATFORMS = ("handheld", "quadruped")
+LIDARS = ("vlp16", "os1-64")
+PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128", "os1-32": "hesai",
+          "hdl32": "hesai", "hesai": "hesai"}  # fmt: skip
+
+
+def simulate(scene: str, platform: str, lidar: str, seconds: float, seed: int, root: Path) -> Path:
+    """Simulated sequence directory (cached by name)."""
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    out = root / "sim" / f"{scene}-{platform}-{lidar}-{int(seconds)}s-{seed}"
+    if not (out / "metadata.json").exists():
+        simulate_sequence(
+            SimConfig(scene=scene, platform=platform, lidar=lidar, seconds=seconds, seed=seed), out
+        )
+    return out
+
+
+def bag_of(seq: Path) -> Path:
+    bags = sorted(p for p in seq.iterdir() if p.suffix in (".bag", ".mcap") or p.is_dir())
+    if not bags:
+        raise FileNotFoundError(f"no bag in {seq}")
+    return bags[0]
+
+
+def imu_overrides(seq: Path) -> dict:
+    """IMU noise from the simulator's metadata (the calibration a real user would enter)."""
+    meta = json.loads((seq / "metadata.json").read_text())
+    imu = meta.get("noise", {}).get("imu", {})
+    names = {"acc_noise": "acc_noise_density", "gyr_noise": "gyro_noise_density",
+             "acc_bias_walk": "acc_bias_random_walk", "gyr_bias_walk": "gyro_bias_random_walk"}  # fmt: skip
+    out = {ours: max(float(imu[theirs]), 1e-6) for ours, theirs in names.items() if theirs in imu}
+    return {"imu": out} if out else {}
+
+
+def errors(gt: Trajectory, est: Trajectory, align: str) -> dict:
+    assoc = associate(gt, est, max_diff=0.01)
+    al = compute_alignment(assoc.ref, assoc.est, align)
+    e = al.apply(assoc.est)
+    a = ape(assoc.ref, e)
+    r = rpe(assoc.ref, e, delta=1, delta_unit="f")
+    return {"ate": a.stats["rmse"], "ate_max": a.stats["max"], "rpe": r.stats["rmse"],
+            "matched": assoc.n_matched}  # fmt: skip
+
+
+def map_only_icp(bag: Path, map_path: Path, cfg: EngineConfig, T0: np.ndarray) -> Trajectory:
+    """Baseline: per-frame full-prior ICP against the map, chained by odometry, no graph."""
+    from paloc.engine.map_factor import MapMatcher, PriorMap
+    from paloc.engine.odometry import KissOdometry
+    from paloc.engine.pipeline import _extrinsic
+    from paloc.io.bag_reader import SequenceReader
+    from paloc.io.map_loader import load_map
+
+    reader = SequenceReader(bag, cfg.input.lidar_topic, cfg.input.imu_topic)
+    imu = reader.imu() if reader.imu_topic else None
+    T_il, _ = _extrinsic(cfg, bag)
+    prior = PriorMap(load_map(map_path).points, cfg.map_factor.map_voxel)
+    mcfg = cfg.map_factor.model_copy(update={"degeneracy": False})
+    matcher = MapMatcher(prior, mcfg)
+    odo = KissOdometry(cfg.odometry, T_il, cfg.input.min_range, cfg.input.max_range, imu)
+    stamps, poses, T, last = [], [], T0, None
+    for scan in reader.scans():
+        step = odo.step(scan)
+        if last is not None:
+            T = T @ (np.linalg.inv(last) @ step.T)
+        m = matcher.match(step.points, T)
+        T = m.T if m.mode != "skipped" else T
+        last = step.T
+        stamps.append(scan.stamp)
+        poses.append(T)
+    reader.close()
+    return Trajectory.from_matrices(np.asarray(stamps), np.asarray(poses))
+
+
+def run_paloc(seq: Path, cfg: EngineConfig, name: str) -> tuple[Path, dict]:
+    from paloc.engine.pipeline import run
+
+    out = seq / "out" / name
+    t0 = time.perf_counter()
+    result = run(bag_of(seq), seq / "map.pcd", out, cfg)
+    return out, {"seconds": time.perf_counter() - t0, **result.run_info}
+
+
+def ablation_configs(base: dict) -> dict[str, dict]:
+    return {
+        "PALoc": base,
+        "no-degeneracy": {**base, "map_factor": {"degeneracy": False}},
+        "no-ZV/NM/NG": {**base, "zupt": {"enabled": False}},
+        "no-NG": {**base, "zupt": {"gravity": False}},
+        "no-IMU-factor": {**base, "imu": {**base.get("imu", {}), "enabled": False}},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("/tmp/bench_engine"))
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--scenes", nargs="*", default=list(SCENES))
+    ap.add_argument("--platforms", nargs="*", default=list(PLATFORMS))
+    ap.add_argument("--lidars", nargs="*", default=list(LIDARS))
+    ap.add_argument("--ablations", action="store_true")
+    ap.add_argument("--no-baselines", action="store_true")
+    args = ap.parse_args()
+
+    rows = []
+    for scene in args.scenes:
+        for platform in args.platforms:
+            for lidar in args.lidars:
+                seq = simulate(scene, platform, lidar, args.seconds, args.seed, args.out)
+                gt = read_tum(seq / "gt_scans.tum")
+                base = imu_overrides(seq)
+                configs = ablation_configs(base) if args.ablations else {"PALoc": base}
+                res: dict = {"sequence": f"{scene}/{platform}/{lidar}"}
+                for name, ov in configs.items():
+                    cfg = load_config(None, PRESET.get(lidar), ov)
+                    out, info = run_paloc(seq, cfg, name)
+                    est = read_tum(out / "trajectory.tum")
+                    res[name] = errors(gt, est, "none")
+                    res[name]["fps"] = info["frames"] / info["timing"]["total_s"]
+                    res[name]["map_factor"] = info["map_factor"]
+                    res[name]["init"] = info["initialisation"]["method"]
+                    if name == "PALoc":
+                        res["odometry"] = errors(gt, read_tum(out / "odometry.tum"), "se3")
+                        if not args.no_baselines:
+                            T0 = np.asarray(info["initialisation"]["T"])
+                            icp = map_only_icp(bag_of(seq), seq / "map.pcd", cfg, T0)
+                            res["map-ICP"] = errors(gt, icp, "none")
+                rows.append(res)
+                print_row(res, flush=True)
+    print_table(rows)
+    (args.out / "results.json").write_text(json.dumps(rows, indent=2, default=str))
+
+
+def _methods(rows: list[dict]) -> list[str]:
+    names: list[str] = []
+    for r in rows:
+        for k in r:
+            if k != "sequence" and k not in names:
+                names.append(k)
+    return names
+
+
+def print_row(res: dict, flush: bool = False) -> None:
+    parts = [res["sequence"]]
+    for k, v in res.items():
+        if k != "sequence":
+            parts.append(f"{k}: ATE {v['ate'] * 100:.2f} cm RPE {v['rpe'] * 100:.2f} cm")
+    print(" | ".join(parts), file=sys.stderr, flush=flush)
+
+
+def print_table(rows: list[dict]) -> None:
+    methods = _methods(rows)
+    head = "| sequence | " + " | ".join(f"{m} ATE | {m} RPE" for m in methods) + " |"
+    print(head)
+    print("|" + "---|" * (1 + 2 * len(methods)))
+    for r in rows:
+        cells = []
+        for m in methods:
+            v = r.get(m)
+            cells += ["-", "-"] if v is None else [f"{v['ate'] * 100:.2f}", f"{v['rpe'] * 100:.2f}"]
+        print(f"| {r['sequence']} | " + " | ".join(cells) + " |")
+    print("\nATE/RPE in cm (RMSE). PALoc and map-ICP: no alignment; odometry: SE(3)-aligned.")
+
+
+if __name__ == "__main__":
+    main()
