@@ -59,8 +59,12 @@ def imu_overrides(seq: Path) -> dict:
     """IMU noise from the simulator's metadata (the calibration a real user would enter)."""
     meta = json.loads((seq / "metadata.json").read_text())
     imu = meta.get("noise", {}).get("imu", {})
-    names = {"acc_noise": "acc_noise_density", "gyr_noise": "gyro_noise_density",
-             "acc_bias_walk": "acc_bias_random_walk", "gyr_bias_walk": "gyro_bias_random_walk"}  # fmt: skip
+    names = {
+        "acc_noise": "acc_noise_density",
+        "gyr_noise": "gyro_noise_density",
+        "acc_bias_walk": "acc_bias_random_walk",
+        "gyr_bias_walk": "gyro_bias_random_walk",
+    }
     out = {ours: max(float(imu[theirs]), 1e-6) for ours, theirs in names.items() if theirs in imu}
     return {"imu": out} if out else {}
 

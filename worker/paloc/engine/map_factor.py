@@ -3,8 +3,9 @@
 The map is downsampled, given normals and a KD-tree ONCE (``PriorMap``); every frame then
 costs a few Gauss-Newton iterations, each one batched small_gicp KD-tree query plus vectorised
 numpy. Residuals carry a Cauchy kernel (robust to moved furniture and people), and the Hessian
-is built from the final correspondences, in gtsam's order [rot, trans], right perturbation. Noise = (H / sigma_r^2)^-1 with sigma_r^2
-the weighted residual variance, floored by a model-error sigma, restricted to the
+is built from the final correspondences, in gtsam's order [rot, trans], right perturbation.
+Noise = (H / sigma_r^2)^-1 with sigma_r^2 the weighted residual variance, floored by a
+model-error sigma, restricted to the
 well-conditioned subspace by ``degeneracy.restrict_information``.
 """
 
