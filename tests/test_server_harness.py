@@ -200,7 +200,7 @@ def wait_for(predicate, timeout: float, interval: float = 0.1, what: str = "cond
 
 
 # -- test data ---------------------------------------------------------------------------------
-def write_small_bag(path: Path, scans: int = 5) -> Path:
+def write_small_bag(path: Path, scans: int = 5, points: int = 512) -> Path:
     """A ROS1 bag with a few PointCloud2 scans and IMU messages (valid for the reader)."""
     from paloc.io.bag_writer import BagWriter
 
@@ -209,10 +209,10 @@ def write_small_bag(path: Path, scans: int = 5) -> Path:
     rng = np.random.default_rng(0)
     with BagWriter(path, "ros1") as writer:
         for i in range(scans):
-            cloud = np.zeros(512, dtype)
+            cloud = np.zeros(points, dtype)
             for axis in ("x", "y", "z"):
-                cloud[axis] = rng.uniform(-5, 5, 512)
-            cloud["time"] = np.linspace(0, 0.09, 512)
+                cloud[axis] = rng.uniform(-5, 5, points)
+            cloud["time"] = np.linspace(0, 0.09, points)
             writer.write_pointcloud2("/points", int((1 + 0.1 * i) * 1e9), "lidar", cloud)
             for k in range(10):
                 writer.write_imu("/imu", int((1 + 0.1 * i + 0.01 * k) * 1e9), "imu",

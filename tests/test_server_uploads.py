@@ -1,0 +1,229 @@
+"""tus uploads against a real API process: resume after a dropped connection and after the
+API is killed, checksums, duplicates, size limits, and rejection of files that are not bags
+or maps (with the reason)."""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import hashlib
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from test_server_harness import (
+    Service,
+    start_service,
+    stop_service,
+    wait_for,
+    write_small_bag,
+    write_small_map,
+)
+
+from paloc_server.client import TUS, Client, ServiceError
+from paloc_server.storage import sha256_file
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    svc, token = start_service(tmp_path_factory.mktemp("uploads"), "sqlite",
+                               PALOC_MAX_UPLOAD_BYTES=str(64 * 1024**2))
+    svc.token = token  # type: ignore[attr-defined]
+    yield svc
+    stop_service(svc)
+
+
+@pytest.fixture
+def client(service: Service):  # type: ignore[no-untyped-def]
+    c = Client(service.url, service.token)  # type: ignore[attr-defined]
+    yield c
+    c.close()
+
+
+def b64(text: str) -> str:
+    return base64.b64encode(text.encode()).decode()
+
+
+def big_bag(path: Path) -> Path:
+    """About 12 MB: large enough to interrupt mid-transfer."""
+    return write_small_bag(path, scans=120, points=5000)
+
+
+def test_upload_registers_sequence_with_reader_metadata(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "walk.bag")
+    status = client.upload(bag, "sequence", name="walk")
+    assert status["state"] == "complete" and status["sha256"] == sha256_file(bag)
+    sequence = client.get(f"/sequences/{status['resource_id']}")
+    assert sequence["name"] == "walk"
+    assert sequence["info"]["lidar_topic"] == "/points"
+    assert sequence["info"]["scan_count"] == 5
+    assert sequence["info"]["imu_topic"] == "/imu"
+    assert sequence["info"]["duration"] == pytest.approx(0.49, abs=0.02)
+    again = client.upload(bag, "sequence")
+    assert again["duplicate"] is True and again["resource_id"] == status["resource_id"]
+
+
+def test_map_metadata(client: Client, tmp_path: Path) -> None:
+    status = client.upload(write_small_map(tmp_path / "m.pcd", 3000), "map")
+    info = client.get(f"/maps/{status['resource_id']}")["info"]
+    assert info["count"] == 3000
+    assert all(-10 <= v <= 10 for v in info["extent_min"] + info["extent_max"])
+
+
+def test_resume_after_dropped_connection(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "resume.bag", scans=30)
+    data = bag.read_bytes()
+    url = client.create_upload(bag, "sequence", hashlib.sha256(data).hexdigest())
+    half = len(data) // 2
+
+    def body():  # type: ignore[no-untyped-def]
+        yield data[:half]
+        raise ConnectionError("cable pulled")  # the connection dies mid-PATCH
+
+    with pytest.raises((httpx.HTTPError, ConnectionError)):
+        client.http.patch(url, content=body(), headers={
+            **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
+            "Content-Length": str(len(data))})
+    offset = wait_for(lambda: int(client.http.head(url, headers=TUS)
+                                  .headers["Upload-Offset"]) or None, 5, what="offset")
+    assert 0 < offset <= half
+    status = client.upload(bag, "sequence")  # finds the unfinished upload by sha256
+    assert status["id"] == url.rsplit("/", 1)[1]
+    assert status["sha256"] == hashlib.sha256(data).hexdigest()
+    assert status["state"] == "complete"
+
+
+def test_resume_after_api_is_killed(tmp_path: Path) -> None:
+    service, token = start_service(tmp_path / "svc", "sqlite")
+    try:
+        client = Client(service.url, token)
+        bag = big_bag(tmp_path / "big.bag")
+        sha = sha256_file(bag)
+        url = client.create_upload(bag, "sequence", sha)
+        length = bag.stat().st_size
+
+        def slow_body():  # type: ignore[no-untyped-def]
+            with open(bag, "rb") as handle:
+                while block := handle.read(256 * 1024):
+                    yield block
+                    time.sleep(0.02)
+
+        def send() -> None:
+            with contextlib.suppress(httpx.HTTPError):
+                client.http.patch(url, content=slow_body(), headers={
+                    **TUS, "Upload-Offset": "0", "Content-Length": str(length),
+                    "Content-Type": "application/offset+octet-stream"})
+
+        sender = threading.Thread(target=send)
+        sender.start()
+        part = service.root / "data" / "storage" / "uploads" / f"{url.rsplit('/', 1)[1]}.part"
+        wait_for(lambda: part.exists() and part.stat().st_size >= 4 * 1024**2, 30,
+                 what="4 MiB on disk")
+        service.api.kill9()
+        sender.join(30)
+        service.start_api()
+        offset = int(client.http.head(url, headers=TUS).headers["Upload-Offset"])
+        assert 0 < offset < length
+        status = client.upload(bag, "sequence")
+        assert status["id"] == url.rsplit("/", 1)[1]
+        assert status["sha256"] == sha and status["state"] == "complete"
+        stored = client.get(f"/sequences/{status['resource_id']}")
+        assert stored["sha256"] == sha and stored["size"] == length
+    finally:
+        stop_service(service)
+
+
+def test_chunk_checksum_mismatch_is_rejected_and_rolled_back(client: Client,
+                                                             tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "ck.bag")
+    data = bag.read_bytes()
+    url = client.create_upload(bag, "sequence", hashlib.sha256(data).hexdigest())
+    wrong = base64.b64encode(hashlib.sha256(b"other").digest()).decode()
+    response = client.http.patch(url, content=data[:1000], headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
+        "Upload-Checksum": f"sha256 {wrong}"})
+    assert response.status_code == 460 and "Checksum" in response.json()["detail"]
+    assert client.http.head(url, headers=TUS).headers["Upload-Offset"] == "0"
+    right = base64.b64encode(hashlib.sha256(data[:1000]).digest()).decode()
+    response = client.http.patch(url, content=data[:1000], headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
+        "Upload-Checksum": f"sha256 {right}"})
+    assert response.status_code == 204 and response.headers["Upload-Offset"] == "1000"
+
+
+def test_whole_file_sha256_mismatch_is_rejected(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "sha.bag")
+    status_url = client.create_upload(bag, "sequence", "0" * 64)
+    response = client.http.patch(status_url, content=bag.read_bytes(), headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    assert response.status_code == 204
+    status = client.http.get(status_url).json()
+    assert status["state"] == "rejected" and "sha256 mismatch" in status["reason"]
+
+
+def test_wrong_offset_conflicts(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "off.bag")
+    url = client.create_upload(bag, "sequence", sha256_file(bag))
+    response = client.http.patch(url, content=b"abc", headers={
+        **TUS, "Upload-Offset": "10", "Content-Type": "application/offset+octet-stream"})
+    assert response.status_code == 409 and response.json()["detail"]
+
+
+def test_size_limit(client: Client) -> None:
+    response = client.http.post("/api/v1/uploads", headers={
+        **TUS, "Upload-Length": str(65 * 1024**2),
+        "Upload-Metadata": f"kind {b64('sequence')},filename {b64('x.bag')}"})
+    assert response.status_code == 413 and "limit" in response.json()["detail"]
+    caps = client.http.options("/api/v1/uploads")
+    assert caps.headers["Tus-Max-Size"] == str(64 * 1024**2)
+    assert "creation" in caps.headers["Tus-Extension"]
+
+
+def test_body_past_upload_length(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "past.bag")
+    url = client.create_upload(bag, "sequence", sha256_file(bag))
+    response = client.http.patch(url, content=bag.read_bytes() + b"extra", headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    assert response.status_code == 413
+
+
+def _rejection(client: Client, path: Path, kind: str) -> str:
+    with pytest.raises(ServiceError) as caught:
+        client.upload(path, kind)
+    assert caught.value.status == 422
+    return str(caught.value)
+
+
+def test_not_a_bag(client: Client, tmp_path: Path) -> None:
+    path = tmp_path / "notes.bag"
+    path.write_bytes(b"this is not a rosbag\n" * 100)
+    assert "notes.bag" in _rejection(client, path, "sequence")
+
+
+def test_truncated_bag(client: Client, tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "full.bag", scans=20)
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size // 3])
+    assert "cut.bag" in _rejection(client, cut, "sequence")
+
+
+def test_garbage_map(client: Client, tmp_path: Path) -> None:
+    path = tmp_path / "noise.pcd"
+    path.write_bytes(np.random.default_rng(3).bytes(20000))
+    assert "noise.pcd" in _rejection(client, path, "map")
+
+
+def test_wrong_extension_and_bad_metadata(client: Client) -> None:
+    for meta, status in ((f"kind {b64('sequence')},filename {b64('x.zip')}", 415),
+                         (f"kind {b64('video')},filename {b64('x.bag')}", 400),
+                         ("kind !!notbase64!!", 400),
+                         (f"kind {b64('map')}", 400)):
+        response = client.http.post("/api/v1/uploads", headers={
+            **TUS, "Upload-Length": "10", "Upload-Metadata": meta})
+        assert response.status_code == status, (meta, response.text)
+        assert response.json()["detail"]
+    missing_version = client.http.post("/api/v1/uploads", headers={"Upload-Length": "10"})
+    assert missing_version.status_code == 412
