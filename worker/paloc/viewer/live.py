@@ -56,7 +56,7 @@ class LiveViewer:
         self.info = gui.add_markdown(frame_summary(run, n - 1))
         with gui.add_folder("Layers", expand_by_default=False):
             for label, handles in self.scene.layers.items():
-                box = gui.add_checkbox(label, True)
+                box = gui.add_checkbox(label, all(h.visible for h in handles))
                 box.on_update(lambda _, hs=handles, b=box: self._set_visible(hs, b.value))
         self.slider.on_update(lambda _: self.show(int(self.slider.value)))
         self.playing.on_update(lambda _: self._on_play())

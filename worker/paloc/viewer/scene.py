@@ -28,7 +28,7 @@ class SceneOptions:
     max_steps: int = 100  # animation steps (trajectory chunks); 3 messages per step
     max_axes: int = 150  # coordinate frames along the trajectory
     max_ellipsoids: int = 150
-    line_px: float = 3.0  # trajectory thickness in screen pixels
+    line_px: float = 4.0  # trajectory thickness in screen pixels
 
 
 @dataclass
@@ -57,6 +57,12 @@ def scene_unit(positions: np.ndarray) -> float:
     """A length (m) for marker sizes: about 1 % of the trajectory's extent."""
     diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
     return float(np.clip(diag / 100.0, 0.05, 2.0))
+
+
+def path_spread(positions: np.ndarray):
+    """count(spacing): how many markers fit along the path ``spacing`` metres apart (>= 2)."""
+    length = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+    return lambda spacing: max(2, int(length / spacing))
 
 
 class RunScene:
@@ -104,19 +110,22 @@ class RunScene:
             ))
         self._add_mode_markers(scene, unit)
 
-        axes = evenly(np.arange(n), opt.max_axes)
+        spread = path_spread(traj.positions)
+        axes = evenly(np.arange(n), min(opt.max_axes, spread(3.0 * unit)))
         self.stats.axes = len(axes)
         self._layer("Pose frames", scene.add_batched_axes(
             "/poses", traj.quaternions_wxyz[axes], traj.positions[axes],
             axes_length=1.5 * unit, axes_radius=0.1 * unit,
         ))
-        ell = degeneracy_ellipsoids(run, radius=2.0 * unit, max_count=opt.max_ellipsoids)
+        ell = degeneracy_ellipsoids(
+            run, radius=1.2 * unit, max_count=min(opt.max_ellipsoids, spread(3.0 * unit))
+        )
         self.stats.ellipsoids = len(ell)
         if len(ell):
             vertices, faces = icosphere(2)
             self._layer("Degeneracy ellipsoids", scene.add_batched_meshes_simple(
                 "/degeneracy", vertices, faces, ell.wxyzs, ell.positions,
-                batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.6,
+                batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.5,
             ))
 
         # growing trajectory: one hidden node per step; the tail covers poses between steps
@@ -146,7 +155,7 @@ class RunScene:
         centre = positions.mean(axis=0)
         diag = max(float(np.linalg.norm(np.ptp(positions, axis=0))), 2.0)
         server.initial_camera.look_at = tuple(centre)
-        server.initial_camera.position = tuple(centre + diag * np.array([-0.45, -0.75, 0.7]))
+        server.initial_camera.position = tuple(centre + diag * np.array([-0.3, -0.5, 0.45]))
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
     def _add_mode_markers(self, scene, unit: float) -> None:
@@ -155,10 +164,12 @@ class RunScene:
             idx = np.flatnonzero(modes == mode)
             self.stats.mode_counts[mode] = len(idx)
             if len(idx):
+                # full is the normal case; its markers would hide the trajectory, so they
+                # start hidden (scene tree / Layers folder turns them on)
                 self._layer(f"Map factor: {mode}", scene.add_point_cloud(
                     f"/map_factor/{mode}", self.run.trajectory.positions[idx],
-                    palette.MODE[mode], point_size=(0.6 if mode == "full" else 1.2) * unit,
-                    point_shape="circle", precision="float32",
+                    palette.MODE[mode], point_size=0.8 * unit, point_shape="circle",
+                    precision="float32", visible=mode != "full",
                 ))
 
     def show_until(self, k: int) -> None:

@@ -32,6 +32,11 @@ FLAGS = (
 )
 
 
+_CLOSE_NOTIFICATIONS = (
+    "document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())"
+)
+
+
 def find_chromium() -> str | None:
     for name in ("/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome"):
         found = shutil.which(name)
@@ -84,6 +89,7 @@ def screenshot(
     settle: float = 6.0,
     timeout: float = 60.0,
     chromium: str | None = None,
+    hide_notifications: bool = True,
 ) -> Path:
     """PNG of ``url`` after the page's canvas appeared and ``settle`` seconds passed."""
     chromium = chromium or find_chromium()
@@ -100,6 +106,8 @@ def screenshot(
                 pages = [t for t in json.load(r) if t.get("type") == "page"]
             cdp = _Cdp(pages[0]["webSocketDebuggerUrl"])
             try:
+                cdp.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
+                         deviceScaleFactor=1, mobile=False)
                 cdp.call("Page.navigate", url=url)
                 deadline = time.monotonic() + timeout
                 check = "document.querySelector('canvas') !== null"
@@ -108,6 +116,9 @@ def screenshot(
                         raise TimeoutError(f"no canvas on {url} after {timeout:.0f} s")
                     time.sleep(0.25)
                 time.sleep(settle)
+                if hide_notifications:  # e.g. the "software WebGL" toast over the scene
+                    cdp.call("Runtime.evaluate", expression=_CLOSE_NOTIFICATIONS)
+                    time.sleep(0.5)
                 png = cdp.call("Page.captureScreenshot", format="png", timeout=timeout)["data"]
             finally:
                 cdp.close()
