@@ -15,7 +15,14 @@ from paloc_server.auth import DB, CurrentUser
 from paloc_server.compare import compare_runs
 from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, utcnow
 from paloc_server.routes.deps import SettingsDep, StorageDep
-from paloc_server.schemas import Comparison, RunCreate, RunDetail, RunOut
+from paloc_server.schemas import (
+    Comparison,
+    RunCreate,
+    RunDetail,
+    RunOut,
+    ShareCreate,
+    ShareOut,
+)
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Path(ge=1, le=2**31 - 1)
@@ -103,6 +110,14 @@ def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
     db.commit()
     db.refresh(run)
     return run
+
+
+@router.post("/{ident}/shares", response_model=ShareOut, status_code=201,
+             summary="Share read access to a run (status, outputs, evaluations)")
+def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
+    row = crud.share(db, Run, ident, user, body.username)
+    db.commit()
+    return ShareOut.model_validate(row)
 
 
 @router.get("/{ident}/logs", response_class=PlainTextResponse,
