@@ -15,8 +15,24 @@ from paloc.io.trajectory_io import write_tum
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "paloc.cli", *args], capture_output=True,
-                          text=True, timeout=120, env={"MPLBACKEND": "Agg", "PATH": ""})
+    """The real entry point (``paloc.cli.main``) in-process: exit code, stdout, stderr."""
+    import contextlib
+    import io
+
+    from paloc.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    argv = sys.argv
+    sys.argv = ["paloc", *args]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            main()
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    finally:
+        sys.argv = argv
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def write_pair(tmp_path) -> tuple[str, str]:
