@@ -52,7 +52,7 @@ def plot_trajectories_top(ev, stem: Path) -> list[Path]:
     lc.set_array(0.5 * (err[:-1] + err[1:]))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label="APE translation [m]")
-    ax.plot([], [], color="tab:green", label=f"estimate ({ev.alignment.method} alignment)")
+    ax.plot([], [], color=lc.cmap(0.5), label=f"estimate ({ev.alignment.method} alignment)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale()
     ax.set_xlabel("x [m]")
