@@ -138,6 +138,7 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
                   options: MapEvalOptions | None = None) -> MapEvaluation:
     """All metrics of the module docstring for an estimated map against a reference map."""
     import time
+    from concurrent.futures import ThreadPoolExecutor
 
     from scipy.spatial import cKDTree
 
@@ -161,8 +162,10 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
         timings["icp"] = time.perf_counter() - t1
     est = est @ T[:3, :3].T + T[:3, 3]
     t1 = time.perf_counter()
-    tree_ref = cKDTree(ref, balanced_tree=False, compact_nodes=False)
-    tree_est = cKDTree(est, balanced_tree=False, compact_nodes=False)
+    # the two builds are single-threaded and release the GIL: run them side by side
+    with ThreadPoolExecutor(2) as pool:
+        tree_ref, tree_est = pool.map(
+            lambda p: cKDTree(p, balanced_tree=False, compact_nodes=False), (ref, est))
     timings["kdtree"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     bound = max(opts.thresholds) * (1 + 1e-9)
