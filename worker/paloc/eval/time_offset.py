@@ -1,11 +1,11 @@
 """Estimate an unknown clock offset between estimate and reference: the one minimising ATE.
 
 For a candidate offset o the estimate's positions are linearly interpolated at the reference
-stamps minus o (inside the estimate's span only), the chosen alignment is applied, and the
-translational ATE rmse is computed. A coarse sweep over [-search, +search] finds the basin and
-a bounded scalar minimisation refines it (interpolation makes the cost continuous in o, which
-nearest-neighbour association would not be). Convention as evo's ``--t_offset``: the offset
-is added to the estimate's stamps.
+stamps minus o (inside the estimate's span only), the chosen alignment is applied (SE(3) when
+the choice is ``origin``), and the translational ATE rmse is computed. A coarse sweep over
+[-search, +search] finds the basin and a bounded scalar minimisation refines it
+(interpolation makes the cost continuous in o; nearest-stamp association would not).
+Convention as evo's ``--t_offset``: the offset is added to the estimate's stamps.
 """
 
 from __future__ import annotations
@@ -43,14 +43,14 @@ def _ate_at(ref: Trajectory, est: Trajectory, offset: float, align: str
     p_est = np.column_stack([np.interp(t[inside], est.timestamps, est.positions[:, k])
                              for k in range(3)])
     p_ref = ref.positions[inside]
-    if align in ("se3", "sim3"):
+    if align in ("se3", "sim3", "origin"):
+        # origin alignment needs orientations, which are not interpolated here: use the
+        # rigid best fit instead, which is what an unknown frame calls for anyway
         try:
             R, tr, c = umeyama(p_est, p_ref, with_scale=align == "sim3")
         except PalocError:
             return np.inf, n
         p_est = c * p_est @ R.T + tr
-    elif align == "origin":
-        p_est = p_est - p_est[0] + p_ref[0]
     return float(np.sqrt(np.mean(np.sum((p_est - p_ref) ** 2, axis=1)))), n
 
 
