@@ -299,3 +299,29 @@ def test_directory_without_metadata_hints_at_the_storage_file(tmp_path, bags):
         SequenceReader(bare)
     with SequenceReader(bare / "bare.mcap") as reader:
         assert reader.info().scan_count == 3
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_corrupted_bytes_read_or_fail_with_an_input_error(tmp_path, bags, fmt):
+    """Random byte damage: the bag still reads, or fails as InputFileError, never otherwise."""
+    path, _ = bags[fmt]
+    file = path if path.is_file() else next(path.glob("*.mcap"), None) or next(path.glob("*.db3"))
+    data = file.read_bytes()
+    failures = 0
+    for seed in range(25):
+        rng = np.random.default_rng(seed)
+        damaged = bytearray(data)
+        for pos in rng.integers(16, len(data) - 8, size=rng.integers(1, 20)):
+            damaged[pos : pos + 8] = rng.bytes(8)
+        bad = tmp_path / f"damaged_{seed}{file.suffix}"
+        bad.write_bytes(bytes(damaged))
+        try:
+            with SequenceReader(bad, require_lidar=False) as reader:
+                reader.info()
+                for _ in reader.scans() if reader.lidar_topic else ():
+                    pass
+                reader.imu()
+        except InputFileError as err:
+            assert bad.name in str(err) and "\n" not in str(err)
+            failures += 1
+    assert failures > 0  # the damage did hit structure at least once

@@ -87,7 +87,16 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
         struct.error,
         sqlite3.DatabaseError,
         UnicodeDecodeError,
+        OverflowError,  # a corrupt record length...
+        MemoryError,  # ...or one that asks for terabytes
+        AssertionError,  # rosbags' own consistency checks (index vs record)
     ]
+    try:
+        import apsw  # rosbags' sqlite3 storage
+
+        errors.append(apsw.Error)
+    except ImportError:  # pragma: no cover
+        pass
     try:
         from mcap.exceptions import McapError
 
@@ -461,7 +470,14 @@ class SequenceReader:
             imu_count=counts.get(self.imu_topic, 0) if self.imu_topic else 0,
         )
         if self.lidar_topic is not None and info.scan_count:
-            _, msg = next(self._raw(self.lidar_topic))
+            first = next(self._raw(self.lidar_topic), None)
+            if first is None:
+                raise InputFileError(
+                    self.path,
+                    f"corrupt bag: the index lists {info.scan_count} messages on "
+                    f"{self.lidar_topic} but none can be read",
+                )
+            msg = first[1]
             cloud = cloud_view(msg, source=f"{self.path}:{self.lidar_topic}")
             info.point_fields = [
                 {

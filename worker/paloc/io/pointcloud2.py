@@ -102,13 +102,14 @@ def fields_to_dtype(
             log.warning("%s: duplicate point field %r ignored", source, name)
             continue
         fmt = np.dtype(order + _NP_OF_DATATYPE[datatype])
-        if count > 1:
-            fmt = np.dtype((fmt, (count,)))
-        if offset < 0 or offset + fmt.itemsize > point_step:
+        if count < 1 or offset < 0 or offset + count * fmt.itemsize > point_step:
             raise InputFileError(
                 source,
-                f"point field {name!r} (offset {offset}) lies outside point_step {point_step}",
+                f"point field {name!r} (offset {offset}, count {count}) lies outside "
+                f"point_step {point_step}",
             )
+        if count > 1:
+            fmt = np.dtype((fmt, (count,)))
         names.append(name)
         formats.append(fmt)
         offsets.append(offset)
@@ -248,7 +249,8 @@ def decode_pointcloud2(
     # one contiguous copy first: masks and boolean indexing are much faster than on strided views
     xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
-    keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)  # NaN/inf propagate
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf propagate through the sum
+        keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
     n_keep = int(np.count_nonzero(keep))
     all_kept = n_keep == keep.size
     flat = cloud.reshape(-1)
