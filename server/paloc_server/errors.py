@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -46,6 +47,17 @@ def install(app: FastAPI) -> None:
         return JSONResponse({"detail": f"internal error: {type(error).__name__}"},
                             status_code=500)
 
+    async def invalid(_request: Request, error: Exception) -> JSONResponse:
+        """Like FastAPI's default, but without echoing the input, which may not even be
+        valid UTF-8 (the default handler then fails with a 500)."""
+        assert isinstance(error, RequestValidationError)
+        problems = [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg", "")),
+                     "type": str(e.get("type", ""))} for e in error.errors()]
+        summary = "; ".join(f"{'.'.join(p['loc'])}: {p['msg']}" for p in problems[:5])
+        return JSONResponse({"detail": summary or "invalid request", "errors": problems},
+                            status_code=422)
+
+    app.add_exception_handler(RequestValidationError, invalid)
     app.add_exception_handler(TusError, tus_error)
     app.add_exception_handler(StarletteHTTPException, not_found)
     app.add_exception_handler(Exception, bug)
