@@ -38,6 +38,17 @@ class Sweep:
     valid: np.ndarray  # (B, W) bool, in laser-id x column order
 
 
+def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R[..., i, j] v[..., j] for stacks of 3x3 matrices (faster than einsum here)."""
+    return np.stack(
+        [
+            R[..., i, 0] * v[..., 0] + R[..., i, 1] * v[..., 1] + R[..., i, 2] * v[..., 2]
+            for i in range(3)
+        ],
+        axis=-1,
+    )
+
+
 class LidarSimulator:
     def __init__(
         self,
@@ -63,6 +74,7 @@ class LidarSimulator:
         se = np.broadcast_to(np.sin(el)[:, None], (B, W))
         # (B, W, 3) unit directions in the LiDAR frame, laser-id order
         self.dirs = np.stack([ce * np.cos(az)[None, :], ce * np.sin(az)[None, :], se], axis=-1)
+        self.dirs_body = self.dirs @ self.T_bl[:3, :3].T  # the same rays in the body frame
         period = 1.0 / model.rate_hz
         t = np.arange(W)[None, :] * (period / W) + np.asarray(model.fire_offsets_s)[:, None]
         self.t_rel = self._as_stored(t)  # (B, W)
@@ -92,10 +104,9 @@ class LidarSimulator:
             p_wb = np.broadcast_to(p_wb[None], (B, W, 3))
         else:
             R_wb, p_wb = self.traj.pose(stamp + self.t_rel)  # (B, W, 3, 3), (B, W, 3)
-        R_bl, t_bl = self.T_bl[:3, :3], self.T_bl[:3, 3]
-        R_wl = np.einsum("...ij,jk->...ik", R_wb, R_bl)
-        origin = p_wb + np.einsum("...ij,j->...i", R_wb, t_bl)
-        d_w = np.einsum("...ij,...j->...i", R_wl, self.dirs)
+        t_bl = self.T_bl[:3, 3]
+        origin = p_wb + _matvec(R_wb, np.broadcast_to(t_bl, p_wb.shape))
+        d_w = _matvec(R_wb, self.dirs_body)
         hit = self.raycaster.cast(origin.reshape(-1, 3), d_w.reshape(-1, 3))
         r = hit["t_hit"].reshape(B, W)
         n = hit["normal"].reshape(B, W, 3)

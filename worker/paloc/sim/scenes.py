@@ -93,6 +93,9 @@ class Raycaster:
             assert gid == len(albedo)
             albedo.append(p.albedo)
             names.append(p.name)
+        self._boxes = [
+            (t.reshape(-1, 3).min(axis=0), t.reshape(-1, 3).max(axis=0)) for t in self._tris
+        ]
         self.albedo = np.asarray(albedo + [0.0], dtype=np.float64)  # last: invalid id
         self.names = names
 
@@ -112,7 +115,7 @@ class Raycaster:
             "geometry": gid,
         }
 
-    def distance(self, points: np.ndarray, margin: float = 0.01) -> np.ndarray:
+    def distance(self, points: np.ndarray, margin: float = 0.01, exact: bool = True) -> np.ndarray:
         """Unsigned distance of each point to the surfaces, exact (float64) below ``margin``.
 
         open3d's closest-point query is only approximate on long thin triangles (mm errors
@@ -123,19 +126,22 @@ class Raycaster:
         pts = np.asarray(points, dtype=np.float64)
         q = self._o3d.core.Tensor(np.ascontiguousarray(pts, dtype=np.float32))
         approx = self.scene.compute_distance(q).numpy().astype(np.float64)
-        exact = np.full(len(pts), np.inf)
-        for tris in self._tris:
-            lo = tris.reshape(-1, 3).min(axis=0) - margin
-            hi = tris.reshape(-1, 3).max(axis=0) + margin
-            idx = np.flatnonzero(np.all((pts >= lo) & (pts <= hi), axis=1))
+        if not exact:
+            return approx
+        best = np.full(len(pts), np.inf)
+        near = np.flatnonzero(approx < 10 * margin + 0.01)  # the rest is far from everything
+        sub = pts[near]
+        for tris, (lo, hi) in zip(self._tris, self._boxes, strict=True):
+            inside = np.all((sub >= lo - margin) & (sub <= hi + margin), axis=1)
+            idx = near[inside]
             for chunk in np.array_split(idx, max(1, len(idx) * len(tris) // 2_000_000 + 1)):
                 if len(chunk) == 0:
                     continue
                 pp = np.repeat(pts[chunk], len(tris), axis=0)
                 tt = np.tile(tris, (len(chunk), 1, 1))
                 d = point_triangle_distance(pp, tt).reshape(len(chunk), len(tris)).min(axis=1)
-                exact[chunk] = np.minimum(exact[chunk], d)
-        return np.where(exact < margin, exact, np.minimum(exact, approx))
+                best[chunk] = np.minimum(best[chunk], d)
+        return np.where(best < margin, best, np.minimum(best, approx))
 
 
 def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
