@@ -24,6 +24,10 @@ def view(
     ] = None,
     max_map_points: Annotated[int, typer.Option(help="Prior map points to show.")] = 300_000,
     steps: Annotated[int, typer.Option(help="Animation steps in a recording.")] = 100,
+    ceiling: Annotated[
+        float | None,
+        typer.Option(help="Hide map points this many m above the highest pose (indoors)."),
+    ] = None,
 ) -> None:
     """Show the prior map, trajectory vs odometry, map-factor modes, degeneracy ellipsoids and
     the error-coloured assembled map in a viser 3D viewer."""
@@ -37,7 +41,7 @@ def view(
     run = load_run(run_dir, map_path)
     for warning in run.warnings:
         typer.echo(f"warning: {warning}", err=True)
-    options = SceneOptions(max_map_points=max_map_points, max_steps=steps)
+    options = SceneOptions(max_map_points=max_map_points, max_steps=steps, ceiling=ceiling)
     prior = load_prior(run)
     if record is not None:
         info = record_run(run, record, options, prior_points=prior)

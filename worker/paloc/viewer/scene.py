@@ -29,6 +29,7 @@ class SceneOptions:
     max_axes: int = 150  # coordinate frames along the trajectory
     max_ellipsoids: int = 150
     line_px: float = 4.0  # trajectory thickness in screen pixels
+    ceiling: float | None = None  # m above the highest pose: map points higher are not shown
 
 
 @dataclass
@@ -85,15 +86,16 @@ class RunScene:
         self.unit = unit = scene_unit(traj.positions)
         self._set_camera(server, traj.positions)
 
+        below = self._below_ceiling(traj.positions)
         if prior_points is not None:
-            pts, voxel = bounded_downsample(prior_points, opt.max_map_points)
+            pts, voxel = bounded_downsample(below(prior_points), opt.max_map_points)
             self.stats.prior_points, self.stats.prior_voxel = len(pts), voxel
             self._layer("Prior map", scene.add_point_cloud(
                 "/prior_map", pts, palette.PRIOR_MAP, point_size=max(voxel, 0.04),
                 precision="float32",
             ))
         if run.assembled_map is not None and len(run.assembled_map):
-            pts, voxel = bounded_downsample(run.assembled_map, opt.max_assembled_points)
+            pts, voxel = bounded_downsample(below(run.assembled_map), opt.max_assembled_points)
             if prior_points is not None:
                 colors = error_colors(prior_points, pts, opt.error_clip)
             else:
@@ -147,13 +149,21 @@ class RunScene:
         )
         self.k = 0
 
+    def _below_ceiling(self, positions: np.ndarray):
+        """Filter for map points under the ceiling option (to look into a building from above;
+        the map is gravity-aligned, z up). Identity without the option."""
+        if self.options.ceiling is None:
+            return lambda points: points
+        top = float(positions[:, 2].max()) + self.options.ceiling
+        return lambda points: points[points[:, 2] <= top]
+
     def _layer(self, label: str, handle) -> None:
         self.layers.setdefault(label, []).append(handle)
 
     def _set_camera(self, server, positions: np.ndarray) -> None:
         """Look at the trajectory from above and behind its start, the whole path in view."""
         centre = positions.mean(axis=0)
-        diag = max(float(np.linalg.norm(np.ptp(positions, axis=0))), 2.0)
+        diag = max(float(np.linalg.norm(np.ptp(positions, axis=0))), 8.0)  # rooms too
         server.initial_camera.look_at = tuple(centre)
         server.initial_camera.position = tuple(centre + diag * np.array([-0.3, -0.5, 0.45]))
         server.initial_camera.up = (0.0, 0.0, 1.0)
