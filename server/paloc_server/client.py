@@ -57,6 +57,20 @@ def _file_chunk(path: Path, start: int, end: int, block: int = 1024 * 1024) -> I
             yield data
 
 
+def sidecar_overrides(bag: Path) -> dict[str, Any]:
+    """Engine overrides from a ``metadata.json`` next to the bag (the simulator and some
+    dataset tools write the LiDAR-IMU extrinsic there). The server stores the bag alone,
+    so the client forwards what the engine would otherwise have read beside it."""
+    meta = Path(bag).parent / "metadata.json"
+    try:
+        data = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    if isinstance(data, dict) and "T_imu_lidar" in data:
+        return {"input": {"T_imu_lidar": data["T_imu_lidar"]}}
+    return {}
+
+
 class Client:
     def __init__(self, base_url: str, token: str, timeout: float = 120.0):
         self.http = httpx.Client(base_url=base_url.rstrip("/"), timeout=timeout,

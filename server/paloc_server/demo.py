@@ -10,6 +10,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc_server import crud
+from paloc_server.client import sidecar_overrides
 from paloc_server.inspect_upload import inspect_file
 from paloc_server.models import Run, User
 from paloc_server.storage import Storage
@@ -50,6 +51,7 @@ def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: i
     db.commit()
     if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:
         return None
-    run = crud.create_run(db, user, sequence, prior_map, "vlp16", {}, None, max_attempts)
+    run = crud.create_run(db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag), None,
+                          max_attempts)
     db.commit()
     return run.id

@@ -32,7 +32,7 @@ def submit(
     timeout: Annotated[float | None, typer.Option("--timeout", help="seconds for --wait")] = None,
 ) -> None:
     """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
-    from paloc_server.client import Client, ServiceError
+    from paloc_server.client import Client, ServiceError, sidecar_overrides
 
     client = Client(server, token)
     try:
@@ -44,7 +44,8 @@ def submit(
         typer.echo(f"\nuploading {map.name}", err=True)
         prior_map = client.upload(map, "map", progress=show)
         typer.echo("", err=True)
-        run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset)
+        run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
+                                sidecar_overrides(bag))
         typer.echo(f"run {run['id']} queued")
         if not wait:
             return
