@@ -56,7 +56,7 @@ class MapFactorConfig(_Strict):
     scan_voxel: float = 0.4  # scan points used for registration
     normal_neighbors: int = 10
     max_correspondence: float = 1.0  # m
-    max_iterations: int = 15
+    max_iterations: int = 10
     min_inliers: int = 100
     min_fitness: float = 0.3  # inlier share of the scan points; below: factor skipped
     robust: Literal["huber", "cauchy", "none"] = "cauchy"
@@ -66,8 +66,8 @@ class MapFactorConfig(_Strict):
     sigma_floor_rot: float = 0.001  # rad
     degeneracy: bool = True  # False: always a full 6-DoF prior (ablation)
     de_thres: float = 0.02  # stage 1: spectrum measure D_e of eq. (1)
-    eig_thres: float = 0.02  # per-direction normalised eigenvalue floor
-    s_thres: float = 0.1  # stage 2: N_i / N_max below this flags translation axis i
+    eig_thres: float = 0.005  # per-direction normalised eigenvalue floor
+    s_thres: float = 0.03  # stage 2: N_i / N_max below this flags translation axis i
     char_length: float = 3.0  # m, scales rotation eigenvalues to translation units
 
 

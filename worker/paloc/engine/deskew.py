@@ -15,37 +15,77 @@ into the next velocity estimate (referring to the start makes that loop oscillat
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from paloc.io.types import ImuData
 
 
-def gyro_rotations(imu: ImuData, t0: float, t1: float) -> tuple[np.ndarray, Rotation] | None:
-    """Rotations R(t) (body at t0 -> body at t) at the IMU stamps covering [t0, t1].
+def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
+    """(N, 3) rotation vectors -> (N, 3, 3) matrices, vectorised (exact, small-angle safe)."""
+    rv = np.atleast_2d(np.asarray(rotvecs, dtype=np.float64))
+    theta = np.linalg.norm(rv, axis=1)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6, np.sin(theta) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24, (1 - np.cos(theta)) / safe**2)
+    K = np.zeros((len(rv), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -rv[:, 2], rv[:, 1], -rv[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = rv[:, 2], -rv[:, 1], rv[:, 0]
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
-    Piecewise-constant gyro between samples; None when the IMU does not cover the interval.
+
+class GyroRotations:
+    """R(t) (body at t0 -> body at t) on [t0, t1] from piecewise-constant gyro samples.
+
+    Integrated once per sweep at the IMU sample times; any instant inside a sample interval is
+    then exact: R(t) = R(t_j) Exp(w_j (t - t_j)). All vectorised, no per-point Python.
     """
-    if len(imu) < 2 or imu.t[0] > t0 + 0.02 or imu.t[-1] < t1 - 0.02:
+
+    def __init__(self, ts: np.ndarray, omegas: np.ndarray):
+        self.ts = ts
+        self.omegas = omegas  # (M-1, 3) rate held over [ts[j], ts[j+1])
+        steps = rodrigues(omegas * np.diff(ts)[:, None])
+        Rs = np.empty((len(ts), 3, 3))
+        Rs[0] = np.eye(3)
+        for j, step in enumerate(steps):  # ~40 3x3 products per sweep
+            Rs[j + 1] = Rs[j] @ step
+        self.Rs = Rs
+
+    def _split(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), self.ts[0], self.ts[-1])
+        j = np.clip(np.searchsorted(self.ts, t, side="right") - 1, 0, len(self.ts) - 2)
+        return j, self.omegas[j] * (t - self.ts[j])[:, None]
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        j, c = self._split(t)
+        return self.Rs[j] @ rodrigues(c)
+
+    def apply(self, t: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """R(t_i) p_i for many points: second-order Exp within a sample interval (the angle
+        there is a few mrad, error < 1e-8 rad), then the interval's integrated rotation."""
+        j, c = self._split(t)
+        cp = np.cross(c, points)
+        local = points + cp + 0.5 * np.cross(c, cp)
+        return np.einsum("nij,nj->ni", self.Rs[j], local)
+
+
+def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:
+    """Gyro integration over [t0, t1]; None when the IMU does not cover the interval."""
+    if imu is None or len(imu) < 2 or imu.t[0] > t0 + 0.02 or imu.t[-1] < t1 - 0.02:
         return None
     i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
-    i1 = min(int(np.searchsorted(imu.t, t1, side="left")) + 1, len(imu))
-    ts = np.clip(imu.t[i0:i1], t0, t1)
-    ts[0], ts[-1] = t0, max(t1, ts[-1])
-    dt = np.diff(ts)
-    steps = Rotation.from_rotvec(imu.gyr[i0 : i1 - 1] * dt[:, None])
-    quats = [Rotation.identity()]
-    for step in steps:  # a few dozen samples per frame; composition order matters
-        quats.append(quats[-1] * step)
-    return ts, Rotation.concatenate(quats)
+    i1 = int(np.searchsorted(imu.t, t1, side="left"))
+    inner = imu.t[i0 + 1 : i1]
+    ts = np.concatenate([[t0], inner[(inner > t0) & (inner < t1)], [t1]])
+    if ts[-1] <= ts[0]:
+        return None
+    idx = np.clip(np.searchsorted(imu.t, ts[:-1], side="right") - 1, 0, len(imu) - 1)
+    return GyroRotations(ts, imu.gyr[idx])
 
 
 def rotation_between(imu: ImuData, t0: float, t1: float) -> np.ndarray | None:
     """R(body t0 -> body t1) from the gyro, 3x3, or None without IMU coverage."""
     rots = gyro_rotations(imu, t0, t1)
-    if rots is None:
-        return None
-    ts, R = rots
-    return Slerp(ts, R)([min(t1, ts[-1])]).as_matrix()[0] if ts[-1] > ts[0] else np.eye(3)
+    return None if rots is None else rots.Rs[-1]
 
 
 def sweep_motion(
@@ -54,7 +94,7 @@ def sweep_motion(
     """4x4 body motion from the sweep start to ``stamp + t`` (same model as ``deskew``)."""
     R = rotation_between(imu, stamp, stamp + t) if imu is not None and t > 0 else None
     if R is None:
-        R = Rotation.from_rotvec(t * np.asarray(omega, float)).as_matrix()
+        R = rodrigues(t * np.asarray(omega, float))[0]
     M = np.eye(4)
     M[:3, :3] = R
     M[:3, 3] = t * np.asarray(velocity, float)
@@ -81,11 +121,7 @@ def deskew(
         return body
     rots = gyro_rotations(imu, stamp, stamp + float(t.max())) if imu is not None else None
     if rots is not None:
-        ts, R = rots
-        if ts[-1] > ts[0]:
-            Rt = Slerp(ts, R)(np.clip(stamp + t, ts[0], ts[-1]))
-        else:
-            Rt = Rotation.identity(len(t))
+        rotated = rots.apply(stamp + t, body)
     else:
-        Rt = Rotation.from_rotvec(t[:, None] * np.asarray(omega, float)[None, :])
-    return Rt.apply(body) + t[:, None] * np.asarray(velocity, float)[None, :]
+        rotated = np.einsum("nij,nj->ni", rodrigues(t[:, None] * np.asarray(omega, float)), body)
+    return rotated + t[:, None] * np.asarray(velocity, float)[None, :]

@@ -115,7 +115,7 @@ class MapMatcher:
             except np.linalg.LinAlgError:
                 break
             T = T @ _se3_exp(dx)
-            if np.linalg.norm(dx[:3]) < 1e-5 and np.linalg.norm(dx[3:]) < 1e-4:
+            if np.linalg.norm(dx[:3]) < 1e-4 and np.linalg.norm(dx[3:]) < 5e-4:
                 break
         p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
         return T, p, n_b, r

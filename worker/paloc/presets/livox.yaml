@@ -4,6 +4,6 @@ odometry:
   initial_threshold: 1.0
 map_factor:
   scan_voxel: 0.25
-  s_thres: 0.15
+  s_thres: 0.05
 input:
   min_points: 100
