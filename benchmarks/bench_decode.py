@@ -1,12 +1,14 @@
-"""Decoding throughput of SequenceReader for a 128-beam Ouster-like bag in each format.
+"""Decoding throughput of SequenceReader for a 128-beam Ouster bag in each format.
 
-Synthesises ``--scans`` sweeps of 128 x 1024 points (ouster layout, 48 B/point, ~6.3 MB per
-message) plus 200 Hz IMU with ``BagWriter``, then times, per format:
-raw iteration (bag library only), ``scans()`` (deserialize + ``decode_pointcloud2``) and
-``imu()`` (``--imu`` messages), and measures the peak traced memory of ``scans()``.
-``--write-docs`` replaces the results section of docs/readers.md.
+``--source sim`` (default): ``paloc.sim.simulate_sequence`` renders an OS1-128 x 1024 sequence
+(ouster layout, 48 B/point, ~6.3 MB per message, 400 Hz IMU) of ``--seconds`` and writes it as
+ROS1, MCAP and SQLite bags in one pass. ``--source synth``: ``--scans`` random organized sweeps
+of the same layout and ``--imu`` samples, written with ``BagWriter`` (also times writing).
+Then, per format: raw iteration (bag library only), ``scans()`` (deserialize +
+``decode_pointcloud2``) and ``imu()``, best of ``--repeat``, and the peak traced memory of
+``scans()``. ``--write-docs`` replaces the results section of docs/readers.md.
 
-    .venv/bin/python benchmarks/bench_decode.py --scans 40 --imu 24000 --write-docs
+    .venv/bin/python benchmarks/bench_decode.py --seconds 7.3 --write-docs
 """
 
 from __future__ import annotations
@@ -31,10 +33,11 @@ ROWS, COLS, PERIOD, IMU_HZ = 128, 1024, 0.1, 200
 T0_NS = 1_700_000_000_000_000_000
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "readers.md"
 START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+NAMES = {"ros1": "sequence.bag", "mcap": "sequence_mcap", "sqlite": "sequence_sqlite"}
 
 
 def synth_sweep(index: int, rng: np.random.Generator) -> np.ndarray:
-    """An organized 128 x 1024 sweep of a room-sized scene with 3 % non-returns."""
+    """An organized 128 x 1024 sweep of random ranges with 3 % non-returns."""
     az = np.pi - 2 * np.pi * np.arange(COLS) / COLS
     el = np.deg2rad(np.linspace(22.5, -22.5, ROWS))[:, None]
     r = rng.uniform(1.0, 40.0, (ROWS, COLS))
@@ -44,8 +47,10 @@ def synth_sweep(index: int, rng: np.random.Generator) -> np.ndarray:
     return pack_points("ouster", xyz, t_col, T0_NS * 1e-9 + index * PERIOD, intensity=r)
 
 
-def write_bag(path: Path, fmt: str, scans: int, n_imu: int) -> None:
+def write_synth(path: Path, fmt: str, scans: int, n_imu: int) -> float:
+    """Write a synthetic bag; returns the seconds it took."""
     rng = np.random.default_rng(0)
+    t = time.perf_counter()
     with BagWriter(path, fmt) as writer:
         for i in range(scans):
             cloud = synth_sweep(i, rng)
@@ -57,6 +62,19 @@ def write_bag(path: Path, fmt: str, scans: int, n_imu: int) -> None:
             rng.normal(0, 0.1, (n_imu, 3)) + [0, 0, 9.81],
             rng.normal(0, 0.01, (n_imu, 3)),
         )
+    return time.perf_counter() - t
+
+
+def simulate(out: Path, formats: list[str], seconds: float) -> float:
+    """Simulate one OS1-128 sequence into all formats; returns the seconds it took."""
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    t = time.perf_counter()
+    config = SimConfig(
+        lidar="os1-128", columns=COLS, seconds=seconds, formats=formats, write_map=False
+    )
+    simulate_sequence(config, out)
+    return time.perf_counter() - t
 
 
 def best_of(repeat: int, func: Callable[[], Any]) -> tuple[float, Any]:
@@ -69,10 +87,7 @@ def best_of(repeat: int, func: Callable[[], Any]) -> tuple[float, Any]:
     return min(times), result
 
 
-def measure(path: Path, fmt: str, scans: int, n_imu: int, repeat: int) -> dict:
-    t = time.perf_counter()
-    write_bag(path, fmt, scans, n_imu)
-    write_s = time.perf_counter() - t
+def measure(path: Path, fmt: str, repeat: int) -> dict:
     with SequenceReader(path) as reader:
         info = reader.info()
         topic = info.lidar_topic
@@ -87,28 +102,31 @@ def measure(path: Path, fmt: str, scans: int, n_imu: int, repeat: int) -> dict:
         tracemalloc.stop()
     return {
         "format": fmt,
+        "scans": info.scan_count,
+        "imu": len(imu),
         "MB": nbytes / 1e6,
-        "write_MBps": nbytes / 1e6 / write_s,
         "raw_MBps": nbytes / 1e6 / raw_s,
         "decode_MBps": nbytes / 1e6 / scan_s,
-        "scans_per_s": scans / scan_s,
+        "scans_per_s": info.scan_count / scan_s,
         "Mpts_per_s": points / 1e6 / scan_s,
         "peak_MB": peak / 1e6,
         "imu_per_s": len(imu) / imu_s,
     }
 
 
-def table(rows: list[dict], scans: int, n_imu: int, repeat: int) -> str:
+def table(rows: list[dict], source: str, repeat: int) -> str:
+    r0 = rows[0]
+    what = "simulated OS1-128 (paloc.sim)" if source == "sim" else "synthetic random sweeps"
     head = (
-        f"{scans} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
-        f"{rows[0]['MB'] / scans:.1f} MB/scan), {n_imu} IMU messages; Python "
+        f"{what}: {r0['scans']} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
+        f"{r0['MB'] / r0['scans']:.1f} MB/scan) and {r0['imu']} IMU messages. Python "
         f"{platform.python_version()}, {platform.machine()}, 1 process, bag in the page cache "
-        f"(written just before), reads best of {repeat} on a shared 2-core machine.\n\n"
+        f"(written just before), best of {repeat} reads on a shared 2-core machine.\n\n"
         "| format | PointCloud2 MB | write MB/s | raw read MB/s | decode MB/s | scans/s "
         "| Mpoints/s | peak MB (scans) | IMU msgs/s |\n|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = [
-        f"| {r['format']} | {r['MB']:.0f} | {r['write_MBps']:.0f} | {r['raw_MBps']:.0f} "
+        f"| {r['format']} | {r['MB']:.0f} | {r.get('write', '-')} | {r['raw_MBps']:.0f} "
         f"| {r['decode_MBps']:.0f} | {r['scans_per_s']:.1f} | {r['Mpts_per_s']:.1f} "
         f"| {r['peak_MB']:.0f} | {r['imu_per_s']:.0f} |"
         for r in rows
@@ -118,19 +136,31 @@ def table(rows: list[dict], scans: int, n_imu: int, repeat: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scans", type=int, default=40)
-    parser.add_argument("--imu", type=int, default=24000, help="IMU messages (200 Hz)")
+    parser.add_argument("--source", choices=["sim", "synth"], default="sim")
+    parser.add_argument("--seconds", type=float, default=7.3, help="sim: sequence length")
+    parser.add_argument("--scans", type=int, default=40, help="synth: scans")
+    parser.add_argument("--imu", type=int, default=24000, help="synth: IMU messages")
     parser.add_argument("--repeat", type=int, default=3, help="best of N timed reads")
     parser.add_argument("--formats", nargs="+", default=["ros1", "mcap", "sqlite"])
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        if args.source == "sim":
+            sim_s = simulate(out, args.formats, args.seconds)
+            print(f"simulated and wrote all formats in {sim_s:.1f} s")
         for fmt in args.formats:
-            path = Path(tmp) / ("bench.bag" if fmt == "ros1" else f"bench_{fmt}")
-            rows.append(measure(path, fmt, args.scans, args.imu, args.repeat))
+            write_s = (
+                write_synth(out / NAMES[fmt], fmt, args.scans, args.imu)
+                if args.source == "synth"
+                else None
+            )
+            rows.append(measure(out / NAMES[fmt], fmt, args.repeat))
+            if write_s is not None:
+                rows[-1]["write"] = f"{rows[-1]['MB'] / write_s:.0f}"
             print(rows[-1], flush=True)
-    text = table(rows, args.scans, args.imu, args.repeat)
+    text = table(rows, args.source, args.repeat)
     print(text)
     if args.write_docs:
         doc = DOCS.read_text()
