@@ -36,16 +36,19 @@ def synthetic_map(spacing: float) -> np.ndarray:
     return np.vstack([ground, *walls])
 
 
-def write_run(root: Path, n: int = 300, spacing: float = 0.5) -> Path:
+def write_run(root: Path, n: int = 300, spacing: float = 0.5,
+              offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Path:
     """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
-    map-factor frames, covariances, an assembled map with a growing offset, and run.json."""
+    map-factor frames, covariances, an assembled map with a growing error, and run.json.
+    ``offset`` moves everything (e.g. to UTM coordinates)."""
     run = root / "run"
     run.mkdir(parents=True)
-    prior = synthetic_map(spacing)
+    offset = np.asarray(offset, dtype=float)
+    prior = synthetic_map(spacing) + offset
     _write_pcd(root / "prior.pcd", prior)
     t = 100.0 + 0.1 * np.arange(n)
     a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    pos = np.column_stack([12 * np.cos(a), 8 * np.sin(a), np.full(n, 1.0)])
+    pos = np.column_stack([12 * np.cos(a), 8 * np.sin(a), np.full(n, 1.0)]) + offset
     yaw = a + np.pi / 2
     quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)])
     write_tum(run / "trajectory.tum", Trajectory(t, pos, quat))
@@ -66,7 +69,7 @@ def write_run(root: Path, n: int = 300, spacing: float = 0.5) -> Path:
         writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-    near = prior[np.linalg.norm(prior[:, :2], axis=1) < 14][::2]
+    near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
     offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
     _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
     (run / "run.json").write_text(json.dumps(
@@ -163,6 +166,31 @@ def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
     assert 500 < n_points <= 2000
     assert len(rec.after(0.0)) <= 30
+
+
+def test_far_coordinates_are_drawn_near_the_origin(tmp_path):
+    """UTM-sized coordinates: float32 would round them to ~0.1 m, so the scene is shifted,
+    while the error colours still come from float64 distances."""
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    utm = (500_123.0, 4_400_456.0, 30.0)
+    run = load_run(write_run(tmp_path, n=100, offset=utm))
+    info = record_run(run, tmp_path / "utm.viser", SceneOptions(max_steps=10))
+    assert info.stats.origin == (500_100.0, 4_400_500.0, 0.0)
+    rec = read_viser(tmp_path / "utm.viser")
+    clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
+    prior = np.frombuffer(rec.buffer(clouds["/prior_map"]["points"]), np.float32).reshape(-1, 3)
+    assert np.abs(prior).max() < 100
+    np.testing.assert_allclose(prior.min(axis=0), np.array([-20, -15, 0]) + utm
+                               - info.stats.origin, atol=1e-3)
+    rgb = np.frombuffer(rec.buffer(clouds["/assembled_map"]["colors"]), np.uint8).reshape(-1, 3)
+    assert rgb[:, 2].max() > 100 and rgb[:, 0].max() > 100  # blue (on the map) to red (0.3 m)
+    body = [m["position"] for _, m in rec.messages
+            if m["type"] == "SetPositionMessage" and m["name"] == "/body"][-1]
+    np.testing.assert_allclose(body, run.trajectory.positions[-1] - info.stats.origin, atol=1e-6)
 
 
 def test_recording_is_deterministic(run_dir, recording, tmp_path):

@@ -18,10 +18,11 @@ TICK = 0.1  # s between play steps
 
 
 def frame_summary(run: RunOutputs, k: int) -> str:
-    """Markdown line about pose ``k``: time, map-factor mode, constraint ratios, sigma."""
+    """Markdown lines about pose ``k``: time, position, map-factor mode, ratios, sigma."""
     t = run.trajectory.timestamps[k] - run.trajectory.timestamps[0]
     d = run.diagnostics
-    parts = [f"**frame {k}** t = {t:.1f} s", f"map factor: {d.mode[k] or '-'}"]
+    xyz = ", ".join(f"{v:.2f}" for v in run.trajectory.positions[k])
+    parts = [f"**frame {k}** t = {t:.1f} s", f"xyz = ({xyz}) m", f"map factor: {d.mode[k] or '-'}"]
     if np.isfinite(d.ratios[k]).all():
         s = ", ".join(f"{v:.2f}" for v in d.ratios[k])
         parts.append(f"s_xyz = ({s})" + (f" flagged {d.flagged[k]}" if d.flagged[k] else ""))
@@ -54,6 +55,9 @@ class LiveViewer:
         self.playing = gui.add_checkbox("Playing", False)
         self.speed = gui.add_slider("Speed", min=0.25, max=8.0, step=0.25, initial_value=1.0)
         self.info = gui.add_markdown(frame_summary(run, n - 1))
+        if any(self.scene.stats.origin):
+            origin = ", ".join(f"{v:.0f}" for v in self.scene.stats.origin)
+            gui.add_markdown(f"scene drawn relative to ({origin}) m")
         with gui.add_folder("Layers", expand_by_default=False):
             for label, handles in self.scene.layers.items():
                 box = gui.add_checkbox(label, all(h.visible for h in handles))

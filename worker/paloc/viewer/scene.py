@@ -5,6 +5,10 @@ the live server (``live.py``, driven by a frame slider). Time is shown by a movi
 and a growing trajectory; the trajectory is split into one line-segment node per animation
 step, all sent once up front, so advancing a step is a visibility toggle of one node instead of
 re-sending the whole polyline: the file then grows linearly, not quadratically, with the steps.
+
+Survey maps are often in UTM (1e6 m), where float32 (what the client draws with) is spaced
+0.06-0.125 m apart; so far from the origin everything is shown relative to ``origin``, a round
+point near the trajectory, and only distances computed here in float64 use the true coordinates.
 """
 
 from __future__ import annotations
@@ -41,6 +45,15 @@ class SceneStats:
     ellipsoids: int = 0
     steps: int = 0
     mode_counts: dict[str, int] = field(default_factory=dict)
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # subtracted from every coordinate
+
+
+def display_origin(positions: np.ndarray, limit: float = 1e4) -> np.ndarray:
+    """(0, 0, 0) if the trajectory is within ``limit`` m of the origin (float32 keeps ~1 mm
+    there), else its mean rounded to 100 m, so that shown coordinates stay readable."""
+    if np.abs(positions).max() < limit:
+        return np.zeros(3)
+    return np.round(positions.mean(axis=0), -2)
 
 
 def polyline(points: np.ndarray) -> np.ndarray:
@@ -83,12 +96,17 @@ class RunScene:
         self._scene = scene = server.scene
         traj = run.trajectory
         self.n = n = len(traj)
-        self.unit = unit = scene_unit(traj.positions)
-        self._set_camera(server, traj.positions)
+        self.origin = origin = display_origin(traj.positions)
+        self.stats.origin = tuple(float(v) for v in origin)
+        self.positions = positions = traj.positions - origin  # what is drawn
+        self.wxyzs = traj.quaternions_wxyz
+        self.unit = unit = scene_unit(positions)
+        self._set_camera(server, positions)
 
         below = self._below_ceiling(traj.positions)
         if prior_points is not None:
             pts, voxel = bounded_downsample(below(prior_points), opt.max_map_points)
+            pts = pts - origin
             self.stats.prior_points, self.stats.prior_voxel = len(pts), voxel
             self._layer("Prior map", scene.add_point_cloud(
                 "/prior_map", pts, palette.PRIOR_MAP, point_size=max(voxel, 0.04),
@@ -102,21 +120,22 @@ class RunScene:
                 colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
             self.stats.assembled_points = len(pts)
             self._layer("Assembled map (error)", scene.add_point_cloud(
-                "/assembled_map", pts, colors, point_size=max(voxel, 0.05), precision="float32"
+                "/assembled_map", pts - origin, colors, point_size=max(voxel, 0.05),
+                precision="float32",
             ))
 
         if run.odometry is not None and len(run.odometry) > 1:
             self._layer("Odometry", scene.add_line_segments(
-                "/odometry", polyline(run.odometry.positions), palette.ODOMETRY,
+                "/odometry", polyline(run.odometry.positions - origin), palette.ODOMETRY,
                 thickness=opt.line_px, thickness_units="screen",
             ))
         self._add_mode_markers(scene, unit)
 
-        spread = path_spread(traj.positions)
+        spread = path_spread(positions)
         axes = evenly(np.arange(n), min(opt.max_axes, spread(3.0 * unit)))
         self.stats.axes = len(axes)
         self._layer("Pose frames", scene.add_batched_axes(
-            "/poses", traj.quaternions_wxyz[axes], traj.positions[axes],
+            "/poses", self.wxyzs[axes], positions[axes],
             axes_length=1.5 * unit, axes_radius=0.1 * unit,
         ))
         ell = degeneracy_ellipsoids(
@@ -126,14 +145,14 @@ class RunScene:
         if len(ell):
             vertices, faces = icosphere(2)
             self._layer("Degeneracy ellipsoids", scene.add_batched_meshes_simple(
-                "/degeneracy", vertices, faces, ell.wxyzs, ell.positions,
+                "/degeneracy", vertices, faces, ell.wxyzs, ell.positions - origin,
                 batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.5,
             ))
 
         # growing trajectory: one hidden node per step; the tail covers poses between steps
         self.frames = step_frames(n, opt.max_steps)
         self.stats.steps = len(self.frames) - 1
-        segments = polyline(traj.positions)
+        segments = polyline(positions)
         self._chunks = [
             scene.add_line_segments(
                 f"/trajectory/step_{i:03d}", segments[a:b], palette.TRAJECTORY,
@@ -145,7 +164,7 @@ class RunScene:
         self._tail = None
         self.body = scene.add_frame(
             "/body", axes_length=4.0 * unit, axes_radius=0.25 * unit, origin_radius=0.5 * unit,
-            position=traj.positions[0], wxyz=traj.quaternions_wxyz[0],
+            position=positions[0], wxyz=self.wxyzs[0],
         )
         self.k = 0
 
@@ -177,7 +196,7 @@ class RunScene:
                 # full is the normal case; its markers would hide the trajectory, so they
                 # start hidden (scene tree / Layers folder turns them on)
                 self._layer(f"Map factor: {mode}", scene.add_point_cloud(
-                    f"/map_factor/{mode}", self.run.trajectory.positions[idx],
+                    f"/map_factor/{mode}", self.positions[idx],
                     palette.MODE[mode], point_size=0.8 * unit, point_shape="circle",
                     precision="float32", visible=mode != "full",
                 ))
@@ -187,9 +206,7 @@ class RunScene:
         k = int(np.clip(k, 0, self.n - 1))
         done = int(np.searchsorted(self.frames, k, side="right")) - 1  # steps fully drawn
         for i, chunk in enumerate(self._chunks):
-            visible = i < done
-            if chunk.visible != visible:
-                chunk.visible = visible
+            chunk.visible = i < done  # handles send only changes
         start = int(self.frames[max(done, 0)])
         if k > start:
             if self._tail is None:
@@ -202,7 +219,6 @@ class RunScene:
                 self._tail.visible = True
         elif self._tail is not None and self._tail.visible:
             self._tail.visible = False
-        traj = self.run.trajectory
-        self.body.position = traj.positions[k]
-        self.body.wxyz = traj.quaternions_wxyz[k]
+        self.body.position = self.positions[k]
+        self.body.wxyz = self.wxyzs[k]
         self.k = k
