@@ -325,3 +325,28 @@ def test_corrupted_bytes_read_or_fail_with_an_input_error(tmp_path, bags, fmt):
             assert bad.name in str(err) and "\n" not in str(err)
             failures += 1
     assert failures > 0  # the damage did hit structure at least once
+
+
+def test_directory_of_split_ros1_bags_reads_as_one_sequence(tmp_path):
+    split = tmp_path / "split"
+    split.mkdir()
+    truth = [sweep("ouster", i) for i in range(4)]
+    imu_ns = T0_NS + np.arange(80) * 5_000_000
+    acc, gyr = np.random.default_rng(2).normal(size=(2, 80, 3))
+    for part, (lo, hi) in enumerate([(0, 2), (2, 4)]):  # like `rosbag record --split`
+        with BagWriter(split / f"rec_{part}.bag") as writer:
+            for cloud, stamp_ns, _, _ in truth[lo:hi]:
+                writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+            s = slice(lo * 20, hi * 20)
+            writer.write_imu_batch("/imu", imu_ns[s], "imu", acc[s], gyr[s])
+    with SequenceReader(split) as reader:
+        info = reader.info()
+        stamps = [scan.stamp for scan in reader.scans()]
+        imu = reader.imu()
+    assert info.format == "ros1-split" and (info.scan_count, info.imu_count) == (4, 80)
+    assert {t.name: t.rate_hz for t in info.topics}["/points"] == pytest.approx(10)
+    np.testing.assert_allclose(stamps, [t[1] * 1e-9 for t in truth], atol=1e-6)
+    np.testing.assert_array_equal(imu.acc, acc)
+    (split / "junk.bag").write_bytes(b"not a bag")
+    with pytest.raises(InputFileError, match="junk.bag: not a ros1 bag"):
+        SequenceReader(split)

@@ -45,7 +45,7 @@ class SequenceInfo:
     """What ``paloc inspect`` shows and a run needs to be configured."""
 
     path: str
-    format: str  # "ros1", "ros2-dir", "mcap" or "sqlite"
+    format: str  # "ros1", "ros1-split", "ros2-dir", "mcap" or "sqlite"
     start: float  # s, first message (record time)
     end: float  # s, last message
     topics: list[TopicInfo]
@@ -112,28 +112,39 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
+def _check_magic(path: Path, fmt: str) -> None:
+    if path.stat().st_size == 0:
+        raise InputFileError(path, "empty file")
+    with path.open("rb") as f:
+        head = f.read(16)
+    magic = _MAGIC["ros1" if fmt == "ros1-split" else fmt]
+    if not head.startswith(magic):
+        raise InputFileError(path, f"not a {fmt} bag (the file does not start with {magic!r})")
+
+
 def bag_format(path: Path) -> str:
-    """ros1 / ros2-dir / mcap / sqlite, from the path; error if it cannot be a bag."""
+    """ros1 / ros1-split / ros2-dir / mcap / sqlite, from the path; error if it cannot be a
+    bag. A directory of ``.bag`` files (``rosbag record --split``) is ``ros1-split``."""
     if not path.exists():
         raise InputFileError(path, "no such file or directory")
     if path.is_dir():
-        if not (path / "metadata.yaml").is_file():
-            inner = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
-            hint = f"; pass the storage file itself, e.g. {inner[0]}" if inner else ""
-            raise InputFileError(path, f"directory is not a ROS2 bag (no metadata.yaml){hint}")
-        return "ros2-dir"
+        if (path / "metadata.yaml").is_file():
+            return "ros2-dir"
+        if any(path.glob("*.bag")):
+            for part in sorted(path.glob("*.bag")):
+                _check_magic(part, "ros1")
+            return "ros1-split"
+        inner = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
+        hint = f"; pass the storage file itself, e.g. {inner[0]}" if inner else ""
+        raise InputFileError(
+            path, f"directory is not a ROS2 bag (no metadata.yaml) nor holds .bag files{hint}"
+        )
     fmt = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite"}.get(path.suffix.lower())
     if fmt is None:
         raise InputFileError(
             path, "not a bag (expected a .bag, .mcap or .db3 file or a ROS2 bag directory)"
         )
-    if path.stat().st_size == 0:
-        raise InputFileError(path, "empty file")
-    with path.open("rb") as f:
-        head = f.read(16)
-    magic = _MAGIC[fmt]
-    if not head.startswith(magic):
-        raise InputFileError(path, f"not a {fmt} bag (the file does not start with {magic!r})")
+    _check_magic(path, fmt)
     return fmt
 
 
@@ -228,11 +239,13 @@ class SequenceReader:
 
         self.path = Path(path)
         self.format = bag_format(self.path)
+        self.is_ros1 = self.format in ("ros1", "ros1-split")
         self.sweep_period = sweep_period
         self._errors = _bag_errors()
-        store = Stores.ROS1_NOETIC if self.format == "ros1" else Stores.ROS2_HUMBLE
+        store = Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE
+        files = sorted(self.path.glob("*.bag")) if self.format == "ros1-split" else [self.path]
         with self._guard("corrupt or truncated bag"):
-            self._reader = AnyReader([self.path], default_typestore=get_typestore(store))
+            self._reader = AnyReader(files, default_typestore=get_typestore(store))
             self._reader.open()
         try:
             self._topics = self._topic_infos()
@@ -267,7 +280,7 @@ class SequenceReader:
         except self._errors as err:
             detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             hint = ""
-            if self.format == "ros1" and "index" in detail.lower():
+            if self.is_ros1 and "index" in detail.lower():
                 hint = " (an unindexed ROS1 bag can be repaired with `rosbag reindex`)"
             raise InputFileError(self.path, f"{what}: {detail}{hint}") from None
 
@@ -275,7 +288,6 @@ class SequenceReader:
     def _topic_infos(self) -> list[TopicInfo]:
         """Topics with counts from the index; rates only where the index has every time."""
         reader = self._reader
-        indexes = getattr(reader.readers[0], "indexes", None)  # ROS1: per-message times
         by_topic: dict[str, list[Any]] = {}
         for conn in reader.connections:
             by_topic.setdefault(conn.topic, []).append(conn)
@@ -283,8 +295,8 @@ class SequenceReader:
         for topic, conns in sorted(by_topic.items()):
             count = sum(c.msgcount for c in conns)
             rate = None
-            if indexes is not None and count > 1:
-                times = [e.time for c in conns for e in indexes.get(c.id, ())]
+            if self.is_ros1 and count > 1:  # a ROS1 index has every message's time
+                times = [e.time for c in conns for e in c.owner.indexes.get(c.id, ())]
                 span = (max(times) - min(times)) * 1e-9
                 rate = (count - 1) / span if span > 0 else None
             extra = {"rate_from": "index" if rate else None, "connections": len(conns)}
@@ -429,7 +441,7 @@ class SequenceReader:
             if not block:
                 return
             with self._guard(f"cannot decode a {msgtype} message of {topic}"):
-                parsed = imu_block(block, self.format == "ros1", self._reader, msgtype)
+                parsed = imu_block(block, self.is_ros1, self._reader, msgtype)
             m = len(parsed[0])
             if n + m > capacity:  # the index undercounted; grow
                 capacity = 2 * (n + m)
