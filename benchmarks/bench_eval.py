@@ -118,13 +118,14 @@ def bench_map(n: int) -> None:
     est = surface_points(n, rng) + rng.normal(0, 0.03, (n, 3))
     missing = (est[:, 0] > 50) & (est[:, 1] > 20)  # a region the estimate did not map
     est[missing] = surface_points(int(missing.sum()), rng) + 0.5
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ev = evaluate_maps(ref, est)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     print(f"## Map ACC/COM, {n} estimated vs {n} reference points, "
-          f"{os.cpu_count()} cores (cKDTree workers=-1)")
-    print(f"paloc {wall:.2f} s  (" + ", ".join(f"{k} {v:.2f} s" for k, v in ev.timings_s.items())
-          + ")")
+          f"{os.cpu_count()} cores (cKDTree workers=-1); the estimate misses one corner region "
+          "(10 % of its points, re-drawn 0.5 m off the surfaces as outliers)")
+    print(f"paloc wall {wall:.2f} s, CPU {cpu:.2f} s (all threads)  ("
+          + ", ".join(f"{k} {v:.2f} s" for k, v in ev.timings_s.items()) + ")")
     for row in ev.per_threshold:
         print(f"  tau {row['tau_m']:<5g} AC {row['ac_m']:.5f} m  COM {row['com']:.4f}  "
               f"coverage {row['coverage']:.4f}  F {row['f_score']:.4f}")
@@ -138,12 +139,13 @@ def main() -> None:
     ap.add_argument("--skip-map", action="store_true")
     ap.add_argument("--skip-trajectory", action="store_true")
     args = ap.parse_args()
+    print(f"load average before: {os.getloadavg()[0]:.2f} (other processes share the cores)")
     if not args.skip_trajectory:
         bench_trajectory(args.poses)
     if not args.skip_map:
         bench_map(args.points)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak RSS {peak:.0f} MB")
+    print(f"peak RSS {peak:.0f} MB; load average after: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
