@@ -350,3 +350,36 @@ def test_directory_of_split_ros1_bags_reads_as_one_sequence(tmp_path):
     (split / "junk.bag").write_bytes(b"not a bag")
     with pytest.raises(InputFileError, match="junk.bag: not a ros1 bag"):
         SequenceReader(split)
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_generic_write_builds_nested_messages_from_dicts(tmp_path, fmt):
+    path = tmp_path / ("g.bag" if fmt == "ros1" else "g")
+    cov = np.arange(36, dtype=float)
+    with BagWriter(path, fmt) as writer:
+        writer.write(
+            "/odom",
+            "nav_msgs/msg/Odometry",
+            T0_NS + 7,
+            {
+                "pose": {"pose": {"orientation": {"w": 1.0}}, "covariance": cov},
+                "twist": {"twist": {"linear": {"x": 0.5}}},
+            },
+            frame_id="map",
+        )
+        writer.write("/note", "std_msgs/msg/String", T0_NS + 9, {"data": "hello"})
+        stamped = {"header": {"stamp": T0_NS + 11, "frame_id": "map"}, "point": {"z": 2.0}}
+        writer.write("/pt", "geometry_msgs/msg/PointStamped", T0_NS + 11, stamped)
+        with pytest.raises(ConfigError, match="no field"):
+            writer.write("/odom", "nav_msgs/msg/Odometry", T0_NS, {"poses": 1})
+        with pytest.raises(ConfigError, match="unknown message type"):
+            writer.write("/x", "my_msgs/msg/Nope", T0_NS, {})
+    with SequenceReader(path, require_lidar=False) as reader:
+        ((t_odom, odom),) = reader.messages("/odom")
+        ((t_note, note),) = reader.messages("/note")
+        ((t_pt, pt),) = reader.messages("/pt")
+    np.testing.assert_array_equal(odom.pose.covariance, cov)
+    assert odom.twist.twist.linear.x == 0.5 and odom.header.frame_id == "map"
+    assert note.data == "hello" and t_note == pytest.approx((T0_NS + 9) * 1e-9)
+    assert pt.point.z == 2.0 and pt.header.stamp.nanosec == 11
+    assert t_odom == pytest.approx((T0_NS + 7) * 1e-9) and t_pt == pytest.approx(t_odom, abs=1e-8)

@@ -133,15 +133,19 @@ class BagWriter:
             return types["std_msgs/msg/Header"](seq=seq, stamp=stamp, frame_id=frame_id)
         return types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 
+    def _fields(self, msgtype: str) -> list:
+        """(name, description) of a standard type's fields; ConfigError if not standard."""
+        if msgtype not in self.typestore.fielddefs:
+            raise ConfigError("msgtype", f"unknown message type {msgtype!r} (standard types only)")
+        return self.typestore.fielddefs[msgtype][1]
+
     def build(self, msgtype: str, values: dict | None = None) -> Any:
         """A message of ``msgtype`` from a (nested) dict; missing fields get zero defaults.
 
         Time/Duration fields also accept int nanoseconds.
         """
         values = dict(values or {})
-        if msgtype not in self.typestore.fielddefs:
-            raise ConfigError("msgtype", f"unknown message type {msgtype!r}")
-        _, fields = self.typestore.fielddefs[msgtype]
+        fields = self._fields(msgtype)
         names = {name for name, _ in fields}
         if unknown := set(values) - names:
             raise ConfigError("msg", f"{msgtype} has no field(s) {sorted(unknown)}")
@@ -191,9 +195,10 @@ class BagWriter:
 
         A dict without ``header`` gets one from ``stamp_ns``/``frame_id`` if the type has one.
         """
+        fields = self._fields(msgtype)
         if isinstance(msg, dict):
             msg = dict(msg)
-            has_header = any(n == "header" for n, _ in self.typestore.fielddefs[msgtype][1])
+            has_header = any(name == "header" for name, _ in fields)
             if has_header and "header" not in msg:
                 msg["header"] = self.header(stamp_ns, frame_id, topic)
             msg = self.build(msgtype, msg)
