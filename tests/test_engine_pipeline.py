@@ -1,0 +1,212 @@
+"""End to end on a short simulated VLP-16 sequence: accuracy against the exact GT, outputs,
+automatic initialisation from several start poses, and the bad-input paths."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from paloc.engine.config import load_config
+from paloc.engine.initialization import InitialisationError, initialise, parse_initial_pose
+from paloc.engine.map_factor import PriorMap
+from paloc.engine.pipeline import RunCancelledError, run
+from paloc.errors import ConfigError, InputFileError, PalocError
+from paloc.io.map_loader import load_map
+from paloc.io.trajectory_io import read_tum
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    out = tmp_path_factory.mktemp("sim") / "mcr"
+    simulate_sequence(
+        SimConfig(
+            scene="mcr", platform="handheld", lidar="vlp16", seconds=8, seed=3, map_resolution=0.05
+        ),
+        out,
+    )
+    return out
+
+
+def _cfg(seq, **over):
+    meta = json.loads((seq / "metadata.json").read_text())["noise"]["imu"]
+    imu = {"acc_noise": meta["acc_noise_density"], "gyr_noise": meta["gyro_noise_density"]}
+    return load_config(None, "vlp16", {"imu": imu, **over})
+
+
+@pytest.fixture(scope="module")
+def result(seq):
+    return run(seq / "sequence.bag", seq / "map.pcd", seq / "out", _cfg(seq))
+
+
+@pytest.mark.slow
+def test_end_to_end_accuracy(seq, result):
+    gt = read_tum(seq / "gt_scans.tum")
+    est = read_tum(seq / "out" / "trajectory.tum")
+    assert len(est) == len(gt) == result.frames
+    assert np.allclose(est.timestamps, gt.timestamps)
+    err = np.linalg.norm(est.positions - gt.positions, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03, err.max()  # no alignment: map frame = GT frame
+
+
+@pytest.mark.slow
+def test_outputs_complete(seq, result):
+    out = seq / "out"
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "finished"
+    assert info["initialisation"]["method"] == "automatic"
+    assert info["initialisation"]["fitness"] > 0.8
+    assert info["config_hash"] == _cfg(seq).config_hash()
+    assert info["input"]["T_imu_lidar_source"].endswith("metadata.json")
+    cov = np.load(out / "covariance.npy")
+    assert cov.shape == (result.frames, 6, 6)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    header = (out / "diagnostics.csv").read_text().splitlines()[0].split(",")
+    for col in ("d_e", "s_x", "map_mode", "inliers", "ms_map", "stationary"):
+        assert col in header
+    assert (out / "map.pcd").stat().st_size > 1000
+    assert len((out / "times.txt").read_text().split()) == result.frames
+    assert not list(out.glob("*.partial*"))
+    # the sequence starts still: ZUPT and the gravity factor must have fired
+    assert info["factors"].get("zv", 0) > 5 and info["factors"].get("ng", 0) > 5
+    g = np.asarray(info["gravity_estimate"])
+    assert abs(np.linalg.norm(g) - 1) < 0.01 and g[2] < -0.99
+
+
+def _static_scan(scene, T, elev_deg, columns=900):
+    """A motionless 360-degree scan from body pose T (body = LiDAR here), body frame."""
+    el = np.deg2rad(np.asarray(elev_deg))[:, None]
+    az = np.linspace(0, 2 * np.pi, columns, endpoint=False)[None, :]
+    d = np.stack(
+        [np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el) + 0 * az], -1
+    ).reshape(-1, 3)
+    hit = scene.raycaster("world").cast(np.tile(T[:3, 3], (len(d), 1)), d @ T[:3, :3].T)
+    ok = np.isfinite(hit["t_hit"]) & (hit["t_hit"] < 60) & (hit["t_hit"] > 0.5)
+    return d[ok] * hit["t_hit"][ok, None]
+
+
+@pytest.mark.slow
+def test_automatic_initialisation_from_several_start_poses(seq):
+    from paloc.sim.lidar_models import get_model
+    from paloc.sim.scenes import build_scene
+    from paloc.sim.trajectory import Path
+
+    scene = build_scene("mcr")
+    path = Path(scene.path)
+    prior = PriorMap(load_map(seq / "map.pcd").points, 0.1)
+    elev = get_model("vlp16").elevations_deg
+    rng = np.random.default_rng(5)
+    cfg = load_config(None, "vlp16").init
+    for s in np.linspace(0, path.length, 5, endpoint=False):
+        at = path.at(s)
+        yaw = float(at["heading"]) + rng.uniform(-np.pi, np.pi)
+        T = np.eye(4)
+        T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+        T[:3, 3] = [at["x"], at["y"], float(at["z"]) + 1.3]
+        scan = _static_scan(scene, T, elev)
+        res = initialise(prior, scan, cfg, acc_body=np.array([0, 0, 9.81]))
+        assert np.linalg.norm(res.T[:3, 3] - T[:3, 3]) < 0.05, (s, res)
+        dyaw = np.arctan2(res.T[1, 0], res.T[0, 0]) - yaw
+        assert abs(np.angle(np.exp(1j * dyaw))) < 0.01
+
+
+@pytest.mark.slow
+def test_given_initial_pose_refined_and_bad_one_rejected(seq, tmp_path):
+    gt0 = read_tum(seq / "gt_scans.tum").matrices()[0]
+    x, y, z = gt0[:3, 3] + [0.3, -0.2, 0.1]
+    yaw = np.arctan2(gt0[1, 0], gt0[0, 0]) + 0.05
+    T0 = parse_initial_pose(f"{x} {y} {z} 0 0 {yaw}")
+    cfg = _cfg(seq, input={"stop": 1.0})
+    r = run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "given", cfg, initial_pose=T0)
+    assert r.run_info["initialisation"]["method"] == "given"
+    assert np.linalg.norm(r.poses[0][:3, 3] - gt0[:3, 3]) < 0.03
+    far = T0.copy()
+    far[:3, 3] += [40.0, 40.0, 0.0]
+    with pytest.raises(InitialisationError, match="given pose does not fit"):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "far", cfg, initial_pose=far)
+    info = json.loads((tmp_path / "far" / "run.json").read_text())
+    assert info["status"] == "failed" and not (tmp_path / "far" / "trajectory.tum").exists()
+
+
+def test_initial_pose_parsing(tmp_path):
+    T = parse_initial_pose("1 2 3 0 0 1.5707963")
+    assert np.allclose(T[:3, 3], [1, 2, 3]) and np.allclose(T[:3, 0], [0, 1, 0], atol=1e-6)
+    with pytest.raises(ConfigError, match="6 numbers"):
+        parse_initial_pose("1 2 3")
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1 2 3\n4 5 6\n")
+    with pytest.raises(InputFileError, match="4x4"):
+        parse_initial_pose(path=str(bad))
+
+
+@pytest.mark.slow
+def test_wrong_topic_is_a_clear_error(seq, tmp_path):
+    cfg = _cfg(seq, input={"lidar_topic": "/nope"})
+    with pytest.raises(ConfigError, match="/nope"):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "o", cfg)
+
+
+@pytest.mark.slow
+def test_required_imu_missing(seq, tmp_path):
+    cfg = _cfg(seq, input={"imu_topic": "/nope", "require_imu": True})
+    with pytest.raises(PalocError):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "o", cfg)
+
+
+@pytest.mark.slow
+def test_map_that_does_not_overlap(seq, tmp_path):
+    import open3d as o3d
+
+    pts = load_map(seq / "map.pcd").points + np.array([500.0, 0.0, 0.0])
+    pts = pts[pts[:, 0] > 505.0]  # only a far part of the room, moved away
+    far = tmp_path / "far.pcd"
+    o3d.io.write_point_cloud(str(far), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+    cfg = _cfg(seq, input={"stop": 1.0})
+    with pytest.raises(InitialisationError, match="no hypothesis fits"):
+        run(seq / "sequence.bag", far, tmp_path / "o", cfg)
+
+
+@pytest.mark.slow
+def test_cancel_leaves_no_trajectory(seq, tmp_path):
+    calls = {"n": 0}
+
+    def cancel() -> bool:
+        calls["n"] += 1
+        return calls["n"] > 3
+
+    with pytest.raises(RunCancelledError):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "c", _cfg(seq), cancel=cancel)
+    info = json.loads((tmp_path / "c" / "run.json").read_text())
+    assert info["status"] == "cancelled"
+    assert not (tmp_path / "c" / "trajectory.tum").exists()
+    assert not list((tmp_path / "c").glob("*.partial*"))
+
+
+@pytest.mark.slow
+def test_sparse_scan_is_skipped_with_warning(seq, tmp_path):
+    """A bag where one sweep has only 50 points: that frame is skipped, the run finishes."""
+    from paloc.io.bag_reader import SequenceReader
+    from paloc.io.bag_writer import BagWriter
+
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    bag = tmp_path / "sparse.bag"
+    reader = SequenceReader(seq / "sequence.bag")
+    with BagWriter(bag) as w:
+        for i, scan in enumerate(reader.scans(stop=reader.info().start + 1.0)):
+            n = 50 if i == 4 else len(scan)
+            cloud = np.zeros(n, dtype)
+            cloud["x"], cloud["y"], cloud["z"] = scan.points[:n].T
+            cloud["time"] = scan.times[:n]
+            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
+        imu = reader.imu()
+        keep = imu.t < reader.info().start + 1.2
+        w.write_imu_batch("/imu", np.round(imu.t[keep] * 1e9), "imu", imu.acc[keep], imu.gyr[keep])
+    reader.close()
+    (tmp_path / "metadata.json").write_text((seq / "metadata.json").read_text())
+    r = run(bag, seq / "map.pcd", tmp_path / "o", _cfg(seq))
+    assert any("50 valid points" in w for w in r.warnings)
+    assert r.run_info["map_factor"]["scan_skipped"] == 1
+    assert r.frames == 9
