@@ -10,3 +10,6 @@ if [[ ! -f "$DEMO/metadata.json" ]]; then
 fi
 .venv/bin/paloc inspect "$DEMO"/*.bag
 .venv/bin/paloc inspect "$DEMO/map.pcd"
+# Finally the service: API, web UI and a worker on http://127.0.0.1:8000, with the demo
+# sequence uploaded and processed (sign in as demo / demo-password).
+exec .venv/bin/paloc serve --demo --demo-dir "$DEMO"

@@ -25,7 +25,7 @@ def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     out = tmp_path_factory.mktemp("sim") / "corridor"
     simulate_sequence(SimConfig(scene="corridor", platform="handheld", lidar="vlp16",
-                                seconds=5, seed=1), out)
+                                seconds=8, seed=1), out)
     return out
 
 
@@ -50,7 +50,7 @@ def check_outputs(client: Client, run: dict, out: Path) -> Path:
     trajectory = client.download(run["id"], "trajectory_tum", out / "trajectory.tum")
     poses = np.loadtxt(trajectory)
     assert poses.shape[1] == 8 and len(poses) >= 30
-    assert run["progress"]["frames_done"] == run["progress"]["frames_total"]
+    assert len(poses) <= run["progress"]["frames_done"] <= run["progress"]["frames_total"]
     return trajectory
 
 
@@ -63,7 +63,8 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         submit = subprocess.run(
             [*PALOC, "submit", str(bag), "--map", str(pmap), "--server", service.url,
              "--token", token, "--preset", "vlp16", "--wait", "--out", str(out),
-             "--timeout", "600"], capture_output=True, text=True, timeout=900, cwd=REPO)
+             "--timeout", "600", "--set", "input.stop=4.5"],
+            capture_output=True, text=True, timeout=900, cwd=REPO)
         assert submit.returncode == 0, submit.stderr[-3000:]
         assert "frames" in submit.stderr  # progress was shown
         run_id = int(submit.stdout.split("run ")[1].split()[0])
@@ -103,8 +104,10 @@ def test_flow_postgres_redis(sequence: Path, tmp_path: Path) -> None:
         seq = client.upload(bag, "sequence")
         pmap = client.upload(sequence / "map.pcd", "map")
         assert client.get(f"/sequences/{seq['resource_id']}")["info"]["scan_count"] >= 40
-        run = client.create_run(seq["resource_id"], pmap["resource_id"], "vlp16",
-                                sidecar_overrides(bag), initial_pose(sequence))
+        overrides = {**sidecar_overrides(bag), "input": {
+            **sidecar_overrides(bag)["input"], "stop": 4.5}}
+        run = client.create_run(seq["resource_id"], pmap["resource_id"], "vlp16", overrides,
+                                initial_pose(sequence))
         seen: list[dict] = []
         run = client.wait(run["id"], seen.append, poll_s=1.0, timeout_s=600)
         assert run["state"] == "succeeded", run

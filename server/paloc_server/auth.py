@@ -8,6 +8,7 @@ import hashlib
 import hmac
 import secrets
 from collections.abc import Iterator
+from datetime import timedelta
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
@@ -18,6 +19,7 @@ from sqlalchemy.orm import Session
 from paloc_server.models import ApiToken, User, utcnow
 
 TOKEN_PREFIX = "paloc_"
+LAST_USED_RESOLUTION = timedelta(minutes=1)
 _bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
 
 
@@ -72,8 +74,10 @@ def current_user(
     if row is None:
         raise HTTPException(401, "invalid API token", headers={"WWW-Authenticate": "Bearer"})
     token, user = row
-    token.last_used_at = utcnow()
-    db.commit()
+    now = utcnow()
+    if token.last_used_at is None or now - token.last_used_at > LAST_USED_RESOLUTION:
+        token.last_used_at = now  # coarse, so status polling does not write on every request
+        db.commit()
     return user
 
 

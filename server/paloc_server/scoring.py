@@ -23,7 +23,7 @@ class ScoreParams(BaseModel):
     t_max_diff: float = Field(default=0.02, ge=0, le=10)
     t_offset: float | str = 0.0
     rpe_delta: float = Field(default=1.0, gt=0, le=10**6)
-    rpe_unit: str = Field(default="m", pattern="^(f|m)$")
+    rpe_unit: str = Field(default="f", pattern="^(f|m)$")
     map_voxel: float | None = Field(default=0.1, gt=0, le=10)
     map_icp: bool = False
 

@@ -93,6 +93,23 @@ def list_uploads(db: DB, user: CurrentUser, storage: StorageDep) -> list[UploadO
             for u in rows]
 
 
+async def _receive(request: Request, storage: StorageDep, upload: Upload, offset: int,
+                   checksum: tuple[str, bytes] | None) -> int:
+    """Stream the PATCH body onto the part file; returns the new offset."""
+    writer = tus.ChunkWriter(storage.upload_part(upload.id), offset, upload.length, checksum)
+    complete = False
+    try:
+        async for chunk in request.stream():
+            if writer.add(chunk):
+                await run_in_threadpool(writer.flush)
+        complete = True
+    except ClientDisconnect:
+        pass  # keep what arrived; the client resumes from HEAD's offset
+    finally:
+        offset = await run_in_threadpool(writer.close, complete)
+    return offset
+
+
 @router.patch("/{upload_id}", status_code=204, summary="Append bytes (tus)")
 async def patch(upload_id: str, request: Request, db: DB, user: CurrentUser,
                 storage: StorageDep,
@@ -110,22 +127,13 @@ async def patch(upload_id: str, request: Request, db: DB, user: CurrentUser,
     lock = _locks.setdefault(upload_id, asyncio.Lock())
     if lock.locked():
         raise HTTPException(423, "another PATCH to this upload is in progress")
-    async with lock:
-        writer = tus.ChunkWriter(storage.upload_part(upload_id), upload_offset, upload.length,
-                                 checksum)
-        complete = False
-        try:
-            async for chunk in request.stream():
-                if writer.add(chunk):
-                    await run_in_threadpool(writer.flush)
-            complete = True
-        except ClientDisconnect:
-            pass  # keep what arrived; the client resumes from HEAD's offset
-        finally:
-            offset = await run_in_threadpool(writer.close, complete)
-        if offset == upload.length:
-            await run_in_threadpool(tus.finalize, db, storage, upload)
-    _locks.pop(upload_id, None)
+    try:
+        async with lock:
+            offset = await _receive(request, storage, upload, upload_offset, checksum)
+            if offset == upload.length:
+                await run_in_threadpool(tus.finalize, db, storage, upload)
+    finally:
+        _locks.pop(upload_id, None)
     return Response(status_code=204, headers={**TUS_HEADERS, "Upload-Offset": str(offset)})
 
 

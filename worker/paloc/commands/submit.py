@@ -21,6 +21,29 @@ def _progress_line(run: dict) -> str:
     return f"run {run['id']}: {run['state']} {p.get('stage') or ''}{frames}{eta}"
 
 
+def parse_sets(items: list[str]) -> dict:
+    """``a.b=1`` strings to nested overrides; values are JSON when they parse as JSON."""
+    import json
+
+    from paloc.errors import ConfigError
+
+    out: dict = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
+
+
 def submit(
     bag: Annotated[Path, typer.Argument(exists=True, dir_okay=False, help="bag to process")],
     map: Annotated[Path, typer.Option("--map", exists=True, dir_okay=False, help="prior map")],
@@ -30,6 +53,8 @@ def submit(
     wait: Annotated[bool, typer.Option("--wait", help="wait, then download results")] = False,
     out: Annotated[Path, typer.Option("--out", help="where --wait puts results")] = Path("."),
     timeout: Annotated[float | None, typer.Option("--timeout", help="seconds for --wait")] = None,
+    sets: Annotated[list[str] | None, typer.Option("--set", help="engine override a.b=VALUE")
+                    ] = None,
 ) -> None:
     """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
     from paloc_server.client import Client, ServiceError, sidecar_overrides
@@ -44,8 +69,11 @@ def submit(
         typer.echo(f"\nuploading {map.name}", err=True)
         prior_map = client.upload(map, "map", progress=show)
         typer.echo("", err=True)
+        from paloc.engine.config import _deep_merge
+
+        overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
         run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
-                                sidecar_overrides(bag))
+                                overrides)
         typer.echo(f"run {run['id']} queued")
         if not wait:
             return
