@@ -383,3 +383,28 @@ def test_generic_write_builds_nested_messages_from_dicts(tmp_path, fmt):
     assert note.data == "hello" and t_note == pytest.approx((T0_NS + 9) * 1e-9)
     assert pt.point.z == 2.0 and pt.header.stamp.nanosec == 11
     assert t_odom == pytest.approx((T0_NS + 7) * 1e-9) and t_pt == pytest.approx(t_odom, abs=1e-8)
+
+
+@pytest.mark.parametrize("compression", [None, "lz4"])
+def test_ros1_imu_read_at_index_offsets_matches_chunk_reads(tmp_path, compression):
+    from paloc.io.bag_reader import ros1_direct_messages
+
+    path = tmp_path / "direct.bag"
+    truth, (imu_ns, acc, gyr) = write_sequence(path, "ros1", scans=3)
+    if compression:
+        lz4 = tmp_path / "lz4.bag"
+        with BagWriter(lz4, compression=compression) as writer:
+            for cloud, stamp_ns, _, _ in truth:
+                writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+            writer.write_imu_batch("/imu", imu_ns, "imu", acc, gyr)
+        path = lz4
+    with SequenceReader(path) as reader:
+        direct = ros1_direct_messages(reader._connections("/imu"))
+        if compression:
+            assert direct is None  # compressed chunks: whole-chunk reads only
+        else:
+            via_chunks = [(t, raw) for _, t, raw in reader._raw_bytes("/imu")]
+            assert [(t, raw) for _, t, raw in direct] == via_chunks
+        imu = reader.imu()
+    np.testing.assert_array_equal(imu.acc, acc)
+    np.testing.assert_array_equal(imu.gyr, gyr)
