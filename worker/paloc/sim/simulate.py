@@ -344,7 +344,7 @@ def simulate_sequence(
         for w in writers:
             w.__enter__()
         i_imu = 0
-        for k in range(n_scans):
+        for k in range(n_scans if writers else 0):  # sweeps only feed the bags
             stamp_ns = int(scan_abs_ns[k])
             while i_imu < len(imu_abs_ns) and imu_abs_ns[i_imu] <= stamp_ns:
                 for w in writers:
@@ -508,7 +508,7 @@ def _metadata(
         "start_ns": start_ns,
         "num_scans": len(scan_abs_ns),
         "num_imu": len(imu_abs_ns),
-        "num_points": int(points_total),
+        "num_points": int(points_total) if config.write_bags else None,
         "initial_pose": {
             "T_world_body": _pose_matrix(traj, 0.0),
             "T_world_lidar": (np.asarray(_pose_matrix(traj, 0.0)) @ T_bl).tolist(),

@@ -239,7 +239,6 @@ def design_motion(
     w = speed_profile(grid, seconds, stationary, platform.ramp_time)
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * v * dt)])
     dist -= dist[np.searchsorted(grid, 0.0)]
-    leg1 = float(np.interp(seconds / 2, grid, dist))
     mid = stationary + (seconds - 2 * stationary) / 2  # end of leg 1 ... start of the mid stop
     leg1 = float(np.interp(mid, grid, dist))
     s0 = path.anchor_s - leg1 if path_start is None else float(path_start)
