@@ -153,9 +153,12 @@ class RunScene:
         self.frames = step_frames(n, opt.max_steps)
         self.stats.steps = len(self.frames) - 1
         segments = polyline(positions)
+        # a segment takes the mode of the pose it leads to, so a partial stretch shows amber
+        colors = np.repeat(palette.mode_colors(run.diagnostics.mode)[1:, None], 2, axis=1)
+        self._colors = colors
         self._chunks = [
             scene.add_line_segments(
-                f"/trajectory/step_{i:03d}", segments[a:b], palette.TRAJECTORY,
+                f"/trajectory/step_{i:03d}", segments[a:b], colors[a:b],
                 thickness=opt.line_px, thickness_units="screen", visible=False,
             )
             for i, (a, b) in enumerate(zip(self.frames[:-1], self.frames[1:], strict=True))
@@ -193,12 +196,12 @@ class RunScene:
             idx = np.flatnonzero(modes == mode)
             self.stats.mode_counts[mode] = len(idx)
             if len(idx):
-                # full is the normal case; its markers would hide the trajectory, so they
-                # start hidden (scene tree / Layers folder turns them on)
+                # the trajectory's colour already tells the mode; markers would hide the line
+                # and the ellipsoids, so only the rare skipped poses are marked at start
                 self._layer(f"Map factor: {mode}", scene.add_point_cloud(
                     f"/map_factor/{mode}", self.positions[idx],
                     palette.MODE[mode], point_size=0.8 * unit, point_shape="circle",
-                    precision="float32", visible=mode != "full",
+                    precision="float32", visible=mode == "skipped",
                 ))
 
     def show_until(self, k: int) -> None:
@@ -211,11 +214,12 @@ class RunScene:
         if k > start:
             if self._tail is None:
                 self._tail = self._scene.add_line_segments(
-                    "/trajectory/tail", self._segments[start:k], palette.TRAJECTORY,
+                    "/trajectory/tail", self._segments[start:k], self._colors[start:k],
                     thickness=self.options.line_px, thickness_units="screen",
                 )
             else:
                 self._tail.points = self._segments[start:k]
+                self._tail.colors = self._colors[start:k]
                 self._tail.visible = True
         elif self._tail is not None and self._tail.visible:
             self._tail.visible = False
