@@ -48,6 +48,7 @@ class OdometryConfig(_Strict):
     sigma_rot: float = 0.002  # rad per frame, between-factor noise
     sigma_trans: float = 0.01  # m per frame
     sigma_degenerate: float = 0.3  # per frame, along directions the scan cannot constrain
+    lambda_ref: float = 0.05  # normalised eigenvalue below which the sigmas grow as 1/sqrt
 
 
 class MapFactorConfig(_Strict):

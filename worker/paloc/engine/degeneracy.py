@@ -129,3 +129,29 @@ def restrict_information(
     w = np.maximum(w, eps * top)
     Is_r = (U * w) @ U.T
     return Is_r / np.outer(scale, scale)
+
+
+def conditioning_covariance(
+    result: DegeneracyResult,
+    char_length: float,
+    sigma_trans: float,
+    lambda_ref: float,
+    sigma_cap: float,
+    free: np.ndarray | None = None,
+) -> np.ndarray:
+    """Extra 6x6 covariance for a registration of this scan's geometry (the front end's).
+
+    ICP covariance scales with H^-1: along a normalised eigen-direction with lambda_i below
+    ``lambda_ref`` the front end's relative pose is sqrt(lambda_ref / lambda_i) times less
+    certain than its nominal sigma, capped at ``sigma_cap``; ``free`` directions (the map
+    factor's dropped ones) get the cap. Directions are mapped back from the scaled basis, so a
+    rotation direction carries sigma / char_length rad per unit.
+    """
+    scale = np.array([1 / char_length] * 3 + [1.0] * 3)
+    lam = np.maximum(result.eigenvalues, 1e-12)
+    gain = np.clip(lambda_ref / lam - 1.0, 0.0, (sigma_cap / sigma_trans) ** 2)
+    D = result.eigenvectors * scale[:, None]
+    cov = (D * (gain * sigma_trans**2)) @ D.T
+    if free is not None and free.size:
+        cov = cov + sigma_cap**2 * free @ free.T
+    return 0.5 * (cov + cov.T)

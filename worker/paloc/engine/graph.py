@@ -105,22 +105,21 @@ class PalocGraph:
         odom_delta: np.ndarray,
         velocity_guess: np.ndarray,
         pim=None,
-        free_directions: np.ndarray | None = None,
+        extra_cov: np.ndarray | None = None,
     ) -> int:
         """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given).
 
-        ``free_directions`` (6, d): tangent directions in which this scan's geometry is
-        degenerate (from the map factor). The front end registered the same geometry, so its
-        relative pose is no better there: the odometry covariance is inflated along them by
-        ``odometry.sigma_degenerate`` and the IMU carries the state through.
+        ``extra_cov`` (6x6, tangent order) is added to the nominal odometry covariance: the
+        front end registered the same scan geometry the map factor analysed, so where that
+        geometry is weak or degenerate its relative pose is no better than the map's
+        (``degeneracy.conditioning_covariance``), and the IMU and map carry the state there.
         """
         k = self.n
         oc = self.cfg.odometry
         self._insert(X(k), gtsam.Pose3(T_guess))
-        if free_directions is not None and free_directions.shape[1] and self.use_imu:
+        if extra_cov is not None and np.any(extra_cov):
             sig = np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3)
-            cov = np.diag(sig**2) + oc.sigma_degenerate**2 * free_directions @ free_directions.T
-            noise = gtsam.noiseModel.Gaussian.Covariance(cov)
+            noise = gtsam.noiseModel.Gaussian.Covariance(np.diag(sig**2) + extra_cov)
             self.stats.count("odometry_inflated")
         else:
             noise = _diag(oc.sigma_rot, oc.sigma_trans)

@@ -105,6 +105,7 @@ def run(
 def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -> RunResult:
     import small_gicp
 
+    from paloc.engine.degeneracy import conditioning_covariance
     from paloc.engine.graph import PalocGraph
     from paloc.engine.imu_factor import preintegrate, preintegration_params
     from paloc.engine.initialization import initialise
@@ -215,9 +216,20 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             if use_imu:
                 pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
             free = m.free_directions if m is not None else None
-            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, free)
+            extra = None
+            if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
+                oc = cfg.odometry
+                extra = conditioning_covariance(
+                    m.degeneracy,
+                    cfg.map_factor.char_length,
+                    oc.sigma_trans,
+                    oc.lambda_ref,
+                    oc.sigma_degenerate if use_imu else 3 * oc.sigma_trans,
+                    free,
+                )
+            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
             window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
-            z = detect(cfg.zupt, window, delta)
+            z = detect(cfg.zupt, window, delta, free)
             if z.stationary:
                 graph.add_zupt(k, z.acc_mean)
             row["stationary"] = int(z.stationary)

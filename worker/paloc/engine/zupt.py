@@ -24,12 +24,20 @@ class ZuptDecision:
     acc_mean: np.ndarray | None  # mean specific force (body) over the interval, for NG
 
 
-def detect(cfg: ZuptConfig, imu: ImuData | None, delta: np.ndarray) -> ZuptDecision:
-    """``imu``: samples of the frame interval; ``delta``: odometry relative pose (4x4)."""
-    from scipy.spatial.transform import Rotation
+def detect(
+    cfg: ZuptConfig, imu: ImuData | None, delta: np.ndarray, free: np.ndarray | None = None
+) -> ZuptDecision:
+    """``imu``: samples of the frame interval; ``delta``: odometry relative pose (4x4);
+    ``free`` (6, d): tangent directions where this scan is degenerate. The front end slides
+    along those even when still, so its motion is only tested in the other directions."""
+    import gtsam
 
-    trans = float(np.linalg.norm(delta[:3, 3]))
-    rot = float(np.linalg.norm(Rotation.from_matrix(delta[:3, :3]).as_rotvec()))
+    xi = gtsam.Pose3.Logmap(gtsam.Pose3(delta))
+    if free is not None and free.size:
+        Q, _ = np.linalg.qr(free)
+        xi = xi - Q @ (Q.T @ xi)
+    rot = float(np.linalg.norm(xi[:3]))
+    trans = float(np.linalg.norm(xi[3:]))
     odom_still = trans < cfg.odom_trans and rot < cfg.odom_rot
     imu_still = None
     acc_mean = None
