@@ -1,9 +1,11 @@
 """Stream LiDAR scans, IMU samples and other messages out of ROS1/ROS2 bags.
 
-One reader (rosbags' ``AnyReader``) for ROS1 ``.bag``, ROS2 bag directories, ``.db3`` and
-``.mcap`` files. Messages are deserialized one at a time, so a bag is never held in memory;
-counts and time spans come from the bag index. Any failure of the bag itself (missing,
-not a bag, truncated, corrupt) becomes an ``InputFileError``.
+One reader (rosbags' ``AnyReader``) for ROS1 ``.bag`` (or a directory of split ones), ROS2
+bag directories, ``.db3`` and ``.mcap`` files. Messages are deserialized one at a time, so a
+bag is never held in memory; counts and time spans come from the bag index. IMU messages,
+hundreds per second, skip per-message deserialization (``imu_block``) and, in uncompressed
+ROS1 bags, the chunks of clouds around them (``ros1_direct_messages``). Any failure of the
+bag itself (missing, not a bag, truncated, corrupt) becomes an ``InputFileError``.
 """
 
 from __future__ import annotations
@@ -33,10 +35,10 @@ log = logging.getLogger(__name__)
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 IMU = "sensor_msgs/msg/Imu"
-# words in topic names of clouds that are outputs of some processing, not the raw sensor
 _MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
 IMU_BLOCK = 4096  # Imu messages parsed per numpy block
 RATE_SAMPLE = 20  # intervals used to estimate a topic's rate when the index has no times
+# words in topic names of clouds that are outputs of some processing, not the raw sensor
 _PROCESSED = ("deskew", "registered", "map", "filtered", "downsampl", "local", "global", "undist")
 
 
