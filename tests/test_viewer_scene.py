@@ -152,6 +152,37 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
     assert times == sorted(times) and times[-1] < rec.duration
 
 
+def test_trajectory_segments_carry_the_map_factor_mode(recording):
+    from paloc.viewer import palette
+
+    _, rec = recording
+    steps = sorted((m["name"], m["props"]) for _, m in rec.messages
+                   if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/"))
+    rgb = np.vstack([np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0]
+                     for _, p in steps])
+    assert len(rgb) == 299  # one segment per consecutive pose pair
+    pose = np.arange(1, 300)  # segment j leads to pose j + 1
+    assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
+    assert (rgb[np.isin(pose, SKIPPED)] == palette.MODE["skipped"]).all()
+    other = ~np.isin(pose, [*PARTIAL, *SKIPPED])
+    assert (rgb[other] == palette.MODE["full"]).all()
+
+
+def test_missing_prior_map_still_records(tmp_path):
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    run_dir = write_run(tmp_path, n=50, spacing=1.0)
+    (tmp_path / "prior.pcd").unlink()
+    run = load_run(run_dir)
+    assert run.prior_map is None and "prior.pcd" in run.warnings[0]
+    record_run(run, tmp_path / "s.viser", SceneOptions(max_steps=5))
+    clouds = read_viser(tmp_path / "s.viser").nodes("PointCloudMessage")
+    assert "/prior_map" not in clouds and "/assembled_map" in clouds
+
+
 def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     from paloc.viewer.recording import record_scene
     from paloc.viewer.scene import SceneOptions
