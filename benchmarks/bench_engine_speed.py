@@ -74,10 +74,10 @@ def _child_kiss(seq: str) -> dict:
 
 
 def measure(kind: str, *args: str) -> dict:
+    here = str(Path(__file__).parent)
     code = (
-        "import json, sys; sys.path.insert(0, %r); import bench_engine_speed as b; "
-        "print('RESULT' + json.dumps(b._child_%s(*sys.argv[1:])))"
-        % (str(Path(__file__).parent), kind)
+        f"import json, sys; sys.path.insert(0, {here!r}); import bench_engine_speed as b; "
+        f"print('RESULT' + json.dumps(b._child_{kind}(*sys.argv[1:])))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
