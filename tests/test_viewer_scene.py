@@ -286,3 +286,25 @@ def test_read_viser_rejects_other_files(tmp_path):
     bad.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00not zstd at all")
     with pytest.raises(InputFileError, match="x.viser"):
         read_viser(bad)
+
+
+def test_empty_assembled_map_is_a_warning_not_a_failure(tmp_path):
+    from paloc.viewer.run_outputs import load_run
+
+    run_dir = write_run(tmp_path, n=20, spacing=1.0)
+    (run_dir / "map.pcd").write_text(
+        "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n")
+    run = load_run(run_dir)
+    assert run.assembled_map is None and "map.pcd" in run.warnings[0]
+
+
+def test_mode_colors():
+    from paloc.viewer import palette
+
+    modes = np.array(["full", "partial", "skipped", "disabled", ""], dtype=object)
+    rgb = palette.mode_colors(modes)
+    assert rgb.dtype == np.uint8 and rgb.shape == (5, 3)
+    assert [tuple(c) for c in rgb] == [palette.MODE["full"], palette.MODE["partial"],
+                                       palette.MODE["skipped"], palette.MODE["skipped"],
+                                       palette.MODE["full"]]

@@ -19,8 +19,9 @@ ELLIPSOID_DEGENERATE = (150, 0, 0)  # dark red: at least one translation axis fl
 
 
 def mode_colors(modes: np.ndarray) -> np.ndarray:
-    """(N,) map-factor modes -> (N, 3) uint8; anything but partial/skipped is blue."""
+    """(N,) map-factor modes -> (N, 3) uint8: partial amber; skipped, and disabled (a run
+    without the map factor), red; anything else blue."""
     out = np.tile(np.array(TRAJECTORY, np.uint8), (len(modes), 1))
-    for mode in ("partial", "skipped"):
-        out[modes == mode] = MODE[mode]
+    out[modes == "partial"] = MODE["partial"]
+    out[(modes == "skipped") | (modes == "disabled")] = MODE["skipped"]
     return out

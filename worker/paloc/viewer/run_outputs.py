@@ -126,10 +126,15 @@ def load_run(run_dir: str | Path, map_path: str | Path | None = None) -> RunOutp
     diag_path = run_dir / "diagnostics.csv"
     diagnostics = read_diagnostics(diag_path, n) if diag_path.is_file() else Diagnostics.empty(n)
 
-    map_file = run_dir / "map.pcd"
-    assembled = _read_points(map_file) if map_file.is_file() else None
-
     warnings: list[str] = []
+    map_file = run_dir / "map.pcd"
+    assembled = None
+    if map_file.is_file():
+        try:
+            assembled = _read_points(map_file)
+        except InputFileError as error:  # e.g. an empty map of a run with no usable scans
+            warnings.append(f"assembled map not shown: {error}")
+
     prior: Path | None = None
     if map_path is not None:
         prior = Path(map_path)
