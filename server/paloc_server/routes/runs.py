@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path as FsPath
 from typing import Annotated
 
@@ -24,6 +25,7 @@ from paloc_server.schemas import (
     ShareOut,
 )
 
+log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Path(ge=1, le=2**31 - 1)
 LOG_TAIL = 1024 * 1024
@@ -62,7 +64,10 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
     db.commit()
     from paloc.jobs.tasks import enqueue
 
-    await run_in_threadpool(enqueue, run.id)
+    try:
+        await run_in_threadpool(enqueue, run.id)
+    except Exception:  # queue unreachable: the run is stored, the reaper enqueues it later
+        log.exception("could not enqueue run %s", run.id)
     return run_detail(db, run)
 
 

@@ -53,8 +53,8 @@ def serve(
         uvicorn.run("paloc_server.app:create_app", factory=True, host=host, port=port,
                     log_level="info")
     finally:
-        if worker is not None:
-            worker.send_signal(signal.SIGINT)
+        if worker is not None:  # immediate stop; an interrupted run is handed back
+            worker.send_signal(signal.SIGTERM)
             try:
                 worker.wait(10)
             except subprocess.TimeoutExpired:
