@@ -160,11 +160,27 @@ def test_not_a_point_cloud(tmp_path, name, content, message):
         load_map(path)
 
 
-def test_truncated_pcd_is_detected(tmp_path, points):
-    path = tmp_path / "cut.pcd"
-    write_pcd(path, points, "binary_compressed")
-    path.write_bytes(path.read_bytes()[:300])
-    with pytest.raises(InputFileError, match="corrupt PCD"):
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("cut.pcd", "corrupt PCD"),  # binary_compressed: open3d reads nothing
+        ("cut_binary.pcd", "truncated PCD"),
+        ("cut_ascii.pcd", "truncated PCD"),
+        ("cut.ply", "truncated PLY"),  # open3d pads a cut PLY with zeros
+        ("cut_ascii.ply", "truncated PLY"),
+    ],
+)
+def test_truncated_maps_are_detected(tmp_path, points, name, message):
+    path = tmp_path / name
+    if name.endswith(".pcd"):
+        kind = {"cut.pcd": "binary_compressed", "cut_binary.pcd": "binary"}.get(name, "ascii")
+        write_pcd(path, points, kind)
+    else:
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
+        o3d.t.io.write_point_cloud(str(path), cloud, write_ascii="ascii" in name)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputFileError, match=message):
         load_map(path)
 
 

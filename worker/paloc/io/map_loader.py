@@ -67,8 +67,39 @@ def _format(path: Path) -> str:
     return fmt
 
 
-def _pcd_header(path: Path) -> tuple[str, int]:
-    """(DATA kind, POINTS) of a PCD header; error if it is not a PCD point cloud."""
+@dataclass
+class _Layout:
+    """What a PCD/PLY header promises: encoding, point count, where the data starts and the
+    bytes per point (None when not fixed), so that truncation can be detected up front."""
+
+    kind: str  # ascii / binary / binary_compressed
+    count: int
+    data_offset: int
+    point_size: int | None
+
+
+_PLY_SIZES = {
+    "char": 1,
+    "uchar": 1,
+    "int8": 1,
+    "uint8": 1,
+    "short": 2,
+    "ushort": 2,
+    "int16": 2,
+    "uint16": 2,
+    "int": 4,
+    "uint": 4,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
+}
+
+
+def _pcd_header(path: Path) -> _Layout:
+    """The layout of a PCD header; error if it is not a PCD point cloud."""
     keys: dict[str, list[str]] = {}
     with path.open("rb") as f:
         for _ in range(64):
@@ -82,6 +113,7 @@ def _pcd_header(path: Path) -> tuple[str, int]:
             keys[key.upper()] = vals
             if key.upper() == "DATA":
                 break
+        offset = f.tell()
     if "DATA" not in keys or "FIELDS" not in keys:
         raise InputFileError(path, "not a PCD point cloud (no FIELDS/DATA header)")
     if not {"x", "y", "z"} <= set(keys["FIELDS"]):
@@ -91,28 +123,64 @@ def _pcd_header(path: Path) -> tuple[str, int]:
             points = int(keys["POINTS"][0])
         else:
             points = int(keys["WIDTH"][0]) * int(keys["HEIGHT"][0])
+        sizes = [int(v) for v in keys.get("SIZE", [])]
+        counts = [int(v) for v in keys.get("COUNT", ["1"] * len(sizes))]
     except (KeyError, IndexError, ValueError):
-        raise InputFileError(path, "PCD header has no valid POINTS/WIDTH/HEIGHT") from None
+        raise InputFileError(path, "PCD header has no valid POINTS/WIDTH/HEIGHT/SIZE") from None
     kind = keys["DATA"][0].lower() if keys["DATA"] else ""
     if kind not in ("ascii", "binary", "binary_compressed"):
         raise InputFileError(path, f"PCD DATA kind {kind!r} is not ascii/binary/binary_compressed")
-    return kind, points
+    size = sum(a * b for a, b in zip(sizes, counts, strict=False)) if sizes else None
+    return _Layout(kind, points, offset, size)
 
 
-def _ply_vertices(path: Path) -> int:
-    """Vertex count of a PLY header; error if it is not a PLY with vertices."""
+def _ply_header(path: Path) -> _Layout:
+    """The layout of a PLY header's vertex element; error if it is not a PLY with vertices."""
+    lines: list[list[str]] = []
     with path.open("rb") as f:
         if f.readline(16).strip() != b"ply":
             raise InputFileError(path, "not a PLY file (missing 'ply' magic)")
-        for _ in range(256):
-            line = f.readline(4096).decode("ascii", errors="replace").split()
-            if not line:
-                continue
-            if line[:2] == ["element", "vertex"] and len(line) > 2 and line[2].isdigit():
-                return int(line[2])
-            if line[0] == "end_header":
+        for _ in range(1024):
+            raw = f.readline(4096)
+            lines.append(raw.decode("ascii", errors="replace").split())
+            if not raw or lines[-1][:1] == ["end_header"]:
                 break
-    raise InputFileError(path, "PLY has no vertex element")
+        offset = f.tell()
+    kind = next((ln[1] for ln in lines if ln[:1] == ["format"] and len(ln) > 1), "")
+    elements = [i for i, ln in enumerate(lines) if ln[:1] == ["element"]]
+    vertex = next((i for i in elements if lines[i][1:2] == ["vertex"]), None)
+    if vertex is None or len(lines[vertex]) < 3 or not lines[vertex][2].isdigit():
+        raise InputFileError(path, "PLY has no vertex element")
+    end = next((i for i in elements if i > vertex), len(lines))
+    props = [ln for ln in lines[vertex + 1 : end] if ln[:1] == ["property"] and len(ln) > 2]
+    fixed = vertex == elements[0] and all(p[1] in _PLY_SIZES for p in props)
+    size = sum(_PLY_SIZES[p[1]] for p in props) if fixed and props else None
+    return _Layout("ascii" if kind == "ascii" else "binary", int(lines[vertex][2]), offset, size)
+
+
+def _check_complete(path: Path, layout: _Layout, what: str) -> None:
+    """Truncated files: open3d pads them with zeros or stops early, with only a warning."""
+    if layout.kind == "binary" and layout.point_size:
+        need = layout.data_offset + layout.count * layout.point_size
+        have = path.stat().st_size
+        if have < need:
+            raise InputFileError(
+                path,
+                f"truncated {what}: header declares {layout.count} points "
+                f"({need} bytes), the file has {have}",
+            )
+    elif layout.kind == "ascii":
+        with path.open("rb") as f:
+            f.seek(layout.data_offset)
+            lines = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 24), b""))
+            f.seek(max(layout.data_offset, path.stat().st_size - 1))
+            lines += int(f.read(1) not in (b"\n", b""))
+        if lines < layout.count:
+            raise InputFileError(
+                path,
+                f"truncated {what}: header declares {layout.count} points, "
+                f"the file has {lines} lines of data",
+            )
 
 
 def _read_open3d(path: Path) -> np.ndarray:
@@ -160,24 +228,19 @@ def _read_e57(path: Path) -> np.ndarray:
 
 
 def _read_points(path: Path, fmt: str) -> tuple[np.ndarray, str]:
-    if fmt == "pcd":
-        kind, declared = _pcd_header(path)
-        if declared == 0:
-            raise InputFileError(path, "map has no points (PCD POINTS 0)")
-        points = _read_open3d(path)
-        if len(points) == 0:
-            raise InputFileError(path, f"corrupt PCD: header declares {declared} points, none read")
-        return points, f"pcd-{kind}"
-    if fmt == "ply":
-        declared = _ply_vertices(path)
-        if declared == 0:
-            raise InputFileError(path, "map has no points (PLY with 0 vertices)")
+    if fmt in ("pcd", "ply"):
+        what = fmt.upper()
+        layout = _pcd_header(path) if fmt == "pcd" else _ply_header(path)
+        if layout.count == 0:
+            raise InputFileError(path, f"map has no points ({what} header declares 0)")
+        _check_complete(path, layout, what)
         points = _read_open3d(path)
         if len(points) == 0:
             raise InputFileError(
-                path, f"corrupt PLY: header declares {declared} vertices, none read"
+                path, f"corrupt {what}: header declares {layout.count} points, none read"
             )
-        return points, "ply"
+        label = f"pcd-{layout.kind}" if fmt == "pcd" else "ply"
+        return points, label
     if fmt in ("las", "laz"):
         return _read_las(path), fmt
     return _read_e57(path), fmt
