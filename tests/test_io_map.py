@@ -143,8 +143,8 @@ def test_empty_maps(tmp_path):
     [
         ("garbage.pcd", None, "not a PCD point cloud"),
         ("garbage.ply", None, "not a PLY file"),
-        ("garbage.las", None, "not a readable LAS/LAZ"),
-        ("garbage.laz", None, "not a readable LAS/LAZ"),
+        ("garbage.las", None, "not a LAS/LAZ file"),
+        ("garbage.laz", None, "not a LAS/LAZ file"),
         ("garbage.e57", None, "not an E57 file"),
         ("mesh.ply", b"ply\nformat ascii 1.0\nelement face 0\nend_header\n", "no vertex"),
         ("image.pcd", b"\x89PNG\r\n\x1a\n" + bytes(200), "not a PCD"),
@@ -168,6 +168,8 @@ def test_not_a_point_cloud(tmp_path, name, content, message):
         ("cut_ascii.pcd", "truncated PCD"),
         ("cut.ply", "truncated PLY"),  # open3d pads a cut PLY with zeros
         ("cut_ascii.ply", "truncated PLY"),
+        ("cut.las", "truncated or corrupt LAS"),
+        ("cut.laz", "truncated or corrupt LAS"),
     ],
 )
 def test_truncated_maps_are_detected(tmp_path, points, name, message):
@@ -175,6 +177,10 @@ def test_truncated_maps_are_detected(tmp_path, points, name, message):
     if name.endswith(".pcd"):
         kind = {"cut.pcd": "binary_compressed", "cut_binary.pcd": "binary"}.get(name, "ascii")
         write_pcd(path, points, kind)
+    elif name.endswith((".las", ".laz")):
+        las = laspy.LasData(laspy.LasHeader(point_format=3, version="1.2"))
+        las.x, las.y, las.z = points.T
+        las.write(path)
     else:
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
         o3d.t.io.write_point_cloud(str(path), cloud, write_ascii="ascii" in name)

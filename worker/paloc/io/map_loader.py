@@ -197,11 +197,15 @@ def _read_open3d(path: Path) -> np.ndarray:
 
 def _read_las(path: Path) -> np.ndarray:
     import laspy
+    import lazrs
 
+    with path.open("rb") as f:
+        if f.read(4) != b"LASF":
+            raise InputFileError(path, "not a LAS/LAZ file (missing LASF signature)")
     try:
         las = laspy.read(path)
-    except (laspy.errors.LaspyException, ValueError, OSError, EOFError) as err:
-        raise InputFileError(path, f"not a readable LAS/LAZ file: {err}") from None
+    except (laspy.errors.LaspyException, lazrs.LazrsError, ValueError, OSError, EOFError) as err:
+        raise InputFileError(path, f"truncated or corrupt LAS/LAZ file: {err}") from None
     return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
 
 
