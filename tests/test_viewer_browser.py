@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import http.server
+import io
 import shutil
 import threading
 
@@ -38,13 +39,16 @@ def static_site(tmp_path):
         httpd.server_close()
 
 
-def _canvas_std(png_path, width: int, height: int) -> float:
+def _canvas_std(png: bytes) -> float:
     """Pixel standard deviation of the central region (no toast, no playback bar)."""
     from PIL import Image
 
-    img = np.asarray(Image.open(png_path).convert("L"), dtype=float)
-    assert img.shape == (height, width)
-    return float(img[height // 5 : -height // 5, width // 4 : -width // 4].std())
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float)
+    assert img.shape == (600, 960)
+    return float(img[120:-120, 240:-240].std())
+
+
+FLOOR = 10.0  # grey levels; a blank canvas is 0
 
 
 def test_recording_renders_in_chromium(static_site, tmp_path):
@@ -53,10 +57,11 @@ def test_recording_renders_in_chromium(static_site, tmp_path):
 
     if find_chromium() is None:
         pytest.skip("no chromium (apt-get install -y --no-install-recommends chromium)")
-    scene = tmp_path / "scene.png"
-    screenshot(playback_url(static_site, "runs/scene.viser"), scene, 960, 600, settle=6)
-    assert _canvas_std(scene, 960, 600) > 10.0
+    # the scene fades in while it loads, slower on a busy machine: wait for it, up to 90 s
+    scene = screenshot(playback_url(static_site, "runs/scene.viser"), tmp_path / "scene.png",
+                       960, 600, settle=4, timeout=90, ready=lambda png: _canvas_std(png) > FLOOR)
+    assert _canvas_std(scene.read_bytes()) > FLOOR
     # the same client without a recording is an empty canvas: the floor above means something
-    empty = tmp_path / "empty.png"
-    screenshot(f"{static_site}/index.html?playbackPath=missing.viser", empty, 960, 600, settle=3)
-    assert _canvas_std(empty, 960, 600) < 3.0
+    empty = screenshot(f"{static_site}/index.html?playbackPath=missing.viser",
+                       tmp_path / "empty.png", 960, 600, settle=4)
+    assert _canvas_std(empty.read_bytes()) < 1.0

@@ -16,6 +16,7 @@ import subprocess
 import tempfile
 import time
 import urllib.request
+from collections.abc import Callable
 from pathlib import Path
 
 FLAGS = (
@@ -90,8 +91,13 @@ def screenshot(
     timeout: float = 60.0,
     chromium: str | None = None,
     hide_notifications: bool = True,
+    ready: Callable[[bytes], bool] | None = None,
 ) -> Path:
-    """PNG of ``url`` after the page's canvas appeared and ``settle`` seconds passed."""
+    """PNG of ``url`` after the page's canvas appeared and ``settle`` seconds passed.
+
+    With ``ready``, captures are repeated (once a second, until ``timeout``) until it accepts
+    the PNG bytes: the client fades a scene in while loading, slower on a busy machine.
+    """
     chromium = chromium or find_chromium()
     if chromium is None:
         raise FileNotFoundError("no chromium found (apt-get install chromium)")
@@ -119,7 +125,14 @@ def screenshot(
                 if hide_notifications:  # e.g. the "software WebGL" toast over the scene
                     cdp.call("Runtime.evaluate", expression=_CLOSE_NOTIFICATIONS)
                     time.sleep(0.5)
-                png = cdp.call("Page.captureScreenshot", format="png", timeout=timeout)["data"]
+                deadline = time.monotonic() + timeout
+                while True:
+                    png = base64.b64decode(
+                        cdp.call("Page.captureScreenshot", format="png", timeout=timeout)["data"]
+                    )
+                    if ready is None or ready(png) or time.monotonic() > deadline:
+                        break
+                    time.sleep(1.0)
             finally:
                 cdp.close()
         finally:
@@ -130,5 +143,5 @@ def screenshot(
                 proc.kill()
                 proc.wait()
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_bytes(base64.b64decode(png))
+    out_path.write_bytes(png)
     return out_path
