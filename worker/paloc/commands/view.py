@@ -33,10 +33,15 @@ def view(
     the error-coloured assembled map in a viser 3D viewer."""
     import logging
 
+    from paloc.errors import ConfigError
     from paloc.viewer.recording import load_prior, record_run
     from paloc.viewer.run_outputs import load_run
     from paloc.viewer.scene import SceneOptions
 
+    if steps < 1:
+        raise ConfigError("--steps", f"must be at least 1, got {steps}")
+    if max_map_points < 1:
+        raise ConfigError("--max-map-points", f"must be at least 1, got {max_map_points}")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     run = load_run(run_dir, map_path)
     for warning in run.warnings:
