@@ -31,7 +31,7 @@ from paloc.io.trajectory_io import read_tum
 
 SCENES = ("mcr", "corridor", "multilevel", "campus")
 PLATFORMS = ("handheld", "quadruped")
-LIDARS = ("vlp16", "os1-64")
+LIDARS = ("vlp16", "os1-32")
 PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128", "os1-32": "hesai",
           "hdl32": "hesai", "hesai": "hesai"}  # fmt: skip
 
@@ -130,7 +130,10 @@ def ablation_configs(base: dict) -> dict[str, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_engine"))
-    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument(
+        "--corridor-seconds", type=float, default=40.0, help="long enough to cross the passage"
+    )
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--platforms", nargs="*", default=list(PLATFORMS))
@@ -143,7 +146,8 @@ def main() -> None:
     for scene in args.scenes:
         for platform in args.platforms:
             for lidar in args.lidars:
-                seq = simulate(scene, platform, lidar, args.seconds, args.seed, args.out)
+                secs = args.corridor_seconds if scene == "corridor" else args.seconds
+                seq = simulate(scene, platform, lidar, secs, args.seed, args.out)
                 gt = read_tum(seq / "gt_scans.tum")
                 base = imu_overrides(seq)
                 configs = ablation_configs(base) if args.ablations else {"PALoc": base}

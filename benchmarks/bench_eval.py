@@ -62,9 +62,11 @@ def evo_traj(ref: Trajectory, est: Trajectory) -> dict:
     from evo.main_rpe import rpe as evo_rpe
 
     def conv(tr: Trajectory) -> PoseTrajectory3D:
-        return PoseTrajectory3D(positions_xyz=tr.positions.copy(),
-                                orientations_quat_wxyz=tr.quaternions_wxyz.copy(),
-                                timestamps=tr.timestamps.copy())
+        return PoseTrajectory3D(
+            positions_xyz=tr.positions.copy(),
+            orientations_quat_wxyz=tr.quaternions_wxyz.copy(),
+            timestamps=tr.timestamps.copy(),
+        )
 
     r, e = sync.associate_trajectories(conv(ref), conv(est), max_diff=0.01)
     e.align(r)  # once, as paloc does; the metric calls below then use align=False
@@ -72,10 +74,16 @@ def evo_traj(ref: Trajectory, est: Trajectory) -> dict:
     out = {
         "ape_trans": evo_ape(copy.deepcopy(r), copy.deepcopy(e), pr.translation_part).stats,
         "ape_rot": evo_ape(copy.deepcopy(r), copy.deepcopy(e), pr.rotation_angle_deg).stats,
-        "rpe_1f": evo_rpe(copy.deepcopy(r), copy.deepcopy(e), pr.translation_part, delta=1,
-                          delta_unit=unit.frames).stats,
-        "rpe_10m": evo_rpe(copy.deepcopy(r), copy.deepcopy(e), pr.translation_part, delta=10.0,
-                           delta_unit=unit.meters).stats,
+        "rpe_1f": evo_rpe(
+            copy.deepcopy(r), copy.deepcopy(e), pr.translation_part, delta=1, delta_unit=unit.frames
+        ).stats,
+        "rpe_10m": evo_rpe(
+            copy.deepcopy(r),
+            copy.deepcopy(e),
+            pr.translation_part,
+            delta=10.0,
+            delta_unit=unit.meters,
+        ).stats,
     }
     return out
 
@@ -93,13 +101,18 @@ def bench_trajectory(n: int) -> None:
         for name in ("rmse", "mean", "median", "std", "min", "max", "sse"):
             a, b = stats[name], float(theirs[key][name])
             worst = max(worst, abs(a - b) / max(abs(b), 1.0))
-    print(f"## APE + RPE, {n} poses (association, SE(3) Umeyama, APE trans+rot, "
-          "RPE 1 frame + 10 m)")
-    print(f"paloc {t_ours:8.3f} s | evo {t_evo:8.3f} s | speed-up {t_evo / t_ours:6.1f}x | "
-          f"largest relative statistic difference {worst:.2e}")
+    print(
+        f"## APE + RPE, {n} poses (association, SE(3) Umeyama, APE trans+rot, RPE 1 frame + 10 m)"
+    )
+    print(
+        f"paloc {t_ours:8.3f} s | evo {t_evo:8.3f} s | speed-up {t_evo / t_ours:6.1f}x | "
+        f"largest relative statistic difference {worst:.2e}"
+    )
     for key in ours:
-        print(f"  {key:10s} rmse paloc {ours[key]['rmse']:.12f}  evo "
-              f"{float(theirs[key]['rmse']):.12f}  (n={ours[key]['n']})")
+        print(
+            f"  {key:10s} rmse paloc {ours[key]['rmse']:.12f}  evo "
+            f"{float(theirs[key]['rmse']):.12f}  (n={ours[key]['n']})"
+        )
 
 
 def surface_points(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -121,14 +134,21 @@ def bench_map(n: int) -> None:
     t0, c0 = time.perf_counter(), time.process_time()
     ev = evaluate_maps(ref, est)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    print(f"## Map ACC/COM, {n} estimated vs {n} reference points, "
-          f"{os.cpu_count()} cores (cKDTree workers=-1); the estimate misses one corner region "
-          "(10 % of its points, re-drawn 0.5 m off the surfaces as outliers)")
-    print(f"paloc wall {wall:.2f} s, CPU {cpu:.2f} s (all threads)  ("
-          + ", ".join(f"{k} {v:.2f} s" for k, v in ev.timings_s.items()) + ")")
+    print(
+        f"## Map ACC/COM, {n} estimated vs {n} reference points, "
+        f"{os.cpu_count()} cores (cKDTree workers=-1); the estimate misses one corner region "
+        "(10 % of its points, re-drawn 0.5 m off the surfaces as outliers)"
+    )
+    print(
+        f"paloc wall {wall:.2f} s, CPU {cpu:.2f} s (all threads)  ("
+        + ", ".join(f"{k} {v:.2f} s" for k, v in ev.timings_s.items())
+        + ")"
+    )
     for row in ev.per_threshold:
-        print(f"  tau {row['tau_m']:<5g} AC {row['ac_m']:.5f} m  COM {row['com']:.4f}  "
-              f"coverage {row['coverage']:.4f}  F {row['f_score']:.4f}")
+        print(
+            f"  tau {row['tau_m']:<5g} AC {row['ac_m']:.5f} m  COM {row['com']:.4f}  "
+            f"coverage {row['coverage']:.4f}  F {row['f_score']:.4f}"
+        )
     print(f"  Chamfer {ev.chamfer:.5f} m, fitness {ev.n_corr / ev.n_est:.4f}")
 
 

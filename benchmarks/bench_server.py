@@ -55,20 +55,27 @@ def bench_upload(client: Client, api_pid: int, path: Path) -> dict[str, float]:
     except ServiceError as error:
         assert "rejected" in str(error), error
     elapsed = time.perf_counter() - started
-    return {"bytes": size, "seconds": elapsed, "mib_s": size / 2**20 / elapsed,
-            "rss_before_mib": baseline, "rss_peak_mib": peak_rss_mib(api_pid)}
+    return {
+        "bytes": size,
+        "seconds": elapsed,
+        "mib_s": size / 2**20 / elapsed,
+        "rss_before_mib": baseline,
+        "rss_peak_mib": peak_rss_mib(api_pid),
+    }
 
 
-def bench_status(url: str, token: str, run_id: int, clients: int,
-                 requests: int) -> dict[str, float]:
+def bench_status(
+    url: str, token: str, run_id: int, clients: int, requests: int
+) -> dict[str, float]:
     latencies: list[float] = []
     lock = threading.Lock()
     barrier = threading.Barrier(clients)
 
     def one_client() -> None:
         mine = []
-        with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"},
-                          timeout=60) as http:
+        with httpx.Client(
+            base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=60
+        ) as http:
             barrier.wait()
             for _ in range(requests):
                 t0 = time.perf_counter()
@@ -86,9 +93,12 @@ def bench_status(url: str, token: str, run_id: int, clients: int,
         thread.join()
     wall = time.perf_counter() - started
     latencies.sort()
-    return {"requests": len(latencies), "p50_ms": 1e3 * statistics.median(latencies),
-            "p99_ms": 1e3 * latencies[int(0.99 * (len(latencies) - 1))],
-            "throughput_rps": len(latencies) / wall}
+    return {
+        "requests": len(latencies),
+        "p50_ms": 1e3 * statistics.median(latencies),
+        "p99_ms": 1e3 * latencies[int(0.99 * (len(latencies) - 1))],
+        "throughput_rps": len(latencies) / wall,
+    }
 
 
 def main() -> None:
@@ -114,14 +124,20 @@ def main() -> None:
             stop_service(service)
     print("| measurement | value |\n| --- | --- |")
     print(f"| upload size | {upload['bytes'] / 1e9:.2f} GB |")
-    print(f"| upload time (create to validated, incl. server-side sha256) | "
-          f"{upload['seconds']:.1f} s |")
+    print(
+        f"| upload time (create to validated, incl. server-side sha256) | "
+        f"{upload['seconds']:.1f} s |"
+    )
     print(f"| upload throughput | {upload['mib_s']:.0f} MiB/s |")
-    print(f"| API peak RSS before / after the upload | {upload['rss_before_mib']:.0f} / "
-          f"{upload['rss_peak_mib']:.0f} MiB |")
-    print(f"| run status, {args.clients} concurrent clients x {args.requests} requests | "
-          f"p50 {status['p50_ms']:.1f} ms, p99 {status['p99_ms']:.1f} ms, "
-          f"{status['throughput_rps']:.0f} req/s |")
+    print(
+        f"| API peak RSS before / after the upload | {upload['rss_before_mib']:.0f} / "
+        f"{upload['rss_peak_mib']:.0f} MiB |"
+    )
+    print(
+        f"| run status, {args.clients} concurrent clients x {args.requests} requests | "
+        f"p50 {status['p50_ms']:.1f} ms, p99 {status['p99_ms']:.1f} ms, "
+        f"{status['throughput_rps']:.0f} req/s |"
+    )
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ class InputConfig(_Strict):
     min_range: float = 0.5
     max_range: float = 80.0
     min_points: int = 200  # scans with fewer valid points are skipped with a warning
+    max_points: int = 40_000  # denser sweeps are thinned (evenly in firing order) before deskew
     start: float | None = None  # seconds from the bag start
     stop: float | None = None
 
@@ -55,6 +56,7 @@ class MapFactorConfig(_Strict):
     enabled: bool = True
     map_voxel: float = 0.1  # prior map is downsampled once at load
     scan_voxel: float = 0.4  # scan points used for registration
+    max_points: int = 3000  # after the voxel filter, evenly thinned to at most this many
     normal_neighbors: int = 10
     max_correspondence: float = 1.0  # m
     max_iterations: int = 10

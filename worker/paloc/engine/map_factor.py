@@ -127,6 +127,8 @@ class MapMatcher:
                 np.ascontiguousarray(scan_body, dtype=np.float64), cfg.scan_voxel
             ).points()
         )[:, :3]
+        if len(src) > cfg.max_points:  # evenly thinned; H and its noise scale with the count
+            src = src[np.linspace(0, len(src) - 1, cfg.max_points).astype(np.int64)]
         n_src = len(src)
         if n_src < cfg.min_inliers:
             return self._skip(T_pred, 0, 0.0, f"{n_src} scan points after downsampling")

@@ -41,6 +41,7 @@ class KissOdometry:
         max_range: float,
         imu: ImuData | None = None,
         threads: int = 2,
+        max_points: int = 40_000,
     ):
         from kiss_icp.config import KISSConfig
         from kiss_icp.mapping import get_voxel_hash_map
@@ -64,6 +65,8 @@ class KissOdometry:
         self.T_imu_lidar = T_imu_lidar
         self.imu = imu if imu is not None and len(imu) > 1 else None
         self.min_range, self.max_range = min_range, max_range
+        self.max_points = max_points
+        self.velocity_hint: np.ndarray | None = None
         self.last_pose = np.eye(4)
         self.last_delta = np.eye(4)
         self.last_stamp: float | None = None
@@ -71,7 +74,17 @@ class KissOdometry:
 
     def _velocities(self) -> tuple[np.ndarray, np.ndarray]:
         dt = max(self.last_dt, 1e-3)
-        return self.last_delta[:3, 3] / dt, _log_rot(self.last_delta[:3, :3]) / dt
+        v = self.last_delta[:3, 3] / dt
+        if self.velocity_hint is not None:
+            v = self.velocity_hint
+        return v, _log_rot(self.last_delta[:3, :3]) / dt
+
+    def set_velocity(self, v_body: np.ndarray | None) -> None:
+        """Body-frame velocity from the back end (IMU + map), used for the next deskew and
+        prediction instead of the front end's own: where the scan is degenerate the front
+        end's velocity is wrong along the degenerate axis, and a wrong deskew velocity shifts
+        the scan the map factor registers (1.25 m/s walking: 0.3 m/s error = 1.5 cm)."""
+        self.velocity_hint = None if v_body is None else np.asarray(v_body, dtype=float)
 
     def prediction(self, stamp: float) -> np.ndarray:
         """Relative motion from the last registered instant to ``stamp``: constant velocity,
@@ -95,6 +108,9 @@ class KissOdometry:
         rng = np.linalg.norm(pts, axis=1)
         keep = (rng > self.min_range) & (rng < self.max_range)
         pts, times = pts[keep], scan.times[keep]
+        if len(pts) > self.max_points:  # stride: keeps the beam/time spread of the sweep
+            idx = np.linspace(0, len(pts) - 1, self.max_points).astype(np.int64)
+            pts, times = pts[idx], times[idx]
         v, w = self._velocities()
         if self.cfg.deskew:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)

@@ -154,7 +154,13 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     total = info.scan_count
     use_imu = imu is not None and cfg.imu.enabled
     odo = KissOdometry(
-        cfg.odometry, T_imu_lidar, cfg.input.min_range, cfg.input.max_range, imu, threads
+        cfg.odometry,
+        T_imu_lidar,
+        cfg.input.min_range,
+        cfg.input.max_range,
+        imu,
+        threads,
+        cfg.input.max_points,
     )
     matcher = MapMatcher(prior, cfg.map_factor, threads)
     graph = PalocGraph(cfg, use_imu=use_imu)
@@ -242,6 +248,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             row["map_mode"] = "disabled"
         graph.update()
         ms_graph = _ms(t_graph)
+        odo.set_velocity(_body_velocity(graph, k, use_imu, stamps, scan.stamp))
         row.update(
             frame=k,
             ms_deskew_odom=round(ms_odom, 2),
@@ -322,6 +329,20 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         timing=timing,
     )
     return RunResult(Path(writer.dir), frames, stamps_a, poses, odo_map, diag, run_info, warnings)
+
+
+def _body_velocity(graph, k: int, use_imu: bool, stamps: list[float], stamp: float):
+    """Back-end velocity of frame k in its body frame (IMU state, else pose difference)."""
+    if k < 1:
+        return None
+    R = graph.pose(k)[:3, :3]
+    if use_imu:
+        return R.T @ graph.velocity(k)
+    dt = stamp - stamps[-1] if stamps else 0.0
+    if dt <= 0:
+        return None
+    rel = np.linalg.inv(graph.pose(k - 1)) @ graph.pose(k)
+    return rel[:3, 3] / dt
 
 
 def _map_row(m) -> dict:
