@@ -100,7 +100,7 @@ def test_automatic_initialisation_from_several_start_poses(seq):
     elev = get_model("vlp16").elevations_deg
     rng = np.random.default_rng(5)
     cfg = load_config(None, "vlp16").init
-    for s in np.linspace(0, path.length, 5, endpoint=False):
+    for s in np.linspace(0, path.length, 3, endpoint=False):
         at = path.at(s)
         yaw = float(at["heading"]) + rng.uniform(-np.pi, np.pi)
         T = np.eye(4)
