@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from test_server_harness import (
+    PALOC,
     start_service,
     stop_service,
     wait_for,
@@ -143,10 +144,16 @@ def test_retries_are_bounded(make) -> None:
     assert sum(e.startswith("start") for e in journal(service)) == 2
 
 
-def test_input_error_fails_without_retry_and_keeps_the_log(make) -> None:
+def test_input_error_fails_without_retry_and_submit_exits_1(make, tmp_path: Path) -> None:
     service, client, seq, pmap = make("sqlite", frames=5, PALOC_TEST_INPUT_ERROR="1")
     service.start_worker()
-    run = client.wait(client.create_run(seq, pmap)["id"], poll_s=0.2, timeout_s=60)
+    submit = subprocess.run(
+        [*PALOC, "submit", str(tmp_path / "s.bag"), "--map", str(tmp_path / "m.pcd"),
+         "--server", service.url, "--token", client.http.headers["Authorization"][7:],
+         "--wait", "--timeout", "60"], capture_output=True, text=True, timeout=120)
+    assert submit.returncode == 1, submit.stderr
+    assert "failed" in submit.stderr and "stand-in input error" in submit.stderr
+    run = client.get("/runs")[0]
     assert run["state"] == "failed"
     assert run["attempt"] == 1
     assert "stand-in input error" in run["error"]
@@ -169,3 +176,6 @@ def test_competing_workers_compute_each_run_once(make, backend: str) -> None:
     entries = journal(service)
     assert sum(e.startswith("finish") for e in entries) == len(ids)
     assert sum(e.startswith("start") for e in entries) == len(ids)
+    comparison = client.get("/runs/compare", params={"ids": ids[:3]})
+    assert [d["run_id"] for d in comparison["differences"]] == ids[1:3]
+    assert all(d["ape_translation_rmse_m"] < 1e-9 for d in comparison["differences"])
