@@ -67,7 +67,13 @@ def test_imu_stamps_match_gt(sequence):
     gt_t = np.loadtxt(out / meta["files"]["gt_imu"])[:, 0]
     with SequenceReader(out / meta["files"]["bag_mcap"]) as reader:
         imu = reader.imu()
-    np.testing.assert_allclose(imu.t, gt_t, atol=1e-6, rtol=0)
+    # correctly rounded seconds: equal to the GT file's "%d.%09d" stamps, bit for bit
+    np.testing.assert_array_equal(imu.t, gt_t)
+    gt_scans = np.loadtxt(out / meta["files"]["gt_scans"])[:, 0]
+    with SequenceReader(out / meta["files"]["bag_ros1"]) as reader:
+        scan_stamps = np.array([s.stamp for s in reader.scans()])
+    np.testing.assert_array_equal(scan_stamps, gt_scans)
+    assert np.isin(scan_stamps, imu.t).all()  # every sweep starts at an IMU sample
     still = imu.t < meta["stationary_intervals"][0][1] - 0.5
     assert np.linalg.norm(imu.acc[still].mean(axis=0)) == pytest.approx(
         meta["gravity"][2] * -1, abs=0.05

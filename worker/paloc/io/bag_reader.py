@@ -150,6 +150,16 @@ def bag_format(path: Path) -> str:
     return fmt
 
 
+def seconds(ns: Any) -> Any:
+    """int (or int64 array) nanoseconds -> float64 seconds, correctly rounded.
+
+    ``ns * 1e-9`` rounds twice at epoch times (ns -> float has 256 ns steps); splitting off
+    whole seconds gives the float nearest to the stamp, the same as parsing "%d.%09d" text
+    (TUM files) and as ``Scan.stamp``, so that equal stamps compare equal.
+    """
+    return ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9
+
+
 def _stamp_ns(msg: Any, fallback_ns: int) -> int:
     header = getattr(msg, "header", None)
     if header is None:
@@ -464,7 +474,7 @@ class SequenceReader:
     ) -> Iterator[tuple[float, Any]]:
         """(stamp s, message) of any topic; stamp = header stamp, else record time."""
         for t_ns, msg in self._raw(topic, start, stop):
-            yield _stamp_ns(msg, t_ns) * 1e-9, msg
+            yield seconds(_stamp_ns(msg, t_ns)), msg
 
     def scans(
         self, topic: str | None = None, start: float | None = None, stop: float | None = None
@@ -523,7 +533,7 @@ class SequenceReader:
             log.warning("%s: %s stamps are not monotonic; sorting them", self.path, topic)
             order = np.argsort(t, kind="stable")
             t, acc, gyr = t[order], acc[order], gyr[order]
-        return ImuData(t * 1e-9, acc, gyr)
+        return ImuData(seconds(t), acc, gyr)
 
     # -- summary --------------------------------------------------------------------------
     def info(self) -> SequenceInfo:
@@ -535,8 +545,8 @@ class SequenceReader:
         info = SequenceInfo(
             path=str(self.path),
             format=self.format,
-            start=reader.start_time * 1e-9 if has_msgs else 0.0,
-            end=reader.end_time * 1e-9 if has_msgs else 0.0,
+            start=seconds(reader.start_time) if has_msgs else 0.0,
+            end=seconds(reader.end_time) if has_msgs else 0.0,
             topics=self.topics,
             lidar_topic=self.lidar_topic,
             imu_topic=self.imu_topic,
