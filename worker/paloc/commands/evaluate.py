@@ -90,9 +90,9 @@ def evaluate(
     plots: Annotated[bool, typer.Option(help="Write plots (PNG and SVG) into --out.")] = True,
 ) -> None:
     """Score an estimated trajectory against a reference: APE/ATE, RPE, KITTI drift."""
-    from paloc.eval.report import to_json, trajectory_report, write_json
-    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
-    from paloc.io.trajectory_io import read_trajectory
+    from paloc.eval.report import to_json
+    from paloc.eval.runner import evaluate_trajectory_files
+    from paloc.eval.trajectory_eval import TrajectoryEvalOptions
 
     opts = TrajectoryEvalOptions(
         align=align,
@@ -105,55 +105,24 @@ def evaluate(
         rpe_all_pairs=all_pairs,
         rpe_pairs_from_reference=pairs_from_reference,
     )
-    opts.validate()
-    ref_traj = read_trajectory(ref, ref_format, ref_topic, ref_times)
-    est_traj = read_trajectory(est, est_format, est_topic, est_times)
-    ev = evaluate_trajectories(ref_traj, est_traj, opts)
-    inputs = {
-        "reference": {"path": str(ref), "topic": ref_topic, "poses": len(ref_traj)},
-        "estimate": {"path": str(est), "topic": est_topic, "poses": len(est_traj)},
-    }
-    report = trajectory_report(ev, inputs)
-    if out is not None:
-        files = _write_trajectory_outputs(ev, out, diagnostics, plots)
-        report["outputs"] = [str(f) for f in files]
-        write_json(out / "report.json", report)
+    report, ev = evaluate_trajectory_files(
+        ref,
+        est,
+        opts,
+        ref_format=ref_format,
+        est_format=est_format,
+        ref_topic=ref_topic,
+        est_topic=est_topic,
+        ref_times=ref_times,
+        est_times=est_times,
+        out=out,
+        diagnostics=diagnostics,
+        plots=plots,
+    )
     if json_out:
         typer.echo(to_json(report))
     else:
         _print_trajectory_summary(ev, out)
-
-
-def _write_trajectory_outputs(ev, out: Path, diagnostics: Path | None, plots: bool) -> list[Path]:
-    import numpy as np
-
-    from paloc.eval import plots as figures
-    from paloc.eval.trajectory_eval import per_pose_table
-    from paloc.io.trajectory_io import write_tum
-
-    out.mkdir(parents=True, exist_ok=True)
-    table = per_pose_table(ev)
-    errors = out / "errors.csv"
-    np.savetxt(
-        errors,
-        np.column_stack(list(table.values())),
-        delimiter=",",
-        fmt="%.9f",
-        header=",".join(table),
-        comments="",
-    )
-    aligned = out / "estimate_aligned.tum"
-    write_tum(aligned, ev.est_aligned)
-    files = [errors, aligned]
-    if plots:
-        files += figures.plot_trajectories_top(ev, out / "plots" / "trajectory_top")
-        files += figures.plot_error_over_time(ev, out / "plots" / "ape_over_time")
-        files += figures.plot_rpe_boxes(ev, out / "plots" / "rpe_boxes")
-        if diagnostics is not None:
-            files += figures.plot_degeneracy(diagnostics, out / "plots" / "degeneracy")
-    elif diagnostics is not None:
-        raise ConfigError("diagnostics", "the degeneracy timeline is a plot: drop --no-plots")
-    return files
 
 
 def _print_trajectory_summary(ev, out: Path | None) -> None:
@@ -237,12 +206,10 @@ def evaluate_map(
     plots: Annotated[bool, typer.Option(help="Write the error histogram (PNG and SVG).")] = True,
 ) -> None:
     """Score an estimated map against a reference map: AC, COM, coverage, F-score, Chamfer."""
-    from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps, write_error_map
-    from paloc.eval.report import map_report, to_json, write_json
-    from paloc.io.map_loader import load_map
+    from paloc.eval.map_metrics import MapEvalOptions
+    from paloc.eval.report import to_json
+    from paloc.eval.runner import evaluate_map_files
 
-    if error_map not in ("ply", "pcd", "none"):
-        raise ConfigError("error_map", f"{error_map!r}; choose ply, pcd or none")
     opts = MapEvalOptions(
         thresholds=_floats(thresholds, "thresholds"),
         icp=icp,
@@ -252,26 +219,9 @@ def evaluate_map(
         voxel=voxel,
         initial_transform=_read_matrix(init) if init else None,
     )
-    opts.validate()
-    ref_pm = load_map(ref_map)
-    est_pm = load_map(est_map)
-    mev = evaluate_maps(ref_pm.points, est_pm.points, opts)
-    report = map_report(
-        mev, {"reference": ref_pm.info.to_dict(), "estimate": est_pm.info.to_dict()}
+    report, mev = evaluate_map_files(
+        ref_map, est_map, opts, out=out, error_map=error_map, plots=plots
     )
-    if out is not None:
-        from paloc.eval.plots import plot_map_histogram
-
-        out.mkdir(parents=True, exist_ok=True)
-        files: list[Path] = []
-        if error_map != "none":
-            path = out / f"error_map.{error_map}"
-            write_error_map(str(path), mev.est_aligned, mev.d_est, max(opts.thresholds))
-            files.append(path)
-        if plots:
-            files += plot_map_histogram(mev, out / "plots" / "map_error_histogram")
-        report["outputs"] = [str(f) for f in files]
-        write_json(out / "report.json", report)
     if json_out:
         typer.echo(to_json(report))
         return
