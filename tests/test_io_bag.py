@@ -408,3 +408,18 @@ def test_ros1_imu_read_at_index_offsets_matches_chunk_reads(tmp_path, compressio
         imu = reader.imu()
     np.testing.assert_array_equal(imu.acc, acc)
     np.testing.assert_array_equal(imu.gyr, gyr)
+
+
+def test_info_flags_a_constant_time_field(tmp_path):
+    from test_io_pointcloud2 import FUSIONPORTABLE
+
+    cloud = np.zeros((4, 256), FUSIONPORTABLE)
+    cloud["x"] = 5.0
+    path = tmp_path / "fp.bag"
+    with BagWriter(path) as writer:
+        writer.write_pointcloud2("/os_cloud_node/points", T0_NS, "os_sensor", cloud)
+    with SequenceReader(path) as reader:
+        info = reader.info()
+        (scan,) = reader.scans()
+    assert info.time_field == "time" and "constant in the first scan" in info.time_convention
+    assert scan.time_field is None and scan.times.max() == pytest.approx(0.1 * 255 / 256)

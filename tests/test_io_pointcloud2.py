@@ -193,3 +193,32 @@ def test_decode_views_message_data_without_copy_of_the_cloud():
 
     view = cloud_view(msg)
     assert np.shares_memory(view, msg.data)
+
+
+# FusionPortable's ouster_ros::Point (as recorded): x y z intensity(f4) reflectivity(u2)
+# ring(u1) ambient(u2) time(f4), with the time channel all zeros
+FUSIONPORTABLE = np.dtype(
+    {
+        "names": ["x", "y", "z", "intensity", "reflectivity", "ring", "ambient", "time"],
+        "formats": ["<f4", "<f4", "<f4", "<f4", "<u2", "u1", "<u2", "<f4"],
+        "offsets": [0, 4, 8, 16, 20, 22, 24, 28],
+        "itemsize": 48,
+    }
+)
+
+
+def test_constant_time_field_is_treated_as_missing(caplog):
+    """PALoc synthesises (i mod 2048) / 20480 s for these bags; column-uniform times agree."""
+    cloud = xyz_cloud(FUSIONPORTABLE, 4 * 2048).reshape(4, 2048)
+    with caplog.at_level(logging.WARNING):
+        scan = decode_pointcloud2(make_msg(cloud), source="/os_cloud_node/points")
+    assert scan.time_field is None
+    np.testing.assert_allclose(scan.times, (np.arange(4 * 2048) % 2048) / 20480, atol=1e-12)
+    assert any("'time' is constant" in r.message for r in caplog.records)
+
+
+def test_single_point_cloud_keeps_its_time():
+    cloud = xyz_cloud(LAYOUTS["velodyne"], 1)
+    cloud["time"] = 0.05
+    scan = decode_pointcloud2(make_msg(cloud))
+    assert scan.time_field == "time" and scan.times.tolist() == [pytest.approx(0.05)]

@@ -28,6 +28,8 @@ from paloc.io.pointcloud2 import (
     cloud_time_convention,
     cloud_view,
     decode_pointcloud2,
+    is_constant,
+    relative_times,
 )
 from paloc.io.types import ImuData, Scan, TopicInfo
 
@@ -576,6 +578,12 @@ class SequenceReader:
             conv = cloud_time_convention(cloud, stamp)
             info.time_field = conv.field
             info.time_convention = conv.label
+            if conv.field is not None and is_constant(
+                relative_times(
+                    cloud[conv.field], conv, msg.header.stamp.sec, msg.header.stamp.nanosec
+                )
+            ):
+                info.time_convention += " - constant in the first scan: times made uniform"
             info.points_per_scan = int(msg.height) * int(msg.width)
             info.organized = int(msg.height) > 1
             info.frame_id = str(msg.header.frame_id)

@@ -183,6 +183,12 @@ def cloud_time_convention(cloud: np.ndarray, stamp: float | None) -> TimeConvent
     return conv
 
 
+def is_constant(times: np.ndarray) -> bool:
+    """True if a cloud's per-point times carry no information (one value for > 1 point)."""
+    finite = times[np.isfinite(times)]
+    return finite.size > 1 and bool(finite.min() == finite.max())
+
+
 def relative_times(
     values: np.ndarray, conv: TimeConvention, stamp_sec: int, stamp_nanosec: int
 ) -> np.ndarray:
@@ -223,8 +229,9 @@ def decode_pointcloud2(
 ) -> Scan:
     """Decode a PointCloud2 (rosbags message) into a ``Scan`` with finite points only.
 
-    ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time;
-    that case is logged as a warning if ``warn_no_time`` (a stream warns on its first scan).
+    ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time, or
+    one that is constant (then ``Scan.time_field`` is None too); that case is logged as a
+    warning if ``warn_no_time`` (a stream warns on its first scan).
     ``source`` names the topic/file in errors and warnings.
     """
     cloud = cloud_view(msg, source)
@@ -234,18 +241,23 @@ def decode_pointcloud2(
     stamp_sec, stamp_ns = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
     xyz = _xyz(cloud)
     conv = cloud_time_convention(cloud, stamp_sec + stamp_ns * 1e-9)
-    if conv.field is None and warn_no_time:
-        log.warning(
-            "%s: PointCloud2 has no per-point time field (fields: %s); assuming times "
-            "uniform over a %.3f s sweep",
-            source,
-            list(names),
-            sweep_period or DEFAULT_SWEEP_PERIOD,
-        )
-    if conv.field is None:
-        times = uniform_times(xyz, sweep_period or DEFAULT_SWEEP_PERIOD)
-    else:
+    period = sweep_period or DEFAULT_SWEEP_PERIOD
+    times, time_field = None, conv.field
+    why = f"has no per-point time field (fields: {list(names)})"
+    if conv.field is not None:
         times = relative_times(cloud[conv.field], conv, stamp_sec, stamp_ns)
+        if is_constant(times):  # e.g. FusionPortable's Ouster bags: `time` all 0
+            why = f"per-point time field {conv.field!r} is constant in this cloud"
+            times, time_field = None, None
+    if times is None:
+        if warn_no_time:
+            log.warning(
+                "%s: PointCloud2 %s; assuming times uniform over a %.3f s sweep",
+                source,
+                why,
+                period,
+            )
+        times = uniform_times(xyz, period)
     # one contiguous copy first: masks and boolean indexing are much faster than on strided views
     xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
@@ -272,5 +284,5 @@ def decode_pointcloud2(
         intensity=intensity,
         ring=ring,
         dropped=int(keep.size - n_keep),
-        time_field=conv.field,
+        time_field=time_field,
     )
