@@ -157,3 +157,10 @@ def test_origin_alignment_by_hand() -> None:
     al = compute_alignment(ref, est, "origin")
     np.testing.assert_allclose(al.matrix, np.linalg.inv(T), atol=1e-12)
     assert ape(ref, al.apply(est)).stats["max"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_kitti_frame_index_hint() -> None:
+    ref = curve()
+    est = Trajectory(np.arange(len(ref), dtype=float), ref.positions, ref.quaternions)
+    with pytest.raises(AssociationError, match=r"estimate stamps are 0, 1, 2, ... \(KITTI"):
+        evaluate_trajectories(ref, est)

@@ -82,9 +82,12 @@ def associate(ref: Trajectory, est: Trajectory, max_diff: float = 0.01, offset: 
     else:
         i_est, i_ref = matching_indices(est.timestamps, ref.timestamps - offset, max_diff)
     if i_ref.size < min_matches:
+        hint = "".join(f"; the {name} stamps are 0, 1, 2, ... (KITTI without a times file?)"
+                       for name, tr in (("reference", ref), ("estimate", est))
+                       if len(tr) > 1 and np.array_equal(tr.timestamps, np.arange(len(tr))))
         raise AssociationError(
             f"matched {i_ref.size} of {min(len(ref), len(est))} poses with max_diff {max_diff:g} s"
             f" and offset {offset:g} s (need at least {min_matches}); reference spans "
-            f"{ref.span_text()}, estimate spans {est.span_text()}")
+            f"{ref.span_text()}, estimate spans {est.span_text()}{hint}")
     return Association(ref.subset(i_ref), est.subset(i_est), i_ref, i_est, float(max_diff),
                        float(offset), len(ref), len(est))
