@@ -160,7 +160,7 @@ def test_origin_alignment_by_hand() -> None:
 
 
 def test_kitti_frame_index_hint() -> None:
-    ref = curve()
+    ref = curve(t0=1.7e9)
     est = Trajectory(np.arange(len(ref), dtype=float), ref.positions, ref.quaternions)
     with pytest.raises(AssociationError, match=r"estimate stamps are 0, 1, 2, ... \(KITTI"):
         evaluate_trajectories(ref, est)
