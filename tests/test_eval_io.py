@@ -148,6 +148,14 @@ def test_bag_topics(tmp_path, fmt: str, name: str) -> None:
         back = read_trajectory(path, topic=topic)
         same_poses(back, tr, atol=1e-9)
         np.testing.assert_allclose(back.timestamps, ns * 1e-9, rtol=0, atol=1e-6)
+    if fmt == "ros1":  # evo's own bag reader gives the same poses and stamps
+        from rosbags.rosbag1 import Reader
+
+        with Reader(path) as reader:
+            theirs = file_interface.read_bag_trajectory(reader, "/odom")
+        ours = read_trajectory(path, topic="/odom")
+        np.testing.assert_allclose(ours.timestamps, theirs.timestamps, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ours.positions, theirs.positions_xyz, atol=1e-12)
     with pytest.raises(InputFileError, match="topic '/nope' not in bag; pose topics: .*/odom"):
         read_trajectory(path, topic="/nope")
     with pytest.raises(InputFileError, match="frame pairs present: map:base, map:camera"):
