@@ -139,6 +139,8 @@ def test_no_time_field_unorganized_times_follow_clockwise_azimuth(caplog):
     az = 0.7 - 2 * np.pi * t_true / period  # clockwise from 0.7 rad
     cloud = np.zeros(n, dtype=dtype)
     cloud["x"], cloud["y"], cloud["z"] = 10 * np.cos(az), 10 * np.sin(az), 1.0
+    cloud = np.concatenate([np.zeros(2, dtype), cloud])  # leading (0, 0, 0) non-returns
+    t_true = np.concatenate([[0.0, 0.0], t_true])
     with caplog.at_level(logging.WARNING):
         scan = decode_pointcloud2(make_msg(cloud), sweep_period=period, source="/velodyne_points")
     assert scan.time_field is None

@@ -205,20 +205,23 @@ def uniform_times(xyz: np.ndarray, period: float) -> np.ndarray:
     """Synthesised per-point times for a cloud without a time field, shape ``xyz.shape[:-1]``.
 
     Organized (H, W): by column, t = col / W * period. Unorganized: by azimuth, clockwise
-    seen from above (the spin of Velodyne/Ouster/Hesai heads) from the first finite point.
+    seen from above (the spin of Velodyne/Ouster/Hesai heads) from the first point with a
+    horizontal range; points without one (non-returns at the origin) get t = 0.
     """
     if xyz.shape[0] > 1:  # organized
         width = xyz.shape[1]
         return np.broadcast_to(np.arange(width) * (period / max(width, 1)), xyz.shape[:2]).copy()
     flat = xyz.reshape(-1, 3)
-    az = np.arctan2(flat[:, 1].astype(np.float64), flat[:, 0].astype(np.float64))
-    finite = np.isfinite(az)
-    if not finite.any():
+    x, y = flat[:, 0].astype(np.float64), flat[:, 1].astype(np.float64)
+    az = np.arctan2(y, x)
+    with np.errstate(invalid="ignore"):
+        usable = np.isfinite(az) & (x * x + y * y > 0)  # (0, 0, z) non-returns have no azimuth
+    if not usable.any():
         return np.zeros(xyz.shape[:-1])
-    az0 = az[np.argmax(finite)]
+    az0 = az[np.argmax(usable)]
     # points a hair before the start azimuth (same firing column) are at t=0, not a turn later
     frac = np.clip(np.mod(az0 - az + _AZ_TOL, 2 * np.pi) - _AZ_TOL, 0.0, None) / (2 * np.pi)
-    return (np.nan_to_num(frac) * period).reshape(xyz.shape[:-1])
+    return (np.where(usable, frac, 0.0) * period).reshape(xyz.shape[:-1])
 
 
 def decode_pointcloud2(
