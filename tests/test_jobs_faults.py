@@ -179,3 +179,22 @@ def test_competing_workers_compute_each_run_once(make, backend: str) -> None:
     comparison = client.get("/runs/compare", params={"ids": ids[:3]})
     assert [d["run_id"] for d in comparison["differences"]] == ids[1:3]
     assert all(d["ape_translation_rmse_m"] < 1e-9 for d in comparison["differences"])
+
+
+def test_sigterm_hands_the_run_back_at_once(make) -> None:
+    import signal
+
+    service, client, seq, pmap = make("sqlite", frames=40, PALOC_STALE_AFTER_SECONDS="600")
+    first = service.start_worker()
+    run = client.create_run(seq, pmap)
+    running = wait_for(lambda: (r := client.run(run["id"]))["progress"].get("frames_done")
+                       and r, 60, what="the run to be computing")
+    first.popen.send_signal(signal.SIGTERM)  # immediate shutdown (SIGINT would drain)
+    first.popen.wait(15)
+    queued = wait_for(lambda: (r := client.run(run["id"]))["state"] == "queued" and r, 10,
+                      what="the run to be handed back without waiting for the reaper")
+    assert queued["attempts"][0]["outcome"] == "lost"
+    wait_for(lambda: not alive(running["worker_pid"]), 5, what="the compute process to die")
+    service.start_worker()
+    done = client.wait(run["id"], poll_s=0.3, timeout_s=90)
+    assert done["state"] == "succeeded" and done["attempt"] == 2

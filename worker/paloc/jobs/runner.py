@@ -20,8 +20,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import update
-
 from paloc.jobs import claim
 from paloc.jobs.context import JobContext, job_context
 from paloc.jobs.jsonfile import read_json, write_json
@@ -183,16 +181,18 @@ def execute(run_id: int) -> str | None:
 
 
 def release_interrupted(run_id: int) -> None:
-    """Hand a run this process was computing back to the queue (graceful shutdown)."""
+    """Hand a run this process was computing back to the queue (immediate shutdown)."""
     from paloc.jobs.tasks import enqueue
 
     ctx = job_context()
     with ctx.sessions() as db:
-        released = db.execute(
-            update(Run)
-            .where(Run.id == run_id, Run.state == "running", Run.worker == worker_name())
-            .values(state="queued", worker=None, worker_pid=None, heartbeat_at=None)
-        ).rowcount
+        run = db.get(Run, run_id)
+        if run is None or run.state != "running" or run.worker != worker_name():
+            return
+        attempt = run.attempt
+        if not claim.finish(db, run_id, attempt, "queued", "worker shut down; re-queued"):
+            db.rollback()
+            return
+        claim.end_attempt(db, run_id, attempt, "lost", "worker shut down")
         db.commit()
-    if released:
-        enqueue(run_id)
+    enqueue(run_id)
