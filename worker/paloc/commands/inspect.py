@@ -67,13 +67,21 @@ def _print_map(info: dict) -> None:
 
 
 def inspect(
-    path: Annotated[Path, typer.Argument(help="A bag (.bag, .mcap, .db3, ROS2 bag dir) or a map.")],
+    path: Annotated[
+        Path,
+        typer.Argument(
+            help="A bag (.bag, .mcap, .db3, ROS2 bag dir) or a map (.pcd .ply .las .laz .e57)."
+        ),
+    ],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
     lidar_topic: Annotated[str | None, typer.Option(help="PointCloud2 topic to use.")] = None,
     imu_topic: Annotated[str | None, typer.Option(help="Imu topic to use.")] = None,
 ) -> None:
-    """Show topics, rates, point fields and their time convention, time span and counts of a
-    bag, or the points and extent of a map."""
+    """Show what a bag or a map holds, to configure a run.
+
+    For a bag: topics, types, rates, the LiDAR point fields and their time convention, the
+    time span and counts. For a map: its points and extent. Also a ROS1 split-bag directory.
+    """
     from paloc.io.map_loader import is_map_path, map_info
 
     if is_map_path(path):
