@@ -51,3 +51,21 @@ def test_serve_runs_api_and_embedded_worker(tmp_path: Path) -> None:
     assert serve.popen.returncode is not None
     wait_for(lambda: not os.path.exists(f"/proc/{worker_pid}"), 15,
              what="the embedded worker to exit with serve")
+
+
+def test_web_ui_is_served_next_to_the_api(tmp_path: Path) -> None:
+    from test_server_harness import start_service, stop_service
+
+    web = tmp_path / "web"
+    web.mkdir()
+    (web / "index.html").write_text("<html><body>sign in</body></html>")
+    service, token = start_service(tmp_path / "svc", "sqlite", PALOC_WEB_DIR=str(web))
+    try:
+        page = httpx.get(f"{service.url}/")
+        assert page.status_code == 200 and "sign in" in page.text  # public: the sign-in page
+        missing = httpx.get(f"{service.url}/api/v1/nothing/here",
+                            headers={"Authorization": f"Bearer {token}"})
+        assert missing.status_code == 404 and missing.json()["detail"]
+        assert httpx.get(f"{service.url}/openapi.json").json()["info"]["title"] == "PALoc-GT"
+    finally:
+        stop_service(service)
