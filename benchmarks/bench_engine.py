@@ -36,15 +36,24 @@ PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128", "os1-32": 
           "hdl32": "hesai", "hesai": "hesai"}  # fmt: skip
 
 
-def simulate(scene: str, platform: str, lidar: str, seconds: float, seed: int, root: Path) -> Path:
-    """Simulated sequence directory (cached by name)."""
+def simulate(
+    scene: str, platform: str, lidar: str, seconds: float, seed: int, root: Path, still: float = 3.0
+) -> Path:
+    """Simulated sequence directory (cached by name); ``still``: length of each stop."""
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
-    out = root / "sim" / f"{scene}-{platform}-{lidar}-{int(seconds)}s-{seed}"
+    tag = "" if still == 3.0 else f"-still{int(still)}"
+    out = root / "sim" / f"{scene}-{platform}-{lidar}-{int(seconds)}s-{seed}{tag}"
     if not (out / "metadata.json").exists():
-        simulate_sequence(
-            SimConfig(scene=scene, platform=platform, lidar=lidar, seconds=seconds, seed=seed), out
+        cfg = SimConfig(
+            scene=scene,
+            platform=platform,
+            lidar=lidar,
+            seconds=seconds,
+            seed=seed,
+            stationary_seconds=still,
         )
+        simulate_sequence(cfg, out)
     return out
 
 
@@ -138,10 +147,17 @@ def main() -> None:
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--platforms", nargs="*", default=list(PLATFORMS))
     ap.add_argument("--lidars", nargs="*", default=list(LIDARS))
-    ap.add_argument("--ablations", action="store_true")
+    ap.add_argument(
+        "--ablations",
+        action="store_true",
+        help="only the ablation study: corridor (degenerate) and mcr with 8 s stops (stationary)",
+    )
     ap.add_argument("--no-baselines", action="store_true")
     args = ap.parse_args()
 
+    if args.ablations:
+        ablations(args)
+        return
     rows = []
     for scene in args.scenes:
         for platform in args.platforms:
@@ -150,7 +166,7 @@ def main() -> None:
                 seq = simulate(scene, platform, lidar, secs, args.seed, args.out)
                 gt = read_tum(seq / "gt_scans.tum")
                 base = imu_overrides(seq)
-                configs = ablation_configs(base) if args.ablations else {"PALoc": base}
+                configs = {"PALoc": base}
                 res: dict = {"sequence": f"{scene}/{platform}/{lidar}"}
                 for name, ov in configs.items():
                     cfg = load_config(None, PRESET.get(lidar), ov)
@@ -170,6 +186,62 @@ def main() -> None:
                 print_row(res, flush=True)
     print_table(rows)
     (args.out / "results.json").write_text(json.dumps(rows, indent=2, default=str))
+
+
+def stationary_errors(gt: Trajectory, est: Trajectory, intervals: list) -> dict:
+    """ATE restricted to the stationary intervals, and the spread (jitter) inside each."""
+    assoc = associate(gt, est, max_diff=0.01)
+    t = assoc.ref.timestamps
+    err, jitter = [], []
+    for a, b in intervals:
+        sel = (t >= a + 0.2) & (t <= b - 0.2)
+        if sel.sum() < 2:
+            continue
+        d = assoc.est.positions[sel] - assoc.ref.positions[sel]
+        err.append(np.linalg.norm(d, axis=1))
+        jitter.append(np.linalg.norm(d - d.mean(axis=0), axis=1))
+    if not err:
+        return {}
+    e, j = np.concatenate(err), np.concatenate(jitter)
+    return {
+        "still_ate": float(np.sqrt(np.mean(e**2))),
+        "still_jitter": float(np.sqrt(np.mean(j**2))),
+    }
+
+
+def ablations(args) -> None:
+    seqs = [
+        simulate("corridor", "handheld", "vlp16", args.corridor_seconds, args.seed, args.out),
+        simulate("mcr", "handheld", "vlp16", 26.0, args.seed, args.out, still=8.0),
+    ]
+    rows = []
+    for seq in seqs:
+        gt = read_tum(seq / "gt_scans.tum")
+        meta = json.loads((seq / "metadata.json").read_text())
+        res: dict = {"sequence": seq.name}
+        for name, ov in ablation_configs(imu_overrides(seq)).items():
+            cfg = load_config(None, "vlp16", ov)
+            out, info = run_paloc(seq, cfg, name)
+            est = read_tum(out / "trajectory.tum")
+            res[name] = {
+                **errors(gt, est, "none"),
+                **stationary_errors(gt, est, meta["stationary_intervals"]),
+                "map_factor": info["map_factor"],
+            }
+            print(seq.name, name, json.dumps(res[name]), file=sys.stderr, flush=True)
+        rows.append(res)
+    print("| sequence | variant | ATE cm | max cm | RPE cm | still ATE cm | still jitter mm |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        for name, v in r.items():
+            if name == "sequence":
+                continue
+            print(
+                f"| {r['sequence']} | {name} | {v['ate'] * 100:.2f} | {v['ate_max'] * 100:.2f} | "
+                f"{v['rpe'] * 100:.2f} | {v.get('still_ate', float('nan')) * 100:.2f} | "
+                f"{v.get('still_jitter', float('nan')) * 1000:.2f} |"
+            )
+    (args.out / "ablations.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
 def _methods(rows: list[dict]) -> list[str]:
