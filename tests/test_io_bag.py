@@ -423,3 +423,42 @@ def test_info_flags_a_constant_time_field(tmp_path):
         (scan,) = reader.scans()
     assert info.time_field == "time" and "constant in the first scan" in info.time_convention
     assert scan.time_field is None and scan.times.max() == pytest.approx(0.1 * 255 / 256)
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_imu_writer_bytes_equal_rosbags_serialization(tmp_path, fmt):
+    """write_imu/write_imu_batch patch a template; the bytes must be what rosbags would write."""
+    rng = np.random.default_rng(9)
+    n = 30
+    stamps = T0_NS + np.arange(n) * 2_500_000 + rng.integers(0, 999, n)
+    acc, gyr = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    acc_cov = np.diag([1e-4, 2e-4, 3e-4])
+    fast, slow = (
+        tmp_path / ("f.bag" if fmt == "ros1" else "f"),
+        tmp_path / ("s.bag" if fmt == "ros1" else "s"),
+    )
+    with BagWriter(fast, fmt) as writer:
+        writer.write_imu("/imu", int(stamps[0]), "imu_link", acc[0], gyr[0], acc_cov=acc_cov)
+        writer.write_imu_batch("/imu", stamps[1:], "imu_link", acc[1:], gyr[1:], acc_cov=acc_cov)
+    ocov = np.zeros(9)
+    ocov[0] = -1
+    with BagWriter(slow, fmt) as writer:  # field by field through rosbags' serializer
+        for i in range(n):
+            writer.write(
+                "/imu",
+                "sensor_msgs/msg/Imu",
+                int(stamps[i]),
+                {
+                    "orientation": {"w": 1.0},
+                    "orientation_covariance": ocov,
+                    "angular_velocity": dict(zip("xyz", gyr[i].tolist(), strict=True)),
+                    "linear_acceleration": dict(zip("xyz", acc[i].tolist(), strict=True)),
+                    "linear_acceleration_covariance": acc_cov.reshape(-1),
+                },
+                frame_id="imu_link",
+            )
+    raws = []
+    for path in (fast, slow):
+        with SequenceReader(path, require_lidar=False) as reader:
+            raws.append([(t, bytes(raw)) for _, t, raw in reader._raw_bytes("/imu")])
+    assert raws[0] == raws[1] and len(raws[0]) == n

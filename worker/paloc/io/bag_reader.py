@@ -227,7 +227,7 @@ def ros1_direct_messages(conns: list[Any]) -> Iterator[tuple[Any, int, bytes]] |
     return generate()
 
 
-def _imu_offsets(first: np.ndarray, ros1: bool) -> tuple[int, int, int, int] | None:
+def imu_offsets(first: np.ndarray, ros1: bool) -> tuple[int, int, int, int] | None:
     """(stamp, frame_id length, angular_velocity, linear_acceleration) byte offsets of a
     serialized sensor_msgs/Imu, which depend only on its frame_id length; None for
     big-endian CDR.
@@ -262,7 +262,7 @@ def imu_block(
     as rosbags' deserializer; otherwise each message is deserialized.
     """
     first = np.frombuffer(raws[0], np.uint8)
-    offsets = _imu_offsets(first, ros1) if msgtype == IMU else None
+    offsets = imu_offsets(first, ros1) if msgtype == IMU else None
     if offsets is not None and all(len(r) == len(first) for r in raws):
         buf = np.frombuffer(b"".join(raws), np.uint8).reshape(len(raws), len(first))
         stamp, strlen, gyr_at, acc_at = offsets

@@ -9,6 +9,7 @@ by ROS tools and by ``SequenceReader`` alike. ROS1 goes to one ``.bag`` file; ``
 from __future__ import annotations
 
 import shutil
+import struct
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -18,6 +19,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 
 from paloc.errors import ConfigError
+from paloc.io.bag_reader import IMU, imu_offsets
 from paloc.io.pointcloud2 import dtype_to_fields
 
 FORMATS = ("ros1", "mcap", "sqlite")
@@ -91,6 +93,7 @@ class BagWriter:
         self._writer: Any = None
         self._connections: dict[tuple[str, str], Any] = {}
         self._seq: dict[str, int] = {}
+        self._imu_templates: dict[tuple, tuple[bytes, tuple[int, int, int, int]]] = {}
 
     # -- lifecycle -------------------------------------------------------------------------
     def __enter__(self) -> BagWriter:
@@ -241,23 +244,31 @@ class BagWriter:
         self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg)
 
     def write_imu(
-        self, topic: str, stamp_ns: int, frame_id: str, acc: np.ndarray, gyr: np.ndarray
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        acc: np.ndarray,
+        gyr: np.ndarray,
+        acc_cov: np.ndarray | None = None,
+        gyr_cov: np.ndarray | None = None,
     ) -> None:
-        """sensor_msgs/Imu without orientation (orientation_covariance[0] = -1, as REP 145)."""
-        types = self.typestore.types
-        vec = types["geometry_msgs/msg/Vector3"]
-        ocov = np.zeros(9)
-        ocov[0] = -1.0
-        msg = types["sensor_msgs/msg/Imu"](
-            header=self.header(stamp_ns, frame_id, topic),
-            orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-            orientation_covariance=ocov,
-            angular_velocity=vec(x=float(gyr[0]), y=float(gyr[1]), z=float(gyr[2])),
-            angular_velocity_covariance=np.zeros(9),
-            linear_acceleration=vec(x=float(acc[0]), y=float(acc[1]), z=float(acc[2])),
-            linear_acceleration_covariance=np.zeros(9),
-        )
-        self.write(topic, "sensor_msgs/msg/Imu", stamp_ns, msg)
+        """sensor_msgs/Imu without orientation (orientation_covariance[0] = -1, as REP 145).
+
+        ``acc_cov``/``gyr_cov``: 3x3 (or 9) covariances, default zeros (unknown). The message
+        is a serialized template with stamp, seq and vectors packed in (see ``_imu_template``).
+        """
+        template, (stamp_at, _, gyr_at, acc_at) = self._imu_template(frame_id, acc_cov, gyr_cov)
+        buf = bytearray(template)
+        stamp_ns = int(stamp_ns)
+        struct.pack_into("<II", buf, stamp_at, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        struct.pack_into("<3d", buf, gyr_at, *map(float, gyr))
+        struct.pack_into("<3d", buf, acc_at, *map(float, acc))
+        if self.is_ros1:  # header seq, counted per topic
+            seq = self._seq.get(topic, 0)
+            struct.pack_into("<I", buf, 0, seq)
+            self._seq[topic] = seq + 1
+        self._writer.write(self._connection(topic, IMU), stamp_ns, bytes(buf))
 
     def write_imu_batch(
         self,
@@ -266,12 +277,63 @@ class BagWriter:
         frame_id: str,
         acc: np.ndarray,
         gyr: np.ndarray,
+        acc_cov: np.ndarray | None = None,
+        gyr_cov: np.ndarray | None = None,
     ) -> None:
-        """Many Imu samples: ``stamps_ns`` (M,) int, ``acc``/``gyr`` (M, 3)."""
+        """Many Imu samples: ``stamps_ns`` (M,) int, ``acc``/``gyr`` (M, 3); as ``write_imu``
+        with the fields of all messages written into copies of the template at once."""
         stamps = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
         acc = np.asarray(acc, dtype=np.float64).reshape(-1, 3)
         gyr = np.asarray(gyr, dtype=np.float64).reshape(-1, 3)
         if not (len(stamps) == len(acc) == len(gyr)):
             raise ValueError(f"stamps {len(stamps)}, acc {len(acc)}, gyr {len(gyr)} differ")
-        for stamp, a, g in zip(stamps.tolist(), acc, gyr, strict=True):
-            self.write_imu(topic, stamp, frame_id, a, g)
+        if not len(stamps):
+            return
+        template, (stamp_at, _, gyr_at, acc_at) = self._imu_template(frame_id, acc_cov, gyr_cov)
+        rows = np.tile(np.frombuffer(template, np.uint8), (len(stamps), 1))
+        words = np.stack([stamps // 1_000_000_000, stamps % 1_000_000_000], axis=1)
+        rows[:, stamp_at : stamp_at + 8] = words.astype("<u4").view(np.uint8)
+        rows[:, gyr_at : gyr_at + 24] = gyr.astype("<f8").view(np.uint8)
+        rows[:, acc_at : acc_at + 24] = acc.astype("<f8").view(np.uint8)
+        if self.is_ros1:
+            seq0 = self._seq.get(topic, 0)
+            seqs = (seq0 + np.arange(len(stamps))).astype("<u4")
+            rows[:, 0:4] = seqs[:, None].view(np.uint8)
+            self._seq[topic] = seq0 + len(stamps)
+        conn = self._connection(topic, IMU)
+        for stamp, row in zip(stamps.tolist(), rows, strict=True):
+            self._writer.write(conn, stamp, row.tobytes())
+
+    def _imu_template(
+        self, frame_id: str, acc_cov: np.ndarray | None, gyr_cov: np.ndarray | None
+    ) -> tuple[bytes, tuple[int, int, int, int]]:
+        """A zero-stamp Imu serialized by rosbags and the byte offsets of its variable fields
+        (``bag_reader.imu_offsets``, which the reader parses them back from), per frame id
+        and covariances."""
+        covs = tuple(
+            np.zeros(9) if c is None else np.asarray(c, dtype=np.float64).reshape(9)
+            for c in (gyr_cov, acc_cov)
+        )
+        key = (frame_id, covs[0].tobytes(), covs[1].tobytes())
+        if key not in self._imu_templates:
+            types = self.typestore.types
+            vec = types["geometry_msgs/msg/Vector3"]
+            ocov = np.zeros(9)
+            ocov[0] = -1.0
+            stamp = types["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+            fields = {"seq": 0} if self.is_ros1 else {}
+            msg = types[IMU](
+                header=types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id, **fields),
+                orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=ocov,
+                angular_velocity=vec(x=0.0, y=0.0, z=0.0),
+                angular_velocity_covariance=covs[0],
+                linear_acceleration=vec(x=0.0, y=0.0, z=0.0),
+                linear_acceleration_covariance=covs[1],
+            )
+            template = bytes(self._serialize(msg, IMU))
+            offsets = imu_offsets(np.frombuffer(template, np.uint8), self.is_ros1)
+            if offsets is None:  # pragma: no cover - rosbags writes little-endian CDR
+                raise RuntimeError("unexpected Imu serialization")
+            self._imu_templates[key] = (template, offsets)
+        return self._imu_templates[key]
