@@ -5,6 +5,7 @@ import gtsam
 import numpy as np
 import pytest
 from gtsam.symbol_shorthand import X
+
 from paloc.engine.config import MapFactorConfig
 from paloc.engine.map_factor import MapMatcher, PriorMap
 

@@ -3,6 +3,7 @@
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import G, X
+
 from paloc.engine.gravity_factor import gravity_error, make_gravity_factor
 
 

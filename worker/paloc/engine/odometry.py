@@ -72,18 +72,20 @@ class KissOdometry:
         self.last_stamp: float | None = None
         self.last_dt = 0.1
 
-    def _velocities(self) -> tuple[np.ndarray, np.ndarray]:
+    def _velocities(self, for_deskew: bool = False) -> tuple[np.ndarray, np.ndarray]:
         dt = max(self.last_dt, 1e-3)
         v = self.last_delta[:3, 3] / dt
-        if self.velocity_hint is not None:
+        if for_deskew and self.velocity_hint is not None:
             v = self.velocity_hint
         return v, _log_rot(self.last_delta[:3, :3]) / dt
 
     def set_velocity(self, v_body: np.ndarray | None) -> None:
-        """Body-frame velocity from the back end (IMU + map), used for the next deskew and
-        prediction instead of the front end's own: where the scan is degenerate the front
-        end's velocity is wrong along the degenerate axis, and a wrong deskew velocity shifts
-        the scan the map factor registers (1.25 m/s walking: 0.3 m/s error = 1.5 cm)."""
+        """Body-frame velocity from the back end (IMU + map), used for the next deskew instead
+        of the front end's own: where the scan is degenerate the front end's velocity is wrong
+        along the degenerate axis, and a wrong deskew velocity shifts the scan the map factor
+        registers (1.25 m/s walking: 0.3 m/s error = 1.5 cm). The registration's prediction
+        keeps the front end's own velocity: feeding the back end's in would make the odometry
+        echo the back end's estimate along exactly the axis nothing else observes."""
         self.velocity_hint = None if v_body is None else np.asarray(v_body, dtype=float)
 
     def prediction(self, stamp: float) -> np.ndarray:
@@ -111,7 +113,7 @@ class KissOdometry:
         if len(pts) > self.max_points:  # stride: keeps the beam/time spread of the sweep
             idx = np.linspace(0, len(pts) - 1, self.max_points).astype(np.int64)
             pts, times = pts[idx], times[idx]
-        v, w = self._velocities()
+        v, w = self._velocities(for_deskew=True)
         if self.cfg.deskew:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
         else:
