@@ -187,3 +187,29 @@ def test_bag_clouds_match_layout(tmp_path):
                     assert res.scene.raycaster("world").distance(w).max() < 1e-3
                 n += 1
             assert n == 80
+
+
+@pytest.mark.parametrize(("lidar", "fmt"), [("vlp16", "ros1"), ("hesai", "mcap")])
+def test_project_reader_decodes_exact_points(tmp_path, lidar, fmt):
+    """End to end through paloc.io: the decoded scans land on the mesh at their own times."""
+    from paloc.io.bag_reader import SequenceReader
+
+    res = simulate_sequence(
+        SimConfig(scene="mcr", lidar=lidar, seconds=8.0, noiseless=True, write_map=False,
+                  formats=[fmt]),
+        tmp_path,
+    )  # fmt: skip
+    rc = res.scene.raycaster("world")
+    with SequenceReader(res.files[f"bag_{fmt}"]) as reader:
+        imu = reader.imu()
+        np.testing.assert_array_equal(imu.acc, res.imu.acc)
+        stamps = []
+        for i, scan in enumerate(reader.scans()):
+            stamps.append(scan.stamp)
+            if i % 25:
+                continue
+            R, p = res.lidar_pose(scan.stamp + scan.times)
+            w = np.einsum("nij,nj->ni", R, scan.points.astype(np.float64)) + p
+            assert rc.distance(w).max() < 1e-3
+    # float64 seconds near 1.7e9 resolve 2.4e-7 s
+    np.testing.assert_allclose(stamps, res.scan_stamps_ns * 1e-9, atol=5e-7, rtol=0)
