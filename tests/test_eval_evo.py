@@ -161,3 +161,25 @@ def test_full_pipeline_matches_evo(align: str) -> None:
         assert_stats(ev.rpe[rel][0].stats, res.stats)
     assert ev.association.n_matched == r.num_poses
     assert ev.alignment.n_used == (n_align or (1 if align == "origin" else 0))
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.011])
+@pytest.mark.parametrize("denser", ["reference", "estimate"])
+def test_interpolated_association_matches_evo(offset: float, denser: str) -> None:
+    from evo.core.sync_method import SyncMethod
+
+    ref, est = make_pair(13)
+    if denser == "estimate":  # thin the reference so the estimate has more poses
+        ref = ref.subset(np.arange(0, len(ref), 2))
+        ref = Trajectory(ref.timestamps, ref.positions, ref.quaternions)
+    ours = associate(ref, est, max_diff=0.05, offset=offset, method="interpolate")
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=0.05, offset_2=offset,
+                                       sync_method=SyncMethod.interpolation)
+    assert (len(est) > len(ref)) == (denser == "estimate")
+    np.testing.assert_allclose(ours.ref.timestamps, r.timestamps, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ours.est.timestamps, e.timestamps, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ours.ref.matrices(), np.array(r.poses_se3), atol=1e-9)
+    np.testing.assert_allclose(ours.est.matrices(), np.array(e.poses_se3), atol=1e-9)
+    res = evo_ape(copy.deepcopy(r), copy.deepcopy(e), PR.translation_part, align=True)
+    al = compute_alignment(ours.ref, ours.est, "se3")
+    assert_stats(ape(ours.ref, al.apply(ours.est)).stats, res.stats)

@@ -52,6 +52,9 @@ def evaluate(
     t_offset: Annotated[
         str, typer.Option(help="Seconds added to EST stamps, or 'auto' to estimate.")
     ] = "0",
+    sync: Annotated[
+        str, typer.Option(help="nearest | interpolate (resample the denser trajectory).")
+    ] = "nearest",
     offset_search: Annotated[
         float, typer.Option(help="Search range ±S (s) for --t-offset auto.")
     ] = 1.0,
@@ -99,6 +102,7 @@ def evaluate(
         n_align=None if n_align == -1 else n_align,
         t_max_diff=t_max_diff,
         t_offset=_offset(t_offset),
+        sync=sync,
         offset_search_s=offset_search,
         rpe_deltas=_floats(rpe_delta, "rpe_delta"),
         rpe_unit=rpe_unit,

@@ -25,12 +25,13 @@ class AssociationError(PalocError):
 class Association:
     ref: Trajectory  # matched reference poses, in time order
     est: Trajectory  # matched estimate poses (their own, unshifted stamps)
-    ref_index: np.ndarray  # indices into the original reference
-    est_index: np.ndarray  # indices into the original estimate
+    ref_index: np.ndarray  # indices into the original reference (nearest pose if interpolated)
+    est_index: np.ndarray  # indices into the original estimate (nearest pose if interpolated)
     max_diff: float
     offset: float  # seconds added to the estimate's stamps before matching
     n_ref: int
     n_est: int
+    method: str = "nearest"  # or "interpolate"
 
     @property
     def n_matched(self) -> int:
@@ -49,6 +50,7 @@ class Association:
             "estimate_poses": self.n_est,
             "max_diff_s": self.max_diff,
             "offset_s": self.offset,
+            "method": self.method,
             "abs_time_diff_max_s": float(dt.max()) if dt.size else None,
             "abs_time_diff_mean_s": float(dt.mean()) if dt.size else None,
         }
@@ -71,11 +73,21 @@ def matching_indices(short: np.ndarray, long: np.ndarray, max_diff: float
     return np.flatnonzero(keep), best[keep]
 
 
+SYNC_METHODS = ("nearest", "interpolate")
+
+
 def associate(ref: Trajectory, est: Trajectory, max_diff: float = 0.01, offset: float = 0.0,
-              min_matches: int = 1) -> Association:
-    """Pair reference and estimate poses; raise with counts and spans if < ``min_matches``."""
+              min_matches: int = 1, method: str = "nearest") -> Association:
+    """Pair reference and estimate poses; raise with counts and spans if < ``min_matches``.
+
+    ``interpolate`` pairs the same poses, then replaces the matched poses of the trajectory
+    with more poses by its interpolation at the other one's stamps (evo's
+    ``SyncMethod.interpolation``), so no pair carries a time difference.
+    """
     if not max_diff >= 0:
         raise PalocError(f"t_max_diff: must be >= 0 s, got {max_diff}")
+    if method not in SYNC_METHODS:
+        raise PalocError(f"sync: unknown method {method!r}; choose one of {SYNC_METHODS}")
     est_longer = len(est) > len(ref)
     if est_longer:
         i_ref, i_est = matching_indices(ref.timestamps, est.timestamps + offset, max_diff)
@@ -89,5 +101,11 @@ def associate(ref: Trajectory, est: Trajectory, max_diff: float = 0.01, offset: 
             f"matched {i_ref.size} of {min(len(ref), len(est))} poses with max_diff {max_diff:g} s"
             f" and offset {offset:g} s (need at least {min_matches}); reference spans "
             f"{ref.span_text()}, estimate spans {est.span_text()}{hint}")
-    return Association(ref.subset(i_ref), est.subset(i_est), i_ref, i_est, float(max_diff),
-                       float(offset), len(ref), len(est))
+    ref_m, est_m = ref.subset(i_ref), est.subset(i_est)
+    if method == "interpolate":
+        if est_longer:
+            est_m = est.interpolate(ref_m.timestamps - offset)
+        else:
+            ref_m = ref.interpolate(est_m.timestamps + offset)
+    return Association(ref_m, est_m, i_ref, i_est, float(max_diff), float(offset), len(ref),
+                       len(est), method)

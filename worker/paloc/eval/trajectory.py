@@ -153,6 +153,22 @@ class Trajectory:
         quats = (Rotation.from_matrix(R) * self.rotations).as_quat().reshape(-1, 4)
         return self._with(positions=pos, quaternions=quats)
 
+    def interpolate(self, times: np.ndarray) -> Trajectory:
+        """Poses at ``times``: positions linear, orientations slerp (shortest arc) between the
+        neighbouring poses; times outside the span are clamped to the first/last pose."""
+        if len(self) < 2:
+            raise TrajectoryError("interpolation needs at least 2 poses", self.source)
+        times = np.asarray(times, dtype=np.float64).reshape(-1)
+        idx = np.clip(np.searchsorted(self.timestamps, times, side="left"), 1, len(self) - 1)
+        t0, t1 = self.timestamps[idx - 1], self.timestamps[idx]
+        frac = np.clip((times - t0) / (t1 - t0), 0.0, 1.0)
+        p0, p1 = self.positions[idx - 1], self.positions[idx]
+        pos = p0 + frac[:, None] * (p1 - p0)
+        r0, r1 = Rotation.from_quat(self.quaternions[idx - 1]), Rotation.from_quat(
+            self.quaternions[idx])
+        rot = r0 * Rotation.from_rotvec(frac[:, None] * (r0.inv() * r1).as_rotvec())
+        return self._with(times, pos, rot.as_quat().reshape(-1, 4))
+
     def span_text(self) -> str:
         """'[a, b] s (N poses)' for error messages."""
         if len(self) == 0:

@@ -17,7 +17,7 @@ from paloc.eval.ape import APEResult, ape, ape_per_axis
 from paloc.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
 from paloc.eval.pose_error import UNITS
 from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe
-from paloc.eval.sync import Association, associate
+from paloc.eval.sync import SYNC_METHODS, Association, associate
 from paloc.eval.time_offset import OffsetEstimate, estimate_time_offset
 from paloc.eval.trajectory import Trajectory
 
@@ -31,6 +31,7 @@ class TrajectoryEvalOptions:
     n_align: int | None = None  # first N matched poses for se3/sim3; None = all
     t_max_diff: float = 0.01
     t_offset: float | str = 0.0  # seconds added to the estimate's stamps, or "auto"
+    sync: str = "nearest"  # or "interpolate" (the denser trajectory is resampled)
     offset_search_s: float = 1.0
     rpe_deltas: tuple[float, ...] = (1.0,)
     rpe_unit: str = "f"
@@ -44,6 +45,9 @@ class TrajectoryEvalOptions:
             raise ConfigError("align", f"unknown method {self.align!r}; choose one of {METHODS}")
         if self.rpe_unit not in DELTA_UNITS:
             raise ConfigError("rpe_unit", f"{self.rpe_unit!r}; choose f (frames) or m (metres)")
+        if self.sync not in SYNC_METHODS:
+            raise ConfigError("sync", f"unknown method {self.sync!r}; choose one of "
+                                      f"{SYNC_METHODS}")
         if isinstance(self.t_offset, str) and self.t_offset != "auto":
             raise ConfigError("t_offset", f"{self.t_offset!r}; give seconds or 'auto'")
         if not self.t_max_diff >= 0:
@@ -100,7 +104,7 @@ def evaluate_trajectories(ref: Trajectory, est: Trajectory,
     else:
         offset = float(opts.t_offset)
     need = 3 if opts.align in ("se3", "sim3") else 1
-    assoc = associate(ref, est, opts.t_max_diff, offset, min_matches=need)
+    assoc = associate(ref, est, opts.t_max_diff, offset, min_matches=need, method=opts.sync)
     alignment = compute_alignment(assoc.ref, assoc.est, opts.align, opts.n_align)
     est_aligned = alignment.apply(assoc.est)
     ape_results = {rel: ape(assoc.ref, est_aligned, rel) for rel in APE_RELATIONS}
