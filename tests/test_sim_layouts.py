@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pack_points, pointfields
 
 
