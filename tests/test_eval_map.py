@@ -128,3 +128,16 @@ def test_error_map_written(tmp_path) -> None:
     cloud = o3d.io.read_point_cloud(str(out))
     assert len(cloud.points) == len(ref)
     np.testing.assert_allclose(np.asarray(cloud.colors)[0], np.asarray(cloud.colors)[-1])
+
+
+def test_icp_on_a_single_plane_is_rejected_not_applied() -> None:
+    """A plane leaves in-plane motion free; outliers then drag GICP off. The guard keeps the
+    initial transform and says why."""
+    rng = np.random.default_rng(0)
+    ref = grid_plane(step=0.01, size=4.0)
+    est = ref + rng.normal(0, 0.03, ref.shape)
+    est[:5000] += 0.5
+    ev = evaluate_maps(ref, est, MapEvalOptions(icp=True))
+    assert not ev.icp["accepted"] and ev.icp["rejected_because"]
+    np.testing.assert_array_equal(ev.transform, np.eye(4))
+    assert by_tau(ev, 0.2)["com"] >= 1 - 5000 / len(est) - 0.01

@@ -232,7 +232,7 @@ def evaluate_map(
     lines = [
         f"estimate {mev.n_est} points, reference {mev.n_ref}, correspondences "
         f"{mev.n_corr} within {opts.icp_max_distance:g} m "
-        f"(fitness {mev.n_corr / mev.n_est:.4f})" + (", ICP refined" if icp else ""),
+        f"(fitness {mev.n_corr / mev.n_est:.4f})" + _icp_note(mev.icp),
         f"Chamfer {mev.chamfer:.6g} m",
     ]
     for row in mev.per_threshold:
@@ -242,3 +242,11 @@ def evaluate_map(
             f"coverage {row['coverage']:.4f}  F {row['f_score']:.4f}"
         )
     typer.echo("\n".join(lines))
+
+
+def _icp_note(icp: dict | None) -> str:
+    if icp is None:
+        return ""
+    if icp["accepted"]:
+        return f", ICP refined ({icp['iterations']} iterations)"
+    return f", ICP result rejected: {icp['rejected_because']} (initial transform kept)"

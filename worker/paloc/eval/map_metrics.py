@@ -120,18 +120,39 @@ def _nn_distances(tree, queries: np.ndarray, order: np.ndarray, bound: float,
 
 
 def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEvalOptions) -> dict:
-    """small_gicp registration of the estimate onto the reference, starting from ``init``."""
-    import small_gicp
+    """small_gicp registration of the estimate onto the reference, starting from ``init``.
 
-    result = small_gicp.align(ref, est, init, registration_type=opts.icp_method,
+    The result is kept only if ICP converged and did not lower the share of (downsampled)
+    estimated points within the largest threshold; otherwise ``init`` stays and the report
+    says why. Degenerate scenes (one plane, a long corridor) otherwise slide silently.
+    """
+    import small_gicp
+    from scipy.spatial import cKDTree
+
+    ref_ds, est_ds = voxel_downsample(ref, opts.icp_voxel), voxel_downsample(est, opts.icp_voxel)
+    result = small_gicp.align(ref_ds, est_ds, init, registration_type=opts.icp_method,
                               downsampling_resolution=opts.icp_voxel,
                               max_correspondence_distance=opts.icp_max_distance,
                               voxel_resolution=max(opts.icp_max_distance, opts.icp_voxel),
                               num_threads=2, max_iterations=50)
+    T = np.asarray(result.T_target_source)
+    tree = cKDTree(ref_ds)
+    tau = max(opts.thresholds)
+
+    def share(M: np.ndarray) -> float:
+        d, _ = tree.query(est_ds @ M[:3, :3].T + M[:3, 3], distance_upper_bound=tau, workers=-1)
+        return float(np.isfinite(d).mean())
+
+    before, after = share(init), share(T)
+    accepted = bool(result.converged) and after >= before
+    reason = None if accepted else ("ICP did not converge" if not result.converged else
+                                    f"ICP lowered the inlier share at {tau:g} m "
+                                    f"({before:.4f} -> {after:.4f})")
     return {"method": opts.icp_method, "converged": bool(result.converged),
             "iterations": int(result.iterations), "num_inliers": int(result.num_inliers),
-            "error": float(result.error), "voxel_m": opts.icp_voxel,
-            "T": np.asarray(result.T_target_source)}
+            "error": float(result.error), "voxel_m": opts.icp_voxel, "accepted": accepted,
+            "rejected_because": reason, "inlier_share_before": before,
+            "inlier_share_after": after, "T_icp": T.tolist(), "T": T if accepted else init}
 
 
 def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
