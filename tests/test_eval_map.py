@@ -99,7 +99,7 @@ def test_icp_recovers_a_known_offset() -> None:
     ev = evaluate_maps(ref, est, MapEvalOptions(icp=True, icp_voxel=0.05))
     np.testing.assert_allclose(ev.transform[:3, 3], [-0.05, 0.03, -0.04], atol=5e-3)
     assert by_tau(ev, 0.05)["com"] > 0.95
-    assert ev.icp["converged"]
+    assert ev.icp["converged"] and ev.icp["accepted"]
 
 
 def test_voxel_option_reduces_points() -> None:
