@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from paloc.sim.prior_map import cached_prior_map
 from paloc.sim.simulate import SimConfig, simulate_sequence
 
 LIDARS = {"mcr": "vlp16", "corridor": "os1-32", "multilevel": "hesai", "campus": "hdl32"}
@@ -71,6 +72,7 @@ def test_deterministic_for_a_seed(tmp_path):
     cfg = dict(scene="corridor", platform="quadruped", lidar="vlp16", seconds=8.0,
                tls_step_deg=0.5, formats=["ros1", "mcap"])  # fmt: skip
     a = simulate_sequence(SimConfig(**cfg, seed=5), tmp_path / "a")
+    cached_prior_map.cache_clear()  # build the map again
     b = simulate_sequence(SimConfig(**cfg, seed=5), tmp_path / "b")
     c = simulate_sequence(SimConfig(**cfg, seed=6), tmp_path / "c")
     for key in ("bag_ros1", "gt_imu", "gt_scans", "map_pcd", "map_ply", "imu_bias", "metadata"):

@@ -13,6 +13,7 @@ Writers for binary PCD (``DATA binary``, float32 x y z) and binary little-endian
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +95,19 @@ def build_prior_map(
     rc = scene.raycaster("map")
     raw = tls_scan(rc, scene.tls_stations, step_deg or scene.tls_step_deg, sigma, seed, progress)
     return voxel_downsample(raw, resolution)
+
+
+@lru_cache(maxsize=4)
+def cached_prior_map(
+    scene_name: str, resolution: float, sigma: float, seed: int, step_deg: float | None
+) -> np.ndarray:
+    """``build_prior_map`` of a named scene, memoised in-process (read-only result): test
+    suites that simulate many sequences of one scene and seed build its map once."""
+    from paloc.sim.scenes import build_scene
+
+    pts = build_prior_map(build_scene(scene_name), resolution, sigma, seed, step_deg)
+    pts.setflags(write=False)
+    return pts
 
 
 def write_pcd(path: str | Path, points: np.ndarray) -> None:

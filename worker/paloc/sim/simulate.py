@@ -33,7 +33,7 @@ from paloc.sim.imu import ImuNoise, ImuSamples, simulate_imu
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
-from paloc.sim.prior_map import build_prior_map, write_pcd, write_ply
+from paloc.sim.prior_map import build_prior_map, cached_prior_map, write_pcd, write_ply
 from paloc.sim.scenes import SCENES, Scene, build_scene
 from paloc.sim.trajectory import (
     PLATFORMS,
@@ -311,14 +311,13 @@ def simulate_sequence(
     # prior map
     map_points = None
     if config.write_map:
-        map_points = build_prior_map(
-            scene,
-            config.map_resolution,
-            noise["map_noise"],
-            config.seed,
-            config.tls_step_deg,
-            progress=lambda d, t: report("map", d, t),
-        )
+        map_args = (config.map_resolution, noise["map_noise"], config.seed, config.tls_step_deg)
+        if progress is None:
+            map_points = cached_prior_map(config.scene, *map_args)
+        else:  # the CLI: one map per process, with progress
+            map_points = build_prior_map(
+                scene, *map_args, progress=lambda d, t: report("map", d, t)
+            )
         write_pcd(files["map_pcd"], map_points)
         write_ply(files["map_ply"], map_points)
     clock["map"] = time.perf_counter()
@@ -343,29 +342,34 @@ def simulate_sequence(
     try:
         for w in writers:
             w.__enter__()
+        var_g = noise["gyro_noise_density"] ** 2 * config.imu_rate
+        var_a = noise["acc_noise_density"] ** 2 * config.imu_rate
+
+        def write_imu(i0: int, i1: int) -> None:
+            for w in writers:
+                w.write_imu_batch(
+                    config.imu_topic,
+                    imu_abs_ns[i0:i1],
+                    IMU_FRAME,
+                    imu.acc[i0:i1],
+                    imu.gyr[i0:i1],
+                    acc_cov=np.eye(3) * var_a,
+                    gyr_cov=np.eye(3) * var_g,
+                )
+
         i_imu = 0
         for k in range(n_scans if writers else 0):  # sweeps only feed the bags
             stamp_ns = int(scan_abs_ns[k])
-            while i_imu < len(imu_abs_ns) and imu_abs_ns[i_imu] <= stamp_ns:
-                for w in writers:
-                    _write_imu(
-                        w,
-                        config.imu_topic,
-                        int(imu_abs_ns[i_imu]),
-                        imu,
-                        i_imu,
-                        noise,
-                        config.imu_rate,
-                    )
-                i_imu += 1
+            i_next = int(np.searchsorted(imu_abs_ns, stamp_ns, side="right"))
+            write_imu(i_imu, i_next)  # IMU up to and including the scan stamp first
+            i_imu = i_next
             sweep = sim.sweep(scan_rel_ns[k] * 1e-9, index=k, stamp_abs=stamp_ns * 1e-9)
             points_total += len(sweep.t)
             for w in writers:
                 w.write_pointcloud2(lidar_topic, stamp_ns, model.frame_id, sweep.cloud)
             report("scans", k + 1, n_scans)
-        for j in range(i_imu, len(imu_abs_ns)):
-            for w in writers:
-                _write_imu(w, config.imu_topic, int(imu_abs_ns[j]), imu, j, noise, config.imu_rate)
+        if writers:
+            write_imu(i_imu, len(imu_abs_ns))
     finally:
         for w in writers:
             w.__exit__(None, None, None)
@@ -412,26 +416,6 @@ def simulate_sequence(
         map_points=map_points,
         timings=timings,
     )
-
-
-def _write_imu(w, topic: str, stamp_ns: int, imu: ImuSamples, i: int, noise: dict, rate: int):
-    types = w.typestore.types
-    vec = types["geometry_msgs/msg/Vector3"]
-    ocov = np.zeros(9)
-    ocov[0] = -1.0
-    var_g = noise["gyro_noise_density"] ** 2 * rate
-    var_a = noise["acc_noise_density"] ** 2 * rate
-    a, g = imu.acc[i], imu.gyr[i]
-    msg = types["sensor_msgs/msg/Imu"](
-        header=w.header(stamp_ns, IMU_FRAME, topic),
-        orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-        orientation_covariance=ocov,
-        angular_velocity=vec(x=float(g[0]), y=float(g[1]), z=float(g[2])),
-        angular_velocity_covariance=np.diag([var_g] * 3).reshape(-1),
-        linear_acceleration=vec(x=float(a[0]), y=float(a[1]), z=float(a[2])),
-        linear_acceleration_covariance=np.diag([var_a] * 3).reshape(-1),
-    )
-    w.write(topic, "sensor_msgs/msg/Imu", stamp_ns, msg)
 
 
 def _metadata(
