@@ -210,3 +210,61 @@ def test_sparse_scan_is_skipped_with_warning(seq, tmp_path):
     assert any("50 valid points" in w for w in r.warnings)
     assert r.run_info["map_factor"]["scan_skipped"] == 1
     assert r.frames == 9
+
+
+@pytest.mark.slow
+def test_external_odometry_from_the_bag(seq, tmp_path):
+    """Recorded odometry (GT with a 3 cm/s drift) + body-frame clouds: the map removes the drift."""
+    from scipy.spatial.transform import Rotation
+
+    from paloc.io.bag_reader import SequenceReader
+    from paloc.io.bag_writer import BagWriter
+
+    gt = read_tum(seq / "gt_scans.tum")
+    T_il = np.asarray(json.loads((seq / "metadata.json").read_text())["T_imu_lidar"])
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4")])
+    bag = tmp_path / "ext.bag"
+    reader = SequenceReader(seq / "sequence.bag")
+    with BagWriter(bag) as w:
+        for i, scan in enumerate(reader.scans(stop=reader.info().start + 2.0)):
+            ns = int(round(scan.stamp * 1e9))
+            body = scan.points @ T_il[:3, :3].T + T_il[:3, 3]
+            cloud = np.zeros(len(body), dtype)
+            cloud["x"], cloud["y"], cloud["z"] = body.T
+            w.write_pointcloud2("/cloud_registered_body", ns, "body", cloud)
+            p = gt.positions[i] + np.array([0.003 * i, 0.0, 0.0])
+            q = gt.quaternions[i]
+            msg = w.build(
+                "nav_msgs/msg/Odometry",
+                {
+                    "header": w.header(ns, "odom", "/odom"),
+                    "pose": {
+                        "pose": {
+                            "position": {"x": p[0], "y": p[1], "z": p[2]},
+                            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+                        }
+                    },
+                },
+            )
+            w.write("/odom", "nav_msgs/msg/Odometry", ns, msg)
+    reader.close()
+    cfg = load_config(
+        None,
+        "vlp16",
+        {
+            "odometry": {
+                "source": "external",
+                "odom_topic": "/odom",
+                "cloud_topic": "/cloud_registered_body",
+            },
+            "input": {"T_imu_lidar": np.eye(4).tolist()},
+        },
+    )
+    r = run(bag, seq / "map.pcd", tmp_path / "o", cfg)
+    est = read_tum(tmp_path / "o" / "trajectory.tum")
+    n = len(est)
+    assert n == 20
+    err = np.linalg.norm(est.positions - gt.positions[:n], axis=1)
+    assert err.max() < 0.03, err  # the odometry alone is 5.7 cm off at the end
+    assert Rotation.from_quat(est.quaternions).as_matrix().shape == (n, 3, 3)
+    assert r.run_info["input"]["imu_topic"] is None

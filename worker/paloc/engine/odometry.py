@@ -103,6 +103,11 @@ class KissOdometry:
         delta[:3, 3] = v * dt
         return delta
 
+    def frames(self, reader, start: float | None, stop: float | None):
+        """(scan, compute-the-step) per sweep; the step runs only for scans that are used."""
+        for scan in reader.scans(start=start, stop=stop):
+            yield scan, (lambda s=scan: self.step(s))
+
     def step(self, scan: Scan) -> OdometryStep:
         from kiss_icp.voxelization import voxel_down_sample
 
@@ -177,9 +182,14 @@ class ExternalOdometry:
         self.cfg = cfg
         self.max_gap = max_gap
 
-    def steps(self, start: float | None = None, stop: float | None = None):
+    def set_velocity(self, v_body: np.ndarray | None) -> None:
+        """The recorded odometry is final; nothing to feed back."""
+
+    def frames(self, reader=None, start: float | None = None, stop: float | None = None):
+        """(cloud, step) for each registered cloud with an odometry message within max_gap."""
         for scan in self.reader.scans(self.cfg.cloud_topic, start, stop):
             i = int(np.argmin(np.abs(self.stamps - scan.stamp)))
             if abs(self.stamps[i] - scan.stamp) > self.max_gap:
                 continue
-            yield OdometryStep(scan.stamp, self.poses[i], np.asarray(scan.points, np.float64))
+            step = OdometryStep(scan.stamp, self.poses[i], np.asarray(scan.points, np.float64))
+            yield scan, (lambda st=step: st)

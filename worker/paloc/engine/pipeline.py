@@ -110,7 +110,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     from paloc.engine.imu_factor import preintegrate, preintegration_params
     from paloc.engine.initialization import initialise
     from paloc.engine.map_factor import MapMatcher, PriorMap
-    from paloc.engine.odometry import KissOdometry
+    from paloc.engine.odometry import ExternalOdometry, KissOdometry
     from paloc.engine.zupt import detect
     from paloc.io.bag_reader import SequenceReader
     from paloc.io.map_loader import load_map
@@ -153,15 +153,19 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     stop = info.start + cfg.input.stop if cfg.input.stop is not None else None
     total = info.scan_count
     use_imu = imu is not None and cfg.imu.enabled
-    odo = KissOdometry(
-        cfg.odometry,
-        T_imu_lidar,
-        cfg.input.min_range,
-        cfg.input.max_range,
-        imu,
-        threads,
-        cfg.input.max_points,
-    )
+    if cfg.odometry.source == "external":
+        odo = ExternalOdometry(reader, cfg.odometry)
+        total = sum(t.count for t in reader.topics if t.name == cfg.odometry.cloud_topic)
+    else:
+        odo = KissOdometry(
+            cfg.odometry,
+            T_imu_lidar,
+            cfg.input.min_range,
+            cfg.input.max_range,
+            imu,
+            threads,
+            cfg.input.max_points,
+        )
     matcher = MapMatcher(prior, cfg.map_factor, threads)
     graph = PalocGraph(cfg, use_imu=use_imu)
     pim_params = preintegration_params(cfg.imu) if use_imu else None
@@ -172,7 +176,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     diag: list[dict] = []
     k = -1
     done = 0
-    for scan in reader.scans(start=start, stop=stop):
+    for scan, make_step in odo.frames(reader, start, stop):
         done += 1
         if cancel is not None and cancel():
             raise RunCancelledError(f"cancelled after {done - 1} of {total} frames")
@@ -190,7 +194,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             if progress:
                 progress(done, total)
             continue
-        step = odo.step(scan)
+        step = make_step()
         ms_odom = _ms(t_frame)
         row: dict = {"t": f"{scan.stamp:.9f}", "points": valid}
         t_map = time.perf_counter()
