@@ -58,7 +58,9 @@ def simulate(
 
 
 def bag_of(seq: Path) -> Path:
-    bags = sorted(p for p in seq.iterdir() if p.suffix in (".bag", ".mcap") or p.is_dir())
+    if (seq / "sequence.bag").exists():
+        return seq / "sequence.bag"
+    bags = sorted(p for p in seq.iterdir() if p.suffix in (".bag", ".mcap"))
     if not bags:
         raise FileNotFoundError(f"no bag in {seq}")
     return bags[0]
