@@ -125,6 +125,7 @@ class OutputConfig(_Strict):
     map_voxel: float = 0.1
     assemble_map: bool = True
     map_every: int = 1  # use every n-th scan for the assembled map
+    max_points_per_frame: int = 8000  # per-scan points kept (after the voxel) for the map
 
 
 class EngineConfig(_Strict):

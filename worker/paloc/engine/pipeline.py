@@ -265,7 +265,11 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         odo_poses.append(step.T)
         if cfg.output.assemble_map and k % max(cfg.output.map_every, 1) == 0:
             cloud = small_gicp.voxelgrid_sampling(step.points, cfg.output.map_voxel)
-            map_clouds.append(np.asarray(cloud.points())[:, :3].astype(np.float32))
+            kept = np.asarray(cloud.points())[:, :3].astype(np.float32)
+            cap = cfg.output.max_points_per_frame
+            if len(kept) > cap:  # bounded memory on long runs (float32, ~100 KB per frame)
+                kept = kept[np.linspace(0, len(kept) - 1, cap).astype(np.int64)]
+            map_clouds.append(kept)
         else:
             map_clouds.append(np.zeros((0, 3), np.float32))
         if progress:
