@@ -17,7 +17,7 @@ from paloc_server import errors
 from paloc_server.auth import current_user
 from paloc_server.config import Settings, get_settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
-from paloc_server.routes import evaluations, resources, runs, uploads, users
+from paloc_server.routes import evaluations, resources, runs, uploads, users, viewer
 from paloc_server.storage import Storage
 
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
@@ -49,7 +49,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     api.include_router(users.public)
     protected = APIRouter(dependencies=[Depends(current_user)])
     for router in (users.router, uploads.router, resources.sequences, resources.maps,
-                   runs.router, evaluations.router):
+                   runs.router, evaluations.router, viewer.router):
         protected.include_router(router)
     api.include_router(protected)
 
@@ -59,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         raise HTTPException(404, f"no such endpoint: /api/v1/{path}")
 
     app.include_router(api)
+    viewer.install(app)  # /viewer/ (viser's client) and signed /scenes/ links
     web = settings.web_dir or WEB_DIR
     if (web / "index.html").exists():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")

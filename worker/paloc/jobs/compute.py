@@ -107,9 +107,23 @@ def main(work: Path, parent_pid: int) -> int:
         write_json(work / "error.json", {"kind": "crash",
                                          "message": f"{type(error).__name__}: {error}"})
         return 1
+    reporter.state["stage"] = "recording"
+    write_json(work / "progress.json", reporter.state)
+    _record_scene(out, Path(job["map"]))
     reporter.state["stage"] = "done"
     write_json(work / "progress.json", reporter.state)
     return 0
+
+
+def _record_scene(out: Path, map_path: Path) -> None:
+    """The 3D viewer's recording (``scene.viser``); a failure here keeps the run's results."""
+    try:
+        from paloc.viewer.recording import record_scene
+
+        record_scene(out, out / "scene.viser", map_path=map_path)
+    except Exception:  # noqa: BLE001 - the trajectory is the result; the scene is a view of it
+        traceback.print_exc()
+        (out / "scene.viser.partial").unlink(missing_ok=True)
 
 
 if __name__ == "__main__":

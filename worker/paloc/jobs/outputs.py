@@ -23,6 +23,7 @@ KINDS = {
     "run.json": "report",
     "report.json": "report",
     "scene.json": "viewer_scene",
+    "scene.viser": "viewer_scene",
 }
 REQUIRED = ("trajectory_tum",)
 MEDIA = {".tum": "text/plain", ".kitti": "text/plain", ".csv": "text/csv",
