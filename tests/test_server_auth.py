@@ -20,6 +20,7 @@ from test_server_harness import (
 from paloc_server.client import Client, ServiceError
 
 PUBLIC = {("/healthz", "get"), ("/api/v1/auth/login", "post")}
+SIGNED = {("/scenes/{ident}/scene.viser", "get")}  # an HMAC-signed link is the credential
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +38,11 @@ def test_every_protected_route_needs_a_token(service: Service) -> None:
         concrete = re.sub(r"\{[^}]+\}", "1", path)
         for method in operations:
             if (path, method) in PUBLIC:
+                continue
+            if (path, method) in SIGNED:
+                forged = httpx.request(method.upper(), service.url + concrete,
+                                       params={"expires": 9999999999, "sig": "0" * 64})
+                assert forged.status_code in (403, 404), (path, forged.status_code)
                 continue
             for headers in ({}, {"Authorization": "Bearer paloc_not-a-real-token"}):
                 response = httpx.request(method.upper(), service.url + concrete, headers=headers)

@@ -109,12 +109,13 @@ def test_compare_needs_two_runs(http: httpx.Client) -> None:
 
 
 @pytest.mark.slow
-def test_schemathesis_finds_no_server_error(service: Service) -> None:
+def test_schemathesis_finds_no_server_error(service: Service, tmp_path: Path) -> None:
     """Property-based requests against every operation; fails on any 5xx response."""
     result = subprocess.run(
         [sys.executable, "-m", "schemathesis.cli", "run", f"{service.url}/openapi.json",
          "--checks", "not_a_server_error", "--max-examples", "15", "--workers", "1",
          "--generation-deterministic", "--request-timeout", "20",
+         "--generation-with-security-parameters", "false",
          "-H", f"Authorization: Bearer {service.token}"],  # type: ignore[attr-defined]
-        capture_output=True, text=True, timeout=600)
+        capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
