@@ -51,15 +51,16 @@ def main() -> None:
     cfg = load_config(None, "vlp16")
     elev = get_model(args.lidar).elevations_deg
     rng = np.random.default_rng(11)
-    print("| scene | poses | succeeded | max pos err cm | max yaw err deg | mean time s |")
-    print("|---|---|---|---|---|---|")
+    print("| scene | poses | found | refused (ambiguous/degenerate) | wrong | max pos err cm | "
+          "max yaw err deg | mean time s |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for name in args.scenes:
         secs = 40.0 if name == "corridor" else 20.0
         seq = simulate(name, "handheld", args.lidar, secs, 1, args.out)
         scene = build_scene(name)
         path = WalkPath(scene.path)
         prior = PriorMap(load_map(seq / "map.pcd").points, cfg.map_factor.map_voxel)
-        ok, pos_err, yaw_err, times = 0, [], [], []
+        ok, refused, wrong, pos_err, yaw_err, times = 0, 0, 0, [], [], []
         for s in rng.uniform(0, path.length, args.poses):
             at = path.at(s)
             yaw = rng.uniform(-np.pi, np.pi)
@@ -69,9 +70,12 @@ def main() -> None:
             scan = static_scan(scene, T, elev)
             t0 = time.perf_counter()
             try:
-                res = initialise(prior, scan, cfg.init, acc_body=np.array([0, 0, 9.81]))
+                res = initialise(
+                    prior, scan, cfg.init, np.array([0, 0, 9.81]), map_cfg=cfg.map_factor
+                )
             except InitialisationError as error:
                 print(f"  {name} s={s:.1f}: {error}", file=sys.stderr)
+                refused += 1
                 times.append(time.perf_counter() - t0)
                 continue
             times.append(time.perf_counter() - t0)
@@ -82,13 +86,15 @@ def main() -> None:
             pos_err.append(e)
             yaw_err.append(dy)
             ok += int(e < 0.10 and dy < 1.0)
+            wrong += int(not (e < 0.10 and dy < 1.0))
             if not (e < 0.10 and dy < 1.0):
                 print(
                     f"  {name} s={s:.1f}: wrong pose, err {e:.2f} m, yaw {dy:.1f} deg",
                     file=sys.stderr,
                 )
         print(
-            f"| {name} | {args.poses} | {ok} | {max(pos_err, default=float('nan')) * 100:.1f} | "
+            f"| {name} | {args.poses} | {ok} | {refused} | {wrong} | "
+            f"{max(pos_err, default=float('nan')) * 100:.1f} | "
             f"{max(yaw_err, default=float('nan')):.2f} | {np.mean(times):.1f} |",
             flush=True,
         )

@@ -112,3 +112,29 @@ def test_partial_prior_leaves_degenerate_direction_free(rng):
     est = gtsam.LevenbergMarquardtOptimizer(graph, init).optimize().atPose3(X(0))
     assert abs(est.x() - 2.4) < 0.01  # free along the corridor: odometry decides
     assert abs(est.y()) < 0.02  # map decides across it
+
+
+def test_initialisation_refuses_a_featureless_corridor(rng):
+    """Any position along the corridor fits a scan from its middle: refuse, do not guess."""
+    from paloc.engine.config import InitConfig
+    from paloc.engine.initialization import InitialisationError, initialise
+
+    pts = corridor(rng)
+    prior = PriorMap(pts, voxel=0.1)
+    scan = _scan_from(pts, rng, _pose(x=3.0))
+    with pytest.raises(InitialisationError, match="ambiguous|cannot fix"):
+        initialise(prior, scan, InitConfig(), acc_body=np.array([0, 0, 9.81]))
+
+
+def test_initialisation_finds_the_box_room_pose(rng):
+    from paloc.engine.config import InitConfig
+    from paloc.engine.initialization import initialise
+
+    pts = box_room(rng)
+    prior = PriorMap(pts, voxel=0.1)
+    pts_in = np.vstack([pts, _plane(rng, [1.0, 1.0, 0.0], [1, 0, 0], [0, 0, 1], 3.0, 2.0)])
+    T_true = _pose(x=-1.5, y=1.0, yaw=2.0)
+    prior = PriorMap(pts_in, voxel=0.1)  # a low panel breaks the room's symmetry
+    res = initialise(prior, _scan_from(pts_in, rng, T_true), InitConfig(), np.array([0, 0, 9.81]))
+    assert np.linalg.norm(res.T[:3, 3] - T_true[:3, 3]) < 0.05
+    assert res.method == "automatic" and res.fitness > 0.9

@@ -109,6 +109,7 @@ class InitConfig(_Strict):
     max_hypotheses_refined: int = 8
     min_fitness: float = 0.6  # inlier share at 0.3 m after refinement
     max_rmse: float = 0.15  # m
+    ambiguity_margin: float = 0.01  # a distinct runner-up this close in fitness: ambiguous
     accel_window: float = 0.5  # s of IMU at the start used for roll/pitch
 
 

@@ -36,6 +36,7 @@ class InitResult:
     hypotheses: int
     refined: int
     runner_up_fitness: float | None
+    degenerate_axes: str = ""  # translation axes the first scan cannot fix (given pose only)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -131,6 +132,17 @@ def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     return np.asarray(cloud.points())[:, :3]
 
 
+def degenerate_axes(prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, map_cfg) -> str:
+    """Translation axes along which this scan cannot fix the pose in the map (map factor test)."""
+    from paloc.engine.map_factor import MapMatcher
+
+    m = MapMatcher(prior, map_cfg).match(scan_body, T)
+    if m.mode != "partial" or m.free_directions is None:
+        return ""
+    free_trans = np.abs(m.free_directions[3:]).max(axis=1) > 0.5
+    return "".join(a for a, f in zip("xyz", free_trans, strict=True) if f)
+
+
 def initialise(
     prior: PriorMap,
     scan_body: np.ndarray,
@@ -138,7 +150,15 @@ def initialise(
     acc_body: np.ndarray | None = None,
     given: np.ndarray | None = None,
     threads: int = 2,
+    map_cfg=None,
 ) -> InitResult:
+    """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
+    (a featureless corridor: any position along it fits equally) and ambiguous ones (two
+    distinct poses fit equally well), instead of returning an arbitrary one."""
+    if map_cfg is None:
+        from paloc.engine.config import MapFactorConfig
+
+        map_cfg = MapFactorConfig()
     if given is not None:
         T, fit, rmse = refine(prior, scan_body, np.asarray(given, float), cfg, threads)
         if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -147,7 +167,8 @@ def initialise(
                 f"(inlier share {fit:.2f} < {cfg.min_fitness} "
                 f"or rmse {rmse:.3f} m > {cfg.max_rmse})"
             )
-        return InitResult(T, "given", fit, rmse, 1, 1, None)
+        axes = degenerate_axes(prior, scan_body, T, map_cfg)
+        return InitResult(T, "given", fit, rmse, 1, 1, None, axes)
 
     R0 = level_rotation(acc_body)
     centers = _candidates(prior, cfg)
@@ -184,6 +205,17 @@ def initialise(
             f"initial pose: no hypothesis fits the map ({scores.size} tried, best inlier share "
             f"{fit:.2f} < {cfg.min_fitness} or rmse {rmse:.3f} m > {cfg.max_rmse}); does the map "
             "cover the start of the sequence? Give --initial-pose to help"
+        )
+    if runner is not None and runner > fit - cfg.ambiguity_margin:
+        raise InitialisationError(
+            f"initial pose: ambiguous, two distinct poses fit the map equally (inlier share "
+            f"{fit:.3f} and {runner:.3f}); give --initial-pose"
+        )
+    axes = degenerate_axes(prior, scan_body, T, map_cfg)
+    if axes:
+        raise InitialisationError(
+            f"initial pose: the first scan cannot fix the position along {axes} (degenerate "
+            "place, e.g. a featureless corridor); give --initial-pose"
         )
     return InitResult(T, "automatic", fit, rmse, int(scores.size), len(order), runner)
 

@@ -205,7 +205,14 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
                     scan.stamp - cfg.init.accel_window / 2, scan.stamp + cfg.init.accel_window / 2
                 )
                 acc0 = w.acc.mean(axis=0) if len(w) else None
-            init = initialise(prior, step.points, cfg.init, acc0, initial_pose, threads)
+            init = initialise(
+                prior, step.points, cfg.init, acc0, initial_pose, threads, cfg.map_factor
+            )
+            if init.degenerate_axes:
+                warnings.append(
+                    f"the start is degenerate along {init.degenerate_axes}: the given initial "
+                    "pose is kept there, the map cannot confirm it"
+                )
             run_info["initialisation"] = init.to_dict()
             k = 0
             graph.add_first(scan.stamp, init.T)
