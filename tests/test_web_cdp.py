@@ -1,0 +1,180 @@
+"""A headless Chromium driven over the DevTools protocol for the web UI tests (Debian's
+``/usr/bin/chromium``, no browser download): navigate, evaluate, wait for a condition, set or
+drop files, go offline, screenshot. Page exceptions are collected so a broken script fails the
+test with its message. The one test here checks the driver itself on a data: URL.
+"""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from paloc.viewer.screenshot import FLAGS
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+class PageError(AssertionError):
+    pass
+
+
+class Browser:
+    def __init__(self, profile: Path, width: int = 1360, height: int = 900):
+        if not shutil.which(CHROMIUM):
+            raise FileNotFoundError(f"{CHROMIUM} is missing: apt-get install -y chromium")
+        profile.mkdir(parents=True, exist_ok=True)
+        self.proc = subprocess.Popen(
+            [CHROMIUM, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
+             "--remote-debugging-port=0", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.events: list[dict] = []
+        self._ids = itertools.count(1)
+        try:
+            self._connect(profile / "DevToolsActivePort")
+            self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
+                      deviceScaleFactor=1, mobile=False)
+            for domain in ("Page", "Runtime", "Network"):
+                self.call(f"{domain}.enable")
+        except BaseException:
+            self.close()
+            raise
+
+    def _connect(self, marker: Path, timeout: float = 30.0) -> None:
+        from websockets.sync.client import connect
+
+        deadline = time.monotonic() + timeout
+        while not (marker.is_file() and marker.read_text().strip()):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("chromium did not open its DevTools port")
+            time.sleep(0.1)
+        port = int(marker.read_text().split()[0])
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+            page = next(t for t in json.load(r) if t.get("type") == "page")
+        self.ws = connect(page["webSocketDebuggerUrl"], max_size=None)
+
+    def call(self, method: str, timeout: float = 30.0, **params: Any) -> dict:
+        msg_id = next(self._ids)
+        self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
+        deadline = time.monotonic() + timeout
+        while True:
+            reply = json.loads(self.ws.recv(timeout=max(deadline - time.monotonic(), 0.01)))
+            if reply.get("id") == msg_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply.get("result", {})
+            if "method" in reply:
+                self.events.append(reply)
+
+    def exceptions(self) -> list[str]:
+        return [e["params"]["exceptionDetails"].get("exception", {}).get("description")
+                or e["params"]["exceptionDetails"].get("text", "")
+                for e in self.events if e["method"] == "Runtime.exceptionThrown"]
+
+    def eval(self, expression: str) -> Any:
+        result = self.call("Runtime.evaluate", expression=expression, awaitPromise=True,
+                           returnByValue=True)
+        if "exceptionDetails" in result:
+            raise PageError(f"{expression}: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+    def goto(self, url: str) -> None:
+        self.call("Page.navigate", url=url)
+
+    def wait(self, expression: str, timeout: float = 30.0, what: str = "") -> Any:
+        """Poll ``expression`` until it is truthy; the failure names the page's banner."""
+        deadline = time.monotonic() + timeout
+        probe = f"(() => {{ const v = ({expression}); return v instanceof Node ? true : v; }})()"
+        while True:
+            value = self.eval(probe)  # an element counts as found (it has no JSON value)
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                banner = self.eval("document.getElementById('banner')?.textContent || ''")
+                raise PageError(f"timed out waiting for {what or expression}; banner: {banner!r};"
+                                f" page exceptions: {self.exceptions()}")
+            time.sleep(0.2)
+
+    def click(self, selector: str) -> None:
+        self.eval(f"document.querySelector({json.dumps(selector)}).click()")
+
+    def type(self, selector: str, text: str) -> None:
+        self.eval(f"(() => {{ const el = document.querySelector({json.dumps(selector)});"
+                  f" el.value = {json.dumps(text)};"
+                  " el.dispatchEvent(new Event('input', {bubbles: true})); })()")
+
+    def _node(self, selector: str) -> int:
+        root = self.call("DOM.getDocument")["root"]["nodeId"]
+        node = self.call("DOM.querySelector", nodeId=root, selector=selector)["nodeId"]
+        if not node:
+            raise PageError(f"no element {selector}")
+        return node
+
+    def set_files(self, selector: str, paths: list[Path]) -> None:
+        self.call("DOM.setFileInputFiles", nodeId=self._node(selector),
+                  files=[str(p) for p in paths])
+
+    def drop_files(self, selector: str, paths: list[Path]) -> None:
+        """A real drag and drop of files onto the element (as from a file manager)."""
+        box = self.eval(f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
+                        ".getBoundingClientRect(); return [r.x + r.width / 2,"
+                        " r.y + r.height / 2]; })()")
+        data = {"items": [], "files": [str(p) for p in paths], "dragOperationsMask": 1}
+        for kind in ("dragEnter", "dragOver", "drop"):
+            self.call("Input.dispatchDragEvent", type=kind, x=box[0], y=box[1], data=data)
+
+    def offline(self, offline: bool) -> None:
+        self.call("Network.emulateNetworkConditions", offline=offline, latency=0,
+                  downloadThroughput=-1, uploadThroughput=-1)
+
+    def throttle_upload(self, bytes_per_s: float) -> None:
+        self.call("Network.emulateNetworkConditions", offline=False, latency=0,
+                  downloadThroughput=-1, uploadThroughput=bytes_per_s)
+
+    def screenshot(self, path: Path | None = None, full_page: bool = False) -> bytes:
+        params: dict[str, Any] = {"format": "png"}
+        if full_page:
+            size = self.call("Page.getLayoutMetrics")["cssContentSize"]
+            params.update(captureBeyondViewport=True, clip={
+                "x": 0, "y": 0, "width": size["width"], "height": size["height"], "scale": 1})
+        png = base64.b64decode(self.call("Page.captureScreenshot", timeout=60, **params)["data"])
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(png)
+        return png
+
+    def close(self) -> None:
+        if getattr(self, "ws", None) is not None:
+            self.ws.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.kill(self.proc.pid, 9)
+                self.proc.wait()
+
+
+@pytest.mark.browser
+def test_driver_reports_values_and_page_errors(tmp_path: Path) -> None:
+    browser = Browser(tmp_path / "profile")
+    try:
+        html = "<p id=x>hi</p><script>setTimeout(() => { throw new Error('boom'); }, 50)</script>"
+        browser.goto("data:text/html," + html)
+        assert browser.wait("document.getElementById('x')?.textContent") == "hi"
+        time.sleep(0.5)
+        browser.eval("1")  # drain the events that arrived meanwhile
+        assert any("boom" in text for text in browser.exceptions())
+        with pytest.raises(PageError, match="timed out"):
+            browser.wait("false", timeout=0.5)
+    finally:
+        browser.close()

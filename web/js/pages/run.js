@@ -1,0 +1,156 @@
+// One run: live state and progress, metrics, evaluations (and scoring a SLAM trajectory),
+// trajectory top view, diagnostics plots with the degeneracy timeline, logs, downloads, viewer.
+import { api, authHeaders } from "../api.js";
+import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table } from "../ui.js";
+import { diagnosticsViews, evaluationBars, evaluationTable, evaluationTrajectory, runTrajectory,
+         topView } from "../views.js";
+import { poll } from "./runs.js";
+
+const FINAL = ["succeeded", "failed", "cancelled"];
+
+function header(run) {
+  const cancel = h("button", { class: "secondary", id: "run-cancel", onclick: async () => {
+    try { await api.post(`/runs/${run.id}/cancel`); } catch (error) { showError(error); }
+  } }, "Cancel");
+  return h("div", { class: "card", id: "run-status", "data-state": run.state },
+    h("div", { class: "row" }, h("h1", { style: "flex:1" }, `Run #${run.id} `,
+      stateBadge(run.state)), FINAL.includes(run.state) ? null : cancel),
+    runProgress(run),
+    h("dl", { class: "kv" },
+      h("dt", {}, "sequence"), h("dd", {}, `#${run.sequence_id}`),
+      h("dt", {}, "map"), h("dd", {}, `#${run.map_id}`),
+      h("dt", {}, "preset"), h("dd", {}, run.preset || "engine defaults"),
+      h("dt", {}, "attempt"), h("dd", {}, `${run.attempt} of ${run.max_attempts}`),
+      h("dt", {}, "worker"), h("dd", {}, run.worker || "–"),
+      h("dt", {}, "started / finished"),
+      h("dd", {}, `${fmt.time(run.started_at)} / ${fmt.time(run.finished_at)}`)),
+    run.error ? h("p", { class: "error", id: "run-error" }, `Failed: ${run.error}`) : null);
+}
+
+function metrics(report) {
+  const timing = report.timing || {};
+  const mf = report.map_factor || {};
+  const rows = [
+    ["frames", report.frames],
+    ["map factor full / partial / skipped", `${mf.full ?? 0} / ${mf.partial ?? 0} / `
+      + `${(mf.skipped ?? 0) + (mf.scan_skipped ?? 0)}`],
+    ["total time", fmt.secs(timing.total_s)],
+    ["per frame", timing.per_frame_ms ? `${fmt.num(timing.per_frame_ms.ms_total, 1)} ms` : "–"],
+    ["peak memory", timing.peak_rss_mb ? `${timing.peak_rss_mb.toFixed(0)} MB` : "–"],
+    ["config hash", report.config_hash || "–"],
+  ];
+  return h("div", {}, table(["metric", "value"], rows.map(([k, v]) => [k, numCell(v ?? "–")])),
+    (report.warnings || []).map((w) => h("p", { class: "error" }, `warning: ${w}`)));
+}
+
+// Downloads carry the token, so they are fetched and handed to the browser as a blob.
+async function download(run, artifact) {
+  try {
+    const response = await fetch(`/api/v1/runs/${run.id}/artifacts/${artifact.kind}`,
+                                 { headers: authHeaders() });
+    if (!response.ok) throw new Error(`${artifact.filename}: ${response.status}`);
+    const url = URL.createObjectURL(await response.blob());
+    h("a", { href: url, download: artifact.filename }).click();
+    setTimeout(() => URL.revokeObjectURL(url), 10000);
+  } catch (error) { showError(error); }
+}
+
+function downloads(run) {
+  return table(["output", "file", "size", "sha256"], run.artifacts.map((a) => [
+    a.kind, h("a", { href: "#", onclick: (e) => { e.preventDefault(); download(run, a); } },
+      a.filename), numCell(fmt.bytes(a.size)), h("code", {}, a.sha256.slice(0, 12))]));
+}
+
+function viewerLink(run) {
+  if (!run.artifacts.some((a) => a.kind === "viewer_scene")) {
+    return h("p", { class: "muted" }, "No 3D scene was recorded for this run.");
+  }
+  const link = h("a", { id: "viewer-link", target: "_blank", href: "#" }, "Open the 3D viewer");
+  let expires = 0;
+  const refresh = async () => {
+    const answer = await api.get(`/runs/${run.id}/viewer`);
+    link.href = answer.viewer_url;
+    expires = answer.expires * 1000;
+  };
+  link.addEventListener("click", async (event) => {
+    if (Date.now() < expires - 60000) return;
+    event.preventDefault();
+    try { await refresh(); window.open(link.href, "_blank"); } catch (error) { showError(error); }
+  });
+  refresh().catch(showError);
+  return h("p", {}, link, h("span", { class: "muted" },
+    " (playback of the run: prior map, trajectory, degenerate frames)"));
+}
+
+function scoreForm(run, onDone) {
+  const file = h("input", { type: "file", id: "score-file", required: true });
+  const label = h("input", { id: "score-label", placeholder: "label, e.g. fast-lio2" });
+  const align = h("select", { id: "score-align" },
+    ["se3", "sim3", "posyaw", "origin", "none"].map((a) => h("option", { value: a }, a)));
+  const form = h("form", { class: "row", id: "score-form" }, h("div", {},
+    h("label", {}, "SLAM trajectory (TUM, KITTI, EuRoC)"), file),
+    h("div", {}, h("label", {}, "label"), label), h("div", {}, h("label", {}, "alignment"), align),
+    h("button", { type: "submit" }, "Score"));
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    const body = new FormData();
+    body.append("trajectory", file.files[0]);
+    body.append("label", label.value);
+    body.append("params", JSON.stringify({ align: align.value }));
+    try {
+      await api.post(`/runs/${run.id}/evaluations`, body);
+      showInfo("evaluation added");
+      await onDone();
+    } catch (error) { showError(error); }
+  });
+  return form;
+}
+
+async function results(run, box) {
+  const [report, traj, odom, diag, evaluations] = await Promise.all([
+    api.text(`/runs/${run.id}/artifacts/report`).then(JSON.parse).catch(() => ({})),
+    runTrajectory(run), runTrajectory(run, "odometry_tum"),
+    run.artifacts.some((a) => a.kind === "diagnostics")
+      ? api.text(`/runs/${run.id}/artifacts/diagnostics`) : "",
+    api.get(`/runs/${run.id}/evaluations`)]);
+  const slam = await Promise.all(evaluations.map(async (e) =>
+    ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e), dashed: true })));
+  const tracks = [{ name: "ground truth", traj }, ...(odom ? [{ name: "odometry", traj: odom }]
+    : []), ...slam].filter((t) => t.traj);
+  const evalBox = h("div", { id: "evaluations" }, evaluations.length
+    ? [evaluationTable(evaluations), evaluationBars(evaluations)]
+    : h("p", { class: "muted" }, "No SLAM trajectory scored against this run yet."));
+  box.replaceChildren(
+    h("div", { class: "grid2" },
+      h("div", { class: "card", id: "metrics" }, h("h2", {}, "Metrics"), metrics(report),
+        h("h2", {}, "3D viewer"), viewerLink(run)),
+      h("div", { class: "card", id: "plot-top" }, h("h2", {}, "Top view"), topView(tracks))),
+    h("div", { class: "card" }, h("h2", {}, "Evaluations"), evalBox,
+      scoreForm(run, () => results(run, box))),
+    h("div", { class: "card", id: "diagnostics" }, diagnosticsViews(diag)),
+    h("div", { class: "card", id: "downloads" }, h("h2", {}, "Downloads"), downloads(run)));
+}
+
+export async function render(main, { id }) {
+  const top = h("div", {}), resultBox = h("div", { id: "results" });
+  const logs = h("pre", { class: "log", id: "run-log" });
+  main.append(top, resultBox, h("div", { class: "card" }, h("h2", {}, "Log"), logs));
+  let shown = false;
+  const { first, stop } = poll(async () => {
+    const run = await api.get(`/runs/${id}`);
+    top.replaceChildren(header(run));
+    if (run.attempt > 0) {
+      logs.textContent = (await api.text(`/runs/${id}/logs`).catch(() => ""))
+        || "(the engine wrote nothing to its log)";
+    }
+    if (FINAL.includes(run.state)) {
+      stop();
+      if (run.state === "succeeded" && !shown) {
+        shown = true;
+        await results(run, resultBox);
+      }
+    }
+  });
+  await first;
+  return stop;
+}

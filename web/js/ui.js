@@ -1,0 +1,73 @@
+// Small DOM helpers shared by the pages: element builder, banner messages, number formats.
+
+export function h(tag, attrs = {}, ...children) {
+  const el = document.createElement(tag);
+  for (const [key, value] of Object.entries(attrs || {})) {
+    if (value === undefined || value === null || value === false) continue;
+    if (key.startsWith("on")) el.addEventListener(key.slice(2), value);
+    else if (key === "class") el.className = value;
+    else el.setAttribute(key, value === true ? "" : value);
+  }
+  for (const child of children.flat()) {
+    if (child === null || child === undefined || child === false) continue;
+    el.append(child instanceof Node ? child : document.createTextNode(String(child)));
+  }
+  return el;
+}
+
+const banner = () => document.getElementById("banner");
+
+export function showError(error) {
+  const el = banner();
+  el.className = "";
+  el.textContent = error instanceof Error ? error.message : String(error);
+  el.hidden = false;
+}
+
+export function showInfo(text) {
+  const el = banner();
+  el.className = "info";
+  el.textContent = text;
+  el.hidden = false;
+}
+
+export function clearBanner() { banner().hidden = true; }
+
+export const fmt = {
+  num: (v, digits = 3) => (v === null || v === undefined || Number.isNaN(v) ? "–"
+    : Number(v).toFixed(digits)),
+  cm: (v) => (v === null || v === undefined ? "–" : `${(v * 100).toFixed(2)} cm`),
+  bytes: (n) => {
+    const units = ["B", "KB", "MB", "GB", "TB"];
+    let i = 0;
+    while (n >= 1024 && i < units.length - 1) { n /= 1024; i++; }
+    return `${n.toFixed(i ? 1 : 0)} ${units[i]}`;
+  },
+  time: (iso) => (iso ? new Date(iso.endsWith("Z") ? iso : `${iso}Z`).toLocaleString() : "–"),
+  secs: (s) => (s === null || s === undefined ? "–" : s < 90 ? `${s.toFixed(0)} s`
+    : `${(s / 60).toFixed(1)} min`),
+};
+
+export function stateBadge(state) { return h("span", { class: `state ${state}` }, state); }
+
+// Progress bar and text for a run's progress dict.
+export function runProgress(run) {
+  const p = run.progress || {};
+  const frac = run.state === "succeeded" ? 1
+    : p.frames_total ? p.frames_done / p.frames_total : 0;
+  const cls = run.state === "succeeded" ? "bar done"
+    : ["failed", "cancelled"].includes(run.state) ? "bar bad" : "bar";
+  const text = [p.stage, p.frames_total ? `${p.frames_done}/${p.frames_total}` : null,
+                p.eta_s ? `ETA ${fmt.secs(p.eta_s)}` : null].filter(Boolean).join(" · ");
+  return h("div", { class: "progress" },
+    h("div", { class: cls }, h("div", { style: `width:${(frac * 100).toFixed(1)}%` })),
+    h("small", { class: "muted" }, text));
+}
+
+export function table(headers, rows) {
+  return h("table", {}, h("thead", {}, h("tr", {}, headers.map((c) => h("th", {}, c)))),
+    h("tbody", {}, rows.map((r) => h("tr", {}, r.map((c) =>
+      (c instanceof Node && c.tagName === "TD" ? c : h("td", {}, c)))))));
+}
+
+export const numCell = (text) => h("td", { class: "num" }, text);

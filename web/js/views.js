@@ -1,0 +1,88 @@
+// Result views shared by the run and compare pages: trajectory top views, the diagnostics
+// time series with the map factor's degeneracy timeline, and evaluation metric tables.
+import { api } from "./api.js";
+import { parseCsv, parseTrajectory, transformed } from "./parse.js";
+import { bars, plot } from "./plot.js";
+import { fmt, h, numCell, table } from "./ui.js";
+
+export const MODE_COLORS = { full: "#c9ecd3", partial: "#f6c667", skipped: "#f08c8c",
+                             scan_skipped: "#c7ccd6", disabled: "#c7ccd6" };
+
+export async function runTrajectory(run, kind = "trajectory_tum") {
+  if (!run.artifacts.some((a) => a.kind === kind)) return null;
+  return parseTrajectory(await api.text(`/runs/${run.id}/artifacts/${kind}`));
+}
+
+// The SLAM trajectory of an evaluation, moved into the map frame by its alignment.
+export async function evaluationTrajectory(evaluation) {
+  const traj = parseTrajectory(await api.text(`/evaluations/${evaluation.id}/trajectory`));
+  const align = evaluation.report?.trajectory?.alignment;
+  return align?.matrix ? transformed(traj, align.matrix, align.scale ?? 1) : traj;
+}
+
+export function topView(tracks, height = 420) {
+  return plot({ equal: true, height, xLabel: "x [m]", yLabel: "y [m]", format: (v) => v.toFixed(2),
+    series: tracks.map((t) => ({ name: t.name, x: t.traj.x, y: t.traj.y, t: t.traj.t,
+                                 dashed: t.dashed })) });
+}
+
+// Consecutive frames with the same map factor mode become one coloured band.
+export function degeneracyBands(rows) {
+  const bands = [];
+  const t0 = rows.length ? rows[0].t : 0;
+  for (const r of rows) {
+    const mode = r.map_mode || "none", t = r.t - t0, last = bands[bands.length - 1];
+    if (last && last.mode === mode) last.x1 = t;
+    else bands.push({ mode, x0: t, x1: t, color: MODE_COLORS[mode] || "#f08c8c" });
+  }
+  for (const b of bands) b.label = `map factor: ${b.mode}`;
+  return bands;
+}
+
+export function diagnosticsViews(text) {
+  const rows = parseCsv(text).filter((r) => r.frame >= 0);
+  if (!rows.length) return [h("p", { class: "muted" }, "no diagnostics")];
+  const t0 = rows[0].t, t = rows.map((r) => r.t - t0);
+  const bands = degeneracyBands(rows);
+  const counts = {};
+  for (const r of rows) counts[r.map_mode] = (counts[r.map_mode] || 0) + 1;
+  const flagged = rows.filter((r) => r.flagged_axes);
+  const col = (name) => rows.map((r) => (typeof r[name] === "number" ? r[name] : NaN));
+  return [
+    h("h2", {}, "Degeneracy timeline"),
+    h("p", { class: "muted", id: "mode-counts" }, Object.entries(counts).map(([m, n]) =>
+      h("span", { style: `background:${MODE_COLORS[m] || "#f08c8c"};padding:1px 6px;`
+                  + "margin-right:6px;border-radius:3px" }, `${m}: ${n}`)),
+      flagged.length ? ` · axes flagged on ${flagged.length} frames` : ""),
+    h("div", { id: "plot-degeneracy" }, plot({ bands, height: 200, xLabel: "time [s]",
+      yLabel: "kept rank / D_e", series: [
+        { name: "kept rank", x: t, y: col("kept_rank") },
+        { name: "D_e", x: t, y: col("d_e") }] })),
+    h("h2", {}, "Map registration"),
+    h("div", { id: "plot-fitness" }, plot({ bands, height: 200, xLabel: "time [s]",
+      yLabel: "fitness / residual [m]", series: [
+        { name: "fitness", x: t, y: col("fitness") },
+        { name: "residual [m]", x: t, y: col("residual") }] })),
+    h("div", { id: "plot-timing" }, plot({ height: 180, xLabel: "time [s]", yLabel: "ms",
+      series: [{ name: "ms per frame", x: t, y: col("ms_total") }], format: (v) => v.toFixed(1) })),
+  ];
+}
+
+const ape = (e) => e.report?.trajectory?.ape?.translation || {};
+const rpe = (e, rel) => (e.report?.trajectory?.rpe?.[rel] || [])[0] || {};
+
+export function evaluationTable(evaluations) {
+  return table(["label", "ATE RMSE", "ATE mean", "ATE median", "ATE max", "RPE trans RMSE [m]",
+                "RPE rot RMSE [deg]", "matched", "align"],
+    evaluations.map((e) => [e.label || `#${e.id}`, numCell(fmt.cm(e.ate_rmse)),
+      numCell(fmt.cm(ape(e).mean)), numCell(fmt.cm(ape(e).median)), numCell(fmt.cm(ape(e).max)),
+      numCell(fmt.num(rpe(e, "translation").rmse, 4)), numCell(fmt.num(rpe(e, "rotation_angle_deg").rmse, 3)),
+      numCell(e.report?.trajectory?.association?.matched ?? "–"),
+      e.report?.trajectory?.alignment?.method || "–"]));
+}
+
+export function evaluationBars(evaluations) {
+  return bars({ unit: "m", items: evaluations.flatMap((e) => ["rmse", "mean", "median", "max"]
+    .filter((k) => typeof ape(e)[k] === "number")
+    .map((k) => ({ label: `${e.label || e.id} ${k}`, value: ape(e)[k] }))) });
+}
