@@ -55,6 +55,10 @@ def submit(
     timeout: Annotated[float | None, typer.Option("--timeout", help="seconds for --wait")] = None,
     sets: Annotated[list[str] | None, typer.Option("--set", help="engine override a.b=VALUE")
                     ] = None,
+    initial_pose: Annotated[str | None, typer.Option(
+        "--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame')] = None,
+    initial_pose_file: Annotated[Path | None, typer.Option(
+        "--initial-pose-file", help="4x4 body pose of the first frame")] = None,
 ) -> None:
     """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
     from paloc_server.client import Client, ServiceError, sidecar_overrides
@@ -70,10 +74,13 @@ def submit(
         prior_map = client.upload(map, "map", progress=show)
         typer.echo("", err=True)
         from paloc.engine.config import _deep_merge
+        from paloc.engine.initialization import parse_initial_pose
 
         overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
+        pose = parse_initial_pose(initial_pose,
+                                  str(initial_pose_file) if initial_pose_file else None)
         run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
-                                overrides)
+                                overrides, None if pose is None else pose.reshape(-1).tolist())
         typer.echo(f"run {run['id']} queued")
         if not wait:
             return
