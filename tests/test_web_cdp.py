@@ -94,14 +94,18 @@ class Browser:
         """Poll ``expression`` until it is truthy; the failure names the page's banner."""
         deadline = time.monotonic() + timeout
         probe = f"(() => {{ const v = ({expression}); return v instanceof Node ? true : v; }})()"
+        error = None
         while True:
-            value = self.eval(probe)  # an element counts as found (it has no JSON value)
+            try:  # an element counts as found (it has no JSON value)
+                value = self.eval(probe)
+            except PageError as exc:  # e.g. the next document is still loading
+                value, error = None, exc
             if value:
                 return value
             if time.monotonic() > deadline:
                 banner = self.eval("document.getElementById('banner')?.textContent || ''")
                 raise PageError(f"timed out waiting for {what or expression}; banner: {banner!r};"
-                                f" page exceptions: {self.exceptions()}")
+                                f" page exceptions: {self.exceptions()}; last error: {error}")
             time.sleep(0.2)
 
     def click(self, selector: str) -> None:
