@@ -60,10 +60,13 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         service.start_worker()
         bag, pmap = sequence / "sequence.bag", sequence / "map.pcd"
         out = tmp_path / "results"
+        pose_file = tmp_path / "T0.txt"  # the corridor is symmetric: say which end we start at
+        np.savetxt(pose_file, np.reshape(initial_pose(sequence), (4, 4)))
         submit = subprocess.run(
             [*PALOC, "submit", str(bag), "--map", str(pmap), "--server", service.url,
              "--token", token, "--preset", "vlp16", "--wait", "--out", str(out),
-             "--timeout", "600", "--set", "input.stop=4.5"],
+             "--timeout", "600", "--set", "input.stop=4.5",
+             "--initial-pose-file", str(pose_file)],
             capture_output=True, text=True, timeout=900, cwd=REPO)
         assert submit.returncode == 0, submit.stderr[-3000:]
         assert "frames" in submit.stderr  # progress was shown
@@ -89,6 +92,14 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         board = client.get(f"/sequences/{run['sequence_id']}/leaderboard")
         assert [e["label"] for e in board] == ["noisy-slam"]
         assert 0.01 < board[0]["ate_rmse"] < 0.5
+        # a trajectory plus a map: the run's own assembled map scored against the prior map
+        assembled = client.download(run_id, "assembled_map", tmp_path / "slam_map.pcd")
+        with_map = client.evaluate(run_id, estimate, "noisy-slam+map", {}, assembled)
+        accuracy = with_map["report"]["map_evaluation"]["map"]
+        assert accuracy["points"]["estimate"] > 1000
+        assert accuracy["fitness"] > 0.5
+        assert accuracy["mean_est_to_ref_m"] < 0.2  # accurate, though it covers part of the map
+        assert accuracy["mean_ref_to_est_m"] > accuracy["mean_est_to_ref_m"]
     finally:
         stop_service(service)
 
