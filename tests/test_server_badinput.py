@@ -111,11 +111,14 @@ def test_compare_needs_two_runs(http: httpx.Client) -> None:
 @pytest.mark.slow
 def test_schemathesis_finds_no_server_error(service: Service, tmp_path: Path) -> None:
     """Property-based requests against every operation; fails on any 5xx response."""
+    # (the fixture uploaded a sequence and a map, so id 1 exists for the id-taking routes)
     result = subprocess.run(
         [sys.executable, "-m", "schemathesis.cli", "run", f"{service.url}/openapi.json",
          "--checks", "not_a_server_error", "--max-examples", "15", "--workers", "1",
          "--generation-deterministic", "--request-timeout", "20",
          "--generation-with-security-parameters", "false",
+         # revoking token 1 would revoke the fuzzer's own token: tested in test_server_auth
+         "--exclude-path-regex", r"/tokens/\{token_id\}$",
          "-H", f"Authorization: Bearer {service.token}"],  # type: ignore[attr-defined]
         capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
