@@ -19,13 +19,12 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from test_server_flow import initial_pose, noisy_copy
+from test_server_flow import initial_pose
 from test_server_harness import Service, start_service, stop_service
 from test_web_cdp import Browser
 
 pytestmark = pytest.mark.browser
 USER, PASSWORD = "alice", "alice-password"
-RUN_SECONDS = 4.5  # of the 8 s sequence: keeps each run to a few seconds of compute
 CANVAS_STD_FLOOR = 10.0  # grey levels in the middle of the viewer; a blank canvas is ~0
 
 
@@ -68,6 +67,16 @@ def shots(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def state() -> dict:
     """What earlier tests created (run ids), for the later ones."""
     return {}
+
+
+def drifting_copy(gt: Path, target: Path) -> Path:
+    """A stand-in SLAM estimate: ground truth with a slow drift and a little noise."""
+    rows = np.loadtxt(gt)
+    elapsed = rows[:, :1] - rows[0, 0]
+    rows[:, 1:4] += elapsed * [0.04, -0.03, 0.01]
+    rows[:, 1:4] += np.random.default_rng(7).normal(0, 0.005, (len(rows), 3))
+    np.savetxt(target, rows, fmt="%.9f")
+    return target
 
 
 def token(browser: Browser) -> str:
@@ -134,6 +143,10 @@ def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service
     browser.wait("document.querySelectorAll('.upload[data-state=complete]').length === 2",
                  timeout=90, what="bag and map uploaded")
     assert 15 < lost_at < 100
+    # it went on from the bytes the server kept, not from zero
+    resumed_at = int(browser.eval("document.querySelector('.upload[data-file=\"sequence.bag\"]')"
+                                  ".dataset.resumedAt"))
+    assert resumed_at >= 0.15 * (sim / "sequence.bag").stat().st_size
     # the metadata the server's readers found, in the listing
     listing = browser.wait("document.getElementById('maps') &&"
                            " document.getElementById('listing').textContent")
@@ -160,7 +173,7 @@ def start_run(browser: Browser, service: Service, sim: Path, preset: str,
 def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, sim: Path,
                                           state: dict, shots: Path) -> None:
     extrinsic = json.loads((sim / "metadata.json").read_text())["T_imu_lidar"]
-    overrides = {"input": {"stop": RUN_SECONDS, "T_imu_lidar": extrinsic}}
+    overrides = {"input": {"T_imu_lidar": extrinsic}}
     first = start_run(browser, service, sim, "vlp16", overrides)
     second = start_run(browser, service, sim, "", overrides)
     bad = start_run(browser, service, sim, "vlp16",
@@ -172,8 +185,10 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
         states = browser.eval("Object.fromEntries([...document.querySelectorAll('tr[data-run]')]"
                               ".map(r => [r.dataset.run, r.dataset.state]))")
         seen.update(states.values())
-        if "running" in states.values() and not (shots / "runs.png").exists():
+        localizing = browser.eval("!!document.querySelector('tr[data-stage=localizing]')")
+        if localizing and "runs_shot" not in state:
             browser.screenshot(shots / "runs.png")
+            state["runs_shot"] = True
         if all(states.get(str(i)) in ("succeeded", "failed") for i in (first, second, bad)):
             break
         browser.eval("new Promise(r => setTimeout(r, 300))")
@@ -210,13 +225,13 @@ def test_run_page_metrics_and_plots(browser: Browser, service: Service, sim: Pat
                  " bubbles: true})); })()")
     assert "fitness" in browser.eval("document.querySelector('#plot-fitness .tip').textContent")
     # score a stand-in SLAM trajectory in the page: its metrics and trajectory appear
-    estimate = noisy_copy(sim / "gt_scans.tum", tmp_path / "slam.tum", 0.03)
+    estimate = drifting_copy(sim / "gt_scans.tum", tmp_path / "slam.tum")
     browser.set_files("#score-file", [estimate])
-    browser.type("#score-label", "noisy-slam")
+    browser.type("#score-label", "drifting-slam")
     browser.click("#score-form button")
     table = browser.wait("document.querySelector('#evaluations table')?.textContent",
                          timeout=60, what="evaluation table")
-    assert "noisy-slam" in table and " cm" in table
+    assert "drifting-slam" in table and " cm" in table
     assert browser.eval("document.querySelectorAll('#plot-top polyline').length") >= 3
     downloads = browser.eval("document.getElementById('downloads').textContent")
     assert "trajectory.tum" in downloads and "diagnostics.csv" in downloads
@@ -279,7 +294,7 @@ def test_compare_two_runs(browser: Browser, service: Service, state: dict,
     metrics = browser.eval("document.getElementById('compare-metrics').textContent")
     assert f"#{second}" in metrics and " cm" in metrics
     board = browser.eval("document.getElementById('leaderboard').textContent")
-    assert "noisy-slam" in board
-    assert "noisy-slam" in browser.eval(
+    assert "drifting-slam" in board
+    assert "drifting-slam" in browser.eval(
         "document.getElementById('compare-evaluations').textContent")
     browser.screenshot(shots / "compare.png", full_page=True)

@@ -11,6 +11,7 @@ import * as compare from "./pages/compare.js";
 
 const PAGES = { login, data, new: newRun, runs, run, compare };
 let cleanup = null;
+let generation = 0; // a newer navigation supersedes a page that is still loading
 
 async function showUser() {
   const who = document.getElementById("who");
@@ -26,6 +27,7 @@ async function showUser() {
 }
 
 async function route() {
+  const mine = ++generation;
   if (cleanup) { cleanup(); cleanup = null; }
   clearBanner();
   const [path, query] = location.hash.replace(/^#\/?/, "").split("?");
@@ -37,14 +39,18 @@ async function route() {
   document.getElementById("nav").hidden = !session.token;
   const main = document.getElementById("app");
   main.replaceChildren();
-  main.dataset.ready = "0";
-  try {
-    cleanup = (await page.render(main, { id: arg, query: new URLSearchParams(query || "") }))
-      || null;
-  } catch (error) {
-    showError(error);
-  }
   main.dataset.page = name || "runs";
+  main.dataset.ready = "0";
+  const box = h("div");
+  main.append(box);
+  let stop = null;
+  try {
+    stop = await page.render(box, { id: arg, query: new URLSearchParams(query || "") });
+  } catch (error) {
+    if (mine === generation) showError(error);
+  }
+  if (mine !== generation) { if (stop) stop(); box.remove(); return; }
+  cleanup = stop || null;
   main.dataset.ready = "1";
 }
 

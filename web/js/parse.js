@@ -3,7 +3,7 @@
 // TUM (t x y z qx qy qz qw), KITTI poses (12 numbers, no stamps) or EuRoC CSV (ns, x, y, z, ...).
 export function parseTrajectory(text) {
   const out = { t: [], x: [], y: [], z: [] };
-  for (const line of text.split("\n")) {
+  for (const line of text.split(/\r?\n/)) {
     const s = line.trim();
     if (!s || s.startsWith("#") || /^[a-z_#]/i.test(s)) continue;
     const v = s.split(/[\s,]+/).map(Number);
@@ -32,7 +32,7 @@ export function transformed(traj, matrix, scale = 1) {
 
 // CSV with a header row to an array of objects; numeric fields become numbers.
 export function parseCsv(text) {
-  const lines = text.trim().split("\n");
+  const lines = text.trim().split(/\r?\n/);
   if (lines.length < 2) return [];
   const header = lines[0].split(",");
   return lines.slice(1).map((line) => {

@@ -52,9 +52,23 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
     h("span", {}, h("i", { style: `background:${s.color}` }), s.name)));
   const box = h("div", { class: "plot" }, root, tip, legend,
     h("div", { class: "hint" }, "scroll to zoom, drag to pan, double-click to reset"));
-  const w = width - PAD.l - PAD.r, ht = height - PAD.t - PAD.b;
-  const home = equal ? equalize(extent(series), w, ht) : extent(series);
+  let w = width - PAD.l - PAD.r;
+  const ht = height - PAD.t - PAD.b;
+  let home = equal ? equalize(extent(series), w, ht) : extent(series);
   let view = { ...home };
+  // Draw at the container's pixel width (fonts stay 11-12 px), again when it changes.
+  new ResizeObserver(() => {
+    const px = Math.round(box.clientWidth);
+    if (!px || px === width) return;
+    const zoomed = view.x0 !== home.x0 || view.x1 !== home.x1;
+    width = px;
+    w = width - PAD.l - PAD.r;
+    root.setAttribute("viewBox", `0 0 ${width} ${height}`);
+    home = equal ? equalize(extent(series), w, ht) : extent(series);
+    if (!zoomed) view = { ...home };
+    else if (equal) view = equalize(view, w, ht);
+    draw();
+  }).observe(box);
   const X = (v) => PAD.l + ((v - view.x0) / (view.x1 - view.x0)) * w;
   const Y = (v) => PAD.t + ht - ((v - view.y0) / (view.y1 - view.y0)) * ht;
 
@@ -176,5 +190,6 @@ export function bars({ items, unit = "", width = 600 }) {
     root.append(label, svg("rect", { x: 160, y: y + 3, width: Math.max(bw, 1), height: rowH - 8,
       fill: item.color || COLORS[0] }), value);
   });
+  root.style.maxWidth = `${width}px`;
   return h("div", { class: "plot" }, root);
 }

@@ -91,8 +91,9 @@ export async function upload(file, { kind, name, report }) {
         localStorage.setItem(key, url);
         offset = 0;
       }
-      report({ sent: offset, total: file.size, status: resumed ? `resumed at ${offset} bytes`
-        : "uploading" });
+      report({ sent: offset, total: file.size, resumed,
+               status: resumed ? `resumed at ${offset} bytes` : "uploading" });
+      resumed = false;
       while (offset < file.size) {
         const xhr = await patch(url, file, offset,
           (sent) => report({ sent, total: file.size, status: "uploading" }));

@@ -65,7 +65,10 @@ export function runProgress(run) {
 }
 
 export function table(headers, rows) {
-  return h("table", {}, h("thead", {}, h("tr", {}, headers.map((c) => h("th", {}, c)))),
+  const numeric = (i) => rows.length && rows[0][i] instanceof Node
+    && rows[0][i].classList.contains("num");
+  return h("table", {}, h("thead", {}, h("tr", {}, headers.map((c, i) =>
+    h("th", { class: numeric(i) ? "num" : null }, c)))),
     h("tbody", {}, rows.map((r) => h("tr", {}, r.map((c) =>
       (c instanceof Node && c.tagName === "TD" ? c : h("td", {}, c)))))));
 }

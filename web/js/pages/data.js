@@ -12,7 +12,8 @@ function uploadRow(file) {
     h("small", { class: "muted" }, fmt.bytes(file.size)));
   return {
     row,
-    report({ sent, total, status: text, lost }) {
+    report({ sent, total, status: text, lost, resumed }) {
+      if (resumed) row.dataset.resumedAt = String(sent);
       bar.style.width = `${((100 * sent) / Math.max(total, 1)).toFixed(1)}%`;
       status.textContent = `${text} · ${fmt.bytes(sent)}`;
       status.className = lost ? "error" : "muted";

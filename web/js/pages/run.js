@@ -8,7 +8,7 @@ import { poll } from "./runs.js";
 
 const FINAL = ["succeeded", "failed", "cancelled"];
 
-function header(run) {
+function header(run, names) {
   const cancel = h("button", { class: "secondary", id: "run-cancel", onclick: async () => {
     try { await api.post(`/runs/${run.id}/cancel`); } catch (error) { showError(error); }
   } }, "Cancel");
@@ -17,8 +17,8 @@ function header(run) {
       stateBadge(run.state)), FINAL.includes(run.state) ? null : cancel),
     runProgress(run),
     h("dl", { class: "kv" },
-      h("dt", {}, "sequence"), h("dd", {}, `#${run.sequence_id}`),
-      h("dt", {}, "map"), h("dd", {}, `#${run.map_id}`),
+      h("dt", {}, "sequence"), h("dd", {}, `#${run.sequence_id} ${names.sequence || ""}`),
+      h("dt", {}, "map"), h("dd", {}, `#${run.map_id} ${names.map || ""}`),
       h("dt", {}, "preset"), h("dd", {}, run.preset || "engine defaults"),
       h("dt", {}, "attempt"), h("dd", {}, `${run.attempt} of ${run.max_attempts}`),
       h("dt", {}, "worker"), h("dd", {}, run.worker || "–"),
@@ -135,10 +135,12 @@ export async function render(main, { id }) {
   const top = h("div", {}), resultBox = h("div", { id: "results" });
   const logs = h("pre", { class: "log", id: "run-log" });
   main.append(top, resultBox, h("div", { class: "card" }, h("h2", {}, "Log"), logs));
-  let shown = false;
+  let shown = false, names = null;
   const { first, stop } = poll(async () => {
     const run = await api.get(`/runs/${id}`);
-    top.replaceChildren(header(run));
+    names = names || await Promise.all([api.get(`/sequences/${run.sequence_id}`),
+      api.get(`/maps/${run.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }));
+    top.replaceChildren(header(run, names));
     if (run.attempt > 0) {
       logs.textContent = (await api.text(`/runs/${id}/logs`).catch(() => ""))
         || "(the engine wrote nothing to its log)";

@@ -28,7 +28,10 @@ export async function render(main) {
   });
 
   async function refresh() {
-    const runs = await api.get("/runs?limit=200");
+    const [runs, sequences, maps] = await Promise.all([api.get("/runs?limit=200"),
+      api.get("/sequences"), api.get("/maps")]);
+    const names = (items) => Object.fromEntries(items.map((r) => [r.id, r.name]));
+    const seq = names(sequences), map = names(maps);
     const check = (id) => {
       const el = h("input", { type: "checkbox", "data-run": id, checked: selected.has(id) });
       el.addEventListener("change", () => (el.checked ? selected.add(id) : selected.delete(id)));
@@ -37,13 +40,14 @@ export async function render(main) {
     box.replaceChildren(runs.length ? table(
       ["", "run", "sequence", "map", "preset", "state", "progress", "created", "error"],
       runs.map((r) => [check(r.id), h("a", { href: `#/run/${r.id}` }, `#${r.id}`),
-        h("a", { href: `#/compare?sequence=${r.sequence_id}` }, `#${r.sequence_id}`),
-        `#${r.map_id}`, r.preset || "default", stateBadge(r.state), runProgress(r),
+        h("a", { href: `#/compare?sequence=${r.sequence_id}`, title: "compare runs of it" },
+          seq[r.sequence_id] || `#${r.sequence_id}`), map[r.map_id] || `#${r.map_id}`, r.preset || "default", stateBadge(r.state), runProgress(r),
         fmt.time(r.created_at), h("span", { class: "error" }, r.error || "")]))
       : h("p", { class: "muted" }, "No runs yet."));
     box.querySelectorAll("tbody tr").forEach((tr, i) => {
       tr.dataset.run = runs[i].id;
       tr.dataset.state = runs[i].state;
+      tr.dataset.stage = runs[i].progress?.stage || "";
     });
   }
   const { first, stop } = poll(refresh);
