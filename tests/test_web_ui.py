@@ -160,12 +160,14 @@ def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service
 
 
 def start_run(browser: Browser, service: Service, sim: Path, preset: str,
-              overrides: dict) -> int:
+              overrides: dict, shot: Path | None = None) -> int:
     open_page(browser, service, "new")
     pose = " ".join(f"{v:.9g}" for v in initial_pose(sim))
     browser.eval(f"document.getElementById('run-preset').value = {json.dumps(preset)}")
     browser.type("#run-pose", pose)
     browser.type("#run-overrides", json.dumps(overrides))
+    if shot:
+        browser.screenshot(shot)
     browser.click("#run-submit")
     return int(browser.wait("location.hash.startsWith('#/run/') && location.hash.slice(6)"))
 
@@ -174,7 +176,7 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
                                           state: dict, shots: Path) -> None:
     extrinsic = json.loads((sim / "metadata.json").read_text())["T_imu_lidar"]
     overrides = {"input": {"T_imu_lidar": extrinsic}}
-    first = start_run(browser, service, sim, "vlp16", overrides)
+    first = start_run(browser, service, sim, "vlp16", overrides, shots / "new-run.png")
     second = start_run(browser, service, sim, "", overrides)
     bad = start_run(browser, service, sim, "vlp16",
                     {"input": {"lidar_topic": "/no/such/topic"}})

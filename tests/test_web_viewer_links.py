@@ -1,0 +1,64 @@
+"""The 3D viewer's routes without a browser: viser's client at ``/viewer/``, and scene links
+signed with a key on the storage root (accepted by every API process that shares the root,
+refused when tampered with or expired)."""
+
+from __future__ import annotations
+
+import stat
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi import HTTPException
+from fastapi.testclient import TestClient
+
+from paloc_server.app import create_app
+from paloc_server.config import Settings
+from paloc_server.routes.viewer import (
+    LINK_SECONDS,
+    check_signature,
+    sign,
+    signed_scene_url,
+    signing_key,
+)
+from paloc_server.storage import Storage
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data"))) as client:
+        yield client
+
+
+def test_key_is_created_once_private_and_shared(tmp_path: Path) -> None:
+    first = signing_key(Storage(tmp_path / "storage"))
+    again = signing_key(Storage(tmp_path / "storage"))  # another API process, same root
+    assert first == again and len(first) == 32
+    assert stat.S_IMODE((tmp_path / "storage" / "viewer.key").stat().st_mode) == 0o600
+    assert signing_key(Storage(tmp_path / "other")) != first
+
+
+def test_signed_links_expire_and_name_their_run(tmp_path: Path) -> None:
+    key = signing_key(Storage(tmp_path))
+    url, expires = signed_scene_url(key, 7)
+    assert url.startswith("/scenes/7/scene.viser?") and expires - time.time() <= LINK_SECONDS
+    check_signature(key, 7, expires, sign(key, 7, expires))
+    for run, when, why in ((8, expires, "signature"), (7, expires + 1, "signature"),
+                           (7, int(time.time()) - 1, "expired")):
+        sig = sign(key, 7, when) if why == "expired" else sign(key, 7, expires)
+        with pytest.raises(HTTPException, match=why) as info:
+            check_signature(key, run, when, sig)
+        assert info.value.status_code == 403
+
+
+def test_viewer_client_and_scene_route(client: TestClient, tmp_path: Path) -> None:
+    page = client.get("/viewer/")
+    assert page.status_code == 200 and "<html" in page.text.lower()
+    assert client.get("/api/v1/runs/1/viewer").status_code == 401  # the link needs a token
+    assert client.get("/scenes/1/scene.viser").status_code == 422  # no signature at all
+    key = signing_key(Storage(tmp_path / "data" / "storage"))
+    url, _ = signed_scene_url(key, 1)
+    missing = client.get(url)  # a valid link to a run without a recorded scene
+    assert missing.status_code == 404 and "no recorded 3D scene" in missing.json()["detail"]
+    assert client.get(url.replace("sig=", "sig=0")).status_code == 403
