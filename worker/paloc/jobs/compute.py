@@ -115,12 +115,18 @@ def main(work: Path, parent_pid: int) -> int:
     return 0
 
 
+SCENE_CEILING_M = 1.0  # map points this far above the highest pose are left out of the scene
+
+
 def _record_scene(out: Path, map_path: Path) -> None:
-    """The 3D viewer's recording (``scene.viser``); a failure here keeps the run's results."""
+    """The 3D viewer's recording (``scene.viser``); a failure here keeps the run's results.
+    The ceiling keeps a room's roof and upper walls from hiding the trajectory."""
     try:
         from paloc.viewer.recording import record_scene
+        from paloc.viewer.scene import SceneOptions
 
-        record_scene(out, out / "scene.viser", map_path=map_path)
+        record_scene(out, out / "scene.viser", map_path=map_path,
+                     options=SceneOptions(ceiling=SCENE_CEILING_M))
     except Exception:  # noqa: BLE001 - the trajectory is the result; the scene is a view of it
         traceback.print_exc()
         (out / "scene.viser.partial").unlink(missing_ok=True)
