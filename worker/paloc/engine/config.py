@@ -103,10 +103,13 @@ class ImuConfig(_Strict):
 
 class InitConfig(_Strict):
     grid_step: float = 2.0  # m between position hypotheses
-    yaw_steps: int = 12
+    yaw_steps: int = 24
     height: float = 1.0  # m above each detected floor
     coarse_voxel: float = 0.8
-    max_hypotheses_refined: int = 8
+    max_hypotheses_refined: int = 16
+    probe_points: int = 128  # scan points used to pre-score every hypothesis
+    probe_range: float = 15.0  # m, probe points taken from within this range when possible
+    probe_tolerance: float = 1.0  # m, a probe point within this of the map counts
     min_fitness: float = 0.6  # inlier share at 0.3 m after refinement
     max_rmse: float = 0.15  # m
     ambiguity_margin: float = 0.01  # a distinct runner-up this close in fitness: ambiguous

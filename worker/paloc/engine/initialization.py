@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import small_gicp
+import small_gicp  # noqa: F401  (voxel filter)
 from scipy.spatial.transform import Rotation
 
 from paloc.engine.config import InitConfig
@@ -96,33 +96,53 @@ def _inlier_stats(prior: PriorMap, pts: np.ndarray, T: np.ndarray, tol: float):
     return fitness, rmse
 
 
-def _icp(
+class Occupancy:
+    """Voxel occupancy of the map, dilated by one voxel, as sorted int64 keys.
+
+    Pre-scoring tens of thousands of hypotheses needs "is there map near this point" for
+    millions of points, most of them far from any surface for wrong hypotheses, where exact
+    KD-tree search is at its slowest; a dilated voxel lookup answers it with one searchsorted.
+    """
+
+    OFFSET = 1 << 20
+
+    def __init__(self, points: np.ndarray, voxel: float):
+        self.voxel = voxel
+        ijk = np.unique(np.floor(points / voxel).astype(np.int64), axis=0)
+        d = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        self.keys = np.unique(self._code((ijk[:, None, :] + d[None]).reshape(-1, 3)))
+
+    def _code(self, ijk: np.ndarray) -> np.ndarray:
+        ijk = ijk + self.OFFSET
+        return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+    def hits(self, points: np.ndarray) -> np.ndarray:
+        code = self._code(np.floor(points / self.voxel).astype(np.int64))
+        idx = np.minimum(np.searchsorted(self.keys, code), len(self.keys) - 1)
+        return self.keys[idx] == code
+
+
+def refine(
     prior: PriorMap,
-    src: small_gicp.PointCloud,
+    scan_body: np.ndarray,
     T: np.ndarray,
-    dist: float,
-    iters: int,
+    cfg: InitConfig,
     threads: int,
+    occ: Occupancy | None = None,
 ):
-    res = small_gicp.align(
-        prior.cloud,
-        src,
-        prior.tree,
-        init_T_target_source=T,
-        registration_type="PLANE_ICP",
-        max_correspondence_distance=dist,
-        num_threads=threads,
-        max_iterations=iters,
-    )
-    return np.asarray(res.T_target_source)
+    """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
+    2.0 -> 0.25 m); returns (T, fitness, rmse) measured at 0.3 m."""
+    from paloc.engine.config import MapFactorConfig
+    from paloc.engine.map_factor import MapMatcher
 
-
-def refine(prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, cfg: InitConfig, threads: int):
-    """Coarse-to-fine ICP from T; returns (T, fitness, rmse) measured at 0.3 m."""
     coarse = _downsample(scan_body, cfg.coarse_voxel)
     fine = _downsample(scan_body, cfg.coarse_voxel / 2.5)
-    for pts, dist in ((coarse, 2.0), (coarse, 1.0), (fine, 0.5), (fine, 0.25)):
-        T = _icp(prior, small_gicp.PointCloud(pts), T, dist, 20, threads)
+    for pts, dist in ((coarse, 2.0), (coarse, 0.8), (fine, 0.3)):
+        mcfg = MapFactorConfig(max_correspondence=dist, point_kernel=dist / 2, max_iterations=6)
+        if occ is not None:  # points nowhere near the map cannot match; skip their search
+            near = occ.hits(pts @ T[:3, :3].T + T[:3, 3])
+            pts = pts[near] if near.sum() >= 20 else pts
+        T = MapMatcher(prior, mcfg, threads).register(pts, T)[0]
     fitness, rmse = _inlier_stats(prior, fine, T, 0.3)
     return T, fitness, rmse
 
@@ -141,6 +161,24 @@ def degenerate_axes(prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, map_c
         return ""
     free_trans = np.abs(m.free_directions[3:]).max(axis=1) > 0.5
     return "".join(a for a, f in zip("xyz", free_trans, strict=True) if f)
+
+
+def _prescore(
+    occ: Occupancy,
+    centers: np.ndarray,
+    Rs: np.ndarray,
+    probe: np.ndarray,
+    cand: np.ndarray,
+) -> np.ndarray:
+    """Share of probe points near the map for each (centre, yaw) pair in ``cand``."""
+    rotated = np.einsum("yij,pj->ypi", Rs, probe)  # (yaw, point, 3)
+    out = np.zeros(len(cand))
+    chunk = max(1, 1_000_000 // len(probe))
+    for c0 in range(0, len(cand), chunk):
+        c = cand[c0 : c0 + chunk]
+        world = rotated[c[:, 1]] + centers[c[:, 0]][:, None, :]
+        out[c0 : c0 + chunk] = occ.hits(world.reshape(-1, 3)).reshape(len(c), -1).mean(1)
+    return out
 
 
 def initialise(
@@ -172,37 +210,40 @@ def initialise(
 
     R0 = level_rotation(acc_body)
     centers = _candidates(prior, cfg)
+    if len(centers):  # the sensor cannot be inside a wall or an object
+        _, sq = prior.nearest(centers)
+        centers = centers[np.asarray(sq) > 0.3**2]
     if len(centers) == 0:
         raise InitialisationError("initial pose: the map has no floor-like surface to search over")
     yaws = np.arange(cfg.yaw_steps) * 2 * np.pi / cfg.yaw_steps
     Rs = np.stack([Rotation.from_euler("Z", y).as_matrix() @ R0 for y in yaws])
     coarse = _downsample(scan_body, cfg.coarse_voxel)
     rng = np.random.default_rng(0)
-    probe = coarse[rng.choice(len(coarse), size=min(len(coarse), 96), replace=False)]
-    # (yaw, point, 3) rotated probe, then broadcast over centres: one NN query for everything
-    rotated = np.einsum("yij,pj->ypi", Rs, probe)
-    scores = np.zeros((len(centers), len(yaws)))
-    chunk = max(1, 400_000 // (rotated.shape[0] * rotated.shape[1]))
-    for c0 in range(0, len(centers), chunk):
-        c = centers[c0 : c0 + chunk]
-        world = rotated[None] + c[:, None, None, :]
-        _, sq = prior.nearest(world.reshape(-1, 3))
-        ok = (np.asarray(sq) < 0.8**2).reshape(len(c), len(yaws), -1)
-        scores[c0 : c0 + chunk] = ok.mean(axis=2)
-    order = np.argsort(scores.ravel())[::-1][: cfg.max_hypotheses_refined]
+    # near points first: a yaw or position off by half a grid step moves them least
+    near = coarse[np.linalg.norm(coarse, axis=1) < cfg.probe_range]
+    pool = near if len(near) >= 32 else coarse
+    probe = pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
+    # stage A: a quarter of the probe on every (centre, yaw); stage B: all of it on the best 5 %
+    cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
+    cand = cand.reshape(-1, 2)
+    occ = Occupancy(prior.points, cfg.probe_tolerance / 2)
+    score_a = _prescore(occ, centers, Rs, probe[: max(16, len(probe) // 4)], cand)
+    keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
+    score_b = _prescore(occ, centers, Rs, probe, keep)
+    order = keep[np.argsort(score_b)[::-1][: cfg.max_hypotheses_refined]]
+    n_tried = len(cand)
     results = []
-    for flat in order:
-        ci, yi = np.unravel_index(flat, scores.shape)
+    for ci, yi in order:
         T = np.eye(4)
         T[:3, :3] = Rs[yi]
         T[:3, 3] = centers[ci]
-        results.append(refine(prior, scan_body, T, cfg, threads))
+        results.append(refine(prior, scan_body, T, cfg, threads, occ))
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     T, fit, rmse = results[0]
     runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
         raise InitialisationError(
-            f"initial pose: no hypothesis fits the map ({scores.size} tried, best inlier share "
+            f"initial pose: no hypothesis fits the map ({n_tried} tried, best inlier share "
             f"{fit:.2f} < {cfg.min_fitness} or rmse {rmse:.3f} m > {cfg.max_rmse}); does the map "
             "cover the start of the sequence? Give --initial-pose to help"
         )
@@ -217,7 +258,7 @@ def initialise(
             f"initial pose: the first scan cannot fix the position along {axes} (degenerate "
             "place, e.g. a featureless corridor); give --initial-pose"
         )
-    return InitResult(T, "automatic", fit, rmse, int(scores.size), len(order), runner)
+    return InitResult(T, "automatic", fit, rmse, int(n_tried), len(order), runner)
 
 
 def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.ndarray | None:
