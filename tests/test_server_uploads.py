@@ -227,3 +227,17 @@ def test_wrong_extension_and_bad_metadata(client: Client) -> None:
         assert response.json()["detail"]
     missing_version = client.http.post("/api/v1/uploads", headers={"Upload-Length": "10"})
     assert missing_version.status_code == 412
+
+
+def test_admin_prunes_unfinished_uploads(service: Service, client: Client,
+                                         tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "stale.bag")
+    url = client.create_upload(bag, "sequence", sha256_file(bag))
+    client.http.patch(url, content=bag.read_bytes()[:100], headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    part = service.root / "data" / "storage" / "uploads" / f"{url.rsplit('/', 1)[1]}.part"
+    assert part.exists()
+    assert "pruned 0" in service.cli("admin", "prune-uploads", "--older-than-days", "1")
+    assert "pruned" in service.cli("admin", "prune-uploads", "--older-than-days", "0")
+    assert not part.exists()
+    assert client.http.head(url, headers=TUS).status_code == 404

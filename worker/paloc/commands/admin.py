@@ -59,3 +59,29 @@ def create_token(
         token = issue_token(db, user, name)
         db.commit()
     typer.echo(token)
+
+
+@app.command("prune-uploads")
+def prune_uploads(
+    days: Annotated[float, typer.Option("--older-than-days", help="age of unfinished uploads")
+                    ] = 7.0,
+) -> None:
+    """Delete unfinished uploads (rows and part files) older than --older-than-days."""
+    from datetime import timedelta
+
+    from sqlalchemy import select
+
+    from paloc_server.config import get_settings
+    from paloc_server.models import Upload, utcnow
+    from paloc_server.storage import Storage
+
+    storage = Storage(get_settings().storage_path)
+    with _session() as db:
+        old = db.scalars(select(Upload).where(Upload.state == "uploading",
+                                              Upload.created_at < utcnow() - timedelta(days=days)
+                                              )).all()
+        for upload in old:
+            storage.upload_part(upload.id).unlink(missing_ok=True)
+            db.delete(upload)
+        db.commit()
+    typer.echo(f"pruned {len(old)} unfinished uploads")
