@@ -61,4 +61,8 @@ def test_viewer_client_and_scene_route(client: TestClient, tmp_path: Path) -> No
     url, _ = signed_scene_url(key, 1)
     missing = client.get(url)  # a valid link to a run without a recorded scene
     assert missing.status_code == 404 and "no recorded 3D scene" in missing.json()["detail"]
-    assert client.get(url.replace("sig=", "sig=0")).status_code == 403
+    forged = url[:-1] + ("0" if url[-1] != "0" else "1")
+    assert client.get(forged).status_code == 403
+    assert client.get(url.replace("sig=", "sig=0")).status_code == 422  # not a sha256 hex
+    with pytest.raises(HTTPException):  # non-ASCII input is refused, not a TypeError
+        check_signature(key, 1, 2**40, "\u00e9" * 64)

@@ -70,7 +70,7 @@ def signed_scene_url(key: bytes, run_id: int, now: float | None = None) -> tuple
 
 
 def check_signature(key: bytes, run_id: int, expires: int, sig: str) -> None:
-    if not hmac.compare_digest(sign(key, run_id, expires), sig):
+    if not hmac.compare_digest(sign(key, run_id, expires).encode(), sig.encode()):
         raise HTTPException(403, "invalid scene link signature")
     if expires < time.time():
         raise HTTPException(403, "scene link expired; open the viewer again from the run page")
@@ -105,8 +105,9 @@ def evaluation_trajectory(db: DB, user: CurrentUser, storage: StorageDep,
 
 @public.get("/scenes/{ident}/scene.viser", response_class=FileResponse,
             summary="A run's recorded scene, for the viewer (signed link from /runs/{id}/viewer)")
-def scene_file(db: DB, storage: StorageDep, expires: Annotated[int, Query()],
-               sig: Annotated[str, Query(max_length=128)], ident: int = Id) -> FileResponse:
+def scene_file(db: DB, storage: StorageDep, expires: Annotated[int, Query(ge=0, le=2**63 - 1)],
+               sig: Annotated[str, Query(pattern="^[0-9a-f]{64}$")],
+               ident: int = Id) -> FileResponse:
     check_signature(signing_key(storage), ident, expires, sig)
     artifact = _scene(db, ident)
     return FileResponse(storage.path(artifact.storage_key), media_type="application/octet-stream",
