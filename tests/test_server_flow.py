@@ -132,6 +132,10 @@ def test_flow_postgres_redis(sequence: Path, tmp_path: Path) -> None:
         assert evaluations[0]["report"]["trajectory"]["alignment"]
         board = client.get(f"/sequences/{seq['resource_id']}/leaderboard")
         assert [e["label"] for e in board] == ["sigma 0.01", "sigma 0.05"]
+        again = client.post(f"/evaluations/{evaluations[0]['id']}/rescore")
+        assert again["ate_rmse"] == pytest.approx(ates[0])
+        assert (again["report"]["evaluator_version"]
+                == evaluations[0]["report"]["evaluator_version"])
         # the run's own trajectory scores (near) zero against itself
         self_score = client.evaluate(run["id"], trajectory, "self", {"align": "none"})
         assert self_score["ate_rmse"] < 1e-6

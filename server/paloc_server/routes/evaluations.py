@@ -106,6 +106,30 @@ def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
     return evaluation
 
 
+@router.post("/evaluations/{ident}/rescore", response_model=EvaluationOut,
+             summary="Score the stored inputs again with the current evaluator version")
+async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> Evaluation:
+    evaluation = _visible_evaluation(db, ident, user)
+    if user.role != "admin" and evaluation.owner_id != user.id:
+        raise crud.ForbiddenError(f"evaluation {ident} belongs to another user")
+    run = db.get(Run, evaluation.run_id)
+    reference = trajectory_path(db, storage, run.id)
+    if reference is None:
+        raise HTTPException(409, f"run {run.id} has no ground truth any more")
+    score = ScoreParams.model_validate(evaluation.params)
+    inputs = evaluation.report.get("inputs", {})
+    report = await run_in_threadpool(score_trajectory, reference,
+                                     storage.path(evaluation.trajectory_key), score, inputs)
+    if evaluation.map_key:
+        prior = db.get(PriorMap, run.map_id)
+        report["map_evaluation"] = await run_in_threadpool(
+            score_map, storage.path(prior.storage_key), storage.path(evaluation.map_key), score,
+            evaluation.report.get("map_evaluation", {}).get("inputs", {}))
+    evaluation.report, evaluation.ate_rmse = report, headline(report)[0]
+    db.commit()
+    return evaluation
+
+
 @router.get("/evaluations/{ident}", response_model=EvaluationOut, summary="One evaluation")
 def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
     return _visible_evaluation(db, ident, user)
