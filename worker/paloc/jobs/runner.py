@@ -150,9 +150,11 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
         run = db.get(Run, run_id)
         retry = failure["kind"] != "input" and attempt < run.max_attempts
         state = "queued" if retry else "failed"
-        if claim.finish(db, run_id, attempt, state, failure["message"],
-                        {**(progress or {}), "stage": state}):
+        held = claim.finish(db, run_id, attempt, state, failure["message"],
+                            {**(progress or {}), "stage": state})
+        if held:
             claim.end_attempt(db, run_id, attempt, "failed", failure["message"], log_key)
+        retry = retry and held
         db.commit()
     if retry:
         from paloc.jobs.tasks import enqueue
@@ -176,6 +178,8 @@ def execute(run_id: int) -> str | None:
         kill_group(proc)
         raise
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
+    if outcome != "lost":  # outputs and log are in content-addressed storage now
+        shutil.rmtree(work, ignore_errors=True)
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
 
