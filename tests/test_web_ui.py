@@ -69,6 +69,15 @@ def state() -> dict:
     return {}
 
 
+@pytest.fixture(autouse=True)
+def no_page_exceptions(browser: Browser) -> Iterator[None]:
+    """Every test also fails on an uncaught exception in the page's scripts."""
+    browser.events.clear()
+    yield
+    browser.eval("1")  # collect the events that arrived last
+    assert browser.exceptions() == []
+
+
 def drifting_copy(gt: Path, target: Path) -> Path:
     """A stand-in SLAM estimate: ground truth with a slow drift and a little noise."""
     rows = np.loadtxt(gt)
@@ -199,6 +208,13 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
     assert states[str(first)] == states[str(second)] == "succeeded"
     assert states[str(bad)] == "failed"
     assert {"queued", "running"} & seen
+    # the list keeps polling through a lost connection and says so, then recovers
+    browser.offline(True)
+    assert "lost the connection" in browser.wait(
+        "!document.getElementById('banner').hidden && document.getElementById('banner')"
+        ".textContent", what="lost-connection banner")
+    browser.offline(False)
+    browser.wait("document.getElementById('banner').hidden", what="banner cleared")
     state.update(first=first, second=second)
     # a failed run shows why, and the page stays usable
     open_page(browser, service, f"run/{bad}")

@@ -1,13 +1,18 @@
 // All visible runs with live state and progress (polled: the API has no event stream).
 import { api } from "../api.js";
-import { fmt, h, runProgress, showError, stateBadge, table } from "../ui.js";
+import { clearBanner, fmt, h, runProgress, showError, stateBadge, table } from "../ui.js";
 
 export const POLL_MS = 1500;
 
+// Call fn now and every ms until stopped; a failure is shown and cleared once it works again.
 export function poll(fn, ms = POLL_MS) {
-  let timer = null, stopped = false;
+  let timer = null, stopped = false, failing = false;
   const tick = async () => {
-    try { await fn(); } catch (error) { showError(error); }
+    try {
+      await fn();
+      if (failing) clearBanner();
+      failing = false;
+    } catch (error) { showError(error); failing = true; }
     if (!stopped) timer = setTimeout(tick, ms);
   };
   const first = tick();
