@@ -39,7 +39,8 @@ function extent(series) {
 function equalize(view, w, ht) {
   const sx = (view.x1 - view.x0) / w, sy = (view.y1 - view.y0) / ht, s = Math.max(sx, sy);
   const cx = (view.x0 + view.x1) / 2, cy = (view.y0 + view.y1) / 2;
-  return { x0: cx - (s * w) / 2, x1: cx + (s * w) / 2, y0: cy - (s * ht) / 2, y1: cy + (s * ht) / 2 };
+  return { x0: cx - (s * w) / 2, x1: cx + (s * w) / 2,
+           y0: cy - (s * ht) / 2, y1: cy + (s * ht) / 2 };
 }
 
 // series: [{name, x, y, color?, dashed?}]; bands: [{x0, x1, color, label}] drawn underneath.
@@ -84,7 +85,8 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
     }
     const tx = ticks(view.x0, view.x1, 8), ty = ticks(view.y0, view.y1, 5);
     for (const v of tx.values) {
-      root.append(svg("line", { x1: X(v), x2: X(v), y1: PAD.t, y2: PAD.t + ht, stroke: "#eef0f4" }));
+      root.append(svg("line", { x1: X(v), x2: X(v), y1: PAD.t, y2: PAD.t + ht,
+                                stroke: "#eef0f4" }));
       const t = svg("text", { x: X(v), y: height - 18, "text-anchor": "middle", "font-size": 11,
                               fill: "#667085" });
       t.textContent = v.toFixed(tx.digits);
@@ -179,7 +181,8 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
 
 // Horizontal bar chart (metric values side by side), e.g. APE/RPE statistics.
 export function bars({ items, unit = "", width = 600 }) {
-  const rowH = 22, height = items.length * rowH + 8, max = Math.max(...items.map((i) => i.value)) || 1;
+  const rowH = 22, height = items.length * rowH + 8;
+  const max = Math.max(...items.map((i) => i.value)) || 1;
   const root = svg("svg", { viewBox: `0 0 ${width} ${height}`, role: "img" });
   items.forEach((item, k) => {
     const y = 4 + k * rowH, bw = ((width - 260) * item.value) / max;

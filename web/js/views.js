@@ -26,16 +26,19 @@ export function topView(tracks, height = 420) {
                                  dashed: t.dashed })) });
 }
 
-// Consecutive frames with the same map factor mode become one coloured band.
+// Consecutive frames with the same map factor mode and flagged axes become one band.
 export function degeneracyBands(rows) {
   const bands = [];
   const t0 = rows.length ? rows[0].t : 0;
   for (const r of rows) {
-    const mode = r.map_mode || "none", t = r.t - t0, last = bands[bands.length - 1];
-    if (last && last.mode === mode) last.x1 = t;
-    else bands.push({ mode, x0: t, x1: t, color: MODE_COLORS[mode] || "#f08c8c" });
+    const mode = r.map_mode || "none", axes = String(r.flagged_axes || "");
+    const t = r.t - t0, last = bands[bands.length - 1];
+    if (last && last.mode === mode && last.axes === axes) last.x1 = t;
+    else bands.push({ mode, axes, x0: t, x1: t, color: MODE_COLORS[mode] || "#f08c8c" });
   }
-  for (const b of bands) b.label = `map factor: ${b.mode}`;
+  for (const b of bands) {
+    b.label = `map factor: ${b.mode}${b.axes ? `, weak axes: ${b.axes}` : ""}`;
+  }
   return bands;
 }
 
@@ -46,14 +49,18 @@ export function diagnosticsViews(text) {
   const bands = degeneracyBands(rows);
   const counts = {};
   for (const r of rows) counts[r.map_mode] = (counts[r.map_mode] || 0) + 1;
-  const flagged = rows.filter((r) => r.flagged_axes);
+  const flagged = {};
+  for (const r of rows) {
+    if (r.flagged_axes) flagged[r.flagged_axes] = (flagged[r.flagged_axes] || 0) + 1;
+  }
+  const flaggedText = Object.entries(flagged).map(([axes, n]) => `${axes} on ${n}`).join(", ");
   const col = (name) => rows.map((r) => (typeof r[name] === "number" ? r[name] : NaN));
   return [
     h("h2", {}, "Degeneracy timeline"),
     h("p", { class: "muted", id: "mode-counts" }, Object.entries(counts).map(([m, n]) =>
       h("span", { style: `background:${MODE_COLORS[m] || "#f08c8c"};padding:1px 6px;`
                   + "margin-right:6px;border-radius:3px" }, `${m}: ${n}`)),
-      flagged.length ? ` · axes flagged on ${flagged.length} frames` : ""),
+      flaggedText ? ` · weak axes (frames): ${flaggedText}` : ""),
     h("div", { id: "plot-degeneracy" }, plot({ bands, height: 200, xLabel: "time [s]",
       yLabel: "kept rank / D_e", series: [
         { name: "kept rank", x: t, y: col("kept_rank") },
@@ -76,7 +83,8 @@ export function evaluationTable(evaluations) {
                 "RPE rot RMSE [deg]", "matched", "align"],
     evaluations.map((e) => [e.label || `#${e.id}`, numCell(fmt.cm(e.ate_rmse)),
       numCell(fmt.cm(ape(e).mean)), numCell(fmt.cm(ape(e).median)), numCell(fmt.cm(ape(e).max)),
-      numCell(fmt.num(rpe(e, "translation").rmse, 4)), numCell(fmt.num(rpe(e, "rotation_angle_deg").rmse, 3)),
+      numCell(fmt.num(rpe(e, "translation").rmse, 4)),
+      numCell(fmt.num(rpe(e, "rotation_angle_deg").rmse, 3)),
       numCell(e.report?.trajectory?.association?.matched ?? "–"),
       e.report?.trajectory?.alignment?.method || "–"]));
 }

@@ -71,7 +71,8 @@ export async function render(main, { query }) {
     ].filter((t) => t.traj);
     main.append(
       h("div", { class: "card", id: "compare-top" }, h("h2", {}, "Top view"), topView(tracks, 480)),
-      h("div", { class: "card", id: "compare-metrics" }, h("h2", {}, `Runs against run #${same[0].id}`),
+      h("div", { class: "card", id: "compare-metrics" },
+        h("h2", {}, `Runs against run #${same[0].id}`),
         comparison ? differences(comparison) : "–"),
       h("div", { class: "card", id: "compare-evaluations" }, h("h2", {}, "SLAM trajectories"),
         evaluations.length ? evaluationTable(evaluations)

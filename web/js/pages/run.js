@@ -114,7 +114,8 @@ async function results(run, box) {
       ? api.text(`/runs/${run.id}/artifacts/diagnostics`) : "",
     api.get(`/runs/${run.id}/evaluations`)]);
   const slam = await Promise.all(evaluations.map(async (e) =>
-    ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e), dashed: true })));
+    ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e),
+       dashed: true })));
   const tracks = [{ name: "ground truth", traj }, ...(odom ? [{ name: "odometry", traj: odom }]
     : []), ...slam].filter((t) => t.traj);
   const evalBox = h("div", { id: "evaluations" }, evaluations.length
