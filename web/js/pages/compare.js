@@ -28,14 +28,14 @@ async function sequencePicker(main) {
 }
 
 function differences(comparison) {
-  return table(["run", "against run", "APE RMSE (no alignment)", "RPE trans RMSE", "note"],
+  return table(["run", "against run", "APE RMSE (no alignment)", "RPE trans RMSE [m]", "note"],
     comparison.differences.map((d) => [`#${d.run_id}`, `#${d.reference_run_id}`,
       numCell(fmt.cm(d.ape_translation_rmse_m)), numCell(fmt.num(d.rpe_translation_rmse_m, 4)),
       h("span", { class: "error" }, d.error || "")]));
 }
 
 function leaderboard(entries) {
-  return entries.length ? table(["rank", "label", "ATE RMSE", "RPE trans RMSE", "run"],
+  return entries.length ? table(["rank", "label", "ATE RMSE", "RPE trans RMSE [m]", "run"],
     entries.map((e) => [e.rank, e.label, numCell(fmt.cm(e.ate_rmse)),
       numCell(fmt.num(e.rpe_translation_rmse, 4)), h("a", { href: `#/run/${e.run_id}` },
         `#${e.run_id}`)]))
