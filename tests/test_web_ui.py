@@ -92,6 +92,12 @@ def token(browser: Browser) -> str:
     return browser.eval("localStorage.getItem('paloc.token')")
 
 
+def api_client(browser: Browser, service: Service) -> httpx.Client:
+    """The API as the signed-in user of the page."""
+    return httpx.Client(base_url=f"{service.url}/api/v1",
+                        headers={"Authorization": f"Bearer {token(browser)}"})
+
+
 def open_page(browser: Browser, service: Service, hash_: str) -> None:
     browser.goto(f"{service.url}/#/{hash_}")
     browser.wait(f"document.getElementById('app').dataset.page === '{hash_.split('/')[0]}'"
@@ -161,9 +167,8 @@ def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service
                            " document.getElementById('listing').textContent")
     assert "scans" in listing and "/velodyne_points" in listing and "points" in listing
     browser.screenshot(shots / "sequences-and-maps.png", full_page=True)
-    with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {token(browser)}"}
-                      ) as client:
-        uploads = client.get("/api/v1/uploads").json()
+    with api_client(browser, service) as client:
+        uploads = client.get("/uploads").json()
     bag = next(u for u in uploads if u["filename"] == "sequence.bag")
     assert bag["state"] == "complete" and bag["offset"] == (sim / "sequence.bag").stat().st_size
 
@@ -251,12 +256,20 @@ def test_run_page_metrics_and_plots(browser: Browser, service: Service, sim: Pat
                          timeout=60, what="evaluation table")
     assert "drifting-slam" in table and " cm" in table
     assert browser.eval("document.querySelectorAll('#plot-top polyline').length") >= 3
+    # the drifting estimate's error over time, drawn from the aligned trajectory: its mean is
+    # the evaluator's ATE mean (same stamps, so the nearest-pose pairing is the evaluator's)
+    assert browser.eval("document.querySelectorAll('#plot-error polyline').length") == 1
+    summary = browser.eval("document.querySelector('#plot-error .error-summary').textContent")
+    shown_mean = float(summary.split("mean ")[1].split(" cm")[0])
+    with api_client(browser, service) as client:
+        evaluation = client.get(f"/runs/{run}/evaluations").json()[0]
+    ape = evaluation["report"]["trajectory"]["ape"]["translation"]
+    assert shown_mean == pytest.approx(ape["mean"] * 100, abs=0.02)
     downloads = browser.eval("document.getElementById('downloads').textContent")
     assert "trajectory.tum" in downloads and "diagnostics.csv" in downloads
     assert "scene.viser" in downloads
-    with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {token(browser)}"}
-                      ) as client:
-        log = client.get(f"/api/v1/runs/{run}/logs").text
+    with api_client(browser, service) as client:
+        log = client.get(f"/runs/{run}/logs").text
     shown = browser.eval("document.getElementById('run-log').textContent")
     assert shown == (log or "(the engine wrote nothing to its log)")
     browser.screenshot(shots / "run.png", full_page=True)

@@ -20,6 +20,12 @@ export async function evaluationTrajectory(evaluation) {
   return align?.matrix ? transformed(traj, align.matrix, align.scale ?? 1) : traj;
 }
 
+// The evaluation's association: time offset added to the estimate, largest pairing gap.
+export function evaluationTiming(evaluation) {
+  const assoc = evaluation.report?.trajectory?.association || {};
+  return { offset: assoc.offset_s || 0, maxDt: assoc.max_diff_s || 0.02 };
+}
+
 export function topView(tracks, height = 420) {
   return plot({ equal: true, height, xLabel: "x [m]", yLabel: "y [m]", format: (v) => v.toFixed(2),
     series: tracks.map((t) => ({ name: t.name, x: t.traj.x, y: t.traj.y, t: t.traj.t,
@@ -87,6 +93,30 @@ export function evaluationTable(evaluations) {
       numCell(fmt.num(rpe(e, "rotation_angle_deg").rmse, 3)),
       numCell(e.report?.trajectory?.association?.matched ?? "–"),
       e.report?.trajectory?.alignment?.method || "–"]));
+}
+
+// Position error over time of aligned SLAM trajectories against the ground truth, pairing each
+// estimate pose with the nearest reference pose in time (within max_dt, after the time offset).
+export function errorOverTime(gt, tracks, maxDt = 0.02) {
+  const t0 = gt.t[0];
+  const series = tracks.map(({ name, traj, offset = 0 }) => {
+    const x = [], y = [];
+    let j = 0;
+    for (let i = 0; i < traj.t.length; i++) {
+      const t = traj.t[i] + offset;
+      while (j + 1 < gt.t.length && Math.abs(gt.t[j + 1] - t) <= Math.abs(gt.t[j] - t)) j++;
+      if (Math.abs(gt.t[j] - t) > maxDt) continue;
+      x.push(gt.t[j] - t0);
+      y.push(Math.hypot(traj.x[i] - gt.x[j], traj.y[i] - gt.y[j], traj.z[i] - gt.z[j]));
+    }
+    return { name, x, y };
+  });
+  const summary = series.filter((e) => e.y.length).map((e) => `${e.name}: mean `
+    + `${fmt.cm(e.y.reduce((a, v) => a + v, 0) / e.y.length)}, max ${fmt.cm(Math.max(...e.y))}`
+    + ` (${e.y.length} poses)`);
+  return h("div", {}, plot({ series, height: 200, xLabel: "time [s]",
+                             yLabel: "position error [m]" }),
+    h("p", { class: "muted error-summary" }, summary.join(" · ")));
 }
 
 export function evaluationBars(evaluations) {

@@ -2,8 +2,8 @@
 // trajectory top view, diagnostics plots with the degeneracy timeline, logs, downloads, viewer.
 import { api, authHeaders } from "../api.js";
 import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table } from "../ui.js";
-import { diagnosticsViews, evaluationBars, evaluationTable, evaluationTrajectory, runTrajectory,
-         topView } from "../views.js";
+import { diagnosticsViews, errorOverTime, evaluationBars, evaluationTable, evaluationTiming,
+         evaluationTrajectory, runTrajectory, topView } from "../views.js";
 import { poll } from "./runs.js";
 
 const FINAL = ["succeeded", "failed", "cancelled"];
@@ -115,11 +115,13 @@ async function results(run, box) {
     api.get(`/runs/${run.id}/evaluations`)]);
   const slam = await Promise.all(evaluations.map(async (e) =>
     ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e),
-       dashed: true })));
+       dashed: true, ...evaluationTiming(e) })));
   const tracks = [{ name: "ground truth", traj }, ...(odom ? [{ name: "odometry", traj: odom }]
     : []), ...slam].filter((t) => t.traj);
   const evalBox = h("div", { id: "evaluations" }, evaluations.length
-    ? [evaluationTable(evaluations), evaluationBars(evaluations)]
+    ? [evaluationTable(evaluations), evaluationBars(evaluations), traj ? h("div",
+      { id: "plot-error" }, h("h2", {}, "Position error over time (after alignment)"),
+      errorOverTime(traj, slam, Math.max(...slam.map((t) => t.maxDt)))) : null]
     : h("p", { class: "muted" }, "No SLAM trajectory scored against this run yet."));
   box.replaceChildren(
     h("div", { class: "grid2" },
