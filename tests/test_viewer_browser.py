@@ -55,8 +55,8 @@ def test_recording_renders_in_chromium(static_site, tmp_path):
     from paloc.viewer.client import playback_url
     from paloc.viewer.screenshot import find_chromium, screenshot
 
-    if find_chromium() is None:
-        pytest.skip("no chromium (apt-get install -y --no-install-recommends chromium)")
+    assert find_chromium() is not None, (
+        "no chromium: apt-get install -y --no-install-recommends chromium (scripts/test.sh does)")
     # the scene fades in while it loads, slower on a busy machine: wait for it, up to 90 s
     scene = screenshot(playback_url(static_site, "runs/scene.viser"), tmp_path / "scene.png",
                        960, 600, settle=4, timeout=90, ready=lambda png: _canvas_std(png) > FLOOR)
