@@ -62,7 +62,7 @@ class MapFactorConfig(_Strict):
     max_iterations: int = 10
     min_inliers: int = 100
     min_fitness: float = 0.3  # inlier share of the scan points; below: factor skipped
-    robust: Literal["huber", "cauchy", "none"] = "none"
+    robust: Literal["huber", "cauchy", "none"] = "cauchy"
     robust_k: float = 3.0  # on the whitened 6-DoF error (sigma units)
     point_kernel: float = 0.1  # m, Cauchy scale on point-to-plane residuals when building H
     sigma_floor_trans: float = 0.005  # m, lower bound on factor sigmas (map/model error)

@@ -110,26 +110,15 @@ class MapMatcher:
             J = point_to_plane_jacobians(p, n_b)
             H = (J * w[:, None]).T @ J
             g = (J * w[:, None]).T @ r
-            dx = self._truncated_step(H, g)
+            try:
+                dx = -np.linalg.solve(H + 1e-9 * np.trace(H) * np.eye(6), g)
+            except np.linalg.LinAlgError:
+                break
             T = T @ _se3_exp(dx)
             if np.linalg.norm(dx[:3]) < 1e-4 and np.linalg.norm(dx[3:]) < 5e-4:
                 break
         p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
         return T, p, n_b, r
-
-    def _truncated_step(self, H: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """Gauss-Newton step restricted to well-conditioned directions (scaled basis).
-
-        Along a (nearly) degenerate direction the plain solve takes a step of metres driven by
-        noise, slides the scan to wrong correspondences and corrupts the other directions too;
-        here that direction simply stays at the prediction, as the partial prior does."""
-        scale = np.array([1 / self.cfg.char_length] * 3 + [1.0] * 3)
-        Hs = H * np.outer(scale, scale)
-        w, U = np.linalg.eigh(0.5 * (Hs + Hs.T))
-        keep = w > 1e-3 * max(float(w.max()), 1e-12)
-        Uk = U[:, keep]
-        step = -Uk @ ((Uk.T @ (g * scale)) / w[keep])
-        return step * scale
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
