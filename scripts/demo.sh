@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Installs everything (scripts/install.sh) and runs the main job on demo data:
-# simulates a short corridor sequence with its prior map and inspects both.
+# simulates a 20 s sequence in a motion-capture-room-like hall with its prior map, inspects
+# both, and serves them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
 DEMO=data/demo
 if [[ ! -f "$DEMO/metadata.json" ]]; then
-  .venv/bin/paloc simulate --scene corridor --platform handheld --lidar vlp16 --seconds 20 --out "$DEMO"
+  .venv/bin/paloc simulate --scene mcr --platform handheld --lidar vlp16 --seconds 20 --out "$DEMO"
 fi
 .venv/bin/paloc inspect "$DEMO"/*.bag
 .venv/bin/paloc inspect "$DEMO/map.pcd"

@@ -4,7 +4,6 @@ queued for a user ``demo`` (password ``demo-password``), so the UI has something
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from sqlalchemy import select
@@ -24,22 +23,12 @@ def ensure_demo_data(directory: Path, seconds: float = 8.0) -> tuple[Path, Path]
     if not (directory / "metadata.json").exists():
         from paloc.sim.simulate import SimConfig, simulate_sequence
 
-        simulate_sequence(SimConfig(scene="corridor", platform="handheld", lidar="vlp16",
+        simulate_sequence(SimConfig(scene="mcr", platform="handheld", lidar="vlp16",
                                     seconds=seconds, seed=1), directory)
     bags = sorted(p for p in directory.iterdir() if p.suffix in (".bag", ".mcap", ".db3"))
     if not bags or not (directory / "map.pcd").exists():
         raise FileNotFoundError(f"{directory}: no bag or map.pcd after simulation")
     return bags[0], directory / "map.pcd"
-
-
-def simulated_initial_pose(directory: Path) -> list[float] | None:
-    """The simulator's first body pose (16 numbers): the demo corridor is symmetric, so the
-    engine's automatic initialisation cannot tell its two ends apart."""
-    try:
-        meta = json.loads((directory / "metadata.json").read_text())
-        return [float(v) for row in meta["initial_pose"]["T_world_body"] for v in row]
-    except (OSError, KeyError, TypeError, ValueError):
-        return None
 
 
 def _register(db: Session, storage: Storage, user: User, kind: str, path: Path):  # type: ignore[no-untyped-def]
@@ -62,7 +51,8 @@ def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: i
     db.commit()
     if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:
         return None
-    run = crud.create_run(db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag),
-                          simulated_initial_pose(bag.parent), max_attempts)
+    # no initial pose: the engine finds the first pose in the map by itself
+    run = crud.create_run(db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag), None,
+                          max_attempts)
     db.commit()
     return run.id
