@@ -112,6 +112,10 @@ def test_compare_needs_two_runs(http: httpx.Client) -> None:
 def test_schemathesis_finds_no_server_error(service: Service, tmp_path: Path) -> None:
     """Property-based requests against every operation; fails on any 5xx response."""
     # (the fixture uploaded a sequence and a map, so id 1 exists for the id-taking routes)
+    # the event stream runs until the client leaves; its `timeout` parameter bounds it here
+    (tmp_path / "schemathesis.toml").write_text(
+        '[[operations]]\ninclude-path = "/api/v1/runs/events"\n'
+        'parameters = { "query.timeout" = 1 }\n')
     result = subprocess.run(
         [sys.executable, "-m", "schemathesis.cli", "run", f"{service.url}/openapi.json",
          "--checks", "not_a_server_error", "--max-examples", "15", "--workers", "1",

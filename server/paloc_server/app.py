@@ -17,7 +17,7 @@ from paloc_server import errors
 from paloc_server.auth import current_user
 from paloc_server.config import Settings, get_settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
-from paloc_server.routes import evaluations, resources, runs, uploads, users, viewer
+from paloc_server.routes import evaluations, events, resources, runs, uploads, users, viewer
 from paloc_server.storage import Storage
 
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
@@ -47,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     api = APIRouter(prefix="/api/v1")
     api.include_router(users.public)
+    api.include_router(events.router)  # ?token= auth (EventSource); before /runs/{ident}
     protected = APIRouter(dependencies=[Depends(current_user)])
     for router in (users.router, uploads.router, resources.sequences, resources.maps,
                    runs.router, evaluations.router, viewer.router):

@@ -12,7 +12,7 @@ from datetime import timedelta
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.security import APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -21,6 +21,8 @@ from paloc_server.models import ApiToken, User, utcnow
 TOKEN_PREFIX = "paloc_"
 LAST_USED_RESOLUTION = timedelta(minutes=1)
 _bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
+_query_token = APIKeyQuery(name="token", auto_error=False,
+                           description="API token, for EventSource (it cannot send headers)")
 
 
 def hash_token(token: str) -> str:
@@ -64,12 +66,17 @@ DB = Annotated[Session, Depends(get_db)]
 def current_user(
     db: DB, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
 ) -> User:
-    if credentials is None or not credentials.credentials:
+    return user_for_token(db, credentials.credentials if credentials else None)
+
+
+def user_for_token(db: Session, plain: str | None) -> User:
+    """The token's user, or 401; shared by the header and the event stream's query token."""
+    if not plain:
         raise HTTPException(401, "missing API token", headers={"WWW-Authenticate": "Bearer"})
     row = db.execute(
         select(ApiToken, User)
         .join(User, User.id == ApiToken.user_id)
-        .where(ApiToken.token_hash == hash_token(credentials.credentials), ~ApiToken.revoked)
+        .where(ApiToken.token_hash == hash_token(plain), ~ApiToken.revoked)
     ).first()
     if row is None:
         raise HTTPException(401, "invalid API token", headers={"WWW-Authenticate": "Bearer"})
@@ -82,6 +89,18 @@ def current_user(
 
 
 CurrentUser = Annotated[User, Depends(current_user)]
+
+
+def stream_user(
+    db: DB, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    token: Annotated[str | None, Depends(_query_token)],
+) -> User:
+    """``current_user`` that also takes ``?token=``: only for the event stream, because
+    browsers' EventSource cannot set an Authorization header."""
+    return user_for_token(db, token or (credentials.credentials if credentials else None))
+
+
+StreamUser = Annotated[User, Depends(stream_user)]
 
 
 def require_admin(user: CurrentUser) -> User:
