@@ -194,6 +194,7 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
     second = start_run(browser, service, sim, "", overrides)
     bad = start_run(browser, service, sim, "vlp16",
                     {"input": {"lidar_topic": "/no/such/topic"}})
+    browser.eval("performance.clearResourceTimings()")
     open_page(browser, service, "runs")
     seen = set()
     browser.wait(f"document.querySelector('tr[data-run=\"{first}\"]')")
@@ -213,7 +214,11 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
     assert states[str(first)] == states[str(second)] == "succeeded"
     assert states[str(bad)] == "failed"
     assert {"queued", "running"} & seen
-    # the list keeps polling through a lost connection and says so, then recovers
+    # the updates were pushed by the event stream: the list was fetched once, not polled
+    fetched = browser.eval("performance.getEntriesByType('resource')"
+                           ".filter(e => e.name.includes('/api/v1/runs?')).length")
+    assert fetched == 1, fetched
+    # the list says so when its event stream is lost, then recovers (EventSource reconnects)
     browser.offline(True)
     assert "lost the connection" in browser.wait(
         "!document.getElementById('banner').hidden && document.getElementById('banner')"

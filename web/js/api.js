@@ -1,6 +1,7 @@
 // The REST API (/api/v1) with the signed-in user's token; every failure becomes an Error
 // whose message is the server's one-line "detail" (or says the connection was lost).
 const TOKEN_KEY = "paloc.token";
+export const LOST_CONNECTION = "lost the connection to the server; check it is running and retry";
 
 export const session = {
   get token() { return localStorage.getItem(TOKEN_KEY); },
@@ -28,7 +29,7 @@ export async function request(method, path, { body, headers = {}, raw = false } 
   try {
     response = await fetch(`/api/v1${path}`, init);
   } catch {
-    throw new ApiError("lost the connection to the server; check it is running and retry", 0);
+    throw new ApiError(LOST_CONNECTION, 0);
   }
   if (response.status === 401 && path !== "/auth/login") {
     session.token = null;

@@ -1,5 +1,5 @@
 // Hash router: #/login, #/data, #/new, #/runs, #/run/<id>, #/compare?ids=1,2. Each page's
-// render(main, params) may return a cleanup function (stops its polling) run on navigation.
+// render(main, params) may return a cleanup function (closes its event stream) run on navigation.
 import { api, session } from "./api.js";
 import { clearBanner, h, showError } from "./ui.js";
 import * as login from "./pages/login.js";

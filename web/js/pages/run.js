@@ -4,7 +4,7 @@ import { api, authHeaders } from "../api.js";
 import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table } from "../ui.js";
 import { diagnosticsViews, errorOverTime, evaluationBars, evaluationTable, evaluationTiming,
          evaluationTrajectory, runTrajectory, topView } from "../views.js";
-import { poll } from "./runs.js";
+import { watchRuns } from "../events.js";
 
 const FINAL = ["succeeded", "failed", "cancelled"];
 
@@ -138,11 +138,11 @@ export async function render(main, { id }) {
   const top = h("div", {}), resultBox = h("div", { id: "results" });
   const logs = h("pre", { class: "log", id: "run-log" });
   main.append(top, resultBox, h("div", { class: "card" }, h("h2", {}, "Log"), logs));
-  let shown = false, names = null;
-  const { first, stop } = poll(async () => {
-    const run = await api.get(`/runs/${id}`);
-    names = names || await Promise.all([api.get(`/sequences/${run.sequence_id}`),
-      api.get(`/maps/${run.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }));
+  let shown = false, stop = () => {};
+  const first = await api.get(`/runs/${id}`);
+  const names = await Promise.all([api.get(`/sequences/${first.sequence_id}`),
+    api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }));
+  const update = async (run) => {
     top.replaceChildren(header(run, names));
     if (run.attempt > 0) {
       logs.textContent = (await api.text(`/runs/${id}/logs`).catch(() => ""))
@@ -155,7 +155,8 @@ export async function render(main, { id }) {
         await results(run, resultBox);
       }
     }
-  });
-  await first;
-  return stop;
+  };
+  await update(first);
+  if (!FINAL.includes(first.state)) stop = watchRuns(update, { runId: id });
+  return () => stop();
 }

@@ -1,24 +1,10 @@
-// All visible runs with live state and progress (polled: the API has no event stream).
+// All visible runs with live state and progress (pushed by the run event stream).
 import { api } from "../api.js";
-import { clearBanner, fmt, h, runProgress, showError, stateBadge, table } from "../ui.js";
+import { watchRuns } from "../events.js";
+import { fmt, h, runProgress, showError, stateBadge, table } from "../ui.js";
 
-export const POLL_MS = 1500;
-
-// Call fn now and every ms until stopped; a failure is shown and cleared once it works again.
-export function poll(fn, ms = POLL_MS) {
-  let timer = null, stopped = false, failing = false;
-  const tick = async () => {
-    try {
-      await fn();
-      if (failing) clearBanner();
-      failing = false;
-    } catch (error) { showError(error); failing = true; }
-    if (!stopped) timer = setTimeout(tick, ms);
-  };
-  const first = tick();
-  const stop = () => { stopped = true; clearTimeout(timer); };
-  return { first, stop };
-}
+const LIMIT = 200; // as many as the event stream watches
+const REDRAW_MS = 100; // a burst of events (every run on connect) is drawn once
 
 export async function render(main) {
   const box = h("div", { class: "card", id: "runs" });
@@ -32,31 +18,42 @@ export async function render(main) {
     location.hash = `#/compare?ids=${[...selected].join(",")}`;
   });
 
-  async function refresh() {
-    const [runs, sequences, maps] = await Promise.all([api.get("/runs?limit=200"),
-      api.get("/sequences"), api.get("/maps")]);
+  const runs = new Map();
+  let seq = {}, map = {}, timer = null;
+  async function loadNames() {
+    const [sequences, maps] = await Promise.all([api.get("/sequences"), api.get("/maps")]);
     const names = (items) => Object.fromEntries(items.map((r) => [r.id, r.name]));
-    const seq = names(sequences), map = names(maps);
-    const check = (id) => {
-      const el = h("input", { type: "checkbox", "data-run": id, checked: selected.has(id) });
-      el.addEventListener("change", () => (el.checked ? selected.add(id) : selected.delete(id)));
-      return el;
-    };
-    box.replaceChildren(runs.length ? table(
+    seq = names(sequences);
+    map = names(maps);
+  }
+  const check = (id) => {
+    const el = h("input", { type: "checkbox", "data-run": id, checked: selected.has(id) });
+    el.addEventListener("change", () => (el.checked ? selected.add(id) : selected.delete(id)));
+    return el;
+  };
+  function draw() {
+    timer = null;
+    const rows = [...runs.values()].sort((a, b) => b.id - a.id).slice(0, LIMIT);
+    box.replaceChildren(rows.length ? table(
       ["", "run", "sequence", "map", "preset", "state", "progress", "created", "error"],
-      runs.map((r) => [check(r.id), h("a", { href: `#/run/${r.id}` }, `#${r.id}`),
+      rows.map((r) => [check(r.id), h("a", { href: `#/run/${r.id}` }, `#${r.id}`),
         h("a", { href: `#/compare?sequence=${r.sequence_id}`, title: "compare runs of it" },
           seq[r.sequence_id] || `#${r.sequence_id}`), map[r.map_id] || `#${r.map_id}`,
         r.preset || "default", stateBadge(r.state), runProgress(r),
         fmt.time(r.created_at), h("span", { class: "error" }, r.error || "")]))
       : h("p", { class: "muted" }, "No runs yet."));
     box.querySelectorAll("tbody tr").forEach((tr, i) => {
-      tr.dataset.run = runs[i].id;
-      tr.dataset.state = runs[i].state;
-      tr.dataset.stage = runs[i].progress?.stage || "";
+      tr.dataset.run = rows[i].id;
+      tr.dataset.state = rows[i].state;
+      tr.dataset.stage = rows[i].progress?.stage || "";
     });
   }
-  const { first, stop } = poll(refresh);
-  await first;
-  return stop;
+  await loadNames();
+  for (const run of await api.get(`/runs?limit=${LIMIT}`)) runs.set(run.id, run);
+  draw();
+  return watchRuns(async (run) => {
+    runs.set(run.id, run);
+    if (!(run.sequence_id in seq) || !(run.map_id in map)) await loadNames();
+    timer = timer || setTimeout(draw, REDRAW_MS);
+  });
 }
