@@ -7,19 +7,17 @@ test with its message. The one test here checks the driver itself on a data: URL
 from __future__ import annotations
 
 import base64
-import itertools
 import json
 import os
 import shutil
 import subprocess
 import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from paloc.viewer.screenshot import FLAGS
+from paloc.viewer.screenshot import FLAGS, CdpSession, open_page
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -37,10 +35,9 @@ class Browser:
             [CHROMIUM, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
              "--remote-debugging-port=0", "about:blank"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.events: list[dict] = []
-        self._ids = itertools.count(1)
+        self.session: CdpSession | None = None
         try:
-            self._connect(profile / "DevToolsActivePort")
+            self.session = open_page(profile, self.proc, timeout=30.0)
             self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
                       deviceScaleFactor=1, mobile=False)
             for domain in ("Page", "Runtime", "Network"):
@@ -49,31 +46,13 @@ class Browser:
             self.close()
             raise
 
-    def _connect(self, marker: Path, timeout: float = 30.0) -> None:
-        from websockets.sync.client import connect
-
-        deadline = time.monotonic() + timeout
-        while not (marker.is_file() and marker.read_text().strip()):
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("chromium did not open its DevTools port")
-            time.sleep(0.1)
-        port = int(marker.read_text().split()[0])
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
-            page = next(t for t in json.load(r) if t.get("type") == "page")
-        self.ws = connect(page["webSocketDebuggerUrl"], max_size=None)
+    @property
+    def events(self) -> list[dict]:
+        return self.session.events if self.session else []
 
     def call(self, method: str, timeout: float = 30.0, **params: Any) -> dict:
-        msg_id = next(self._ids)
-        self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
-        deadline = time.monotonic() + timeout
-        while True:
-            reply = json.loads(self.ws.recv(timeout=max(deadline - time.monotonic(), 0.01)))
-            if reply.get("id") == msg_id:
-                if "error" in reply:
-                    raise RuntimeError(f"{method}: {reply['error']}")
-                return reply.get("result", {})
-            if "method" in reply:
-                self.events.append(reply)
+        assert self.session is not None
+        return self.session.call(method, timeout=timeout, **params)
 
     def exceptions(self) -> list[str]:
         return [e["params"]["exceptionDetails"].get("exception", {}).get("description")
@@ -157,8 +136,8 @@ class Browser:
         return png
 
     def close(self) -> None:
-        if getattr(self, "ws", None) is not None:
-            self.ws.close()
+        if self.session is not None:
+            self.session.close()
         if self.proc.poll() is None:
             self.proc.terminate()
             try:

@@ -46,14 +46,16 @@ def find_chromium() -> str | None:
     return None
 
 
-class _Cdp:
-    """Blocking request/response over one page's DevTools websocket (events are skipped)."""
+class CdpSession:
+    """Blocking request/response over one page's DevTools websocket; events that arrive in
+    between are kept in ``events`` (the web UI tests read page exceptions from them)."""
 
     def __init__(self, ws_url: str):
         from websockets.sync.client import connect
 
         self.ws = connect(ws_url, max_size=None)
         self._ids = itertools.count(1)
+        self.events: list[dict] = []
 
     def call(self, method: str, timeout: float = 30.0, **params) -> dict:
         msg_id = next(self._ids)
@@ -65,9 +67,19 @@ class _Cdp:
                 if "error" in reply:
                     raise RuntimeError(f"{method}: {reply['error']}")
                 return reply.get("result", {})
+            if "method" in reply:
+                self.events.append(reply)
 
     def close(self) -> None:
         self.ws.close()
+
+
+def open_page(profile: Path, proc: subprocess.Popen, timeout: float) -> CdpSession:
+    """Connect to the first page of a chromium started with ``--remote-debugging-port=0``."""
+    port = _devtools_port(profile, proc, timeout)
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+        pages = [t for t in json.load(r) if t.get("type") == "page"]
+    return CdpSession(pages[0]["webSocketDebuggerUrl"])
 
 
 def _devtools_port(profile: Path, proc: subprocess.Popen, timeout: float) -> int:
@@ -107,10 +119,7 @@ def screenshot(
                "--remote-debugging-port=0", "about:blank"]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            port = _devtools_port(Path(profile), proc, timeout)
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
-                pages = [t for t in json.load(r) if t.get("type") == "page"]
-            cdp = _Cdp(pages[0]["webSocketDebuggerUrl"])
+            cdp = open_page(Path(profile), proc, timeout)
             try:
                 cdp.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
                          deviceScaleFactor=1, mobile=False)
