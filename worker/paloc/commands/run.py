@@ -26,30 +26,16 @@ def run(
     ] = None,
 ) -> None:
     """Estimate the body trajectory of BAG in the frame of the prior MAP."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
+    from rich.progress import TextColumn
 
+    from paloc.commands.progress import progress_bar
     from paloc.engine.config import load_config
     from paloc.engine.initialization import parse_initial_pose
     from paloc.engine.pipeline import run as run_pipeline
 
     cfg = load_config(config, preset)
     T0 = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
-    with Progress(
-        TextColumn("[bold]paloc run"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[rate]:.1f} frames/s"),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-    ) as bar:
+    with progress_bar("[bold]paloc run", TextColumn("{task.fields[rate]:.1f} frames/s")) as bar:
         task = bar.add_task("frames", total=None, rate=0.0)
         import time
 

@@ -44,15 +44,8 @@ def simulate(
 
     from pydantic import ValidationError
     from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
 
+    from paloc.commands.progress import progress_bar
     from paloc.errors import ConfigError
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
@@ -80,15 +73,7 @@ def simulate(
 
     console = Console(stderr=True)
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]paloc simulate[/] {task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
+    with progress_bar("[bold]paloc simulate[/] {task.description}", console=console) as bar:
         tasks: dict[str, int] = {}
 
         def progress(stage: str, done: int, total: int) -> None:
