@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1)
+# the package list is shared with docker/Dockerfile (which runs this script)
+mapfile -t SYSTEM_PACKAGES < <(grep -v -e '^#' -e '^[[:space:]]*$' scripts/system-packages.txt)
 if [[ "${PALOC_EXTRA_APT:-}" != "" ]]; then
   read -r -a extra <<<"$PALOC_EXTRA_APT"
   SYSTEM_PACKAGES+=("${extra[@]}")
@@ -28,5 +29,7 @@ if [[ ! -x .venv/bin/python ]]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[test]"
+# PALOC_EXTRAS: the optional dependency groups (the image installs none: no test tools)
+EXTRAS="${PALOC_EXTRAS-test}"
+.venv/bin/python -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
 echo "installed: $(.venv/bin/paloc version) in .venv"

@@ -5,8 +5,9 @@
 # and Redis (127.0.0.1:6379): they are started here when installed but not running.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# the browser tests drive Debian's chromium (never a downloaded browser)
-PALOC_EXTRA_APT="chromium" bash scripts/install.sh
+# the browser tests drive Debian's chromium (never a downloaded browser); the deployment
+# tests validate docker/compose.yaml with Debian's docker-compose (no docker engine needed)
+PALOC_EXTRA_APT="chromium docker-compose" bash scripts/install.sh
 export MPLBACKEND=Agg
 
 start_postgres() {

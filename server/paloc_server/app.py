@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 from paloc import __version__
@@ -17,6 +18,7 @@ from paloc_server import errors
 from paloc_server.auth import current_user
 from paloc_server.config import Settings, get_settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
+from paloc_server.proxy import ForwardedHeadersMiddleware
 from paloc_server.routes import evaluations, events, resources, runs, uploads, users, viewer
 from paloc_server.storage import Storage
 
@@ -40,6 +42,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessionmaker = make_sessionmaker(engine)
     app.state.storage = Storage(settings.storage_path)
     errors.install(app)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                           allow_methods=["*"], allow_headers=["*"],
+                           expose_headers=["Location", "Upload-Offset", "Upload-Length",
+                                           "Tus-Resumable", "X-Sha256"])
+    # added last, so outermost: it sees the proxy's own address, before any rewrite
+    app.add_middleware(ForwardedHeadersMiddleware, trusted_hosts=settings.forwarded_allow_ips)
 
     @app.get("/healthz", tags=["health"], summary="Liveness (no auth)")
     def healthz() -> dict[str, str]:

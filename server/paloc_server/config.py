@@ -2,35 +2,113 @@
 
 One object describes the API and the workers alike, so ``paloc serve`` can hand the same
 environment to its embedded worker and ``paloc worker`` on another machine only needs the
-database URL, the Redis URL and the shared storage root.
+database URL, the Redis URL and the shared storage root. Every field carries a description:
+docs/deployment.md lists them all and a test keeps that table equal to this model.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from paloc.errors import ConfigError
+
+ENV_PREFIX = "PALOC_"
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="PALOC_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, extra="ignore")
 
-    data_dir: Path = Field(default=Path("data/server"), description="SQLite DB, queue, storage")
-    database_url: str | None = Field(default=None, description="PostgreSQL URL; SQLite if unset")
-    redis_url: str | None = Field(default=None, description="Redis URL; SqliteHuey if unset")
-    storage_root: Path | None = Field(default=None, description="artifact root; data_dir/storage")
-    queue_name: str = "paloc"
-    max_upload_bytes: int = 64 * 1024**3
-    max_small_upload_bytes: int = 256 * 1024**2
-    heartbeat_seconds: float = 2.0
-    stale_after_seconds: float = 30.0
-    reaper_seconds: float = 5.0
-    max_attempts: int = 3
-    engine: str = "paloc.engine.pipeline:run"
-    web_dir: Path | None = None
-    cors_origins: list[str] = []
+    data_dir: Path = Field(
+        default=Path("data/server"),
+        description="SQLite database `paloc.db`, the SqliteHuey queue "
+        "`queue.db`, and storage when no storage root is set",
+    )
+    database_url: str | None = Field(
+        default=None,
+        description="PostgreSQL URL, e.g. "
+        "`postgresql://user:pw@host:5432/db` "
+        "(psycopg 3); SQLite in the data dir if unset",
+    )
+    redis_url: str | None = Field(
+        default=None,
+        description="Redis URL, e.g. `redis://host:6379/0`: "
+        "RedisHuey; SqliteHuey in the data dir if unset",
+    )
+    storage_root: Path | None = Field(
+        default=None,
+        description="artifact root shared by the API and every "
+        "worker (same path on every machine); "
+        "`$PALOC_DATA_DIR/storage` if unset",
+    )
+    queue_name: str = Field(
+        default="paloc",
+        min_length=1,
+        description="huey queue name (separates deployments on one Redis)",
+    )
+    max_upload_bytes: int = Field(
+        default=64 * 1024**3, gt=0, description="largest bag or map upload"
+    )
+    max_small_upload_bytes: int = Field(
+        default=256 * 1024**2, gt=0, description="largest trajectory file for an evaluation"
+    )
+    heartbeat_seconds: float = Field(default=2.0, gt=0, description="worker heartbeat period")
+    stale_after_seconds: float = Field(
+        default=30.0,
+        gt=0,
+        description="a running run without heartbeat for this long is re-queued by the reaper",
+    )
+    reaper_seconds: float = Field(
+        default=5.0, gt=0, description="reaper period (every worker runs one)"
+    )
+    max_attempts: int = Field(
+        default=3,
+        ge=1,
+        description="attempts per run (crashes and lost workers count; input errors fail at once)",
+    )
+    engine: str = Field(
+        default="paloc.engine.pipeline:run",
+        pattern=r"^[\w.]+:\w+$",
+        description="the compute entry point, `module:function`",
+    )
+    web_dir: Path | None = Field(
+        default=None, description="web UI directory served at `/`; the repo's `web/` if unset"
+    )
+    cors_origins: list[str] = Field(
+        default=[], description='allowed CORS origins, a JSON list such as `["https://gt.lab"]`'
+    )
+    host: str = Field(
+        default="127.0.0.1", description="address `paloc serve` binds (`0.0.0.0` in the image)"
+    )
+    port: int = Field(default=8000, ge=1, le=65535, description="port `paloc serve` binds")
+    forwarded_allow_ips: str = Field(
+        default="127.0.0.1",
+        description="comma-separated proxy addresses or networks "
+        "whose `X-Forwarded-Proto`/`-For`/`-Host` "
+        "headers are trusted; `*` trusts every peer",
+    )
+    log_format: Literal["plain", "json"] = Field(
+        default="plain",
+        description="`plain` text lines or one JSON object per line (API and worker)",
+    )
+    log_level: Literal["debug", "info", "warning", "error"] = Field(
+        default="info", description="lowest level logged"
+    )
+    worker_concurrency: int = Field(
+        default=1,
+        ge=1,
+        description="runs one `paloc worker` computes at once (`--concurrency` overrides)",
+    )
+    worker_health_file: Path | None = Field(
+        default=None,
+        description="file a worker touches after every "
+        "successful database and queue check; "
+        "`paloc worker --healthcheck` reads it",
+    )
 
     @property
     def storage_path(self) -> Path:
@@ -41,11 +119,22 @@ class Settings(BaseSettings):
         if self.database_url:
             url = self.database_url
             if url.startswith("postgresql://"):
-                url = "postgresql+psycopg://" + url[len("postgresql://"):]
+                url = "postgresql+psycopg://" + url[len("postgresql://") :]
             return url
         return f"sqlite:///{(self.data_dir / 'paloc.db').resolve()}"
 
 
+def load_settings() -> Settings:
+    """Settings from the environment; a bad value is a one-line ``ConfigError`` naming the
+    variable, so a misconfigured container says what to fix instead of a pydantic dump."""
+    try:
+        return Settings()
+    except ValidationError as error:
+        first = error.errors()[0]
+        name = ENV_PREFIX + str(first["loc"][0]).upper() if first["loc"] else ENV_PREFIX
+        raise ConfigError(name, first["msg"]) from None
+
+
 @lru_cache
 def get_settings() -> Settings:
-    return Settings()
+    return load_settings()

@@ -11,10 +11,12 @@ from typing import Annotated
 
 import typer
 
+GRACEFUL_SHUTDOWN_S = 10  # open event streams are closed after this on SIGTERM
+
 
 def serve(
-    host: Annotated[str, typer.Option("--host")] = "127.0.0.1",
-    port: Annotated[int, typer.Option("--port")] = 8000,
+    host: Annotated[str | None, typer.Option("--host", help="PALOC_HOST")] = None,
+    port: Annotated[int | None, typer.Option("--port", help="PALOC_PORT")] = None,
     data_dir: Annotated[Path, typer.Option("--data-dir", envvar="PALOC_DATA_DIR",
                                            help="database, queue and storage")] = Path(
                                                "data/server"),
@@ -28,9 +30,13 @@ def serve(
 
     from paloc_server.config import get_settings
     from paloc_server.db import make_engine, make_sessionmaker, migrate
+    from paloc_server.logs import configure_logging
     from paloc_server.storage import Storage
 
     settings = get_settings()
+    configure_logging(settings)
+    host = host or settings.host
+    port = port or settings.port
     engine = make_engine(settings)
     migrate(engine, settings)
     worker = None
@@ -50,8 +56,11 @@ def serve(
             typer.echo(f"demo: sign in as {DEMO_USER} / {DEMO_PASSWORD}", err=True)
         engine.dispose()
         typer.echo(f"serving on http://{host}:{port} (data in {data_dir})", err=True)
+        # forwarded headers are applied by the app (paloc_server.proxy, one trust rule);
+        # logging was configured above, so uvicorn must not install its own
         uvicorn.run("paloc_server.app:create_app", factory=True, host=host, port=port,
-                    log_level="info")
+                    proxy_headers=False, log_config=None, log_level=settings.log_level,
+                    timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S)
     finally:
         if worker is not None:  # immediate stop; an interrupted run is handed back
             worker.send_signal(signal.SIGTERM)

@@ -1,0 +1,42 @@
+"""Forwarded headers from a trusted reverse proxy: ``X-Forwarded-Proto``, ``-For`` and
+``-Host``.
+
+Behind nginx or Traefik the API sees the proxy's address, ``http`` and an internal host name,
+so absolute URLs it generates (tus ``Location`` headers) would point at the container. uvicorn
+handles Proto and For but not Host; this middleware adds Host and applies all three from the
+app itself, trusting only ``PALOC_FORWARDED_ALLOW_IPS``, so the trust rule is the same however
+the app is served (``paloc serve`` turns uvicorn's own handling off).
+"""
+
+from __future__ import annotations
+
+from uvicorn._types import ASGI3Application, ASGIReceiveCallable, ASGISendCallable, Scope
+from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
+
+
+class ForwardedHeadersMiddleware:
+    """Rewrite Host from ``X-Forwarded-Host``, then scheme and client as uvicorn does."""
+
+    def __init__(self, app: ASGI3Application, trusted_hosts: str = "127.0.0.1") -> None:
+        self.inner = ProxyHeadersMiddleware(app, trusted_hosts)
+
+    async def __call__(
+        self, scope: Scope, receive: ASGIReceiveCallable, send: ASGISendCallable
+    ) -> None:
+        if scope["type"] in ("http", "websocket"):
+            client = scope.get("client")
+            if (client[0] if client else None) in self.inner.trusted_hosts:
+                scope = _with_forwarded_host(scope)
+        await self.inner(scope, receive, send)
+
+
+def _with_forwarded_host(scope: Scope) -> Scope:
+    headers = scope["headers"]
+    forwarded = next((value for name, value in headers if name == b"x-forwarded-host"), None)
+    if forwarded is None:
+        return scope
+    host = forwarded.split(b",")[0].strip()  # the first proxy saw what the client asked for
+    if not host:
+        return scope
+    rest = [(name, value) for name, value in headers if name != b"host"]
+    return {**scope, "headers": [(b"host", host), *rest]}
