@@ -125,10 +125,11 @@ class Service:
         self.api: Proc | None = None
         self.workers: list[Proc] = []
 
-    def start_api(self, timeout: float = 30.0) -> Proc:
-        self.api = Proc([sys.executable, "-m", "uvicorn", "--factory",
-                         "paloc_server.app:create_app", "--host", "127.0.0.1",
-                         "--port", str(self.port), "--log-level", "warning"],
+    def start_api(self, timeout: float = 30.0, command: list[str] | None = None) -> Proc:
+        """uvicorn on the app factory, or ``command`` (e.g. ``paloc serve --workers 0``)."""
+        self.api = Proc(command or [sys.executable, "-m", "uvicorn", "--factory",
+                                    "paloc_server.app:create_app", "--host", "127.0.0.1",
+                                    "--port", str(self.port), "--log-level", "warning"],
                         self.env, self.root / "api.log")
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
