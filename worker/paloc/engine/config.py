@@ -81,6 +81,7 @@ class ZuptConfig(_Strict):
     gyr_mean: float = 0.02
     odom_trans: float = 0.005  # m per frame from the front end
     odom_rot: float = 0.003  # rad per frame
+    min_frames: int = 3  # consecutive still frames before a stop is declared (then all get ZV/NM)
     sigma_vel: float = 0.001  # m/s, ZV
     sigma_nm_rot: float = 1e-4  # rad, NM
     sigma_nm_trans: float = 1e-3  # m, NM

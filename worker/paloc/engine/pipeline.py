@@ -111,7 +111,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     from paloc.engine.initialization import initialise
     from paloc.engine.map_factor import MapMatcher, PriorMap
     from paloc.engine.odometry import ExternalOdometry, KissOdometry
-    from paloc.engine.zupt import detect
+    from paloc.engine.zupt import StopTracker, detect
     from paloc.io.bag_reader import SequenceReader
     from paloc.io.map_loader import load_map
 
@@ -169,6 +169,8 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     matcher = MapMatcher(prior, cfg.map_factor, threads)
     graph = PalocGraph(cfg, use_imu=use_imu)
     pim_params = preintegration_params(cfg.imu) if use_imu else None
+    stops = StopTracker(cfg.zupt.min_frames)
+    rows_by_frame: dict[int, dict] = {}
 
     stamps: list[float] = []
     odo_poses: list[np.ndarray] = []
@@ -247,9 +249,10 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
             window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
             z = detect(cfg.zupt, window, delta, free)
-            if z.stationary:
-                graph.add_zupt(k, z.acc_mean)
-            row["stationary"] = int(z.stationary)
+            row["stationary"] = 0
+            for kk, zz in stops.push(k, z):
+                graph.add_zupt(kk, zz.acc_mean)
+                rows_by_frame.get(kk, row)["stationary"] = 1
             row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
         if m is not None:
             if m.mode != "skipped":
@@ -268,6 +271,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
             ms_total=round(_ms(t_frame), 2),
         )
         diag.append(row)
+        rows_by_frame[k] = row
         stamps.append(scan.stamp)
         odo_poses.append(step.T)
         if cfg.output.assemble_map and k % max(cfg.output.map_every, 1) == 0:

@@ -52,3 +52,34 @@ def detect(
         acc_mean = imu.acc.mean(axis=0)
     stationary = cfg.enabled and odom_still and (imu_still is None or imu_still)
     return ZuptDecision(stationary, imu_still, odom_still, acc_mean)
+
+
+class StopTracker:
+    """Declares a stop only after ``min_frames`` consecutive still frames.
+
+    A single frame can look still at the very start of a motion (the IMU is quiet while the
+    acceleration ramps up, the odometry moved less than its jitter); a zero-velocity factor
+    there pins a moving state with a 1 mm/s sigma, the attitude and bias absorb the
+    contradiction, and the IMU chain then drifts away from the map. Requiring a short run of
+    still frames removes those isolated detections; the frames of the run are released together
+    once it is long enough, so a real stop loses no factor.
+    """
+
+    def __init__(self, min_frames: int):
+        self.min_frames = max(int(min_frames), 1)
+        self.pending: list[tuple[int, ZuptDecision]] = []
+        self.active = False
+
+    def push(self, k: int, decision: ZuptDecision) -> list[tuple[int, ZuptDecision]]:
+        """Frames (index, decision) that get ZV/NM/NG now."""
+        if not decision.stationary:
+            self.pending.clear()
+            self.active = False
+            return []
+        if self.active:
+            return [(k, decision)]
+        self.pending.append((k, decision))
+        if len(self.pending) < self.min_frames:
+            return []
+        released, self.pending, self.active = self.pending, [], True
+        return released

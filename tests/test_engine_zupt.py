@@ -1,0 +1,60 @@
+"""Stationary detection (IMU AND odometry) and the stop tracker that debounces it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.engine.config import ZuptConfig
+from paloc.engine.zupt import StopTracker, ZuptDecision, detect
+from paloc.io.types import ImuData
+
+
+def _imu(rng: np.random.Generator, gyr_rate: float = 0.0, n: int = 40) -> ImuData:
+    t = np.arange(n) / 400.0
+    acc = np.array([0.0, 0.0, 9.81]) + 0.01 * rng.standard_normal((n, 3))
+    gyr = np.array([0.0, 0.0, gyr_rate]) + 7e-4 * rng.standard_normal((n, 3))
+    return ImuData(t, acc, gyr)
+
+
+def _still(flag: bool) -> ZuptDecision:
+    return ZuptDecision(flag, flag, flag, np.array([0.0, 0.0, 9.81]))
+
+
+def test_detect_needs_quiet_imu_and_still_odometry():
+    rng = np.random.default_rng(0)
+    cfg = ZuptConfig()
+    moved = np.eye(4)
+    moved[0, 3] = 0.02
+    assert detect(cfg, _imu(rng), np.eye(4)).stationary
+    assert not detect(cfg, _imu(rng), moved).stationary  # odometry says moving
+    assert not detect(cfg, _imu(rng, gyr_rate=0.2), np.eye(4)).stationary  # turning in place
+    assert not detect(cfg.model_copy(update={"enabled": False}), _imu(rng), np.eye(4)).stationary
+
+
+def test_detect_ignores_odometry_along_free_directions():
+    rng = np.random.default_rng(1)
+    slide = np.eye(4)
+    slide[0, 3] = 0.03  # the front end slides along a corridor axis it cannot see
+    free = np.zeros((6, 1))
+    free[3, 0] = 1.0  # tangent x translation
+    assert not detect(ZuptConfig(), _imu(rng), slide).stationary
+    assert detect(ZuptConfig(), _imu(rng), slide, free).stationary
+
+
+def test_stop_tracker_drops_isolated_still_frames():
+    tracker = StopTracker(3)
+    flags = [0, 1, 0, 1, 1, 0, 1, 0]
+    released = [tracker.push(k, _still(bool(f))) for k, f in enumerate(flags)]
+    assert all(r == [] for r in released)
+
+
+def test_stop_tracker_releases_the_whole_stop_once_long_enough():
+    tracker = StopTracker(3)
+    out = [[k for k, _ in tracker.push(k, _still(f))] for k, f in enumerate([0, 1, 1, 1, 1, 0, 1])]
+    assert out == [[], [], [], [1, 2, 3], [4], [], []]
+
+
+def test_stop_tracker_with_one_frame_is_the_raw_detector():
+    tracker = StopTracker(1)
+    out = [[k for k, _ in tracker.push(k, _still(f))] for k, f in enumerate([1, 0, 1])]
+    assert out == [[0], [], [2]]
