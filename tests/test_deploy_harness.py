@@ -40,6 +40,22 @@ def fresh_database(prefix: str = "paloc_deploy") -> Iterator[str]:
             conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
+def start_serve_api(service: Service) -> Proc:
+    """The API as the image runs it: ``paloc serve --workers 0`` (on loopback here)."""
+    return service.start_api(
+        command=[
+            *PALOC,
+            "serve",
+            "--workers",
+            "0",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(service.port),
+        ]
+    )
+
+
 class Topology:
     """API + workers against one database, one Redis queue and one shared storage root."""
 
@@ -62,18 +78,7 @@ class Topology:
         return self.service.workers
 
     def start_api(self) -> Proc:
-        return self.service.start_api(
-            command=[
-                *PALOC,
-                "serve",
-                "--workers",
-                "0",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(self.service.port),
-            ]
-        )
+        return start_serve_api(self.service)
 
     def start_worker(self, **extra: str) -> Proc:
         """A worker with its own data directory: it shares nothing else with the API."""

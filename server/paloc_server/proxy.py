@@ -26,17 +26,14 @@ class ForwardedHeadersMiddleware:
         if scope["type"] in ("http", "websocket"):
             client = scope.get("client")
             if (client[0] if client else None) in self.inner.trusted_hosts:
-                scope = _with_forwarded_host(scope)
+                _apply_forwarded_host(scope)
         await self.inner(scope, receive, send)
 
 
-def _with_forwarded_host(scope: Scope) -> Scope:
+def _apply_forwarded_host(scope: Scope) -> None:
+    """In place, as uvicorn's middleware does, so the server's access log sees it too."""
     headers = scope["headers"]
     forwarded = next((value for name, value in headers if name == b"x-forwarded-host"), None)
-    if forwarded is None:
-        return scope
-    host = forwarded.split(b",")[0].strip()  # the first proxy saw what the client asked for
-    if not host:
-        return scope
-    rest = [(name, value) for name, value in headers if name != b"host"]
-    return {**scope, "headers": [(b"host", host), *rest]}
+    host = forwarded.split(b",")[0].strip() if forwarded else b""  # the client's request
+    if host:
+        scope["headers"] = [(b"host", host), *((n, v) for n, v in headers if n != b"host")]

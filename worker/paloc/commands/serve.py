@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import subprocess
@@ -11,15 +12,17 @@ from typing import Annotated
 
 import typer
 
+log = logging.getLogger("paloc.serve")  # in the configured format (PALOC_LOG_FORMAT)
 GRACEFUL_SHUTDOWN_S = 10  # open event streams are closed after this on SIGTERM
 
 
 def serve(
     host: Annotated[str | None, typer.Option("--host", help="PALOC_HOST")] = None,
     port: Annotated[int | None, typer.Option("--port", help="PALOC_PORT")] = None,
-    data_dir: Annotated[Path, typer.Option("--data-dir", envvar="PALOC_DATA_DIR",
-                                           help="database, queue and storage")] = Path(
-                                               "data/server"),
+    data_dir: Annotated[
+        Path,
+        typer.Option("--data-dir", envvar="PALOC_DATA_DIR", help="database, queue and storage"),
+    ] = Path("data/server"),
     workers: Annotated[int, typer.Option("--workers", help="embedded worker slots (0: none)")] = 1,
     demo: Annotated[bool, typer.Option("--demo", help="with a processed demo sequence")] = False,
     demo_dir: Annotated[Path, typer.Option("--demo-dir")] = Path("data/demo"),
@@ -41,26 +44,36 @@ def serve(
     migrate(engine, settings)
     worker = None
     if workers > 0:
-        worker = subprocess.Popen([sys.executable, "-m", "paloc.cli", "worker",
-                                   "--concurrency", str(workers)], env=os.environ.copy())
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "paloc.cli", "worker", "--concurrency", str(workers)],
+            env=os.environ.copy(),
+        )
     try:
         if demo:
             from paloc.jobs.tasks import enqueue
             from paloc_server.demo import DEMO_PASSWORD, DEMO_USER, prepare_demo
 
             with make_sessionmaker(engine)() as db:
-                run_id = prepare_demo(db, Storage(settings.storage_path), demo_dir,
-                                      settings.max_attempts)
+                run_id = prepare_demo(
+                    db, Storage(settings.storage_path), demo_dir, settings.max_attempts
+                )
             if run_id is not None:
                 enqueue(run_id)
-            typer.echo(f"demo: sign in as {DEMO_USER} / {DEMO_PASSWORD}", err=True)
+            log.info("demo: sign in as %s / %s", DEMO_USER, DEMO_PASSWORD)
         engine.dispose()
-        typer.echo(f"serving on http://{host}:{port} (data in {data_dir})", err=True)
+        log.info("serving on http://%s:%s (data in %s)", host, port, data_dir)
         # forwarded headers are applied by the app (paloc_server.proxy, one trust rule);
         # logging was configured above, so uvicorn must not install its own
-        uvicorn.run("paloc_server.app:create_app", factory=True, host=host, port=port,
-                    proxy_headers=False, log_config=None, log_level=settings.log_level,
-                    timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S)
+        uvicorn.run(
+            "paloc_server.app:create_app",
+            factory=True,
+            host=host,
+            port=port,
+            proxy_headers=False,
+            log_config=None,
+            log_level=settings.log_level,
+            timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
+        )
     finally:
         if worker is not None:  # immediate stop; an interrupted run is handed back
             worker.send_signal(signal.SIGTERM)
