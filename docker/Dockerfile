@@ -35,7 +35,6 @@ ENV PATH="/app/.venv/bin:${PATH}" \
     PALOC_DATA_DIR=/data \
     PALOC_STORAGE_ROOT=/storage \
     PALOC_WORKER_HEALTH_FILE=/tmp/paloc-worker-health
-VOLUME ["/data", "/storage"]
 EXPOSE 8000
 # a worker hands the run it is computing back to the queue on SIGTERM (docker stop)
 STOPSIGNAL SIGTERM

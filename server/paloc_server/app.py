@@ -34,8 +34,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         yield
         app.state.engine.dispose()
 
-    app = FastAPI(title="PALoc-GT", version=__version__, lifespan=lifespan,
-                  description="Ground-truth trajectories from prior maps, and SLAM scoring.")
+    app = FastAPI(
+        title="PALoc-GT",
+        version=__version__,
+        lifespan=lifespan,
+        description="Ground-truth trajectories from prior maps, and SLAM scoring.",
+    )
     engine = make_engine(settings)
     app.state.settings = settings
     app.state.engine = engine
@@ -43,10 +47,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.storage = Storage(settings.storage_path)
     errors.install(app)
     if settings.cors_origins:
-        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
-                           allow_methods=["*"], allow_headers=["*"],
-                           expose_headers=["Location", "Upload-Offset", "Upload-Length",
-                                           "Tus-Resumable", "X-Sha256"])
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["*"],
+            allow_headers=["*"],
+            expose_headers=[
+                "Location",
+                "Upload-Offset",
+                "Upload-Length",
+                "Tus-Resumable",
+                "X-Sha256",
+            ],
+        )
     # added last, so outermost: it sees the proxy's own address, before any rewrite
     app.add_middleware(ForwardedHeadersMiddleware, trusted_hosts=settings.forwarded_allow_ips)
 
@@ -58,13 +71,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     api.include_router(users.public)
     api.include_router(events.router)  # ?token= auth (EventSource); before /runs/{ident}
     protected = APIRouter(dependencies=[Depends(current_user)])
-    for router in (users.router, uploads.router, resources.sequences, resources.maps,
-                   runs.router, evaluations.router, viewer.router):
+    for router in (
+        users.router,
+        uploads.router,
+        resources.sequences,
+        resources.maps,
+        runs.router,
+        evaluations.router,
+        viewer.router,
+    ):
         protected.include_router(router)
     api.include_router(protected)
 
-    @api.api_route("/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
-                   include_in_schema=False)
+    @api.api_route(
+        "/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"], include_in_schema=False
+    )
     def unknown(path: str) -> None:
         raise HTTPException(404, f"no such endpoint: /api/v1/{path}")
 
