@@ -75,6 +75,7 @@ def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:
             for _ in range(runs)
         ]
         done = [client.wait(i, poll_s=0.5, timeout_s=3600) for i in ids]
+        load_end = os.getloadavg()[0]
     failed = [d["id"] for d in done if d["state"] != "succeeded"]
     if failed:
         raise RuntimeError(f"runs {failed} did not succeed")
@@ -93,6 +94,7 @@ def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:
         "run_s": statistics.mean(compute),
         "distinct_workers": len({a["worker"] for a in attempts}),
         "load": load,
+        "load_end": load_end,
     }
 
 
@@ -121,14 +123,15 @@ def main() -> None:
     base = rows[0]["runs_per_hour"]
     print(
         "\n| workers | runs | makespan | runs/hour | speed-up | mean run (compute) "
-        "| workers used | load avg (1 min) at start |"
+        "| workers used | load avg (1 min) start / end |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
             f"| {r['workers']} | {r['runs']} | {r['makespan_s']:.1f} s | "
             f"{r['runs_per_hour']:.0f} | {r['runs_per_hour'] / base:.2f}x | "
-            f"{r['run_s']:.1f} s | {r['distinct_workers']} | {r['load']:.2f} |"
+            f"{r['run_s']:.1f} s | {r['distinct_workers']} | "
+            f"{r['load']:.2f} / {r['load_end']:.2f} |"
         )
 
 
