@@ -33,6 +33,13 @@ def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b for (N, 3) arrays (np.cross costs 2-3x more on these sizes)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
 class GyroRotations:
     """R(t) (body at t0 -> body at t) on [t0, t1] from piecewise-constant gyro samples.
 
@@ -49,23 +56,27 @@ class GyroRotations:
         for j, step in enumerate(steps):  # ~40 3x3 products per sweep
             Rs[j + 1] = Rs[j] @ step
         self.Rs = Rs
+        # the rate of interval j expressed at the sweep start: R_j Exp(w tau) = Exp(R_j w tau) R_j
+        self.rates = np.einsum("nij,nj->ni", Rs[:-1], omegas)
 
     def _split(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Interval index of each instant and the time since that interval's start."""
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), self.ts[0], self.ts[-1])
         j = np.clip(np.searchsorted(self.ts, t, side="right") - 1, 0, len(self.ts) - 2)
-        return j, self.omegas[j] * (t - self.ts[j])[:, None]
+        return j, t - self.ts[j]
 
     def at(self, t: np.ndarray) -> np.ndarray:
-        j, c = self._split(t)
-        return self.Rs[j] @ rodrigues(c)
+        j, tau = self._split(t)
+        return self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
 
     def apply(self, t: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """R(t_i) p_i for many points: second-order Exp within a sample interval (the angle
-        there is a few mrad, error < 1e-8 rad), then the interval's integrated rotation."""
-        j, c = self._split(t)
-        cp = np.cross(c, points)
-        local = points + cp + 0.5 * np.cross(c, cp)
-        return np.einsum("nij,nj->ni", self.Rs[j], local)
+        """R(t_i) p_i for many points: q = R_j p, then Exp(a tau) q to second order with
+        a = R_j w_j (the angle within a sample interval is a few mrad, error < 1e-8 rad)."""
+        j, tau = self._split(t)
+        q = np.einsum("nij,nj->ni", self.Rs[j], points)
+        a = self.rates[j] * tau[:, None]
+        aq = _cross(a, q)
+        return q + aq + 0.5 * _cross(a, aq)
 
 
 def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:

@@ -24,6 +24,11 @@ from paloc.engine.degeneracy import (
     restrict_information,
 )
 
+# Gauss-Newton stops when a step is below these (rad, m); it contracts ~6x per iteration, so
+# the pose is then within ~0.1 mm of the fixed point.
+CONVERGED_ROT = 1e-4
+CONVERGED_TRANS = 5e-4
+
 
 class PriorMap:
     """Downsampled prior map with normals and a KD-tree, built once for the whole run."""
@@ -35,6 +40,8 @@ class PriorMap:
         )
         self.points = np.asarray(self.cloud.points())[:, :3]
         self.normals = np.asarray(self.cloud.normals())[:, :3]
+        # small_gicp leaves zero normals where it is unsure; checked once, not per query
+        self.has_normal = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
         self.threads = threads
 
     def __len__(self) -> int:
@@ -45,6 +52,15 @@ class PriorMap:
             np.ascontiguousarray(query, dtype=np.float64), num_threads=self.threads
         )
         return np.asarray(idx, dtype=np.int64), np.asarray(sq)
+
+
+@dataclass
+class _Associations:
+    """Scan points (body) paired with their map point and world-frame map normal."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    targets: np.ndarray
 
 
 @dataclass
@@ -80,18 +96,27 @@ class MapMatcher:
         self.cfg = cfg
         self.threads = threads
 
-    def correspondences(self, src: np.ndarray, T: np.ndarray, max_dist: float):
-        """Inlier body points, body-frame normals and signed point-to-plane residuals."""
-        R, t = T[:3, :3], T[:3, 3]
-        world = src @ R.T + t
+    def associate(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> _Associations:
+        """Nearest map point with a valid normal within ``max_dist`` for each scan point."""
+        world = src @ T[:3, :3].T + T[:3, 3]
         idx, sq = self.map.nearest(world)
         ok = (idx >= 0) & (sq < max_dist**2)
-        n_w = self.map.normals[idx[ok]]
-        good = np.linalg.norm(n_w, axis=1) > 0.5  # small_gicp leaves zero normals when unsure
-        ok_idx = np.flatnonzero(ok)[good]
-        n_w = n_w[good]
-        r = np.einsum("ij,ij->i", n_w, world[ok_idx] - self.map.points[idx[ok_idx]])
-        return src[ok_idx], n_w @ R, r
+        keep = np.flatnonzero(ok)
+        keep = keep[self.map.has_normal[idx[keep]]]
+        return _Associations(src[keep], self.map.normals[idx[keep]], self.map.points[idx[keep]])
+
+    @staticmethod
+    def residuals(a: _Associations, T: np.ndarray):
+        """Body-frame normals and signed point-to-plane residuals of ``a`` at pose T."""
+        R, t = T[:3, :3], T[:3, 3]
+        r = np.einsum("ij,ij->i", a.normals, a.points @ R.T + t - a.targets)
+        return a.normals @ R, r
+
+    def correspondences(self, src: np.ndarray, T: np.ndarray, max_dist: float):
+        """Inlier body points, body-frame normals and signed point-to-plane residuals."""
+        a = self.associate(src, T, max_dist)
+        n_b, r = self.residuals(a, T)
+        return a.points, n_b, r
 
     def register(self, src: np.ndarray, T: np.ndarray):
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
@@ -99,26 +124,34 @@ class MapMatcher:
         small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
         is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
         on sparse 16-beam scans, so the iterations are ours; only the nearest-neighbour search
-        (one batched KD-tree query per iteration) is small_gicp's.
+        (one batched KD-tree query per iteration) is small_gicp's. The step that meets the
+        convergence test is below a millimetre, so the correspondences it was computed from
+        are kept (residuals and normals re-evaluated exactly at the final pose) instead of
+        paying one more KD-tree query for the same associations.
         """
         cfg = self.cfg
+        a = None
         for _ in range(cfg.max_iterations):
-            p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
+            a = self.associate(src, T, cfg.max_correspondence)
+            n_b, r = self.residuals(a, T)
             if len(r) < 6:
                 break
             w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
-            J = point_to_plane_jacobians(p, n_b)
-            H = (J * w[:, None]).T @ J
-            g = (J * w[:, None]).T @ r
+            J = point_to_plane_jacobians(a.points, n_b)
+            Jw = J * w[:, None]
             try:
-                dx = -np.linalg.solve(H + 1e-9 * np.trace(H) * np.eye(6), g)
+                dx = -np.linalg.solve(Jw.T @ J + 1e-9 * np.trace(Jw.T @ J) * np.eye(6), Jw.T @ r)
             except np.linalg.LinAlgError:
                 break
             T = T @ _se3_exp(dx)
-            if np.linalg.norm(dx[:3]) < 1e-4 and np.linalg.norm(dx[3:]) < 5e-4:
+            if np.linalg.norm(dx[:3]) < CONVERGED_ROT and np.linalg.norm(dx[3:]) < CONVERGED_TRANS:
                 break
-        p, n_b, r = self.correspondences(src, T, cfg.max_correspondence)
-        return T, p, n_b, r
+        else:
+            a = None  # not converged: associate again at the final pose
+        if a is None:
+            a = self.associate(src, T, cfg.max_correspondence)
+        n_b, r = self.residuals(a, T)
+        return T, a.points, n_b, r
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg

@@ -111,13 +111,12 @@ class KissOdometry:
     def step(self, scan: Scan) -> OdometryStep:
         from kiss_icp.voxelization import voxel_down_sample
 
-        pts = np.asarray(scan.points, dtype=np.float64)
-        rng = np.linalg.norm(pts, axis=1)
-        keep = (rng > self.min_range) & (rng < self.max_range)
-        pts, times = pts[keep], scan.times[keep]
-        if len(pts) > self.max_points:  # stride: keeps the beam/time spread of the sweep
-            idx = np.linspace(0, len(pts) - 1, self.max_points).astype(np.int64)
-            pts, times = pts[idx], times[idx]
+        raw = np.asarray(scan.points)
+        sq = np.einsum("ij,ij->i", raw, raw)
+        keep = np.flatnonzero((sq > self.min_range**2) & (sq < self.max_range**2))
+        if len(keep) > self.max_points:  # stride: keeps the beam/time spread of the sweep
+            keep = keep[np.linspace(0, len(keep) - 1, self.max_points).astype(np.int64)]
+        pts, times = raw[keep].astype(np.float64), scan.times[keep]
         v, w = self._velocities(for_deskew=True)
         if self.cfg.deskew:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
