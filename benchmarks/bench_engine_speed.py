@@ -1,10 +1,12 @@
 """Speed of ``paloc run`` end to end vs KISS-ICP alone on the same bags (16/64/128 beams).
 
-Each measurement runs in its own process so that peak RSS is that run's. Reports frames/s,
-ms per stage (deskew+odometry, map factor, graph) and peak memory; the load average at the
-start is printed because the machine is shared.
+Each measurement runs in its own process so that peak RSS is that run's (VmHWM of the child:
+``ru_maxrss`` survives exec and reported the parent's simulation instead). Reports frames/s
+end to end, where the time goes (setup, initialisation, ms per frame and stage, batch pass +
+marginals, map assembly, the rest: bag decoding and writing the outputs) and peak memory;
+the load average before and after each measurement is printed because the machine is shared.
 
-    .venv/bin/python benchmarks/bench_engine_speed.py --seconds 12 --out /tmp/bench_engine
+    .venv/bin/python benchmarks/bench_engine_speed.py --seconds 12 30 --out /tmp/bench_engine
 """
 
 from __future__ import annotations
@@ -20,8 +22,17 @@ LIDARS = ("vlp16", "os1-64", "os1-128")
 PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128"}
 
 
-def _child_paloc(seq: str, preset: str, out: str) -> dict:
+def _peak_rss_mb() -> float:
+    """High-water RSS of this process image (VmHWM is reset by exec, ru_maxrss is not)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return float(line.split()[1]) / 1024
     import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _child_paloc(seq: str, preset: str, out: str) -> dict:
     import time
 
     from paloc.engine.pipeline import run
@@ -30,20 +41,31 @@ def _child_paloc(seq: str, preset: str, out: str) -> dict:
     r = run(Path(seq) / "sequence.bag", Path(seq) / "map.pcd", out, None, preset)
     wall = time.perf_counter() - t0
     t = r.run_info["timing"]
+    rows = [d for d in r.diagnostics if "ms_total" in d]
+    first = rows[0]  # its ms_total also holds the initialisation
+    init_s = (
+        first["ms_total"] - first["ms_deskew_odom"] - first["ms_map"] - first["ms_graph"]
+    ) / 1e3
+    frames_s = sum(d["ms_total"] for d in rows) / 1e3 - init_s
+    setup_s = t["read_setup_s"] + t["map_setup_s"]
+    assembly_s = t.get("map_assembly_s", 0.0)
     return {
         "frames": r.frames,
         "wall_s": wall,
         "fps": r.frames / wall,
         "per_frame_ms": t["per_frame_ms"],
-        "setup_s": t["read_setup_s"] + t["map_setup_s"],
+        "setup_s": setup_s,
+        "init_s": init_s,
+        "frames_s": frames_s,
         "smoothing_s": t["smoothing_s"],
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "assembly_s": assembly_s,
+        "other_s": wall - setup_s - init_s - frames_s - t["smoothing_s"] - assembly_s,
+        "peak_rss_mb": _peak_rss_mb(),
     }
 
 
 def _child_kiss(seq: str) -> dict:
     """KISS-ICP's own pipeline (its deskew, default config), scans decoded by our reader."""
-    import resource
     import time
 
     import numpy as np
@@ -69,7 +91,7 @@ def _child_kiss(seq: str) -> dict:
         "frames": n,
         "wall_s": wall,
         "fps": n / wall,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mb": _peak_rss_mb(),
     }
 
 
@@ -86,32 +108,54 @@ def measure(kind: str, *args: str) -> dict:
     return json.loads(line[len("RESULT") :])
 
 
+def _load() -> str:
+    return " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_engine"))
-    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--seconds", type=float, nargs="+", default=[12.0])
     ap.add_argument("--lidars", nargs="*", default=list(LIDARS))
+    ap.add_argument("--no-kiss", action="store_true", help="skip the KISS-ICP-alone runs")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import simulate
 
-    print(f"load average at start: {os.getloadavg()}  cpus: {os.cpu_count()}")
+    print(f"cpus: {os.cpu_count()}")
     rows = []
-    for lidar in args.lidars:
-        seq = simulate("mcr", "handheld", lidar, args.seconds, 1, args.out)
-        p = measure("paloc", str(seq), PRESET[lidar], str(seq / "out" / "speed"))
-        k = measure("kiss", str(seq))
-        rows.append((lidar, p, k))
-        print(lidar, json.dumps(p), json.dumps(k), flush=True)
-    print("\n| LiDAR | PALoc frames/s | KISS-ICP alone frames/s | deskew+odom ms | map ms | "
-          "graph ms | total ms/frame | PALoc peak RSS MB | KISS peak RSS MB |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
-    for lidar, p, k in rows:
+    for seconds in args.seconds:
+        for lidar in args.lidars:
+            seq = simulate("mcr", "handheld", lidar, seconds, 1, args.out)
+            before = _load()
+            p = measure("paloc", str(seq), PRESET[lidar], str(seq / "out" / "speed"))
+            after = _load()
+            k = None if args.no_kiss else measure("kiss", str(seq))
+            rows.append((seconds, lidar, p, k, before, after))
+            print(lidar, seconds, before, after, json.dumps(p), json.dumps(k), flush=True)
+    print("\n| LiDAR | clip s | PALoc frames/s (end to end) | KISS-ICP alone frames/s | "
+          "deskew+odom ms | map ms | graph ms | total ms/frame | PALoc peak RSS MB | "
+          "KISS peak RSS MB | load avg (1 min) before/after |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for seconds, lidar, p, k, before, after in rows:
         s = p["per_frame_ms"]
+        kf = "-" if k is None else f"{k['fps']:.1f}"
+        km = "-" if k is None else f"{k['peak_rss_mb']:.0f}"
         print(
-            f"| {lidar} | {p['fps']:.1f} | {k['fps']:.1f} | {s['ms_deskew_odom']:.1f} | "
+            f"| {lidar} | {seconds:.0f} | {p['fps']:.1f} | {kf} | {s['ms_deskew_odom']:.1f} | "
             f"{s['ms_map']:.1f} | {s['ms_graph']:.1f} | {s['ms_total']:.1f} | "
-            f"{p['peak_rss_mb']:.0f} | {k['peak_rss_mb']:.0f} |"
+            f"{p['peak_rss_mb']:.0f} | {km} | {before.split()[0]} / {after.split()[0]} |"
+        )
+    print("\nWhere the wall time goes (s):\n")
+    print("| LiDAR | clip s | frames | wall | setup (bag, map, normals, KD-tree) | "
+          "initialisation | per-frame loop | batch LM + marginals | map assembly | "
+          "rest (decode, outputs) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for seconds, lidar, p, _, _, _ in rows:
+        print(
+            f"| {lidar} | {seconds:.0f} | {p['frames']} | {p['wall_s']:.2f} | "
+            f"{p['setup_s']:.2f} | {p['init_s']:.2f} | {p['frames_s']:.2f} | "
+            f"{p['smoothing_s']:.2f} | {p['assembly_s']:.2f} | {p['other_s']:.2f} |"
         )
 
 
