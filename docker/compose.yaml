@@ -1,8 +1,8 @@
 # PALoc-GT deployment: API, N workers, PostgreSQL, Redis, one shared artifact volume.
 #
-#   cp docker/.env.example docker/.env        # then set POSTGRES_PASSWORD at least
-#   docker compose -f docker/compose.yaml up -d --scale worker=4
-#   docker compose -f docker/compose.yaml run --rm api admin create-user alice --role admin
+#   cp docker/.env.example docker/.env        # then set the two passwords at least
+#   docker compose -f docker/compose.yaml up -d --build --scale worker=4
+#   open http://127.0.0.1:8000 and sign in as PALOC_ADMIN_USERNAME / PALOC_ADMIN_PASSWORD
 #
 # Configuration is by environment variables only (docker/.env, or the shell); every one is
 # documented in docs/deployment.md. Workers on other machines run the same image (or
@@ -67,6 +67,9 @@ services:
       PALOC_PORT: "8000"
       PALOC_FORWARDED_ALLOW_IPS: ${PALOC_FORWARDED_ALLOW_IPS:-127.0.0.1}
       PALOC_CORS_ORIGINS: ${PALOC_CORS_ORIGINS:-[]}
+      # the first admin, created at the first start (empty: none; use `run --rm api admin ...`)
+      PALOC_ADMIN_USERNAME: ${PALOC_ADMIN_USERNAME:-}
+      PALOC_ADMIN_PASSWORD: ${PALOC_ADMIN_PASSWORD:-}
     ports:
       - "${PALOC_PUBLISH:-127.0.0.1:8000}:8000"
     volumes:

@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from paloc import __version__
 from paloc_server import errors
 from paloc_server.auth import current_user
+from paloc_server.bootstrap import ensure_admin
 from paloc_server.config import Settings, get_settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
 from paloc_server.proxy import ForwardedHeadersMiddleware
@@ -31,6 +32,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         migrate(app.state.engine, settings)
+        ensure_admin(app.state.sessionmaker, settings)
         yield
         app.state.engine.dispose()
 

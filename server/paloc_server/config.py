@@ -12,7 +12,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, ValidationError
+from pydantic import Field, SecretStr, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from paloc.errors import ConfigError
@@ -80,6 +80,16 @@ class Settings(BaseSettings):
     )
     cors_origins: list[str] = Field(
         default=[], description='allowed CORS origins, a JSON list such as `["https://gt.lab"]`'
+    )
+    admin_username: str | None = Field(
+        default=None,
+        description="an admin user the API creates at start if no user of that name exists "
+        "(a fresh deployment's first sign-in); never changes an existing user",
+    )
+    admin_password: SecretStr | None = Field(
+        default=None,
+        description="that admin's password for the sign-in page (else only tokens, "
+        "from `paloc admin create-token`)",
     )
     host: str = Field(
         default="127.0.0.1", description="address `paloc serve` binds (`0.0.0.0` in the image)"
