@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 from pathlib import Path
 
@@ -115,3 +116,27 @@ def test_worker_without_its_queue_is_unhealthy(tmp_path: Path) -> None:
         )
         assert healthcheck(env).returncode == 1
         assert not health.exists()
+
+
+def test_worker_concurrency_from_the_environment(tmp_path: Path) -> None:
+    """PALOC_WORKER_CONCURRENCY=2 (as compose sets it): one worker computes two runs at once."""
+    with topology(
+        tmp_path,
+        0,
+        PALOC_TEST_JOURNAL=str(tmp_path / "journal"),
+        **{**PACED, "PALOC_TEST_FRAMES": "20"},
+    ) as (topo, token):
+        client = Client(topo.url, token)
+        seq = client.upload(write_small_bag(tmp_path / "s.bag"), "sequence")["resource_id"]
+        pmap = client.upload(write_small_map(tmp_path / "m.pcd"), "map")["resource_id"]
+        ids = [client.create_run(seq, pmap)["id"] for _ in range(2)]
+        worker = topo.start_worker(PALOC_WORKER_CONCURRENCY="2")
+        wait_for(
+            lambda: len(client.get("/runs", params={"state": "running"})) == 2,
+            30,
+            interval=0.1,
+            what="both runs to be computing at once",
+        )
+        done = [client.wait(i, poll_s=0.3, timeout_s=60) for i in ids]
+    assert [d["state"] for d in done] == ["succeeded", "succeeded"]
+    assert {d["attempts"][0]["worker"] for d in done} == {f"{socket.gethostname()}:{worker.pid}"}
