@@ -33,6 +33,20 @@ def utc(text: str) -> datetime:
     return value if value.tzinfo else value.replace(tzinfo=UTC)
 
 
+def busy_cpu_s() -> float:
+    """CPU seconds the whole machine spent busy (all processes, all cores), from /proc/stat."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle + iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def own_cpu_s() -> float:
+    """CPU seconds of this process and every descendant already waited for (API, workers
+    and, through the workers, their compute processes)."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
 def simulate(out: Path, seconds: float) -> Path:
     if not (out / "sequence.bag").exists():
         subprocess.run(
@@ -58,7 +72,9 @@ def simulate(out: Path, seconds: float) -> Path:
 
 
 def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:
-    """Makespan and per-run compute time of ``runs`` runs on ``workers`` workers."""
+    """Makespan and per-run compute time of ``runs`` runs on ``workers`` workers, and how
+    many cores other jobs on the machine used meanwhile (the machine is shared)."""
+    wall0, busy0, own0 = time.monotonic(), busy_cpu_s(), own_cpu_s()
     with topology(root, workers, PALOC_HEARTBEAT_SECONDS="1", PALOC_STALE_AFTER_SECONDS="120") as (
         topo,
         token,
@@ -76,6 +92,8 @@ def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:
         ]
         done = [client.wait(i, poll_s=0.5, timeout_s=3600) for i in ids]
         load_end = os.getloadavg()[0]
+    wall = time.monotonic() - wall0
+    others = max(0.0, (busy_cpu_s() - busy0) - (own_cpu_s() - own0)) / wall
     failed = [d["id"] for d in done if d["state"] != "succeeded"]
     if failed:
         raise RuntimeError(f"runs {failed} did not succeed")
@@ -95,6 +113,7 @@ def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:
         "distinct_workers": len({a["worker"] for a in attempts}),
         "load": load,
         "load_end": load_end,
+        "others": others,
     }
 
 
@@ -123,15 +142,15 @@ def main() -> None:
     base = rows[0]["runs_per_hour"]
     print(
         "\n| workers | runs | makespan | runs/hour | speed-up | mean run (compute) "
-        "| workers used | load avg (1 min) start / end |"
+        "| workers used | load avg (1 min) start / end | cores used by other jobs |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
             f"| {r['workers']} | {r['runs']} | {r['makespan_s']:.1f} s | "
             f"{r['runs_per_hour']:.0f} | {r['runs_per_hour'] / base:.2f}x | "
             f"{r['run_s']:.1f} s | {r['distinct_workers']} | "
-            f"{r['load']:.2f} / {r['load_end']:.2f} |"
+            f"{r['load']:.2f} / {r['load_end']:.2f} | {r['others']:.2f} |"
         )
 
 
