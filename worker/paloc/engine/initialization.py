@@ -2,12 +2,15 @@
 
 Automatic: roll and pitch come from gravity (the accelerometer at the start; level without an
 IMU), so the search is over position and yaw only. Position hypotheses lie on a grid over the
-map's floors (points with upward normals, histogrammed in z), at ``height`` above each floor;
-each is tried at ``yaw_steps`` yaws. All hypotheses are pre-scored in ONE batched
-nearest-neighbour query (share of a coarse scan subset within 0.8 m of the map), the best few are
+map's floors, found per grid cell (points with upward normals, grouped by height: ramps and
+several storeys included), at ``height`` above each floor; each is tried at ``yaw_steps`` yaws.
+All hypotheses are pre-scored against a dilated voxel occupancy of the map (share of a probe
+of near, non-ground scan points that land near the map), coarse then fine, the best few are
 refined by coarse-to-fine point-to-plane ICP, and the winner is accepted only if its inlier
-share and rmse pass the thresholds. A given pose skips the search and goes straight to the
-refinement and the same test. Failure is a ``PalocError`` that says what was tried.
+share and rmse pass the thresholds, no distinct runner-up fits as well, and the scan pulls a
+shifted pose back along every translation direction. A given pose skips the search and goes
+straight to the refinement and the same tests. Failure is a ``PalocError`` that says what was
+tried.
 """
 
 from __future__ import annotations
@@ -15,12 +18,25 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import small_gicp  # noqa: F401  (voxel filter)
+import small_gicp
 from scipy.spatial.transform import Rotation
 
-from paloc.engine.config import InitConfig
-from paloc.engine.map_factor import PriorMap
+from paloc.engine.config import InitConfig, MapFactorConfig
+from paloc.engine.map_factor import MapMatcher, PriorMap
 from paloc.errors import PalocError
+
+FLOOR_BIN = 1.0  # m: floor points of one grid cell closer than this in z are one floor
+FLOOR_MIN_POINTS = 10  # floor points a cell needs (map voxel density) to hold a hypothesis
+GROUND_BELOW = 0.4  # m: probe points further below the sensor are floor, which fits anywhere
+REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))  # gate m, scan
+FIT_GATE = 0.3  # m: inlier distance of the acceptance test
+PULL_SHIFT = 0.3  # m: the observability test shifts the pose this far ...
+PULL_BACK = 0.05  # m: ... and the scan must pull it back to within this
+OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)  # m: pre-filter grids shared by the gates
+SLIDE_STEP = 0.5  # m: offsets of the 1-D search along a degenerate fit's free direction
+SLIDE_REFINED = 6  # best offsets (1 m apart) refined per slide
+SLIDE_FIT_MARGIN = 0.05  # fits this close to the best seed a slide, one per distinct yaw
+WEAK_RATIO = 0.1  # position information below this share of the strongest: a weak direction
 
 
 class InitialisationError(PalocError):
@@ -54,72 +70,259 @@ def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
     return (Rotation.from_euler("Z", -yaw) * rot).as_matrix()
 
 
-def floor_heights(prior: PriorMap, bin_size: float = 0.1, min_share: float = 0.02) -> np.ndarray:
-    """z of horizontal surfaces facing up that hold a noticeable share of the map."""
+def floor_cells(prior: PriorMap, grid_step: float) -> np.ndarray:
+    """(M, 3): for each grid cell and each floor in it, the mean floor point of the cell.
+
+    Floors are found per cell rather than as global heights so that ramps, terrain and
+    several storeys all get hypotheses; points with vertical normals closer than
+    ``FLOOR_BIN`` in z are one floor (split bins of one floor are merged afterwards). The mean
+    rather than the cell centre keeps a hypothesis inside a passage narrower than the grid
+    (a centre 0.2 m from its wall would be dropped as inside the map).
+    """
     up = np.abs(prior.normals[:, 2]) > 0.9
-    z = prior.points[up, 2]
-    if z.size == 0:
-        return np.array([float(np.median(prior.points[:, 2]))])
-    edges = np.arange(z.min() - bin_size, z.max() + 2 * bin_size, bin_size)
-    hist, edges = np.histogram(z, edges)
-    peaks = [
-        i
-        for i in range(len(hist))
-        if hist[i] >= min_share * z.size and hist[i] == hist[max(0, i - 3) : i + 4].max()
-    ]
-    return np.array([(edges[i] + edges[i + 1]) / 2 for i in peaks])
+    pts = prior.points[up]
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    key = np.column_stack(
+        [np.floor(pts[:, :2] / grid_step), np.floor(pts[:, 2] / FLOOR_BIN)]
+    ).astype(np.int64)
+    lo = key.min(axis=0)
+    span = key.max(axis=0) - lo + 1
+    code = ((key[:, 0] - lo[0]) * span[1] + (key[:, 1] - lo[1])) * span[2] + (key[:, 2] - lo[2])
+    ucode, inv, count = np.unique(code, return_inverse=True, return_counts=True)
+    mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
+    mean /= count[:, None]
+    keep = count >= FLOOR_MIN_POINTS
+    cell, mean = ucode[keep] // span[2], mean[keep]
+    order = np.lexsort((mean[:, 2], cell))
+    cell, mean = cell[order], mean[order]
+    dup = np.concatenate([[False], (cell[1:] == cell[:-1]) & (np.diff(mean[:, 2]) < 0.5)])
+    return mean[~dup]
 
 
 def _candidates(prior: PriorMap, cfg: InitConfig) -> np.ndarray:
-    """(M, 3) positions above floor points on a grid (one per occupied cell and floor)."""
-    up = np.abs(prior.normals[:, 2]) > 0.9
-    floor_pts = prior.points[up]
-    out = []
-    for h in floor_heights(prior):
-        # only floors: the sensor is above them, so keep surfaces with map points above too
-        near = floor_pts[np.abs(floor_pts[:, 2] - h) < 0.15]
-        if len(near) == 0:
-            continue
-        cells = np.unique(np.floor(near[:, :2] / cfg.grid_step).astype(np.int64), axis=0)
-        xy = (cells + 0.5) * cfg.grid_step
-        out.append(np.column_stack([xy, np.full(len(xy), h + cfg.height)]))
-    return np.vstack(out) if out else np.zeros((0, 3))
-
-
-def _inlier_stats(prior: PriorMap, pts: np.ndarray, T: np.ndarray, tol: float):
-    world = pts @ T[:3, :3].T + T[:3, 3]
-    _, sq = prior.nearest(world)
-    d = np.sqrt(np.maximum(sq, 0))
-    ok = d < tol
-    fitness = float(ok.mean())
-    rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else float("inf")
-    return fitness, rmse
+    """(M, 3) sensor positions ``height`` above every floor cell, not inside the map."""
+    floors = floor_cells(prior, cfg.grid_step)
+    centers = floors + [0.0, 0.0, cfg.height]
+    if len(centers):  # the sensor cannot be inside a wall or an object
+        _, sq = prior.nearest(centers)
+        centers = centers[sq > 0.3**2]
+    return centers
 
 
 class Occupancy:
-    """Voxel occupancy of the map, dilated by one voxel, as sorted int64 keys.
+    """Voxel occupancy of the map, dilated by one voxel: is there map within ~1 voxel of p?
 
-    Pre-scoring tens of thousands of hypotheses needs "is there map near this point" for
-    millions of points, most of them far from any surface for wrong hypotheses, where exact
-    KD-tree search is at its slowest; a dilated voxel lookup answers it with one searchsorted.
+    Pre-scoring tens of thousands of hypotheses asks this for millions of points, most of them
+    far from any surface for wrong hypotheses, where exact KD-tree search is at its slowest.
+    A dense boolean grid over the map's bounding box answers with one gather per point (padded
+    by two empty cells so clipped out-of-box points miss); maps too large for ``max_cells``
+    fall back to sorted int64 keys and one searchsorted.
     """
 
     OFFSET = 1 << 20
 
-    def __init__(self, points: np.ndarray, voxel: float):
+    def __init__(self, points: np.ndarray, voxel: float, max_cells: int = 64_000_000):
         self.voxel = voxel
-        ijk = np.unique(np.floor(points / voxel).astype(np.int64), axis=0)
-        d = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
-        self.keys = np.unique(self._code((ijk[:, None, :] + d[None]).reshape(-1, 3)))
+        ijk = np.floor(points / voxel).astype(np.int64)
+        self.lo = ijk.min(axis=0) - 2
+        self.shape = ijk.max(axis=0) - self.lo + 3
+        self.grid: np.ndarray | None = None
+        self.keys: np.ndarray | None = None
+        if int(np.prod(self.shape)) <= max_cells:
+            g = np.zeros(tuple(self.shape), dtype=bool)
+            g[tuple((ijk - self.lo).T)] = True
+            for axis in range(3):  # 3x3x3 dilation, separable
+                d = g.copy()
+                lo = [slice(None)] * 3
+                hi = [slice(None)] * 3
+                lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+                d[tuple(lo)] |= g[tuple(hi)]
+                d[tuple(hi)] |= g[tuple(lo)]
+                g = d
+            self.grid = g.ravel()
+            self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
+        else:
+            codes = np.unique(self._code(ijk))
+            ijk = (
+                np.column_stack(
+                    [(codes >> 42) & 0x1FFFFF, (codes >> 21) & 0x1FFFFF, codes & 0x1FFFFF]
+                )
+                - self.OFFSET
+            )
+            d = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+            self.keys = np.unique(self._code((ijk[:, None, :] + d[None]).reshape(-1, 3)))
 
     def _code(self, ijk: np.ndarray) -> np.ndarray:
         ijk = ijk + self.OFFSET
         return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
 
     def hits(self, points: np.ndarray) -> np.ndarray:
-        code = self._code(np.floor(points / self.voxel).astype(np.int64))
+        ijk = np.floor(points / self.voxel).astype(np.int64)
+        if self.grid is not None:
+            ijk = np.clip(ijk - self.lo, 0, self.shape - 1)
+            return self.grid[ijk @ self.strides]
+        code = self._code(ijk)
         idx = np.minimum(np.searchsorted(self.keys, code), len(self.keys) - 1)
         return self.keys[idx] == code
+
+
+class _Scan:
+    """The first scan at the resolutions the search uses, computed once."""
+
+    def __init__(self, scan_body: np.ndarray, cfg: InitConfig):
+        self.full = np.ascontiguousarray(scan_body, dtype=np.float64)
+        self.coarse = _downsample(self.full, cfg.coarse_voxel)
+        self.fine = _downsample(self.full, cfg.coarse_voxel / 2.5)
+
+
+class _Verifier:
+    """Refinement and the acceptance measurements, with occupancy pre-filters per gate so the
+    KD-tree is only asked about points that can have a map point within the gate."""
+
+    def __init__(self, prior: PriorMap, cfg: InitConfig, threads: int):
+        self.prior = prior
+        self.cfg = cfg
+        self.threads = threads
+        self._occ: dict[float, Occupancy] = {}
+        self._coarse_map: PriorMap | None = None
+
+    def occupancy(self, tol: float) -> Occupancy:
+        """Occupancy with a hit for every point within ``tol`` of the map (voxel >= tol, one of
+        a few sizes so that the gates share grids)."""
+        voxel = next((v for v in OCCUPANCY_VOXELS if v >= tol), tol)
+        if voxel not in self._occ:
+            self._occ[voxel] = Occupancy(self.prior.points, voxel)
+        return self._occ[voxel]
+
+    def coarse_map(self) -> PriorMap:
+        """The map at the coarse scan's resolution: the wide gates of the first refinement
+        stages search a ball of up to 2 m, which is slow in the full-resolution KD-tree."""
+        if self._coarse_map is None:
+            voxel = self.cfg.coarse_voxel / 2
+            self._coarse_map = PriorMap(self.prior.points, voxel, 10, self.threads)
+        return self._coarse_map
+
+    def _near(self, pts: np.ndarray, T: np.ndarray, tol: float) -> np.ndarray:
+        near = self.occupancy(tol).hits(pts @ T[:3, :3].T + T[:3, 3])
+        return pts[near] if near.sum() >= 20 else pts
+
+    def register(self, pts: np.ndarray, T: np.ndarray, gate: float) -> np.ndarray:
+        """The map factor's Gauss-Newton at one gate; wide gates on the coarse map."""
+        mcfg = MapFactorConfig(max_correspondence=gate, point_kernel=gate / 2, max_iterations=6)
+        prior = self.coarse_map() if gate > 2 * FIT_GATE else self.prior
+        return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate), T)[0]
+
+    def refine(self, scan: _Scan, T: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
+        2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``FIT_GATE``."""
+        for gate, which in REFINE_STAGES:
+            T = self.register(getattr(scan, which), T, gate)
+        return (T, *self.fit(scan.fine, T))
+
+    def fit(self, pts: np.ndarray, T: np.ndarray) -> tuple[float, float]:
+        """Inlier share within ``FIT_GATE`` and their rmse."""
+        world = pts @ T[:3, :3].T + T[:3, 3]
+        near = self.occupancy(FIT_GATE).hits(world)
+        d = np.full(len(pts), np.inf)
+        if near.any():
+            _, sq = self.prior.nearest(world[near])
+            d[near] = np.sqrt(np.maximum(sq, 0))
+        ok = d < FIT_GATE
+        rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else float("inf")
+        return float(ok.mean()), rmse
+
+    def _translation_information(self, scan: _Scan, T: np.ndarray):
+        """Eigen-decomposition of the point-to-plane information on the position (rotation
+        marginalised out), body frame, weakest first; None with too few correspondences."""
+        pts = self._near(scan.fine, T, FIT_GATE)
+        a = MapMatcher(self.prior, MapFactorConfig()).associate(pts, T, FIT_GATE)
+        n_b, _ = MapMatcher.residuals(a, T)
+        if len(n_b) < 6:
+            return None
+        J = np.hstack([np.cross(a.points, n_b), n_b])
+        H = J.T @ J
+        H_tt = H[3:, 3:] - H[3:, :3] @ np.linalg.pinv(H[:3, :3]) @ H[:3, 3:]
+        return np.linalg.eigh(H_tt)
+
+    def weak_directions(self, scan: _Scan, T: np.ndarray) -> list[np.ndarray]:
+        """World directions along which the scan's geometry is weak (information below
+        ``WEAK_RATIO`` of the strongest): a corridor's axis wherever along it T lies."""
+        eig = self._translation_information(scan, T)
+        if eig is None:
+            return [T[:3, i] for i in range(3)]
+        w, U = eig
+        return [T[:3, :3] @ u for lam, u in zip(w, U.T, strict=True) if lam < WEAK_RATIO * w[-1]]
+
+    def free_directions(self, scan: _Scan, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """Directions (body axis letter, world unit vector) along which the scan cannot fix
+        the position.
+
+        The test asks the question directly: shifted by ``PULL_SHIFT`` along each principal
+        direction of the translation information (and against it), does the registration
+        bring the pose back? In a featureless corridor nothing pulls along the corridor and
+        the shifted pose stays; a few metres of end wall or a door frame pull it back. This
+        uses every fine scan point at full range, not the per-frame factor's thinned scan
+        and its count ratio, which flags starts that are in fact determined. It is a local
+        test: a wrong pose can sit in a basin of its own, which is why a weak fit is also
+        searched along its weak directions (``slide``) before it is accepted.
+        """
+        eig = self._translation_information(scan, T)
+        if eig is None:
+            return [(axis, T[:3, i]) for i, axis in enumerate("xyz")]
+        free = []
+        for u in eig[1].T:
+            d = T[:3, :3] @ u
+            for sign in (1.0, -1.0):
+                T_s = T.copy()
+                T_s[:3, 3] += sign * PULL_SHIFT * d
+                for gate in (0.8, FIT_GATE):
+                    T_s = self.register(scan.fine, T_s, gate)
+                if abs(float((T_s[:3, 3] - T[:3, 3]) @ d)) > PULL_BACK:
+                    free.append(("xyz"[int(np.argmax(np.abs(u)))], d))
+                    break
+        return free
+
+    def unpulled_axes(self, scan: _Scan, T: np.ndarray) -> str:
+        """Body axes (x, y, z) along which the scan cannot fix the position."""
+        return "".join(sorted({axis for axis, _ in self.free_directions(scan, T)}))
+
+    def slide(self, scan: _Scan, T: np.ndarray, d: np.ndarray) -> list:
+        """Refined poses along the free world direction ``d`` of a degenerate fit.
+
+        Where the scan fits anywhere along a corridor, the few points that tell the places
+        apart (an end wall 20 m behind, a door) are too far for the probe and rarely decide
+        which of many equal hypotheses gets refined; a 1-D scan of the whole map along ``d``
+        with every fine point finds the offsets where they fit, and those are refined.
+        """
+        lo, hi = self.prior.points.min(axis=0), self.prior.points.max(axis=0)
+        extent = float(np.linalg.norm(hi - lo))
+        offsets = np.arange(-extent, extent, SLIDE_STEP)
+        pos = T[:3, 3] + offsets[:, None] * d
+        offsets = offsets[np.all((pos >= lo) & (pos <= hi), axis=1)]
+        world = scan.fine @ T[:3, :3].T + T[:3, 3]
+        occ = self.occupancy(self.cfg.probe_tolerance / 2)
+        chunk = max(1, 1_000_000 // max(len(world), 1))
+        scores = np.concatenate(
+            [
+                occ.hits((world[None] + offsets[i : i + chunk, None, None] * d).reshape(-1, 3))
+                .reshape(-1, len(world))
+                .mean(axis=1)
+                for i in range(0, len(offsets), chunk)
+            ]
+        )
+        picks: list[int] = []
+        for i in np.argsort(scores)[::-1]:
+            if all(abs(offsets[i] - offsets[j]) > 1.0 for j in picks):
+                picks.append(int(i))
+            if len(picks) == SLIDE_REFINED:
+                break
+        out = []
+        for i in picks:
+            T_s = T.copy()
+            T_s[:3, 3] += offsets[i] * d
+            out.append(self.refine(scan, T_s))
+        return out
 
 
 def refine(
@@ -128,23 +331,9 @@ def refine(
     T: np.ndarray,
     cfg: InitConfig,
     threads: int,
-    occ: Occupancy | None = None,
 ):
-    """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
-    2.0 -> 0.25 m); returns (T, fitness, rmse) measured at 0.3 m."""
-    from paloc.engine.config import MapFactorConfig
-    from paloc.engine.map_factor import MapMatcher
-
-    coarse = _downsample(scan_body, cfg.coarse_voxel)
-    fine = _downsample(scan_body, cfg.coarse_voxel / 2.5)
-    for pts, dist in ((coarse, 2.0), (coarse, 0.8), (fine, 0.3)):
-        mcfg = MapFactorConfig(max_correspondence=dist, point_kernel=dist / 2, max_iterations=6)
-        if occ is not None:  # points nowhere near the map cannot match; skip their search
-            near = occ.hits(pts @ T[:3, :3].T + T[:3, 3])
-            pts = pts[near] if near.sum() >= 20 else pts
-        T = MapMatcher(prior, mcfg, threads).register(pts, T)[0]
-    fitness, rmse = _inlier_stats(prior, fine, T, 0.3)
-    return T, fitness, rmse
+    """Coarse-to-fine refinement of one pose; returns (T, fitness, rmse)."""
+    return _Verifier(prior, cfg, threads).refine(_Scan(scan_body, cfg), np.asarray(T, float))
 
 
 def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -152,15 +341,23 @@ def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     return np.asarray(cloud.points())[:, :3]
 
 
-def degenerate_axes(prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, map_cfg) -> str:
-    """Translation axes along which this scan cannot fix the pose in the map (map factor test)."""
-    from paloc.engine.map_factor import MapMatcher
-
-    m = MapMatcher(prior, map_cfg).match(scan_body, T)
-    if m.mode != "partial" or m.free_directions is None:
-        return ""
-    free_trans = np.abs(m.free_directions[3:]).max(axis=1) > 0.5
-    return "".join(a for a, f in zip("xyz", free_trans, strict=True) if f)
+def _probe(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig) -> np.ndarray:
+    """Probe points: near ones first (a yaw or position off by half a grid step moves them
+    least), and not the floor below the sensor (it fits every hypothesis on a floor alike)."""
+    levelled_z = coarse @ R0[2]
+    rng_ = np.linalg.norm(coarse, axis=1)
+    for mask in (
+        (rng_ < cfg.probe_range) & (levelled_z > -GROUND_BELOW),
+        levelled_z > -GROUND_BELOW,
+        rng_ < cfg.probe_range,
+    ):
+        if mask.sum() >= 32:
+            pool = coarse[mask]
+            break
+    else:
+        pool = coarse
+    rng = np.random.default_rng(0)
+    return pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
 
 
 def _prescore(
@@ -181,6 +378,14 @@ def _prescore(
     return out
 
 
+def degenerate_axes(
+    prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, cfg: InitConfig | None = None
+) -> str:
+    """Translation axes along which this scan cannot fix the pose in the map."""
+    cfg = cfg or InitConfig()
+    return _Verifier(prior, cfg, prior.threads).unpulled_axes(_Scan(scan_body, cfg), T)
+
+
 def initialise(
     prior: PriorMap,
     scan_body: np.ndarray,
@@ -192,41 +397,33 @@ def initialise(
 ) -> InitResult:
     """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
     (a featureless corridor: any position along it fits equally) and ambiguous ones (two
-    distinct poses fit equally well), instead of returning an arbitrary one."""
-    if map_cfg is None:
-        from paloc.engine.config import MapFactorConfig
+    distinct poses fit equally well), instead of returning an arbitrary one.
 
-        map_cfg = MapFactorConfig()
+    ``map_cfg`` is accepted for compatibility; the verification has its own resolutions.
+    """
+    ver = _Verifier(prior, cfg, threads)
+    scan = _Scan(scan_body, cfg)
     if given is not None:
-        T, fit, rmse = refine(prior, scan_body, np.asarray(given, float), cfg, threads)
+        T, fit, rmse = ver.refine(scan, np.asarray(given, float))
         if fit < cfg.min_fitness or rmse > cfg.max_rmse:
             raise InitialisationError(
                 f"initial pose: the given pose does not fit the map after refinement "
                 f"(inlier share {fit:.2f} < {cfg.min_fitness} "
                 f"or rmse {rmse:.3f} m > {cfg.max_rmse})"
             )
-        axes = degenerate_axes(prior, scan_body, T, map_cfg)
-        return InitResult(T, "given", fit, rmse, 1, 1, None, axes)
+        return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
     R0 = level_rotation(acc_body)
     centers = _candidates(prior, cfg)
-    if len(centers):  # the sensor cannot be inside a wall or an object
-        _, sq = prior.nearest(centers)
-        centers = centers[np.asarray(sq) > 0.3**2]
     if len(centers) == 0:
         raise InitialisationError("initial pose: the map has no floor-like surface to search over")
     yaws = np.arange(cfg.yaw_steps) * 2 * np.pi / cfg.yaw_steps
     Rs = np.stack([Rotation.from_euler("Z", y).as_matrix() @ R0 for y in yaws])
-    coarse = _downsample(scan_body, cfg.coarse_voxel)
-    rng = np.random.default_rng(0)
-    # near points first: a yaw or position off by half a grid step moves them least
-    near = coarse[np.linalg.norm(coarse, axis=1) < cfg.probe_range]
-    pool = near if len(near) >= 32 else coarse
-    probe = pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
-    # stage A: a quarter of the probe on every (centre, yaw); stage B: all of it on the best 5 %
+    probe = _probe(scan.coarse, R0, cfg)
+    # stage A: a quarter of the probe on every (centre, yaw); stage B: all of it on the best 10 %
     cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
     cand = cand.reshape(-1, 2)
-    occ = Occupancy(prior.points, cfg.probe_tolerance / 2)
+    occ = ver.occupancy(cfg.probe_tolerance / 2)
     score_a = _prescore(occ, centers, Rs, probe[: max(16, len(probe) // 4)], cand)
     keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
     score_b = _prescore(occ, centers, Rs, probe, keep)
@@ -237,8 +434,10 @@ def initialise(
         T = np.eye(4)
         T[:3, :3] = Rs[yi]
         T[:3, 3] = centers[ci]
-        results.append(refine(prior, scan_body, T, cfg, threads, occ))
+        results.append(ver.refine(scan, T))
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
+    if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
+        results = _search_along_weak_directions(ver, scan, results)
     T, fit, rmse = results[0]
     runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -252,13 +451,44 @@ def initialise(
             f"initial pose: ambiguous, two distinct poses fit the map equally (inlier share "
             f"{fit:.3f} and {runner:.3f}); give --initial-pose"
         )
-    axes = degenerate_axes(prior, scan_body, T, map_cfg)
+    axes = ver.unpulled_axes(scan, T)
     if axes:
         raise InitialisationError(
             f"initial pose: the first scan cannot fix the position along {axes} (degenerate "
             "place, e.g. a featureless corridor); give --initial-pose"
         )
-    return InitResult(T, "automatic", fit, rmse, int(n_tried), len(order), runner)
+    return InitResult(T, "automatic", fit, rmse, int(n_tried), len(results), runner)
+
+
+def _yaw_between(A: np.ndarray, B: np.ndarray) -> float:
+    """Absolute yaw difference of two poses, rad."""
+    d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
+    return float(abs(np.angle(np.exp(1j * d))))
+
+
+def _search_along_weak_directions(ver: _Verifier, scan: _Scan, results: list) -> list:
+    """The best fit is weak along some direction (a corridor): slide each distinct-yaw good
+    fit along its weak directions and return all refined poses, best first. Where the scan
+    fits anywhere along the line, the hypotheses the pre-score picked are arbitrary points
+    of it; the slide finds the place where the few distinguishing points fit too, or many
+    equal places (refused as ambiguous or degenerate). Both yaws of a symmetric corridor are
+    slid, so a mirror place that fits as well still trips the ambiguity test."""
+    best_fit = results[0][1]
+    seeds: list[np.ndarray] = []
+    for T, fit, _ in results:
+        yaw = np.arctan2(T[1, 0], T[0, 0])
+        if fit < best_fit - SLIDE_FIT_MARGIN:
+            break
+        if all(
+            abs(np.angle(np.exp(1j * (yaw - np.arctan2(S[1, 0], S[0, 0]))))) > 0.2 for S in seeds
+        ):
+            seeds.append(T)
+    out = list(results)
+    for T in seeds:
+        for d in ver.weak_directions(scan, T):
+            out += ver.slide(scan, T, d)
+    out.sort(key=lambda r: (r[1], -r[2]), reverse=True)
+    return out
 
 
 def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.ndarray | None:
