@@ -1,0 +1,114 @@
+"""Automatic initialisation on synthetic maps: the searches and tests that decide a start.
+
+A corridor start whose only along-axis structure is an end wall beyond the probe range is found
+(the slide along the weak direction, and the pull test instead of the per-frame count ratio);
+without that wall the same start is refused. Floors are found per cell (two storeys, a narrow
+passage), and the occupancy pre-filter never misses a point within its tolerance.
+"""
+
+import numpy as np
+import pytest
+
+from paloc.engine.config import InitConfig, MapFactorConfig
+from paloc.engine.initialization import (
+    InitialisationError,
+    Occupancy,
+    degenerate_axes,
+    floor_cells,
+    initialise,
+)
+from paloc.engine.map_factor import MapMatcher, PriorMap
+
+
+def _plane(rng, origin, u, v, nu, nv, step=0.1):
+    a = rng.uniform(0, nu, size=int(nu * nv / step**2))
+    b = rng.uniform(0, nv, size=a.size)
+    return np.asarray(origin) + a[:, None] * np.asarray(u) + b[:, None] * np.asarray(v)
+
+
+def _corridor(rng, end_wall: bool, length=60.0, width=3.0, height=3.0):
+    x0 = -length / 2
+    parts = [
+        _plane(rng, [x0, -width / 2, 0], [1, 0, 0], [0, 1, 0], length, width),
+        _plane(rng, [x0, -width / 2, height], [1, 0, 0], [0, 1, 0], length, width),
+        _plane(rng, [x0, -width / 2, 0], [1, 0, 0], [0, 0, 1], length, height),
+        _plane(rng, [x0, width / 2, 0], [1, 0, 0], [0, 0, 1], length, height),
+    ]
+    if end_wall:
+        parts.append(_plane(rng, [-x0, -width / 2, 0], [0, 1, 0], [0, 0, 1], width, height))
+    return np.vstack(parts)
+
+
+def _scan_from(map_pts, rng, T_true, radius, noise=0.01):
+    near = map_pts[np.linalg.norm(map_pts - T_true[:3, 3], axis=1) < radius]
+    near = near[rng.choice(len(near), size=min(len(near), 20000), replace=False)]
+    body = (near - T_true[:3, 3]) @ T_true[:3, :3]
+    return body + rng.normal(scale=noise, size=body.shape)
+
+
+def _pose(x=0.0, y=0.0, z=1.5, yaw=0.0):
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+UP = np.array([0.0, 0.0, 9.81])
+
+
+def test_corridor_start_fixed_only_by_a_far_end_wall_is_found():
+    """The end wall is 18 m ahead (beyond the 15 m probe range) and ~1 % of the scan: the
+    per-frame count ratio flags x, the search must still find the start, not a slid one."""
+    rng = np.random.default_rng(3)
+    pts = _corridor(rng, end_wall=True)
+    prior = PriorMap(pts, voxel=0.1)
+    T_true = _pose(x=12.0, y=0.3, yaw=0.4)
+    scan = _scan_from(pts, rng, T_true, radius=25.0)
+    m = MapMatcher(prior, MapFactorConfig(scan_voxel=0.25)).match(scan, T_true)
+    assert "x" in "".join(m.degeneracy.axis_flags) or m.mode == "partial"
+    res = initialise(prior, scan, InitConfig(), UP)
+    assert np.linalg.norm(res.T[:3, 3] - T_true[:3, 3]) < 0.05
+    assert res.degenerate_axes == ""
+
+
+def test_same_start_without_the_end_wall_is_refused():
+    rng = np.random.default_rng(3)
+    pts = _corridor(rng, end_wall=False)
+    prior = PriorMap(pts, voxel=0.1)
+    T_true = _pose(x=12.0, y=0.3, yaw=0.4)
+    with pytest.raises(InitialisationError, match="ambiguous|cannot fix"):
+        initialise(prior, _scan_from(pts, rng, T_true, radius=25.0), InitConfig(), UP)
+
+
+def test_degenerate_axes_of_a_given_pose_in_the_corridor():
+    """The pull test: shifted along the corridor nothing pulls the pose back; across it does."""
+    rng = np.random.default_rng(4)
+    pts = _corridor(rng, end_wall=False)
+    prior = PriorMap(pts, voxel=0.1)
+    T = _pose(x=0.0, y=0.2)
+    assert degenerate_axes(prior, _scan_from(pts, rng, T, radius=12.0), T) == "x"
+
+
+def test_floors_per_cell_cover_two_storeys_and_a_narrow_passage():
+    rng = np.random.default_rng(5)
+    ground = _plane(rng, [0, 0, 0], [1, 0, 0], [0, 1, 0], 10, 10)
+    upper = _plane(rng, [0, 0, 3.0], [1, 0, 0], [0, 1, 0], 10, 4)  # second storey over y < 4
+    passage = _plane(rng, [20, 0.3, 0.5], [1, 0, 0], [0, 1, 0], 6, 1.2)  # 1.2 m wide, raised
+    prior = PriorMap(np.vstack([ground, upper, passage]), voxel=0.1)
+    floors = floor_cells(prior, 2.0)
+    in_room = floors[(floors[:, 0] < 10) & (floors[:, 1] < 4)]
+    assert set(np.round(in_room[:, 2]).astype(int)) == {0, 3}
+    in_passage = floors[floors[:, 0] > 19]
+    assert len(in_passage) >= 3
+    assert np.all(np.abs(in_passage[:, 1] - 0.9) < 0.35) and np.allclose(in_passage[:, 2], 0.5)
+
+
+def test_occupancy_never_misses_a_point_within_its_voxel():
+    rng = np.random.default_rng(6)
+    pts = rng.uniform(-20, 20, (5000, 3))
+    dense, keys = Occupancy(pts, 0.5), Occupancy(pts, 0.5, max_cells=10)
+    assert dense.grid is not None and keys.keys is not None
+    q = pts[rng.integers(0, len(pts), 20000)] + rng.uniform(-0.49, 0.49, (20000, 3))
+    assert dense.hits(q).all() and keys.hits(q).all()
+    far = rng.uniform(-60, 60, (20000, 3))
+    assert np.array_equal(dense.hits(far), keys.hits(far))
