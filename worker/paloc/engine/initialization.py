@@ -37,6 +37,8 @@ SLIDE_STEP = 0.5  # m: offsets of the 1-D search along a degenerate fit's free d
 SLIDE_REFINED = 6  # best offsets (1 m apart) refined per slide
 SLIDE_FIT_MARGIN = 0.05  # fits this close to the best seed a slide, one per distinct yaw
 WEAK_RATIO = 0.1  # position information below this share of the strongest: a weak direction
+PRUNE_TOL = (2.0, 1.0)  # m: tolerance of the fitness bound before refinement stages 2 and 3
+PRUNE_SLACK = 0.05  # the bound must be this far below the best fit (minus the ambiguity margin)
 
 
 class InitialisationError(PalocError):
@@ -211,12 +213,27 @@ class _Verifier:
         """The map factor's Gauss-Newton at one gate; wide gates on the coarse map."""
         mcfg = MapFactorConfig(max_correspondence=gate, point_kernel=gate / 2, max_iterations=6)
         prior = self.coarse_map() if gate > 2 * FIT_GATE else self.prior
-        return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate), T)[0]
+        # points beyond about half the gate rarely pull and are the slow KD-tree queries
+        return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate / 2), T)[0]
 
-    def refine(self, scan: _Scan, T: np.ndarray) -> tuple[np.ndarray, float, float]:
+    def refine(
+        self, scan: _Scan, T: np.ndarray, skip_below: float = 0.0
+    ) -> tuple[np.ndarray, float, float]:
         """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
-        2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``FIT_GATE``."""
-        for gate, which in REFINE_STAGES:
+        2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``FIT_GATE``.
+
+        Before each later stage, the share of fine points within ``PRUNE_TOL`` of the map
+        bounds the fitness the remaining stages can reach (they move the pose by less than
+        that tolerance minus the fit gate); below ``skip_below`` (a better hypothesis is
+        known) the rest is skipped and the bound is returned as the fitness with an infinite
+        rmse.
+        """
+        for stage, (gate, which) in enumerate(REFINE_STAGES):
+            if stage > 0 and skip_below > 0:
+                world = scan.fine @ T[:3, :3].T + T[:3, 3]
+                bound = float(self.occupancy(PRUNE_TOL[stage - 1]).hits(world).mean())
+                if bound < skip_below:
+                    return T, bound, float("inf")
             T = self.register(getattr(scan, which), T, gate)
         return (T, *self.fit(scan.fine, T))
 
@@ -258,20 +275,24 @@ class _Verifier:
         """Directions (body axis letter, world unit vector) along which the scan cannot fix
         the position.
 
-        The test asks the question directly: shifted by ``PULL_SHIFT`` along each principal
-        direction of the translation information (and against it), does the registration
-        bring the pose back? In a featureless corridor nothing pulls along the corridor and
-        the shifted pose stays; a few metres of end wall or a door frame pull it back. This
-        uses every fine scan point at full range, not the per-frame factor's thinned scan
-        and its count ratio, which flags starts that are in fact determined. It is a local
+        The test asks the question directly: shifted by ``PULL_SHIFT`` along the weakest
+        principal direction of the translation information and any other weak one (and
+        against it), does the registration bring the pose back? In a featureless corridor
+        nothing pulls along the corridor and the shifted pose stays; a few metres of end wall
+        or a door frame pull it back. This uses every fine scan point at full range, not the
+        per-frame factor's thinned scan and its count ratio, which flags starts that are in
+        fact determined. It is a local
         test: a wrong pose can sit in a basin of its own, which is why a weak fit is also
         searched along its weak directions (``slide``) before it is accepted.
         """
         eig = self._translation_information(scan, T)
         if eig is None:
             return [(axis, T[:3, i]) for i, axis in enumerate("xyz")]
+        w, U = eig
         free = []
-        for u in eig[1].T:
+        for lam, u in zip(w, U.T, strict=True):
+            if lam >= WEAK_RATIO * w[-1] and lam > w[0]:
+                continue  # well above the weakest: the scan's own planes pull it back
             d = T[:3, :3] @ u
             for sign in (1.0, -1.0):
                 T_s = T.copy()
@@ -287,7 +308,7 @@ class _Verifier:
         """Body axes (x, y, z) along which the scan cannot fix the position."""
         return "".join(sorted({axis for axis, _ in self.free_directions(scan, T)}))
 
-    def slide(self, scan: _Scan, T: np.ndarray, d: np.ndarray) -> list:
+    def slide(self, scan: _Scan, T: np.ndarray, d: np.ndarray, skip_below: float = 0.0) -> list:
         """Refined poses along the free world direction ``d`` of a degenerate fit.
 
         Where the scan fits anywhere along a corridor, the few points that tell the places
@@ -321,7 +342,7 @@ class _Verifier:
         for i in picks:
             T_s = T.copy()
             T_s[:3, 3] += offsets[i] * d
-            out.append(self.refine(scan, T_s))
+            out.append(self.refine(scan, T_s, skip_below))
         return out
 
 
@@ -429,15 +450,15 @@ def initialise(
     score_b = _prescore(occ, centers, Rs, probe, keep)
     order = keep[np.argsort(score_b)[::-1][: cfg.max_hypotheses_refined]]
     n_tried = len(cand)
-    results = []
+    results: list = []
     for ci, yi in order:
         T = np.eye(4)
         T[:3, :3] = Rs[yi]
         T[:3, 3] = centers[ci]
-        results.append(ver.refine(scan, T))
+        results.append(ver.refine(scan, T, _skip_below(results, cfg)))
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
-        results = _search_along_weak_directions(ver, scan, results)
+        results = _search_along_weak_directions(ver, scan, results, cfg)
     T, fit, rmse = results[0]
     runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -466,7 +487,16 @@ def _yaw_between(A: np.ndarray, B: np.ndarray) -> float:
     return float(abs(np.angle(np.exp(1j * d))))
 
 
-def _search_along_weak_directions(ver: _Verifier, scan: _Scan, results: list) -> list:
+def _skip_below(results: list, cfg: InitConfig) -> float:
+    """Fitness a hypothesis must be able to reach to matter: neither the best nor a runner-up
+    close enough to make the start ambiguous."""
+    best = max((r[1] for r in results if np.isfinite(r[2])), default=0.0)
+    return max(best - cfg.ambiguity_margin - PRUNE_SLACK, 0.0)
+
+
+def _search_along_weak_directions(
+    ver: _Verifier, scan: _Scan, results: list, cfg: InitConfig
+) -> list:
     """The best fit is weak along some direction (a corridor): slide each distinct-yaw good
     fit along its weak directions and return all refined poses, best first. Where the scan
     fits anywhere along the line, the hypotheses the pre-score picked are arbitrary points
@@ -486,7 +516,7 @@ def _search_along_weak_directions(ver: _Verifier, scan: _Scan, results: list) ->
     out = list(results)
     for T in seeds:
         for d in ver.weak_directions(scan, T):
-            out += ver.slide(scan, T, d)
+            out += ver.slide(scan, T, d, _skip_below(out, cfg))
     out.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     return out
 
