@@ -48,10 +48,15 @@ class PriorMap:
         return int(self.points.shape[0])
 
     def nearest(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        idx, sq = self.tree.batch_nearest_neighbor_search(
-            np.ascontiguousarray(query, dtype=np.float64), num_threads=self.threads
+        """Index (-1: none) and squared distance of the nearest map point of each query.
+
+        ``batch_knn_search`` with k = 1 returns numpy arrays; ``batch_nearest_neighbor_search``
+        returns Python lists whose conversion cost ~1.3 ms per 3000 points, per iteration.
+        """
+        idx, sq = self.tree.batch_knn_search(
+            np.ascontiguousarray(query, dtype=np.float64), 1, num_threads=self.threads
         )
-        return np.asarray(idx, dtype=np.int64), np.asarray(sq)
+        return idx[:, 0].astype(np.int64), sq[:, 0]
 
 
 @dataclass
