@@ -41,20 +41,20 @@ def test_detect_ignores_odometry_along_free_directions():
     assert detect(ZuptConfig(), _imu(rng), slide, free).stationary
 
 
-def test_stop_tracker_drops_isolated_still_frames():
-    tracker = StopTracker(3)
-    flags = [0, 1, 0, 1, 1, 0, 1, 0]
-    released = [tracker.push(k, _still(bool(f))) for k, f in enumerate(flags)]
-    assert all(r == [] for r in released)
+def _released(tracker: StopTracker, flags: list[int]) -> list[list[int]]:
+    return [[k for k, _ in tracker.push(k, _still(bool(f)))] for k, f in enumerate(flags)]
 
 
-def test_stop_tracker_releases_the_whole_stop_once_long_enough():
-    tracker = StopTracker(3)
-    out = [[k for k, _ in tracker.push(k, _still(f))] for k, f in enumerate([0, 1, 1, 1, 1, 0, 1])]
-    assert out == [[], [], [], [1, 2, 3], [4], [], []]
+def test_stop_tracker_drops_runs_shorter_than_both_margins():
+    assert all(r == [] for r in _released(StopTracker(2), [0, 1, 0, 1, 1, 1, 1, 0, 1, 0]))
 
 
-def test_stop_tracker_with_one_frame_is_the_raw_detector():
-    tracker = StopTracker(1)
-    out = [[k for k, _ in tracker.push(k, _still(f))] for k, f in enumerate([1, 0, 1])]
-    assert out == [[0], [], [2]]
+def test_stop_tracker_trims_both_ends_of_a_stop():
+    out = _released(StopTracker(2), [0, 1, 1, 1, 1, 1, 1, 1, 0, 1])
+    # run 1..7: frames 1-2 (approach) and 6-7 (start of the motion) get no factor; frame k is
+    # released when frame k + 2 is still
+    assert out == [[], [], [], [], [], [3], [4], [5], [], []]
+
+
+def test_stop_tracker_without_margin_is_the_raw_detector():
+    assert _released(StopTracker(0), [1, 0, 1]) == [[0], [], [2]]

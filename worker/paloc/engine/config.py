@@ -50,6 +50,7 @@ class OdometryConfig(_Strict):
     sigma_trans: float = 0.01  # m per frame
     sigma_degenerate: float = 0.3  # per frame, along directions the scan cannot constrain
     lambda_ref: float = 0.05  # normalised eigenvalue below which the sigmas grow as 1/sqrt
+    imu_prediction_after: int = 10  # frames; then the next pose is predicted by the IMU
 
 
 class MapFactorConfig(_Strict):
@@ -81,7 +82,7 @@ class ZuptConfig(_Strict):
     gyr_mean: float = 0.02
     odom_trans: float = 0.005  # m per frame from the front end
     odom_rot: float = 0.003  # rad per frame
-    min_frames: int = 3  # consecutive still frames before a stop is declared (then all get ZV/NM)
+    margin_frames: int = 3  # frames trimmed at both ends of a still run (slow starts/stops)
     sigma_vel: float = 0.001  # m/s, ZV
     sigma_nm_rot: float = 1e-4  # rad, NM
     sigma_nm_trans: float = 1e-3  # m, NM

@@ -181,6 +181,10 @@ class PalocGraph:
                     X(k - 1), X(k), gtsam.Pose3(), _diag(zc.sigma_nm_rot, zc.sigma_nm_trans)
                 ),
             )
+        if zc.gravity and acc_mean is not None and self.use_imu:
+            # NG wants the direction of gravity; the raw mean also holds the accelerometer bias
+            # (10 mg tilts it by 10 mrad), which the IMU factor is estimating anyway
+            acc_mean = self.bias(k).correctAccelerometer(np.asarray(acc_mean, float))
         if zc.gravity and acc_mean is not None and np.linalg.norm(acc_mean) > 1.0:
             if not self.has_gravity:
                 self._insert(G(0), np.array([0.0, 0.0, -1.0]))

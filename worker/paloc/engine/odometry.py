@@ -14,6 +14,7 @@ import numpy as np
 
 from paloc.engine.config import OdometryConfig
 from paloc.engine.deskew import deskew, rotation_between, sweep_motion
+from paloc.engine.imu_motion import ImuMotion
 from paloc.io.types import ImuData, Scan
 
 
@@ -67,6 +68,7 @@ class KissOdometry:
         self.min_range, self.max_range = min_range, max_range
         self.max_points = max_points
         self.velocity_hint: np.ndarray | None = None
+        self.imu_state: tuple | None = None
         self.last_pose = np.eye(4)
         self.last_delta = np.eye(4)
         self.last_stamp: float | None = None
@@ -87,6 +89,26 @@ class KissOdometry:
         keeps the front end's own velocity: feeding the back end's in would make the odometry
         echo the back end's estimate along exactly the axis nothing else observes."""
         self.velocity_hint = None if v_body is None else np.asarray(v_body, dtype=float)
+
+    def set_imu_state(
+        self,
+        stamp: float,
+        velocity_body: np.ndarray,
+        gravity_body: np.ndarray,
+        acc_bias: np.ndarray,
+        gyr_bias: np.ndarray,
+    ) -> None:
+        """The back end's state at ``stamp``: the next sweep is deskewed by propagating it
+        through the IMU samples (``imu_motion.py``) instead of a constant velocity."""
+        self.imu_state = (stamp, velocity_body, gravity_body, acc_bias, gyr_bias)
+
+    def _imu_motion(self, stamp: float, t_end: float) -> ImuMotion | None:
+        if self.imu_state is None or not self.cfg.deskew:
+            return None
+        t0, v, g, ba, bg = self.imu_state
+        if not (t0 <= stamp and t_end - t0 < 1.0 and ImuMotion.covers(self.imu, t0, t_end)):
+            return None
+        return ImuMotion(self.imu, t0, t_end, v, g, ba, bg)
 
     def prediction(self, stamp: float) -> np.ndarray:
         """Relative motion from the last registered instant to ``stamp``: constant velocity,
@@ -118,13 +140,21 @@ class KissOdometry:
             keep = keep[np.linspace(0, len(keep) - 1, self.max_points).astype(np.int64)]
         pts, times = raw[keep].astype(np.float64), scan.times[keep]
         v, w = self._velocities(for_deskew=True)
-        if self.cfg.deskew:
+        t_max = float(times.max()) if len(times) else 0.0
+        motion = self._imu_motion(scan.stamp, scan.stamp + t_max)
+        if motion is not None:
+            lidar_body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
+            body = motion.deskew(lidar_body, times, scan.stamp)
+        elif self.cfg.deskew:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
         else:
             body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
         # register the scan referred to mid-sweep (see deskew.py), report the start pose
-        t_mid = 0.5 * float(times.max()) if self.cfg.deskew and len(times) else 0.0
-        M = sweep_motion(scan.stamp, t_mid, v, w, self.imu)
+        t_mid = 0.5 * t_max if self.cfg.deskew else 0.0
+        if motion is not None:
+            M = motion.between(scan.stamp, scan.stamp + t_mid)
+        else:
+            M = sweep_motion(scan.stamp, t_mid, v, w, self.imu)
         M_inv = np.linalg.inv(M)
         body_mid = body @ M_inv[:3, :3].T + M_inv[:3, 3]
         vs = self.kcfg.mapping.voxel_size
@@ -183,6 +213,9 @@ class ExternalOdometry:
 
     def set_velocity(self, v_body: np.ndarray | None) -> None:
         """The recorded odometry is final; nothing to feed back."""
+
+    def set_imu_state(self, *state) -> None:
+        """The recorded clouds are already deskewed."""
 
     def frames(self, reader=None, start: float | None = None, stop: float | None = None):
         """(cloud, step) for each registered cloud with an odometry message within max_gap."""

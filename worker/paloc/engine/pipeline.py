@@ -169,7 +169,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     matcher = MapMatcher(prior, cfg.map_factor, threads)
     graph = PalocGraph(cfg, use_imu=use_imu)
     pim_params = preintegration_params(cfg.imu) if use_imu else None
-    stops = StopTracker(cfg.zupt.min_frames)
+    stops = StopTracker(cfg.zupt.margin_frames)
     rows_by_frame: dict[int, dict] = {}
 
     stamps: list[float] = []
@@ -223,7 +223,10 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         else:
             delta = np.linalg.inv(odo_poses[-1]) @ step.T
             T_prev = graph.pose(k)
-            T_guess = T_prev @ delta
+            pim = None
+            if use_imu:
+                pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
+            T_guess = _predict(graph, k, T_prev @ delta, pim, cfg.odometry.imu_prediction_after)
         t_map = time.perf_counter()
         m = matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
         ms_map = _ms(t_map)
@@ -231,9 +234,6 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         if stamps:  # not the first frame
             dt = max(scan.stamp - stamps[-1], 1e-3)
             v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
-            pim = None
-            if use_imu:
-                pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
             free = m.free_directions if m is not None else None
             extra = None
             if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
@@ -263,6 +263,16 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         graph.update()
         ms_graph = _ms(t_graph)
         odo.set_velocity(_body_velocity(graph, k, use_imu, stamps, scan.stamp))
+        if use_imu:
+            R_k = graph.pose(k)[:3, :3]
+            b = graph.bias(k)
+            odo.set_imu_state(
+                scan.stamp,
+                R_k.T @ graph.velocity(k),
+                R_k.T @ np.array([0.0, 0.0, -cfg.imu.gravity]),
+                b.accelerometer(),
+                b.gyroscope(),
+            )
         row.update(
             frame=k,
             ms_deskew_odom=round(ms_odom, 2),
@@ -348,6 +358,23 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         timing=timing,
     )
     return RunResult(Path(writer.dir), frames, stamps_a, poses, odo_map, diag, run_info, warnings)
+
+
+def _predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
+    """Pose of the next frame: the IMU prediction from state k once the velocity is settled.
+
+    The odometry increment slides along directions the scan cannot observe (a corridor axis),
+    up to a whole frame of motion; the map factor then starts its registration, and keeps its
+    prediction along those directions, that far off. The preintegrated IMU is independent of
+    the scan geometry. The first ``after`` frames use the odometry: the velocity state still
+    carries its prior there.
+    """
+    if pim is None or k < after:
+        return T_odom
+    import gtsam
+
+    state = gtsam.NavState(gtsam.Pose3(graph.pose(k)), graph.velocity(k))
+    return pim.predict(state, graph.bias(k)).pose().matrix()
 
 
 def _body_velocity(graph, k: int, use_imu: bool, stamps: list[float], stamp: float):

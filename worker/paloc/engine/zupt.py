@@ -55,31 +55,28 @@ def detect(
 
 
 class StopTracker:
-    """Declares a stop only after ``min_frames`` consecutive still frames.
+    """Zero-velocity factors only for the interior of a still run: ``margin`` frames are
+    trimmed at both ends.
 
-    A single frame can look still at the very start of a motion (the IMU is quiet while the
-    acceleration ramps up, the odometry moved less than its jitter); a zero-velocity factor
-    there pins a moving state with a 1 mm/s sigma, the attitude and bias absorb the
-    contradiction, and the IMU chain then drifts away from the map. Requiring a short run of
-    still frames removes those isolated detections; the frames of the run are released together
-    once it is long enough, so a real stop loses no factor.
+    The IMU cannot tell a slow, smooth start or stop from standing still: a horizontal
+    acceleration changes |a| only to second order (0.8 m/s^2 moves it by 0.04 m/s^2), and the
+    odometry moves less than its own jitter. Runs detected as still therefore spill 1-3 frames
+    into the motion on both sides (at 5-13 cm/s in the simulated stops). A 1 mm/s zero-velocity
+    factor there pins a moving state; the IMU chain then carries that velocity error through
+    the next stretch the map cannot observe (a corridor: 15 cm). Trimming also drops isolated
+    detections (a run shorter than 2 margin + 1 frames gets no factor), and since a frame is
+    released only once ``margin`` still frames follow it, the end of a stop is never in doubt.
     """
 
-    def __init__(self, min_frames: int):
-        self.min_frames = max(int(min_frames), 1)
-        self.pending: list[tuple[int, ZuptDecision]] = []
-        self.active = False
+    def __init__(self, margin: int):
+        self.margin = max(int(margin), 0)
+        self.run: list[tuple[int, ZuptDecision]] = []
 
     def push(self, k: int, decision: ZuptDecision) -> list[tuple[int, ZuptDecision]]:
-        """Frames (index, decision) that get ZV/NM/NG now."""
+        """Frames (index, decision) that get ZV/NM/NG now (at most one per call)."""
         if not decision.stationary:
-            self.pending.clear()
-            self.active = False
+            self.run.clear()
             return []
-        if self.active:
-            return [(k, decision)]
-        self.pending.append((k, decision))
-        if len(self.pending) < self.min_frames:
-            return []
-        released, self.pending, self.active = self.pending, [], True
-        return released
+        self.run.append((k, decision))
+        i = len(self.run) - 1 - self.margin  # the frame followed by ``margin`` still frames
+        return [self.run[i]] if i >= self.margin else []

@@ -1,0 +1,79 @@
+"""Body motion over a short interval from the IMU, started from the graph's state.
+
+Deskewing with a constant velocity taken at the previous sweep start ignores what happens in
+between: a handheld sensor bounces with the gait (vertical accelerations of ~3 m/s^2 at 1.7 Hz),
+so that velocity is up to 0.3 m/s off by the next sweep, and a sweep deskewed with it is bent by
+up to 1.5 cm. The map factor reads that bend as roll and pitch (1 mrad on the simulated
+corridor); the IMU factor then explains the leaked gravity with a drifting accelerometer bias,
+and where the map cannot observe the position (the corridor axis) the trajectory walks away.
+
+Here the state of the last optimised frame (body velocity, gravity in the body frame, biases)
+is propagated through every IMU sample up to the end of the next sweep: position, velocity and
+rotation relative to that frame's body axes, exact for piecewise-constant samples up to the
+rotation inside one 2.5 ms sample interval. All per-point work is vectorised.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.engine.deskew import GyroRotations
+from paloc.io.types import ImuData
+
+
+class ImuMotion:
+    """Rotation R(t), position p(t) of the body at t in the body frame at ``t0``."""
+
+    def __init__(
+        self,
+        imu: ImuData,
+        t0: float,
+        t1: float,
+        velocity_body: np.ndarray,
+        gravity_body: np.ndarray,
+        acc_bias: np.ndarray,
+        gyr_bias: np.ndarray,
+    ):
+        i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
+        i1 = int(np.searchsorted(imu.t, t1, side="left"))
+        inner = imu.t[i0 + 1 : i1]
+        ts = np.concatenate([[t0], inner[(inner > t0) & (inner < t1)], [t1]])
+        idx = np.clip(np.searchsorted(imu.t, ts[:-1], side="right") - 1, 0, len(imu) - 1)
+        self.rots = GyroRotations(ts, imu.gyr[idx] - np.asarray(gyr_bias, float))
+        dts = np.diff(ts)
+        # acceleration in the t0 body frame, held over each sample interval
+        acc = imu.acc[idx] - np.asarray(acc_bias, float)
+        self.alpha = np.einsum("nij,nj->ni", self.rots.Rs[:-1], acc) + gravity_body
+        dv = self.alpha * dts[:, None]
+        self.v = np.asarray(velocity_body, float) + np.vstack([np.zeros(3), np.cumsum(dv, 0)])
+        dp = self.v[:-1] * dts[:, None] + 0.5 * self.alpha * dts[:, None] ** 2
+        self.p = np.vstack([np.zeros(3), np.cumsum(dp, 0)])
+
+    @staticmethod
+    def covers(imu: ImuData | None, t0: float, t1: float, slack: float = 0.02) -> bool:
+        return (
+            imu is not None and len(imu) > 1 and imu.t[0] <= t0 + slack and imu.t[-1] >= t1 - slack
+        )
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        j, tau = self.rots._split(t)
+        tau = tau[:, None]
+        return self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
+
+    def pose(self, t: float) -> np.ndarray:
+        """4x4 body pose at t in the t0 body frame."""
+        T = np.eye(4)
+        T[:3, :3] = self.rots.at(np.array([t]))[0]
+        T[:3, 3] = self.position(np.array([t]))[0]
+        return T
+
+    def between(self, ta: float, tb: float) -> np.ndarray:
+        """4x4 motion of the body from ta to tb (expressed in the body frame at ta)."""
+        return np.linalg.inv(self.pose(ta)) @ self.pose(tb)
+
+    def deskew(self, points_body: np.ndarray, times: np.ndarray, stamp: float) -> np.ndarray:
+        """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``."""
+        t = stamp + np.clip(np.asarray(times, dtype=np.float64), 0.0, None)
+        world0 = self.rots.apply(t, points_body) + self.position(t)
+        T_s = self.pose(stamp)
+        return (world0 - T_s[:3, 3]) @ T_s[:3, :3]
