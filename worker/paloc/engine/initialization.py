@@ -399,6 +399,57 @@ def _prescore(
     return out
 
 
+def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
+    c, s_ = np.cos(yaws), np.sin(yaws)
+    Rz = np.zeros((len(yaws), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
+    return Rz @ R0
+
+
+def _search(
+    occ: Occupancy, centers: np.ndarray, R0: np.ndarray, probe: np.ndarray, cfg: InitConfig
+) -> tuple[list[np.ndarray], int]:
+    """Start poses for refinement, best pre-score first, and the number of hypotheses.
+
+    Stage A: a quarter of the probe on every (centre, yaw). Stage B: the whole probe on the
+    best 10 %, each also shifted by a quarter grid step along x and y and turned by a third of
+    a yaw step (15 variants): a start between grid nodes and yaws scores low on all of them
+    at a 0.5-1 m tolerance (a campus miss), and the best variant is the one refined.
+    """
+    step = 2 * np.pi / cfg.yaw_steps
+    yaws = np.arange(cfg.yaw_steps) * step
+    cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
+    cand = cand.reshape(-1, 2)
+    score_a = _prescore(
+        occ, centers, _yaw_rotations(yaws, R0), probe[: max(16, len(probe) // 4)], cand
+    )
+    keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
+    d = cfg.grid_step / 4
+    shifts = np.array([[0, 0, 0], [d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]], dtype=float)
+    turns = np.array([0.0, step / 3, -step / 3])
+    v_centers = (centers[keep[:, 0]][:, None, :] + shifts[None]).reshape(-1, 3)
+    v_yaws = (yaws[keep[:, 1]][:, None] + turns[None]).reshape(-1)
+    pairs = np.stack(
+        np.meshgrid(np.arange(len(shifts)), np.arange(len(turns)), indexing="ij"), -1
+    ).reshape(-1, 2)  # (variant, [shift, turn])
+    k = np.arange(len(keep))[:, None]
+    v_cand = np.stack(
+        [k * len(shifts) + pairs[None, :, 0], k * len(turns) + pairs[None, :, 1]], -1
+    ).reshape(-1, 2)
+    Rs = _yaw_rotations(v_yaws, R0)
+    score_b = _prescore(occ, v_centers, Rs, probe, v_cand).reshape(len(keep), -1)
+    best_variant = score_b.argmax(axis=1)
+    order = np.argsort(score_b.max(axis=1))[::-1][: cfg.max_hypotheses_refined]
+    starts = []
+    for i in order:
+        ci, yi = v_cand[i * len(pairs) + best_variant[i]]
+        T = np.eye(4)
+        T[:3, :3] = Rs[yi]
+        T[:3, 3] = v_centers[ci]
+        starts.append(T)
+    return starts, len(cand)
+
+
 def degenerate_axes(
     prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, cfg: InitConfig | None = None
 ) -> str:
@@ -438,23 +489,10 @@ def initialise(
     centers = _candidates(prior, cfg)
     if len(centers) == 0:
         raise InitialisationError("initial pose: the map has no floor-like surface to search over")
-    yaws = np.arange(cfg.yaw_steps) * 2 * np.pi / cfg.yaw_steps
-    Rs = np.stack([Rotation.from_euler("Z", y).as_matrix() @ R0 for y in yaws])
     probe = _probe(scan.coarse, R0, cfg)
-    # stage A: a quarter of the probe on every (centre, yaw); stage B: all of it on the best 10 %
-    cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
-    cand = cand.reshape(-1, 2)
-    occ = ver.occupancy(cfg.probe_tolerance / 2)
-    score_a = _prescore(occ, centers, Rs, probe[: max(16, len(probe) // 4)], cand)
-    keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
-    score_b = _prescore(occ, centers, Rs, probe, keep)
-    order = keep[np.argsort(score_b)[::-1][: cfg.max_hypotheses_refined]]
-    n_tried = len(cand)
+    starts, n_tried = _search(ver.occupancy(cfg.probe_tolerance / 2), centers, R0, probe, cfg)
     results: list = []
-    for ci, yi in order:
-        T = np.eye(4)
-        T[:3, :3] = Rs[yi]
-        T[:3, 3] = centers[ci]
+    for T in starts:
         results.append(ver.refine(scan, T, _skip_below(results, cfg)))
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
