@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from paloc.engine.config import EngineConfig, load_config
+from paloc.errors import PalocError
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.rpe import rpe
@@ -145,7 +146,7 @@ def main() -> None:
     ap.add_argument(
         "--corridor-seconds", type=float, default=40.0, help="long enough to cross the passage"
     )
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seeds", type=int, nargs="*", default=[1], help="one sequence per seed")
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--platforms", nargs="*", default=list(PLATFORMS))
     ap.add_argument("--lidars", nargs="*", default=list(LIDARS))
@@ -161,31 +162,36 @@ def main() -> None:
         ablations(args)
         return
     rows = []
-    for scene in args.scenes:
-        for platform in args.platforms:
-            for lidar in args.lidars:
-                secs = args.corridor_seconds if scene == "corridor" else args.seconds
-                seq = simulate(scene, platform, lidar, secs, args.seed, args.out)
-                gt = read_tum(seq / "gt_scans.tum")
-                base = imu_overrides(seq)
-                configs = {"PALoc": base}
-                res: dict = {"sequence": f"{scene}/{platform}/{lidar}"}
-                for name, ov in configs.items():
-                    cfg = load_config(None, PRESET.get(lidar), ov)
-                    out, info = run_paloc(seq, cfg, name)
-                    est = read_tum(out / "trajectory.tum")
-                    res[name] = errors(gt, est, "none")
-                    res[name]["fps"] = info["frames"] / info["timing"]["total_s"]
-                    res[name]["map_factor"] = info["map_factor"]
-                    res[name]["init"] = info["initialisation"]["method"]
-                    if name == "PALoc":
-                        res["odometry"] = errors(gt, read_tum(out / "odometry.tum"), "se3")
-                        if not args.no_baselines:
-                            T0 = np.asarray(info["initialisation"]["T"])
-                            icp = map_only_icp(bag_of(seq), seq / "map.pcd", cfg, T0)
-                            res["map-ICP"] = errors(gt, icp, "none")
-                rows.append(res)
-                print_row(res, flush=True)
+    combos = [(sc, pl, li, sd) for sc in args.scenes for pl in args.platforms
+              for li in args.lidars for sd in args.seeds]  # fmt: skip
+    for scene, platform, lidar, seed in combos:
+        secs = args.corridor_seconds if scene == "corridor" else args.seconds
+        seq = simulate(scene, platform, lidar, secs, seed, args.out)
+        gt = read_tum(seq / "gt_scans.tum")
+        base = imu_overrides(seq)
+        configs = {"PALoc": base}
+        tag = f" seed {seed}" if len(args.seeds) > 1 else ""
+        res: dict = {"sequence": f"{scene}/{platform}/{lidar}{tag}"}
+        for name, ov in configs.items():
+            cfg = load_config(None, PRESET.get(lidar), ov)
+            try:
+                out, info = run_paloc(seq, cfg, name)
+            except PalocError as error:  # a refused initialisation is a result too
+                res[name] = {"error": str(error)}
+                continue
+            est = read_tum(out / "trajectory.tum")
+            res[name] = errors(gt, est, "none")
+            res[name]["fps"] = info["frames"] / info["timing"]["total_s"]
+            res[name]["map_factor"] = info["map_factor"]
+            res[name]["init"] = info["initialisation"]["method"]
+            if name == "PALoc":
+                res["odometry"] = errors(gt, read_tum(out / "odometry.tum"), "se3")
+                if not args.no_baselines:
+                    T0 = np.asarray(info["initialisation"]["T"])
+                    icp = map_only_icp(bag_of(seq), seq / "map.pcd", cfg, T0)
+                    res["map-ICP"] = errors(gt, icp, "none")
+        rows.append(res)
+        print_row(res, flush=True)
     print_table(rows)
     (args.out / "results.json").write_text(json.dumps(rows, indent=2, default=str))
 
@@ -213,7 +219,7 @@ def stationary_errors(gt: Trajectory, est: Trajectory, intervals: list) -> dict:
 
 def ablations(args) -> None:
     seqs = [
-        simulate("corridor", "handheld", "vlp16", args.corridor_seconds, args.seed, args.out),
+        simulate("corridor", "handheld", "vlp16", args.corridor_seconds, args.seeds[0], args.out),
         simulate("mcr", "handheld", "vlp16", 26.0, args.seed, args.out, still=8.0),
     ]
     rows = []
@@ -258,7 +264,9 @@ def _methods(rows: list[dict]) -> list[str]:
 def print_row(res: dict, flush: bool = False) -> None:
     parts = [res["sequence"]]
     for k, v in res.items():
-        if k != "sequence":
+        if k != "sequence" and "error" in v:
+            parts.append(f"{k}: failed: {v['error']}")
+        elif k != "sequence":
             parts.append(f"{k}: ATE {v['ate'] * 100:.2f} cm RPE {v['rpe'] * 100:.2f} cm")
     print(" | ".join(parts), file=sys.stderr, flush=flush)
 
@@ -272,7 +280,10 @@ def print_table(rows: list[dict]) -> None:
         cells = []
         for m in methods:
             v = r.get(m)
-            cells += ["-", "-"] if v is None else [f"{v['ate'] * 100:.2f}", f"{v['rpe'] * 100:.2f}"]
+            if v is None or "error" in v:
+                cells += ["failed" if v else "-", "-"]
+            else:
+                cells += [f"{v['ate'] * 100:.2f}", f"{v['rpe'] * 100:.2f}"]
         print(f"| {r['sequence']} | " + " | ".join(cells) + " |")
     print("\nATE/RPE in cm (RMSE). PALoc and map-ICP: no alignment; odometry: SE(3)-aligned.")
 

@@ -67,11 +67,11 @@ class MapFactorConfig(_Strict):
     robust_k: float = 3.0  # on the whitened 6-DoF error (sigma units)
     point_kernel: float = 0.1  # m, Cauchy scale on point-to-plane residuals when building H
     sigma_floor_trans: float = 0.005  # m, lower bound on factor sigmas (map/model error)
-    sigma_floor_rot: float = 0.001  # rad
+    sigma_floor_rot: float = 0.0005  # rad
     degeneracy: bool = True  # False: always a full 6-DoF prior (ablation)
     de_thres: float = 0.02  # stage 1: spectrum measure D_e of eq. (1)
     eig_thres: float = 0.005  # per-direction normalised eigenvalue floor
-    s_thres: float = 0.03  # stage 2: N_i / N_max below this flags translation axis i
+    s_thres: float = 0.01  # stage 2: N_i / N_max below this flags translation axis i
     char_length: float = 3.0  # m, scales rotation eigenvalues to translation units
 
 
