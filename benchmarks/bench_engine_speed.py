@@ -16,6 +16,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 LIDARS = ("vlp16", "os1-64", "os1-128")
@@ -95,17 +96,34 @@ def _child_kiss(seq: str) -> dict:
     }
 
 
+def _busy_cpu_s() -> float:
+    """CPU seconds spent by everything on the machine so far (/proc/stat, all cores)."""
+    fields = [float(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
 def measure(kind: str, *args: str) -> dict:
+    """Run one measurement in a child; also the child's CPU seconds and, from /proc/stat,
+    the cores other jobs kept busy meanwhile (the load average lags by minutes)."""
     here = str(Path(__file__).parent)
     code = (
         f"import json, sys; sys.path.insert(0, {here!r}); import bench_engine_speed as b; "
         f"print('RESULT' + json.dumps(b._child_{kind}(*sys.argv[1:])))"
     )
+    busy0, child0, t0 = _busy_cpu_s(), os.times(), time.perf_counter()
     out = subprocess.run(
         [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
     ).stdout
+    wall, child1 = time.perf_counter() - t0, os.times()
+    own = (child1.children_user - child0.children_user) + (
+        child1.children_system - child0.children_system
+    )
     line = next(ln for ln in out.splitlines() if ln.startswith("RESULT"))
-    return json.loads(line[len("RESULT") :])
+    result = json.loads(line[len("RESULT") :])
+    result["cpu_s"] = own
+    result["others_cores"] = max(_busy_cpu_s() - busy0 - own, 0.0) / wall
+    return result
 
 
 def _load() -> str:
@@ -135,8 +153,9 @@ def main() -> None:
             print(lidar, seconds, before, after, json.dumps(p), json.dumps(k), flush=True)
     print("\n| LiDAR | clip s | PALoc frames/s (end to end) | KISS-ICP alone frames/s | "
           "deskew+odom ms | map ms | graph ms | total ms/frame | PALoc peak RSS MB | "
-          "KISS peak RSS MB | load avg (1 min) before/after |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "KISS peak RSS MB | load avg (1 min) before/after | cores busy with other jobs | "
+          "PALoc CPU s |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for seconds, lidar, p, k, before, after in rows:
         s = p["per_frame_ms"]
         kf = "-" if k is None else f"{k['fps']:.1f}"
@@ -144,7 +163,8 @@ def main() -> None:
         print(
             f"| {lidar} | {seconds:.0f} | {p['fps']:.1f} | {kf} | {s['ms_deskew_odom']:.1f} | "
             f"{s['ms_map']:.1f} | {s['ms_graph']:.1f} | {s['ms_total']:.1f} | "
-            f"{p['peak_rss_mb']:.0f} | {km} | {before.split()[0]} / {after.split()[0]} |"
+            f"{p['peak_rss_mb']:.0f} | {km} | {before.split()[0]} / {after.split()[0]} | "
+            f"{p['others_cores']:.1f} | {p['cpu_s']:.1f} |"
         )
     print("\nWhere the wall time goes (s):\n")
     print("| LiDAR | clip s | frames | wall | setup (bag, map, normals, KD-tree) | "
