@@ -220,7 +220,7 @@ def stationary_errors(gt: Trajectory, est: Trajectory, intervals: list) -> dict:
 def ablations(args) -> None:
     seqs = [
         simulate("corridor", "handheld", "vlp16", args.corridor_seconds, args.seeds[0], args.out),
-        simulate("mcr", "handheld", "vlp16", 26.0, args.seed, args.out, still=8.0),
+        simulate("mcr", "handheld", "vlp16", 26.0, args.seeds[0], args.out, still=8.0),
     ]
     rows = []
     for seq in seqs:
