@@ -57,15 +57,16 @@ UP = np.array([0.0, 0.0, 9.81])
 
 
 def test_corridor_start_fixed_only_by_a_far_end_wall_is_found():
-    """The end wall is 18 m ahead (beyond the 15 m probe range) and ~1 % of the scan: the
-    per-frame count ratio flags x, the search must still find the start, not a slid one."""
+    """The end wall is 18 m ahead (beyond the 15 m probe range) and a few % of the scan
+    (s_x < 0.03, what the per-frame count test flagged at its former threshold); the search
+    must still find the start, not a slid one."""
     rng = np.random.default_rng(3)
     pts = _corridor(rng, end_wall=True)
     prior = PriorMap(pts, voxel=0.1)
     T_true = _pose(x=12.0, y=0.3, yaw=0.4)
     scan = _scan_from(pts, rng, T_true, radius=25.0)
     m = MapMatcher(prior, MapFactorConfig(scan_voxel=0.25)).match(scan, T_true)
-    assert "x" in "".join(m.degeneracy.axis_flags) or m.mode == "partial"
+    assert m.degeneracy.ratios[0] < 0.03
     res = initialise(prior, scan, InitConfig(), UP)
     assert np.linalg.norm(res.T[:3, 3] - T_true[:3, 3]) < 0.05
     assert res.degenerate_axes == ""
