@@ -69,10 +69,11 @@ class GyroRotations:
         j, tau = self._split(t)
         return self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
 
-    def apply(self, t: np.ndarray, points: np.ndarray) -> np.ndarray:
+    def apply(self, t: np.ndarray, points: np.ndarray, split=None) -> np.ndarray:
         """R(t_i) p_i for many points: q = R_j p, then Exp(a tau) q to second order with
-        a = R_j w_j (the angle within a sample interval is a few mrad, error < 1e-8 rad)."""
-        j, tau = self._split(t)
+        a = R_j w_j (the angle within a sample interval is a few mrad, error < 1e-8 rad).
+        ``split``: ``_split(t)`` when the caller already has it."""
+        j, tau = self._split(t) if split is None else split
         q = np.einsum("nij,nj->ni", self.Rs[j], points)
         a = self.rates[j] * tau[:, None]
         aq = _cross(a, q)

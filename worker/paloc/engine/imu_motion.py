@@ -55,8 +55,8 @@ class ImuMotion:
             imu is not None and len(imu) > 1 and imu.t[0] <= t0 + slack and imu.t[-1] >= t1 - slack
         )
 
-    def position(self, t: np.ndarray) -> np.ndarray:
-        j, tau = self.rots._split(t)
+    def position(self, t: np.ndarray, split=None) -> np.ndarray:
+        j, tau = self.rots._split(t) if split is None else split
         tau = tau[:, None]
         return self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
 
@@ -74,6 +74,7 @@ class ImuMotion:
     def deskew(self, points_body: np.ndarray, times: np.ndarray, stamp: float) -> np.ndarray:
         """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``."""
         t = stamp + np.clip(np.asarray(times, dtype=np.float64), 0.0, None)
-        world0 = self.rots.apply(t, points_body) + self.position(t)
+        split = self.rots._split(t)  # one interval lookup for rotation and position
+        world0 = self.rots.apply(t, points_body, split) + self.position(t, split)
         T_s = self.pose(stamp)
         return (world0 - T_s[:3, 3]) @ T_s[:3, :3]
