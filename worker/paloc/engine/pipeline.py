@@ -120,244 +120,253 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
     timing: dict = {}
     t0 = time.perf_counter()
     reader = SequenceReader(bag, lidar_topic=cfg.input.lidar_topic, imu_topic=cfg.input.imu_topic)
-    info = reader.info()
-    imu = reader.imu() if reader.imu_topic else None
-    if imu is not None and len(imu) < 2:
-        imu = None
-    if imu is None and cfg.input.require_imu:
-        raise ConfigError(
-            "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
-        )
-    T_imu_lidar, extr_src = _extrinsic(cfg, bag)
-    run_info["input"] = {
-        "lidar_topic": reader.lidar_topic,
-        "imu_topic": reader.imu_topic if imu is not None else None,
-        "scans": info.scan_count,
-        "imu_samples": 0 if imu is None else len(imu),
-        "T_imu_lidar": T_imu_lidar.tolist(),
-        "T_imu_lidar_source": extr_src,
-    }
-    timing["read_setup_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    pmap = load_map(map_path)
-    prior = PriorMap(
-        pmap.points, cfg.map_factor.map_voxel, cfg.map_factor.normal_neighbors, threads
-    )
-    if len(prior) < 100:
-        raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
-    timing["map_setup_s"] = time.perf_counter() - t0
-    run_info["map_points"] = {"raw": len(pmap), "downsampled": len(prior)}
-
-    start = info.start + cfg.input.start if cfg.input.start is not None else None
-    stop = info.start + cfg.input.stop if cfg.input.stop is not None else None
-    total = info.scan_count
-    use_imu = imu is not None and cfg.imu.enabled
-    if cfg.odometry.source == "external":
-        odo = ExternalOdometry(reader, cfg.odometry)
-        total = sum(t.count for t in reader.topics if t.name == cfg.odometry.cloud_topic)
-    else:
-        odo = KissOdometry(
-            cfg.odometry,
-            T_imu_lidar,
-            cfg.input.min_range,
-            cfg.input.max_range,
-            imu,
-            threads,
-            cfg.input.max_points,
-        )
-    matcher = MapMatcher(prior, cfg.map_factor, threads)
-    graph = PalocGraph(cfg, use_imu=use_imu)
-    pim_params = preintegration_params(cfg.imu) if use_imu else None
-    stops = StopTracker(cfg.zupt.margin_frames)
-    rows_by_frame: dict[int, dict] = {}
-
-    stamps: list[float] = []
-    odo_poses: list[np.ndarray] = []
-    map_clouds: list[np.ndarray] = []
-    diag: list[dict] = []
-    k = -1
-    done = 0
-    for scan, make_step in odo.frames(reader, start, stop):
-        done += 1
-        if cancel is not None and cancel():
-            raise RunCancelledError(f"cancelled after {done - 1} of {total} frames")
-        t_frame = time.perf_counter()
-        rng = np.linalg.norm(scan.points, axis=1) if len(scan) else np.zeros(0)
-        valid = int(np.sum((rng > cfg.input.min_range) & (rng < cfg.input.max_range)))
-        if valid < cfg.input.min_points:
-            msg = (
-                f"scan at {scan.stamp:.3f} s has {valid} valid points "
-                f"(< {cfg.input.min_points}); skipped"
+    try:
+        info = reader.info()
+        imu = reader.imu() if reader.imu_topic else None
+        if imu is not None and len(imu) < 2:
+            imu = None
+        if imu is None and cfg.input.require_imu:
+            raise ConfigError(
+                "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
             )
-            log.warning(msg)
-            warnings.append(msg)
-            diag.append({"frame": -1, "t": scan.stamp, "points": valid, "map_mode": "scan_skipped"})
+        T_imu_lidar, extr_src = _extrinsic(cfg, bag)
+        run_info["input"] = {
+            "lidar_topic": reader.lidar_topic,
+            "imu_topic": reader.imu_topic if imu is not None else None,
+            "scans": info.scan_count,
+            "imu_samples": 0 if imu is None else len(imu),
+            "T_imu_lidar": T_imu_lidar.tolist(),
+            "T_imu_lidar_source": extr_src,
+        }
+        timing["read_setup_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        pmap = load_map(map_path)
+        prior = PriorMap(
+            pmap.points, cfg.map_factor.map_voxel, cfg.map_factor.normal_neighbors, threads
+        )
+        if len(prior) < 100:
+            raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
+        timing["map_setup_s"] = time.perf_counter() - t0
+        run_info["map_points"] = {"raw": len(pmap), "downsampled": len(prior)}
+
+        start = info.start + cfg.input.start if cfg.input.start is not None else None
+        stop = info.start + cfg.input.stop if cfg.input.stop is not None else None
+        total = info.scan_count
+        use_imu = imu is not None and cfg.imu.enabled
+        if cfg.odometry.source == "external":
+            odo = ExternalOdometry(reader, cfg.odometry)
+            total = sum(t.count for t in reader.topics if t.name == cfg.odometry.cloud_topic)
+        else:
+            odo = KissOdometry(
+                cfg.odometry,
+                T_imu_lidar,
+                cfg.input.min_range,
+                cfg.input.max_range,
+                imu,
+                threads,
+                cfg.input.max_points,
+            )
+        matcher = MapMatcher(prior, cfg.map_factor, threads)
+        graph = PalocGraph(cfg, use_imu=use_imu)
+        pim_params = preintegration_params(cfg.imu) if use_imu else None
+        stops = StopTracker(cfg.zupt.margin_frames)
+        rows_by_frame: dict[int, dict] = {}
+
+        stamps: list[float] = []
+        odo_poses: list[np.ndarray] = []
+        map_clouds: list[np.ndarray] = []
+        diag: list[dict] = []
+        k = -1
+        done = 0
+        for scan, make_step in odo.frames(reader, start, stop):
+            done += 1
+            if cancel is not None and cancel():
+                raise RunCancelledError(f"cancelled after {done - 1} of {total} frames")
+            t_frame = time.perf_counter()
+            rng = np.linalg.norm(scan.points, axis=1) if len(scan) else np.zeros(0)
+            valid = int(np.sum((rng > cfg.input.min_range) & (rng < cfg.input.max_range)))
+            if valid < cfg.input.min_points:
+                msg = (
+                    f"scan at {scan.stamp:.3f} s has {valid} valid points "
+                    f"(< {cfg.input.min_points}); skipped"
+                )
+                log.warning(msg)
+                warnings.append(msg)
+                diag.append(
+                    {"frame": -1, "t": scan.stamp, "points": valid, "map_mode": "scan_skipped"}
+                )
+                if progress:
+                    progress(done, total)
+                continue
+            step = make_step()
+            ms_odom = _ms(t_frame)
+            row: dict = {"t": f"{scan.stamp:.9f}", "points": valid}
+            t_map = time.perf_counter()
+            if k < 0:
+                acc0 = None
+                if imu is not None:
+                    w = imu.window(
+                        scan.stamp - cfg.init.accel_window / 2,
+                        scan.stamp + cfg.init.accel_window / 2,
+                    )
+                    acc0 = w.acc.mean(axis=0) if len(w) else None
+                init = initialise(
+                    prior, step.points, cfg.init, acc0, initial_pose, threads, cfg.map_factor
+                )
+                if init.degenerate_axes:
+                    warnings.append(
+                        f"the start is degenerate along {init.degenerate_axes}: the given initial "
+                        "pose is kept there, the map cannot confirm it"
+                    )
+                run_info["initialisation"] = init.to_dict()
+                k = 0
+                graph.add_first(scan.stamp, init.T)
+                T_guess = init.T
+                row["stationary"] = ""
+            else:
+                delta = np.linalg.inv(odo_poses[-1]) @ step.T
+                T_prev = graph.pose(k)
+                pim = None
+                if use_imu:
+                    pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
+                T_guess = _predict(graph, k, T_prev @ delta, pim, cfg.odometry.imu_prediction_after)
+            t_map = time.perf_counter()
+            m = matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
+            ms_map = _ms(t_map)
+            t_graph = time.perf_counter()
+            if stamps:  # not the first frame
+                dt = max(scan.stamp - stamps[-1], 1e-3)
+                v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
+                free = m.free_directions if m is not None else None
+                extra = None
+                if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
+                    oc = cfg.odometry
+                    extra = conditioning_covariance(
+                        m.degeneracy,
+                        cfg.map_factor.char_length,
+                        oc.sigma_trans,
+                        oc.lambda_ref,
+                        oc.sigma_degenerate if use_imu else 3 * oc.sigma_trans,
+                        free,
+                    )
+                k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
+                window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
+                z = detect(cfg.zupt, window, delta, free)
+                row["stationary"] = 0
+                for kk, zz in stops.push(k, z):
+                    graph.add_zupt(kk, zz.acc_mean)
+                    rows_by_frame.get(kk, row)["stationary"] = 1
+                row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
+            if m is not None:
+                if m.mode != "skipped":
+                    graph.add_map_factor(k, m.T, m.information)
+                row.update(_map_row(m))
+            else:
+                row["map_mode"] = "disabled"
+            graph.update()
+            ms_graph = _ms(t_graph)
+            odo.set_velocity(_body_velocity(graph, k, use_imu, stamps, scan.stamp))
+            if use_imu:
+                R_k = graph.pose(k)[:3, :3]
+                b = graph.bias(k)
+                odo.set_imu_state(
+                    scan.stamp,
+                    R_k.T @ graph.velocity(k),
+                    R_k.T @ np.array([0.0, 0.0, -cfg.imu.gravity]),
+                    b.accelerometer(),
+                    b.gyroscope(),
+                )
+            row.update(
+                frame=k,
+                ms_deskew_odom=round(ms_odom, 2),
+                ms_map=round(ms_map, 2),
+                ms_graph=round(ms_graph, 2),
+                ms_total=round(_ms(t_frame), 2),
+            )
+            diag.append(row)
+            rows_by_frame[k] = row
+            stamps.append(scan.stamp)
+            odo_poses.append(step.T)
+            if cfg.output.assemble_map and k % max(cfg.output.map_every, 1) == 0:
+                cloud = small_gicp.voxelgrid_sampling(step.points, cfg.output.map_voxel)
+                kept = np.asarray(cloud.points())[:, :3].astype(np.float32)
+                cap = cfg.output.max_points_per_frame
+                if len(kept) > cap:  # bounded memory on long runs (float32, ~100 KB per frame)
+                    kept = kept[np.linspace(0, len(kept) - 1, cap).astype(np.int64)]
+                map_clouds.append(kept)
+            else:
+                map_clouds.append(np.zeros((0, 3), np.float32))
             if progress:
                 progress(done, total)
-            continue
-        step = make_step()
-        ms_odom = _ms(t_frame)
-        row: dict = {"t": f"{scan.stamp:.9f}", "points": valid}
-        t_map = time.perf_counter()
         if k < 0:
-            acc0 = None
-            if imu is not None:
-                w = imu.window(
-                    scan.stamp - cfg.init.accel_window / 2, scan.stamp + cfg.init.accel_window / 2
-                )
-                acc0 = w.acc.mean(axis=0) if len(w) else None
-            init = initialise(
-                prior, step.points, cfg.init, acc0, initial_pose, threads, cfg.map_factor
+            raise InputFileError(
+                bag,
+                f"no usable scan on {reader.lidar_topic} (all had too few points or none in range)",
             )
-            if init.degenerate_axes:
-                warnings.append(
-                    f"the start is degenerate along {init.degenerate_axes}: the given initial "
-                    "pose is kept there, the map cannot confirm it"
-                )
-            run_info["initialisation"] = init.to_dict()
-            k = 0
-            graph.add_first(scan.stamp, init.T)
-            T_guess = init.T
-            row["stationary"] = ""
-        else:
-            delta = np.linalg.inv(odo_poses[-1]) @ step.T
-            T_prev = graph.pose(k)
-            pim = None
-            if use_imu:
-                pim = preintegrate(pim_params, imu, stamps[-1], scan.stamp, graph.bias(k))
-            T_guess = _predict(graph, k, T_prev @ delta, pim, cfg.odometry.imu_prediction_after)
-        t_map = time.perf_counter()
-        m = matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
-        ms_map = _ms(t_map)
-        t_graph = time.perf_counter()
-        if stamps:  # not the first frame
-            dt = max(scan.stamp - stamps[-1], 1e-3)
-            v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
-            free = m.free_directions if m is not None else None
-            extra = None
-            if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
-                oc = cfg.odometry
-                extra = conditioning_covariance(
-                    m.degeneracy,
-                    cfg.map_factor.char_length,
-                    oc.sigma_trans,
-                    oc.lambda_ref,
-                    oc.sigma_degenerate if use_imu else 3 * oc.sigma_trans,
-                    free,
-                )
-            k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
-            window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
-            z = detect(cfg.zupt, window, delta, free)
-            row["stationary"] = 0
-            for kk, zz in stops.push(k, z):
-                graph.add_zupt(kk, zz.acc_mean)
-                rows_by_frame.get(kk, row)["stationary"] = 1
-            row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
-        if m is not None:
-            if m.mode != "skipped":
-                graph.add_map_factor(k, m.T, m.information)
-            row.update(_map_row(m))
-        else:
-            row["map_mode"] = "disabled"
-        graph.update()
-        ms_graph = _ms(t_graph)
-        odo.set_velocity(_body_velocity(graph, k, use_imu, stamps, scan.stamp))
-        if use_imu:
-            R_k = graph.pose(k)[:3, :3]
-            b = graph.bias(k)
-            odo.set_imu_state(
-                scan.stamp,
-                R_k.T @ graph.velocity(k),
-                R_k.T @ np.array([0.0, 0.0, -cfg.imu.gravity]),
-                b.accelerometer(),
-                b.gyroscope(),
-            )
-        row.update(
-            frame=k,
-            ms_deskew_odom=round(ms_odom, 2),
-            ms_map=round(ms_map, 2),
-            ms_graph=round(ms_graph, 2),
-            ms_total=round(_ms(t_frame), 2),
-        )
-        diag.append(row)
-        rows_by_frame[k] = row
-        stamps.append(scan.stamp)
-        odo_poses.append(step.T)
-        if cfg.output.assemble_map and k % max(cfg.output.map_every, 1) == 0:
-            cloud = small_gicp.voxelgrid_sampling(step.points, cfg.output.map_voxel)
-            kept = np.asarray(cloud.points())[:, :3].astype(np.float32)
-            cap = cfg.output.max_points_per_frame
-            if len(kept) > cap:  # bounded memory on long runs (float32, ~100 KB per frame)
-                kept = kept[np.linspace(0, len(kept) - 1, cap).astype(np.int64)]
-            map_clouds.append(kept)
-        else:
-            map_clouds.append(np.zeros((0, 3), np.float32))
-        if progress:
-            progress(done, total)
-    reader.close()
-    if k < 0:
-        raise InputFileError(
-            bag, f"no usable scan on {reader.lidar_topic} (all had too few points or none in range)"
-        )
 
-    t0 = time.perf_counter()
-    values, smooth_info = graph.smooth()
-    poses = graph.poses(values)
-    try:
-        cov = graph.covariances(values)
-    except RuntimeError as error:  # an indeterminate direction; keep the run, flag it
-        warnings.append(f"marginal covariances failed: {error}")
-        cov = np.full((len(poses), 6, 6), np.nan)
-    timing["smoothing_s"] = time.perf_counter() - t0
-
-    stamps_a = np.asarray(stamps)
-    T_map_odom = poses[0] @ np.linalg.inv(odo_poses[0])
-    odo_map = np.einsum("ij,njk->nik", T_map_odom, np.asarray(odo_poses))
-    writer.trajectory(stamps_a, poses)
-    writer.odometry(stamps_a, odo_map)
-    writer.covariance(cov)
-    writer.diagnostics(diag)
-    if cfg.output.assemble_map:
         t0 = time.perf_counter()
-        parts = [
-            c @ P[:3, :3].T.astype(np.float32) + P[:3, 3].astype(np.float32)
-            for c, P in zip(map_clouds, poses, strict=True)
-            if len(c)
-        ]
-        merged = np.vstack(parts).astype(np.float64) if parts else np.zeros((0, 3))
-        merged = np.asarray(small_gicp.voxelgrid_sampling(merged, cfg.output.map_voxel).points())[
-            :, :3
-        ]
-        writer.point_map(merged)
-        timing["map_assembly_s"] = time.perf_counter() - t0
+        values, smooth_info = graph.smooth()
+        poses = graph.poses(values)
+        try:
+            cov = graph.covariances(values)
+        except RuntimeError as error:  # an indeterminate direction; keep the run, flag it
+            warnings.append(f"marginal covariances failed: {error}")
+            cov = np.full((len(poses), 6, 6), np.nan)
+        timing["smoothing_s"] = time.perf_counter() - t0
 
-    modes = [r.get("map_mode") for r in diag]
-    frames = len(stamps)
-    stage = {
-        name: float(np.mean([r[name] for r in diag if name in r]))
-        for name in ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
-    }
-    timing.update(
-        frames=frames,
-        per_frame_ms=stage,
-        peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        smoothing=smooth_info,
-    )
-    skipped = modes.count("skipped")
-    if frames and skipped > 0.5 * frames:
-        warnings.append(
-            f"map factor skipped on {skipped} of {frames} frames: does the map cover the sequence?"
+        stamps_a = np.asarray(stamps)
+        T_map_odom = poses[0] @ np.linalg.inv(odo_poses[0])
+        odo_map = np.einsum("ij,njk->nik", T_map_odom, np.asarray(odo_poses))
+        writer.trajectory(stamps_a, poses)
+        writer.odometry(stamps_a, odo_map)
+        writer.covariance(cov)
+        writer.diagnostics(diag)
+        if cfg.output.assemble_map:
+            t0 = time.perf_counter()
+            parts = [
+                c @ P[:3, :3].T.astype(np.float32) + P[:3, 3].astype(np.float32)
+                for c, P in zip(map_clouds, poses, strict=True)
+                if len(c)
+            ]
+            merged = np.vstack(parts).astype(np.float64) if parts else np.zeros((0, 3))
+            merged = np.asarray(
+                small_gicp.voxelgrid_sampling(merged, cfg.output.map_voxel).points()
+            )[:, :3]
+            writer.point_map(merged)
+            timing["map_assembly_s"] = time.perf_counter() - t0
+
+        modes = [r.get("map_mode") for r in diag]
+        frames = len(stamps)
+        stage = {
+            name: float(np.mean([r[name] for r in diag if name in r]))
+            for name in ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
+        }
+        timing.update(
+            frames=frames,
+            per_frame_ms=stage,
+            peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            smoothing=smooth_info,
         )
-    run_info.update(
-        frames=frames,
-        map_factor={m: modes.count(m) for m in ("full", "partial", "skipped", "scan_skipped")},
-        factors=graph.stats.factors,
-        gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
-        warnings=warnings,
-        timing=timing,
-    )
-    return RunResult(Path(writer.dir), frames, stamps_a, poses, odo_map, diag, run_info, warnings)
+        skipped = modes.count("skipped")
+        if frames and skipped > 0.5 * frames:
+            warnings.append(
+                f"map factor skipped on {skipped} of {frames} frames: "
+                "does the map cover the sequence?"
+            )
+        run_info.update(
+            frames=frames,
+            map_factor={m: modes.count(m) for m in ("full", "partial", "skipped", "scan_skipped")},
+            factors=graph.stats.factors,
+            gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
+            warnings=warnings,
+            timing=timing,
+        )
+        return RunResult(
+            Path(writer.dir), frames, stamps_a, poses, odo_map, diag, run_info, warnings
+        )
+    finally:
+        reader.close()
 
 
 def _predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
