@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -22,8 +21,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_deploy_harness import topology  # noqa: E402
-from test_server_harness import PALOC, REPO  # noqa: E402
+from test_deploy_harness import simulate_mcr, topology  # noqa: E402
 
 from paloc_server.client import Client, sidecar_overrides  # noqa: E402
 
@@ -48,27 +46,7 @@ def own_cpu_s() -> float:
 
 
 def simulate(out: Path, seconds: float) -> Path:
-    if not (out / "sequence.bag").exists():
-        subprocess.run(
-            [
-                *PALOC,
-                "simulate",
-                "--scene",
-                "mcr",
-                "--platform",
-                "handheld",
-                "--lidar",
-                "vlp16",
-                "--seconds",
-                str(seconds),
-                "--out",
-                str(out),
-            ],
-            check=True,
-            capture_output=True,
-            cwd=REPO,
-        )
-    return out
+    return out if (out / "sequence.bag").exists() else simulate_mcr(out, seconds)
 
 
 def measure(root: Path, sim: Path, workers: int, runs: int) -> dict[str, float]:

@@ -7,6 +7,7 @@ and a fresh Redis queue name. Builds on test_server_harness; no tests here.
 
 from __future__ import annotations
 
+import subprocess
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,6 +16,7 @@ from pathlib import Path
 from test_server_harness import (
     PALOC,
     REDIS_URL,
+    REPO,
     Proc,
     Service,
     pg_user,
@@ -112,3 +114,13 @@ def topology(root: Path, workers: int, **extra: str) -> Iterator[tuple[Topology,
             yield topo, token
         finally:
             topo.stop()
+
+
+def simulate_mcr(out: Path, seconds: float, *extra: str, timeout: float | None = None) -> Path:
+    """``paloc simulate`` of the mcr hall, handheld VLP-16, into ``out`` (a short real job)."""
+    subprocess.run(
+        [*PALOC, "simulate", "--scene", "mcr", "--platform", "handheld", "--lidar", "vlp16",
+         "--seconds", str(seconds), *extra, "--out", str(out)],
+        check=True, capture_output=True, timeout=timeout, cwd=REPO,
+    )  # fmt: skip
+    return out

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_deploy_harness import topology
+from test_deploy_harness import simulate_mcr, topology
 from test_jobs_faults import alive, journal
 from test_server_harness import PALOC, REPO, wait_for, write_small_bag, write_small_map
 
@@ -139,29 +139,7 @@ def test_six_runs_three_workers_one_sigkilled(tmp_path: Path) -> None:
 def test_real_engine_through_the_topology(tmp_path: Path) -> None:
     """``paloc submit --wait`` against the topology, the real engine on an 8 s simulated
     VLP-16 sequence: one pose per scan, centimetre-accurate against the exact ground truth."""
-    sim = tmp_path / "mcr"
-    subprocess.run(
-        [
-            *PALOC,
-            "simulate",
-            "--scene",
-            "mcr",
-            "--platform",
-            "handheld",
-            "--lidar",
-            "vlp16",
-            "--seconds",
-            "8",
-            "--map-resolution",
-            "0.05",
-            "--out",
-            str(sim),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=120,
-        cwd=REPO,
-    )
+    sim = simulate_mcr(tmp_path / "mcr", 8, "--map-resolution", "0.05", timeout=120)
     with topology(
         tmp_path / "topo", 2, PALOC_HEARTBEAT_SECONDS="1", PALOC_STALE_AFTER_SECONDS="30"
     ) as (topo, token):
