@@ -29,7 +29,7 @@ def _turning_and_accelerating(rate: float = 0.5, acc=(0.8, -0.3, 0.2), v0=(1.0, 
 
 def test_propagation_matches_the_exact_motion():
     imu, truth, v0 = _turning_and_accelerating()
-    motion = ImuMotion(imu, 0.0, 0.25, v0, G_WORLD, np.zeros(3), np.zeros(3))
+    motion = ImuMotion.propagate(imu, 0.0, 0.25, v0, G_WORLD, np.zeros(3), np.zeros(3))
     tq = np.array([0.0, 0.0123, 0.1, 0.2499])
     R_true, p_true = truth(tq)
     np.testing.assert_allclose(motion.position(tq), p_true, atol=1e-9)
@@ -41,11 +41,11 @@ def test_biases_are_removed():
     imu, truth, v0 = _turning_and_accelerating()
     b_acc, b_gyr = np.array([0.05, -0.02, 0.03]), np.array([1e-3, -2e-3, 5e-4])
     biased = ImuData(imu.t, imu.acc + b_acc, imu.gyr + b_gyr)
-    motion = ImuMotion(biased, 0.0, 0.25, v0, G_WORLD, b_acc, b_gyr)
+    motion = ImuMotion.propagate(biased, 0.0, 0.25, v0, G_WORLD, b_acc, b_gyr)
     np.testing.assert_allclose(
         motion.position(np.array([0.2])), truth(np.array([0.2]))[1], atol=1e-9
     )
-    naive = ImuMotion(biased, 0.0, 0.25, v0, G_WORLD, np.zeros(3), np.zeros(3))
+    naive = ImuMotion.propagate(biased, 0.0, 0.25, v0, G_WORLD, np.zeros(3), np.zeros(3))
     assert np.linalg.norm(naive.position(np.array([0.2])) - truth(np.array([0.2]))[1]) > 5e-4
 
 
@@ -58,7 +58,7 @@ def test_deskew_recovers_a_static_scene_from_a_sweep_started_later():
     stamp, times = 0.1, np.sort(rng.uniform(0, 0.1, 500))
     R_t, p_t = truth(stamp + times)
     measured = np.einsum("nji,nj->ni", R_t, world - p_t)  # R(t)^T (x - p(t))
-    motion = ImuMotion(imu, 0.0, 0.2, v0, G_WORLD, np.zeros(3), np.zeros(3))
+    motion = ImuMotion.propagate(imu, 0.0, 0.2, v0, G_WORLD, np.zeros(3), np.zeros(3))
     R_s, p_s = truth(np.array([stamp]))
     expected = (world - p_s[0]) @ R_s[0]
     np.testing.assert_allclose(motion.deskew(measured, times, stamp), expected, atol=1e-8)

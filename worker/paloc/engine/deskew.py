@@ -82,7 +82,19 @@ class GyroRotations:
 
 def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:
     """Gyro integration over [t0, t1]; None when the IMU does not cover the interval."""
-    if imu is None or len(imu) < 2 or imu.t[0] > t0 + 0.02 or imu.t[-1] < t1 - 0.02:
+    intervals = sample_intervals(imu, t0, t1)
+    if intervals is None:
+        return None
+    ts, idx = intervals
+    return GyroRotations(ts, imu.gyr[idx])
+
+
+def sample_intervals(
+    imu: ImuData | None, t0: float, t1: float, slack: float = 0.02
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """[t0, t1] cut at the IMU sample times: the boundaries ``ts`` and, per interval, the index
+    of the sample held over it. None when the IMU does not cover the interval."""
+    if imu is None or len(imu) < 2 or imu.t[0] > t0 + slack or imu.t[-1] < t1 - slack:
         return None
     i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
     i1 = int(np.searchsorted(imu.t, t1, side="left"))
@@ -91,7 +103,7 @@ def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:
     if ts[-1] <= ts[0]:
         return None
     idx = np.clip(np.searchsorted(imu.t, ts[:-1], side="right") - 1, 0, len(imu) - 1)
-    return GyroRotations(ts, imu.gyr[idx])
+    return ts, idx
 
 
 def rotation_between(imu: ImuData, t0: float, t1: float) -> np.ndarray | None:

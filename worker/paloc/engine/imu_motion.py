@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from paloc.engine.deskew import GyroRotations
+from paloc.engine.deskew import GyroRotations, sample_intervals
 from paloc.io.types import ImuData
 
 
@@ -26,33 +26,45 @@ class ImuMotion:
 
     def __init__(
         self,
-        imu: ImuData,
+        ts: np.ndarray,
+        gyr: np.ndarray,
+        acc: np.ndarray,
+        velocity_body: np.ndarray,
+        gravity_body: np.ndarray,
+    ):
+        """``ts``: interval boundaries; ``gyr``, ``acc``: bias-corrected samples held over each."""
+        self.rots = GyroRotations(ts, gyr)
+        dts = np.diff(ts)[:, None]
+        # acceleration in the t0 body frame, held over each sample interval
+        self.alpha = np.einsum("nij,nj->ni", self.rots.Rs[:-1], acc) + gravity_body
+        self.v = np.asarray(velocity_body, float) + np.vstack(
+            [np.zeros(3), np.cumsum(self.alpha * dts, 0)]
+        )
+        dp = self.v[:-1] * dts + 0.5 * self.alpha * dts**2
+        self.p = np.vstack([np.zeros(3), np.cumsum(dp, 0)])
+
+    @classmethod
+    def propagate(
+        cls,
+        imu: ImuData | None,
         t0: float,
         t1: float,
         velocity_body: np.ndarray,
         gravity_body: np.ndarray,
         acc_bias: np.ndarray,
         gyr_bias: np.ndarray,
-    ):
-        i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
-        i1 = int(np.searchsorted(imu.t, t1, side="left"))
-        inner = imu.t[i0 + 1 : i1]
-        ts = np.concatenate([[t0], inner[(inner > t0) & (inner < t1)], [t1]])
-        idx = np.clip(np.searchsorted(imu.t, ts[:-1], side="right") - 1, 0, len(imu) - 1)
-        self.rots = GyroRotations(ts, imu.gyr[idx] - np.asarray(gyr_bias, float))
-        dts = np.diff(ts)
-        # acceleration in the t0 body frame, held over each sample interval
-        acc = imu.acc[idx] - np.asarray(acc_bias, float)
-        self.alpha = np.einsum("nij,nj->ni", self.rots.Rs[:-1], acc) + gravity_body
-        dv = self.alpha * dts[:, None]
-        self.v = np.asarray(velocity_body, float) + np.vstack([np.zeros(3), np.cumsum(dv, 0)])
-        dp = self.v[:-1] * dts[:, None] + 0.5 * self.alpha * dts[:, None] ** 2
-        self.p = np.vstack([np.zeros(3), np.cumsum(dp, 0)])
-
-    @staticmethod
-    def covers(imu: ImuData | None, t0: float, t1: float, slack: float = 0.02) -> bool:
-        return (
-            imu is not None and len(imu) > 1 and imu.t[0] <= t0 + slack and imu.t[-1] >= t1 - slack
+    ) -> ImuMotion | None:
+        """The motion over [t0, t1] from the state at t0; None when the IMU does not cover it."""
+        intervals = sample_intervals(imu, t0, t1)
+        if intervals is None:
+            return None
+        ts, idx = intervals
+        return cls(
+            ts,
+            imu.gyr[idx] - np.asarray(gyr_bias, float),
+            imu.acc[idx] - np.asarray(acc_bias, float),
+            velocity_body,
+            gravity_body,
         )
 
     def position(self, t: np.ndarray, split=None) -> np.ndarray:

@@ -106,9 +106,9 @@ class KissOdometry:
         if self.imu_state is None or not self.cfg.deskew:
             return None
         t0, v, g, ba, bg = self.imu_state
-        if not (t0 <= stamp and t_end - t0 < 1.0 and ImuMotion.covers(self.imu, t0, t_end)):
+        if not (t0 <= stamp and t_end - t0 < 1.0):
             return None
-        return ImuMotion(self.imu, t0, t_end, v, g, ba, bg)
+        return ImuMotion.propagate(self.imu, t0, t_end, v, g, ba, bg)
 
     def prediction(self, stamp: float) -> np.ndarray:
         """Relative motion from the last registered instant to ``stamp``: constant velocity,

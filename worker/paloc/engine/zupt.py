@@ -8,6 +8,7 @@ less than a few mm / mrad. Without an IMU the odometry test decides alone.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,13 +71,16 @@ class StopTracker:
 
     def __init__(self, margin: int):
         self.margin = max(int(margin), 0)
-        self.run: list[tuple[int, ZuptDecision]] = []
+        self.length = 0  # frames in the current still run
+        self.recent: deque[tuple[int, ZuptDecision]] = deque(maxlen=self.margin + 1)
 
     def push(self, k: int, decision: ZuptDecision) -> list[tuple[int, ZuptDecision]]:
-        """Frames (index, decision) that get ZV/NM/NG now (at most one per call)."""
+        """Frames (index, decision) that get ZV/NM/NG now (at most one per call): the frame
+        ``margin`` frames back, once it has ``margin`` still frames before it too."""
         if not decision.stationary:
-            self.run.clear()
+            self.length = 0
+            self.recent.clear()
             return []
-        self.run.append((k, decision))
-        i = len(self.run) - 1 - self.margin  # the frame followed by ``margin`` still frames
-        return [self.run[i]] if i >= self.margin else []
+        self.length += 1
+        self.recent.append((k, decision))
+        return [self.recent[0]] if self.length >= 2 * self.margin + 1 else []
