@@ -7,7 +7,7 @@ import pytest
 from gtsam.symbol_shorthand import X
 
 from paloc.engine.config import MapFactorConfig
-from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_factor import MapMatcher, PriorMap, ScanCells
 
 
 def _plane(rng, origin, u, v, nu, nv, step=0.1):
@@ -138,3 +138,60 @@ def test_initialisation_finds_the_box_room_pose(rng):
     res = initialise(prior, _scan_from(pts_in, rng, T_true), InitConfig(), np.array([0, 0, 9.81]))
     assert np.linalg.norm(res.T[:3, 3] - T_true[:3, 3]) < 0.05
     assert res.method == "automatic" and res.fitness > 0.9
+
+
+def test_voxel_counts_undo_the_boundary_bias():
+    """A wall 1 cm behind a voxel boundary, 3 cm of range noise along its normal: the thin
+    cells in front of the boundary hold one tail of the noise only. Equally weighted, the
+    centroids put the wall 6 mm off; weighted by count they average to the points again."""
+    rng = np.random.default_rng(1)
+    n = 20000
+    wall = np.c_[0.01 + rng.normal(0, 0.03, n), rng.uniform(0, 4, (n, 2))]
+    cells = ScanCells.of(wall, 0.4)
+    assert cells.counts.sum() == n
+    w = cells.weights(np.arange(len(cells)), np.tile([1.0, 0, 0], (len(cells), 1)))
+    assert abs(cells.points[:, 0].mean() - 0.01) > 0.004
+    assert abs(w @ cells.points[:, 0] / w.sum() - 0.01) < 0.0005
+
+
+def test_voxel_across_a_corner_loses_weight():
+    """A voxel holding floor and wall points has a centroid on neither; matched to the floor
+    normal its points spread 10 cm in height and it counts for a fraction of a flat voxel."""
+    rng = np.random.default_rng(2)
+    floor = np.c_[rng.uniform(0, 0.4, (200, 2)), rng.normal(0, 0.01, 200)]
+    wall = np.c_[rng.uniform(0, 0.4, 100), np.full(100, 0.39), rng.uniform(0, 0.4, 100)]
+    flat = floor + [1.0, 0, 0]  # a second voxel, floor only
+    cells = ScanCells.of(np.vstack([floor, wall, flat[:300], flat[:0]]), 0.4)
+    up = np.tile([0.0, 0, 1.0], (len(cells), 1))
+    w = cells.weights(np.arange(len(cells)), up)
+    corner = int(np.argmin(cells.points[:, 0]))
+    assert w[corner] < 0.4 * w[1 - corner]
+
+
+def test_prior_map_has_no_normals_at_corners():
+    """Map points whose neighbourhood bends round a floor-wall edge carry no normal, so no
+    point-to-plane residual is measured against a plane tilted halfway between the two."""
+    rng = np.random.default_rng(3)
+    prior = PriorMap(corridor(rng), voxel=0.1)
+    p = prior.points
+    edge = (np.abs(np.abs(p[:, 1]) - 1.5) < 0.04) & (p[:, 2] < 0.04)
+    inside = (np.abs(np.abs(p[:, 1]) - 1.5) < 0.02) & (p[:, 2] > 0.5) & (p[:, 2] < 2.5)
+    assert edge.sum() > 50 and inside.sum() > 1000
+    assert prior.has_normal[edge].mean() < 0.3
+    assert prior.has_normal[inside].mean() > 0.99
+
+
+def test_registration_stays_where_it_started_along_the_free_axis():
+    """Started 0.5 m off along a featureless corridor (and 10 cm across it), the registration
+    fixes the lateral offset and leaves the free axis where it was: the body is yawed, so the
+    free axis is not the body's x axis, and a slide along it would leak into y and z."""
+    rng = np.random.default_rng(4)
+    pts = corridor(rng)
+    T_true = gtsam.Pose3(gtsam.Rot3.Ypr(0.3, 0.05, 0.02), np.array([0.0, 0.2, 1.5])).matrix()
+    T_start = T_true.copy()
+    T_start[:3, 3] += [0.5, 0.1, 0.0]
+    matcher = MapMatcher(PriorMap(pts, voxel=0.1), MapFactorConfig(scan_voxel=0.3))
+    scan = _scan_from(pts, rng, T_true, radius=20.0)
+    T = matcher.register(ScanCells.of(scan, 0.3), T_start)[0]
+    assert abs(T[0, 3] - T_start[0, 3]) < 0.02
+    assert np.abs(T[1:3, 3] - T_true[1:3, 3]).max() < 0.005

@@ -11,11 +11,13 @@ import pytest
 
 from paloc.engine.config import InitConfig, MapFactorConfig
 from paloc.engine.initialization import (
+    DegenerateStartError,
     InitialisationError,
     Occupancy,
     degenerate_axes,
     floor_cells,
     initialise,
+    relocalise,
 )
 from paloc.engine.map_factor import MapMatcher, PriorMap
 
@@ -79,6 +81,57 @@ def test_same_start_without_the_end_wall_is_refused():
     T_true = _pose(x=12.0, y=0.3, yaw=0.4)
     with pytest.raises(InitialisationError, match="ambiguous|cannot fix"):
         initialise(prior, _scan_from(pts, rng, T_true, radius=25.0), InitConfig(), UP)
+
+
+def _yaw(T):
+    return float(np.arctan2(T[1, 0], T[0, 0]))
+
+
+def _yaw_close(T, yaw, tol):
+    return abs(np.angle(np.exp(1j * (_yaw(T) - yaw)))) < tol
+
+
+def test_degenerate_start_names_each_family_of_equal_fits():
+    """A start in the middle of a featureless corridor: every place along it fits, and so does
+    the mirror pose (turned by 180 degrees, on the other side of the axis). The error hands
+    over one candidate per family and the free direction, for a later scan to decide."""
+    rng = np.random.default_rng(3)
+    pts = _corridor(rng, end_wall=False)
+    prior = PriorMap(pts, voxel=0.1)
+    T_true = _pose(x=12.0, y=0.3, yaw=0.4)
+    with pytest.raises(DegenerateStartError) as info:
+        initialise(prior, _scan_from(pts, rng, T_true, radius=25.0), InitConfig(), UP)
+    err = info.value
+    assert len(err.directions) == 1 and abs(err.directions[0][0]) > 0.99
+    assert 1 <= len(err.candidates) <= 4
+    kinds = set()
+    for C in err.candidates:  # right up to a slide along x: either the true side or the mirror
+        same = abs(C[1, 3] - 0.3) < 0.05 and _yaw_close(C, 0.4, 0.02)
+        mirror = abs(C[1, 3] + 0.3) < 0.05 and _yaw_close(C, 0.4 + np.pi, 0.02)
+        assert (same or mirror) and abs(C[2, 3] - 1.5) < 0.05
+        kinds.add("same" if same else "mirror")
+    assert kinds == {"same", "mirror"}
+
+
+def test_relocalise_finds_the_slide_once_the_end_wall_is_in_view():
+    """Tracked from a wrong candidate (5 m off along the corridor, or the mirror family), a
+    scan 6 m before the end wall is placed exactly; one from the middle is not placed at all."""
+    rng = np.random.default_rng(8)
+    pts = _corridor(rng, end_wall=True)
+    prior = PriorMap(pts, voxel=0.1)
+    x_axis = np.array([1.0, 0.0, 0.0])
+    T_true = _pose(x=24.0, y=0.3, yaw=0.2)
+    scan = _scan_from(pts, rng, T_true, radius=12.0)
+    T_est = T_true.copy()
+    T_est[0, 3] -= 5.0
+    mirror = _pose(x=T_est[0, 3], y=-0.3, yaw=0.2 + np.pi)
+    found = relocalise(prior, scan, [(mirror, [-x_axis]), (T_est, [x_axis])], InitConfig())
+    assert found is not None and found.method == "deferred"
+    assert np.linalg.norm(found.T[:3, 3] - T_true[:3, 3]) < 0.05
+    assert _yaw_close(found.T, 0.2, 0.01)
+    T_mid = _pose(x=0.0, y=0.3, yaw=0.2)
+    mid_scan = _scan_from(pts, rng, T_mid, radius=12.0)
+    assert relocalise(prior, mid_scan, [(T_mid, [x_axis])], InitConfig()) is None
 
 
 def test_degenerate_axes_of_a_given_pose_in_the_corridor():

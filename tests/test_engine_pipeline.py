@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from paloc.engine.config import load_config
-from paloc.engine.initialization import InitialisationError, initialise, parse_initial_pose
+from paloc.engine.initialization import (
+    DegenerateStartError,
+    InitialisationError,
+    initialise,
+    parse_initial_pose,
+)
 from paloc.engine.map_factor import PriorMap
 from paloc.engine.pipeline import RunCancelledError, run
 from paloc.errors import ConfigError, InputFileError, PalocError
@@ -268,3 +273,44 @@ def test_external_odometry_from_the_bag(seq, tmp_path):
     assert err.max() < 0.03, err  # the odometry alone is 5.7 cm off at the end
     assert Rotation.from_quat(est.quaternions).as_matrix().shape == (n, 3, 3)
     assert r.run_info["input"]["imu_topic"] is None
+
+
+@pytest.fixture(scope="module")
+def passage_start(tmp_path_factory):
+    """20 s that start motionless 14 m inside the featureless passage and walk out of it."""
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    out = tmp_path_factory.mktemp("sim") / "corridor"
+    cfg = SimConfig(scene="corridor", platform="handheld", lidar="vlp16", seconds=20, seed=2,
+                    path_start=35.0, speed=1.3, map_resolution=0.05)  # fmt: skip
+    simulate_sequence(cfg, out)
+    return out
+
+
+@pytest.mark.slow
+def test_start_inside_the_passage_is_placed_by_a_later_scan(passage_start, tmp_path):
+    """The first scan fits anywhere along the passage; the run is tracked from a candidate,
+    placed where the scans first see the passage's end, and frame 0 moved by the same shift."""
+    seq = passage_start
+    r = run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "run", _cfg(seq))
+    init = r.run_info["initialisation"]
+    assert init["method"] == "deferred"
+    assert init["deferred"]["frame"] >= 30 and "ambiguous" in init["deferred"]["first_scan"]
+    gt = read_tum(seq / "gt_scans.tum")
+    est = read_tum(tmp_path / "run" / "trajectory.tum")
+    assert len(est.timestamps) == len(gt.timestamps)
+    err = np.linalg.norm(est.positions - gt.positions, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03 and err[0] < 0.03
+
+
+@pytest.mark.slow
+def test_passage_start_refused_when_no_scan_places_it(passage_start, tmp_path):
+    seq = passage_start
+    short = _cfg(seq, input={"stop": 8.0})  # ends before the scans can see the passage's end
+    with pytest.raises(DegenerateStartError, match="no later scan could fix it"):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "short", short)
+    info = json.loads((tmp_path / "short" / "run.json").read_text())
+    assert info["status"] == "failed" and not (tmp_path / "short" / "trajectory.tum").exists()
+    off = _cfg(seq, init={"deferred": False})
+    with pytest.raises(DegenerateStartError, match="give --initial-pose$"):
+        run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "off", off)

@@ -116,6 +116,10 @@ class InitConfig(_Strict):
     max_rmse: float = 0.15  # m
     ambiguity_margin: float = 0.01  # a distinct runner-up this close in fitness: ambiguous
     accel_window: float = 0.5  # s of IMU at the start used for roll/pitch
+    # a start the first scan cannot fix (a corridor) is tracked from a candidate pose and
+    # relocalised once a later scan can; given up after this many seconds of the bag
+    deferred: bool = True
+    deferred_seconds: float = 60.0
 
 
 class GraphConfig(_Strict):

@@ -45,6 +45,22 @@ class InitialisationError(PalocError):
     """No initial pose passed the verification test."""
 
 
+class DegenerateStartError(InitialisationError):
+    """The first scan fits the map at several places or along a whole line (a featureless
+    corridor), so it cannot fix the start by itself.
+
+    ``candidates`` holds one refined pose per family of equal fits (one per yaw and lateral
+    place); each is right up to a slide along ``directions`` (world unit vectors; none when
+    the places are discrete). A later scan that sees more can tell them apart
+    (``relocalise``).
+    """
+
+    def __init__(self, message: str, candidates: list[np.ndarray], directions: list[np.ndarray]):
+        super().__init__(message)
+        self.candidates = candidates
+        self.directions = directions
+
+
 @dataclass
 class InitResult:
     T: np.ndarray
@@ -506,17 +522,75 @@ def initialise(
             "cover the start of the sequence? Give --initial-pose to help"
         )
     if runner is not None and runner > fit - cfg.ambiguity_margin:
-        raise InitialisationError(
+        directions = ver.weak_directions(scan, T)
+        raise DegenerateStartError(
             f"initial pose: ambiguous, two distinct poses fit the map equally (inlier share "
-            f"{fit:.3f} and {runner:.3f}); give --initial-pose"
+            f"{fit:.3f} and {runner:.3f}); give --initial-pose",
+            _families(results, directions, cfg),
+            directions,
         )
-    axes = ver.unpulled_axes(scan, T)
-    if axes:
-        raise InitialisationError(
+    free = ver.free_directions(scan, T)
+    if free:
+        axes = "".join(sorted({axis for axis, _ in free}))
+        raise DegenerateStartError(
             f"initial pose: the first scan cannot fix the position along {axes} (degenerate "
-            "place, e.g. a featureless corridor); give --initial-pose"
+            "place, e.g. a featureless corridor); give --initial-pose",
+            _families(results, [d for _, d in free], cfg),
+            [d for _, d in free],
         )
     return InitResult(T, "automatic", fit, rmse, int(n_tried), len(results), runner)
+
+
+def _families(results: list, directions: list[np.ndarray], cfg: InitConfig) -> list[np.ndarray]:
+    """One pose per family of fits within the ambiguity margin of the best (best first): poses
+    that differ only by a slide along ``directions`` are one family."""
+    best = results[0][1]
+    out: list[np.ndarray] = []
+    for T, fit, rmse in results:
+        if fit < best - cfg.ambiguity_margin or not np.isfinite(rmse):
+            continue
+        for S in out:
+            off = T[:3, 3] - S[:3, 3]
+            for d in directions:
+                off = off - (off @ d) * d
+            if _yaw_between(T, S) < 0.2 and np.linalg.norm(off) < 0.5:
+                break
+        else:
+            out.append(T)
+    return out
+
+
+def relocalise(
+    prior: PriorMap,
+    scan_body: np.ndarray,
+    starts: list[tuple[np.ndarray, list[np.ndarray]]],
+    cfg: InitConfig,
+    threads: int = 2,
+) -> InitResult | None:
+    """The pose of a later scan of a run whose start was degenerate, or None while it is not
+    yet certain.
+
+    ``starts``: (pose estimate, world directions it may be off along) per family of the
+    start; each is refined and slid along its directions, and the result must pass the same
+    tests as the first scan (fit, no equal runner-up, pulled back along every direction).
+    """
+    ver = _Verifier(prior, cfg, threads)
+    scan = _Scan(scan_body, cfg)
+    results: list = []
+    for T, directions in starts:
+        results.append(ver.refine(scan, np.asarray(T, float), _skip_below(results, cfg)))
+        for d in directions:
+            results += ver.slide(scan, np.asarray(T, float), d, _skip_below(results, cfg))
+    results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
+    T, fit, rmse = results[0]
+    runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
+    if fit < cfg.min_fitness or rmse > cfg.max_rmse:
+        return None
+    if runner is not None and runner > fit - cfg.ambiguity_margin:
+        return None
+    if ver.unpulled_axes(scan, T):
+        return None
+    return InitResult(T, "deferred", fit, rmse, len(results), len(results), runner)
 
 
 def _yaw_between(A: np.ndarray, B: np.ndarray) -> float:

@@ -28,10 +28,36 @@ from paloc.engine.degeneracy import (
 # the pose is then within ~0.1 mm of the fixed point.
 CONVERGED_ROT = 1e-4
 CONVERGED_TRANS = 5e-4
+# Weight of the pull back to the start pose, relative to the largest (rotation-scaled)
+# eigenvalue of H: it holds directions the scan cannot see where they began, and moves a
+# direction the map does constrain (eigenvalue >= eig_thres ~ 5e-3) by < 0.2 % of its offset.
+ANCHOR = 1e-5
+
+
+# Surface variation lambda_min / sum(lambda) of a map point's neighbourhood above which it is
+# not a plane (a corner, an edge, clutter): ~1e-4 on a wall with 3 mm noise, 0.02 typical at
+# a floor-wall corner.
+MAX_SURFACE_VARIATION = 0.005
+
+
+def surface_variation(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000):
+    """lambda_min / trace of the covariance of each point's neighbours (indices (N, k))."""
+    out = np.empty(len(neighbors))
+    for s in range(0, len(neighbors), chunk):
+        nb = points[neighbors[s : s + chunk]]
+        d = nb - nb.mean(axis=1, keepdims=True)
+        lam = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", d, d))
+        out[s : s + chunk] = lam[:, 0] / np.maximum(lam.sum(axis=1), 1e-18)
+    return out
 
 
 class PriorMap:
-    """Downsampled prior map with normals and a KD-tree, built once for the whole run."""
+    """Downsampled prior map with normals and a KD-tree, built once for the whole run.
+
+    Only points whose neighbourhood is a plane carry a normal: at a floor-wall corner the
+    voxel centroid sits between the surfaces and the fitted normal is tilted by up to 45
+    degrees, so a point-to-plane residual against it is biased by centimetres.
+    """
 
     def __init__(self, points: np.ndarray, voxel: float, neighbors: int = 10, threads: int = 2):
         pts = np.ascontiguousarray(points, dtype=np.float64)
@@ -40,8 +66,11 @@ class PriorMap:
         )
         self.points = np.asarray(self.cloud.points())[:, :3]
         self.normals = np.asarray(self.cloud.normals())[:, :3]
+        nb, _ = self.tree.batch_knn_search(self.points, neighbors, num_threads=threads)
+        planar = surface_variation(self.points, nb) < MAX_SURFACE_VARIATION
         # small_gicp leaves zero normals where it is unsure; checked once, not per query
-        self.has_normal = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
+        unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
+        self.has_normal = unit & planar
         self.threads = threads
 
     def __len__(self) -> int:
@@ -59,10 +88,73 @@ class PriorMap:
         return idx[:, 0].astype(np.int64), sq[:, 0]
 
 
+# Spread (m, rms along the matched map normal) up to which a voxel's points count as one
+# surface: range noise gives ~0.03 m at most; a voxel across a floor-wall corner 0.07-0.1 m.
+# Wider voxels lose weight as SPREAD_MAX^2 / spread.
+SPREAD_MAX = 0.05
+
+
+@dataclass
+class ScanCells:
+    """Voxel centroids of a scan, with the count and covariance of the points in each voxel.
+
+    A centroid is weighted in the registration by its count: with equal weights, centroids
+    are biased wherever a voxel boundary runs just in front of or behind a surface, since the
+    thin cell holds one tail of the range noise and sits centimetres off the surface with the
+    same say as the full cell beside it (1-3 mrad of roll on a low-mounted 16-beam sensor
+    1.5 m from a wall, with a sign that flipped with the voxel size); weighted by count, the
+    centroids sum to the raw points again. A voxel across a floor-wall corner has a centroid
+    on neither surface; its points spread far along the matched normal, and it loses weight
+    (``SPREAD_MAX``).
+    """
+
+    points: np.ndarray  # (M, 3)
+    counts: np.ndarray  # (M,)
+    covs: np.ndarray  # (M, 3, 3)
+
+    @classmethod
+    def of(cls, points: np.ndarray, voxel: float) -> ScanCells:
+        pts = np.asarray(points, dtype=np.float64)[:, :3]
+        cells = np.floor(pts / voxel).astype(np.int64)
+        cells -= cells.min(axis=0)
+        span = cells.max(axis=0) + 1
+        key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        n = len(counts)
+        mean = np.stack([np.bincount(inverse, pts[:, a], n) for a in range(3)], axis=1)
+        mean /= counts[:, None]
+        d = pts - mean[inverse]
+        covs = np.empty((n, 3, 3))
+        for i in range(3):
+            for j in range(i, 3):
+                covs[:, i, j] = covs[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], n)
+        covs /= counts[:, None, None]
+        return cls(mean, counts.astype(np.float64), covs)
+
+    @classmethod
+    def single(cls, points: np.ndarray) -> ScanCells:
+        """Every point its own cell (equal weights)."""
+        pts = np.asarray(points, dtype=np.float64)[:, :3]
+        return cls(pts, np.ones(len(pts)), np.zeros((len(pts), 3, 3)))
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def take(self, index: np.ndarray) -> ScanCells:
+        return ScanCells(self.points[index], self.counts[index], self.covs[index])
+
+    def weights(self, index: np.ndarray, normals_body: np.ndarray) -> np.ndarray:
+        """Weights of cells ``index`` matched to these normals, mean 1."""
+        spread = np.einsum("ni,nij,nj->n", normals_body, self.covs[index], normals_body)
+        w = self.counts[index] * np.minimum(1.0, SPREAD_MAX**2 / np.maximum(spread, 1e-12))
+        return w / max(float(w.mean()), 1e-12) if len(w) else w
+
+
 @dataclass
 class _Associations:
-    """Scan points (body) paired with their map point and world-frame map normal."""
+    """Scan cells (body) paired with their map point and world-frame map normal."""
 
+    index: np.ndarray  # into the registered cells
     points: np.ndarray
     normals: np.ndarray
     targets: np.ndarray
@@ -108,7 +200,9 @@ class MapMatcher:
         ok = (idx >= 0) & (sq < max_dist**2)
         keep = np.flatnonzero(ok)
         keep = keep[self.map.has_normal[idx[keep]]]
-        return _Associations(src[keep], self.map.normals[idx[keep]], self.map.points[idx[keep]])
+        return _Associations(
+            keep, src[keep], self.map.normals[idx[keep]], self.map.points[idx[keep]]
+        )
 
     @staticmethod
     def residuals(a: _Associations, T: np.ndarray):
@@ -123,8 +217,12 @@ class MapMatcher:
         n_b, r = self.residuals(a, T)
         return a.points, n_b, r
 
-    def register(self, src: np.ndarray, T: np.ndarray):
+    def register(self, src: np.ndarray | ScanCells, T: np.ndarray):
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
+
+        ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
+        Returns the pose, the inlier points, body normals, residuals and weights (robust
+        kernel included).
 
         small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
         is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
@@ -133,19 +231,29 @@ class MapMatcher:
         convergence test is below a millimetre, so the correspondences it was computed from
         are kept (residuals and normals re-evaluated exactly at the final pose) instead of
         paying one more KD-tree query for the same associations.
+
+        A weak anchor (``ANCHOR``) ties the pose to where it started: along a corridor the
+        iterations otherwise slid metres along the free axis, and since that axis is only
+        nearly the body's x axis, a 2.8 m slide left 7 cm in y and z once x was projected out.
         """
         cfg = self.cfg
+        cells = src if isinstance(src, ScanCells) else ScanCells.single(src)
+        T_start = T
+        metric = np.array([cfg.char_length**2] * 3 + [1.0] * 3)  # rotation in metres
         a = None
         for _ in range(cfg.max_iterations):
-            a = self.associate(src, T, cfg.max_correspondence)
+            a = self.associate(cells.points, T, cfg.max_correspondence)
             n_b, r = self.residuals(a, T)
             if len(r) < 6:
                 break
-            w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
+            w = cells.weights(a.index, n_b) / (1.0 + (r / cfg.point_kernel) ** 2)
             J = point_to_plane_jacobians(a.points, n_b)
             Jw = J * w[:, None]
+            H = Jw.T @ J
+            mu = ANCHOR * np.linalg.eigvalsh(H / np.sqrt(np.outer(metric, metric))).max()
+            offset = _se3_log(np.linalg.inv(T_start) @ T)
             try:
-                dx = -np.linalg.solve(Jw.T @ J + 1e-9 * np.trace(Jw.T @ J) * np.eye(6), Jw.T @ r)
+                dx = -np.linalg.solve(H + mu * np.diag(metric), Jw.T @ r + mu * metric * offset)
             except np.linalg.LinAlgError:
                 break
             T = T @ _se3_exp(dx)
@@ -154,28 +262,28 @@ class MapMatcher:
         else:
             a = None  # not converged: associate again at the final pose
         if a is None:
-            a = self.associate(src, T, cfg.max_correspondence)
+            a = self.associate(cells.points, T, cfg.max_correspondence)
         n_b, r = self.residuals(a, T)
-        return T, a.points, n_b, r
+        w = cells.weights(a.index, n_b) / (1.0 + (r / cfg.point_kernel) ** 2)
+        return T, a.points, n_b, r, w
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
-        src = np.asarray(
-            small_gicp.voxelgrid_sampling(
-                np.ascontiguousarray(scan_body, dtype=np.float64), cfg.scan_voxel
-            ).points()
-        )[:, :3]
-        if len(src) > cfg.max_points:  # evenly thinned; H and its noise scale with the count
-            src = src[np.linspace(0, len(src) - 1, cfg.max_points).astype(np.int64)]
-        n_src = len(src)
+        cells = ScanCells.of(scan_body, cfg.scan_voxel)
+        if len(cells) > cfg.max_points:  # evenly thinned; H and its noise scale with the count
+            cells = cells.take(np.linspace(0, len(cells) - 1, cfg.max_points).astype(np.int64))
+        n_src = len(cells)
         if n_src < cfg.min_inliers:
             return self._skip(T_pred, 0, 0.0, f"{n_src} scan points after downsampling")
-        T, p, n_b, r = self.register(src, T_pred)
+        T, p, n_b, r, _ = self.register(cells, T_pred)
         inliers = len(r)
         fitness = inliers / n_src
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:
             return self._skip(T_pred, inliers, fitness, "too few map correspondences")
-        w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)  # Cauchy IRLS weights
+        # The noise model counts every voxel as one observation (Cauchy weights only): the
+        # counts fix where the registration lands, but weighting H by them tightened the
+        # factors by the densest voxels' residuals and cost 1-4 cm of corridor ATE.
+        w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
         J = point_to_plane_jacobians(p, n_b)
         H = (J * w[:, None]).T @ J
         dof = max(float(w.sum()) - 6.0, 1.0)

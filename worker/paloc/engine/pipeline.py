@@ -27,6 +27,27 @@ class RunCancelledError(PalocError):
     """The caller's cancel check returned True."""
 
 
+# A degenerate start is retried every this many frames, once the estimate has moved this far.
+RELOCALISE_EVERY = 10
+RELOCALISE_MOVED = 0.5  # m
+
+
+@dataclass
+class _Probe:
+    """Tracking from a candidate start until a later scan can place the run in the map."""
+
+    start: object  # the DegenerateStartError of the first scan
+    until: float  # bag time after which it gives up
+    last_try: np.ndarray | None = None
+    tracked: float = 0.0  # s of the bag tracked so far
+
+
+class _Relocalised(Exception):  # noqa: N818 - control flow, never leaves this module
+    def __init__(self, T0: np.ndarray, info: dict):
+        self.T0 = T0
+        self.info = info
+
+
 @dataclass
 class RunResult:
     out_dir: Path
@@ -57,6 +78,22 @@ def _extrinsic(cfg: EngineConfig, bag: Path) -> tuple[np.ndarray, str]:
     return np.eye(4), "identity (none given)"
 
 
+def _frame_motion(m, m_prev, odom_delta: np.ndarray) -> np.ndarray:
+    """Relative pose since the previous frame for the stillness test: the map factor's where
+    both frames have one, else the front end's.
+
+    Standing still in a corridor, KISS-ICP's frame-to-frame pose jitters by up to 3 mrad of
+    roll and 1 cm of height (a 32-beam sensor, 0.5 m voxels), so the odometry test missed most
+    of a 3 s stop and the velocity error it should have removed grew the position error by
+    1.4 cm/s. The map registrations jitter by ~0.3 mrad and ~1 mm in the directions they
+    constrain; the free ones are left out of the test anyway.
+    """
+    usable = m is not None and m_prev is not None
+    if not usable or m.mode == "skipped" or m_prev.mode == "skipped":
+        return odom_delta
+    return np.linalg.inv(m_prev.T) @ m.T
+
+
 def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
 
@@ -85,10 +122,18 @@ def run(
         "versions": package_versions(),
     }
     writer.write_run_json(run_info)
+    from paloc.engine.initialization import DegenerateStartError
+
+    args = (Path(bag), Path(map_path), cfg, writer, run_info)
+    cache: dict = {}
     try:
-        result = _run(
-            Path(bag), Path(map_path), cfg, writer, run_info, initial_pose, progress, cancel
-        )
+        try:
+            result = _run(*args, initial_pose, progress, cancel, cache)
+        except DegenerateStartError as start:
+            if initial_pose is not None or not cfg.init.deferred:
+                raise
+            T0, deferred = _deferred_start(args, start, progress, cancel, cache)
+            result = _run(*args, T0, progress, cancel, cache, deferred=deferred)
     except BaseException as error:
         run_info["status"] = "cancelled" if isinstance(error, RunCancelledError) else "failed"
         run_info["error"] = str(error) or type(error).__name__
@@ -102,7 +147,76 @@ def run(
     return result
 
 
-def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -> RunResult:
+def _deferred_start(args, start, progress, cancel, cache) -> tuple[np.ndarray, dict]:
+    """First pose of a run whose first scan cannot fix it: track from the first candidate
+    until a later scan is placed in the map, then carry that correction back to frame 0.
+
+    In a featureless passage every place along it fits the first scan; the map factors keep
+    the track right across the passage except for one slide along it, and the IMU carries the
+    distance. Where the scan first sees the end of the passage, ``relocalise`` finds the slide
+    (and which of a symmetric pair the start was), and the same shift moves frame 0.
+    """
+    log.info("start is degenerate (%s); tracking until a later scan fixes it", start)
+    probe = _Probe(start, until=float("inf"))
+    try:
+        _run(*args, start.candidates[0], progress, cancel, cache, probe=probe)
+    except _Relocalised as found:
+        return found.T0, found.info
+    raise type(start)(
+        f"{start}; no later scan could fix it either ({probe.tracked:.0f} s of the bag tracked, "
+        f"init.deferred_seconds = {args[2].init.deferred_seconds:g})",
+        start.candidates,
+        start.directions,
+    )
+
+
+def _try_relocalise(probe: _Probe, prior, graph, k, points, stamp, cfg, threads) -> None:
+    """Raise ``_Relocalised`` once the scan of frame k is placed in the map without doubt."""
+    from paloc.engine.initialization import relocalise
+
+    T_k = graph.pose(k)
+    moved = probe.last_try is None or np.linalg.norm(T_k[:3, 3] - probe.last_try) > RELOCALISE_MOVED
+    if k == 0 or k % RELOCALISE_EVERY or not moved:
+        return
+    probe.last_try = T_k[:3, 3].copy()
+    start = probe.start
+    C0_inv = np.linalg.inv(start.candidates[0])
+    starts = []
+    for C in start.candidates:  # the other families, seen from this track
+        M = C @ C0_inv
+        starts.append((M @ T_k, [M[:3, :3] @ d for d in start.directions]))
+    found = relocalise(prior, points, starts, cfg.init, threads)
+    if found is None:
+        return
+    shift = found.T @ np.linalg.inv(T_k)
+    T0 = shift @ graph.pose(0)
+    info = {
+        "frame": k,
+        "t": stamp,
+        "fitness": found.fitness,
+        "rmse": found.rmse,
+        "shift_m": float(np.linalg.norm(shift[:3, 3])),
+        "directions": [(shift[:3, :3] @ d).round(6).tolist() for d in start.directions],
+        "first_scan": str(start),
+    }
+    raise _Relocalised(T0, info)
+
+
+def _run(
+    bag,
+    map_path,
+    cfg,
+    writer,
+    run_info,
+    initial_pose,
+    progress,
+    cancel,
+    cache: dict,
+    probe: _Probe | None = None,
+    deferred: dict | None = None,
+) -> RunResult | None:
+    """One pass over the bag. ``probe``: tracking a degenerate start (raises ``_Relocalised``
+    or, at the end, nothing: no outputs). ``deferred``: the pass after a successful probe."""
     import small_gicp
 
     from paloc.engine.degeneracy import conditioning_covariance
@@ -141,14 +255,17 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         timing["read_setup_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        pmap = load_map(map_path)
-        prior = PriorMap(
-            pmap.points, cfg.map_factor.map_voxel, cfg.map_factor.normal_neighbors, threads
-        )
+        if "prior" not in cache:
+            pmap = load_map(map_path)
+            cache["raw_points"] = len(pmap)
+            cache["prior"] = PriorMap(
+                pmap.points, cfg.map_factor.map_voxel, cfg.map_factor.normal_neighbors, threads
+            )
+        prior = cache["prior"]
         if len(prior) < 100:
             raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
         timing["map_setup_s"] = time.perf_counter() - t0
-        run_info["map_points"] = {"raw": len(pmap), "downsampled": len(prior)}
+        run_info["map_points"] = {"raw": cache["raw_points"], "downsampled": len(prior)}
 
         start = info.start + cfg.input.start if cfg.input.start is not None else None
         stop = info.start + cfg.input.stop if cfg.input.stop is not None else None
@@ -179,6 +296,7 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
         diag: list[dict] = []
         k = -1
         done = 0
+        m_prev = None
         for scan, make_step in odo.frames(reader, start, stop):
             done += 1
             if cancel is not None and cancel():
@@ -214,12 +332,18 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
                 init = initialise(
                     prior, step.points, cfg.init, acc0, initial_pose, threads, cfg.map_factor
                 )
-                if init.degenerate_axes:
+                if deferred is not None:
+                    init.method = "deferred"
+                elif init.degenerate_axes and probe is None:
                     warnings.append(
                         f"the start is degenerate along {init.degenerate_axes}: the given initial "
                         "pose is kept there, the map cannot confirm it"
                     )
                 run_info["initialisation"] = init.to_dict()
+                if deferred is not None:
+                    run_info["initialisation"]["deferred"] = deferred
+                if probe is not None:
+                    probe.until = scan.stamp + cfg.init.deferred_seconds
                 k = 0
                 graph.add_first(scan.stamp, init.T)
                 T_guess = init.T
@@ -252,12 +376,13 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
                     )
                 k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
                 window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
-                z = detect(cfg.zupt, window, delta, free)
+                z = detect(cfg.zupt, window, _frame_motion(m, m_prev, delta), free)
                 row["stationary"] = 0
                 for kk, zz in stops.push(k, z):
                     graph.add_zupt(kk, zz.acc_mean)
                     rows_by_frame.get(kk, row)["stationary"] = 1
                 row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
+            m_prev = m
             if m is not None:
                 if m.mode != "skipped":
                     graph.add_map_factor(k, m.T, m.information)
@@ -266,6 +391,11 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
                 row["map_mode"] = "disabled"
             graph.update()
             ms_graph = _ms(t_graph)
+            if probe is not None:
+                probe.tracked = scan.stamp - stamps[0] if stamps else 0.0
+                if scan.stamp > probe.until:
+                    break
+                _try_relocalise(probe, prior, graph, k, step.points, scan.stamp, cfg, threads)
             odo.set_velocity(_body_velocity(graph, k, use_imu, stamps, scan.stamp))
             if use_imu:
                 R_k = graph.pose(k)[:3, :3]
@@ -304,6 +434,8 @@ def _run(bag, map_path, cfg, writer, run_info, initial_pose, progress, cancel) -
                 bag,
                 f"no usable scan on {reader.lidar_topic} (all had too few points or none in range)",
             )
+        if probe is not None:
+            return None  # no scan placed the run: the caller reports the start's error
 
         t0 = time.perf_counter()
         values, smooth_info = graph.smooth()
