@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from paloc.engine.config import EngineConfig, load_config
+from paloc.engine.initialization import DegenerateStartError
 from paloc.errors import PalocError
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
@@ -120,12 +121,14 @@ def map_only_icp(bag: Path, map_path: Path, cfg: EngineConfig, T0: np.ndarray) -
     return Trajectory.from_matrices(np.asarray(stamps), np.asarray(poses))
 
 
-def run_paloc(seq: Path, cfg: EngineConfig, name: str) -> tuple[Path, dict]:
+def run_paloc(
+    seq: Path, cfg: EngineConfig, name: str, initial_pose: np.ndarray | None = None
+) -> tuple[Path, dict]:
     from paloc.engine.pipeline import run
 
     out = seq / "out" / name
     t0 = time.perf_counter()
-    result = run(bag_of(seq), seq / "map.pcd", out, cfg)
+    result = run(bag_of(seq), seq / "map.pcd", out, cfg, initial_pose=initial_pose)
     return out, {"seconds": time.perf_counter() - t0, **result.run_info}
 
 
@@ -176,6 +179,12 @@ def main() -> None:
             cfg = load_config(None, PRESET.get(lidar), ov)
             try:
                 out, info = run_paloc(seq, cfg, name)
+            except DegenerateStartError as error:
+                # the whole sequence stays where no scan can place it (inside the passage):
+                # refused, as it should be; its tracking is measured from the exact start
+                print(f"{seq.name}: {error}; running from the GT start", file=sys.stderr)
+                name = f"{name} (GT start)"
+                out, info = run_paloc(seq, cfg, name, gt.matrices()[0])
             except PalocError as error:  # a refused initialisation is a result too
                 res[name] = {"error": str(error)}
                 continue
@@ -184,7 +193,7 @@ def main() -> None:
             res[name]["fps"] = info["frames"] / info["timing"]["total_s"]
             res[name]["map_factor"] = info["map_factor"]
             res[name]["init"] = info["initialisation"]["method"]
-            if name == "PALoc":
+            if name.startswith("PALoc"):
                 res["odometry"] = errors(gt, read_tum(out / "odometry.tum"), "se3")
                 if not args.no_baselines:
                     T0 = np.asarray(info["initialisation"]["T"])

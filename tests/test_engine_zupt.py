@@ -58,3 +58,25 @@ def test_stop_tracker_trims_both_ends_of_a_stop():
 
 def test_stop_tracker_without_margin_is_the_raw_detector():
     assert _released(StopTracker(0), [1, 0, 1]) == [[0], [], [2]]
+
+
+def test_stillness_from_the_map_factor_leaves_out_its_weak_directions():
+    """Two map factors at a still platform: the along-corridor position is barely observed
+    (information 1 % of the strongest) and jitters by 1.5 cm between frames, which is not
+    motion; 1.5 cm across the corridor is."""
+    from paloc.engine.map_factor import MapMatch
+    from paloc.engine.pipeline import _frame_motion
+
+    rng = np.random.default_rng(2)
+    info = np.diag([4e6, 4e6, 4e6, 1e3, 1e5, 1e5])  # rot (rad), trans (m): x weak
+    T = np.eye(4)
+    jitter, across = np.eye(4), np.eye(4)
+    jitter[0, 3] = across[1, 3] = 0.015
+    prev = MapMatch("full", T, info, 500, 0.9, 0.01, None)
+    for T_now, still in ((jitter, True), (across, False)):
+        now = MapMatch("full", T_now, info, 500, 0.9, 0.01, None)
+        delta, weak = _frame_motion(now, prev, np.eye(4), char_length=3.0)
+        assert detect(ZuptConfig(), _imu(rng), delta, weak).stationary is still
+    odometry_slide = jitter  # without a map factor the front end's motion is tested
+    delta, _ = _frame_motion(None, prev, odometry_slide, char_length=3.0)
+    assert not detect(ZuptConfig(), _imu(rng), delta).stationary

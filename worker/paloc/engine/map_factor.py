@@ -114,22 +114,23 @@ class ScanCells:
 
     @classmethod
     def of(cls, points: np.ndarray, voxel: float) -> ScanCells:
+        """One sort by voxel key, then segment sums of the points and their products."""
         pts = np.asarray(points, dtype=np.float64)[:, :3]
-        cells = np.floor(pts / voxel).astype(np.int64)
-        cells -= cells.min(axis=0)
-        span = cells.max(axis=0) + 1
-        key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-        n = len(counts)
-        mean = np.stack([np.bincount(inverse, pts[:, a], n) for a in range(3)], axis=1)
-        mean /= counts[:, None]
-        d = pts - mean[inverse]
-        covs = np.empty((n, 3, 3))
-        for i in range(3):
-            for j in range(i, 3):
-                covs[:, i, j] = covs[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], n)
-        covs /= counts[:, None, None]
-        return cls(mean, counts.astype(np.float64), covs)
+        cells = np.floor(pts / voxel).astype(np.int64) + (1 << 20)  # 21 bits per axis
+        key = (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
+        order = np.argsort(key)
+        key = key[order]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        p = pts[order]
+        counts = np.diff(np.r_[starts, len(p)]).astype(np.float64)
+        mean = np.add.reduceat(p, starts, axis=0) / counts[:, None]
+        i, j = np.triu_indices(3)
+        second = np.add.reduceat(p[:, i] * p[:, j], starts, axis=0) / counts[:, None]
+        upper = second - mean[:, i] * mean[:, j]
+        covs = np.empty((len(counts), 3, 3))
+        covs[:, i, j] = upper
+        covs[:, j, i] = upper
+        return cls(mean, counts, covs)
 
     @classmethod
     def single(cls, points: np.ndarray) -> ScanCells:

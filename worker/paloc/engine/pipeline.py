@@ -78,20 +78,37 @@ def _extrinsic(cfg: EngineConfig, bag: Path) -> tuple[np.ndarray, str]:
     return np.eye(4), "identity (none given)"
 
 
-def _frame_motion(m, m_prev, odom_delta: np.ndarray) -> np.ndarray:
-    """Relative pose since the previous frame for the stillness test: the map factor's where
-    both frames have one, else the front end's.
+# A map-factor direction whose information is below this share of its strongest (rotation
+# scaled by char_length) is too weak for the stillness test.
+STILL_WEAK_RATIO = 0.1
+
+
+def _weak_directions(m, char_length: float) -> np.ndarray:
+    """(6, d) tangent directions the map factor measures poorly (or not at all)."""
+    scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
+    lam, U = np.linalg.eigh(m.information / np.outer(scale, scale))
+    return U[:, lam < STILL_WEAK_RATIO * lam.max()] / scale[:, None]
+
+
+def _frame_motion(m, m_prev, odom_delta: np.ndarray, char_length: float):
+    """Relative pose since the previous frame for the stillness test, and the tangent
+    directions (6, d) to leave out of it: the map factor's where both frames have one
+    (directions weak in either frame left out), else the front end's (this frame's free ones).
 
     Standing still in a corridor, KISS-ICP's frame-to-frame pose jitters by up to 3 mrad of
     roll and 1 cm of height (a 32-beam sensor, 0.5 m voxels), so the odometry test missed most
     of a 3 s stop and the velocity error it should have removed grew the position error by
     1.4 cm/s. The map registrations jitter by ~0.3 mrad and ~1 mm in the directions they
-    constrain; the free ones are left out of the test anyway.
+    constrain well. Near the end of the passage the position along it is barely observable,
+    its measurement jitters by 1 cm, and the factor flips between full and partial: left in,
+    it cut the start stop of corridor/quadruped/os1-32 down to 4 of 30 frames.
     """
+    free = m.free_directions if m is not None else None
     usable = m is not None and m_prev is not None
     if not usable or m.mode == "skipped" or m_prev.mode == "skipped":
-        return odom_delta
-    return np.linalg.inv(m_prev.T) @ m.T
+        return odom_delta, free
+    weak = np.hstack([_weak_directions(f, char_length) for f in (m, m_prev)])
+    return np.linalg.inv(m_prev.T) @ m.T, weak if weak.size else None
 
 
 def _ms(t0: float) -> float:
@@ -376,7 +393,8 @@ def _run(
                     )
                 k = graph.add_frame(scan.stamp, T_guess, delta, v_guess, pim, extra)
                 window = imu.window(stamps[-1], scan.stamp) if imu is not None else None
-                z = detect(cfg.zupt, window, _frame_motion(m, m_prev, delta), free)
+                motion = _frame_motion(m, m_prev, delta, cfg.map_factor.char_length)
+                z = detect(cfg.zupt, window, *motion)
                 row["stationary"] = 0
                 for kk, zz in stops.push(k, z):
                     graph.add_zupt(kk, zz.acc_mean)

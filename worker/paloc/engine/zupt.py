@@ -35,7 +35,8 @@ def detect(
 
     xi = gtsam.Pose3.Logmap(gtsam.Pose3(delta))
     if free is not None and free.size:
-        Q, _ = np.linalg.qr(free)
+        U, sv, _ = np.linalg.svd(free, full_matrices=False)
+        Q = U[:, sv > 1e-3 * sv.max()]  # the span; near-parallel columns count once
         xi = xi - Q @ (Q.T @ xi)
     rot = float(np.linalg.norm(xi[:3]))
     trans = float(np.linalg.norm(xi[3:]))
