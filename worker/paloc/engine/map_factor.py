@@ -322,13 +322,17 @@ class MapMatcher:
         return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg, free_directions=free)
 
     def _floor(self, info: np.ndarray) -> np.ndarray:
-        """Cap the information with a model-error floor: Cov + diag(floor^2)."""
-        floor = np.array([self.cfg.sigma_floor_rot] * 3 + [self.cfg.sigma_floor_trans] * 3) ** 2
-        w, U = np.linalg.eigh(0.5 * (info + info.T))
-        w = np.maximum(w, 1e-12)
-        per_dir = (U**2).T @ floor  # floor variance along each eigen-direction
-        w = 1.0 / (1.0 / w + per_dir)
-        return (U * w) @ U.T
+        """Cap the information with a model-error floor: (Cov + F)^-1, F = diag(floor^2).
+
+        Written as info (I + F info)^-1, which needs no inverse of a (near-)singular info.
+        Adding the floor per eigen-direction of info instead mixed radians and metres: a
+        direction half roll and half sideways translation got the 5 mm translation floor, and
+        the roll of a corridor factor was left at 3-4 mrad (marginal) instead of 0.6.
+        """
+        F = np.diag([self.cfg.sigma_floor_rot**2] * 3 + [self.cfg.sigma_floor_trans**2] * 3)
+        info = 0.5 * (info + info.T)
+        capped = info @ np.linalg.inv(np.eye(6) + F @ info)
+        return 0.5 * (capped + capped.T)
 
     @staticmethod
     def _skip(T_pred: np.ndarray, inliers: int, fitness: float, reason: str) -> MapMatch:
