@@ -230,8 +230,7 @@ class _Verifier:
         mcfg = MapFactorConfig(max_correspondence=gate, point_kernel=gate / 2, max_iterations=6)
         prior = self.coarse_map() if gate > 2 * FIT_GATE else self.prior
         # points beyond about half the gate rarely pull and are the slow KD-tree queries
-        matcher = MapMatcher(prior, mcfg, self.threads, planar_only=False)
-        return matcher.register(self._near(pts, T, gate / 2), T)[0]
+        return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate / 2), T)[0]
 
     def refine(
         self, scan: _Scan, T: np.ndarray, skip_below: float = 0.0
@@ -270,7 +269,7 @@ class _Verifier:
         """Eigen-decomposition of the point-to-plane information on the position (rotation
         marginalised out), body frame, weakest first; None with too few correspondences."""
         pts = self._near(scan.fine, T, FIT_GATE)
-        a = MapMatcher(self.prior, MapFactorConfig(), planar_only=False).associate(pts, T, FIT_GATE)
+        a = MapMatcher(self.prior, MapFactorConfig()).associate(pts, T, FIT_GATE)
         n_b, _ = MapMatcher.residuals(a, T)
         if len(n_b) < 6:
             return None

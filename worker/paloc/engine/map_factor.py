@@ -70,8 +70,7 @@ class PriorMap:
         planar = surface_variation(self.points, nb) < MAX_SURFACE_VARIATION
         # small_gicp leaves zero normals where it is unsure; checked once, not per query
         unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
-        self.has_normal = unit & planar  # what the per-frame factor measures against
-        self.unit_normal = unit  # the initialisation's search also uses edges and corners
+        self.has_normal = unit & planar
         self.threads = threads
 
     def __len__(self) -> int:
@@ -190,16 +189,10 @@ def _se3_exp(xi: np.ndarray) -> np.ndarray:
 class MapMatcher:
     """Registers deskewed body-frame scans against a ``PriorMap`` and builds the factor data."""
 
-    def __init__(
-        self, prior: PriorMap, cfg: MapFactorConfig, threads: int = 2, planar_only: bool = True
-    ):
-        """``planar_only``: measure only against map points with a planar neighbourhood (the
-        per-frame factor, unbiased); False keeps edges and corners, which the global search
-        needs to tell places along a corridor apart."""
+    def __init__(self, prior: PriorMap, cfg: MapFactorConfig, threads: int = 2):
         self.map = prior
         self.cfg = cfg
         self.threads = threads
-        self.valid = prior.has_normal if planar_only else prior.unit_normal
 
     def associate(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> _Associations:
         """Nearest map point with a valid normal within ``max_dist`` for each scan point."""
@@ -207,7 +200,7 @@ class MapMatcher:
         idx, sq = self.map.nearest(world)
         ok = (idx >= 0) & (sq < max_dist**2)
         keep = np.flatnonzero(ok)
-        keep = keep[self.valid[idx[keep]]]
+        keep = keep[self.map.has_normal[idx[keep]]]
         return _Associations(
             keep, src[keep], self.map.normals[idx[keep]], self.map.points[idx[keep]]
         )

@@ -175,10 +175,17 @@ def _deferred_start(args, start, progress, cancel, cache) -> tuple[np.ndarray, d
     """
     log.info("start is degenerate (%s); tracking until a later scan fixes it", start)
     probe = _Probe(start, until=float("inf"))
-    try:
-        _run(*args, start.candidates[0], progress, cancel, cache, probe=probe)
-    except _Relocalised as found:
-        return found.T0, found.info
+    for _ in range(len(start.candidates)):
+        try:
+            _run(*args, start.candidates[0], progress, cancel, cache, probe=probe)
+        except _Relocalised as found:
+            if found.T0 is not None:
+                return found.T0, found.info
+            i = found.info["family"]  # the scan confirmed another family: track from it
+            start.candidates.insert(0, start.candidates.pop(i))  # free lines are shared
+            probe = _Probe(start, until=float("inf"))
+            continue
+        break
     raise type(start)(
         f"{start}; no later scan could fix it either ({probe.tracked:.0f} s of the bag tracked, "
         f"init.deferred_seconds = {args[2].init.deferred_seconds:g})",
@@ -205,18 +212,32 @@ def _try_relocalise(probe: _Probe, prior, graph, k, points, stamp, cfg, threads)
     found = relocalise(prior, points, starts, cfg.init, threads)
     if found is None:
         return
-    shift = found.T @ np.linalg.inv(T_k)
-    T0 = shift @ graph.pose(0)
+    # the family whose view of this track the scan confirmed
+    family = int(np.argmin([_yaw_gap(found.T, S) for S, _ in starts]))
+    if family:  # track again from that family's candidate: its shift is then a pure slide
+        raise _Relocalised(None, {"family": family})
+    # only the slide along the free directions: the track's rotation and lateral position are
+    # right (map factors all along), one scan's refinement is rougher (mrad of pitch, which
+    # 10 m back at frame 0 is centimetres of height)
+    offset = found.T[:3, 3] - T_k[:3, 3]
+    slide = sum(((offset @ d) * d for d in start.directions), np.zeros(3))
+    T0 = graph.pose(0)
+    T0[:3, 3] += slide
     info = {
         "frame": k,
         "t": stamp,
         "fitness": found.fitness,
         "rmse": found.rmse,
-        "shift_m": float(np.linalg.norm(shift[:3, 3])),
-        "directions": [(shift[:3, :3] @ d).round(6).tolist() for d in start.directions],
+        "shift_m": float(np.linalg.norm(slide)),
+        "directions": [np.asarray(d).round(6).tolist() for d in start.directions],
         "first_scan": str(start),
     }
     raise _Relocalised(T0, info)
+
+
+def _yaw_gap(A: np.ndarray, B: np.ndarray) -> float:
+    d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
+    return float(abs(np.angle(np.exp(1j * d))))
 
 
 def _run(
