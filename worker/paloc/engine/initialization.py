@@ -514,7 +514,7 @@ def initialise(
     if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
         results = _search_along_weak_directions(ver, scan, results, cfg)
     T, fit, rmse = results[0]
-    runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
+    runner = _runner_up(results)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
         raise InitialisationError(
             f"initial pose: no hypothesis fits the map ({n_tried} tried, best inlier share "
@@ -583,7 +583,7 @@ def relocalise(
             results += ver.slide(scan, np.asarray(T, float), d, _skip_below(results, cfg))
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     T, fit, rmse = results[0]
-    runner = next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
+    runner = _runner_up(results)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
         return None
     if runner is not None and runner > fit - cfg.ambiguity_margin:
@@ -591,6 +591,12 @@ def relocalise(
     if ver.unpulled_axes(scan, T):
         return None
     return InitResult(T, "deferred", fit, rmse, len(results), len(results), runner)
+
+
+def _runner_up(results: list) -> float | None:
+    """Fitness of the best result more than 1 m from the first (best) one."""
+    T = results[0][0]
+    return next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
 
 
 def _yaw_between(A: np.ndarray, B: np.ndarray) -> float:

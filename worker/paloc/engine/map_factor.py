@@ -222,8 +222,7 @@ class MapMatcher:
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
 
         ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
-        Returns the pose, the inlier points, body normals, residuals and weights (robust
-        kernel included).
+        Returns the pose, the inlier points, their body-frame normals and residuals.
 
         small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
         is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
@@ -265,8 +264,7 @@ class MapMatcher:
         if a is None:
             a = self.associate(cells.points, T, cfg.max_correspondence)
         n_b, r = self.residuals(a, T)
-        w = cells.weights(a.index, n_b) / (1.0 + (r / cfg.point_kernel) ** 2)
-        return T, a.points, n_b, r, w
+        return T, a.points, n_b, r
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
@@ -276,14 +274,14 @@ class MapMatcher:
         n_src = len(cells)
         if n_src < cfg.min_inliers:
             return self._skip(T_pred, 0, 0.0, f"{n_src} scan points after downsampling")
-        T, p, n_b, r, _ = self.register(cells, T_pred)
+        T, p, n_b, r = self.register(cells, T_pred)
         inliers = len(r)
         fitness = inliers / n_src
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:
             return self._skip(T_pred, inliers, fitness, "too few map correspondences")
         # The noise model counts every voxel as one observation (Cauchy weights only): the
         # counts fix where the registration lands, but weighting H by them tightened the
-        # factors by the densest voxels' residuals and cost 1-4 cm of corridor ATE.
+        # factors by the densest voxels' residuals and cost 2-4 cm of corridor ATE.
         w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
         J = point_to_plane_jacobians(p, n_b)
         H = (J * w[:, None]).T @ J

@@ -196,7 +196,7 @@ def _deferred_start(args, start, progress, cancel, cache) -> tuple[np.ndarray, d
 
 def _try_relocalise(probe: _Probe, prior, graph, k, points, stamp, cfg, threads) -> None:
     """Raise ``_Relocalised`` once the scan of frame k is placed in the map without doubt."""
-    from paloc.engine.initialization import relocalise
+    from paloc.engine.initialization import _yaw_between, relocalise
 
     T_k = graph.pose(k)
     moved = probe.last_try is None or np.linalg.norm(T_k[:3, 3] - probe.last_try) > RELOCALISE_MOVED
@@ -213,7 +213,7 @@ def _try_relocalise(probe: _Probe, prior, graph, k, points, stamp, cfg, threads)
     if found is None:
         return
     # the family whose view of this track the scan confirmed
-    family = int(np.argmin([_yaw_gap(found.T, S) for S, _ in starts]))
+    family = int(np.argmin([_yaw_between(found.T, S) for S, _ in starts]))
     if family:  # track again from that family's candidate: its shift is then a pure slide
         raise _Relocalised(None, {"family": family})
     # only the slide along the free directions: the track's rotation and lateral position are
@@ -233,11 +233,6 @@ def _try_relocalise(probe: _Probe, prior, graph, k, points, stamp, cfg, threads)
         "first_scan": str(start),
     }
     raise _Relocalised(T0, info)
-
-
-def _yaw_gap(A: np.ndarray, B: np.ndarray) -> float:
-    d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
-    return float(abs(np.angle(np.exp(1j * d))))
 
 
 def _run(
