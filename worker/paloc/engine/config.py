@@ -73,6 +73,10 @@ class MapFactorConfig(_Strict):
     eig_thres: float = 0.005  # per-direction normalised eigenvalue floor
     s_thres: float = 0.01  # stage 2: N_i / N_max below this flags translation axis i
     char_length: float = 3.0  # m, scales rotation eigenvalues to translation units
+    # a flagged direction the scan still measures to within weak_sigma (m; rotation times
+    # char_length) after inflating its sigma by weak_inflation is kept; 0: always dropped
+    weak_sigma: float = 0.05
+    weak_inflation: float = 1.5
 
 
 class ZuptConfig(_Strict):
@@ -92,7 +96,7 @@ class ZuptConfig(_Strict):
 
 
 class ImuConfig(_Strict):
-    enabled: bool = True  # CombinedImuFactor between frames when an IMU exists
+    enabled: bool = True  # ImuFactor between frames when an IMU exists
     gravity: float = 9.81
     acc_noise: float = 2e-3  # m/s^2/sqrt(Hz)
     gyr_noise: float = 2e-4  # rad/s/sqrt(Hz)
@@ -101,6 +105,8 @@ class ImuConfig(_Strict):
     integration_sigma: float = 1e-4
     bias_prior_acc: float = 0.1
     bias_prior_gyr: float = 0.01
+    # s per bias state (0: one per frame); longer lets the walk link carry a tight true walk
+    bias_interval: float = 1.0
 
 
 class InitConfig(_Strict):

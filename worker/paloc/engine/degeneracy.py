@@ -155,3 +155,30 @@ def conditioning_covariance(
     if free is not None and free.size:
         cov = cov + sigma_cap**2 * free @ free.T
     return 0.5 * (cov + cov.T)
+
+
+
+def weak_information(
+    info: np.ndarray, free: np.ndarray, sigma: float, char_length: float, inflation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """What ``info`` measures along the ``free`` tangent directions to within ``sigma``.
+
+    A flagged direction is not always unmeasured: where the scan sees the end of a passage,
+    its few points fix the position along it to a centimetre or two, and the IMU alone lets a
+    long stretch of the passage drift by several. Eigen-directions of the free block whose
+    sigma (times ``inflation``; metres, rotations times ``char_length``) is within ``sigma``
+    are kept with that inflated sigma; the rest stay free. Returns the 6x6 information to add
+    and the (6, d) tangent directions kept (d may be 0).
+    """
+    if free is None or not free.size or sigma <= 0:
+        return np.zeros((6, 6)), np.zeros((6, 0))
+    scale = np.array([char_length] * 3 + [1.0] * 3)  # tangent -> metres
+    Q, _ = np.linalg.qr(free * scale[:, None])  # orthonormal free basis, metric coordinates
+    inv = 1.0 / scale
+    block = Q.T @ (info * np.outer(inv, inv)) @ Q  # information along Q, per metre^2
+    w, V = np.linalg.eigh(0.5 * (block + block.T))
+    w = w / inflation**2
+    keep = w >= 1.0 / sigma**2
+    B = Q @ V[:, keep]
+    weak = (B * w[keep]) @ B.T * np.outer(inv, inv)
+    return weak, B * inv[:, None]

@@ -1,9 +1,11 @@
 """The PALoc factor graph (Fig. 2): one state per LiDAR frame, ISAM2 online, LM batch at the end.
 
-States: X(k) body pose in the map frame; with an IMU also V(k) velocity and B(k) biases; one
-gravity direction G(0) shared by all NG factors. Factors: prior on X(0) from the initial
-alignment, LO (BetweenFactorPose3), IM (CombinedImuFactor), ZV (V(k) = 0), NM (identity
-between X(k-1), X(k)), NG (gravity_factor), DM (robust Gaussian prior from map_factor).
+States: X(k) body pose in the map frame; with an IMU also V(k) velocity and B(j) biases, one
+per ``imu.bias_interval`` seconds; one gravity direction G(0) shared by all NG factors.
+Factors: prior on X(0) from the initial alignment, LO (BetweenFactorPose3), IM (ImuFactor on
+the bias of the interval, plus a bias random-walk link between intervals), ZV (V(k) = 0), NM
+(identity between X(k-1), X(k)), NG (gravity_factor), DM (robust Gaussian prior from
+map_factor).
 Every factor is also kept in ``self.graph`` so the batch pass sees the whole problem.
 """
 
@@ -18,6 +20,7 @@ from gtsam.symbol_shorthand import B, G, V, X
 
 from paloc.engine.config import EngineConfig
 from paloc.engine.gravity_factor import make_gravity_factor
+from paloc.engine.imu_factor import bias_link_sigmas
 
 
 def _diag(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
@@ -58,6 +61,8 @@ class PalocGraph:
         self.stamps: list[float] = []
         self.has_gravity = False
         self.stats = GraphStats()
+        self.bias_of: list[int] = []  # frame k -> index j of its bias state B(j)
+        self.bias_starts: list[float] = []  # stamp at which B(j) begins
 
     # -- building ---------------------------------------------------------------------------
     def _add(self, name: str, factor) -> None:
@@ -81,6 +86,8 @@ class PalocGraph:
         if self.use_imu:
             self._insert(V(0), np.zeros(3))
             self._insert(B(0), gtsam.imuBias.ConstantBias())
+            self.bias_of.append(0)
+            self.bias_starts.append(stamp)
             self._add(
                 "prior",
                 gtsam.PriorFactorVector(
@@ -128,24 +135,11 @@ class PalocGraph:
             gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(odom_delta), noise),
         )
         if self.use_imu:
-            bias = self.bias(k - 1)
             self._insert(V(k), np.asarray(velocity_guess, float))
-            self._insert(B(k), bias)
+            j_prev = self.bias_of[k - 1]
             if pim is not None:
-                self._add(
-                    "imu",
-                    gtsam.CombinedImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim),
-                )
-            else:  # keep V and B constrained when the IMU has a gap
-                self._add(
-                    "bias_hold",
-                    gtsam.BetweenFactorConstantBias(
-                        B(k - 1),
-                        B(k),
-                        gtsam.imuBias.ConstantBias(),
-                        gtsam.noiseModel.Isotropic.Sigma(6, 1e-3),
-                    ),
-                )
+                self._add("imu", gtsam.ImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(j_prev), pim))
+            else:  # keep V constrained when the IMU has a gap
                 self._add(
                     "vel_hold",
                     gtsam.PriorFactorVector(
@@ -154,9 +148,24 @@ class PalocGraph:
                         gtsam.noiseModel.Isotropic.Sigma(3, 1.0),
                     ),
                 )
+            self._next_bias(k, stamp)
         self.stamps.append(stamp)
         self.n = k + 1
         return k
+
+    def _next_bias(self, k: int, stamp: float) -> None:
+        """Frame k keeps its predecessor's bias state, or opens the next interval's."""
+        j = self.bias_of[k - 1]
+        seconds = stamp - self.bias_starts[j]
+        if seconds < self.cfg.imu.bias_interval:
+            self.bias_of.append(j)
+            return
+        self._insert(B(j + 1), self.bias(k - 1))
+        noise = gtsam.noiseModel.Diagonal.Sigmas(bias_link_sigmas(self.cfg.imu, seconds))
+        zero = gtsam.imuBias.ConstantBias()
+        self._add("bias_walk", gtsam.BetweenFactorConstantBias(B(j), B(j + 1), zero, noise))
+        self.bias_of.append(j + 1)
+        self.bias_starts.append(stamp)
 
     def add_map_factor(self, k: int, T_meas: np.ndarray, information: np.ndarray) -> None:
         mc = self.cfg.map_factor
@@ -219,11 +228,13 @@ class PalocGraph:
         return np.zeros(3)
 
     def bias(self, k: int) -> gtsam.imuBias.ConstantBias:
-        if self.estimate.exists(B(k)):
-            return self.estimate.atConstantBias(B(k))
-        if self.initial.exists(B(k)):
-            return self.initial.atConstantBias(B(k))
-        return gtsam.imuBias.ConstantBias()
+        """The bias state frame k uses."""
+        if k >= len(self.bias_of):
+            return gtsam.imuBias.ConstantBias()
+        key = B(self.bias_of[k])
+        if self.estimate.exists(key):
+            return self.estimate.atConstantBias(key)
+        return self.initial.atConstantBias(key)
 
     def smooth(self) -> tuple[gtsam.Values, dict]:
         """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate."""

@@ -1,8 +1,10 @@
-"""IMU preintegration between consecutive LiDAR frames (gtsam CombinedImuFactor).
+"""IMU preintegration between consecutive LiDAR frames, and the bias random walk.
 
 The body frame is the IMU, the world is the prior map, taken as levelled (z up), so gravity is
-(0, 0, -g) in the world. Bias random walk lives in the combined factor, so no separate bias
-between factors are needed.
+(0, 0, -g) in the world. Each frame pair gets an ImuFactor on the bias state of the earlier
+frame's bias interval; consecutive bias states are linked by the random walk over their
+interval (``bias_link_sigmas``). One bias state per ``imu.bias_interval`` seconds instead of
+per frame (CombinedImuFactor) lets the link carry the sensor's true walk: see ``LINK_SIGMA_MIN``.
 """
 
 from __future__ import annotations
@@ -13,30 +15,38 @@ import numpy as np
 from paloc.engine.config import ImuConfig
 from paloc.io.types import ImuData
 
-# Bias random-walk floors: a navigation-grade walk (STIM300: 6.5e-7 rad/s^2/sqrt(Hz)) gives the
-# B(k)-B(k+1) link an information of ~1e13 per 0.1 s, and ISAM2's Cholesky then reports an
-# indeterminate system. The floors are still far below what the graph can resolve.
-ACC_BIAS_WALK_MIN = 1e-4
-GYR_BIAS_WALK_MIN = 1e-5
+# Floors on the sigma of one bias link (acc m/s^2, gyro rad/s). A navigation-grade gyro walk
+# (STIM300: 6.5e-7 rad/s^2/sqrt(Hz)) over 0.1 s gives the link an information of ~1e13, and
+# ISAM2's Cholesky then reports an indeterminate system; below 3e-5 on the accelerometer it did
+# too. Per frame these floors forced a walk 3x (acc) and 15x (gyro) too loose on the STIM300;
+# over a 1 s interval the accelerometer's true walk (3.7e-5) is above its floor.
+ACC_LINK_SIGMA_MIN = 3e-5
+GYR_LINK_SIGMA_MIN = 3e-6
 
 
-def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationCombinedParams:
-    p = gtsam.PreintegrationCombinedParams.MakeSharedU(cfg.gravity)
+def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationParams:
+    p = gtsam.PreintegrationParams.MakeSharedU(cfg.gravity)
     p.setAccelerometerCovariance(np.eye(3) * cfg.acc_noise**2)
     p.setGyroscopeCovariance(np.eye(3) * cfg.gyr_noise**2)
     p.setIntegrationCovariance(np.eye(3) * cfg.integration_sigma**2)
-    p.setBiasAccCovariance(np.eye(3) * max(cfg.acc_bias_walk, ACC_BIAS_WALK_MIN) ** 2)
-    p.setBiasOmegaCovariance(np.eye(3) * max(cfg.gyr_bias_walk, GYR_BIAS_WALK_MIN) ** 2)
     return p
 
 
+def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> np.ndarray:
+    """Sigmas [acc x3, gyro x3] of the bias change over ``seconds`` (random walk, floored)."""
+    root = np.sqrt(max(seconds, 1e-3))
+    acc = max(cfg.acc_bias_walk * root, ACC_LINK_SIGMA_MIN)
+    gyr = max(cfg.gyr_bias_walk * root, GYR_LINK_SIGMA_MIN)
+    return np.array([acc] * 3 + [gyr] * 3)
+
+
 def preintegrate(
-    params: gtsam.PreintegrationCombinedParams,
+    params: gtsam.PreintegrationParams,
     imu: ImuData,
     t0: float,
     t1: float,
     bias: gtsam.imuBias.ConstantBias,
-) -> gtsam.PreintegratedCombinedMeasurements | None:
+) -> gtsam.PreintegratedImuMeasurements | None:
     """Integrate samples over [t0, t1] (zero-order hold, clipped at both ends)."""
     i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
     i1 = int(np.searchsorted(imu.t, t1, side="left"))
@@ -44,13 +54,8 @@ def preintegrate(
         return None
     ts = np.concatenate([[t0], imu.t[i0 + 1 : i1], [t1]])
     dts = np.diff(ts)
-    pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
+    pim = gtsam.PreintegratedImuMeasurements(params, bias)
     for k, dt in enumerate(dts):
         if dt > 1e-6:
             pim.integrateMeasurement(imu.acc[i0 + k], imu.gyr[i0 + k], float(dt))
     return pim if pim.deltaTij() > 0 else None
-
-
-def make_imu_factor(keys: tuple[int, int, int, int, int, int], pim) -> gtsam.CombinedImuFactor:
-    xi, vi, xj, vj, bi, bj = keys
-    return gtsam.CombinedImuFactor(xi, vi, xj, vj, bi, bj, pim)

@@ -22,6 +22,7 @@ from paloc.engine.degeneracy import (
     analyse,
     point_to_plane_jacobians,
     restrict_information,
+    weak_information,
 )
 
 # Gauss-Newton stops when a step is below these (rad, m); it contracts ~6x per iteration, so
@@ -171,7 +172,7 @@ class MapMatch:
     residual: float  # weighted rms point-to-plane residual, m
     degeneracy: DegeneracyResult | None
     reason: str = ""
-    free_directions: np.ndarray | None = None  # (6, d) tangent directions the map leaves free
+    free_directions: np.ndarray | None = None  # (6, d) tangent directions flagged degenerate
 
 
 def _se3_log(T: np.ndarray) -> np.ndarray:
@@ -298,7 +299,7 @@ class MapMatcher:
             eig_thres=cfg.eig_thres,
             s_thres=cfg.s_thres,
         )
-        info = self._floor(info)
+        info = full = self._floor(info)
         if cfg.degeneracy:
             info = restrict_information(info, deg, cfg.char_length)
             mode = "partial" if deg.degenerate else "full"
@@ -310,14 +311,36 @@ class MapMatcher:
         T_meas = T
         free = None
         if mode == "partial":
-            # keep the ICP correction only where the map constrains the pose
-            xi = _se3_log(np.linalg.inv(T_pred) @ T)
             w_i, U = np.linalg.eigh(info)
-            strong_mask = w_i > 1e-6 * w_i.max()
-            strong = U[:, strong_mask]
-            free = U[:, ~strong_mask]
+            free = U[:, w_i <= 1e-6 * w_i.max()]
+            weak, kept = weak_information(
+                full, free, cfg.weak_sigma, cfg.char_length, cfg.weak_inflation
+            )
+            if kept.size:
+                info = info + weak
+                T = T @ _se3_exp(self._unanchored(kept, J, w, r))
+            # keep the ICP correction only where the factor constrains the pose
+            w_i, U = np.linalg.eigh(info)
+            strong = U[:, w_i > 1e-6 * w_i.max()]
+            xi = _se3_log(np.linalg.inv(T_pred) @ T)
             T_meas = T_pred @ _se3_exp(strong @ (strong.T @ xi))
         return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg, free_directions=free)
+
+    @staticmethod
+    def _unanchored(dirs: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Gauss-Newton step along ``dirs`` (6, d) without the registration's anchor.
+
+        Along a weakly measured direction the anchor holds the registration near the
+        prediction, so the pose it returns there is mostly the prediction; the weak factor
+        must carry what the points say instead.
+        """
+        JF = J @ dirs
+        A = (JF * w[:, None]).T @ JF
+        try:
+            step = -np.linalg.solve(A, (JF * w[:, None]).T @ r)
+        except np.linalg.LinAlgError:
+            return np.zeros(6)
+        return dirs @ step
 
     def _floor(self, info: np.ndarray) -> np.ndarray:
         """Cap the information with a model-error floor: (Cov + F)^-1, F = diag(floor^2).

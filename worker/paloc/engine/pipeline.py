@@ -378,7 +378,10 @@ def _run(
                 if probe is not None:
                     probe.until = scan.stamp + cfg.init.deferred_seconds
                 k = 0
-                graph.add_first(scan.stamp, init.T)
+                cov0 = None
+                if init.degenerate_axes and deferred is None and initial_pose is not None:
+                    init.T, cov0 = _keep_given(init, initial_pose, cfg)
+                graph.add_first(scan.stamp, init.T, cov0)
                 T_guess = init.T
                 row["stationary"] = ""
             else:
@@ -533,6 +536,30 @@ def _run(
         )
     finally:
         reader.close()
+
+
+# sigma (m) of the first-pose prior along the body axes a given start cannot be checked on
+GIVEN_SIGMA = 1e-3
+
+
+def _keep_given(init, given: np.ndarray, cfg: EngineConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The refined first pose with the given position along the axes the scan cannot fix,
+    and a first-pose prior that holds it there.
+
+    Along a passage only the caller knows where the run starts: the refinement and the graph
+    would otherwise move it by centimetres on noise (the prior's 5 cm sigma let it drift 7 cm
+    on a quadruped run that never leaves the passage).
+    """
+    T = np.array(init.T, float)
+    R = T[:3, :3]
+    body = R.T @ (T[:3, 3] - np.asarray(given, float)[:3, 3])
+    axes = ["xyz".index(a) for a in init.degenerate_axes]
+    body[axes] = 0.0
+    T[:3, 3] = np.asarray(given, float)[:3, 3] + R @ body
+    g = cfg.graph
+    sig = np.array([g.prior_sigma_rot] * 3 + [g.prior_sigma_trans] * 3)
+    sig[[3 + a for a in axes]] = GIVEN_SIGMA
+    return T, np.diag(sig**2)
 
 
 def _predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
