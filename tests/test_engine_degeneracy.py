@@ -195,3 +195,39 @@ def test_registration_stays_where_it_started_along_the_free_axis():
     T = matcher.register(ScanCells.of(scan, 0.3), T_start)[0]
     assert abs(T[0, 3] - T_start[0, 3]) < 0.02
     assert np.abs(T[1:3, 3] - T_true[1:3, 3]).max() < 0.005
+
+
+def test_weak_information_keeps_only_what_is_measured_within_sigma():
+    from paloc.engine.degeneracy import weak_information
+
+    info = np.diag([1e6, 1e6, 1e6, 400.0, 1e4, 1e4])  # x: sigma 5 cm
+    free = np.eye(6)[:, [3]]
+    weak, kept = weak_information(info, free, sigma=0.1, char_length=3.0, inflation=1.5)
+    assert kept.shape == (6, 1) and abs(abs(kept[3, 0]) - 1.0) < 1e-12
+    assert np.isclose(weak[3, 3], 400.0 / 1.5**2)  # inflated, nothing but x
+    assert np.allclose(np.delete(np.delete(weak, 3, 0), 3, 1), 0.0)
+    # 5 cm x 1.5 is outside a 5 cm gate: stays free
+    weak, kept = weak_information(info, free, sigma=0.05, char_length=3.0, inflation=1.5)
+    assert kept.shape == (6, 0) and not weak.any()
+
+
+def test_far_end_wall_keeps_the_flagged_axis_weakly():
+    """A corridor whose end shows a small patch 10 m behind: too few points for the count test
+    (x stays flagged), but they fix x to millimetres, so the factor keeps x, at the truth,
+    with its sigma inflated, instead of leaving it at the 30 cm wrong prediction."""
+    rng = np.random.default_rng(5)
+    patch = _plane(rng, [-30.0, -0.3, 1.2], [0, 1, 0], [0, 0, 1], 0.6, 0.6)
+    pts = np.vstack([corridor(rng), patch])
+    T_true = _pose(x=-20.0)
+    matcher = MapMatcher(PriorMap(pts, voxel=0.1), MapFactorConfig(scan_voxel=0.3))
+    scan = _scan_from(pts, rng, T_true, radius=12.0)
+    m = matcher.match(scan, _pose(x=-19.7, y=0.05))
+    assert m.mode == "partial" and m.degeneracy.axis_flags == ["x"]
+    assert abs(m.T[0, 3] - T_true[0, 3]) < 0.02
+    sigma_x = np.sqrt(np.linalg.inv(m.information)[3, 3])
+    assert 0.001 < sigma_x < MapFactorConfig().weak_sigma
+    # the same scan with the weak directions switched off: x left at the prediction
+    off = MapMatcher(matcher.map, MapFactorConfig(scan_voxel=0.3, weak_sigma=0.0))
+    m_off = off.match(scan, _pose(x=-19.7, y=0.05))
+    assert abs(m_off.T[0, 3] + 19.7) < 1e-6
+    assert np.sqrt(np.linalg.inv(m_off.information)[3, 3]) > 1.0
