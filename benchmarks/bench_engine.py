@@ -6,7 +6,8 @@ For each scene x platform x LiDAR: simulate (cached), run PALoc, then on the sam
     frame started from the previous ICP pose times the odometry increment, no graph;
 and print ATE (no alignment for PALoc and ICP, which live in the map frame) and RPE (1 frame).
 ``--ablations`` adds, on the corridor and a stationary-heavy sequence, DM without degeneracy
-handling, without ZV/NM/NG, and without the IMU factor.
+handling, without the weakly measured degenerate directions, without ZV/NM/NG, and without the
+IMU factor.
 
     .venv/bin/python benchmarks/bench_engine.py --seconds 30 --out /tmp/bench_engine
 """
@@ -136,6 +137,7 @@ def ablation_configs(base: dict) -> dict[str, dict]:
     return {
         "PALoc": base,
         "no-degeneracy": {**base, "map_factor": {"degeneracy": False}},
+        "no-weak-directions": {**base, "map_factor": {"weak_sigma": 0.0}},
         "no-ZV/NM/NG": {**base, "zupt": {"enabled": False}},
         "no-NG": {**base, "zupt": {"gravity": False}},
         "no-IMU-factor": {**base, "imu": {**base.get("imu", {}), "enabled": False}},
