@@ -157,7 +157,6 @@ def conditioning_covariance(
     return 0.5 * (cov + cov.T)
 
 
-
 def weak_information(
     info: np.ndarray, free: np.ndarray, sigma: float, char_length: float, inflation: float
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -4,7 +4,7 @@ The body frame is the IMU, the world is the prior map, taken as levelled (z up),
 (0, 0, -g) in the world. Each frame pair gets an ImuFactor on the bias state of the earlier
 frame's bias interval; consecutive bias states are linked by the random walk over their
 interval (``bias_link_sigmas``). One bias state per ``imu.bias_interval`` seconds instead of
-per frame (CombinedImuFactor) lets the link carry the sensor's true walk: see ``LINK_SIGMA_MIN``.
+per frame (CombinedImuFactor) lets the link carry the sensor's true walk (see the floors below).
 """
 
 from __future__ import annotations

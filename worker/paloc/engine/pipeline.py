@@ -317,7 +317,12 @@ def _run(
                 threads,
                 cfg.input.max_points,
             )
-        matcher = MapMatcher(prior, cfg.map_factor, threads)
+        # tracking a degenerate start keeps the free direction free: a weak measurement along
+        # it would pull the track towards the map and bend the shift that places frame 0
+        mcfg = cfg.map_factor
+        if probe is not None:
+            mcfg = mcfg.model_copy(update={"weak_sigma": 0.0})
+        matcher = MapMatcher(prior, mcfg, threads)
         graph = PalocGraph(cfg, use_imu=use_imu)
         pim_params = preintegration_params(cfg.imu) if use_imu else None
         stops = StopTracker(cfg.zupt.margin_frames)
