@@ -55,6 +55,10 @@ def test_signed_links_expire_and_name_their_run(tmp_path: Path) -> None:
 def test_viewer_client_and_scene_route(client: TestClient, tmp_path: Path) -> None:
     page = client.get("/viewer/")
     assert page.status_code == 200 and "<html" in page.text.lower()
+    bare = client.get("/viewer?playbackPath=/scenes/1/scene.viser", follow_redirects=False)
+    assert bare.status_code == 307
+    assert bare.headers["location"] == "/viewer/?playbackPath=/scenes/1/scene.viser"
+    assert client.get("/viewer").text == page.text  # followed: the same client page
     assert client.get("/api/v1/runs/1/viewer").status_code == 401  # the link needs a token
     assert client.get("/scenes/1/scene.viser").status_code == 422  # no signature at all
     key = signing_key(Storage(tmp_path / "data" / "storage"))

@@ -19,8 +19,8 @@ from pathlib import Path as FsPath
 from typing import Annotated
 from urllib.parse import quote
 
-from fastapi import APIRouter, FastAPI, HTTPException, Path, Query
-from fastapi.responses import FileResponse
+from fastapi import APIRouter, FastAPI, HTTPException, Path, Query, Request
+from fastapi.responses import FileResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 from sqlalchemy import select
@@ -112,6 +112,13 @@ def scene_file(db: DB, storage: StorageDep, expires: Annotated[int, Query(ge=0, 
     artifact = _scene(db, ident)
     return FileResponse(storage.path(artifact.storage_key), media_type="application/octet-stream",
                         headers={"Cache-Control": "private, max-age=900"})
+
+
+@public.get("/viewer", include_in_schema=False)
+def viewer_without_slash(request: Request) -> RedirectResponse:
+    """``/viewer`` (a hand-typed or trimmed link) to the client at ``/viewer/``, query kept."""
+    query = request.url.query
+    return RedirectResponse("/viewer/" + (f"?{query}" if query else ""), status_code=307)
 
 
 def install(app: FastAPI) -> None:
