@@ -312,16 +312,16 @@ class MapMatcher:
         free = None
         if mode == "partial":
             w_i, U = np.linalg.eigh(info)
-            free = U[:, w_i <= 1e-6 * w_i.max()]
+            strong_mask = w_i > 1e-6 * w_i.max()
+            strong, free = U[:, strong_mask], U[:, ~strong_mask]
             weak, kept = weak_information(
                 full, free, cfg.weak_sigma, cfg.char_length, cfg.weak_inflation
             )
             if kept.size:
                 info = info + weak
                 T = T @ _se3_exp(self._unanchored(kept, J, w, r))
+                strong = np.linalg.qr(np.hstack([strong, kept]))[0]
             # keep the ICP correction only where the factor constrains the pose
-            w_i, U = np.linalg.eigh(info)
-            strong = U[:, w_i > 1e-6 * w_i.max()]
             xi = _se3_log(np.linalg.inv(T_pred) @ T)
             T_meas = T_pred @ _se3_exp(strong @ (strong.T @ xi))
         return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg, free_directions=free)

@@ -556,11 +556,11 @@ def _keep_given(init, given: np.ndarray, cfg: EngineConfig) -> tuple[np.ndarray,
     on a quadruped run that never leaves the passage).
     """
     T = np.array(init.T, float)
-    R = T[:3, :3]
-    body = R.T @ (T[:3, 3] - np.asarray(given, float)[:3, 3])
+    R, p_given = T[:3, :3], np.asarray(given, float)[:3, 3]
+    body = R.T @ (T[:3, 3] - p_given)
     axes = ["xyz".index(a) for a in init.degenerate_axes]
     body[axes] = 0.0
-    T[:3, 3] = np.asarray(given, float)[:3, 3] + R @ body
+    T[:3, 3] = p_given + R @ body
     g = cfg.graph
     sig = np.array([g.prior_sigma_rot] * 3 + [g.prior_sigma_trans] * 3)
     sig[[3 + a for a in axes]] = GIVEN_SIGMA
