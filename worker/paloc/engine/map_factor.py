@@ -62,8 +62,13 @@ class PriorMap:
 
     def __init__(self, points: np.ndarray, voxel: float, neighbors: int = 10, threads: int = 2):
         pts = np.ascontiguousarray(points, dtype=np.float64)
-        self.cloud, self.tree = small_gicp.preprocess_points(
-            pts, downsampling_resolution=voxel, num_neighbors=neighbors, num_threads=threads
+        # downsampled and tree-built on one thread: small_gicp's parallel voxel grid returns
+        # the points in a run-dependent order, and every later sum over them then differs in
+        # the last digits (the same inputs must give the same trajectory); it is not slower
+        self.cloud = small_gicp.voxelgrid_sampling(pts, voxel, num_threads=1)
+        self.tree = small_gicp.KdTree(self.cloud, num_threads=1)
+        small_gicp.estimate_normals(
+            self.cloud, self.tree, num_neighbors=neighbors, num_threads=threads
         )
         self.points = np.asarray(self.cloud.points())[:, :3]
         self.normals = np.asarray(self.cloud.normals())[:, :3]
