@@ -95,15 +95,15 @@ def errors(gt: Trajectory, est: Trajectory, align: str) -> dict:
 
 def map_only_icp(bag: Path, map_path: Path, cfg: EngineConfig, T0: np.ndarray) -> Trajectory:
     """Baseline: per-frame full-prior ICP against the map, chained by odometry, no graph."""
+    from paloc.engine.inputs import extrinsic
     from paloc.engine.map_factor import MapMatcher, PriorMap
     from paloc.engine.odometry import KissOdometry
-    from paloc.engine.pipeline import _extrinsic
     from paloc.io.bag_reader import SequenceReader
     from paloc.io.map_loader import load_map
 
     reader = SequenceReader(bag, cfg.input.lidar_topic, cfg.input.imu_topic)
     imu = reader.imu() if reader.imu_topic else None
-    T_il, _ = _extrinsic(cfg, bag)
+    T_il, _ = extrinsic(cfg, bag)
     prior = PriorMap(load_map(map_path).points, cfg.map_factor.map_voxel)
     mcfg = cfg.map_factor.model_copy(update={"degeneracy": False})
     matcher = MapMatcher(prior, mcfg)

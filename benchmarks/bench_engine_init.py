@@ -70,9 +70,7 @@ def main() -> None:
             scan = static_scan(scene, T, elev)
             t0 = time.perf_counter()
             try:
-                res = initialise(
-                    prior, scan, cfg.init, np.array([0, 0, 9.81]), map_cfg=cfg.map_factor
-                )
+                res = initialise(prior, scan, cfg.init, np.array([0, 0, 9.81]))
             except InitialisationError as error:
                 print(f"  {name} s={s:.1f}: {error}", file=sys.stderr)
                 refused += 1

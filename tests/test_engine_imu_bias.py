@@ -7,7 +7,10 @@ from gtsam.symbol_shorthand import B
 
 from paloc.engine.config import EngineConfig, ImuConfig
 from paloc.engine.graph import PalocGraph
-from paloc.engine.imu_factor import ACC_LINK_SIGMA_MIN, GYR_LINK_SIGMA_MIN, bias_link_sigmas
+from paloc.engine.imu_factor import bias_link_sigmas
+
+ACC_LINK_SIGMA_MIN = ImuConfig().acc_link_sigma_min
+GYR_LINK_SIGMA_MIN = ImuConfig().gyr_link_sigma_min
 
 
 def _still_graph(interval: float, frames: int) -> PalocGraph:

@@ -176,15 +176,15 @@ def test_a_given_start_is_kept_along_the_axes_the_scan_cannot_fix():
 
     from paloc.engine.config import EngineConfig
     from paloc.engine.initialization import InitResult
-    from paloc.engine.pipeline import GIVEN_SIGMA, _keep_given
+    from paloc.engine.start import keep_given
 
     given = gtsam.Pose3(gtsam.Rot3.Yaw(0.5), np.array([10.0, 2.0, 1.0])).matrix()
     refined = given @ gtsam.Pose3(gtsam.Rot3(), np.array([0.05, 0.01, 0.0])).matrix()
     init = InitResult(refined, "given", 0.9, 0.02, 1, 1, None, degenerate_axes="x")
     cfg = EngineConfig()
-    T, cov = _keep_given(init, given, cfg)
+    T, cov = keep_given(init, given, cfg)
     body = T[:3, :3].T @ (T[:3, 3] - given[:3, 3])
     assert abs(body[0]) < 1e-9 and abs(body[1] - 0.01) < 1e-9
     assert np.allclose(T[:3, :3], refined[:3, :3])
-    assert np.isclose(cov[3, 3], GIVEN_SIGMA**2)
+    assert np.isclose(cov[3, 3], cfg.init.given_free_sigma**2)
     assert np.isclose(cov[4, 4], cfg.graph.prior_sigma_trans**2)

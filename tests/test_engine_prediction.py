@@ -14,7 +14,7 @@ def test_next_pose_comes_from_the_imu_once_the_velocity_is_settled():
 
     from paloc.engine.config import ImuConfig
     from paloc.engine.imu_factor import preintegrate, preintegration_params
-    from paloc.engine.pipeline import _predict
+    from paloc.engine.tracking import predict
 
     class Settled:  # the graph's estimate of frame k: at the origin, 1 m/s along x
         def pose(self, k):
@@ -30,8 +30,8 @@ def test_next_pose_comes_from_the_imu_once_the_velocity_is_settled():
     imu = ImuData(t, np.tile([0.0, 0.0, 9.81], (len(t), 1)), np.zeros((len(t), 3)))
     pim = preintegrate(preintegration_params(ImuConfig()), imu, 0.0, 0.1, Settled().bias(0))
     sliding = np.eye(4)
-    T = _predict(Settled(), 20, sliding, pim, after=10)
+    T = predict(Settled(), 20, sliding, pim, after=10)
     np.testing.assert_allclose(T[:3, 3], [0.1, 0.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=1e-9)
-    assert _predict(Settled(), 5, sliding, pim, after=10) is sliding  # velocity not settled yet
-    assert _predict(Settled(), 20, sliding, None, after=10) is sliding  # IMU gap
+    assert predict(Settled(), 5, sliding, pim, after=10) is sliding  # velocity not settled yet
+    assert predict(Settled(), 20, sliding, None, after=10) is sliding  # IMU gap

@@ -65,7 +65,7 @@ def test_stillness_from_the_map_factor_leaves_out_its_weak_directions():
     (information 1 % of the strongest) and jitters by 1.5 cm between frames, which is not
     motion; 1.5 cm across the corridor is."""
     from paloc.engine.map_factor import MapMatch
-    from paloc.engine.pipeline import _frame_motion
+    from paloc.engine.zupt import frame_motion
 
     rng = np.random.default_rng(2)
     info = np.diag([4e6, 4e6, 4e6, 1e3, 1e5, 1e5])  # rot (rad), trans (m): x weak
@@ -75,8 +75,8 @@ def test_stillness_from_the_map_factor_leaves_out_its_weak_directions():
     prev = MapMatch("full", T, info, 500, 0.9, 0.01, None)
     for T_now, still in ((jitter, True), (across, False)):
         now = MapMatch("full", T_now, info, 500, 0.9, 0.01, None)
-        delta, weak = _frame_motion(now, prev, np.eye(4), char_length=3.0)
+        delta, weak = frame_motion(now, prev, np.eye(4), 3.0, ZuptConfig())
         assert detect(ZuptConfig(), _imu(rng), delta, weak).stationary is still
     odometry_slide = jitter  # without a map factor the front end's motion is tested
-    delta, _ = _frame_motion(None, prev, odometry_slide, char_length=3.0)
+    delta, _ = frame_motion(None, prev, odometry_slide, 3.0, ZuptConfig())
     assert not detect(ZuptConfig(), _imu(rng), delta).stationary

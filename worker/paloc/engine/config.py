@@ -77,6 +77,18 @@ class MapFactorConfig(_Strict):
     # char_length) after inflating its sigma by weak_inflation is kept; 0: always dropped
     weak_sigma: float = 0.05
     weak_inflation: float = 1.5
+    # map points whose 10-neighbourhood has a surface variation lambda_min / trace above this
+    # are not planes (corners, edges, clutter) and carry no normal (~1e-4 on a wall, 0.02 at a
+    # floor-wall corner)
+    max_surface_variation: float = 0.005
+    # m rms along the matched normal up to which a scan voxel is one surface; wider voxels
+    # (across a corner) lose weight as spread_max^2 / spread
+    spread_max: float = 0.05
+    # pull of the registration back to its start pose, relative to the largest
+    # (rotation-scaled) eigenvalue of H: holds the directions the scan cannot see
+    anchor: float = 1e-5
+    converged_rot: float = 1e-4  # rad: Gauss-Newton stops below this step ...
+    converged_trans: float = 5e-4  # m: ... and this one
 
 
 class ZuptConfig(_Strict):
@@ -93,6 +105,9 @@ class ZuptConfig(_Strict):
     gravity: bool = True  # NG during stationary frames
     sigma_gravity: float = 0.01  # on e_dir and e_mag
     gravity_prior_sigma: float = 0.02  # g state prior around (0,0,-1): map is levelled
+    # a map-factor direction whose information is below this share of its strongest
+    # (rotation scaled by map_factor.char_length) is left out of the stillness test
+    still_weak_ratio: float = 0.1
 
 
 class ImuConfig(_Strict):
@@ -107,6 +122,10 @@ class ImuConfig(_Strict):
     bias_prior_gyr: float = 0.01
     # s per bias state (0: one per frame); longer lets the walk link carry a tight true walk
     bias_interval: float = 1.0
+    # floors on the sigma of one bias link (m/s^2, rad/s): tighter links made ISAM2's
+    # Cholesky report an indeterminate system on navigation-grade walks
+    acc_link_sigma_min: float = 3e-5
+    gyr_link_sigma_min: float = 3e-6
 
 
 class InitConfig(_Strict):
@@ -126,6 +145,21 @@ class InitConfig(_Strict):
     # relocalised once a later scan can; given up after this many seconds of the bag
     deferred: bool = True
     deferred_seconds: float = 60.0
+    deferred_every: int = 10  # frames between relocalisation tries of a deferred start ...
+    deferred_moved: float = 0.5  # m ... once the estimate has moved this far
+    # m: sigma of the first-pose prior along the body axes a given start cannot be checked on
+    given_free_sigma: float = 1e-3
+    floor_bin: float = 1.0  # m: floor points of one grid cell closer than this in z: one floor
+    floor_min_points: int = 10  # floor points a cell needs to hold a hypothesis
+    ground_below: float = 0.4  # m: probe points further below the sensor are floor
+    fit_gate: float = 0.3  # m: inlier distance of the acceptance test
+    pull_shift: float = 0.3  # m: the observability test shifts the pose this far ...
+    pull_back: float = 0.05  # m: ... and the scan must pull it back to within this
+    slide_step: float = 0.5  # m: offsets of the 1-D search along a free direction
+    slide_refined: int = 6  # best offsets (1 m apart) refined per slide
+    slide_fit_margin: float = 0.05  # fits this close to the best seed a slide (per yaw)
+    weak_ratio: float = 0.1  # position information below this share of the strongest: weak
+    prune_slack: float = 0.05  # a hypothesis' bound must be this far below the best fit
 
 
 class GraphConfig(_Strict):

@@ -4,7 +4,10 @@ The body frame is the IMU, the world is the prior map, taken as levelled (z up),
 (0, 0, -g) in the world. Each frame pair gets an ImuFactor on the bias state of the earlier
 frame's bias interval; consecutive bias states are linked by the random walk over their
 interval (``bias_link_sigmas``). One bias state per ``imu.bias_interval`` seconds instead of
-per frame (CombinedImuFactor) lets the link carry the sensor's true walk (see the floors below).
+per frame (CombinedImuFactor) lets the link carry the sensor's true walk: a link is floored
+(``imu.acc_link_sigma_min``, ``gyr_link_sigma_min``), since a navigation-grade gyro walk over
+0.1 s gives it an information of ~1e13 and ISAM2's Cholesky then reports an indeterminate
+system, and over 1 s the STIM300's accelerometer walk (3.7e-5) is above its floor.
 """
 
 from __future__ import annotations
@@ -14,14 +17,6 @@ import numpy as np
 
 from paloc.engine.config import ImuConfig
 from paloc.io.types import ImuData
-
-# Floors on the sigma of one bias link (acc m/s^2, gyro rad/s). A navigation-grade gyro walk
-# (STIM300: 6.5e-7 rad/s^2/sqrt(Hz)) over 0.1 s gives the link an information of ~1e13, and
-# ISAM2's Cholesky then reports an indeterminate system; below 3e-5 on the accelerometer it did
-# too. Per frame these floors forced a walk 3x (acc) and 15x (gyro) too loose on the STIM300;
-# over a 1 s interval the accelerometer's true walk (3.7e-5) is above its floor.
-ACC_LINK_SIGMA_MIN = 3e-5
-GYR_LINK_SIGMA_MIN = 3e-6
 
 
 def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationParams:
@@ -35,8 +30,8 @@ def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationParams:
 def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> np.ndarray:
     """Sigmas [acc x3, gyro x3] of the bias change over ``seconds`` (random walk, floored)."""
     root = np.sqrt(max(seconds, 1e-3))
-    acc = max(cfg.acc_bias_walk * root, ACC_LINK_SIGMA_MIN)
-    gyr = max(cfg.gyr_bias_walk * root, GYR_LINK_SIGMA_MIN)
+    acc = max(cfg.acc_bias_walk * root, cfg.acc_link_sigma_min)
+    gyr = max(cfg.gyr_bias_walk * root, cfg.gyr_link_sigma_min)
     return np.array([acc] * 3 + [gyr] * 3)
 
 

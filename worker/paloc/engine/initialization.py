@@ -25,20 +25,12 @@ from paloc.engine.config import InitConfig, MapFactorConfig
 from paloc.engine.map_factor import MapMatcher, PriorMap
 from paloc.errors import PalocError
 
-FLOOR_BIN = 1.0  # m: floor points of one grid cell closer than this in z are one floor
-FLOOR_MIN_POINTS = 10  # floor points a cell needs (map voxel density) to hold a hypothesis
-GROUND_BELOW = 0.4  # m: probe points further below the sensor are floor, which fits anywhere
-REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))  # gate m, scan
-FIT_GATE = 0.3  # m: inlier distance of the acceptance test
-PULL_SHIFT = 0.3  # m: the observability test shifts the pose this far ...
-PULL_BACK = 0.05  # m: ... and the scan must pull it back to within this
-OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)  # m: pre-filter grids shared by the gates
-SLIDE_STEP = 0.5  # m: offsets of the 1-D search along a degenerate fit's free direction
-SLIDE_REFINED = 6  # best offsets (1 m apart) refined per slide
-SLIDE_FIT_MARGIN = 0.05  # fits this close to the best seed a slide, one per distinct yaw
-WEAK_RATIO = 0.1  # position information below this share of the strongest: a weak direction
-PRUNE_TOL = (2.0, 1.0)  # m: tolerance of the fitness bound before refinement stages 2 and 3
-PRUNE_SLACK = 0.05  # the bound must be this far below the best fit (minus the ambiguity margin)
+# The search's structure (its tuning values are in ``InitConfig``): refinement stages (gate m,
+# scan resolution), the occupancy grids shared by the gates, and the tolerance of the fitness
+# bound before refinement stages 2 and 3.
+REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))
+OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)
+PRUNE_TOL = (2.0, 1.0)
 
 
 class InitialisationError(PalocError):
@@ -88,12 +80,14 @@ def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
     return (Rotation.from_euler("Z", -yaw) * rot).as_matrix()
 
 
-def floor_cells(prior: PriorMap, grid_step: float) -> np.ndarray:
+def floor_cells(
+    prior: PriorMap, grid_step: float, floor_bin: float = 1.0, min_points: int = 10
+) -> np.ndarray:
     """(M, 3): for each grid cell and each floor in it, the mean floor point of the cell.
 
     Floors are found per cell rather than as global heights so that ramps, terrain and
     several storeys all get hypotheses; points with vertical normals closer than
-    ``FLOOR_BIN`` in z are one floor (split bins of one floor are merged afterwards). The mean
+    ``floor_bin`` in z are one floor (split bins of one floor are merged afterwards). The mean
     rather than the cell centre keeps a hypothesis inside a passage narrower than the grid
     (a centre 0.2 m from its wall would be dropped as inside the map).
     """
@@ -102,7 +96,7 @@ def floor_cells(prior: PriorMap, grid_step: float) -> np.ndarray:
     if len(pts) == 0:
         return np.zeros((0, 3))
     key = np.column_stack(
-        [np.floor(pts[:, :2] / grid_step), np.floor(pts[:, 2] / FLOOR_BIN)]
+        [np.floor(pts[:, :2] / grid_step), np.floor(pts[:, 2] / floor_bin)]
     ).astype(np.int64)
     lo = key.min(axis=0)
     span = key.max(axis=0) - lo + 1
@@ -110,7 +104,7 @@ def floor_cells(prior: PriorMap, grid_step: float) -> np.ndarray:
     ucode, inv, count = np.unique(code, return_inverse=True, return_counts=True)
     mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
     mean /= count[:, None]
-    keep = count >= FLOOR_MIN_POINTS
+    keep = count >= min_points
     cell, mean = ucode[keep] // span[2], mean[keep]
     order = np.lexsort((mean[:, 2], cell))
     cell, mean = cell[order], mean[order]
@@ -120,7 +114,7 @@ def floor_cells(prior: PriorMap, grid_step: float) -> np.ndarray:
 
 def _candidates(prior: PriorMap, cfg: InitConfig) -> np.ndarray:
     """(M, 3) sensor positions ``height`` above every floor cell, not inside the map."""
-    floors = floor_cells(prior, cfg.grid_step)
+    floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
     centers = floors + [0.0, 0.0, cfg.height]
     if len(centers):  # the sensor cannot be inside a wall or an object
         _, sq = prior.nearest(centers)
@@ -228,7 +222,7 @@ class _Verifier:
     def register(self, pts: np.ndarray, T: np.ndarray, gate: float) -> np.ndarray:
         """The map factor's Gauss-Newton at one gate; wide gates on the coarse map."""
         mcfg = MapFactorConfig(max_correspondence=gate, point_kernel=gate / 2, max_iterations=6)
-        prior = self.coarse_map() if gate > 2 * FIT_GATE else self.prior
+        prior = self.coarse_map() if gate > 2 * self.cfg.fit_gate else self.prior
         # points beyond about half the gate rarely pull and are the slow KD-tree queries
         return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate / 2), T)[0]
 
@@ -236,7 +230,7 @@ class _Verifier:
         self, scan: _Scan, T: np.ndarray, skip_below: float = 0.0
     ) -> tuple[np.ndarray, float, float]:
         """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
-        2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``FIT_GATE``.
+        2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``fit_gate``.
 
         Before each later stage, the share of fine points within ``PRUNE_TOL`` of the map
         bounds the fitness the remaining stages can reach (they move the pose by less than
@@ -254,22 +248,24 @@ class _Verifier:
         return (T, *self.fit(scan.fine, T))
 
     def fit(self, pts: np.ndarray, T: np.ndarray) -> tuple[float, float]:
-        """Inlier share within ``FIT_GATE`` and their rmse."""
+        """Inlier share within ``fit_gate`` and their rmse."""
+        gate = self.cfg.fit_gate
         world = pts @ T[:3, :3].T + T[:3, 3]
-        near = self.occupancy(FIT_GATE).hits(world)
+        near = self.occupancy(gate).hits(world)
         d = np.full(len(pts), np.inf)
         if near.any():
             _, sq = self.prior.nearest(world[near])
             d[near] = np.sqrt(np.maximum(sq, 0))
-        ok = d < FIT_GATE
+        ok = d < gate
         rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else float("inf")
         return float(ok.mean()), rmse
 
     def _translation_information(self, scan: _Scan, T: np.ndarray):
         """Eigen-decomposition of the point-to-plane information on the position (rotation
         marginalised out), body frame, weakest first; None with too few correspondences."""
-        pts = self._near(scan.fine, T, FIT_GATE)
-        a = MapMatcher(self.prior, MapFactorConfig()).associate(pts, T, FIT_GATE)
+        gate = self.cfg.fit_gate
+        pts = self._near(scan.fine, T, gate)
+        a = MapMatcher(self.prior, MapFactorConfig()).associate(pts, T, gate)
         n_b, _ = MapMatcher.residuals(a, T)
         if len(n_b) < 6:
             return None
@@ -280,18 +276,22 @@ class _Verifier:
 
     def weak_directions(self, scan: _Scan, T: np.ndarray) -> list[np.ndarray]:
         """World directions along which the scan's geometry is weak (information below
-        ``WEAK_RATIO`` of the strongest): a corridor's axis wherever along it T lies."""
+        ``weak_ratio`` of the strongest): a corridor's axis wherever along it T lies."""
         eig = self._translation_information(scan, T)
         if eig is None:
             return [T[:3, i] for i in range(3)]
         w, U = eig
-        return [T[:3, :3] @ u for lam, u in zip(w, U.T, strict=True) if lam < WEAK_RATIO * w[-1]]
+        return [
+            T[:3, :3] @ u
+            for lam, u in zip(w, U.T, strict=True)
+            if lam < self.cfg.weak_ratio * w[-1]
+        ]
 
     def free_directions(self, scan: _Scan, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """Directions (body axis letter, world unit vector) along which the scan cannot fix
         the position.
 
-        The test asks the question directly: shifted by ``PULL_SHIFT`` along the weakest
+        The test asks the question directly: shifted by ``pull_shift`` along the weakest
         principal direction of the translation information and any other weak one (and
         against it), does the registration bring the pose back? In a featureless corridor
         nothing pulls along the corridor and the shifted pose stays; a few metres of end wall
@@ -305,17 +305,18 @@ class _Verifier:
         if eig is None:
             return [(axis, T[:3, i]) for i, axis in enumerate("xyz")]
         w, U = eig
+        cfg = self.cfg
         free = []
         for lam, u in zip(w, U.T, strict=True):
-            if lam >= WEAK_RATIO * w[-1] and lam > w[0]:
+            if lam >= cfg.weak_ratio * w[-1] and lam > w[0]:
                 continue  # well above the weakest: the scan's own planes pull it back
             d = T[:3, :3] @ u
             for sign in (1.0, -1.0):
                 T_s = T.copy()
-                T_s[:3, 3] += sign * PULL_SHIFT * d
-                for gate in (0.8, FIT_GATE):
+                T_s[:3, 3] += sign * cfg.pull_shift * d
+                for gate in (0.8, cfg.fit_gate):
                     T_s = self.register(scan.fine, T_s, gate)
-                if abs(float((T_s[:3, 3] - T[:3, 3]) @ d)) > PULL_BACK:
+                if abs(float((T_s[:3, 3] - T[:3, 3]) @ d)) > cfg.pull_back:
                     free.append(("xyz"[int(np.argmax(np.abs(u)))], d))
                     break
         return free
@@ -334,7 +335,7 @@ class _Verifier:
         """
         lo, hi = self.prior.points.min(axis=0), self.prior.points.max(axis=0)
         extent = float(np.linalg.norm(hi - lo))
-        offsets = np.arange(-extent, extent, SLIDE_STEP)
+        offsets = np.arange(-extent, extent, self.cfg.slide_step)
         pos = T[:3, 3] + offsets[:, None] * d
         offsets = offsets[np.all((pos >= lo) & (pos <= hi), axis=1)]
         world = scan.fine @ T[:3, :3].T + T[:3, 3]
@@ -352,7 +353,7 @@ class _Verifier:
         for i in np.argsort(scores)[::-1]:
             if all(abs(offsets[i] - offsets[j]) > 1.0 for j in picks):
                 picks.append(int(i))
-            if len(picks) == SLIDE_REFINED:
+            if len(picks) == self.cfg.slide_refined:
                 break
         out = []
         for i in picks:
@@ -384,8 +385,8 @@ def _probe(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig) -> np.ndarray:
     levelled_z = coarse @ R0[2]
     rng_ = np.linalg.norm(coarse, axis=1)
     for mask in (
-        (rng_ < cfg.probe_range) & (levelled_z > -GROUND_BELOW),
-        levelled_z > -GROUND_BELOW,
+        (rng_ < cfg.probe_range) & (levelled_z > -cfg.ground_below),
+        levelled_z > -cfg.ground_below,
         rng_ < cfg.probe_range,
     ):
         if mask.sum() >= 32:
@@ -481,13 +482,10 @@ def initialise(
     acc_body: np.ndarray | None = None,
     given: np.ndarray | None = None,
     threads: int = 2,
-    map_cfg=None,
 ) -> InitResult:
     """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
     (a featureless corridor: any position along it fits equally) and ambiguous ones (two
     distinct poses fit equally well), instead of returning an arbitrary one.
-
-    ``map_cfg`` is accepted for compatibility; the verification has its own resolutions.
     """
     ver = _Verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
@@ -553,7 +551,7 @@ def _families(results: list, directions: list[np.ndarray], cfg: InitConfig) -> l
             off = T[:3, 3] - S[:3, 3]
             for d in directions:
                 off = off - (off @ d) * d
-            if _yaw_between(T, S) < 0.2 and np.linalg.norm(off) < 0.5:
+            if yaw_between(T, S) < 0.2 and np.linalg.norm(off) < 0.5:
                 break
         else:
             out.append(T)
@@ -599,7 +597,7 @@ def _runner_up(results: list) -> float | None:
     return next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
 
 
-def _yaw_between(A: np.ndarray, B: np.ndarray) -> float:
+def yaw_between(A: np.ndarray, B: np.ndarray) -> float:
     """Absolute yaw difference of two poses, rad."""
     d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
     return float(abs(np.angle(np.exp(1j * d))))
@@ -609,7 +607,7 @@ def _skip_below(results: list, cfg: InitConfig) -> float:
     """Fitness a hypothesis must be able to reach to matter: neither the best nor a runner-up
     close enough to make the start ambiguous."""
     best = max((r[1] for r in results if np.isfinite(r[2])), default=0.0)
-    return max(best - cfg.ambiguity_margin - PRUNE_SLACK, 0.0)
+    return max(best - cfg.ambiguity_margin - cfg.prune_slack, 0.0)
 
 
 def _search_along_weak_directions(
@@ -625,7 +623,7 @@ def _search_along_weak_directions(
     seeds: list[np.ndarray] = []
     for T, fit, _ in results:
         yaw = np.arctan2(T[1, 0], T[0, 0])
-        if fit < best_fit - SLIDE_FIT_MARGIN:
+        if fit < best_fit - cfg.slide_fit_margin:
             break
         if all(
             abs(np.angle(np.exp(1j * (yaw - np.arctan2(S[1, 0], S[0, 0]))))) > 0.2 for S in seeds

@@ -25,21 +25,6 @@ from paloc.engine.degeneracy import (
     weak_information,
 )
 
-# Gauss-Newton stops when a step is below these (rad, m); it contracts ~6x per iteration, so
-# the pose is then within ~0.1 mm of the fixed point.
-CONVERGED_ROT = 1e-4
-CONVERGED_TRANS = 5e-4
-# Weight of the pull back to the start pose, relative to the largest (rotation-scaled)
-# eigenvalue of H: it holds directions the scan cannot see where they began, and moves a
-# direction the map does constrain (eigenvalue >= eig_thres ~ 5e-3) by < 0.2 % of its offset.
-ANCHOR = 1e-5
-
-
-# Surface variation lambda_min / sum(lambda) of a map point's neighbourhood above which it is
-# not a plane (a corner, an edge, clutter): ~1e-4 on a wall with 3 mm noise, 0.02 typical at
-# a floor-wall corner.
-MAX_SURFACE_VARIATION = 0.005
-
 
 def surface_variation(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000):
     """lambda_min / trace of the covariance of each point's neighbours (indices (N, k))."""
@@ -60,7 +45,14 @@ class PriorMap:
     degrees, so a point-to-plane residual against it is biased by centimetres.
     """
 
-    def __init__(self, points: np.ndarray, voxel: float, neighbors: int = 10, threads: int = 2):
+    def __init__(
+        self,
+        points: np.ndarray,
+        voxel: float,
+        neighbors: int = 10,
+        threads: int = 2,
+        max_surface_variation: float = 0.005,
+    ):
         pts = np.ascontiguousarray(points, dtype=np.float64)
         # downsampled and tree-built on one thread: small_gicp's parallel voxel grid returns
         # the points in a run-dependent order, and every later sum over them then differs in
@@ -73,7 +65,7 @@ class PriorMap:
         self.points = np.asarray(self.cloud.points())[:, :3]
         self.normals = np.asarray(self.cloud.normals())[:, :3]
         nb, _ = self.tree.batch_knn_search(self.points, neighbors, num_threads=threads)
-        planar = surface_variation(self.points, nb) < MAX_SURFACE_VARIATION
+        planar = surface_variation(self.points, nb) < max_surface_variation
         # small_gicp leaves zero normals where it is unsure; checked once, not per query
         unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
         self.has_normal = unit & planar
@@ -94,12 +86,6 @@ class PriorMap:
         return idx[:, 0].astype(np.int64), sq[:, 0]
 
 
-# Spread (m, rms along the matched map normal) up to which a voxel's points count as one
-# surface: range noise gives ~0.03 m at most; a voxel across a floor-wall corner 0.07-0.1 m.
-# Wider voxels lose weight as SPREAD_MAX^2 / spread.
-SPREAD_MAX = 0.05
-
-
 @dataclass
 class ScanCells:
     """Voxel centroids of a scan, with the count and covariance of the points in each voxel.
@@ -111,7 +97,8 @@ class ScanCells:
     1.5 m from a wall, with a sign that flipped with the voxel size); weighted by count, the
     centroids sum to the raw points again. A voxel across a floor-wall corner has a centroid
     on neither surface; its points spread far along the matched normal, and it loses weight
-    (``SPREAD_MAX``).
+    (``spread_max``: range noise gives ~0.03 m at most, a voxel across a floor-wall corner
+    0.07-0.1 m).
     """
 
     points: np.ndarray  # (M, 3)
@@ -150,10 +137,12 @@ class ScanCells:
     def take(self, index: np.ndarray) -> ScanCells:
         return ScanCells(self.points[index], self.counts[index], self.covs[index])
 
-    def weights(self, index: np.ndarray, normals_body: np.ndarray) -> np.ndarray:
+    def weights(
+        self, index: np.ndarray, normals_body: np.ndarray, spread_max: float = 0.05
+    ) -> np.ndarray:
         """Weights of cells ``index`` matched to these normals, mean 1."""
         spread = np.einsum("ni,nij,nj->n", normals_body, self.covs[index], normals_body)
-        w = self.counts[index] * np.minimum(1.0, SPREAD_MAX**2 / np.maximum(spread, 1e-12))
+        w = self.counts[index] * np.minimum(1.0, spread_max**2 / np.maximum(spread, 1e-12))
         return w / max(float(w.mean()), 1e-12) if len(w) else w
 
 
@@ -238,7 +227,7 @@ class MapMatcher:
         are kept (residuals and normals re-evaluated exactly at the final pose) instead of
         paying one more KD-tree query for the same associations.
 
-        A weak anchor (``ANCHOR``) ties the pose to where it started: along a corridor the
+        A weak anchor (``anchor``) ties the pose to where it started: along a corridor the
         iterations otherwise slid metres along the free axis, and since that axis is only
         nearly the body's x axis, a 2.8 m slide left 7 cm in y and z once x was projected out.
         """
@@ -252,18 +241,20 @@ class MapMatcher:
             n_b, r = self.residuals(a, T)
             if len(r) < 6:
                 break
-            w = cells.weights(a.index, n_b) / (1.0 + (r / cfg.point_kernel) ** 2)
+            w = cells.weights(a.index, n_b, cfg.spread_max) / (1.0 + (r / cfg.point_kernel) ** 2)
             J = point_to_plane_jacobians(a.points, n_b)
             Jw = J * w[:, None]
             H = Jw.T @ J
-            mu = ANCHOR * np.linalg.eigvalsh(H / np.sqrt(np.outer(metric, metric))).max()
+            mu = cfg.anchor * np.linalg.eigvalsh(H / np.sqrt(np.outer(metric, metric))).max()
             offset = _se3_log(np.linalg.inv(T_start) @ T)
             try:
                 dx = -np.linalg.solve(H + mu * np.diag(metric), Jw.T @ r + mu * metric * offset)
             except np.linalg.LinAlgError:
                 break
             T = T @ _se3_exp(dx)
-            if np.linalg.norm(dx[:3]) < CONVERGED_ROT and np.linalg.norm(dx[3:]) < CONVERGED_TRANS:
+            if np.linalg.norm(dx[:3]) < cfg.converged_rot and np.linalg.norm(dx[3:]) < (
+                cfg.converged_trans
+            ):
                 break
         else:
             a = None  # not converged: associate again at the final pose

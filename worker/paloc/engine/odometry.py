@@ -41,7 +41,6 @@ class KissOdometry:
         min_range: float,
         max_range: float,
         imu: ImuData | None = None,
-        threads: int = 2,
         max_points: int = 40_000,
     ):
         from kiss_icp.config import KISSConfig

@@ -141,6 +141,19 @@ class OutputWriter:
         os.replace(tmp, self.dir / "run.json")
 
 
+def assemble_map(clouds: list[np.ndarray], poses: np.ndarray, voxel: float) -> np.ndarray:
+    """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged."""
+    import small_gicp
+
+    parts = [
+        c @ P[:3, :3].T.astype(np.float32) + P[:3, 3].astype(np.float32)
+        for c, P in zip(clouds, poses, strict=True)
+        if len(c)
+    ]
+    merged = np.vstack(parts).astype(np.float64) if parts else np.zeros((0, 3))
+    return np.asarray(small_gicp.voxelgrid_sampling(merged, voxel).points())[:, :3]
+
+
 def _json_default(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()

@@ -85,3 +85,33 @@ class StopTracker:
         self.length += 1
         self.recent.append((k, decision))
         return [self.recent[0]] if self.length >= 2 * self.margin + 1 else []
+
+
+def weak_map_directions(m, char_length: float, ratio: float) -> np.ndarray:
+    """(6, d) tangent directions the map factor ``m`` measures poorly (or not at all):
+    information below ``ratio`` of its strongest, rotation scaled by ``char_length``."""
+    scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
+    lam, U = np.linalg.eigh(m.information / np.outer(scale, scale))
+    return U[:, lam < ratio * lam.max()] / scale[:, None]
+
+
+def frame_motion(m, m_prev, odom_delta: np.ndarray, char_length: float, cfg: ZuptConfig):
+    """Relative pose since the previous frame for the stillness test, and the tangent
+    directions (6, d) to leave out of it: the map factor's where both frames have one
+    (directions weak in either frame left out), else the front end's (this frame's free ones).
+
+    Standing still in a corridor, KISS-ICP's frame-to-frame pose jitters by up to 3 mrad of
+    roll and 1 cm of height (a 32-beam sensor, 0.5 m voxels), so the odometry test missed most
+    of a 3 s stop and the velocity error it should have removed grew the position error by
+    1.4 cm/s. The map registrations jitter by ~0.3 mrad and ~1 mm in the directions they
+    constrain well. Near the end of the passage the position along it is barely observable,
+    its measurement jitters by 1 cm, and the factor flips between full and partial: left in,
+    it cut the start stop of corridor/quadruped/os1-32 down to 4 of 30 frames.
+    """
+    free = m.free_directions if m is not None else None
+    usable = m is not None and m_prev is not None
+    if not usable or m.mode == "skipped" or m_prev.mode == "skipped":
+        return odom_delta, free
+    ratio = cfg.still_weak_ratio
+    weak = np.hstack([weak_map_directions(f, char_length, ratio) for f in (m, m_prev)])
+    return np.linalg.inv(m_prev.T) @ m.T, weak if weak.size else None

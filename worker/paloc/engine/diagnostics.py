@@ -1,0 +1,61 @@
+"""Per-frame diagnostics rows (``diagnostics.csv``) and the run's summary of them.
+
+A row per scan: the map factor's mode and why, its fit, the degeneracy test's spectrum and
+counts, the stillness test, and the time each stage took.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAP_MODES = ("full", "partial", "skipped", "scan_skipped")
+STAGES = ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
+
+
+def map_row(m) -> dict:
+    """The map factor's columns of a frame's row."""
+    row = {
+        "map_mode": m.mode,
+        "map_reason": m.reason,
+        "inliers": m.inliers,
+        "fitness": round(m.fitness, 4),
+        "residual": "" if m.mode == "skipped" else round(m.residual, 5),
+    }
+    d = m.degeneracy
+    if d is not None:
+        row.update({f"eig{i}": f"{v:.5g}" for i, v in enumerate(d.eigenvalues)})
+        row.update(
+            d_e=f"{d.d_e:.5g}",
+            n_x=int(d.counts[0]),
+            n_y=int(d.counts[1]),
+            n_z=int(d.counts[2]),
+            s_x=round(float(d.ratios[0]), 4),
+            s_y=round(float(d.ratios[1]), 4),
+            s_z=round(float(d.ratios[2]), 4),
+            flagged_axes="".join(d.axis_flags),
+            kept_rank=d.kept_rank,
+        )
+    return row
+
+
+def map_modes(rows: list[dict]) -> dict[str, int]:
+    """How many scans had each map-factor mode."""
+    modes = [r.get("map_mode") for r in rows]
+    return {m: modes.count(m) for m in MAP_MODES}
+
+
+def stage_means(rows: list[dict]) -> dict[str, float]:
+    """Mean milliseconds per frame of each stage."""
+    return {
+        name: float(np.mean([r[name] for r in rows if name in r])) if rows else 0.0
+        for name in STAGES
+    }
+
+
+def coverage_warning(rows: list[dict], frames: int) -> str | None:
+    skipped = map_modes(rows)["skipped"]
+    if frames and skipped > 0.5 * frames:
+        return (
+            f"map factor skipped on {skipped} of {frames} frames: does the map cover the sequence?"
+        )
+    return None

@@ -1,0 +1,160 @@
+"""Open the inputs (the first stage of Fig. 3): the bag's scans and IMU, the LiDAR->IMU
+extrinsic, the prior map with its normals and KD-tree, and the run's time window.
+
+Opened once per run and shared by every pass over the bag (the start, a deferred start's
+tracking passes, the tracking pass): the map is the expensive part and never changes.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from paloc.engine.config import EngineConfig
+from paloc.engine.map_factor import PriorMap
+from paloc.errors import ConfigError, InputFileError
+from paloc.io.bag_reader import SequenceReader
+from paloc.io.types import ImuData
+
+
+def extrinsic(cfg: EngineConfig, bag: Path) -> tuple[np.ndarray, str]:
+    """LiDAR->IMU transform: config, else metadata.json next to the bag, else identity."""
+    if cfg.input.T_imu_lidar is not None:
+        T = np.asarray(cfg.input.T_imu_lidar, dtype=float)
+        if T.shape != (4, 4):
+            raise ConfigError("input.T_imu_lidar", f"must be 4x4, got shape {T.shape}")
+        return T, "config"
+    meta = bag.parent / "metadata.json"
+    if meta.is_file():
+        try:
+            data = json.loads(meta.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise InputFileError(meta, f"not valid JSON ({error})") from error
+        if "T_imu_lidar" in data:
+            return np.asarray(data["T_imu_lidar"], dtype=float).reshape(4, 4), str(meta)
+    return np.eye(4), "identity (none given)"
+
+
+@dataclass
+class Inputs:
+    """Everything a pass over the bag reads; ``frames()`` gives a fresh front end per pass."""
+
+    bag: Path
+    map_path: Path
+    cfg: EngineConfig
+    reader: SequenceReader
+    imu: ImuData | None  # None when the bag has none (or fewer than 2 samples)
+    T_imu_lidar: np.ndarray
+    extrinsic_source: str
+    prior: PriorMap
+    map_points_raw: int
+    scans: int  # PointCloud2 messages on the LiDAR topic
+    start: float | None  # bag time window of the run (absolute s)
+    stop: float | None
+    total: int  # frames the progress callback counts to
+    timing: dict = field(default_factory=dict)
+
+    @property
+    def use_imu(self) -> bool:
+        return self.imu is not None and self.cfg.imu.enabled
+
+    def summary(self) -> dict:
+        """``run.json["input"]``."""
+        return {
+            "lidar_topic": self.reader.lidar_topic,
+            "imu_topic": self.reader.imu_topic if self.imu is not None else None,
+            "scans": self.scans,
+            "imu_samples": 0 if self.imu is None else len(self.imu),
+            "T_imu_lidar": self.T_imu_lidar.tolist(),
+            "T_imu_lidar_source": self.extrinsic_source,
+        }
+
+    def odometry(self):
+        """A fresh front end (every pass starts from an empty local map)."""
+        from paloc.engine.odometry import ExternalOdometry, KissOdometry
+
+        cfg = self.cfg
+        if cfg.odometry.source == "external":
+            return ExternalOdometry(self.reader, cfg.odometry)
+        return KissOdometry(
+            cfg.odometry,
+            self.T_imu_lidar,
+            cfg.input.min_range,
+            cfg.input.max_range,
+            self.imu,
+            cfg.input.max_points,
+        )
+
+    def accel_mean(self, stamp: float) -> np.ndarray | None:
+        """Mean specific force around ``stamp`` (``init.accel_window``): gravity for the start."""
+        if self.imu is None:
+            return None
+        half = self.cfg.init.accel_window / 2
+        w = self.imu.window(stamp - half, stamp + half)
+        return w.acc.mean(axis=0) if len(w) else None
+
+    def close(self) -> None:
+        self.reader.close()
+
+    def __enter__(self) -> Inputs:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
+    """Read the bag's topics and IMU, the extrinsic and the map; one-line errors naming the
+    file or field for anything missing."""
+    from paloc.io.map_loader import load_map
+
+    t0 = time.perf_counter()
+    reader = SequenceReader(bag, lidar_topic=cfg.input.lidar_topic, imu_topic=cfg.input.imu_topic)
+    try:
+        info = reader.info()
+        imu = reader.imu() if reader.imu_topic else None
+        if imu is not None and len(imu) < 2:
+            imu = None
+        if imu is None and cfg.input.require_imu:
+            raise ConfigError(
+                "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
+            )
+        T_imu_lidar, source = extrinsic(cfg, bag)
+        read_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        mc = cfg.map_factor
+        raw = load_map(map_path)
+        prior = PriorMap(
+            raw.points, mc.map_voxel, mc.normal_neighbors, cfg.num_threads, mc.max_surface_variation
+        )
+        if len(prior) < 100:
+            raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
+        map_s = time.perf_counter() - t0
+
+        total = info.scan_count
+        if cfg.odometry.source == "external":
+            total = sum(t.count for t in reader.topics if t.name == cfg.odometry.cloud_topic)
+        return Inputs(
+            bag=bag,
+            map_path=map_path,
+            cfg=cfg,
+            reader=reader,
+            imu=imu,
+            T_imu_lidar=T_imu_lidar,
+            extrinsic_source=source,
+            prior=prior,
+            map_points_raw=len(raw),
+            scans=info.scan_count,
+            start=info.start + cfg.input.start if cfg.input.start is not None else None,
+            stop=info.start + cfg.input.stop if cfg.input.stop is not None else None,
+            total=total,
+            timing={"read_setup_s": read_s, "map_setup_s": map_s},
+        )
+    except BaseException:
+        reader.close()
+        raise
