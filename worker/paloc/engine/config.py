@@ -162,6 +162,61 @@ class InitConfig(_Strict):
     prune_slack: float = 0.05  # a hypothesis' bound must be this far below the best fit
 
 
+class TrackingConfig(_Strict):
+    """Loss detection and recovery: when a map registration is trusted, when the front end
+    is, and what is tried when neither is (docs/engine.md, "Loss detection and recovery")."""
+
+    # a registration is trusted when its inlier share is at least min_fitness and at least
+    # fitness_drop of the median of the last fitness_window trusted ones ...
+    min_fitness: float = 0.5
+    fitness_drop: float = 0.7
+    fitness_window: int = 20
+    # ... and it moved the prediction by less than the gate, which grows while no
+    # registration is trusted (the prediction drifts)
+    gate_trans: float = 0.15  # m
+    gate_rot: float = 0.05  # rad
+    gate_growth_trans: float = 0.2  # m per s without a trusted registration
+    gate_growth_rot: float = 0.05  # rad per s
+    # a front-end step farther than this from the IMU's (per frame, outside the directions
+    # the scan cannot measure) is not linked; this many such frames in a row restart it
+    odometry_gate_trans: float = 0.5  # m
+    odometry_gate_rot: float = 0.1  # rad
+    odometry_reset_after: int = 3
+    recover: bool = True  # relocalise when no registration has been trusted for a while
+    relocalise_after: float = 1.0  # s without a trusted registration before a local search
+    relocalise_every: float = 1.0  # s between searches
+    relocalise_radius: float = 2.0  # m around the prediction, growing by ...
+    relocalise_radius_rate: float = 0.3  # m per s without a trusted registration
+    lost_after: float = 5.0  # s: then (or when the front end failed) the search is global ...
+    global_every: float = 5.0  # s: ... at most this often
+    reloc_sigma_trans: float = 0.05  # m: first-pose prior of a segment started by a search
+    reloc_sigma_rot: float = 0.01  # rad
+    reloc_sigma_vel: float = 0.5  # m/s: its velocity prior
+
+
+class QualityConfig(_Strict):
+    """What a run certifies (docs/engine.md, "Quality verdict")."""
+
+    # frames without a trusted registration inside a gap this short (s) stay certified
+    max_gap: float = 0.5
+    check_points: int = 1024  # scan points kept per frame for the check at the final pose
+    check_gate: float = 0.3  # m: inlier distance of that check
+    # the final pose must fit the scan nearly as well as the registration did ...
+    fit_drop: float = 0.1
+    # ... and one registration step from it must move it by less than this along the
+    # directions the scan measures
+    max_correction_trans: float = 0.05  # m
+    max_correction_rot: float = 0.01  # rad
+    # largest marginal position sigma (m) of a certified frame (the directions the scan does
+    # not measure are held by the IMU and the odometry; their growth ends certification)
+    max_sigma: float = 0.03
+    # verdict: pass needs this certified coverage and no uncertified gap longer than
+    # pass_max_gap (s); below degraded_coverage the run fails
+    pass_coverage: float = 0.99
+    pass_max_gap: float = 5.0
+    degraded_coverage: float = 0.9
+
+
 class GraphConfig(_Strict):
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
@@ -188,6 +243,8 @@ class EngineConfig(_Strict):
     init: InitConfig = Field(default_factory=InitConfig)
     graph: GraphConfig = Field(default_factory=GraphConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    tracking: TrackingConfig = Field(default_factory=TrackingConfig)
+    quality: QualityConfig = Field(default_factory=QualityConfig)
     num_threads: int = 2
 
     def config_hash(self) -> str:

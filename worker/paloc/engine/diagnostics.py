@@ -1,7 +1,8 @@
 """Per-frame diagnostics rows (``diagnostics.csv``) and the run's summary of them.
 
 A row per scan: the map factor's mode and why, its fit, the degeneracy test's spectrum and
-counts, the stillness test, and the time each stage took.
+counts, the trust test and the tracking state, the stillness test, the certification (status,
+reason, the check at the final pose, the position sigma), and the time each stage took.
 """
 
 from __future__ import annotations
@@ -59,3 +60,25 @@ def coverage_warning(rows: list[dict], frames: int) -> str | None:
             f"map factor skipped on {skipped} of {frames} frames: does the map cover the sequence?"
         )
     return None
+
+
+def add_quality(rows: list[dict], quality) -> None:
+    """Each frame's certification into its row: status, reason, the check at the final pose
+    and the marginal position sigma."""
+    for row in rows:
+        k = row.get("frame", -1)
+        if not 0 <= k < len(quality.status):
+            continue
+        c = quality.checks[k]
+        row.update(
+            status=quality.status[k],
+            status_reason=quality.reasons[k],
+            final_fitness=round(c.fitness, 4),
+            final_correction_m=_round(c.correction_trans, 5),
+            final_correction_rad=_round(c.correction_rot, 6),
+            sigma_m=_round(float(quality.sigma[k]), 5),
+        )
+
+
+def _round(v: float, digits: int):
+    return "" if not np.isfinite(v) else round(v, digits)

@@ -11,6 +11,7 @@ Every factor is also kept in ``self.graph`` so the batch pass sees the whole pro
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -21,10 +22,26 @@ from gtsam.symbol_shorthand import B, G, V, X
 from paloc.engine.config import EngineConfig
 from paloc.engine.gravity_factor import make_gravity_factor
 from paloc.engine.imu_factor import bias_link_sigmas
+from paloc.errors import PalocError
+
+
+class SolverError(PalocError):
+    """The factor graph could not be solved, even after stabilising it."""
+
+
+# A failed ISAM2 update names the variable it could not eliminate ("Symbol: v123").
+_SYMBOL = re.compile(r"Symbol: ([a-z])(\d+)")
 
 
 def _diag(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
     return gtsam.noiseModel.Diagonal.Sigmas(np.array([rot] * 3 + [trans] * 3))
+
+
+def odometry_covariance(cfg: EngineConfig, extra_cov: np.ndarray | None) -> np.ndarray:
+    """6x6 covariance (gtsam order) of one front-end step: nominal plus the conditioning extra."""
+    oc = cfg.odometry
+    cov = np.diag(np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3) ** 2)
+    return cov + extra_cov if extra_cov is not None else cov
 
 
 def robust(cfg_name: str, k: float, base):
@@ -109,10 +126,11 @@ class PalocGraph:
         self,
         stamp: float,
         T_guess: np.ndarray,
-        odom_delta: np.ndarray,
+        odom_delta: np.ndarray | None,
         velocity_guess: np.ndarray,
         pim=None,
         extra_cov: np.ndarray | None = None,
+        anchor: np.ndarray | None = None,
     ) -> int:
         """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given).
 
@@ -120,24 +138,48 @@ class PalocGraph:
         front end registered the same scan geometry the map factor analysed, so where that
         geometry is weak or degenerate its relative pose is no better than the map's
         (``degeneracy.conditioning_covariance``), and the IMU and map carry the state there.
+        ``odom_delta`` None: the front end's step is not trusted, only the IMU links the frame.
+        ``anchor`` (6x6 covariance): a new segment starts at ``T_guess`` (a relocalised pose):
+        no link to k-1 at all, a prior on the pose and a loose one on the velocity.
         """
         k = self.n
-        oc = self.cfg.odometry
         self._insert(X(k), gtsam.Pose3(T_guess))
-        if extra_cov is not None and np.any(extra_cov):
-            sig = np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3)
-            noise = gtsam.noiseModel.Gaussian.Covariance(np.diag(sig**2) + extra_cov)
-            self.stats.count("odometry_inflated")
-        else:
-            noise = _diag(oc.sigma_rot, oc.sigma_trans)
-        self._add(
-            "odometry",
-            gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(odom_delta), noise),
-        )
+        if anchor is not None:
+            self._add(
+                "segment",
+                gtsam.PriorFactorPose3(
+                    X(k), gtsam.Pose3(T_guess), gtsam.noiseModel.Gaussian.Covariance(anchor)
+                ),
+            )
+        elif odom_delta is not None:
+            if extra_cov is not None and np.any(extra_cov):
+                cov = odometry_covariance(self.cfg, extra_cov)
+                noise = gtsam.noiseModel.Gaussian.Covariance(cov)
+                self.stats.count("odometry_inflated")
+            else:
+                noise = _diag(self.cfg.odometry.sigma_rot, self.cfg.odometry.sigma_trans)
+            self._add(
+                "odometry",
+                gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(odom_delta), noise),
+            )
+        elif pim is None or not self.use_imu:  # nothing links the frame: hold it loosely
+            self._add(
+                "pose_hold", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_guess), _diag(1.0, 1.0))
+            )
         if self.use_imu:
             self._insert(V(k), np.asarray(velocity_guess, float))
             j_prev = self.bias_of[k - 1]
-            if pim is not None:
+            if anchor is not None:
+                sigma = self.cfg.tracking.reloc_sigma_vel
+                self._add(
+                    "segment",
+                    gtsam.PriorFactorVector(
+                        V(k),
+                        np.asarray(velocity_guess, float),
+                        gtsam.noiseModel.Isotropic.Sigma(3, sigma),
+                    ),
+                )
+            elif pim is not None:
                 self._add("imu", gtsam.ImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(j_prev), pim))
             else:  # keep V constrained when the IMU has a gap
                 self._add(
@@ -167,10 +209,15 @@ class PalocGraph:
         self.bias_of.append(j + 1)
         self.bias_starts.append(stamp)
 
-    def add_map_factor(self, k: int, T_meas: np.ndarray, information: np.ndarray) -> None:
+    def add_map_factor(
+        self, k: int, T_meas: np.ndarray, information: np.ndarray, robust_kernel: bool = True
+    ) -> None:
+        """DM at frame k. ``robust_kernel`` False for a registration re-acquired after a gap:
+        the bridged chain has drifted, and the factor-level kernel would reject the very
+        correction that brings it back."""
         mc = self.cfg.map_factor
         base = gtsam.noiseModel.Gaussian.Information(information)
-        noise = robust(mc.robust, mc.robust_k, base)
+        noise = robust(mc.robust, mc.robust_k, base) if robust_kernel else base
         self._add("map", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_meas), noise))
 
     def add_zupt(self, k: int, acc_mean: np.ndarray | None) -> None:
@@ -210,12 +257,83 @@ class PalocGraph:
 
     # -- solving ----------------------------------------------------------------------------
     def update(self) -> None:
+        """One ISAM2 update with this frame's factors; a numerical failure (an indeterminate
+        or non-finite system) is stabilised and solved again from scratch (``_restart``)."""
         t0 = time.perf_counter()
-        self.isam.update(self.new_factors, self.new_values)
+        try:
+            self.isam.update(self.new_factors, self.new_values)
+            estimate = self.isam.calculateEstimate()
+            _check_finite(estimate, self._newest_keys())
+        except RuntimeError as error:
+            estimate = self._restart(error)
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
-        self.estimate = self.isam.calculateEstimate()
+        self.estimate = estimate
         self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
+
+    def _restart(self, error: Exception, attempts: int = 3) -> gtsam.Values:
+        """A fresh ISAM2 over the whole graph from the last good estimate, after a weak prior
+        on the variable the solver could not determine (or on the newest states).
+
+        A velocity or bias that only a missing or degenerate factor would have fixed makes
+        the system indeterminate; a weak prior (1 m/s, the bias prior, 1 m / 1 rad) fixes it
+        without moving a determined state measurably. Raises ``SolverError`` when that does
+        not help.
+        """
+        for _ in range(attempts):
+            self.stats.count("solver_restart")
+            self._stabilise(str(error))
+            values = gtsam.Values(self.estimate)
+            for key in self.initial.keys():  # noqa: SIM118 - gtsam.Values does not iterate
+                if not values.exists(key):
+                    values.insert(key, _value(self.initial, key))
+            params = gtsam.ISAM2Params()
+            params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
+            params.relinearizeSkip = self.cfg.graph.relinearize_skip
+            isam = gtsam.ISAM2(params)
+            try:
+                isam.update(self.graph, values)
+                estimate = isam.calculateEstimate()
+                _check_finite(estimate, list(estimate.keys()))
+            except RuntimeError as again:
+                error = again
+                continue
+            self.isam = isam
+            return estimate
+        line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise SolverError(f"frame {self.n - 1}: the factor graph cannot be solved ({line})")
+
+    def _newest_keys(self) -> list[int]:
+        k = self.n - 1
+        return [X(k)] + ([V(k), B(self.bias_of[k])] if self.use_imu else [])
+
+    def _stabilise(self, message: str) -> None:
+        """Weak priors on the variable named in the solver's message, else the newest states."""
+        match = _SYMBOL.search(message)
+        keys = [gtsam.Symbol(match.group(1), int(match.group(2))).key()] if match else []
+        keys = keys or self._newest_keys()
+        ic = self.cfg.imu
+        for key in keys:
+            sym = gtsam.Symbol(key)
+            value = _value(self.estimate if self.estimate.exists(key) else self.initial, key)
+            char = chr(sym.chr())
+            if char == "x":
+                factor = gtsam.PriorFactorPose3(key, value, _diag(1.0, 1.0))
+            elif char == "v":
+                factor = gtsam.PriorFactorVector(
+                    key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
+                )
+            elif char == "b":
+                sig = np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
+                factor = gtsam.PriorFactorConstantBias(
+                    key, value, gtsam.noiseModel.Diagonal.Sigmas(sig)
+                )
+            else:
+                factor = gtsam.PriorFactorPoint3(
+                    key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
+                )
+            self.graph.add(factor)
+            self.stats.count("stabilising_prior")
 
     def pose(self, k: int) -> np.ndarray:
         if self.estimate.exists(X(k)):
@@ -237,36 +355,49 @@ class PalocGraph:
         return self.initial.atConstantBias(key)
 
     def smooth(self) -> tuple[gtsam.Values, dict]:
-        """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate."""
+        """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate.
+
+        If the batch pass fails numerically, or ends with a higher error or non-finite values
+        than it started from, the ISAM2 estimate is kept (``info["fallback"]`` says why).
+        """
         t0 = time.perf_counter()
-        start = self.isam.calculateEstimate()
+        start = self.estimate
         info: dict = {"batch": False}
+        result = start
         if self.cfg.graph.batch_smoothing and self.n > 1:
             params = gtsam.LevenbergMarquardtParams()
             params.setMaxIterations(self.cfg.graph.batch_max_iterations)
-            opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
-            result = opt.optimize()
-            info = {
-                "batch": True,
-                "iterations": int(opt.iterations()),
-                "error_before": float(self.graph.error(start)),
-                "error_after": float(self.graph.error(result)),
-            }
-        else:
-            result = start
+            before = float(self.graph.error(start))
+            info = {"batch": True, "error_before": before}
+            try:
+                opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
+                result = opt.optimize()
+                _check_finite(result, list(result.keys()))
+                info["iterations"] = int(opt.iterations())
+                info["error_after"] = float(self.graph.error(result))
+                if not info["error_after"] <= before:
+                    info["fallback"] = "the batch pass raised the error; ISAM2 estimate kept"
+                    result = start
+            except RuntimeError as error:
+                line = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
+                info["fallback"] = f"the batch pass failed ({line}); ISAM2 estimate kept"
+                result = start
         info["ms"] = (time.perf_counter() - t0) * 1e3
         self.estimate = result
         return result, info
 
-    def poses(self, values: gtsam.Values | None = None) -> np.ndarray:
+    def poses(self, values: gtsam.Values | None = None, n: int | None = None) -> np.ndarray:
+        """(n, 4, 4) poses of the first n frames (all by default)."""
         values = values or self.estimate
-        return np.stack([values.atPose3(X(k)).matrix() for k in range(self.n)])
+        n = self.n if n is None else n
+        return np.stack([values.atPose3(X(k)).matrix() for k in range(n)])
 
-    def covariances(self, values: gtsam.Values | None = None) -> np.ndarray:
-        """(N, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent."""
+    def covariances(self, values: gtsam.Values | None = None, n: int | None = None) -> np.ndarray:
+        """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent."""
         values = values or self.estimate
         marginals = gtsam.Marginals(self.graph, values)
-        return np.stack([marginals.marginalCovariance(X(k)) for k in range(self.n)])
+        n = self.n if n is None else n
+        return np.stack([marginals.marginalCovariance(X(k)) for k in range(n)])
 
     def gravity(self) -> np.ndarray | None:
         return (
@@ -274,3 +405,32 @@ class PalocGraph:
             if self.has_gravity and self.estimate.exists(G(0))
             else None
         )
+
+
+def _value(values: gtsam.Values, key: int):
+    """The typed value of ``key`` (the states this graph holds)."""
+    char = chr(gtsam.Symbol(key).chr())
+    if char == "x":
+        return values.atPose3(key)
+    if char == "v":
+        return values.atVector(key)
+    if char == "b":
+        return values.atConstantBias(key)
+    return values.atPoint3(key)
+
+
+def _check_finite(values: gtsam.Values, keys: list[int]) -> None:
+    """A solve that produced NaN or inf is a failure too (gtsam does not always say so)."""
+    for key in keys:
+        if not values.exists(key):
+            continue
+        sym = gtsam.Symbol(key)
+        char = chr(sym.chr())
+        if char == "x":
+            v = values.atPose3(key).matrix()
+        elif char == "b":
+            v = values.atConstantBias(key).vector()
+        else:
+            v = np.asarray(_value(values, key))
+        if not np.all(np.isfinite(v)):
+            raise RuntimeError(f"non-finite solution (Symbol: {char}{sym.index()})")

@@ -112,14 +112,31 @@ def floor_cells(
     return mean[~dup]
 
 
-def _candidates(prior: PriorMap, cfg: InitConfig) -> np.ndarray:
-    """(M, 3) sensor positions ``height`` above every floor cell, not inside the map."""
+def _candidates(
+    prior: PriorMap, cfg: InitConfig, region: tuple[np.ndarray, float] | None = None
+) -> np.ndarray:
+    """(M, 3) sensor positions ``height`` above every floor cell, not inside the map;
+    ``region`` (centre, radius): only those within the radius (and 1.5 m in height)."""
     floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
     centers = floors + [0.0, 0.0, cfg.height]
+    if region is not None and len(centers):
+        c, radius = np.asarray(region[0], float), float(region[1])
+        near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= radius
+        centers = centers[near & (np.abs(centers[:, 2] - c[2]) <= 1.5)]
     if len(centers):  # the sensor cannot be inside a wall or an object
         _, sq = prior.nearest(centers)
         centers = centers[sq > 0.3**2]
     return centers
+
+
+def verifier(prior: PriorMap, cfg: InitConfig, threads: int) -> _Verifier:
+    """The map's verifier for this configuration, built once: its occupancy grids and coarse
+    map cost a second on a large map, and relocalisation asks for them again and again."""
+    key = (cfg.model_dump_json(), threads)
+    cache = prior.caches.setdefault("verifier", {})
+    if key not in cache:
+        cache[key] = _Verifier(prior, cfg, threads)
+    return cache[key]
 
 
 class Occupancy:
@@ -371,7 +388,7 @@ def refine(
     threads: int,
 ):
     """Coarse-to-fine refinement of one pose; returns (T, fitness, rmse)."""
-    return _Verifier(prior, cfg, threads).refine(_Scan(scan_body, cfg), np.asarray(T, float))
+    return verifier(prior, cfg, threads).refine(_Scan(scan_body, cfg), np.asarray(T, float))
 
 
 def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -472,7 +489,7 @@ def degenerate_axes(
 ) -> str:
     """Translation axes along which this scan cannot fix the pose in the map."""
     cfg = cfg or InitConfig()
-    return _Verifier(prior, cfg, prior.threads).unpulled_axes(_Scan(scan_body, cfg), T)
+    return verifier(prior, cfg, prior.threads).unpulled_axes(_Scan(scan_body, cfg), T)
 
 
 def initialise(
@@ -482,12 +499,16 @@ def initialise(
     acc_body: np.ndarray | None = None,
     given: np.ndarray | None = None,
     threads: int = 2,
+    region: tuple[np.ndarray, float] | None = None,
 ) -> InitResult:
     """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
     (a featureless corridor: any position along it fits equally) and ambiguous ones (two
     distinct poses fit equally well), instead of returning an arbitrary one.
+
+    ``region`` (centre, radius m) restricts the automatic search to the floor cells around
+    a position (the relocalisation of a lost run around its prediction).
     """
-    ver = _Verifier(prior, cfg, threads)
+    ver = verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
     if given is not None:
         T, fit, rmse = ver.refine(scan, np.asarray(given, float))
@@ -500,9 +521,12 @@ def initialise(
         return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
     R0 = level_rotation(acc_body)
-    centers = _candidates(prior, cfg)
+    centers = _candidates(prior, cfg, region)
     if len(centers) == 0:
-        raise InitialisationError("initial pose: the map has no floor-like surface to search over")
+        where = " near the prediction" if region is not None else ""
+        raise InitialisationError(
+            f"initial pose: the map has no floor-like surface to search over{where}"
+        )
     probe = _probe(scan.coarse, R0, cfg)
     starts, n_tried = _search(ver.occupancy(cfg.probe_tolerance / 2), centers, R0, probe, cfg)
     results: list = []
@@ -572,7 +596,7 @@ def relocalise(
     start; each is refined and slid along its directions, and the result must pass the same
     tests as the first scan (fit, no equal runner-up, pulled back along every direction).
     """
-    ver = _Verifier(prior, cfg, threads)
+    ver = verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
     results: list = []
     for T, directions in starts:

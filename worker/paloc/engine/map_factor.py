@@ -70,6 +70,7 @@ class PriorMap:
         unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
         self.has_normal = unit & planar
         self.threads = threads
+        self.caches: dict = {}  # structures derived from the map once (initialisation)
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -167,6 +168,7 @@ class MapMatch:
     degeneracy: DegeneracyResult | None
     reason: str = ""
     free_directions: np.ndarray | None = None  # (6, d) tangent directions flagged degenerate
+    points: np.ndarray | None = None  # (M, 3) the registered scan cells (body frame)
 
 
 def _se3_log(T: np.ndarray) -> np.ndarray:
@@ -270,12 +272,14 @@ class MapMatcher:
             cells = cells.take(np.linspace(0, len(cells) - 1, cfg.max_points).astype(np.int64))
         n_src = len(cells)
         if n_src < cfg.min_inliers:
-            return self._skip(T_pred, 0, 0.0, f"{n_src} scan points after downsampling")
+            return self._skip(
+                T_pred, 0, 0.0, f"{n_src} scan points after downsampling", cells.points
+            )
         T, p, n_b, r = self.register(cells, T_pred)
         inliers = len(r)
         fitness = inliers / n_src
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:
-            return self._skip(T_pred, inliers, fitness, "too few map correspondences")
+            return self._skip(T_pred, inliers, fitness, "too few map correspondences", cells.points)
         # The noise model counts every voxel as one observation (Cauchy weights only): the
         # counts fix where the registration lands, but weighting H by them tightened the
         # factors by the densest voxels' residuals and cost 2-4 cm of corridor ATE.
@@ -303,7 +307,9 @@ class MapMatcher:
             deg.kept_rank = 6
             mode = "full"
         if deg.kept_rank == 0:
-            return self._skip(T_pred, inliers, fitness, "no well-conditioned direction")
+            return self._skip(
+                T_pred, inliers, fitness, "no well-conditioned direction", cells.points
+            )
         T_meas = T
         free = None
         if mode == "partial":
@@ -320,7 +326,17 @@ class MapMatcher:
             # keep the ICP correction only where the factor constrains the pose
             xi = _se3_log(np.linalg.inv(T_pred) @ T)
             T_meas = T_pred @ _se3_exp(strong @ (strong.T @ xi))
-        return MapMatch(mode, T_meas, info, inliers, fitness, residual, deg, free_directions=free)
+        return MapMatch(
+            mode,
+            T_meas,
+            info,
+            inliers,
+            fitness,
+            residual,
+            deg,
+            free_directions=free,
+            points=cells.points,
+        )
 
     @staticmethod
     def _unanchored(dirs: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -352,5 +368,9 @@ class MapMatcher:
         return 0.5 * (capped + capped.T)
 
     @staticmethod
-    def _skip(T_pred: np.ndarray, inliers: int, fitness: float, reason: str) -> MapMatch:
-        return MapMatch("skipped", T_pred, None, inliers, fitness, float("nan"), None, reason)
+    def _skip(
+        T_pred: np.ndarray, inliers: int, fitness: float, reason: str, points=None
+    ) -> MapMatch:
+        return MapMatch(
+            "skipped", T_pred, None, inliers, fitness, float("nan"), None, reason, points=points
+        )

@@ -75,6 +75,20 @@ class KissOdometry:
         self.last_stamp: float | None = None
         self.last_dt = 0.1
 
+    def reset(self) -> None:
+        """Start again from an empty local map (its poses are in a new frame from here on):
+        after the front end disagreed with the IMU several frames in a row, its local map
+        holds scans registered at wrong poses and every later registration would inherit
+        them."""
+        from kiss_icp.mapping import get_voxel_hash_map
+        from kiss_icp.threshold import get_threshold_estimator
+
+        self.local_map = get_voxel_hash_map(self.kcfg)
+        self.threshold = get_threshold_estimator(self.kcfg)
+        self.last_pose = np.eye(4)
+        self.last_delta = np.eye(4)
+        self.last_stamp = None
+
     def _velocities(self, for_deskew: bool = False) -> tuple[np.ndarray, np.ndarray]:
         dt = max(self.last_dt, 1e-3)
         v = self.last_delta[:3, 3] / dt
@@ -211,6 +225,9 @@ class ExternalOdometry:
         self.reader = reader
         self.cfg = cfg
         self.max_gap = max_gap
+
+    def reset(self) -> None:
+        """Recorded odometry cannot be restarted; its steps stay in one frame."""
 
     def set_velocity(self, v_body: np.ndarray | None) -> None:
         """The recorded odometry is final; nothing to feed back."""

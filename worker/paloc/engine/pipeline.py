@@ -1,6 +1,11 @@
 """PALoc end to end (Fig. 3), in stages: open the inputs -> initialise (the start, deferred
-when the first scan cannot fix it) -> track (odometry, IMU, ZV/NM/NG, map factor, ISAM2) ->
-smooth (batch pass, marginals) -> write.
+when the first scan cannot fix it) -> track (odometry, IMU, ZV/NM/NG, map factor, ISAM2; loss
+detection and relocalisation) -> smooth (batch pass, marginals) -> certify (the quality
+verdict) -> write.
+
+A run that the solver cannot carry on ends early with what it has: ``run.json`` says
+``status: partial`` and names the frame, the trajectory so far is written, and the verdict
+is ``fail``.
 
 ``run`` is the one entry point for the CLI and the worker service: it takes a progress
 callback ``progress(done, total)`` and a cancel check ``cancel() -> bool`` polled every frame.
@@ -21,6 +26,7 @@ from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
 from paloc.engine.outputs import OutputWriter, assemble_map, package_versions
+from paloc.engine.quality import Quality, certify
 from paloc.engine.smoothing import Smoothed, smooth
 from paloc.engine.start import Start, first_scan, place_start
 from paloc.engine.tracking import Track, Tracker
@@ -72,8 +78,12 @@ def run(
             start = initialise(inputs, initial_pose, progress, cancel)
             run_info["initialisation"] = start.info
             track = Tracker(inputs, start).run(progress, cancel)
-            smoothed = smooth(track.graph)
-            result = write(writer, inputs, start, track, smoothed, run_info)
+            smoothed = smooth(track.graph, track.frames, solvable=track.ended_early is None)
+            quality = certify(
+                inputs.prior, track.trust, smoothed.poses, smoothed.covariances, cfg,
+                track.ended_early,
+            )  # fmt: skip
+            result = write(writer, inputs, start, track, smoothed, quality, run_info)
     except BaseException as error:
         run_info["status"] = "cancelled" if isinstance(error, RunCancelledError) else "failed"
         run_info["error"] = str(error) or type(error).__name__
@@ -81,14 +91,16 @@ def run(
         writer.abort(run_info)
         raise
     run_info["timing"]["total_s"] = time.perf_counter() - t_start
-    run_info["status"] = "finished"
+    run_info["status"] = "partial" if track.ended_early else "finished"
+    if track.ended_early:
+        run_info["error"] = track.ended_early
     writer.commit(run_info)
     return result
 
 
 def initialise(inputs: Inputs, given: np.ndarray | None, progress, cancel) -> Start:
     """Frame 0 in the map: given, automatic, or deferred until a later scan can place it."""
-    from paloc.engine.recovery import deferred_start
+    from paloc.engine.deferred_start import deferred_start
 
     first = first_scan(inputs, cancel)
     try:
@@ -105,12 +117,14 @@ def write(
     start: Start,
     track: Track,
     smoothed: Smoothed,
+    quality: Quality,
     run_info: dict,
 ) -> RunResult:
     """Stage every output file and fill ``run_info``; the caller commits them."""
     from paloc.engine import diagnostics
 
     cfg = inputs.cfg
+    diagnostics.add_quality(track.diag, quality)
     stamps = np.asarray(track.stamps)
     poses = smoothed.poses
     T_map_odom = poses[0] @ np.linalg.inv(track.odo_poses[0])
@@ -134,6 +148,9 @@ def write(
     coverage = diagnostics.coverage_warning(track.diag, track.frames)
     if coverage:
         warnings.append(coverage)
+    q = quality.summary
+    if q["verdict"] != "pass":
+        warnings.append(f"quality {q['verdict'].upper()}: " + "; ".join(q["reasons"]))
     graph = track.graph
     run_info.update(
         frames=track.frames,
@@ -142,6 +159,8 @@ def write(
         gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
         warnings=warnings,
         timing=timing,
+        quality=quality.summary,
+        events=track.events,
     )
     return RunResult(
         Path(writer.dir), track.frames, stamps, poses, odo_map, track.diag, run_info, warnings

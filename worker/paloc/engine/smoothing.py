@@ -20,15 +20,23 @@ class Smoothed:
     warnings: list[str] = field(default_factory=list)
 
 
-def smooth(graph: PalocGraph) -> Smoothed:
-    """Levenberg-Marquardt over the whole graph from the ISAM2 estimate, then marginals."""
+def smooth(graph: PalocGraph, frames: int, solvable: bool = True) -> Smoothed:
+    """Levenberg-Marquardt over the whole graph from the ISAM2 estimate, then marginals, for
+    the first ``frames`` states. ``solvable`` False (the solver failed during tracking): the
+    last good ISAM2 estimate, no batch pass and no covariances."""
     t0 = time.perf_counter()
+    if not solvable:
+        poses = graph.poses(graph.estimate, frames)
+        cov = np.full((frames, 6, 6), np.nan)
+        info = {"batch": False, "fallback": "the solver failed during tracking"}
+        return Smoothed(poses, cov, info, time.perf_counter() - t0, [])
     values, info = graph.smooth()
-    poses = graph.poses(values)
+    poses = graph.poses(values, frames)
     warnings = []
     try:
-        cov = graph.covariances(values)
+        cov = graph.covariances(values, frames)
     except RuntimeError as error:  # an indeterminate direction; keep the run, flag it
-        warnings.append(f"marginal covariances failed: {error}")
-        cov = np.full((len(poses), 6, 6), np.nan)
+        line = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
+        warnings.append(f"marginal covariances failed: {line}")
+        cov = np.full((frames, 6, 6), np.nan)
     return Smoothed(poses, cov, info, time.perf_counter() - t0, warnings)

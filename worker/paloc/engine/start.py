@@ -2,7 +2,7 @@
 
 Automatic (global search, verified) or given (refined, verified). A start the first scan
 cannot fix, because several places fit it or a featureless passage fits it anywhere along its
-length, is refused here (``DegenerateStartError``); ``recovery.deferred_start`` places it
+length, is refused here (``DegenerateStartError``); ``deferred_start.deferred_start`` places it
 later.
 """
 
@@ -89,7 +89,7 @@ def given_start(inputs: Inputs, first: FirstScan, given: np.ndarray, warn: bool 
 def place_start(inputs: Inputs, first: FirstScan, given: np.ndarray | None) -> Start:
     """Frame 0: the given pose refined, or the automatic search. Raises
     ``DegenerateStartError`` when the first scan cannot fix the start (the caller may defer
-    it, ``recovery.deferred_start``) and ``InitialisationError`` when nothing fits."""
+    it, ``deferred_start.deferred_start``) and ``InitialisationError`` when nothing fits."""
     if given is not None:
         return given_start(inputs, first, given)
     cfg = inputs.cfg

@@ -1,9 +1,11 @@
 """Tracking (Fig. 3, the loop): one pass over the bag from a placed first frame.
 
 Per frame, in order: the front end's step (deskewed scan, relative pose), the prediction of the
-pose (odometry, then the IMU), the map factor against the prior map, the new state with its
-odometry and IMU factors, the stillness test (ZV/NM/NG), the map factor, one ISAM2 update, and
-the back end's state fed back to the front end's deskew.
+pose (odometry, then the IMU), the registration against the prior map and its trust test
+(``trust.py``), the new state with its odometry (when the front end agrees with the IMU) and
+IMU factors, the stillness test (ZV/NM/NG), the map factor (when trusted), one ISAM2 update,
+recovery when nothing has been trusted for a while (``relocaliser.py``), and the back end's
+state fed back to the front end's deskew.
 """
 
 from __future__ import annotations
@@ -16,9 +18,13 @@ import numpy as np
 
 from paloc.engine.diagnostics import map_row
 from paloc.engine.frames import Frame, FrameSource
-from paloc.engine.graph import PalocGraph
+from paloc.engine.graph import PalocGraph, SolverError
 from paloc.engine.inputs import Inputs
+from paloc.engine.quality import FrameTrust, check_fit
+from paloc.engine.relocaliser import Relocaliser
 from paloc.engine.start import Start
+from paloc.engine.trust import LOST, LossMonitor, tangent
+from paloc.engine.zupt import StopTracker
 
 
 def predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
@@ -65,7 +71,10 @@ class Track:
     odo_poses: list[np.ndarray] = field(default_factory=list)  # front end, odometry frame
     map_clouds: list[np.ndarray] = field(default_factory=list)  # per frame, for the map
     diag: list[dict] = field(default_factory=list)  # one row per scan, skipped ones included
+    trust: list[FrameTrust] = field(default_factory=list)  # per frame
     warnings: list[str] = field(default_factory=list)
+    ended_early: str | None = None  # why the pass stopped before the end of the bag
+    events: list[dict] = field(default_factory=list)  # front-end restarts, relocalisations
 
     @property
     def frames(self) -> int:
@@ -77,8 +86,21 @@ class Track:
 Watch = Callable[["Tracker", int, Frame], bool]
 
 
+@dataclass
+class _Jump:
+    """A search placed frame k elsewhere than the bridge: the next frame starts a segment."""
+
+    k: int
+    T: np.ndarray  # frame k's pose as the search found it
+    T_bridge: np.ndarray  # ... and as the bridge had it
+
+
 class Tracker:
-    """One pass: the graph from ``start`` at the first usable frame, every later frame added."""
+    """One pass: the graph from ``start`` at the first usable frame, every later frame added.
+
+    ``recover``: relocalise when no registration has been trusted for a while (off for a
+    deferred start's passes, which have their own search).
+    """
 
     def __init__(
         self,
@@ -86,10 +108,10 @@ class Tracker:
         start: Start,
         weak_directions: bool = True,
         watch: Watch | None = None,
+        recover: bool = True,
     ):
         from paloc.engine.imu_factor import preintegration_params
         from paloc.engine.map_factor import MapMatcher
-        from paloc.engine.zupt import StopTracker
 
         self.inputs = inputs
         self.cfg = cfg = inputs.cfg
@@ -104,18 +126,27 @@ class Tracker:
         self.graph = PalocGraph(cfg, use_imu=inputs.use_imu)
         self.pim_params = preintegration_params(cfg.imu) if inputs.use_imu else None
         self.stops = StopTracker(cfg.zupt.margin_frames)
+        self.monitor = LossMonitor(cfg.tracking)
+        self.relocalise = Relocaliser(inputs) if recover and cfg.tracking.recover else None
         self.track = Track(self.graph)
         self.rows_by_frame: dict[int, dict] = {}
         self.m_prev = None
         self.k = -1
+        self.front_end_restarted = False  # the next step is in a new odometry frame
+        self.odo_offset = np.eye(4)  # keeps the stored odometry poses continuous
+        self.jump: _Jump | None = None
 
     def run(self, progress=None, cancel=None) -> Track:
         source = FrameSource(self.inputs, progress, cancel)
         self._odometry = source.odometry
         self.track.diag = source.diag
-        for frame in source:
-            if self.frame(frame):
-                break
+        try:
+            for frame in source:
+                if self.frame(frame):
+                    break
+        except SolverError as error:
+            self.track.ended_early = str(error)
+            self.track.warnings.append(f"the run ended early: {error}")
         self.track.warnings = source.warnings + self.track.warnings
         return self.track
 
@@ -125,42 +156,54 @@ class Tracker:
         cfg, graph, track = self.cfg, self.graph, self.track
         step, stamp = f.step, f.scan.stamp
         row: dict = {"t": f"{stamp:.9f}", "points": f.valid}
+        odo_T = self._odometry_pose(step.T)
         if self.k < 0:
             self.k = 0
             graph.add_first(stamp, self.start.T, self.start.cov)
-            T_guess, delta, pim, T_prev = self.start.T, None, None, None
+            T_guess, delta, pim, T_prev, T_imu = self.start.T, None, None, None, None
             row["stationary"] = ""
         else:
-            delta = np.linalg.inv(track.odo_poses[-1]) @ step.T
             T_prev = graph.pose(self.k)
-            pim = None
-            if self.inputs.use_imu:
-                from paloc.engine.imu_factor import preintegrate
-
-                pim = preintegrate(
-                    self.pim_params, self.inputs.imu, track.stamps[-1], stamp, graph.bias(self.k)
-                )
-            T_guess = predict(graph, self.k, T_prev @ delta, pim, cfg.odometry.imu_prediction_after)
+            delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
+            pim = self._preintegrate(track.stamps[-1], stamp)
+            after = cfg.odometry.imu_prediction_after
+            T_imu = (
+                predict(graph, self.k, None, pim, 0)
+                if pim is not None and self.k >= after
+                else None
+            )
+            T_odom = T_prev @ delta if delta is not None else T_prev
+            T_guess = T_imu if T_imu is not None else T_odom
+            if self.jump is not None:  # a new segment: the same motion from where it was found
+                T_guess = self.jump.T @ np.linalg.inv(self.jump.T_bridge) @ T_guess
         t_map = time.perf_counter()
         m = self.matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
         ms_map = _ms(t_map)
+        a = self.monitor.assess(m, T_guess, stamp)
         t_graph = time.perf_counter()
         if track.stamps:  # not the first frame
-            self._add_state(stamp, T_guess, T_prev, delta, pim, m, row)
+            self._add_state(stamp, T_guess, T_prev, T_imu, delta, pim, m, row)
         self.m_prev = m
         if m is not None:
-            if m.mode != "skipped":
-                graph.add_map_factor(self.k, m.T, m.information)
             row.update(map_row(m))
         else:
             row["map_mode"] = "disabled"
+        if a.trusted:
+            graph.add_map_factor(self.k, m.T, m.information, robust_kernel=not a.reacquired)
         graph.update()
         ms_graph = _ms(t_graph)
         if self.watch is not None and self.watch(self, self.k, f):
             return True
+        record = self._record(stamp, m, a)
+        if self.relocalise is not None and not a.trusted:
+            self._search(f, stamp, record, row)
+        self._restart_front_end_if_failed(stamp)
         self._feed_back(stamp)
         row.update(
             frame=self.k,
+            trust=int(record.trusted),
+            track_state=record.state,
+            trust_reason=record.reason,
             ms_deskew_odom=round(f.ms_odometry, 2),
             ms_map=round(ms_map, 2),
             ms_graph=round(ms_graph, 2),
@@ -169,18 +212,30 @@ class Tracker:
         track.diag.append(row)
         self.rows_by_frame[self.k] = row
         track.stamps.append(stamp)
-        track.odo_poses.append(step.T)
+        track.odo_poses.append(odo_T)
         track.map_clouds.append(self._map_cloud(step.points))
         return False
 
-    def _add_state(self, stamp, T_guess, T_prev, delta, pim, m, row: dict) -> None:
+    def _preintegrate(self, t0: float, t1: float):
+        if not self.inputs.use_imu:
+            return None
+        from paloc.engine.imu_factor import preintegrate
+
+        return preintegrate(self.pim_params, self.inputs.imu, t0, t1, self.graph.bias(self.k))
+
+    def _odometry_pose(self, T: np.ndarray) -> np.ndarray:
+        """The front end's pose in one continuous odometry frame across its restarts."""
+        if self.front_end_restarted and self.track.odo_poses:
+            self.odo_offset = self.track.odo_poses[-1] @ np.linalg.inv(T)
+        return self.odo_offset @ T
+
+    def _add_state(self, stamp, T_guess, T_prev, T_imu, delta, pim, m, row: dict) -> None:
         """The new state with its odometry (+IMU) link, and the stillness test's factors."""
         from paloc.engine.degeneracy import conditioning_covariance
         from paloc.engine.zupt import detect, frame_motion
 
         cfg, graph, track = self.cfg, self.graph, self.track
         dt = max(stamp - track.stamps[-1], 1e-3)
-        v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
         free = m.free_directions if m is not None else None
         extra = None
         if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
@@ -193,7 +248,29 @@ class Tracker:
                 oc.sigma_degenerate if self.inputs.use_imu else 3 * oc.sigma_trans,
                 free,
             )
-        self.k = graph.add_frame(stamp, T_guess, delta, v_guess, pim, extra)
+        link = delta
+        if delta is not None and T_imu is not None:
+            ok, dtrans, drot = self.monitor.check_odometry(tangent(T_prev @ delta, T_imu), free)
+            row["odometry_dtrans"] = round(dtrans, 4)
+            row["odometry_drot"] = round(drot, 5)
+            if not ok:
+                link = None  # the IMU alone links this frame
+                row["odometry_rejected"] = 1
+        anchor = None
+        if self.jump is not None:
+            tc = cfg.tracking
+            sig = np.array([tc.reloc_sigma_rot] * 3 + [tc.reloc_sigma_trans] * 3)
+            anchor, link, pim = np.diag(sig**2), None, None
+        v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
+        if self.jump is not None and self.inputs.use_imu:
+            R_fix = self.jump.T[:3, :3] @ self.jump.T_bridge[:3, :3].T
+            v_guess = R_fix @ graph.velocity(self.k)
+        self.k = graph.add_frame(stamp, T_guess, link, v_guess, pim, extra, anchor)
+        if self.jump is not None:
+            self.jump = None
+            self.stops = StopTracker(cfg.zupt.margin_frames)  # no NM across segments
+            self.m_prev = None
+        self.front_end_restarted = False
         imu = self.inputs.imu
         window = imu.window(track.stamps[-1], stamp) if imu is not None else None
         motion = frame_motion(m, self.m_prev, delta, cfg.map_factor.char_length, cfg.zupt)
@@ -203,6 +280,72 @@ class Tracker:
             graph.add_zupt(kk, zz.acc_mean)
             self.rows_by_frame.get(kk, row)["stationary"] = 1
         row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
+
+    def _record(self, stamp: float, m, a) -> FrameTrust:
+        """What the certification needs of this frame: trust, state, check points, fit."""
+        qc = self.cfg.quality
+        pts = m.points if m is not None and m.points is not None else np.zeros((0, 3))
+        if len(pts) > qc.check_points:
+            pts = pts[np.linspace(0, len(pts) - 1, qc.check_points).astype(np.int64)]
+        online = float("nan")
+        if a.trusted:
+            mc = self.cfg.map_factor
+            online = check_fit(
+                self.inputs.prior, pts, m.T, qc.check_gate, mc.char_length, mc.eig_thres,
+                mc.point_kernel,
+            ).fitness  # fmt: skip
+        record = FrameTrust(
+            stamp, a.trusted, self.monitor.state, a.reason, pts.astype(np.float32), online
+        )
+        self.track.trust.append(record)
+        return record
+
+    def _search(self, f: Frame, stamp: float, record: FrameTrust, row: dict) -> None:
+        """Relocalise a frame nothing was trusted at, when the monitor says it is time."""
+        kind = self.monitor.search_due(stamp)
+        if kind is None:
+            return
+        T_k = self.graph.pose(self.k)
+        radius = self.monitor.search_radius(stamp)
+        t0 = time.perf_counter()
+        found = self.relocalise(kind, f.step.points, T_k, radius)
+        row["search"] = f"{kind}: {'found' if found is not None else 'nothing'}"
+        row["ms_search"] = round(_ms(t0), 2)
+        if found is None:
+            return
+        xi = tangent(T_k, found.T)
+        moved, turned = float(np.linalg.norm(xi[3:])), float(np.linalg.norm(xi[:3]))
+        self.track.events.append(
+            {"frame": self.k, "t": stamp, "event": f"relocalised ({kind})",
+             "moved_m": round(moved, 3), "turned_deg": round(float(np.rad2deg(turned)), 2),
+             "fitness": round(found.fitness, 4)}
+        )  # fmt: skip
+        tc = self.cfg.tracking
+        self.monitor.trust(stamp, found.fitness, reset=True)
+        if moved <= tc.gate_trans and turned <= tc.gate_rot:
+            # the bridge was right: the found registration anchors this frame
+            m = self.matcher.match(f.step.points, found.T)
+            if m.mode != "skipped":
+                self.graph.add_map_factor(self.k, m.T, m.information, robust_kernel=False)
+                self.graph.update()
+            record.trusted, record.state, record.reason = True, "tracking", ""
+            return
+        # the bridge was wrong: its frames are lost, and the next frame starts a new segment
+        self.jump = _Jump(self.k, found.T, T_k)
+        why = f"a search found the run {moved:.2f} m / {np.rad2deg(turned):.1f} deg off the bridge"
+        for rec in reversed(self.track.trust[:-1]):
+            if rec.trusted:
+                break
+            rec.state, rec.reason = LOST, why
+        record.state, record.reason = LOST, why
+
+    def _restart_front_end_if_failed(self, stamp: float) -> None:
+        if not self.monitor.front_end_failed or self.monitor.odometry_failures == 0:
+            return
+        self._odometry.reset()
+        self.monitor.front_end_restarted()
+        self.front_end_restarted = True
+        self.track.events.append({"frame": self.k, "t": stamp, "event": "front end restarted"})
 
     def _feed_back(self, stamp: float) -> None:
         """The back end's velocity (and IMU state) for the front end's next deskew."""

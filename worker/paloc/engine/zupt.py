@@ -26,13 +26,16 @@ class ZuptDecision:
 
 
 def detect(
-    cfg: ZuptConfig, imu: ImuData | None, delta: np.ndarray, free: np.ndarray | None = None
+    cfg: ZuptConfig, imu: ImuData | None, delta: np.ndarray | None, free: np.ndarray | None = None
 ) -> ZuptDecision:
-    """``imu``: samples of the frame interval; ``delta``: odometry relative pose (4x4);
-    ``free`` (6, d): tangent directions where this scan is degenerate. The front end slides
-    along those even when still, so its motion is only tested in the other directions."""
+    """``imu``: samples of the frame interval; ``delta``: odometry relative pose (4x4; None
+    when unknown, e.g. right after a front-end restart: then not still); ``free`` (6, d):
+    tangent directions where this scan is degenerate. The front end slides along those even
+    when still, so its motion is only tested in the other directions."""
     import gtsam
 
+    if delta is None:
+        return ZuptDecision(False, None, False, None)
     xi = gtsam.Pose3.Logmap(gtsam.Pose3(delta))
     if free is not None and free.size:
         U, sv, _ = np.linalg.svd(free, full_matrices=False)

@@ -1,4 +1,6 @@
-"""Recovery: placing a tracked run in the map when the scans alone could not.
+"""A deferred start: placing a tracked run in the map when its first scan could not.
+
+(A run lost later is searched for by ``relocaliser.Relocaliser`` during tracking.)
 
 A deferred start (``deferred_start``): the first scan fits the map at several places, or
 anywhere along a featureless passage. The run is tracked from the first candidate with the
@@ -116,7 +118,8 @@ def deferred_start(
         start = given_start(inputs, first, refused.candidates[0], warn=False)
         # the free direction stays free: a weak measurement along it would pull the track
         # towards the map and bend the shift that places frame 0
-        Tracker(inputs, start, weak_directions=False, watch=probe).run(progress, cancel)
+        tracker = Tracker(inputs, start, weak_directions=False, watch=probe, recover=False)
+        tracker.run(progress, cancel)
         if probe.found is None:
             break
         T0, info = probe.found

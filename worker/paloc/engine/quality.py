@@ -1,0 +1,253 @@
+"""The quality verdict: what a run can certify, frame by frame and as a whole.
+
+Every frame ends up ``certified``, ``bridged`` or ``lost``, with the reason:
+
+- certified: a trusted map registration held the frame (or it lies in a gap of at most
+  ``quality.max_gap`` between two such frames), the scan placed at the frame's *final* pose
+  still fits the map as well as the registration did and one registration step from it moves
+  it by less than ``max_correction`` along the directions the scan measures, and the marginal
+  position sigma is at most ``max_sigma`` (along the directions the scan does not measure the
+  IMU and the odometry hold the pose, and their uncertainty grows with time);
+- bridged: no trusted registration (the map factor was skipped or rejected, or the position
+  uncertainty grew beyond the bound): odometry and IMU carried the pose between frames that
+  were held;
+- lost: the run did not know where it was: the front end failed, the gap outlasted
+  ``tracking.lost_after``, a search found the run elsewhere than the bridge said, or the final
+  pose does not fit the scan.
+
+The run's verdict: pass (certified coverage >= ``pass_coverage`` and no uncertified gap
+longer than ``pass_max_gap``), degraded (coverage >= ``degraded_coverage``), fail otherwise or
+when the run ended early.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from paloc.engine.config import EngineConfig
+from paloc.engine.map_factor import PriorMap
+
+CERTIFIED, BRIDGED, LOST = "certified", "bridged", "lost"
+VERDICTS = ("pass", "degraded", "fail")
+
+
+@dataclass
+class FitCheck:
+    """The scan placed at one pose against the map."""
+
+    fitness: float  # share of check points with a planar map point within the gate
+    correction_trans: float  # m: one registration step, along the measured directions
+    correction_rot: float  # rad
+
+
+def check_fit(
+    prior: PriorMap,
+    points: np.ndarray,
+    T: np.ndarray,
+    gate: float,
+    char_length: float,
+    eig_thres: float,
+    kernel: float,
+) -> FitCheck:
+    """Fit of body points at pose T, and the step a point-to-plane registration would take
+    from T along the directions the points measure (eigenvalue of the normalised Hessian at
+    least ``eig_thres``, rotation scaled by ``char_length``)."""
+    from paloc.engine.degeneracy import point_to_plane_jacobians
+
+    pts = np.asarray(points, np.float64)
+    if len(pts) == 0:
+        return FitCheck(0.0, float("nan"), float("nan"))
+    R, t = T[:3, :3], T[:3, 3]
+    world = pts @ R.T + t
+    idx, sq = prior.nearest(world)
+    ok = (idx >= 0) & (sq < gate**2)
+    ok[ok] = prior.has_normal[idx[ok]]
+    fitness = float(ok.mean())
+    if ok.sum() < 12:
+        return FitCheck(fitness, float("nan"), float("nan"))
+    n = prior.normals[idx[ok]]
+    r = np.einsum("ij,ij->i", n, world[ok] - prior.points[idx[ok]])
+    n_b = n @ R
+    J = point_to_plane_jacobians(pts[ok], n_b)
+    w = 1.0 / (1.0 + (r / kernel) ** 2)
+    H = (J * w[:, None]).T @ J
+    g = (J * w[:, None]).T @ r
+    scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
+    Hs = H / np.outer(scale, scale)
+    lam, U = np.linalg.eigh(Hs / max(len(r), 1))
+    keep = U[:, lam >= eig_thres]
+    if keep.shape[1] == 0:
+        return FitCheck(fitness, float("nan"), float("nan"))
+    # the Gauss-Newton step restricted to the measured subspace, in scaled coordinates
+    gs = g / scale
+    step = -keep @ ((keep.T @ gs) / (lam[lam >= eig_thres] * max(len(r), 1)))
+    dx = step / scale
+    return FitCheck(fitness, float(np.linalg.norm(dx[3:])), float(np.linalg.norm(dx[:3])))
+
+
+@dataclass
+class FrameTrust:
+    """What the tracking knew of one frame."""
+
+    stamp: float
+    trusted: bool  # a trusted map registration entered the graph at this frame
+    state: str  # trust.TRACKING / BRIDGING / LOST
+    reason: str  # why the registration was not trusted (empty when it was)
+    check_points: np.ndarray  # (n, 3) float32 body points for the final check
+    online_fit: float  # FitCheck.fitness at the registered pose (NaN when not trusted)
+
+
+@dataclass
+class Quality:
+    status: list[str]  # per frame
+    reasons: list[str]
+    checks: list[FitCheck]
+    sigma: np.ndarray  # (N,) largest marginal position sigma, m
+    summary: dict  # run.json["quality"]
+
+
+def _runs(values: list) -> list[tuple[int, int]]:
+    """[i0, i1) index ranges of equal consecutive values."""
+    out, i0 = [], 0
+    for i in range(1, len(values) + 1):
+        if i == len(values) or values[i] != values[i0]:
+            out.append((i0, i))
+            i0 = i
+    return out
+
+
+def certify(
+    prior: PriorMap,
+    frames: list[FrameTrust],
+    poses: np.ndarray,
+    covariances: np.ndarray,
+    cfg: EngineConfig,
+    ended_early: str | None = None,
+) -> Quality:
+    """Per-frame status and reason, and the run's summary (see the module docstring)."""
+    qc, mc = cfg.quality, cfg.map_factor
+    n = len(frames)
+    stamps = np.array([f.stamp for f in frames])
+    held = _held(frames, stamps, qc.max_gap)
+    pos_cov = covariances[:, 3:, 3:] if n else np.zeros((0, 3, 3))
+    with np.errstate(invalid="ignore"):
+        sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(pos_cov)[:, -1], 0)) if n else np.zeros(0)
+    status, reasons, checks = [], [], []
+    for k, f in enumerate(frames):
+        c = check_fit(
+            prior, f.check_points, poses[k], qc.check_gate, mc.char_length, mc.eig_thres,
+            mc.point_kernel,
+        )  # fmt: skip
+        checks.append(c)
+        if f.state == "lost":
+            status.append(LOST)
+            reasons.append(f"lost: {f.reason}")
+            continue
+        if not held[k]:
+            status.append(BRIDGED)
+            reasons.append(f"no trusted map registration ({f.reason})")
+            continue
+        reference = f.online_fit if np.isfinite(f.online_fit) else None
+        if reference is not None and c.fitness < reference - qc.fit_drop:
+            status.append(LOST)
+            reasons.append(
+                f"the final pose does not fit the scan (fitness {c.fitness:.2f}, "
+                f"{reference:.2f} when registered)"
+            )
+            continue
+        if c.correction_trans > qc.max_correction_trans or c.correction_rot > qc.max_correction_rot:
+            status.append(LOST)
+            reasons.append(
+                f"the final pose is {c.correction_trans * 100:.1f} cm / "
+                f"{np.rad2deg(c.correction_rot):.2f} deg off the map"
+            )
+            continue
+        if not sigma[k] <= qc.max_sigma:
+            status.append(BRIDGED)
+            reasons.append(
+                f"position held by IMU and odometry only (sigma {sigma[k] * 100:.1f} cm "
+                f"> {qc.max_sigma * 100:.1f})"
+            )
+            continue
+        status.append(CERTIFIED)
+        reasons.append("")
+    summary = _summary(status, reasons, stamps, cfg, ended_early)
+    return Quality(status, reasons, checks, sigma, summary)
+
+
+def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.ndarray:
+    """Frames with a trusted registration, or inside a short gap between two of them that
+    ended without a jump (a gap ending in a lost stretch is not short)."""
+    trusted = np.array([f.trusted for f in frames], bool)
+    held = trusted.copy()
+    idx = np.flatnonzero(trusted)
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        if b - a > 1 and stamps[b] - stamps[a] <= max_gap + 1e-6:
+            inside = frames[a + 1 : b]
+            if all(f.state != "lost" for f in inside):
+                held[a + 1 : b] = True
+    return held
+
+
+def _summary(status, reasons, stamps, cfg, ended_early: str | None) -> dict:
+    qc = cfg.quality
+    n = len(status)
+    counts = Counter(status)
+    coverage = counts[CERTIFIED] / n if n else 0.0
+    period = float(np.median(np.diff(stamps))) if n > 1 else 0.1
+    segments = []
+    longest = {BRIDGED: 0.0, LOST: 0.0}
+    gap = 0.0
+    for i0, i1 in _runs(status):
+        kind = status[i0]
+        seconds = float(stamps[i1 - 1] - stamps[i0] + period)
+        if kind == CERTIFIED:
+            continue
+        longest[kind] = max(longest[kind], seconds)
+        why = Counter(r for r in reasons[i0:i1]).most_common(1)[0][0]
+        segments.append(
+            {
+                "status": kind,
+                "frames": [i0, i1 - 1],
+                "t": [float(stamps[i0]), float(stamps[i1 - 1])],
+                "seconds": round(seconds, 3),
+                "reason": why,
+            }
+        )
+    for i0, i1 in _runs([s == CERTIFIED for s in status]):
+        if status[i0] != CERTIFIED:
+            gap = max(gap, float(stamps[i1 - 1] - stamps[i0] + period))
+    why_not = []
+    if ended_early:
+        verdict = "fail"
+        why_not.append(ended_early)
+    elif n == 0 or coverage < qc.degraded_coverage:
+        verdict = "fail"
+    elif coverage < qc.pass_coverage or gap > qc.pass_max_gap:
+        verdict = "degraded"
+    else:
+        verdict = "pass"
+    if coverage < qc.pass_coverage:
+        why_not.append(
+            f"certified coverage {coverage * 100:.1f} % < {qc.pass_coverage * 100:.1f} %"
+        )
+    if gap > qc.pass_max_gap:
+        why_not.append(f"an uncertified gap of {gap:.1f} s > {qc.pass_max_gap:g} s")
+    return {
+        "verdict": verdict,
+        "certified_coverage": round(coverage, 5),
+        "frames": {CERTIFIED: counts[CERTIFIED], BRIDGED: counts[BRIDGED], LOST: counts[LOST]},
+        "longest_gap_s": round(gap, 3),
+        "longest_bridged_s": round(longest[BRIDGED], 3),
+        "longest_lost_s": round(longest[LOST], 3),
+        "segments": segments,
+        "reasons": why_not,
+        "thresholds": {
+            "pass_coverage": qc.pass_coverage,
+            "pass_max_gap_s": qc.pass_max_gap,
+            "degraded_coverage": qc.degraded_coverage,
+        },
+    }

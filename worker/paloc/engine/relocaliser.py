@@ -1,0 +1,44 @@
+"""Relocalisation of a lost run: where in the map is this scan, if it can be said at all?
+
+No registration has been trusted for a while, or the front end failed. The current scan is
+searched for around the prediction (the initialisation's search restricted to the floor cells
+within a radius that grows with the time lost), and over the whole map once the run counts as
+lost; a pose is taken only under the initialisation's acceptance tests (fit, no distinct
+runner-up, pulled back along every direction), so a place that fits as well as another is
+never taken.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from paloc.engine.initialization import InitialisationError, InitResult, initialise
+from paloc.engine.inputs import Inputs
+
+log = logging.getLogger(__name__)
+
+
+class Relocaliser:
+    """Searches the map for a frame the tracking lost (``kind``: "local" or "global")."""
+
+    def __init__(self, inputs: Inputs):
+        self.inputs = inputs
+
+    def __call__(
+        self, kind: str, points: np.ndarray, T_pred: np.ndarray, radius: float
+    ) -> InitResult | None:
+        cfg = self.inputs.cfg
+        # gravity in the body frame from the tracked attitude: the search keeps roll and pitch
+        acc = T_pred[:3, :3].T @ np.array([0.0, 0.0, cfg.imu.gravity])
+        region = (T_pred[:3, 3], radius) if kind == "local" else None
+        try:
+            found = initialise(
+                self.inputs.prior, points, cfg.init, acc, None, cfg.num_threads, region
+            )
+        except InitialisationError as refused:  # nothing fits, or not without doubt
+            log.debug("relocalisation (%s) refused: %s", kind, refused)
+            return None
+        found.method = f"relocalised ({kind})"
+        return found
