@@ -25,7 +25,12 @@ def run(
         Path | None, typer.Option("--initial-pose-file", help="4x4 body pose of the first frame")
     ] = None,
 ) -> None:
-    """Estimate the body trajectory of BAG in the frame of the prior MAP."""
+    """Estimate the body trajectory of BAG in the frame of the prior MAP.
+
+    Exit code 0 when the quality verdict is pass, 3 when degraded, 4 when it fails (the
+    trajectory is written in every case; run.json and diagnostics.csv say which frames are
+    certified), 2 for bad input.
+    """
     from rich.progress import TextColumn
 
     from paloc.commands.progress import progress_bar
@@ -59,3 +64,25 @@ def run(
     )
     for warning in result.warnings:
         typer.echo(f"warning: {warning}", err=True)
+    code = report_quality(info)
+    if code:
+        raise typer.Exit(code)
+
+
+# exit codes of a run that wrote its trajectory but cannot certify all of it
+EXIT_DEGRADED = 3
+EXIT_FAIL = 4
+
+
+def report_quality(info: dict) -> int:
+    """Print the quality verdict; the exit code it calls for (0 pass, 3 degraded, 4 fail)."""
+    q = info.get("quality") or {}
+    verdict = q.get("verdict", "fail")
+    line = (
+        f"quality {verdict.upper()}: {q.get('certified_coverage', 0) * 100:.1f} % of frames "
+        f"certified, longest uncertified gap {q.get('longest_gap_s', 0):.1f} s"
+    )
+    if info.get("status") == "partial":
+        line += f"; the run ended early: {info.get('error')}"
+    typer.echo(line, err=verdict != "pass")
+    return {"pass": 0, "degraded": EXIT_DEGRADED}.get(verdict, EXIT_FAIL)

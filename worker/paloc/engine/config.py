@@ -185,8 +185,12 @@ class TrackingConfig(_Strict):
     recover: bool = True  # relocalise when no registration has been trusted for a while
     relocalise_after: float = 1.0  # s without a trusted registration before a local search
     relocalise_every: float = 1.0  # s between searches
-    relocalise_radius: float = 2.0  # m around the prediction, growing by ...
-    relocalise_radius_rate: float = 0.3  # m per s without a trusted registration
+    # a local search covers where the bridge can have drifted to: this radius (m) and yaw
+    # (rad) around the prediction, growing per s without a trusted registration
+    relocalise_radius: float = 0.5
+    relocalise_radius_rate: float = 0.5
+    relocalise_yaw: float = 0.05
+    relocalise_yaw_rate: float = 0.03
     lost_after: float = 5.0  # s: then (or when the front end failed) the search is global ...
     global_every: float = 5.0  # s: ... at most this often
     reloc_sigma_trans: float = 0.05  # m: first-pose prior of a segment started by a search

@@ -311,6 +311,7 @@ class PalocGraph:
         """Weak priors on the variable named in the solver's message, else the newest states."""
         match = _SYMBOL.search(message)
         keys = [gtsam.Symbol(match.group(1), int(match.group(2))).key()] if match else []
+        keys = [k for k in keys if self.estimate.exists(k) or self.initial.exists(k)]
         keys = keys or self._newest_keys()
         ic = self.cfg.imu
         for key in keys:

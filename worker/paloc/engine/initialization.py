@@ -54,6 +54,26 @@ class DegenerateStartError(InitialisationError):
 
 
 @dataclass
+class Region:
+    """Where a lost run can be, from its prediction: within ``radius`` of ``position`` (and
+    1.5 m in height) and ``yaw_tolerance`` of ``yaw`` (rad). The IMU cannot be fooled by what
+    the scans show, so a place outside its drift envelope is not the run's, however well the
+    scan fits there."""
+
+    position: np.ndarray
+    radius: float
+    yaw: float
+    yaw_tolerance: float
+
+    def contains(self, T: np.ndarray) -> bool:
+        d = np.asarray(T[:3, 3]) - self.position
+        dyaw = abs(np.angle(np.exp(1j * (np.arctan2(T[1, 0], T[0, 0]) - self.yaw))))
+        return bool(
+            np.linalg.norm(d[:2]) <= self.radius and abs(d[2]) <= 1.5 and dyaw <= self.yaw_tolerance
+        )
+
+
+@dataclass
 class InitResult:
     T: np.ndarray
     method: str  # "automatic" | "given"
@@ -112,17 +132,16 @@ def floor_cells(
     return mean[~dup]
 
 
-def _candidates(
-    prior: PriorMap, cfg: InitConfig, region: tuple[np.ndarray, float] | None = None
-) -> np.ndarray:
+def _candidates(prior: PriorMap, cfg: InitConfig, region: Region | None = None) -> np.ndarray:
     """(M, 3) sensor positions ``height`` above every floor cell, not inside the map;
-    ``region`` (centre, radius): only those within the radius (and 1.5 m in height)."""
+    with a ``region``, only those in it."""
     floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
     centers = floors + [0.0, 0.0, cfg.height]
     if region is not None and len(centers):
-        c, radius = np.asarray(region[0], float), float(region[1])
-        near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= radius
-        centers = centers[near & (np.abs(centers[:, 2] - c[2]) <= 1.5)]
+        c = np.asarray(region.position, float)
+        # the grid holds one hypothesis per cell: keep the cells the radius touches
+        near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= region.radius + cfg.grid_step
+        centers = centers[near & (np.abs(centers[:, 2] - c[2]) <= 1.5 + cfg.height)]
     if len(centers):  # the sensor cannot be inside a wall or an object
         _, sq = prior.nearest(centers)
         centers = centers[sq > 0.3**2]
@@ -441,7 +460,12 @@ def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
 
 
 def _search(
-    occ: Occupancy, centers: np.ndarray, R0: np.ndarray, probe: np.ndarray, cfg: InitConfig
+    occ: Occupancy,
+    centers: np.ndarray,
+    R0: np.ndarray,
+    probe: np.ndarray,
+    cfg: InitConfig,
+    region: Region | None = None,
 ) -> tuple[list[np.ndarray], int]:
     """Start poses for refinement, best pre-score first, and the number of hypotheses.
 
@@ -452,6 +476,10 @@ def _search(
     """
     step = 2 * np.pi / cfg.yaw_steps
     yaws = np.arange(cfg.yaw_steps) * step
+    if region is not None and region.yaw_tolerance < np.pi:
+        off = np.abs(np.angle(np.exp(1j * (yaws - region.yaw))))
+        near = off <= region.yaw_tolerance + step / 2
+        yaws = yaws[near] if near.any() else yaws[[int(np.argmin(off))]]
     cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
     cand = cand.reshape(-1, 2)
     score_a = _prescore(
@@ -499,14 +527,14 @@ def initialise(
     acc_body: np.ndarray | None = None,
     given: np.ndarray | None = None,
     threads: int = 2,
-    region: tuple[np.ndarray, float] | None = None,
+    region: Region | None = None,
 ) -> InitResult:
     """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
     (a featureless corridor: any position along it fits equally) and ambiguous ones (two
     distinct poses fit equally well), instead of returning an arbitrary one.
 
-    ``region`` (centre, radius m) restricts the automatic search to the floor cells around
-    a position (the relocalisation of a lost run around its prediction).
+    ``region`` restricts the automatic search, and the poses it accepts, to where a lost run
+    can be (its relocalisation around the prediction).
     """
     ver = verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
@@ -528,10 +556,15 @@ def initialise(
             f"initial pose: the map has no floor-like surface to search over{where}"
         )
     probe = _probe(scan.coarse, R0, cfg)
-    starts, n_tried = _search(ver.occupancy(cfg.probe_tolerance / 2), centers, R0, probe, cfg)
+    occ = ver.occupancy(cfg.probe_tolerance / 2)
+    starts, n_tried = _search(occ, centers, R0, probe, cfg, region)
     results: list = []
     for T in starts:
         results.append(ver.refine(scan, T, _skip_below(results, cfg)))
+    if region is not None:  # a refinement may slide out of the envelope: not the run's place
+        results = [r for r in results if region.contains(r[0])]
+        if not results:
+            raise InitialisationError("relocalisation: no hypothesis stays near the prediction")
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
         results = _search_along_weak_directions(ver, scan, results, cfg)

@@ -129,12 +129,9 @@ def certify(
 ) -> Quality:
     """Per-frame status and reason, and the run's summary (see the module docstring)."""
     qc, mc = cfg.quality, cfg.map_factor
-    n = len(frames)
     stamps = np.array([f.stamp for f in frames])
     held = _held(frames, stamps, qc.max_gap)
-    pos_cov = covariances[:, 3:, 3:] if n else np.zeros((0, 3, 3))
-    with np.errstate(invalid="ignore"):
-        sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(pos_cov)[:, -1], 0)) if n else np.zeros(0)
+    sigma = position_sigma(covariances)
     status, reasons, checks = [], [], []
     for k, f in enumerate(frames):
         c = check_fit(
@@ -165,7 +162,11 @@ def certify(
                 f"{np.rad2deg(c.correction_rot):.2f} deg off the map"
             )
             continue
-        if not sigma[k] <= qc.max_sigma:
+        if not np.isfinite(sigma[k]):
+            status.append(BRIDGED)
+            reasons.append("position uncertainty unknown (no marginal covariance)")
+            continue
+        if sigma[k] > qc.max_sigma:
             status.append(BRIDGED)
             reasons.append(
                 f"position held by IMU and odometry only (sigma {sigma[k] * 100:.1f} cm "
@@ -176,6 +177,17 @@ def certify(
         reasons.append("")
     summary = _summary(status, reasons, stamps, cfg, ended_early)
     return Quality(status, reasons, checks, sigma, summary)
+
+
+def position_sigma(covariances: np.ndarray) -> np.ndarray:
+    """(N,) largest marginal position sigma of each pose (m); NaN where the covariance could
+    not be computed."""
+    pos = np.asarray(covariances, float)[:, 3:, 3:]
+    sigma = np.full(len(pos), np.nan)
+    ok = np.all(np.isfinite(pos), axis=(1, 2))
+    if ok.any():
+        sigma[ok] = np.sqrt(np.maximum(np.linalg.eigvalsh(pos[ok])[:, -1], 0.0))
+    return sigma
 
 
 def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.ndarray:

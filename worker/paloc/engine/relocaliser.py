@@ -14,7 +14,7 @@ import logging
 
 import numpy as np
 
-from paloc.engine.initialization import InitialisationError, InitResult, initialise
+from paloc.engine.initialization import InitialisationError, InitResult, Region, initialise
 from paloc.engine.inputs import Inputs
 
 log = logging.getLogger(__name__)
@@ -27,12 +27,15 @@ class Relocaliser:
         self.inputs = inputs
 
     def __call__(
-        self, kind: str, points: np.ndarray, T_pred: np.ndarray, radius: float
+        self, kind: str, points: np.ndarray, T_pred: np.ndarray, radius: float, yaw_tol: float
     ) -> InitResult | None:
+        """The frame's pose, or None. "local": within ``radius`` (m) and ``yaw_tol`` (rad) of
+        the prediction; "global": anywhere in the map."""
         cfg = self.inputs.cfg
         # gravity in the body frame from the tracked attitude: the search keeps roll and pitch
         acc = T_pred[:3, :3].T @ np.array([0.0, 0.0, cfg.imu.gravity])
-        region = (T_pred[:3, 3], radius) if kind == "local" else None
+        yaw = float(np.arctan2(T_pred[1, 0], T_pred[0, 0]))
+        region = Region(T_pred[:3, 3], radius, yaw, yaw_tol) if kind == "local" else None
         try:
             found = initialise(
                 self.inputs.prior, points, cfg.init, acc, None, cfg.num_threads, region

@@ -306,9 +306,9 @@ class Tracker:
         if kind is None:
             return
         T_k = self.graph.pose(self.k)
-        radius = self.monitor.search_radius(stamp)
+        radius, yaw_tol = self.monitor.search_envelope(stamp)
         t0 = time.perf_counter()
-        found = self.relocalise(kind, f.step.points, T_k, radius)
+        found = self.relocalise(kind, f.step.points, T_k, radius, yaw_tol)
         row["search"] = f"{kind}: {'found' if found is not None else 'nothing'}"
         row["ms_search"] = round(_ms(t0), 2)
         if found is None:

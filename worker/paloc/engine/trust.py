@@ -150,6 +150,11 @@ class LossMonitor:
             return "global"
         return "local"
 
-    def search_radius(self, stamp: float) -> float:
-        cfg = self.cfg
-        return cfg.relocalise_radius + cfg.relocalise_radius_rate * self.untrusted_for(stamp)
+    def search_envelope(self, stamp: float) -> tuple[float, float]:
+        """Radius (m) and yaw tolerance (rad) around the prediction a local search covers:
+        how far the bridge can have drifted since the last trusted registration."""
+        cfg, t = self.cfg, self.untrusted_for(stamp)
+        return (
+            cfg.relocalise_radius + cfg.relocalise_radius_rate * t,
+            cfg.relocalise_yaw + cfg.relocalise_yaw_rate * t,
+        )

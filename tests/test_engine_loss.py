@@ -1,0 +1,180 @@
+"""Loss detection, recovery, solver failures and determinism, end to end on a short simulated
+VLP-16 sequence in the motion-capture-like hall."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import gtsam
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from paloc.engine.config import load_config
+from paloc.engine.pipeline import run
+from paloc.io.bag_reader import SequenceReader
+from paloc.io.bag_writer import BagWriter
+from paloc.io.trajectory_io import read_tum
+
+pytestmark = pytest.mark.slow
+
+BURST = (40, 50)  # frames replaced by scans from a displaced pose (4-5 s, walking)
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    out = tmp_path_factory.mktemp("sim") / "mcr"
+    cfg = SimConfig(
+        scene="mcr", platform="handheld", lidar="vlp16", seconds=12, seed=3, map_resolution=0.05
+    )
+    simulate_sequence(cfg, out)
+    return out
+
+
+def _cfg(seq, **over):
+    meta = json.loads((seq / "metadata.json").read_text())["noise"]["imu"]
+    imu = {"acc_noise": meta["acc_noise_density"], "gyr_noise": meta["gyro_noise_density"]}
+    return load_config(None, "vlp16", {"imu": imu, **over})
+
+
+def _rows(out) -> list[dict]:
+    with open(out / "diagnostics.csv") as fh:
+        return [r for r in csv.DictReader(fh) if int(r["frame"]) >= 0]
+
+
+def _errors(seq, out) -> np.ndarray:
+    gt = read_tum(seq / "gt_scans.tum")
+    est = read_tum(out / "trajectory.tum")
+    n = len(est.timestamps)
+    assert np.allclose(est.timestamps, gt.timestamps[:n])
+    return np.linalg.norm(est.positions - gt.positions[:n], axis=1)
+
+
+@pytest.fixture(scope="module")
+def normal(seq):
+    out = seq / "normal"
+    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq))
+    return out, r
+
+
+def test_the_same_input_twice_gives_the_same_trajectory(seq, normal, tmp_path):
+    out, _ = normal
+    again = tmp_path / "again"
+    run(seq / "sequence.bag", seq / "map.pcd", again, _cfg(seq))
+    for name in ("trajectory.tum", "covariance.npy", "odometry.tum"):
+        assert (again / name).read_bytes() == (out / name).read_bytes(), name
+
+
+def test_a_normal_run_is_certified_throughout(seq, normal):
+    out, r = normal
+    q = r.run_info["quality"]
+    assert q["verdict"] == "pass" and q["certified_coverage"] == 1.0
+    assert {row["status"] for row in _rows(out)} == {"certified"}
+    assert _errors(seq, out).max() < 0.03
+
+
+def _burst_bag(seq, dst, frames, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
+    """The bag with the scans of ``frames`` moved rigidly, as if the sensor were elsewhere
+    (1.7 m, 25 deg away): the scans still fit the map, at the wrong place."""
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    R = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
+    dst.mkdir(parents=True, exist_ok=True)
+    with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
+        imu = reader.imu()
+        w.write_imu_batch("/imu", np.round(imu.t * 1e9), "imu", imu.acc, imu.gyr)
+        for i, scan in enumerate(reader.scans()):
+            pts = np.asarray(scan.points, float)
+            if frames[0] <= i < frames[1]:
+                pts = pts @ R.T + np.asarray(shift)
+            cloud = np.zeros(len(pts), dtype)
+            cloud["x"], cloud["y"], cloud["z"] = pts.T
+            cloud["time"] = scan.times
+            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
+    shutil.copy(seq / "metadata.json", dst / "metadata.json")
+    return dst / "sequence.bag"
+
+
+def test_a_scan_burst_from_a_displaced_pose_is_detected_bridged_and_recovered(seq, tmp_path):
+    bag = _burst_bag(seq, tmp_path / "burst", BURST)
+    out = tmp_path / "out"
+    r = run(bag, seq / "map.pcd", out, _cfg(seq))
+    rows = _rows(out)
+    a, b = BURST
+    for row in rows[a:b]:  # every burst frame: its registration rejected, the pose bridged
+        assert row["trust"] == "0" and row["status"] == "bridged", row
+        assert "from the prediction" in row["trust_reason"]
+    assert rows[a]["odometry_rejected"] == "1" and rows[b]["odometry_rejected"] == "1"
+    assert all(row["status"] == "certified" for row in rows[b:])  # recovered at once
+    err = _errors(seq, out)
+    certified = np.array([row["status"] == "certified" for row in rows])
+    assert err[certified].max() < 0.03
+    assert err.max() < 0.05  # the IMU bridged the burst without being pulled away
+    q = r.run_info["quality"]
+    assert q["verdict"] == "degraded", q
+    assert q["certified_coverage"] == pytest.approx((len(rows) - (b - a)) / len(rows), abs=1e-5)
+    assert q["segments"][0]["status"] == "bridged" and q["segments"][0]["frames"] == [a, b - 1]
+    assert any("coverage" in w for w in r.warnings)
+
+
+class _FlakyISAM2:
+    """ISAM2 whose updates fail from the ``fail_from``-th on (``times`` of them), as gtsam
+    fails on an indeterminate system."""
+
+    real = gtsam.ISAM2
+    calls = 0
+    fail_from = 30
+    times = 1
+
+    def __init__(self, params=None):
+        self._isam = self.real(params) if params is not None else self.real()
+
+    def update(self, *args):
+        cls = type(self)
+        cls.calls += 1
+        if cls.fail_from <= cls.calls < cls.fail_from + cls.times:
+            raise RuntimeError(
+                "\nIndeterminate linear system detected while working near variable\n"
+                f"8502796096475496448 (Symbol: v{cls.calls - 1})."
+            )
+        return self._isam.update(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._isam, name)
+
+
+def _flaky(monkeypatch, fail_from: int, times: int):
+    monkeypatch.setattr(_FlakyISAM2, "calls", 0)
+    monkeypatch.setattr(_FlakyISAM2, "fail_from", fail_from)
+    monkeypatch.setattr(_FlakyISAM2, "times", times)
+    monkeypatch.setattr(gtsam, "ISAM2", _FlakyISAM2)
+
+
+def test_an_indeterminate_system_is_stabilised_and_the_run_goes_on(seq, monkeypatch, tmp_path):
+    _flaky(monkeypatch, fail_from=50, times=1)
+    r = run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "o", _cfg(seq))
+    assert r.run_info["status"] == "finished"
+    assert r.run_info["factors"]["solver_restart"] >= 1
+    assert r.run_info["factors"]["stabilising_prior"] >= 1
+    assert _errors(seq, tmp_path / "o").max() < 0.03
+
+
+def test_a_solver_that_keeps_failing_ends_a_partial_run_with_the_trajectory_so_far(
+    seq, monkeypatch, tmp_path
+):
+    from paloc.commands.run import report_quality
+
+    _flaky(monkeypatch, fail_from=50, times=10_000)
+    out = tmp_path / "o"
+    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq))
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "partial"
+    assert info["error"].startswith("frame 49: the factor graph cannot be solved")
+    assert "\n" not in info["error"]
+    assert info["quality"]["verdict"] == "fail" and info["error"] in info["quality"]["reasons"]
+    assert r.frames == 49 and len(read_tum(out / "trajectory.tum").timestamps) == 49
+    assert _errors(seq, out).max() < 0.03  # what was solved is kept as it was
+    assert report_quality(info) == 4
