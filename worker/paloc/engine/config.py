@@ -140,6 +140,16 @@ class InitConfig(_Strict):
     min_fitness: float = 0.6  # inlier share at 0.3 m after refinement
     max_rmse: float = 0.15  # m
     ambiguity_margin: float = 0.01  # a distinct runner-up this close in fitness: ambiguous
+    # a distinct runner-up within this margin: the start is only tentative, and later scans
+    # must confirm it (a deferred start; 0: take the best as it is)
+    confirm_margin: float = 0.1
+    confirm_hits: int = 2  # ... the same place found by this many later scans in a row
+    # an accepted start must keep tracking (trusted registrations) over its first seconds of
+    # motion: this long and this far, with no gap without a trusted registration over
+    # confirm_gap s; otherwise it is confirmed against the other places that fit
+    confirm_seconds: float = 3.0
+    confirm_distance: float = 2.0
+    confirm_gap: float = 1.0
     accel_window: float = 0.5  # s of IMU at the start used for roll/pitch
     # a start the first scan cannot fix (a corridor) is tracked from a candidate pose and
     # relocalised once a later scan can; given up after this many seconds of the bag

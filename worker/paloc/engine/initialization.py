@@ -15,7 +15,7 @@ tried.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import small_gicp
@@ -29,6 +29,7 @@ from paloc.errors import PalocError
 # scan resolution), the occupancy grids shared by the gates, and the tolerance of the fitness
 # bound before refinement stages 2 and 3.
 REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))
+MAX_ALTERNATIVES = 8  # other places kept for confirming a start
 OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)
 PRUNE_TOL = (2.0, 1.0)
 
@@ -83,10 +84,16 @@ class InitResult:
     refined: int
     runner_up_fitness: float | None
     degenerate_axes: str = ""  # translation axes the first scan cannot fix (given pose only)
+    # other distinct places that fit well (refined poses, best first): where the run may be if
+    # its start is not confirmed by the first seconds of tracking
+    alternatives: list = field(default_factory=list)
+    # a distinct place fits within ``confirm_margin``: later scans must confirm this one
+    tentative: bool = False
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["T"] = np.asarray(self.T).round(6).tolist()
+        d.pop("alternatives")
         return d
 
 
@@ -528,13 +535,17 @@ def initialise(
     given: np.ndarray | None = None,
     threads: int = 2,
     region: Region | None = None,
+    confirm: bool = False,
 ) -> InitResult:
     """Automatic search or refinement, verified; also refuses starts the first scan cannot fix
     (a featureless corridor: any position along it fits equally) and ambiguous ones (two
     distinct poses fit equally well), instead of returning an arbitrary one.
 
     ``region`` restricts the automatic search, and the poses it accepts, to where a lost run
-    can be (its relocalisation around the prediction).
+    can be (its relocalisation around the prediction). ``confirm``: a start that is not
+    clearly better than a distinct runner-up (``confirm_margin``) is returned ``tentative``,
+    with the other places that fit as ``alternatives``, for later scans to confirm (a hall of
+    identical pillars fits the first scan at several of them).
     """
     ver = verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
@@ -558,16 +569,17 @@ def initialise(
     probe = _probe(scan.coarse, R0, cfg)
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried = _search(occ, centers, R0, probe, cfg, region)
+    margin = cfg.confirm_margin if confirm and region is None else cfg.ambiguity_margin
     results: list = []
     for T in starts:
-        results.append(ver.refine(scan, T, _skip_below(results, cfg)))
+        results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
     if region is not None:  # a refinement may slide out of the envelope: not the run's place
         results = [r for r in results if region.contains(r[0])]
         if not results:
             raise InitialisationError("relocalisation: no hypothesis stays near the prediction")
     results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     if results[0][1] >= cfg.min_fitness and ver.weak_directions(scan, results[0][0]):
-        results = _search_along_weak_directions(ver, scan, results, cfg)
+        results = _search_along_weak_directions(ver, scan, results, cfg, margin)
     T, fit, rmse = results[0]
     runner = _runner_up(results)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -581,7 +593,7 @@ def initialise(
         raise DegenerateStartError(
             f"initial pose: ambiguous, two distinct poses fit the map equally (inlier share "
             f"{fit:.3f} and {runner:.3f}); give --initial-pose",
-            _families(results, directions, cfg),
+            _families(results, directions, margin),
             directions,
         )
     free = ver.free_directions(scan, T)
@@ -590,19 +602,31 @@ def initialise(
         raise DegenerateStartError(
             f"initial pose: the first scan cannot fix the position along {axes} (degenerate "
             "place, e.g. a featureless corridor); give --initial-pose",
-            _families(results, [d for _, d in free], cfg),
+            _families(results, [d for _, d in free], margin),
             [d for _, d in free],
         )
-    return InitResult(T, "automatic", fit, rmse, int(n_tried), len(results), runner)
+    tentative = runner is not None and runner > fit - margin
+    alternatives = _families(results, [], margin if tentative else fit - cfg.min_fitness)
+    return InitResult(
+        T,
+        "automatic",
+        fit,
+        rmse,
+        int(n_tried),
+        len(results),
+        runner,
+        alternatives=alternatives[1 : 1 + MAX_ALTERNATIVES],
+        tentative=tentative,
+    )
 
 
-def _families(results: list, directions: list[np.ndarray], cfg: InitConfig) -> list[np.ndarray]:
-    """One pose per family of fits within the ambiguity margin of the best (best first): poses
-    that differ only by a slide along ``directions`` are one family."""
+def _families(results: list, directions: list[np.ndarray], margin: float) -> list[np.ndarray]:
+    """One pose per family of fits within ``margin`` of the best (best first): poses that
+    differ only by a slide along ``directions`` are one family."""
     best = results[0][1]
     out: list[np.ndarray] = []
     for T, fit, rmse in results:
-        if fit < best - cfg.ambiguity_margin or not np.isfinite(rmse):
+        if fit < best - margin or not np.isfinite(rmse):
             continue
         for S in out:
             off = T[:3, 3] - S[:3, 3]
@@ -660,15 +684,16 @@ def yaw_between(A: np.ndarray, B: np.ndarray) -> float:
     return float(abs(np.angle(np.exp(1j * d))))
 
 
-def _skip_below(results: list, cfg: InitConfig) -> float:
+def _skip_below(results: list, cfg: InitConfig, margin: float | None = None) -> float:
     """Fitness a hypothesis must be able to reach to matter: neither the best nor a runner-up
-    close enough to make the start ambiguous."""
+    close enough (``margin``, default the ambiguity margin) to make the start ambiguous."""
     best = max((r[1] for r in results if np.isfinite(r[2])), default=0.0)
-    return max(best - cfg.ambiguity_margin - cfg.prune_slack, 0.0)
+    margin = cfg.ambiguity_margin if margin is None else margin
+    return max(best - margin - cfg.prune_slack, 0.0)
 
 
 def _search_along_weak_directions(
-    ver: _Verifier, scan: _Scan, results: list, cfg: InitConfig
+    ver: _Verifier, scan: _Scan, results: list, cfg: InitConfig, margin: float
 ) -> list:
     """The best fit is weak along some direction (a corridor): slide each distinct-yaw good
     fit along its weak directions and return all refined poses, best first. Where the scan
@@ -689,7 +714,7 @@ def _search_along_weak_directions(
     out = list(results)
     for T in seeds:
         for d in ver.weak_directions(scan, T):
-            out += ver.slide(scan, T, d, _skip_below(out, cfg))
+            out += ver.slide(scan, T, d, _skip_below(out, cfg, margin))
     out.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     return out
 

@@ -22,13 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from paloc.engine.config import EngineConfig, load_config
+from paloc.engine.deferred_start import StartWatch, deferred_start
 from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
 from paloc.engine.outputs import OutputWriter, assemble_map, package_versions
 from paloc.engine.quality import Quality, certify
 from paloc.engine.smoothing import Smoothed, smooth
-from paloc.engine.start import Start, first_scan, place_start
+from paloc.engine.start import FirstScan, Start, first_scan, given_start, place_start
 from paloc.engine.tracking import Track, Tracker
 
 __all__ = ["RunCancelledError", "RunResult", "run"]
@@ -75,15 +76,18 @@ def run(
                 "raw": inputs.map_points_raw,
                 "downsampled": len(inputs.prior),
             }
-            start = initialise(inputs, initial_pose, progress, cancel)
+            first = first_scan(inputs, cancel)
+            start = initialise(inputs, first, initial_pose, progress, cancel)
             run_info["initialisation"] = start.info
-            track = Tracker(inputs, start).run(progress, cancel)
-            smoothed = smooth(track.graph, track.frames, solvable=track.ended_early is None)
+            start, tracked = track(inputs, first, start, progress, cancel)
+            run_info["initialisation"] = start.info
+            smoothed = smooth(tracked.graph, tracked.frames, solvable=tracked.ended_early is None)
+            unconfirmed = start.info.get("confirmation", {}).get("unconfirmed")
             quality = certify(
-                inputs.prior, track.trust, smoothed.poses, smoothed.covariances, cfg,
-                track.ended_early,
+                inputs.prior, tracked.trust, smoothed.poses, smoothed.covariances, cfg,
+                tracked.ended_early, unconfirmed,
             )  # fmt: skip
-            result = write(writer, inputs, start, track, smoothed, quality, run_info)
+            result = write(writer, inputs, start, tracked, smoothed, quality, run_info)
     except BaseException as error:
         run_info["status"] = "cancelled" if isinstance(error, RunCancelledError) else "failed"
         run_info["error"] = str(error) or type(error).__name__
@@ -91,24 +95,52 @@ def run(
         writer.abort(run_info)
         raise
     run_info["timing"]["total_s"] = time.perf_counter() - t_start
-    run_info["status"] = "partial" if track.ended_early else "finished"
-    if track.ended_early:
-        run_info["error"] = track.ended_early
+    run_info["status"] = "partial" if tracked.ended_early else "finished"
+    if tracked.ended_early:
+        run_info["error"] = tracked.ended_early
     writer.commit(run_info)
     return result
 
 
-def initialise(inputs: Inputs, given: np.ndarray | None, progress, cancel) -> Start:
-    """Frame 0 in the map: given, automatic, or deferred until a later scan can place it."""
-    from paloc.engine.deferred_start import deferred_start
-
-    first = first_scan(inputs, cancel)
+def initialise(
+    inputs: Inputs, first: FirstScan, given: np.ndarray | None, progress, cancel
+) -> Start:
+    """Frame 0 in the map: given, automatic, or deferred until later scans place it (the
+    first scan fits several places, or a featureless passage anywhere along it)."""
     try:
         return place_start(inputs, first, given)
     except DegenerateStartError as refused:
         if given is not None or not inputs.cfg.init.deferred:
             raise
         return deferred_start(inputs, first, refused, progress, cancel)
+
+
+def track(inputs: Inputs, first: FirstScan, start: Start, progress, cancel) -> tuple[Start, Track]:
+    """The tracking pass from ``start``, watched while the start is not confirmed
+    (``StartWatch``): if later scans place the run at another of the places that fitted the
+    first scan, or the tracking breaks off over the first seconds of motion, the run is
+    tracked again from the place they confirm."""
+    if start.info.get("method") != "automatic" or not inputs.cfg.init.deferred:
+        return start, Tracker(inputs, start).run(progress, cancel)
+    watch = StartWatch(inputs, start)
+    result = Tracker(inputs, start, watch=watch).run(progress, cancel)
+    if watch.restart is None:
+        start.info["confirmation"] = watch.summary()
+        if watch.vote is not None and not watch.voted:
+            start.info["confirmation"]["unconfirmed"] = (
+                "no later scan confirmed the start: another place fits the first scan nearly "
+                f"as well (inlier share {start.info['fitness']:.3f} and "
+                f"{start.info['runner_up_fitness']:.3f})"
+            )
+        return start, result
+    if watch.family is not None:  # the later scans voted for another place
+        confirmed = given_start(inputs, first, watch.candidates[watch.family], warn=False)
+        confirmed.info.update(method="deferred", deferred={"first_scan": watch.restart})
+        start = confirmed
+    else:
+        refused = DegenerateStartError(f"initial pose: {watch.restart}", watch.candidates, [])
+        start = deferred_start(inputs, first, refused, progress, cancel)
+    return start, Tracker(inputs, start).run(progress, cancel)
 
 
 def write(

@@ -16,8 +16,9 @@ Every frame ends up ``certified``, ``bridged`` or ``lost``, with the reason:
   pose does not fit the scan.
 
 The run's verdict: pass (certified coverage >= ``pass_coverage`` and no uncertified gap
-longer than ``pass_max_gap``), degraded (coverage >= ``degraded_coverage``), fail otherwise or
-when the run ended early.
+longer than ``pass_max_gap``), degraded (coverage >= ``degraded_coverage``, or a start that
+no later scan confirmed against another place that fitted as well), fail otherwise or when
+the run ended early.
 """
 
 from __future__ import annotations
@@ -126,8 +127,10 @@ def certify(
     covariances: np.ndarray,
     cfg: EngineConfig,
     ended_early: str | None = None,
+    doubt: str | None = None,
 ) -> Quality:
-    """Per-frame status and reason, and the run's summary (see the module docstring)."""
+    """Per-frame status and reason, and the run's summary (see the module docstring).
+    ``doubt``: a reason no frame can remove (an unconfirmed start): at best degraded."""
     qc, mc = cfg.quality, cfg.map_factor
     stamps = np.array([f.stamp for f in frames])
     held = _held(frames, stamps, qc.max_gap)
@@ -175,7 +178,7 @@ def certify(
             continue
         status.append(CERTIFIED)
         reasons.append("")
-    summary = _summary(status, reasons, stamps, cfg, ended_early)
+    summary = _summary(status, reasons, stamps, cfg, ended_early, doubt)
     return Quality(status, reasons, checks, sigma, summary)
 
 
@@ -204,7 +207,7 @@ def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.nd
     return held
 
 
-def _summary(status, reasons, stamps, cfg, ended_early: str | None) -> dict:
+def _summary(status, reasons, stamps, cfg, ended_early: str | None, doubt: str | None) -> dict:
     qc = cfg.quality
     n = len(status)
     counts = Counter(status)
@@ -238,10 +241,12 @@ def _summary(status, reasons, stamps, cfg, ended_early: str | None) -> dict:
         why_not.append(ended_early)
     elif n == 0 or coverage < qc.degraded_coverage:
         verdict = "fail"
-    elif coverage < qc.pass_coverage or gap > qc.pass_max_gap:
+    elif coverage < qc.pass_coverage or gap > qc.pass_max_gap or doubt:
         verdict = "degraded"
     else:
         verdict = "pass"
+    if doubt:
+        why_not.append(doubt)
     if coverage < qc.pass_coverage:
         why_not.append(
             f"certified coverage {coverage * 100:.1f} % < {qc.pass_coverage * 100:.1f} %"

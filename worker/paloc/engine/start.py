@@ -27,6 +27,7 @@ class Start:
     cov: np.ndarray | None  # 6x6 first-pose prior (gtsam order); None: the graph's default
     info: dict  # run.json["initialisation"]
     warnings: list[str] = field(default_factory=list)
+    alternatives: list = field(default_factory=list)  # other places that fit the first scan
 
 
 @dataclass
@@ -93,5 +94,8 @@ def place_start(inputs: Inputs, first: FirstScan, given: np.ndarray | None) -> S
     if given is not None:
         return given_start(inputs, first, given)
     cfg = inputs.cfg
-    init = initialise(inputs.prior, first.points, cfg.init, first.acc, None, cfg.num_threads)
-    return Start(init.T, None, init.to_dict())
+    confirm = cfg.init.deferred and cfg.init.confirm_margin > 0
+    init = initialise(
+        inputs.prior, first.points, cfg.init, first.acc, None, cfg.num_threads, confirm=confirm
+    )
+    return Start(init.T, None, init.to_dict(), alternatives=init.alternatives)
