@@ -20,7 +20,7 @@ PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class InputConfig(_Strict):
@@ -29,119 +29,119 @@ class InputConfig(_Strict):
     require_imu: bool = False
     # 4x4 LiDAR->IMU(body) transform, row-major; None: read metadata.json next to the bag, else I
     T_imu_lidar: list[list[float]] | None = None
-    min_range: float = 0.5
-    max_range: float = 80.0
-    min_points: int = 200  # scans with fewer valid points are skipped with a warning
-    max_points: int = 40_000  # denser sweeps are thinned (evenly in firing order) before deskew
-    start: float | None = None  # seconds from the bag start
-    stop: float | None = None
+    min_range: float = Field(0.5, ge=0, le=1000)
+    max_range: float = Field(80.0, gt=0, le=10_000)
+    min_points: int = Field(200, ge=0, le=10**7)  # sparser scans are skipped (warning)
+    max_points: int = Field(40_000, ge=1, le=10**8)  # denser: thinned evenly in firing order
+    start: float | None = Field(None, ge=0)  # seconds from the bag start
+    stop: float | None = Field(None, gt=0)
 
 
 class OdometryConfig(_Strict):
     source: Literal["kiss_icp", "external"] = "kiss_icp"
-    voxel_size: float = 0.5  # KISS-ICP map voxel; scans are subsampled at 0.5x and 1.5x of it
-    max_points_per_voxel: int = 20
-    initial_threshold: float = 2.0
-    min_motion_th: float = 0.1
+    voxel_size: float = Field(0.5, ge=0.01, le=10)  # KISS-ICP map voxel; scans at 0.5x, 1.5x of it
+    max_points_per_voxel: int = Field(20, ge=1, le=1000)
+    initial_threshold: float = Field(2.0, gt=0, le=100)
+    min_motion_th: float = Field(0.1, ge=0, le=100)
     deskew: bool = True  # per-point times; IMU rotation when an IMU exists
     odom_topic: str | None = None  # external: nav_msgs/Odometry topic
     cloud_topic: str | None = None  # external: registered (body-frame) cloud topic
-    sigma_rot: float = 0.002  # rad per frame, between-factor noise
-    sigma_trans: float = 0.01  # m per frame
-    sigma_degenerate: float = 0.3  # per frame, along directions the scan cannot constrain
-    lambda_ref: float = 0.05  # normalised eigenvalue below which the sigmas grow as 1/sqrt
-    imu_prediction_after: int = 10  # frames; then the next pose is predicted by the IMU
+    sigma_rot: float = Field(0.002, gt=0, le=10)  # rad per frame, between-factor noise
+    sigma_trans: float = Field(0.01, gt=0, le=100)  # m per frame
+    sigma_degenerate: float = Field(0.3, gt=0, le=100)  # per frame, along unconstrained directions
+    lambda_ref: float = Field(0.05, gt=0, le=1)  # normalised eigenvalue; below: sigma ~ 1/sqrt
+    imu_prediction_after: int = Field(10, ge=0, le=10**6)  # frames; then the IMU predicts poses
 
 
 class MapFactorConfig(_Strict):
     enabled: bool = True
-    map_voxel: float = 0.1  # prior map is downsampled once at load
-    scan_voxel: float = 0.4  # scan points used for registration
-    max_points: int = 3000  # after the voxel filter, evenly thinned to at most this many
-    normal_neighbors: int = 10
-    max_correspondence: float = 1.0  # m
-    max_iterations: int = 10
-    min_inliers: int = 100
-    min_fitness: float = 0.3  # inlier share of the scan points; below: factor skipped
+    map_voxel: float = Field(0.1, ge=0.001, le=10)  # prior map is downsampled once at load
+    scan_voxel: float = Field(0.4, ge=0.01, le=10)  # scan points used for registration
+    max_points: int = Field(3000, ge=10, le=10**7)  # after the voxel filter, thinned to this
+    normal_neighbors: int = Field(10, ge=3, le=200)
+    max_correspondence: float = Field(1.0, gt=0, le=100)  # m
+    max_iterations: int = Field(10, ge=1, le=1000)
+    min_inliers: int = Field(100, ge=0, le=10**7)
+    min_fitness: float = Field(0.3, ge=0, le=1)  # inlier share of scan points; below: skipped
     robust: Literal["huber", "cauchy", "none"] = "cauchy"
-    robust_k: float = 3.0  # on the whitened 6-DoF error (sigma units)
-    point_kernel: float = 0.1  # m, Cauchy scale on point-to-plane residuals when building H
-    sigma_floor_trans: float = 0.005  # m, lower bound on factor sigmas (map/model error)
-    sigma_floor_rot: float = 0.0005  # rad
+    robust_k: float = Field(3.0, gt=0, le=1000)  # on the whitened 6-DoF error (sigma units)
+    point_kernel: float = Field(0.1, gt=0, le=100)  # m, Cauchy scale on point-to-plane residuals
+    sigma_floor_trans: float = Field(0.005, gt=0, le=10)  # m, factor sigma floor (map/model error)
+    sigma_floor_rot: float = Field(0.0005, gt=0, le=10)  # rad
     degeneracy: bool = True  # False: always a full 6-DoF prior (ablation)
-    de_thres: float = 0.02  # stage 1: spectrum measure D_e of eq. (1)
-    eig_thres: float = 0.005  # per-direction normalised eigenvalue floor
-    s_thres: float = 0.01  # stage 2: N_i / N_max below this flags translation axis i
-    char_length: float = 3.0  # m, scales rotation eigenvalues to translation units
+    de_thres: float = Field(0.02, ge=0, le=1)  # stage 1: spectrum measure D_e of eq. (1)
+    eig_thres: float = Field(0.005, ge=0, le=1)  # per-direction normalised eigenvalue floor
+    s_thres: float = Field(0.01, ge=0, le=1)  # stage 2: N_i / N_max below flags axis i
+    char_length: float = Field(3.0, gt=0, le=1000)  # m, rotation eigenvalues to translation units
     # a flagged direction the scan still measures to within weak_sigma (m; rotation times
     # char_length) after inflating its sigma by weak_inflation is kept; 0: always dropped
-    weak_sigma: float = 0.05
-    weak_inflation: float = 1.5
+    weak_sigma: float = Field(0.05, ge=0, le=100)
+    weak_inflation: float = Field(1.5, ge=1, le=1000)
 
 
 class ZuptConfig(_Strict):
     enabled: bool = True
-    acc_std: float = 0.05  # m/s^2, std of |acc| over the frame below this -> still
-    gyr_std: float = 0.01  # rad/s, and mean |gyr| below gyr_mean
-    gyr_mean: float = 0.02
-    odom_trans: float = 0.005  # m per frame from the front end
-    odom_rot: float = 0.003  # rad per frame
-    margin_frames: int = 3  # frames trimmed at both ends of a still run (slow starts/stops)
-    sigma_vel: float = 0.001  # m/s, ZV
-    sigma_nm_rot: float = 1e-4  # rad, NM
-    sigma_nm_trans: float = 1e-3  # m, NM
+    acc_std: float = Field(0.05, ge=0, le=100)  # m/s^2, std of |acc| in a frame below -> still
+    gyr_std: float = Field(0.01, ge=0, le=100)  # rad/s, and mean |gyr| below gyr_mean
+    gyr_mean: float = Field(0.02, ge=0, le=100)
+    odom_trans: float = Field(0.005, ge=0, le=100)  # m per frame from the front end
+    odom_rot: float = Field(0.003, ge=0, le=10)  # rad per frame
+    margin_frames: int = Field(3, ge=0, le=10_000)  # frames trimmed at both ends of a still run
+    sigma_vel: float = Field(0.001, gt=0, le=100)  # m/s, ZV
+    sigma_nm_rot: float = Field(1e-4, gt=0, le=10)  # rad, NM
+    sigma_nm_trans: float = Field(1e-3, gt=0, le=100)  # m, NM
     gravity: bool = True  # NG during stationary frames
-    sigma_gravity: float = 0.01  # on e_dir and e_mag
-    gravity_prior_sigma: float = 0.02  # g state prior around (0,0,-1): map is levelled
+    sigma_gravity: float = Field(0.01, gt=0, le=10)  # on e_dir and e_mag
+    gravity_prior_sigma: float = Field(0.02, gt=0, le=10)  # g prior near (0,0,-1): map is levelled
 
 
 class ImuConfig(_Strict):
     enabled: bool = True  # ImuFactor between frames when an IMU exists
-    gravity: float = 9.81
-    acc_noise: float = 2e-3  # m/s^2/sqrt(Hz)
-    gyr_noise: float = 2e-4  # rad/s/sqrt(Hz)
-    acc_bias_walk: float = 1e-4
-    gyr_bias_walk: float = 1e-5
-    integration_sigma: float = 1e-4
-    bias_prior_acc: float = 0.1
-    bias_prior_gyr: float = 0.01
+    gravity: float = Field(9.81, ge=1, le=30)
+    acc_noise: float = Field(2e-3, gt=0, le=10)  # m/s^2/sqrt(Hz)
+    gyr_noise: float = Field(2e-4, gt=0, le=10)  # rad/s/sqrt(Hz)
+    acc_bias_walk: float = Field(1e-4, gt=0, le=10)
+    gyr_bias_walk: float = Field(1e-5, gt=0, le=10)
+    integration_sigma: float = Field(1e-4, gt=0, le=10)
+    bias_prior_acc: float = Field(0.1, gt=0, le=100)
+    bias_prior_gyr: float = Field(0.01, gt=0, le=100)
     # s per bias state (0: one per frame); longer lets the walk link carry a tight true walk
-    bias_interval: float = 1.0
+    bias_interval: float = Field(1.0, ge=0, le=3600)
 
 
 class InitConfig(_Strict):
-    grid_step: float = 2.0  # m between position hypotheses
-    yaw_steps: int = 24
-    height: float = 1.0  # m above each detected floor
-    coarse_voxel: float = 0.8
-    max_hypotheses_refined: int = 16
-    probe_points: int = 128  # scan points used to pre-score every hypothesis
-    probe_range: float = 15.0  # m, probe points taken from within this range when possible
-    probe_tolerance: float = 1.0  # m, a probe point within this of the map counts
-    min_fitness: float = 0.6  # inlier share at 0.3 m after refinement
-    max_rmse: float = 0.15  # m
-    ambiguity_margin: float = 0.01  # a distinct runner-up this close in fitness: ambiguous
-    accel_window: float = 0.5  # s of IMU at the start used for roll/pitch
+    grid_step: float = Field(2.0, ge=0.05, le=1000)  # m between position hypotheses
+    yaw_steps: int = Field(24, ge=1, le=3600)
+    height: float = Field(1.0, ge=0, le=100)  # m above each detected floor
+    coarse_voxel: float = Field(0.8, ge=0.01, le=100)
+    max_hypotheses_refined: int = Field(16, ge=1, le=10_000)
+    probe_points: int = Field(128, ge=1, le=10**6)  # scan points used to pre-score every hypothesis
+    probe_range: float = Field(15.0, gt=0, le=1000)  # m, probe points from within this range
+    probe_tolerance: float = Field(1.0, gt=0, le=100)  # m, a probe point this near the map counts
+    min_fitness: float = Field(0.6, ge=0, le=1)  # inlier share at 0.3 m after refinement
+    max_rmse: float = Field(0.15, gt=0, le=100)  # m
+    ambiguity_margin: float = Field(0.01, ge=0, le=1)  # a distinct runner-up this close: ambiguous
+    accel_window: float = Field(0.5, gt=0, le=60)  # s of IMU at the start used for roll/pitch
     # a start the first scan cannot fix (a corridor) is tracked from a candidate pose and
     # relocalised once a later scan can; given up after this many seconds of the bag
     deferred: bool = True
-    deferred_seconds: float = 60.0
+    deferred_seconds: float = Field(60.0, ge=0, le=86_400)
 
 
 class GraphConfig(_Strict):
-    relinearize_threshold: float = 0.01
-    relinearize_skip: int = 1
+    relinearize_threshold: float = Field(0.01, gt=0, le=10)
+    relinearize_skip: int = Field(1, ge=1, le=1000)
     batch_smoothing: bool = True
-    batch_max_iterations: int = 30
-    prior_sigma_rot: float = 0.01
-    prior_sigma_trans: float = 0.05
+    batch_max_iterations: int = Field(30, ge=0, le=10_000)
+    prior_sigma_rot: float = Field(0.01, gt=0, le=10)
+    prior_sigma_trans: float = Field(0.05, gt=0, le=1000)
 
 
 class OutputConfig(_Strict):
-    map_voxel: float = 0.1
+    map_voxel: float = Field(0.1, ge=0.001, le=10)
     assemble_map: bool = True
-    map_every: int = 1  # use every n-th scan for the assembled map
-    max_points_per_frame: int = 8000  # per-scan points kept (after the voxel) for the map
+    map_every: int = Field(1, ge=1, le=10**6)  # use every n-th scan for the assembled map
+    max_points_per_frame: int = Field(8000, ge=1, le=10**8)  # per-scan points kept for the map
 
 
 class EngineConfig(_Strict):
@@ -154,7 +154,7 @@ class EngineConfig(_Strict):
     init: InitConfig = Field(default_factory=InitConfig)
     graph: GraphConfig = Field(default_factory=GraphConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
-    num_threads: int = 2
+    num_threads: int = Field(2, ge=1, le=256)
 
     def config_hash(self) -> str:
         """Short sha256 of the canonical JSON, recorded in run.json to tell runs apart."""
@@ -196,10 +196,9 @@ def load_config(
     file_data = _read_yaml(Path(path)) if path else {}
     preset = preset or file_data.get("preset")
     if preset:
-        preset_path = PRESET_DIR / f"{preset}.yaml"
-        if not preset_path.exists():
+        if preset not in list_presets():  # a name from the catalogue, never a path
             raise ConfigError("preset", f"unknown preset {preset!r}; known: {list_presets()}")
-        data = _deep_merge(data, _read_yaml(preset_path))
+        data = _deep_merge(data, _read_yaml(PRESET_DIR / f"{preset}.yaml"))
     data = _deep_merge(data, file_data)
     data = _deep_merge(data, overrides or {})
     data["preset"] = preset
