@@ -20,7 +20,17 @@ from paloc_server.bootstrap import ensure_admin
 from paloc_server.config import Settings, get_settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
 from paloc_server.proxy import ForwardedHeadersMiddleware
-from paloc_server.routes import evaluations, events, resources, runs, uploads, users, viewer
+from paloc_server.routes import (
+    evaluations,
+    events,
+    presets,
+    resources,
+    runs,
+    uploads,
+    users,
+    viewer,
+)
+from paloc_server.sign_in import SignInGuard
 from paloc_server.storage import Storage
 
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
@@ -47,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)
     app.state.storage = Storage(settings.storage_path)
+    app.state.sign_in_guard = SignInGuard(settings)
     errors.install(app)
     if settings.cors_origins:
         app.add_middleware(
@@ -78,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         uploads.router,
         resources.sequences,
         resources.maps,
+        presets.router,
         runs.router,
         evaluations.router,
         viewer.router,

@@ -1,5 +1,6 @@
 """API tokens and passwords. Only hashes are stored: sha256 for random tokens, scrypt for
-passwords. Every route except ``/healthz`` and sign-in depends on ``current_user``.
+passwords. Every token expires; every route except ``/healthz``, ``/readyz`` and sign-in
+depends on ``current_user``.
 """
 
 from __future__ import annotations
@@ -47,12 +48,16 @@ def check_password(password: str, stored: str | None) -> bool:
     return hmac.compare_digest(candidate.hex(), digest)
 
 
-def issue_token(db: Session, user: User, name: str = "") -> str:
-    """Create a token for ``user``; the plain value is returned once and never stored."""
+def issue_token(db: Session, user: User, name: str, lifetime: timedelta,
+                sign_in: bool = False) -> tuple[str, ApiToken]:
+    """Create a token for ``user`` that expires after ``lifetime``; the plain value is returned
+    once (with its row) and never stored."""
     token = new_token()
-    db.add(ApiToken(user_id=user.id, name=name, token_hash=hash_token(token)))
+    row = ApiToken(user_id=user.id, name=name, token_hash=hash_token(token), sign_in=sign_in,
+                   expires_at=utcnow() + lifetime)
+    db.add(row)
     db.flush()
-    return token
+    return token, row
 
 
 def get_db(request: Request) -> Iterator[Session]:
@@ -82,6 +87,9 @@ def user_for_token(db: Session, plain: str | None) -> User:
         raise HTTPException(401, "invalid API token", headers={"WWW-Authenticate": "Bearer"})
     token, user = row
     now = utcnow()
+    if token.expires_at is not None and token.expires_at <= now:
+        raise HTTPException(401, "API token expired; sign in again or create a new token",
+                            headers={"WWW-Authenticate": "Bearer"})
     if token.last_used_at is None or now - token.last_used_at > LAST_USED_RESOLUTION:
         token.last_used_at = now  # coarse, so status polling does not write on every request
         db.commit()

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from paloc.errors import PalocError
+from paloc_server.redact import user_message
 
 SEQUENCE_SUFFIXES = (".bag", ".mcap", ".db3")
 MAP_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".e57")
@@ -55,12 +56,15 @@ def _map_info(path: Path) -> dict[str, Any]:
 
 def inspect_file(kind: str, path: Path, filename: str) -> dict[str, Any]:
     """Metadata of a valid ``kind`` file, or ``RejectedError`` with the reason."""
+    names = {path.resolve(): filename, path: filename}
     try:
         return _sequence_info(path) if kind == "sequence" else _map_info(path)
     except RejectedError:
         raise
     except PalocError as error:
-        raise RejectedError(f"{filename}: {getattr(error, 'problem', None) or error}") from error
+        problem = getattr(error, "problem", None) or str(error)
+        raise RejectedError(f"{filename}: {user_message(problem, names)}") from error
     except Exception as error:  # a reader crash on garbage input is still a bad file
-        problem = f"unreadable {kind} ({type(error).__name__}: {error})"
+        problem = user_message(f"unreadable {kind} ({type(error).__name__}: {error})", names,
+                               [path.resolve().parent])
         raise RejectedError(f"{filename}: {problem}") from error

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -19,19 +19,28 @@ class UserOut(ORM):
     created_at: datetime
 
 
-class UserCreate(BaseModel):
+class Request(BaseModel):
+    """A request body: finite numbers only, and ids that are integers (not ``true``)."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+
+
+class UserCreate(Request):
     username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
     role: Literal["admin", "member"] = "member"
     password: str | None = Field(default=None, min_length=8, max_length=256)
 
 
-class Login(BaseModel):
+class Login(Request):
     username: str = Field(max_length=64)
     password: str = Field(max_length=256)
 
 
-class TokenCreate(BaseModel):
+class TokenCreate(Request):
     name: str = Field(default="", max_length=128)
+    expires_days: float | None = Field(
+        default=None, gt=0, le=3650,
+        description="lifetime in days; at most (and by default) `PALOC_API_TOKEN_DAYS`")
 
 
 class TokenOut(ORM):
@@ -39,12 +48,15 @@ class TokenOut(ORM):
     name: str
     created_at: datetime
     last_used_at: datetime | None
+    expires_at: datetime | None
     revoked: bool
+    sign_in: bool
 
 
 class NewToken(BaseModel):
     token: str = Field(description="shown once; only its hash is stored")
     id: int
+    expires_at: datetime | None
     user: UserOut
 
 
@@ -75,7 +87,7 @@ class ResourceOut(ORM):
     created_at: datetime
 
 
-class ShareCreate(BaseModel):
+class ShareCreate(Request):
     username: str = Field(max_length=64)
 
 
@@ -86,14 +98,19 @@ class ShareOut(ORM):
     user_id: int
 
 
-class RunCreate(BaseModel):
-    sequence_id: int = Field(ge=1, le=2**31 - 1)
-    map_id: int = Field(ge=1, le=2**31 - 1)
-    preset: str = Field(default="", max_length=64)
+Ident = Annotated[int, Field(ge=1, le=2**31 - 1, strict=True)]
+
+
+class RunCreate(Request):
+    sequence_id: Ident
+    map_id: Ident
+    preset: str = Field(default="", max_length=64, pattern=r"^[A-Za-z0-9_.-]*$",
+                        description="an engine preset by name (`GET /presets`), or empty")
     overrides: dict[str, Any] = Field(default_factory=dict)
     initial_pose: list[float] | None = Field(
         default=None, min_length=7, max_length=16,
-        description="x y z qx qy qz qw, or a row-major 4x4 matrix (16 numbers)")
+        description="x y z qx qy qz qw (a unit quaternion), or a row-major 4x4 rigid "
+                    "transform (16 numbers)")
 
 
 class AttemptOut(ORM):

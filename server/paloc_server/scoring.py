@@ -9,23 +9,26 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class ScoreParams(BaseModel):
-    """Evaluation choices a client may set; recorded next to the numbers."""
+    """Evaluation choices a client may set; recorded next to the numbers. Every number is
+    finite and in a range the evaluator can use (an unknown key is refused)."""
 
-    format: str = Field(default="auto", pattern="^(auto|tum|kitti|euroc)$")
-    align: str = Field(default="se3", max_length=16)
-    n_align: int | None = Field(default=None, ge=3, le=10**9)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    format: Literal["auto", "tum", "kitti", "euroc"] = "auto"
+    align: Literal["se3", "sim3", "origin", "none"] = "se3"
+    n_align: int | None = Field(default=None, ge=3, le=10**9, strict=True)
     t_max_diff: float = Field(default=0.02, ge=0, le=10)
-    t_offset: float | str = 0.0
+    t_offset: Annotated[float, Field(ge=-3600, le=3600)] | Literal["auto"] = 0.0
     rpe_delta: float = Field(default=1.0, gt=0, le=10**6)
-    rpe_unit: str = Field(default="f", pattern="^(f|m)$")
-    map_voxel: float | None = Field(default=0.1, gt=0, le=10)
-    map_icp: bool = False
+    rpe_unit: Literal["f", "m"] = "f"
+    map_voxel: float | None = Field(default=0.1, ge=0.001, le=10)
+    map_icp: bool = Field(default=False, strict=True)
 
 
 def score_trajectory(reference: Path, estimate: Path, params: ScoreParams,

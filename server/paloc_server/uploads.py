@@ -69,10 +69,14 @@ def offset_of(storage: Storage, upload: Upload) -> int:
 
 def validate_creation(kind: str | None, filename: str | None, length: int, max_bytes: int,
                       sha256: str | None) -> str:
+    """Refuse an upload that can never complete; returns the extension (``filename`` is
+    already cleaned by ``paloc_server.filenames``)."""
     if kind not in ("sequence", "map"):
         raise TusError(400, "Upload-Metadata: kind must be 'sequence' or 'map'")
     if not filename:
-        raise TusError(400, "Upload-Metadata: filename is required")
+        raise TusError(400, "Upload-Metadata: filename is required (and must be printable)")
+    if length == 0:
+        raise TusError(400, "Upload-Length: 0: an empty file is neither a sequence nor a map")
     if length > max_bytes:
         raise TusError(413, f"Upload-Length {length} exceeds the limit of {max_bytes} bytes")
     if sha256 is not None and (len(sha256) != 64 or any(c not in "0123456789abcdef"
@@ -146,7 +150,7 @@ def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
         part.unlink(missing_ok=True)
         db.commit()
         return upload
-    suffix = Path(upload.filename).suffix.lower()
+    suffix = check_suffix(upload.kind, upload.filename)  # one of the readers' extensions
     checked = part.with_name(f"{upload.id}{suffix}")
     part.rename(checked)  # readers pick the format from the extension
     try:

@@ -4,6 +4,8 @@ truth; list them per run and rank them per sequence (leaderboard)."""
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path as FsPath
 from typing import Annotated
 
@@ -12,13 +14,16 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 from sqlalchemy import select
 
+from paloc.errors import PalocError
 from paloc_server import crud
 from paloc_server.auth import DB, CurrentUser
 from paloc_server.models import Evaluation, PriorMap, Run, Sequence
+from paloc_server.redact import user_message
 from paloc_server.routes.deps import SettingsDep, StorageDep
 from paloc_server.routes.runs import trajectory_path
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
 from paloc_server.scoring import ScoreParams, headline, score_map, score_trajectory
+from paloc_server.storage import Storage
 
 router = APIRouter(tags=["evaluations"])
 Id = Path(ge=1, le=2**31 - 1)
@@ -50,6 +55,26 @@ def _suffix(filename: str | None, fmt: str, allowed: tuple[str, ...] | None = No
                                    else ".txt")
 
 
+def _score_params(params: str) -> ScoreParams:
+    """The ``params`` form field, or a 422 naming the bad key."""
+    try:
+        return ScoreParams.model_validate_json(params)
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(["params", *(str(p) for p in first["loc"][:1])])
+        raise HTTPException(422, f"{where}: {first['msg']}") from error
+
+
+@contextmanager
+def _user_paths(names: dict[FsPath, str], storage: Storage) -> Iterator[None]:
+    """A scoring error about an input file, as a 422 naming the user's file, not our copy."""
+    try:
+        yield
+    except PalocError as error:
+        raise HTTPException(422, user_message(str(error), names, [storage.root.resolve(),
+                                                                  storage.root])) from error
+
+
 @router.post("/runs/{ident}/evaluations", response_model=EvaluationOut, status_code=201,
              summary="Score a trajectory (TUM/KITTI/EuRoC) and optionally a map against a run")
 async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: SettingsDep,
@@ -61,10 +86,7 @@ async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: Setti
                  map: Annotated[UploadFile | None, File(description="estimated map")] = None,
                  ) -> Evaluation:
     run = crud.get_visible(db, Run, ident, user)
-    try:
-        score = ScoreParams.model_validate_json(params)
-    except ValidationError as error:
-        raise HTTPException(422, f"params: {error.errors()[0]['msg']}") from error
+    score = _score_params(params)
     reference = trajectory_path(db, storage, run.id)
     if run.state != "succeeded" or reference is None:
         raise HTTPException(409, f"run {ident} has no ground truth yet (state {run.state})")
@@ -76,7 +98,10 @@ async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: Setti
                                       tmpdir, _suffix(trajectory.filename, score.format))
         inputs = {"run_id": run.id, "reference": "run trajectory_tum",
                   "estimate": trajectory.filename, "label": label}
-        report = await run_in_threadpool(score_trajectory, reference, est, score, inputs)
+        names = {est: trajectory.filename or "the trajectory",
+                 reference: f"run {run.id} trajectory"}
+        with _user_paths(names, storage):
+            report = await run_in_threadpool(score_trajectory, reference, est, score, inputs)
         traj_key, traj_sha = storage.put_file(est, suffix=est.suffix)
         map_key = None
         if map is not None and map.filename:
@@ -84,9 +109,11 @@ async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: Setti
             est_map = await run_in_threadpool(_spool, map, settings.max_upload_bytes, tmpdir,
                                               map_suffix)
             prior = db.get(PriorMap, run.map_id)
-            report["map_evaluation"] = await run_in_threadpool(
-                score_map, storage.path(prior.storage_key), est_map, score,
-                {"reference": "run prior map", "estimate": map.filename})
+            prior_path = storage.path(prior.storage_key)
+            with _user_paths({est_map: map.filename, prior_path: prior.filename}, storage):
+                report["map_evaluation"] = await run_in_threadpool(
+                    score_map, prior_path, est_map, score,
+                    {"reference": "run prior map", "estimate": map.filename})
             map_key = storage.put_file(est_map, suffix=map_suffix)[0]
     ate, _ = headline(report)
     evaluation = Evaluation(owner_id=user.id, run_id=run.id, label=label, trajectory_key=traj_key,
@@ -118,13 +145,17 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
         raise HTTPException(409, f"run {run.id} has no ground truth any more")
     score = ScoreParams.model_validate(evaluation.params)
     inputs = evaluation.report.get("inputs", {})
-    report = await run_in_threadpool(score_trajectory, reference,
-                                     storage.path(evaluation.trajectory_key), score, inputs)
+    estimate = storage.path(evaluation.trajectory_key)
+    with _user_paths({estimate: f"evaluation {ident} trajectory",
+                      reference: f"run {run.id} trajectory"}, storage):
+        report = await run_in_threadpool(score_trajectory, reference, estimate, score, inputs)
     if evaluation.map_key:
         prior = db.get(PriorMap, run.map_id)
-        report["map_evaluation"] = await run_in_threadpool(
-            score_map, storage.path(prior.storage_key), storage.path(evaluation.map_key), score,
-            evaluation.report.get("map_evaluation", {}).get("inputs", {}))
+        with _user_paths({storage.path(evaluation.map_key): f"evaluation {ident} map"},
+                         storage):
+            report["map_evaluation"] = await run_in_threadpool(
+                score_map, storage.path(prior.storage_key), storage.path(evaluation.map_key),
+                score, evaluation.report.get("map_evaluation", {}).get("inputs", {}))
     evaluation.report, evaluation.ate_rmse = report, headline(report)[0]
     db.commit()
     return evaluation

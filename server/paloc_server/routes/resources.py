@@ -1,16 +1,17 @@
-"""Sequences and prior maps: the same listing, detail, sharing and deletion routes for both.
-
-They are created through ``/uploads``; this module only reads, shares and deletes them.
+"""Sequences and prior maps: the same listing, detail, download, sharing and deletion routes
+for both. They are created through ``/uploads``; this module reads, shares and deletes them.
 """
 
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Path
+from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from paloc_server import crud
 from paloc_server.auth import DB, CurrentUser
 from paloc_server.models import PriorMap, Run, Sequence
+from paloc_server.routes.deps import StorageDep
 from paloc_server.schemas import ResourceOut, ShareCreate, ShareOut
 
 Id = Path(ge=1, le=2**31 - 1)
@@ -28,6 +29,15 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
     @router.get("/{ident}", response_model=ResourceOut, summary=f"One of {tag}")
     def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Sequence | PriorMap:
         return crud.get_visible(db, model, ident, user)
+
+    @router.get("/{ident}/file", response_class=FileResponse,
+                summary=f"Download the stored file of one of {tag} (owner, shares, admin)")
+    def download(db: DB, user: CurrentUser, storage: StorageDep,
+                 ident: int = Id) -> FileResponse:
+        obj = crud.get_visible(db, model, ident, user)
+        return FileResponse(storage.path(obj.storage_key), filename=obj.filename,
+                            media_type="application/octet-stream",
+                            headers={"X-Sha256": obj.sha256})
 
     @router.delete("/{ident}", status_code=204, summary=f"Delete one of {tag} (no runs)")
     def delete_one(db: DB, user: CurrentUser, ident: int = Id) -> None:

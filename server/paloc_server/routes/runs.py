@@ -46,19 +46,21 @@ def trajectory_path(db: DB, storage: StorageDep, run_id: int) -> FsPath | None:
     return storage.path(key) if key else None
 
 
-def _check_config(preset: str, overrides: dict) -> None:
+def _check_request(body: RunCreate) -> None:
+    """What the worker would refuse, refused now (``ConfigError`` is a 422 naming the field):
+    the engine config with its preset and overrides, and the initial pose."""
     from paloc.engine.config import load_config
+    from paloc.jobs.compute import initial_pose_matrix
 
-    load_config(preset=preset or None, overrides=overrides)
+    load_config(preset=body.preset or None, overrides=body.overrides)
+    initial_pose_matrix(body.initial_pose)
 
 
 @router.post("", response_model=RunDetail, status_code=201, summary="Queue a run")
 async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsDep) -> RunDetail:
     sequence = crud.get_visible(db, Sequence, body.sequence_id, user)
     prior_map = crud.get_visible(db, PriorMap, body.map_id, user)
-    if body.initial_pose is not None and len(body.initial_pose) not in (7, 16):
-        raise HTTPException(422, "initial_pose needs 7 (x y z qx qy qz qw) or 16 numbers")
-    await run_in_threadpool(_check_config, body.preset, body.overrides)
+    await run_in_threadpool(_check_request, body)
     run = crud.create_run(db, user, sequence, prior_map, body.preset, body.overrides,
                           body.initial_pose, settings.max_attempts)
     db.commit()

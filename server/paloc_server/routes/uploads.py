@@ -13,6 +13,7 @@ from starlette.requests import ClientDisconnect
 
 from paloc_server import uploads as tus
 from paloc_server.auth import DB, CurrentUser
+from paloc_server.filenames import clean_filename, clean_label
 from paloc_server.models import Upload
 from paloc_server.routes.deps import SettingsDep, StorageDep
 from paloc_server.schemas import UploadOut
@@ -53,16 +54,15 @@ def create(request: Request, db: DB, user: CurrentUser, settings: SettingsDep,
     _require_tus(tus_resumable)
     meta = tus.parse_metadata(upload_metadata)
     sha = meta.get("sha256") or None
-    tus.validate_creation(meta.get("kind"), meta.get("filename"), upload_length,
+    filename = clean_filename(meta.get("filename", ""))
+    tus.validate_creation(meta.get("kind"), filename, upload_length,
                           settings.max_upload_bytes, sha)
     upload = Upload(id=uuid.uuid4().hex, owner_id=user.id, kind=meta["kind"],
-                    filename=meta["filename"][:255], name=meta.get("name", "")[:255],
+                    filename=filename, name=clean_label(meta.get("name", "")),
                     length=upload_length, expected_sha256=sha.lower() if sha else None)
     db.add(upload)
     db.commit()
     storage.upload_part(upload.id).touch()
-    if upload_length == 0:
-        tus.finalize(db, storage, upload)
     location = str(request.url_for("upload_status", upload_id=upload.id))
     return Response(status_code=201, headers={**TUS_HEADERS, "Location": location,
                                               "Upload-Offset": "0"})

@@ -19,6 +19,14 @@ def _session():  # type: ignore[no-untyped-def]
     return make_sessionmaker(engine)()
 
 
+def token_lifetime():  # type: ignore[no-untyped-def]
+    from datetime import timedelta
+
+    from paloc_server.config import get_settings
+
+    return timedelta(days=get_settings().api_token_days)
+
+
 @app.command("create-user")
 def create_user(
     username: Annotated[str, typer.Argument(help="login name")],
@@ -37,7 +45,7 @@ def create_user(
         if crud.user_by_name(db, username):
             raise ConfigError("username", f"user {username!r} already exists")
         user = crud.create_user(db, username, role, password)
-        token = issue_token(db, user, token_name)
+        token, _ = issue_token(db, user, token_name, token_lifetime())
         db.commit()
     typer.echo(token)
 
@@ -56,9 +64,29 @@ def create_token(
         user = crud.user_by_name(db, username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        token = issue_token(db, user, name)
+        token, _ = issue_token(db, user, name, token_lifetime())
         db.commit()
     typer.echo(token)
+
+
+@app.command("revoke-tokens")
+def revoke_tokens(username: Annotated[str, typer.Argument(help="existing user")]) -> None:
+    """Revoke every API token of a user (a lost laptop, a leaked CI secret)."""
+    from sqlalchemy import update
+
+    from paloc.errors import ConfigError
+    from paloc_server import crud
+    from paloc_server.models import ApiToken
+
+    with _session() as db:
+        user = crud.user_by_name(db, username)
+        if user is None:
+            raise ConfigError("username", f"no user {username!r}")
+        count = db.execute(update(ApiToken).where(ApiToken.user_id == user.id,
+                                                  ~ApiToken.revoked).values(revoked=True)
+                           ).rowcount
+        db.commit()
+    typer.echo(f"revoked {count} tokens of {username}")
 
 
 @app.command("prune-uploads")

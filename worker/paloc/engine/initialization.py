@@ -654,6 +654,8 @@ def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.n
             raise ConfigError(
                 "--initial-pose", f"need 6 numbers 'x y z roll pitch yaw', got {len(vals)}"
             )
+        if not np.all(np.isfinite(vals)):
+            raise ConfigError("--initial-pose", f"every number must be finite: {text!r}")
         T = np.eye(4)
         T[:3, :3] = Rotation.from_euler("ZYX", vals[5:2:-1]).as_matrix()
         T[:3, 3] = vals[:3]
@@ -669,5 +671,7 @@ def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.n
         M[: T.size // 4] = T.reshape(-1, 4)
         if not np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-3):
             raise InputFileError(path, "the rotation part is not orthonormal")
+        if np.linalg.det(M[:3, :3]) < 0 or not np.allclose(M[3], [0, 0, 0, 1]):
+            raise InputFileError(path, "not a rigid transform (reflected, or last row not 0 0 0 1)")
         return M
     return None

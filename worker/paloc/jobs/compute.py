@@ -20,8 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from paloc.errors import PalocError
+from paloc.errors import ConfigError, PalocError
+from paloc.jobs.failures import classify, describe
 from paloc.jobs.jsonfile import read_json, write_json
+from paloc_server.redact import user_message
 
 _PR_SET_PDEATHSIG = 1
 
@@ -63,17 +65,43 @@ class Reporter:
         return os.getppid() != self.parent_pid
 
 
+QUATERNION_NORM_TOLERANCE = 1e-2  # printed quaternions are rounded; a zero one is refused
+ROTATION_TOLERANCE = 1e-3
+
+
 def initial_pose_matrix(values: list[float] | None) -> np.ndarray | None:
-    """7 numbers (x y z qx qy qz qw) or 16 (row-major 4x4) to a 4x4 body pose."""
+    """7 numbers (x y z qx qy qz qw) or 16 (row-major 4x4) to a 4x4 body pose.
+
+    A pose that can never be right (non-finite, zero or non-unit quaternion, a 4x4 whose
+    rotation is not a rotation or whose last row is not 0 0 0 1) is a ``ConfigError`` here,
+    so the API refuses it before queueing and a worker never computes it.
+    """
     if values is None:
         return None
     from scipy.spatial.transform import Rotation
 
-    if len(values) == 16:
-        return np.asarray(values, dtype=float).reshape(4, 4)
+    numbers = np.asarray(values, dtype=float)
+    if numbers.size not in (7, 16):
+        raise ConfigError("initial_pose", "needs 7 (x y z qx qy qz qw) or 16 numbers")
+    if not np.all(np.isfinite(numbers)):
+        raise ConfigError("initial_pose", "every number must be finite")
+    if numbers.size == 16:
+        pose = numbers.reshape(4, 4)
+        rotation = pose[:3, :3]
+        if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
+            raise ConfigError("initial_pose", "the last row of a 4x4 pose must be 0 0 0 1")
+        if not (np.allclose(rotation @ rotation.T, np.eye(3), atol=ROTATION_TOLERANCE)
+                and np.linalg.det(rotation) > 0):
+            raise ConfigError("initial_pose", "the 3x3 rotation of the 4x4 pose is not a "
+                                              "rotation (orthonormal, determinant +1)")
+        return pose.copy()
+    norm = float(np.linalg.norm(numbers[3:7]))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ConfigError("initial_pose", f"qx qy qz qw must be a unit quaternion "
+                                          f"(its norm is {norm:.4g})")
     pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_quat(values[3:7]).as_matrix()
-    pose[:3, 3] = values[:3]
+    pose[:3, :3] = Rotation.from_quat(numbers[3:7] / norm).as_matrix()
+    pose[:3, 3] = numbers[:3]
     return pose
 
 
@@ -86,7 +114,7 @@ def main(work: Path, parent_pid: int) -> int:
     _die_with_parent(parent_pid)
     job = read_json(work / "job.json")
     if job is None:
-        write_json(work / "error.json", {"kind": "crash", "message": "job.json missing"})
+        write_json(work / "error.json", {"kind": "transient", "message": "job.json missing"})
         return 1
     reporter = Reporter(work / "progress.json", parent_pid)
     out = work / "out"
@@ -99,14 +127,14 @@ def main(work: Path, parent_pid: int) -> int:
         engine(Path(job["bag"]), Path(job["map"]), out, config,
                initial_pose=initial_pose_matrix(job["initial_pose"]), progress=reporter,
                cancel=reporter.cancelled)
-    except PalocError as error:
-        write_json(work / "error.json", {"kind": "input", "message": str(error)})
-        return 2
     except BaseException as error:  # noqa: BLE001 - reported to the supervisor, then exit
-        traceback.print_exc()
-        write_json(work / "error.json", {"kind": "crash",
-                                         "message": f"{type(error).__name__}: {error}"})
-        return 1
+        if not isinstance(error, PalocError):
+            traceback.print_exc()  # into the run log; the run shows one line
+        names = {job["bag"]: job.get("bag_name", "the sequence"),
+                 job["map"]: job.get("map_name", "the map"), str(work): "the work directory"}
+        message = user_message(describe(error), names, [job.get("storage_root", work)])
+        write_json(work / "error.json", {"kind": classify(error), "message": message})
+        return 2 if isinstance(error, PalocError) else 1
     reporter.state["stage"] = "recording"
     write_json(work / "progress.json", reporter.state)
     _record_scene(out, Path(job["map"]))

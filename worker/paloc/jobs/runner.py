@@ -3,7 +3,8 @@
 The supervisor (a huey worker thread) claims the run, starts ``paloc.jobs.compute`` in a new
 session (its own process group), and every tick reads the child's progress, refreshes the
 heartbeat and checks the cancel flag. Cancel or a lost lease kills the whole group. A crash
-is retried up to ``max_attempts``; an input error (``PalocError``) fails at once.
+is retried up to ``max_attempts`` if it is transient (``paloc.jobs.failures``); a permanent
+failure (bad input, an engine error on that input) fails the run at once.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 
 from paloc.jobs import claim
 from paloc.jobs.context import JobContext, job_context
+from paloc.jobs.failures import exit_reason
 from paloc.jobs.jsonfile import read_json, write_json
 from paloc.jobs.outputs import store_outputs
 from paloc_server.models import PriorMap, Run, Sequence
@@ -74,6 +76,8 @@ def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
             "run_id": run_id, "attempt": attempt, "engine": ctx.settings.engine,
             "bag": str(ctx.storage.path(sequence.storage_key)),
             "map": str(ctx.storage.path(prior_map.storage_key)),
+            "bag_name": sequence.filename, "map_name": prior_map.filename,
+            "storage_root": str(ctx.storage.root.resolve()),
             "preset": run.preset, "overrides": run.overrides, "initial_pose": run.initial_pose,
         })
     return work
@@ -135,8 +139,8 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
         if returncode == 0:
             try:
                 artifacts = store_outputs(ctx.storage, work / "out", run_id, attempt)
-            except ValueError as error:
-                returncode, failure = 1, {"kind": "crash", "message": str(error)}
+            except ValueError as error:  # the engine wrote no trajectory: it will not again
+                returncode, failure = 1, {"kind": "permanent", "message": str(error)}
             else:
                 if claim.finish(db, run_id, attempt, "succeeded", None,
                                 {**(progress or {}), "stage": "done"}):
@@ -146,9 +150,9 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
                 return
         else:
             failure = read_json(work / "error.json") or {
-                "kind": "crash", "message": f"compute process exited with {returncode}"}
+                "kind": "transient", "message": exit_reason(returncode)}
         run = db.get(Run, run_id)
-        retry = failure["kind"] != "input" and attempt < run.max_attempts
+        retry = failure["kind"] == "transient" and attempt < run.max_attempts
         state = "queued" if retry else "failed"
         held = claim.finish(db, run_id, attempt, state, failure["message"],
                             {**(progress or {}), "stage": state})
@@ -178,8 +182,7 @@ def execute(run_id: int) -> str | None:
         kill_group(proc)
         raise
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
-    if outcome != "lost":  # outputs and log are in content-addressed storage now
-        shutil.rmtree(work, ignore_errors=True)
+    shutil.rmtree(work, ignore_errors=True)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
 
