@@ -19,7 +19,7 @@ from test_server_harness import (
 
 from paloc_server.client import Client, ServiceError
 
-PUBLIC = {("/healthz", "get"), ("/api/v1/auth/login", "post")}
+PUBLIC = {("/healthz", "get"), ("/readyz", "get"), ("/api/v1/auth/login", "post")}
 SIGNED = {("/scenes/{ident}/scene.viser", "get")}  # an HMAC-signed link is the credential
 
 

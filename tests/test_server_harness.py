@@ -250,6 +250,7 @@ def paced_engine(bag, map_path, out_dir, config=None, initial_pose=None, progres
         from paloc.errors import InputFileError
 
         raise InputFileError(bag, "stand-in input error")
+    print(f"paced engine: {frames} frames", flush=True)  # the attempt's log
     center = load_map(map_path).points.mean(axis=0)
     out = Path(out_dir)
     lines = []

@@ -1,16 +1,19 @@
-"""The FastAPI application: ``/healthz``, ``/api/v1/*``, ``/openapi.json``, and the web UI
-from ``web/`` at ``/`` when it has been built. Start with ``paloc serve`` or
+"""The FastAPI application: ``/healthz``, ``/readyz``, ``/api/v1/*``, ``/openapi.json``, and
+the web UI from ``web/`` at ``/`` when it has been built. Start with ``paloc serve`` or
 ``uvicorn --factory paloc_server.app:create_app``.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Any
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from paloc import __version__
@@ -41,9 +44,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        from paloc.jobs.context import JobContext
+        from paloc.jobs.reaper import start_reaper
+
         migrate(app.state.engine, settings)
         ensure_admin(app.state.sessionmaker, settings)
+        stop = threading.Event()  # the API reaps too: runs recover with no worker left
+        start_reaper(stop, JobContext(settings, app.state.engine, app.state.sessionmaker,
+                                      app.state.storage))
         yield
+        stop.set()
         app.state.engine.dispose()
 
     app = FastAPI(
@@ -76,9 +86,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # added last, so outermost: it sees the proxy's own address, before any rewrite
     app.add_middleware(ForwardedHeadersMiddleware, trusted_hosts=settings.forwarded_allow_ips)
 
-    @app.get("/healthz", tags=["health"], summary="Liveness (no auth)")
-    def healthz() -> dict[str, str]:
-        return {"status": "ok", "version": __version__}
+    def readiness() -> dict[str, Any]:
+        from paloc.jobs.registry import readiness as worker_readiness
+
+        with app.state.sessionmaker() as db:
+            return worker_readiness(db, settings.reaper_seconds)
+
+    @app.get("/healthz", tags=["health"], summary="Liveness, and whether workers are alive "
+             "(no auth)")
+    def healthz() -> dict[str, Any]:
+        """200 while the API answers; ``status`` is ``degraded`` when no worker is alive."""
+        state = readiness()
+        return {"status": "ok" if state["workers"] else "degraded", "version": __version__,
+                **state}
+
+    @app.get("/readyz", tags=["health"], summary="Readiness: a worker is alive to compute "
+             "runs (no auth)", responses={503: {"description": "no worker is alive"}})
+    def readyz() -> JSONResponse:
+        state = readiness()
+        ready = state["workers"] > 0
+        return JSONResponse({"status": "ready" if ready else "no worker alive", **state},
+                            status_code=200 if ready else 503)
 
     api = APIRouter(prefix="/api/v1")
     api.include_router(users.public)

@@ -7,6 +7,7 @@ the same bytes twice is a no-op. Readers therefore never see a half-written file
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -41,6 +42,12 @@ class Storage:
 
     def work_dir(self, run_id: int, attempt: int) -> Path:
         return self.root / "work" / f"run-{run_id}" / f"attempt-{attempt}"
+
+    def remove_work_dir(self, work: Path) -> None:
+        """Delete an attempt's work directory, and its run's once no attempt is left."""
+        shutil.rmtree(work, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            work.parent.rmdir()
 
     def put_file(
         self, source: Path, sha256: str | None = None, move: bool = False, suffix: str = ""

@@ -1,11 +1,13 @@
-"""``paloc serve``: API, web UI and one embedded worker on localhost, in one command."""
+"""``paloc serve``: API, web UI and one embedded worker on localhost, in one command.
+
+The worker is supervised (``paloc.jobs.supervisor``): restarted with back-off when it dies,
+and it stops when serve dies, even by SIGKILL.
+"""
 
 from __future__ import annotations
 
 import logging
 import os
-import signal
-import subprocess
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -44,10 +46,15 @@ def serve(
     migrate(engine, settings)
     worker = None
     if workers > 0:
-        worker = subprocess.Popen(
+        from paloc.jobs.supervisor import WorkerSupervisor, hand_back_runs
+
+        worker = WorkerSupervisor(
             [sys.executable, "-m", "paloc.cli", "worker", "--concurrency", str(workers)],
-            env=os.environ.copy(),
+            os.environ.copy(),
+            settings.worker_restart_max_seconds,
+            hand_back_runs,
         )
+        worker.start()
     try:
         if demo:
             from paloc.jobs.tasks import enqueue
@@ -76,8 +83,4 @@ def serve(
         )
     finally:
         if worker is not None:  # immediate stop; an interrupted run is handed back
-            worker.send_signal(signal.SIGTERM)
-            try:
-                worker.wait(10)
-            except subprocess.TimeoutExpired:
-                worker.kill()
+            worker.stop()

@@ -8,10 +8,8 @@ the database: only the supervisor, which holds the lease, may publish results.
 
 from __future__ import annotations
 
-import ctypes
 import importlib
 import os
-import signal
 import sys
 import time
 import traceback
@@ -23,19 +21,8 @@ import numpy as np
 from paloc.errors import ConfigError, PalocError
 from paloc.jobs.failures import classify, describe
 from paloc.jobs.jsonfile import read_json, write_json
+from paloc.jobs.parent import die_with_parent
 from paloc_server.redact import user_message
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except OSError:
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(70)
 
 
 class Reporter:
@@ -111,7 +98,7 @@ def _load_engine(spec: str) -> Any:
 
 
 def main(work: Path, parent_pid: int) -> int:
-    _die_with_parent(parent_pid)
+    die_with_parent(parent_pid)
     job = read_json(work / "job.json")
     if job is None:
         write_json(work / "error.json", {"kind": "transient", "message": "job.json missing"})

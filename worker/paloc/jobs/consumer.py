@@ -1,4 +1,5 @@
-"""``paloc worker`` body: migrate, start the reaper and health threads, run the huey consumer.
+"""``paloc worker`` body: migrate, start the reaper, health and registry threads, run the huey
+consumer.
 
 Worker threads only supervise; the computing happens in child processes, so threads are
 enough and a thread per concurrent run keeps the supervisor simple.
@@ -6,27 +7,35 @@ enough and a thread per concurrent run keeps the supervisor simple.
 
 from __future__ import annotations
 
+import os
 import threading
 
 from paloc.jobs.context import job_context
 from paloc.jobs.health import start_health
+from paloc.jobs.parent import die_with_supervisor
 from paloc.jobs.reaper import start_reaper
+from paloc.jobs.registry import start_registry
+from paloc.jobs.runner import worker_name
 from paloc_server.db import migrate
 from paloc_server.logs import configure_logging
 
 
 def run_consumer(workers: int | None = None) -> None:
     """Consume runs until stopped; ``workers`` defaults to ``PALOC_WORKER_CONCURRENCY``."""
+    die_with_supervisor()
     ctx = job_context()
     configure_logging(ctx.settings)
     migrate(ctx.engine, ctx.settings)
     from paloc.jobs.tasks import huey
 
+    slots = workers or ctx.settings.worker_concurrency
     stop = threading.Event()
-    start_reaper(stop)
+    start_reaper(stop, ctx)
     start_health(ctx.settings, stop)
+    registry = start_registry(ctx.sessions, worker_name(), os.getpid(), slots,
+                              ctx.settings.reaper_seconds, stop)
     consumer = huey.create_consumer(
-        workers=workers or ctx.settings.worker_concurrency,
+        workers=slots,
         worker_type="thread",
         periodic=False,
         initial_delay=0.05,
@@ -37,3 +46,4 @@ def run_consumer(workers: int | None = None) -> None:
         consumer.run()
     finally:
         stop.set()
+        registry.join(5)  # its last act removes this worker from the registry

@@ -5,21 +5,56 @@ stale heartbeat goes back to ``queued`` (or ``failed`` once attempts are used up
 conditional UPDATE, and only the reaper whose UPDATE matched enqueues it. Runs left queued for
 long without being claimed (a queue message lost) are enqueued again; a duplicate message is
 harmless because claiming is atomic.
+
+Every worker and every API process runs one, so a run is re-queued within
+``PALOC_STALE_AFTER_SECONDS`` + ``PALOC_REAPER_SECONDS`` even when no worker is left. It
+also removes the work directories of attempts that ended without their worker cleaning up
+(keeping their logs), and forgets workers long gone from the registry.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 import threading
-from datetime import timedelta
+import time
+from datetime import datetime, timedelta
+from typing import Any
 
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from paloc.jobs.context import JobContext
+from paloc.jobs.registry import forget_gone
 from paloc_server.models import Run, RunAttempt, utcnow
+from paloc_server.storage import Storage
 
 log = logging.getLogger("paloc.jobs")
 REQUEUE_QUEUED_FACTOR = 10
+WORK_DIR = re.compile(r"run-(\d+)/attempt-(\d+)$")
+
+
+def _release(db: Session, run_id: int, attempt: int, max_attempts: int, now: datetime,
+             reason: str, *conditions: Any) -> bool:
+    """Take a running attempt away from its worker; True if the run should be enqueued."""
+    exhausted = attempt >= max_attempts
+    values = ({"state": "failed", "finished_at": now,
+               "error": f"worker lost {attempt} times; giving up"} if exhausted else
+              {"state": "queued", "queued_at": now, "worker": None, "worker_pid": None,
+               "error": "worker lost; re-queued"})
+    matched = db.execute(
+        update(Run)
+        .where(Run.id == run_id, Run.attempt == attempt, Run.state == "running", *conditions)
+        .values(heartbeat_at=None, **values)
+    ).rowcount
+    if not matched:
+        return False
+    db.execute(update(RunAttempt)
+               .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
+               .values(outcome="lost", finished_at=now, error=reason))
+    log.warning("run %s attempt %s lost its worker (%s): %s", run_id, attempt, reason,
+                values["state"])
+    return not exhausted
 
 
 def reap(db: Session, stale_after_s: float) -> list[int]:
@@ -28,27 +63,9 @@ def reap(db: Session, stale_after_s: float) -> list[int]:
     cutoff = now - timedelta(seconds=stale_after_s)
     stale = db.execute(select(Run.id, Run.attempt, Run.max_attempts)
                        .where(Run.state == "running", Run.heartbeat_at < cutoff)).all()
-    requeue: list[int] = []
-    for run_id, attempt, max_attempts in stale:
-        exhausted = attempt >= max_attempts
-        values = ({"state": "failed", "finished_at": now,
-                   "error": f"worker lost {attempt} times; giving up"} if exhausted else
-                  {"state": "queued", "queued_at": now, "worker": None, "worker_pid": None,
-                   "error": "worker lost; re-queued"})
-        matched = db.execute(
-            update(Run)
-            .where(Run.id == run_id, Run.attempt == attempt, Run.state == "running",
-                   Run.heartbeat_at < cutoff)
-            .values(heartbeat_at=None, **values)
-        ).rowcount
-        if matched:
-            db.execute(update(RunAttempt)
-                       .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
-                       .values(outcome="lost", finished_at=now, error="heartbeat stopped"))
-            log.warning("run %s attempt %s lost its worker: %s", run_id, attempt,
-                        values["state"])
-            if not exhausted:
-                requeue.append(run_id)
+    requeue = [run_id for run_id, attempt, max_attempts in stale
+               if _release(db, run_id, attempt, max_attempts, now, "heartbeat stopped",
+                           Run.heartbeat_at < cutoff)]
     forgotten_cutoff = now - timedelta(seconds=stale_after_s * REQUEUE_QUEUED_FACTOR)
     forgotten = db.scalars(select(Run.id).where(Run.state == "queued",
                                                 Run.queued_at < forgotten_cutoff)).all()
@@ -56,30 +73,76 @@ def reap(db: Session, stale_after_s: float) -> list[int]:
         db.execute(update(Run).where(Run.id == run_id, Run.state == "queued")
                    .values(queued_at=now))
         requeue.append(run_id)
+    forget_gone(db)
     db.commit()
     return requeue
 
 
-def reap_and_enqueue(db: Session, stale_after_s: float) -> list[int]:
+def release_worker(db: Session, worker: str) -> list[int]:
+    """Release every run held by ``worker``, known to be dead (its supervisor reaped it),
+    without waiting for its heartbeat to go stale; returns the ids to enqueue."""
+    now = utcnow()
+    held = db.execute(select(Run.id, Run.attempt, Run.max_attempts)
+                      .where(Run.state == "running", Run.worker == worker)).all()
+    requeue = [run_id for run_id, attempt, max_attempts in held
+               if _release(db, run_id, attempt, max_attempts, now, "worker died",
+                           Run.worker == worker)]
+    db.commit()
+    return requeue
+
+
+def sweep_work_dirs(db: Session, storage: Storage, min_age_s: float) -> int:
+    """Remove work directories of attempts no worker holds any more, idle for ``min_age_s``;
+    an attempt's log is stored first if its worker did not. Returns how many were removed."""
+    removed = 0
+    now = time.time()
+    for work in storage.root.glob("work/run-*/attempt-*"):
+        match = WORK_DIR.search(work.as_posix())
+        if match is None or now - work.stat().st_mtime < min_age_s:
+            continue
+        run_id, attempt = int(match[1]), int(match[2])
+        held = db.scalar(select(Run.id).where(Run.id == run_id, Run.attempt == attempt,
+                                              Run.state == "running"))
+        if held is not None:
+            continue
+        log_file = work / "log.txt"
+        if log_file.exists():
+            key = storage.put_file(log_file, suffix=".txt")[0]
+            db.execute(update(RunAttempt)
+                       .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt,
+                              RunAttempt.log_key.is_(None))
+                       .values(log_key=key))
+            db.commit()
+        storage.remove_work_dir(work)
+        removed += 1
+    return removed
+
+
+def enqueue_all(ids: list[int]) -> None:
     from paloc.jobs.tasks import enqueue
 
-    ids = reap(db, stale_after_s)
     for run_id in ids:
         enqueue(run_id)
+
+
+def reap_and_enqueue(db: Session, stale_after_s: float) -> list[int]:
+    ids = reap(db, stale_after_s)
+    enqueue_all(ids)
     return ids
 
 
-def start_reaper(stop: threading.Event) -> threading.Thread:
+def start_reaper(stop: threading.Event, ctx: JobContext | None = None) -> threading.Thread:
     """Run the reaper every ``reaper_seconds`` in a daemon thread until ``stop`` is set."""
     from paloc.jobs.context import job_context
 
-    ctx = job_context()
+    ctx = ctx or job_context()
 
     def loop() -> None:
         while not stop.wait(ctx.settings.reaper_seconds):
             try:
                 with ctx.sessions() as db:
                     reap_and_enqueue(db, ctx.settings.stale_after_seconds)
+                    sweep_work_dirs(db, ctx.storage, ctx.settings.stale_after_seconds)
             except Exception:  # a DB hiccup must not kill the reaper thread
                 log.exception("reaper pass failed")
 

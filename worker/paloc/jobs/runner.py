@@ -182,7 +182,7 @@ def execute(run_id: int) -> str | None:
         kill_group(proc)
         raise
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
-    shutil.rmtree(work, ignore_errors=True)  # outputs and log are in storage now
+    ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
 
