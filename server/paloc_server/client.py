@@ -150,18 +150,20 @@ class Client:
     def wait(self, run_id: int, on_update: Callable[[dict[str, Any]], None] | None = None,
              poll_s: float = 1.0, timeout_s: float | None = None) -> dict[str, Any]:
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        state = "unknown (the server did not answer)"
         while True:
             try:
                 run = self.run(run_id)
-            except httpx.TransportError:
-                time.sleep(poll_s)
-                continue
-            if on_update:
-                on_update(run)
-            if run["state"] in ("succeeded", "failed", "cancelled"):
-                return run
+            except httpx.TransportError:  # a restarting API: keep polling until the deadline
+                run = None
+            if run is not None:
+                state = run["state"]
+                if on_update:
+                    on_update(run)
+                if state in ("succeeded", "failed", "cancelled"):
+                    return run
             if deadline is not None and time.monotonic() > deadline:
-                raise TimeoutError(f"run {run_id} still {run['state']} after {timeout_s} s")
+                raise TimeoutError(f"run {run_id} still {state} after {timeout_s} s")
             time.sleep(poll_s)
 
     def cancel(self, run_id: int) -> dict[str, Any]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -59,50 +58,56 @@ def submit(
         "--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame')] = None,
     initial_pose_file: Annotated[Path | None, typer.Option(
         "--initial-pose-file", help="4x4 body pose of the first frame")] = None,
+    keep_running: Annotated[bool, typer.Option(
+        "--keep-running", help="after --timeout, leave the run computing (default: cancel it)"
+    )] = False,
 ) -> None:
     """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
-    from paloc_server.client import Client, ServiceError, sidecar_overrides
+    from paloc.commands.service_client import fail, one_line_errors, open_client
+    from paloc.engine.config import _deep_merge
+    from paloc.engine.initialization import parse_initial_pose
+    from paloc_server.client import sidecar_overrides
 
-    client = Client(server, token)
-    try:
-        def show(done: int, total: int) -> None:
-            typer.echo(f"\r  {done / 2**20:,.0f} / {total / 2**20:,.0f} MiB", nl=False, err=True)
+    overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
+    pose = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
+    client = open_client(server, token)
+    with one_line_errors(server):
+        try:
+            def show(done: int, total: int) -> None:
+                typer.echo(f"\r  {done / 2**20:,.0f} / {total / 2**20:,.0f} MiB", nl=False,
+                           err=True)
 
-        typer.echo(f"uploading {bag.name}", err=True)
-        sequence = client.upload(bag, "sequence", progress=show)
-        typer.echo(f"\nuploading {map.name}", err=True)
-        prior_map = client.upload(map, "map", progress=show)
-        typer.echo("", err=True)
-        from paloc.engine.config import _deep_merge
-        from paloc.engine.initialization import parse_initial_pose
+            typer.echo(f"uploading {bag.name}", err=True)
+            sequence = client.upload(bag, "sequence", progress=show)
+            typer.echo(f"\nuploading {map.name}", err=True)
+            prior_map = client.upload(map, "map", progress=show)
+            typer.echo("", err=True)
+            run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
+                                    overrides, None if pose is None else pose.reshape(-1).tolist())
+            typer.echo(f"run {run['id']} queued")
+            if not wait:
+                return
+            last = ""
 
-        overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
-        pose = parse_initial_pose(initial_pose,
-                                  str(initial_pose_file) if initial_pose_file else None)
-        run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
-                                overrides, None if pose is None else pose.reshape(-1).tolist())
-        typer.echo(f"run {run['id']} queued")
-        if not wait:
-            return
-        last = ""
+            def report(update: dict) -> None:
+                nonlocal last
+                line = _progress_line(update)
+                if line != last:
+                    typer.echo(line, err=True)
+                    last = line
 
-        def report(update: dict) -> None:
-            nonlocal last
-            line = _progress_line(update)
-            if line != last:
-                typer.echo(line, err=True)
-                last = line
-
-        run = client.wait(run["id"], report, timeout_s=timeout)
-        if run["state"] != "succeeded":
-            typer.echo(f"run {run['id']} {run['state']}: {run.get('error')}", err=True)
-            sys.exit(1)
-        for artifact in run["artifacts"]:
-            if artifact["kind"] in OUTPUTS:
-                path = client.download(run["id"], artifact["kind"], out / artifact["filename"])
-                typer.echo(f"{artifact['kind']}: {path}")
-    except ServiceError as error:
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(1)
-    finally:
-        client.close()
+            try:
+                run = client.wait(run["id"], report, timeout_s=timeout)
+            except TimeoutError as error:
+                if not keep_running:
+                    client.cancel(run["id"])
+                fail(f"{error}; {'left running' if keep_running else 'cancelled'}")
+            if run["state"] != "succeeded":
+                fail(f"run {run['id']} {run['state']}: {run.get('error')}")
+            for artifact in run["artifacts"]:
+                if artifact["kind"] in OUTPUTS:
+                    path = client.download(run["id"], artifact["kind"],
+                                           out / artifact["filename"])
+                    typer.echo(f"{artifact['kind']}: {path}")
+        finally:
+            client.close()
