@@ -22,14 +22,14 @@ Id = Path(ge=1, le=2**31 - 1)
 
 
 def _rotate_sign_in_tokens(db: DB, user: User, keep: int) -> None:
-    """Sign-in does not grow the token list: expired or revoked sign-in tokens are deleted,
-    and the oldest live ones beyond ``keep`` revoked."""
+    """Sign-in does not grow the token list: expired or revoked sign-in tokens, and the
+    oldest live ones beyond ``keep``, are deleted (which revokes them)."""
     mine = (ApiToken.user_id == user.id, ApiToken.sign_in)
     db.execute(delete(ApiToken).where(*mine, or_(ApiToken.revoked,
                                                  ApiToken.expires_at <= utcnow())))
     live = db.scalars(select(ApiToken.id).where(*mine).order_by(ApiToken.id.desc())).all()
     if len(live) > keep:
-        db.execute(update(ApiToken).where(ApiToken.id.in_(live[keep:])).values(revoked=True))
+        db.execute(delete(ApiToken).where(ApiToken.id.in_(live[keep:])))
 
 
 @public.post("/auth/login", response_model=NewToken, summary="Exchange a password for a token",
