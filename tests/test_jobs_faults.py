@@ -156,7 +156,7 @@ def test_input_error_fails_without_retry_and_submit_exits_1(make, tmp_path: Path
     run = client.get("/runs")[0]
     assert run["state"] == "failed"
     assert run["attempt"] == 1
-    assert "stand-in input error" in run["error"]
+    assert run["error"] == "s.bag: stand-in input error"  # the user's file, not a server path
     logs = client.http.get(f"/api/v1/runs/{run['id']}/logs")
     assert logs.status_code == 200
 
@@ -198,3 +198,14 @@ def test_sigterm_hands_the_run_back_at_once(make) -> None:
     service.start_worker()
     done = client.wait(run["id"], poll_s=0.3, timeout_s=90)
     assert done["state"] == "succeeded" and done["attempt"] == 2
+
+
+def test_engine_error_fails_once_with_a_one_line_reason(make) -> None:
+    service, client, seq, pmap = make("sqlite", frames=5, PALOC_TEST_ENGINE_BUG="1")
+    service.start_worker()
+    run = client.wait(client.create_run(seq, pmap)["id"], poll_s=0.2, timeout_s=60)
+    assert run["state"] == "failed" and run["attempt"] == 1  # not retried: it would fail again
+    assert run["error"].startswith("the engine failed on this input (IndexError: ")
+    assert "\n" not in run["error"] and "Traceback" not in run["error"]
+    assert "Traceback" in client.http.get(f"/api/v1/runs/{run['id']}/logs").text
+    assert sum(e.startswith("start") for e in journal(service)) == 1

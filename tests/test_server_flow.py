@@ -100,6 +100,16 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         assert accuracy["fitness"] > 0.5
         assert accuracy["mean_est_to_ref_m"] < 0.2  # accurate, though it covers part of the map
         assert accuracy["mean_ref_to_est_m"] > accuracy["mean_est_to_ref_m"]
+        # an unreadable trajectory is named as the user sent it, not by the server's copy
+        garbage = client.http.post(f"/api/v1/runs/{run_id}/evaluations",
+                                   files={"trajectory": ("garbage.tum", b"not a pose\n")})
+        assert garbage.status_code == 422 and "garbage.tum" in garbage.json()["detail"]
+        assert str(service.root) not in garbage.text and "/tmp" not in garbage.text
+        tiny_voxel = client.http.post(  # was a 500 from the voxel filter
+            f"/api/v1/runs/{run_id}/evaluations", data={"params": '{"map_voxel": 1e-9}'},
+            files={"trajectory": ("slam.tum", estimate.read_bytes()),
+                   "map": ("slam_map.pcd", assembled.read_bytes())})
+        assert tiny_voxel.status_code == 422, tiny_voxel.text
     finally:
         stop_service(service)
 

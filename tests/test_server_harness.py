@@ -250,6 +250,8 @@ def paced_engine(bag, map_path, out_dir, config=None, initial_pose=None, progres
         from paloc.errors import InputFileError
 
         raise InputFileError(bag, "stand-in input error")
+    if os.environ.get("PALOC_TEST_ENGINE_BUG"):  # what a map of random points once caused
+        raise IndexError("boolean index did not match indexed array along axis 0")
     print(f"paced engine: {frames} frames", flush=True)  # the attempt's log
     center = load_map(map_path).points.mean(axis=0)
     out = Path(out_dir)

@@ -241,3 +241,74 @@ def test_admin_prunes_unfinished_uploads(service: Service, client: Client,
     assert "pruned" in service.cli("admin", "prune-uploads", "--older-than-days", "0")
     assert not part.exists()
     assert client.http.head(url, headers=TUS).status_code == 404
+
+
+def upload_as(client: Client, data: bytes, kind: str, filename: str) -> httpx.Response:
+    """Create and send a whole upload under ``filename`` (which may not exist on any disk);
+    returns the creation response, or the final status once the bytes are in."""
+    created = client.http.post("/api/v1/uploads", headers={
+        **TUS, "Upload-Length": str(len(data)),
+        "Upload-Metadata": f"kind {b64(kind)},filename {b64(filename)}"})
+    if created.status_code != 201:
+        return created
+    url = httpx.URL(created.headers["Location"]).path
+    patched = client.http.patch(url, content=data, headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    assert patched.status_code == 204, patched.text
+    return client.http.get(url)
+
+
+@pytest.mark.parametrize("filename", [
+    "m" * 300 + ".pcd",  # over 255 bytes: was a 500 (OSError), now cut keeping .pcd
+    "é" * 200 + ".pcd",  # over 255 bytes of UTF-8, cut on a character boundary
+    "a\x00b" + "c" * 300 + ".pcd",  # a NUL byte in what used to be the cut name
+    "dir/../..\\evil\x1b[31m.pcd",  # directories and a terminal escape
+])
+def test_awkward_file_names_are_cleaned_and_keep_their_extension(client: Client,
+                                                                 tmp_path: Path,
+                                                                 filename: str) -> None:
+    data = write_small_map(tmp_path / "m.pcd", 1000 + len(filename)).read_bytes()
+    status = upload_as(client, data, "map", filename)
+    assert status.status_code == 200, status.text
+    body = status.json()
+    assert body["state"] == "complete", body
+    stored = client.get(f"/maps/{body['resource_id']}")["filename"]
+    assert stored.endswith(".pcd") and len(stored.encode()) <= 255
+    assert not any(ord(ch) < 32 or ch in "/\\" for ch in stored), repr(stored)
+
+
+def test_empty_and_unprintable_uploads_are_refused(client: Client) -> None:
+    empty = upload_as(client, b"", "sequence", "empty.bag")
+    assert empty.status_code == 400 and "Upload-Length" in empty.json()["detail"]
+    unprintable = upload_as(client, b"x" * 10, "map", "\x00\x01\x02")
+    assert unprintable.status_code == 400 and "filename" in unprintable.json()["detail"]
+    assert not any(u["filename"] in ("empty.bag", "") for u in client.get("/uploads"))
+
+
+def test_rejections_name_the_users_file_not_a_server_path(service: Service, client: Client,
+                                                         tmp_path: Path) -> None:
+    path = tmp_path / "broken.ply"
+    path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nend_header\n"
+                     b"1\n2\n")
+    reason = _rejection(client, path, "map")
+    assert "broken.ply" in reason
+    assert str(service.root) not in reason and "/uploads/" not in reason, reason
+
+
+def test_sequences_and_maps_download_for_owner_and_shares_only(service: Service,
+                                                               client: Client,
+                                                               tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "mine.bag", scans=7)
+    sequence = client.upload(bag, "sequence")["resource_id"]
+    response = client.http.get(f"/api/v1/sequences/{sequence}/file")
+    assert response.status_code == 200 and response.content == bag.read_bytes()
+    assert response.headers["X-Sha256"] == sha256_file(bag)
+    assert "mine.bag" in response.headers["Content-Disposition"]
+    other = Client(service.url, service.create_user("ulla"))
+    assert other.http.get(f"/api/v1/sequences/{sequence}/file").status_code == 404
+    client.post(f"/sequences/{sequence}/shares", json={"username": "ulla"})
+    assert other.http.get(f"/api/v1/sequences/{sequence}/file").content == bag.read_bytes()
+    pmap = client.upload(write_small_map(tmp_path / "mine.pcd", 1234), "map")["resource_id"]
+    assert client.http.get(f"/api/v1/maps/{pmap}/file").content == (
+        tmp_path / "mine.pcd").read_bytes()
+    assert other.http.get(f"/api/v1/maps/{pmap}/file").status_code == 404
