@@ -21,9 +21,10 @@ from test_server_harness import (
 
 from paloc_server.client import Client
 
-BACKENDS = [pytest.param("sqlite", id="sqlite"),
-            pytest.param("postgres", id="postgres-redis",
-                         marks=[pytest.mark.postgres, pytest.mark.redis])]
+BACKENDS = [
+    pytest.param("sqlite", id="sqlite"),
+    pytest.param("postgres", id="postgres-redis", marks=[pytest.mark.postgres, pytest.mark.redis]),
+]
 
 
 def alive(pid: int) -> bool:
@@ -45,16 +46,28 @@ def make(tmp_path: Path):  # type: ignore[no-untyped-def]
 
     def factory(backend: str, frames: int, frame_s: float = 0.1, **extra: str):  # type: ignore[no-untyped-def]
         service, token = start_service(
-            tmp_path / f"svc{len(started)}", backend,
+            tmp_path / f"svc{len(started)}",
+            backend,
             PALOC_ENGINE="test_server_harness:paced_engine",
             PALOC_TEST_JOURNAL=str(tmp_path / f"journal{len(started)}"),
-            PALOC_TEST_FRAMES=str(frames), PALOC_TEST_FRAME_S=str(frame_s), **extra)
+            PALOC_TEST_FRAMES=str(frames),
+            PALOC_TEST_FRAME_S=str(frame_s),
+            **extra,
+        )
         started.append(service)
         client = Client(service.url, token)
-        seq = client.upload(write_small_bag(tmp_path / "s.bag") if not (tmp_path / "s.bag")
-                            .exists() else tmp_path / "s.bag", "sequence")
-        pmap = client.upload(write_small_map(tmp_path / "m.pcd") if not (tmp_path / "m.pcd")
-                             .exists() else tmp_path / "m.pcd", "map")
+        seq = client.upload(
+            write_small_bag(tmp_path / "s.bag")
+            if not (tmp_path / "s.bag").exists()
+            else tmp_path / "s.bag",
+            "sequence",
+        )
+        pmap = client.upload(
+            write_small_map(tmp_path / "m.pcd")
+            if not (tmp_path / "m.pcd").exists()
+            else tmp_path / "m.pcd",
+            "map",
+        )
         return service, client, seq["resource_id"], pmap["resource_id"]
 
     yield factory
@@ -72,9 +85,15 @@ def test_killed_worker_run_is_requeued_and_succeeds_once(make, backend: str) -> 
     service, client, seq, pmap = make(backend, frames=40)
     workers = [service.start_worker(), service.start_worker()]
     run = client.create_run(seq, pmap)
-    running = wait_for(lambda: (r := client.run(run["id"]))["state"] == "running"
-                       and (r["progress"].get("frames_done") or 0) >= 3 and r, 60,
-                       what="the run to be computing")
+    running = wait_for(
+        lambda: (
+            (r := client.run(run["id"]))["state"] == "running"
+            and (r["progress"].get("frames_done") or 0) >= 3
+            and r
+        ),
+        60,
+        what="the run to be computing",
+    )
     victim = next(w for w in workers if running["worker"].endswith(f":{w.pid}"))
     compute_pid = running["worker_pid"]
     victim.kill9()
@@ -99,8 +118,11 @@ def test_cancel_kills_the_compute_process_within_5_s(make, backend: str) -> None
     service, client, seq, pmap = make(backend, frames=600)
     service.start_worker()
     run = client.create_run(seq, pmap)
-    running = wait_for(lambda: (r := client.run(run["id"]))["progress"].get("frames_done")
-                       and r, 60, what="the run to be computing")
+    running = wait_for(
+        lambda: (r := client.run(run["id"]))["progress"].get("frames_done") and r,
+        60,
+        what="the run to be computing",
+    )
     pid = running["worker_pid"]
     assert alive(pid)
     started = time.monotonic()
@@ -134,8 +156,9 @@ def test_crash_is_retried_then_succeeds(make) -> None:
 
 
 def test_retries_are_bounded(make) -> None:
-    service, client, seq, pmap = make("sqlite", frames=5, PALOC_TEST_CRASHES="99",
-                                      PALOC_MAX_ATTEMPTS="2")
+    service, client, seq, pmap = make(
+        "sqlite", frames=5, PALOC_TEST_CRASHES="99", PALOC_MAX_ATTEMPTS="2"
+    )
     service.start_worker()
     run = client.wait(client.create_run(seq, pmap)["id"], poll_s=0.2, timeout_s=60)
     assert run["state"] == "failed"
@@ -148,9 +171,24 @@ def test_input_error_fails_without_retry_and_submit_exits_1(make, tmp_path: Path
     service, client, seq, pmap = make("sqlite", frames=5, PALOC_TEST_INPUT_ERROR="1")
     service.start_worker()
     submit = subprocess.run(
-        [*PALOC, "submit", str(tmp_path / "s.bag"), "--map", str(tmp_path / "m.pcd"),
-         "--server", service.url, "--token", client.http.headers["Authorization"][7:],
-         "--wait", "--timeout", "60"], capture_output=True, text=True, timeout=120)
+        [
+            *PALOC,
+            "submit",
+            str(tmp_path / "s.bag"),
+            "--map",
+            str(tmp_path / "m.pcd"),
+            "--server",
+            service.url,
+            "--token",
+            client.http.headers["Authorization"][7:],
+            "--wait",
+            "--timeout",
+            "60",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert submit.returncode == 1, submit.stderr
     assert "failed" in submit.stderr and "stand-in input error" in submit.stderr
     run = client.get("/runs")[0]
@@ -166,9 +204,18 @@ def test_competing_workers_compute_each_run_once(make, backend: str) -> None:
     service, client, seq, pmap = make(backend, frames=3, frame_s=0.02)
     ids = [client.create_run(seq, pmap)["id"] for _ in range(6)]
     # each run gets a second queue message: claiming must still let only one compute it
-    subprocess.run([sys.executable, "-c", "import sys; from paloc.jobs.tasks import enqueue; "
-                    "[enqueue(int(i)) for i in sys.argv[1:]]", *map(str, ids)],
-                   env=service.env, check=True, timeout=60)
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from paloc.jobs.tasks import enqueue; "
+            "[enqueue(int(i)) for i in sys.argv[1:]]",
+            *map(str, ids),
+        ],
+        env=service.env,
+        check=True,
+        timeout=60,
+    )
     service.start_worker()
     service.start_worker()
     for run_id in ids:
@@ -187,12 +234,18 @@ def test_sigterm_hands_the_run_back_at_once(make) -> None:
     service, client, seq, pmap = make("sqlite", frames=40, PALOC_STALE_AFTER_SECONDS="600")
     first = service.start_worker()
     run = client.create_run(seq, pmap)
-    running = wait_for(lambda: (r := client.run(run["id"]))["progress"].get("frames_done")
-                       and r, 60, what="the run to be computing")
+    running = wait_for(
+        lambda: (r := client.run(run["id"]))["progress"].get("frames_done") and r,
+        60,
+        what="the run to be computing",
+    )
     first.popen.send_signal(signal.SIGTERM)  # immediate shutdown (SIGINT would drain)
     first.popen.wait(15)
-    queued = wait_for(lambda: (r := client.run(run["id"]))["state"] == "queued" and r, 10,
-                      what="the run to be handed back without waiting for the reaper")
+    queued = wait_for(
+        lambda: (r := client.run(run["id"]))["state"] == "queued" and r,
+        10,
+        what="the run to be handed back without waiting for the reaper",
+    )
     assert queued["attempts"][0]["outcome"] == "lost"
     wait_for(lambda: not alive(running["worker_pid"]), 5, what="the compute process to die")
     service.start_worker()

@@ -24,8 +24,9 @@ def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
     out = tmp_path_factory.mktemp("sim") / "corridor"
-    simulate_sequence(SimConfig(scene="corridor", platform="handheld", lidar="vlp16",
-                                seconds=8, seed=1), out)
+    simulate_sequence(
+        SimConfig(scene="corridor", platform="handheld", lidar="vlp16", seconds=8, seed=1), out
+    )
     return out
 
 
@@ -44,8 +45,13 @@ def initial_pose(sequence: Path) -> list[float]:
 
 def check_outputs(client: Client, run: dict, out: Path) -> Path:
     kinds = {a["kind"] for a in run["artifacts"]}
-    assert {"trajectory_tum", "trajectory_kitti", "report", "diagnostics",
-            "assembled_map"} <= kinds, kinds
+    assert {
+        "trajectory_tum",
+        "trajectory_kitti",
+        "report",
+        "diagnostics",
+        "assembled_map",
+    } <= kinds, kinds
     assert all(a["attempt"] == 1 for a in run["artifacts"])
     trajectory = client.download(run["id"], "trajectory_tum", out / "trajectory.tum")
     poses = np.loadtxt(trajectory)
@@ -63,11 +69,33 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         pose_file = tmp_path / "T0.txt"  # the corridor is symmetric: say which end we start at
         np.savetxt(pose_file, np.reshape(initial_pose(sequence), (4, 4)))
         submit = subprocess.run(
-            [*PALOC, "submit", str(bag), "--map", str(pmap), "--server", service.url,
-             "--token", token, "--preset", "vlp16", "--wait", "--out", str(out),
-             "--timeout", "600", "--set", "input.stop=4.5",
-             "--initial-pose-file", str(pose_file)],
-            capture_output=True, text=True, timeout=900, cwd=REPO)
+            [
+                *PALOC,
+                "submit",
+                str(bag),
+                "--map",
+                str(pmap),
+                "--server",
+                service.url,
+                "--token",
+                token,
+                "--preset",
+                "vlp16",
+                "--wait",
+                "--out",
+                str(out),
+                "--timeout",
+                "600",
+                "--set",
+                "input.stop=4.5",
+                "--initial-pose-file",
+                str(pose_file),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            cwd=REPO,
+        )
         assert submit.returncode == 0, submit.stderr[-3000:]
         assert "frames" in submit.stderr  # progress was shown
         run_id = int(submit.stdout.split("run ")[1].split()[0])
@@ -80,9 +108,26 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
 
         def score(limit: float) -> subprocess.CompletedProcess:
             return subprocess.run(
-                [*PALOC, "score", str(estimate), "--run", str(run_id), "--server", service.url,
-                 "--token", token, "--max-ate", str(limit), "--label", "noisy-slam"],
-                capture_output=True, text=True, timeout=300, cwd=REPO)
+                [
+                    *PALOC,
+                    "score",
+                    str(estimate),
+                    "--run",
+                    str(run_id),
+                    "--server",
+                    service.url,
+                    "--token",
+                    token,
+                    "--max-ate",
+                    str(limit),
+                    "--label",
+                    "noisy-slam",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=300,
+                cwd=REPO,
+            )
 
         good = score(0.5)
         assert good.returncode == 0, good.stderr
@@ -101,14 +146,20 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         assert accuracy["mean_est_to_ref_m"] < 0.2  # accurate, though it covers part of the map
         assert accuracy["mean_ref_to_est_m"] > accuracy["mean_est_to_ref_m"]
         # an unreadable trajectory is named as the user sent it, not by the server's copy
-        garbage = client.http.post(f"/api/v1/runs/{run_id}/evaluations",
-                                   files={"trajectory": ("garbage.tum", b"not a pose\n")})
+        garbage = client.http.post(
+            f"/api/v1/runs/{run_id}/evaluations",
+            files={"trajectory": ("garbage.tum", b"not a pose\n")},
+        )
         assert garbage.status_code == 422 and "garbage.tum" in garbage.json()["detail"]
         assert str(service.root) not in garbage.text and "/tmp" not in garbage.text
         tiny_voxel = client.http.post(  # was a 500 from the voxel filter
-            f"/api/v1/runs/{run_id}/evaluations", data={"params": '{"map_voxel": 1e-9}'},
-            files={"trajectory": ("slam.tum", estimate.read_bytes()),
-                   "map": ("slam_map.pcd", assembled.read_bytes())})
+            f"/api/v1/runs/{run_id}/evaluations",
+            data={"params": '{"map_voxel": 1e-9}'},
+            files={
+                "trajectory": ("slam.tum", estimate.read_bytes()),
+                "map": ("slam_map.pcd", assembled.read_bytes()),
+            },
+        )
         assert tiny_voxel.status_code == 422, tiny_voxel.text
     finally:
         stop_service(service)
@@ -125,18 +176,26 @@ def test_flow_postgres_redis(sequence: Path, tmp_path: Path) -> None:
         seq = client.upload(bag, "sequence")
         pmap = client.upload(sequence / "map.pcd", "map")
         assert client.get(f"/sequences/{seq['resource_id']}")["info"]["scan_count"] >= 40
-        overrides = {**sidecar_overrides(bag), "input": {
-            **sidecar_overrides(bag)["input"], "stop": 4.5}}
-        run = client.create_run(seq["resource_id"], pmap["resource_id"], "vlp16", overrides,
-                                initial_pose(sequence))
+        overrides = {
+            **sidecar_overrides(bag),
+            "input": {**sidecar_overrides(bag)["input"], "stop": 4.5},
+        }
+        run = client.create_run(
+            seq["resource_id"], pmap["resource_id"], "vlp16", overrides, initial_pose(sequence)
+        )
         seen: list[dict] = []
         run = client.wait(run["id"], seen.append, poll_s=1.0, timeout_s=600)
         assert run["state"] == "succeeded", run
         assert any(u["progress"].get("frames_total") for u in seen)
         trajectory = check_outputs(client, run, tmp_path)
-        evaluations = [client.evaluate(run["id"], noisy_copy(sequence / "gt_scans.tum",
-                                                             tmp_path / f"e{s}.tum", s),
-                                       label=f"sigma {s}") for s in (0.01, 0.05)]
+        evaluations = [
+            client.evaluate(
+                run["id"],
+                noisy_copy(sequence / "gt_scans.tum", tmp_path / f"e{s}.tum", s),
+                label=f"sigma {s}",
+            )
+            for s in (0.01, 0.05)
+        ]
         ates = [e["ate_rmse"] for e in evaluations]
         assert ates[0] < ates[1]
         assert evaluations[0]["report"]["trajectory"]["alignment"]
@@ -144,8 +203,7 @@ def test_flow_postgres_redis(sequence: Path, tmp_path: Path) -> None:
         assert [e["label"] for e in board] == ["sigma 0.01", "sigma 0.05"]
         again = client.post(f"/evaluations/{evaluations[0]['id']}/rescore")
         assert again["ate_rmse"] == pytest.approx(ates[0])
-        assert (again["report"]["evaluator_version"]
-                == evaluations[0]["report"]["evaluator_version"])
+        assert again["report"]["evaluator_version"] == evaluations[0]["report"]["evaluator_version"]
         # the run's own trajectory scores (near) zero against itself
         self_score = client.evaluate(run["id"], trajectory, "self", {"align": "none"})
         assert self_score["ate_rmse"] < 1e-6

@@ -59,22 +59,24 @@ def pg_schema_url() -> tuple[str, str]:
 def drop_pg_schema(schema: str) -> None:
     import psycopg
 
-    with psycopg.connect(f"host=127.0.0.1 dbname=test user={pg_user()}",
-                         autocommit=True) as conn:
+    with psycopg.connect(f"host=127.0.0.1 dbname=test user={pg_user()}", autocommit=True) as conn:
         conn.execute(f'DROP SCHEMA IF EXISTS "{schema}" CASCADE')
 
 
-def service_env(data_dir: Path, database_url: str | None = None,
-                redis_url: str | None = None, **extra: str) -> dict[str, str]:
+def service_env(
+    data_dir: Path, database_url: str | None = None, redis_url: str | None = None, **extra: str
+) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PALOC_")}
-    env.update({
-        "PALOC_DATA_DIR": str(data_dir),
-        "PALOC_QUEUE_NAME": f"q{uuid.uuid4().hex[:10]}",
-        "PALOC_HEARTBEAT_SECONDS": "0.5",
-        "PALOC_STALE_AFTER_SECONDS": "3",
-        "PALOC_REAPER_SECONDS": "0.5",
-        "PYTHONPATH": os.pathsep.join([str(REPO / "tests"), env.get("PYTHONPATH", "")]),
-    })
+    env.update(
+        {
+            "PALOC_DATA_DIR": str(data_dir),
+            "PALOC_QUEUE_NAME": f"q{uuid.uuid4().hex[:10]}",
+            "PALOC_HEARTBEAT_SECONDS": "0.5",
+            "PALOC_STALE_AFTER_SECONDS": "3",
+            "PALOC_REAPER_SECONDS": "0.5",
+            "PYTHONPATH": os.pathsep.join([str(REPO / "tests"), env.get("PYTHONPATH", "")]),
+        }
+    )
     if database_url:
         env["PALOC_DATABASE_URL"] = database_url
     if redis_url:
@@ -89,8 +91,9 @@ class Proc:
     def __init__(self, args: list[str], env: dict[str, str], log: Path):
         self.log = log
         self._handle = open(log, "ab")  # noqa: SIM115 - lives as long as the process
-        self.popen = subprocess.Popen(args, env=env, stdout=self._handle,
-                                      stderr=subprocess.STDOUT, cwd=REPO)
+        self.popen = subprocess.Popen(
+            args, env=env, stdout=self._handle, stderr=subprocess.STDOUT, cwd=REPO
+        )
 
     @property
     def pid(self) -> int:
@@ -127,10 +130,24 @@ class Service:
 
     def start_api(self, timeout: float = 30.0, command: list[str] | None = None) -> Proc:
         """uvicorn on the app factory, or ``command`` (e.g. ``paloc serve --workers 0``)."""
-        self.api = Proc(command or [sys.executable, "-m", "uvicorn", "--factory",
-                                    "paloc_server.app:create_app", "--host", "127.0.0.1",
-                                    "--port", str(self.port), "--log-level", "warning"],
-                        self.env, self.root / "api.log")
+        self.api = Proc(
+            command
+            or [
+                sys.executable,
+                "-m",
+                "uvicorn",
+                "--factory",
+                "paloc_server.app:create_app",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(self.port),
+                "--log-level",
+                "warning",
+            ],
+            self.env,
+            self.root / "api.log",
+        )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.api.popen.poll() is not None:
@@ -143,14 +160,14 @@ class Service:
         raise RuntimeError(f"API did not start:\n{self.api.tail()}")
 
     def start_worker(self) -> Proc:
-        worker = Proc([*PALOC, "worker"], self.env,
-                      self.root / f"worker{len(self.workers)}.log")
+        worker = Proc([*PALOC, "worker"], self.env, self.root / f"worker{len(self.workers)}.log")
         self.workers.append(worker)
         return worker
 
     def cli(self, *args: str) -> str:
-        result = subprocess.run([*PALOC, *args], env=self.env, capture_output=True, text=True,
-                                timeout=120, cwd=REPO)
+        result = subprocess.run(
+            [*PALOC, *args], env=self.env, capture_output=True, text=True, timeout=120, cwd=REPO
+        )
         if result.returncode != 0:
             raise RuntimeError(f"paloc {' '.join(args)} failed: {result.stderr}")
         return result.stdout.strip()
@@ -205,8 +222,9 @@ def write_small_bag(path: Path, scans: int = 5, points: int = 512) -> Path:
     """A ROS1 bag with a few PointCloud2 scans and IMU messages (valid for the reader)."""
     from paloc.io.bag_writer import BagWriter
 
-    dtype = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"),
-                      ("time", "<f4")])
+    dtype = np.dtype(
+        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("time", "<f4")]
+    )
     rng = np.random.default_rng(0)
     with BagWriter(path, "ros1") as writer:
         for i in range(scans):
@@ -216,24 +234,38 @@ def write_small_bag(path: Path, scans: int = 5, points: int = 512) -> Path:
             cloud["time"] = np.linspace(0, 0.09, points)
             writer.write_pointcloud2("/points", int((1 + 0.1 * i) * 1e9), "lidar", cloud)
             for k in range(10):
-                writer.write_imu("/imu", int((1 + 0.1 * i + 0.01 * k) * 1e9), "imu",
-                                 np.array([0, 0, 9.81]), np.zeros(3))
+                writer.write_imu(
+                    "/imu",
+                    int((1 + 0.1 * i + 0.01 * k) * 1e9),
+                    "imu",
+                    np.array([0, 0, 9.81]),
+                    np.zeros(3),
+                )
     return path
 
 
 def write_small_map(path: Path, points: int = 2000) -> Path:
     rng = np.random.default_rng(1)
     xyz = rng.uniform(-10, 10, (points, 3)).astype(np.float32)
-    header = (f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-              f"WIDTH {points}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\n"
-              f"DATA binary\n")
+    header = (
+        f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {points}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\n"
+        f"DATA binary\n"
+    )
     path.write_bytes(header.encode() + xyz.tobytes())
     return path
 
 
 # -- a paced stand-in engine for job-runner tests -----------------------------------------------
-def paced_engine(bag, map_path, out_dir, config=None, initial_pose=None, progress=None,  # type: ignore[no-untyped-def]
-                 cancel=None):
+def paced_engine(
+    bag,
+    map_path,
+    out_dir,
+    config=None,
+    initial_pose=None,
+    progress=None,  # type: ignore[no-untyped-def]
+    cancel=None,
+):
     """Loads the map, then emits one pose per ``PALOC_TEST_FRAME_S`` seconds; records each
     start/finish in ``PALOC_TEST_JOURNAL`` so tests can count completed computations."""
     from paloc.io.map_loader import load_map
@@ -265,8 +297,9 @@ def paced_engine(bag, map_path, out_dir, config=None, initial_pose=None, progres
         if progress is not None:
             progress(i + 1, frames)
     (out / "trajectory.tum").write_text("\n".join(lines) + "\n")
-    (out / "diagnostics.csv").write_text("frame,fitness\n" + "".join(
-        f"{i},1.0\n" for i in range(frames)))
+    (out / "diagnostics.csv").write_text(
+        "frame,fitness\n" + "".join(f"{i},1.0\n" for i in range(frames))
+    )
     (out / "run.json").write_text(json.dumps({"status": "finished", "frames": frames}))
     with open(journal, "a") as handle:
         handle.write(f"finish {os.getpid()}\n")

@@ -15,8 +15,9 @@ from paloc_server.db import make_engine, migrate
 from paloc_server.models import Base
 
 
-@pytest.mark.parametrize("backend", ["sqlite", pytest.param("postgres",
-                                                            marks=pytest.mark.postgres)])
+@pytest.mark.parametrize(
+    "backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
 def test_migrations_match_models(backend: str, tmp_path: Path) -> None:
     schema = None
     if backend == "postgres":

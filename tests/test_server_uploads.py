@@ -29,8 +29,9 @@ from paloc_server.storage import sha256_file
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    svc, token = start_service(tmp_path_factory.mktemp("uploads"), "sqlite",
-                               PALOC_MAX_UPLOAD_BYTES=str(64 * 1024**2))
+    svc, token = start_service(
+        tmp_path_factory.mktemp("uploads"), "sqlite", PALOC_MAX_UPLOAD_BYTES=str(64 * 1024**2)
+    )
     svc.token = token  # type: ignore[attr-defined]
     yield svc
     stop_service(svc)
@@ -84,11 +85,21 @@ def test_resume_after_dropped_connection(client: Client, tmp_path: Path) -> None
         raise ConnectionError("cable pulled")  # the connection dies mid-PATCH
 
     with pytest.raises((httpx.HTTPError, ConnectionError)):
-        client.http.patch(url, content=body(), headers={
-            **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
-            "Content-Length": str(len(data))})
-    offset = wait_for(lambda: int(client.http.head(url, headers=TUS)
-                                  .headers["Upload-Offset"]) or None, 5, what="offset")
+        client.http.patch(
+            url,
+            content=body(),
+            headers={
+                **TUS,
+                "Upload-Offset": "0",
+                "Content-Type": "application/offset+octet-stream",
+                "Content-Length": str(len(data)),
+            },
+        )
+    offset = wait_for(
+        lambda: int(client.http.head(url, headers=TUS).headers["Upload-Offset"]) or None,
+        5,
+        what="offset",
+    )
     assert 0 < offset <= half
     status = client.upload(bag, "sequence")  # finds the unfinished upload by sha256
     assert status["id"] == url.rsplit("/", 1)[1]
@@ -113,15 +124,23 @@ def test_resume_after_api_is_killed(tmp_path: Path) -> None:
 
         def send() -> None:
             with contextlib.suppress(httpx.HTTPError):
-                client.http.patch(url, content=slow_body(), headers={
-                    **TUS, "Upload-Offset": "0", "Content-Length": str(length),
-                    "Content-Type": "application/offset+octet-stream"})
+                client.http.patch(
+                    url,
+                    content=slow_body(),
+                    headers={
+                        **TUS,
+                        "Upload-Offset": "0",
+                        "Content-Length": str(length),
+                        "Content-Type": "application/offset+octet-stream",
+                    },
+                )
 
         sender = threading.Thread(target=send)
         sender.start()
         part = service.root / "data" / "storage" / "uploads" / f"{url.rsplit('/', 1)[1]}.part"
-        wait_for(lambda: part.exists() and part.stat().st_size >= 4 * 1024**2, 30,
-                 what="4 MiB on disk")
+        wait_for(
+            lambda: part.exists() and part.stat().st_size >= 4 * 1024**2, 30, what="4 MiB on disk"
+        )
         service.api.kill9()
         sender.join(30)
         service.start_api()
@@ -136,29 +155,47 @@ def test_resume_after_api_is_killed(tmp_path: Path) -> None:
         stop_service(service)
 
 
-def test_chunk_checksum_mismatch_is_rejected_and_rolled_back(client: Client,
-                                                             tmp_path: Path) -> None:
+def test_chunk_checksum_mismatch_is_rejected_and_rolled_back(
+    client: Client, tmp_path: Path
+) -> None:
     bag = write_small_bag(tmp_path / "ck.bag")
     data = bag.read_bytes()
     url = client.create_upload(bag, "sequence", hashlib.sha256(data).hexdigest())
     wrong = base64.b64encode(hashlib.sha256(b"other").digest()).decode()
-    response = client.http.patch(url, content=data[:1000], headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
-        "Upload-Checksum": f"sha256 {wrong}"})
+    response = client.http.patch(
+        url,
+        content=data[:1000],
+        headers={
+            **TUS,
+            "Upload-Offset": "0",
+            "Content-Type": "application/offset+octet-stream",
+            "Upload-Checksum": f"sha256 {wrong}",
+        },
+    )
     assert response.status_code == 460 and "Checksum" in response.json()["detail"]
     assert client.http.head(url, headers=TUS).headers["Upload-Offset"] == "0"
     right = base64.b64encode(hashlib.sha256(data[:1000]).digest()).decode()
-    response = client.http.patch(url, content=data[:1000], headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream",
-        "Upload-Checksum": f"sha256 {right}"})
+    response = client.http.patch(
+        url,
+        content=data[:1000],
+        headers={
+            **TUS,
+            "Upload-Offset": "0",
+            "Content-Type": "application/offset+octet-stream",
+            "Upload-Checksum": f"sha256 {right}",
+        },
+    )
     assert response.status_code == 204 and response.headers["Upload-Offset"] == "1000"
 
 
 def test_whole_file_sha256_mismatch_is_rejected(client: Client, tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "sha.bag")
     status_url = client.create_upload(bag, "sequence", "0" * 64)
-    response = client.http.patch(status_url, content=bag.read_bytes(), headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    response = client.http.patch(
+        status_url,
+        content=bag.read_bytes(),
+        headers={**TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"},
+    )
     assert response.status_code == 204
     status = client.http.get(status_url).json()
     assert status["state"] == "rejected" and "sha256 mismatch" in status["reason"]
@@ -167,15 +204,23 @@ def test_whole_file_sha256_mismatch_is_rejected(client: Client, tmp_path: Path) 
 def test_wrong_offset_conflicts(client: Client, tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "off.bag")
     url = client.create_upload(bag, "sequence", sha256_file(bag))
-    response = client.http.patch(url, content=b"abc", headers={
-        **TUS, "Upload-Offset": "10", "Content-Type": "application/offset+octet-stream"})
+    response = client.http.patch(
+        url,
+        content=b"abc",
+        headers={**TUS, "Upload-Offset": "10", "Content-Type": "application/offset+octet-stream"},
+    )
     assert response.status_code == 409 and response.json()["detail"]
 
 
 def test_size_limit(client: Client) -> None:
-    response = client.http.post("/api/v1/uploads", headers={
-        **TUS, "Upload-Length": str(65 * 1024**2),
-        "Upload-Metadata": f"kind {b64('sequence')},filename {b64('x.bag')}"})
+    response = client.http.post(
+        "/api/v1/uploads",
+        headers={
+            **TUS,
+            "Upload-Length": str(65 * 1024**2),
+            "Upload-Metadata": f"kind {b64('sequence')},filename {b64('x.bag')}",
+        },
+    )
     assert response.status_code == 413 and "limit" in response.json()["detail"]
     caps = client.http.options("/api/v1/uploads")
     assert caps.headers["Tus-Max-Size"] == str(64 * 1024**2)
@@ -185,8 +230,11 @@ def test_size_limit(client: Client) -> None:
 def test_body_past_upload_length(client: Client, tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "past.bag")
     url = client.create_upload(bag, "sequence", sha256_file(bag))
-    response = client.http.patch(url, content=bag.read_bytes() + b"extra", headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    response = client.http.patch(
+        url,
+        content=bag.read_bytes() + b"extra",
+        headers={**TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"},
+    )
     assert response.status_code == 413
 
 
@@ -217,24 +265,29 @@ def test_garbage_map(client: Client, tmp_path: Path) -> None:
 
 
 def test_wrong_extension_and_bad_metadata(client: Client) -> None:
-    for meta, status in ((f"kind {b64('sequence')},filename {b64('x.zip')}", 415),
-                         (f"kind {b64('video')},filename {b64('x.bag')}", 400),
-                         ("kind !!notbase64!!", 400),
-                         (f"kind {b64('map')}", 400)):
-        response = client.http.post("/api/v1/uploads", headers={
-            **TUS, "Upload-Length": "10", "Upload-Metadata": meta})
+    for meta, status in (
+        (f"kind {b64('sequence')},filename {b64('x.zip')}", 415),
+        (f"kind {b64('video')},filename {b64('x.bag')}", 400),
+        ("kind !!notbase64!!", 400),
+        (f"kind {b64('map')}", 400),
+    ):
+        response = client.http.post(
+            "/api/v1/uploads", headers={**TUS, "Upload-Length": "10", "Upload-Metadata": meta}
+        )
         assert response.status_code == status, (meta, response.text)
         assert response.json()["detail"]
     missing_version = client.http.post("/api/v1/uploads", headers={"Upload-Length": "10"})
     assert missing_version.status_code == 412
 
 
-def test_admin_prunes_unfinished_uploads(service: Service, client: Client,
-                                         tmp_path: Path) -> None:
+def test_admin_prunes_unfinished_uploads(service: Service, client: Client, tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "stale.bag")
     url = client.create_upload(bag, "sequence", sha256_file(bag))
-    client.http.patch(url, content=bag.read_bytes()[:100], headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    client.http.patch(
+        url,
+        content=bag.read_bytes()[:100],
+        headers={**TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"},
+    )
     part = service.root / "data" / "storage" / "uploads" / f"{url.rsplit('/', 1)[1]}.part"
     assert part.exists()
     assert "pruned 0" in service.cli("admin", "prune-uploads", "--older-than-days", "1")
@@ -246,27 +299,38 @@ def test_admin_prunes_unfinished_uploads(service: Service, client: Client,
 def upload_as(client: Client, data: bytes, kind: str, filename: str) -> httpx.Response:
     """Create and send a whole upload under ``filename`` (which may not exist on any disk);
     returns the creation response, or the final status once the bytes are in."""
-    created = client.http.post("/api/v1/uploads", headers={
-        **TUS, "Upload-Length": str(len(data)),
-        "Upload-Metadata": f"kind {b64(kind)},filename {b64(filename)}"})
+    created = client.http.post(
+        "/api/v1/uploads",
+        headers={
+            **TUS,
+            "Upload-Length": str(len(data)),
+            "Upload-Metadata": f"kind {b64(kind)},filename {b64(filename)}",
+        },
+    )
     if created.status_code != 201:
         return created
     url = httpx.URL(created.headers["Location"]).path
-    patched = client.http.patch(url, content=data, headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    patched = client.http.patch(
+        url,
+        content=data,
+        headers={**TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"},
+    )
     assert patched.status_code == 204, patched.text
     return client.http.get(url)
 
 
-@pytest.mark.parametrize("filename", [
-    "m" * 300 + ".pcd",  # over 255 bytes: was a 500 (OSError), now cut keeping .pcd
-    "é" * 200 + ".pcd",  # over 255 bytes of UTF-8, cut on a character boundary
-    "a\x00b" + "c" * 300 + ".pcd",  # a NUL byte in what used to be the cut name
-    "dir/../..\\evil\x1b[31m.pcd",  # directories and a terminal escape
-])
-def test_awkward_file_names_are_cleaned_and_keep_their_extension(client: Client,
-                                                                 tmp_path: Path,
-                                                                 filename: str) -> None:
+@pytest.mark.parametrize(
+    "filename",
+    [
+        "m" * 300 + ".pcd",  # over 255 bytes: was a 500 (OSError), now cut keeping .pcd
+        "é" * 200 + ".pcd",  # over 255 bytes of UTF-8, cut on a character boundary
+        "a\x00b" + "c" * 300 + ".pcd",  # a NUL byte in what used to be the cut name
+        "dir/../..\\evil\x1b[31m.pcd",  # directories and a terminal escape
+    ],
+)
+def test_awkward_file_names_are_cleaned_and_keep_their_extension(
+    client: Client, tmp_path: Path, filename: str
+) -> None:
     data = write_small_map(tmp_path / "m.pcd", 1000 + len(filename)).read_bytes()
     status = upload_as(client, data, "map", filename)
     assert status.status_code == 200, status.text
@@ -285,19 +349,21 @@ def test_empty_and_unprintable_uploads_are_refused(client: Client) -> None:
     assert not any(u["filename"] in ("empty.bag", "") for u in client.get("/uploads"))
 
 
-def test_rejections_name_the_users_file_not_a_server_path(service: Service, client: Client,
-                                                         tmp_path: Path) -> None:
+def test_rejections_name_the_users_file_not_a_server_path(
+    service: Service, client: Client, tmp_path: Path
+) -> None:
     path = tmp_path / "broken.ply"
-    path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nend_header\n"
-                     b"1\n2\n")
+    path.write_bytes(
+        b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nend_header\n1\n2\n"
+    )
     reason = _rejection(client, path, "map")
     assert "broken.ply" in reason
     assert str(service.root) not in reason and "/uploads/" not in reason, reason
 
 
-def test_sequences_and_maps_download_for_owner_and_shares_only(service: Service,
-                                                               client: Client,
-                                                               tmp_path: Path) -> None:
+def test_sequences_and_maps_download_for_owner_and_shares_only(
+    service: Service, client: Client, tmp_path: Path
+) -> None:
     bag = write_small_bag(tmp_path / "mine.bag", scans=7)
     sequence = client.upload(bag, "sequence")["resource_id"]
     response = client.http.get(f"/api/v1/sequences/{sequence}/file")
@@ -309,6 +375,7 @@ def test_sequences_and_maps_download_for_owner_and_shares_only(service: Service,
     client.post(f"/sequences/{sequence}/shares", json={"username": "ulla"})
     assert other.http.get(f"/api/v1/sequences/{sequence}/file").content == bag.read_bytes()
     pmap = client.upload(write_small_map(tmp_path / "mine.pcd", 1234), "map")["resource_id"]
-    assert client.http.get(f"/api/v1/maps/{pmap}/file").content == (
-        tmp_path / "mine.pcd").read_bytes()
+    assert (
+        client.http.get(f"/api/v1/maps/{pmap}/file").content == (tmp_path / "mine.pcd").read_bytes()
+    )
     assert other.http.get(f"/api/v1/maps/{pmap}/file").status_code == 404

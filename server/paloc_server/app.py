@@ -50,8 +50,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         migrate(app.state.engine, settings)
         ensure_admin(app.state.sessionmaker, settings)
         stop = threading.Event()  # the API reaps too: runs recover with no worker left
-        start_reaper(stop, JobContext(settings, app.state.engine, app.state.sessionmaker,
-                                      app.state.storage))
+        start_reaper(
+            stop, JobContext(settings, app.state.engine, app.state.sessionmaker, app.state.storage)
+        )
         yield
         stop.set()
         app.state.engine.dispose()
@@ -92,21 +93,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with app.state.sessionmaker() as db:
             return worker_readiness(db, settings.reaper_seconds)
 
-    @app.get("/healthz", tags=["health"], summary="Liveness, and whether workers are alive "
-             "(no auth)")
+    @app.get(
+        "/healthz", tags=["health"], summary="Liveness, and whether workers are alive (no auth)"
+    )
     def healthz() -> dict[str, Any]:
         """200 while the API answers; ``status`` is ``degraded`` when no worker is alive."""
         state = readiness()
-        return {"status": "ok" if state["workers"] else "degraded", "version": __version__,
-                **state}
+        return {"status": "ok" if state["workers"] else "degraded", "version": __version__, **state}
 
-    @app.get("/readyz", tags=["health"], summary="Readiness: a worker is alive to compute "
-             "runs (no auth)", responses={503: {"description": "no worker is alive"}})
+    @app.get(
+        "/readyz",
+        tags=["health"],
+        summary="Readiness: a worker is alive to compute runs (no auth)",
+        responses={503: {"description": "no worker is alive"}},
+    )
     def readyz() -> JSONResponse:
         state = readiness()
         ready = state["workers"] > 0
-        return JSONResponse({"status": "ready" if ready else "no worker alive", **state},
-                            status_code=200 if ready else 503)
+        return JSONResponse(
+            {"status": "ready" if ready else "no worker alive", **state},
+            status_code=200 if ready else 503,
+        )
 
     api = APIRouter(prefix="/api/v1")
     api.include_router(users.public)

@@ -22,8 +22,11 @@ from paloc_server.models import ApiToken, User, utcnow
 TOKEN_PREFIX = "paloc_"
 LAST_USED_RESOLUTION = timedelta(minutes=1)
 _bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
-_query_token = APIKeyQuery(name="token", auto_error=False,
-                           description="API token, for EventSource (it cannot send headers)")
+_query_token = APIKeyQuery(
+    name="token",
+    auto_error=False,
+    description="API token, for EventSource (it cannot send headers)",
+)
 
 
 def hash_token(token: str) -> str:
@@ -48,13 +51,19 @@ def check_password(password: str, stored: str | None) -> bool:
     return hmac.compare_digest(candidate.hex(), digest)
 
 
-def issue_token(db: Session, user: User, name: str, lifetime: timedelta,
-                sign_in: bool = False) -> tuple[str, ApiToken]:
+def issue_token(
+    db: Session, user: User, name: str, lifetime: timedelta, sign_in: bool = False
+) -> tuple[str, ApiToken]:
     """Create a token for ``user`` that expires after ``lifetime``; the plain value is returned
     once (with its row) and never stored."""
     token = new_token()
-    row = ApiToken(user_id=user.id, name=name, token_hash=hash_token(token), sign_in=sign_in,
-                   expires_at=utcnow() + lifetime)
+    row = ApiToken(
+        user_id=user.id,
+        name=name,
+        token_hash=hash_token(token),
+        sign_in=sign_in,
+        expires_at=utcnow() + lifetime,
+    )
     db.add(row)
     db.flush()
     return token, row
@@ -88,8 +97,11 @@ def user_for_token(db: Session, plain: str | None) -> User:
     token, user = row
     now = utcnow()
     if token.expires_at is not None and token.expires_at <= now:
-        raise HTTPException(401, "API token expired; sign in again or create a new token",
-                            headers={"WWW-Authenticate": "Bearer"})
+        raise HTTPException(
+            401,
+            "API token expired; sign in again or create a new token",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
     if token.last_used_at is None or now - token.last_used_at > LAST_USED_RESOLUTION:
         token.last_used_at = now  # coarse, so status polling does not write on every request
         db.commit()
@@ -100,7 +112,8 @@ CurrentUser = Annotated[User, Depends(current_user)]
 
 
 def stream_user(
-    db: DB, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    db: DB,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     token: Annotated[str | None, Depends(_query_token)],
 ) -> User:
     """``current_user`` that also takes ``?token=``: only for the event stream, because

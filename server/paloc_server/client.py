@@ -73,8 +73,11 @@ def sidecar_overrides(bag: Path) -> dict[str, Any]:
 
 class Client:
     def __init__(self, base_url: str, token: str, timeout: float = 120.0):
-        self.http = httpx.Client(base_url=base_url.rstrip("/"), timeout=timeout,
-                                 headers={"Authorization": f"Bearer {token}"})
+        self.http = httpx.Client(
+            base_url=base_url.rstrip("/"),
+            timeout=timeout,
+            headers={"Authorization": f"Bearer {token}"},
+        )
 
     def close(self) -> None:
         self.http.close()
@@ -88,8 +91,12 @@ class Client:
     # -- uploads ---------------------------------------------------------------------------
     def _find_unfinished(self, kind: str, sha: str, length: int) -> str | None:
         for upload in self.get("/uploads"):
-            if (upload["state"] == "uploading" and upload["kind"] == kind
-                    and upload["expected_sha256"] == sha and upload["length"] == length):
+            if (
+                upload["state"] == "uploading"
+                and upload["kind"] == kind
+                and upload["expected_sha256"] == sha
+                and upload["length"] == length
+            ):
                 return f"/api/v1/uploads/{upload['id']}"
         return None
 
@@ -97,19 +104,29 @@ class Client:
         meta = f"kind {_b64(kind)},filename {_b64(path.name)},sha256 {_b64(sha)}"
         if name:
             meta += f",name {_b64(name)}"
-        response = _check(self.http.post("/api/v1/uploads", headers={
-            **TUS, "Upload-Length": str(path.stat().st_size), "Upload-Metadata": meta}))
+        response = _check(
+            self.http.post(
+                "/api/v1/uploads",
+                headers={**TUS, "Upload-Length": str(path.stat().st_size), "Upload-Metadata": meta},
+            )
+        )
         return httpx.URL(response.headers["Location"]).path
 
-    def upload(self, path: Path, kind: str, name: str = "", chunk_bytes: int = 64 * 1024**2,
-               progress: Callable[[int, int], None] | None = None, retries: int = 30,
-               sha: str | None = None) -> dict[str, Any]:
+    def upload(
+        self,
+        path: Path,
+        kind: str,
+        name: str = "",
+        chunk_bytes: int = 64 * 1024**2,
+        progress: Callable[[int, int], None] | None = None,
+        retries: int = 30,
+        sha: str | None = None,
+    ) -> dict[str, Any]:
         """Upload ``path`` resumably; returns the final upload status (raises if rejected)."""
         path = Path(path)
         sha = sha or sha256_file(path)
         length = path.stat().st_size
-        url = self._find_unfinished(kind, sha, length) or self.create_upload(path, kind, sha,
-                                                                             name)
+        url = self._find_unfinished(kind, sha, length) or self.create_upload(path, kind, sha, name)
         failures = 0
         while True:
             try:
@@ -120,9 +137,18 @@ class Client:
                 if offset >= length:
                     break
                 end = min(length, offset + chunk_bytes)
-                _check(self.http.patch(url, content=_file_chunk(path, offset, end), headers={
-                    **TUS, "Upload-Offset": str(offset), "Content-Length": str(end - offset),
-                    "Content-Type": "application/offset+octet-stream"}))
+                _check(
+                    self.http.patch(
+                        url,
+                        content=_file_chunk(path, offset, end),
+                        headers={
+                            **TUS,
+                            "Upload-Offset": str(offset),
+                            "Content-Length": str(end - offset),
+                            "Content-Type": "application/offset+octet-stream",
+                        },
+                    )
+                )
                 failures = 0
             except (httpx.TransportError, ServiceError) as error:
                 if isinstance(error, ServiceError) and error.status not in RETRYABLE:
@@ -137,18 +163,35 @@ class Client:
         return status
 
     # -- runs ------------------------------------------------------------------------------
-    def create_run(self, sequence_id: int, map_id: int, preset: str = "",
-                   overrides: dict[str, Any] | None = None,
-                   initial_pose: list[float] | None = None) -> dict[str, Any]:
-        return self.post("/runs", json={"sequence_id": sequence_id, "map_id": map_id,
-                                        "preset": preset, "overrides": overrides or {},
-                                        "initial_pose": initial_pose})
+    def create_run(
+        self,
+        sequence_id: int,
+        map_id: int,
+        preset: str = "",
+        overrides: dict[str, Any] | None = None,
+        initial_pose: list[float] | None = None,
+    ) -> dict[str, Any]:
+        return self.post(
+            "/runs",
+            json={
+                "sequence_id": sequence_id,
+                "map_id": map_id,
+                "preset": preset,
+                "overrides": overrides or {},
+                "initial_pose": initial_pose,
+            },
+        )
 
     def run(self, run_id: int) -> dict[str, Any]:
         return self.get(f"/runs/{run_id}")
 
-    def wait(self, run_id: int, on_update: Callable[[dict[str, Any]], None] | None = None,
-             poll_s: float = 1.0, timeout_s: float | None = None) -> dict[str, Any]:
+    def wait(
+        self,
+        run_id: int,
+        on_update: Callable[[dict[str, Any]], None] | None = None,
+        poll_s: float = 1.0,
+        timeout_s: float | None = None,
+    ) -> dict[str, Any]:
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         state = "unknown (the server did not answer)"
         while True:
@@ -182,12 +225,20 @@ class Client:
             tmp.replace(target)
         return target
 
-    def evaluate(self, run_id: int, trajectory: Path, label: str = "",
-                 params: dict[str, Any] | None = None,
-                 map_path: Path | None = None) -> dict[str, Any]:
+    def evaluate(
+        self,
+        run_id: int,
+        trajectory: Path,
+        label: str = "",
+        params: dict[str, Any] | None = None,
+        map_path: Path | None = None,
+    ) -> dict[str, Any]:
         with contextlib.ExitStack() as stack:
             files = {"trajectory": (trajectory.name, stack.enter_context(open(trajectory, "rb")))}
             if map_path is not None:
                 files["map"] = (map_path.name, stack.enter_context(open(map_path, "rb")))
-            return self.post(f"/runs/{run_id}/evaluations", files=files,
-                             data={"label": label, "params": json.dumps(params or {})})
+            return self.post(
+                f"/runs/{run_id}/evaluations",
+                files=files,
+                data={"label": label, "params": json.dumps(params or {})},
+            )

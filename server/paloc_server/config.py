@@ -92,20 +92,27 @@ class Settings(BaseSettings):
         "from `paloc admin create-token`)",
     )
     sign_in_token_hours: float = Field(
-        default=7 * 24, gt=0, description="a token from password sign-in (the web UI) expires "
-        "this long after it was issued"
+        default=7 * 24,
+        gt=0,
+        description="a token from password sign-in (the web UI) expires "
+        "this long after it was issued",
     )
     api_token_days: float = Field(
-        default=365, gt=0, description="a token from `POST /tokens` or `paloc admin` expires "
-        "this long after it was issued (a shorter `expires_days` may be asked for)"
+        default=365,
+        gt=0,
+        description="a token from `POST /tokens` or `paloc admin` expires "
+        "this long after it was issued (a shorter `expires_days` may be asked for)",
     )
     max_sign_in_tokens: int = Field(
-        default=10, ge=1, description="sign-in tokens kept per user; a new sign-in revokes the "
-        "oldest beyond this"
+        default=10,
+        ge=1,
+        description="sign-in tokens kept per user; a new sign-in revokes the oldest beyond this",
     )
     sign_in_failures_per_user: int = Field(
-        default=5, ge=1, description="failed sign-ins per user name within the window; then "
-        "429 until the window frees a slot"
+        default=5,
+        ge=1,
+        description="failed sign-ins per user name within the window; then "
+        "429 until the window frees a slot",
     )
     sign_in_failures_per_address: int = Field(
         default=20, ge=1, description="failed sign-ins per client address within the window"
@@ -114,8 +121,10 @@ class Settings(BaseSettings):
         default=300, ge=1, description="the moving window of the sign-in limits"
     )
     worker_restart_max_seconds: float = Field(
-        default=30.0, gt=0, description="longest back-off before `paloc serve` restarts its "
-        "embedded worker after it died (doubling from 0.5 s)"
+        default=30.0,
+        gt=0,
+        description="longest back-off before `paloc serve` restarts its "
+        "embedded worker after it died (doubling from 0.5 s)",
     )
     host: str = Field(
         default="127.0.0.1", description="address `paloc serve` binds (`0.0.0.0` in the image)"

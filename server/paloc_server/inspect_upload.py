@@ -65,6 +65,7 @@ def inspect_file(kind: str, path: Path, filename: str) -> dict[str, Any]:
         problem = getattr(error, "problem", None) or str(error)
         raise RejectedError(f"{filename}: {user_message(problem, names)}") from error
     except Exception as error:  # a reader crash on garbage input is still a bad file
-        problem = user_message(f"unreadable {kind} ({type(error).__name__}: {error})", names,
-                               [path.resolve().parent])
+        problem = user_message(
+            f"unreadable {kind} ({type(error).__name__}: {error})", names, [path.resolve().parent]
+        )
         raise RejectedError(f"{filename}: {problem}") from error

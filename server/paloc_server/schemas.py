@@ -39,8 +39,11 @@ class Login(Request):
 class TokenCreate(Request):
     name: str = Field(default="", max_length=128)
     expires_days: float | None = Field(
-        default=None, gt=0, le=3650,
-        description="lifetime in days; at most (and by default) `PALOC_API_TOKEN_DAYS`")
+        default=None,
+        gt=0,
+        le=3650,
+        description="lifetime in days; at most (and by default) `PALOC_API_TOKEN_DAYS`",
+    )
 
 
 class TokenOut(ORM):
@@ -104,13 +107,20 @@ Ident = Annotated[int, Field(ge=1, le=2**31 - 1, strict=True)]
 class RunCreate(Request):
     sequence_id: Ident
     map_id: Ident
-    preset: str = Field(default="", max_length=64, pattern=r"^[A-Za-z0-9_.-]*$",
-                        description="an engine preset by name (`GET /presets`), or empty")
+    preset: str = Field(
+        default="",
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_.-]*$",
+        description="an engine preset by name (`GET /presets`), or empty",
+    )
     overrides: dict[str, Any] = Field(default_factory=dict)
     initial_pose: list[float] | None = Field(
-        default=None, min_length=7, max_length=16,
+        default=None,
+        min_length=7,
+        max_length=16,
         description="x y z qx qy qz qw (a unit quaternion), or a row-major 4x4 rigid "
-                    "transform (16 numbers)")
+        "transform (16 numbers)",
+    )
 
 
 class AttemptOut(ORM):

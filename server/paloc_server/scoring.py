@@ -31,23 +31,30 @@ class ScoreParams(BaseModel):
     map_icp: bool = Field(default=False, strict=True)
 
 
-def score_trajectory(reference: Path, estimate: Path, params: ScoreParams,
-                     inputs: dict[str, Any]) -> dict[str, Any]:
+def score_trajectory(
+    reference: Path, estimate: Path, params: ScoreParams, inputs: dict[str, Any]
+) -> dict[str, Any]:
     from paloc.eval.report import to_json, trajectory_report
     from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
     from paloc.io.trajectory_io import read_trajectory
 
     ref = read_trajectory(reference, "tum")
     est = read_trajectory(estimate, params.format)
-    options = TrajectoryEvalOptions(align=params.align, n_align=params.n_align,
-                                    t_max_diff=params.t_max_diff, t_offset=params.t_offset,
-                                    rpe_deltas=(params.rpe_delta,), rpe_unit=params.rpe_unit)
+    options = TrajectoryEvalOptions(
+        align=params.align,
+        n_align=params.n_align,
+        t_max_diff=params.t_max_diff,
+        t_offset=params.t_offset,
+        rpe_deltas=(params.rpe_delta,),
+        rpe_unit=params.rpe_unit,
+    )
     evaluation = evaluate_trajectories(ref, est, options)
     return json.loads(to_json(trajectory_report(evaluation, inputs)))
 
 
-def score_map(reference_map: Path, estimate_map: Path, params: ScoreParams,
-              inputs: dict[str, Any]) -> dict[str, Any]:
+def score_map(
+    reference_map: Path, estimate_map: Path, params: ScoreParams, inputs: dict[str, Any]
+) -> dict[str, Any]:
     from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps
     from paloc.eval.report import map_report, to_json
     from paloc.io.map_loader import load_map

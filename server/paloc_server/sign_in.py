@@ -48,9 +48,11 @@ class SignInGuard:
             if not self.limiter.test(item, self.namespace, scope, key):
                 reset = self.limiter.get_window_stats(item, self.namespace, scope, key).reset_time
                 wait = max(1, math.ceil(reset - time.time()))
-                raise HTTPException(429, f"too many failed sign-ins for this {scope}; "
-                                         f"try again in {wait} s",
-                                    headers={"Retry-After": str(wait)})
+                raise HTTPException(
+                    429,
+                    f"too many failed sign-ins for this {scope}; try again in {wait} s",
+                    headers={"Retry-After": str(wait)},
+                )
 
     def succeeded(self, username: str) -> None:
         """A right password clears the user's failures (the address keeps its count)."""

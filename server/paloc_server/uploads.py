@@ -67,8 +67,9 @@ def offset_of(storage: Storage, upload: Upload) -> int:
     return part.stat().st_size if part.exists() else 0
 
 
-def validate_creation(kind: str | None, filename: str | None, length: int, max_bytes: int,
-                      sha256: str | None) -> str:
+def validate_creation(
+    kind: str | None, filename: str | None, length: int, max_bytes: int, sha256: str | None
+) -> str:
     """Refuse an upload that can never complete; returns the extension (``filename`` is
     already cleaned by ``paloc_server.filenames``)."""
     if kind not in ("sequence", "map"):
@@ -79,8 +80,9 @@ def validate_creation(kind: str | None, filename: str | None, length: int, max_b
         raise TusError(400, "Upload-Length: 0: an empty file is neither a sequence nor a map")
     if length > max_bytes:
         raise TusError(413, f"Upload-Length {length} exceeds the limit of {max_bytes} bytes")
-    if sha256 is not None and (len(sha256) != 64 or any(c not in "0123456789abcdef"
-                                                        for c in sha256.lower())):
+    if sha256 is not None and (
+        len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256.lower())
+    ):
         raise TusError(400, "Upload-Metadata: sha256 must be 64 hex digits")
     try:
         return check_suffix(kind, filename)
@@ -139,8 +141,10 @@ def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
     digest = sha256_file(part)
     upload.sha256 = digest
     if upload.expected_sha256 and upload.expected_sha256.lower() != digest:
-        upload.state, upload.reason = "rejected", (
-            f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}")
+        upload.state, upload.reason = (
+            "rejected",
+            (f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}"),
+        )
         part.unlink(missing_ok=True)
         db.commit()
         return upload
@@ -161,8 +165,17 @@ def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
         db.commit()
         return upload
     key, _ = storage.put_file(checked, digest, move=True, suffix=suffix)
-    resource = crud.add_resource(db, upload.kind, upload.owner_id, upload.name, upload.filename,
-                                 digest, upload.length, key, info)
+    resource = crud.add_resource(
+        db,
+        upload.kind,
+        upload.owner_id,
+        upload.name,
+        upload.filename,
+        digest,
+        upload.length,
+        key,
+        info,
+    )
     upload.state, upload.resource_id = "complete", resource.id
     db.commit()
     return upload

@@ -51,8 +51,9 @@ def _suffix(filename: str | None, fmt: str, allowed: tuple[str, ...] | None = No
         if suffix not in allowed:
             raise HTTPException(415, f"map must be one of {', '.join(allowed)}")
         return suffix
-    return TRAJECTORY_SUFFIXES.get(fmt, suffix if suffix in (".tum", ".txt", ".csv", ".kitti")
-                                   else ".txt")
+    return TRAJECTORY_SUFFIXES.get(
+        fmt, suffix if suffix in (".tum", ".txt", ".csv", ".kitti") else ".txt"
+    )
 
 
 def _score_params(params: str) -> ScoreParams:
@@ -71,20 +72,28 @@ def _user_paths(names: dict[FsPath, str], storage: Storage) -> Iterator[None]:
     try:
         yield
     except PalocError as error:
-        raise HTTPException(422, user_message(str(error), names, [storage.root.resolve(),
-                                                                  storage.root])) from error
+        raise HTTPException(
+            422, user_message(str(error), names, [storage.root.resolve(), storage.root])
+        ) from error
 
 
-@router.post("/runs/{ident}/evaluations", response_model=EvaluationOut, status_code=201,
-             summary="Score a trajectory (TUM/KITTI/EuRoC) and optionally a map against a run")
-async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: SettingsDep,
-                 trajectory: Annotated[UploadFile, File(description="estimated trajectory")],
-                 ident: int = Id,
-                 label: Annotated[str, Form(max_length=255)] = "",
-                 params: Annotated[str, Form(max_length=4096,
-                                             description="ScoreParams as JSON")] = "{}",
-                 map: Annotated[UploadFile | None, File(description="estimated map")] = None,
-                 ) -> Evaluation:
+@router.post(
+    "/runs/{ident}/evaluations",
+    response_model=EvaluationOut,
+    status_code=201,
+    summary="Score a trajectory (TUM/KITTI/EuRoC) and optionally a map against a run",
+)
+async def create(
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    settings: SettingsDep,
+    trajectory: Annotated[UploadFile, File(description="estimated trajectory")],
+    ident: int = Id,
+    label: Annotated[str, Form(max_length=255)] = "",
+    params: Annotated[str, Form(max_length=4096, description="ScoreParams as JSON")] = "{}",
+    map: Annotated[UploadFile | None, File(description="estimated map")] = None,
+) -> Evaluation:
     run = crud.get_visible(db, Run, ident, user)
     score = _score_params(params)
     reference = trajectory_path(db, storage, run.id)
@@ -94,31 +103,55 @@ async def create(db: DB, user: CurrentUser, storage: StorageDep, settings: Setti
 
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
         tmpdir = FsPath(tmp)
-        est = await run_in_threadpool(_spool, trajectory, settings.max_small_upload_bytes,
-                                      tmpdir, _suffix(trajectory.filename, score.format))
-        inputs = {"run_id": run.id, "reference": "run trajectory_tum",
-                  "estimate": trajectory.filename, "label": label}
-        names = {est: trajectory.filename or "the trajectory",
-                 reference: f"run {run.id} trajectory"}
+        est = await run_in_threadpool(
+            _spool,
+            trajectory,
+            settings.max_small_upload_bytes,
+            tmpdir,
+            _suffix(trajectory.filename, score.format),
+        )
+        inputs = {
+            "run_id": run.id,
+            "reference": "run trajectory_tum",
+            "estimate": trajectory.filename,
+            "label": label,
+        }
+        names = {
+            est: trajectory.filename or "the trajectory",
+            reference: f"run {run.id} trajectory",
+        }
         with _user_paths(names, storage):
             report = await run_in_threadpool(score_trajectory, reference, est, score, inputs)
         traj_key, traj_sha = storage.put_file(est, suffix=est.suffix)
         map_key = None
         if map is not None and map.filename:
             map_suffix = _suffix(map.filename, "", MAP_SUFFIXES)
-            est_map = await run_in_threadpool(_spool, map, settings.max_upload_bytes, tmpdir,
-                                              map_suffix)
+            est_map = await run_in_threadpool(
+                _spool, map, settings.max_upload_bytes, tmpdir, map_suffix
+            )
             prior = db.get(PriorMap, run.map_id)
             prior_path = storage.path(prior.storage_key)
             with _user_paths({est_map: map.filename, prior_path: prior.filename}, storage):
                 report["map_evaluation"] = await run_in_threadpool(
-                    score_map, prior_path, est_map, score,
-                    {"reference": "run prior map", "estimate": map.filename})
+                    score_map,
+                    prior_path,
+                    est_map,
+                    score,
+                    {"reference": "run prior map", "estimate": map.filename},
+                )
             map_key = storage.put_file(est_map, suffix=map_suffix)[0]
     ate, _ = headline(report)
-    evaluation = Evaluation(owner_id=user.id, run_id=run.id, label=label, trajectory_key=traj_key,
-                            trajectory_sha256=traj_sha, map_key=map_key,
-                            params=score.model_dump(), report=report, ate_rmse=ate)
+    evaluation = Evaluation(
+        owner_id=user.id,
+        run_id=run.id,
+        label=label,
+        trajectory_key=traj_key,
+        trajectory_sha256=traj_sha,
+        map_key=map_key,
+        params=score.model_dump(),
+        report=report,
+        ate_rmse=ate,
+    )
     db.add(evaluation)
     db.commit()
     return evaluation
@@ -133,8 +166,11 @@ def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
     return evaluation
 
 
-@router.post("/evaluations/{ident}/rescore", response_model=EvaluationOut,
-             summary="Score the stored inputs again with the current evaluator version")
+@router.post(
+    "/evaluations/{ident}/rescore",
+    response_model=EvaluationOut,
+    summary="Score the stored inputs again with the current evaluator version",
+)
 async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> Evaluation:
     evaluation = _visible_evaluation(db, ident, user)
     if user.role != "admin" and evaluation.owner_id != user.id:
@@ -146,16 +182,20 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
     score = ScoreParams.model_validate(evaluation.params)
     inputs = evaluation.report.get("inputs", {})
     estimate = storage.path(evaluation.trajectory_key)
-    with _user_paths({estimate: f"evaluation {ident} trajectory",
-                      reference: f"run {run.id} trajectory"}, storage):
+    with _user_paths(
+        {estimate: f"evaluation {ident} trajectory", reference: f"run {run.id} trajectory"}, storage
+    ):
         report = await run_in_threadpool(score_trajectory, reference, estimate, score, inputs)
     if evaluation.map_key:
         prior = db.get(PriorMap, run.map_id)
-        with _user_paths({storage.path(evaluation.map_key): f"evaluation {ident} map"},
-                         storage):
+        with _user_paths({storage.path(evaluation.map_key): f"evaluation {ident} map"}, storage):
             report["map_evaluation"] = await run_in_threadpool(
-                score_map, storage.path(prior.storage_key), storage.path(evaluation.map_key),
-                score, evaluation.report.get("map_evaluation", {}).get("inputs", {}))
+                score_map,
+                storage.path(prior.storage_key),
+                storage.path(evaluation.map_key),
+                score,
+                evaluation.report.get("map_evaluation", {}).get("inputs", {}),
+            )
     evaluation.report, evaluation.ate_rmse = report, headline(report)[0]
     db.commit()
     return evaluation
@@ -166,25 +206,43 @@ def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
     return _visible_evaluation(db, ident, user)
 
 
-@router.get("/runs/{ident}/evaluations", response_model=list[EvaluationOut],
-            summary="Evaluations scored against a run")
+@router.get(
+    "/runs/{ident}/evaluations",
+    response_model=list[EvaluationOut],
+    summary="Evaluations scored against a run",
+)
 def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
     crud.get_visible(db, Run, ident, user)
-    return list(db.scalars(select(Evaluation).where(Evaluation.run_id == ident)
-                           .order_by(Evaluation.id)))
+    return list(
+        db.scalars(select(Evaluation).where(Evaluation.run_id == ident).order_by(Evaluation.id))
+    )
 
 
-@router.get("/sequences/{ident}/leaderboard", response_model=list[LeaderboardEntry],
-            summary="Evaluations on a sequence's runs, best ATE first, one row per label")
+@router.get(
+    "/sequences/{ident}/leaderboard",
+    response_model=list[LeaderboardEntry],
+    summary="Evaluations on a sequence's runs, best ATE first, one row per label",
+)
 def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardEntry]:
     crud.get_visible(db, Sequence, ident, user)
-    rows = db.scalars(select(Evaluation).join(Run, Run.id == Evaluation.run_id)
-                      .where(Run.sequence_id == ident, Evaluation.ate_rmse.is_not(None))
-                      .order_by(Evaluation.ate_rmse, Evaluation.id)).all()
+    rows = db.scalars(
+        select(Evaluation)
+        .join(Run, Run.id == Evaluation.run_id)
+        .where(Run.sequence_id == ident, Evaluation.ate_rmse.is_not(None))
+        .order_by(Evaluation.ate_rmse, Evaluation.id)
+    ).all()
     best: dict[str, Evaluation] = {}
     for row in rows:
         best.setdefault(row.label or f"evaluation {row.id}", row)
-    return [LeaderboardEntry(rank=i + 1, evaluation_id=e.id, run_id=e.run_id, label=label,
-                             ate_rmse=e.ate_rmse, rpe_translation_rmse=headline(e.report)[1],
-                             created_at=e.created_at)
-            for i, (label, e) in enumerate(best.items())]
+    return [
+        LeaderboardEntry(
+            rank=i + 1,
+            evaluation_id=e.id,
+            run_id=e.run_id,
+            label=label,
+            ate_rmse=e.ate_rmse,
+            rpe_translation_rmse=headline(e.report)[1],
+            created_at=e.created_at,
+        )
+        for i, (label, e) in enumerate(best.items())
+    ]

@@ -30,14 +30,19 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
     def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Sequence | PriorMap:
         return crud.get_visible(db, model, ident, user)
 
-    @router.get("/{ident}/file", response_class=FileResponse,
-                summary=f"Download the stored file of one of {tag} (owner, shares, admin)")
-    def download(db: DB, user: CurrentUser, storage: StorageDep,
-                 ident: int = Id) -> FileResponse:
+    @router.get(
+        "/{ident}/file",
+        response_class=FileResponse,
+        summary=f"Download the stored file of one of {tag} (owner, shares, admin)",
+    )
+    def download(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> FileResponse:
         obj = crud.get_visible(db, model, ident, user)
-        return FileResponse(storage.path(obj.storage_key), filename=obj.filename,
-                            media_type="application/octet-stream",
-                            headers={"X-Sha256": obj.sha256})
+        return FileResponse(
+            storage.path(obj.storage_key),
+            filename=obj.filename,
+            media_type="application/octet-stream",
+            headers={"X-Sha256": obj.sha256},
+        )
 
     @router.delete("/{ident}", status_code=204, summary=f"Delete one of {tag} (no runs)")
     def delete_one(db: DB, user: CurrentUser, ident: int = Id) -> None:
@@ -47,8 +52,12 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
         db.delete(obj)
         db.commit()
 
-    @router.post("/{ident}/shares", response_model=ShareOut, status_code=201,
-                 summary="Share read access with another user")
+    @router.post(
+        "/{ident}/shares",
+        response_model=ShareOut,
+        status_code=201,
+        summary="Share read access with another user",
+    )
     def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
         row = crud.share(db, model, ident, user, body.username)
         db.commit()

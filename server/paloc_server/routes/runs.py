@@ -33,16 +33,23 @@ LOG_TAIL = 1024 * 1024
 
 def run_detail(db: DB, run: Run) -> RunDetail:
     detail = RunDetail.model_validate(run)
-    detail.attempts = list(db.scalars(select(RunAttempt).where(RunAttempt.run_id == run.id)
-                                      .order_by(RunAttempt.attempt)))
-    detail.artifacts = list(db.scalars(select(Artifact).where(Artifact.run_id == run.id)
-                                       .order_by(Artifact.kind)))
+    detail.attempts = list(
+        db.scalars(
+            select(RunAttempt).where(RunAttempt.run_id == run.id).order_by(RunAttempt.attempt)
+        )
+    )
+    detail.artifacts = list(
+        db.scalars(select(Artifact).where(Artifact.run_id == run.id).order_by(Artifact.kind))
+    )
     return detail
 
 
 def trajectory_path(db: DB, storage: StorageDep, run_id: int) -> FsPath | None:
-    key = db.scalar(select(Artifact.storage_key).where(Artifact.run_id == run_id,
-                                                       Artifact.kind == "trajectory_tum"))
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run_id, Artifact.kind == "trajectory_tum"
+        )
+    )
     return storage.path(key) if key else None
 
 
@@ -61,8 +68,16 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
     sequence = crud.get_visible(db, Sequence, body.sequence_id, user)
     prior_map = crud.get_visible(db, PriorMap, body.map_id, user)
     await run_in_threadpool(_check_request, body)
-    run = crud.create_run(db, user, sequence, prior_map, body.preset, body.overrides,
-                          body.initial_pose, settings.max_attempts)
+    run = crud.create_run(
+        db,
+        user,
+        sequence,
+        prior_map,
+        body.preset,
+        body.overrides,
+        body.initial_pose,
+        settings.max_attempts,
+    )
     db.commit()
     from paloc.jobs.tasks import enqueue
 
@@ -74,10 +89,13 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
 
 
 @router.get("", response_model=list[RunOut], summary="List runs")
-def list_runs(db: DB, user: CurrentUser,
-              state: Annotated[str | None, Query(max_length=16)] = None,
-              sequence_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
-              limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> list[Run]:
+def list_runs(
+    db: DB,
+    user: CurrentUser,
+    state: Annotated[str | None, Query(max_length=16)] = None,
+    sequence_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> list[Run]:
     stmt = crud.visible(select(Run), Run, user)
     if state:
         stmt = stmt.where(Run.state == state)
@@ -86,16 +104,26 @@ def list_runs(db: DB, user: CurrentUser,
     return list(db.scalars(stmt.order_by(Run.id.desc()).limit(limit)))
 
 
-@router.get("/compare", response_model=Comparison,
-            summary="Compare runs: states, summaries and trajectory differences to the first")
-def compare(db: DB, user: CurrentUser, storage: StorageDep,
-            ids: Annotated[list[int], Query(min_length=2, max_length=10)]) -> Comparison:
+@router.get(
+    "/compare",
+    response_model=Comparison,
+    summary="Compare runs: states, summaries and trajectory differences to the first",
+)
+def compare(
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    ids: Annotated[list[int], Query(min_length=2, max_length=10)],
+) -> Comparison:
     runs = [crud.get_visible(db, Run, i, user) for i in ids if 0 < i < 2**31]
     if len(runs) < 2:
         raise HTTPException(422, "give at least two valid run ids")
     paths = [(r.id, trajectory_path(db, storage, r.id)) for r in runs]
-    return Comparison(runs=[run_detail(db, r) for r in runs], reference_run_id=runs[0].id,
-                      differences=compare_runs(paths))
+    return Comparison(
+        runs=[run_detail(db, r) for r in runs],
+        reference_run_id=runs[0].id,
+        differences=compare_runs(paths),
+    )
 
 
 @router.get("/{ident}", response_model=RunDetail, summary="Run status, progress, attempts")
@@ -103,42 +131,66 @@ def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
     return run_detail(db, crud.get_visible(db, Run, ident, user))
 
 
-@router.post("/{ident}/cancel", response_model=RunOut, status_code=202,
-             summary="Cancel: a queued run at once, a running one by killing its process group")
+@router.post(
+    "/{ident}/cancel",
+    response_model=RunOut,
+    status_code=202,
+    summary="Cancel: a queued run at once, a running one by killing its process group",
+)
 def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
     run = crud.get_owned(db, Run, ident, user)
     if run.state in ("succeeded", "failed", "cancelled"):
         raise HTTPException(409, f"run {ident} is already {run.state}")
-    db.execute(update(Run).where(Run.id == ident, Run.state == "queued")
-               .values(state="cancelled", cancel_requested=True, finished_at=utcnow(),
-                       progress={"stage": "cancelled"}))
-    db.execute(update(Run).where(Run.id == ident, Run.state == "running")
-               .values(cancel_requested=True))
+    db.execute(
+        update(Run)
+        .where(Run.id == ident, Run.state == "queued")
+        .values(
+            state="cancelled",
+            cancel_requested=True,
+            finished_at=utcnow(),
+            progress={"stage": "cancelled"},
+        )
+    )
+    db.execute(
+        update(Run).where(Run.id == ident, Run.state == "running").values(cancel_requested=True)
+    )
     db.commit()
     db.refresh(run)
     return run
 
 
-@router.post("/{ident}/shares", response_model=ShareOut, status_code=201,
-             summary="Share read access to a run (status, outputs, evaluations)")
+@router.post(
+    "/{ident}/shares",
+    response_model=ShareOut,
+    status_code=201,
+    summary="Share read access to a run (status, outputs, evaluations)",
+)
 def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
     row = crud.share(db, Run, ident, user, body.username)
     db.commit()
     return ShareOut.model_validate(row)
 
 
-@router.get("/{ident}/logs", response_class=PlainTextResponse,
-            summary="Log of an attempt (the latest by default), last 1 MiB")
-def logs(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id,
-         attempt: Annotated[int | None, Query(ge=1, le=1000)] = None) -> PlainTextResponse:
+@router.get(
+    "/{ident}/logs",
+    response_class=PlainTextResponse,
+    summary="Log of an attempt (the latest by default), last 1 MiB",
+)
+def logs(
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    ident: int = Id,
+    attempt: Annotated[int | None, Query(ge=1, le=1000)] = None,
+) -> PlainTextResponse:
     run = crud.get_visible(db, Run, ident, user)
     number = attempt or run.attempt
-    row = db.scalar(select(RunAttempt).where(RunAttempt.run_id == ident,
-                                             RunAttempt.attempt == number))
+    row = db.scalar(
+        select(RunAttempt).where(RunAttempt.run_id == ident, RunAttempt.attempt == number)
+    )
     if row is None:
         raise HTTPException(404, f"run {ident} has no attempt {number}")
-    path = (storage.path(row.log_key) if row.log_key
-            else storage.work_dir(ident, number) / "log.txt")
+    path = storage.path(row.log_key) if row.log_key else storage.work_dir(ident, number) / "log.txt"
     if not path.exists():
         return PlainTextResponse("")
     with open(path, "rb") as handle:
@@ -146,13 +198,21 @@ def logs(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id,
         return PlainTextResponse(handle.read().decode(errors="replace"))
 
 
-@router.get("/{ident}/artifacts/{kind}", summary="Download one output",
-            response_class=FileResponse)
-def download(db: DB, user: CurrentUser, storage: StorageDep,
-             kind: Annotated[str, Path(max_length=64)], ident: int = Id) -> FileResponse:
+@router.get("/{ident}/artifacts/{kind}", summary="Download one output", response_class=FileResponse)
+def download(
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    kind: Annotated[str, Path(max_length=64)],
+    ident: int = Id,
+) -> FileResponse:
     crud.get_visible(db, Run, ident, user)
     artifact = db.scalar(select(Artifact).where(Artifact.run_id == ident, Artifact.kind == kind))
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
-    return FileResponse(storage.path(artifact.storage_key), media_type=artifact.media_type,
-                        filename=artifact.filename, headers={"X-Sha256": artifact.sha256})
+    return FileResponse(
+        storage.path(artifact.storage_key),
+        media_type=artifact.media_type,
+        filename=artifact.filename,
+        headers={"X-Sha256": artifact.sha256},
+    )

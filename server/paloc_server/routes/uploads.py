@@ -25,8 +25,11 @@ TUS_HEADERS = {"Tus-Resumable": tus.TUS_VERSION}
 
 def _require_tus(version: str | None) -> None:
     if version != tus.TUS_VERSION:
-        raise HTTPException(412, f"Tus-Resumable must be {tus.TUS_VERSION}",
-                            headers={"Tus-Version": tus.TUS_VERSION})
+        raise HTTPException(
+            412,
+            f"Tus-Resumable must be {tus.TUS_VERSION}",
+            headers={"Tus-Version": tus.TUS_VERSION},
+        )
 
 
 def _own_upload(db: DB, upload_id: str, user: CurrentUser) -> Upload:
@@ -38,46 +41,77 @@ def _own_upload(db: DB, upload_id: str, user: CurrentUser) -> Upload:
 
 @router.options("", status_code=204, summary="tus capabilities")
 def options(user: CurrentUser, settings: SettingsDep) -> Response:
-    return Response(status_code=204, headers={
-        **TUS_HEADERS, "Tus-Version": tus.TUS_VERSION, "Tus-Extension": tus.TUS_EXTENSIONS,
-        "Tus-Max-Size": str(settings.max_upload_bytes),
-        "Tus-Checksum-Algorithm": tus.CHECKSUM_ALGORITHMS})
+    return Response(
+        status_code=204,
+        headers={
+            **TUS_HEADERS,
+            "Tus-Version": tus.TUS_VERSION,
+            "Tus-Extension": tus.TUS_EXTENSIONS,
+            "Tus-Max-Size": str(settings.max_upload_bytes),
+            "Tus-Checksum-Algorithm": tus.CHECKSUM_ALGORITHMS,
+        },
+    )
 
 
-@router.post("", status_code=201, summary="Create an upload (tus creation)",
-             responses={201: {"description": "Location header names the upload"}})
-def create(request: Request, db: DB, user: CurrentUser, settings: SettingsDep,
-           storage: StorageDep,
-           upload_length: Annotated[int, Header(ge=0, le=2**62)],
-           tus_resumable: Annotated[str | None, Header()] = None,
-           upload_metadata: Annotated[str | None, Header()] = None) -> Response:
+@router.post(
+    "",
+    status_code=201,
+    summary="Create an upload (tus creation)",
+    responses={201: {"description": "Location header names the upload"}},
+)
+def create(
+    request: Request,
+    db: DB,
+    user: CurrentUser,
+    settings: SettingsDep,
+    storage: StorageDep,
+    upload_length: Annotated[int, Header(ge=0, le=2**62)],
+    tus_resumable: Annotated[str | None, Header()] = None,
+    upload_metadata: Annotated[str | None, Header()] = None,
+) -> Response:
     _require_tus(tus_resumable)
     meta = tus.parse_metadata(upload_metadata)
     sha = meta.get("sha256") or None
     filename = clean_filename(meta.get("filename", ""))
-    tus.validate_creation(meta.get("kind"), filename, upload_length,
-                          settings.max_upload_bytes, sha)
-    upload = Upload(id=uuid.uuid4().hex, owner_id=user.id, kind=meta["kind"],
-                    filename=filename, name=clean_label(meta.get("name", "")),
-                    length=upload_length, expected_sha256=sha.lower() if sha else None)
+    tus.validate_creation(meta.get("kind"), filename, upload_length, settings.max_upload_bytes, sha)
+    upload = Upload(
+        id=uuid.uuid4().hex,
+        owner_id=user.id,
+        kind=meta["kind"],
+        filename=filename,
+        name=clean_label(meta.get("name", "")),
+        length=upload_length,
+        expected_sha256=sha.lower() if sha else None,
+    )
     db.add(upload)
     db.commit()
     storage.upload_part(upload.id).touch()
     location = str(request.url_for("upload_status", upload_id=upload.id))
-    return Response(status_code=201, headers={**TUS_HEADERS, "Location": location,
-                                              "Upload-Offset": "0"})
+    return Response(
+        status_code=201, headers={**TUS_HEADERS, "Location": location, "Upload-Offset": "0"}
+    )
 
 
 @router.head("/{upload_id}", summary="Current offset (tus)")
 def head(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep) -> Response:
     upload = _own_upload(db, upload_id, user)
-    return Response(status_code=200, headers={
-        **TUS_HEADERS, "Upload-Offset": str(tus.offset_of(storage, upload)),
-        "Upload-Length": str(upload.length), "Cache-Control": "no-store"})
+    return Response(
+        status_code=200,
+        headers={
+            **TUS_HEADERS,
+            "Upload-Offset": str(tus.offset_of(storage, upload)),
+            "Upload-Length": str(upload.length),
+            "Cache-Control": "no-store",
+        },
+    )
 
 
-@router.get("/{upload_id}", response_model=UploadOut, name="upload_status",
-            summary="Upload state, validation result and the created resource")
+@router.get(
+    "/{upload_id}",
+    response_model=UploadOut,
+    name="upload_status",
+    summary="Upload state, validation result and the created resource",
+)
 def status(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep) -> UploadOut:
     upload = _own_upload(db, upload_id, user)
     out = UploadOut.model_validate(upload)
@@ -87,14 +121,25 @@ def status(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep) -> Up
 
 @router.get("", response_model=list[UploadOut], summary="Your uploads")
 def list_uploads(db: DB, user: CurrentUser, storage: StorageDep) -> list[UploadOut]:
-    rows = db.scalars(select(Upload).where(Upload.owner_id == user.id)
-                      .order_by(Upload.created_at.desc()).limit(200)).all()
-    return [UploadOut.model_validate(u).model_copy(update={"offset": tus.offset_of(storage, u)})
-            for u in rows]
+    rows = db.scalars(
+        select(Upload)
+        .where(Upload.owner_id == user.id)
+        .order_by(Upload.created_at.desc())
+        .limit(200)
+    ).all()
+    return [
+        UploadOut.model_validate(u).model_copy(update={"offset": tus.offset_of(storage, u)})
+        for u in rows
+    ]
 
 
-async def _receive(request: Request, storage: StorageDep, upload: Upload, offset: int,
-                   checksum: tuple[str, bytes] | None) -> int:
+async def _receive(
+    request: Request,
+    storage: StorageDep,
+    upload: Upload,
+    offset: int,
+    checksum: tuple[str, bytes] | None,
+) -> int:
     """Stream the PATCH body onto the part file; returns the new offset."""
     writer = tus.ChunkWriter(storage.upload_part(upload.id), offset, upload.length, checksum)
     complete = False
@@ -111,12 +156,17 @@ async def _receive(request: Request, storage: StorageDep, upload: Upload, offset
 
 
 @router.patch("/{upload_id}", status_code=204, summary="Append bytes (tus)")
-async def patch(upload_id: str, request: Request, db: DB, user: CurrentUser,
-                storage: StorageDep,
-                upload_offset: Annotated[int, Header(ge=0, le=2**62)],
-                content_type: Annotated[str | None, Header()] = None,
-                tus_resumable: Annotated[str | None, Header()] = None,
-                upload_checksum: Annotated[str | None, Header()] = None) -> Response:
+async def patch(
+    upload_id: str,
+    request: Request,
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    upload_offset: Annotated[int, Header(ge=0, le=2**62)],
+    content_type: Annotated[str | None, Header()] = None,
+    tus_resumable: Annotated[str | None, Header()] = None,
+    upload_checksum: Annotated[str | None, Header()] = None,
+) -> Response:
     _require_tus(tus_resumable)
     if content_type != "application/offset+octet-stream":
         raise HTTPException(415, "Content-Type must be application/offset+octet-stream")
@@ -138,8 +188,13 @@ async def patch(upload_id: str, request: Request, db: DB, user: CurrentUser,
 
 
 @router.delete("/{upload_id}", status_code=204, summary="Abort an upload (tus termination)")
-def terminate(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep,
-              tus_resumable: Annotated[str | None, Header()] = None) -> Response:
+def terminate(
+    upload_id: str,
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    tus_resumable: Annotated[str | None, Header()] = None,
+) -> Response:
     _require_tus(tus_resumable)
     upload = _own_upload(db, upload_id, user)
     storage.upload_part(upload_id).unlink(missing_ok=True)

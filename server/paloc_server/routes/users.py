@@ -25,15 +25,20 @@ def _rotate_sign_in_tokens(db: DB, user: User, keep: int) -> None:
     """Sign-in does not grow the token list: expired or revoked sign-in tokens, and the
     oldest live ones beyond ``keep``, are deleted (which revokes them)."""
     mine = (ApiToken.user_id == user.id, ApiToken.sign_in)
-    db.execute(delete(ApiToken).where(*mine, or_(ApiToken.revoked,
-                                                 ApiToken.expires_at <= utcnow())))
+    db.execute(
+        delete(ApiToken).where(*mine, or_(ApiToken.revoked, ApiToken.expires_at <= utcnow()))
+    )
     live = db.scalars(select(ApiToken.id).where(*mine).order_by(ApiToken.id.desc())).all()
     if len(live) > keep:
         db.execute(delete(ApiToken).where(ApiToken.id.in_(live[keep:])))
 
 
-@public.post("/auth/login", response_model=NewToken, summary="Exchange a password for a token",
-             responses={429: {"description": "too many failed sign-ins (`Retry-After`)"}})
+@public.post(
+    "/auth/login",
+    response_model=NewToken,
+    summary="Exchange a password for a token",
+    responses={429: {"description": "too many failed sign-ins (`Retry-After`)"}},
+)
 async def login(body: Login, db: DB, request: Request, settings: SettingsDep) -> NewToken:
     guard = request.app.state.sign_in_guard
     address = request.client.host if request.client else "unknown"
@@ -45,11 +50,13 @@ async def login(body: Login, db: DB, request: Request, settings: SettingsDep) ->
     assert user is not None
     await run_in_threadpool(guard.succeeded, body.username)
     _rotate_sign_in_tokens(db, user, settings.max_sign_in_tokens - 1)
-    token, row = issue_token(db, user, "sign-in", timedelta(hours=settings.sign_in_token_hours),
-                             sign_in=True)
+    token, row = issue_token(
+        db, user, "sign-in", timedelta(hours=settings.sign_in_token_hours), sign_in=True
+    )
     db.commit()
-    return NewToken(token=token, id=row.id, expires_at=row.expires_at,
-                    user=UserOut.model_validate(user))
+    return NewToken(
+        token=token, id=row.id, expires_at=row.expires_at, user=UserOut.model_validate(user)
+    )
 
 
 @router.get("/users/me", response_model=UserOut)
@@ -71,15 +78,18 @@ def create_user(body: UserCreate, db: DB, _admin: AdminUser) -> User:
     return user
 
 
-@router.get("/users/{ident}/tokens", response_model=list[TokenOut],
-            summary="A user's API tokens (admin)")
+@router.get(
+    "/users/{ident}/tokens", response_model=list[TokenOut], summary="A user's API tokens (admin)"
+)
 def user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> list[ApiToken]:
-    return list(db.scalars(select(ApiToken).where(ApiToken.user_id == ident)
-                           .order_by(ApiToken.id)))
+    return list(db.scalars(select(ApiToken).where(ApiToken.user_id == ident).order_by(ApiToken.id)))
 
 
-@router.delete("/users/{ident}/tokens", status_code=204,
-               summary="Revoke every token of a user (admin), e.g. a lost laptop")
+@router.delete(
+    "/users/{ident}/tokens",
+    status_code=204,
+    summary="Revoke every token of a user (admin), e.g. a lost laptop",
+)
 def revoke_user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> None:
     if db.get(User, ident) is None:
         raise crud.NotFoundError("user", ident)
@@ -89,24 +99,27 @@ def revoke_user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> None:
 
 @router.get("/tokens", response_model=list[TokenOut], summary="Your API tokens")
 def list_tokens(db: DB, user: CurrentUser) -> list[ApiToken]:
-    return list(db.scalars(select(ApiToken).where(ApiToken.user_id == user.id)
-                           .order_by(ApiToken.id)))
+    return list(
+        db.scalars(select(ApiToken).where(ApiToken.user_id == user.id).order_by(ApiToken.id))
+    )
 
 
 @router.post("/tokens", response_model=NewToken, status_code=201, summary="New API token")
-def create_token(body: TokenCreate, db: DB, user: CurrentUser,
-                 settings: SettingsDep) -> NewToken:
+def create_token(body: TokenCreate, db: DB, user: CurrentUser, settings: SettingsDep) -> NewToken:
     days = min(body.expires_days or settings.api_token_days, settings.api_token_days)
     token, row = issue_token(db, user, body.name, timedelta(days=days))
     db.commit()
-    return NewToken(token=token, id=row.id, expires_at=row.expires_at,
-                    user=UserOut.model_validate(user))
+    return NewToken(
+        token=token, id=row.id, expires_at=row.expires_at, user=UserOut.model_validate(user)
+    )
 
 
-@router.delete("/tokens/{token_id}", status_code=204,
-               summary="Revoke a token (your own; an admin any)")
-def revoke_token(db: DB, user: CurrentUser,
-                 token_id: Annotated[int, Path(ge=1, le=2**31 - 1)]) -> None:
+@router.delete(
+    "/tokens/{token_id}", status_code=204, summary="Revoke a token (your own; an admin any)"
+)
+def revoke_token(
+    db: DB, user: CurrentUser, token_id: Annotated[int, Path(ge=1, le=2**31 - 1)]
+) -> None:
     row = db.get(ApiToken, token_id)
     if row is None or (row.user_id != user.id and user.role != "admin"):
         raise HTTPException(404, f"token {token_id} not found")

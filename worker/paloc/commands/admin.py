@@ -82,17 +82,20 @@ def revoke_tokens(username: Annotated[str, typer.Argument(help="existing user")]
         user = crud.user_by_name(db, username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        count = db.execute(update(ApiToken).where(ApiToken.user_id == user.id,
-                                                  ~ApiToken.revoked).values(revoked=True)
-                           ).rowcount
+        count = db.execute(
+            update(ApiToken)
+            .where(ApiToken.user_id == user.id, ~ApiToken.revoked)
+            .values(revoked=True)
+        ).rowcount
         db.commit()
     typer.echo(f"revoked {count} tokens of {username}")
 
 
 @app.command("prune-uploads")
 def prune_uploads(
-    days: Annotated[float, typer.Option("--older-than-days", help="age of unfinished uploads")
-                    ] = 7.0,
+    days: Annotated[
+        float, typer.Option("--older-than-days", help="age of unfinished uploads")
+    ] = 7.0,
 ) -> None:
     """Delete unfinished uploads (rows and part files) older than --older-than-days."""
     from datetime import timedelta
@@ -105,9 +108,11 @@ def prune_uploads(
 
     storage = Storage(get_settings().storage_path)
     with _session() as db:
-        old = db.scalars(select(Upload).where(Upload.state == "uploading",
-                                              Upload.created_at < utcnow() - timedelta(days=days)
-                                              )).all()
+        old = db.scalars(
+            select(Upload).where(
+                Upload.state == "uploading", Upload.created_at < utcnow() - timedelta(days=days)
+            )
+        ).all()
         for upload in old:
             storage.upload_part(upload.id).unlink(missing_ok=True)
             db.delete(upload)

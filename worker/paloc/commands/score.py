@@ -12,8 +12,9 @@ from paloc.commands.submit import Server, Token
 
 
 def score(
-    estimate: Annotated[Path, typer.Argument(exists=True, dir_okay=False,
-                                             help="TUM, KITTI or EuRoC trajectory")],
+    estimate: Annotated[
+        Path, typer.Argument(exists=True, dir_okay=False, help="TUM, KITTI or EuRoC trajectory")
+    ],
     run: Annotated[int, typer.Option("--run", help="run whose trajectory is the ground truth")],
     server: Server = "http://127.0.0.1:8000",
     token: Token = "",
@@ -31,8 +32,9 @@ def score(
     client = open_client(server, token)
     with one_line_errors(server):
         try:
-            evaluation = client.evaluate(run, estimate, label or estimate.stem,
-                                         {"align": align, "format": fmt}, map)
+            evaluation = client.evaluate(
+                run, estimate, label or estimate.stem, {"align": align, "format": fmt}, map
+            )
         finally:
             client.close()
     ate, rpe = headline(evaluation["report"])

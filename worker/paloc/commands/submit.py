@@ -52,15 +52,22 @@ def submit(
     wait: Annotated[bool, typer.Option("--wait", help="wait, then download results")] = False,
     out: Annotated[Path, typer.Option("--out", help="where --wait puts results")] = Path("."),
     timeout: Annotated[float | None, typer.Option("--timeout", help="seconds for --wait")] = None,
-    sets: Annotated[list[str] | None, typer.Option("--set", help="engine override a.b=VALUE")
-                    ] = None,
-    initial_pose: Annotated[str | None, typer.Option(
-        "--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame')] = None,
-    initial_pose_file: Annotated[Path | None, typer.Option(
-        "--initial-pose-file", help="4x4 body pose of the first frame")] = None,
-    keep_running: Annotated[bool, typer.Option(
-        "--keep-running", help="after --timeout, leave the run computing (default: cancel it)"
-    )] = False,
+    sets: Annotated[
+        list[str] | None, typer.Option("--set", help="engine override a.b=VALUE")
+    ] = None,
+    initial_pose: Annotated[
+        str | None,
+        typer.Option("--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame'),
+    ] = None,
+    initial_pose_file: Annotated[
+        Path | None, typer.Option("--initial-pose-file", help="4x4 body pose of the first frame")
+    ] = None,
+    keep_running: Annotated[
+        bool,
+        typer.Option(
+            "--keep-running", help="after --timeout, leave the run computing (default: cancel it)"
+        ),
+    ] = False,
 ) -> None:
     """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
     from paloc.commands.service_client import fail, one_line_errors, open_client
@@ -73,17 +80,24 @@ def submit(
     client = open_client(server, token)
     with one_line_errors(server):
         try:
+
             def show(done: int, total: int) -> None:
-                typer.echo(f"\r  {done / 2**20:,.0f} / {total / 2**20:,.0f} MiB", nl=False,
-                           err=True)
+                typer.echo(
+                    f"\r  {done / 2**20:,.0f} / {total / 2**20:,.0f} MiB", nl=False, err=True
+                )
 
             typer.echo(f"uploading {bag.name}", err=True)
             sequence = client.upload(bag, "sequence", progress=show)
             typer.echo(f"\nuploading {map.name}", err=True)
             prior_map = client.upload(map, "map", progress=show)
             typer.echo("", err=True)
-            run = client.create_run(sequence["resource_id"], prior_map["resource_id"], preset,
-                                    overrides, None if pose is None else pose.reshape(-1).tolist())
+            run = client.create_run(
+                sequence["resource_id"],
+                prior_map["resource_id"],
+                preset,
+                overrides,
+                None if pose is None else pose.reshape(-1).tolist(),
+            )
             typer.echo(f"run {run['id']} queued")
             if not wait:
                 return
@@ -106,8 +120,7 @@ def submit(
                 fail(f"run {run['id']} {run['state']}: {run.get('error')}")
             for artifact in run["artifacts"]:
                 if artifact["kind"] in OUTPUTS:
-                    path = client.download(run["id"], artifact["kind"],
-                                           out / artifact["filename"])
+                    path = client.download(run["id"], artifact["kind"], out / artifact["filename"])
                     typer.echo(f"{artifact['kind']}: {path}")
         finally:
             client.close()

@@ -41,8 +41,11 @@ class Reporter:
         if self.state["stage"] != "localizing":
             self.state["stage"] = "localizing"
             self.stage_started = now
-        self.state.update(frames_done=int(done), frames_total=int(total),
-                          stage_elapsed_s=round(now - self.stage_started, 3))
+        self.state.update(
+            frames_done=int(done),
+            frames_total=int(total),
+            stage_elapsed_s=round(now - self.stage_started, 3),
+        )
         if now - self.last >= 0.2 or done >= total:
             self.last = now
             write_json(self.path, self.state)
@@ -77,15 +80,20 @@ def initial_pose_matrix(values: list[float] | None) -> np.ndarray | None:
         rotation = pose[:3, :3]
         if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
             raise ConfigError("initial_pose", "the last row of a 4x4 pose must be 0 0 0 1")
-        if not (np.allclose(rotation @ rotation.T, np.eye(3), atol=ROTATION_TOLERANCE)
-                and np.linalg.det(rotation) > 0):
-            raise ConfigError("initial_pose", "the 3x3 rotation of the 4x4 pose is not a "
-                                              "rotation (orthonormal, determinant +1)")
+        if not (
+            np.allclose(rotation @ rotation.T, np.eye(3), atol=ROTATION_TOLERANCE)
+            and np.linalg.det(rotation) > 0
+        ):
+            raise ConfigError(
+                "initial_pose",
+                "the 3x3 rotation of the 4x4 pose is not a rotation (orthonormal, determinant +1)",
+            )
         return pose.copy()
     norm = float(np.linalg.norm(numbers[3:7]))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise ConfigError("initial_pose", f"qx qy qz qw must be a unit quaternion "
-                                          f"(its norm is {norm:.4g})")
+        raise ConfigError(
+            "initial_pose", f"qx qy qz qw must be a unit quaternion (its norm is {norm:.4g})"
+        )
     pose = np.eye(4)
     pose[:3, :3] = Rotation.from_quat(numbers[3:7] / norm).as_matrix()
     pose[:3, 3] = numbers[:3]
@@ -111,14 +119,23 @@ def main(work: Path, parent_pid: int) -> int:
 
         config = load_config(preset=job["preset"] or None, overrides=job["overrides"])
         engine = _load_engine(job["engine"])
-        engine(Path(job["bag"]), Path(job["map"]), out, config,
-               initial_pose=initial_pose_matrix(job["initial_pose"]), progress=reporter,
-               cancel=reporter.cancelled)
+        engine(
+            Path(job["bag"]),
+            Path(job["map"]),
+            out,
+            config,
+            initial_pose=initial_pose_matrix(job["initial_pose"]),
+            progress=reporter,
+            cancel=reporter.cancelled,
+        )
     except BaseException as error:  # noqa: BLE001 - reported to the supervisor, then exit
         if not isinstance(error, PalocError):
             traceback.print_exc()  # into the run log; the run shows one line
-        names = {job["bag"]: job.get("bag_name", "the sequence"),
-                 job["map"]: job.get("map_name", "the map"), str(work): "the work directory"}
+        names = {
+            job["bag"]: job.get("bag_name", "the sequence"),
+            job["map"]: job.get("map_name", "the map"),
+            str(work): "the work directory",
+        }
         message = user_message(describe(error), names, [job.get("storage_root", work)])
         write_json(work / "error.json", {"kind": classify(error), "message": message})
         return 2 if isinstance(error, PalocError) else 1
@@ -140,8 +157,12 @@ def _record_scene(out: Path, map_path: Path) -> None:
         from paloc.viewer.recording import record_scene
         from paloc.viewer.scene import SceneOptions
 
-        record_scene(out, out / "scene.viser", map_path=map_path,
-                     options=SceneOptions(ceiling=SCENE_CEILING_M))
+        record_scene(
+            out,
+            out / "scene.viser",
+            map_path=map_path,
+            options=SceneOptions(ceiling=SCENE_CEILING_M),
+        )
     except Exception:  # noqa: BLE001 - the trajectory is the result; the scene is a view of it
         traceback.print_exc()
         (out / "scene.viser.partial").unlink(missing_ok=True)

@@ -32,8 +32,9 @@ def run_consumer(workers: int | None = None) -> None:
     stop = threading.Event()
     start_reaper(stop, ctx)
     start_health(ctx.settings, stop)
-    registry = start_registry(ctx.sessions, worker_name(), os.getpid(), slots,
-                              ctx.settings.reaper_seconds, stop)
+    registry = start_registry(
+        ctx.sessions, worker_name(), os.getpid(), slots, ctx.settings.reaper_seconds, stop
+    )
     consumer = huey.create_consumer(
         workers=slots,
         worker_type="thread",

@@ -14,8 +14,12 @@ from typing import Literal
 from paloc.errors import PalocError
 
 Kind = Literal["permanent", "transient"]
-TRANSIENT_ERRORS: tuple[type[BaseException], ...] = (MemoryError, OSError, SystemExit,
-                                                     KeyboardInterrupt)
+TRANSIENT_ERRORS: tuple[type[BaseException], ...] = (
+    MemoryError,
+    OSError,
+    SystemExit,
+    KeyboardInterrupt,
+)
 
 
 def classify(error: BaseException) -> Kind:

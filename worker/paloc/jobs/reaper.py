@@ -34,14 +34,28 @@ REQUEUE_QUEUED_FACTOR = 10
 WORK_DIR = re.compile(r"run-(\d+)/attempt-(\d+)$")
 
 
-def _release(db: Session, run_id: int, attempt: int, max_attempts: int, now: datetime,
-             reason: str, *conditions: Any) -> bool:
+def _release(
+    db: Session,
+    run_id: int,
+    attempt: int,
+    max_attempts: int,
+    now: datetime,
+    reason: str,
+    *conditions: Any,
+) -> bool:
     """Take a running attempt away from its worker; True if the run should be enqueued."""
     exhausted = attempt >= max_attempts
-    values = ({"state": "failed", "finished_at": now,
-               "error": f"worker lost {attempt} times; giving up"} if exhausted else
-              {"state": "queued", "queued_at": now, "worker": None, "worker_pid": None,
-               "error": "worker lost; re-queued"})
+    values = (
+        {"state": "failed", "finished_at": now, "error": f"worker lost {attempt} times; giving up"}
+        if exhausted
+        else {
+            "state": "queued",
+            "queued_at": now,
+            "worker": None,
+            "worker_pid": None,
+            "error": "worker lost; re-queued",
+        }
+    )
     matched = db.execute(
         update(Run)
         .where(Run.id == run_id, Run.attempt == attempt, Run.state == "running", *conditions)
@@ -49,11 +63,14 @@ def _release(db: Session, run_id: int, attempt: int, max_attempts: int, now: dat
     ).rowcount
     if not matched:
         return False
-    db.execute(update(RunAttempt)
-               .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
-               .values(outcome="lost", finished_at=now, error=reason))
-    log.warning("run %s attempt %s lost its worker (%s): %s", run_id, attempt, reason,
-                values["state"])
+    db.execute(
+        update(RunAttempt)
+        .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
+        .values(outcome="lost", finished_at=now, error=reason)
+    )
+    log.warning(
+        "run %s attempt %s lost its worker (%s): %s", run_id, attempt, reason, values["state"]
+    )
     return not exhausted
 
 
@@ -61,17 +78,24 @@ def reap(db: Session, stale_after_s: float) -> list[int]:
     """Release runs with stale leases; returns the ids to enqueue again."""
     now = utcnow()
     cutoff = now - timedelta(seconds=stale_after_s)
-    stale = db.execute(select(Run.id, Run.attempt, Run.max_attempts)
-                       .where(Run.state == "running", Run.heartbeat_at < cutoff)).all()
-    requeue = [run_id for run_id, attempt, max_attempts in stale
-               if _release(db, run_id, attempt, max_attempts, now, "heartbeat stopped",
-                           Run.heartbeat_at < cutoff)]
+    stale = db.execute(
+        select(Run.id, Run.attempt, Run.max_attempts).where(
+            Run.state == "running", Run.heartbeat_at < cutoff
+        )
+    ).all()
+    requeue = [
+        run_id
+        for run_id, attempt, max_attempts in stale
+        if _release(
+            db, run_id, attempt, max_attempts, now, "heartbeat stopped", Run.heartbeat_at < cutoff
+        )
+    ]
     forgotten_cutoff = now - timedelta(seconds=stale_after_s * REQUEUE_QUEUED_FACTOR)
-    forgotten = db.scalars(select(Run.id).where(Run.state == "queued",
-                                                Run.queued_at < forgotten_cutoff)).all()
+    forgotten = db.scalars(
+        select(Run.id).where(Run.state == "queued", Run.queued_at < forgotten_cutoff)
+    ).all()
     for run_id in forgotten:
-        db.execute(update(Run).where(Run.id == run_id, Run.state == "queued")
-                   .values(queued_at=now))
+        db.execute(update(Run).where(Run.id == run_id, Run.state == "queued").values(queued_at=now))
         requeue.append(run_id)
     forget_gone(db)
     db.commit()
@@ -82,11 +106,16 @@ def release_worker(db: Session, worker: str) -> list[int]:
     """Release every run held by ``worker``, known to be dead (its supervisor reaped it),
     without waiting for its heartbeat to go stale; returns the ids to enqueue."""
     now = utcnow()
-    held = db.execute(select(Run.id, Run.attempt, Run.max_attempts)
-                      .where(Run.state == "running", Run.worker == worker)).all()
-    requeue = [run_id for run_id, attempt, max_attempts in held
-               if _release(db, run_id, attempt, max_attempts, now, "worker died",
-                           Run.worker == worker)]
+    held = db.execute(
+        select(Run.id, Run.attempt, Run.max_attempts).where(
+            Run.state == "running", Run.worker == worker
+        )
+    ).all()
+    requeue = [
+        run_id
+        for run_id, attempt, max_attempts in held
+        if _release(db, run_id, attempt, max_attempts, now, "worker died", Run.worker == worker)
+    ]
     db.commit()
     return requeue
 
@@ -101,17 +130,23 @@ def sweep_work_dirs(db: Session, storage: Storage, min_age_s: float) -> int:
         if match is None or now - work.stat().st_mtime < min_age_s:
             continue
         run_id, attempt = int(match[1]), int(match[2])
-        held = db.scalar(select(Run.id).where(Run.id == run_id, Run.attempt == attempt,
-                                              Run.state == "running"))
+        held = db.scalar(
+            select(Run.id).where(Run.id == run_id, Run.attempt == attempt, Run.state == "running")
+        )
         if held is not None:
             continue
         log_file = work / "log.txt"
         if log_file.exists():
             key = storage.put_file(log_file, suffix=".txt")[0]
-            db.execute(update(RunAttempt)
-                       .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt,
-                              RunAttempt.log_key.is_(None))
-                       .values(log_key=key))
+            db.execute(
+                update(RunAttempt)
+                .where(
+                    RunAttempt.run_id == run_id,
+                    RunAttempt.attempt == attempt,
+                    RunAttempt.log_key.is_(None),
+                )
+                .values(log_key=key)
+            )
             db.commit()
         storage.remove_work_dir(work)
         removed += 1

@@ -50,18 +50,30 @@ def readiness(db: Session, period_s: float) -> dict[str, float | int | None]:
     """Live workers and their slots, queued runs and the age of the oldest (s)."""
     now = utcnow()
     cutoff = now - timedelta(seconds=alive_after_s(period_s))
-    workers, slots = db.execute(select(func.count(), func.coalesce(func.sum(Worker.concurrency),
-                                                                   0))
-                                .where(Worker.seen_at >= cutoff)).one()
-    queued, oldest = db.execute(select(func.count(), func.min(Run.queued_at))
-                                .where(Run.state == "queued")).one()
-    return {"workers": int(workers), "slots": int(slots), "queued": int(queued),
-            "oldest_queued_s": None if oldest is None else round((now - oldest)
-                                                                 .total_seconds(), 1)}
+    workers, slots = db.execute(
+        select(func.count(), func.coalesce(func.sum(Worker.concurrency), 0)).where(
+            Worker.seen_at >= cutoff
+        )
+    ).one()
+    queued, oldest = db.execute(
+        select(func.count(), func.min(Run.queued_at)).where(Run.state == "queued")
+    ).one()
+    return {
+        "workers": int(workers),
+        "slots": int(slots),
+        "queued": int(queued),
+        "oldest_queued_s": None if oldest is None else round((now - oldest).total_seconds(), 1),
+    }
 
 
-def start_registry(sessions: sessionmaker[Session], name: str, pid: int, concurrency: int,
-                   period_s: float, stop: threading.Event) -> threading.Thread:
+def start_registry(
+    sessions: sessionmaker[Session],
+    name: str,
+    pid: int,
+    concurrency: int,
+    period_s: float,
+    stop: threading.Event,
+) -> threading.Thread:
     """Beat every ``period_s`` until ``stop``, then remove the row (a clean exit)."""
 
     def loop() -> None:

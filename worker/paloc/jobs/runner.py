@@ -72,14 +72,22 @@ def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
         work = ctx.storage.work_dir(run_id, attempt)
         shutil.rmtree(work, ignore_errors=True)
         work.mkdir(parents=True)
-        write_json(work / "job.json", {
-            "run_id": run_id, "attempt": attempt, "engine": ctx.settings.engine,
-            "bag": str(ctx.storage.path(sequence.storage_key)),
-            "map": str(ctx.storage.path(prior_map.storage_key)),
-            "bag_name": sequence.filename, "map_name": prior_map.filename,
-            "storage_root": str(ctx.storage.root.resolve()),
-            "preset": run.preset, "overrides": run.overrides, "initial_pose": run.initial_pose,
-        })
+        write_json(
+            work / "job.json",
+            {
+                "run_id": run_id,
+                "attempt": attempt,
+                "engine": ctx.settings.engine,
+                "bag": str(ctx.storage.path(sequence.storage_key)),
+                "map": str(ctx.storage.path(prior_map.storage_key)),
+                "bag_name": sequence.filename,
+                "map_name": prior_map.filename,
+                "storage_root": str(ctx.storage.root.resolve()),
+                "preset": run.preset,
+                "overrides": run.overrides,
+                "initial_pose": run.initial_pose,
+            },
+        )
     return work
 
 
@@ -87,13 +95,17 @@ def _spawn(work: Path) -> subprocess.Popen:
     with open(work / "log.txt", "ab") as logfile:
         return subprocess.Popen(
             [sys.executable, "-m", "paloc.jobs.compute", str(work), str(os.getpid())],
-            stdout=logfile, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True, cwd=work,
+            stdout=logfile,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            cwd=work,
         )
 
 
-def _supervise(ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen,
-               work: Path) -> str:
+def _supervise(
+    ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen, work: Path
+) -> str:
     """Wait for the child; returns 'exited', 'cancelled' or 'lost'."""
     last_beat = 0.0
     while True:
@@ -121,8 +133,9 @@ def _store_log(ctx: JobContext, work: Path) -> str | None:
     return ctx.storage.put_file(path, suffix=".txt")[0] if path.exists() else None
 
 
-def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path,
-              returncode: int | None) -> None:
+def _conclude(
+    ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path, returncode: int | None
+) -> None:
     log_key = _store_log(ctx, work)
     progress = read_json(work / "progress.json")
     with ctx.sessions() as db:
@@ -131,8 +144,14 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
             db.commit()
             return
         if outcome == "cancelled":
-            claim.finish(db, run_id, attempt, "cancelled", "cancelled by request",
-                         {**(progress or {}), "stage": "cancelled"})
+            claim.finish(
+                db,
+                run_id,
+                attempt,
+                "cancelled",
+                "cancelled by request",
+                {**(progress or {}), "stage": "cancelled"},
+            )
             claim.end_attempt(db, run_id, attempt, "cancelled", None, log_key)
             db.commit()
             return
@@ -142,20 +161,24 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
             except ValueError as error:  # the engine wrote no trajectory: it will not again
                 returncode, failure = 1, {"kind": "permanent", "message": str(error)}
             else:
-                if claim.finish(db, run_id, attempt, "succeeded", None,
-                                {**(progress or {}), "stage": "done"}):
+                if claim.finish(
+                    db, run_id, attempt, "succeeded", None, {**(progress or {}), "stage": "done"}
+                ):
                     db.add_all(artifacts)
                     claim.end_attempt(db, run_id, attempt, "succeeded", None, log_key)
                 db.commit()
                 return
         else:
             failure = read_json(work / "error.json") or {
-                "kind": "transient", "message": exit_reason(returncode)}
+                "kind": "transient",
+                "message": exit_reason(returncode),
+            }
         run = db.get(Run, run_id)
         retry = failure["kind"] == "transient" and attempt < run.max_attempts
         state = "queued" if retry else "failed"
-        held = claim.finish(db, run_id, attempt, state, failure["message"],
-                            {**(progress or {}), "stage": state})
+        held = claim.finish(
+            db, run_id, attempt, state, failure["message"], {**(progress or {}), "stage": state}
+        )
         if held:
             claim.end_attempt(db, run_id, attempt, "failed", failure["message"], log_key)
         retry = retry and held

@@ -25,8 +25,13 @@ STOP_GRACE_S = 10.0
 class WorkerSupervisor:
     """Runs ``command`` in a child process until ``stop()``, restarting it when it exits."""
 
-    def __init__(self, command: list[str], env: dict[str, str], max_backoff_s: float,
-                 on_death: Callable[[str], None]):
+    def __init__(
+        self,
+        command: list[str],
+        env: dict[str, str],
+        max_backoff_s: float,
+        on_death: Callable[[str], None],
+    ):
         self.command = command
         self.env = {**env, PARENT_ENV: str(os.getpid())}
         self.max_backoff_s = max_backoff_s
@@ -35,8 +40,7 @@ class WorkerSupervisor:
         self.restarts = 0
         self._stop = threading.Event()
         # the thread that starts the worker must outlive it: PDEATHSIG follows the thread
-        self._thread = threading.Thread(target=self._loop, name="paloc-supervisor",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._loop, name="paloc-supervisor", daemon=True)
 
     def start(self) -> None:
         self._thread.start()
@@ -53,8 +57,12 @@ class WorkerSupervisor:
             name = f"{socket.gethostname()}:{self.proc.pid}"
             if time.monotonic() - started >= HEALTHY_AFTER_S:
                 backoff = FIRST_BACKOFF_S
-            log.warning("embedded worker %s exited with %s; restarting in %.1f s", name,
-                        self.proc.returncode, backoff)
+            log.warning(
+                "embedded worker %s exited with %s; restarting in %.1f s",
+                name,
+                self.proc.returncode,
+                backoff,
+            )
             try:
                 self.on_death(name)
             except Exception:  # the reaper still recovers its runs after the lease expires
