@@ -145,12 +145,10 @@ def test_killed_serve_takes_its_worker_along_and_the_run_survives(serve: Serve) 
     running = computing(client, run["id"])
     worker, compute = serve.worker_pid(), running["worker_pid"]
     proc.kill9()
-    wait_for(
-        lambda: not alive(worker) and not alive(compute),
-        15,
-        what="the worker and its compute process to die with serve",
-    )
-    serve.start()  # as systemd or compose would
+    # the compute process stops at once, before it could finish (30 frames at 0.1 s)
+    wait_for(lambda: not alive(compute), 2.5, what="the compute process to die with serve")
+    wait_for(lambda: not alive(worker), 15, what="the worker to exit with serve")
+    serve.start()  # at once, as systemd or compose would, while the old worker may still exit
     done = client.wait(run["id"], poll_s=0.3, timeout_s=90)
     assert done["state"] == "succeeded"
     assert [a["outcome"] for a in done["attempts"]] == ["lost", "succeeded"]

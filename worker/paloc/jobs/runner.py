@@ -30,6 +30,7 @@ from paloc_server.models import PriorMap, Run, Sequence
 
 log = logging.getLogger("paloc.jobs")
 TICK_S = 0.25
+_computing: dict[int, subprocess.Popen] = {}  # run id -> compute process, in this worker
 KILL_GRACE_S = 2.0
 
 
@@ -199,11 +200,14 @@ def execute(run_id: int) -> str | None:
     log.info("run %s attempt %s started", run_id, attempt)
     work = _prepare(ctx, run_id, attempt)
     proc = _spawn(work)
+    _computing[run_id] = proc
     try:
         outcome = _supervise(ctx, run_id, attempt, proc, work)
     except BaseException:
         kill_group(proc)
         raise
+    finally:
+        _computing.pop(run_id, None)
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
     ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
@@ -211,9 +215,14 @@ def execute(run_id: int) -> str | None:
 
 
 def release_interrupted(run_id: int) -> None:
-    """Hand a run this process was computing back to the queue (immediate shutdown)."""
+    """Hand a run this process was computing back to the queue (immediate shutdown). Its
+    compute process is killed first: the worker may take a while to exit, and the attempt
+    must not go on computing (or finish) after the run was handed back."""
     from paloc.jobs.tasks import enqueue
 
+    proc = _computing.pop(run_id, None)
+    if proc is not None:
+        kill_group(proc)
     ctx = job_context()
     with ctx.sessions() as db:
         run = db.get(Run, run_id)
