@@ -148,7 +148,7 @@ def test_killed_serve_takes_its_worker_along_and_the_run_survives(serve: Serve) 
     # the compute process stops at once, before it could finish (30 frames at 0.1 s)
     wait_for(lambda: not alive(compute), 2.5, what="the compute process to die with serve")
     wait_for(lambda: not alive(worker), 15, what="the worker to exit with serve")
-    serve.start()  # at once, as systemd or compose would, while the old worker may still exit
+    serve.start()  # as systemd or compose would
     done = client.wait(run["id"], poll_s=0.3, timeout_s=90)
     assert done["state"] == "succeeded"
     assert [a["outcome"] for a in done["attempts"]] == ["lost", "succeeded"]

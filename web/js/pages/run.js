@@ -86,7 +86,7 @@ function scoreForm(run, onDone) {
   const file = h("input", { type: "file", id: "score-file", required: true });
   const label = h("input", { id: "score-label", placeholder: "label, e.g. fast-lio2" });
   const align = h("select", { id: "score-align" },
-    ["se3", "sim3", "posyaw", "origin", "none"].map((a) => h("option", { value: a }, a)));
+    ["se3", "sim3", "origin", "none"].map((a) => h("option", { value: a }, a)));
   const form = h("form", { class: "row", id: "score-form" }, h("div", {},
     h("label", {}, "SLAM trajectory (TUM, KITTI, EuRoC)"), file),
     h("div", {}, h("label", {}, "label"), label), h("div", {}, h("label", {}, "alignment"), align),
