@@ -17,8 +17,9 @@ the engine's):
 The kill lands while the last queued run is computing (so its retry waits behind no other
 run). Times are from the kill: until that run is computing again in a new attempt
 (recovery), until it has finished, and until every queued run has. Exactly once: every
-run succeeded, the stand-in engine's journal has one finish per run, and each run's artifacts
-come from one attempt. Prints a Markdown table for docs/deployment.md.
+run succeeded with one succeeded attempt whose artifacts are all it has, and the stand-in
+engine's journal has one finished computation per run (an interrupted one never completes).
+Prints a Markdown table for docs/deployment.md.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ from test_server_harness import (  # noqa: E402
 
 from paloc_server.client import Client  # noqa: E402
 
-FRAMES, FRAME_S = 30, 0.1  # 3 s of paced computing per run
+FRAMES, FRAME_S = 50, 0.1  # 5 s of paced computing per run
+KILL_AT_FRAME = 3  # progress lags by up to a heartbeat (2 s): the kill lands mid-computation
 SCENARIOS = ("worker", "api", "compute", "standalone worker")
 
 
@@ -138,7 +140,7 @@ def one_trial(scenario: str, root: Path, runs: int) -> dict[str, float]:
         running = wait_for(
             lambda: (
                 (r := client.run(target))["state"] == "running"
-                and (r["progress"].get("frames_done") or 0) >= FRAMES // 3
+                and (r["progress"].get("frames_done") or 0) >= KILL_AT_FRAME
                 and r
             ),
             120,
@@ -169,8 +171,9 @@ def one_trial(scenario: str, root: Path, runs: int) -> dict[str, float]:
         drained = time.monotonic() - killed
         once = (
             all(r["state"] == "succeeded" for r in finals)
-            and deployment.finishes() == runs
+            and all([a["outcome"] for a in r["attempts"]].count("succeeded") == 1 for r in finals)
             and all(len({a["attempt"] for a in r["artifacts"]}) == 1 for r in finals)
+            and deployment.finishes() == runs  # no computation ran to its end twice
         )
         if not once:
             details = [(r["id"], r["state"], r["attempt"], r["error"]) for r in finals]

@@ -228,3 +228,19 @@ def test_killed_compute_process_is_retried_once(tmp_path: Path) -> None:
         assert sum(e.startswith("finish") for e in journal(service)) == 1
     finally:
         stop_service(service)
+
+
+def test_a_map_of_random_points_fails_once_with_one_line(tmp_path: Path) -> None:
+    """The real engine on a map it cannot localise in: one attempt, a one-line reason that
+    names no server path (it used to fail three attempts with a raw exception)."""
+    service, token = start_service(tmp_path / "svc", "sqlite")
+    try:
+        client = Client(service.url, token)
+        seq, pmap = upload_inputs(client, tmp_path)  # the map is uniform random points
+        service.start_worker()
+        run = client.wait(client.create_run(seq, pmap)["id"], poll_s=0.3, timeout_s=180)
+        assert run["state"] == "failed" and run["attempt"] == 1, run
+        assert run["error"] and "\n" not in run["error"] and "Traceback" not in run["error"]
+        assert str(service.root) not in run["error"] and "/blobs/" not in run["error"]
+    finally:
+        stop_service(service)
