@@ -5,6 +5,7 @@ the web UI from ``web/`` at ``/`` when it has been built. Start with ``paloc ser
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -36,6 +37,7 @@ from paloc_server.routes import (
 from paloc_server.sign_in import SignInGuard
 from paloc_server.storage import Storage
 
+log = logging.getLogger("paloc_server")
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
 
 
@@ -88,16 +90,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(ForwardedHeadersMiddleware, trusted_hosts=settings.forwarded_allow_ips)
 
     def readiness() -> dict[str, Any]:
+        """Live workers and the queue, from the database; the problem if it cannot answer."""
+        from sqlalchemy.exc import SQLAlchemyError
+
         from paloc.jobs.registry import readiness as worker_readiness
 
-        with app.state.sessionmaker() as db:
-            return worker_readiness(db, settings.reaper_seconds)
+        try:
+            with app.state.sessionmaker() as db:
+                return worker_readiness(db, settings.reaper_seconds)
+        except SQLAlchemyError as error:
+            log.warning("health check: database unreachable: %s", error)
+            return {"workers": 0, "problem": "database unreachable"}
 
     @app.get(
         "/healthz", tags=["health"], summary="Liveness, and whether workers are alive (no auth)"
     )
     def healthz() -> dict[str, Any]:
-        """200 while the API answers; ``status`` is ``degraded`` when no worker is alive."""
+        """200 while the API answers; ``status`` is ``degraded`` when no worker is alive (or
+        the database does not answer)."""
         state = readiness()
         return {"status": "ok" if state["workers"] else "degraded", "version": __version__, **state}
 
@@ -105,13 +115,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "/readyz",
         tags=["health"],
         summary="Readiness: a worker is alive to compute runs (no auth)",
-        responses={503: {"description": "no worker is alive"}},
+        responses={503: {"description": "no worker is alive, or the database does not answer"}},
     )
     def readyz() -> JSONResponse:
         state = readiness()
         ready = state["workers"] > 0
         return JSONResponse(
-            {"status": "ready" if ready else "no worker alive", **state},
+            {"status": "ready" if ready else state.get("problem", "no worker alive"), **state},
             status_code=200 if ready else 503,
         )
 
