@@ -15,8 +15,9 @@ from paloc_server.db import make_engine, migrate
 from paloc_server.models import Base
 
 
-@pytest.mark.parametrize("backend", ["sqlite", pytest.param("postgres",
-                                                            marks=pytest.mark.postgres)])
+@pytest.mark.parametrize(
+    "backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
 def test_migrations_match_models(backend: str, tmp_path: Path) -> None:
     schema = None
     if backend == "postgres":
@@ -31,7 +32,7 @@ def test_migrations_match_models(backend: str, tmp_path: Path) -> None:
         with engine.connect() as connection:
             context = MigrationContext.configure(connection)
             assert compare_metadata(context, Base.metadata) == []
-            assert context.get_current_revision() == "0001"
+            assert context.get_current_revision() == "0002"
         if backend == "sqlite":
             with engine.connect() as connection:
                 mode = connection.exec_driver_sql("PRAGMA journal_mode").scalar()

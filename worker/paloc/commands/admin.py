@@ -19,6 +19,14 @@ def _session():  # type: ignore[no-untyped-def]
     return make_sessionmaker(engine)()
 
 
+def token_lifetime():  # type: ignore[no-untyped-def]
+    from datetime import timedelta
+
+    from paloc_server.config import get_settings
+
+    return timedelta(days=get_settings().api_token_days)
+
+
 @app.command("create-user")
 def create_user(
     username: Annotated[str, typer.Argument(help="login name")],
@@ -37,7 +45,7 @@ def create_user(
         if crud.user_by_name(db, username):
             raise ConfigError("username", f"user {username!r} already exists")
         user = crud.create_user(db, username, role, password)
-        token = issue_token(db, user, token_name)
+        token, _ = issue_token(db, user, token_name, token_lifetime())
         db.commit()
     typer.echo(token)
 
@@ -56,15 +64,38 @@ def create_token(
         user = crud.user_by_name(db, username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        token = issue_token(db, user, name)
+        token, _ = issue_token(db, user, name, token_lifetime())
         db.commit()
     typer.echo(token)
 
 
+@app.command("revoke-tokens")
+def revoke_tokens(username: Annotated[str, typer.Argument(help="existing user")]) -> None:
+    """Revoke every API token of a user (a lost laptop, a leaked CI secret)."""
+    from sqlalchemy import update
+
+    from paloc.errors import ConfigError
+    from paloc_server import crud
+    from paloc_server.models import ApiToken
+
+    with _session() as db:
+        user = crud.user_by_name(db, username)
+        if user is None:
+            raise ConfigError("username", f"no user {username!r}")
+        count = db.execute(
+            update(ApiToken)
+            .where(ApiToken.user_id == user.id, ~ApiToken.revoked)
+            .values(revoked=True)
+        ).rowcount
+        db.commit()
+    typer.echo(f"revoked {count} tokens of {username}")
+
+
 @app.command("prune-uploads")
 def prune_uploads(
-    days: Annotated[float, typer.Option("--older-than-days", help="age of unfinished uploads")
-                    ] = 7.0,
+    days: Annotated[
+        float, typer.Option("--older-than-days", help="age of unfinished uploads")
+    ] = 7.0,
 ) -> None:
     """Delete unfinished uploads (rows and part files) older than --older-than-days."""
     from datetime import timedelta
@@ -77,9 +108,11 @@ def prune_uploads(
 
     storage = Storage(get_settings().storage_path)
     with _session() as db:
-        old = db.scalars(select(Upload).where(Upload.state == "uploading",
-                                              Upload.created_at < utcnow() - timedelta(days=days)
-                                              )).all()
+        old = db.scalars(
+            select(Upload).where(
+                Upload.state == "uploading", Upload.created_at < utcnow() - timedelta(days=days)
+            )
+        ).all()
         for upload in old:
             storage.upload_part(upload.id).unlink(missing_ok=True)
             db.delete(upload)

@@ -3,7 +3,8 @@
 The supervisor (a huey worker thread) claims the run, starts ``paloc.jobs.compute`` in a new
 session (its own process group), and every tick reads the child's progress, refreshes the
 heartbeat and checks the cancel flag. Cancel or a lost lease kills the whole group. A crash
-is retried up to ``max_attempts``; an input error (``PalocError``) fails at once.
+is retried up to ``max_attempts`` if it is transient (``paloc.jobs.failures``); a permanent
+failure (bad input, an engine error on that input) fails the run at once.
 """
 
 from __future__ import annotations
@@ -22,12 +23,14 @@ from typing import Any
 
 from paloc.jobs import claim
 from paloc.jobs.context import JobContext, job_context
+from paloc.jobs.failures import exit_reason
 from paloc.jobs.jsonfile import read_json, write_json
 from paloc.jobs.outputs import store_outputs
 from paloc_server.models import PriorMap, Run, Sequence
 
 log = logging.getLogger("paloc.jobs")
 TICK_S = 0.25
+_computing: dict[int, subprocess.Popen] = {}  # run id -> compute process, in this worker
 KILL_GRACE_S = 2.0
 
 
@@ -70,12 +73,22 @@ def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
         work = ctx.storage.work_dir(run_id, attempt)
         shutil.rmtree(work, ignore_errors=True)
         work.mkdir(parents=True)
-        write_json(work / "job.json", {
-            "run_id": run_id, "attempt": attempt, "engine": ctx.settings.engine,
-            "bag": str(ctx.storage.path(sequence.storage_key)),
-            "map": str(ctx.storage.path(prior_map.storage_key)),
-            "preset": run.preset, "overrides": run.overrides, "initial_pose": run.initial_pose,
-        })
+        write_json(
+            work / "job.json",
+            {
+                "run_id": run_id,
+                "attempt": attempt,
+                "engine": ctx.settings.engine,
+                "bag": str(ctx.storage.path(sequence.storage_key)),
+                "map": str(ctx.storage.path(prior_map.storage_key)),
+                "bag_name": sequence.filename,
+                "map_name": prior_map.filename,
+                "storage_root": str(ctx.storage.root.resolve()),
+                "preset": run.preset,
+                "overrides": run.overrides,
+                "initial_pose": run.initial_pose,
+            },
+        )
     return work
 
 
@@ -83,13 +96,17 @@ def _spawn(work: Path) -> subprocess.Popen:
     with open(work / "log.txt", "ab") as logfile:
         return subprocess.Popen(
             [sys.executable, "-m", "paloc.jobs.compute", str(work), str(os.getpid())],
-            stdout=logfile, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True, cwd=work,
+            stdout=logfile,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            cwd=work,
         )
 
 
-def _supervise(ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen,
-               work: Path) -> str:
+def _supervise(
+    ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen, work: Path
+) -> str:
     """Wait for the child; returns 'exited', 'cancelled' or 'lost'."""
     last_beat = 0.0
     while True:
@@ -117,8 +134,9 @@ def _store_log(ctx: JobContext, work: Path) -> str | None:
     return ctx.storage.put_file(path, suffix=".txt")[0] if path.exists() else None
 
 
-def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path,
-              returncode: int | None) -> None:
+def _conclude(
+    ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path, returncode: int | None
+) -> None:
     log_key = _store_log(ctx, work)
     progress = read_json(work / "progress.json")
     with ctx.sessions() as db:
@@ -127,31 +145,41 @@ def _conclude(ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Pa
             db.commit()
             return
         if outcome == "cancelled":
-            claim.finish(db, run_id, attempt, "cancelled", "cancelled by request",
-                         {**(progress or {}), "stage": "cancelled"})
+            claim.finish(
+                db,
+                run_id,
+                attempt,
+                "cancelled",
+                "cancelled by request",
+                {**(progress or {}), "stage": "cancelled"},
+            )
             claim.end_attempt(db, run_id, attempt, "cancelled", None, log_key)
             db.commit()
             return
         if returncode == 0:
             try:
                 artifacts = store_outputs(ctx.storage, work / "out", run_id, attempt)
-            except ValueError as error:
-                returncode, failure = 1, {"kind": "crash", "message": str(error)}
+            except ValueError as error:  # the engine wrote no trajectory: it will not again
+                returncode, failure = 1, {"kind": "permanent", "message": str(error)}
             else:
-                if claim.finish(db, run_id, attempt, "succeeded", None,
-                                {**(progress or {}), "stage": "done"}):
+                if claim.finish(
+                    db, run_id, attempt, "succeeded", None, {**(progress or {}), "stage": "done"}
+                ):
                     db.add_all(artifacts)
                     claim.end_attempt(db, run_id, attempt, "succeeded", None, log_key)
                 db.commit()
                 return
         else:
             failure = read_json(work / "error.json") or {
-                "kind": "crash", "message": f"compute process exited with {returncode}"}
+                "kind": "transient",
+                "message": exit_reason(returncode),
+            }
         run = db.get(Run, run_id)
-        retry = failure["kind"] != "input" and attempt < run.max_attempts
+        retry = failure["kind"] == "transient" and attempt < run.max_attempts
         state = "queued" if retry else "failed"
-        held = claim.finish(db, run_id, attempt, state, failure["message"],
-                            {**(progress or {}), "stage": state})
+        held = claim.finish(
+            db, run_id, attempt, state, failure["message"], {**(progress or {}), "stage": state}
+        )
         if held:
             claim.end_attempt(db, run_id, attempt, "failed", failure["message"], log_key)
         retry = retry and held
@@ -172,22 +200,29 @@ def execute(run_id: int) -> str | None:
     log.info("run %s attempt %s started", run_id, attempt)
     work = _prepare(ctx, run_id, attempt)
     proc = _spawn(work)
+    _computing[run_id] = proc
     try:
         outcome = _supervise(ctx, run_id, attempt, proc, work)
     except BaseException:
         kill_group(proc)
         raise
+    finally:
+        _computing.pop(run_id, None)
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
-    if outcome != "lost":  # outputs and log are in content-addressed storage now
-        shutil.rmtree(work, ignore_errors=True)
+    ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
 
 
 def release_interrupted(run_id: int) -> None:
-    """Hand a run this process was computing back to the queue (immediate shutdown)."""
+    """Hand a run this process was computing back to the queue (immediate shutdown). Its
+    compute process is killed first: the worker may take a while to exit, and the attempt
+    must not go on computing (or finish) after the run was handed back."""
     from paloc.jobs.tasks import enqueue
 
+    proc = _computing.pop(run_id, None)
+    if proc is not None:
+        kill_group(proc)
     ctx = job_context()
     with ctx.sessions() as db:
         run = db.get(Run, run_id)
