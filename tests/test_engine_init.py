@@ -188,3 +188,14 @@ def test_a_given_start_is_kept_along_the_axes_the_scan_cannot_fix():
     assert np.allclose(T[:3, :3], refined[:3, :3])
     assert np.isclose(cov[3, 3], cfg.init.given_free_sigma**2)
     assert np.isclose(cov[4, 4], cfg.graph.prior_sigma_trans**2)
+
+
+def test_a_map_of_scattered_points_has_no_floor_and_says_so():
+    """Random points: no cell holds a floor, and the search refuses in one line (an empty
+    floor list used to raise an IndexError)."""
+    rng = np.random.default_rng(0)
+    prior = PriorMap(rng.uniform(-10, 10, (20_000, 3)), 0.1)
+    assert floor_cells(prior, 2.0).shape == (0, 3)
+    scan = rng.uniform(-5, 5, (2000, 3))
+    with pytest.raises(InitialisationError, match="no floor-like surface"):
+        initialise(prior, scan, InitConfig(), np.array([0, 0, 9.81]))

@@ -132,6 +132,8 @@ def floor_cells(
     mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
     mean /= count[:, None]
     keep = count >= min_points
+    if not keep.any():  # no cell holds a floor (a map of scattered points)
+        return np.zeros((0, 3))
     cell, mean = ucode[keep] // span[2], mean[keep]
     order = np.lexsort((mean[:, 2], cell))
     cell, mean = cell[order], mean[order]

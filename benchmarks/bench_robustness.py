@@ -1,0 +1,234 @@
+"""Robustness of the ground truth on procedural worlds the engine was not tuned on.
+
+For each seed: ``paloc simulate --world procedural --seed N`` (a new world, route, sensor and
+noise per seed), then the engine end to end with the automatic start and the IMU calibration
+a user would enter (the simulator's noise densities), then the trajectory against the exact
+ground truth with no alignment. One row per sequence: finished / partial / crashed, ATE on
+certified frames and on all frames, max error, certified coverage, the verdict, flagged
+segments, the start's error, frames/s. The summary checks what ground truth must hold:
+no crash, no wrong start (a start more than 10 cm off never accepted), no silent failure (no
+certified frame with an error above 10 cm), ATE <= 3 cm on certified frames, coverage >= 99 %.
+
+Seeds: the held-out seeds (``--seeds``, default 0-39) are only measured, never looked at
+while tuning; the engine's defaults were tuned on ``--tuning`` seeds (1000-1009). Bags are
+deleted after each run unless ``--keep`` (a 120 s Ouster bag is several GB).
+
+    .venv/bin/python benchmarks/bench_robustness.py --out /tmp/robustness [--seeds 0 1 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+HELD_OUT = list(range(40))
+TUNING = list(range(1000, 1010))
+PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128", "os1-32": "hesai",
+          "hdl32": "hesai", "hesai": "hesai"}  # fmt: skip
+WRONG_START = 0.10  # m
+SILENT = 0.10  # m
+
+
+def simulate(seed: int, root: Path) -> Path:
+    """The procedural sequence of ``seed`` (cached while its bag exists)."""
+    out = root / f"seed-{seed}"
+    if (out / "metadata.json").exists() and any(out.glob("sequence*")):
+        return out
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [sys.executable, "-m", "paloc.cli", "simulate", "--world", "procedural",
+           "--seed", str(seed), "--out", str(out)]  # fmt: skip
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return out
+
+
+def imu_calibration(meta: dict) -> dict:
+    imu = meta["noise"]["imu"]
+    return {
+        "acc_noise": max(imu["acc_noise_density"], 1e-6),
+        "gyr_noise": max(imu["gyro_noise_density"], 1e-6),
+        "acc_bias_walk": max(imu["acc_bias_random_walk"], 1e-6),
+        "gyr_bias_walk": max(imu["gyro_bias_random_walk"], 1e-6),
+    }
+
+
+def world_summary(meta: dict) -> dict:
+    w = meta.get("world", {})
+    return {
+        "lidar": meta["lidar"]["name"],
+        "platform": meta["platform"],
+        "seconds": round(meta["end_stamp"] - meta["start_stamp"]),
+        "map_points": meta["map"]["points"],
+        "pillar_hall": bool(w.get("pillar_grid_hall")),
+        "platforms": len(w.get("platforms") or []),
+        "people": len(w.get("people") or []) if isinstance(w.get("people"), list) else 0,
+        "changed_share": (w.get("changes") or {}).get("changed_surface_share"),
+        "starts_moving": bool(w.get("starts_in_motion", False)),
+    }
+
+
+def evaluate(seq: Path, out: Path) -> dict:
+    """Run the engine on one sequence and score it against the exact ground truth."""
+    from paloc.engine.config import load_config
+    from paloc.engine.pipeline import run
+    from paloc.errors import PalocError
+    from paloc.io.trajectory_io import read_tum
+
+    meta = json.loads((seq / "metadata.json").read_text())
+    row = {"seed": meta["seed"], **world_summary(meta)}
+    cfg = load_config(None, PRESET.get(meta["lidar"]["name"]), {"imu": imu_calibration(meta)})
+    bag = seq / meta["files"].get("bag_ros1", "sequence.bag")
+    t0 = time.perf_counter()
+    try:
+        result = run(bag, seq / "map.pcd", out, cfg)
+    except PalocError as error:  # refused with a reason: no trajectory, no silent failure
+        row.update(outcome="refused", error=str(error), seconds_run=time.perf_counter() - t0)
+        return row
+    except Exception as error:  # noqa: BLE001 - a crash is a result of this benchmark
+        row.update(
+            outcome="crashed",
+            error=f"{type(error).__name__}: {error}",
+            traceback=traceback.format_exc(),
+            seconds_run=time.perf_counter() - t0,
+        )
+        return row
+    wall = time.perf_counter() - t0
+    info = result.run_info
+    gt = read_tum(seq / "gt_scans.tum")
+    index = {round(float(t), 4): i for i, t in enumerate(gt.timestamps)}
+    rows = [r for r in result.diagnostics if r.get("frame", -1) >= 0]
+    gi = np.array([index[round(float(r["t"]), 4)] for r in rows])
+    err = np.linalg.norm(result.poses[:, :3, 3] - gt.positions[gi], axis=1)
+    status = np.array([r["status"] for r in rows])
+    cert = status == "certified"
+    q = info["quality"]
+    init = info["initialisation"]
+    row.update(
+        outcome=info["status"],
+        frames=len(rows),
+        ate_cm=100 * float(np.sqrt(np.mean(err**2))),
+        max_cm=100 * float(err.max()),
+        cert_ate_cm=100 * float(np.sqrt(np.mean(err[cert] ** 2))) if cert.any() else None,
+        cert_max_cm=100 * float(err[cert].max()) if cert.any() else None,
+        silent=int(np.sum(cert & (err > SILENT))),
+        coverage=q["certified_coverage"],
+        verdict=q["verdict"],
+        segments=len(q["segments"]),
+        longest_gap_s=q["longest_gap_s"],
+        start_method=init["method"],
+        start_err_cm=100 * float(err[0]),
+        wrong_start=bool(err[0] > WRONG_START),
+        events=len(info.get("events", [])),
+        fps=len(rows) / wall,
+        seconds_run=wall,
+        reasons=q["reasons"],
+    )
+    return row
+
+
+def one(seed: int, root: Path, keep: bool) -> dict:
+    try:
+        seq = simulate(seed, root)
+    except subprocess.CalledProcessError as error:
+        return {"seed": seed, "outcome": "simulation failed", "error": str(error)}
+    try:
+        return evaluate(seq, root / f"run-{seed}")
+    finally:
+        if not keep:
+            for bag in seq.glob("sequence*"):
+                shutil.rmtree(bag) if bag.is_dir() else bag.unlink()
+
+
+def summary(rows: list[dict]) -> dict:
+    done = [r for r in rows if r.get("outcome") in ("finished", "partial")]
+    certified_ok = [r for r in done if r.get("cert_ate_cm") is not None and r["cert_ate_cm"] <= 3]
+    return {
+        "sequences": len(rows),
+        "crashed": sum(r.get("outcome") == "crashed" for r in rows),
+        "refused": sum(r.get("outcome") == "refused" for r in rows),
+        "partial": sum(r.get("outcome") == "partial" for r in rows),
+        "wrong_starts": sum(bool(r.get("wrong_start")) for r in done),
+        "silent_failures": sum(r.get("silent", 0) for r in done),
+        "certified_ate_le_3cm": f"{len(certified_ok)} / {len(done)}",
+        "coverage_ge_99": f"{sum(r['coverage'] >= 0.99 for r in done)} / {len(done)}",
+        "verdicts": {
+            v: sum(r.get("verdict") == v for r in done) for v in ("pass", "degraded", "fail")
+        },
+    }
+
+
+def _fmt(v, digits=2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def table(rows: list[dict]) -> str:
+    head = ("| seed | lidar | platform | s | outcome | verdict | coverage % | ATE cert cm | "
+            "max cert cm | ATE all cm | max all cm | segments | start | frames/s |")  # fmt: skip
+    lines = [head, "|" + "---|" * 14]
+    for r in sorted(rows, key=lambda r: r["seed"]):
+        cov = r.get("coverage")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    str(r["seed"]),
+                    r.get("lidar", "-"),
+                    r.get("platform", "-"),
+                    _fmt(r.get("seconds")),
+                    r.get("outcome", "-"),
+                    r.get("verdict", "-"),
+                    _fmt(None if cov is None else 100 * cov, 1),
+                    _fmt(r.get("cert_ate_cm")),
+                    _fmt(r.get("cert_max_cm")),
+                    _fmt(r.get("ate_cm")),
+                    _fmt(r.get("max_cm")),
+                    _fmt(r.get("segments")),
+                    f"{r.get('start_method', '-')} {_fmt(r.get('start_err_cm'), 1)} cm",
+                    _fmt(r.get("fps"), 1),
+                ]
+            )  # fmt: skip
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("/tmp/bench_robustness"))
+    ap.add_argument("--seeds", type=int, nargs="*", default=None, help="default: held-out 0-39")
+    ap.add_argument("--tuning", action="store_true", help="the tuning seeds 1000-1009 instead")
+    ap.add_argument("--jobs", type=int, default=1, help="sequences at once (2 cores: 1 or 2)")
+    ap.add_argument("--keep", action="store_true", help="keep the bags")
+    args = ap.parse_args()
+    seeds = args.seeds if args.seeds else (TUNING if args.tuning else HELD_OUT)
+    args.out.mkdir(parents=True, exist_ok=True)
+    results_path = args.out / "results.json"
+    rows = json.loads(results_path.read_text()) if results_path.exists() else []
+    have = {r["seed"] for r in rows}
+    todo = [s for s in seeds if s not in have]
+    with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
+        for row in pool.map(one, todo, [args.out] * len(todo), [args.keep] * len(todo)):
+            rows.append(row)
+            results_path.write_text(json.dumps(rows, indent=1, default=str))
+            print(json.dumps({k: v for k, v in row.items() if k != "traceback"}, default=str),
+                  file=sys.stderr, flush=True)  # fmt: skip
+    rows = [r for r in rows if r["seed"] in seeds]
+    print(table(rows))
+    print()
+    print(json.dumps(summary(rows), indent=1))
+
+
+if __name__ == "__main__":
+    main()
