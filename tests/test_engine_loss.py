@@ -47,11 +47,12 @@ def _rows(out) -> list[dict]:
 
 
 def _errors(seq, out) -> np.ndarray:
+    """Position error of every pose against the exact ground truth at its stamp."""
     gt = read_tum(seq / "gt_scans.tum")
     est = read_tum(out / "trajectory.tum")
-    n = len(est.timestamps)
-    assert np.allclose(est.timestamps, gt.timestamps[:n])
-    return np.linalg.norm(est.positions - gt.positions[:n], axis=1)
+    i = np.searchsorted(gt.timestamps, est.timestamps - 1e-6)
+    assert np.allclose(est.timestamps, gt.timestamps[i])
+    return np.linalg.norm(est.positions - gt.positions[i], axis=1)
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +119,55 @@ def test_a_scan_burst_from_a_displaced_pose_is_detected_bridged_and_recovered(se
     assert q["certified_coverage"] == pytest.approx((len(rows) - (b - a)) / len(rows), abs=1e-5)
     assert q["segments"][0]["status"] == "bridged" and q["segments"][0]["frames"] == [a, b - 1]
     assert any("coverage" in w for w in r.warnings)
+
+
+def _gap_bag(seq, dst, t0: float, t1: float):
+    """The bag without any message (scans and IMU) between t0 and t1 s after its start."""
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    dst.mkdir(parents=True, exist_ok=True)
+    with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
+        start = reader.info().start
+        imu = reader.imu()
+        keep = (imu.t < start + t0) | (imu.t >= start + t1)
+        w.write_imu_batch("/imu", np.round(imu.t[keep] * 1e9), "imu", imu.acc[keep], imu.gyr[keep])
+        for scan in reader.scans():
+            if start + t0 <= scan.stamp < start + t1:
+                continue
+            cloud = np.zeros(len(scan), dtype)
+            cloud["x"], cloud["y"], cloud["z"] = np.asarray(scan.points, float).T
+            cloud["time"] = scan.times
+            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
+    shutil.copy(seq / "metadata.json", dst / "metadata.json")
+    return dst / "sequence.bag"
+
+
+def test_a_short_hole_in_the_recording_is_bridged_by_the_front_end(seq, tmp_path):
+    """1.5 s without scans or IMU (dropped messages): the IMU is not integrated over the hole,
+    the front end's 2 m step carries the run across, and every frame stays certified."""
+    bag = _gap_bag(seq, tmp_path / "gap", 4.0, 5.5)
+    r = run(bag, seq / "map.pcd", tmp_path / "out", _cfg(seq))
+    assert r.run_info["quality"]["verdict"] == "pass"
+    assert r.frames == 105 and not r.run_info["events"]
+    assert _errors(seq, tmp_path / "out").max() < 0.03
+
+
+def test_a_long_hole_is_found_again_by_a_search_and_tracked_as_a_new_segment(seq, tmp_path):
+    """4 s without any message: nothing can bridge 5 m of walking; the first frame after the
+    hole does not fit where the bridge puts it, a search around it (radius grown with the
+    time lost) finds the run, that frame is flagged lost and a new segment is certified."""
+    bag = _gap_bag(seq, tmp_path / "gap", 3.5, 7.5)
+    out = tmp_path / "out"
+    r = run(bag, seq / "map.pcd", out, _cfg(seq))
+    events = r.run_info["events"]
+    assert [e["event"] for e in events] == ["relocalised (local)"] and events[0]["moved_m"] > 1
+    rows = _rows(out)
+    k = events[0]["frame"]
+    assert rows[k]["status"] == "lost" and "search found the run" in rows[k]["status_reason"]
+    assert [row["status"] for row in rows[k + 1 :]] == ["certified"] * (len(rows) - k - 1)
+    err = _errors(seq, out)
+    certified = np.array([row["status"] == "certified" for row in rows])
+    assert certified.sum() == len(rows) - 1 and err[certified].max() < 0.03
+    assert r.run_info["factors"]["segment"] >= 1
 
 
 class _FlakyISAM2:

@@ -126,6 +126,7 @@ class ImuConfig(_Strict):
     # Cholesky report an indeterminate system on navigation-grade walks
     acc_link_sigma_min: float = Field(3e-5, gt=0, le=10)
     gyr_link_sigma_min: float = Field(3e-6, gt=0, le=10)
+    max_gap: float = Field(0.05, gt=0, le=10)  # s: a longer gap between samples breaks the link
 
 
 class InitConfig(_Strict):
@@ -192,6 +193,10 @@ class TrackingConfig(_Strict):
     odometry_gate_trans: float = Field(0.5, gt=0, le=100)  # m
     odometry_gate_rot: float = Field(0.1, gt=0, le=10)  # rad
     odometry_reset_after: int = Field(3, ge=1, le=10_000)
+    # the IMU's step checks the front end's only this long (s) after a trusted registration
+    # (later its velocity is no longer held), and a failed front end restarts this often
+    odometry_check_within: float = Field(1.0, ge=0, le=3600)
+    restart_every: float = Field(2.0, ge=0, le=3600)
     recover: bool = True  # relocalise when no registration has been trusted for a while
     relocalise_after: float = Field(1.0, ge=0, le=3600)  # s untrusted before a local search
     relocalise_every: float = Field(1.0, gt=0, le=3600)  # s between searches
@@ -205,7 +210,7 @@ class TrackingConfig(_Strict):
     global_every: float = Field(5.0, gt=0, le=86_400)  # s: the search is global, this often
     reloc_sigma_trans: float = Field(0.05, gt=0, le=100)  # m: prior of a searched segment
     reloc_sigma_rot: float = Field(0.01, gt=0, le=10)  # rad
-    reloc_sigma_vel: float = Field(0.5, gt=0, le=100)  # m/s: its velocity prior
+    reloc_sigma_vel: float = Field(1.0, gt=0, le=100)  # m/s: its velocity prior
 
 
 class QualityConfig(_Strict):

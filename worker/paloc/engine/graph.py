@@ -300,8 +300,11 @@ class PalocGraph:
                 continue
             self.isam = isam
             return estimate
-        line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise SolverError(f"frame {self.n - 1}: the factor graph cannot be solved ({line})")
+        text = str(error).strip()
+        line = text.splitlines()[0] if text else type(error).__name__
+        symbol = _SYMBOL.search(text)
+        near = f" at {symbol.group(1)}{symbol.group(2)}" if symbol else ""
+        raise SolverError(f"frame {self.n - 1}: the factor graph cannot be solved ({line}{near})")
 
     def _newest_keys(self) -> list[int]:
         k = self.n - 1

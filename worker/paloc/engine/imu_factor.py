@@ -41,14 +41,19 @@ def preintegrate(
     t0: float,
     t1: float,
     bias: gtsam.imuBias.ConstantBias,
+    max_gap: float = 0.05,
 ) -> gtsam.PreintegratedImuMeasurements | None:
-    """Integrate samples over [t0, t1] (zero-order hold, clipped at both ends)."""
+    """Integrate samples over [t0, t1] (zero-order hold, clipped at both ends); None when the
+    IMU has a gap longer than ``max_gap`` s in the interval (dropped messages: holding one
+    sample over the gap would integrate a made-up motion)."""
     i0 = max(int(np.searchsorted(imu.t, t0, side="right")) - 1, 0)
     i1 = int(np.searchsorted(imu.t, t1, side="left"))
-    if i1 <= i0 or imu.t[i0] > t0 + 0.05 or imu.t[min(i1, len(imu) - 1)] < t1 - 0.05:
+    if i1 <= i0 or imu.t[i0] > t0 + max_gap or imu.t[min(i1, len(imu) - 1)] < t1 - max_gap:
         return None
     ts = np.concatenate([[t0], imu.t[i0 + 1 : i1], [t1]])
     dts = np.diff(ts)
+    if dts.max() > max_gap:
+        return None
     pim = gtsam.PreintegratedImuMeasurements(params, bias)
     for k, dt in enumerate(dts):
         if dt > 1e-6:

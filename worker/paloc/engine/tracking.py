@@ -135,6 +135,8 @@ class Tracker:
         self.front_end_restarted = False  # the next step is in a new odometry frame
         self.odo_offset = np.eye(4)  # keeps the stored odometry poses continuous
         self.jump: _Jump | None = None
+        self.segment_start = 0  # first frame of the current graph segment
+        self.last_restart = -np.inf  # stamp of the last front-end restart
 
     def run(self, progress=None, cancel=None) -> Track:
         source = FrameSource(self.inputs, progress, cancel)
@@ -166,16 +168,13 @@ class Tracker:
             T_prev = graph.pose(self.k)
             delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
             pim = self._preintegrate(track.stamps[-1], stamp)
-            after = cfg.odometry.imu_prediction_after
-            T_imu = (
-                predict(graph, self.k, None, pim, 0)
-                if pim is not None and self.k >= after
-                else None
-            )
+            # the IMU predicts once the segment's velocity state has settled
+            settled = self.k - self.segment_start >= cfg.odometry.imu_prediction_after
+            T_imu = predict(graph, self.k, None, pim, 0) if pim is not None and settled else None
             T_odom = T_prev @ delta if delta is not None else T_prev
             T_guess = T_imu if T_imu is not None else T_odom
-            if self.jump is not None:  # a new segment: the same motion from where it was found
-                T_guess = self.jump.T @ np.linalg.inv(self.jump.T_bridge) @ T_guess
+            if self.jump is not None:  # a new segment: the front end's step from where found
+                T_guess = self.jump.T @ (delta if delta is not None else np.eye(4))
         t_map = time.perf_counter()
         m = self.matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
         ms_map = _ms(t_map)
@@ -221,7 +220,8 @@ class Tracker:
             return None
         from paloc.engine.imu_factor import preintegrate
 
-        return preintegrate(self.pim_params, self.inputs.imu, t0, t1, self.graph.bias(self.k))
+        imu, bias = self.inputs.imu, self.graph.bias(self.k)
+        return preintegrate(self.pim_params, imu, t0, t1, bias, self.cfg.imu.max_gap)
 
     def _odometry_pose(self, T: np.ndarray) -> np.ndarray:
         """The front end's pose in one continuous odometry frame across its restarts."""
@@ -249,7 +249,8 @@ class Tracker:
                 free,
             )
         link = delta
-        if delta is not None and T_imu is not None:
+        anchored = self.monitor.untrusted_for(stamp) <= cfg.tracking.odometry_check_within
+        if delta is not None and T_imu is not None and anchored:
             ok, dtrans, drot = self.monitor.check_odometry(tangent(T_prev @ delta, T_imu), free)
             row["odometry_dtrans"] = round(dtrans, 4)
             row["odometry_drot"] = round(drot, 5)
@@ -262,12 +263,13 @@ class Tracker:
             sig = np.array([tc.reloc_sigma_rot] * 3 + [tc.reloc_sigma_trans] * 3)
             anchor, link, pim = np.diag(sig**2), None, None
         v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
-        if self.jump is not None and self.inputs.use_imu:
-            R_fix = self.jump.T[:3, :3] @ self.jump.T_bridge[:3, :3].T
-            v_guess = R_fix @ graph.velocity(self.k)
+        if self.jump is not None:  # the bridge's velocity is as wrong as its pose
+            step = delta[:3, 3] / dt if delta is not None else np.zeros(3)
+            v_guess = self.jump.T[:3, :3] @ step
         self.k = graph.add_frame(stamp, T_guess, link, v_guess, pim, extra, anchor)
         if self.jump is not None:
             self.jump = None
+            self.segment_start = self.k
             self.stops = StopTracker(cfg.zupt.margin_frames)  # no NM across segments
             self.m_prev = None
         self.front_end_restarted = False
@@ -340,8 +342,13 @@ class Tracker:
         record.state, record.reason = LOST, why
 
     def _restart_front_end_if_failed(self, stamp: float) -> None:
+        """A fresh front end after it disagreed with the IMU several frames in a row (at most
+        every ``tracking.restart_every`` s: a new local map needs a few scans to settle)."""
         if not self.monitor.front_end_failed or self.monitor.odometry_failures == 0:
             return
+        if stamp - self.last_restart < self.cfg.tracking.restart_every:
+            return
+        self.last_restart = stamp
         self._odometry.reset()
         self.monitor.front_end_restarted()
         self.front_end_restarted = True
