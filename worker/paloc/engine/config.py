@@ -145,6 +145,8 @@ class InitConfig(_Strict):
     # must confirm it (0: take the best as it is)
     confirm_margin: float = Field(0.1, ge=0, le=1)
     confirm_hits: int = Field(2, ge=1, le=100)  # ... by this many later scans in a row
+    confirm_places: int = Field(4, ge=2, le=100)  # the best places that fitted take part
+    confirm_tries: int = Field(20, ge=1, le=10_000)  # later scans tried, at most
     # an accepted start must keep tracking (trusted registrations) over its first seconds of
     # motion: this long and this far, with no gap without a trusted registration over
     # confirm_gap s; otherwise it is confirmed against the other places that fit

@@ -203,20 +203,24 @@ class StartWatch:
     vote: Vote | None = field(init=False)
 
     def __post_init__(self) -> None:
+        cfg = self.inputs.cfg.init
         tentative = self.start.info.get("tentative", False)
-        self.vote = (
-            Vote(self.inputs, [self.start.T, *self.start.alternatives], []) if tentative else None
-        )
+        places = self.candidates[: cfg.confirm_places]
+        self.vote = Vote(self.inputs, places, []) if tentative else None
 
     @property
     def candidates(self) -> list[np.ndarray]:
         return [self.start.T, *self.start.alternatives]
 
+    @property
+    def _max_tries(self) -> int:
+        return self.inputs.cfg.init.confirm_tries
+
     def __call__(self, tracker: Tracker, k: int, frame) -> bool:
         stamp = frame.scan.stamp
         if not self.confirmed and self._broke_off(tracker, stamp):
             return True
-        if self.vote is not None and not self.voted:
+        if self.vote is not None and not self.voted and self.vote.tries < self._max_tries:
             voted = self.vote(tracker.graph, k, frame.step.points)
             if voted is not None:
                 self.voted = True
@@ -251,5 +255,5 @@ class StartWatch:
     def summary(self) -> dict:
         out = {"tracked_first_seconds": self.confirmed}
         if self.vote is not None:
-            out.update(voted=self.voted, tries=self.vote.tries, places=len(self.candidates))
+            out.update(voted=self.voted, tries=self.vote.tries, places=len(self.vote.candidates))
         return out
