@@ -99,10 +99,40 @@ def _burst_bag(seq, dst, frames, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
     return dst / "sequence.bag"
 
 
+def _cli(*args: str) -> tuple[int, str]:
+    """``paloc`` in-process through its real entry point: exit code and stderr."""
+    import contextlib
+    import io
+    import sys
+
+    from paloc.cli import main
+
+    err, argv = io.StringIO(), sys.argv
+    sys.argv = ["paloc", *args]
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            main()
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    finally:
+        sys.argv = argv
+    return code, err.getvalue()
+
+
 def test_a_scan_burst_from_a_displaced_pose_is_detected_bridged_and_recovered(seq, tmp_path):
+    """Through the CLI: the run is written, says DEGRADED and exits 3."""
+    import yaml
+
     bag = _burst_bag(seq, tmp_path / "burst", BURST)
     out = tmp_path / "out"
-    r = run(bag, seq / "map.pcd", out, _cfg(seq))
+    config = tmp_path / "engine.yaml"
+    config.write_text(yaml.safe_dump(_cfg(seq).model_dump(mode="json", exclude={"preset"})))
+    code, err = _cli("run", str(bag), "--map", str(seq / "map.pcd"), "--out", str(out),
+                     "--config", str(config), "--preset", "vlp16")  # fmt: skip
+    assert code == 3, err
+    assert "quality DEGRADED: 91.7 % of frames certified" in err
+    info = json.loads((out / "run.json").read_text())
     rows = _rows(out)
     a, b = BURST
     for row in rows[a:b]:  # every burst frame: its registration rejected, the pose bridged
@@ -114,11 +144,11 @@ def test_a_scan_burst_from_a_displaced_pose_is_detected_bridged_and_recovered(se
     certified = np.array([row["status"] == "certified" for row in rows])
     assert err[certified].max() < 0.03
     assert err.max() < 0.05  # the IMU bridged the burst without being pulled away
-    q = r.run_info["quality"]
+    q = info["quality"]
     assert q["verdict"] == "degraded", q
     assert q["certified_coverage"] == pytest.approx((len(rows) - (b - a)) / len(rows), abs=1e-5)
     assert q["segments"][0]["status"] == "bridged" and q["segments"][0]["frames"] == [a, b - 1]
-    assert any("coverage" in w for w in r.warnings)
+    assert any("coverage" in w for w in info["warnings"])
 
 
 def _gap_bag(seq, dst, t0: float, t1: float):
