@@ -220,7 +220,7 @@ class QualityConfig(_Strict):
 
     # frames without a trusted registration inside a gap this short (s) stay certified
     max_gap: float = Field(0.5, ge=0, le=3600)
-    check_points: int = Field(1024, ge=16, le=10**6)  # scan points kept per frame for the check
+    check_points: int = Field(512, ge=16, le=10**6)  # scan points kept per frame for the check
     check_gate: float = Field(0.3, gt=0, le=100)  # m: inlier distance of that check
     # the final pose must fit the scan nearly as well as the registration did ...
     fit_drop: float = Field(0.1, ge=0, le=1)

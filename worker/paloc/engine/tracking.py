@@ -86,15 +86,6 @@ class Track:
 Watch = Callable[["Tracker", int, Frame], bool]
 
 
-@dataclass
-class _Jump:
-    """A search placed frame k elsewhere than the bridge: the next frame starts a segment."""
-
-    k: int
-    T: np.ndarray  # frame k's pose as the search found it
-    T_bridge: np.ndarray  # ... and as the bridge had it
-
-
 class Tracker:
     """One pass: the graph from ``start`` at the first usable frame, every later frame added.
 
@@ -134,7 +125,7 @@ class Tracker:
         self.k = -1
         self.front_end_restarted = False  # the next step is in a new odometry frame
         self.odo_offset = np.eye(4)  # keeps the stored odometry poses continuous
-        self.jump: _Jump | None = None
+        self.jump: np.ndarray | None = None  # a search placed the last frame here: new segment
         self.segment_start = 0  # first frame of the current graph segment
         self.last_restart = -np.inf  # stamp of the last front-end restart
 
@@ -174,7 +165,7 @@ class Tracker:
             T_odom = T_prev @ delta if delta is not None else T_prev
             T_guess = T_imu if T_imu is not None else T_odom
             if self.jump is not None:  # a new segment: the front end's step from where found
-                T_guess = self.jump.T @ (delta if delta is not None else np.eye(4))
+                T_guess = self.jump @ (delta if delta is not None else np.eye(4))
         t_map = time.perf_counter()
         m = self.matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
         ms_map = _ms(t_map)
@@ -265,7 +256,7 @@ class Tracker:
         v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
         if self.jump is not None:  # the bridge's velocity is as wrong as its pose
             step = delta[:3, 3] / dt if delta is not None else np.zeros(3)
-            v_guess = self.jump.T[:3, :3] @ step
+            v_guess = self.jump[:3, :3] @ step
         self.k = graph.add_frame(stamp, T_guess, link, v_guess, pim, extra, anchor)
         if self.jump is not None:
             self.jump = None
@@ -333,7 +324,7 @@ class Tracker:
             record.trusted, record.state, record.reason = True, "tracking", ""
             return
         # the bridge was wrong: its frames are lost, and the next frame starts a new segment
-        self.jump = _Jump(self.k, found.T, T_k)
+        self.jump = found.T
         why = f"a search found the run {moved:.2f} m / {np.rad2deg(turned):.1f} deg off the bridge"
         for rec in reversed(self.track.trust[:-1]):
             if rec.trusted:
