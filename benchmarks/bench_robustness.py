@@ -62,16 +62,21 @@ def imu_calibration(meta: dict) -> dict:
 
 def world_summary(meta: dict) -> dict:
     w = meta.get("world", {})
+    motion = w.get("motion", {})
+    people = w.get("people") or {}
     return {
         "lidar": meta["lidar"]["name"],
         "platform": meta["platform"],
         "seconds": round(meta["end_stamp"] - meta["start_stamp"]),
         "map_points": meta["map"]["points"],
-        "pillar_hall": bool(w.get("pillar_grid_hall")),
+        "pillar_hall": w.get("pillar_grid_hall") is not None,
+        "featureless_corridor": w.get("long_featureless_corridor") is not None,
         "platforms": len(w.get("platforms") or []),
-        "people": len(w.get("people") or []) if isinstance(w.get("people"), list) else 0,
+        "people": people.get("count", 0) if isinstance(people, dict) else len(people),
         "changed_share": (w.get("changes") or {}).get("changed_surface_share"),
-        "starts_moving": bool(w.get("starts_in_motion", False)),
+        "starts_moving": bool(motion.get("starts_in_motion", False)),
+        "max_yaw_rate_deg_s": motion.get("max_yaw_rate_deg_s"),
+        "imu_grade": (w.get("drawn") or {}).get("imu_grade"),
     }
 
 
