@@ -58,7 +58,7 @@ def _frames(prior, poses, trusted=None, states=None):
         ok = True if trusted is None else trusted[k]
         state = "tracking" if states is None else states[k]
         pts = _scan(prior, T)
-        fit = check_fit(prior, pts, T, 0.3, 3.0, 0.005, 0.1).fitness if ok else float("nan")
+        fit = check_fit(prior, pts, T, 0.3, 1.0, 3.0, 0.005, 0.1).fitness if ok else float("nan")
         out.append(FrameTrust(0.1 * k, ok, state, "" if ok else "fitness 0.20 < 0.50", pts, fit))
     return out
 
@@ -70,11 +70,11 @@ def _cov(n, sigma=0.005):
 def test_the_check_at_the_final_pose_measures_an_offset(prior):
     T = _pose(4.0, 3.0, 0.3)
     pts = _scan(prior, T)
-    c = check_fit(prior, pts, T, 0.3, 3.0, 0.005, 0.1)
+    c = check_fit(prior, pts, T, 0.3, 1.0, 3.0, 0.005, 0.1)
     assert c.fitness > 0.9 and c.correction_trans < 0.005 and c.correction_rot < 1e-3
     off = T.copy()
     off[:3, 3] += [0.08, -0.05, 0.0]
-    c = check_fit(prior, pts, off, 0.3, 3.0, 0.005, 0.1)
+    c = check_fit(prior, pts, off, 0.3, 1.0, 3.0, 0.005, 0.1)
     assert 0.05 < c.correction_trans < 0.12
 
 

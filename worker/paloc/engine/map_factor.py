@@ -169,6 +169,7 @@ class MapMatch:
     reason: str = ""
     free_directions: np.ndarray | None = None  # (6, d) tangent directions flagged degenerate
     points: np.ndarray | None = None  # (M, 3) the registered scan cells (body frame)
+    residuals: np.ndarray | None = None  # (M,) their point-to-plane residuals (NaN: no match)
 
 
 def _se3_log(T: np.ndarray) -> np.ndarray:
@@ -219,7 +220,8 @@ class MapMatcher:
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
 
         ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
-        Returns the pose, the inlier points, their body-frame normals and residuals.
+        Returns the pose, the inlier points, their body-frame normals and residuals, and the
+        inliers' indices into ``src``.
 
         small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
         is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
@@ -263,7 +265,7 @@ class MapMatcher:
         if a is None:
             a = self.associate(cells.points, T, cfg.max_correspondence)
         n_b, r = self.residuals(a, T)
-        return T, a.points, n_b, r
+        return T, a.points, n_b, r, a.index
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
@@ -275,7 +277,9 @@ class MapMatcher:
             return self._skip(
                 T_pred, 0, 0.0, f"{n_src} scan points after downsampling", cells.points
             )
-        T, p, n_b, r = self.register(cells, T_pred)
+        T, p, n_b, r, index = self.register(cells, T_pred)
+        residuals = np.full(n_src, np.nan)  # per cell at the registered pose (NaN: no match)
+        residuals[index] = r
         inliers = len(r)
         fitness = inliers / n_src
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:
@@ -336,6 +340,7 @@ class MapMatcher:
             deg,
             free_directions=free,
             points=cells.points,
+            residuals=residuals,
         )
 
     @staticmethod

@@ -39,9 +39,15 @@ VERDICTS = ("pass", "degraded", "fail")
 class FitCheck:
     """The scan placed at one pose against the map."""
 
-    fitness: float  # share of check points with a planar map point within the gate
+    fitness: float  # share of check points within the gate of their map plane
     correction_trans: float  # m: one registration step, along the measured directions
     correction_rot: float  # rad
+
+
+def fit_share(residuals: np.ndarray, gate: float) -> float:
+    """Share of points whose point-to-plane residual is within ``gate`` (NaN: unmatched)."""
+    r = np.asarray(residuals, float)
+    return float(np.mean(np.abs(np.nan_to_num(r, nan=np.inf)) < gate)) if len(r) else 0.0
 
 
 def check_fit(
@@ -49,13 +55,16 @@ def check_fit(
     points: np.ndarray,
     T: np.ndarray,
     gate: float,
+    max_dist: float,
     char_length: float,
     eig_thres: float,
     kernel: float,
 ) -> FitCheck:
-    """Fit of body points at pose T, and the step a point-to-plane registration would take
-    from T along the directions the points measure (eigenvalue of the normalised Hessian at
-    least ``eig_thres``, rotation scaled by ``char_length``)."""
+    """Fit of body points at pose T (matched as the map factor matches them: the nearest
+    planar map point within ``max_dist``; fitted when the point-to-plane residual is within
+    ``gate``), and the step a point-to-plane registration would take from T along the
+    directions the points measure (eigenvalue of the normalised Hessian at least
+    ``eig_thres``, rotation scaled by ``char_length``)."""
     from paloc.engine.degeneracy import point_to_plane_jacobians
 
     pts = np.asarray(points, np.float64)
@@ -64,13 +73,15 @@ def check_fit(
     R, t = T[:3, :3], T[:3, 3]
     world = pts @ R.T + t
     idx, sq = prior.nearest(world)
-    ok = (idx >= 0) & (sq < gate**2)
+    ok = (idx >= 0) & (sq < max_dist**2)
     ok[ok] = prior.has_normal[idx[ok]]
-    fitness = float(ok.mean())
+    residuals = np.full(len(pts), np.nan)
+    residuals[ok] = np.einsum("ij,ij->i", prior.normals[idx[ok]], world[ok] - prior.points[idx[ok]])
+    fitness = fit_share(residuals, gate)
     if ok.sum() < 12:
         return FitCheck(fitness, float("nan"), float("nan"))
     n = prior.normals[idx[ok]]
-    r = np.einsum("ij,ij->i", n, world[ok] - prior.points[idx[ok]])
+    r = residuals[ok]
     n_b = n @ R
     J = point_to_plane_jacobians(pts[ok], n_b)
     w = 1.0 / (1.0 + (r / kernel) ** 2)
@@ -138,8 +149,8 @@ def certify(
     status, reasons, checks = [], [], []
     for k, f in enumerate(frames):
         c = check_fit(
-            prior, f.check_points, poses[k], qc.check_gate, mc.char_length, mc.eig_thres,
-            mc.point_kernel,
+            prior, f.check_points, poses[k], qc.check_gate, mc.max_correspondence,
+            mc.char_length, mc.eig_thres, mc.point_kernel,
         )  # fmt: skip
         checks.append(c)
         if f.state == "lost":

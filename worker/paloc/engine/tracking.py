@@ -20,7 +20,7 @@ from paloc.engine.diagnostics import map_row
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph, SolverError
 from paloc.engine.inputs import Inputs
-from paloc.engine.quality import FrameTrust, check_fit
+from paloc.engine.quality import FrameTrust, fit_share
 from paloc.engine.relocaliser import Relocaliser
 from paloc.engine.start import Start
 from paloc.engine.trust import LOST, LossMonitor, tangent
@@ -278,15 +278,11 @@ class Tracker:
         """What the certification needs of this frame: trust, state, check points, fit."""
         qc = self.cfg.quality
         pts = m.points if m is not None and m.points is not None else np.zeros((0, 3))
-        if len(pts) > qc.check_points:
-            pts = pts[np.linspace(0, len(pts) - 1, qc.check_points).astype(np.int64)]
+        sel = np.linspace(0, len(pts) - 1, min(len(pts), qc.check_points)).astype(np.int64)
+        pts = pts[sel]
         online = float("nan")
-        if a.trusted:
-            mc = self.cfg.map_factor
-            online = check_fit(
-                self.inputs.prior, pts, m.T, qc.check_gate, mc.char_length, mc.eig_thres,
-                mc.point_kernel,
-            ).fitness  # fmt: skip
+        if a.trusted and m.residuals is not None:  # the registration's own fit of these points
+            online = fit_share(m.residuals[sel], qc.check_gate)
         record = FrameTrust(
             stamp, a.trusted, self.monitor.state, a.reason, pts.astype(np.float32), online
         )
