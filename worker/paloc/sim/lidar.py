@@ -36,6 +36,7 @@ class Sweep:
     t: np.ndarray  # (N,) seconds after ``stamp`` (the value the cloud stores)
     ring: np.ndarray  # (N,)
     valid: np.ndarray  # (B, W) bool, in laser-id x column order
+    geometry: np.ndarray | None = None  # (B, W) raycaster geometry id of each ray's hit
 
 
 def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -107,7 +108,13 @@ class LidarSimulator:
         t_bl = self.T_bl[:3, 3]
         origin = p_wb + _matvec(R_wb, np.broadcast_to(t_bl, p_wb.shape))
         d_w = _matvec(R_wb, self.dirs_body)
-        hit = self.raycaster.cast(origin.reshape(-1, 3), d_w.reshape(-1, 3))
+        if getattr(self.raycaster, "timed", False):  # moving objects need each ray's time
+            ray_t = np.broadcast_to(stamp + self.t_rel, (B, W)).reshape(-1)
+            hit = self.raycaster.cast(
+                origin.reshape(-1, 3), d_w.reshape(-1, 3), times=ray_t, key=(index,)
+            )
+        else:
+            hit = self.raycaster.cast(origin.reshape(-1, 3), d_w.reshape(-1, 3))
         r = hit["t_hit"].reshape(B, W)
         n = hit["normal"].reshape(B, W, 3)
         albedo = hit["albedo"].reshape(B, W)
@@ -163,4 +170,5 @@ class LidarSimulator:
             t=t_rel.T[sel],
             ring=ring.T[sel],
             valid=valid,
+            geometry=hit["geometry"].reshape(B, W),
         )

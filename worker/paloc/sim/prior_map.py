@@ -54,7 +54,10 @@ def tls_scan(
         origin = np.asarray(st, dtype=np.float64)
         for c in range(n_chunks):
             d = dirs[c * MAX_RAYS_PER_CAST : (c + 1) * MAX_RAYS_PER_CAST]
-            hit = raycaster.cast(np.broadcast_to(origin, d.shape), d)
+            if getattr(raycaster, "keyed", False):  # random effects seeded per station/chunk
+                hit = raycaster.cast(np.broadcast_to(origin, d.shape), d, key=(si, c))
+            else:
+                hit = raycaster.cast(np.broadcast_to(origin, d.shape), d)
             r = hit["t_hit"]
             cos_inc = np.abs(np.einsum("ij,ij->i", hit["normal"], d))
             ok = np.isfinite(r) & (r >= TLS_MIN_RANGE) & (r <= TLS_MAX_RANGE) & (cos_inc > 0.02)

@@ -74,9 +74,12 @@ class Scene:
 
 
 class Raycaster:
-    """An open3d RaycastingScene over the world or map parts, with per-part albedo."""
+    """An open3d RaycastingScene over the world or map parts, with per-part albedo.
 
-    def __init__(self, scene: Scene, which: str):
+    ``parts`` restricts it to a subset of those parts (e.g. everything but the glass).
+    """
+
+    def __init__(self, scene: Scene, which: str, parts: list[Part] | None = None):
         import open3d as o3d
 
         self._o3d = o3d
@@ -84,7 +87,7 @@ class Raycaster:
         albedo = []
         names = []
         self._tris: list[np.ndarray] = []  # (T, 3, 3) float64 per geometry, for exact distances
-        for p in scene.parts_in(which):
+        for p in scene.parts_in(which) if parts is None else parts:
             self._tris.append(p.vertices[p.triangles])
             gid = self.scene.add_triangles(
                 o3d.core.Tensor(np.ascontiguousarray(p.vertices, dtype=np.float32)),

@@ -243,12 +243,8 @@ def design_motion(
     leg1 = float(np.interp(mid, grid, dist))
     s0 = path.anchor_s - leg1 if path_start is None else float(path_start)
 
-    phase0 = rng.uniform(0, 2 * np.pi, size=6)
-    tilt = np.deg2rad(rng.uniform(-1, 1, size=2) * platform.base_tilt_deg)
-    # slow random wandering: a few random sinusoids (0.1..0.6 cycles per metre walked)
-    wf = rng.uniform(0.1, 0.6, size=(2, 3))
-    wp = rng.uniform(0, 2 * np.pi, size=(2, 3))
-    wa = rng.uniform(0.5, 1.0, size=(2, 3)) * platform.wander / 2
+    gait = draw_gait(rng, platform)
+    tilt = gait.tilt
     plan = MotionPlan(
         seconds=seconds,
         stationary=stationary,
@@ -260,33 +256,72 @@ def design_motion(
             "base_pitch_deg": float(np.rad2deg(tilt[1])),
         },
     )
-    P = platform
 
     def pose(t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=np.float64)
         d = np.interp(t, grid, dist)  # distance walked since t = 0
         env = np.interp(t, grid, w)
-        g = path.at(s0 + d)
-        ph = 2 * np.pi * d / P.stride
-        nx, ny = -np.sin(g["heading"]), np.cos(g["heading"])  # left normal
-        lat = P.sway * env * np.sin(P.sway_ratio * ph + phase0[0])
-        vert = P.bob * env * np.sin(ph + phase0[1]) + P.bob2 * env * np.sin(2 * ph + phase0[2])
-        for j in range(3):
-            lat = lat + wa[0, j] * env * np.sin(2 * np.pi * wf[0, j] * d + wp[0, j])
-            vert = vert + wa[1, j] * env * np.sin(2 * np.pi * wf[1, j] * d + wp[1, j])
-        x = g["x"] + lat * nx
-        y = g["y"] + lat * ny
-        z = g["z"] + P.height + vert
-        yaw = g["heading"] + np.deg2rad(P.yaw_deg) * env * np.sin(P.sway_ratio * ph + phase0[3])
-        pitch = (
-            tilt[1]
-            - P.follow_slope * np.arctan(g["slope"])
-            + np.deg2rad(P.pitch_deg) * env * np.sin(ph + phase0[4])
-        )
-        roll = tilt[0] + np.deg2rad(P.roll_deg) * env * np.sin(P.sway_ratio * ph + phase0[5])
-        return np.stack([x, y, z, yaw, pitch, roll], axis=-1)
+        return gait_pose(platform, gait, path.at(s0 + d), d, env)
 
     return pose, plan
+
+
+@dataclass(frozen=True)
+class GaitDraw:
+    """The random part of a platform's gait: phases, fixed tilt, slow wander sinusoids."""
+
+    phase0: np.ndarray  # (6,) rad
+    tilt: np.ndarray  # (2,) rad: roll, pitch of the rig
+    wf: np.ndarray  # (2, 3) cycles per metre walked (lateral, vertical)
+    wp: np.ndarray  # (2, 3) rad
+    wa: np.ndarray  # (2, 3) m
+
+
+def draw_gait(rng: np.random.Generator, platform: Platform) -> GaitDraw:
+    """Draw a gait (the order of the draws is part of every existing scene's seed stream)."""
+    phase0 = rng.uniform(0, 2 * np.pi, size=6)
+    tilt = np.deg2rad(rng.uniform(-1, 1, size=2) * platform.base_tilt_deg)
+    # slow random wandering: a few random sinusoids (0.1..0.6 cycles per metre walked)
+    wf = rng.uniform(0.1, 0.6, size=(2, 3))
+    wp = rng.uniform(0, 2 * np.pi, size=(2, 3))
+    wa = rng.uniform(0.5, 1.0, size=(2, 3)) * platform.wander / 2
+    return GaitDraw(phase0, tilt, wf, wp, wa)
+
+
+def gait_pose(
+    P: Platform,
+    gait: GaitDraw,
+    g: dict[str, np.ndarray],
+    d: np.ndarray,
+    env: np.ndarray,
+    yaw: np.ndarray | None = None,
+) -> np.ndarray:
+    """(N, 6) pose: a path point ``g`` (x, y, z, heading, slope) plus the platform's gait.
+
+    ``d`` is the distance walked (it sets the gait phase), ``env`` the normalised speed (the
+    oscillations scale with it and vanish at rest), ``yaw`` the rig's yaw before the gait
+    oscillation (default: the walking heading).
+    """
+    phase0, tilt, wf, wp, wa = gait.phase0, gait.tilt, gait.wf, gait.wp, gait.wa
+    ph = 2 * np.pi * d / P.stride
+    nx, ny = -np.sin(g["heading"]), np.cos(g["heading"])  # left normal
+    lat = P.sway * env * np.sin(P.sway_ratio * ph + phase0[0])
+    vert = P.bob * env * np.sin(ph + phase0[1]) + P.bob2 * env * np.sin(2 * ph + phase0[2])
+    for j in range(3):
+        lat = lat + wa[0, j] * env * np.sin(2 * np.pi * wf[0, j] * d + wp[0, j])
+        vert = vert + wa[1, j] * env * np.sin(2 * np.pi * wf[1, j] * d + wp[1, j])
+    x = g["x"] + lat * nx
+    y = g["y"] + lat * ny
+    z = g["z"] + P.height + vert
+    base = g["heading"] if yaw is None else yaw
+    yaw_out = base + np.deg2rad(P.yaw_deg) * env * np.sin(P.sway_ratio * ph + phase0[3])
+    pitch = (
+        tilt[1]
+        - P.follow_slope * np.arctan(g["slope"])
+        + np.deg2rad(P.pitch_deg) * env * np.sin(ph + phase0[4])
+    )
+    roll = tilt[0] + np.deg2rad(P.roll_deg) * env * np.sin(P.sway_ratio * ph + phase0[5])
+    return np.stack([x, y, z, yaw_out, pitch, roll], axis=-1)
 
 
 # --------------------------------------------------------------------------------------------
