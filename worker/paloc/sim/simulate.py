@@ -49,6 +49,8 @@ SCAN_PERIOD_NS = 100_000_000
 IMU_TOPIC = "/imu/data"
 IMU_FRAME = "imu_link"
 BAG_NAMES = {"ros1": "sequence.bag", "mcap": "sequence_mcap", "sqlite": "sequence_sqlite"}
+PROCEDURAL_MIN_SECONDS = 5.0
+PROCEDURAL_FIELDS = {"world", "rooms", "people"}  # left out of a fixed scene's metadata
 # FusionPortable's LiDAR->IMU translation; a small rotation so the extrinsic is not identity
 DEFAULT_EXTRINSIC_XYZ = (-0.0369, 0.0079, -0.0228)
 DEFAULT_EXTRINSIC_RPY_DEG = (0.6, -0.9, 1.4)
@@ -62,7 +64,12 @@ class SimConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
+    world: Literal["scene", "procedural"] = Field(
+        "scene", description="a fixed scene, or a world drawn from the seed"
+    )
     scene: Literal["mcr", "corridor", "multilevel", "campus"] = "mcr"
+    rooms: int | None = Field(None, ge=1, le=12, description="procedural: rooms (drawn 3-8)")
+    people: int | None = Field(None, ge=0, le=20, description="procedural: people (drawn 0-6)")
     platform: Literal["handheld", "quadruped"] = "handheld"
     lidar: Literal["os1-128", "os1-64", "os1-32", "vlp16", "hdl32", "hesai"] = "vlp16"
     seconds: float = Field(20.0, gt=0, le=3600)
@@ -119,6 +126,14 @@ class SimConfig(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> SimConfig:
+        if self.world == "procedural":
+            if "seconds" in self.model_fields_set and self.seconds < PROCEDURAL_MIN_SECONDS:
+                raise ValueError(f"procedural sequences need seconds >= {PROCEDURAL_MIN_SECONDS}")
+            if self.columns is not None and "lidar" in self.model_fields_set:
+                get_model(self.lidar, self.columns)
+            return self
+        if self.rooms is not None or self.people is not None:
+            raise ValueError("rooms and people are for world='procedural'")
         minimum = 2 * (self.stationary_seconds + 0.1) + 1.0
         if self.seconds < minimum:
             raise ValueError(
@@ -264,11 +279,20 @@ def simulate_sequence(
         if existing:
             raise ConfigError("out", f"{out} already holds {existing}; use overwrite")
 
+    proc = None
+    if config.world == "procedural":  # everything the config leaves open comes from the seed
+        from paloc.sim.procedural.world import prepare_procedural
+
+        proc = prepare_procedural(config)
+        config = proc.config
+        scene, traj = proc.scene, proc.trajectory
+        motion = {"speed": config.speed, **proc.motion.info}
+    else:
+        scene = build_scene(config.scene)
+        traj, motion = build_trajectory(config, scene)
     noise = config.effective_noise()
-    scene = build_scene(config.scene)
     model = get_model(config.lidar, config.columns)
     T_bl = extrinsic_matrix(config.extrinsic_xyz, config.extrinsic_rpy_deg)
-    traj, motion = build_trajectory(config, scene)
     clock["trajectory"] = time.perf_counter()
 
     # IMU
@@ -310,7 +334,12 @@ def simulate_sequence(
 
     # prior map
     map_points = None
-    if config.write_map:
+    if config.write_map and proc is not None:
+        map_points = proc.build_map(noise["map_noise"], lambda d, t: report("map", d, t))
+        config = proc.config  # with the map's voxel size and TLS step
+        write_pcd(files["map_pcd"], map_points)
+        write_ply(files["map_ply"], map_points)
+    elif config.write_map:
         map_args = (config.map_resolution, noise["map_noise"], config.seed, config.tls_step_deg)
         if progress is None:
             map_points = cached_prior_map(config.scene, *map_args)
@@ -326,7 +355,7 @@ def simulate_sequence(
     lidar_topic = config.lidar_topic or model.topic
     sim = LidarSimulator(
         model,
-        scene.raycaster("world"),
+        scene.raycaster("world") if proc is None else proc.lidar_raycaster(),
         traj,
         T_bl,
         range_noise=noise["range_noise"],
@@ -365,6 +394,8 @@ def simulate_sequence(
             i_imu = i_next
             sweep = sim.sweep(scan_rel_ns[k] * 1e-9, index=k, stamp_abs=stamp_ns * 1e-9)
             points_total += len(sweep.t)
+            if proc is not None:
+                proc.observe(sweep)
             for w in writers:
                 w.write_pointcloud2(lidar_topic, stamp_ns, model.frame_id, sweep.cloud)
             report("scans", k + 1, n_scans)
@@ -395,6 +426,8 @@ def simulate_sequence(
         points_total,
         traj,
     )
+    if proc is not None:
+        meta["world"] = proc.metadata()
     timings = {
         "trajectory_s": clock["trajectory"] - clock["start"],
         "imu_s": clock["imu"] - clock["trajectory"],
@@ -439,6 +472,9 @@ def _metadata(
 ) -> dict:
     start_ns = config.start_ns
     tfield, tunit, tref = TIME_FIELDS[model.layout]
+    dump = config.model_dump(
+        mode="json", exclude=PROCEDURAL_FIELDS if config.world == "scene" else None
+    )
     return {
         "format": "paloc-sim/1",
         "scene": scene.name,
@@ -459,7 +495,7 @@ def _metadata(
         },
         "frames": {"world": "world (= map)", "body": IMU_FRAME, "lidar": model.frame_id},
         "seed": config.seed,
-        "config": config.model_dump(mode="json"),
+        "config": dump,
         "noise": {
             "lidar_range_sigma": noise["range_noise"],
             "lidar_dropout": noise["dropout"],

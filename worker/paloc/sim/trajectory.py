@@ -91,29 +91,33 @@ class Path:
         }
 
 
+def fillet_arc(p_prev: np.ndarray, p: np.ndarray, p_next: np.ndarray, radius: float) -> np.ndarray:
+    """The corner at ``p`` replaced by a circular arc of ``radius`` (at most 45 % of either
+    leg is used), sampled every 2 cm; (1, 2) ``p`` itself where the polyline goes straight on."""
+    a, b = p - p_prev, p_next - p
+    la, lb = np.linalg.norm(a), np.linalg.norm(b)
+    a, b = a / la, b / lb
+    cross = a[0] * b[1] - a[1] * b[0]
+    ang = np.arctan2(cross, float(np.dot(a, b)))
+    if abs(ang) < 1e-6:
+        return p[None]
+    r = min(radius, 0.45 * min(la, lb) / np.tan(abs(ang) / 2))
+    d = r * np.tan(abs(ang) / 2)
+    t0 = p - a * d
+    normal = np.array([-a[1], a[0]]) * np.sign(cross)
+    c = t0 + normal * r
+    start = np.arctan2(t0[1] - c[1], t0[0] - c[0])
+    m = max(8, int(np.ceil(abs(ang) * r / 0.02)))
+    th = start + np.sign(cross) * np.linspace(0, abs(ang), m)
+    return np.stack([c[0] + r * np.cos(th), c[1] + r * np.sin(th)], axis=1)
+
+
 def _rounded_loop(wp: np.ndarray, radius: float) -> np.ndarray:
     """Closed polyline with circular fillets at the corners, densely sampled."""
     n = len(wp)
     out = []
     for i in range(n):
-        p_prev, p, p_next = wp[i - 1], wp[i], wp[(i + 1) % n]
-        a, b = p - p_prev, p_next - p
-        la, lb = np.linalg.norm(a), np.linalg.norm(b)
-        a, b = a / la, b / lb
-        cross = a[0] * b[1] - a[1] * b[0]
-        ang = np.arctan2(cross, float(np.dot(a, b)))
-        if abs(ang) < 1e-6:
-            out.append(p)
-            continue
-        r = min(radius, 0.45 * min(la, lb) / np.tan(abs(ang) / 2))
-        d = r * np.tan(abs(ang) / 2)
-        t0 = p - a * d
-        normal = np.array([-a[1], a[0]]) * np.sign(cross)
-        c = t0 + normal * r
-        start = np.arctan2(t0[1] - c[1], t0[0] - c[0])
-        m = max(8, int(np.ceil(abs(ang) * r / 0.02)))
-        th = start + np.sign(cross) * np.linspace(0, abs(ang), m)
-        out.extend(np.stack([c[0] + r * np.cos(th), c[1] + r * np.sin(th)], axis=1))
+        out.extend(fillet_arc(wp[i - 1], wp[i], wp[(i + 1) % n], radius))
     return np.asarray(out)
 
 

@@ -54,8 +54,9 @@ class Building:
         return z
 
     def glass_parts(self, which: str = "world") -> list[Part]:
-        return [p for p in self.parts if p.name.startswith(GLASS_PREFIX) and p.where in
-                ("both", which)]  # fmt: skip
+        return [
+            p for p in self.parts if p.name.startswith(GLASS_PREFIX) and p.where in ("both", which)
+        ]
 
 
 def is_glass(part: Part) -> bool:
@@ -83,7 +84,7 @@ def build_building(
     windows: list[Window] = []
     glass_albedo = float(np.round(rng.uniform(0.08, 0.2), 3))
     for room in plan.rooms:
-        ws = draw_windows(plan, room, keep, rng)
+        ws = draw_windows(room, keep, rng)
         windows += ws
         holes[("room", room.id)] = window_holes(ws)
     build_shell(b, plan, holes)

@@ -26,9 +26,7 @@ PARITY_DIR = np.array([0.3977, 0.5167, 0.7583]) / np.linalg.norm([0.3977, 0.5167
 ADD_KINDS = ("crate", "boxes", "cabinet", "shelf", "partition", "pallet", "container")
 
 
-def exposed_area(
-    parts: list[Part], volumes: list[tuple[Rect, float]], seed: int
-) -> np.ndarray:
+def exposed_area(parts: list[Part], volumes: list[tuple[Rect, float]], seed: int) -> np.ndarray:
     """Exposed area (m^2) of each part, estimated by sampling (see the module docstring)."""
     import open3d as o3d
 
@@ -86,8 +84,10 @@ def _outer_area(t: Thing) -> float:
     total = 0.0
     for p in parts:
         tri = p.vertices[p.triangles]
-        total += 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
-                                      axis=1).sum()  # fmt: skip
+        total += (
+            0.5
+            * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        )
     return max(0.0, total - t.size[0] * t.size[1])
 
 
@@ -133,8 +133,9 @@ def apply_changes(bld, rng: np.random.Generator) -> dict:
                 if ok:
                     fur.space.taken.append(copy.rect)
             else:
-                ok = fur.space.place(copy, rng, against_wall=t.kind in ("shelf", "cabinet",
-                                                                        "black_panel"))  # fmt: skip
+                ok = fur.space.place(
+                    copy, rng, against_wall=t.kind in ("shelf", "cabinet", "black_panel")
+                )
             if ok:
                 t.where, t.change = "map", "moved_from"
                 copy.room = t.room
@@ -163,8 +164,11 @@ def apply_changes(bld, rng: np.random.Generator) -> dict:
         total += _outer_area(t)
         counts["added"] += 1
     bld.things += new
-    return {"target_share": round(target, 4), "estimated_share": round(float(changed / total), 4),
-            **counts}  # fmt: skip
+    return {
+        "target_share": round(target, 4),
+        "estimated_share": round(float(changed / total), 4),
+        **counts,
+    }
 
 
 def measure_changes(bld) -> dict:

@@ -67,34 +67,76 @@ def corridor_features(
                     side_holes.append(Hole(p, q, -SLAB, h, "door"))
                     depth = 0.08
                     panel = float(rng.choice([0.03, rng.uniform(0.25, 0.75)], p=[0.15, 0.85]))
-                    _box(b, f"{name}/door", side_box(rect, side, p, q, depth, WALL + 0.05),
-                         -SLAB, h, panel)  # fmt: skip
-                    _box(b, f"{name}/door_sill", side_box(rect, side, p, q, 0.0, depth),
-                         -SLAB, 0.0, 0.4)  # fmt: skip
+                    _box(
+                        b,
+                        f"{name}/door",
+                        side_box(rect, side, p, q, depth, WALL + 0.05),
+                        -SLAB,
+                        h,
+                        panel,
+                    )
+                    _box(
+                        b,
+                        f"{name}/door_sill",
+                        side_box(rect, side, p, q, 0.0, depth),
+                        -SLAB,
+                        0.0,
+                        0.4,
+                    )
                     fr = 0.06
                     for fp, fq in ((p - fr, p), (q, q + fr)):
-                        _box(b, f"{name}/door_frame", inward(side, fp, fq, 0.0, 0.03), 0.0,
-                             h + fr, 0.8)  # fmt: skip
-                    _box(b, f"{name}/door_frame", inward(side, p - fr, q + fr, 0.0, 0.03), h,
-                         h + fr, 0.8)  # fmt: skip
+                        _box(
+                            b,
+                            f"{name}/door_frame",
+                            inward(side, fp, fq, 0.0, 0.03),
+                            0.0,
+                            h + fr,
+                            0.8,
+                        )
+                    _box(
+                        b,
+                        f"{name}/door_frame",
+                        inward(side, p - fr, q + fr, 0.0, 0.03),
+                        h,
+                        h + fr,
+                        0.8,
+                    )
                     hu = q - 0.12 if rng.random() < 0.5 else p + 0.02
-                    _box(b, f"{name}/door_handle", side_box(rect, side, hu, hu + 0.1, 0.02,
-                         depth), 0.98, 1.03, 0.9)  # fmt: skip
+                    _box(
+                        b,
+                        f"{name}/door_handle",
+                        side_box(rect, side, hu, hu + 0.1, 0.02, depth),
+                        0.98,
+                        1.03,
+                        0.9,
+                    )
                     counts["doors"] += 1
                 elif kind == "niche":
                     z0 = rng.uniform(0.6, 1.0)
                     z1 = min(z0 + rng.uniform(0.5, 1.2), H - 0.3)
                     side_holes.append(Hole(p, q, z0, z1, "niche"))
-                    _box(b, f"{name}/niche_back", side_box(rect, side, p, q, 0.15, WALL + 0.05),
-                         z0, z1, rng.uniform(0.4, 0.8))  # fmt: skip
+                    _box(
+                        b,
+                        f"{name}/niche_back",
+                        side_box(rect, side, p, q, 0.15, WALL + 0.05),
+                        z0,
+                        z1,
+                        rng.uniform(0.4, 0.8),
+                    )
                     counts["niches"] += 1
                 elif kind == "radiator":
                     _box(b, f"{name}/radiator", inward(side, p, q, 0.0, 0.1), 0.15, 0.65, 0.8)
                     counts["wall_boxes"] += 1
                 elif kind == "cabinet":
                     z0 = rng.uniform(0.9, 1.3)
-                    _box(b, f"{name}/wall_cabinet", inward(side, p, min(q, p + 0.6), 0.0, 0.12),
-                         z0, z0 + rng.uniform(0.4, 0.8), rng.uniform(0.3, 0.9))  # fmt: skip
+                    _box(
+                        b,
+                        f"{name}/wall_cabinet",
+                        inward(side, p, min(q, p + 0.6), 0.0, 0.12),
+                        z0,
+                        z0 + rng.uniform(0.4, 0.8),
+                        rng.uniform(0.3, 0.9),
+                    )
                     counts["wall_boxes"] += 1
                 u = q + rng.uniform(1.0, 6.0)
         holes[side] = side_holes
@@ -119,7 +161,13 @@ def corridor_features(
                 sz = rng.uniform(0.06, 0.14)
                 d0 = 0.05 + k * 0.18
                 z1 = H - 0.05 - rng.uniform(0.0, 0.1)
-                _box(b, f"{name}/pipe", inward(side, a, c, d0, d0 + sz), z1 - sz, z1,
-                     rng.uniform(0.3, 0.9))  # fmt: skip
+                _box(
+                    b,
+                    f"{name}/pipe",
+                    inward(side, a, c, d0, d0 + sz),
+                    z1 - sz,
+                    z1,
+                    rng.uniform(0.3, 0.9),
+                )
                 counts["pipes"] += 1
     return holes, counts

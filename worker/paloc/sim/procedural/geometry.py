@@ -89,7 +89,10 @@ class Rect:
 def segment_rect(p: tuple[float, float], q: tuple[float, float], half: float) -> Rect:
     """The rectangle around an axis-aligned segment p-q, grown by ``half`` on every side."""
     return Rect(
-        min(p[0], q[0]) - half, min(p[1], q[1]) - half, max(p[0], q[0]) + half, max(p[1], q[1]) + half
+        min(p[0], q[0]) - half,
+        min(p[1], q[1]) - half,
+        max(p[0], q[0]) + half,
+        max(p[1], q[1]) + half,
     )
 
 

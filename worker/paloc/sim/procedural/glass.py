@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from paloc.sim.procedural.geometry import Rect, WallFrame
-from paloc.sim.procedural.layout import FloorPlan, Room
+from paloc.sim.procedural.geometry import Rect
+from paloc.sim.procedural.layout import Room
 from paloc.sim.procedural.shell import WALL, Hole, side_box
 from paloc.sim.procedural.things import GLASS_PREFIX
 from paloc.sim.scenes import Builder
@@ -42,9 +42,7 @@ class Window:
         }
 
 
-def draw_windows(
-    plan: FloorPlan, room: Room, keep: list[Rect], rng: np.random.Generator
-) -> list[Window]:
+def draw_windows(room: Room, keep: list[Rect], rng: np.random.Generator) -> list[Window]:
     """0-2 windows on sides of ``room`` away from its openings; ``keep`` is everything the
     light wells must clear (rooms, corridors, other wells), grown by the caller."""
     out: list[Window] = []
@@ -59,8 +57,9 @@ def draw_windows(
                 continue
             u0 = float(rng.uniform(a + 0.8, b - 0.8 - w))
             u1 = u0 + w
-            if any(d.side == side and d.span[0] - 0.6 < u1 and u0 < d.span[1] + 0.6
-                   for d in room.doors):  # fmt: skip
+            if any(
+                d.side == side and d.span[0] - 0.6 < u1 and u0 < d.span[1] + 0.6 for d in room.doors
+            ):
                 continue
             if any(x.side == side and x.u0 - 0.6 < u1 and u0 < x.u1 + 0.6 for x in out):
                 continue
@@ -74,7 +73,6 @@ def draw_windows(
             keep.append(well)
             out.append(win)
             break
-    del plan
     return out
 
 
@@ -95,13 +93,17 @@ def build_window(b: Builder, room: Room, w: Window, glass_albedo: float) -> None
         x = pane.x0
         corners = [(x, w.u0), (x, w.u1)]
     (x0, y0), (x1, y1) = corners
-    b.quad(f"{GLASS_PREFIX}room{room.id}/window", (x0, y0, w.sill), (x1, y1, w.sill),
-           (x1, y1, w.top), (x0, y0, w.top), glass_albedo)  # fmt: skip
+    b.quad(
+        f"{GLASS_PREFIX}room{room.id}/window",
+        (x0, y0, w.sill),
+        (x1, y1, w.sill),
+        (x1, y1, w.top),
+        (x0, y0, w.top),
+        glass_albedo,
+    )
     well, h = w.well, w.well_height
     name = f"room{room.id}/light_well"
     b.aabb(f"{name}/floor", (well.x0, well.y0, -0.2), (well.x1, well.y1, 0.0), 0.3)
-    fr = WallFrame.of(well, w.side)  # v points from the well's outer side back to the room
-    del fr
     t = WALL
     if w.side in ("s", "n"):
         outer_y = (well.y0 - t, well.y0) if w.side == "s" else (well.y1, well.y1 + t)

@@ -153,7 +153,10 @@ class FloorPlan:
     def bounds(self) -> Rect:
         rs = self.rects()
         return Rect(
-            min(r.x0 for r in rs), min(r.y0 for r in rs), max(r.x1 for r in rs), max(r.y1 for r in rs)
+            min(r.x0 for r in rs),
+            min(r.y0 for r in rs),
+            max(r.x1 for r in rs),
+            max(r.y1 for r in rs),
         )
 
 

@@ -49,10 +49,13 @@ class PlacedPlatform:
 
     def footprint(self, grow: float = 0.0) -> Rect:
         s = self.spec
-        return self.frame.rect(self.u_f - grow, self.u_b + grow, 0.0, s.deck_depth + s.lane_width + grow)
+        return self.frame.rect(
+            self.u_f - grow, self.u_b + grow, 0.0, s.deck_depth + s.lane_width + grow
+        )
 
     def floor_fn(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-        """z of the walking surface (ramp: the slope; stairs: the nosing line) or -inf."""
+        """z of the walking surface (ramp: the slope; stairs: the line of the treads' front
+        edges) or -inf off the platform."""
         s, fr = self.spec, self.frame
         eu, ev = fr._axes()
         o = np.asarray(fr.origin)
@@ -66,7 +69,10 @@ class PlacedPlatform:
             flight = lane & (u >= self.u_f) & (u <= self.u_t)
             landing = lane & (u > self.u_t) & (u <= self.u_b)
             z = np.full(np.shape(u), -np.inf)
-            z = np.where(flight, s.rise * (u - self.u_f) / s.run, z)
+            line = s.rise * (u - self.u_f) / s.run
+            if s.kind == "stairs":  # the nosing line (front edges of the treads)
+                line = np.minimum(s.rise, line + s.rise / s.steps)
+            z = np.where(flight, line, z)
             return np.where(deck | landing, s.rise, z)
 
         return f
@@ -74,7 +80,7 @@ class PlacedPlatform:
     def route(self) -> list[tuple[float, float, float, bool]]:
         """Walk from the foot up, U-turn onto the deck, to its end (cusp), and back down:
         (x, y, corner radius, cusp) vertices, starting and ending at the approach point."""
-        s, fr = self.spec, self.frame
+        fr = self.frame
         vl, vd = self.v_lane, self.v_deck
         r_u = 0.45 * (vl - vd)
         uc = self.u_b - 0.75
@@ -88,7 +94,6 @@ class PlacedPlatform:
         for u, v, r, cusp in pts:
             x, y = fr.point(u, v)
             out.append((x, y, r, cusp))
-        del s
         return out
 
     def approach_point(self) -> tuple[float, float]:
@@ -126,8 +131,9 @@ def build_platform(pp: PlacedPlatform, albedo: float = 0.5) -> list[Part]:
     if rise >= 2.3:  # mezzanine: slab on pillars, the space under it free
         b.aabb(f"{name}/deck", (uf, 0.0, rise - 0.3), (ub, D, rise), albedo)
         for u in np.linspace(uf + 0.2, ut - 0.2, max(2, int(np.ceil((ut - uf) / 4.0)) + 1)):
-            b.aabb(f"{name}/pillar", (u - 0.15, D - 0.35, 0.0), (u + 0.15, D - 0.05, rise - 0.3),
-                   0.7)  # fmt: skip
+            b.aabb(
+                f"{name}/pillar", (u - 0.15, D - 0.35, 0.0), (u + 0.15, D - 0.05, rise - 0.3), 0.7
+            )
         # the deck's edge beside the flight is closed down to the floor
         b.aabb(f"{name}/side_wall", (uf, D - 0.05, 0.0), (ut, D, rise - 0.3), albedo)
     else:
@@ -138,8 +144,12 @@ def build_platform(pp: PlacedPlatform, albedo: float = 0.5) -> list[Part]:
     else:
         run = s.run / s.steps
         for i in range(s.steps):
-            b.aabb(f"{name}/step", (uf + i * run, D, 0.0), (uf + (i + 1) * run, D + W,
-                   (i + 1) * rise / s.steps), albedo * 0.9)  # fmt: skip
+            b.aabb(
+                f"{name}/step",
+                (uf + i * run, D, 0.0),
+                (uf + (i + 1) * run, D + W, (i + 1) * rise / s.steps),
+                albedo * 0.9,
+            )
     rail = 0.8
     # balustrades: deck/flight edge, deck end, landing outer edge and end
     b.aabb(f"{name}/balustrade", (uf, D - 0.06, rise), (ut, D, rise + RAIL), rail)
@@ -149,18 +159,25 @@ def build_platform(pp: PlacedPlatform, albedo: float = 0.5) -> list[Part]:
         b.aabb(f"{name}/balustrade", (ub - 0.06, 0.0, rise), (ub, D + W, rise + RAIL), rail)
     # handrail and posts on the flight's outer edge
     slope = np.arctan2(rise, s.run)
-    b.box(f"{name}/handrail", ((uf + ut) / 2, D + W + 0.03, rise / 2 + RAIL),
-          (np.hypot(s.run, rise), 0.06, 0.06), pitch=-slope, albedo=rail)  # fmt: skip
+    b.box(
+        f"{name}/handrail",
+        ((uf + ut) / 2, D + W + 0.03, rise / 2 + RAIL),
+        (np.hypot(s.run, rise), 0.06, 0.06),
+        pitch=-slope,
+        albedo=rail,
+    )
     for u in np.linspace(uf + 0.3, ut - 0.3, max(2, int(s.run / 1.5) + 1)):
         zt = rise * (u - uf) / s.run
-        b.box(f"{name}/rail_post", (u, D + W + 0.03, (zt + RAIL) / 2), (0.05, 0.05, zt + RAIL),
-              albedo=rail)  # fmt: skip
+        b.box(
+            f"{name}/rail_post",
+            (u, D + W + 0.03, (zt + RAIL) / 2),
+            (0.05, 0.05, zt + RAIL),
+            albedo=rail,
+        )
     return pp.frame.apply(b.parts)
 
 
-def place_platform(
-    room: Room, rng: np.random.Generator
-) -> PlacedPlatform | None:
+def place_platform(room: Room, rng: np.random.Generator) -> PlacedPlatform | None:
     """Put the room's platform against a side whose span it needs holds no opening."""
     spec = room.platform
     if spec is None:

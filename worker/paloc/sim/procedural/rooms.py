@@ -74,9 +74,19 @@ class RoomSpace:
                 x, y = fr.point(u, sy / 2 + 0.02)
                 yaw = fr.yaw + np.pi
             else:
-                x = rng.uniform(rect.x0 + sx / 2, rect.x1 - sx / 2) if rect.w > sx else rect.center[0]
-                y = rng.uniform(rect.y0 + sy / 2, rect.y1 - sy / 2) if rect.h > sy else rect.center[1]
-                yaw = rng.choice([0.0, np.pi / 2]) + (rng.uniform(-0.4, 0.4) if rng.random() < 0.4 else 0.0)
+                x = (
+                    rng.uniform(rect.x0 + sx / 2, rect.x1 - sx / 2)
+                    if rect.w > sx
+                    else rect.center[0]
+                )
+                y = (
+                    rng.uniform(rect.y0 + sy / 2, rect.y1 - sy / 2)
+                    if rect.h > sy
+                    else rect.center[1]
+                )
+                yaw = rng.choice([0.0, np.pi / 2]) + (
+                    rng.uniform(-0.4, 0.4) if rng.random() < 0.4 else 0.0
+                )
             t.x, t.y, t.yaw = float(x), float(y), float(yaw)
             if self.fits(t.rect):
                 self.taken.append(t.rect)
@@ -200,8 +210,18 @@ def _car_park(fur: Furnished, rng: np.random.Generator) -> None:
     room, space = fur.room, fur.space
     g = room.grid
     assert g is not None
-    pillar = Thing("pillar_box", room.id, 0.0, 0.0, 0.0, (g.size, g.size, room.height),
-                   {}, 0.0, float(np.round(rng.uniform(0.55, 0.8), 3)), movable=False)  # fmt: skip
+    pillar = Thing(
+        "pillar_box",
+        room.id,
+        0.0,
+        0.0,
+        0.0,
+        (g.size, g.size, room.height),
+        {},
+        0.0,
+        float(np.round(rng.uniform(0.55, 0.8), 3)),
+        movable=False,
+    )
     for x in g.xs:
         for y in g.ys:
             t = pillar.at(x, y, 0.0, "both", None)

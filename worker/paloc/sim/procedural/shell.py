@@ -48,7 +48,9 @@ def wall_boxes(
     a: float, b: float, z0: float, z1: float, holes: list[Hole]
 ) -> list[tuple[float, float, float, float]]:
     """(u0, u1, z0, z1) boxes covering [a, b] x [z0, z1] except the holes."""
-    cuts = sorted({a, b} | {h.u0 for h in holes if a < h.u0 < b} | {h.u1 for h in holes if a < h.u1 < b})
+    cuts = sorted(
+        {a, b} | {h.u0 for h in holes if a < h.u0 < b} | {h.u1 for h in holes if a < h.u1 < b}
+    )
     out: list[tuple[float, float, float, float]] = []
     for u0, u1 in zip(cuts[:-1], cuts[1:], strict=True):
         mid = (u0 + u1) / 2
@@ -98,9 +100,15 @@ def room_shell(b: Builder, room: Room, holes: dict[str, list[Hole]]) -> None:
             if d.side == side
         ]
         _wall_side(
-            b, name, room.rect, side, (a - WALL, c + WALL), room.height, side_holes,
+            b,
+            name,
+            room.rect,
+            side,
+            (a - WALL, c + WALL),
+            room.height,
+            side_holes,
             room.albedo["wall"],
-        )  # fmt: skip
+        )
 
 
 def corridor_shell(b: Builder, corr: Corridor, holes: dict[str, list[Hole]]) -> None:
@@ -118,8 +126,9 @@ def corridor_shell(b: Builder, corr: Corridor, holes: dict[str, list[Hole]]) -> 
         if corr.rooms[end] is None:  # dead end: close it
             side = corr.end_side(end)
             a, c = rect.side_span(side)
-            _wall_side(b, name, rect, side, (a - WALL, c + WALL), corr.height, [],
-                       corr.albedo["wall"])  # fmt: skip
+            _wall_side(
+                b, name, rect, side, (a - WALL, c + WALL), corr.height, [], corr.albedo["wall"]
+            )
 
 
 def build_shell(

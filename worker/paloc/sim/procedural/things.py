@@ -44,8 +44,21 @@ class Thing:
         return self.albedo <= BLACK_ALBEDO[1]
 
     def at(self, x: float, y: float, yaw: float, where: str, change: str) -> Thing:
-        return Thing(self.kind, self.room, x, y, yaw, self.size, dict(self.params), self.z0,
-                     self.albedo, where, change, [], self.movable)  # fmt: skip
+        return Thing(
+            self.kind,
+            self.room,
+            x,
+            y,
+            yaw,
+            self.size,
+            dict(self.params),
+            self.z0,
+            self.albedo,
+            where,
+            change,
+            [],
+            self.movable,
+        )
 
 
 def _local(b: Builder, t: Thing, name: str, cx: float, cy: float, cz: float, size, albedo):
@@ -80,16 +93,23 @@ def build_thing(t: Thing) -> list[Part]:
     elif n == "boxes":  # a stack of boxes
         z = 0.0
         for w, h, dyaw in t.params["stack"]:
-            c = b.box(n, (t.x, t.y, t.z0 + z + h / 2), (w, w * 0.8, h), yaw=t.yaw + dyaw, albedo=a)
-            del c
+            b.box(n, (t.x, t.y, t.z0 + z + h / 2), (w, w * 0.8, h), yaw=t.yaw + dyaw, albedo=a)
             z += h
     elif n == "chair":
         _local(b, t, n, 0, 0, 0.23, (sx, sy, 0.06), a)
         _local(b, t, n, 0, sy / 2 - 0.03, 0.65, (sx, 0.06, 0.5), a)
         for ox in (-1, 1):
             for oy in (-1, 1):
-                _local(b, t, n, ox * (sx / 2 - 0.03), oy * (sy / 2 - 0.03), 0.11, (0.04, 0.04, 0.22),
-                       0.3)  # fmt: skip
+                _local(
+                    b,
+                    t,
+                    n,
+                    ox * (sx / 2 - 0.03),
+                    oy * (sy / 2 - 0.03),
+                    0.11,
+                    (0.04, 0.04, 0.22),
+                    0.3,
+                )
     elif n == "pillar_round":
         b.cylinder(n, (t.x, t.y, t.z0), sx / 2, sz, n=16, albedo=a)
     elif n == "car":  # body, cabin, wheels: every car of a world is the same model
@@ -97,8 +117,16 @@ def build_thing(t: Thing) -> list[Part]:
         _local(b, t, n, -0.2, 0, 1.0 + 0.25, (sx * 0.53, sy * 0.9, 0.5), t.params["glass_albedo"])
         for ox in (-1, 1):
             for oy in (-1, 1):
-                _local(b, t, n, ox * (sx / 2 - 0.75), oy * (sy / 2 - 0.12), 0.3, (0.62, 0.22, 0.6),
-                       0.05)  # fmt: skip
+                _local(
+                    b,
+                    t,
+                    n,
+                    ox * (sx / 2 - 0.75),
+                    oy * (sy / 2 - 0.12),
+                    0.3,
+                    (0.62, 0.22, 0.6),
+                    0.05,
+                )
     elif n == "pallet":
         _local(b, t, n, 0, 0, 0.075, (sx, sy, 0.15), 0.45)
         _local(b, t, n, 0, 0, 0.15 + (sz - 0.15) / 2, (sx * 0.95, sy * 0.95, sz - 0.15), a)
@@ -156,14 +184,22 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
         size = (w, rng.uniform(0.8, 1.4), rng.uniform(0.8, 1.8))
         a = _albedo(rng, 0.3, 0.7, 0.1)
     elif kind == "container":  # site hut / shipping container, added in large rooms
-        size = (rng.uniform(4.5, 6.1), rng.uniform(2.2, 2.5), min(rng.uniform(2.3, 2.6),
-                room_height - 0.3))  # fmt: skip
+        size = (
+            rng.uniform(4.5, 6.1),
+            rng.uniform(2.2, 2.5),
+            min(rng.uniform(2.3, 2.6), room_height - 0.3),
+        )
         a = _albedo(rng, 0.3, 0.7, 0.1)
     elif kind == "boxes":
         stack = []
         for _ in range(int(rng.integers(1, 5))):
-            stack.append((float(rng.uniform(0.3, 0.9)), float(rng.uniform(0.25, 0.6)),
-                          float(rng.uniform(-0.15, 0.15))))  # fmt: skip
+            stack.append(
+                (
+                    float(rng.uniform(0.3, 0.9)),
+                    float(rng.uniform(0.25, 0.6)),
+                    float(rng.uniform(-0.15, 0.15)),
+                )
+            )
         w = max(s[0] for s in stack) * 1.25
         size = (w, w, sum(s[1] for s in stack))
         params = {"stack": stack}
@@ -180,8 +216,11 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
         size = (d, d, room_height)
         a, movable = _albedo(rng, 0.5, 0.8, 0.0), False
     elif kind == "partition":
-        size = (rng.uniform(2.0, 5.0), rng.uniform(0.08, 0.12), min(rng.uniform(1.5, 2.6),
-                room_height - 0.2))  # fmt: skip
+        size = (
+            rng.uniform(2.0, 5.0),
+            rng.uniform(0.08, 0.12),
+            min(rng.uniform(1.5, 2.6), room_height - 0.2),
+        )
         a = _albedo(rng, 0.4, 0.85, 0.1)
     elif kind == "glass_partition":
         size = (rng.uniform(1.5, 4.0), 0.08, min(rng.uniform(2.0, 2.8), room_height - 0.1))
@@ -196,8 +235,9 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
         a = _albedo(rng, 0.3, 0.8, 0.1)
     else:
         raise KeyError(kind)
-    t = Thing(kind, -1, 0.0, 0.0, 0.0, tuple(float(v) for v in size), params, 0.0, a,
-              movable=movable)  # fmt: skip
+    t = Thing(
+        kind, -1, 0.0, 0.0, 0.0, tuple(float(v) for v in size), params, 0.0, a, movable=movable
+    )
     if kind == "black_panel":
         t.z0 = params["z0"]
     return t
