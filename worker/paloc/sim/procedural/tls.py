@@ -14,7 +14,6 @@ real count still falls outside the range the voxel size is corrected once and th
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -133,8 +132,8 @@ def build_map(
     step_deg: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[np.ndarray, dict]:
-    """The map points (N, 3) and how they were made (voxel, step, counts, times)."""
-    t0 = time.perf_counter()
+    """The map points (N, 3) and how they were made (voxel, step, counts; no timings, so
+    the metadata stays identical for a seed)."""
     rc = WorldRaycaster(scene, "map", glass_return, seed, stream=8)
     b = bld.plan.bounds().grow(6.0)
     top = max(h for _, h in bld.free_volumes()) + 1.0
@@ -164,5 +163,4 @@ def build_map(
         if not calibrate or MAP_POINTS[0] <= n <= MAP_POINTS[1] or attempt == 1:
             break
         resolution = float(np.round(resolution * np.sqrt(n / target), 4))
-    info["build_s"] = time.perf_counter() - t0
     return acc.points(), info

@@ -463,7 +463,10 @@ def prepare_procedural(config: SimConfig) -> ProceduralWorld:
     _, p10 = traj.pose(t10)
     prng = np.random.default_rng([int(cfg.seed), 300])
     n_people = int(prng.integers(0, 7)) if cfg.people is None else int(cfg.people)
-    people = draw_people(bld, n_people, p10[:, :2], t10, route.rooms, route.corridors, prng)
+    x, y = p10[:, 0], p10[:, 1]  # people go where the sequence itself goes
+    seen_rooms = [r.id for r in bld.plan.rooms if r.rect.contains(x, y).any()]
+    seen_corrs = [c.id for c in bld.plan.corridors if c.rect.contains(x, y).any()]
+    people = draw_people(bld, n_people, p10[:, :2], t10, seen_rooms, seen_corrs, prng)
     glass = {
         "lidar": float(np.round(rng.uniform(0.05, 0.2), 3)),
         "tls": float(np.round(rng.uniform(0.1, 0.3), 3)),
