@@ -285,10 +285,11 @@ def test_starts_and_platform_visits():
     seed = _first_seed(lambda s: draw_floor_plan(s).platform_room is not None)
     w = prepare_procedural(_cfg(seed=seed, seconds=180.0))
     meta = w.metadata()
-    if any("platform" in e for e in w.route.events):
-        _, p = w.trajectory.pose(np.arange(0, 180.0, 0.1))
-        rise = meta["platforms"][0]["rise"]
-        assert np.ptp(p[:, 2]) > 0.8 * rise  # the body climbs with the floor
+    assert any("platform" in e for e in w.route.events)
+    assert meta["platforms"][0]["intervals"]
+    _, p = w.trajectory.pose(np.arange(0, 180.0, 0.1))
+    rise = meta["platforms"][0]["rise"]
+    assert np.ptp(p[:, 2]) > 0.8 * rise  # the body climbs with the floor
 
 
 # --------------------------------------------------------------------------------------------
@@ -400,3 +401,41 @@ def test_full_map_lands_in_2_to_6_million_points(tmp_path):
     assert m["points"] == len(res.map_points)
     assert res.metadata["map"]["resolution"] == m["resolution"]
     assert res.metadata["map"]["tls_stations"] and len(res.metadata["map"]["tls_stations"]) >= 5
+
+
+def test_noiseless_returns_lie_on_the_world_or_on_a_person():
+    from paloc.sim.lidar import LidarSimulator
+    from paloc.sim.lidar_models import get_model
+    from paloc.sim.procedural.people import BODY, HEAD
+    from paloc.sim.simulate import extrinsic_matrix
+
+    w = prepare_procedural(_cfg(seed=2, people=6, seconds=10.0, lidar="vlp16", rooms=3,
+                                noiseless=True))  # fmt: skip
+    cfg = w.config
+    T = extrinsic_matrix(cfg.extrinsic_xyz, cfg.extrinsic_rpy_deg)
+    rc = w.lidar_raycaster()
+    sim = LidarSimulator(get_model("vlp16"), rc, w.trajectory, T, range_noise=0.0, dropout=0.0)
+    static = w.scene.raycaster("world")
+    on_people = 0
+    for k in (10, 40, 70, 95):
+        sw = sim.sweep(0.1 * k, k)
+        geom = sw.geometry.T[sw.valid.T]  # the order of sw.xyz
+        R, p = w.trajectory.pose(0.1 * k + sw.t)
+        Rl, pl = R @ T[:3, :3], p + np.einsum("nij,j->ni", R, T[:3, 3])
+        xyz = np.einsum("nij,nj->ni", Rl, sw.xyz) + pl
+        person = geom >= rc.first_person
+        d = static.distance(xyz[~person])
+        assert d.max() < 1e-3, d.max()
+        for i in np.flatnonzero(person):  # on the person's boxes at the point's own time
+            wk = rc.people[geom[i] - rc.first_person]
+            xy, yaw = wk.state(np.array([0.1 * k + sw.t[i]]))
+            c, s = np.cos(-yaw[0]), np.sin(-yaw[0])
+            dx, dy = xyz[i, :2] - xy[0]
+            local = np.array([c * dx - s * dy, s * dx + c * dy, xyz[i, 2]])
+            inside = [
+                np.all(np.abs(local - [0, 0, zc]) <= np.array(size) / 2 + 1e-3)
+                for size, zc in ((BODY, BODY[2] / 2), (HEAD, BODY[2] + 0.03 + HEAD[2] / 2))
+            ]
+            assert any(inside)
+        on_people += int(person.sum())
+    assert on_people > 50
