@@ -345,13 +345,13 @@ def test_glass_lets_most_rays_through():
     room = bld.plan.rooms[w.room]
     sc = make_scene(bld, None, [])
     rc = WorldRaycaster(sc, "world", 0.1, seed, 7)
-    # rays from inside the room at the middle of the pane
-    cx, cy = room.rect.center
+    # rays from 0.7 m in front of the window (an area kept free of furniture) at the pane
     u = (w.u0 + w.u1) / 2
     line = room.rect.side_line(w.side)
-    target = np.array([u, line, (w.sill + w.top) / 2]) if w.side in "sn" else np.array(
-        [line, u, (w.sill + w.top) / 2])  # fmt: skip
-    origin = target + np.array([*(np.array([cx, cy]) - target[:2]) * 0.3, 0.0])
+    z = (w.sill + w.top) / 2
+    target = np.array([u, line, z]) if w.side in "sn" else np.array([line, u, z])
+    inward = {"s": (0, 1), "n": (0, -1), "w": (1, 0), "e": (-1, 0)}[w.side]
+    origin = target + 0.7 * np.array([*inward, 0.0])
     rng = np.random.default_rng(0)
     n = 4000
     aim = target + rng.uniform(-0.2, 0.2, (n, 3))  # fmt: skip

@@ -59,10 +59,6 @@ class Building:
         ]
 
 
-def is_glass(part: Part) -> bool:
-    return part.name.startswith(GLASS_PREFIX)
-
-
 def build_building(
     seed: int,
     n_rooms: int | None = None,
@@ -79,7 +75,6 @@ def build_building(
         h, counts = corridor_features(b, corr, rng)
         holes[("corridor", corr.id)] = h
         feats[corr.id] = counts
-    furnished = [furnish_room(room, rng) for room in plan.rooms]
     keep = [r.grow(0.0) for r in plan.rects()]
     windows: list[Window] = []
     glass_albedo = float(np.round(rng.uniform(0.08, 0.2), 3))
@@ -87,6 +82,11 @@ def build_building(
         ws = draw_windows(room, keep, rng)
         windows += ws
         holes[("room", room.id)] = window_holes(ws)
+    # furniture and platforms keep clear of the windows
+    furnished = [
+        furnish_room(room, rng, [w.zone(room) for w in windows if w.room == room.id])
+        for room in plan.rooms
+    ]
     build_shell(b, plan, holes)
     for w in windows:
         build_window(b, plan.rooms[w.room], w, glass_albedo)

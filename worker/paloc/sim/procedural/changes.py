@@ -14,11 +14,16 @@ it; the share that is reported is measured again on the final geometry.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from paloc.sim.procedural.geometry import Rect
 from paloc.sim.procedural.things import GLASS_PREFIX, Thing, build_thing, draw_thing
 from paloc.sim.scenes import Part
+
+if TYPE_CHECKING:
+    from paloc.sim.procedural.building import Building
 
 SAMPLES_PER_M2 = 12.0
 TARGET_SHARE = (0.07, 0.13)
@@ -91,7 +96,7 @@ def _outer_area(t: Thing) -> float:
     return max(0.0, total - t.size[0] * t.size[1])
 
 
-def apply_changes(bld, rng: np.random.Generator) -> dict:
+def apply_changes(bld: Building, rng: np.random.Generator) -> dict:
     """Draw removed, moved and added things until the estimated changed share reaches the
     drawn target; mutates ``bld.things`` (records only, the parts are built later)."""
     base_parts = list(bld.parts)
@@ -171,7 +176,7 @@ def apply_changes(bld, rng: np.random.Generator) -> dict:
     }
 
 
-def measure_changes(bld) -> dict:
+def measure_changes(bld: Building) -> dict:
     """Exposed changed and total area on the final geometry (world and map parts)."""
     area = exposed_area(bld.parts, bld.free_volumes(), bld.seed)
     total = float(area.sum())

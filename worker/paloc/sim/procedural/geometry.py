@@ -14,7 +14,6 @@ from paloc.sim.scenes import Part
 
 SIDES = ("s", "e", "n", "w")
 OPPOSITE = {"s": "n", "n": "s", "e": "w", "w": "e"}
-OUTWARD = {"s": (0.0, -1.0), "e": (1.0, 0.0), "n": (0.0, 1.0), "w": (-1.0, 0.0)}
 
 
 @dataclass(frozen=True)

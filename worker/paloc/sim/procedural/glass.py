@@ -31,6 +31,10 @@ class Window:
     well: Rect
     well_height: float
 
+    def zone(self, room: Room, depth: float = 0.8) -> Rect:
+        """Plan area in front of the window (inside the room) kept free of furniture."""
+        return side_box(room.rect, self.side, self.u0 - 0.2, self.u1 + 0.2, -depth, 0.0)
+
     def summary(self) -> dict:
         return {
             "room": self.room,

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from paloc.sim.procedural.geometry import OPPOSITE, OUTWARD, SIDES, Rect
+from paloc.sim.procedural.geometry import OPPOSITE, SIDES, Rect
 
 GAP = 1.2  # m between unrelated rectangles (two 0.2 m walls and air)
 DOOR_MARGIN = 0.8  # m of wall kept between an opening and a room corner or another opening
@@ -71,11 +71,6 @@ class PlatformSpec:
     side: str | None = None  # chosen when the room is furnished
     u0: float = 0.0  # deck start along the wall (WallFrame u)
 
-    @property
-    def length(self) -> float:
-        """Along-wall length: deck over the flight, plus the landing."""
-        return self.run + self.landing + 1.5
-
 
 @dataclass
 class Room:
@@ -88,9 +83,6 @@ class Room:
     platform: PlatformSpec | None = None
     hub: tuple[float, float] | None = None
     albedo: dict = field(default_factory=dict)
-
-    def door_for(self, corridor: int) -> Door:
-        return next(d for d in self.doors if d.corridor == corridor)
 
     def door_point(self, door: Door) -> tuple[float, float]:
         line = self.rect.side_line(door.side)
@@ -274,7 +266,10 @@ def draw_floor_plan(seed: int, n_rooms: int | None = None) -> FloorPlan:
     if platform_room is not None:
         spec = _draw_platform(rng)
         platforms[platform_room] = spec
-        needs[platform_room] = max(spec.length + 2.0, spec.deck_depth + spec.lane_width + 5.0)
+        # along the wall: approach, flight, landing and margins; across: deck, lane, walkway
+        needs[platform_room] = max(
+            spec.run + spec.landing + 5.0, spec.deck_depth + spec.lane_width + 5.0
+        )
 
     size0 = _draw_room_size(rng, kind_of(0), needs.get(0, 0.0))
     rooms = [new_room(0, 0.0, 0.0, size0, kind_of(0))]
@@ -400,7 +395,3 @@ def draw_floor_plan(seed: int, n_rooms: int | None = None) -> FloorPlan:
         rooms[i].height = max(rooms[i].height, _q(spec.rise + 2.5))
     long_corridor = next((c.id for c in corridors if c.fully_featureless), None)
     return FloorPlan(int(seed), rooms, corridors, car_park, platform_room, long_corridor)
-
-
-def outward(side: str) -> tuple[float, float]:
-    return OUTWARD[side]

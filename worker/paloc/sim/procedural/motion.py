@@ -29,7 +29,6 @@ from paloc.sim.procedural.path import OpenPath
 from paloc.sim.trajectory import Platform, draw_gait, gait_pose
 
 DT = 0.001  # s, the designed motion's time grid
-SPIN_PAD = 0.0
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from paloc.sim.procedural.building import Building
+from paloc.sim.procedural.rooms import Furnished
 
 BODY = (0.3, 0.5, 1.45)  # along the walking direction, across, up
 HEAD = (0.22, 0.2, 0.27)
@@ -121,6 +122,40 @@ def person_hits(
     return best, normal
 
 
+def _room_path(fur: Furnished, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    """A polyline of up to ``k`` points through free space of the room, every point of it
+    0.45 m clear of the furniture and the platform (greedy: random next points, kept when the
+    segment to them is clear)."""
+    r = fur.room.rect
+
+    def clear(a: np.ndarray, b: np.ndarray) -> bool:
+        n = int(np.linalg.norm(b - a) / 0.1) + 2
+        x, y = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
+        ok = fur.space.clear_of_things(x, y, 0.45)
+        if fur.platform is not None:
+            ok &= ~fur.platform.footprint(grow=0.45).contains(x, y)
+        return bool(ok.all())
+
+    def free_point() -> np.ndarray:
+        return np.array([rng.uniform(r.x0 + 0.6, r.x1 - 0.6), rng.uniform(r.y0 + 0.6, r.y1 - 0.6)])
+
+    pts = None
+    for _ in range(30):
+        p = free_point()
+        if clear(p, p):
+            pts = [p]
+            break
+    if pts is None:
+        return None
+    for _ in range(k - 1):
+        for _try in range(30):
+            q = free_point()
+            if np.linalg.norm(q - pts[-1]) >= 2.0 and clear(pts[-1], q):
+                pts.append(q)
+                break
+    return np.array(pts) if len(pts) >= 2 else None
+
+
 def draw_people(
     bld: Building,
     n: int,
@@ -149,25 +184,10 @@ def draw_people(
                 where = f"corridor{c.id}"
             else:
                 fur = bld.furnished[rooms[int(rng.integers(len(rooms)))]]
-                r = fur.room.rect
-                k = int(rng.integers(2, 5))
-                pts = np.column_stack(
-                    [rng.uniform(r.x0 + 0.6, r.x1 - 0.6, k), rng.uniform(r.y0 + 0.6, r.y1 - 0.6, k)]
-                )
-                path = pts
+                path = _room_path(fur, int(rng.integers(2, 5)), rng)
+                if path is None:
+                    continue
                 where = f"room{fur.room.id}"
-                # every point of the path clear of things and platforms
-                seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-                if seg.sum() < 3.0:
-                    continue
-                s = np.linspace(0, seg.sum(), int(seg.sum() / 0.1) + 2)
-                cs = np.concatenate([[0.0], np.cumsum(seg)])
-                sx, sy = np.interp(s, cs, pts[:, 0]), np.interp(s, cs, pts[:, 1])
-                ok = fur.space.clear_of_things(sx, sy, 0.45)
-                if fur.platform is not None:
-                    ok &= ~fur.platform.footprint(grow=0.45).contains(sx, sy)
-                if not ok.all():
-                    continue
             w = Walker(
                 path,
                 speed,

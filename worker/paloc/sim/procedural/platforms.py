@@ -11,13 +11,13 @@ pillars with free space under it (a mezzanine), a lower one is solid.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from paloc.sim.procedural.geometry import Rect, WallFrame
-from paloc.sim.procedural.layout import PlatformSpec, Room
+from paloc.sim.procedural.layout import Door, PlatformSpec, Room
 from paloc.sim.scenes import Builder, Part
 
 RAIL = 1.0
@@ -177,8 +177,11 @@ def build_platform(pp: PlacedPlatform, albedo: float = 0.5) -> list[Part]:
     return pp.frame.apply(b.parts)
 
 
-def place_platform(room: Room, rng: np.random.Generator) -> PlacedPlatform | None:
-    """Put the room's platform against a side whose span it needs holds no opening."""
+def place_platform(
+    room: Room, rng: np.random.Generator, avoid: Sequence[Rect] = ()
+) -> PlacedPlatform | None:
+    """Put the room's platform against a side whose span it needs holds no opening (and
+    clear of the ``avoid`` areas)."""
     spec = room.platform
     if spec is None:
         return None
@@ -195,20 +198,19 @@ def place_platform(room: Room, rng: np.random.Generator) -> PlacedPlatform | Non
             u_f = float(rng.uniform(APPROACH + 1.4, fr.length - spec.run - spec.landing))
             pp = PlacedPlatform(spec, fr, u_f, room.id)
             keep = pp.footprint(grow=0.8)
-            if any(keep.overlaps(_door_zone(room, d)) for d in room.doors):
+            if any(keep.overlaps(door_zone(room, d)) for d in room.doors):
+                continue
+            if any(keep.overlaps(a) for a in avoid):
                 continue
             spec.side, spec.u0 = side, u_f
             return pp
     return None
 
 
-def _door_zone(room: Room, door) -> Rect:
+def door_zone(room: Room, door: Door) -> Rect:
     """Plan area in front of an opening (inside the room) kept free."""
     fr = WallFrame.of(room.rect, door.side)
     # u of the door in this side's frame: the frame runs from the side's start corner
     a, b = room.rect.side_span(door.side)
     u = door.center - a if door.side in ("s", "e") else b - door.center
     return fr.rect(u - door.width / 2 - 0.6, u + door.width / 2 + 0.6, 0.0, 2.0)
-
-
-door_zone = _door_zone

@@ -150,10 +150,10 @@ def _draw_hub(room: Room, rng: np.random.Generator) -> tuple[float, float]:
     return (float(x), float(y))
 
 
-def _layout_walks(room: Room, rng: np.random.Generator) -> tuple:
+def _layout_walks(room: Room, rng: np.random.Generator, avoid: list[Rect]) -> tuple:
     """Hub, walkways and (for a platform room) the platform, drawn until they do not cross."""
     for _ in range(60):
-        pp = place_platform(room, rng) if room.platform is not None else None
+        pp = place_platform(room, rng, avoid) if room.platform is not None else None
         hub = _draw_hub(room, rng)
         walks = {d.corridor: walk_to_hub(room, d, hub) for d in room.doors}
         if room.platform is None:
@@ -175,10 +175,14 @@ def _layout_walks(room: Room, rng: np.random.Generator) -> tuple:
     return hub, {d.corridor: walk_to_hub(room, d, hub) for d in room.doors}, None, []
 
 
-def furnish_room(room: Room, rng: np.random.Generator) -> Furnished:
-    hub, walks, pp, pw = _layout_walks(room, rng)
+def furnish_room(
+    room: Room, rng: np.random.Generator, avoid: list[Rect] | None = None
+) -> Furnished:
+    """Hub, walkways, platform and things of ``room``; ``avoid``: areas kept free (windows)."""
+    avoid = list(avoid or [])
+    hub, walks, pp, pw = _layout_walks(room, rng, avoid)
     room.hub = hub
-    space = RoomSpace(room)
+    space = RoomSpace(room, reserved=list(avoid))
     for pts in walks.values():
         space.reserved += _walk_rects(pts, WALK_HALF)
     space.reserved += _walk_rects(pw, WALK_HALF)

@@ -362,7 +362,18 @@ class ProceduralWorld:
             },
             "tls_stations": len(self.stations),
             "map": self.map_info,
-            "lidar_returns": self.returns,
+            "lidar_returns": {
+                **self.returns,
+                **(
+                    {}
+                    if self._lidar_rc is None
+                    else {
+                        "rays_cast": self._lidar_rc.stats["rays"],
+                        "glass_pane_encounters": self._lidar_rc.stats["glass_in_front"],
+                        "glass_pane_returns": self._lidar_rc.stats["glass_returned"],
+                    }
+                ),
+            },
             "drawn": {k: v for k, v in self.drawn.items() if not k.startswith("_")}
             | {"imu_grade": self.drawn["_grade"]},
         }
