@@ -120,6 +120,8 @@ def test_unset_values_come_from_the_seed_and_overrides_win():
         SimConfig(scene="mcr", rooms=3)  # room counts are for procedural worlds
     with pytest.raises(ValueError):
         _cfg(seed=1, seconds=3.0)
+    with pytest.raises(ValueError):
+        _cfg(seed=1, scene="campus")  # a procedural world has no scene
 
 
 # --------------------------------------------------------------------------------------------

@@ -30,19 +30,19 @@ def simulate(
     platform: Annotated[
         str | None,
         typer.Option(
-            "--platform", help="handheld or quadruped [scene: handheld; procedural: drawn]"
+            "--platform", help="handheld or quadruped (scene: handheld; procedural: drawn)"
         ),
     ] = None,
     lidar: Annotated[
         str | None,
         typer.Option(
             "--lidar",
-            help="os1-128, os1-64, os1-32, vlp16, hdl32, hesai [scene: os1-128; procedural: drawn]",
+            help="os1-128, os1-64, os1-32, vlp16, hdl32, hesai (scene: os1-128; procedural: drawn)",
         ),
     ] = None,
     seconds: Annotated[
         float | None,
-        typer.Option("--seconds", help="sequence length, s [scene: 30; procedural: drawn 60-180]"),
+        typer.Option("--seconds", help="sequence length, s (scene: 30; procedural: drawn 60-180)"),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="random seed (procedural: the world)")] = 0,
     formats: Annotated[
@@ -54,11 +54,11 @@ def simulate(
     ] = None,
     imu_rate: Annotated[
         int | None,
-        typer.Option("--imu-rate", help="200, 250, 320 or 400 Hz [scene: 400; procedural: drawn]"),
+        typer.Option("--imu-rate", help="200, 250, 320 or 400 Hz (scene: 400; procedural: drawn)"),
     ] = None,
     range_noise: Annotated[
         float | None,
-        typer.Option("--range-noise", help="LiDAR sigma, m [scene: 0.03; procedural: drawn]"),
+        typer.Option("--range-noise", help="LiDAR sigma, m (scene: 0.03; procedural: drawn)"),
     ] = None,
     dropout: Annotated[
         float | None, typer.Option("--dropout", help="LiDAR no-return probability")
@@ -73,7 +73,7 @@ def simulate(
     map_resolution: Annotated[
         float | None,
         typer.Option(
-            "--map-resolution", help="prior map voxel, m [scene: 0.025; procedural: sized to 2-6 M]"
+            "--map-resolution", help="prior map voxel, m (scene: 0.025; procedural: sized to 2-6 M)"
         ),
     ] = None,
     noiseless: Annotated[

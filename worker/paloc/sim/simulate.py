@@ -1,6 +1,8 @@
 """Simulate a complete sequence: bag(s) with PointCloud2 + Imu, prior map, exact GT, metadata.
 
 ``simulate_sequence(SimConfig(...), out_dir)`` is the API (``paloc simulate`` is its CLI).
+``SimConfig(world="procedural", seed=N)`` simulates a world drawn from the seed instead of a
+fixed scene (``paloc.sim.procedural``; every value left unset is drawn from the seed).
 Files written into ``out_dir``:
 
 - ``sequence.bag`` (ros1), ``sequence_mcap/`` and ``sequence_sqlite/`` (ROS2 bag directories),
@@ -127,6 +129,9 @@ class SimConfig(BaseModel):
     @model_validator(mode="after")
     def _check(self) -> SimConfig:
         if self.world == "procedural":
+            fixed = {"scene", "path_start", "stationary_seconds"} & self.model_fields_set
+            if fixed:
+                raise ValueError(f"{sorted(fixed)} are for fixed scenes, not procedural worlds")
             if "seconds" in self.model_fields_set and self.seconds < PROCEDURAL_MIN_SECONDS:
                 raise ValueError(f"procedural sequences need seconds >= {PROCEDURAL_MIN_SECONDS}")
             if self.columns is not None and "lidar" in self.model_fields_set:
