@@ -306,6 +306,11 @@ def test_same_seed_same_files_other_seed_other_world(tmp_path):
     c = simulate_sequence(_cfg(seed=4, **QUICK), tmp_path / "c")
     for key in ("bag_ros1", "gt_imu", "gt_scans", "imu_bias", "map_pcd", "map_ply", "metadata"):
         assert a.files[key].read_bytes() == b.files[key].read_bytes(), key
+    # other sensors, platform and length: the same world, so the same map
+    other = {**QUICK, "lidar": "os1-32", "columns": 512, "seconds": 5.0, "platform": "quadruped"}
+    d = simulate_sequence(_cfg(seed=3, write_bags=False, **other), tmp_path / "d")
+    assert a.files["map_pcd"].read_bytes() == d.files["map_pcd"].read_bytes()
+    assert a.metadata["world"]["rooms"][0]["rect"] == d.metadata["world"]["rooms"][0]["rect"]
     for key in ("bag_ros1", "gt_imu", "map_pcd"):
         assert a.files[key].read_bytes() != c.files[key].read_bytes(), key
     ma, mc = a.metadata, c.metadata

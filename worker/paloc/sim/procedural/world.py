@@ -6,8 +6,9 @@ room count only), plans a route long enough for the sequence, designs the motion
 spline, checks it (clearance, speeds, yaw rates), draws the people, and places the TLS
 stations. The returned ``ProceduralWorld`` gives ``simulate_sequence`` the scene, trajectory,
 the LiDAR raycaster (glass and people), the map builder, and the ``world`` metadata block.
-Streams: [seed, 100] plan, 110 sensors, 120 furniture, 140 changes, 141 area sampling,
-200 route and motion, 300 people, 400 TLS stations, 7 / 8 glass in the LiDAR / TLS.
+Streams: [seed, 100] plan, 110 sensors, 120 furniture, 130 glass probabilities, 140 changes,
+141 area sampling, 200 route and motion, 300 people, 400 TLS stations, 401 map size, 7 / 8
+glass pass-through in the LiDAR / TLS. Only 200 and 300 depend on more than the seed.
 """
 
 from __future__ import annotations
@@ -478,9 +479,10 @@ def prepare_procedural(config: SimConfig) -> ProceduralWorld:
     seen_rooms = [r.id for r in bld.plan.rooms if r.rect.contains(x, y).any()]
     seen_corrs = [c.id for c in bld.plan.corridors if c.rect.contains(x, y).any()]
     people = draw_people(bld, n_people, p10[:, :2], t10, seen_rooms, seen_corrs, prng)
+    grng = np.random.default_rng([int(cfg.seed), 130])  # of the world: not of the route
     glass = {
-        "lidar": float(np.round(rng.uniform(0.05, 0.2), 3)),
-        "tls": float(np.round(rng.uniform(0.1, 0.3), 3)),
+        "lidar": float(np.round(grng.uniform(0.05, 0.2), 3)),
+        "tls": float(np.round(grng.uniform(0.1, 0.3), 3)),
     }
     target = int(np.random.default_rng([int(cfg.seed), 401]).uniform(2.5e6, 5.5e6))
     return ProceduralWorld(
