@@ -26,6 +26,9 @@ from paloc.sim.scenes import Scene
 MAP_POINTS = (2_000_000, 6_000_000)
 STATION_HEIGHT = 1.5
 BATCH_POINTS = 8_000_000
+# final voxels per pilot-estimated m^2 / resolution^2 (measured: 0.73-0.79 over seeds 0-3; the
+# pilot's coarse voxels also count the edges of small things and both sides of thin ones)
+PILOT_RATIO = 0.76
 
 
 def place_stations(bld: Building, rng: np.random.Generator) -> list[tuple[float, float, float]]:
@@ -144,7 +147,7 @@ def build_map(
         pilot = VoxelAccumulator(lo, hi, 0.25)
         _scan(rc, stations, 0.6, 0.0, seed, pilot, None, offset=10_000)
         seen = len(pilot.keys) * 0.25**2  # m^2 of surface the stations see
-        resolution = float(np.round(np.sqrt(seen / target), 4))
+        resolution = float(np.round(np.sqrt(PILOT_RATIO * seen / target), 4))
         info["seen_area_m2"] = round(float(seen), 1)
     for attempt in range(2):
         step = step_deg or float(np.clip(np.round(np.rad2deg(resolution / 10.0), 3), 0.05, 1.0))
