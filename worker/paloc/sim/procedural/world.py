@@ -484,7 +484,7 @@ def prepare_procedural(config: SimConfig) -> ProceduralWorld:
         "lidar": float(np.round(grng.uniform(0.05, 0.2), 3)),
         "tls": float(np.round(grng.uniform(0.1, 0.3), 3)),
     }
-    target = int(np.random.default_rng([int(cfg.seed), 401]).uniform(2.5e6, 5.5e6))
+    target = int(np.random.default_rng([int(cfg.seed), 401]).uniform(2.5e6, 5.0e6))
     return ProceduralWorld(
         cfg, drawn, bld, scene, route, motion, traj, people, stations, glass, checks, target
     )
