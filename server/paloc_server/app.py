@@ -34,6 +34,7 @@ from paloc_server.routes import (
     users,
     viewer,
 )
+from paloc_server.run_quality import backfill as backfill_quality
 from paloc_server.sign_in import SignInGuard
 from paloc_server.storage import Storage
 
@@ -51,6 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         migrate(app.state.engine, settings)
         ensure_admin(app.state.sessionmaker, settings)
+        backfill_quality(app.state.sessionmaker, app.state.storage)
         stop = threading.Event()  # the API reaps too: runs recover with no worker left
         start_reaper(
             stop, JobContext(settings, app.state.engine, app.state.sessionmaker, app.state.storage)

@@ -141,6 +141,33 @@ class ArtifactOut(ORM):
     attempt: int
 
 
+class QualitySegment(BaseModel):
+    """A stretch of frames the engine could not certify."""
+
+    status: Literal["bridged", "lost"]
+    frames: list[int] = Field(description="first and last frame index")
+    t: list[float] = Field(description="first and last frame time (s, the bag's clock)")
+    seconds: float
+    reason: str
+
+
+class QualityOut(BaseModel):
+    """The engine's quality verdict of a run (``run.json`` ``quality``)."""
+
+    verdict: Literal["pass", "degraded", "fail"]
+    certified_coverage: float = Field(ge=0, le=1, description="share of frames certified")
+    frames: dict[str, int] = Field(description="frames per status: certified, bridged, lost")
+    longest_gap_s: float = Field(description="longest stretch without a certified frame")
+    longest_bridged_s: float = 0.0
+    longest_lost_s: float = 0.0
+    segments: list[QualitySegment] = []
+    reasons: list[str] = Field(default=[], description="why the verdict is not pass")
+    thresholds: dict[str, float] = {}
+    ended_early: str | None = Field(
+        default=None, description="a partial run: why the engine stopped, naming the frame"
+    )
+
+
 class RunOut(ORM):
     id: int
     owner_id: int
@@ -161,6 +188,14 @@ class RunOut(ORM):
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
+    engine_status: Literal["finished", "partial"] | None = Field(
+        description="a succeeded run: finished, or partial (the engine ended early and wrote "
+        "the trajectory so far)"
+    )
+    quality: QualityOut | None = Field(
+        description="a succeeded run's quality verdict; null until then, or when the engine "
+        "wrote none"
+    )
 
 
 class RunDetail(RunOut):

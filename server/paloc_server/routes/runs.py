@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path as FsPath
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, PlainTextResponse
-from sqlalchemy import select, update
+from sqlalchemy import case, select, update
 
 from paloc_server import crud
 from paloc_server.auth import DB, CurrentUser
@@ -88,12 +88,34 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
     return run_detail(db, run)
 
 
+# worst first: fail, degraded, pass, then runs without a verdict
+_VERDICT_RANK = case({"fail": 0, "degraded": 1, "pass": 2}, value=Run.quality_verdict, else_=3)
+SORTS = {
+    "newest": (Run.id.desc(),),
+    "oldest": (Run.id.asc(),),
+    "verdict": (_VERDICT_RANK, Run.id.desc()),
+    "coverage": (Run.certified_coverage.asc().nulls_last(), Run.id.desc()),
+    "gap": (Run.longest_gap_s.desc().nulls_last(), Run.id.desc()),
+}
+
+
 @router.get("", response_model=list[RunOut], summary="List runs")
 def list_runs(
     db: DB,
     user: CurrentUser,
     state: Annotated[str | None, Query(max_length=16)] = None,
     sequence_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    verdict: Annotated[
+        Literal["pass", "degraded", "fail", "none"] | None,
+        Query(description="quality verdict; `none`: runs without one (not succeeded yet)"),
+    ] = None,
+    sort: Annotated[
+        Literal["newest", "oldest", "verdict", "coverage", "gap"],
+        Query(
+            description="`verdict`: fail, degraded, pass, then the rest; `coverage`: lowest "
+            "certified coverage first; `gap`: longest uncertified gap first"
+        ),
+    ] = "newest",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[Run]:
     stmt = crud.visible(select(Run), Run, user)
@@ -101,7 +123,11 @@ def list_runs(
         stmt = stmt.where(Run.state == state)
     if sequence_id:
         stmt = stmt.where(Run.sequence_id == sequence_id)
-    return list(db.scalars(stmt.order_by(Run.id.desc()).limit(limit)))
+    if verdict:
+        stmt = stmt.where(
+            Run.quality_verdict.is_(None) if verdict == "none" else Run.quality_verdict == verdict
+        )
+    return list(db.scalars(stmt.order_by(*SORTS[sort]).limit(limit)))
 
 
 @router.get(

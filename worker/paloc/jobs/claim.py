@@ -24,9 +24,16 @@ def claim(db: Session, run_id: int, worker: str, pid: int | None = None) -> int 
     result = db.execute(
         update(Run)
         .where(Run.id == run_id, Run.state == "queued", Run.attempt == current)
-        .values(state="running", attempt=current + 1, worker=worker, worker_pid=pid,
-                heartbeat_at=now, started_at=now, error=None,
-                progress={"stage": "starting"})
+        .values(
+            state="running",
+            attempt=current + 1,
+            worker=worker,
+            worker_pid=pid,
+            heartbeat_at=now,
+            started_at=now,
+            error=None,
+            progress={"stage": "starting"},
+        )
     )
     if result.rowcount != 1:
         db.rollback()
@@ -40,8 +47,9 @@ def _mine(run_id: int, attempt: int) -> tuple[Any, ...]:
     return (Run.id == run_id, Run.attempt == attempt, Run.state == "running")
 
 
-def heartbeat(db: Session, run_id: int, attempt: int, progress: dict[str, Any] | None,
-              pid: int | None) -> bool:
+def heartbeat(
+    db: Session, run_id: int, attempt: int, progress: dict[str, Any] | None, pid: int | None
+) -> bool:
     """Refresh the lease; False means it was lost (reaped or cancelled elsewhere)."""
     values: dict[str, Any] = {"heartbeat_at": utcnow()}
     if progress is not None:
@@ -60,17 +68,38 @@ def cancel_requested(db: Session, run_id: int, attempt: int) -> bool | None:
     return None if row is None else bool(row[0])
 
 
-def end_attempt(db: Session, run_id: int, attempt: int, outcome: str,
-                error: str | None = None, log_key: str | None = None) -> None:
-    db.execute(update(RunAttempt)
-               .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
-               .values(finished_at=utcnow(), outcome=outcome, error=error, log_key=log_key))
+def end_attempt(
+    db: Session,
+    run_id: int,
+    attempt: int,
+    outcome: str,
+    error: str | None = None,
+    log_key: str | None = None,
+) -> None:
+    db.execute(
+        update(RunAttempt)
+        .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
+        .values(finished_at=utcnow(), outcome=outcome, error=error, log_key=log_key)
+    )
 
 
-def finish(db: Session, run_id: int, attempt: int, state: str, error: str | None = None,
-           progress: dict[str, Any] | None = None) -> bool:
-    """Move a held run to a final (or back to queued) state in the caller's transaction."""
-    values: dict[str, Any] = {"state": state, "error": error, "heartbeat_at": None}
+def finish(
+    db: Session,
+    run_id: int,
+    attempt: int,
+    state: str,
+    error: str | None = None,
+    progress: dict[str, Any] | None = None,
+    result: dict[str, Any] | None = None,
+) -> bool:
+    """Move a held run to a final (or back to queued) state in the caller's transaction;
+    ``result``: more run columns set with it (a succeeded run's quality verdict)."""
+    values: dict[str, Any] = {
+        "state": state,
+        "error": error,
+        "heartbeat_at": None,
+        **(result or {}),
+    }
     if state == "queued":
         values.update(queued_at=utcnow(), worker=None, worker_pid=None)
     else:

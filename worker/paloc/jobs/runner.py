@@ -27,6 +27,7 @@ from paloc.jobs.failures import exit_reason
 from paloc.jobs.jsonfile import read_json, write_json
 from paloc.jobs.outputs import store_outputs
 from paloc_server.models import PriorMap, Run, Sequence
+from paloc_server.run_quality import quality_fields, read_report
 
 log = logging.getLogger("paloc.jobs")
 TICK_S = 0.25
@@ -162,8 +163,15 @@ def _conclude(
             except ValueError as error:  # the engine wrote no trajectory: it will not again
                 returncode, failure = 1, {"kind": "permanent", "message": str(error)}
             else:
+                verdict = quality_fields(read_report(work / "out" / "run.json"))
                 if claim.finish(
-                    db, run_id, attempt, "succeeded", None, {**(progress or {}), "stage": "done"}
+                    db,
+                    run_id,
+                    attempt,
+                    "succeeded",
+                    None,
+                    {**(progress or {}), "stage": "done"},
+                    verdict,
                 ):
                     db.add_all(artifacts)
                     claim.end_attempt(db, run_id, attempt, "succeeded", None, log_key)
