@@ -69,20 +69,12 @@ def run(
         raise typer.Exit(code)
 
 
-# exit codes of a run that wrote its trajectory but cannot certify all of it
-EXIT_DEGRADED = 3
-EXIT_FAIL = 4
-
-
 def report_quality(info: dict) -> int:
     """Print the quality verdict; the exit code it calls for (0 pass, 3 degraded, 4 fail)."""
-    q = info.get("quality") or {}
-    verdict = q.get("verdict", "fail")
-    line = (
-        f"quality {verdict.upper()}: {q.get('certified_coverage', 0) * 100:.1f} % of frames "
-        f"certified, longest uncertified gap {q.get('longest_gap_s', 0):.1f} s"
-    )
-    if info.get("status") == "partial":
-        line += f"; the run ended early: {info.get('error')}"
-    typer.echo(line, err=verdict != "pass")
-    return {"pass": 0, "degraded": EXIT_DEGRADED}.get(verdict, EXIT_FAIL)
+    from paloc.commands.verdict import verdict_exit, verdict_line
+
+    quality = info.get("quality")
+    ended_early = info.get("error") if info.get("status") == "partial" else None
+    code, _ = verdict_exit(quality)
+    typer.echo(verdict_line(quality, ended_early), err=code != 0)
+    return code

@@ -68,13 +68,30 @@ def submit(
             "--keep-running", help="after --timeout, leave the run computing (default: cancel it)"
         ),
     ] = False,
+    min_coverage: Annotated[
+        float | None,
+        typer.Option(
+            "--min-coverage",
+            help="with --wait: exit 4 when the certified coverage (0-1) is below this",
+        ),
+    ] = None,
+    allow_degraded: Annotated[
+        bool, typer.Option("--allow-degraded", help="with --wait: exit 0 on a degraded verdict")
+    ] = False,
 ) -> None:
-    """Upload BAG and MAP, queue a run; with --wait, exit 1 unless it succeeds."""
+    """Upload BAG and MAP, queue a run. With --wait: download its results and print its
+    quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
     from paloc.commands.service_client import fail, one_line_errors, open_client
+    from paloc.commands.verdict import check_min_coverage
     from paloc.engine.config import _deep_merge
     from paloc.engine.initialization import parse_initial_pose
+    from paloc.errors import ConfigError
     from paloc_server.client import sidecar_overrides
 
+    check_min_coverage(min_coverage)
+    if not wait and (min_coverage is not None or allow_degraded):
+        flag = "--min-coverage" if min_coverage is not None else "--allow-degraded"
+        raise ConfigError(flag, "needs --wait (the verdict is known once the run is done)")
     overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
     pose = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
     client = open_client(server, token)
@@ -124,3 +141,20 @@ def submit(
                     typer.echo(f"{artifact['kind']}: {path}")
         finally:
             client.close()
+    _report_verdict(run, allow_degraded, min_coverage)
+
+
+def _report_verdict(run: dict, allow_degraded: bool, min_coverage: float | None) -> None:
+    """The verdict line (stdout on pass, stderr otherwise) and the exit code it calls for."""
+    from paloc.commands.verdict import segment_lines, verdict_exit, verdict_line
+
+    quality = run.get("quality")
+    code, why = verdict_exit(quality, allow_degraded, min_coverage)
+    status = " (partial)" if run.get("engine_status") == "partial" else ""
+    line = f"run {run['id']}{status}: {verdict_line(quality, (quality or {}).get('ended_early'))}"
+    typer.echo(line, err=quality is None or quality.get("verdict") != "pass")
+    for detail in segment_lines(quality):
+        typer.echo(detail, err=True)
+    if code:
+        typer.echo(f"error: {why}", err=True)
+        raise typer.Exit(code)
