@@ -223,6 +223,12 @@ class LeaderboardEntry(BaseModel):
     ate_rmse: float | None
     rpe_translation_rmse: float | None
     created_at: datetime
+    ground_truth_verdict: str | None = Field(
+        default=None, description="the quality verdict of the run scored against"
+    )
+    ground_truth_frames: str | None = Field(
+        default=None, description="the ground-truth poses used: certified or all"
+    )
 
 
 class Comparison(BaseModel):

@@ -3,15 +3,26 @@
 The reference trajectory is the run's ``trajectory_tum`` output; the reference map for the
 optional ACC/COM part is the run's prior map. Reports are the evaluation module's versioned
 JSON, so stored scores can be recomputed when the evaluator version changes.
+
+By default only the run's *certified* frames (``status`` in its ``diagnostics.csv``) are
+ground truth: a bridged or lost pose is the engine's best guess, and scoring a SLAM system
+against it would blame the SLAM system for the engine's error. ``frames="all"`` scores against
+every pose; the report's ``ground_truth`` block says which was used and the run's verdict.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from paloc.eval.trajectory import Trajectory, TrajectoryError
+
+STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 
 
 class ScoreParams(BaseModel):
@@ -29,16 +40,60 @@ class ScoreParams(BaseModel):
     rpe_unit: Literal["f", "m"] = "f"
     map_voxel: float | None = Field(default=0.1, ge=0.001, le=10)
     map_icp: bool = Field(default=False, strict=True)
+    frames: Literal["certified", "all"] = "certified"
+
+
+def certified_times(diagnostics: Path | None) -> np.ndarray | None:
+    """Times of the run's certified frames, or None when its diagnostics carry no status
+    (an engine that does not certify frames: every pose is used)."""
+    if diagnostics is None or not Path(diagnostics).exists():
+        return None
+    with open(diagnostics, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows or "status" not in rows[0]:
+        return None
+    return np.array(
+        [float(r["t"]) for r in rows if r["status"] == "certified" and int(r["frame"]) >= 0]
+    )
+
+
+def ground_truth_poses(
+    reference: Trajectory, certified: np.ndarray | None, frames: str
+) -> tuple[Trajectory, dict[str, Any]]:
+    """The reference poses to score against and the report's note on them."""
+    note: dict[str, Any] = {"frames": frames, "poses": len(reference), "total": len(reference)}
+    if frames == "all" or certified is None:
+        if certified is None:
+            note["frames"] = "all (the run has no per-frame status)"
+        return reference, note
+    stamps, keep = reference.timestamps, np.zeros(len(reference), bool)
+    if len(certified):
+        after = np.searchsorted(certified, stamps)
+        below = certified[np.clip(after - 1, 0, len(certified) - 1)]
+        above = certified[np.clip(after, 0, len(certified) - 1)]
+        keep = np.minimum(np.abs(stamps - below), np.abs(stamps - above)) < STAMP_TOLERANCE_S
+    if not keep.any():
+        raise TrajectoryError(
+            'the run has no certified frame to score against (params.frames "all" scores '
+            "against every pose)"
+        )
+    note["poses"] = int(keep.sum())
+    return reference.subset(np.flatnonzero(keep)), note
 
 
 def score_trajectory(
-    reference: Path, estimate: Path, params: ScoreParams, inputs: dict[str, Any]
+    reference: Path,
+    estimate: Path,
+    params: ScoreParams,
+    inputs: dict[str, Any],
+    certified: np.ndarray | None = None,
 ) -> dict[str, Any]:
+    """The evaluation report, with ``ground_truth``: which reference poses were used."""
     from paloc.eval.report import to_json, trajectory_report
     from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
     from paloc.io.trajectory_io import read_trajectory
 
-    ref = read_trajectory(reference, "tum")
+    ref, note = ground_truth_poses(read_trajectory(reference, "tum"), certified, params.frames)
     est = read_trajectory(estimate, params.format)
     options = TrajectoryEvalOptions(
         align=params.align,
@@ -49,7 +104,7 @@ def score_trajectory(
         rpe_unit=params.rpe_unit,
     )
     evaluation = evaluate_trajectories(ref, est, options)
-    return json.loads(to_json(trajectory_report(evaluation, inputs)))
+    return {**json.loads(to_json(trajectory_report(evaluation, inputs))), "ground_truth": note}
 
 
 def score_map(

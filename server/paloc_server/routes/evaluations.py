@@ -7,7 +7,7 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FsPath
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Form, HTTPException, Path, UploadFile
 from fastapi.concurrency import run_in_threadpool
@@ -17,12 +17,18 @@ from sqlalchemy import select
 from paloc.errors import PalocError
 from paloc_server import crud
 from paloc_server.auth import DB, CurrentUser
-from paloc_server.models import Evaluation, PriorMap, Run, Sequence
+from paloc_server.models import Artifact, Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
 from paloc_server.routes.deps import SettingsDep, StorageDep
 from paloc_server.routes.runs import trajectory_path
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
-from paloc_server.scoring import ScoreParams, headline, score_map, score_trajectory
+from paloc_server.scoring import (
+    ScoreParams,
+    certified_times,
+    headline,
+    score_map,
+    score_trajectory,
+)
 from paloc_server.storage import Storage
 
 router = APIRouter(tags=["evaluations"])
@@ -64,6 +70,34 @@ def _score_params(params: str) -> ScoreParams:
         first = error.errors()[0]
         where = ".".join(["params", *(str(p) for p in first["loc"][:1])])
         raise HTTPException(422, f"{where}: {first['msg']}") from error
+
+
+def _score_against_run(
+    db: DB,
+    storage: Storage,
+    run: Run,
+    reference: FsPath,
+    estimate: FsPath,
+    score: ScoreParams,
+    inputs: dict[str, Any],
+) -> dict[str, Any]:
+    """Score against the run's certified poses (or all, as ``score.frames`` says); the
+    report's ``ground_truth`` also carries the run's verdict, so a score against a degraded
+    ground truth says so wherever it is shown."""
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run.id, Artifact.kind == "diagnostics"
+        )
+    )
+    certified = certified_times(storage.path(key) if key else None)
+    report = score_trajectory(reference, estimate, score, inputs, certified)
+    quality = run.quality or {}
+    report["ground_truth"].update(
+        run_id=run.id,
+        verdict=quality.get("verdict"),
+        certified_coverage=quality.get("certified_coverage"),
+    )
+    return report
 
 
 @contextmanager
@@ -121,7 +155,9 @@ async def create(
             reference: f"run {run.id} trajectory",
         }
         with _user_paths(names, storage):
-            report = await run_in_threadpool(score_trajectory, reference, est, score, inputs)
+            report = await run_in_threadpool(
+                _score_against_run, db, storage, run, reference, est, score, inputs
+            )
         traj_key, traj_sha = storage.put_file(est, suffix=est.suffix)
         map_key = None
         if map is not None and map.filename:
@@ -185,7 +221,9 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
     with _user_paths(
         {estimate: f"evaluation {ident} trajectory", reference: f"run {run.id} trajectory"}, storage
     ):
-        report = await run_in_threadpool(score_trajectory, reference, estimate, score, inputs)
+        report = await run_in_threadpool(
+            _score_against_run, db, storage, run, reference, estimate, score, inputs
+        )
     if evaluation.map_key:
         prior = db.get(PriorMap, run.map_id)
         with _user_paths({storage.path(evaluation.map_key): f"evaluation {ident} map"}, storage):
@@ -225,15 +263,15 @@ def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
 )
 def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardEntry]:
     crud.get_visible(db, Sequence, ident, user)
-    rows = db.scalars(
-        select(Evaluation)
+    rows = db.execute(
+        select(Evaluation, Run.quality_verdict)
         .join(Run, Run.id == Evaluation.run_id)
         .where(Run.sequence_id == ident, Evaluation.ate_rmse.is_not(None))
         .order_by(Evaluation.ate_rmse, Evaluation.id)
     ).all()
-    best: dict[str, Evaluation] = {}
-    for row in rows:
-        best.setdefault(row.label or f"evaluation {row.id}", row)
+    best: dict[str, tuple[Evaluation, str | None]] = {}
+    for row, verdict in rows:
+        best.setdefault(row.label or f"evaluation {row.id}", (row, verdict))
     return [
         LeaderboardEntry(
             rank=i + 1,
@@ -243,6 +281,8 @@ def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardE
             ate_rmse=e.ate_rmse,
             rpe_translation_rmse=headline(e.report)[1],
             created_at=e.created_at,
+            ground_truth_verdict=verdict,
+            ground_truth_frames=(e.report.get("ground_truth") or {}).get("frames"),
         )
-        for i, (label, e) in enumerate(best.items())
+        for i, (label, (e, verdict)) in enumerate(best.items())
     ]
