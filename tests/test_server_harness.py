@@ -303,3 +303,17 @@ def paced_engine(
     (out / "run.json").write_text(json.dumps({"status": "finished", "frames": frames}))
     with open(journal, "a") as handle:
         handle.write(f"finish {os.getpid()}\n")
+
+
+# -- the real engine with a solver that keeps failing ------------------------------------------
+def solver_failing_engine(bag, map_path, out_dir, config, **kwargs):  # type: ignore[no-untyped-def]
+    """``paloc.engine.pipeline.run`` whose ISAM2 fails on every update from the 30th on (as
+    gtsam fails on an indeterminate system): the engine ends a partial run."""
+    import gtsam
+    from test_engine_loss import _FlakyISAM2
+
+    from paloc.engine.pipeline import run
+
+    _FlakyISAM2.calls, _FlakyISAM2.fail_from, _FlakyISAM2.times = 0, 30, 10**9
+    gtsam.ISAM2 = _FlakyISAM2
+    return run(bag, map_path, out_dir, config, **kwargs)

@@ -30,13 +30,29 @@ export function transformed(traj, matrix, scale = 1) {
   return out;
 }
 
+// One CSV line to its cells; a quoted cell may hold commas and doubled quotes ("").
+function csvCells(line) {
+  if (!line.includes('"')) return line.split(",");
+  const cells = [];
+  let cell = "", quoted = false;
+  for (let i = 0; i < line.length; i++) {
+    const c = line[i];
+    if (quoted && c === '"' && line[i + 1] === '"') { cell += '"'; i++; }
+    else if (c === '"') quoted = !quoted;
+    else if (c === "," && !quoted) { cells.push(cell); cell = ""; }
+    else cell += c;
+  }
+  cells.push(cell);
+  return cells;
+}
+
 // CSV with a header row to an array of objects; numeric fields become numbers.
 export function parseCsv(text) {
   const lines = text.trim().split(/\r?\n/);
   if (lines.length < 2) return [];
-  const header = lines[0].split(",");
+  const header = csvCells(lines[0]);
   return lines.slice(1).map((line) => {
-    const cells = line.split(",");
+    const cells = csvCells(line);
     const row = {};
     header.forEach((name, i) => {
       const cell = cells[i] ?? "";

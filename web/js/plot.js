@@ -6,7 +6,7 @@ const NS = "http://www.w3.org/2000/svg";
 const PAD = { l: 58, r: 14, t: 10, b: 34 };
 export const COLORS = ["#2f6fde", "#e4572e", "#17a398", "#8f5bd6", "#f0a202", "#4c566a"];
 
-function svg(tag, attrs = {}) {
+export function svg(tag, attrs = {}) {
   const el = document.createElementNS(NS, tag);
   for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
   return el;

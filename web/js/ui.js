@@ -37,6 +37,7 @@ export const fmt = {
   num: (v, digits = 3) => (v === null || v === undefined || Number.isNaN(v) ? "–"
     : Number(v).toFixed(digits)),
   cm: (v) => (v === null || v === undefined ? "–" : `${(v * 100).toFixed(2)} cm`),
+  pct: (v, digits = 1) => (v === null || v === undefined ? "–" : `${(v * 100).toFixed(digits)} %`),
   bytes: (n) => {
     const units = ["B", "KB", "MB", "GB", "TB"];
     let i = 0;
@@ -48,14 +49,36 @@ export const fmt = {
     : `${(s / 60).toFixed(1)} min`),
 };
 
-export function stateBadge(state) { return h("span", { class: `state ${state}` }, state); }
+// A run's job state. "succeeded" is green only when the quality verdict is pass: a run whose
+// ground truth is degraded, failed or unrated has finished computing, nothing more.
+export function stateBadge(state, run = null) {
+  const certified = state !== "succeeded" || !run || run.quality?.verdict === "pass";
+  return h("span", { class: `state ${state}${certified ? "" : " uncertified"}` }, state);
+}
 
-// Progress bar and text for a run's progress dict.
+// The quality verdict of a succeeded run: pass / degraded / fail (partial when the engine
+// ended early), "no verdict" when the engine wrote none; nothing for other states.
+export function verdictOf(run) {
+  if (run.state !== "succeeded") return null;
+  return run.quality?.verdict || "unrated";
+}
+
+export function verdictBadge(run, { big = false } = {}) {
+  const verdict = verdictOf(run);
+  if (!verdict) return null;
+  const partial = run.engine_status === "partial";
+  const text = verdict === "unrated" ? "no verdict" : partial ? `${verdict} · partial` : verdict;
+  return h("span", { class: `verdict ${verdict}${big ? " big" : ""}`, "data-verdict": verdict,
+                     title: (run.quality?.reasons || []).join("; ") || null }, text);
+}
+
+// Progress bar and text for a run's progress dict; a finished bar takes the verdict's colour.
 export function runProgress(run) {
   const p = run.progress || {};
   const frac = run.state === "succeeded" ? 1
     : p.frames_total ? p.frames_done / p.frames_total : 0;
-  const cls = run.state === "succeeded" ? "bar done"
+  const done = { pass: "bar done", degraded: "bar warn", fail: "bar bad" };
+  const cls = run.state === "succeeded" ? done[verdictOf(run)] || "bar unrated"
     : ["failed", "cancelled"].includes(run.state) ? "bar bad" : "bar";
   const text = [p.stage, p.frames_total ? `${p.frames_done}/${p.frames_total}` : null,
                 p.eta_s ? `ETA ${fmt.secs(p.eta_s)}` : null].filter(Boolean).join(" · ");

@@ -1,12 +1,79 @@
-// Result views shared by the run and compare pages: trajectory top views, the diagnostics
-// time series with the map factor's degeneracy timeline, and evaluation metric tables.
+// Result views shared by the run and compare pages: trajectory top views, the certification
+// timeline, the diagnostics time series with the map factor's degeneracy timeline, and
+// evaluation metric tables.
 import { api } from "./api.js";
 import { parseCsv, parseTrajectory, transformed } from "./parse.js";
-import { bars, plot } from "./plot.js";
+import { bars, plot, svg } from "./plot.js";
 import { fmt, h, numCell, table } from "./ui.js";
 
 export const MODE_COLORS = { full: "#c9ecd3", partial: "#f6c667", skipped: "#f08c8c",
                              scan_skipped: "#c7ccd6", disabled: "#c7ccd6" };
+
+export const STATUS_COLORS = { certified: "#3fb56b", bridged: "#f0a202", lost: "#d64545" };
+const TIMELINE_WIDTH = 1000; // viewBox units; the strip stretches to the card
+const MIN_BAND = 1.5; // a single uncertified frame of a long run stays visible
+
+// Consecutive frames with the same certification status become one band. From diagnostics.csv
+// rows (seconds from the first frame; a frame lasts until the next one), else from the
+// verdict's segments (frame numbers).
+export function certificationBands(rows, quality) {
+  const reasons = Object.fromEntries((quality?.segments || []).map((s) => [s.frames[0],
+                                                                           s.reason]));
+  const framed = rows.filter((r) => r.status && r.frame >= 0);
+  const bands = [];
+  if (framed.length) {
+    const t0 = framed[0].t, n = framed.length;
+    const period = n > 1 ? (framed[n - 1].t - t0) / (n - 1) : 0.1;
+    for (const r of framed) {
+      const x = r.t - t0, last = bands[bands.length - 1];
+      if (last && last.status === r.status) { last.x1 = x + period; last.f1 = r.frame; continue; }
+      bands.push({ status: r.status, x0: x, x1: x + period, f0: r.frame, f1: r.frame,
+                   reason: reasons[r.frame] ?? r.status_reason ?? "" });
+    }
+    return { bands, unit: "s" };
+  }
+  const total = Object.values(quality?.frames || {}).reduce((a, b) => a + b, 0);
+  let next = 0;
+  for (const seg of quality?.segments || []) {
+    const [f0, f1] = seg.frames;
+    if (f0 > next) bands.push({ status: "certified", x0: next, x1: f0, f0: next, f1: f0 - 1 });
+    bands.push({ status: seg.status, x0: f0, x1: f1 + 1, f0, f1, reason: seg.reason });
+    next = f1 + 1;
+  }
+  if (total > next) bands.push({ status: "certified", x0: next, x1: total, f0: next,
+                                 f1: total - 1 });
+  return { bands, unit: "frame" };
+}
+
+// The strip of certified / bridged / lost bands over the run, with a legend of frame counts.
+export function certificationTimeline(rows, quality) {
+  const { bands, unit } = certificationBands(rows, quality);
+  if (!bands.length) return h("p", { class: "muted" }, "No per-frame certification.");
+  const end = bands[bands.length - 1].x1 || 1, k = TIMELINE_WIDTH / end;
+  const root = svg("svg", { id: "quality-timeline", viewBox: `0 0 ${TIMELINE_WIDTH} 24`,
+                            preserveAspectRatio: "none", height: 24, role: "img" });
+  const ordered = [...bands.filter((b) => b.status === "certified"),
+                   ...bands.filter((b) => b.status !== "certified")];
+  const at = (x) => (unit === "s" ? `${x.toFixed(1)} s` : `frame ${x}`);
+  for (const b of ordered) {
+    const rect = svg("rect", { x: b.x0 * k, y: 0, height: 24, fill: STATUS_COLORS[b.status]
+      || STATUS_COLORS.lost, width: Math.max((b.x1 - b.x0) * k, MIN_BAND),
+                               "data-status": b.status, "data-frames": `${b.f0}-${b.f1}` });
+    const title = svg("title");
+    title.textContent = `${b.status} ${at(b.x0)} – ${at(b.x1)}, frames ${b.f0}–${b.f1}`
+      + (b.reason ? `: ${b.reason}` : "");
+    rect.append(title);
+    root.append(rect);
+  }
+  const counts = quality?.frames || {};
+  return h("div", { class: "timeline" }, root,
+    h("div", { class: "row", style: "justify-content:space-between" },
+      h("small", { class: "muted" }, at(0)), h("small", { class: "muted" }, at(end))),
+    h("div", { class: "legend", id: "quality-counts" }, Object.keys(STATUS_COLORS).map((s) =>
+      h("span", {}, h("i", { style: `background:${STATUS_COLORS[s]}` }),
+        `${s}: ${counts[s] ?? bands.filter((b) => b.status === s)
+          .reduce((a, b) => a + b.f1 - b.f0 + 1, 0)}`))));
+}
 
 export async function runTrajectory(run, kind = "trajectory_tum") {
   if (!run.artifacts.some((a) => a.kind === kind)) return null;
@@ -84,15 +151,22 @@ export function diagnosticsViews(text) {
 const ape = (e) => e.report?.trajectory?.ape?.translation || {};
 const rpe = (e, rel) => (e.report?.trajectory?.rpe?.[rel] || [])[0] || {};
 
+// Which ground-truth poses a score used: "certified 110/120", or "all 120".
+function groundTruthUsed(e) {
+  const gt = e.report?.ground_truth;
+  if (!gt) return "all";
+  return gt.frames === "certified" ? `certified ${gt.poses}/${gt.total}` : `all ${gt.total}`;
+}
+
 export function evaluationTable(evaluations) {
   return table(["label", "ATE RMSE", "ATE mean", "ATE median", "ATE max", "RPE trans RMSE [m]",
-                "RPE rot RMSE [deg]", "matched", "align"],
+                "RPE rot RMSE [deg]", "matched", "align", "ground truth"],
     evaluations.map((e) => [e.label || `#${e.id}`, numCell(fmt.cm(e.ate_rmse)),
       numCell(fmt.cm(ape(e).mean)), numCell(fmt.cm(ape(e).median)), numCell(fmt.cm(ape(e).max)),
       numCell(fmt.num(rpe(e, "translation").rmse, 4)),
       numCell(fmt.num(rpe(e, "rotation_angle_deg").rmse, 3)),
       numCell(e.report?.trajectory?.association?.matched ?? "–"),
-      e.report?.trajectory?.alignment?.method || "–"]));
+      e.report?.trajectory?.alignment?.method || "–", groundTruthUsed(e)]));
 }
 
 // Position error over time of aligned SLAM trajectories against the ground truth, pairing each

@@ -1,13 +1,13 @@
 // Compare runs of one sequence and the SLAM trajectories scored against them: overlaid top
 // views, each run against the first (no alignment), the evaluations and the leaderboard.
 import { api } from "../api.js";
-import { fmt, h, numCell, showError, stateBadge, table } from "../ui.js";
+import { fmt, h, numCell, showError, stateBadge, table, verdictBadge } from "../ui.js";
 import { evaluationTable, evaluationTrajectory, runTrajectory, topView } from "../views.js";
 
 function picker(runs, chosen) {
   const boxes = runs.map((r) => h("label", { style: "display:inline-block;margin-right:14px" },
     h("input", { type: "checkbox", value: r.id, checked: chosen.includes(r.id) }),
-    ` #${r.id} `, stateBadge(r.state), ` ${r.preset || "default"}`));
+    ` #${r.id} `, stateBadge(r.state, r), " ", verdictBadge(r), ` ${r.preset || "default"}`));
   const go = h("button", { id: "compare-go" }, "Compare");
   go.addEventListener("click", () => {
     const ids = boxes.map((b) => b.querySelector("input")).filter((i) => i.checked)
@@ -35,10 +35,12 @@ function differences(comparison) {
 }
 
 function leaderboard(entries) {
-  return entries.length ? table(["rank", "label", "ATE RMSE", "RPE trans RMSE [m]", "run"],
+  return entries.length ? table(["rank", "label", "ATE RMSE", "RPE trans RMSE [m]", "run",
+                                  "ground truth"],
     entries.map((e) => [e.rank, e.label, numCell(fmt.cm(e.ate_rmse)),
       numCell(fmt.num(e.rpe_translation_rmse, 4)), h("a", { href: `#/run/${e.run_id}` },
-        `#${e.run_id}`)]))
+        `#${e.run_id}`), verdictBadge({ state: "succeeded",
+        quality: e.ground_truth_verdict ? { verdict: e.ground_truth_verdict } : null })]))
     : h("p", { class: "muted" }, "No evaluations on this sequence yet.");
 }
 

@@ -1,9 +1,13 @@
-// One run: live state and progress, metrics, evaluations (and scoring a SLAM trajectory),
-// trajectory top view, diagnostics plots with the degeneracy timeline, logs, downloads, viewer.
+// One run: live state and progress, the quality verdict and the certification timeline,
+// metrics, evaluations (and scoring a SLAM trajectory), trajectory top view, diagnostics plots
+// with the degeneracy timeline, logs, downloads, viewer.
 import { api, authHeaders } from "../api.js";
-import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table } from "../ui.js";
-import { diagnosticsViews, errorOverTime, evaluationBars, evaluationTable, evaluationTiming,
-         evaluationTrajectory, runTrajectory, topView } from "../views.js";
+import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table, verdictBadge,
+         verdictOf } from "../ui.js";
+import { certificationTimeline, diagnosticsViews, errorOverTime, evaluationBars,
+         evaluationTable, evaluationTiming, evaluationTrajectory, runTrajectory,
+         topView } from "../views.js";
+import { parseCsv } from "../parse.js";
 import { watchRuns } from "../events.js";
 
 const FINAL = ["succeeded", "failed", "cancelled"];
@@ -14,7 +18,9 @@ function header(run, names) {
   } }, "Cancel");
   return h("div", { class: "card", id: "run-status", "data-state": run.state },
     h("div", { class: "row" }, h("h1", { style: "flex:1" }, `Run #${run.id} `,
-      stateBadge(run.state)), FINAL.includes(run.state) ? null : cancel),
+      stateBadge(run.state, run), verdictBadge(run, { big: true })),
+      FINAL.includes(run.state) ? null : cancel),
+    verdictSummary(run),
     runProgress(run),
     h("dl", { class: "kv" },
       h("dt", {}, "sequence"), h("dd", {}, `#${run.sequence_id} ${names.sequence || ""}`),
@@ -25,6 +31,36 @@ function header(run, names) {
       h("dt", {}, "started / finished"),
       h("dd", {}, `${fmt.time(run.started_at)} / ${fmt.time(run.finished_at)}`)),
     run.error ? h("p", { class: "error", id: "run-error" }, `Failed: ${run.error}`) : null);
+}
+
+const VERDICT_TEXT = {
+  pass: "Certified ground truth: the run meets its quality thresholds.",
+  degraded: "Degraded ground truth: trust only the certified stretches below.",
+  fail: "Failed quality check: this run is not ground truth.",
+  unrated: "No quality verdict: the engine did not certify any frame of this run.",
+};
+
+// The verdict first: what it means, certified coverage, longest uncertified gap, the reasons.
+function verdictSummary(run) {
+  const verdict = verdictOf(run);
+  if (!verdict) return null;
+  const q = run.quality || {};
+  const reasons = [...(q.ended_early ? [`the run ended early: ${q.ended_early}`] : []),
+                   ...(q.reasons || []).filter((r) => r !== q.ended_early)];
+  return h("div", { class: `quality ${verdict}`, id: "run-verdict", "data-verdict": verdict },
+    h("strong", {}, VERDICT_TEXT[verdict]),
+    run.quality ? h("dl", { class: "kv" },
+      h("dt", {}, "certified coverage"),
+      h("dd", { id: "verdict-coverage" }, `${fmt.pct(q.certified_coverage)} of frames `
+        + `(pass needs ${fmt.pct(q.thresholds?.pass_coverage)})`),
+      h("dt", {}, "longest uncertified gap"),
+      h("dd", { id: "verdict-gap" }, `${fmt.num(q.longest_gap_s, 1)} s (pass allows `
+        + `${fmt.num(q.thresholds?.pass_max_gap_s, 1)} s)`),
+      h("dt", {}, "frames"),
+      h("dd", {}, `${q.frames?.certified ?? 0} certified, ${q.frames?.bridged ?? 0} bridged, `
+        + `${q.frames?.lost ?? 0} lost`)) : null,
+    reasons.length ? h("ul", { id: "verdict-reasons" }, reasons.map((r) => h("li", {}, r)))
+      : null);
 }
 
 function metrics(report) {
@@ -124,6 +160,8 @@ async function results(run, box) {
       errorOverTime(traj, slam, Math.max(...slam.map((t) => t.maxDt)))) : null]
     : h("p", { class: "muted" }, "No SLAM trajectory scored against this run yet."));
   box.replaceChildren(
+    h("div", { class: "card", id: "certification" }, h("h2", {}, "Certification timeline"),
+      certificationTimeline(diag ? parseCsv(diag) : [], run.quality)),
     h("div", { class: "grid2" },
       h("div", { class: "card", id: "metrics" }, h("h2", {}, "Metrics"), metrics(report),
         h("h2", {}, "3D viewer"), viewerLink(run)),

@@ -1,10 +1,19 @@
 // All visible runs with live state and progress (pushed by the run event stream).
 import { api } from "../api.js";
 import { watchRuns } from "../events.js";
-import { fmt, h, runProgress, showError, stateBadge, table } from "../ui.js";
+import { fmt, h, runProgress, showError, stateBadge, table, verdictBadge, verdictOf }
+  from "../ui.js";
 
 const LIMIT = 200; // as many as the event stream watches
 const REDRAW_MS = 100; // a burst of events (every run on connect) is drawn once
+
+// The verdict badge and the certified coverage of a succeeded run.
+function verdictCell(run) {
+  const badge = verdictBadge(run);
+  if (!badge) return "–";
+  const coverage = run.quality ? ` ${fmt.pct(run.quality.certified_coverage)}` : "";
+  return h("span", { class: "verdict-cell" }, badge, h("small", { class: "muted" }, coverage));
+}
 
 export async function render(main) {
   const box = h("div", { class: "card", id: "runs" });
@@ -35,17 +44,19 @@ export async function render(main) {
     timer = null;
     const rows = [...runs.values()].sort((a, b) => b.id - a.id).slice(0, LIMIT);
     box.replaceChildren(rows.length ? table(
-      ["", "run", "sequence", "map", "preset", "state", "progress", "created", "error"],
+      ["", "run", "sequence", "map", "preset", "state", "verdict", "progress", "created",
+       "error"],
       rows.map((r) => [check(r.id), h("a", { href: `#/run/${r.id}` }, `#${r.id}`),
         h("a", { href: `#/compare?sequence=${r.sequence_id}`, title: "compare runs of it" },
           seq[r.sequence_id] || `#${r.sequence_id}`), map[r.map_id] || `#${r.map_id}`,
-        r.preset || "default", stateBadge(r.state), runProgress(r),
+        r.preset || "default", stateBadge(r.state, r), verdictCell(r), runProgress(r),
         fmt.time(r.created_at), h("span", { class: "error" }, r.error || "")]))
       : h("p", { class: "muted" }, "No runs yet."));
     box.querySelectorAll("tbody tr").forEach((tr, i) => {
       tr.dataset.run = rows[i].id;
       tr.dataset.state = rows[i].state;
       tr.dataset.stage = rows[i].progress?.stage || "";
+      tr.dataset.verdict = verdictOf(rows[i]) || "";
     });
   }
   await loadNames();
