@@ -2,13 +2,15 @@
 walk: a scan burst from a displaced pose (frames 40-49) makes a degraded run, which must show
 as degraded in ``GET /runs/{id}``, the run list, ``paloc submit --wait`` (exit 3 and the
 verdict line), ``--min-coverage`` and ``paloc score``; the undisturbed walk shows pass; a
-solver that keeps failing ends a partial run that shows as partial and fail. The run page is
-checked in test_web_quality.py."""
+solver that keeps failing ends a partial run that shows as partial and fail. The run page and
+the runs list are read back from Chromium's DOM."""
 
 from __future__ import annotations
 
 import csv
+import itertools
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import pytest
 from test_engine_loss import BURST, _burst_bag
 from test_server_flow import noisy_copy
 from test_server_harness import PALOC, REPO, Service, start_service, stop_service
+from test_web_cdp import Browser
 
 from paloc_server.client import Client
 
@@ -228,3 +231,65 @@ def test_a_partial_run_shows_partial_and_fail(sim: Path, tmp_path: Path) -> None
         assert 0 < len(trajectory) < 35  # the trajectory so far, not the whole walk
     finally:
         stop_service(svc)
+
+
+STATUS_COLORS = {"certified": "#3fb56b", "bridged": "#f0a202", "lost": "#d64545"}  # views.js
+WARN = "rgb(178, 106, 0)"  # --warn in web/style.css
+
+
+@pytest.mark.browser
+def test_the_run_page_and_the_runs_list_show_the_verdict_and_its_bands(
+    service, degraded, passed, tmp_path: Path
+) -> None:
+    svc, token = service
+    ident, clean = run_id(degraded[0]), run_id(passed[0])
+    status = statuses(degraded[1] / "diagnostics.csv")
+    frame, expected = 0, []
+    for kind, group in itertools.groupby(status):
+        count = len(list(group))
+        expected.append([kind, f"{frame}-{frame + count - 1}", STATUS_COLORS[kind]])
+        frame += count
+    browser = Browser(tmp_path / "chromium")
+    try:
+        browser.goto(f"{svc.url}/#/login")
+        browser.wait("document.getElementById('login-user')")
+        browser.eval(f"localStorage.setItem('paloc.token', '{token}')")
+        browser.goto(f"{svc.url}/#/run/{ident}")
+        badge = "document.querySelector('#run-status .verdict')"
+        assert browser.wait(f"{badge}?.textContent", what="the verdict badge") == "degraded"
+        assert browser.eval(f"getComputedStyle({badge}).color") == WARN
+        state = browser.eval("document.querySelector('#run-status .state').className")
+        assert state == "state succeeded uncertified"  # not the green of a plain success
+        coverage = f"{status.count('certified') / len(status) * 100:.1f} %"
+        assert coverage in browser.eval("document.getElementById('verdict-coverage').textContent")
+        reasons = browser.eval("document.getElementById('verdict-reasons').textContent")
+        assert f"certified coverage {coverage}" in reasons
+        bands = browser.wait(
+            "document.querySelectorAll('#quality-timeline rect').length && Array.from("
+            "document.querySelectorAll('#quality-timeline rect')).map((r) => [r.dataset.status,"
+            " r.dataset.frames, r.getAttribute('fill')])",
+            what="the certification timeline",
+        )
+        assert sorted(bands) == sorted(expected)
+        bridged = browser.eval(
+            "(() => { const r = document.querySelector('#quality-timeline "
+            "rect[data-status=bridged]'); return [+r.getAttribute('x'), "
+            "+r.getAttribute('width')]; })()"
+        )
+        a, b = BURST
+        assert bridged == pytest.approx([1000 * a / len(status), 1000 * (b - a) / len(status)],
+                                        abs=1.0)  # fmt: skip
+        counts = browser.eval("document.getElementById('quality-counts').textContent")
+        assert f"bridged: {status.count('bridged')}" in counts
+        shots = os.environ.get("PALOC_WEB_SCREENSHOTS")
+        if shots:
+            browser.screenshot(Path(shots) / "run-degraded.png")
+        browser.goto(f"{svc.url}/#/runs")
+        row = "document.querySelector('tr[data-run=\"{}\"]')"
+        assert browser.wait(f"{row.format(ident)}?.dataset.verdict") == "degraded"
+        assert browser.wait(f"{row.format(clean)}?.dataset.verdict") == "pass"
+        assert browser.eval(f"{row.format(clean)}.querySelector('.verdict').textContent") == "pass"
+        assert coverage in browser.eval(f"{row.format(ident)}.textContent")
+        assert browser.exceptions() == []
+    finally:
+        browser.close()
