@@ -290,6 +290,8 @@ def test_the_run_page_and_the_runs_list_show_the_verdict_and_its_bands(
         assert browser.wait(f"{row.format(clean)}?.dataset.verdict") == "pass"
         assert browser.eval(f"{row.format(clean)}.querySelector('.verdict').textContent") == "pass"
         assert coverage in browser.eval(f"{row.format(ident)}.textContent")
+        if shots:
+            browser.screenshot(Path(shots) / "runs-verdict.png")
         assert browser.exceptions() == []
     finally:
         browser.close()
