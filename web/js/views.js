@@ -169,19 +169,35 @@ export function evaluationTable(evaluations) {
       e.report?.trajectory?.alignment?.method || "–", groundTruthUsed(e)]));
 }
 
+// The ground-truth poses of certified frames (the diagnostics rows with status "certified"),
+// the poses a score uses by default; null when the rows carry no status.
+export function certifiedPoses(traj, rows) {
+  if (!traj || !rows.some((r) => r.status)) return null;
+  const stamps = rows.filter((r) => r.status === "certified").map((r) => r.t);
+  const keep = [];
+  let j = 0;
+  for (let i = 0; i < traj.t.length; i++) {
+    while (j + 1 < stamps.length && stamps[j] < traj.t[i] - 1e-4) j++;
+    if (Math.abs(stamps[j] - traj.t[i]) < 1e-4) keep.push(i);
+  }
+  const pick = (v) => keep.map((i) => v[i]);
+  return { t: pick(traj.t), x: pick(traj.x), y: pick(traj.y), z: pick(traj.z) };
+}
+
 // Position error over time of aligned SLAM trajectories against the ground truth, pairing each
-// estimate pose with the nearest reference pose in time (within max_dt, after the time offset).
+// estimate pose with the nearest reference pose in time (within max_dt, after the time offset);
+// a track's own `gt` (the poses its score used, e.g. the certified ones) replaces `gt`.
 export function errorOverTime(gt, tracks, maxDt = 0.02) {
   const t0 = gt.t[0];
-  const series = tracks.map(({ name, traj, offset = 0 }) => {
-    const x = [], y = [];
+  const series = tracks.map(({ name, traj, offset = 0, gt: own }) => {
+    const ref = own || gt, x = [], y = [];
     let j = 0;
     for (let i = 0; i < traj.t.length; i++) {
       const t = traj.t[i] + offset;
-      while (j + 1 < gt.t.length && Math.abs(gt.t[j + 1] - t) <= Math.abs(gt.t[j] - t)) j++;
-      if (Math.abs(gt.t[j] - t) > maxDt) continue;
-      x.push(gt.t[j] - t0);
-      y.push(Math.hypot(traj.x[i] - gt.x[j], traj.y[i] - gt.y[j], traj.z[i] - gt.z[j]));
+      while (j + 1 < ref.t.length && Math.abs(ref.t[j + 1] - t) <= Math.abs(ref.t[j] - t)) j++;
+      if (!ref.t.length || Math.abs(ref.t[j] - t) > maxDt) continue;
+      x.push(ref.t[j] - t0);
+      y.push(Math.hypot(traj.x[i] - ref.x[j], traj.y[i] - ref.y[j], traj.z[i] - ref.z[j]));
     }
     return { name, x, y };
   });

@@ -4,7 +4,7 @@
 import { api, authHeaders } from "../api.js";
 import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table, verdictBadge,
          verdictOf } from "../ui.js";
-import { certificationTimeline, diagnosticsViews, errorOverTime, evaluationBars,
+import { certificationTimeline, certifiedPoses, diagnosticsViews, errorOverTime, evaluationBars,
          evaluationTable, evaluationTiming, evaluationTrajectory, runTrajectory,
          topView } from "../views.js";
 import { parseCsv } from "../parse.js";
@@ -149,9 +149,12 @@ async function results(run, box) {
     run.artifacts.some((a) => a.kind === "diagnostics")
       ? api.text(`/runs/${run.id}/artifacts/diagnostics`) : "",
     api.get(`/runs/${run.id}/evaluations`)]);
+  const rows = diag ? parseCsv(diag) : [];
+  const certified = certifiedPoses(traj, rows);
   const slam = await Promise.all(evaluations.map(async (e) =>
     ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e),
-       dashed: true, ...evaluationTiming(e) })));
+       dashed: true, ...evaluationTiming(e),
+       gt: e.report?.ground_truth?.frames === "certified" ? certified : null })));
   const tracks = [{ name: "ground truth", traj }, ...(odom ? [{ name: "odometry", traj: odom }]
     : []), ...slam].filter((t) => t.traj);
   const evalBox = h("div", { id: "evaluations" }, evaluations.length
@@ -161,7 +164,7 @@ async function results(run, box) {
     : h("p", { class: "muted" }, "No SLAM trajectory scored against this run yet."));
   box.replaceChildren(
     h("div", { class: "card", id: "certification" }, h("h2", {}, "Certification timeline"),
-      certificationTimeline(diag ? parseCsv(diag) : [], run.quality)),
+      certificationTimeline(rows, run.quality)),
     h("div", { class: "grid2" },
       h("div", { class: "card", id: "metrics" }, h("h2", {}, "Metrics"), metrics(report),
         h("h2", {}, "3D viewer"), viewerLink(run)),
