@@ -51,9 +51,9 @@ export const fmt = {
 
 // A run's job state. "succeeded" is green only when the quality verdict is pass: a run whose
 // ground truth is degraded, failed or unrated has finished computing, nothing more.
-export function stateBadge(state, run = null) {
-  const certified = state !== "succeeded" || !run || run.quality?.verdict === "pass";
-  return h("span", { class: `state ${state}${certified ? "" : " uncertified"}` }, state);
+export function stateBadge(run) {
+  const certified = run.state !== "succeeded" || run.quality?.verdict === "pass";
+  return h("span", { class: `state ${run.state}${certified ? "" : " uncertified"}` }, run.state);
 }
 
 // The quality verdict of a succeeded run: pass / degraded / fail (partial when the engine

@@ -7,7 +7,7 @@ import { evaluationTable, evaluationTrajectory, runTrajectory, topView } from ".
 function picker(runs, chosen) {
   const boxes = runs.map((r) => h("label", { style: "display:inline-block;margin-right:14px" },
     h("input", { type: "checkbox", value: r.id, checked: chosen.includes(r.id) }),
-    ` #${r.id} `, stateBadge(r.state, r), " ", verdictBadge(r), ` ${r.preset || "default"}`));
+    ` #${r.id} `, stateBadge(r), " ", verdictBadge(r), ` ${r.preset || "default"}`));
   const go = h("button", { id: "compare-go" }, "Compare");
   go.addEventListener("click", () => {
     const ids = boxes.map((b) => b.querySelector("input")).filter((i) => i.checked)

@@ -18,7 +18,7 @@ function header(run, names) {
   } }, "Cancel");
   return h("div", { class: "card", id: "run-status", "data-state": run.state },
     h("div", { class: "row" }, h("h1", { style: "flex:1" }, `Run #${run.id} `,
-      stateBadge(run.state, run), verdictBadge(run, { big: true })),
+      stateBadge(run), verdictBadge(run, { big: true })),
       FINAL.includes(run.state) ? null : cancel),
     verdictSummary(run),
     runProgress(run),

@@ -49,7 +49,7 @@ export async function render(main) {
       rows.map((r) => [check(r.id), h("a", { href: `#/run/${r.id}` }, `#${r.id}`),
         h("a", { href: `#/compare?sequence=${r.sequence_id}`, title: "compare runs of it" },
           seq[r.sequence_id] || `#${r.sequence_id}`), map[r.map_id] || `#${r.map_id}`,
-        r.preset || "default", stateBadge(r.state, r), verdictCell(r), runProgress(r),
+        r.preset || "default", stateBadge(r), verdictCell(r), runProgress(r),
         fmt.time(r.created_at), h("span", { class: "error" }, r.error || "")]))
       : h("p", { class: "muted" }, "No runs yet."));
     box.querySelectorAll("tbody tr").forEach((tr, i) => {
