@@ -32,7 +32,8 @@ def segment_lines(quality: dict[str, Any] | None) -> list[str]:
     """Why the verdict is not pass, and the first uncertified stretches, one line each."""
     if not quality:
         return []
-    lines = [f"  {reason}" for reason in quality.get("reasons", [])]
+    ended_early = quality.get("ended_early")  # already on the verdict line
+    lines = [f"  {reason}" for reason in quality.get("reasons", []) if reason != ended_early]
     segments = quality.get("segments", [])
     for seg in segments[:SEGMENTS_SHOWN]:
         first, last = seg["frames"]
