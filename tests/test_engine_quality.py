@@ -59,7 +59,8 @@ def _frames(prior, poses, trusted=None, states=None):
         state = "tracking" if states is None else states[k]
         pts = _scan(prior, T)
         fit = check_fit(prior, pts, T, 0.3, 1.0, 3.0, 0.005, 0.1).fitness if ok else float("nan")
-        out.append(FrameTrust(0.1 * k, ok, state, "" if ok else "fitness 0.20 < 0.50", pts, fit))
+        why, failure = ("", "") if ok else ("fitness 0.20 < 0.50", "fitness")
+        out.append(FrameTrust(0.1 * k, ok, state, why, failure, pts, fit))
     return out
 
 

@@ -70,7 +70,9 @@ class Vote:
         for C in self.candidates:  # every family's view of this track
             M = C @ C0_inv
             starts.append((M @ T_k, [M[:3, :3] @ d for d in self.directions]))
-        found = relocalise(self.inputs.prior, points, starts, cfg.init, cfg.num_threads)
+        # discrete places must be told apart clearly; along a passage the slide decides
+        margin = cfg.init.ambiguity_margin if self.directions else cfg.init.confirm_margin
+        found = relocalise(self.inputs.prior, points, starts, cfg.init, cfg.num_threads, margin)
         if found is None:
             self.hits = 0
             return None
@@ -172,7 +174,8 @@ def deferred_start(
             init = initialise(inputs.prior, first.points, cfg.init, first.acc, T0, cfg.num_threads)
             init.method = "deferred"
             info["shift_m"] = float(np.linalg.norm(init.T[:3, 3] - refused.candidates[0][:3, 3]))
-            return Start(init.T, None, {**init.to_dict(), "deferred": info})
+            others = list(refused.candidates[1:])
+            return Start(init.T, None, {**init.to_dict(), "deferred": info}, alternatives=others)
         i = info["family"]  # the scans confirmed another family: track from it
         refused.candidates.insert(0, refused.candidates.pop(i))  # free lines are shared
         probe = Probe(refused, inputs)
@@ -218,7 +221,7 @@ class StartWatch:
 
     def __call__(self, tracker: Tracker, k: int, frame) -> bool:
         stamp = frame.scan.stamp
-        if not self.confirmed and self._broke_off(tracker, stamp):
+        if not self.confirmed and (self._broke_off(tracker, stamp) or self._searched(tracker)):
             return True
         if self.vote is not None and not self.voted and self.vote.tries < self._max_tries:
             voted = self.vote(tracker.graph, k, frame.step.points)
@@ -231,6 +234,17 @@ class StartWatch:
                     )
                     return True
         return False
+
+    def _searched(self, tracker: Tracker) -> bool:
+        """Over the first seconds of motion, a run that had to be searched for did not keep
+        tracking either (a wrong place fits each scan locally, but not the motion)."""
+        found = [e for e in tracker.track.events if e["event"].startswith("relocalised")]
+        if found:
+            self.restart = (
+                f"the start did not keep tracking: the run had to be searched for "
+                f"{found[0]['t'] - tracker.graph.stamps[0]:.1f} s after it"
+            )
+        return bool(found)
 
     def _broke_off(self, tracker: Tracker, stamp: float) -> bool:
         """The first seconds of motion: a gap without a trusted registration ends the pass."""

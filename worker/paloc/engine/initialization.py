@@ -65,12 +65,15 @@ class Region:
     radius: float
     yaw: float
     yaw_tolerance: float
+    height_tolerance: float = 1.5
 
     def contains(self, T: np.ndarray) -> bool:
         d = np.asarray(T[:3, 3]) - self.position
         dyaw = abs(np.angle(np.exp(1j * (np.arctan2(T[1, 0], T[0, 0]) - self.yaw))))
         return bool(
-            np.linalg.norm(d[:2]) <= self.radius and abs(d[2]) <= 1.5 and dyaw <= self.yaw_tolerance
+            np.linalg.norm(d[:2]) <= self.radius
+            and abs(d[2]) <= self.height_tolerance
+            and dyaw <= self.yaw_tolerance
         )
 
 
@@ -150,7 +153,8 @@ def _candidates(prior: PriorMap, cfg: InitConfig, region: Region | None = None) 
         c = np.asarray(region.position, float)
         # the grid holds one hypothesis per cell: keep the cells the radius touches
         near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= region.radius + cfg.grid_step
-        centers = centers[near & (np.abs(centers[:, 2] - c[2]) <= 1.5 + cfg.height)]
+        level = np.abs(centers[:, 2] - c[2]) <= region.height_tolerance + cfg.height
+        centers = centers[near & level]
     if len(centers):  # the sensor cannot be inside a wall or an object
         _, sq = prior.nearest(centers)
         centers = centers[sq > 0.3**2]
@@ -495,8 +499,12 @@ def _search(
         occ, centers, _yaw_rotations(yaws, R0), probe[: max(16, len(probe) // 4)], cand
     )
     keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
-    d = cfg.grid_step / 4
-    shifts = np.array([[0, 0, 0], [d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]], dtype=float)
+    d = cfg.grid_step / 4  # the variants cover the cell: a start can lie at its corner
+    shifts = np.array(
+        [[0, 0, 0], [d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0],
+         [d, d, 0], [d, -d, 0], [-d, d, 0], [-d, -d, 0]],
+        dtype=float,
+    )  # fmt: skip
     turns = np.array([0.0, step / 3, -step / 3])
     v_centers = (centers[keep[:, 0]][:, None, :] + shifts[None]).reshape(-1, 3)
     v_yaws = (yaws[keep[:, 1]][:, None] + turns[None]).reshape(-1)
@@ -571,7 +579,7 @@ def initialise(
     probe = _probe(scan.coarse, R0, cfg)
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried = _search(occ, centers, R0, probe, cfg, region)
-    margin = cfg.confirm_margin if confirm and region is None else cfg.ambiguity_margin
+    margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
     results: list = []
     for T in starts:
         results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
@@ -647,27 +655,42 @@ def relocalise(
     starts: list[tuple[np.ndarray, list[np.ndarray]]],
     cfg: InitConfig,
     threads: int = 2,
+    family_margin: float | None = None,
 ) -> InitResult | None:
-    """The pose of a later scan of a run whose start was degenerate, or None while it is not
-    yet certain.
+    """The pose of a later scan of a run whose start was not certain, or None while it is
+    not yet certain.
 
     ``starts``: (pose estimate, world directions it may be off along) per family of the
     start; each is refined and slid along its directions, and the result must pass the same
     tests as the first scan (fit, no equal runner-up, pulled back along every direction).
+    A distinct place reached from another family must fit less well by ``family_margin``
+    (default the ambiguity margin): two places that fit a later scan alike are no vote.
     """
     ver = verifier(prior, cfg, threads)
     scan = _Scan(scan_body, cfg)
     results: list = []
-    for T, directions in starts:
+    family: list[int] = []
+    for i, (T, directions) in enumerate(starts):
         results.append(ver.refine(scan, np.asarray(T, float), _skip_below(results, cfg)))
         for d in directions:
             results += ver.slide(scan, np.asarray(T, float), d, _skip_below(results, cfg))
-    results.sort(key=lambda r: (r[1], -r[2]), reverse=True)
+        family += [i] * (len(results) - len(family))
+    order = sorted(range(len(results)), key=lambda j: (results[j][1], -results[j][2]), reverse=True)
+    results, family = [results[j] for j in order], [family[j] for j in order]
     T, fit, rmse = results[0]
-    runner = _runner_up(results)
+    runner = _runner_up([r for r, f in zip(results, family, strict=True) if f == family[0]])
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
         return None
     if runner is not None and runner > fit - cfg.ambiguity_margin:
+        return None
+    margin = cfg.ambiguity_margin if family_margin is None else family_margin
+    others = [
+        r[1]
+        for r, f in zip(results, family, strict=True)
+        if f != family[0]
+        and (np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0 or yaw_between(r[0], T) > 0.2)
+    ]
+    if others and max(others) > fit - margin:
         return None
     if ver.unpulled_axes(scan, T):
         return None

@@ -108,6 +108,7 @@ class FrameTrust:
     trusted: bool  # a trusted map registration entered the graph at this frame
     state: str  # trust.TRACKING / BRIDGING / LOST
     reason: str  # why the registration was not trusted (empty when it was)
+    failure: str  # trust.Assessment.failure: what failed (empty when trusted)
     check_points: np.ndarray  # (n, 3) float32 body points for the final check
     online_fit: float  # FitCheck.fitness at the registered pose (NaN when not trusted)
 
@@ -205,15 +206,17 @@ def position_sigma(covariances: np.ndarray) -> np.ndarray:
 
 
 def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.ndarray:
-    """Frames with a trusted registration, or inside a short gap between two of them that
-    ended without a jump (a gap ending in a lost stretch is not short)."""
+    """Frames with a trusted registration, or inside a short gap between two of them where
+    the scans only failed to fit (an occlusion, a fitness drop): a gap in which a
+    registration jumped away from the prediction (the scan fits elsewhere too) or the run
+    was lost is not bridged by the short-gap rule."""
     trusted = np.array([f.trusted for f in frames], bool)
     held = trusted.copy()
     idx = np.flatnonzero(trusted)
     for a, b in zip(idx[:-1], idx[1:], strict=True):
         if b - a > 1 and stamps[b] - stamps[a] <= max_gap + 1e-6:
             inside = frames[a + 1 : b]
-            if all(f.state != "lost" for f in inside):
+            if all(f.state != "lost" and f.failure != "jump" for f in inside):
                 held[a + 1 : b] = True
     return held
 

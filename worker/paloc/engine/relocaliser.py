@@ -30,18 +30,28 @@ class Relocaliser:
         self, kind: str, points: np.ndarray, T_pred: np.ndarray, radius: float, yaw_tol: float
     ) -> InitResult | None:
         """The frame's pose, or None. "local": within ``radius`` (m) and ``yaw_tol`` (rad) of
-        the prediction; "global": anywhere in the map."""
+        the prediction; "global": anywhere in the map, but still within ``yaw_tol`` of the
+        predicted heading when there is an IMU (its gyro drifts by fractions of a degree per
+        second, so a place turned against the bridge, the mirror of a symmetric hall, is
+        not the run's), and clearly better than any other place (``init.confirm_margin``)."""
         cfg = self.inputs.cfg
         # gravity in the body frame from the tracked attitude: the search keeps roll and pitch
         acc = T_pred[:3, :3].T @ np.array([0.0, 0.0, cfg.imu.gravity])
         yaw = float(np.arctan2(T_pred[1, 0], T_pred[0, 0]))
-        region = Region(T_pred[:3, 3], radius, yaw, yaw_tol) if kind == "local" else None
+        if kind == "local":
+            region = Region(T_pred[:3, 3], radius, yaw, yaw_tol)
+        else:
+            heading = yaw_tol if self.inputs.use_imu else np.pi
+            region = Region(T_pred[:3, 3], np.inf, yaw, heading, height_tolerance=np.inf)
         try:
             found = initialise(
-                self.inputs.prior, points, cfg.init, acc, None, cfg.num_threads, region
-            )
+                self.inputs.prior, points, cfg.init, acc, None, cfg.num_threads, region,
+                confirm=kind != "local",
+            )  # fmt: skip
         except InitialisationError as refused:  # nothing fits, or not without doubt
             log.debug("relocalisation (%s) refused: %s", kind, refused)
+            return None
+        if found.tentative:  # another place fits nearly as well
             return None
         found.method = f"relocalised ({kind})"
         return found

@@ -284,8 +284,9 @@ class Tracker:
         if a.trusted and m.residuals is not None:  # the registration's own fit of these points
             online = fit_share(m.residuals[sel], qc.check_gate)
         record = FrameTrust(
-            stamp, a.trusted, self.monitor.state, a.reason, pts.astype(np.float32), online
-        )
+            stamp, a.trusted, self.monitor.state, a.reason, a.failure, pts.astype(np.float32),
+            online,
+        )  # fmt: skip
         self.track.trust.append(record)
         return record
 

@@ -34,6 +34,9 @@ class Assessment:
 
     trusted: bool
     reason: str = ""  # why not (empty when trusted)
+    # what failed: "skipped" (too few correspondences), "fitness" (a collapse), "jump" (the
+    # registration left the prediction: the scan fits elsewhere), "disabled"
+    failure: str = ""
     reacquired: bool = False  # the first trusted one after a gap
     innovation_trans: float = float("nan")  # m, registration - prediction
     innovation_rot: float = float("nan")  # rad
@@ -64,9 +67,9 @@ class LossMonitor:
         """Trust this frame's registration ``m`` (a ``MapMatch``) or say why not."""
         cfg = self.cfg
         if m is None:
-            return self._untrusted(stamp, "map factor disabled")
+            return self._untrusted(stamp, "map factor disabled", "disabled")
         if m.mode == "skipped":
-            return self._untrusted(stamp, f"map factor skipped: {m.reason}")
+            return self._untrusted(stamp, f"map factor skipped: {m.reason}", "skipped")
         xi = tangent(T_guess, m.T)
         a = Assessment(
             False, "", False, float(np.linalg.norm(xi[3:])), float(np.linalg.norm(xi[:3]))
@@ -79,11 +82,13 @@ class LossMonitor:
         if m.fitness < floor:
             recent = f", recent {ref:.2f}" if ref is not None else ""
             a.reason = f"fitness {m.fitness:.2f} < {floor:.2f}{recent}"
+            a.failure = "fitness"
         elif a.innovation_trans > gate_t or a.innovation_rot > gate_r:
             a.reason = (
                 f"registration {a.innovation_trans:.2f} m / {np.rad2deg(a.innovation_rot):.1f} deg "
                 f"from the prediction (gate {gate_t:.2f} m / {np.rad2deg(gate_r):.1f} deg)"
             )
+            a.failure = "jump"
         if a.reason:
             self._untrusted(stamp, a.reason)
             return a
@@ -102,11 +107,11 @@ class LossMonitor:
         self.state = TRACKING
         self.front_end_failed = False
 
-    def _untrusted(self, stamp: float, reason: str) -> Assessment:
+    def _untrusted(self, stamp: float, reason: str, failure: str = "") -> Assessment:
         t = self.untrusted_for(stamp)
         lost = self.front_end_failed or t >= self.cfg.lost_after
         self.state = LOST if lost else BRIDGING
-        return Assessment(False, reason)
+        return Assessment(False, reason, failure=failure)
 
     # -- the front end ----------------------------------------------------------------------
     def check_odometry(self, xi: np.ndarray, free: np.ndarray | None) -> tuple[bool, float, float]:
