@@ -258,3 +258,36 @@ def test_a_solver_that_keeps_failing_ends_a_partial_run_with_the_trajectory_so_f
     assert r.frames == 49 and len(read_tum(out / "trajectory.tum").timestamps) == 49
     assert _errors(seq, out).max() < 0.03  # what was solved is kept as it was
     assert report_quality(info) == 4
+
+
+def test_a_room_cut_out_of_the_map_is_bridged_and_re_acquired(tmp_path):
+    """A procedural world whose TLS survey missed a room: inside it no registration is
+    trusted and the odometry and IMU bridge the pose (flagged, never certified); walking out
+    of it, the map registration is re-acquired and certified again."""
+    from paloc.io.map_loader import load_map
+    from paloc.sim.prior_map import write_pcd
+    from paloc.sim.simulate import SimConfig, simulate_sequence
+
+    seq = tmp_path / "world"
+    cfg = SimConfig(world="procedural", seed=2012, seconds=50.0, lidar="vlp16", rooms=3,
+                    platform="handheld", tls_step_deg=0.5, map_resolution=0.05)  # fmt: skip
+    sim = simulate_sequence(cfg, seq)
+    room = next(r for r in sim.metadata["world"]["rooms"] if r["id"] == 2)
+    lo, hi = np.asarray(room["rect"][0]) - 0.35, np.asarray(room["rect"][1]) + 0.35
+    pts = load_map(seq / "map.pcd").points
+    write_pcd(seq / "map_cut.pcd", pts[~np.all((pts[:, :2] > lo) & (pts[:, :2] < hi), axis=1)])
+    out = tmp_path / "out"
+    r = run(seq / "sequence.bag", seq / "map_cut.pcd", out, _cfg(seq))
+    rows = _rows(out)
+    gt = read_tum(seq / "gt_scans.tum").positions[: len(rows)]
+    inside = np.all((gt[:, :2] > lo + 1.0) & (gt[:, :2] < hi - 1.0), axis=1)  # well inside
+    assert inside.sum() > 100
+    status = np.array([row["status"] for row in rows])
+    assert not np.any(status[inside] == "certified")
+    first_in, last_in = np.flatnonzero(inside)[[0, -1]]
+    assert np.all(status[: first_in - 20] == "certified")
+    assert np.all(status[last_in + 20 :] == "certified") and len(status) - last_in > 40
+    assert "re-acquired" in rows[last_in]["status_reason"]
+    err = _errors(seq, out)
+    assert err[status == "certified"].max() < 0.03 and err.max() < 0.10
+    assert r.run_info["quality"]["verdict"] == "fail"  # most of the walk is in the missing room

@@ -7,7 +7,7 @@ import pytest
 
 from paloc.engine.config import EngineConfig
 from paloc.engine.map_factor import PriorMap
-from paloc.engine.quality import FrameTrust, certify, check_fit
+from paloc.engine.quality import FrameTrust, certify, measured_offset, observed_directions, scan_fit
 
 
 def _room() -> np.ndarray:
@@ -58,9 +58,13 @@ def _frames(prior, poses, trusted=None, states=None):
         ok = True if trusted is None else trusted[k]
         state = "tracking" if states is None else states[k]
         pts = _scan(prior, T)
-        fit = check_fit(prior, pts, T, 0.3, 1.0, 3.0, 0.005, 0.1).fitness if ok else float("nan")
+        fit = scan_fit(prior, pts, T, 0.3, 1.0) if ok else float("nan")
         why, failure = ("", "") if ok else ("fitness 0.20 < 0.50", "fitness")
-        out.append(FrameTrust(0.1 * k, ok, state, why, failure, pts, fit))
+        frame = FrameTrust(0.1 * k, ok, state, why, failure, pts, fit)
+        if ok:  # registered where it is, measured in every direction
+            frame.registered = T
+            frame.observed = observed_directions(np.eye(6) * 1e6, 3.0, 0.01)
+        out.append(frame)
     return out
 
 
@@ -68,15 +72,26 @@ def _cov(n, sigma=0.005):
     return np.tile(np.eye(6) * sigma**2, (n, 1, 1))
 
 
-def test_the_check_at_the_final_pose_measures_an_offset(prior):
+def test_the_check_at_the_final_pose_measures_fit_and_offset(prior):
     T = _pose(4.0, 3.0, 0.3)
     pts = _scan(prior, T)
-    c = check_fit(prior, pts, T, 0.3, 1.0, 3.0, 0.005, 0.1)
-    assert c.fitness > 0.9 and c.correction_trans < 0.005 and c.correction_rot < 1e-3
-    off = T.copy()
+    perfect = scan_fit(prior, pts, T, 0.3, 1.0)
+    assert perfect > 0.85  # points at corners and edges have no planar neighbour
+    far = T.copy()
+    far[:3, 3] += [0.5, -0.4, 0.0]
+    assert scan_fit(prior, pts, far, 0.3, 1.0) < perfect - 0.2
+    off = T.copy()  # 9 cm and 1 degree: the fit hardly sees it, the offset does
     off[:3, 3] += [0.08, -0.05, 0.0]
-    c = check_fit(prior, pts, off, 0.3, 1.0, 3.0, 0.005, 0.1)
-    assert 0.05 < c.correction_trans < 0.12
+    off[:3, :3] = _pose(0, 0, 0.32)[:3, :3]
+    # measured in every direction: the whole offset counts
+    every = observed_directions(np.eye(6) * 1e6, 3.0, 0.01)
+    trans, rot = measured_offset(T, every, off, 3.0)
+    assert trans == pytest.approx(np.hypot(0.08, 0.05), rel=0.02) and rot == pytest.approx(0.02)
+    # a corridor factor that does not measure x (information 1e2 there: sigma 10 cm)
+    info = np.diag([1e6, 1e6, 1e6, 1e2, 1e6, 1e6])
+    trans, _ = measured_offset(T, observed_directions(info, 3.0, 0.01), off, 3.0)
+    along_x = abs((np.linalg.inv(T) @ off)[0, 3])
+    assert trans == pytest.approx(np.sqrt(np.hypot(0.08, 0.05) ** 2 - along_x**2), abs=2e-3)
 
 
 def test_a_clean_run_passes(prior):
@@ -109,13 +124,13 @@ def test_short_gaps_stay_certified_and_long_ones_are_bridged(prior):
     ]
 
 
-def test_a_final_pose_off_the_map_is_lost_even_when_its_registration_was_trusted(prior):
+def test_a_final_pose_off_its_registration_is_not_certified(prior):
     poses = [_pose(3 + 0.1 * k, 3.0) for k in range(50)]
     frames = _frames(prior, poses)
     final = np.array(poses)
     final[10:12, :3, 3] += [0.0, 0.12, 0.0]  # the smoother moved two frames 12 cm aside
     q = certify(prior, frames, final, _cov(50), EngineConfig())
-    assert q.status[10:12] == ["lost", "lost"] and "off the map" in q.reasons[10]
+    assert q.status[10:12] == ["bridged", "bridged"] and "off its registration" in q.reasons[10]
     assert q.status.count("certified") == 48
     assert q.summary["verdict"] == "degraded"  # 96 %: above 90, below 99
 

@@ -52,8 +52,18 @@ def test_eval_json_and_outputs(tmp_path) -> None:
     diag = tmp_path / "diag.csv"
     diag.write_text("t,D_e,map_factor\n0.0,0.1,full\n1.0,0.5,partial\n2.0,0.9,skipped\n")
     out = tmp_path / "out"
-    res = run("eval", ref, est, "--json", "--out", str(out), "--rpe-delta", "1,5",
-              "--diagnostics", str(diag))
+    res = run(
+        "eval",
+        ref,
+        est,
+        "--json",
+        "--out",
+        str(out),
+        "--rpe-delta",
+        "1,5",
+        "--diagnostics",
+        str(diag),
+    )
     assert res.returncode == 0, res.stderr
     report = json.loads(res.stdout)
     assert report["schema_version"] and report["evaluator_version"]
@@ -88,11 +98,20 @@ def test_eval_map_cli(tmp_path) -> None:
     x, y = np.meshgrid(u, u)
     plane = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
     for name, pts in (("ref.pcd", plane), ("est.pcd", plane + [0, 0, 0.03])):
-        o3d.io.write_point_cloud(str(tmp_path / name),
-                                 o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+        o3d.io.write_point_cloud(
+            str(tmp_path / name), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        )
     out = tmp_path / "m"
-    res = run("eval-map", str(tmp_path / "ref.pcd"), str(tmp_path / "est.pcd"), "--json",
-              "--out", str(out), "--thresholds", "0.05,0.01")
+    res = run(
+        "eval-map",
+        str(tmp_path / "ref.pcd"),
+        str(tmp_path / "est.pcd"),
+        "--json",
+        "--out",
+        str(out),
+        "--thresholds",
+        "0.05,0.01",
+    )
     assert res.returncode == 0, res.stderr
     m = json.loads(res.stdout)["map"]
     rows = {r["tau_m"]: r for r in m["thresholds"]}

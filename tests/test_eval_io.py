@@ -40,8 +40,9 @@ def test_tum_round_trip_and_evo_reads_it(tmp_path) -> None:
     same_poses(back, tr)
     evo = file_interface.read_tum_trajectory_file(str(path))
     np.testing.assert_allclose(evo.positions_xyz, back.positions, atol=1e-12)
-    np.testing.assert_allclose(np.abs(np.sum(evo.orientations_quat_wxyz * back.quaternions_wxyz,
-                                             axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(
+        np.abs(np.sum(evo.orientations_quat_wxyz * back.quaternions_wxyz, axis=1)), 1.0, atol=1e-12
+    )
 
 
 def test_kitti_round_trip_with_times(tmp_path) -> None:
@@ -58,10 +59,14 @@ def test_euroc_csv(tmp_path) -> None:
     tr = random_traj(t0=1.4e9)
     ns = np.round(tr.timestamps * 1e9).astype(np.int64)
     q = tr.quaternions_wxyz
-    lines = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
-             "q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1]"]
-    lines += [f"{ns[i]},{','.join(f'{v:.12g}' for v in (*tr.positions[i], *q[i]))},0.1"
-              for i in range(len(tr))]
+    lines = [
+        "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+        "q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1]"
+    ]
+    lines += [
+        f"{ns[i]},{','.join(f'{v:.12g}' for v in (*tr.positions[i], *q[i]))},0.1"
+        for i in range(len(tr))
+    ]
     path = tmp_path / "data.csv"
     path.write_text("\n".join(lines) + "\n")
     back = read_trajectory(path)
@@ -71,14 +76,17 @@ def test_euroc_csv(tmp_path) -> None:
     assert read_euroc(path).source == str(path)
 
 
-@pytest.mark.parametrize("content,match", [
-    ("1 2 3 4 5 6 7 1\n2 2 3 x 5 6 7 1\n", "line 2: 'x' is not a number"),
-    ("1 2 3 4 5 6 7 1\n# comment\n2 2 3 4 5 6 7\n", "line 3: 7 values, expected 8"),
-    ("1 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", r"line 2: timestamp 0.500000000 s is not after"),
-    ("1 0 0 0 0 0 0 1\n2 0 0 nan 0 0 0 1\n", "line 2: non-finite"),
-    ("1 0 0 0 0 0 0 0\n", "line 1: zero quaternion"),
-    ("# only a comment\n", "no poses found"),
-])
+@pytest.mark.parametrize(
+    "content,match",
+    [
+        ("1 2 3 4 5 6 7 1\n2 2 3 x 5 6 7 1\n", "line 2: 'x' is not a number"),
+        ("1 2 3 4 5 6 7 1\n# comment\n2 2 3 4 5 6 7\n", "line 3: 7 values, expected 8"),
+        ("1 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", r"line 2: timestamp 0.500000000 s is not after"),
+        ("1 0 0 0 0 0 0 1\n2 0 0 nan 0 0 0 1\n", "line 2: non-finite"),
+        ("1 0 0 0 0 0 0 0\n", "line 1: zero quaternion"),
+        ("# only a comment\n", "no poses found"),
+    ],
+)
 def test_tum_errors_name_file_and_line(tmp_path, content: str, match: str) -> None:
     path = tmp_path / "bad.txt"
     path.write_text(content)
@@ -105,22 +113,29 @@ def test_other_read_errors(tmp_path) -> None:
 def test_trajectory_validation() -> None:
     t = np.arange(4.0)
     with pytest.raises(PalocError, match="non-finite positions"):
-        Trajectory(t, np.array([[0, 0, 0], [0, np.nan, 0], [0, 0, 0], [0, 0, 0]]),
-                   np.tile([0, 0, 0, 1.0], (4, 1)))
+        Trajectory(
+            t,
+            np.array([[0, 0, 0], [0, np.nan, 0], [0, 0, 0], [0, 0, 0]]),
+            np.tile([0, 0, 0, 1.0], (4, 1)),
+        )
     with pytest.raises(PalocError, match="strictly increasing"):
         Trajectory(np.array([0, 1, 1, 2.0]), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
     with pytest.raises(PalocError, match=r"expected \(4, 3\)"):
         Trajectory(t, np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
     T = random_traj(10).matrices()
-    same_poses(Trajectory.from_matrices(np.arange(10.0), T), Trajectory.from_matrices(
-        np.arange(10.0), T))
-    np.testing.assert_allclose(Trajectory.from_matrices(np.arange(10.0), T).matrices(), T,
-                               atol=1e-12)
+    same_poses(
+        Trajectory.from_matrices(np.arange(10.0), T), Trajectory.from_matrices(np.arange(10.0), T)
+    )
+    np.testing.assert_allclose(
+        Trajectory.from_matrices(np.arange(10.0), T).matrices(), T, atol=1e-12
+    )
 
 
 def _pose(p, q) -> dict:
-    return {"position": dict(zip("xyz", p, strict=True)),
-            "orientation": dict(zip("xyzw", q, strict=True))}
+    return {
+        "position": dict(zip("xyz", p, strict=True)),
+        "orientation": dict(zip("xyzw", q, strict=True)),
+    }
 
 
 @pytest.mark.parametrize("fmt,name", [("ros1", "poses.bag"), ("mcap", "poses_mcap")])
@@ -130,18 +145,31 @@ def test_bag_topics(tmp_path, fmt: str, name: str) -> None:
     path = tmp_path / name
     with BagWriter(path, fmt) as w:
         if "tf2_msgs/msg/TFMessage" not in w.typestore.fielddefs:  # the ROS1 store lacks it
-            w.typestore.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                                    "tf2_msgs/msg/TFMessage"))
+            w.typestore.register(
+                get_types_from_msg(
+                    "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+                )
+            )
         for k in range(len(tr)):
             pose = _pose(tr.positions[k], tr.quaternions[k])
             stamp = int(ns[k])
             w.write("/odom", "nav_msgs/msg/Odometry", stamp, {"pose": {"pose": pose}}, "map")
             w.write("/pose", "geometry_msgs/msg/PoseStamped", stamp, {"pose": pose}, "map")
-            w.write("/pwc", "geometry_msgs/msg/PoseWithCovarianceStamped", stamp,
-                    {"pose": {"pose": pose}}, "map")
-            tf = {"header": {"stamp": stamp, "frame_id": "map"}, "child_frame_id": "base",
-                  "transform": {"translation": dict(zip("xyz", tr.positions[k], strict=True)),
-                                "rotation": dict(zip("xyzw", tr.quaternions[k], strict=True))}}
+            w.write(
+                "/pwc",
+                "geometry_msgs/msg/PoseWithCovarianceStamped",
+                stamp,
+                {"pose": {"pose": pose}},
+                "map",
+            )
+            tf = {
+                "header": {"stamp": stamp, "frame_id": "map"},
+                "child_frame_id": "base",
+                "transform": {
+                    "translation": dict(zip("xyz", tr.positions[k], strict=True)),
+                    "rotation": dict(zip("xyzw", tr.quaternions[k], strict=True)),
+                },
+            }
             other = {**tf, "child_frame_id": "camera"}
             w.write("/tf", "tf2_msgs/msg/TFMessage", stamp, {"transforms": [other, tf]})
     for topic in ("/odom", "/pose", "/pwc", "/tf:map:base"):

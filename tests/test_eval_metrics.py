@@ -87,7 +87,8 @@ def test_kitti_drift_scale_error() -> None:
     # a sub-path ends at the first pose *beyond* L (KITTI devkit): L + 1 m here, divided by L
     per = d["per_length"]
     expected = sum(v["n"] * (float(L) + 1) / float(L) for L, v in per.items()) / sum(
-        v["n"] for v in per.values())
+        v["n"] for v in per.values()
+    )
     assert d["translation_pct"] == pytest.approx(expected)
     assert per["100"]["translation_pct"] == pytest.approx(1.01)
     assert d["rotation_deg_per_m"] == pytest.approx(0.0, abs=1e-12)
@@ -103,8 +104,9 @@ def test_time_offset_recovered() -> None:
     rng = np.random.default_rng(0)
     # estimate clock runs 0.137 s behind: est stamp + 0.137 = ref stamp of the same pose
     t_est = np.arange(50.5, 78.0, 0.05)
-    pos = np.column_stack([np.interp(t_est + true, ref.timestamps, ref.positions[:, k])
-                           for k in range(3)]) + rng.normal(0, 0.005, (len(t_est), 3))
+    pos = np.column_stack(
+        [np.interp(t_est + true, ref.timestamps, ref.positions[:, k]) for k in range(3)]
+    ) + rng.normal(0, 0.005, (len(t_est), 3))
     est = Trajectory(t_est, pos, np.tile([0, 0, 0, 1.0], (len(t_est), 1)))
     off = estimate_time_offset(ref, est, "none", search_s=1.0)
     assert off.offset == pytest.approx(true, abs=3e-3)

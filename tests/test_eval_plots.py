@@ -18,15 +18,19 @@ def test_diagnostics_subsets_and_aliases(tmp_path) -> None:
     assert d["s_x"][0] == 0.5 and np.isnan(d["s_x"][1])
     assert d["map_factor"].tolist() == ["full", "skipped"]
     files = plot_degeneracy(p, tmp_path / "deg")
-    assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 0
-                                                                for f in files)
+    assert [f.suffix for f in files] == [".png", ".svg"] and all(
+        f.stat().st_size > 0 for f in files
+    )
 
 
-@pytest.mark.parametrize("content,match", [
-    ("frame,d_e\n0,0.1\n", "needs a 't' column"),
-    ("t,d_e\n0,abc\n", "line 2: column 'd_e' value 'abc' is not a number"),
-    ("t,other\n0,1\n", "none of d_e"),
-])
+@pytest.mark.parametrize(
+    "content,match",
+    [
+        ("frame,d_e\n0,0.1\n", "needs a 't' column"),
+        ("t,d_e\n0,abc\n", "line 2: column 'd_e' value 'abc' is not a number"),
+        ("t,other\n0,1\n", "none of d_e"),
+    ],
+)
 def test_diagnostics_errors(tmp_path, content: str, match: str) -> None:
     p = tmp_path / "d.csv"
     p.write_text(content)

@@ -39,10 +39,24 @@ def sessions(request: pytest.FixtureRequest, tmp_path: Path):  # type: ignore[no
 def new_run(sessions, max_attempts: int = 3) -> int:  # type: ignore[no-untyped-def]
     with sessions() as db:
         user = crud.create_user(db, f"u{utcnow().timestamp()}")
-        seq = Sequence(owner_id=user.id, name="s", filename="s.bag", sha256="a" * 64, size=1,
-                       storage_key="k", info={})
-        pmap = PriorMap(owner_id=user.id, name="m", filename="m.pcd", sha256="b" * 64, size=1,
-                        storage_key="k", info={})
+        seq = Sequence(
+            owner_id=user.id,
+            name="s",
+            filename="s.bag",
+            sha256="a" * 64,
+            size=1,
+            storage_key="k",
+            info={},
+        )
+        pmap = PriorMap(
+            owner_id=user.id,
+            name="m",
+            filename="m.pcd",
+            sha256="b" * 64,
+            size=1,
+            storage_key="k",
+            info={},
+        )
         db.add_all([seq, pmap])
         db.flush()
         run = crud.create_run(db, user, seq, pmap, "", {}, None, max_attempts)
@@ -76,8 +90,11 @@ def test_reaped_lease_rejects_the_old_holder(sessions) -> None:  # type: ignore[
     with sessions() as db:
         attempt = claim.claim(db, run_id, "old")
         assert claim.heartbeat(db, run_id, attempt, {"stage": "x"}, 123)
-        db.execute(update(Run).where(Run.id == run_id)
-                   .values(heartbeat_at=utcnow() - timedelta(seconds=60)))
+        db.execute(
+            update(Run)
+            .where(Run.id == run_id)
+            .values(heartbeat_at=utcnow() - timedelta(seconds=60))
+        )
         db.commit()
         assert reap(db, stale_after_s=30) == [run_id]
         assert not claim.heartbeat(db, run_id, attempt, None, None)
@@ -95,8 +112,11 @@ def test_reaper_fails_after_max_attempts_and_spares_fresh_runs(sessions) -> None
     with sessions() as db:
         claim.claim(db, stale_id, "w")
         claim.claim(db, fresh_id, "w")
-        db.execute(update(Run).where(Run.id == stale_id)
-                   .values(heartbeat_at=utcnow() - timedelta(seconds=60)))
+        db.execute(
+            update(Run)
+            .where(Run.id == stale_id)
+            .values(heartbeat_at=utcnow() - timedelta(seconds=60))
+        )
         db.commit()
         assert reap(db, stale_after_s=30) == []
         assert db.get(Run, stale_id).state == "failed"
@@ -107,8 +127,9 @@ def test_reaper_fails_after_max_attempts_and_spares_fresh_runs(sessions) -> None
 def test_reaper_reenqueues_long_forgotten_queued_runs(sessions) -> None:  # type: ignore[no-untyped-def]
     forgotten, recent = new_run(sessions), new_run(sessions)
     with sessions() as db:
-        db.execute(update(Run).where(Run.id == forgotten)
-                   .values(queued_at=utcnow() - timedelta(hours=1)))
+        db.execute(
+            update(Run).where(Run.id == forgotten).values(queued_at=utcnow() - timedelta(hours=1))
+        )
         db.commit()
         assert reap(db, stale_after_s=30) == [forgotten]
         assert reap(db, stale_after_s=30) == []  # its queued_at was refreshed

@@ -25,9 +25,14 @@ FINAL = ("succeeded", "failed", "cancelled")
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
     root = tmp_path_factory.mktemp("events")
-    svc, _ = start_service(root, "sqlite", PALOC_ENGINE="test_server_harness:paced_engine",
-                           PALOC_TEST_JOURNAL=str(root / "journal"),
-                           PALOC_TEST_FRAMES="16", PALOC_TEST_FRAME_S="0.25")
+    svc, _ = start_service(
+        root,
+        "sqlite",
+        PALOC_ENGINE="test_server_harness:paced_engine",
+        PALOC_TEST_JOURNAL=str(root / "journal"),
+        PALOC_TEST_FRAMES="16",
+        PALOC_TEST_FRAME_S="0.25",
+    )
     svc.start_worker()
     yield svc
     stop_service(svc)
@@ -41,12 +46,17 @@ def member(service: Service, name: str, tmp_path: Path) -> tuple[Client, str, in
     return client, token, seq, pmap
 
 
-def events(service: Service, params: dict, until_final: int | None = None,
-           seconds: float = 90) -> list[dict]:
+def events(
+    service: Service, params: dict, until_final: int | None = None, seconds: float = 90
+) -> list[dict]:
     """The ``run`` events of one stream, until run ``until_final`` is final or it ends."""
     received = []
-    with httpx.stream("GET", f"{service.url}/api/v1/runs/events",
-                      params={**params, "timeout": seconds}, timeout=30) as response:
+    with httpx.stream(
+        "GET",
+        f"{service.url}/api/v1/runs/events",
+        params={**params, "timeout": seconds},
+        timeout=30,
+    ) as response:
         assert response.status_code == 200, response.read()
         assert response.headers["content-type"].startswith("text/event-stream")
         kind = None
@@ -68,8 +78,9 @@ def test_stream_needs_a_token(service: Service) -> None:
         assert response.json()["detail"]
 
 
-def test_progress_through_to_the_final_state_and_only_own_runs(service: Service,
-                                                               tmp_path: Path) -> None:
+def test_progress_through_to_the_final_state_and_only_own_runs(
+    service: Service, tmp_path: Path
+) -> None:
     alice, alice_token, seq, pmap = member(service, "alice", tmp_path)
     bob, bob_token, bob_seq, bob_map = member(service, "bob", tmp_path)
     bobs = bob.create_run(bob_seq, bob_map)["id"]
@@ -86,6 +97,9 @@ def test_progress_through_to_the_final_state_and_only_own_runs(service: Service,
     assert events(service, {"token": bob_token, "run_id": run}, seconds=2) == []
     assert bobs in {e["id"] for e in events(service, {"token": bob_token}, seconds=2)}
     # the header works too, as for every other route
-    with_header = httpx.get(f"{service.url}/api/v1/runs/events", params={"timeout": 0.5},
-                            headers={"Authorization": f"Bearer {alice_token}"})
+    with_header = httpx.get(
+        f"{service.url}/api/v1/runs/events",
+        params={"timeout": 0.5},
+        headers={"Authorization": f"Bearer {alice_token}"},
+    )
     assert with_header.status_code == 200 and f'"id":{run},' in with_header.text

@@ -23,11 +23,18 @@ from paloc_server.client import Client
 
 
 def test_serve_runs_api_and_embedded_worker(tmp_path: Path) -> None:
-    env = service_env(tmp_path / "data", PALOC_ENGINE="test_server_harness:paced_engine",
-                      PALOC_TEST_JOURNAL=str(tmp_path / "journal"), PALOC_TEST_FRAMES="5")
+    env = service_env(
+        tmp_path / "data",
+        PALOC_ENGINE="test_server_harness:paced_engine",
+        PALOC_TEST_JOURNAL=str(tmp_path / "journal"),
+        PALOC_TEST_FRAMES="5",
+    )
     port = free_port()
-    serve = Proc([*PALOC, "serve", "--port", str(port), "--data-dir", str(tmp_path / "data")],
-                 env, tmp_path / "serve.log")
+    serve = Proc(
+        [*PALOC, "serve", "--port", str(port), "--data-dir", str(tmp_path / "data")],
+        env,
+        tmp_path / "serve.log",
+    )
     try:
         url = f"http://127.0.0.1:{port}"
 
@@ -49,8 +56,11 @@ def test_serve_runs_api_and_embedded_worker(tmp_path: Path) -> None:
     finally:
         serve.stop()
     assert serve.popen.returncode is not None
-    wait_for(lambda: not os.path.exists(f"/proc/{worker_pid}"), 15,
-             what="the embedded worker to exit with serve")
+    wait_for(
+        lambda: not os.path.exists(f"/proc/{worker_pid}"),
+        15,
+        what="the embedded worker to exit with serve",
+    )
 
 
 def test_web_ui_is_served_next_to_the_api(tmp_path: Path) -> None:
@@ -63,8 +73,9 @@ def test_web_ui_is_served_next_to_the_api(tmp_path: Path) -> None:
     try:
         page = httpx.get(f"{service.url}/")
         assert page.status_code == 200 and "sign in" in page.text  # public: the sign-in page
-        missing = httpx.get(f"{service.url}/api/v1/nothing/here",
-                            headers={"Authorization": f"Bearer {token}"})
+        missing = httpx.get(
+            f"{service.url}/api/v1/nothing/here", headers={"Authorization": f"Bearer {token}"}
+        )
         assert missing.status_code == 404 and missing.json()["detail"]
         assert httpx.get(f"{service.url}/openapi.json").json()["info"]["title"] == "PALoc-GT"
     finally:

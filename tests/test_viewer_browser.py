@@ -56,12 +56,25 @@ def test_recording_renders_in_chromium(static_site, tmp_path):
     from paloc.viewer.screenshot import find_chromium, screenshot
 
     assert find_chromium() is not None, (
-        "no chromium: apt-get install -y --no-install-recommends chromium (scripts/test.sh does)")
+        "no chromium: apt-get install -y --no-install-recommends chromium (scripts/test.sh does)"
+    )
     # the scene fades in while it loads, slower on a busy machine: wait for it, up to 90 s
-    scene = screenshot(playback_url(static_site, "runs/scene.viser"), tmp_path / "scene.png",
-                       960, 600, settle=4, timeout=90, ready=lambda png: _canvas_std(png) > FLOOR)
+    scene = screenshot(
+        playback_url(static_site, "runs/scene.viser"),
+        tmp_path / "scene.png",
+        960,
+        600,
+        settle=4,
+        timeout=90,
+        ready=lambda png: _canvas_std(png) > FLOOR,
+    )
     assert _canvas_std(scene.read_bytes()) > FLOOR
     # the same client without a recording is an empty canvas: the floor above means something
-    empty = screenshot(f"{static_site}/index.html?playbackPath=missing.viser",
-                       tmp_path / "empty.png", 960, 600, settle=4)
+    empty = screenshot(
+        f"{static_site}/index.html?playbackPath=missing.viser",
+        tmp_path / "empty.png",
+        960,
+        600,
+        settle=4,
+    )
     assert _canvas_std(empty.read_bytes()) < 1.0

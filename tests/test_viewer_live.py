@@ -96,6 +96,9 @@ def test_paloc_view_errors_are_one_line(run_dir, tmp_path):
     missing = subprocess.run([*cmd, str(tmp_path / "nope")], capture_output=True, text=True)
     assert missing.returncode == 2
     assert missing.stderr.strip() == f"error: {tmp_path / 'nope'}: not a run directory"
-    bad = subprocess.run([*cmd, str(run_dir), "--steps", "0", "--record", str(tmp_path / "x")],
-                         capture_output=True, text=True)
+    bad = subprocess.run(
+        [*cmd, str(run_dir), "--steps", "0", "--record", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and bad.stderr.strip() == "error: --steps: must be at least 1, got 0"

@@ -36,8 +36,12 @@ def synthetic_map(spacing: float) -> np.ndarray:
     return np.vstack([ground, *walls])
 
 
-def write_run(root: Path, n: int = 300, spacing: float = 0.5,
-              offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Path:
+def write_run(
+    root: Path,
+    n: int = 300,
+    spacing: float = 0.5,
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Path:
     """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
     map-factor frames, covariances, an assembled map with a growing error, and run.json.
     ``offset`` moves everything (e.g. to UTM coordinates)."""
@@ -57,13 +61,27 @@ def write_run(root: Path, n: int = 300, spacing: float = 0.5,
     np.save(run / "covariance.npy", np.tile(np.eye(6) * 1e-4, (n, 1, 1)))
     rows = [{"frame": -1, "t": 99.95, "points": 3, "map_mode": "scan_skipped"}]
     for k in range(n):
-        row = {"frame": k, "t": f"{t[k]:.9f}", "points": 14000, "map_mode": "full",
-               "s_x": 0.8, "s_y": 1.0, "s_z": 0.6, "flagged_axes": "", "kept_rank": 6}
+        row = {
+            "frame": k,
+            "t": f"{t[k]:.9f}",
+            "points": 14000,
+            "map_mode": "full",
+            "s_x": 0.8,
+            "s_y": 1.0,
+            "s_z": 0.6,
+            "flagged_axes": "",
+            "kept_rank": 6,
+        }
         if k in PARTIAL:
             row.update(map_mode="partial", s_x=0.05, flagged_axes="x", kept_rank=5)
         if k in SKIPPED:
-            row = {"frame": k, "t": f"{t[k]:.9f}", "points": 14000, "map_mode": "skipped",
-                   "map_reason": "few inliers"}
+            row = {
+                "frame": k,
+                "t": f"{t[k]:.9f}",
+                "points": 14000,
+                "map_mode": "skipped",
+                "map_reason": "few inliers",
+            }
         rows.append(row)
     with open(run / "diagnostics.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
@@ -72,8 +90,9 @@ def write_run(root: Path, n: int = 300, spacing: float = 0.5,
     near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
     offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
     _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
-    (run / "run.json").write_text(json.dumps(
-        {"status": "finished", "map": str(root / "prior.pcd"), "frames": n}))
+    (run / "run.json").write_text(
+        json.dumps({"status": "finished", "map": str(root / "prior.pcd"), "frames": n})
+    )
     return run
 
 
@@ -120,8 +139,13 @@ def test_recording_has_every_layer(recording):
     assert path.name == "scene.viser" and path.stat().st_size > 10_000
     assert rec.version == "1.1.1"
     clouds = set(rec.nodes("PointCloudMessage"))
-    assert {"/prior_map", "/assembled_map", "/map_factor/full", "/map_factor/partial",
-            "/map_factor/skipped"} <= clouds
+    assert {
+        "/prior_map",
+        "/assembled_map",
+        "/map_factor/full",
+        "/map_factor/partial",
+        "/map_factor/skipped",
+    } <= clouds
     lines = rec.nodes("LineSegmentsMessage")
     assert "/odometry" in lines
     assert sum(name.startswith("/trajectory/step_") for name in lines) == 100
@@ -156,10 +180,14 @@ def test_trajectory_segments_carry_the_map_factor_mode(recording):
     from paloc.viewer import palette
 
     _, rec = recording
-    steps = sorted((m["name"], m["props"]) for _, m in rec.messages
-                   if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/"))
-    rgb = np.vstack([np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0]
-                     for _, p in steps])
+    steps = sorted(
+        (m["name"], m["props"])
+        for _, m in rec.messages
+        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/")
+    )
+    rgb = np.vstack(
+        [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
+    )
     assert len(rgb) == 299  # one segment per consecutive pose pair
     pose = np.arange(1, 300)  # segment j leads to pose j + 1
     assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
@@ -188,11 +216,15 @@ def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     from paloc.viewer.scene import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
-    path = record_scene(run_dir, tmp_path / "small.viser",
-                        options=SceneOptions(max_map_points=2000, max_steps=10))
+    path = record_scene(
+        run_dir, tmp_path / "small.viser", options=SceneOptions(max_map_points=2000, max_steps=10)
+    )
     rec = read_viser(path)
-    prior = next(m for _, m in rec.messages if m.get("name") == "/prior_map"
-                 and m["type"] == "PointCloudMessage")
+    prior = next(
+        m
+        for _, m in rec.messages
+        if m.get("name") == "/prior_map" and m["type"] == "PointCloudMessage"
+    )
     assert prior["props"]["precision"] == "float32"
     n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
     assert 500 < n_points <= 2000
@@ -215,12 +247,16 @@ def test_far_coordinates_are_drawn_near_the_origin(tmp_path):
     clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
     prior = np.frombuffer(rec.buffer(clouds["/prior_map"]["points"]), np.float32).reshape(-1, 3)
     assert np.abs(prior).max() < 100
-    np.testing.assert_allclose(prior.min(axis=0), np.array([-20, -15, 0]) + utm
-                               - info.stats.origin, atol=1e-3)
+    np.testing.assert_allclose(
+        prior.min(axis=0), np.array([-20, -15, 0]) + utm - info.stats.origin, atol=1e-3
+    )
     rgb = np.frombuffer(rec.buffer(clouds["/assembled_map"]["colors"]), np.uint8).reshape(-1, 3)
     assert rgb[:, 2].max() > 100 and rgb[:, 0].max() > 100  # blue (on the map) to red (0.3 m)
-    body = [m["position"] for _, m in rec.messages
-            if m["type"] == "SetPositionMessage" and m["name"] == "/body"][-1]
+    body = [
+        m["position"]
+        for _, m in rec.messages
+        if m["type"] == "SetPositionMessage" and m["name"] == "/body"
+    ][-1]
     np.testing.assert_allclose(body, run.trajectory.positions[-1] - info.stats.origin, atol=1e-6)
 
 
@@ -276,7 +312,8 @@ def test_client_dir_holds_the_prebuilt_viewer():
     assert index.stat().st_size > 100_000
     assert b"<html" in index.read_bytes()[:2000].lower()
     assert playback_url("/viewer/", "/api/runs/7/scene.viser") == (
-        "/viewer/index.html?playbackPath=/api/runs/7/scene.viser")
+        "/viewer/index.html?playbackPath=/api/runs/7/scene.viser"
+    )
 
 
 def test_read_viser_rejects_other_files(tmp_path):
@@ -294,7 +331,8 @@ def test_empty_assembled_map_is_a_warning_not_a_failure(tmp_path):
     run_dir = write_run(tmp_path, n=20, spacing=1.0)
     (run_dir / "map.pcd").write_text(
         "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
-        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n")
+        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n"
+    )
     run = load_run(run_dir)
     assert run.assembled_map is None and "map.pcd" in run.warnings[0]
 
@@ -305,6 +343,10 @@ def test_mode_colors():
     modes = np.array(["full", "partial", "skipped", "disabled", ""], dtype=object)
     rgb = palette.mode_colors(modes)
     assert rgb.dtype == np.uint8 and rgb.shape == (5, 3)
-    assert [tuple(c) for c in rgb] == [palette.MODE["full"], palette.MODE["partial"],
-                                       palette.MODE["skipped"], palette.MODE["skipped"],
-                                       palette.MODE["full"]]
+    assert [tuple(c) for c in rgb] == [
+        palette.MODE["full"],
+        palette.MODE["partial"],
+        palette.MODE["skipped"],
+        palette.MODE["skipped"],
+        palette.MODE["full"],
+    ]

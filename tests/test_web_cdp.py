@@ -32,14 +32,27 @@ class Browser:
             raise FileNotFoundError(f"{CHROMIUM} is missing: apt-get install -y chromium")
         profile.mkdir(parents=True, exist_ok=True)
         self.proc = subprocess.Popen(
-            [CHROMIUM, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
-             "--remote-debugging-port=0", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [
+                CHROMIUM,
+                *FLAGS,
+                f"--user-data-dir={profile}",
+                f"--window-size={width},{height}",
+                "--remote-debugging-port=0",
+                "about:blank",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         self.session: CdpSession | None = None
         try:
             self.session = open_page(profile, self.proc, timeout=30.0)
-            self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
-                      deviceScaleFactor=1, mobile=False)
+            self.call(
+                "Emulation.setDeviceMetricsOverride",
+                width=width,
+                height=height,
+                deviceScaleFactor=1,
+                mobile=False,
+            )
             for domain in ("Page", "Runtime", "Network"):
                 self.call(f"{domain}.enable")
         except BaseException:
@@ -55,13 +68,17 @@ class Browser:
         return self.session.call(method, timeout=timeout, **params)
 
     def exceptions(self) -> list[str]:
-        return [e["params"]["exceptionDetails"].get("exception", {}).get("description")
-                or e["params"]["exceptionDetails"].get("text", "")
-                for e in self.events if e["method"] == "Runtime.exceptionThrown"]
+        return [
+            e["params"]["exceptionDetails"].get("exception", {}).get("description")
+            or e["params"]["exceptionDetails"].get("text", "")
+            for e in self.events
+            if e["method"] == "Runtime.exceptionThrown"
+        ]
 
     def eval(self, expression: str) -> Any:
-        result = self.call("Runtime.evaluate", expression=expression, awaitPromise=True,
-                           returnByValue=True)
+        result = self.call(
+            "Runtime.evaluate", expression=expression, awaitPromise=True, returnByValue=True
+        )
         if "exceptionDetails" in result:
             raise PageError(f"{expression}: {result['exceptionDetails']}")
         return result["result"].get("value")
@@ -83,17 +100,21 @@ class Browser:
                 return value
             if time.monotonic() > deadline:
                 banner = self.eval("document.getElementById('banner')?.textContent || ''")
-                raise PageError(f"timed out waiting for {what or expression}; banner: {banner!r};"
-                                f" page exceptions: {self.exceptions()}; last error: {error}")
+                raise PageError(
+                    f"timed out waiting for {what or expression}; banner: {banner!r};"
+                    f" page exceptions: {self.exceptions()}; last error: {error}"
+                )
             time.sleep(0.2)
 
     def click(self, selector: str) -> None:
         self.eval(f"document.querySelector({json.dumps(selector)}).click()")
 
     def type(self, selector: str, text: str) -> None:
-        self.eval(f"(() => {{ const el = document.querySelector({json.dumps(selector)});"
-                  f" el.value = {json.dumps(text)};"
-                  " el.dispatchEvent(new Event('input', {bubbles: true})); })()")
+        self.eval(
+            f"(() => {{ const el = document.querySelector({json.dumps(selector)});"
+            f" el.value = {json.dumps(text)};"
+            " el.dispatchEvent(new Event('input', {bubbles: true})); })()"
+        )
 
     def _node(self, selector: str) -> int:
         root = self.call("DOM.getDocument")["root"]["nodeId"]
@@ -103,32 +124,47 @@ class Browser:
         return node
 
     def set_files(self, selector: str, paths: list[Path]) -> None:
-        self.call("DOM.setFileInputFiles", nodeId=self._node(selector),
-                  files=[str(p) for p in paths])
+        self.call(
+            "DOM.setFileInputFiles", nodeId=self._node(selector), files=[str(p) for p in paths]
+        )
 
     def drop_files(self, selector: str, paths: list[Path]) -> None:
         """A real drag and drop of files onto the element (as from a file manager)."""
-        box = self.eval(f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
-                        ".getBoundingClientRect(); return [r.x + r.width / 2,"
-                        " r.y + r.height / 2]; })()")
+        box = self.eval(
+            f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
+            ".getBoundingClientRect(); return [r.x + r.width / 2,"
+            " r.y + r.height / 2]; })()"
+        )
         data = {"items": [], "files": [str(p) for p in paths], "dragOperationsMask": 1}
         for kind in ("dragEnter", "dragOver", "drop"):
             self.call("Input.dispatchDragEvent", type=kind, x=box[0], y=box[1], data=data)
 
     def offline(self, offline: bool) -> None:
-        self.call("Network.emulateNetworkConditions", offline=offline, latency=0,
-                  downloadThroughput=-1, uploadThroughput=-1)
+        self.call(
+            "Network.emulateNetworkConditions",
+            offline=offline,
+            latency=0,
+            downloadThroughput=-1,
+            uploadThroughput=-1,
+        )
 
     def throttle_upload(self, bytes_per_s: float) -> None:
-        self.call("Network.emulateNetworkConditions", offline=False, latency=0,
-                  downloadThroughput=-1, uploadThroughput=bytes_per_s)
+        self.call(
+            "Network.emulateNetworkConditions",
+            offline=False,
+            latency=0,
+            downloadThroughput=-1,
+            uploadThroughput=bytes_per_s,
+        )
 
     def screenshot(self, path: Path | None = None, full_page: bool = False) -> bytes:
         params: dict[str, Any] = {"format": "png"}
         if full_page:
             size = self.call("Page.getLayoutMetrics")["cssContentSize"]
-            params.update(captureBeyondViewport=True, clip={
-                "x": 0, "y": 0, "width": size["width"], "height": size["height"], "scale": 1})
+            params.update(
+                captureBeyondViewport=True,
+                clip={"x": 0, "y": 0, "width": size["width"], "height": size["height"], "scale": 1},
+            )
         png = base64.b64decode(self.call("Page.captureScreenshot", timeout=60, **params)["data"])
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)

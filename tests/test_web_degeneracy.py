@@ -26,8 +26,9 @@ def test_corridor_run_shows_partial_frames(tmp_path: Path) -> None:
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
     sim = tmp_path / "corridor"
-    simulate_sequence(SimConfig(scene="corridor", platform="handheld", lidar="vlp16",
-                                seconds=8, seed=1), sim)
+    simulate_sequence(
+        SimConfig(scene="corridor", platform="handheld", lidar="vlp16", seconds=8, seed=1), sim
+    )
     service, token = start_service(tmp_path / "svc")
     browser = None
     try:
@@ -48,11 +49,13 @@ def test_corridor_run_shows_partial_frames(tmp_path: Path) -> None:
         browser.wait("document.getElementById('login-user')")
         browser.eval(f"localStorage.setItem('paloc.token', '{token}')")
         browser.goto(f"{service.url}/#/run/{run['id']}")
-        counts = browser.wait("document.getElementById('mode-counts')?.textContent",
-                              what="degeneracy timeline")
+        counts = browser.wait(
+            "document.getElementById('mode-counts')?.textContent", what="degeneracy timeline"
+        )
         assert f"partial: {partial}" in counts
-        amber = browser.eval(f"document.querySelectorAll('#plot-degeneracy rect[fill=\"{AMBER}\"]')"
-                             ".length")
+        amber = browser.eval(
+            f"document.querySelectorAll('#plot-degeneracy rect[fill=\"{AMBER}\"]').length"
+        )
         assert amber >= 1
         shots = os.environ.get("PALOC_WEB_SCREENSHOTS")
         if shots:

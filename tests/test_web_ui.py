@@ -33,8 +33,9 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
     out = tmp_path_factory.mktemp("sim") / "mcr"
-    simulate_sequence(SimConfig(scene="mcr", platform="handheld", lidar="vlp16", seconds=8,
-                                seed=1), out)
+    simulate_sequence(
+        SimConfig(scene="mcr", platform="handheld", lidar="vlp16", seconds=8, seed=1), out
+    )
     return out
 
 
@@ -94,14 +95,18 @@ def token(browser: Browser) -> str:
 
 def api_client(browser: Browser, service: Service) -> httpx.Client:
     """The API as the signed-in user of the page."""
-    return httpx.Client(base_url=f"{service.url}/api/v1",
-                        headers={"Authorization": f"Bearer {token(browser)}"})
+    return httpx.Client(
+        base_url=f"{service.url}/api/v1", headers={"Authorization": f"Bearer {token(browser)}"}
+    )
 
 
 def open_page(browser: Browser, service: Service, hash_: str) -> None:
     browser.goto(f"{service.url}/#/{hash_}")
-    browser.wait(f"document.getElementById('app').dataset.page === '{hash_.split('/')[0]}'"
-                 " && document.getElementById('app').dataset.ready === '1'", what=hash_)
+    browser.wait(
+        f"document.getElementById('app').dataset.page === '{hash_.split('/')[0]}'"
+        " && document.getElementById('app').dataset.ready === '1'",
+        what=hash_,
+    )
 
 
 def test_sign_in(browser: Browser, service: Service, shots: Path) -> None:
@@ -111,8 +116,8 @@ def test_sign_in(browser: Browser, service: Service, shots: Path) -> None:
     browser.type("#login-pass", "wrong")
     browser.click("#login-submit")
     assert "wrong username or password" in browser.wait(
-        "!document.getElementById('banner').hidden && document.getElementById('banner')"
-        ".textContent")
+        "!document.getElementById('banner').hidden && document.getElementById('banner').textContent"
+    )
     browser.screenshot(shots / "sign-in.png")
     browser.type("#login-pass", PASSWORD)
     browser.click("#login-submit")
@@ -121,23 +126,27 @@ def test_sign_in(browser: Browser, service: Service, shots: Path) -> None:
 
 
 def upload_rows(browser: Browser) -> dict:
-    return browser.eval("Object.fromEntries([...document.querySelectorAll('.upload')].map(r =>"
-                        " [r.dataset.file, {state: r.dataset.state || 'uploading', width:"
-                        " parseFloat(r.querySelector('.bar > div').style.width),"
-                        " status: r.children[2].textContent}]))")
+    return browser.eval(
+        "Object.fromEntries([...document.querySelectorAll('.upload')].map(r =>"
+        " [r.dataset.file, {state: r.dataset.state || 'uploading', width:"
+        " parseFloat(r.querySelector('.bar > div').style.width),"
+        " status: r.children[2].textContent}]))"
+    )
 
 
-def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service: Service,
-                                                       sim: Path, tmp_path: Path,
-                                                       shots: Path) -> None:
+def test_upload_with_progress_and_a_dropped_connection(
+    browser: Browser, service: Service, sim: Path, tmp_path: Path, shots: Path
+) -> None:
     open_page(browser, service, "data")
     notes = tmp_path / "notes.txt"
     notes.write_text("not a bag")
     fake = tmp_path / "garbage.bag"
     fake.write_bytes(b"\0" * 4096)
     browser.drop_files("#drop", [notes, fake])
-    browser.wait("document.querySelectorAll('.upload[data-state=failed]').length === 2",
-                 what="both bad files rejected")
+    browser.wait(
+        "document.querySelectorAll('.upload[data-state=failed]').length === 2",
+        what="both bad files rejected",
+    )
     rows = upload_rows(browser)
     assert "not a sequence" in rows["notes.txt"]["status"]
     assert "garbage.bag" in rows["garbage.bag"]["status"]  # the reader's reason, named
@@ -146,25 +155,38 @@ def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service
     # 8 MB/s makes the 51 MB bag take seconds, so the connection can drop in the middle
     browser.throttle_upload(8e6)
     browser.drop_files("#drop", [sim / "sequence.bag", sim / "map.pcd"])
-    browser.wait("parseFloat(document.querySelector('.upload[data-file=\"sequence.bag\"]"
-                 " .bar > div').style.width) > 15", what="bag upload under way")
+    browser.wait(
+        'parseFloat(document.querySelector(\'.upload[data-file="sequence.bag"]'
+        " .bar > div').style.width) > 15",
+        what="bag upload under way",
+    )
     browser.screenshot(shots / "upload-progress.png")
     browser.offline(True)
-    browser.wait("document.querySelector('.upload[data-file=\"sequence.bag\"]')"
-                 ".textContent.includes('connection lost')", what="lost-connection message")
+    browser.wait(
+        "document.querySelector('.upload[data-file=\"sequence.bag\"]')"
+        ".textContent.includes('connection lost')",
+        what="lost-connection message",
+    )
     lost_at = upload_rows(browser)["sequence.bag"]["width"]
     browser.offline(False)
     browser.throttle_upload(-1)
-    browser.wait("document.querySelectorAll('.upload[data-state=complete]').length === 2",
-                 timeout=90, what="bag and map uploaded")
+    browser.wait(
+        "document.querySelectorAll('.upload[data-state=complete]').length === 2",
+        timeout=90,
+        what="bag and map uploaded",
+    )
     assert 15 < lost_at < 100
     # it went on from the bytes the server kept, not from zero
-    resumed_at = int(browser.eval("document.querySelector('.upload[data-file=\"sequence.bag\"]')"
-                                  ".dataset.resumedAt"))
+    resumed_at = int(
+        browser.eval(
+            "document.querySelector('.upload[data-file=\"sequence.bag\"]').dataset.resumedAt"
+        )
+    )
     assert resumed_at >= 0.15 * (sim / "sequence.bag").stat().st_size
     # the metadata the server's readers found, in the listing
-    listing = browser.wait("document.getElementById('maps') &&"
-                           " document.getElementById('listing').textContent")
+    listing = browser.wait(
+        "document.getElementById('maps') && document.getElementById('listing').textContent"
+    )
     assert "scans" in listing and "/velodyne_points" in listing and "points" in listing
     browser.screenshot(shots / "sequences-and-maps.png", full_page=True)
     with api_client(browser, service) as client:
@@ -173,8 +195,14 @@ def test_upload_with_progress_and_a_dropped_connection(browser: Browser, service
     assert bag["state"] == "complete" and bag["offset"] == (sim / "sequence.bag").stat().st_size
 
 
-def start_run(browser: Browser, service: Service, sim: Path, preset: str,
-              overrides: dict, shot: Path | None = None) -> int:
+def start_run(
+    browser: Browser,
+    service: Service,
+    sim: Path,
+    preset: str,
+    overrides: dict,
+    shot: Path | None = None,
+) -> int:
     open_page(browser, service, "new")
     pose = " ".join(f"{v:.9g}" for v in initial_pose(sim))
     browser.eval(f"document.getElementById('run-preset').value = {json.dumps(preset)}")
@@ -186,21 +214,23 @@ def start_run(browser: Browser, service: Service, sim: Path, preset: str,
     return int(browser.wait("location.hash.startsWith('#/run/') && location.hash.slice(6)"))
 
 
-def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, sim: Path,
-                                          state: dict, shots: Path) -> None:
+def test_start_runs_and_watch_them_finish(
+    browser: Browser, service: Service, sim: Path, state: dict, shots: Path
+) -> None:
     extrinsic = json.loads((sim / "metadata.json").read_text())["T_imu_lidar"]
     overrides = {"input": {"T_imu_lidar": extrinsic}}
     first = start_run(browser, service, sim, "vlp16", overrides, shots / "new-run.png")
     second = start_run(browser, service, sim, "", overrides)
-    bad = start_run(browser, service, sim, "vlp16",
-                    {"input": {"lidar_topic": "/no/such/topic"}})
+    bad = start_run(browser, service, sim, "vlp16", {"input": {"lidar_topic": "/no/such/topic"}})
     browser.eval("performance.clearResourceTimings()")
     open_page(browser, service, "runs")
     seen = set()
     browser.wait(f"document.querySelector('tr[data-run=\"{first}\"]')")
     for _ in range(600):  # the runs list updates itself: watch the states go by
-        states = browser.eval("Object.fromEntries([...document.querySelectorAll('tr[data-run]')]"
-                              ".map(r => [r.dataset.run, r.dataset.state]))")
+        states = browser.eval(
+            "Object.fromEntries([...document.querySelectorAll('tr[data-run]')]"
+            ".map(r => [r.dataset.run, r.dataset.state]))"
+        )
         seen.update(states.values())
         localizing = browser.eval("!!document.querySelector('tr[data-stage=localizing]')")
         if localizing and "runs_shot" not in state:
@@ -215,14 +245,18 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
     assert states[str(bad)] == "failed"
     assert {"queued", "running"} & seen
     # the updates were pushed by the event stream: the list was fetched once, not polled
-    fetched = browser.eval("performance.getEntriesByType('resource')"
-                           ".filter(e => e.name.includes('/api/v1/runs?')).length")
+    fetched = browser.eval(
+        "performance.getEntriesByType('resource')"
+        ".filter(e => e.name.includes('/api/v1/runs?')).length"
+    )
     assert fetched == 1, fetched
     # the list says so when its event stream is lost, then recovers (EventSource reconnects)
     browser.offline(True)
     assert "lost the connection" in browser.wait(
         "!document.getElementById('banner').hidden && document.getElementById('banner')"
-        ".textContent", what="lost-connection banner")
+        ".textContent",
+        what="lost-connection banner",
+    )
     browser.offline(False)
     browser.wait("document.getElementById('banner').hidden", what="banner cleared")
     state.update(first=first, second=second)
@@ -233,12 +267,17 @@ def test_start_runs_and_watch_them_finish(browser: Browser, service: Service, si
     assert browser.eval("!!document.querySelector('#nav a[href=\"#/runs\"]')")
 
 
-def test_run_page_metrics_and_plots(browser: Browser, service: Service, sim: Path,
-                                    state: dict, tmp_path: Path, shots: Path) -> None:
+def test_run_page_metrics_and_plots(
+    browser: Browser, service: Service, sim: Path, state: dict, tmp_path: Path, shots: Path
+) -> None:
     run = state["first"]
     open_page(browser, service, f"run/{run}")
-    browser.wait("document.getElementById('metrics') && document.getElementById('plot-top')"
-                 " .querySelector('polyline')", timeout=30, what="results")
+    browser.wait(
+        "document.getElementById('metrics') && document.getElementById('plot-top')"
+        " .querySelector('polyline')",
+        timeout=30,
+        what="results",
+    )
     metrics = browser.eval("document.getElementById('metrics').textContent")
     assert "frames" in metrics and "map factor full / partial / skipped" in metrics
     # the top view draws the ground truth (and odometry); the diagnostics draw the timeline
@@ -247,18 +286,23 @@ def test_run_page_metrics_and_plots(browser: Browser, service: Service, sim: Pat
     assert bands >= 1
     assert "full" in browser.eval("document.getElementById('mode-counts').textContent")
     # hover shows values
-    browser.eval("(() => { const s = document.querySelector('#plot-fitness svg');"
-                 " const r = s.getBoundingClientRect(); s.dispatchEvent(new MouseEvent("
-                 "'mousemove', {clientX: r.x + r.width / 2, clientY: r.y + r.height / 2,"
-                 " bubbles: true})); })()")
+    browser.eval(
+        "(() => { const s = document.querySelector('#plot-fitness svg');"
+        " const r = s.getBoundingClientRect(); s.dispatchEvent(new MouseEvent("
+        "'mousemove', {clientX: r.x + r.width / 2, clientY: r.y + r.height / 2,"
+        " bubbles: true})); })()"
+    )
     assert "fitness" in browser.eval("document.querySelector('#plot-fitness .tip').textContent")
     # score a stand-in SLAM trajectory in the page: its metrics and trajectory appear
     estimate = drifting_copy(sim / "gt_scans.tum", tmp_path / "slam.tum")
     browser.set_files("#score-file", [estimate])
     browser.type("#score-label", "drifting-slam")
     browser.click("#score-form button")
-    table = browser.wait("document.querySelector('#evaluations table')?.textContent",
-                         timeout=60, what="evaluation table")
+    table = browser.wait(
+        "document.querySelector('#evaluations table')?.textContent",
+        timeout=60,
+        what="evaluation table",
+    )
     assert "drifting-slam" in table and " cm" in table
     assert browser.eval("document.querySelectorAll('#plot-top polyline').length") >= 3
     # the drifting estimate's error over time, drawn from the aligned trajectory: its mean is
@@ -285,15 +329,19 @@ def canvas_std(png: bytes) -> float:
 
     img = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float)
     h, w = img.shape
-    return float(img[h // 6: -h // 6, w // 5: -w // 5].std())
+    return float(img[h // 6 : -h // 6, w // 5 : -w // 5].std())
 
 
-def test_viewer_draws_the_recorded_scene(browser: Browser, service: Service, state: dict,
-                                         shots: Path) -> None:
+def test_viewer_draws_the_recorded_scene(
+    browser: Browser, service: Service, state: dict, shots: Path
+) -> None:
     run = state["first"]
     open_page(browser, service, f"run/{run}")
-    href = browser.wait("document.getElementById('viewer-link')?.href.includes('playbackPath')"
-                        " && document.getElementById('viewer-link').href", what="viewer link")
+    href = browser.wait(
+        "document.getElementById('viewer-link')?.href.includes('playbackPath')"
+        " && document.getElementById('viewer-link').href",
+        what="viewer link",
+    )
     assert href.startswith(f"{service.url}/viewer/?playbackPath=")
     # the scene itself needs the signature, not a token
     scene = httpx.URL(href).params["playbackPath"]
@@ -306,8 +354,9 @@ def test_viewer_draws_the_recorded_scene(browser: Browser, service: Service, sta
     std = 0.0
     for _ in range(60):  # the client fades the scene in while it loads
         browser.eval("new Promise(r => setTimeout(r, 1000))")
-        browser.eval("document.querySelectorAll('.mantine-Notification-closeButton')"
-                     ".forEach(b => b.click())")
+        browser.eval(
+            "document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())"
+        )
         png = browser.screenshot()
         std = canvas_std(png)
         if std > CANVAS_STD_FLOOR:
@@ -316,12 +365,11 @@ def test_viewer_draws_the_recorded_scene(browser: Browser, service: Service, sta
     assert std > CANVAS_STD_FLOOR, f"viewer canvas looks blank (std {std:.1f})"
 
 
-def test_compare_two_runs(browser: Browser, service: Service, state: dict,
-                          shots: Path) -> None:
+def test_compare_two_runs(browser: Browser, service: Service, state: dict, shots: Path) -> None:
     first, second = state["first"], state["second"]
     open_page(browser, service, "runs")
     for run in (first, second):
-        browser.click(f"input[data-run=\"{run}\"]")
+        browser.click(f'input[data-run="{run}"]')
     browser.click("#compare-selected")
     browser.wait("document.getElementById('leaderboard')", timeout=60, what="compare page")
     assert browser.eval("location.hash") == f"#/compare?ids={first},{second}"
@@ -332,5 +380,6 @@ def test_compare_two_runs(browser: Browser, service: Service, state: dict,
     board = browser.eval("document.getElementById('leaderboard').textContent")
     assert "drifting-slam" in board
     assert "drifting-slam" in browser.eval(
-        "document.getElementById('compare-evaluations').textContent")
+        "document.getElementById('compare-evaluations').textContent"
+    )
     browser.screenshot(shots / "compare.png", full_page=True)

@@ -44,8 +44,11 @@ def test_signed_links_expire_and_name_their_run(tmp_path: Path) -> None:
     url, expires = signed_scene_url(key, 7)
     assert url.startswith("/scenes/7/scene.viser?") and expires - time.time() <= LINK_SECONDS
     check_signature(key, 7, expires, sign(key, 7, expires))
-    for run, when, why in ((8, expires, "signature"), (7, expires + 1, "signature"),
-                           (7, int(time.time()) - 1, "expired")):
+    for run, when, why in (
+        (8, expires, "signature"),
+        (7, expires + 1, "signature"),
+        (7, int(time.time()) - 1, "expired"),
+    ):
         sig = sign(key, 7, when) if why == "expired" else sign(key, 7, expires)
         with pytest.raises(HTTPException, match=why) as info:
             check_signature(key, run, when, sig)

@@ -210,6 +210,9 @@ class TrackingConfig(_Strict):
     relocalise_yaw: float = Field(0.05, gt=0, le=3.1416)
     relocalise_yaw_rate: float = Field(0.03, ge=0, le=10)
     lost_after: float = Field(5.0, gt=0, le=86_400)  # s: then (or after a front-end failure)
+    # m: a gap whose bridge ends within this of the re-acquired registration was bridged,
+    # farther it was lost
+    bridge_tolerance: float = Field(0.3, gt=0, le=1000)
     global_every: float = Field(5.0, gt=0, le=86_400)  # s: the search is global, this often
     reloc_sigma_trans: float = Field(0.05, gt=0, le=100)  # m: prior of a searched segment
     reloc_sigma_rot: float = Field(0.01, gt=0, le=10)  # rad
@@ -225,10 +228,14 @@ class QualityConfig(_Strict):
     check_gate: float = Field(0.3, gt=0, le=100)  # m: inlier distance of that check
     # the final pose must fit the scan nearly as well as the registration did ...
     fit_drop: float = Field(0.1, ge=0, le=1)
-    # ... and one registration step from it must move it by less than this along the
-    # directions the scan measures
-    max_correction_trans: float = Field(0.05, gt=0, le=100)  # m
-    max_correction_rot: float = Field(0.01, gt=0, le=10)  # rad
+    # ... and stay this close to the registered pose along the directions the registration
+    # pins to within offset_sigma (m; rotation times map_factor.char_length)
+    max_offset_trans: float = Field(0.05, gt=0, le=100)  # m
+    max_offset_rot: float = Field(0.01, gt=0, le=10)  # rad
+    offset_sigma: float = Field(0.01, gt=0, le=100)
+    # farther than this from the registration the frame counts as lost, not just uncertified
+    lost_offset_trans: float = Field(0.5, gt=0, le=1000)  # m
+    lost_offset_rot: float = Field(0.1, gt=0, le=10)  # rad
     # largest marginal position sigma (m) of a certified frame (the directions the scan does
     # not measure are held by the IMU and the odometry; their growth ends certification)
     max_sigma: float = Field(0.03, gt=0, le=100)

@@ -64,7 +64,7 @@ def coverage_warning(rows: list[dict], frames: int) -> str | None:
 
 def add_quality(rows: list[dict], quality) -> None:
     """Each frame's certification into its row: status, reason, the check at the final pose
-    and the marginal position sigma."""
+    (its fit, its offset from the registration) and the marginal position sigma."""
     for row in rows:
         k = row.get("frame", -1)
         if not 0 <= k < len(quality.status):
@@ -74,8 +74,8 @@ def add_quality(rows: list[dict], quality) -> None:
             status=quality.status[k],
             status_reason=quality.reasons[k],
             final_fitness=round(c.fitness, 4),
-            final_correction_m=_round(c.correction_trans, 5),
-            final_correction_rad=_round(c.correction_rot, 6),
+            final_offset_m=_round(c.offset_trans, 5),
+            final_offset_rad=_round(c.offset_rot, 6),
             sigma_m=_round(float(quality.sigma[k]), 5),
         )
 

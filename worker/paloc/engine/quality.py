@@ -4,16 +4,16 @@ Every frame ends up ``certified``, ``bridged`` or ``lost``, with the reason:
 
 - certified: a trusted map registration held the frame (or it lies in a gap of at most
   ``quality.max_gap`` between two such frames), the scan placed at the frame's *final* pose
-  still fits the map as well as the registration did and one registration step from it moves
-  it by less than ``max_correction`` along the directions the scan measures, and the marginal
-  position sigma is at most ``max_sigma`` (along the directions the scan does not measure the
-  IMU and the odometry hold the pose, and their uncertainty grows with time);
+  still fits the map nearly as well as at its registered pose, the final pose is within
+  ``max_correction`` of the registered one along the directions the registration measures,
+  and the marginal position sigma is at most ``max_sigma`` (along the directions the scan does
+  not measure the IMU and the odometry hold the pose, and their uncertainty grows with time);
 - bridged: no trusted registration (the map factor was skipped or rejected, or the position
   uncertainty grew beyond the bound): odometry and IMU carried the pose between frames that
   were held;
 - lost: the run did not know where it was: the front end failed, the gap outlasted
-  ``tracking.lost_after``, a search found the run elsewhere than the bridge said, or the final
-  pose does not fit the scan.
+  ``tracking.lost_after`` and ended away from the bridge (or not at all), a search found the
+  run elsewhere than the bridge said, or the final pose left the scan's registration.
 
 The run's verdict: pass (certified coverage >= ``pass_coverage`` and no uncertified gap
 longer than ``pass_max_gap``), degraded (coverage >= ``degraded_coverage``, or a start that
@@ -37,11 +37,11 @@ VERDICTS = ("pass", "degraded", "fail")
 
 @dataclass
 class FitCheck:
-    """The scan placed at one pose against the map."""
+    """The scan at a frame's final pose against the map, and against its registration."""
 
     fitness: float  # share of check points within the gate of their map plane
-    correction_trans: float  # m: one registration step, along the measured directions
-    correction_rot: float  # rad
+    offset_trans: float  # m: final pose - registered pose, along the measured directions
+    offset_rot: float  # rad
 
 
 def fit_share(residuals: np.ndarray, gate: float) -> float:
@@ -50,54 +50,43 @@ def fit_share(residuals: np.ndarray, gate: float) -> float:
     return float(np.mean(np.abs(np.nan_to_num(r, nan=np.inf)) < gate)) if len(r) else 0.0
 
 
-def check_fit(
-    prior: PriorMap,
-    points: np.ndarray,
-    T: np.ndarray,
-    gate: float,
-    max_dist: float,
-    char_length: float,
-    eig_thres: float,
-    kernel: float,
-) -> FitCheck:
-    """Fit of body points at pose T (matched as the map factor matches them: the nearest
-    planar map point within ``max_dist``; fitted when the point-to-plane residual is within
-    ``gate``), and the step a point-to-plane registration would take from T along the
-    directions the points measure (eigenvalue of the normalised Hessian at least
-    ``eig_thres``, rotation scaled by ``char_length``)."""
-    from paloc.engine.degeneracy import point_to_plane_jacobians
-
+def scan_fit(prior: PriorMap, points: np.ndarray, T: np.ndarray, gate: float, max_dist: float):
+    """Fit of body points at pose T, matched as the map factor matches them (the nearest
+    planar map point within ``max_dist``): the share within ``gate`` of their plane."""
     pts = np.asarray(points, np.float64)
     if len(pts) == 0:
-        return FitCheck(0.0, float("nan"), float("nan"))
-    R, t = T[:3, :3], T[:3, 3]
-    world = pts @ R.T + t
+        return 0.0
+    world = pts @ T[:3, :3].T + T[:3, 3]
     idx, sq = prior.nearest(world)
     ok = (idx >= 0) & (sq < max_dist**2)
     ok[ok] = prior.has_normal[idx[ok]]
     residuals = np.full(len(pts), np.nan)
     residuals[ok] = np.einsum("ij,ij->i", prior.normals[idx[ok]], world[ok] - prior.points[idx[ok]])
-    fitness = fit_share(residuals, gate)
-    if ok.sum() < 12:
-        return FitCheck(fitness, float("nan"), float("nan"))
-    n = prior.normals[idx[ok]]
-    r = residuals[ok]
-    n_b = n @ R
-    J = point_to_plane_jacobians(pts[ok], n_b)
-    w = 1.0 / (1.0 + (r / kernel) ** 2)
-    H = (J * w[:, None]).T @ J
-    g = (J * w[:, None]).T @ r
-    scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
-    Hs = H / np.outer(scale, scale)
-    lam, U = np.linalg.eigh(Hs / max(len(r), 1))
-    keep = U[:, lam >= eig_thres]
-    if keep.shape[1] == 0:
-        return FitCheck(fitness, float("nan"), float("nan"))
-    # the Gauss-Newton step restricted to the measured subspace, in scaled coordinates
-    gs = g / scale
-    step = -keep @ ((keep.T @ gs) / (lam[lam >= eig_thres] * max(len(r), 1)))
-    dx = step / scale
-    return FitCheck(fitness, float(np.linalg.norm(dx[3:])), float(np.linalg.norm(dx[:3])))
+    return fit_share(residuals, gate)
+
+
+def measured_offset(
+    registered: np.ndarray, observed: np.ndarray | None, T: np.ndarray, char_length: float
+) -> tuple[float, float]:
+    """How far pose T is from the registered pose along the directions the registration
+    measures: ``observed`` (6, d) orthonormal in the scaled tangent (rotation times
+    ``char_length``, so both blocks are metres). Returns (m, rad)."""
+    from paloc.engine.trust import tangent
+
+    if observed is None or observed.size == 0:
+        return 0.0, 0.0
+    scale = np.array([char_length] * 3 + [1.0] * 3)
+    xi = tangent(registered, T) * scale
+    along = (observed @ (observed.T @ xi)) / scale
+    return float(np.linalg.norm(along[3:])), float(np.linalg.norm(along[:3]))
+
+
+def observed_directions(information: np.ndarray, char_length: float, sigma: float) -> np.ndarray:
+    """(6, d) orthonormal scaled directions that ``information`` pins to within ``sigma`` (m;
+    rotation times ``char_length``)."""
+    scale = np.array([char_length] * 3 + [1.0] * 3)
+    lam, U = np.linalg.eigh(information / np.outer(scale, scale))
+    return U[:, lam >= 1.0 / sigma**2]
 
 
 @dataclass
@@ -111,6 +100,8 @@ class FrameTrust:
     failure: str  # trust.Assessment.failure: what failed (empty when trusted)
     check_points: np.ndarray  # (n, 3) float32 body points for the final check
     online_fit: float  # FitCheck.fitness at the registered pose (NaN when not trusted)
+    registered: np.ndarray | None = None  # 4x4 the trusted registration's measured pose
+    observed: np.ndarray | None = None  # (6, d) the tangent directions it measures
 
 
 @dataclass
@@ -149,10 +140,13 @@ def certify(
     sigma = position_sigma(covariances)
     status, reasons, checks = [], [], []
     for k, f in enumerate(frames):
-        c = check_fit(
-            prior, f.check_points, poses[k], qc.check_gate, mc.max_correspondence,
-            mc.char_length, mc.eig_thres, mc.point_kernel,
-        )  # fmt: skip
+        fitness = scan_fit(prior, f.check_points, poses[k], qc.check_gate, mc.max_correspondence)
+        off = (
+            measured_offset(f.registered, f.observed, poses[k], mc.char_length)
+            if f.registered is not None
+            else (float("nan"), float("nan"))
+        )
+        c = FitCheck(fitness, *off)
         checks.append(c)
         if f.state == "lost":
             status.append(LOST)
@@ -170,11 +164,13 @@ def certify(
                 f"{reference:.2f} when registered)"
             )
             continue
-        if c.correction_trans > qc.max_correction_trans or c.correction_rot > qc.max_correction_rot:
-            status.append(LOST)
+        if c.offset_trans > qc.max_offset_trans or c.offset_rot > qc.max_offset_rot:
+            # the map and the motion disagree: not certified; far apart, the run was lost
+            far = c.offset_trans > qc.lost_offset_trans or c.offset_rot > qc.lost_offset_rot
+            status.append(LOST if far else BRIDGED)
             reasons.append(
-                f"the final pose is {c.correction_trans * 100:.1f} cm / "
-                f"{np.rad2deg(c.correction_rot):.2f} deg off the map"
+                f"the final pose is {c.offset_trans * 100:.1f} cm / "
+                f"{np.rad2deg(c.offset_rot):.2f} deg off its registration"
             )
             continue
         if not np.isfinite(sigma[k]):

@@ -20,7 +20,7 @@ from paloc.engine.diagnostics import map_row
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph, SolverError
 from paloc.engine.inputs import Inputs
-from paloc.engine.quality import FrameTrust, fit_share
+from paloc.engine.quality import FrameTrust, fit_share, observed_directions
 from paloc.engine.relocaliser import Relocaliser
 from paloc.engine.start import Start
 from paloc.engine.trust import LOST, LossMonitor, tangent
@@ -185,6 +185,8 @@ class Tracker:
         if self.watch is not None and self.watch(self, self.k, f):
             return True
         record = self._record(stamp, m, a)
+        if a.reacquired:
+            self._close_gap(a)
         if self.relocalise is not None and not a.trusted:
             self._search(f, stamp, record, row)
         self._restart_front_end_if_failed(stamp)
@@ -287,8 +289,31 @@ class Tracker:
             stamp, a.trusted, self.monitor.state, a.reason, a.failure, pts.astype(np.float32),
             online,
         )  # fmt: skip
+        if a.trusted:
+            record.registered = m.T
+            record.observed = observed_directions(
+                m.information, self.cfg.map_factor.char_length, qc.offset_sigma
+            )
         self.track.trust.append(record)
         return record
+
+    def _close_gap(self, a) -> None:
+        """A registration re-acquired after a gap: the gap's frames were bridged if the
+        bridge ended near where the registration put the run, else they were lost."""
+        tc = self.cfg.tracking
+        gap = []
+        for rec in reversed(self.track.trust[:-1]):
+            if rec.trusted:
+                break
+            gap.append(rec)
+        consistent = a.innovation_trans <= tc.bridge_tolerance
+        end = f"re-acquired {a.innovation_trans:.2f} m from the bridge"
+        for rec in gap:
+            if consistent and rec.state == LOST:
+                rec.state = "bridging"
+            if not consistent:
+                rec.state = LOST
+            rec.reason = f"{rec.reason}; {end}"
 
     def _search(self, f: Frame, stamp: float, record: FrameTrust, row: dict) -> None:
         """Relocalise a frame nothing was trusted at, when the monitor says it is time."""
