@@ -153,7 +153,6 @@ class InitConfig(_Strict):
     confirm_seconds: float = Field(3.0, ge=0, le=3600)
     confirm_distance: float = Field(2.0, ge=0, le=1000)
     confirm_gap: float = Field(1.0, gt=0, le=3600)
-    confirm_restarts: int = Field(3, ge=0, le=100)  # other places tried when one breaks off
     accel_window: float = Field(0.5, gt=0, le=60)  # s of IMU at the start used for roll/pitch
     # a start the first scan cannot fix (a corridor) is tracked from a candidate pose and
     # relocalised once a later scan can; given up after this many seconds of the bag

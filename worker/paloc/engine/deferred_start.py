@@ -20,6 +20,7 @@ place the run in it (``Vote``): it must keep fitting as the sensor moves.
 
 from __future__ import annotations
 
+import bisect
 import logging
 from dataclasses import dataclass, field
 
@@ -35,7 +36,6 @@ from paloc.engine.initialization import (
 from paloc.engine.inputs import Inputs
 from paloc.engine.start import FirstScan, Start, given_start
 from paloc.engine.tracking import Tracker
-from paloc.engine.trust import LOST
 
 log = logging.getLogger(__name__)
 
@@ -236,26 +236,32 @@ class StartWatch:
         return False
 
     def _searched(self, tracker: Tracker) -> bool:
-        """Over the first seconds of motion, a run that had to be searched for did not keep
-        tracking either (a wrong place fits each scan locally, but not the motion)."""
+        """Over the first seconds of motion, a run that had to be searched for again and
+        again did not keep tracking either (a wrong place fits each scan locally, but not the
+        motion; one search is what a hole in the recording needs)."""
         found = [e for e in tracker.track.events if e["event"].startswith("relocalised")]
-        if found:
+        if len(found) >= 2:
             self.restart = (
                 f"the start did not keep tracking: the run had to be searched for "
-                f"{found[0]['t'] - tracker.graph.stamps[0]:.1f} s after it"
+                f"{found[0]['t'] - tracker.graph.stamps[0]:.1f} and "
+                f"{found[1]['t'] - tracker.graph.stamps[0]:.1f} s after it"
             )
-        return bool(found)
+        return len(found) >= 2
 
     def _broke_off(self, tracker: Tracker, stamp: float) -> bool:
         """The first seconds of motion: a gap without a trusted registration ends the pass."""
         cfg = self.inputs.cfg.init
         graph, monitor = tracker.graph, tracker.monitor
         t0 = graph.stamps[0]
-        gap = monitor.untrusted_for(stamp) if monitor.last_trusted is not None else stamp - t0
-        if gap > cfg.confirm_gap or monitor.state == LOST:
+        # frames, not seconds, without a trusted registration: a hole in the recording has
+        # no frames to fail on
+        last = monitor.last_trusted if monitor.last_trusted is not None else -np.inf
+        untrusted = len(graph.stamps) - bisect.bisect_right(graph.stamps, last)
+        period = (graph.stamps[-1] - t0) / max(len(graph.stamps) - 1, 1) or 0.1
+        if untrusted * period > cfg.confirm_gap:
             self.restart = (
-                f"the start did not keep tracking: {gap:.1f} s without a trusted registration "
-                f"{stamp - t0:.1f} s after it"
+                f"the start did not keep tracking: {untrusted} frames without a trusted "
+                f"registration {stamp - t0:.1f} s after it"
             )
             return True
         moved = float(np.linalg.norm(graph.pose(graph.n - 1)[:3, 3] - graph.pose(0)[:3, 3]))

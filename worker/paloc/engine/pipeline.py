@@ -24,7 +24,7 @@ import numpy as np
 from paloc.engine.config import EngineConfig, load_config
 from paloc.engine.deferred_start import StartWatch, deferred_start
 from paloc.engine.frames import RunCancelledError
-from paloc.engine.initialization import DegenerateStartError, InitialisationError, yaw_between
+from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
 from paloc.engine.outputs import OutputWriter, assemble_map, package_versions
 from paloc.engine.quality import Quality, certify
@@ -116,49 +116,32 @@ def initialise(
 
 
 def track(inputs: Inputs, first: FirstScan, start: Start, progress, cancel) -> tuple[Start, Track]:
-    """The tracking pass from ``start``, watched while the start is not confirmed
+    """The tracking pass from ``start``, watched while an automatic start is not confirmed
     (``StartWatch``): if later scans place the run at another of the places that fitted the
-    first scan, or the tracking breaks off over the first seconds of motion, the run is
-    tracked again from another place, confirmed by later scans; when no place keeps
-    tracking, the start is refused (the map does not cover it, or not as it is now)."""
-    cfg = inputs.cfg.init
-    tried: list[np.ndarray] = []
-    for _ in range(cfg.confirm_restarts + 1):
-        if start.info.get("method") not in ("automatic", "deferred") or not cfg.deferred:
-            return start, Tracker(inputs, start).run(progress, cancel)
-        watch = StartWatch(inputs, start)
-        result = Tracker(inputs, start, watch=watch).run(progress, cancel)
-        if watch.restart is None:
-            start.info["confirmation"] = watch.summary()
-            if watch.vote is not None and not watch.voted:
-                start.info["confirmation"]["unconfirmed"] = (
-                    "no later scan confirmed the start: another place fits the first scan "
-                    f"nearly as well (inlier share {start.info['fitness']:.3f} and "
-                    f"{start.info['runner_up_fitness']:.3f})"
-                )
-            return start, result
-        tried.append(start.T)
-        if watch.family is not None:  # the later scans voted for another place
-            start = given_start(inputs, first, watch.candidates[watch.family], warn=False)
-            start.info.update(method="deferred", deferred={"first_scan": watch.restart})
-            continue
-        others = [C for C in watch.candidates if not any(_same_place(C, T) for T in tried)]
-        if not others:
-            break
-        refused = DegenerateStartError(f"initial pose: {watch.restart}", others, [])
-        try:
-            start = deferred_start(inputs, first, refused, progress, cancel)
-        except DegenerateStartError:
-            break
-    raise InitialisationError(
-        f"initial pose: no place that fits the first scan keeps tracking ({len(tried)} "
-        "tried); does the map cover the start of the sequence as it is now? Give "
-        "--initial-pose to help"
-    )
-
-
-def _same_place(A: np.ndarray, B: np.ndarray) -> bool:
-    return bool(np.linalg.norm(A[:3, 3] - B[:3, 3]) < 1.0 and yaw_between(A, B) < 0.2)
+    first scan, or the tracking breaks off over the first seconds of motion, the places that
+    fitted (this one included: a burst of bad scans breaks tracking off too) are put to the
+    vote of later scans (a deferred start), and the run is tracked again from the one they
+    confirm; when none is confirmed, the start is refused."""
+    if start.info.get("method") != "automatic" or not inputs.cfg.init.deferred:
+        return start, Tracker(inputs, start).run(progress, cancel)
+    watch = StartWatch(inputs, start)
+    result = Tracker(inputs, start, watch=watch).run(progress, cancel)
+    if watch.restart is None:
+        start.info["confirmation"] = watch.summary()
+        if watch.vote is not None and not watch.voted:
+            start.info["confirmation"]["unconfirmed"] = (
+                "no later scan confirmed the start: another place fits the first scan nearly "
+                f"as well (inlier share {start.info['fitness']:.3f} and "
+                f"{start.info['runner_up_fitness']:.3f})"
+            )
+        return start, result
+    if watch.family is not None:  # the later scans voted for another place
+        start = given_start(inputs, first, watch.candidates[watch.family], warn=False)
+        start.info.update(method="deferred", deferred={"first_scan": watch.restart})
+    else:
+        refused = DegenerateStartError(f"initial pose: {watch.restart}", watch.candidates, [])
+        start = deferred_start(inputs, first, refused, progress, cancel)
+    return start, Tracker(inputs, start).run(progress, cancel)
 
 
 def write(

@@ -72,7 +72,9 @@ class LossMonitor:
             return self._untrusted(stamp, f"map factor skipped: {m.reason}", "skipped")
         xi = tangent(T_guess, m.T)
         a = Assessment(
-            False, "", False, float(np.linalg.norm(xi[3:])), float(np.linalg.norm(xi[:3]))
+            False,
+            innovation_trans=float(np.linalg.norm(xi[3:])),
+            innovation_rot=float(np.linalg.norm(xi[:3])),
         )
         ref = self.reference_fitness()
         floor = max(cfg.min_fitness, cfg.fitness_drop * ref if ref is not None else 0.0)
