@@ -135,6 +135,9 @@ class InitConfig(_Strict):
     height: float = Field(1.0, ge=0, le=100)  # m above each detected floor
     coarse_voxel: float = Field(0.8, ge=0.01, le=100)
     max_hypotheses_refined: int = Field(16, ge=1, le=10_000)
+    # the best pre-scored hypotheses aligned quickly and ranked by their fit before the full
+    # refinement of the best max_hypotheses_refined
+    aligned_hypotheses: int = Field(256, ge=1, le=100_000)
     probe_points: int = Field(128, ge=1, le=10**6)  # scan points used to pre-score every hypothesis
     probe_range: float = Field(15.0, gt=0, le=1000)  # m, probe points from within this range
     probe_tolerance: float = Field(1.0, gt=0, le=100)  # m, a probe point this near the map counts

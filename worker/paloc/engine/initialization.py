@@ -518,7 +518,7 @@ def _search(
     Rs = _yaw_rotations(v_yaws, R0)
     score_b = _prescore(occ, v_centers, Rs, probe, v_cand).reshape(len(keep), -1)
     best_variant = score_b.argmax(axis=1)
-    order = np.argsort(score_b.max(axis=1))[::-1][: cfg.max_hypotheses_refined]
+    order = np.argsort(score_b.max(axis=1))[::-1][: max(cfg.aligned_hypotheses, 1)]
     starts = []
     for i in order:
         ci, yi = v_cand[i * len(pairs) + best_variant[i]]
@@ -527,6 +527,26 @@ def _search(
         T[:3, 3] = v_centers[ci]
         starts.append(T)
     return starts, len(cand)
+
+
+def _aligned(ver: _Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) -> list:
+    """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
+    of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
+    ``max_hypotheses_refined`` are refined in full.
+
+    Indoors, walls and clutter are within a metre of almost everywhere: on a large building
+    the pre-score at its 1 m tolerance gave a hundred wrong places 0.95-1.0 and the true one,
+    a grid node 0.9 m off, 0.84 (316th). At the fit gate the wrong ones fit ~0.2 and the true
+    one 0.9, but only once aligned.
+    """
+    if len(starts) <= cfg.max_hypotheses_refined:
+        return starts
+    scored = []
+    for T in starts:
+        T_a = ver.register(probe, T, 1.0)
+        scored.append((ver.fit(probe, T_a)[0], T_a))
+    scored.sort(key=lambda s: s[0], reverse=True)
+    return [T for _, T in scored[: cfg.max_hypotheses_refined]]
 
 
 def degenerate_axes(
@@ -579,6 +599,7 @@ def initialise(
     probe = _probe(scan.coarse, R0, cfg)
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried = _search(occ, centers, R0, probe, cfg, region)
+    starts = _aligned(ver, probe, starts, cfg)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
     results: list = []
     for T in starts:
