@@ -198,6 +198,14 @@ def _pick_center(room: Room, side: str, width: float, rng: np.random.Generator) 
     return _q(rng.uniform(a, b))
 
 
+def _corridor_rect(axis: str, u0: float, u1: float, center: float, width: float) -> Rect:
+    """The corridor's footprint from its span along ``axis`` and its centre line across."""
+    hw = width / 2
+    if axis == "x":
+        return Rect(u0, center - hw, u1, center + hw)
+    return Rect(center - hw, u0, center + hw, u1)
+
+
 def _corridor_from(room: Room, side: str, center: float, length: float) -> tuple[str, float, float]:
     """Axis and u-span of a corridor leaving ``room`` through ``side``."""
     line = room.rect.side_line(side)
@@ -296,12 +304,7 @@ def draw_floor_plan(seed: int, n_rooms: int | None = None) -> FloorPlan:
             if center is None or not _door_ok(parent, side, center, width):
                 continue
             axis, u0, u1 = _corridor_from(parent, side, center, length)
-            hw = width / 2
-            c_rect = (
-                Rect(u0, center - hw, u1, center + hw)
-                if axis == "x"
-                else Rect(center - hw, u0, center + hw, u1)
-            )
+            c_rect = _corridor_rect(axis, u0, u1, center, width)
             # the new room's facing side touches the corridor's far end
             probe = new_room(i, 0.0, 0.0, size, kind)
             slots = _door_slots(probe, OPPOSITE[side], width)
@@ -364,12 +367,7 @@ def draw_floor_plan(seed: int, n_rooms: int | None = None) -> FloorPlan:
             if center is None or not _door_ok(parent, side, center, width):
                 continue
             axis, u0, u1 = _corridor_from(parent, side, center, length)
-            hw = width / 2
-            c_rect = (
-                Rect(u0, center - hw, u1, center + hw)
-                if axis == "x"
-                else Rect(center - hw, u0, center + hw, u1)
-            )
+            c_rect = _corridor_rect(axis, u0, u1, center, width)
             if not clear(c_rect, [parent.rect]):
                 continue
             cid = len(corridors)
