@@ -11,7 +11,9 @@ certified frame with an error above 10 cm), ATE <= 3 cm on certified frames, cov
 
 Seeds: the held-out seeds (``--seeds``, default 0-39) are only measured, never looked at
 while tuning; the engine's defaults were tuned on ``--tuning`` seeds (1000-1009). Bags are
-deleted after each run unless ``--keep`` (a 120 s Ouster bag is several GB).
+deleted after each run unless ``--keep`` (a 120 s Ouster bag is several GB). A sequence
+takes 5-15 min on 2 cores, so the rows file is resumed: seeds already in it are skipped (each row
+names the commit it was measured at).
 
     .venv/bin/python benchmarks/bench_robustness.py --out /tmp/robustness [--seeds 0 1 2]
 """
@@ -170,6 +172,14 @@ def summary(rows: list[dict]) -> dict:
     }
 
 
+def _commit() -> str:
+    """The engine's commit (the rows of a resumed file may come from several)."""
+    here = Path(__file__).resolve().parent
+    out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+                         capture_output=True, text=True)  # fmt: skip
+    return out.stdout.strip() or "unknown"
+
+
 def _fmt(v, digits=2) -> str:
     if v is None:
         return "-"
@@ -216,16 +226,19 @@ def main() -> None:
     ap.add_argument("--tuning", action="store_true", help="the tuning seeds 1000-1009 instead")
     ap.add_argument("--jobs", type=int, default=1, help="sequences at once (2 cores: 1 or 2)")
     ap.add_argument("--keep", action="store_true", help="keep the bags")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="rows, resumed if it exists (default: OUT/results.json)")  # fmt: skip
     args = ap.parse_args()
     seeds = args.seeds if args.seeds else (TUNING if args.tuning else HELD_OUT)
     args.out.mkdir(parents=True, exist_ok=True)
-    results_path = args.out / "results.json"
+    results_path = args.results or args.out / "results.json"
     rows = json.loads(results_path.read_text()) if results_path.exists() else []
     have = {r["seed"] for r in rows}
     todo = [s for s in seeds if s not in have]
+    commit = _commit()
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         for row in pool.map(one, todo, [args.out] * len(todo), [args.keep] * len(todo)):
-            rows.append(row)
+            rows.append({**row, "commit": commit})
             results_path.write_text(json.dumps(rows, indent=1, default=str))
             print(json.dumps({k: v for k, v in row.items() if k != "traceback"}, default=str),
                   file=sys.stderr, flush=True)  # fmt: skip
