@@ -199,3 +199,35 @@ def test_a_map_of_scattered_points_has_no_floor_and_says_so():
     scan = rng.uniform(-5, 5, (2000, 3))
     with pytest.raises(InitialisationError, match="no floor-like surface"):
         initialise(prior, scan, InitConfig(), np.array([0, 0, 9.81]))
+
+
+class _AlignsAway:
+    """A verifier whose quick alignment drags every start to the same wrong place, where the
+    probe fits best: the alignment's ranking alone would lose the pre-score's best start."""
+
+    def __init__(self, wrong: np.ndarray):
+        self.wrong = wrong
+
+    def register(self, pts, T, gate):
+        T_a = T.copy()
+        T_a[:3, 3] = self.wrong
+        return T_a
+
+    def fit(self, pts, T):
+        return (0.9 if np.allclose(T[:3, 3], self.wrong) else 0.2), 0.05
+
+
+def test_stage_c_keeps_the_pre_score_ranking_beside_the_aligned_one():
+    from paloc.engine.initialization import _aligned
+
+    cfg = InitConfig(max_hypotheses_refined=4)
+    starts = [np.eye(4) for _ in range(20)]
+    for i, T in enumerate(starts):
+        T[:3, 3] = [float(i), 0.0, 1.0]
+    wrong = np.array([50.0, 50.0, 1.0])
+    picked = _aligned(_AlignsAway(wrong), np.zeros((32, 3)), starts, cfg)
+    origins = [tuple(T[:3, 3]) for T in picked]
+    assert len(picked) == 8  # the aligned ranking's best four, then the pre-score's
+    assert origins[:4] == [tuple(wrong)] * 4
+    assert origins[4:] == [(float(i), 0.0, 1.0) for i in range(4)]
+    assert _aligned(_AlignsAway(wrong), np.zeros((32, 3)), starts[:3], cfg) == starts[:3]

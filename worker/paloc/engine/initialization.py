@@ -532,21 +532,25 @@ def _search(
 def _aligned(ver: _Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) -> list:
     """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
     of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
-    ``max_hypotheses_refined`` are refined in full.
+    ``max_hypotheses_refined`` of that ranking are refined in full, then those of the
+    pre-score's ranking as they were.
 
     Indoors, walls and clutter are within a metre of almost everywhere: on a large building
     the pre-score at its 1 m tolerance gave a hundred wrong places 0.95-1.0 and the true one,
     a grid node 0.9 m off, 0.84 (316th). At the fit gate the wrong ones fit ~0.2 and the true
-    one 0.9, but only once aligned.
+    one 0.9, but only once aligned. Outdoors the probe can be too sparse for the quick
+    alignment (a quadruped's low VLP-16 on a campus: the true place aligned away from
+    itself), where the pre-score's own ranking held it: neither ranking alone is enough.
     """
-    if len(starts) <= cfg.max_hypotheses_refined:
+    k = cfg.max_hypotheses_refined
+    if len(starts) <= k:
         return starts
     scored = []
     for T in starts:
         T_a = ver.register(probe, T, 1.0)
         scored.append((ver.fit(probe, T_a)[0], T_a))
     scored.sort(key=lambda s: s[0], reverse=True)
-    return [T for _, T in scored[: cfg.max_hypotheses_refined]]
+    return [T for _, T in scored[:k]] + starts[:k]
 
 
 def degenerate_axes(
