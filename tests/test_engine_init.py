@@ -202,11 +202,13 @@ def test_a_map_of_scattered_points_has_no_floor_and_says_so():
 
 
 class _AlignsAway:
-    """A verifier whose quick alignment drags every start to the same wrong place, where the
-    probe fits best: the alignment's ranking alone would lose the pre-score's best start."""
+    """A verifier whose quick alignment drags every start to one wrong place, where the probe
+    fits best and the full refinement fits badly; refined as they were, the starts near the
+    origin fit."""
 
     def __init__(self, wrong: np.ndarray):
         self.wrong = wrong
+        self.refined: list[tuple] = []
 
     def register(self, pts, T, gate):
         T_a = T.copy()
@@ -216,18 +218,30 @@ class _AlignsAway:
     def fit(self, pts, T):
         return (0.9 if np.allclose(T[:3, 3], self.wrong) else 0.2), 0.05
 
+    def refine(self, scan, T, skip_below=0.0):
+        self.refined.append(tuple(T[:3, 3]))
+        fits = np.linalg.norm(T[:3, 3] - [0.0, 0.0, 1.0]) < 0.5
+        return T, (0.95 if fits else 0.3), 0.05
 
-def test_stage_c_keeps_the_pre_score_ranking_beside_the_aligned_one():
-    from paloc.engine.initialization import _aligned
+
+def test_stage_c_falls_back_to_the_pre_score_ranking_when_no_aligned_start_fits():
+    from paloc.engine.initialization import _aligned, _refined
 
     cfg = InitConfig(max_hypotheses_refined=4)
     starts = [np.eye(4) for _ in range(20)]
     for i, T in enumerate(starts):
         T[:3, 3] = [float(i), 0.0, 1.0]
     wrong = np.array([50.0, 50.0, 1.0])
-    picked = _aligned(_AlignsAway(wrong), np.zeros((32, 3)), starts, cfg)
-    origins = [tuple(T[:3, 3]) for T in picked]
-    assert len(picked) == 8  # the aligned ranking's best four, then the pre-score's
-    assert origins[:4] == [tuple(wrong)] * 4
-    assert origins[4:] == [(float(i), 0.0, 1.0) for i in range(4)]
-    assert _aligned(_AlignsAway(wrong), np.zeros((32, 3)), starts[:3], cfg) == starts[:3]
+    ver = _AlignsAway(wrong)
+    aligned = _aligned(ver, np.zeros((32, 3)), starts, cfg)
+    assert [tuple(T[:3, 3]) for T in aligned] == [tuple(wrong)] * 4
+    results = _refined(ver, None, starts, aligned, cfg, cfg.confirm_margin)
+    assert ver.refined[4:] == [(float(i), 0.0, 1.0) for i in range(4)]
+    best = max(results, key=lambda r: r[1])
+    assert best[1] == 0.95 and tuple(best[0][:3, 3]) == (0.0, 0.0, 1.0)
+
+    # a start stage C found is judged against the aligned ranking alone
+    ver = _AlignsAway(np.array([0.0, 0.0, 1.0]))
+    aligned = _aligned(ver, np.zeros((32, 3)), starts, cfg)
+    _refined(ver, None, starts, aligned, cfg, cfg.confirm_margin)
+    assert len(ver.refined) == 4

@@ -532,25 +532,35 @@ def _search(
 def _aligned(ver: _Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) -> list:
     """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
     of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
-    ``max_hypotheses_refined`` of that ranking are refined in full, then those of the
-    pre-score's ranking as they were.
+    ``max_hypotheses_refined`` are refined in full.
 
     Indoors, walls and clutter are within a metre of almost everywhere: on a large building
     the pre-score at its 1 m tolerance gave a hundred wrong places 0.95-1.0 and the true one,
     a grid node 0.9 m off, 0.84 (316th). At the fit gate the wrong ones fit ~0.2 and the true
-    one 0.9, but only once aligned. Outdoors the probe can be too sparse for the quick
-    alignment (a quadruped's low VLP-16 on a campus: the true place aligned away from
-    itself), where the pre-score's own ranking held it: neither ranking alone is enough.
+    one 0.9, but only once aligned.
     """
-    k = cfg.max_hypotheses_refined
-    if len(starts) <= k:
+    if len(starts) <= cfg.max_hypotheses_refined:
         return starts
     scored = []
     for T in starts:
         T_a = ver.register(probe, T, 1.0)
         scored.append((ver.fit(probe, T_a)[0], T_a))
     scored.sort(key=lambda s: s[0], reverse=True)
-    return [T for _, T in scored[:k]] + starts[:k]
+    return [T for _, T in scored[: cfg.max_hypotheses_refined]]
+
+
+def _refined(ver: _Verifier, scan: _Scan, starts: list, aligned: list, cfg, margin) -> list:
+    """(T, fitness, rmse) of the aligned hypotheses refined in full; when none of them fits,
+    the pre-score's best as they were too: outdoors a sparse probe can align away from the
+    true place (a quadruped's low VLP-16 on a campus), where the pre-score's ranking held it.
+    Only then, so that a start found by stage C is judged against the same runner-ups."""
+    results: list = []
+    for T in aligned:
+        results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
+    if aligned is not starts and max(r[1] for r in results) < cfg.min_fitness:
+        for T in starts[: cfg.max_hypotheses_refined]:
+            results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
+    return results
 
 
 def degenerate_axes(
@@ -603,11 +613,8 @@ def initialise(
     probe = _probe(scan.coarse, R0, cfg)
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried = _search(occ, centers, R0, probe, cfg, region)
-    starts = _aligned(ver, probe, starts, cfg)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
-    results: list = []
-    for T in starts:
-        results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
+    results = _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin)
     if region is not None:  # a refinement may slide out of the envelope: not the run's place
         results = [r for r in results if region.contains(r[0])]
         if not results:
