@@ -81,7 +81,8 @@ def test_euroc_csv(tmp_path) -> None:
     [
         ("1 2 3 4 5 6 7 1\n2 2 3 x 5 6 7 1\n", "line 2: 'x' is not a number"),
         ("1 2 3 4 5 6 7 1\n# comment\n2 2 3 4 5 6 7\n", "line 3: 7 values, expected 8"),
-        ("1 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", r"line 2: timestamp 0.500000000 s is not after"),
+        ("1 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", r"line 2: timestamp 0.500000000 s is before"),
+        ("1 2 3 4 5 6 7 1 # inline\n", "line 1: 10 values, expected 8"),
         ("1 0 0 0 0 0 0 1\n2 0 0 nan 0 0 0 1\n", "line 2: non-finite"),
         ("1 0 0 0 0 0 0 0\n", "line 1: zero quaternion"),
         ("# only a comment\n", "no poses found"),
@@ -118,8 +119,14 @@ def test_trajectory_validation() -> None:
             np.array([[0, 0, 0], [0, np.nan, 0], [0, 0, 0], [0, 0, 0]]),
             np.tile([0, 0, 0, 1.0], (4, 1)),
         )
-    with pytest.raises(PalocError, match="strictly increasing"):
-        Trajectory(np.array([0, 1, 1, 2.0]), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
+    with pytest.raises(PalocError, match="timestamps must not decrease: pose 2 at 0.5"):
+        Trajectory(np.array([0, 1, 0.5, 2.0]), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
+    assert (
+        Trajectory(
+            np.array([0, 1, 1, 2.0]), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1))
+        ).repeated_stamps
+        == 1
+    )
     with pytest.raises(PalocError, match=r"expected \(4, 3\)"):
         Trajectory(t, np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
     T = random_traj(10).matrices()

@@ -134,7 +134,13 @@ def _print_trajectory_summary(ev, out: Path | None) -> None:
     lines = [
         f"matched {a.n_matched} of {min(a.n_ref, a.n_est)} poses (reference {a.n_ref}, "
         f"estimate {a.n_est}; max_diff {a.max_diff:g} s, offset {a.offset:.6g} s"
-        + (" estimated)" if ev.offset_estimate else ")"),
+        + (" estimated)" if ev.offset_estimate else ")")
+        + (
+            f"; repeated stamps kept, as evo does: reference {a.repeated_ref}, estimate "
+            f"{a.repeated_est}"
+            if a.repeated_ref or a.repeated_est
+            else ""
+        ),
         f"alignment: {al.method}"
         + (f" on {al.n_used} poses, scale {al.scale:.6g}" if al.method in ("se3", "sim3") else ""),
     ]

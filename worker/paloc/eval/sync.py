@@ -4,7 +4,9 @@ The rule is the one evo uses, so pose pairs are identical: walk the trajectory w
 poses, and for each of its stamps take the nearest stamp of the other one (after adding
 ``offset`` to the estimate's stamps); ties go to the earlier stamp; pairs farther apart than
 ``max_diff`` are dropped. Vectorised with ``searchsorted``. A pose of the longer trajectory may
-be matched twice when the shorter one is denser in places (also as evo).
+be matched twice when the shorter one is denser in places (also as evo). Repeated stamps are
+kept as evo keeps them: in the shorter trajectory each copy is paired, in the longer one the
+rule picks the last copy; how many each input had is in the summary.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ class Association:
     n_ref: int
     n_est: int
     method: str = "nearest"  # or "interpolate"
+    repeated_ref: int = 0  # poses of the reference whose stamp repeats the previous one
+    repeated_est: int = 0
 
     @property
     def n_matched(self) -> int:
@@ -48,6 +52,7 @@ class Association:
             "matched": self.n_matched,
             "reference_poses": self.n_ref,
             "estimate_poses": self.n_est,
+            "repeated_stamps": {"reference": self.repeated_ref, "estimate": self.repeated_est},
             "max_diff_s": self.max_diff,
             "offset_s": self.offset,
             "method": self.method,
@@ -56,8 +61,9 @@ class Association:
         }
 
 
-def matching_indices(short: np.ndarray, long: np.ndarray, max_diff: float
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def matching_indices(
+    short: np.ndarray, long: np.ndarray, max_diff: float
+) -> tuple[np.ndarray, np.ndarray]:
     """For each stamp of ``short``: nearest of sorted ``long`` within max_diff (ties: earlier)."""
     if short.size == 0 or long.size == 0:
         return np.zeros(0, int), np.zeros(0, int)
@@ -76,8 +82,14 @@ def matching_indices(short: np.ndarray, long: np.ndarray, max_diff: float
 SYNC_METHODS = ("nearest", "interpolate")
 
 
-def associate(ref: Trajectory, est: Trajectory, max_diff: float = 0.01, offset: float = 0.0,
-              min_matches: int = 1, method: str = "nearest") -> Association:
+def associate(
+    ref: Trajectory,
+    est: Trajectory,
+    max_diff: float = 0.01,
+    offset: float = 0.0,
+    min_matches: int = 1,
+    method: str = "nearest",
+) -> Association:
     """Pair reference and estimate poses; raise with counts and spans if < ``min_matches``.
 
     ``interpolate`` pairs the same poses, then replaces the matched poses of the trajectory
@@ -94,18 +106,32 @@ def associate(ref: Trajectory, est: Trajectory, max_diff: float = 0.01, offset: 
     else:
         i_est, i_ref = matching_indices(est.timestamps, ref.timestamps - offset, max_diff)
     if i_ref.size < min_matches:
-        hint = "".join(f"; the {name} stamps are 0, 1, 2, ... (KITTI without a times file?)"
-                       for name, tr in (("reference", ref), ("estimate", est))
-                       if len(tr) > 1 and np.array_equal(tr.timestamps, np.arange(len(tr))))
+        hint = "".join(
+            f"; the {name} stamps are 0, 1, 2, ... (KITTI without a times file?)"
+            for name, tr in (("reference", ref), ("estimate", est))
+            if len(tr) > 1 and np.array_equal(tr.timestamps, np.arange(len(tr)))
+        )
         raise AssociationError(
             f"matched {i_ref.size} of {min(len(ref), len(est))} poses with max_diff {max_diff:g} s"
             f" and offset {offset:g} s (need at least {min_matches}); reference spans "
-            f"{ref.span_text()}, estimate spans {est.span_text()}{hint}")
+            f"{ref.span_text()}, estimate spans {est.span_text()}{hint}"
+        )
     ref_m, est_m = ref.subset(i_ref), est.subset(i_est)
     if method == "interpolate":
         if est_longer:
             est_m = est.interpolate(ref_m.timestamps - offset)
         else:
             ref_m = ref.interpolate(est_m.timestamps + offset)
-    return Association(ref_m, est_m, i_ref, i_est, float(max_diff), float(offset), len(ref),
-                       len(est), method)
+    return Association(
+        ref_m,
+        est_m,
+        i_ref,
+        i_est,
+        float(max_diff),
+        float(offset),
+        len(ref),
+        len(est),
+        method,
+        ref.repeated_stamps,
+        est.repeated_stamps,
+    )

@@ -2,8 +2,10 @@
 
 Positions and quaternions are stored as flat arrays (not 4x4 matrices) because metrics and
 writers are vectorised over them; quaternions are xyzw (scipy and TUM order), normalised on
-construction. Timestamps must be finite and strictly increasing, so association can use
+construction. Timestamps must be finite and non-decreasing, so association can use
 ``searchsorted`` and a bad file fails here, with a message, instead of producing wrong numbers.
+A repeated stamp is kept, as evo keeps it: real ground-truth files (TUM RGB-D, EuRoC) have
+them, and dropping one would change which poses are paired and so the numbers.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ class TrajectoryError(PalocError):
 
 @dataclass
 class Trajectory:
-    timestamps: np.ndarray  # (N,) float64 seconds, strictly increasing
+    timestamps: np.ndarray  # (N,) float64 seconds, non-decreasing
     positions: np.ndarray  # (N, 3) float64 metres
     quaternions: np.ndarray  # (N, 4) float64 xyzw, unit norm
     source: str | None = field(default=None, compare=False)  # file/topic, used in messages
@@ -41,19 +43,25 @@ class Trajectory:
     def _validate(self) -> None:
         n = self.timestamps.shape[0]
         if self.positions.shape != (n, 3):
-            raise TrajectoryError(f"positions have shape {self.positions.shape}, expected ({n}, 3)",
-                                  self.source)
+            raise TrajectoryError(
+                f"positions have shape {self.positions.shape}, expected ({n}, 3)", self.source
+            )
         if self.quaternions.shape != (n, 4):
             raise TrajectoryError(
-                f"quaternions have shape {self.quaternions.shape}, expected ({n}, 4)", self.source)
-        for name, arr in (("timestamps", self.timestamps), ("positions", self.positions),
-                          ("quaternions", self.quaternions)):
+                f"quaternions have shape {self.quaternions.shape}, expected ({n}, 4)", self.source
+            )
+        for name, arr in (
+            ("timestamps", self.timestamps),
+            ("positions", self.positions),
+            ("quaternions", self.quaternions),
+        ):
             bad = ~np.isfinite(arr.reshape(n, -1)).all(axis=1) if n else np.zeros(0, bool)
             if bad.any():
                 i = int(np.argmax(bad))
                 raise TrajectoryError(
                     f"{int(bad.sum())} of {n} poses have non-finite {name} (first at pose {i})",
-                    self.source)
+                    self.source,
+                )
         norms = np.linalg.norm(self.quaternions, axis=1)
         if n and (norms < 1e-6).any():
             i = int(np.argmax(norms < 1e-6))
@@ -61,20 +69,28 @@ class Trajectory:
         if n:
             self.quaternions = self.quaternions / norms[:, None]
         if n > 1:
-            dt = np.diff(self.timestamps)
-            if (dt <= 0).any():
-                i = int(np.argmax(dt <= 0))
+            back = self.timestamps[1:] < self.timestamps[:-1]
+            if back.any():
+                i = int(np.argmax(back))
                 raise TrajectoryError(
-                    f"timestamps must be strictly increasing: pose {i + 1} at "
-                    f"{self.timestamps[i + 1]:.9f} s follows {self.timestamps[i]:.9f} s "
-                    f"({int((dt <= 0).sum())} such steps)", self.source)
+                    f"timestamps must not decrease: pose {i + 1} at "
+                    f"{self.timestamps[i + 1]:.9f} s comes after {self.timestamps[i]:.9f} s "
+                    f"({int(back.sum())} such steps)",
+                    self.source,
+                )
 
     def __len__(self) -> int:
         return int(self.timestamps.shape[0])
 
+    @property
+    def repeated_stamps(self) -> int:
+        """Poses whose stamp equals the previous pose's (kept, and reported)."""
+        return int(np.count_nonzero(self.timestamps[1:] == self.timestamps[:-1]))
+
     @classmethod
-    def from_matrices(cls, timestamps: np.ndarray, T: np.ndarray,
-                      source: str | None = None) -> Trajectory:
+    def from_matrices(
+        cls, timestamps: np.ndarray, T: np.ndarray, source: str | None = None
+    ) -> Trajectory:
         """Build from (N, 4, 4) homogeneous poses (world <- body)."""
         T = np.asarray(T, dtype=np.float64)
         if T.ndim != 3 or T.shape[1:] != (4, 4):
@@ -87,8 +103,13 @@ class Trajectory:
         return cls(timestamps, T[:, :3, 3].copy(), quats, source)
 
     @classmethod
-    def from_rotations(cls, timestamps: np.ndarray, positions: np.ndarray, rotations: Rotation,
-                       source: str | None = None) -> Trajectory:
+    def from_rotations(
+        cls,
+        timestamps: np.ndarray,
+        positions: np.ndarray,
+        rotations: Rotation,
+        source: str | None = None,
+    ) -> Trajectory:
         return cls(timestamps, positions, rotations.as_quat().reshape(-1, 4), source)
 
     @property
@@ -121,8 +142,12 @@ class Trajectory:
     def path_length(self) -> float:
         return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
 
-    def _with(self, timestamps: np.ndarray | None = None, positions: np.ndarray | None = None,
-              quaternions: np.ndarray | None = None) -> Trajectory:
+    def _with(
+        self,
+        timestamps: np.ndarray | None = None,
+        positions: np.ndarray | None = None,
+        quaternions: np.ndarray | None = None,
+    ) -> Trajectory:
         """A copy with some arrays replaced, skipping validation (inputs derive from valid data)."""
         out = object.__new__(Trajectory)
         out.timestamps = self.timestamps if timestamps is None else timestamps
@@ -155,17 +180,24 @@ class Trajectory:
 
     def interpolate(self, times: np.ndarray) -> Trajectory:
         """Poses at ``times``: positions linear, orientations slerp (shortest arc) between the
-        neighbouring poses; times outside the span are clamped to the first/last pose."""
+        neighbouring poses; times outside the span are clamped to the first/last pose.
+
+        Between two poses with the same stamp (only at the ends, where ``times`` is clamped)
+        the earlier one is taken, as evo does.
+        """
         if len(self) < 2:
             raise TrajectoryError("interpolation needs at least 2 poses", self.source)
         times = np.asarray(times, dtype=np.float64).reshape(-1)
         idx = np.clip(np.searchsorted(self.timestamps, times, side="left"), 1, len(self) - 1)
         t0, t1 = self.timestamps[idx - 1], self.timestamps[idx]
-        frac = np.clip((times - t0) / (t1 - t0), 0.0, 1.0)
+        dt = t1 - t0
+        frac = np.clip(np.where(dt > 0, (times - t0) / np.where(dt > 0, dt, 1.0), 0.0), 0.0, 1.0)
         p0, p1 = self.positions[idx - 1], self.positions[idx]
         pos = p0 + frac[:, None] * (p1 - p0)
-        r0, r1 = Rotation.from_quat(self.quaternions[idx - 1]), Rotation.from_quat(
-            self.quaternions[idx])
+        r0, r1 = (
+            Rotation.from_quat(self.quaternions[idx - 1]),
+            Rotation.from_quat(self.quaternions[idx]),
+        )
         rot = r0 * Rotation.from_rotvec(frac[:, None] * (r0.inv() * r1).as_rotvec())
         return self._with(times, pos, rot.as_quat().reshape(-1, 4))
 
