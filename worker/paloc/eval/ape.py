@@ -24,15 +24,28 @@ class APEResult:
 
 
 def ape(ref: Trajectory, est: Trajectory, relation: str = "translation") -> APEResult:
+    return ape_relations(ref, est, (relation,))[relation]
+
+
+def ape_relations(
+    ref: Trajectory, est: Trajectory, relations: tuple[str, ...]
+) -> dict[str, APEResult]:
+    """APE for several relations: the error poses, if any relation needs them, computed once."""
     if len(ref) != len(est):
         raise ValueError(f"APE needs matched poses, got {len(ref)} vs {len(est)}")
-    if relation == "translation":
-        error = np.linalg.norm(est.positions - ref.positions, axis=1)
-    else:
-        R, t = relative(est.rotation_matrices(), est.positions,
-                        ref.rotation_matrices(), ref.positions)
-        error = scalar_error(R, t, relation)
-    return APEResult(relation, error, statistics(error))
+    error_poses = None
+    out = {}
+    for relation in relations:
+        if relation == "translation":
+            error = np.linalg.norm(est.positions - ref.positions, axis=1)
+        else:
+            if error_poses is None:
+                error_poses = relative(
+                    est.rotation_matrices(), est.positions, ref.rotation_matrices(), ref.positions
+                )
+            error = scalar_error(*error_poses, relation)
+        out[relation] = APEResult(relation, error, statistics(error))
+    return out
 
 
 def ape_per_axis(ref: Trajectory, est: Trajectory) -> dict[str, dict]:

@@ -48,8 +48,7 @@ def pairs_by_frames(n: int, delta: int, all_pairs: bool) -> np.ndarray:
     return np.column_stack([i, i + delta]).astype(int)
 
 
-def pairs_by_path(positions: np.ndarray, delta: float, tol: float, all_pairs: bool
-                  ) -> np.ndarray:
+def pairs_by_path(positions: np.ndarray, delta: float, tol: float, all_pairs: bool) -> np.ndarray:
     if all_pairs:
         return _all_pairs_by_path(accumulated_distance(positions), delta, tol)
     d = positions[1:] - positions[:-1]
@@ -84,24 +83,48 @@ def _all_pairs_by_path(dist: np.ndarray, delta: float, tol: float) -> np.ndarray
     return np.column_stack([i[keep], j[keep]]).astype(int)
 
 
-def select_pairs(traj: Trajectory, delta: float, unit: str, all_pairs: bool,
-                 rel_delta_tol: float) -> np.ndarray:
+def select_pairs(
+    traj: Trajectory, delta: float, unit: str, all_pairs: bool, rel_delta_tol: float
+) -> np.ndarray:
     if unit == "f":
         if delta < 1 or float(delta) != int(delta):
-            raise ConfigError("rpe_delta", f"a delta in frames must be a positive integer, "
-                                           f"got {delta}")
+            raise ConfigError(
+                "rpe_delta", f"a delta in frames must be a positive integer, got {delta}"
+            )
         return pairs_by_frames(len(traj), int(delta), all_pairs)
     if unit == "m":
         if not delta > 0:
             raise ConfigError("rpe_delta", f"a delta in metres must be > 0, got {delta}")
-        return pairs_by_path(traj.positions, float(delta), float(delta) * rel_delta_tol,
-                             all_pairs)
+        return pairs_by_path(traj.positions, float(delta), float(delta) * rel_delta_tol, all_pairs)
     raise ConfigError("rpe_unit", f"unknown delta unit {unit!r}; choose f (frames) or m (metres)")
 
 
-def rpe(ref: Trajectory, est: Trajectory, relation: str = "translation", delta: float = 1,
-        delta_unit: str = "f", all_pairs: bool = False, pairs_from_reference: bool = False,
-        rel_delta_tol: float = 0.1) -> RPEResult:
+def rpe(
+    ref: Trajectory,
+    est: Trajectory,
+    relation: str = "translation",
+    delta: float = 1,
+    delta_unit: str = "f",
+    all_pairs: bool = False,
+    pairs_from_reference: bool = False,
+    rel_delta_tol: float = 0.1,
+) -> RPEResult:
+    return rpe_relations(
+        ref, est, (relation,), delta, delta_unit, all_pairs, pairs_from_reference, rel_delta_tol
+    )[relation]
+
+
+def rpe_relations(
+    ref: Trajectory,
+    est: Trajectory,
+    relations: tuple[str, ...],
+    delta: float = 1,
+    delta_unit: str = "f",
+    all_pairs: bool = False,
+    pairs_from_reference: bool = False,
+    rel_delta_tol: float = 0.1,
+) -> dict[str, RPEResult]:
+    """RPE for several relations over one set of pairs: the error poses are computed once."""
     if len(ref) != len(est):
         raise ValueError(f"RPE needs matched poses, got {len(ref)} vs {len(est)}")
     base = ref if pairs_from_reference else est
@@ -111,14 +134,28 @@ def rpe(ref: Trajectory, est: Trajectory, relation: str = "translation", delta: 
         raise PalocError(
             f"RPE delta {delta:g} {delta_unit} gives no pose pairs on the {which} "
             f"({len(base)} matched poses, path length {base.path_length:.3f} m); "
-            "use a smaller delta")
-    error = scalar_error(*relative_errors(ref, est, pairs), relation)
-    return RPEResult(relation, float(delta), delta_unit, all_pairs, pairs_from_reference,
-                     pairs, error, statistics(error))
+            "use a smaller delta"
+        )
+    R, t = relative_errors(ref, est, pairs)
+    out = {}
+    for relation in relations:
+        error = scalar_error(R, t, relation)
+        out[relation] = RPEResult(
+            relation,
+            float(delta),
+            delta_unit,
+            all_pairs,
+            pairs_from_reference,
+            pairs,
+            error,
+            statistics(error),
+        )
+    return out
 
 
-def relative_errors(ref: Trajectory, est: Trajectory, pairs: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def relative_errors(
+    ref: Trajectory, est: Trajectory, pairs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Error poses (R (K,3,3), t (K,3)) for given index pairs; shared with KITTI drift."""
     R_ref, R_est = ref.rotation_matrices(), est.rotation_matrices()
     i, j = pairs[:, 0], pairs[:, 1]

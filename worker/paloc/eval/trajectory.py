@@ -11,11 +11,19 @@ them, and dropping one would change which poses are paired and so the numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from paloc.errors import PalocError
+from paloc.eval.quaternion import (
+    left_product_matrix,
+    matrices_from_quaternions,
+    quaternion_from_matrix,
+)
+
+if TYPE_CHECKING:  # scipy is imported where a Rotation is built (see paloc.eval.quaternion)
+    from scipy.spatial.transform import Rotation
 
 
 class TrajectoryError(PalocError):
@@ -99,6 +107,8 @@ class Trajectory:
             return cls(np.asarray(timestamps, float), np.zeros((0, 3)), np.zeros((0, 4)), source)
         if not np.isfinite(T).all():
             raise TrajectoryError("pose matrices contain non-finite values", source)
+        from scipy.spatial.transform import Rotation
+
         quats = Rotation.from_matrix(T[:, :3, :3]).as_quat()
         return cls(timestamps, T[:, :3, 3].copy(), quats, source)
 
@@ -114,13 +124,23 @@ class Trajectory:
 
     @property
     def rotations(self) -> Rotation:
+        from scipy.spatial.transform import Rotation
+
         return Rotation.from_quat(self.quaternions)
 
     def rotation_matrices(self) -> np.ndarray:
-        """(N, 3, 3); computed from the quaternions each call."""
-        if len(self) == 0:
-            return np.zeros((0, 3, 3))
-        return self.rotations.as_matrix()
+        """(N, 3, 3), read-only; kept until ``quaternions`` is replaced, because APE, every RPE
+        delta and every KITTI length ask for them again."""
+        cached = self.__dict__.get("_rotation_cache")
+        if cached is not None and cached[0] is self.quaternions:
+            return cached[1]
+        R = matrices_from_quaternions(self.quaternions)
+        self._cache_rotations(R)
+        return R
+
+    def _cache_rotations(self, R: np.ndarray) -> None:
+        R.setflags(write=False)
+        self.__dict__["_rotation_cache"] = (self.quaternions, R)
 
     def matrices(self) -> np.ndarray:
         """(N, 4, 4) homogeneous poses."""
@@ -169,14 +189,20 @@ class Trajectory:
         return self._with(timestamps=self.timestamps + offset)
 
     def transformed(self, T: np.ndarray, scale: float = 1.0) -> Trajectory:
-        """Left-multiply every pose by the similarity (s, R, t): p' = s R p + t, R' = R R_i."""
+        """Left-multiply every pose by the similarity (s, R, t): p' = s R p + t, R' = R R_i.
+
+        The quaternions are multiplied by R's quaternion as one (4, 4) matrix product, and the
+        rotation matrices by R, so no conversion runs per pose.
+        """
         T = np.asarray(T, dtype=np.float64)
         R, t = T[:3, :3], T[:3, 3]
         pos = (scale * self.positions) @ R.T + t
         if len(self) == 0:
             return self._with(positions=pos)
-        quats = (Rotation.from_matrix(R) * self.rotations).as_quat().reshape(-1, 4)
-        return self._with(positions=pos, quaternions=quats)
+        left = left_product_matrix(quaternion_from_matrix(R))
+        out = self._with(positions=pos, quaternions=self.quaternions @ left.T)
+        out._cache_rotations(np.matmul(R, self.rotation_matrices()))
+        return out
 
     def interpolate(self, times: np.ndarray) -> Trajectory:
         """Poses at ``times``: positions linear, orientations slerp (shortest arc) between the
@@ -187,6 +213,8 @@ class Trajectory:
         """
         if len(self) < 2:
             raise TrajectoryError("interpolation needs at least 2 poses", self.source)
+        from scipy.spatial.transform import Rotation
+
         times = np.asarray(times, dtype=np.float64).reshape(-1)
         idx = np.clip(np.searchsorted(self.timestamps, times, side="left"), 1, len(self) - 1)
         t0, t1 = self.timestamps[idx - 1], self.timestamps[idx]

@@ -13,10 +13,10 @@ import numpy as np
 
 from paloc.errors import ConfigError
 from paloc.eval.alignment import METHODS, Alignment, compute_alignment
-from paloc.eval.ape import APEResult, ape, ape_per_axis
+from paloc.eval.ape import APEResult, ape_per_axis, ape_relations
 from paloc.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
 from paloc.eval.pose_error import UNITS
-from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe
+from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe_relations
 from paloc.eval.sync import SYNC_METHODS, Association, associate
 from paloc.eval.time_offset import OffsetEstimate, estimate_time_offset
 from paloc.eval.trajectory import Trajectory
@@ -46,8 +46,7 @@ class TrajectoryEvalOptions:
         if self.rpe_unit not in DELTA_UNITS:
             raise ConfigError("rpe_unit", f"{self.rpe_unit!r}; choose f (frames) or m (metres)")
         if self.sync not in SYNC_METHODS:
-            raise ConfigError("sync", f"unknown method {self.sync!r}; choose one of "
-                                      f"{SYNC_METHODS}")
+            raise ConfigError("sync", f"unknown method {self.sync!r}; choose one of {SYNC_METHODS}")
         if isinstance(self.t_offset, str) and self.t_offset != "auto":
             raise ConfigError("t_offset", f"{self.t_offset!r}; give seconds or 'auto'")
         if not self.t_max_diff >= 0:
@@ -84,17 +83,27 @@ class TrajectoryEvaluation:
             "alignment": self.alignment.to_dict(),
             "ape": {rel: {"unit": UNITS[rel], **res.stats} for rel, res in self.ape.items()},
             "ape_translation_per_axis": self.ape_axes,
-            "rpe": {rel: [{"delta": r.delta, "delta_unit": r.delta_unit,
-                           "all_pairs": r.all_pairs,
-                           "pairs_from": "reference" if r.pairs_from_reference else "estimate",
-                           "unit": UNITS[rel], **r.stats} for r in results]
-                    for rel, results in self.rpe.items()},
+            "rpe": {
+                rel: [
+                    {
+                        "delta": r.delta,
+                        "delta_unit": r.delta_unit,
+                        "all_pairs": r.all_pairs,
+                        "pairs_from": "reference" if r.pairs_from_reference else "estimate",
+                        "unit": UNITS[rel],
+                        **r.stats,
+                    }
+                    for r in results
+                ]
+                for rel, results in self.rpe.items()
+            },
             "kitti_drift": self.kitti,
         }
 
 
-def evaluate_trajectories(ref: Trajectory, est: Trajectory,
-                          options: TrajectoryEvalOptions | None = None) -> TrajectoryEvaluation:
+def evaluate_trajectories(
+    ref: Trajectory, est: Trajectory, options: TrajectoryEvalOptions | None = None
+) -> TrajectoryEvaluation:
     opts = options or TrajectoryEvalOptions()
     opts.validate()
     offset_estimate = None
@@ -107,21 +116,39 @@ def evaluate_trajectories(ref: Trajectory, est: Trajectory,
     assoc = associate(ref, est, opts.t_max_diff, offset, min_matches=need, method=opts.sync)
     alignment = compute_alignment(assoc.ref, assoc.est, opts.align, opts.n_align)
     est_aligned = alignment.apply(assoc.est)
-    ape_results = {rel: ape(assoc.ref, est_aligned, rel) for rel in APE_RELATIONS}
+    ape_results = ape_relations(assoc.ref, est_aligned, APE_RELATIONS)
     rpe_results: dict[str, list[RPEResult]] = {rel: [] for rel in RPE_RELATIONS}
     for delta in opts.rpe_deltas:
+        per_delta = rpe_relations(
+            assoc.ref,
+            est_aligned,
+            RPE_RELATIONS,
+            delta,
+            opts.rpe_unit,
+            opts.rpe_all_pairs,
+            opts.rpe_pairs_from_reference,
+            opts.rel_delta_tol,
+        )
         for rel in RPE_RELATIONS:
-            rpe_results[rel].append(rpe(assoc.ref, est_aligned, rel, delta, opts.rpe_unit,
-                                        opts.rpe_all_pairs, opts.rpe_pairs_from_reference,
-                                        opts.rel_delta_tol))
+            rpe_results[rel].append(per_delta[rel])
     kitti = kitti_drift(assoc.ref, est_aligned, opts.kitti_lengths)
-    return TrajectoryEvaluation(opts, assoc, alignment, offset_estimate, est_aligned,
-                                ape_results, ape_axes=ape_per_axis(assoc.ref, est_aligned),
-                                rpe=rpe_results, kitti=kitti)
+    return TrajectoryEvaluation(
+        opts,
+        assoc,
+        alignment,
+        offset_estimate,
+        est_aligned,
+        ape_results,
+        ape_axes=ape_per_axis(assoc.ref, est_aligned),
+        rpe=rpe_results,
+        kitti=kitti,
+    )
 
 
 def per_pose_table(ev: TrajectoryEvaluation) -> dict[str, np.ndarray]:
     """Per matched pose arrays for plots and CSV export."""
-    return {"t": ev.association.ref.timestamps,
-            "ape_translation_m": ev.ape["translation"].error,
-            "ape_rotation_deg": ev.ape["rotation_angle_deg"].error}
+    return {
+        "t": ev.association.ref.timestamps,
+        "ape_translation_m": ev.ape["translation"].error,
+        "ape_rotation_deg": ev.ape["rotation_angle_deg"].error,
+    }

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from paloc.errors import InputFileError
 from paloc.eval.trajectory import Trajectory, TrajectoryError
@@ -214,6 +213,8 @@ def read_kitti(path: str | Path, times_path: str | Path | None = None) -> Trajec
         if times_path is not None
         else np.arange(len(data), dtype=np.float64)
     )
+    from scipy.spatial.transform import Rotation  # KITTI only (paloc.eval.quaternion)
+
     quats = Rotation.from_matrix(R).as_quat()
     return _build(path, t, T[:, :3, 3], quats, table)
 
