@@ -3,19 +3,30 @@
 1. APE + RPE on a long trajectory (default 100 k poses): association, SE(3) Umeyama, APE
    translation/rotation, RPE translation over 1 frame and over 10 m; paloc and evo 1.38.1 on the
    same data, largest statistic difference reported.
-2. Map ACC/COM: an estimated map of N points against a reference map of N points
+2. The whole command as users run it (``--process``): ``paloc eval REF EST --align se3`` on
+   two TUM files of N poses, start-up and file reading included, against ``evo_ape tum REF EST
+   -a`` + ``evo_rpe tum REF EST -a`` on the same files; wall and CPU time of each process, with
+   Python's bytecode cache warm, as in an installed package.
+3. Map ACC/COM: an estimated map of N points against a reference map of N points
    (default 5 M each), all metrics at the MapEval thresholds.
 
-Run: ``.venv/bin/python benchmarks/bench_eval.py [--poses 100000] [--points 5000000]``.
+Run: ``.venv/bin/python benchmarks/bench_eval.py [--poses 100000] [--points 5000000]
+[--process]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import os
+import re
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -115,6 +126,53 @@ def bench_trajectory(n: int) -> None:
         )
 
 
+def _timed(cmd: list[str], env: dict) -> tuple[float, float, str]:
+    """(wall s, CPU s of the child, stdout) of one command."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, out
+
+
+def _evo_rmse(text: str) -> float:
+    return float(re.search(r"rmse\s+([0-9.eE+-]+)", text).group(1))
+
+
+def bench_process(n: int, repeats: int = 3) -> None:
+    """The CLI against evo's CLIs on the same two TUM files, whole processes."""
+    from paloc.io.trajectory_io import write_tum
+
+    ref, est = make_trajectories(n)
+    bindir = Path(sys.executable).parent
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    with tempfile.TemporaryDirectory() as tmp:
+        ref_path, est_path = Path(tmp) / "ref.tum", Path(tmp) / "est.tum"
+        write_tum(ref_path, ref)
+        write_tum(est_path, est)
+        files = [str(ref_path), str(est_path)]
+        paloc = [sys.executable, "-m", "paloc.cli", "eval", *files, "--align", "se3"]
+        _timed(paloc, env)  # warm-up: bytecode cache and page cache, as for a user's 2nd run
+        wall, cpu, _ = sorted(_timed(paloc, env) for _ in range(repeats))[repeats // 2]
+        report = json.loads(_timed([*paloc, "--json"], env)[2])["trajectory"]
+        ape_wall, ape_cpu, ape_out = _timed([str(bindir / "evo_ape"), "tum", *files, "-a"], env)
+        rpe_wall, rpe_cpu, rpe_out = _timed([str(bindir / "evo_rpe"), "tum", *files, "-a"], env)
+    evo_wall, evo_cpu = ape_wall + rpe_wall, ape_cpu + rpe_cpu
+    print(f"## Whole process, {n} poses: paloc eval --align se3 vs evo_ape -a + evo_rpe -a")
+    print(
+        f"paloc {wall:6.2f} s wall {cpu:6.2f} s CPU (median of {repeats}) | evo {evo_wall:6.2f} s "
+        f"wall {evo_cpu:6.2f} s CPU (ape {ape_wall:.2f} + rpe {rpe_wall:.2f} s wall) | speed-up "
+        f"{evo_wall / wall:5.1f}x wall, {evo_cpu / cpu:5.1f}x CPU"
+    )
+    print(
+        f"  APE rmse paloc {report['ape']['translation']['rmse']:.6f} evo {_evo_rmse(ape_out):.6f}"
+        f" | RPE 1 frame rmse paloc {report['rpe']['translation'][0]['rmse']:.6f} evo "
+        f"{_evo_rmse(rpe_out):.6f}"
+    )
+
+
 def surface_points(n: int, rng: np.random.Generator) -> np.ndarray:
     """Points on the faces of a 60 x 30 x 6 m box (a corridor-like building)."""
     dims = np.array([60.0, 30.0, 6.0])
@@ -158,8 +216,13 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=5_000_000)
     ap.add_argument("--skip-map", action="store_true")
     ap.add_argument("--skip-trajectory", action="store_true")
+    ap.add_argument("--process", action="store_true", help="only the whole-process comparison")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f} (other processes share the cores)")
+    if args.process:
+        bench_process(args.poses)
+        print(f"load average after: {os.getloadavg()[0]:.2f}")
+        return
     if not args.skip_trajectory:
         bench_trajectory(args.poses)
     if not args.skip_map:
