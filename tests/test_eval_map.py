@@ -141,3 +141,28 @@ def test_icp_on_a_single_plane_is_rejected_not_applied() -> None:
     assert not ev.icp["accepted"] and ev.icp["rejected_because"]
     np.testing.assert_array_equal(ev.transform, np.eye(4))
     assert by_tau(ev, 0.2)["com"] >= 1 - 5000 / len(est) - 0.01
+
+
+@pytest.mark.parametrize("fmt", ["pcd", "ply"])
+def test_georeferenced_maps_score_as_local_ones(tmp_path, fmt: str) -> None:
+    """The ICP case shifted into UTM coordinates: the same metrics, the same transform in the
+    maps' frame, and an error map that keeps the coordinates to the millimetre."""
+    from paloc.io.map_loader import load_map
+
+    rng = np.random.default_rng(1)
+    p = grid_plane(step=0.04)
+    ref = np.vstack([p, p[:, [2, 0, 1]], p[:, [1, 2, 0]]]) + rng.normal(0, 1e-3, (3 * len(p), 3))
+    est = ref + [0.05, -0.03, 0.04]
+    opts = MapEvalOptions(icp=True, icp_voxel=0.05)
+    local = evaluate_maps(ref, est, opts)
+    shift = np.array([634_000.0, 5_185_000.0, 300.0])
+    geo = evaluate_maps(ref + shift, est + shift, opts)
+    for a, b in zip(local.per_threshold, geo.per_threshold, strict=True):
+        assert a["com"] == b["com"] and a["ac_m"] == pytest.approx(b["ac_m"], abs=1e-6)
+    R, t = geo.transform[:3, :3], geo.transform[:3, 3]
+    np.testing.assert_allclose(R, local.transform[:3, :3], atol=1e-9)
+    np.testing.assert_allclose(t + R @ shift - shift, local.transform[:3, 3], atol=1e-6)
+    np.testing.assert_allclose(geo.est_aligned - shift, local.est_aligned, atol=1e-6)
+    out = tmp_path / f"err.{fmt}"
+    write_error_map(str(out), geo.est_aligned, geo.d_est, 0.2)
+    np.testing.assert_allclose(load_map(out).points, geo.est_aligned, atol=1e-6, rtol=0)

@@ -197,3 +197,37 @@ def test_missing_file_and_map_info(tmp_path, points):
     write_pcd(path, points, "binary")
     info = map_info(path)
     assert info.count == N and info.to_dict()["size"] == pytest.approx(np.ptp(points, 0))
+
+
+def test_storage_precision_and_local_origin(tmp_path, points):
+    """float64 PCD/PLY keep UTM coordinates exactly; LAS reports its scale as the step; a
+    float32 map far from zero is read but warned about, naming the step it has there."""
+    o3d.t.io.write_point_cloud(str(tmp_path / "f64.ply"), o3d.t.geometry.PointCloud(points))
+    info = load_map(tmp_path / "f64.ply").info
+    assert info.storage == "float64" and info.resolution_m < 1e-9 and not info.warnings
+    # the local origin is the mean rounded to 100 m: here the box centre
+    assert info.local_origin == (500_000.0, 4_400_000.0, 0.0)
+
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.scales, header.offsets = [0.001, 0.001, 0.0005], [500_000.0, 4_400_000.0, 0.0]
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = points.T
+    las.write(tmp_path / "map.las")
+    info = load_map(tmp_path / "map.las").info
+    assert info.resolution_m == 0.001 and "scale 0.001/0.001/0.0005" in info.storage
+    assert "offset 500000/4.4e+06/0" in info.storage
+
+    f32 = tmp_path / "f32.pcd"
+    o3d.t.io.write_point_cloud(str(f32), o3d.t.geometry.PointCloud(points.astype(np.float32)))
+    loaded = load_map(f32)
+    assert loaded.info.storage == "float32" and loaded.info.resolution_m == 0.5
+    (warning,) = loaded.info.warnings
+    assert str(f32) in warning and "float32 steps are 500 mm" in warning
+    assert np.abs(loaded.points - points).max() <= 0.25  # read as stored, to the float32 step
+
+    near = tmp_path / "near.pcd"  # float32 near zero: fine, and no local origin
+    o3d.t.io.write_point_cloud(
+        str(near), o3d.t.geometry.PointCloud((points - points.mean(0)).astype(np.float32))
+    )
+    info = load_map(near).info
+    assert info.storage == "float32" and not info.warnings and info.local_origin == (0, 0, 0)

@@ -62,8 +62,18 @@ def _print_map(info: dict) -> None:
     for name in ("extent_min", "extent_max", "size"):
         table.add_row(name.replace("_", " "), *(f"{v:.3f}" for v in info[name]))
     console.print(table)
+    console.print(
+        f"coordinates: {info['storage']}, step {info['resolution_m']:.2g} m at the largest one"
+    )
+    if any(info["local_origin"]):
+        origin = ", ".join(f"{v:.0f}" for v in info["local_origin"])
+        console.print(
+            f"far from zero: runs work relative to ({origin}) m, outputs in the map frame"
+        )
     if info["dropped"]:
         console.print(f"[yellow]{info['dropped']} NaN/inf points dropped[/yellow]")
+    for warning in info["warnings"]:
+        console.print(f"[yellow]warning: {warning}[/yellow]")
 
 
 def inspect(

@@ -3,6 +3,10 @@ extrinsic, the prior map with its normals and KD-tree, and the run's time window
 
 Opened once per run and shared by every pass over the bag (the start, a deferred start's
 tracking passes, the tracking pass): the map is the expensive part and never changes.
+
+A map far from zero (UTM) is moved to its local origin here (``paloc.io.local_origin``): the
+engine works in that local frame, in float64, and ``pipeline.write`` moves what it writes
+back into the map's frame (``to_map``); a given initial pose comes in through ``to_local``.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from paloc.engine.config import EngineConfig
 from paloc.engine.map_factor import PriorMap
 from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_reader import SequenceReader
+from paloc.io.local_origin import shift_pose
 from paloc.io.types import ImuData
 
 
@@ -50,13 +55,15 @@ class Inputs:
     imu: ImuData | None  # None when the bag has none (or fewer than 2 samples)
     T_imu_lidar: np.ndarray
     extrinsic_source: str
-    prior: PriorMap
+    prior: PriorMap  # in the local frame: map frame minus ``origin``
+    origin: np.ndarray  # (3,) map-frame position of the local frame's zero (often zero)
     map_points_raw: int
     scans: int  # PointCloud2 messages on the LiDAR topic
     start: float | None  # bag time window of the run (absolute s)
     stop: float | None
     total: int  # frames the progress callback counts to
     timing: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
 
     @property
     def use_imu(self) -> bool:
@@ -71,7 +78,16 @@ class Inputs:
             "imu_samples": 0 if self.imu is None else len(self.imu),
             "T_imu_lidar": self.T_imu_lidar.tolist(),
             "T_imu_lidar_source": self.extrinsic_source,
+            "map_origin": self.origin.tolist(),
         }
+
+    def to_local(self, T: np.ndarray | None) -> np.ndarray | None:
+        """Map-frame pose(s) (4, 4) or (N, 4, 4) into the frame the engine works in."""
+        return None if T is None else shift_pose(T, -self.origin)
+
+    def to_map(self, T: np.ndarray) -> np.ndarray:
+        """Engine pose(s) back into the map's frame (float64 adds: exact to ~1 nm at 10⁷ m)."""
+        return shift_pose(T, self.origin)
 
     def odometry(self):
         """A fresh front end (every pass starts from an empty local map)."""
@@ -129,8 +145,13 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
         t0 = time.perf_counter()
         mc = cfg.map_factor
         raw = load_map(map_path)
+        origin = np.asarray(raw.info.local_origin, dtype=np.float64)
         prior = PriorMap(
-            raw.points, mc.map_voxel, mc.normal_neighbors, cfg.num_threads, mc.max_surface_variation
+            raw.points - origin,
+            mc.map_voxel,
+            mc.normal_neighbors,
+            cfg.num_threads,
+            mc.max_surface_variation,
         )
         if len(prior) < 100:
             raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
@@ -148,12 +169,14 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             T_imu_lidar=T_imu_lidar,
             extrinsic_source=source,
             prior=prior,
+            origin=origin,
             map_points_raw=len(raw),
             scans=info.scan_count,
             start=info.start + cfg.input.start if cfg.input.start is not None else None,
             stop=info.start + cfg.input.stop if cfg.input.stop is not None else None,
             total=total,
             timing={"read_setup_s": read_s, "map_setup_s": map_s},
+            warnings=list(raw.info.warnings),
         )
     except BaseException:
         reader.close()

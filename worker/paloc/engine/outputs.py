@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.io.local_origin import FAR_M
+
 TRAJECTORY_FILES = (
     "trajectory.tum",
     "trajectory.kitti",
@@ -123,13 +125,19 @@ class OutputWriter:
             writer.writerows(rows)
 
     def point_map(self, points: np.ndarray) -> None:
+        """Binary PCD in float32, or float64 far from zero (UTM), where float32 steps are
+        coarser than a millimetre."""
         import open3d as o3d
 
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+        points = np.asarray(points, np.float64)
+        far = len(points) and np.abs(points).max() >= FAR_M
+        cloud = o3d.t.geometry.PointCloud(
+            o3d.core.Tensor(points if far else points.astype(np.float32))
+        )
         tmp = self._tmp("map.pcd")
         # open3d picks the writer from the extension, so write under .pcd and move
         staging = self.dir / "map.partial.pcd"
-        if not o3d.io.write_point_cloud(str(staging), pcd, write_ascii=False, compressed=False):
+        if not o3d.t.io.write_point_cloud(str(staging), cloud, write_ascii=False):
             raise OSError(f"{staging}: open3d could not write the map")
         os.replace(staging, tmp)
 

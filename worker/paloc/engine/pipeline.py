@@ -77,7 +77,7 @@ def run(
                 "downsampled": len(inputs.prior),
             }
             first = first_scan(inputs, cancel)
-            start = initialise(inputs, first, initial_pose, progress, cancel)
+            start = initialise(inputs, first, inputs.to_local(initial_pose), progress, cancel)
             run_info["initialisation"] = start.info
             start, tracked = track(inputs, first, start, progress, cancel)
             run_info["initialisation"] = start.info
@@ -159,17 +159,21 @@ def write(
     cfg = inputs.cfg
     diagnostics.add_quality(track.diag, quality)
     stamps = np.asarray(track.stamps)
-    poses = smoothed.poses
-    T_map_odom = poses[0] @ np.linalg.inv(track.odo_poses[0])
-    odo_map = np.einsum("ij,njk->nik", T_map_odom, np.asarray(track.odo_poses))
+    T_map_odom = smoothed.poses[0] @ np.linalg.inv(track.odo_poses[0])
+    odo_local = np.einsum("ij,njk->nik", T_map_odom, np.asarray(track.odo_poses))
+    # what is written leaves the engine's local frame here, back into the map's (inputs.py)
+    poses, odo_map = inputs.to_map(smoothed.poses), inputs.to_map(odo_local)
     writer.trajectory(stamps, poses)
     writer.odometry(stamps, odo_map)
-    writer.covariance(smoothed.covariances)
+    writer.covariance(smoothed.covariances)  # body-frame tangent space: no origin in it
     writer.diagnostics(track.diag)
+    if "T" in start.info:
+        start.info["T"] = inputs.to_map(np.asarray(start.info["T"])).round(6).tolist()
     timing = {**inputs.timing, "smoothing_s": smoothed.seconds}
     if cfg.output.assemble_map:
         t0 = time.perf_counter()
-        writer.point_map(assemble_map(track.map_clouds, poses, cfg.output.map_voxel))
+        local = assemble_map(track.map_clouds, smoothed.poses, cfg.output.map_voxel)
+        writer.point_map(local + inputs.origin)
         timing["map_assembly_s"] = time.perf_counter() - t0
     timing.update(
         frames=track.frames,
@@ -177,7 +181,7 @@ def write(
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         smoothing=smoothed.info,
     )
-    warnings = track.warnings + start.warnings + smoothed.warnings
+    warnings = inputs.warnings + track.warnings + start.warnings + smoothed.warnings
     coverage = diagnostics.coverage_warning(track.diag, track.frames)
     if coverage:
         warnings.append(coverage)

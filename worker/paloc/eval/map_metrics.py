@@ -14,6 +14,10 @@ the point counts and N_corr = |{i : d_i ≤ icp_max_distance}|, for each thresho
 Nearest neighbours: scipy cKDTree, queried in the other tree's leaf order (spatially
 coherent, ~3x faster than random order) and bounded at the largest threshold; the points
 beyond it are re-queried unbounded, so every distance (and Chamfer) stays exact.
+
+Georeferenced maps are scored relative to the reference's local origin (``paloc.io.
+local_origin``): ICP rotating about a zero 5000 km away is ill-conditioned. The transform
+and the aligned estimate are reported in the maps' own frame.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.errors import ConfigError, PalocError
+from paloc.io.local_origin import local_origin
 from paloc.io.map_loader import voxel_downsample
 
 MAPEVAL_THRESHOLDS = (0.2, 0.1, 0.08, 0.05, 0.01)
@@ -47,8 +52,9 @@ class MapEvalOptions:
         if self.voxel is not None and not self.voxel > 0:
             raise ConfigError("voxel", f"must be > 0, got {self.voxel}")
         if self.icp_method not in ("ICP", "PLANE_ICP", "GICP", "VGICP"):
-            raise ConfigError("icp_method", f"{self.icp_method!r}; choose ICP, PLANE_ICP, GICP, "
-                                            "VGICP")
+            raise ConfigError(
+                "icp_method", f"{self.icp_method!r}; choose ICP, PLANE_ICP, GICP, VGICP"
+            )
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -78,8 +84,11 @@ class MapEvaluation:
             "options": self.options.to_dict(),
             "transform": self.transform.tolist(),
             "icp": self.icp,
-            "points": {"estimate": self.n_est, "reference": self.n_ref,
-                       "correspondences": self.n_corr},
+            "points": {
+                "estimate": self.n_est,
+                "reference": self.n_ref,
+                "correspondences": self.n_corr,
+            },
             "fitness": self.n_corr / self.n_est,
             "chamfer_m": self.chamfer,
             "mean_est_to_ref_m": float(self.d_est.mean()),
@@ -102,8 +111,9 @@ def _check_points(points: np.ndarray, name: str) -> np.ndarray:
     return p
 
 
-def _nn_distances(tree, queries: np.ndarray, order: np.ndarray, bound: float,
-                  workers: int) -> np.ndarray:
+def _nn_distances(
+    tree, queries: np.ndarray, order: np.ndarray, bound: float, workers: int
+) -> np.ndarray:
     """Exact NN distance of every query, in input order; ``order`` is a coherent query order.
 
     First pass bounded at ``bound`` (the largest threshold: cheap, covers most points), then
@@ -130,11 +140,17 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
     from scipy.spatial import cKDTree
 
     ref_ds, est_ds = voxel_downsample(ref, opts.icp_voxel), voxel_downsample(est, opts.icp_voxel)
-    result = small_gicp.align(ref_ds, est_ds, init, registration_type=opts.icp_method,
-                              downsampling_resolution=opts.icp_voxel,
-                              max_correspondence_distance=opts.icp_max_distance,
-                              voxel_resolution=max(opts.icp_max_distance, opts.icp_voxel),
-                              num_threads=2, max_iterations=50)
+    result = small_gicp.align(
+        ref_ds,
+        est_ds,
+        init,
+        registration_type=opts.icp_method,
+        downsampling_resolution=opts.icp_voxel,
+        max_correspondence_distance=opts.icp_max_distance,
+        voxel_resolution=max(opts.icp_max_distance, opts.icp_voxel),
+        num_threads=2,
+        max_iterations=50,
+    )
     T = np.asarray(result.T_target_source)
     tree = cKDTree(ref_ds)
     tau = max(opts.thresholds)
@@ -145,18 +161,34 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
 
     before, after = share(init), share(T)
     accepted = bool(result.converged) and after >= before
-    reason = None if accepted else ("ICP did not converge" if not result.converged else
-                                    f"ICP lowered the inlier share at {tau:g} m "
-                                    f"({before:.4f} -> {after:.4f})")
-    return {"method": opts.icp_method, "converged": bool(result.converged),
-            "iterations": int(result.iterations), "num_inliers": int(result.num_inliers),
-            "error": float(result.error), "voxel_m": opts.icp_voxel, "accepted": accepted,
-            "rejected_because": reason, "inlier_share_before": before,
-            "inlier_share_after": after, "T_icp": T.tolist(), "T": T if accepted else init}
+    reason = (
+        None
+        if accepted
+        else (
+            "ICP did not converge"
+            if not result.converged
+            else f"ICP lowered the inlier share at {tau:g} m ({before:.4f} -> {after:.4f})"
+        )
+    )
+    return {
+        "method": opts.icp_method,
+        "converged": bool(result.converged),
+        "iterations": int(result.iterations),
+        "num_inliers": int(result.num_inliers),
+        "error": float(result.error),
+        "voxel_m": opts.icp_voxel,
+        "accepted": accepted,
+        "rejected_because": reason,
+        "inlier_share_before": before,
+        "inlier_share_after": after,
+        "T_icp": T.tolist(),
+        "T": T if accepted else init,
+    }
 
 
-def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
-                  options: MapEvalOptions | None = None) -> MapEvaluation:
+def evaluate_maps(
+    ref_points: np.ndarray, est_points: np.ndarray, options: MapEvalOptions | None = None
+) -> MapEvaluation:
     """All metrics of the module docstring for an estimated map against a reference map."""
     import time
     from concurrent.futures import ThreadPoolExecutor
@@ -175,11 +207,14 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
     T = np.eye(4) if opts.initial_transform is None else np.asarray(opts.initial_transform, float)
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise ConfigError("initial_transform", f"must be a finite 4x4 matrix, got {T.shape}")
+    origin = local_origin(ref)
+    ref, est, T = ref - origin, est - origin, _about(T, origin)
     icp = None
     if opts.icp:
         t1 = time.perf_counter()
         icp = refine_icp(ref, est, T, opts)
         T = icp.pop("T")
+        icp["T_icp"] = _about(np.asarray(icp["T_icp"]), -origin).tolist()
         timings["icp"] = time.perf_counter() - t1
     est = est @ T[:3, :3].T + T[:3, 3]
     t1 = time.perf_counter()
@@ -187,8 +222,8 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
     # of 64 (not 16) cut the cost of far points (outliers, unmapped areas) by a third.
     with ThreadPoolExecutor(2) as pool:
         tree_ref, tree_est = pool.map(
-            lambda p: cKDTree(p, leafsize=64, balanced_tree=False, compact_nodes=False),
-            (ref, est))
+            lambda p: cKDTree(p, leafsize=64, balanced_tree=False, compact_nodes=False), (ref, est)
+        )
     timings["kdtree"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     bound = max(opts.thresholds) * (1 + 1e-9)
@@ -198,8 +233,28 @@ def evaluate_maps(ref_points: np.ndarray, est_points: np.ndarray,
     n_corr = int((d_est <= opts.icp_max_distance).sum())
     per = [_threshold_metrics(d_est, d_ref, tau, n_corr) for tau in opts.thresholds]
     timings["total"] = time.perf_counter() - t0
-    return MapEvaluation(opts, T, len(est), len(ref), n_corr, d_est, d_ref, per,
-                         float(d_est.mean() + d_ref.mean()), est, icp, timings)
+    return MapEvaluation(
+        opts,
+        _about(T, -origin),
+        len(est),
+        len(ref),
+        n_corr,
+        d_est,
+        d_ref,
+        per,
+        float(d_est.mean() + d_ref.mean()),
+        est + origin,
+        icp,
+        timings,
+    )
+
+
+def _about(T: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The transform ``T`` of map coordinates written for coordinates relative to ``origin``
+    (p_local = p - origin); ``-origin`` converts back."""
+    out = np.array(T, dtype=np.float64)
+    out[:3, 3] = T[:3, :3] @ origin + T[:3, 3] - origin
+    return out
 
 
 def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr: int) -> dict:
@@ -210,10 +265,16 @@ def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr:
     ac = float(np.sqrt(np.sum(d_est[inl] ** 2) / n_corr)) if n_corr else None
     f = 2 * com * cov / (com + cov) if com + cov > 0 else 0.0
     d_in = d_est[inl]
-    return {"tau_m": tau, "ac_m": ac, "com": com, "coverage": cov, "f_score": f,
-            "n_inliers": n_in,
-            "inlier_mean_m": float(d_in.mean()) if n_in else None,
-            "inlier_std_m": float(d_in.std()) if n_in else None}
+    return {
+        "tau_m": tau,
+        "ac_m": ac,
+        "com": com,
+        "coverage": cov,
+        "f_score": f,
+        "n_inliers": n_in,
+        "inlier_mean_m": float(d_in.mean()) if n_in else None,
+        "inlier_std_m": float(d_in.std()) if n_in else None,
+    }
 
 
 def write_error_map(path: str, points: np.ndarray, d: np.ndarray, clip: float) -> None:
@@ -221,8 +282,9 @@ def write_error_map(path: str, points: np.ndarray, d: np.ndarray, clip: float) -
     import open3d as o3d
     from matplotlib import colormaps
 
-    colours = colormaps["jet"](np.clip(d / clip, 0.0, 1.0))[:, :3]
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    cloud.colors = o3d.utility.Vector3dVector(colours)
-    if not o3d.io.write_point_cloud(str(path), cloud):
+    colours = colormaps["jet"](np.clip(d / clip, 0.0, 1.0))[:, :3].astype(np.float32)
+    # float64 positions (open3d's legacy PCD writer would round UTM coordinates to float32)
+    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(np.asarray(points, np.float64)))
+    cloud.point.colors = o3d.core.Tensor(colours)
+    if not o3d.t.io.write_point_cloud(str(path), cloud):
         raise PalocError(f"{path}: could not write the error-coloured map")

@@ -3,18 +3,21 @@
 open3d reads PCD (ascii, binary, binary_compressed) and PLY, but on a bad file it only logs a
 warning and returns an empty cloud; so the header is checked here first, which tells an empty
 map apart from a file that is not a point cloud. Coordinates stay float64 end to end, since
-survey maps are often in UTM (1e6 m) where float32 would lose centimetres.
+survey maps are often in UTM (1e6 m) where float32 would lose centimetres: PCD/PLY double
+fields are read as such, LAS integers with their scale and offset (laspy), and a map stored
+in float32 far from zero gets a warning that names the precision it has there.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
+from paloc.io.local_origin import float32_step, local_origin
 
 FORMATS = {".pcd": "pcd", ".ply": "ply", ".las": "las", ".laz": "laz", ".e57": "e57"}
 
@@ -31,6 +34,11 @@ class MapInfo:
     dropped: int = 0  # rows with NaN/inf coordinates
     source_count: int = 0  # points in the file
     voxel: float | None = None
+    storage: str = "float64"  # how the file stores coordinates: float32 / float64 / LAS scale
+    resolution_m: float = 0.0  # coordinate step at the largest |coordinate| of the map
+    warnings: list[str] = field(default_factory=list)
+    # where runs and map metrics put their working frame (paloc.io.local_origin)
+    local_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def size(self) -> tuple[float, float, float]:
@@ -183,19 +191,20 @@ def _check_complete(path: Path, layout: _Layout, what: str) -> None:
             )
 
 
-def _read_open3d(path: Path) -> np.ndarray:
+def _read_open3d(path: Path) -> tuple[np.ndarray, str]:
     """Positions via open3d's tensor reader (the legacy one returns zeros for some binary
-    PCDs with mixed field sizes)."""
+    PCDs with mixed field sizes; the tensor one keeps double fields double), and their type."""
     import open3d as o3d
 
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         cloud = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in cloud.point:
-        return np.zeros((0, 3))
-    return cloud.point.positions.numpy().astype(np.float64, copy=False)
+        return np.zeros((0, 3)), "float64"
+    positions = cloud.point.positions.numpy()
+    return positions.astype(np.float64, copy=False), str(positions.dtype)
 
 
-def _read_las(path: Path) -> np.ndarray:
+def _read_las(path: Path) -> tuple[np.ndarray, str, float]:
     import laspy
     import lazrs
 
@@ -206,7 +215,14 @@ def _read_las(path: Path) -> np.ndarray:
         las = laspy.read(path)
     except (laspy.errors.LaspyException, lazrs.LazrsError, ValueError, OSError, EOFError) as err:
         raise InputFileError(path, f"truncated or corrupt LAS/LAZ file: {err}") from None
-    return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
+    scales, offsets = las.header.scales, las.header.offsets
+    storage = (
+        f"int32 x scale {'/'.join(f'{v:g}' for v in scales)} m + offset "
+        f"{'/'.join(f'{v:g}' for v in offsets)} m"
+    )
+    # x/y/z are the integers times scale plus offset, in float64
+    xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
+    return xyz, storage, float(max(scales))
 
 
 def _read_e57(path: Path) -> np.ndarray:
@@ -231,23 +247,25 @@ def _read_e57(path: Path) -> np.ndarray:
     return np.concatenate(parts).astype(np.float64) if parts else np.zeros((0, 3))
 
 
-def _read_points(path: Path, fmt: str) -> tuple[np.ndarray, str]:
+def _read_points(path: Path, fmt: str) -> tuple[np.ndarray, str, str, float | None]:
+    """(points float64, format label, how the file stores coordinates, its fixed step if any)."""
     if fmt in ("pcd", "ply"):
         what = fmt.upper()
         layout = _pcd_header(path) if fmt == "pcd" else _ply_header(path)
         if layout.count == 0:
             raise InputFileError(path, f"map has no points ({what} header declares 0)")
         _check_complete(path, layout, what)
-        points = _read_open3d(path)
+        points, storage = _read_open3d(path)
         if len(points) == 0:
             raise InputFileError(
                 path, f"corrupt {what}: header declares {layout.count} points, none read"
             )
         label = f"pcd-{layout.kind}" if fmt == "pcd" else "ply"
-        return points, label
+        return points, label, storage, None
     if fmt in ("las", "laz"):
-        return _read_las(path), fmt
-    return _read_e57(path), fmt
+        points, storage, step = _read_las(path)
+        return points, fmt, storage, step
+    return _read_e57(path), fmt, "float64", None
 
 
 def _crop_box(crop: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -275,7 +293,7 @@ def load_map(path: str | Path, voxel: float | None = None, crop: Any = None) -> 
     fmt = _format(path)
     if voxel is not None and not (np.isfinite(voxel) and voxel > 0):
         raise ConfigError("voxel", f"must be a positive size in metres, got {voxel}")
-    points, kind = _read_points(path, fmt)
+    points, kind, storage, step = _read_points(path, fmt)
     source_count = len(points)
     if source_count == 0:
         raise InputFileError(path, "map has no points")
@@ -294,6 +312,7 @@ def load_map(path: str | Path, voxel: float | None = None, crop: Any = None) -> 
     if voxel is not None:
         points = voxel_downsample(points, voxel)
     points = np.ascontiguousarray(points, dtype=np.float64)
+    resolution, warnings = _precision(path, points, storage, step)
     info = MapInfo(
         path=str(path),
         format=kind,
@@ -303,8 +322,32 @@ def load_map(path: str | Path, voxel: float | None = None, crop: Any = None) -> 
         dropped=dropped,
         source_count=source_count,
         voxel=voxel,
+        storage=storage,
+        resolution_m=resolution,
+        warnings=warnings,
+        local_origin=tuple(float(v) for v in local_origin(points)),
     )
     return PointMap(points, info)
+
+
+def _precision(
+    path: Path, points: np.ndarray, storage: str, step: float | None
+) -> tuple[float, list[str]]:
+    """The coordinate step at the map's largest coordinate, and a warning when float32
+    storage makes it coarser than a millimetre (a ground truth is meant to be that precise)."""
+    far = float(np.abs(points).max())
+    if storage == "float32":
+        step = float32_step(far)
+        if step > 1e-3:
+            return step, [
+                f"{path}: coordinates are stored as float32 and reach {far:.0f} m, where "
+                f"float32 steps are {step * 1e3:.0f} mm: the map is no more precise than "
+                "that (store it as float64, or shifted near zero)"
+            ]
+        return step, []
+    if step is not None:  # LAS: the scale is the step everywhere
+        return step, []
+    return float(np.spacing(far)), []
 
 
 def map_info(path: str | Path) -> MapInfo:

@@ -8,7 +8,8 @@ re-sending the whole polyline: the file then grows linearly, not quadratically, 
 
 Survey maps are often in UTM (1e6 m), where float32 (what the client draws with) is spaced
 0.06-0.125 m apart; so far from the origin everything is shown relative to ``origin``, a round
-point near the trajectory, and only distances computed here in float64 use the true coordinates.
+point near the trajectory (``paloc.io.local_origin``), and only distances computed here in
+float64 use the true coordinates.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from paloc.io.local_origin import local_origin
 from paloc.viewer import palette
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
@@ -46,14 +48,6 @@ class SceneStats:
     steps: int = 0
     mode_counts: dict[str, int] = field(default_factory=dict)
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # subtracted from every coordinate
-
-
-def display_origin(positions: np.ndarray, limit: float = 1e4) -> np.ndarray:
-    """(0, 0, 0) if the trajectory is within ``limit`` m of the origin (float32 keeps ~1 mm
-    there), else its mean rounded to 100 m, so that shown coordinates stay readable."""
-    if np.abs(positions).max() < limit:
-        return np.zeros(3)
-    return np.round(positions.mean(axis=0), -2)
 
 
 def polyline(points: np.ndarray) -> np.ndarray:
@@ -96,7 +90,7 @@ class RunScene:
         self._scene = scene = server.scene
         traj = run.trajectory
         self.n = n = len(traj)
-        self.origin = origin = display_origin(traj.positions)
+        self.origin = origin = local_origin(traj.positions)
         self.stats.origin = tuple(float(v) for v in origin)
         self.positions = positions = traj.positions - origin  # what is drawn
         self.wxyzs = traj.quaternions_wxyz
