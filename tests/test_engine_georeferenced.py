@@ -27,9 +27,7 @@ def maps(tmp_path_factory):
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
     out = tmp_path_factory.mktemp("geo") / "mcr"
-    sim = SimConfig(
-        scene="mcr", platform="handheld", lidar="vlp16", seconds=8, seed=4, map_resolution=0.1
-    )
+    sim = SimConfig(scene="mcr", platform="handheld", lidar="vlp16", seconds=8, seed=4)
     simulate_sequence(sim, out)
     shifted = out / "map_utm.pcd"
     points = load_map(out / "map.pcd").points + SHIFT
@@ -66,7 +64,7 @@ def _same_shifted(plain_dir, geo_dir) -> None:
 @pytest.mark.slow
 def test_shifted_map_gives_the_shifted_trajectory(maps, tmp_path):
     seq, shifted = maps
-    cfg = _cfg(seq, input={"stop": 4.0})  # the start and 1 s of motion
+    cfg = _cfg(seq, input={"stop": 5.0})  # the start and 2 s of motion
     plain = run(seq / "sequence.bag", seq / "map.pcd", tmp_path / "plain", cfg)
     geo = run(seq / "sequence.bag", shifted, tmp_path / "geo", cfg)
     assert plain.run_info["initialisation"]["method"] == "automatic"

@@ -5,8 +5,9 @@ poses, and for each of its stamps take the nearest stamp of the other one (after
 ``offset`` to the estimate's stamps); ties go to the earlier stamp; pairs farther apart than
 ``max_diff`` are dropped. Vectorised with ``searchsorted``. A pose of the longer trajectory may
 be matched twice when the shorter one is denser in places (also as evo). Repeated stamps are
-kept as evo keeps them: in the shorter trajectory each copy is paired, in the longer one the
-rule picks the last copy; how many each input had is in the summary.
+kept as evo keeps them: in the shorter trajectory each copy is paired, in the longer one a
+stamp before the copies gets the first, one at or after them the last; how many each input
+had is in the summary.
 """
 
 from __future__ import annotations
