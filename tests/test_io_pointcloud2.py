@@ -140,10 +140,10 @@ def test_no_time_field_unorganized_times_follow_clockwise_azimuth(caplog):
     cloud = np.zeros(n, dtype=dtype)
     cloud["x"], cloud["y"], cloud["z"] = 10 * np.cos(az), 10 * np.sin(az), 1.0
     cloud = np.concatenate([np.zeros(2, dtype), cloud])  # leading (0, 0, 0) non-returns
-    t_true = np.concatenate([[0.0, 0.0], t_true])
     with caplog.at_level(logging.WARNING):
         scan = decode_pointcloud2(make_msg(cloud), sweep_period=period, source="/velodyne_points")
     assert scan.time_field is None
+    assert scan.dropped == scan.dropped_zero == 2  # non-returns dropped, azimuth from the rest
     assert any(
         "no per-point time" in r.message and "/velodyne_points" in r.message for r in caplog.records
     )
@@ -224,3 +224,22 @@ def test_single_point_cloud_keeps_its_time():
     cloud["time"] = 0.05
     scan = decode_pointcloud2(make_msg(cloud))
     assert scan.time_field == "time" and scan.times.tolist() == [pytest.approx(0.05)]
+
+
+def test_organised_ouster_cloud_drops_and_counts_nan_and_zero_returns():
+    """ouster-ros writes (0, 0, 0) for a missing return, other drivers NaN: both are dropped."""
+    cloud = xyz_cloud(LAYOUTS["ouster"], 16 * 64).reshape(16, 64)
+    cloud["t"] = np.tile(np.arange(64) * 1_562_500, (16, 1))
+    rng = np.random.default_rng(3)
+    zero = rng.random((16, 64)) < 0.2
+    nan = ~zero & (rng.random((16, 64)) < 0.1)
+    for axis in "xyz":
+        cloud[axis][zero] = 0.0
+    cloud["y"][nan] = np.nan
+    scan = decode_pointcloud2(make_msg(cloud))
+    keep = ~(zero | nan)
+    assert scan.dropped_zero == int(zero.sum()) > 0
+    assert scan.dropped == int(zero.sum() + nan.sum())
+    np.testing.assert_array_equal(scan.points[:, 0], cloud["x"][keep])
+    np.testing.assert_allclose(scan.times, cloud["t"][keep] * 1e-9)
+    assert not np.any(np.all(scan.points == 0, axis=1))

@@ -230,7 +230,8 @@ def decode_pointcloud2(
     source: str = "PointCloud2",
     warn_no_time: bool = True,
 ) -> Scan:
-    """Decode a PointCloud2 (rosbags message) into a ``Scan`` with finite points only.
+    """Decode a PointCloud2 (rosbags message) into a ``Scan`` with real returns only: points
+    with a NaN/inf coordinate or time and points at exactly (0, 0, 0) are dropped and counted.
 
     ``sweep_period`` (default 0.1 s) only matters when the cloud has no per-point time, or
     one that is constant (then ``Scan.time_field`` is None too); that case is logged as a
@@ -265,7 +266,10 @@ def decode_pointcloud2(
     xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
     with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf propagate through the sum
-        keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
+        finite = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
+    # (0, 0, 0) is how Ouster and Livox drivers mark a missing return in organised clouds
+    zero = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
+    keep = finite & ~zero
     n_keep = int(np.count_nonzero(keep))
     all_kept = n_keep == keep.size
     flat = cloud.reshape(-1)
@@ -287,5 +291,6 @@ def decode_pointcloud2(
         intensity=intensity,
         ring=ring,
         dropped=int(keep.size - n_keep),
+        dropped_zero=int(np.count_nonzero(zero & finite)),
         time_field=time_field,
     )

@@ -3,7 +3,7 @@
 Conventions (the whole project relies on them):
 - times are seconds as float64; ``Scan.stamp`` is the header stamp of the sweep, taken as the
   sweep start, and ``Scan.times`` are per-point offsets from it (normally in [0, sweep period]);
-- points are in the LiDAR frame, finite only; ``ImuData`` is in the IMU (= body) frame, with
+- points are in the LiDAR frame, finite and not (0, 0, 0) (missing returns); ``ImuData`` is in the IMU (= body) frame, with
   accelerometer in m/s^2 (specific force, +9.81 up when level and still) and gyro in rad/s.
 """
 
@@ -21,7 +21,8 @@ class Scan:
     times: np.ndarray  # (N,) float64 seconds relative to ``stamp``
     intensity: np.ndarray | None = None  # (N,) float32
     ring: np.ndarray | None = None  # (N,) uint16
-    dropped: int = 0  # non-finite points removed while decoding
+    dropped: int = 0  # points removed while decoding: non-finite or at (0, 0, 0)
+    dropped_zero: int = 0  # of which at (0, 0, 0), the missing-return marker of some drivers
     time_field: str | None = None  # source field of the per-point time; None if synthesised
 
     def __len__(self) -> int:
