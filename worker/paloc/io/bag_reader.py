@@ -23,6 +23,16 @@ from typing import Any
 import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
+from paloc.io.livox import (
+    CUSTOM_MSG_TYPES,
+    POINT_FIELDS,
+    custom_points,
+    custom_scan,
+    is_custom_msg,
+    points_of_message,
+    register_livox,
+    same_points,
+)
 from paloc.io.pointcloud2 import (
     DATATYPE_NAMES,
     cloud_time_convention,
@@ -36,6 +46,7 @@ from paloc.io.types import ImuData, Scan, TopicInfo
 log = logging.getLogger(__name__)
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+LIDAR_TYPES = (POINTCLOUD2, *CUSTOM_MSG_TYPES)
 IMU = "sensor_msgs/msg/Imu"
 _MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
 IMU_BLOCK = 4096  # Imu messages parsed per numpy block
@@ -316,13 +327,15 @@ class SequenceReader:
         self._errors = _bag_errors()
         store = Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE
         files = sorted(self.path.glob("*.bag")) if self.format == "ros1-split" else [self.path]
+        typestore = get_typestore(store)
+        register_livox(typestore)  # for bags that carry no message definitions
         with self._guard("corrupt or truncated bag"):
-            self._reader = AnyReader(files, default_typestore=get_typestore(store))
+            self._reader = AnyReader(files, default_typestore=typestore)
             self._reader.open()
         try:
             self._topics = self._topic_infos()
-            self.lidar_topic = self._choose(lidar_topic, POINTCLOUD2, "lidar_topic", require_lidar)
-            self.imu_topic = self._choose(imu_topic, IMU, "imu_topic", False)
+            self.lidar_topic = self._choose(lidar_topic, LIDAR_TYPES, "lidar_topic", require_lidar)
+            self.imu_topic = self._choose(imu_topic, (IMU,), "imu_topic", False)
         except BaseException:
             self.close()
             raise
@@ -402,27 +415,26 @@ class SequenceReader:
         return list(self._topics)
 
     def _choose(
-        self, override: str | None, msgtype: str, option: str, required: bool
+        self, override: str | None, msgtypes: tuple[str, ...], option: str, required: bool
     ) -> str | None:
-        candidates = [t for t in self._topics if t.msgtype == msgtype]
+        candidates = [t for t in self._topics if t.msgtype in msgtypes]
         listing = ", ".join(f"{t.name} ({t.msgtype})" for t in self._topics) or "none"
+        wanted = " or ".join(msgtypes)
         if override is not None:
             match = next((t for t in self._topics if t.name == override), None)
             if match is None:
                 raise ConfigError(
                     option, f"topic {override!r} is not in {self.path}; topics: {listing}"
                 )
-            if match.msgtype != msgtype:
+            if match.msgtype not in msgtypes:
                 raise ConfigError(
-                    option, f"topic {override!r} has type {match.msgtype}, expected {msgtype}"
+                    option, f"topic {override!r} has type {match.msgtype}, expected {wanted}"
                 )
             return override
         if not candidates:
             if required:
-                hint = ""
-                if any("livox" in t.msgtype.lower() for t in self._topics):
-                    hint = " (Livox CustomMsg is not supported: convert it to PointCloud2)"
-                raise InputFileError(self.path, f"no {msgtype} topic{hint}; topics: {listing}")
+                nor = " (nor a Livox CustomMsg)" if len(msgtypes) > 1 else ""
+                raise InputFileError(self.path, f"no {msgtypes[0]} topic{nor}; topics: {listing}")
             return None
 
         def score(t: TopicInfo) -> tuple:
@@ -434,7 +446,7 @@ class SequenceReader:
             log.info(
                 "%s: several %s topics (%s); using %s (override with --%s)",
                 self.path,
-                msgtype,
+                wanted,
                 ", ".join(t.name for t in candidates),
                 best.name,
                 option.replace("_", "-"),
@@ -478,6 +490,10 @@ class SequenceReader:
         for t_ns, msg in self._raw(topic, start, stop):
             yield seconds(_stamp_ns(msg, t_ns)), msg
 
+    def lidar_msgtype(self, topic: str | None = None) -> str | None:
+        topic = topic or self.lidar_topic
+        return next((t.msgtype for t in self._topics if t.name == topic), None)
+
     def scans(
         self, topic: str | None = None, start: float | None = None, stop: float | None = None
     ) -> Iterator[Scan]:
@@ -486,8 +502,31 @@ class SequenceReader:
         if topic is None:
             raise InputFileError(self.path, "no PointCloud2 topic to read scans from")
         source = f"{self.path}:{topic}"
+        if is_custom_msg(self.lidar_msgtype(topic) or ""):
+            yield from self._livox_scans(topic, start, stop, source)
+            return
         for i, (_, msg) in enumerate(self._raw(topic, start, stop)):
             yield decode_pointcloud2(msg, self.sweep_period, source, warn_no_time=i == 0)
+
+    def _livox_points(self, topic: str, start: float | None, stop: float | None):
+        """(header ns, timebase ns, points) of each CustomMsg: numpy views at the byte layout
+        once the first message parsed that way equals rosbags' deserialization."""
+        fast = None
+        for conn, _, raw in self._raw_bytes(topic, start, stop):
+            parsed = custom_points(raw, self.is_ros1) if fast is not False else None
+            if fast is None or parsed is None:
+                with self._guard(f"cannot decode a {conn.msgtype} message of {topic}"):
+                    reference = points_of_message(self._reader.deserialize(raw, conn.msgtype))
+                if fast is None:
+                    fast = parsed is not None and same_points(parsed, reference)
+                parsed = reference if not fast or parsed is None else parsed
+            yield parsed
+
+    def _livox_scans(
+        self, topic: str, start: float | None, stop: float | None, source: str
+    ) -> Iterator[Scan]:
+        for stamp_ns, timebase, points in self._livox_points(topic, start, stop):
+            yield custom_scan(stamp_ns, timebase, points, source)
 
     def imu(self, topic: str | None = None) -> ImuData:
         """All IMU samples, sorted by header stamp, decoded into preallocated arrays.
@@ -555,7 +594,13 @@ class SequenceReader:
             scan_count=counts.get(self.lidar_topic, 0) if self.lidar_topic else 0,
             imu_count=counts.get(self.imu_topic, 0) if self.imu_topic else 0,
         )
-        if self.lidar_topic is not None and info.scan_count:
+        if (
+            self.lidar_topic is not None
+            and info.scan_count
+            and is_custom_msg(self.lidar_msgtype() or "")
+        ):
+            self._livox_info(info)
+        elif self.lidar_topic is not None and info.scan_count:
             first = next(self._raw(self.lidar_topic), None)
             if first is None:
                 raise InputFileError(
@@ -588,3 +633,18 @@ class SequenceReader:
             info.organized = int(msg.height) > 1
             info.frame_id = str(msg.header.frame_id)
         return info
+
+    def _livox_info(self, info: SequenceInfo) -> None:
+        """The point layout of a Livox CustomMsg stream, from its first message."""
+        first = next(self._raw(self.lidar_topic), None)
+        if first is None:
+            raise InputFileError(
+                self.path, f"corrupt bag: no readable message on {self.lidar_topic}"
+            )
+        msg = first[1]
+        info.point_fields = [dict(f) for f in POINT_FIELDS]
+        info.time_field = "offset_time"
+        info.time_convention = "offset_time: relative ns (after timebase)"
+        info.points_per_scan = len(msg.points)
+        info.organized = False
+        info.frame_id = str(msg.header.frame_id)

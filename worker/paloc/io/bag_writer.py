@@ -20,6 +20,7 @@ from rosbags.typesys.base import Nodetype
 
 from paloc.errors import ConfigError
 from paloc.io.bag_reader import IMU, imu_offsets
+from paloc.io.livox import register_livox
 from paloc.io.pointcloud2 import dtype_to_fields
 
 FORMATS = ("ros1", "mcap", "sqlite")
@@ -87,6 +88,7 @@ class BagWriter:
             )
         self.compression = compression
         self.typestore = get_typestore(Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE)
+        register_livox(self.typestore)  # Livox CustomMsg, as livox_ros_driver(2) publish it
         self._serialize = (
             self.typestore.serialize_ros1 if self.is_ros1 else self.typestore.serialize_cdr
         )

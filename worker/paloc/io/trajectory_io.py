@@ -21,8 +21,9 @@ FORMATS = ("tum", "kitti", "euroc", "bag")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
-def _read_table(path: Path, columns: int | tuple[int, ...], what: str,
-                min_columns: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _read_table(
+    path: Path, columns: int | tuple[int, ...], what: str, min_columns: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Numbers from a whitespace/comma separated file -> (values (N, C), 1-based line numbers).
 
     ``columns`` is the accepted column count(s); with ``min_columns`` any count >= it is
@@ -43,16 +44,15 @@ def _read_table(path: Path, columns: int | tuple[int, ...], what: str,
         parts = line.replace(",", " ").split()
         n = len(parts)
         if (min_columns is not None and n < min_columns) or (
-                min_columns is None and n not in accepted):
+            min_columns is None and n not in accepted
+        ):
             expected = f"at least {min_columns}" if min_columns else " or ".join(map(str, accepted))
-            raise InputFileError(path, f"line {number}: {n} values, expected {expected} "
-                                       f"for {what}")
+            raise InputFileError(path, f"line {number}: {n} values, expected {expected} for {what}")
         try:
             values = [float(p) for p in parts[:keep]]
         except ValueError:
             bad = next(p for p in parts[:keep] if not _is_float(p))
-            raise InputFileError(path, f"line {number}: {bad!r} is not a number "
-                                       f"({what})") from None
+            raise InputFileError(path, f"line {number}: {bad!r} is not a number ({what})") from None
         if not all(np.isfinite(values)):
             raise InputFileError(path, f"line {number}: non-finite value (NaN or inf)")
         rows.append(values)
@@ -70,8 +70,13 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _build(path: Path, t: np.ndarray, positions: np.ndarray, quats_xyzw: np.ndarray,
-           lines: np.ndarray | None) -> Trajectory:
+def _build(
+    path: Path,
+    t: np.ndarray,
+    positions: np.ndarray,
+    quats_xyzw: np.ndarray,
+    lines: np.ndarray | None,
+) -> Trajectory:
     """Construct, turning a validation failure into a file error that names the line."""
     norms = np.linalg.norm(quats_xyzw, axis=1)
     bad = norms < 1e-6
@@ -85,9 +90,11 @@ def _build(path: Path, t: np.ndarray, positions: np.ndarray, quats_xyzw: np.ndar
             i = int(np.argmax(dt <= 0)) + 1
             where = f"line {lines[i]}" if lines is not None else f"pose {i}"
             raise InputFileError(
-                path, f"{where}: timestamp {t[i]:.9f} s is not after the previous "
-                      f"{t[i - 1]:.9f} s (timestamps must be strictly increasing; "
-                      f"{int((dt <= 0).sum())} such steps)")
+                path,
+                f"{where}: timestamp {t[i]:.9f} s is not after the previous "
+                f"{t[i - 1]:.9f} s (timestamps must be strictly increasing; "
+                f"{int((dt <= 0).sum())} such steps)",
+            )
     try:
         return Trajectory(t, positions, quats_xyzw, source=str(path))
     except TrajectoryError as exc:
@@ -125,10 +132,14 @@ def read_kitti(path: str | Path, times_path: str | Path | None = None) -> Trajec
     err = np.abs(np.einsum("nij,nkj->nik", R, R) - np.eye(3)).max(axis=(1, 2))
     if (err > 1e-3).any():
         i = int(np.argmax(err > 1e-3))
-        raise InputFileError(path, f"line {lines[i]}: rotation part is not orthonormal "
-                                   f"(|R R^T - I| = {err[i]:.3g})")
-    t = (_read_times(Path(times_path), len(data), path) if times_path is not None
-         else np.arange(len(data), dtype=np.float64))
+        raise InputFileError(
+            path, f"line {lines[i]}: rotation part is not orthonormal (|R R^T - I| = {err[i]:.3g})"
+        )
+    t = (
+        _read_times(Path(times_path), len(data), path)
+        if times_path is not None
+        else np.arange(len(data), dtype=np.float64)
+    )
     quats = Rotation.from_matrix(R).as_quat()
     return _build(path, t, T[:, :3, 3], quats, lines)
 
@@ -144,8 +155,9 @@ def write_kitti(path: str | Path, traj: Trajectory, times_path: str | Path | Non
 def read_euroc(path: str | Path) -> Trajectory:
     """EuRoC ground-truth CSV: ``t[ns], px, py, pz, qw, qx, qy, qz, ...`` (extras ignored)."""
     path = Path(path)
-    data, lines = _read_table(path, 8, "EuRoC 'timestamp[ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z'",
-                              min_columns=8)
+    data, lines = _read_table(
+        path, 8, "EuRoC 'timestamp[ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z'", min_columns=8
+    )
     # float seconds carry ~0.2 us at epoch scale, the same precision as any float time here
     t = data[:, 0] / 1e9
     quats = data[:, [5, 6, 7, 4]]
@@ -174,15 +186,22 @@ def detect_format(path: str | Path) -> str:
                         return "kitti"
                     if n == 8:
                         return "tum"
-                    raise InputFileError(path, f"cannot tell the format: first data line has {n} "
-                                               "values (TUM has 8, KITTI 12); pass the format")
+                    raise InputFileError(
+                        path,
+                        f"cannot tell the format: first data line has {n} "
+                        "values (TUM has 8, KITTI 12); pass the format",
+                    )
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(path, f"cannot read: {exc}") from exc
     raise InputFileError(path, "empty file: no poses found")
 
 
-def read_trajectory(path: str | Path, fmt: str = "auto", topic: str | None = None,
-                    times_path: str | Path | None = None) -> Trajectory:
+def read_trajectory(
+    path: str | Path,
+    fmt: str = "auto",
+    topic: str | None = None,
+    times_path: str | Path | None = None,
+) -> Trajectory:
     """Read any supported trajectory; ``topic`` selects the pose topic in a bag."""
     path = Path(path)
     if not path.exists():
@@ -243,11 +262,15 @@ def read_bag_trajectory(path: str | Path, topic: str | None) -> Trajectory:
 
     path = Path(path)
     if topic is None:
-        raise InputFileError(path, "a bag needs a pose topic (e.g. --est-topic /odom or "
-                                   "/tf:map:base_link)")
+        raise InputFileError(
+            path, "a bag needs a pose topic (e.g. --est-topic /odom or /tf:map:base_link)"
+        )
     name, parent, child = parse_topic_spec(topic)
-    bag_path = path.parent if path.suffix in (".db3", ".mcap") and (
-        path.parent / "metadata.yaml").exists() else path
+    bag_path = (
+        path.parent
+        if path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists()
+        else path
+    )
     try:
         reader = AnyReader([bag_path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
@@ -256,16 +279,26 @@ def read_bag_trajectory(path: str | Path, topic: str | None) -> Trajectory:
     try:
         conns = [c for c in reader.connections if c.topic == name]
         if not conns:
-            pose_topics = sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections
-                                  if c.msgtype in _POSE_TYPES or c.msgtype in _TF_TYPES
-                                  or c.msgtype in _TRANSFORM_TYPES})
-            raise InputFileError(path, f"topic {name!r} not in bag; pose topics: "
-                                       f"{', '.join(pose_topics) or 'none'}")
+            pose_topics = sorted(
+                {
+                    f"{c.topic} ({c.msgtype})"
+                    for c in reader.connections
+                    if c.msgtype in _POSE_TYPES
+                    or c.msgtype in _TF_TYPES
+                    or c.msgtype in _TRANSFORM_TYPES
+                }
+            )
+            raise InputFileError(
+                path, f"topic {name!r} not in bag; pose topics: {', '.join(pose_topics) or 'none'}"
+            )
         msgtype = conns[0].msgtype
         is_tf = msgtype in _TF_TYPES
         if msgtype not in _POSE_TYPES and not is_tf and msgtype not in _TRANSFORM_TYPES:
-            raise InputFileError(path, f"topic {name!r} has type {msgtype}, not a pose type "
-                                       f"({', '.join([*_POSE_TYPES, *_TF_TYPES])})")
+            raise InputFileError(
+                path,
+                f"topic {name!r} has type {msgtype}, not a pose type "
+                f"({', '.join([*_POSE_TYPES, *_TF_TYPES])})",
+            )
         if is_tf and (parent is None or child is None):
             raise InputFileError(path, f"TF topic {name!r} needs frames: {name}:PARENT:CHILD")
         t, pos, quat = [], [], []
@@ -296,5 +329,6 @@ def read_bag_trajectory(path: str | Path, topic: str | None) -> Trajectory:
         raise InputFileError(path, f"no poses on {topic!r}{extra}")
     order = np.argsort(np.asarray(t), kind="stable")  # bag order is receive time, not stamp
     t_arr = np.asarray(t)[order]
-    return _build(Path(f"{path}:{topic}"), t_arr, np.asarray(pos)[order],
-                  np.asarray(quat)[order], None)
+    return _build(
+        Path(f"{path}:{topic}"), t_arr, np.asarray(pos)[order], np.asarray(quat)[order], None
+    )

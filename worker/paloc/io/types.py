@@ -3,8 +3,9 @@
 Conventions (the whole project relies on them):
 - times are seconds as float64; ``Scan.stamp`` is the header stamp of the sweep, taken as the
   sweep start, and ``Scan.times`` are per-point offsets from it (normally in [0, sweep period]);
-- points are in the LiDAR frame, finite and not (0, 0, 0) (missing returns); ``ImuData`` is in the IMU (= body) frame, with
-  accelerometer in m/s^2 (specific force, +9.81 up when level and still) and gyro in rad/s.
+- points are in the LiDAR frame, finite and not (0, 0, 0) (missing returns); ``ImuData`` is
+  in the IMU (= body) frame, with accelerometer in m/s^2 (specific force, +9.81 up when level
+  and still; readers convert IMUs that report g) and gyro in rad/s.
 """
 
 from __future__ import annotations
