@@ -196,6 +196,7 @@ def test_livox_custom_msg_bags(tmp_path, package, fmt, compression, monkeypatch)
     )
     with SequenceReader(path) as reader:
         info = reader.info()
+        slow.clear()
         scans = list(reader.scans())
     assert len(slow) == 1  # only the first message is deserialized, to check the byte layout
     assert info.lidar_topic == "/livox/lidar" and info.time_field == "offset_time"

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
+from paloc.io.imu_units import AccUnit, detect_acc_unit
 from paloc.io.livox import (
     CUSTOM_MSG_TYPES,
     POINT_FIELDS,
@@ -41,6 +42,8 @@ from paloc.io.pointcloud2 import (
     is_constant,
     relative_times,
 )
+from paloc.io.stream_health import StreamHealth, stream_health
+from paloc.io.tf_tree import TF_STATIC, Lookup, TfTree
 from paloc.io.types import ImuData, Scan, TopicInfo
 
 log = logging.getLogger(__name__)
@@ -74,6 +77,15 @@ class SequenceInfo:
     points_per_scan: int | None = None
     organized: bool | None = None
     frame_id: str | None = None
+    storage: dict = field(default_factory=dict)  # compression of chunks/messages, files
+    first_scans: dict = field(default_factory=dict)  # NaN / (0, 0, 0) share of the first scans
+    # filled by ``SequenceReader.checks`` (a pass over the stamps; what inspect reports)
+    imu_frame: str | None = None
+    imu_unit: dict | None = None
+    lidar_health: dict | None = None
+    imu_health: dict | None = None
+    extrinsic: dict | None = None
+    time_offset: dict | None = None
 
     @property
     def duration(self) -> float:
@@ -316,6 +328,7 @@ class SequenceReader:
         imu_topic: str | None = None,
         require_lidar: bool = True,
         sweep_period: float | None = None,
+        acc_unit: str = "auto",
     ):
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
@@ -324,6 +337,10 @@ class SequenceReader:
         self.format = bag_format(self.path)
         self.is_ros1 = self.format in ("ros1", "ros1-split")
         self.sweep_period = sweep_period
+        self.acc_unit_option = acc_unit
+        self.acc_unit: AccUnit | None = None  # set by imu()
+        self.imu_health: StreamHealth | None = None  # set by imu()
+        self.skipped_scans = 0  # scans not after the previous one (clock jumped back)
         self._errors = _bag_errors()
         store = Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE
         files = sorted(self.path.glob("*.bag")) if self.format == "ros1-split" else [self.path]
@@ -503,10 +520,26 @@ class SequenceReader:
             raise InputFileError(self.path, "no PointCloud2 topic to read scans from")
         source = f"{self.path}:{topic}"
         if is_custom_msg(self.lidar_msgtype(topic) or ""):
-            yield from self._livox_scans(topic, start, stop, source)
-            return
-        for i, (_, msg) in enumerate(self._raw(topic, start, stop)):
-            yield decode_pointcloud2(msg, self.sweep_period, source, warn_no_time=i == 0)
+            decoded = self._livox_scans(topic, start, stop, source)
+        else:
+            decoded = (
+                decode_pointcloud2(msg, self.sweep_period, source, warn_no_time=i == 0)
+                for i, (_, msg) in enumerate(self._raw(topic, start, stop))
+            )
+        self.skipped_scans = 0
+        last = -np.inf
+        for scan in decoded:
+            if scan.stamp <= last:  # the clock jumped back or a scan repeats: not a new sweep
+                self.skipped_scans += 1
+                log.warning(
+                    "%s: scan stamped %.6f s is not after the previous one (%.6f s); skipped",
+                    source,
+                    scan.stamp,
+                    last,
+                )
+                continue
+            last = scan.stamp
+            yield scan
 
     def _livox_points(self, topic: str, start: float | None, stop: float | None):
         """(header ns, timebase ns, points) of each CustomMsg: numpy views at the byte layout
@@ -570,10 +603,22 @@ class SequenceReader:
                     flush()
         flush()
         t, acc, gyr = t[:n], acc[:n], gyr[:n]
+        self.imu_health = stream_health(t)
+        if not self.imu_health.clean:
+            log.warning("%s: %s: %s", self.path, topic, self.imu_health.label)
         if n > 1 and np.any(np.diff(t) < 0):
             log.warning("%s: %s stamps are not monotonic; sorting them", self.path, topic)
             order = np.argsort(t, kind="stable")
             t, acc, gyr = t[order], acc[order], gyr[order]
+        if n > 1 and np.any(np.diff(t) == 0):  # one sample per instant (the first recorded)
+            unique = np.concatenate([[True], np.diff(t) != 0])
+            t, acc, gyr = t[unique], acc[unique], gyr[unique]
+        self.acc_unit = detect_acc_unit(acc, gyr, self.acc_unit_option)
+        if self.acc_unit.unit == "g":
+            log.warning("%s: %s acceleration is in %s", self.path, topic, self.acc_unit.label)
+            acc = acc * self.acc_unit.scale
+        elif self.acc_unit.unit == "unknown":
+            log.warning("%s: %s acceleration unit %s", self.path, topic, self.acc_unit.label)
         return ImuData(seconds(t), acc, gyr)
 
     # -- summary --------------------------------------------------------------------------
@@ -632,6 +677,9 @@ class SequenceReader:
             info.points_per_scan = int(msg.height) * int(msg.width)
             info.organized = int(msg.height) > 1
             info.frame_id = str(msg.header.frame_id)
+        if self.lidar_topic is not None and info.scan_count:
+            info.first_scans = self.first_scan_shares()
+        info.storage = self.storage()
         return info
 
     def _livox_info(self, info: SequenceInfo) -> None:
@@ -648,3 +696,122 @@ class SequenceReader:
         info.points_per_scan = len(msg.points)
         info.organized = False
         info.frame_id = str(msg.header.frame_id)
+
+    # -- what a user should know before a run ---------------------------------------------
+    def header_stamps(self, topic: str) -> np.ndarray:
+        """int64 header stamps (ns) of a topic's messages in record order, read from the bytes
+        without deserializing: sec/nanosec are bytes 4..12 in ROS1 (after seq) and in CDR
+        (after the encapsulation header) for every message that starts with a Header."""
+        out = []
+        with self._guard(f"cannot read {topic}"):
+            for _, t_ns, raw in self._raw_bytes(topic):
+                head = bytes(raw[:12])
+                if len(head) < 12:
+                    out.append(t_ns)
+                    continue
+                sec, nsec = struct.unpack_from("<II", head, 4)
+                out.append(sec * 1_000_000_000 + nsec)
+        return np.asarray(out, dtype=np.int64)
+
+    def storage(self) -> dict:
+        """Compression of the bag's chunks or messages and the files it is split into."""
+        out: dict[str, Any] = {"files": [], "compression": []}
+        kinds: set[str] = set()
+        if self.is_ros1:
+            readers = self._reader.readers
+            from rosbags.rosbag1.reader import decompressors
+
+            names = {id(fn): name for name, fn in decompressors.items()}
+            for sub in readers:
+                out["files"].append(sub.path.name)
+                kinds |= {names.get(id(c.decompressor), "?") for c in sub.chunks.values()}
+        else:
+            paths = [self.path]
+            if self.format == "ros2-dir":
+                import yaml
+
+                meta = yaml.safe_load((self.path / "metadata.yaml").read_text())
+                meta = meta["rosbag2_bagfile_information"]
+                paths = [self.path / Path(p).name for p in meta["relative_file_paths"]]
+                mode = str(meta.get("compression_mode") or "").lower()
+                if mode and mode != "none":
+                    kinds.add(f"{meta.get('compression_format')} per {mode}")
+            out["files"] = [p.name for p in paths]
+            for p in paths:
+                if p.suffix == ".mcap":
+                    kinds |= _mcap_chunk_compression(p)
+        out["compression"] = sorted(k or "none" for k in kinds) or ["none"]
+        return out
+
+    def first_scan_shares(self, scans: int = 5) -> dict:
+        """Share of NaN/inf and of (0, 0, 0) points in the first ``scans`` scans."""
+        total = nan = zero = used = 0
+        for scan in self.scans():
+            total += len(scan) + scan.dropped
+            zero += scan.dropped_zero
+            nan += scan.dropped - scan.dropped_zero
+            used += 1
+            if used == scans:
+                break
+        return {
+            "scans": used,
+            "points": total,
+            "nan_share": nan / total if total else 0.0,
+            "zero_share": zero / total if total else 0.0,
+        }
+
+    def static_tree(self) -> TfTree:
+        """The bag's ``/tf_static`` transforms (empty when it has none)."""
+        tree = TfTree()
+        if any(t.name == TF_STATIC for t in self._topics):
+            for _, msg in self.messages(TF_STATIC):
+                tree.add_message(msg)
+        return tree
+
+    def frame_of(self, topic: str | None) -> str | None:
+        """frame_id of a topic's first message."""
+        if topic is None:
+            return None
+        first = next(self._raw(topic), None)
+        header = getattr(first[1], "header", None) if first else None
+        return None if header is None else str(header.frame_id)
+
+    def extrinsic_from_tf(self) -> Lookup | None:
+        """T_imu_lidar from ``/tf_static``, None without it or when the frames are not linked."""
+        tree = self.static_tree()
+        imu_frame, lidar_frame = self.frame_of(self.imu_topic), self.frame_of(self.lidar_topic)
+        if not len(tree) or imu_frame is None or lidar_frame is None:
+            return None
+        return tree.lookup(imu_frame, lidar_frame)
+
+    def checks(self, info: SequenceInfo) -> SequenceInfo:
+        """Fill in what needs a pass over the stamps: IMU unit and health, LiDAR health, the
+        extrinsic in /tf_static."""
+        if self.lidar_topic is not None:
+            info.lidar_health = stream_health(self.header_stamps(self.lidar_topic)).to_dict()
+        if self.imu_topic is not None:
+            self.imu()
+            info.imu_frame = self.frame_of(self.imu_topic)
+            info.imu_unit = {**self.acc_unit.to_dict(), "label": self.acc_unit.label}
+            info.imu_health = self.imu_health.to_dict()
+        found = self.extrinsic_from_tf()
+        if found is not None:
+            info.extrinsic = {
+                "source": f"{TF_STATIC} ({found.label})",
+                "T_imu_lidar": found.T.tolist(),
+            }
+        else:
+            info.extrinsic = {"source": None, "T_imu_lidar": None}
+        return info
+
+
+def _mcap_chunk_compression(path: Path) -> set[str]:
+    """Chunk compressions listed in an MCAP file's summary (empty if it has none)."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # noqa: BLE001 - a file the bag reader opened; no summary is not an error
+        return set()
+    return {c.compression or "none" for c in summary.chunk_indexes} if summary else set()
