@@ -243,3 +243,205 @@ def test_livox_offset_times_deskew_the_sweep(tmp_path):
     skewed = deskew(scan.points, np.zeros(len(scan)), scan.stamp, np.eye(4), np.zeros(3), omega)
     assert np.abs(fixed - world).max() < 1e-4
     assert np.abs(skewed - world).max() > 0.5  # the sweep's 0.1 rad would be left in
+
+
+# -- IMU units ---------------------------------------------------------------------------------
+def imu_bag(path, acc, gyr, rate=200, fmt="ros1"):
+    stamps = T0_NS + np.arange(len(acc)) * (1_000_000_000 // rate)
+    with BagWriter(path, fmt) as writer:
+        writer.write_imu_batch("/imu", stamps, "imu", acc, gyr)
+    return stamps
+
+
+@pytest.mark.parametrize("still", [True, False])
+def test_imu_in_g_is_detected_and_converted(tmp_path, still):
+    """Livox-style IMU in g: still (norm 1 g) or moving (no still sample: all samples used)."""
+    from paloc.io.imu_units import G
+
+    rng = np.random.default_rng(2)
+    n = 400
+    acc_g = rng.normal(0, 0.01 if still else 0.2, (n, 3)) + [0.02, -0.03, 1.0]
+    gyr = rng.normal(0, 0.002 if still else 0.8, (n, 3))
+    imu_bag(tmp_path / "g.bag", acc_g, gyr)
+    with SequenceReader(tmp_path / "g.bag", require_lidar=False) as reader:
+        imu = reader.imu()
+        unit = reader.acc_unit
+    assert unit.unit == "g" and unit.still is still and unit.scale == G
+    np.testing.assert_allclose(imu.acc, acc_g * G)
+    assert "converted" in unit.label
+    with SequenceReader(tmp_path / "g.bag", require_lidar=False, acc_unit="m/s^2") as reader:
+        np.testing.assert_array_equal(reader.imu().acc, acc_g)  # config wins
+        assert reader.acc_unit.source == "config"
+
+
+def test_imu_in_m_s2_is_left_alone_and_nonsense_is_reported(tmp_path):
+    rng = np.random.default_rng(3)
+    acc = rng.normal(0, 0.05, (300, 3)) + [0.1, 0.2, 9.79]
+    gyr = rng.normal(0, 0.001, (300, 3))
+    imu_bag(tmp_path / "ms2.bag", acc, gyr)
+    imu_bag(tmp_path / "odd.bag", acc * 0.3, gyr)  # ~2.9: neither
+    with SequenceReader(tmp_path / "ms2.bag", require_lidar=False) as reader:
+        np.testing.assert_array_equal(reader.imu().acc, acc)
+        assert reader.acc_unit.unit == "m/s^2"
+    with SequenceReader(tmp_path / "odd.bag", require_lidar=False) as reader:
+        reader.imu()
+        assert reader.acc_unit.unit == "unknown" and "neither" in reader.acc_unit.label
+
+
+# -- /tf_static extrinsic ------------------------------------------------------------------------
+# as the Ouster driver publishes them (OS1 sensor frame: lidar yawed 180 deg, 36.18 mm up)
+OS_LIDAR = ((0.0, 0.0, 0.03618), (0.0, 0.0, 1.0, 0.0))
+OS_IMU = ((0.006253, -0.011775, 0.007645), (0.0, 0.0, 0.0, 1.0))
+
+
+def tf(parent, child, xyz, quat, stamp_ns=T0_NS):
+    return {
+        "header": {"stamp": stamp_ns, "frame_id": parent},
+        "child_frame_id": child,
+        "transform": {
+            "translation": dict(zip("xyz", xyz, strict=True)),
+            "rotation": dict(zip("xyzw", quat, strict=True)),
+        },
+    }
+
+
+def matrix(xyz, quat):
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(quat).as_matrix()
+    T[:3, 3] = xyz
+    return T
+
+
+def ouster_bag(path, fmt, with_tf=True, slash=False):
+    """/os_cloud_node/points in os_lidar, /os_cloud_node/imu in os_imu, extrinsic in /tf_static."""
+    with BagWriter(path, fmt) as writer:
+        if with_tf:
+            pre = "/" if slash else ""
+            msg = {
+                "transforms": [
+                    tf(pre + "os_sensor", pre + "os_lidar", *OS_LIDAR),
+                    tf(pre + "os_sensor", pre + "os_imu", *OS_IMU),
+                ]
+            }
+            writer.write("/tf_static", "tf2_msgs/msg/TFMessage", T0_NS, msg)
+        for i in range(3):
+            cloud, stamp_ns, _, _ = sweep("ouster", i)
+            writer.write_pointcloud2("/os_cloud_node/points", stamp_ns, "os_lidar", cloud)
+        stamps = T0_NS + np.arange(60) * 5_000_000
+        acc = np.tile([0.0, 0.0, 9.81], (60, 1))
+        writer.write_imu_batch("/os_cloud_node/imu", stamps, "os_imu", acc, np.zeros((60, 3)))
+
+
+@pytest.mark.parametrize(("fmt", "slash"), [("ros1", True), ("sqlite", False), ("mcap", False)])
+def test_extrinsic_from_tf_static_composes_imu_to_lidar(tmp_path, fmt, slash):
+    from paloc.engine.config import EngineConfig
+    from paloc.engine.inputs import extrinsic
+
+    path = tmp_path / ("os.bag" if fmt == "ros1" else "os")
+    ouster_bag(path, fmt, slash=slash)
+    expected = np.linalg.inv(matrix(*OS_IMU)) @ matrix(*OS_LIDAR)
+    with SequenceReader(path) as reader:
+        found = reader.extrinsic_from_tf()
+        T, source = extrinsic(EngineConfig(), path, reader)
+        given = np.eye(4)
+        given[:3, 3] = [0.1, 0.0, 0.0]
+        cfg = EngineConfig.model_validate({"input": {"T_imu_lidar": given.tolist()}})
+        T_cfg, source_cfg = extrinsic(cfg, path, reader)
+        info = reader.checks(reader.info())
+    assert found.path == ["os_imu", "os_sensor", "os_lidar"]
+    np.testing.assert_allclose(T, expected, atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
+    np.testing.assert_allclose(T[:3, 3], [-0.006253, 0.011775, 0.03618 - 0.007645], atol=1e-12)
+    assert source == "/tf_static (os_imu <- os_sensor <- os_lidar)"
+    assert source_cfg == "config" and np.array_equal(T_cfg, given)  # the config wins
+    assert info.extrinsic["source"] == "/tf_static (os_imu <- os_sensor <- os_lidar)"
+    assert info.imu_frame == "os_imu" and info.frame_id == "os_lidar"
+
+
+def test_extrinsic_source_goes_into_the_run_summary(tmp_path):
+    """open_inputs -> Inputs.summary() is run.json["input"]."""
+    import open3d as o3d
+
+    from paloc.engine.config import EngineConfig
+    from paloc.engine.inputs import open_inputs
+
+    ouster_bag(tmp_path / "os.bag", "ros1")
+    ouster_bag(tmp_path / "plain.bag", "ros1", with_tf=False)
+    pts = np.random.default_rng(0).uniform(-20, 20, (5000, 3))
+    o3d.t.io.write_point_cloud(
+        str(tmp_path / "map.pcd"), o3d.t.geometry.PointCloud(o3d.core.Tensor(pts))
+    )
+    cfg = EngineConfig.model_validate({"input": {"imu_time_offset": 0.02}})
+    with open_inputs(tmp_path / "os.bag", tmp_path / "map.pcd", cfg) as inputs:
+        summary = inputs.summary()
+        imu_t0 = inputs.imu.t[0]
+    with open_inputs(tmp_path / "plain.bag", tmp_path / "map.pcd", EngineConfig()) as inputs:
+        plain = inputs.summary()
+    assert summary["T_imu_lidar_source"] == "/tf_static (os_imu <- os_sensor <- os_lidar)"
+    assert summary["T_imu_lidar"][0][0] == pytest.approx(-1.0)
+    assert summary["imu_acc_unit"].startswith("m/s^2 (detected")
+    assert summary["imu_time_offset_s"] == 0.02
+    assert imu_t0 == pytest.approx(T0_NS * 1e-9 - 0.02, abs=1e-6)
+    assert plain["T_imu_lidar_source"] == "identity (none given)"
+
+
+# -- clock jumps, dropped and repeated messages ------------------------------------------------
+def test_clock_jumps_and_dropped_messages_are_reported_not_fatal(tmp_path):
+    path = tmp_path / "jumpy.bag"
+    stamps = [T0_NS + i * 100_000_000 for i in range(12)]
+    del stamps[5:7]  # two scans dropped
+    stamps.insert(8, stamps[7] - 500_000_000)  # clock steps back 0.5 s for one scan
+    imu_ns = T0_NS + np.arange(300) * 5_000_000
+    imu_ns = np.delete(imu_ns, np.arange(100, 110))  # 10 IMU messages dropped
+    imu_ns[200:] += 3_000_000_000  # IMU clock steps forward 3 s
+    imu_ns = np.insert(imu_ns, 50, imu_ns[50])  # a repeated stamp
+    n = len(imu_ns)
+    with BagWriter(path) as writer:
+        for i, stamp in enumerate(stamps):  # recorded on arrival, in order, whatever the stamp
+            arrival = T0_NS + i * 100_000_000 + 120_000_000
+            cloud = sweep("velodyne", i)[0]
+            writer.write_pointcloud2("/points", stamp, "lidar", cloud, record_ns=arrival)
+        acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+        writer.write_imu_batch("/imu", imu_ns, "imu", acc, np.zeros((n, 3)))
+    with SequenceReader(path) as reader:
+        info = reader.checks(reader.info())
+        scans = [s.stamp for s in reader.scans()]
+        imu = reader.imu()
+        skipped = reader.skipped_scans
+    lidar, imu_h = info.lidar_health, info.imu_health
+    assert lidar["period"] == pytest.approx(0.1) and lidar["messages"] == 11
+    assert lidar["dropped"] == 2 and lidar["gaps"] == 1
+    assert lidar["jumps_backward"] == 1
+    assert skipped == 1 and len(scans) == 10 and np.all(np.diff(scans) > 0)
+    assert imu_h["dropped"] == 10 and imu_h["jumps_forward"] == 1 and imu_h["repeated"] == 1
+    assert len(imu) == n - 1 and np.all(np.diff(imu.t) > 0)
+
+
+# -- compression and files, as inspect reports them ---------------------------------------------
+def test_storage_reports_compression_and_files(tmp_path):
+    cloud, stamp_ns, _, _ = sweep("ouster", 0)
+    found = {}
+    for name, fmt, comp in [
+        ("plain.bag", "ros1", None),
+        ("lz4.bag", "ros1", "lz4"),
+        ("bz2.bag", "ros1", "bz2"),
+        ("zstd_msg", "mcap", "zstd"),
+        ("plain_db", "sqlite", None),
+    ]:
+        with BagWriter(tmp_path / name, fmt, compression=comp) as writer:
+            writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+        with SequenceReader(tmp_path / name) as reader:
+            found[name] = reader.info().storage
+    with McapChunkWriter(tmp_path / "chunks.mcap", "lz4") as writer:
+        writer.write("/points", PC2, stamp_ns, pointcloud_msg(writer.typestore, cloud, stamp_ns))
+    with SequenceReader(tmp_path / "chunks.mcap") as reader:
+        found["chunks.mcap"] = reader.info().storage
+    assert found["plain.bag"] == {"files": ["plain.bag"], "compression": ["none"]}
+    assert found["lz4.bag"]["compression"] == ["lz4"]
+    assert found["bz2.bag"]["compression"] == ["bz2"]
+    assert "zstd per message" in found["zstd_msg"]["compression"]
+    assert found["zstd_msg"]["files"] == ["zstd_msg.mcap"]
+    assert found["plain_db"] == {"files": ["plain_db.db3"], "compression": ["none"]}
+    assert found["chunks.mcap"] == {"files": ["chunks.mcap"], "compression": ["lz4"]}

@@ -27,8 +27,13 @@ class InputConfig(_Strict):
     lidar_topic: str | None = None  # None: the only PointCloud2 topic in the bag
     imu_topic: str | None = None  # None: the only Imu topic; absent IMU allowed unless required
     require_imu: bool = False
-    # 4x4 LiDAR->IMU(body) transform, row-major; None: read metadata.json next to the bag, else I
+    # 4x4 LiDAR->IMU(body) transform, row-major; None: the bag's /tf_static, else metadata.json
+    # next to the bag, else identity
     T_imu_lidar: list[list[float]] | None = None
+    imu_acc_unit: Literal["auto", "m/s^2", "g"] = "auto"  # auto: from the norm when still
+    # s the IMU stamps are ahead of the LiDAR stamps (subtracted from them); `paloc inspect`
+    # estimates it
+    imu_time_offset: float = Field(0.0, ge=-1.0, le=1.0)
     min_range: float = Field(0.5, ge=0, le=1000)
     max_range: float = Field(80.0, gt=0, le=10_000)
     min_points: int = Field(200, ge=0, le=10**7)  # sparser scans are skipped (warning)

@@ -8,6 +8,7 @@ tracking passes, the tracking pass): the map is the expensive part and never cha
 from __future__ import annotations
 
 import json
+import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,23 +21,38 @@ from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_reader import SequenceReader
 from paloc.io.types import ImuData
 
+log = logging.getLogger(__name__)
 
-def extrinsic(cfg: EngineConfig, bag: Path) -> tuple[np.ndarray, str]:
-    """LiDAR->IMU transform: config, else metadata.json next to the bag, else identity."""
+
+def _metadata_extrinsic(bag: Path) -> tuple[np.ndarray, str] | None:
+    meta = bag.parent / "metadata.json"
+    if not meta.is_file():
+        return None
+    try:
+        data = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise InputFileError(meta, f"not valid JSON ({error})") from error
+    if "T_imu_lidar" not in data:
+        return None
+    return np.asarray(data["T_imu_lidar"], dtype=float).reshape(4, 4), str(meta)
+
+
+def extrinsic(
+    cfg: EngineConfig, bag: Path, reader: SequenceReader | None = None
+) -> tuple[np.ndarray, str]:
+    """LiDAR->IMU transform and where it came from: config, else the bag's /tf_static (IMU
+    frame <- LiDAR frame through the tree), else metadata.json next to the bag, else identity.
+    A config that disagrees with /tf_static wins, with a warning."""
+    found = reader.extrinsic_from_tf() if reader is not None and reader.imu_topic else None
+    from_tf = None if found is None else (found.T, f"/tf_static ({found.label})")
     if cfg.input.T_imu_lidar is not None:
         T = np.asarray(cfg.input.T_imu_lidar, dtype=float)
         if T.shape != (4, 4):
             raise ConfigError("input.T_imu_lidar", f"must be 4x4, got shape {T.shape}")
+        if from_tf is not None and not np.allclose(T, from_tf[0], atol=1e-4):
+            log.warning("%s: input.T_imu_lidar differs from %s; using the config", bag, from_tf[1])
         return T, "config"
-    meta = bag.parent / "metadata.json"
-    if meta.is_file():
-        try:
-            data = json.loads(meta.read_text())
-        except (OSError, json.JSONDecodeError) as error:
-            raise InputFileError(meta, f"not valid JSON ({error})") from error
-        if "T_imu_lidar" in data:
-            return np.asarray(data["T_imu_lidar"], dtype=float).reshape(4, 4), str(meta)
-    return np.eye(4), "identity (none given)"
+    return from_tf or _metadata_extrinsic(bag) or (np.eye(4), "identity (none given)")
 
 
 @dataclass
@@ -64,6 +80,8 @@ class Inputs:
 
     def summary(self) -> dict:
         """``run.json["input"]``."""
+        unit = self.reader.acc_unit if self.imu is not None else None
+        health = self.reader.imu_health if self.imu is not None else None
         return {
             "lidar_topic": self.reader.lidar_topic,
             "imu_topic": self.reader.imu_topic if self.imu is not None else None,
@@ -71,6 +89,9 @@ class Inputs:
             "imu_samples": 0 if self.imu is None else len(self.imu),
             "T_imu_lidar": self.T_imu_lidar.tolist(),
             "T_imu_lidar_source": self.extrinsic_source,
+            "imu_acc_unit": None if unit is None else unit.label,
+            "imu_time_offset_s": self.cfg.input.imu_time_offset,
+            "imu_health": None if health is None else health.label,
         }
 
     def odometry(self):
@@ -113,17 +134,24 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
     from paloc.io.map_loader import load_map
 
     t0 = time.perf_counter()
-    reader = SequenceReader(bag, lidar_topic=cfg.input.lidar_topic, imu_topic=cfg.input.imu_topic)
+    reader = SequenceReader(
+        bag,
+        lidar_topic=cfg.input.lidar_topic,
+        imu_topic=cfg.input.imu_topic,
+        acc_unit=cfg.input.imu_acc_unit,
+    )
     try:
         info = reader.info()
         imu = reader.imu() if reader.imu_topic else None
         if imu is not None and len(imu) < 2:
             imu = None
+        if imu is not None and cfg.input.imu_time_offset:  # into the LiDAR clock
+            imu = ImuData(imu.t - cfg.input.imu_time_offset, imu.acc, imu.gyr)
         if imu is None and cfg.input.require_imu:
             raise ConfigError(
                 "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
             )
-        T_imu_lidar, source = extrinsic(cfg, bag)
+        T_imu_lidar, source = extrinsic(cfg, bag, reader)
         read_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()

@@ -89,6 +89,14 @@ class BagWriter:
         self.compression = compression
         self.typestore = get_typestore(Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE)
         register_livox(self.typestore)  # Livox CustomMsg, as livox_ros_driver(2) publish it
+        if "tf2_msgs/msg/TFMessage" not in self.typestore.fielddefs:  # the Noetic store lacks it
+            from rosbags.typesys import get_types_from_msg
+
+            self.typestore.register(
+                get_types_from_msg(
+                    "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+                )
+            )
         self._serialize = (
             self.typestore.serialize_ros1 if self.is_ros1 else self.typestore.serialize_cdr
         )
@@ -195,10 +203,19 @@ class BagWriter:
             )
         return self._connections[key]
 
-    def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any, frame_id: str = "") -> None:
+    def write(
+        self,
+        topic: str,
+        msgtype: str,
+        stamp_ns: int,
+        msg: Any,
+        frame_id: str = "",
+        record_ns: int | None = None,
+    ) -> None:
         """Write any standard message: a message object of ``self.typestore`` or a dict.
 
         A dict without ``header`` gets one from ``stamp_ns``/``frame_id`` if the type has one.
+        ``record_ns``: the record (arrival) time, default the stamp.
         """
         fields = self._fields(msgtype)
         if isinstance(msg, dict):
@@ -208,10 +225,16 @@ class BagWriter:
                 msg["header"] = self.header(stamp_ns, frame_id, topic)
             msg = self.build(msgtype, msg)
         conn = self._connection(topic, msgtype)
-        self._writer.write(conn, int(stamp_ns), self._serialize(msg, msgtype))
+        record = int(stamp_ns if record_ns is None else record_ns)
+        self._writer.write(conn, record, self._serialize(msg, msgtype))
 
     def write_pointcloud2(
-        self, topic: str, stamp_ns: int, frame_id: str, cloud: np.ndarray
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        cloud: np.ndarray,
+        record_ns: int | None = None,
     ) -> None:
         """sensor_msgs/PointCloud2 from a structured array, (H, W) organized or (N,)."""
         cloud = np.asarray(cloud)
@@ -243,7 +266,7 @@ class BagWriter:
             data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
             is_dense=dense,
         )
-        self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg)
+        self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg, record_ns=record_ns)
 
     def write_imu(
         self,

@@ -65,6 +65,11 @@ def stream_health(stamps_ns: np.ndarray) -> StreamHealth:
     positive = dt[dt > 0]
     if positive.size == 0:
         return StreamHealth(int(t.size), None, repeated=int(dt.size))
+    # a single stamp out of line (back, then on from where it was): the step after it is
+    # measured from the stamp before it, not counted as a gap
+    for i in np.flatnonzero(dt[:-1] < 0):
+        if t[i + 2] > t[i]:
+            dt[i + 1] = (t[i + 2] - t[i]) * 1e-9
     period = float(np.median(positive))
     jump = max(JUMP, 20 * period)
     forward = dt > jump
