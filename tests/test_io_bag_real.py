@@ -445,3 +445,81 @@ def test_storage_reports_compression_and_files(tmp_path):
     assert found["zstd_msg"]["files"] == ["zstd_msg.mcap"]
     assert found["plain_db"] == {"files": ["plain_db.db3"], "compression": ["none"]}
     assert found["chunks.mcap"] == {"files": ["chunks.mcap"], "compression": ["lz4"]}
+
+
+# -- ROS1 bags over 4 GiB ----------------------------------------------------------------------
+HOLE = 4_400_000_000  # bytes: every chunk and the index end up past 2**32
+
+
+def _records(data: bytes, pos: int):
+    """(start, header start, header bytes, op) of each ROS1 record from ``pos``."""
+    import struct
+
+    while pos < len(data):
+        (hlen,) = struct.unpack_from("<I", data, pos)
+        header = data[pos + 4 : pos + 4 + hlen]
+        (dlen,) = struct.unpack_from("<I", data, pos + 4 + hlen)
+        fields, at = {}, 0
+        while at < hlen:
+            (flen,) = struct.unpack_from("<I", header, at)
+            name, _, value = header[at + 4 : at + 4 + flen].partition(b"=")
+            fields[name] = (pos + 4 + at + 4 + len(name) + 1, value)
+            at += 4 + flen
+        yield pos, fields
+        pos += 4 + hlen + 4 + dlen
+
+
+def shift_past_4gib(src, dst) -> None:
+    """Rewrite a rosbags-written ROS1 bag with a sparse hole of HOLE bytes after its header
+    record: the same bag, with chunk positions and index position above 4 GiB (uint64 fields
+    in the format), costing no disk space."""
+    import struct
+
+    data = bytearray(src.read_bytes())
+    records = list(_records(bytes(data), 13))
+    for _, fields in records:
+        for key in (b"index_pos", b"chunk_pos"):
+            if key in fields:
+                at, value = fields[key]
+                struct.pack_into("<Q", data, at, struct.unpack("<Q", value)[0] + HOLE)
+    first_end = records[1][0]  # the bag header record (4096 bytes padded) ends here
+    with dst.open("wb") as f:
+        f.write(data[:first_end])
+        f.seek(HOLE, 1)
+        f.write(data[first_end:])
+
+
+@pytest.mark.parametrize("compression", [None, "lz4"])
+def test_ros1_bag_with_chunks_past_4_gib(tmp_path, compression):
+    from paloc.io.bag_reader import ros1_direct_messages
+
+    small = tmp_path / "small.bag"
+    truth = [sweep("ouster", i) for i in range(3)]
+    stamps = T0_NS + np.arange(60) * 5_000_000
+    acc, gyr = np.random.default_rng(8).normal(size=(2, 60, 3))
+    with BagWriter(small, compression=compression) as writer:
+        for cloud, stamp_ns, _, _ in truth:
+            writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
+        writer.write_imu_batch("/imu", stamps, "imu", acc, gyr)
+    big = tmp_path / "big.bag"
+    shift_past_4gib(small, big)
+    if big.stat().st_blocks * 512 > 100e6:
+        pytest.skip(f"{tmp_path} does not keep sparse files sparse")
+    assert big.stat().st_size > 2**32
+    with SequenceReader(big) as reader:
+        conns = reader._connections("/imu")
+        assert (
+            min(c.owner.chunks[e.chunk_pos].datapos for c in conns for e in c.owner.indexes[c.id])
+            > 2**32
+        )
+        direct = ros1_direct_messages(conns)
+        assert (direct is None) == (compression is not None)
+        info = reader.info()
+        scans = list(reader.scans())
+        imu = reader.imu()
+        stamps_read = reader.header_stamps("/points")
+    assert info.scan_count == 3 and info.storage["compression"] == [compression or "none"]
+    assert_scans_match(scans, truth)
+    np.testing.assert_array_equal(imu.acc, acc)
+    np.testing.assert_array_equal(imu.gyr, gyr)
+    np.testing.assert_array_equal(stamps_read, [t[1] for t in truth])
