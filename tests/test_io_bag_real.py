@@ -523,3 +523,48 @@ def test_ros1_bag_with_chunks_past_4_gib(tmp_path, compression):
     np.testing.assert_array_equal(imu.acc, acc)
     np.testing.assert_array_equal(imu.gyr, gyr)
     np.testing.assert_array_equal(stamps_read, [t[1] for t in truth])
+
+
+# -- LiDAR/IMU time offset -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def handheld_motion():
+    """Exact poses at 10 Hz and a noisy, biased 400 Hz gyro of a simulated handheld walk."""
+    from paloc.sim.imu import ImuNoise, simulate_imu
+    from paloc.sim.scenes import build_scene
+    from paloc.sim.simulate import SimConfig, build_trajectory
+
+    cfg = SimConfig(scene="mcr", platform="handheld", seconds=20, seed=3)
+    traj, _ = build_trajectory(cfg, build_scene("mcr"))
+    imu = simulate_imu(traj, 400, 20, 9.81, ImuNoise(gyro_bias0=(2e-3, -1e-3, 1e-3)), 3)
+    stamps = np.arange(0, 19.9, 0.1)
+    R, p = traj.pose(stamps)
+    poses = np.tile(np.eye(4), (len(stamps), 1, 1))
+    poses[:, :3, :3], poses[:, :3, 3] = R, p
+    return stamps, poses, imu
+
+
+@pytest.mark.parametrize("true", [0.0, 0.03, -0.045])
+def test_time_offset_is_estimated_from_turn_angles(handheld_motion, true):
+    """Odometry angles with 1 mrad noise per scan pair (KISS-ICP's order) against a gyro whose
+    stamps run ``true`` s ahead; the estimate is within 3 standard errors and 5 ms."""
+    from paloc.engine.imu_lidar_offset import estimate_time_offset, rotation_angles
+    from paloc.io.types import ImuData
+
+    stamps, poses, imu = handheld_motion
+    angles = rotation_angles(poses) + np.random.default_rng(0).normal(0, 1e-3, len(poses) - 1)
+    est = estimate_time_offset(stamps, angles, ImuData(imu.t + true, imu.acc, imu.gyr))
+    assert est.observable and est.pairs > 100
+    assert abs(est.offset - true) < min(5e-3, 3 * est.std + 1e-4)
+    assert est.std < 3e-3 and "ms (IMU stamps ahead" in est.label
+
+
+def test_time_offset_of_a_still_sensor_is_not_observable(handheld_motion):
+    from paloc.engine.imu_lidar_offset import estimate_time_offset, rotation_angles
+    from paloc.io.types import ImuData
+
+    stamps, poses, imu = handheld_motion
+    still = np.tile(np.eye(4), (len(poses), 1, 1))
+    est = estimate_time_offset(
+        stamps, rotation_angles(still), ImuData(imu.t, imu.acc, np.zeros_like(imu.gyr))
+    )
+    assert not est.observable and est.offset is None and "not observable" in est.label
