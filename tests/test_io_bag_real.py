@@ -568,3 +568,63 @@ def test_time_offset_of_a_still_sensor_is_not_observable(handheld_motion):
         stamps, rotation_angles(still), ImuData(imu.t, imu.acc, np.zeros_like(imu.gyr))
     )
     assert not est.observable and est.offset is None and "not observable" in est.label
+
+
+# -- paloc inspect -----------------------------------------------------------------------------
+def test_inspect_reports_what_a_run_needs_to_know(tmp_path):
+    """A split ROS2 bag: Ouster clouds with zero returns, a g-unit IMU with a gap, /tf_static."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from paloc.cli import app
+
+    parts = []
+    for part in range(2):
+        parts.append(tmp_path / f"p{part}")
+        with BagWriter(parts[-1], "mcap", compression="zstd") as writer:
+            if part == 0:
+                msg = {
+                    "transforms": [
+                        tf("os_sensor", "os_lidar", *OS_LIDAR),
+                        tf("os_sensor", "os_imu", *OS_IMU),
+                    ]
+                }
+                writer.write("/tf_static", "tf2_msgs/msg/TFMessage", T0_NS, msg)
+            for i in range(3 * part, 3 * part + 3):
+                cloud, stamp_ns, _, _ = sweep("ouster", i)
+                cloud["x"][:, :8] = cloud["y"][:, :8] = cloud["z"][:, :8] = 0.0
+                writer.write_pointcloud2("/os_cloud_node/points", stamp_ns, "os_lidar", cloud)
+            stamps = T0_NS + np.arange(60 * part, 60 * part + 60) * 5_000_000
+            keep = (stamps - T0_NS) // 5_000_000 % 60 != 30  # one IMU message lost per file
+            acc = np.tile([0.0, 0.0, 1.0], (keep.sum(), 1))
+            writer.write_imu_batch(
+                "/os_cloud_node/imu", stamps[keep], "os_imu", acc, np.zeros((keep.sum(), 3))
+            )
+    bag = join_split_ros2(parts, tmp_path / "rec")
+    runner = CliRunner()
+    result = runner.invoke(app, ["inspect", str(bag), "--json", "--offset-scans", "6"])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.stdout)
+    assert info["storage"] == {
+        "files": ["rec_0.mcap", "rec_1.mcap"],
+        "compression": ["none", "zstd per message"],
+    }
+    assert info["first_scans"]["zero_share"] == pytest.approx(8 / 128)
+    assert info["first_scans"]["nan_share"] > 0
+    assert info["imu_unit"]["unit"] == "g"
+    assert info["imu_health"]["dropped"] == 2 and info["imu_health"]["gaps"] == 2
+    assert info["extrinsic"]["source"] == "/tf_static (os_imu <- os_sensor <- os_lidar)"
+    assert info["time_offset"]["observable"] is False  # a still sensor
+    text = runner.invoke(
+        app, ["inspect", str(bag), "--offset-scans", "0"], env={"COLUMNS": "200", "NO_COLOR": "1"}
+    ).output
+    for expected in (
+        "split over 2 files, compression none, zstd per message",
+        "(0, 0, 0) 6.2%",
+        "g, converted to m/s^2",
+        "2 dropped in 2 gaps",
+        "T_imu_lidar: /tf_static (os_imu <- os_sensor <- os_lidar)",
+    ):
+        assert expected in text, expected
+    assert "time offset" not in text  # skipped with --offset-scans 0

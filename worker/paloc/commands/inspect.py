@@ -46,10 +46,47 @@ def _print_bag(info: dict) -> None:
             fields.add_row(f["name"], f["datatype"], str(f["offset"]), str(f["count"]))
         console.print(fields)
         console.print(f"per-point time: {info['time_convention']}")
+        first = info.get("first_scans") or {}
+        if first.get("points"):
+            console.print(
+                f"missing returns in the first {first['scans']} scans (dropped): "
+                f"NaN {first['nan_share']:.1%}, (0, 0, 0) {first['zero_share']:.1%}"
+            )
+        if info.get("lidar_health"):
+            console.print(f"lidar stamps: {_health(info['lidar_health'])}")
     if info["imu_topic"] is None:
         console.print("[yellow]no sensor_msgs/Imu topic[/yellow]")
     else:
-        console.print(f"imu [bold]{info['imu_topic']}[/bold]: {info['imu_count']} samples")
+        console.print(
+            f"imu [bold]{info['imu_topic']}[/bold] (frame {info.get('imu_frame')!r}): "
+            f"{info['imu_count']} samples"
+        )
+        if info.get("imu_unit"):
+            console.print(f"imu acceleration: {info['imu_unit']['label']}")
+        if info.get("imu_health"):
+            console.print(f"imu stamps: {_health(info['imu_health'])}")
+    storage = info.get("storage") or {}
+    if storage:
+        files = storage["files"]
+        split = f"split over {len(files)} files" if len(files) > 1 else "1 file"
+        console.print(f"storage: {split}, compression {', '.join(storage['compression'])}")
+    extrinsic = info.get("extrinsic")
+    if extrinsic is not None:
+        source = extrinsic["source"] or (
+            "not in /tf_static (a run takes input.T_imu_lidar, else metadata.json next to "
+            "the bag, else identity)"
+        )
+        console.print(f"T_imu_lidar: {source}")
+    offset = info.get("time_offset")
+    if offset is not None:
+        console.print(f"LiDAR/IMU time offset: {offset['label']}")
+
+
+def _health(h: dict) -> str:
+    from paloc.io.stream_health import StreamHealth
+
+    text = StreamHealth(**h).label
+    return text if StreamHealth(**h).clean else f"[yellow]{text}[/yellow]"
 
 
 def _print_map(info: dict) -> None:
@@ -76,11 +113,21 @@ def inspect(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
     lidar_topic: Annotated[str | None, typer.Option(help="PointCloud2 topic to use.")] = None,
     imu_topic: Annotated[str | None, typer.Option(help="Imu topic to use.")] = None,
+    offset_scans: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Scans of LiDAR odometry used to estimate the LiDAR/IMU time offset (0: skip).",
+        ),
+    ] = 150,
 ) -> None:
     """Show what a bag or a map holds, to configure a run.
 
     For a bag: topics, types, rates, the LiDAR point fields and their time convention, the
-    time span and counts. For a map: its points and extent. Also a ROS1 split-bag directory.
+    time span and counts, compression and split files, the share of missing returns, the
+    IMU's acceleration unit, dropped messages and clock jumps, the extrinsic in /tf_static
+    and the LiDAR/IMU time offset estimated from the first scans. For a map: its points and
+    extent. Also a ROS1 split-bag directory.
     """
     from paloc.io.map_loader import is_map_path, map_info
 
@@ -91,9 +138,22 @@ def inspect(
         from paloc.io.bag_reader import SequenceReader
 
         with SequenceReader(path, lidar_topic, imu_topic, require_lidar=False) as reader:
-            info = {"kind": "bag", **reader.info().to_dict()}
+            bag = reader.checks(reader.info())
+            if offset_scans and reader.lidar_topic and reader.imu_topic:
+                bag.time_offset = _time_offset(reader, offset_scans)
+            info = {"kind": "bag", **bag.to_dict()}
         printer = _print_bag
     if as_json:
         typer.echo(json.dumps(info, indent=2))
     else:
         printer(info)
+
+
+def _time_offset(reader, scans: int) -> dict:
+    """LiDAR/IMU clock offset from the first ``scans`` scans (engine/imu_lidar_offset.py)."""
+    from paloc.engine.config import EngineConfig
+    from paloc.engine.imu_lidar_offset import estimate_time_offset, odometry_angles
+
+    stamps, angles = odometry_angles(reader, EngineConfig(), scans)
+    found = estimate_time_offset(stamps, angles, reader.imu())
+    return {**found.to_dict(), "label": found.label}
