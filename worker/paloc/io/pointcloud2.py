@@ -266,10 +266,13 @@ def decode_pointcloud2(
     xyz = np.ascontiguousarray(xyz.reshape(-1, 3), dtype=xyz.dtype.newbyteorder("="))
     times = times.reshape(-1)
     with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf propagate through the sum
-        finite = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2]) & np.isfinite(times)
-    # (0, 0, 0) is how Ouster and Livox drivers mark a missing return in organised clouds
-    zero = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
-    keep = finite & ~zero
+        total = xyz[:, 0] + xyz[:, 1] + xyz[:, 2]
+    keep = np.isfinite(total) & np.isfinite(times)
+    # (0, 0, 0) is how Ouster and Livox drivers mark a missing return in organised clouds; only
+    # points whose sum is 0 can be one (one comparison over the cloud, not three)
+    maybe = np.flatnonzero(total == 0)
+    zero = maybe[~xyz[maybe].any(axis=1)]
+    keep[zero] = False
     n_keep = int(np.count_nonzero(keep))
     all_kept = n_keep == keep.size
     flat = cloud.reshape(-1)
@@ -291,6 +294,6 @@ def decode_pointcloud2(
         intensity=intensity,
         ring=ring,
         dropped=int(keep.size - n_keep),
-        dropped_zero=int(np.count_nonzero(zero & finite)),
+        dropped_zero=int(zero.size),
         time_field=time_field,
     )
