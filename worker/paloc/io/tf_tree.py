@@ -13,7 +13,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 TF_STATIC = "/tf_static"
 
@@ -24,6 +23,8 @@ def _frame(name: str) -> str:
 
 def transform_matrix(t) -> np.ndarray:
     """4x4 of a geometry_msgs/Transform."""
+    from scipy.spatial.transform import Rotation  # not at import: `paloc` starts faster
+
     q = t.rotation
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
