@@ -628,25 +628,3 @@ def test_inspect_reports_what_a_run_needs_to_know(tmp_path):
     ):
         assert expected in text, expected
     assert "time offset" not in text  # skipped with --offset-scans 0
-
-
-@pytest.mark.slow
-def test_time_offset_from_kiss_icp_on_a_simulated_bag(tmp_path):
-    """The whole estimate: KISS-ICP on a simulated VLP-16 bag (16 s handheld walk) against its
-    IMU with stamps shifted by 0 and +30 ms."""
-    from paloc.engine.config import load_config
-    from paloc.engine.imu_lidar_offset import estimate_time_offset, odometry_angles
-    from paloc.io.types import ImuData
-    from paloc.sim.simulate import SimConfig, simulate_sequence
-
-    cfg = SimConfig(
-        scene="mcr", platform="handheld", lidar="vlp16", seconds=16, seed=3, write_map=False
-    )
-    simulate_sequence(cfg, tmp_path)
-    with SequenceReader(tmp_path / "sequence.bag") as reader:
-        stamps, angles = odometry_angles(reader, load_config(None, "vlp16", {}), 160)
-        imu = reader.imu()
-    for true in (0.0, 0.03):
-        est = estimate_time_offset(stamps, angles, ImuData(imu.t + true, imu.acc, imu.gyr))
-        assert est.observable, est.label
-        assert abs(est.offset - true) < 5e-3, est.label

@@ -127,9 +127,12 @@ def inspect(
         int,
         typer.Option(
             min=0,
-            help="Scans of LiDAR odometry used to estimate the LiDAR/IMU time offset (0: skip).",
+            help=(
+                "Scans of LiDAR odometry used to estimate the LiDAR/IMU time offset "
+                "(experimental: not yet reliable on KISS-ICP's turn angles; 0, the default, skips)."
+            ),
         ),
-    ] = 150,
+    ] = 0,
 ) -> None:
     """Show what a bag or a map holds, to configure a run.
 
