@@ -42,4 +42,6 @@ start_redis() {
 
 start_postgres
 start_redis
-exec .venv/bin/python -m pytest "$@"
+# one test file per worker process (module fixtures are built once per file); PALOC_TEST_WORKERS=0
+# runs everything in this process
+exec .venv/bin/python -m pytest -n "${PALOC_TEST_WORKERS:-auto}" --dist loadfile "$@"
