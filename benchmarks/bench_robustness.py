@@ -16,12 +16,17 @@ takes 5-15 min on 2 cores, so the rows file is resumed: seeds already in it are 
 names the commit it was measured at).
 
     .venv/bin/python benchmarks/bench_robustness.py --out /tmp/robustness [--seeds 0 1 2]
+
+``--docs docs/engine.md`` writes the table and the summary between the file's
+``<!-- robustness:start -->`` and ``<!-- robustness:end -->`` markers.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import shutil
 import subprocess
 import sys
@@ -136,6 +141,7 @@ def evaluate(seq: Path, out: Path) -> dict:
         events=len(info.get("events", [])),
         fps=len(rows) / wall,
         seconds_run=wall,
+        load=round(os.getloadavg()[0], 1),  # frames/s means little without the machine's load
         reasons=q["reasons"],
     )
     return row
@@ -219,6 +225,57 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+DOCS_START, DOCS_END = "<!-- robustness:start -->", "<!-- robustness:end -->"
+
+
+def report(rows: list[dict], seeds: list[int]) -> str:
+    """The docs section: what was measured, at which commits, the table and the summary."""
+    commits = sorted({r.get("commit", "unknown") for r in rows})
+    loads = [r["load"] for r in rows if "load" in r]
+    load = (
+        f"load average {min(loads):g}-{max(loads):g} where recorded"
+        if loads
+        else "load not recorded"
+    )
+    dates = sorted({r["date"] for r in rows if "date" in r}) or ["2026-12-17"]
+    return "\n".join(
+        [
+            f"Held-out seeds {seeds[0]}-{seeds[-1]}, never looked at while tuning: {len(rows)} of "
+            f"{len(seeds)} measured ({', '.join(dates)}; commits {', '.join(commits)}; 2 cores, "
+            f"two sequences at a time, {load}, so frames/s is below what the machine does alone).",
+            "Each seed draws a new world (rooms, corridors 5-40 m with featureless stretches, "
+            "ramps and platforms, a pillar hall, objects moved between the map scan and the "
+            "sequence, people, glass), a sensor (VLP-16, HDL-32, Hesai-like 32, OS1-32/64/128), "
+            "a platform (handheld with yaw rates up to 250 deg/s, or quadruped gait), IMU grade "
+            "and noise, and a 60-180 s route with pauses; the engine runs end to end with the "
+            'automatic start and the IMU noise a user would enter; no alignment. "ATE cert" is '
+            "over the certified frames only.",
+            "",
+            table(rows),
+            "",
+            "Summary:",
+            "",
+            "```json",
+            json.dumps(summary(rows), indent=1),
+            "```",
+            "",
+            "The benchmark resumes from its rows file (`--results`), one row per seed with the "
+            "commit it was measured at: `python benchmarks/bench_robustness.py --out /tmp/rob "
+            "--jobs 2 --results benchmarks/results/robustness-held-out.json "
+            "--docs docs/engine.md`.",
+        ]
+    )
+
+
+def write_docs(path: Path, text: str) -> None:
+    """Replace the marked section of a markdown file (the rest of the file is left as it is)."""
+    doc = path.read_text()
+    if DOCS_START not in doc or DOCS_END not in doc:
+        raise SystemExit(f"{path}: no {DOCS_START} ... {DOCS_END} section to fill")
+    pattern = re.compile(re.escape(DOCS_START) + ".*?" + re.escape(DOCS_END), re.S)
+    path.write_text(pattern.sub(lambda _: f"{DOCS_START}\n{text}\n{DOCS_END}", doc))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_robustness"))
@@ -228,6 +285,8 @@ def main() -> None:
     ap.add_argument("--keep", action="store_true", help="keep the bags")
     ap.add_argument("--results", type=Path, default=None,
                     help="rows, resumed if it exists (default: OUT/results.json)")  # fmt: skip
+    ap.add_argument("--docs", type=Path, default=None,
+                    help="markdown file whose robustness section gets the table")  # fmt: skip
     args = ap.parse_args()
     seeds = args.seeds if args.seeds else (TUNING if args.tuning else HELD_OUT)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -238,7 +297,7 @@ def main() -> None:
     commit = _commit()
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         for row in pool.map(one, todo, [args.out] * len(todo), [args.keep] * len(todo)):
-            rows.append({**row, "commit": commit})
+            rows.append({**row, "commit": commit, "date": time.strftime("%Y-%m-%d")})
             results_path.write_text(json.dumps(rows, indent=1, default=str))
             print(json.dumps({k: v for k, v in row.items() if k != "traceback"}, default=str),
                   file=sys.stderr, flush=True)  # fmt: skip
@@ -246,6 +305,8 @@ def main() -> None:
     print(table(rows))
     print()
     print(json.dumps(summary(rows), indent=1))
+    if args.docs:
+        write_docs(args.docs, report(rows, seeds))
 
 
 if __name__ == "__main__":
