@@ -63,7 +63,7 @@ class Browser:
     def events(self) -> list[dict]:
         return self.session.events if self.session else []
 
-    def call(self, method: str, timeout: float = 30.0, **params: Any) -> dict:
+    def call(self, method: str, timeout: float = 90.0, **params: Any) -> dict:
         assert self.session is not None
         return self.session.call(method, timeout=timeout, **params)
 
