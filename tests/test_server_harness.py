@@ -129,9 +129,9 @@ class Service:
         self.workers: list[Proc] = []
 
     def start_api(self, timeout: float = 90.0, command: list[str] | None = None) -> Proc:
+        """uvicorn on the app factory, or ``command`` (e.g. ``paloc serve --workers 0``)."""
         # the timeout is generous: with the suite on every core beside other jobs, importing the
         # app and migrating a fresh schema has taken more than 30 s; a healthy start returns early
-        """uvicorn on the app factory, or ``command`` (e.g. ``paloc serve --workers 0``)."""
         self.api = Proc(
             command
             or [
