@@ -32,6 +32,9 @@ from paloc_server.run_quality import quality_fields, read_report
 log = logging.getLogger("paloc.jobs")
 TICK_S = 0.25
 _computing: dict[int, subprocess.Popen] = {}  # run id -> compute process, in this worker
+# runs being handed back at shutdown: their compute process is killed on purpose, so its exit
+# is not the run's failure (the hand-back records the attempt as lost)
+_releasing: set[int] = set()
 KILL_GRACE_S = 2.0
 
 
@@ -216,6 +219,10 @@ def execute(run_id: int) -> str | None:
         raise
     finally:
         _computing.pop(run_id, None)
+    if run_id in _releasing:  # killed by the hand-back, which concludes the attempt
+        _releasing.discard(run_id)
+        log.info("run %s attempt %s: handed back at shutdown", run_id, attempt)
+        return "lost"
     _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
     ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
@@ -228,6 +235,7 @@ def release_interrupted(run_id: int) -> None:
     must not go on computing (or finish) after the run was handed back."""
     from paloc.jobs.tasks import enqueue
 
+    _releasing.add(run_id)  # before the kill: the supervising thread must not conclude it
     proc = _computing.pop(run_id, None)
     if proc is not None:
         kill_group(proc)
