@@ -7,8 +7,9 @@
 #   docker run --rm paloc-gt:latest version
 FROM python:3.11-slim-bookworm
 
-# optional dependency groups to install too, e.g. --build-arg PALOC_EXTRAS=test
-ARG PALOC_EXTRAS=""
+# optional dependency groups: the service's (server) always, e.g. --build-arg
+# PALOC_EXTRAS=server,test for the test tools too
+ARG PALOC_EXTRAS="server"
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \

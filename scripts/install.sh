@@ -29,7 +29,8 @@ if [[ ! -x .venv/bin/python ]]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
-# PALOC_EXTRAS: the optional dependency groups (the image installs none: no test tools)
-EXTRAS="${PALOC_EXTRAS-test}"
+# PALOC_EXTRAS: the optional dependency groups: server (the service: API, queue, workers) and
+# test; the image installs server only (no test tools)
+EXTRAS="${PALOC_EXTRAS-server,test}"
 .venv/bin/python -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
 echo "installed: $(.venv/bin/paloc version) in .venv"

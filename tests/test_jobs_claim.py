@@ -12,11 +12,11 @@ import pytest
 from sqlalchemy import update
 from test_server_harness import drop_pg_schema, pg_schema_url
 
-from paloc.jobs import claim
-from paloc.jobs.reaper import reap
 from paloc_server import crud
 from paloc_server.config import Settings
 from paloc_server.db import make_engine, make_sessionmaker, migrate
+from paloc_server.jobs import claim
+from paloc_server.jobs.reaper import reap
 from paloc_server.models import PriorMap, Run, RunAttempt, Sequence, utcnow
 
 

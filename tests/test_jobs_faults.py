@@ -208,7 +208,7 @@ def test_competing_workers_compute_each_run_once(make, backend: str) -> None:
         [
             sys.executable,
             "-c",
-            "import sys; from paloc.jobs.tasks import enqueue; "
+            "import sys; from paloc_server.jobs.tasks import enqueue; "
             "[enqueue(int(i)) for i in sys.argv[1:]]",
             *map(str, ids),
         ],

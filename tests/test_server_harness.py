@@ -22,7 +22,7 @@ import httpx
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-PALOC = [sys.executable, "-m", "paloc.cli"]
+PALOC = [sys.executable, "-m", "paloc_server.cli"]  # the full CLI, service commands included
 PG_BASE = "postgresql+psycopg://{user}@127.0.0.1:5432/test"
 REDIS_URL = "redis://127.0.0.1:6379/0"
 

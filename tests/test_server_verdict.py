@@ -15,11 +15,11 @@ import test_jobs_claim
 from sqlalchemy import select
 from test_jobs_claim import new_run
 
-from paloc.commands.score import ground_truth_warning
 from paloc.commands.verdict import EXIT_DEGRADED, EXIT_FAIL, check_min_coverage, verdict_exit
 from paloc.errors import ConfigError
 from paloc.eval.trajectory import Trajectory, TrajectoryError
-from paloc.jobs import claim
+from paloc_server.commands.score import ground_truth_warning
+from paloc_server.jobs import claim
 from paloc_server.models import Artifact, Run, User
 from paloc_server.routes.runs import list_runs
 from paloc_server.run_quality import backfill, quality_fields

@@ -47,8 +47,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        from paloc.jobs.context import JobContext
-        from paloc.jobs.reaper import start_reaper
+        from paloc_server.jobs.context import JobContext
+        from paloc_server.jobs.reaper import start_reaper
 
         migrate(app.state.engine, settings)
         ensure_admin(app.state.sessionmaker, settings)
@@ -95,7 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """Live workers and the queue, from the database; the problem if it cannot answer."""
         from sqlalchemy.exc import SQLAlchemyError
 
-        from paloc.jobs.registry import readiness as worker_readiness
+        from paloc_server.jobs.registry import readiness as worker_readiness
 
         try:
             with app.state.sessionmaker() as db:

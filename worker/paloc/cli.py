@@ -1,4 +1,7 @@
-"""The ``paloc`` command line: one typer app, one module per subcommand under ``commands/``.
+"""The core ``paloc`` command line: one typer app, one module per subcommand under ``commands/``.
+
+The service commands (serve, worker, admin, submit, score) belong to ``paloc_server``, whose
+``paloc_server.cli`` adds them to this app; the installed ``paloc`` command is that one.
 
 Command modules import heavy libraries (open3d, gtsam) inside the command body, so that
 ``paloc --help`` stays fast. Expected failures (``PalocError``) print one line and exit 2.
@@ -21,7 +24,6 @@ app = typer.Typer(
 )
 
 
-
 @app.callback()
 def _root() -> None:
     """Prior-map-assisted ground-truth trajectories and SLAM evaluation."""
@@ -40,18 +42,14 @@ app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]
 app.command("run")(__import__("paloc.commands.run", fromlist=["run"]).run)
 app.command("eval")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate)
 app.command("eval-map")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate_map)
-app.command("serve")(__import__("paloc.commands.serve", fromlist=["x"]).serve)
-app.command("worker")(__import__("paloc.commands.worker", fromlist=["x"]).worker)
-app.command("submit")(__import__("paloc.commands.submit", fromlist=["x"]).submit)
-app.command("score")(__import__("paloc.commands.score", fromlist=["x"]).score)
 app.command("simulate")(__import__("paloc.commands.simulate", fromlist=["x"]).simulate)
 app.command("view")(__import__("paloc.commands.view", fromlist=["x"]).view)
-app.add_typer(__import__("paloc.commands.admin", fromlist=["x"]).app, name="admin")
 
 
-def main() -> None:
+def main(cli: typer.Typer = app) -> None:
+    """Run ``cli``; a ``PalocError`` is one line on stderr and exit status 2."""
     try:
-        app(standalone_mode=True)
+        cli(standalone_mode=True)
     except PalocError as error:
         typer.echo(f"error: {error}", err=True)
         sys.exit(2)

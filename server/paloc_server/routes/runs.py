@@ -57,7 +57,7 @@ def _check_request(body: RunCreate) -> None:
     """What the worker would refuse, refused now (``ConfigError`` is a 422 naming the field):
     the engine config with its preset and overrides, and the initial pose."""
     from paloc.engine.config import load_config
-    from paloc.jobs.compute import initial_pose_matrix
+    from paloc_server.jobs.compute import initial_pose_matrix
 
     load_config(preset=body.preset or None, overrides=body.overrides)
     initial_pose_matrix(body.initial_pose)
@@ -79,7 +79,7 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
         settings.max_attempts,
     )
     db.commit()
-    from paloc.jobs.tasks import enqueue
+    from paloc_server.jobs.tasks import enqueue
 
     try:
         await run_in_threadpool(enqueue, run.id)

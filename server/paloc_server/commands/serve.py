@@ -1,6 +1,6 @@
 """``paloc serve``: API, web UI and one embedded worker on localhost, in one command.
 
-The worker is supervised (``paloc.jobs.supervisor``): restarted with back-off when it dies,
+The worker is supervised (``paloc_server.jobs.supervisor``): restarted with back-off when it dies,
 and it stops when serve dies, even by SIGKILL.
 """
 
@@ -46,10 +46,10 @@ def serve(
     migrate(engine, settings)
     worker = None
     if workers > 0:
-        from paloc.jobs.supervisor import WorkerSupervisor, hand_back_runs
+        from paloc_server.jobs.supervisor import WorkerSupervisor, hand_back_runs
 
         worker = WorkerSupervisor(
-            [sys.executable, "-m", "paloc.cli", "worker", "--concurrency", str(workers)],
+            [sys.executable, "-m", "paloc_server.cli", "worker", "--concurrency", str(workers)],
             os.environ.copy(),
             settings.worker_restart_max_seconds,
             hand_back_runs,
@@ -57,8 +57,8 @@ def serve(
         worker.start()
     try:
         if demo:
-            from paloc.jobs.tasks import enqueue
             from paloc_server.demo import DEMO_PASSWORD, DEMO_USER, prepare_demo
+            from paloc_server.jobs.tasks import enqueue
 
             with make_sessionmaker(engine)() as db:
                 run_id = prepare_demo(

@@ -29,12 +29,12 @@ def max_age_s(settings: Settings) -> float:
 
 def check_once() -> None:
     """Raise unless the database answers and the queue can be read."""
-    from paloc.jobs.context import job_context
-    from paloc.jobs.tasks import huey
+    from paloc_server.jobs.context import job_context
+    from paloc_server.jobs.tasks import get_huey
 
     with job_context().engine.connect() as connection:
         connection.execute(text("SELECT 1"))
-    huey.pending_count()
+    get_huey().pending_count()
 
 
 def touch(path: Path) -> None:

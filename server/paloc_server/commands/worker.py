@@ -41,12 +41,12 @@ def worker(
         if value is not None:
             os.environ[f"PALOC_{name}"] = str(value)
     if healthcheck:
-        from paloc.jobs.health import is_healthy
         from paloc_server.config import get_settings
+        from paloc_server.jobs.health import is_healthy
 
         healthy, reason = is_healthy(get_settings())
         typer.echo(reason, err=not healthy)
         raise typer.Exit(0 if healthy else 1)
-    from paloc.jobs.consumer import run_consumer
+    from paloc_server.jobs.consumer import run_consumer
 
     run_consumer(concurrency)

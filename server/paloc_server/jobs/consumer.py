@@ -10,13 +10,14 @@ from __future__ import annotations
 import os
 import threading
 
-from paloc.jobs.context import job_context
-from paloc.jobs.health import start_health
-from paloc.jobs.parent import die_with_supervisor
-from paloc.jobs.reaper import start_reaper
-from paloc.jobs.registry import start_registry
-from paloc.jobs.runner import worker_name
 from paloc_server.db import migrate
+from paloc_server.jobs.context import job_context
+from paloc_server.jobs.health import start_health
+from paloc_server.jobs.parent import die_with_supervisor
+from paloc_server.jobs.reaper import start_reaper
+from paloc_server.jobs.registry import start_registry
+from paloc_server.jobs.runner import worker_name
+from paloc_server.jobs.tasks import get_huey
 from paloc_server.logs import configure_logging
 
 
@@ -26,8 +27,7 @@ def run_consumer(workers: int | None = None) -> None:
     ctx = job_context()
     configure_logging(ctx.settings)
     migrate(ctx.engine, ctx.settings)
-    from paloc.jobs.tasks import huey
-
+    huey = get_huey()
     slots = workers or ctx.settings.worker_concurrency
     stop = threading.Event()
     start_reaper(stop, ctx)

@@ -81,12 +81,12 @@ def submit(
 ) -> None:
     """Upload BAG and MAP, queue a run. With --wait: download its results and print its
     quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
-    from paloc.commands.service_client import fail, one_line_errors, open_client
     from paloc.commands.verdict import check_min_coverage
     from paloc.engine.config import _deep_merge
     from paloc.engine.initialization import parse_initial_pose
     from paloc.errors import ConfigError
     from paloc_server.client import sidecar_overrides
+    from paloc_server.commands.service_client import fail, one_line_errors, open_client
 
     check_min_coverage(min_coverage)
     if not wait and (min_coverage is not None or allow_degraded):

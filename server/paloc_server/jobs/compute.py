@@ -1,4 +1,4 @@
-"""The computing child process: ``python -m paloc.jobs.compute WORK_DIR PARENT_PID``.
+"""The computing child process: ``python -m paloc_server.jobs.compute WORK_DIR PARENT_PID``.
 
 It runs in its own process group (so cancel can kill it and anything it spawned), dies with
 its supervisor (PR_SET_PDEATHSIG plus a parent check in the cancel hook), reads ``job.json``,
@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from paloc.errors import ConfigError, PalocError
-from paloc.jobs.failures import classify, describe
-from paloc.jobs.jsonfile import read_json, write_json
-from paloc.jobs.parent import die_with_parent
+from paloc_server.jobs.failures import classify, describe
+from paloc_server.jobs.jsonfile import read_json, write_json
+from paloc_server.jobs.parent import die_with_parent
 from paloc_server.redact import user_message
 
 

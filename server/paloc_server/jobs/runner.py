@@ -1,9 +1,9 @@
 """Executes one run under a lease: child process group, heartbeat, cancel, retry, publish.
 
-The supervisor (a huey worker thread) claims the run, starts ``paloc.jobs.compute`` in a new
+The supervisor (a huey worker thread) claims the run, starts ``paloc_server.jobs.compute`` in a new
 session (its own process group), and every tick reads the child's progress, refreshes the
 heartbeat and checks the cancel flag. Cancel or a lost lease kills the whole group. A crash
-is retried up to ``max_attempts`` if it is transient (``paloc.jobs.failures``); a permanent
+is retried up to ``max_attempts`` if it is transient (``paloc_server.jobs.failures``); a permanent
 failure (bad input, an engine error on that input) fails the run at once.
 """
 
@@ -18,18 +18,20 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from paloc.jobs import claim
-from paloc.jobs.context import JobContext, job_context
-from paloc.jobs.failures import exit_reason
-from paloc.jobs.jsonfile import read_json, write_json
-from paloc.jobs.outputs import store_outputs
+from paloc_server.jobs import claim
+from paloc_server.jobs.context import JobContext, job_context
+from paloc_server.jobs.failures import exit_reason
+from paloc_server.jobs.jsonfile import read_json, write_json
+from paloc_server.jobs.outputs import store_outputs
 from paloc_server.models import PriorMap, Run, Sequence
 from paloc_server.run_quality import quality_fields, read_report
 
 log = logging.getLogger("paloc.jobs")
+Requeue = Callable[[int], None]  # puts a run id back on the queue (``tasks.enqueue``)
 TICK_S = 0.25
 _computing: dict[int, subprocess.Popen] = {}  # run id -> compute process, in this worker
 KILL_GRACE_S = 2.0
@@ -96,7 +98,7 @@ def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
 def _spawn(work: Path) -> subprocess.Popen:
     with open(work / "log.txt", "ab") as logfile:
         return subprocess.Popen(
-            [sys.executable, "-m", "paloc.jobs.compute", str(work), str(os.getpid())],
+            [sys.executable, "-m", "paloc_server.jobs.compute", str(work), str(os.getpid())],
             stdout=logfile,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -136,7 +138,13 @@ def _store_log(ctx: JobContext, work: Path) -> str | None:
 
 
 def _conclude(
-    ctx: JobContext, run_id: int, attempt: int, outcome: str, work: Path, returncode: int | None
+    ctx: JobContext,
+    run_id: int,
+    attempt: int,
+    outcome: str,
+    work: Path,
+    returncode: int | None,
+    requeue: Requeue,
 ) -> None:
     log_key = _store_log(ctx, work)
     progress = read_json(work / "progress.json")
@@ -193,13 +201,12 @@ def _conclude(
         retry = retry and held
         db.commit()
     if retry:
-        from paloc.jobs.tasks import enqueue
-
-        enqueue(run_id)
+        requeue(run_id)
 
 
-def execute(run_id: int) -> str | None:
-    """Compute ``run_id`` if it can be claimed; returns the outcome, or None if not claimed."""
+def execute(run_id: int, requeue: Requeue) -> str | None:
+    """Compute ``run_id`` if it can be claimed; returns the outcome, or None if not claimed.
+    A transient failure with attempts left is handed to ``requeue``."""
     ctx = job_context()
     with ctx.sessions() as db:
         attempt = claim.claim(db, run_id, worker_name())
@@ -216,18 +223,16 @@ def execute(run_id: int) -> str | None:
         raise
     finally:
         _computing.pop(run_id, None)
-    _conclude(ctx, run_id, attempt, outcome, work, proc.returncode)
+    _conclude(ctx, run_id, attempt, outcome, work, proc.returncode, requeue)
     ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
 
 
-def release_interrupted(run_id: int) -> None:
-    """Hand a run this process was computing back to the queue (immediate shutdown). Its
-    compute process is killed first: the worker may take a while to exit, and the attempt
-    must not go on computing (or finish) after the run was handed back."""
-    from paloc.jobs.tasks import enqueue
-
+def release_interrupted(run_id: int, requeue: Requeue) -> None:
+    """Hand a run this process was computing back to the queue (immediate shutdown) through
+    ``requeue``. Its compute process is killed first: the worker may take a while to exit, and
+    the attempt must not go on computing (or finish) after the run was handed back."""
     proc = _computing.pop(run_id, None)
     if proc is not None:
         kill_group(proc)
@@ -242,4 +247,4 @@ def release_interrupted(run_id: int) -> None:
             return
         claim.end_attempt(db, run_id, attempt, "lost", "worker shut down")
         db.commit()
-    enqueue(run_id)
+    requeue(run_id)

@@ -24,8 +24,9 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from paloc.jobs.context import JobContext
-from paloc.jobs.registry import forget_gone
+from paloc_server.jobs.context import JobContext
+from paloc_server.jobs.registry import forget_gone
+from paloc_server.jobs.tasks import enqueue
 from paloc_server.models import Run, RunAttempt, utcnow
 from paloc_server.storage import Storage
 
@@ -154,8 +155,6 @@ def sweep_work_dirs(db: Session, storage: Storage, min_age_s: float) -> int:
 
 
 def enqueue_all(ids: list[int]) -> None:
-    from paloc.jobs.tasks import enqueue
-
     for run_id in ids:
         enqueue(run_id)
 
@@ -168,7 +167,7 @@ def reap_and_enqueue(db: Session, stale_after_s: float) -> list[int]:
 
 def start_reaper(stop: threading.Event, ctx: JobContext | None = None) -> threading.Thread:
     """Run the reaper every ``reaper_seconds`` in a daemon thread until ``stop`` is set."""
-    from paloc.jobs.context import job_context
+    from paloc_server.jobs.context import job_context
 
     ctx = ctx or job_context()
 

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from paloc.commands.submit import Server, Token
+from paloc_server.commands.submit import Server, Token
 
 
 def score(
@@ -35,7 +35,7 @@ def score(
     """Print ATE/RPE against the run's certified poses (every pose with --all-frames), and a
     warning when the ground truth's quality verdict is not pass; exit 1 if the ATE RMSE
     exceeds --max-ate."""
-    from paloc.commands.service_client import fail, one_line_errors, open_client
+    from paloc_server.commands.service_client import fail, one_line_errors, open_client
     from paloc_server.scoring import headline
 
     client = open_client(server, token)

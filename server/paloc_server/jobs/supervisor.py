@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from paloc.jobs.parent import PARENT_ENV
+from paloc_server.jobs.parent import PARENT_ENV
 
 log = logging.getLogger("paloc.serve")
 FIRST_BACKOFF_S = 0.5
@@ -89,9 +89,9 @@ class WorkerSupervisor:
 
 def hand_back_runs(worker: str) -> None:
     """``on_death`` for serve: release the dead worker's runs and enqueue them again."""
-    from paloc.jobs.context import job_context
-    from paloc.jobs.reaper import enqueue_all, release_worker
-    from paloc.jobs.registry import forget
+    from paloc_server.jobs.context import job_context
+    from paloc_server.jobs.reaper import enqueue_all, release_worker
+    from paloc_server.jobs.registry import forget
 
     with job_context().sessions() as db:
         ids = release_worker(db, worker)

@@ -1,0 +1,26 @@
+"""The installed ``paloc`` command: the core's typer app plus the service commands.
+
+The core (``paloc.cli``) knows nothing of the service; this module adds ``serve``, ``worker``,
+``submit``, ``score`` and ``admin`` to the same app, so one command offers everything.
+"""
+
+from __future__ import annotations
+
+from paloc import cli as core
+from paloc_server.commands import admin, score, serve, submit, worker
+
+app = core.app
+app.command("serve")(serve.serve)
+app.command("worker")(worker.worker)
+app.command("submit")(submit.submit)
+app.command("score")(score.score)
+app.add_typer(admin.app, name="admin")
+
+
+def main() -> None:
+    """Entry point of the ``paloc`` script (exit codes as ``paloc.cli.main``)."""
+    core.main(app)
+
+
+if __name__ == "__main__":
+    main()
