@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.engine.config import EngineConfig, load_config
 from paloc.engine.initialization import DegenerateStartError
 from paloc.errors import PalocError
@@ -29,7 +30,6 @@ from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import associate
-from paloc.eval.trajectory import Trajectory
 from paloc.io.trajectory_io import read_tum
 
 SCENES = ("mcr", "corridor", "multilevel", "campus")

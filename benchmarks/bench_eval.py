@@ -31,12 +31,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paloc.core.trajectory import Trajectory
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.map_metrics import evaluate_maps
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import associate
-from paloc.eval.trajectory import Trajectory
 
 
 def make_trajectories(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:

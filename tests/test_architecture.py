@@ -148,6 +148,36 @@ def test_the_core_names_no_server_module() -> None:
     assert not offenders, offenders
 
 
+# what each package of the core may import (besides itself): the ground floor (core, errors)
+# imports nothing, io only the ground floor, the rest sits on io
+LAYERS = {
+    "paloc.errors": set(),
+    "paloc.core": {"paloc.errors"},
+    "paloc.io": {"paloc.core", "paloc.errors"},
+    "paloc.sim": {"paloc.core", "paloc.errors", "paloc.io"},
+    "paloc.engine": {"paloc.core", "paloc.errors", "paloc.io"},
+    "paloc.eval": {"paloc", "paloc.core", "paloc.errors", "paloc.io"},
+    "paloc.viewer": {"paloc.core", "paloc.errors", "paloc.io"},
+}
+
+
+def test_the_core_packages_sit_on_the_ground_floor() -> None:
+    """No arrow from a lower package to a higher one: io reads and writes the ground floor's
+    types and never evaluates, the engine never imports the evaluation, and so on."""
+    modules = module_files()
+    wrong = []
+    for module, path in modules.items():
+        package = ".".join(module.split(".")[:2])
+        if package not in LAYERS:
+            continue
+        for name in imported_names(module, path):
+            target = ".".join(name.split(".")[:2])
+            inside = target in {*LAYERS, "paloc"} and target != package
+            if inside and target not in LAYERS[package]:
+                wrong.append(f"{module} -> {name}")
+    assert not wrong, wrong
+
+
 def test_no_import_cycle() -> None:
     assert cycles(import_graph()) == []
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from paloc.engine.deskew import rodrigues
+from paloc.core.geometry import rodrigues
 from paloc.engine.imu_motion import ImuMotion
 from paloc.io.types import ImuData
 

@@ -265,7 +265,7 @@ def test_a_room_cut_out_of_the_map_is_bridged_and_re_acquired(tmp_path):
     trusted and the odometry and IMU bridge the pose (flagged, never certified); walking out
     of it, the map registration is re-acquired and certified again."""
     from paloc.io.map_loader import load_map
-    from paloc.sim.prior_map import write_pcd
+    from paloc.io.point_clouds import write_pcd
     from paloc.sim.simulate import SimConfig, simulate_sequence
 
     seq = tmp_path / "world"

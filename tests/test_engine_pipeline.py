@@ -8,13 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from paloc.core.pose import parse_initial_pose
 from paloc.engine.config import load_config
-from paloc.engine.initialization import (
-    DegenerateStartError,
-    InitialisationError,
-    initialise,
-    parse_initial_pose,
-)
+from paloc.engine.initialization import DegenerateStartError, InitialisationError, initialise
 from paloc.engine.map_factor import PriorMap
 from paloc.engine.pipeline import RunCancelledError, run
 from paloc.errors import ConfigError, InputFileError, PalocError

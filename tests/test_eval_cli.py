@@ -10,7 +10,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial.transform import Rotation
 
-from paloc.eval.trajectory import Trajectory
+from paloc.core.trajectory import Trajectory
 from paloc.io.trajectory_io import write_tum
 
 

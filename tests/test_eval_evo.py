@@ -16,11 +16,11 @@ from evo.main_ape import ape as evo_ape
 from evo.main_rpe import rpe as evo_rpe
 from scipy.spatial.transform import Rotation
 
+from paloc.core.trajectory import Trajectory
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import associate
-from paloc.eval.trajectory import Trajectory
 
 PR = evo_metrics.PoseRelation
 Unit = evo_metrics.Unit

@@ -8,8 +8,8 @@ from evo.tools import file_interface
 from rosbags.typesys import get_types_from_msg
 from scipy.spatial.transform import Rotation
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError, PalocError
-from paloc.eval.trajectory import Trajectory
 from paloc.io.bag_writer import BagWriter
 from paloc.io.trajectory_io import (
     read_euroc,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError, PalocError
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
@@ -13,7 +14,6 @@ from paloc.eval.kitti_drift import kitti_drift
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import AssociationError
 from paloc.eval.time_offset import estimate_time_offset
-from paloc.eval.trajectory import Trajectory
 from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paloc.eval.pose_error import rotation_angle
-from paloc.eval.quaternion import (
+from paloc.core.geometry import (
     left_product_matrix,
     matrices_from_quaternions,
     quaternion_from_matrix,
 )
+from paloc.eval.pose_error import rotation_angle
 
 
 def rotations() -> Rotation:

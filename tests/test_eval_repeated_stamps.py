@@ -20,9 +20,9 @@ from evo.main_rpe import rpe as evo_rpe
 from evo.tools import file_interface
 from test_eval_evo import STATS, make_pair
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
 from paloc.eval.runner import evaluate_trajectory_files
-from paloc.eval.trajectory import Trajectory
 from paloc.eval.trajectory_eval import TrajectoryEvalOptions
 from paloc.io.trajectory_io import read_trajectory
 

@@ -16,8 +16,8 @@ from sqlalchemy import select
 from test_jobs_claim import new_run
 
 from paloc.commands.verdict import EXIT_DEGRADED, EXIT_FAIL, check_min_coverage, verdict_exit
+from paloc.core.trajectory import Trajectory, TrajectoryError
 from paloc.errors import ConfigError
-from paloc.eval.trajectory import Trajectory, TrajectoryError
 from paloc_server.commands.score import ground_truth_warning
 from paloc_server.jobs import claim
 from paloc_server.models import Artifact, Run, User

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from paloc.sim.prior_map import read_pcd_xyz, station_rays, voxel_downsample
+from paloc.io.point_clouds import read_pcd_xyz
+from paloc.sim.prior_map import station_rays, voxel_downsample
 from paloc.sim.simulate import SimConfig, simulate_sequence
 
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from paloc.core.trajectory import Trajectory
 from paloc.engine.outputs import DIAG_COLUMNS
 from paloc.errors import InputFileError
-from paloc.eval.trajectory import Trajectory
 from paloc.io.trajectory_io import write_tum
 
 PARTIAL = range(120, 170)  # a corridor along x: x unconstrained, the factor partial

@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from paloc.eval.trajectory import Trajectory, TrajectoryError
+from paloc.core.trajectory import Trajectory, TrajectoryError
 
 STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 

@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from paloc.commands.options import InitialPose, InitialPoseFile
+
 Server = Annotated[str, typer.Option("--server", envvar="PALOC_SERVER", help="service URL")]
 Token = Annotated[str, typer.Option("--token", envvar="PALOC_TOKEN", help="API token")]
 OUTPUTS = ("trajectory_tum", "trajectory_kitti", "report", "diagnostics", "assembled_map")
@@ -55,13 +57,8 @@ def submit(
     sets: Annotated[
         list[str] | None, typer.Option("--set", help="engine override a.b=VALUE")
     ] = None,
-    initial_pose: Annotated[
-        str | None,
-        typer.Option("--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame'),
-    ] = None,
-    initial_pose_file: Annotated[
-        Path | None, typer.Option("--initial-pose-file", help="4x4 body pose of the first frame")
-    ] = None,
+    initial_pose: InitialPose = None,
+    initial_pose_file: InitialPoseFile = None,
     keep_running: Annotated[
         bool,
         typer.Option(
@@ -81,9 +78,9 @@ def submit(
 ) -> None:
     """Upload BAG and MAP, queue a run. With --wait: download its results and print its
     quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
+    from paloc.commands.options import initial_pose as pose_option
     from paloc.commands.verdict import check_min_coverage
     from paloc.engine.config import _deep_merge
-    from paloc.engine.initialization import parse_initial_pose
     from paloc.errors import ConfigError
     from paloc_server.client import sidecar_overrides
     from paloc_server.commands.service_client import fail, one_line_errors, open_client
@@ -93,7 +90,7 @@ def submit(
         flag = "--min-coverage" if min_coverage is not None else "--allow-degraded"
         raise ConfigError(flag, "needs --wait (the verdict is known once the run is done)")
     overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
-    pose = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
+    pose = pose_option(initial_pose, initial_pose_file)
     client = open_client(server, token)
     with one_line_errors(server):
         try:

@@ -16,9 +16,8 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from paloc.errors import ConfigError, PalocError
+from paloc.core.pose import initial_pose_matrix
+from paloc.errors import PalocError
 from paloc_server.jobs.failures import classify, describe
 from paloc_server.jobs.jsonfile import read_json, write_json
 from paloc_server.jobs.parent import die_with_parent
@@ -53,51 +52,6 @@ class Reporter:
     def cancelled(self) -> bool:
         """The engine's cancel check: stop when the supervisor is gone."""
         return os.getppid() != self.parent_pid
-
-
-QUATERNION_NORM_TOLERANCE = 1e-2  # printed quaternions are rounded; a zero one is refused
-ROTATION_TOLERANCE = 1e-3
-
-
-def initial_pose_matrix(values: list[float] | None) -> np.ndarray | None:
-    """7 numbers (x y z qx qy qz qw) or 16 (row-major 4x4) to a 4x4 body pose.
-
-    A pose that can never be right (non-finite, zero or non-unit quaternion, a 4x4 whose
-    rotation is not a rotation or whose last row is not 0 0 0 1) is a ``ConfigError`` here,
-    so the API refuses it before queueing and a worker never computes it.
-    """
-    if values is None:
-        return None
-    from scipy.spatial.transform import Rotation
-
-    numbers = np.asarray(values, dtype=float)
-    if numbers.size not in (7, 16):
-        raise ConfigError("initial_pose", "needs 7 (x y z qx qy qz qw) or 16 numbers")
-    if not np.all(np.isfinite(numbers)):
-        raise ConfigError("initial_pose", "every number must be finite")
-    if numbers.size == 16:
-        pose = numbers.reshape(4, 4)
-        rotation = pose[:3, :3]
-        if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
-            raise ConfigError("initial_pose", "the last row of a 4x4 pose must be 0 0 0 1")
-        if not (
-            np.allclose(rotation @ rotation.T, np.eye(3), atol=ROTATION_TOLERANCE)
-            and np.linalg.det(rotation) > 0
-        ):
-            raise ConfigError(
-                "initial_pose",
-                "the 3x3 rotation of the 4x4 pose is not a rotation (orthonormal, determinant +1)",
-            )
-        return pose.copy()
-    norm = float(np.linalg.norm(numbers[3:7]))
-    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise ConfigError(
-            "initial_pose", f"qx qy qz qw must be a unit quaternion (its norm is {norm:.4g})"
-        )
-    pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_quat(numbers[3:7] / norm).as_matrix()
-    pose[:3, 3] = numbers[:3]
-    return pose
 
 
 def _load_engine(spec: str) -> Any:

@@ -56,8 +56,8 @@ def trajectory_path(db: DB, storage: StorageDep, run_id: int) -> FsPath | None:
 def _check_request(body: RunCreate) -> None:
     """What the worker would refuse, refused now (``ConfigError`` is a 422 naming the field):
     the engine config with its preset and overrides, and the initial pose."""
+    from paloc.core.pose import initial_pose_matrix
     from paloc.engine.config import load_config
-    from paloc_server.jobs.compute import initial_pose_matrix
 
     load_config(preset=body.preset or None, overrides=body.overrides)
     initial_pose_matrix(body.initial_pose)

@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from paloc.commands.options import InitialPose, InitialPoseFile
+
 
 def run(
     bag: Annotated[Path, typer.Argument(help="ROS1 .bag, ROS2 bag directory, .mcap or .db3")],
@@ -17,13 +19,8 @@ def run(
         str | None,
         typer.Option("--preset", help="sensor preset: os1-128, os1-64, vlp16, hesai, livox"),
     ] = None,
-    initial_pose: Annotated[
-        str | None,
-        typer.Option("--initial-pose", help='"x y z roll pitch yaw" (m, rad) of the first frame'),
-    ] = None,
-    initial_pose_file: Annotated[
-        Path | None, typer.Option("--initial-pose-file", help="4x4 body pose of the first frame")
-    ] = None,
+    initial_pose: InitialPose = None,
+    initial_pose_file: InitialPoseFile = None,
 ) -> None:
     """Estimate the body trajectory of BAG in the frame of the prior MAP.
 
@@ -33,13 +30,13 @@ def run(
     """
     from rich.progress import TextColumn
 
+    from paloc.commands.options import initial_pose as pose_option
     from paloc.commands.progress import progress_bar
     from paloc.engine.config import load_config
-    from paloc.engine.initialization import parse_initial_pose
     from paloc.engine.pipeline import run as run_pipeline
 
     cfg = load_config(config, preset)
-    T0 = parse_initial_pose(initial_pose, str(initial_pose_file) if initial_pose_file else None)
+    T0 = pose_option(initial_pose, initial_pose_file)
     with progress_bar("[bold]paloc run", TextColumn("{task.fields[rate]:.1f} frames/s")) as bar:
         task = bar.add_task("frames", total=None, rate=0.0)
         import time

@@ -16,21 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.geometry import pose_matrix, rodrigues
 from paloc.io.types import ImuData
-
-
-def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
-    """(N, 3) rotation vectors -> (N, 3, 3) matrices, vectorised (exact, small-angle safe)."""
-    rv = np.atleast_2d(np.asarray(rotvecs, dtype=np.float64))
-    theta = np.linalg.norm(rv, axis=1)
-    small = theta < 1e-8
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta**2 / 6, np.sin(theta) / safe)
-    b = np.where(small, 0.5 - theta**2 / 24, (1 - np.cos(theta)) / safe**2)
-    K = np.zeros((len(rv), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -rv[:, 2], rv[:, 1], -rv[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = rv[:, 2], -rv[:, 1], rv[:, 0]
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -119,10 +106,7 @@ def sweep_motion(
     R = rotation_between(imu, stamp, stamp + t) if imu is not None and t > 0 else None
     if R is None:
         R = rodrigues(t * np.asarray(omega, float))[0]
-    M = np.eye(4)
-    M[:3, :3] = R
-    M[:3, 3] = t * np.asarray(velocity, float)
-    return M
+    return pose_matrix(R, t * np.asarray(velocity, float))
 
 
 def deskew(

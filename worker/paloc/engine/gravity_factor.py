@@ -18,9 +18,7 @@ from functools import partial
 import gtsam
 import numpy as np
 
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+from paloc.core.geometry import skew
 
 
 def gravity_error(
@@ -36,7 +34,7 @@ def gravity_error(
         return err, None, None
     P = (np.eye(3) - np.outer(u, u) / nu**2) / nu
     Hp = np.zeros((4, 6))
-    Hp[:3, :3] = P @ (-R @ _skew(acc_body))
+    Hp[:3, :3] = P @ (-R @ skew(acc_body))
     Hg = np.zeros((4, 3))
     Hg[:3] = np.eye(3)
     Hg[3] = g / ng

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.geometry import pose_matrix
 from paloc.engine.deskew import GyroRotations, sample_intervals
 from paloc.io.types import ImuData
 
@@ -74,10 +75,7 @@ class ImuMotion:
 
     def pose(self, t: float) -> np.ndarray:
         """4x4 body pose at t in the t0 body frame."""
-        T = np.eye(4)
-        T[:3, :3] = self.rots.at(np.array([t]))[0]
-        T[:3, 3] = self.position(np.array([t]))[0]
-        return T
+        return pose_matrix(self.rots.at(np.array([t]))[0], self.position(np.array([t]))[0])
 
     def between(self, ta: float, tb: float) -> np.ndarray:
         """4x4 motion of the body from ta to tb (expressed in the body frame at ta)."""

@@ -21,6 +21,7 @@ import numpy as np
 import small_gicp
 from scipy.spatial.transform import Rotation
 
+from paloc.core.geometry import pose_matrix
 from paloc.engine.config import InitConfig, MapFactorConfig
 from paloc.engine.map_factor import MapMatcher, PriorMap
 from paloc.errors import PalocError
@@ -522,10 +523,7 @@ def _search(
     starts = []
     for i in order:
         ci, yi = v_cand[i * len(pairs) + best_variant[i]]
-        T = np.eye(4)
-        T[:3, :3] = Rs[yi]
-        T[:3, 3] = v_centers[ci]
-        starts.append(T)
+        starts.append(pose_matrix(Rs[yi], v_centers[ci]))
     return starts, len(cand)
 
 
@@ -774,41 +772,3 @@ def _search_along_weak_directions(
             out += ver.slide(scan, T, d, _skip_below(out, cfg, margin))
     out.sort(key=lambda r: (r[1], -r[2]), reverse=True)
     return out
-
-
-def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.ndarray | None:
-    """'x y z roll pitch yaw' (m, rad) or a 4x4 text file -> 4x4 body pose in the map."""
-    from paloc.errors import ConfigError, InputFileError
-
-    if text is not None and path is not None:
-        raise ConfigError("--initial-pose", "give either --initial-pose or --initial-pose-file")
-    if text is not None:
-        try:
-            vals = [float(v) for v in text.replace(",", " ").split()]
-        except ValueError as error:
-            raise ConfigError("--initial-pose", f"not numbers: {text!r}") from error
-        if len(vals) != 6:
-            raise ConfigError(
-                "--initial-pose", f"need 6 numbers 'x y z roll pitch yaw', got {len(vals)}"
-            )
-        if not np.all(np.isfinite(vals)):
-            raise ConfigError("--initial-pose", f"every number must be finite: {text!r}")
-        T = np.eye(4)
-        T[:3, :3] = Rotation.from_euler("ZYX", vals[5:2:-1]).as_matrix()
-        T[:3, 3] = vals[:3]
-        return T
-    if path is not None:
-        try:
-            T = np.loadtxt(path, dtype=float).reshape(-1)
-        except (OSError, ValueError) as error:
-            raise InputFileError(path, f"cannot read a 4x4 matrix ({error})") from error
-        if T.size not in (12, 16):
-            raise InputFileError(path, f"expected a 4x4 (or 3x4) matrix, got {T.size} numbers")
-        M = np.eye(4)
-        M[: T.size // 4] = T.reshape(-1, 4)
-        if not np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-3):
-            raise InputFileError(path, "the rotation part is not orthonormal")
-        if np.linalg.det(M[:3, :3]) < 0 or not np.allclose(M[3], [0, 0, 0, 1]):
-            raise InputFileError(path, "not a rigid transform (reflected, or last row not 0 0 0 1)")
-        return M
-    return None

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import small_gicp
 
+from paloc.core.geometry import se3_exp, se3_log
 from paloc.engine.config import MapFactorConfig
 from paloc.engine.degeneracy import (
     DegeneracyResult,
@@ -172,18 +173,6 @@ class MapMatch:
     residuals: np.ndarray | None = None  # (M,) their point-to-plane residuals (NaN: no match)
 
 
-def _se3_log(T: np.ndarray) -> np.ndarray:
-    import gtsam
-
-    return gtsam.Pose3.Logmap(gtsam.Pose3(T))
-
-
-def _se3_exp(xi: np.ndarray) -> np.ndarray:
-    import gtsam
-
-    return gtsam.Pose3.Expmap(xi).matrix()
-
-
 class MapMatcher:
     """Registers deskewed body-frame scans against a ``PriorMap`` and builds the factor data."""
 
@@ -250,12 +239,12 @@ class MapMatcher:
             Jw = J * w[:, None]
             H = Jw.T @ J
             mu = cfg.anchor * np.linalg.eigvalsh(H / np.sqrt(np.outer(metric, metric))).max()
-            offset = _se3_log(np.linalg.inv(T_start) @ T)
+            offset = se3_log(np.linalg.inv(T_start) @ T)
             try:
                 dx = -np.linalg.solve(H + mu * np.diag(metric), Jw.T @ r + mu * metric * offset)
             except np.linalg.LinAlgError:
                 break
-            T = T @ _se3_exp(dx)
+            T = T @ se3_exp(dx)
             if np.linalg.norm(dx[:3]) < cfg.converged_rot and np.linalg.norm(dx[3:]) < (
                 cfg.converged_trans
             ):
@@ -325,11 +314,11 @@ class MapMatcher:
             )
             if kept.size:
                 info = info + weak
-                T = T @ _se3_exp(self._unanchored(kept, J, w, r))
+                T = T @ se3_exp(self._unanchored(kept, J, w, r))
                 strong = np.linalg.qr(np.hstack([strong, kept]))[0]
             # keep the ICP correction only where the factor constrains the pose
-            xi = _se3_log(np.linalg.inv(T_pred) @ T)
-            T_meas = T_pred @ _se3_exp(strong @ (strong.T @ xi))
+            xi = se3_log(np.linalg.inv(T_pred) @ T)
+            T_meas = T_pred @ se3_exp(strong @ (strong.T @ xi))
         return MapMatch(
             mode,
             T_meas,

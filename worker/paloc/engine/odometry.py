@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.geometry import pose_from_quaternion, pose_matrix, so3_log
 from paloc.engine.config import OdometryConfig
 from paloc.engine.deskew import deskew, rotation_between, sweep_motion
 from paloc.engine.imu_motion import ImuMotion
@@ -23,12 +24,6 @@ class OdometryStep:
     stamp: float
     T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
     points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
-
-
-def _log_rot(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
 
 
 class KissOdometry:
@@ -94,7 +89,7 @@ class KissOdometry:
         v = self.last_delta[:3, 3] / dt
         if for_deskew and self.velocity_hint is not None:
             v = self.velocity_hint
-        return v, _log_rot(self.last_delta[:3, :3]) / dt
+        return v, so3_log(self.last_delta[:3, :3]) / dt
 
     def set_velocity(self, v_body: np.ndarray | None) -> None:
         """Body-frame velocity from the back end (IMU + map), used for the next deskew instead
@@ -134,11 +129,8 @@ class KissOdometry:
         v, w = self._velocities()
         from scipy.spatial.transform import Rotation
 
-        delta = np.eye(4)
         R = rotation_between(self.imu, self.last_stamp, stamp) if self.imu is not None else None
-        delta[:3, :3] = R if R is not None else Rotation.from_rotvec(w * dt).as_matrix()
-        delta[:3, 3] = v * dt
-        return delta
+        return pose_matrix(R if R is not None else Rotation.from_rotvec(w * dt).as_matrix(), v * dt)
 
     def frames(self, reader, start: float | None, stop: float | None):
         """(scan, compute-the-step) per sweep; the step runs only for scans that are used."""
@@ -211,13 +203,8 @@ class ExternalOdometry:
         stamps, poses = [], []
         for stamp, msg in reader.messages(cfg.odom_topic):
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            from scipy.spatial.transform import Rotation
-
-            T = np.eye(4)
-            T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-            T[:3, 3] = (p.x, p.y, p.z)
             stamps.append(stamp)
-            poses.append(T)
+            poses.append(pose_from_quaternion([q.x, q.y, q.z, q.w], (p.x, p.y, p.z)))
         if not stamps:
             raise ConfigError("odometry.odom_topic", f"no messages on {cfg.odom_topic}")
         self.stamps = np.asarray(stamps)

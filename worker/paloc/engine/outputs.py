@@ -101,7 +101,7 @@ class OutputWriter:
         return self.dir / f"{name}.partial"
 
     def trajectory(self, stamps: np.ndarray, poses: np.ndarray) -> None:
-        from paloc.eval.trajectory import Trajectory
+        from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_kitti, write_tum
 
         traj = Trajectory.from_matrices(np.asarray(stamps), np.asarray(poses))
@@ -109,7 +109,7 @@ class OutputWriter:
         write_kitti(self._tmp("trajectory.kitti"), traj, self._tmp("times.txt"))
 
     def odometry(self, stamps: np.ndarray, poses: np.ndarray) -> None:
-        from paloc.eval.trajectory import Trajectory
+        from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_tum
 
         write_tum(self._tmp("odometry.tum"), Trajectory.from_matrices(stamps, poses))
@@ -127,17 +127,14 @@ class OutputWriter:
     def point_map(self, points: np.ndarray) -> None:
         """Binary PCD in float32, or float64 far from zero (UTM), where float32 steps are
         coarser than a millimetre."""
-        import open3d as o3d
+        from paloc.io.point_clouds import write_cloud
 
         points = np.asarray(points, np.float64)
         far = len(points) and np.abs(points).max() >= FAR_M
-        cloud = o3d.t.geometry.PointCloud(
-            o3d.core.Tensor(points if far else points.astype(np.float32))
-        )
         tmp = self._tmp("map.pcd")
         # open3d picks the writer from the extension, so write under .pcd and move
         staging = self.dir / "map.partial.pcd"
-        if not o3d.t.io.write_point_cloud(str(staging), cloud, write_ascii=False):
+        if not write_cloud(staging, points if far else points.astype(np.float32)):
             raise OSError(f"{staging}: open3d could not write the map")
         os.replace(staging, tmp)
 

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.geometry import pose_matrix
+from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError, PalocError
-from paloc.eval.trajectory import Trajectory
 
 METHODS = ("none", "se3", "sim3", "origin")
 
@@ -37,15 +38,10 @@ class Alignment:
     @property
     def matrix(self) -> np.ndarray:
         """4x4 similarity [sR t; 0 1] applied to the estimate."""
-        T = np.eye(4)
-        T[:3, :3] = self.scale * self.rotation
-        T[:3, 3] = self.translation
-        return T
+        return pose_matrix(self.scale * self.rotation, self.translation)
 
     def apply(self, traj: Trajectory) -> Trajectory:
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = self.rotation, self.translation
-        return traj.transformed(T, self.scale)
+        return traj.transformed(pose_matrix(self.rotation, self.translation), self.scale)
 
     def to_dict(self) -> dict:
         return {"method": self.method, "n_poses_used": self.n_used, "scale": self.scale,

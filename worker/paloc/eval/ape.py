@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.eval.pose_error import relative, scalar_error
 from paloc.eval.stats import statistics
-from paloc.eval.trajectory import Trajectory
 
 
 @dataclass

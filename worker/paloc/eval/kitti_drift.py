@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.eval.pose_error import scalar_error
 from paloc.eval.rpe import accumulated_distance, relative_errors
-from paloc.eval.trajectory import Trajectory
 
 KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 

@@ -279,12 +279,11 @@ def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr:
 
 def write_error_map(path: str, points: np.ndarray, d: np.ndarray, clip: float) -> None:
     """The estimated map coloured by its error (jet, 0 -> blue, ≥ ``clip`` -> red), PCD/PLY."""
-    import open3d as o3d
     from matplotlib import colormaps
+
+    from paloc.io.point_clouds import write_cloud
 
     colours = colormaps["jet"](np.clip(d / clip, 0.0, 1.0))[:, :3].astype(np.float32)
     # float64 positions (open3d's legacy PCD writer would round UTM coordinates to float32)
-    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(np.asarray(points, np.float64)))
-    cloud.point.colors = o3d.core.Tensor(colours)
-    if not o3d.t.io.write_point_cloud(str(path), cloud):
+    if not write_cloud(path, np.asarray(points, np.float64), colours):
         raise PalocError(f"{path}: could not write the error-coloured map")

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError, PalocError
 from paloc.eval.pose_error import relative, scalar_error
 from paloc.eval.stats import statistics
-from paloc.eval.trajectory import Trajectory
 
 DELTA_UNITS = ("f", "m")
 

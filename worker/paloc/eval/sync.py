@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import PalocError
-from paloc.eval.trajectory import Trajectory
 
 
 class AssociationError(PalocError):

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import PalocError
 from paloc.eval.alignment import umeyama
-from paloc.eval.trajectory import Trajectory
 
 
 @dataclass

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError
 from paloc.eval.alignment import METHODS, Alignment, compute_alignment
 from paloc.eval.ape import APEResult, ape_per_axis, ape_relations
@@ -19,7 +20,6 @@ from paloc.eval.pose_error import UNITS
 from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe_relations
 from paloc.eval.sync import SYNC_METHODS, Association, associate
 from paloc.eval.time_offset import OffsetEstimate, estimate_time_offset
-from paloc.eval.trajectory import Trajectory
 
 APE_RELATIONS = ("translation", "rotation_angle_deg", "full")
 RPE_RELATIONS = ("translation", "rotation_angle_deg")

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.geometry import pose_from_quaternion
+
 TF_STATIC = "/tf_static"
 
 
@@ -23,13 +25,10 @@ def _frame(name: str) -> str:
 
 def transform_matrix(t) -> np.ndarray:
     """4x4 of a geometry_msgs/Transform."""
-    from scipy.spatial.transform import Rotation  # not at import: `paloc` starts faster
-
     q = t.rotation
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-    T[:3, 3] = (t.translation.x, t.translation.y, t.translation.z)
-    return T
+    return pose_from_quaternion(
+        [q.x, q.y, q.z, q.w], (t.translation.x, t.translation.y, t.translation.z)
+    )
 
 
 @dataclass(frozen=True)

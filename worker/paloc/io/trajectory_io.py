@@ -1,6 +1,6 @@
 """Trajectory files: TUM, KITTI (+ times file), EuRoC CSV, and pose topics in ROS1/ROS2 bags.
 
-Every reader returns a :class:`~paloc.eval.trajectory.Trajectory` or raises
+Every reader returns a :class:`~paloc.core.trajectory.Trajectory` or raises
 :class:`~paloc.errors.InputFileError` naming the file, the line and the problem, so a user can
 fix the file instead of debugging a traceback. Text parsing is strict: a wrong column count or
 a non-number is an error, never a silently skipped line (blank lines and ``#`` comments are
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory, TrajectoryError
 from paloc.errors import InputFileError
-from paloc.eval.trajectory import Trajectory, TrajectoryError
 
 FORMATS = ("tum", "kitti", "euroc", "bag")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -185,6 +185,24 @@ def write_tum(path: str | Path, traj: Trajectory) -> None:
     np.savetxt(path, data, fmt=["%.9f"] + ["%.12g"] * 7, header="t x y z qx qy qz qw")
 
 
+def _ns_text(ns: int) -> str:
+    return f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}"
+
+
+def write_tum_ns(
+    path: str | Path, stamps_ns: np.ndarray, positions: np.ndarray, quaternions: np.ndarray
+) -> None:
+    """TUM from integer nanosecond stamps, written digit for digit (no float rounding of a
+    stamp; seconds since 1970 in float64 are only good to ~0.2 us), positions to the nanometre
+    and xyzw quaternions to 12 decimals, no header: the simulator's exact ground truth."""
+    with open(path, "w") as f:
+        for ns, pp, qq in zip(stamps_ns.tolist(), positions, quaternions, strict=True):
+            f.write(
+                f"{_ns_text(ns)} {pp[0]:.9f} {pp[1]:.9f} {pp[2]:.9f} "
+                f"{qq[0]:.12f} {qq[1]:.12f} {qq[2]:.12f} {qq[3]:.12f}\n"
+            )
+
+
 def _read_times(times_path: Path, n: int, poses_path: Path) -> np.ndarray:
     data = _read_table(times_path, 1, "one timestamp in seconds per line").values
     if len(data) != n:
@@ -213,7 +231,7 @@ def read_kitti(path: str | Path, times_path: str | Path | None = None) -> Trajec
         if times_path is not None
         else np.arange(len(data), dtype=np.float64)
     )
-    from scipy.spatial.transform import Rotation  # KITTI only (paloc.eval.quaternion)
+    from scipy.spatial.transform import Rotation  # KITTI only (paloc.core.geometry)
 
     quats = Rotation.from_matrix(R).as_quat()
     return _build(path, t, T[:, :3, 3], quats, table)

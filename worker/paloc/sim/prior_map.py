@@ -7,14 +7,13 @@ incidence. The union of the stations is voxel-downsampled (centroid per voxel) t
 ``resolution``. So the map has the occlusion holes real TLS maps have (behind furniture, under
 tables, far side of pillars), and the moved object sits where it was at survey time.
 
-Writers for binary PCD (``DATA binary``, float32 x y z) and binary little-endian PLY.
+It is written with ``paloc.io.point_clouds`` (binary PCD and PLY).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
@@ -111,35 +110,3 @@ def cached_prior_map(
     pts = build_prior_map(build_scene(scene_name), resolution, sigma, seed, step_deg)
     pts.setflags(write=False)
     return pts
-
-
-def write_pcd(path: str | Path, points: np.ndarray) -> None:
-    pts = np.ascontiguousarray(points, dtype="<f4")
-    n = len(pts)
-    header = (
-        "# .PCD v0.7 - Point Cloud Data file format\n"
-        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-        f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n"
-    )
-    with open(path, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(pts.tobytes())
-
-
-def write_ply(path: str | Path, points: np.ndarray) -> None:
-    pts = np.ascontiguousarray(points, dtype="<f4")
-    header = (
-        "ply\nformat binary_little_endian 1.0\ncomment paloc simulated TLS prior map\n"
-        f"element vertex {len(pts)}\nproperty float x\nproperty float y\nproperty float z\n"
-        "end_header\n"
-    )
-    with open(path, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(pts.tobytes())
-
-
-def read_pcd_xyz(path: str | Path) -> np.ndarray:
-    """Reader for the files ``write_pcd`` writes (binary float32 x y z)."""
-    data = Path(path).read_bytes()
-    end = data.index(b"DATA binary\n") + len(b"DATA binary\n")
-    return np.frombuffer(data[end:], dtype="<f4").reshape(-1, 3).astype(np.float64)

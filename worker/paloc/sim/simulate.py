@@ -30,20 +30,17 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from paloc.core.geometry import euler_to_matrix, matrix_to_quat, pose_matrix
 from paloc.errors import ConfigError
+from paloc.io.point_clouds import write_pcd, write_ply
+from paloc.io.trajectory_io import write_tum_ns
 from paloc.sim.imu import ImuNoise, ImuSamples, simulate_imu
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
-from paloc.sim.prior_map import build_prior_map, cached_prior_map, write_pcd, write_ply
+from paloc.sim.prior_map import build_prior_map, cached_prior_map
 from paloc.sim.scenes import SCENES, Scene, build_scene
-from paloc.sim.trajectory import (
-    PLATFORMS,
-    SplineTrajectory,
-    design_motion,
-    euler_to_matrix,
-    matrix_to_quat,
-)
+from paloc.sim.trajectory import PLATFORMS, SplineTrajectory, design_motion
 from paloc.sim.trajectory import Path as WalkPath
 
 IMU_RATES = (200, 250, 320, 400)  # 1e9 / rate is an integer number of ns dividing 0.1 s
@@ -205,24 +202,7 @@ class SimResult:
 
 def extrinsic_matrix(xyz, rpy_deg) -> np.ndarray:
     r, p, y = np.deg2rad(rpy_deg)
-    T = np.eye(4)
-    T[:3, :3] = euler_to_matrix(np.array([y, p, r]))
-    T[:3, 3] = xyz
-    return T
-
-
-def _fmt_stamp(ns: int) -> str:
-    return f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}"
-
-
-def write_tum(path: Path, stamps_ns: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
-    q = matrix_to_quat(R)
-    with open(path, "w") as f:
-        for ns, pp, qq in zip(stamps_ns.tolist(), p, q, strict=True):
-            f.write(
-                f"{_fmt_stamp(ns)} {pp[0]:.9f} {pp[1]:.9f} {pp[2]:.9f} "
-                f"{qq[0]:.12f} {qq[1]:.12f} {qq[2]:.12f} {qq[3]:.12f}\n"
-            )
+    return pose_matrix(euler_to_matrix(np.array([y, p, r])), xyz)
 
 
 def build_trajectory(config: SimConfig, scene: Scene) -> tuple[SplineTrajectory, dict]:
@@ -323,12 +303,12 @@ def simulate_sequence(
 
     # GT files
     R_i, p_i = traj.pose(imu.t)
-    write_tum(files["gt_imu"], imu_abs_ns, p_i, R_i)
+    write_tum_ns(files["gt_imu"], imu_abs_ns, p_i, matrix_to_quat(R_i))
     n_scans = int(np.floor(config.seconds * 10 + 1e-9))
     scan_rel_ns = np.arange(n_scans, dtype=np.int64) * SCAN_PERIOD_NS
     scan_abs_ns = scan_rel_ns + config.start_ns
     R_s, p_s = traj.pose(scan_rel_ns * 1e-9)
-    write_tum(files["gt_scans"], scan_abs_ns, p_s, R_s)
+    write_tum_ns(files["gt_scans"], scan_abs_ns, p_s, matrix_to_quat(R_s))
     np.savetxt(
         files["imu_bias"],
         np.column_stack([imu_abs_ns * 1e-9, imu.acc_bias, imu.gyr_bias]),
@@ -556,10 +536,7 @@ def _metadata(
 
 def _pose_matrix(traj: SplineTrajectory, t: float) -> list:
     R, p = traj.pose(np.array([t]))
-    T = np.eye(4)
-    T[:3, :3] = R[0]
-    T[:3, 3] = p[0]
-    return T.tolist()
+    return pose_matrix(R[0], p[0]).tolist()
 
 
 __all__ = ["SimConfig", "SimResult", "simulate_sequence", "MODELS", "SCENES", "IMU_RATES"]

@@ -22,6 +22,8 @@ import numpy as np
 from scipy.interpolate import BSpline
 from scipy.ndimage import gaussian_filter1d
 
+from paloc.core.geometry import euler_to_matrix
+
 DEGREE = 5
 
 
@@ -331,23 +333,6 @@ def gait_pose(
 # --------------------------------------------------------------------------------------------
 # the exact trajectory
 # --------------------------------------------------------------------------------------------
-def euler_to_matrix(ang: np.ndarray) -> np.ndarray:
-    """(N, 3) yaw, pitch, roll -> (N, 3, 3) Rz(yaw) Ry(pitch) Rx(roll)."""
-    y, p, r = ang[..., 0], ang[..., 1], ang[..., 2]
-    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
-    R = np.empty(ang.shape[:-1] + (3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
-
-
 def body_rates(ang: np.ndarray, dang: np.ndarray) -> np.ndarray:
     """Body-frame angular velocity from ZYX Euler angles and their time derivatives."""
     _, p, r = ang[..., 0], ang[..., 1], ang[..., 2]
@@ -356,21 +341,6 @@ def body_rates(ang: np.ndarray, dang: np.ndarray) -> np.ndarray:
     wy = dp * np.cos(r) + dy * np.sin(r) * np.cos(p)
     wz = -dp * np.sin(r) + dy * np.cos(r) * np.cos(p)
     return np.stack([wx, wy, wz], axis=-1)
-
-
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) -> (N, 4) x, y, z, w with w >= 0 for the first and sign continuity after."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
-    if len(q) > 1:
-        flip = np.sign(np.einsum("ij,ij->i", q[1:], q[:-1]))
-        flip[flip == 0] = 1
-        sign = np.concatenate([[1.0 if q[0, 3] >= 0 else -1.0], flip])
-        q = q * np.cumprod(sign)[:, None]
-    elif q[0, 3] < 0:
-        q = -q
-    return q
 
 
 class SplineTrajectory:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
-from paloc.eval.trajectory import Trajectory
 
 MAP_MODES = ("full", "partial", "skipped")
 

@@ -15,14 +15,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from paloc.errors import PalocError
-from paloc.eval.quaternion import (
+from paloc.core.geometry import (
     left_product_matrix,
     matrices_from_quaternions,
     quaternion_from_matrix,
 )
+from paloc.errors import PalocError
 
-if TYPE_CHECKING:  # scipy is imported where a Rotation is built (see paloc.eval.quaternion)
+if TYPE_CHECKING:  # scipy is imported where a Rotation is built (see paloc.core.geometry)
     from scipy.spatial.transform import Rotation
 
 
