@@ -19,8 +19,9 @@ def compare_runs(trajectories: list[tuple[int, Path | None]]) -> list[dict[str, 
             entry["error"] = "both runs need a trajectory (succeeded runs only)"
         else:
             try:
-                report = score_trajectory(reference, other,
-                                          ScoreParams(format="tum", align="none"), {})
+                report = score_trajectory(
+                    reference, other, ScoreParams(format="tum", align="none"), {}
+                )
                 entry["ape_translation_rmse_m"], entry["rpe_translation_rmse_m"] = headline(report)
                 entry["report"] = report
             except PalocError as error:

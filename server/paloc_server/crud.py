@@ -28,12 +28,14 @@ class ForbiddenError(Exception):
     """The caller may see the resource but not change it."""
 
 
-def create_user(db: Session, username: str, role: str = "member",
-                password: str | None = None) -> User:
+def create_user(
+    db: Session, username: str, role: str = "member", password: str | None = None
+) -> User:
     if role not in ("admin", "member"):
         raise ValueError(f"role must be admin or member, not {role!r}")
-    user = User(username=username, role=role,
-                password_hash=hash_password(password) if password else None)
+    user = User(
+        username=username, role=role, password_hash=hash_password(password) if password else None
+    )
     db.add(user)
     db.flush()
     return user
@@ -51,8 +53,9 @@ def visible(stmt: Select, model: type, user: User) -> Select:
     """Restrict a select over ``model`` to rows ``user`` may read."""
     if user.role == "admin":
         return stmt
-    shared = select(Share.resource_id).where(Share.kind == _kind_of(model),
-                                             Share.user_id == user.id)
+    shared = select(Share.resource_id).where(
+        Share.kind == _kind_of(model), Share.user_id == user.id
+    )
     return stmt.where(or_(model.owner_id == user.id, model.id.in_(shared)))
 
 
@@ -77,8 +80,11 @@ def share(db: Session, model: type, ident: int, owner: User, username: str) -> S
     if target is None:
         raise NotFoundError("user", username)
     kind = _kind_of(model)
-    existing = db.scalar(select(Share).where(Share.kind == kind, Share.resource_id == ident,
-                                             Share.user_id == target.id))
+    existing = db.scalar(
+        select(Share).where(
+            Share.kind == kind, Share.resource_id == ident, Share.user_id == target.id
+        )
+    )
     if existing:
         return existing
     row = Share(kind=kind, resource_id=ident, user_id=target.id)
@@ -87,28 +93,60 @@ def share(db: Session, model: type, ident: int, owner: User, username: str) -> S
     return row
 
 
-def find_duplicate(db: Session, kind: str, owner_id: int,
-                   sha256: str) -> Sequence | PriorMap | None:
+def find_duplicate(
+    db: Session, kind: str, owner_id: int, sha256: str
+) -> Sequence | PriorMap | None:
     model = Sequence if kind == "sequence" else PriorMap
     return db.scalar(select(model).where(model.owner_id == owner_id, model.sha256 == sha256))
 
 
-def add_resource(db: Session, kind: str, owner_id: int, name: str, filename: str, sha256: str,
-                 size: int, storage_key: str, info: dict[str, Any]) -> Sequence | PriorMap:
+def add_resource(
+    db: Session,
+    kind: str,
+    owner_id: int,
+    name: str,
+    filename: str,
+    sha256: str,
+    size: int,
+    storage_key: str,
+    info: dict[str, Any],
+) -> Sequence | PriorMap:
     model = Sequence if kind == "sequence" else PriorMap
-    obj = model(owner_id=owner_id, name=name or filename, filename=filename, sha256=sha256,
-                size=size, storage_key=storage_key, info=info)
+    obj = model(
+        owner_id=owner_id,
+        name=name or filename,
+        filename=filename,
+        sha256=sha256,
+        size=size,
+        storage_key=storage_key,
+        info=info,
+    )
     db.add(obj)
     db.flush()
     return obj
 
 
-def create_run(db: Session, owner: User, sequence: Sequence, prior_map: PriorMap, preset: str,
-               overrides: dict[str, Any], initial_pose: list[Any] | None,
-               max_attempts: int) -> Run:
-    run = Run(owner_id=owner.id, sequence_id=sequence.id, map_id=prior_map.id, preset=preset,
-              overrides=overrides, initial_pose=initial_pose, max_attempts=max_attempts,
-              state="queued", progress={"stage": "queued"})
+def create_run(
+    db: Session,
+    owner: User,
+    sequence: Sequence,
+    prior_map: PriorMap,
+    preset: str,
+    overrides: dict[str, Any],
+    initial_pose: list[Any] | None,
+    max_attempts: int,
+) -> Run:
+    run = Run(
+        owner_id=owner.id,
+        sequence_id=sequence.id,
+        map_id=prior_map.id,
+        preset=preset,
+        overrides=overrides,
+        initial_pose=initial_pose,
+        max_attempts=max_attempts,
+        state="queued",
+        progress={"stage": "queued"},
+    )
     db.add(run)
     db.flush()
     return run

@@ -23,8 +23,10 @@ def ensure_demo_data(directory: Path, seconds: float = 8.0) -> tuple[Path, Path]
     if not (directory / "metadata.json").exists():
         from paloc.sim.simulate import SimConfig, simulate_sequence
 
-        simulate_sequence(SimConfig(scene="mcr", platform="handheld", lidar="vlp16",
-                                    seconds=seconds, seed=1), directory)
+        simulate_sequence(
+            SimConfig(scene="mcr", platform="handheld", lidar="vlp16", seconds=seconds, seed=1),
+            directory,
+        )
     bags = sorted(p for p in directory.iterdir() if p.suffix in (".bag", ".mcap", ".db3"))
     if not bags or not (directory / "map.pcd").exists():
         raise FileNotFoundError(f"{directory}: no bag or map.pcd after simulation")
@@ -37,22 +39,25 @@ def _register(db: Session, storage: Storage, user: User, kind: str, path: Path):
     if existing is not None:
         return existing
     info = inspect_file(kind, storage.path(key), path.name)
-    return crud.add_resource(db, kind, user.id, f"demo {path.stem}", path.name, digest,
-                             path.stat().st_size, key, info)
+    return crud.add_resource(
+        db, kind, user.id, f"demo {path.stem}", path.name, digest, path.stat().st_size, key, info
+    )
 
 
 def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: int) -> int | None:
     """Create the demo user, sequence, map and (once) a run; returns a new run id to queue."""
     bag, map_path = ensure_demo_data(directory)
-    user = crud.user_by_name(db, DEMO_USER) or crud.create_user(db, DEMO_USER, "member",
-                                                                DEMO_PASSWORD)
+    user = crud.user_by_name(db, DEMO_USER) or crud.create_user(
+        db, DEMO_USER, "member", DEMO_PASSWORD
+    )
     sequence = _register(db, storage, user, "sequence", bag)
     prior_map = _register(db, storage, user, "map", map_path)
     db.commit()
     if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:
         return None
     # no initial pose: the engine finds the first pose in the map by itself
-    run = crud.create_run(db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag), None,
-                          max_attempts)
+    run = crud.create_run(
+        db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag), None, max_attempts
+    )
     db.commit()
     return run.id

@@ -25,6 +25,7 @@ def install(app: FastAPI) -> None:
     def handler(status: int, headers: dict[str, str] | None = None):  # type: ignore[no-untyped-def]
         async def respond(_request: Request, error: Exception) -> JSONResponse:
             return JSONResponse({"detail": str(error)}, status_code=status, headers=headers)
+
         return respond
 
     app.add_exception_handler(NotFoundError, handler(404))
@@ -34,28 +35,38 @@ def install(app: FastAPI) -> None:
 
     async def tus_error(_request: Request, error: Exception) -> JSONResponse:
         assert isinstance(error, TusError)
-        return JSONResponse({"detail": str(error)}, status_code=error.status,
-                            headers={"Tus-Resumable": TUS_VERSION})
+        return JSONResponse(
+            {"detail": str(error)}, status_code=error.status, headers={"Tus-Resumable": TUS_VERSION}
+        )
 
     async def not_found(request: Request, error: Exception) -> JSONResponse:
         assert isinstance(error, StarletteHTTPException)
-        return JSONResponse({"detail": error.detail}, status_code=error.status_code,
-                            headers=getattr(error, "headers", None))
+        return JSONResponse(
+            {"detail": error.detail},
+            status_code=error.status_code,
+            headers=getattr(error, "headers", None),
+        )
 
     async def bug(request: Request, error: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return JSONResponse({"detail": f"internal error: {type(error).__name__}"},
-                            status_code=500)
+        return JSONResponse({"detail": f"internal error: {type(error).__name__}"}, status_code=500)
 
     async def invalid(_request: Request, error: Exception) -> JSONResponse:
         """Like FastAPI's default, but without echoing the input, which may not even be
         valid UTF-8 (the default handler then fails with a 500)."""
         assert isinstance(error, RequestValidationError)
-        problems = [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg", "")),
-                     "type": str(e.get("type", ""))} for e in error.errors()]
+        problems = [
+            {
+                "loc": [str(p) for p in e.get("loc", ())],
+                "msg": str(e.get("msg", "")),
+                "type": str(e.get("type", "")),
+            }
+            for e in error.errors()
+        ]
         summary = "; ".join(f"{'.'.join(p['loc'])}: {p['msg']}" for p in problems[:5])
-        return JSONResponse({"detail": summary or "invalid request", "errors": problems},
-                            status_code=422)
+        return JSONResponse(
+            {"detail": summary or "invalid request", "errors": problems}, status_code=422
+        )
 
     app.add_exception_handler(RequestValidationError, invalid)
     app.add_exception_handler(TusError, tus_error)

@@ -26,8 +26,14 @@ KINDS = {
     "scene.viser": "viewer_scene",
 }
 REQUIRED = ("trajectory_tum",)
-MEDIA = {".tum": "text/plain", ".kitti": "text/plain", ".csv": "text/csv",
-         ".pcd": "application/octet-stream", ".json": "application/json", ".txt": "text/plain"}
+MEDIA = {
+    ".tum": "text/plain",
+    ".kitti": "text/plain",
+    ".csv": "text/csv",
+    ".pcd": "application/octet-stream",
+    ".json": "application/json",
+    ".txt": "text/plain",
+}
 
 
 def kind_of(path: Path) -> str:
@@ -53,9 +59,16 @@ def store_outputs(storage: Storage, out_dir: Path, run_id: int, attempt: int) ->
         if kind in artifacts:
             kind = re.sub(r"\W", "_", str(path.relative_to(out_dir)))
         key, digest = storage.put_file(path, suffix=path.suffix)
-        artifacts[kind] = Artifact(run_id=run_id, attempt=attempt, kind=kind, filename=path.name,
-                                   media_type=media_type(path), sha256=digest,
-                                   size=path.stat().st_size, storage_key=key)
+        artifacts[kind] = Artifact(
+            run_id=run_id,
+            attempt=attempt,
+            kind=kind,
+            filename=path.name,
+            media_type=media_type(path),
+            sha256=digest,
+            size=path.stat().st_size,
+            storage_key=key,
+        )
     missing = [k for k in REQUIRED if k not in artifacts]
     if missing:
         raise ValueError(f"the engine wrote no {', '.join(missing)}")

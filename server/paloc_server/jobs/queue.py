@@ -14,5 +14,6 @@ def make_huey(settings: Settings) -> Huey:
     if settings.redis_url:
         return RedisHuey(settings.queue_name, url=settings.redis_url, results=False)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
-    return SqliteHuey(settings.queue_name, filename=str(settings.data_dir / "queue.db"),
-                      results=False)
+    return SqliteHuey(
+        settings.queue_name, filename=str(settings.data_dir / "queue.db"), results=False
+    )

@@ -34,8 +34,9 @@ router = APIRouter(prefix="/runs", tags=["runs"])
 Fingerprints = dict[int, str]
 
 
-def changed_runs(make_session: sessionmaker[Session], user_id: int, run_id: int | None,
-                 seen: Fingerprints) -> list[str] | None:
+def changed_runs(
+    make_session: sessionmaker[Session], user_id: int, run_id: int | None, seen: Fingerprints
+) -> list[str] | None:
     """Status JSON of the visible runs whose fingerprint differs from ``seen`` (updated in
     place); None once the user no longer exists."""
     with make_session() as db:
@@ -46,24 +47,29 @@ def changed_runs(make_session: sessionmaker[Session], user_id: int, run_id: int 
         if run_id is not None:
             stmt = stmt.where(Run.id == run_id)
         rows = db.execute(stmt.order_by(Run.id.desc()).limit(MAX_RUNS)).all()
-        fresh = {ident: json.dumps([state, progress, attempt], sort_keys=True, default=str)
-                 for ident, state, progress, attempt in rows}
+        fresh = {
+            ident: json.dumps([state, progress, attempt], sort_keys=True, default=str)
+            for ident, state, progress, attempt in rows
+        }
         changed = sorted(i for i, fp in fresh.items() if seen.get(i) != fp)
         seen.update({i: fresh[i] for i in changed})
-        runs = db.scalars(select(Run).where(Run.id.in_(changed)).order_by(Run.id)) if changed \
-            else []
+        runs = (
+            db.scalars(select(Run).where(Run.id.in_(changed)).order_by(Run.id)) if changed else []
+        )
         return [run_detail(db, run).model_dump_json() for run in runs]
 
 
-async def stream(request: Request, user_id: int, run_id: int | None,
-                 timeout: float | None) -> AsyncIterator[str]:
+async def stream(
+    request: Request, user_id: int, run_id: int | None, timeout: float | None
+) -> AsyncIterator[str]:
     loop = asyncio.get_running_loop()
     started = last_sent = loop.time()
     seen: Fingerprints = {}
     yield f"retry: {RETRY_MS}\n\n"
     while True:
-        payloads = await run_in_threadpool(changed_runs, request.app.state.sessionmaker,
-                                           user_id, run_id, seen)
+        payloads = await run_in_threadpool(
+            changed_runs, request.app.state.sessionmaker, user_id, run_id, seen
+        )
         if payloads is None:
             return
         for payload in payloads:
@@ -74,24 +80,39 @@ async def stream(request: Request, user_id: int, run_id: int | None,
         elif now - last_sent >= HEARTBEAT_SECONDS:
             yield ": heartbeat\n\n"
             last_sent = now
-        if (timeout is not None and now - started >= timeout) or \
-                await request.is_disconnected():
+        if (timeout is not None and now - started >= timeout) or await request.is_disconnected():
             return
         await asyncio.sleep(POLL_SECONDS)
 
 
-@router.get("/events", response_class=StreamingResponse,
-            summary="Server-sent events: a run's status whenever its state or progress changes",
-            responses={200: {"content": {"text/event-stream": {}},
-                             "description": "`event: run` with the status JSON of "
-                                            "`GET /runs/{id}`; `: heartbeat` comments"}})
-def run_events(request: Request, user: StreamUser,
-               run_id: Annotated[int | None, Query(ge=1, le=2**31 - 1,
-                                                   description="only this run")] = None,
-               timeout: Annotated[float | None, Query(
-                   gt=0, le=86400, description="end the stream after this many seconds "
-                                               "(default: when the client disconnects)")] = None,
-               ) -> StreamingResponse:
-    return StreamingResponse(stream(request, user.id, run_id, timeout),
-                             media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+@router.get(
+    "/events",
+    response_class=StreamingResponse,
+    summary="Server-sent events: a run's status whenever its state or progress changes",
+    responses={
+        200: {
+            "content": {"text/event-stream": {}},
+            "description": "`event: run` with the status JSON of "
+            "`GET /runs/{id}`; `: heartbeat` comments",
+        }
+    },
+)
+def run_events(
+    request: Request,
+    user: StreamUser,
+    run_id: Annotated[int | None, Query(ge=1, le=2**31 - 1, description="only this run")] = None,
+    timeout: Annotated[
+        float | None,
+        Query(
+            gt=0,
+            le=86400,
+            description="end the stream after this many seconds "
+            "(default: when the client disconnects)",
+        ),
+    ] = None,
+) -> StreamingResponse:
+    return StreamingResponse(
+        stream(request, user.id, run_id, timeout),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )

@@ -65,8 +65,10 @@ def sign(key: bytes, run_id: int, expires: int) -> str:
 
 def signed_scene_url(key: bytes, run_id: int, now: float | None = None) -> tuple[str, int]:
     expires = int(now if now is not None else time.time()) + LINK_SECONDS
-    return f"/scenes/{run_id}/scene.viser?expires={expires}&sig={sign(key, run_id, expires)}", \
-        expires
+    return (
+        f"/scenes/{run_id}/scene.viser?expires={expires}&sig={sign(key, run_id, expires)}",
+        expires,
+    )
 
 
 def check_signature(key: bytes, run_id: int, expires: int, sig: str) -> None:
@@ -77,41 +79,60 @@ def check_signature(key: bytes, run_id: int, expires: int, sig: str) -> None:
 
 
 def _scene(db: DB, run_id: int) -> Artifact:
-    artifact = db.scalar(select(Artifact).where(Artifact.run_id == run_id,
-                                                Artifact.kind == SCENE_KIND))
+    artifact = db.scalar(
+        select(Artifact).where(Artifact.run_id == run_id, Artifact.kind == SCENE_KIND)
+    )
     if artifact is None:
         raise HTTPException(404, f"run {run_id} has no recorded 3D scene")
     return artifact
 
 
-@router.get("/runs/{ident}/viewer", response_model=ViewerLink,
-            summary="A short-lived link that opens the run's recorded scene in the 3D viewer")
+@router.get(
+    "/runs/{ident}/viewer",
+    response_model=ViewerLink,
+    summary="A short-lived link that opens the run's recorded scene in the 3D viewer",
+)
 def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> ViewerLink:
     crud.get_visible(db, Run, ident, user)
     _scene(db, ident)
     url, expires = signed_scene_url(signing_key(storage), ident)
-    return ViewerLink(scene_url=url, expires=expires,
-                      viewer_url=f"/viewer/?playbackPath={quote(url, safe='/')}")
+    return ViewerLink(
+        scene_url=url, expires=expires, viewer_url=f"/viewer/?playbackPath={quote(url, safe='/')}"
+    )
 
 
-@router.get("/evaluations/{ident}/trajectory", response_class=FileResponse,
-            summary="The SLAM trajectory file that was scored")
-def evaluation_trajectory(db: DB, user: CurrentUser, storage: StorageDep,
-                          ident: int = Id) -> FileResponse:
+@router.get(
+    "/evaluations/{ident}/trajectory",
+    response_class=FileResponse,
+    summary="The SLAM trajectory file that was scored",
+)
+def evaluation_trajectory(
+    db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
+) -> FileResponse:
     evaluation = _visible_evaluation(db, ident, user)
     path: FsPath = storage.path(evaluation.trajectory_key)
     return FileResponse(path, media_type="text/plain", filename=f"evaluation-{ident}{path.suffix}")
 
 
-@public.get("/scenes/{ident}/scene.viser", response_class=FileResponse,
-            summary="A run's recorded scene, for the viewer (signed link from /runs/{id}/viewer)")
-def scene_file(db: DB, storage: StorageDep, expires: Annotated[int, Query(ge=0, le=2**63 - 1)],
-               sig: Annotated[str, Query(pattern="^[0-9a-f]{64}$")],
-               ident: int = Id) -> FileResponse:
+@public.get(
+    "/scenes/{ident}/scene.viser",
+    response_class=FileResponse,
+    summary="A run's recorded scene, for the viewer (signed link from /runs/{id}/viewer)",
+)
+def scene_file(
+    db: DB,
+    storage: StorageDep,
+    expires: Annotated[int, Query(ge=0, le=2**63 - 1)],
+    sig: Annotated[str, Query(pattern="^[0-9a-f]{64}$")],
+    ident: int = Id,
+) -> FileResponse:
     check_signature(signing_key(storage), ident, expires, sig)
     artifact = _scene(db, ident)
-    return FileResponse(storage.path(artifact.storage_key), media_type="application/octet-stream",
-                        headers={"Cache-Control": "private, max-age=900"})
+    return FileResponse(
+        storage.path(artifact.storage_key),
+        media_type="application/octet-stream",
+        headers={"Cache-Control": "private, max-age=900"},
+    )
 
 
 @public.get("/viewer", include_in_schema=False)

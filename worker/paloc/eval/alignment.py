@@ -44,12 +44,15 @@ class Alignment:
         return traj.transformed(pose_matrix(self.rotation, self.translation), self.scale)
 
     def to_dict(self) -> dict:
-        return {"method": self.method, "n_poses_used": self.n_used, "scale": self.scale,
-                "matrix": self.matrix.tolist()}
+        return {
+            "method": self.method,
+            "n_poses_used": self.n_used,
+            "scale": self.scale,
+            "matrix": self.matrix.tolist(),
+        }
 
 
-def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool
-            ) -> tuple[np.ndarray, np.ndarray, float]:
+def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
     """(R, t, c) minimising Σ‖y_i − (c R x_i + t)‖² for (n, 3) point sets."""
     n = x.shape[0]
     mu_x, mu_y = x.mean(axis=0), y.mean(axis=0)
@@ -58,8 +61,10 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool
     cov = yc.T @ xc / n
     U, d, Vt = np.linalg.svd(cov)
     if np.count_nonzero(d > np.finfo(d.dtype).eps) < 2:
-        raise AlignmentError(f"the {n} poses used for alignment are (nearly) collinear or "
-                             "identical: the rotation is undetermined")
+        raise AlignmentError(
+            f"the {n} poses used for alignment are (nearly) collinear or "
+            "identical: the rotation is undetermined"
+        )
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0:
         S[2, 2] = -1.0
@@ -69,8 +74,9 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool
     return R, t, c
 
 
-def compute_alignment(ref: Trajectory, est: Trajectory, method: str = "none",
-                      n_align: int | None = None) -> Alignment:
+def compute_alignment(
+    ref: Trajectory, est: Trajectory, method: str = "none", n_align: int | None = None
+) -> Alignment:
     """The transform that maps matched ``est`` onto matched ``ref``.
 
     ``n_align`` restricts SE(3)/Sim(3) to the first N matched poses (None or -1 = all).
@@ -90,6 +96,7 @@ def compute_alignment(ref: Trajectory, est: Trajectory, method: str = "none",
     if n < 3 or n > len(est):
         raise AlignmentError(
             f"{method} alignment needs at least 3 matched poses, got {min(n, len(est))}"
-            f" ({len(est)} matched, n_align={n_align})")
+            f" ({len(est)} matched, n_align={n_align})"
+        )
     R, t, c = umeyama(est.positions[:n], ref.positions[:n], with_scale=method == "sim3")
     return Alignment(method, R, t, c, n)

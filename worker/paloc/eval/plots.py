@@ -15,16 +15,16 @@ import numpy as np
 from paloc.errors import InputFileError
 
 
-def _figure(width: float = 8.0, height: float = 5.0, rows: int = 1, cols: int = 1,
-            sharex: bool = False):
+def _figure(
+    width: float = 8.0, height: float = 5.0, rows: int = 1, cols: int = 1, sharex: bool = False
+):
     """(figure, axes) on the Agg backend; axes is one Axes for 1x1, else an array."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    return plt.subplots(rows, cols, figsize=(width, height), sharex=sharex,
-                        constrained_layout=True)
+    return plt.subplots(rows, cols, figsize=(width, height), sharex=sharex, constrained_layout=True)
 
 
 def _save(fig, stem: Path) -> list[Path]:
@@ -66,12 +66,15 @@ def plot_error_over_time(ev, stem: Path) -> list[Path]:
     fig, (ax1, ax2) = _figure(9, 5, rows=2, sharex=True)
     t = ev.association.ref.timestamps
     t = t - t[0]
-    for ax, key, label in ((ax1, "translation", "APE translation [m]"),
-                           (ax2, "rotation_angle_deg", "APE rotation [deg]")):
+    for ax, key, label in (
+        (ax1, "translation", "APE translation [m]"),
+        (ax2, "rotation_angle_deg", "APE rotation [deg]"),
+    ):
         res = ev.ape[key]
         ax.plot(t, res.error, lw=1)
-        ax.axhline(res.stats["rmse"], color="tab:red", ls="--", lw=1,
-                   label=f"rmse {res.stats['rmse']:.4g}")
+        ax.axhline(
+            res.stats["rmse"], color="tab:red", ls="--", lw=1, label=f"rmse {res.stats['rmse']:.4g}"
+        )
         ax.set_ylabel(label)
         ax.legend(loc="upper right")
     ax2.set_xlabel("time since first matched pose [s]")
@@ -80,12 +83,13 @@ def plot_error_over_time(ev, stem: Path) -> list[Path]:
 
 def plot_rpe_boxes(ev, stem: Path) -> list[Path]:
     fig, axes = _figure(9, 4, cols=2)
-    for ax, key, label in ((axes[0], "translation", "RPE translation [m]"),
-                           (axes[1], "rotation_angle_deg", "RPE rotation [deg]")):
+    for ax, key, label in (
+        (axes[0], "translation", "RPE translation [m]"),
+        (axes[1], "rotation_angle_deg", "RPE rotation [deg]"),
+    ):
         results = ev.rpe[key]
         ax.boxplot([r.error for r in results], showfliers=False)
-        ax.set_xticks(range(1, len(results) + 1),
-                      [f"{r.delta:g} {r.delta_unit}" for r in results])
+        ax.set_xticks(range(1, len(results) + 1), [f"{r.delta:g} {r.delta_unit}" for r in results])
         ax.set_xlabel("delta")
         ax.set_ylabel(label)
     return _save(fig, stem)
@@ -118,8 +122,9 @@ def read_diagnostics(path: Path) -> dict[str, np.ndarray]:
                 try:
                     values.append(float(raw) if raw else np.nan)
                 except ValueError:
-                    raise InputFileError(path, f"line {line}: column {name!r} value {raw!r} is "
-                                               "not a number") from None
+                    raise InputFileError(
+                        path, f"line {line}: column {name!r} value {raw!r} is not a number"
+                    ) from None
             out[name] = np.asarray(values)
     mode_col = cols.get("map_factor") or cols.get("map_mode")
     if mode_col:
@@ -134,8 +139,11 @@ def plot_degeneracy(diag_path: Path, stem: Path) -> list[Path]:
     """Timeline of D_e, per-axis localizability s_x/s_y/s_z and the map-factor mode."""
     d = read_diagnostics(Path(diag_path))
     t = d["t"] - np.nanmin(d["t"])
-    panels = [k for k, present in (("d_e", "d_e" in d),
-                                   ("s", any(f"s_{a}" in d for a in "xyz"))) if present]
+    panels = [
+        k
+        for k, present in (("d_e", "d_e" in d), ("s", any(f"s_{a}" in d for a in "xyz")))
+        if present
+    ]
     n = len(panels) + ("map_factor" in d)
     if n == 0:
         raise InputFileError(diag_path, "diagnostics CSV has none of d_e, s_x/s_y/s_z, map_factor")
@@ -158,8 +166,13 @@ def plot_degeneracy(diag_path: Path, stem: Path) -> list[Path]:
         names = list(dict.fromkeys(m for m in modes if m))
         for i, m in enumerate(names):
             sel = modes == m
-            axes[k].scatter(t[sel], np.full(sel.sum(), i), s=6, marker="|",
-                            color=MODE_COLOURS.get(m, f"C{i + 3}"))
+            axes[k].scatter(
+                t[sel],
+                np.full(sel.sum(), i),
+                s=6,
+                marker="|",
+                color=MODE_COLOURS.get(m, f"C{i + 3}"),
+            )
         axes[k].set_yticks(range(len(names)), names)
         axes[k].set_ylabel("map factor")
     axes[-1].set_xlabel("time [s]")
@@ -175,6 +188,8 @@ def plot_map_histogram(mev, stem: Path) -> list[Path]:
         ax.axvline(tau, color="tab:red", ls="--", lw=0.8)
     ax.set_xlabel("distance to nearest reference point [m]")
     ax.set_ylabel("points")
-    ax.set_title(f"{len(d)} of {mev.n_est} estimated points within "
-                 f"{mev.options.icp_max_distance:g} m; dashed: thresholds")
+    ax.set_title(
+        f"{len(d)} of {mev.n_est} estimated points within "
+        f"{mev.options.icp_max_distance:g} m; dashed: thresholds"
+    )
     return _save(fig, stem)

@@ -22,9 +22,13 @@ EVALUATOR_VERSION = f"{__version__}+eval{EVALUATOR_REVISION}"
 
 
 def _header(kind: str, inputs: dict) -> dict:
-    return {"schema_version": SCHEMA_VERSION, "evaluator_version": EVALUATOR_VERSION,
-            "kind": kind, "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-            "inputs": inputs}
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "evaluator_version": EVALUATOR_VERSION,
+        "kind": kind,
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "inputs": inputs,
+    }
 
 
 def trajectory_report(evaluation, inputs: dict) -> dict:

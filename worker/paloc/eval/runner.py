@@ -25,11 +25,19 @@ ERROR_MAP_FORMATS = ("ply", "pcd", "none")
 
 
 def evaluate_trajectory_files(
-    ref: str | Path, est: str | Path, options: TrajectoryEvalOptions | None = None, *,
-    ref_format: str = "auto", est_format: str = "auto", ref_topic: str | None = None,
-    est_topic: str | None = None, ref_times: str | Path | None = None,
-    est_times: str | Path | None = None, out: str | Path | None = None,
-    diagnostics: str | Path | None = None, plots: bool = True,
+    ref: str | Path,
+    est: str | Path,
+    options: TrajectoryEvalOptions | None = None,
+    *,
+    ref_format: str = "auto",
+    est_format: str = "auto",
+    ref_topic: str | None = None,
+    est_topic: str | None = None,
+    ref_times: str | Path | None = None,
+    est_times: str | Path | None = None,
+    out: str | Path | None = None,
+    diagnostics: str | Path | None = None,
+    plots: bool = True,
 ) -> tuple[dict, TrajectoryEvaluation]:
     """Trajectory report for two files/bags; writes report.json and friends into ``out``."""
     opts = options or TrajectoryEvalOptions()
@@ -39,8 +47,10 @@ def evaluate_trajectory_files(
     ref_traj = read_trajectory(ref, ref_format, ref_topic, ref_times)
     est_traj = read_trajectory(est, est_format, est_topic, est_times)
     ev = evaluate_trajectories(ref_traj, est_traj, opts)
-    inputs = {"reference": {"path": str(ref), "topic": ref_topic, "poses": len(ref_traj)},
-              "estimate": {"path": str(est), "topic": est_topic, "poses": len(est_traj)}}
+    inputs = {
+        "reference": {"path": str(ref), "topic": ref_topic, "poses": len(ref_traj)},
+        "estimate": {"path": str(est), "topic": est_topic, "poses": len(est_traj)},
+    }
     report = trajectory_report(ev, inputs)
     if out is not None:
         out = Path(out)
@@ -50,17 +60,23 @@ def evaluate_trajectory_files(
     return report, ev
 
 
-def write_trajectory_outputs(ev: TrajectoryEvaluation, out: Path,
-                             diagnostics: str | Path | None = None, plots: bool = True
-                             ) -> list[Path]:
+def write_trajectory_outputs(
+    ev: TrajectoryEvaluation, out: Path, diagnostics: str | Path | None = None, plots: bool = True
+) -> list[Path]:
     """errors.csv (per matched pose), estimate_aligned.tum and the plots."""
     from paloc.eval import plots as figures
 
     out.mkdir(parents=True, exist_ok=True)
     table = per_pose_table(ev)
     errors = out / "errors.csv"
-    np.savetxt(errors, np.column_stack(list(table.values())), delimiter=",", fmt="%.9f",
-               header=",".join(table), comments="")
+    np.savetxt(
+        errors,
+        np.column_stack(list(table.values())),
+        delimiter=",",
+        fmt="%.9f",
+        header=",".join(table),
+        comments="",
+    )
     aligned = out / "estimate_aligned.tum"
     write_tum(aligned, ev.est_aligned)
     files = [errors, aligned]
@@ -74,8 +90,13 @@ def write_trajectory_outputs(ev: TrajectoryEvaluation, out: Path,
 
 
 def evaluate_map_files(
-    ref_map: str | Path, est_map: str | Path, options: MapEvalOptions | None = None, *,
-    out: str | Path | None = None, error_map: str = "ply", plots: bool = True,
+    ref_map: str | Path,
+    est_map: str | Path,
+    options: MapEvalOptions | None = None,
+    *,
+    out: str | Path | None = None,
+    error_map: str = "ply",
+    plots: bool = True,
 ) -> tuple[dict, MapEvaluation]:
     """Map report for two map files; writes report.json, the error map and the histogram."""
     from paloc.io.map_loader import load_map
@@ -86,8 +107,9 @@ def evaluate_map_files(
     opts.validate()
     ref_pm, est_pm = load_map(ref_map), load_map(est_map)
     mev = evaluate_maps(ref_pm.points, est_pm.points, opts)
-    report = map_report(mev, {"reference": ref_pm.info.to_dict(),
-                              "estimate": est_pm.info.to_dict()})
+    report = map_report(
+        mev, {"reference": ref_pm.info.to_dict(), "estimate": est_pm.info.to_dict()}
+    )
     if out is not None:
         from paloc.eval.plots import plot_map_histogram
 

@@ -47,9 +47,9 @@ def degeneracy_ellipsoids(
     has = np.flatnonzero(np.isfinite(ratios).all(axis=1))
     idx = evenly(has, max_count)
     flagged = np.array([bool(f) for f in run.diagnostics.flagged[idx]], dtype=bool)
-    colors = np.where(
-        flagged[:, None], palette.ELLIPSOID_DEGENERATE, palette.ELLIPSOID_OK
-    ).astype(np.uint8)
+    colors = np.where(flagged[:, None], palette.ELLIPSOID_DEGENERATE, palette.ELLIPSOID_OK).astype(
+        np.uint8
+    )
     return Ellipsoids(
         index=idx,
         positions=run.trajectory.positions[idx],

@@ -75,7 +75,11 @@ def record_run(
     )
     log.info(
         "recorded %s: %.2f MB, %.1f s playback, %d steps, built in %.2f s",
-        out_path, info.bytes / 1e6, info.duration, scene.stats.steps, info.seconds,
+        out_path,
+        info.bytes / 1e6,
+        info.duration,
+        scene.stats.steps,
+        info.seconds,
     )
     return info
 

@@ -149,6 +149,13 @@ def load_run(run_dir: str | Path, map_path: str | Path | None = None) -> RunOutp
     else:
         warnings.append("no prior map: run.json does not name one; pass --map")
     return RunOutputs(
-        run_dir, trajectory, odometry, covariance, diagnostics, assembled, prior, run_info,
+        run_dir,
+        trajectory,
+        odometry,
+        covariance,
+        diagnostics,
+        assembled,
+        prior,
+        run_info,
         warnings,
     )

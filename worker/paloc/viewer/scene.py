@@ -102,10 +102,16 @@ class RunScene:
             pts, voxel = bounded_downsample(below(prior_points), opt.max_map_points)
             pts = pts - origin
             self.stats.prior_points, self.stats.prior_voxel = len(pts), voxel
-            self._layer("Prior map", scene.add_point_cloud(
-                "/prior_map", pts, palette.PRIOR_MAP, point_size=max(voxel, 0.04),
-                precision="float32",
-            ))
+            self._layer(
+                "Prior map",
+                scene.add_point_cloud(
+                    "/prior_map",
+                    pts,
+                    palette.PRIOR_MAP,
+                    point_size=max(voxel, 0.04),
+                    precision="float32",
+                ),
+            )
         if run.assembled_map is not None and len(run.assembled_map):
             pts, voxel = bounded_downsample(below(run.assembled_map), opt.max_assembled_points)
             if prior_points is not None:
@@ -113,35 +119,62 @@ class RunScene:
             else:
                 colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
             self.stats.assembled_points = len(pts)
-            self._layer("Assembled map (error)", scene.add_point_cloud(
-                "/assembled_map", pts - origin, colors, point_size=max(voxel, 0.05),
-                precision="float32",
-            ))
+            self._layer(
+                "Assembled map (error)",
+                scene.add_point_cloud(
+                    "/assembled_map",
+                    pts - origin,
+                    colors,
+                    point_size=max(voxel, 0.05),
+                    precision="float32",
+                ),
+            )
 
         if run.odometry is not None and len(run.odometry) > 1:
-            self._layer("Odometry", scene.add_line_segments(
-                "/odometry", polyline(run.odometry.positions - origin), palette.ODOMETRY,
-                thickness=opt.line_px, thickness_units="screen",
-            ))
+            self._layer(
+                "Odometry",
+                scene.add_line_segments(
+                    "/odometry",
+                    polyline(run.odometry.positions - origin),
+                    palette.ODOMETRY,
+                    thickness=opt.line_px,
+                    thickness_units="screen",
+                ),
+            )
         self._add_mode_markers(scene, unit)
 
         spread = path_spread(positions)
         axes = evenly(np.arange(n), min(opt.max_axes, spread(3.0 * unit)))
         self.stats.axes = len(axes)
-        self._layer("Pose frames", scene.add_batched_axes(
-            "/poses", self.wxyzs[axes], positions[axes],
-            axes_length=1.5 * unit, axes_radius=0.1 * unit,
-        ))
+        self._layer(
+            "Pose frames",
+            scene.add_batched_axes(
+                "/poses",
+                self.wxyzs[axes],
+                positions[axes],
+                axes_length=1.5 * unit,
+                axes_radius=0.1 * unit,
+            ),
+        )
         ell = degeneracy_ellipsoids(
             run, radius=1.2 * unit, max_count=min(opt.max_ellipsoids, spread(3.0 * unit))
         )
         self.stats.ellipsoids = len(ell)
         if len(ell):
             vertices, faces = icosphere(2)
-            self._layer("Degeneracy ellipsoids", scene.add_batched_meshes_simple(
-                "/degeneracy", vertices, faces, ell.wxyzs, ell.positions - origin,
-                batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.5,
-            ))
+            self._layer(
+                "Degeneracy ellipsoids",
+                scene.add_batched_meshes_simple(
+                    "/degeneracy",
+                    vertices,
+                    faces,
+                    ell.wxyzs,
+                    ell.positions - origin,
+                    batched_scales=ell.scales,
+                    batched_colors=ell.colors,
+                    opacity=0.5,
+                ),
+            )
 
         # growing trajectory: one hidden node per step; the tail covers poses between steps
         self.frames = step_frames(n, opt.max_steps)
@@ -152,16 +185,24 @@ class RunScene:
         self._colors = colors
         self._chunks = [
             scene.add_line_segments(
-                f"/trajectory/step_{i:03d}", segments[a:b], colors[a:b],
-                thickness=opt.line_px, thickness_units="screen", visible=False,
+                f"/trajectory/step_{i:03d}",
+                segments[a:b],
+                colors[a:b],
+                thickness=opt.line_px,
+                thickness_units="screen",
+                visible=False,
             )
             for i, (a, b) in enumerate(zip(self.frames[:-1], self.frames[1:], strict=True))
         ]
         self._segments = segments
         self._tail = None
         self.body = scene.add_frame(
-            "/body", axes_length=4.0 * unit, axes_radius=0.25 * unit, origin_radius=0.5 * unit,
-            position=positions[0], wxyz=self.wxyzs[0],
+            "/body",
+            axes_length=4.0 * unit,
+            axes_radius=0.25 * unit,
+            origin_radius=0.5 * unit,
+            position=positions[0],
+            wxyz=self.wxyzs[0],
         )
         self.k = 0
 
@@ -192,11 +233,18 @@ class RunScene:
             if len(idx):
                 # the trajectory's colour already tells the mode; markers would hide the line
                 # and the ellipsoids, so only the rare skipped poses are marked at start
-                self._layer(f"Map factor: {mode}", scene.add_point_cloud(
-                    f"/map_factor/{mode}", self.positions[idx],
-                    palette.MODE[mode], point_size=0.8 * unit, point_shape="circle",
-                    precision="float32", visible=mode == "skipped",
-                ))
+                self._layer(
+                    f"Map factor: {mode}",
+                    scene.add_point_cloud(
+                        f"/map_factor/{mode}",
+                        self.positions[idx],
+                        palette.MODE[mode],
+                        point_size=0.8 * unit,
+                        point_shape="circle",
+                        precision="float32",
+                        visible=mode == "skipped",
+                    ),
+                )
 
     def show_until(self, k: int) -> None:
         """Body frame at pose ``k``, trajectory drawn up to it. Unchanged nodes send nothing."""
@@ -208,8 +256,11 @@ class RunScene:
         if k > start:
             if self._tail is None:
                 self._tail = self._scene.add_line_segments(
-                    "/trajectory/tail", self._segments[start:k], self._colors[start:k],
-                    thickness=self.options.line_px, thickness_units="screen",
+                    "/trajectory/tail",
+                    self._segments[start:k],
+                    self._colors[start:k],
+                    thickness=self.options.line_px,
+                    thickness_units="screen",
                 )
             else:
                 self._tail.points = self._segments[start:k]

@@ -115,14 +115,25 @@ def screenshot(
         raise FileNotFoundError("no chromium found (apt-get install chromium)")
     out_path = Path(out_path)
     with tempfile.TemporaryDirectory(prefix="paloc-chromium-") as profile:
-        cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
-               "--remote-debugging-port=0", "about:blank"]
+        cmd = [
+            chromium,
+            *FLAGS,
+            f"--user-data-dir={profile}",
+            f"--window-size={width},{height}",
+            "--remote-debugging-port=0",
+            "about:blank",
+        ]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             cdp = open_page(Path(profile), proc, timeout)
             try:
-                cdp.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
-                         deviceScaleFactor=1, mobile=False)
+                cdp.call(
+                    "Emulation.setDeviceMetricsOverride",
+                    width=width,
+                    height=height,
+                    deviceScaleFactor=1,
+                    mobile=False,
+                )
                 cdp.call("Page.navigate", url=url)
                 deadline = time.monotonic() + timeout
                 check = "document.querySelector('canvas') !== null"
