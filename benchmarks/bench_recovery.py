@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_server_harness import (  # noqa: E402
+from helpers.service import (  # noqa: E402
     PALOC,
     Proc,
     Service,
@@ -47,7 +47,6 @@ from test_server_harness import (  # noqa: E402
     write_small_bag,
     write_small_map,
 )
-
 from paloc_server.client import Client  # noqa: E402
 
 FRAMES, FRAME_S = 50, 0.1  # 5 s of paced computing per run
@@ -77,7 +76,7 @@ class Deployment:
             PALOC_HEARTBEAT_SECONDS="2",
             PALOC_STALE_AFTER_SECONDS="30",
             PALOC_REAPER_SECONDS="5",
-            PALOC_ENGINE="test_server_harness:paced_engine",
+            PALOC_ENGINE="helpers.service:paced_engine",
             PALOC_TEST_JOURNAL=str(self.root / "journal"),
             PALOC_TEST_FRAMES=str(FRAMES),
             PALOC_TEST_FRAME_S=str(FRAME_S),

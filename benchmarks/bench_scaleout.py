@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_scaleout.py [--workers 1 2 3] [--runs 6] [--seconds 8]
 
-The deployment topology as processes (tests/test_deploy_harness.py): ``paloc serve --workers
+The deployment topology as processes (tests/helpers/deploy.py): ``paloc serve --workers
 0``, N ``paloc worker`` processes, a fresh PostgreSQL database and Redis queue per N, one shared
 storage directory. Each N gets the same batch of real-engine runs on one small simulated
 sequence (mcr, handheld, VLP-16); throughput is the batch over its makespan (first run created
@@ -21,8 +21,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_deploy_harness import simulate_mcr, topology  # noqa: E402
-
+from helpers.deploy import simulate_mcr, topology  # noqa: E402
 from paloc_server.client import Client, sidecar_overrides  # noqa: E402
 
 

@@ -21,8 +21,7 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_server_harness import start_service, stop_service, write_small_bag, write_small_map  # noqa: E402
-
+from helpers.service import start_service, stop_service, write_small_bag, write_small_map  # noqa: E402
 from paloc_server.client import Client, ServiceError  # noqa: E402
 
 

@@ -1,0 +1,181 @@
+"""A headless Chromium driven over the DevTools protocol for the web UI tests (Debian's
+``/usr/bin/chromium``, no browser download): navigate, evaluate, wait for a condition, set or
+drop files, go offline, screenshot. Page exceptions are collected so a broken script fails the
+test with its message.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+from paloc.viewer.screenshot import FLAGS, CdpSession, open_page
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+class PageError(AssertionError):
+    pass
+
+
+class Browser:
+    def __init__(self, profile: Path, width: int = 1360, height: int = 900):
+        if not shutil.which(CHROMIUM):
+            raise FileNotFoundError(f"{CHROMIUM} is missing: apt-get install -y chromium")
+        profile.mkdir(parents=True, exist_ok=True)
+        self.proc = subprocess.Popen(
+            [
+                CHROMIUM,
+                *FLAGS,
+                f"--user-data-dir={profile}",
+                f"--window-size={width},{height}",
+                "--remote-debugging-port=0",
+                "about:blank",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        self.session: CdpSession | None = None
+        try:
+            self.session = open_page(profile, self.proc, timeout=30.0)
+            self.call(
+                "Emulation.setDeviceMetricsOverride",
+                width=width,
+                height=height,
+                deviceScaleFactor=1,
+                mobile=False,
+            )
+            for domain in ("Page", "Runtime", "Network"):
+                self.call(f"{domain}.enable")
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def events(self) -> list[dict]:
+        return self.session.events if self.session else []
+
+    def call(self, method: str, timeout: float = 30.0, **params: Any) -> dict:
+        assert self.session is not None
+        return self.session.call(method, timeout=timeout, **params)
+
+    def exceptions(self) -> list[str]:
+        return [
+            e["params"]["exceptionDetails"].get("exception", {}).get("description")
+            or e["params"]["exceptionDetails"].get("text", "")
+            for e in self.events
+            if e["method"] == "Runtime.exceptionThrown"
+        ]
+
+    def eval(self, expression: str) -> Any:
+        result = self.call(
+            "Runtime.evaluate", expression=expression, awaitPromise=True, returnByValue=True
+        )
+        if "exceptionDetails" in result:
+            raise PageError(f"{expression}: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+    def goto(self, url: str) -> None:
+        self.call("Page.navigate", url=url)
+
+    def wait(self, expression: str, timeout: float = 30.0, what: str = "") -> Any:
+        """Poll ``expression`` until it is truthy; the failure names the page's banner."""
+        deadline = time.monotonic() + timeout
+        probe = f"(() => {{ const v = ({expression}); return v instanceof Node ? true : v; }})()"
+        error = None
+        while True:
+            try:  # an element counts as found (it has no JSON value)
+                value = self.eval(probe)
+            except PageError as exc:  # e.g. the next document is still loading
+                value, error = None, exc
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                banner = self.eval("document.getElementById('banner')?.textContent || ''")
+                raise PageError(
+                    f"timed out waiting for {what or expression}; banner: {banner!r};"
+                    f" page exceptions: {self.exceptions()}; last error: {error}"
+                )
+            time.sleep(0.2)
+
+    def click(self, selector: str) -> None:
+        self.eval(f"document.querySelector({json.dumps(selector)}).click()")
+
+    def type(self, selector: str, text: str) -> None:
+        self.eval(
+            f"(() => {{ const el = document.querySelector({json.dumps(selector)});"
+            f" el.value = {json.dumps(text)};"
+            " el.dispatchEvent(new Event('input', {bubbles: true})); })()"
+        )
+
+    def _node(self, selector: str) -> int:
+        root = self.call("DOM.getDocument")["root"]["nodeId"]
+        node = self.call("DOM.querySelector", nodeId=root, selector=selector)["nodeId"]
+        if not node:
+            raise PageError(f"no element {selector}")
+        return node
+
+    def set_files(self, selector: str, paths: list[Path]) -> None:
+        self.call(
+            "DOM.setFileInputFiles", nodeId=self._node(selector), files=[str(p) for p in paths]
+        )
+
+    def drop_files(self, selector: str, paths: list[Path]) -> None:
+        """A real drag and drop of files onto the element (as from a file manager)."""
+        box = self.eval(
+            f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
+            ".getBoundingClientRect(); return [r.x + r.width / 2,"
+            " r.y + r.height / 2]; })()"
+        )
+        data = {"items": [], "files": [str(p) for p in paths], "dragOperationsMask": 1}
+        for kind in ("dragEnter", "dragOver", "drop"):
+            self.call("Input.dispatchDragEvent", type=kind, x=box[0], y=box[1], data=data)
+
+    def offline(self, offline: bool) -> None:
+        self.call(
+            "Network.emulateNetworkConditions",
+            offline=offline,
+            latency=0,
+            downloadThroughput=-1,
+            uploadThroughput=-1,
+        )
+
+    def throttle_upload(self, bytes_per_s: float) -> None:
+        self.call(
+            "Network.emulateNetworkConditions",
+            offline=False,
+            latency=0,
+            downloadThroughput=-1,
+            uploadThroughput=bytes_per_s,
+        )
+
+    def screenshot(self, path: Path | None = None, full_page: bool = False) -> bytes:
+        params: dict[str, Any] = {"format": "png"}
+        if full_page:
+            size = self.call("Page.getLayoutMetrics")["cssContentSize"]
+            params.update(
+                captureBeyondViewport=True,
+                clip={"x": 0, "y": 0, "width": size["width"], "height": size["height"], "scale": 1},
+            )
+        png = base64.b64decode(self.call("Page.captureScreenshot", timeout=60, **params)["data"])
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(png)
+        return png
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.kill(self.proc.pid, 9)
+                self.proc.wait()

@@ -1,0 +1,61 @@
+"""Faults for the engine: a burst of scans from a displaced pose, a solver that fails on cue."""
+
+from __future__ import annotations
+
+import shutil
+
+import gtsam
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from paloc.io.bag_reader import SequenceReader
+from paloc.io.bag_writer import BagWriter
+
+BURST = (40, 50)  # frames replaced by scans from a displaced pose (4-5 s, walking)
+
+
+def burst_bag(seq, dst, frames, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
+    """The bag with the scans of ``frames`` moved rigidly, as if the sensor were elsewhere
+    (1.7 m, 25 deg away): the scans still fit the map, at the wrong place."""
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    R = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
+    dst.mkdir(parents=True, exist_ok=True)
+    with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
+        imu = reader.imu()
+        w.write_imu_batch("/imu", np.round(imu.t * 1e9), "imu", imu.acc, imu.gyr)
+        for i, scan in enumerate(reader.scans()):
+            pts = np.asarray(scan.points, float)
+            if frames[0] <= i < frames[1]:
+                pts = pts @ R.T + np.asarray(shift)
+            cloud = np.zeros(len(pts), dtype)
+            cloud["x"], cloud["y"], cloud["z"] = pts.T
+            cloud["time"] = scan.times
+            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
+    shutil.copy(seq / "metadata.json", dst / "metadata.json")
+    return dst / "sequence.bag"
+
+
+class FlakyISAM2:
+    """ISAM2 whose updates fail from the ``fail_from``-th on (``times`` of them), as gtsam
+    fails on an indeterminate system."""
+
+    real = gtsam.ISAM2
+    calls = 0
+    fail_from = 30
+    times = 1
+
+    def __init__(self, params=None):
+        self._isam = self.real(params) if params is not None else self.real()
+
+    def update(self, *args):
+        cls = type(self)
+        cls.calls += 1
+        if cls.fail_from <= cls.calls < cls.fail_from + cls.times:
+            raise RuntimeError(
+                "\nIndeterminate linear system detected while working near variable\n"
+                f"8502796096475496448 (Symbol: v{cls.calls - 1})."
+            )
+        return self._isam.update(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._isam, name)

@@ -1,0 +1,95 @@
+"""A finished-looking run directory for the viewer tests (no engine run needed)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from paloc.core.trajectory import Trajectory
+from paloc.engine.outputs import DIAG_COLUMNS
+from paloc.io.trajectory_io import write_tum
+
+PARTIAL = range(120, 170)  # a corridor along x: x unconstrained, the factor partial
+
+
+SKIPPED = range(200, 215)  # map factor dropped
+
+
+def _write_pcd(path: Path, points: np.ndarray) -> None:
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    assert o3d.io.write_point_cloud(str(path), cloud)
+
+
+def synthetic_map(spacing: float) -> np.ndarray:
+    """Ground 40 x 30 m and two long walls along x (the corridor at y = +-2)."""
+    g = np.arange(-20, 20, spacing)
+    gx, gy = np.meshgrid(g, np.arange(-15, 15, spacing))
+    ground = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    wx, wz = np.meshgrid(g, np.arange(0, 4, spacing))
+    walls = [np.column_stack([wx.ravel(), np.full(wx.size, y), wz.ravel()]) for y in (-2.5, 2.5)]
+    return np.vstack([ground, *walls])
+
+
+def write_run(
+    root: Path,
+    n: int = 300,
+    spacing: float = 0.5,
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Path:
+    """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
+    map-factor frames, covariances, an assembled map with a growing error, and run.json.
+    ``offset`` moves everything (e.g. to UTM coordinates)."""
+    run = root / "run"
+    run.mkdir(parents=True)
+    offset = np.asarray(offset, dtype=float)
+    prior = synthetic_map(spacing) + offset
+    _write_pcd(root / "prior.pcd", prior)
+    t = 100.0 + 0.1 * np.arange(n)
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pos = np.column_stack([12 * np.cos(a), 8 * np.sin(a), np.full(n, 1.0)]) + offset
+    yaw = a + np.pi / 2
+    quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)])
+    write_tum(run / "trajectory.tum", Trajectory(t, pos, quat))
+    drift = np.column_stack([0.004 * np.arange(n), np.zeros(n), 0.002 * np.arange(n)])
+    write_tum(run / "odometry.tum", Trajectory(t, pos + drift, quat))
+    np.save(run / "covariance.npy", np.tile(np.eye(6) * 1e-4, (n, 1, 1)))
+    rows = [{"frame": -1, "t": 99.95, "points": 3, "map_mode": "scan_skipped"}]
+    for k in range(n):
+        row = {
+            "frame": k,
+            "t": f"{t[k]:.9f}",
+            "points": 14000,
+            "map_mode": "full",
+            "s_x": 0.8,
+            "s_y": 1.0,
+            "s_z": 0.6,
+            "flagged_axes": "",
+            "kept_rank": 6,
+        }
+        if k in PARTIAL:
+            row.update(map_mode="partial", s_x=0.05, flagged_axes="x", kept_rank=5)
+        if k in SKIPPED:
+            row = {
+                "frame": k,
+                "t": f"{t[k]:.9f}",
+                "points": 14000,
+                "map_mode": "skipped",
+                "map_reason": "few inliers",
+            }
+        rows.append(row)
+    with open(run / "diagnostics.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
+    offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
+    _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
+    (run / "run.json").write_text(
+        json.dumps({"status": "finished", "map": str(root / "prior.pcd"), "frames": n})
+    )
+    return run

@@ -1,0 +1,113 @@
+"""``paloc submit`` and ``paloc score`` turn every failure into one line and a non-zero exit:
+an empty token, an unreachable server, a bad server URL, and ``--wait --timeout``, which
+cancels the run it started unless ``--keep-running``."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from helpers.service import (
+    PALOC,
+    free_port,
+    start_service,
+    stop_service,
+    wait_for,
+    write_small_bag,
+    write_small_map,
+)
+from paloc_server.client import Client
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("cli")
+    return write_small_bag(root / "s.bag"), write_small_map(root / "m.pcd")
+
+
+def paloc(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*PALOC, *args], capture_output=True, text=True, timeout=120)
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess[str], code: int, words: str) -> None:
+    assert result.returncode == code, (result.returncode, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and words in lines[0], result.stderr
+
+
+def test_empty_token_and_bad_server_are_one_line(inputs: tuple[Path, Path]) -> None:
+    bag, pmap = inputs
+    assert_one_line_error(
+        paloc("submit", str(bag), "--map", str(pmap), "--token", ""), 2, "--token"
+    )
+    assert_one_line_error(paloc("score", str(bag), "--run", "1", "--token", " "), 2, "--token")
+    assert_one_line_error(
+        paloc("submit", str(bag), "--map", str(pmap), "--token", "t", "--server", "ftp://example"),
+        2,
+        "--server",
+    )
+
+
+def test_unreachable_server_is_one_line(inputs: tuple[Path, Path]) -> None:
+    bag, pmap = inputs
+    server = f"http://127.0.0.1:{free_port()}"  # nothing listens there
+    assert_one_line_error(
+        paloc("submit", str(bag), "--map", str(pmap), "--token", "t", "--server", server),
+        1,
+        "cannot reach",
+    )
+    assert_one_line_error(
+        paloc("score", str(bag), "--run", "1", "--token", "t", "--server", server),
+        1,
+        "cannot reach",
+    )
+
+
+def test_wait_timeout_cancels_the_run_unless_kept(
+    inputs: tuple[Path, Path], tmp_path: Path
+) -> None:
+    bag, pmap = inputs
+    service, token = start_service(
+        tmp_path / "svc",
+        "sqlite",
+        PALOC_ENGINE="helpers.service:paced_engine",
+        PALOC_TEST_JOURNAL=str(tmp_path / "journal"),
+        PALOC_TEST_FRAMES="600",
+        PALOC_TEST_FRAME_S="0.1",
+    )
+    try:
+        service.start_worker()
+        client = Client(service.url, token)
+        common = (
+            "submit",
+            str(bag),
+            "--map",
+            str(pmap),
+            "--server",
+            service.url,
+            "--token",
+            token,
+            "--wait",
+            "--timeout",
+            "3",
+        )
+        assert_one_line_error(paloc(*common), 1, "cancelled")
+        first = client.get("/runs")[0]
+        final = client.wait(first["id"], poll_s=0.2, timeout_s=30)
+        assert final["state"] == "cancelled"
+        assert_one_line_error(paloc(*common, "--keep-running"), 1, "left running")
+        second = client.get("/runs")[0]
+        assert second["id"] != first["id"]
+        assert client.run(second["id"])["state"] in ("queued", "running")
+        assert not client.run(second["id"])["cancel_requested"]
+        client.cancel(second["id"])
+        wait_for(
+            lambda: client.run(second["id"])["state"] == "cancelled",
+            30,
+            what="the kept run to be cancelled at the end",
+        )
+    finally:
+        stop_service(service)

@@ -1,0 +1,81 @@
+"""The recording plays in a real browser: viser's prebuilt client and a ``.viser`` file served
+over plain HTTP (as the web service does), opened in headless Chromium with software WebGL,
+must draw a non-blank scene."""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import io
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from helpers.viewer import write_run
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture
+def static_site(tmp_path):
+    """An HTTP server on 127.0.0.1 with viser's index.html and a recording side by side."""
+    from paloc.viewer.client import client_dir
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.scene import SceneOptions
+
+    site = tmp_path / "site"
+    shutil.copytree(client_dir(), site)
+    run = write_run(tmp_path, n=200, spacing=0.4)
+    record_scene(run, site / "runs" / "scene.viser", options=SceneOptions(max_steps=40))
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{httpd.server_address[1]}"
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+
+
+def _canvas_std(png: bytes) -> float:
+    """Pixel standard deviation of the central region (no toast, no playback bar)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float)
+    assert img.shape == (600, 960)
+    return float(img[120:-120, 240:-240].std())
+
+
+FLOOR = 10.0  # grey levels; a blank canvas is 0
+
+
+def test_recording_renders_in_chromium(static_site, tmp_path):
+    from paloc.viewer.client import playback_url
+    from paloc.viewer.screenshot import find_chromium, screenshot
+
+    assert find_chromium() is not None, (
+        "no chromium: apt-get install -y --no-install-recommends chromium (scripts/test.sh does)"
+    )
+    # the scene fades in while it loads, slower on a busy machine: wait for it, up to 90 s
+    scene = screenshot(
+        playback_url(static_site, "runs/scene.viser"),
+        tmp_path / "scene.png",
+        960,
+        600,
+        settle=4,
+        timeout=90,
+        ready=lambda png: _canvas_std(png) > FLOOR,
+    )
+    assert _canvas_std(scene.read_bytes()) > FLOOR
+    # the same client without a recording is an empty canvas: the floor above means something
+    empty = screenshot(
+        f"{static_site}/index.html?playbackPath=missing.viser",
+        tmp_path / "empty.png",
+        960,
+        600,
+        settle=4,
+    )
+    assert _canvas_std(empty.read_bytes()) < 1.0

@@ -1,0 +1,105 @@
+"""``paloc view``: the live server answers HTTP with viser's client, its frame slider drives the
+scene, and ``--record`` writes a recording."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from helpers.viewer import write_run
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return write_run(tmp_path_factory.mktemp("live"), n=120, spacing=1.0)
+
+
+def _wait_for_url(proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            if proc.poll() is not None:
+                raise AssertionError(f"paloc view exited {proc.returncode}: {proc.stderr.read()}")
+            continue
+        if line.startswith("viewer: "):
+            return line.split()[1]
+    raise AssertionError("paloc view printed no URL")
+
+
+def test_paloc_view_serves_the_client(run_dir):
+    cmd = [sys.executable, "-m", "paloc.cli", "view", str(run_dir), "--port", "0"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = _wait_for_url(proc)
+        assert url.startswith("http://127.0.0.1:") and not url.endswith(":0/")
+        with urllib.request.urlopen(url, timeout=10) as response:
+            assert response.status == 200
+            assert b"<html" in response.read(4000).lower()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def test_frame_slider_moves_the_body_and_grows_the_trajectory(run_dir):
+    from paloc.viewer.live import LiveViewer
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+
+    run = load_run(run_dir)
+    viewer = LiveViewer(run, port=0, options=SceneOptions(max_steps=10))
+    try:
+        scene = viewer.scene
+        assert scene.k == 119 and all(c.visible for c in scene._chunks)  # opens on the end
+        viewer.slider.value = 40
+        np.testing.assert_allclose(scene.body.position, run.trajectory.positions[40])
+        assert scene.k == 40 and "frame 40" in viewer.info.content
+        drawn = sum(len(c.points) for c in scene._chunks if c.visible) + len(scene._tail.points)
+        assert drawn == 40  # segments from pose 0 up to pose 40
+        viewer.slider.value = 0
+        assert not any(c.visible for c in scene._chunks) and not scene._tail.visible
+        viewer.playing.value = True
+        time.sleep(1.0)
+        assert viewer.slider.value > 0  # the play thread advances the frame
+    finally:
+        viewer.stop()
+
+
+def test_frame_summary_reports_the_map_factor(run_dir):
+    from paloc.viewer.live import frame_summary
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    text = frame_summary(run, 10)
+    assert "map factor: full" in text and "s_xyz = (0.80, 1.00, 0.60)" in text
+    assert "σ_xyz = (1.0, 1.0, 1.0) cm" in text
+
+
+def test_paloc_view_record(run_dir, tmp_path):
+    from paloc.cli import app
+    from paloc.viewer.viser_file import read_viser
+
+    out = tmp_path / "scene.viser"
+    result = CliRunner().invoke(app, ["view", str(run_dir), "--record", str(out), "--steps", "20"])
+    assert result.exit_code == 0, result.output
+    assert f"wrote {out}" in result.output and "20 steps" in result.output
+    assert read_viser(out).duration > 0
+
+
+def test_paloc_view_errors_are_one_line(run_dir, tmp_path):
+    cmd = [sys.executable, "-m", "paloc.cli", "view"]
+    missing = subprocess.run([*cmd, str(tmp_path / "nope")], capture_output=True, text=True)
+    assert missing.returncode == 2
+    assert missing.stderr.strip() == f"error: {tmp_path / 'nope'}: not a run directory"
+    bad = subprocess.run(
+        [*cmd, str(run_dir), "--steps", "0", "--record", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and bad.stderr.strip() == "error: --steps: must be at least 1, got 0"

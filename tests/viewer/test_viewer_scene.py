@@ -1,0 +1,268 @@
+"""Viewer scene and recording: built from a synthetic run directory written here, then the
+``.viser`` file is decoded and its nodes, animation and final state are checked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers.viewer import PARTIAL, SKIPPED, synthetic_map, write_run
+from paloc.errors import InputFileError
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    return write_run(tmp_path_factory.mktemp("viewer"))
+
+
+@pytest.fixture(scope="module")
+def recording(run_dir, tmp_path_factory):
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.viser_file import read_viser
+
+    path = record_scene(run_dir, tmp_path_factory.mktemp("rec") / "scene.viser")
+    return path, read_viser(path)
+
+
+def test_load_run_matches_diagnostics_to_poses_by_frame(run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    assert len(run) == 300 and len(run.odometry) == 300
+    assert run.prior_map == run_dir.parent / "prior.pcd"
+    assert run.covariance.shape == (300, 6, 6)
+    modes = run.diagnostics.mode
+    assert (modes[list(PARTIAL)] == "partial").all() and (modes[list(SKIPPED)] == "skipped").all()
+    assert (modes == "full").sum() == 300 - len(PARTIAL) - len(SKIPPED)  # frame -1 row ignored
+    assert np.isnan(run.diagnostics.ratios[list(SKIPPED)]).all()
+    assert run.diagnostics.ratios[130].tolist() == [0.05, 1.0, 0.6]
+    assert run.diagnostics.flagged[130] == "x"
+
+
+def test_load_run_errors_name_the_file(tmp_path, run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    with pytest.raises(InputFileError, match="trajectory.tum"):
+        load_run(tmp_path)
+    with pytest.raises(InputFileError, match="nowhere.pcd: prior map not found"):
+        load_run(run_dir, tmp_path / "nowhere.pcd")
+
+
+def test_recording_has_every_layer(recording):
+    path, rec = recording
+    assert path.name == "scene.viser" and path.stat().st_size > 10_000
+    assert rec.version == "1.1.1"
+    clouds = set(rec.nodes("PointCloudMessage"))
+    assert {
+        "/prior_map",
+        "/assembled_map",
+        "/map_factor/full",
+        "/map_factor/partial",
+        "/map_factor/skipped",
+    } <= clouds
+    lines = rec.nodes("LineSegmentsMessage")
+    assert "/odometry" in lines
+    assert sum(name.startswith("/trajectory/step_") for name in lines) == 100
+    assert rec.nodes("BatchedAxesMessage") == ["/poses"]
+    assert rec.nodes("BatchedMeshesMessage") == ["/degeneracy"]
+    assert "/body" in rec.nodes("FrameMessage")
+
+
+def test_recording_animates_to_the_last_pose(recording, run_dir):
+    from paloc.viewer.run_outputs import load_run
+
+    _, rec = recording
+    assert 29.0 < rec.duration < 31.0  # 300 poses at 10 Hz play in real time (+0.5 s hold)
+    anim = rec.after(0.0)
+    assert 200 <= len(anim) <= 300  # bounded: one visibility + body position/orientation per step
+    visible: dict[str, bool] = {}
+    body = None
+    for _, m in rec.messages:  # replay like the client: the last state wins
+        if m["type"] == "SetSceneNodeVisibilityMessage":
+            visible[m["name"]] = m["visible"]
+        if m["type"] == "SetPositionMessage" and m["name"] == "/body":
+            body = m["position"]
+    steps = [name for name in visible if name.startswith("/trajectory/step_")]
+    assert len(steps) == 100 and all(visible[name] for name in steps)
+    last = load_run(run_dir).trajectory.positions[-1]
+    np.testing.assert_allclose(body, last, atol=1e-6)
+    times = [t for t, _ in rec.messages]
+    assert times == sorted(times) and times[-1] < rec.duration
+
+
+def test_trajectory_segments_carry_the_map_factor_mode(recording):
+    from paloc.viewer import palette
+
+    _, rec = recording
+    steps = sorted(
+        (m["name"], m["props"])
+        for _, m in rec.messages
+        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/")
+    )
+    rgb = np.vstack(
+        [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
+    )
+    assert len(rgb) == 299  # one segment per consecutive pose pair
+    pose = np.arange(1, 300)  # segment j leads to pose j + 1
+    assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
+    assert (rgb[np.isin(pose, SKIPPED)] == palette.MODE["skipped"]).all()
+    other = ~np.isin(pose, [*PARTIAL, *SKIPPED])
+    assert (rgb[other] == palette.MODE["full"]).all()
+
+
+def test_missing_prior_map_still_records(tmp_path):
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    run_dir = write_run(tmp_path, n=50, spacing=1.0)
+    (tmp_path / "prior.pcd").unlink()
+    run = load_run(run_dir)
+    assert run.prior_map is None and "prior.pcd" in run.warnings[0]
+    record_run(run, tmp_path / "s.viser", SceneOptions(max_steps=5))
+    clouds = read_viser(tmp_path / "s.viser").nodes("PointCloudMessage")
+    assert "/prior_map" not in clouds and "/assembled_map" in clouds
+
+
+def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    path = record_scene(
+        run_dir, tmp_path / "small.viser", options=SceneOptions(max_map_points=2000, max_steps=10)
+    )
+    rec = read_viser(path)
+    prior = next(
+        m
+        for _, m in rec.messages
+        if m.get("name") == "/prior_map" and m["type"] == "PointCloudMessage"
+    )
+    assert prior["props"]["precision"] == "float32"
+    n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
+    assert 500 < n_points <= 2000
+    assert len(rec.after(0.0)) <= 30
+
+
+def test_far_coordinates_are_drawn_near_the_origin(tmp_path):
+    """UTM-sized coordinates: float32 would round them to ~0.1 m, so the scene is shifted,
+    while the error colours still come from float64 distances."""
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    utm = (500_123.0, 4_400_456.0, 30.0)
+    run = load_run(write_run(tmp_path, n=100, offset=utm))
+    info = record_run(run, tmp_path / "utm.viser", SceneOptions(max_steps=10))
+    assert info.stats.origin == (500_100.0, 4_400_500.0, 0.0)
+    rec = read_viser(tmp_path / "utm.viser")
+    clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
+    prior = np.frombuffer(rec.buffer(clouds["/prior_map"]["points"]), np.float32).reshape(-1, 3)
+    assert np.abs(prior).max() < 100
+    np.testing.assert_allclose(
+        prior.min(axis=0), np.array([-20, -15, 0]) + utm - info.stats.origin, atol=1e-3
+    )
+    rgb = np.frombuffer(rec.buffer(clouds["/assembled_map"]["colors"]), np.uint8).reshape(-1, 3)
+    assert rgb[:, 2].max() > 100 and rgb[:, 0].max() > 100  # blue (on the map) to red (0.3 m)
+    body = [
+        m["position"]
+        for _, m in rec.messages
+        if m["type"] == "SetPositionMessage" and m["name"] == "/body"
+    ][-1]
+    np.testing.assert_allclose(body, run.trajectory.positions[-1] - info.stats.origin, atol=1e-6)
+
+
+def test_recording_is_deterministic(run_dir, recording, tmp_path):
+    from paloc.viewer.recording import record_scene
+
+    again = record_scene(run_dir, tmp_path / "again.viser")
+    assert again.read_bytes() == recording[0].read_bytes()
+
+
+def test_ellipsoids_are_flat_along_the_flagged_axis(run_dir):
+    from paloc.viewer.ellipsoids import degeneracy_ellipsoids
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    ell = degeneracy_ellipsoids(run, radius=1.0, max_count=1000)
+    assert len(ell) == 300 - len(SKIPPED)  # skipped frames have no analysis
+    assert not np.isin(ell.index, list(SKIPPED)).any()
+    partial = np.isin(ell.index, list(PARTIAL))
+    np.testing.assert_allclose(ell.scales[partial], [[0.08, 1.0, 0.6]] * partial.sum())
+    np.testing.assert_allclose(ell.scales[~partial], [[0.8, 1.0, 0.6]] * (~partial).sum())
+    assert (ell.colors[partial] != ell.colors[~partial][0]).any(axis=1).all()
+    np.testing.assert_allclose(ell.wxyzs, run.trajectory.quaternions_wxyz[ell.index])
+    assert len(degeneracy_ellipsoids(run, radius=1.0, max_count=50)) == 50
+
+
+def test_error_colors_go_from_blue_on_the_map_to_red_off_it():
+    from paloc.viewer.error_colors import distances_to, error_colors
+
+    ref = synthetic_map(0.25)
+    pts = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.1], [1.0, 1.0, 0.5]])
+    np.testing.assert_allclose(distances_to(ref, pts, 0.2), [0.0, 0.1, 0.2], atol=1e-9)
+    rgb = error_colors(ref, pts, 0.2).astype(int)
+    assert rgb[0, 2] > 100 and rgb[0, 0] == 0  # blue
+    assert rgb[2, 0] > 100 and rgb[2, 2] == 0  # red
+    assert rgb[1, 1] > 200  # mid-range is green-ish on jet
+
+
+def test_bounded_downsample_keeps_the_bound():
+    from paloc.viewer.downsample import bounded_downsample
+
+    pts = synthetic_map(0.05)  # ~0.5 M points
+    out, voxel = bounded_downsample(pts, 20_000)
+    assert 5_000 < len(out) <= 20_000 and voxel > 0.05
+    same, voxel0 = bounded_downsample(pts[:100], 20_000)
+    assert same is not None and len(same) == 100 and voxel0 == 0.0
+
+
+def test_client_dir_holds_the_prebuilt_viewer():
+    from paloc.viewer.client import client_dir, playback_url
+
+    index = client_dir() / "index.html"
+    assert index.stat().st_size > 100_000
+    assert b"<html" in index.read_bytes()[:2000].lower()
+    assert playback_url("/viewer/", "/api/runs/7/scene.viser") == (
+        "/viewer/index.html?playbackPath=/api/runs/7/scene.viser"
+    )
+
+
+def test_read_viser_rejects_other_files(tmp_path):
+    from paloc.viewer.viser_file import read_viser
+
+    bad = tmp_path / "x.viser"
+    bad.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00not zstd at all")
+    with pytest.raises(InputFileError, match="x.viser"):
+        read_viser(bad)
+
+
+def test_empty_assembled_map_is_a_warning_not_a_failure(tmp_path):
+    from paloc.viewer.run_outputs import load_run
+
+    run_dir = write_run(tmp_path, n=20, spacing=1.0)
+    (run_dir / "map.pcd").write_text(
+        "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n"
+    )
+    run = load_run(run_dir)
+    assert run.assembled_map is None and "map.pcd" in run.warnings[0]
+
+
+def test_mode_colors():
+    from paloc.viewer import palette
+
+    modes = np.array(["full", "partial", "skipped", "disabled", ""], dtype=object)
+    rgb = palette.mode_colors(modes)
+    assert rgb.dtype == np.uint8 and rgb.shape == (5, 3)
+    assert [tuple(c) for c in rgb] == [
+        palette.MODE["full"],
+        palette.MODE["partial"],
+        palette.MODE["skipped"],
+        palette.MODE["skipped"],
+        palette.MODE["full"],
+    ]
