@@ -44,7 +44,7 @@ def make_file(path: Path, size: int) -> None:
 
 def bench_upload(client: Client, api_pid: int, path: Path) -> dict[str, float]:
     size = path.stat().st_size
-    from paloc_server.storage import sha256_file
+    from paloc_server.core.storage import sha256_file
 
     sha = sha256_file(path)
     baseline = peak_rss_mib(api_pid)

@@ -21,7 +21,6 @@ COPY pyproject.toml README.md ./
 COPY scripts/ scripts/
 COPY worker/ worker/
 COPY server/ server/
-COPY web/ web/
 RUN PALOC_EXTRAS="${PALOC_EXTRAS}" PYTHON=python3.11 bash scripts/install.sh \
     && rm -rf /var/lib/apt/lists/* /root/.cache
 

@@ -1,5 +1,5 @@
 """The FastAPI application: ``/healthz``, ``/readyz``, ``/api/v1/*``, ``/openapi.json``, and
-the web UI from ``web/`` at ``/`` when it has been built. Start with ``paloc serve`` or
+the web UI from the package's ``web/`` at ``/``. Start with ``paloc serve`` or
 ``uvicorn --factory paloc_server.app:create_app``.
 """
 
@@ -19,12 +19,8 @@ from fastapi.staticfiles import StaticFiles
 
 from paloc import __version__
 from paloc_server import errors
-from paloc_server.auth import current_user
-from paloc_server.bootstrap import ensure_admin
-from paloc_server.config import Settings, get_settings
-from paloc_server.db import make_engine, make_sessionmaker, migrate
-from paloc_server.proxy import ForwardedHeadersMiddleware
-from paloc_server.routes import (
+from paloc_server.api.deps import current_user
+from paloc_server.api.routes import (
     evaluations,
     events,
     presets,
@@ -34,12 +30,16 @@ from paloc_server.routes import (
     users,
     viewer,
 )
+from paloc_server.bootstrap import ensure_admin
+from paloc_server.core.config import Settings, get_settings
+from paloc_server.core.db import make_engine, make_sessionmaker, migrate
+from paloc_server.core.storage import Storage
+from paloc_server.proxy import ForwardedHeadersMiddleware
 from paloc_server.run_quality import backfill as backfill_quality
 from paloc_server.sign_in import SignInGuard
-from paloc_server.storage import Storage
 
 log = logging.getLogger("paloc_server")
-WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+WEB_DIR = Path(__file__).resolve().parent / "web"  # package data: an installed wheel serves it
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -14,7 +14,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from paloc_server import crud
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
 log = logging.getLogger("paloc_server")
 

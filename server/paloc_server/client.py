@@ -17,7 +17,7 @@ from typing import Any
 
 import httpx
 
-from paloc_server.storage import sha256_file
+from paloc_server.core.storage import sha256_file
 
 TUS = {"Tus-Resumable": "1.0.0"}
 RETRYABLE = {423, 500, 502, 503, 504}

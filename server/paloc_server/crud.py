@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 from sqlalchemy import Select, or_, select
 from sqlalchemy.orm import Session
 
-from paloc_server.auth import hash_password
+from paloc_server.core.security import hash_password
 from paloc_server.models import PriorMap, Run, Sequence, Share, User
 
 T = TypeVar("T", Sequence, PriorMap, Run)

@@ -18,9 +18,9 @@ from pydantic import ValidationError
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
 from paloc_server.schemas import QualityOut
-from paloc_server.storage import Storage
 
 log = logging.getLogger("paloc_server")
 ENGINE_STATUSES = ("finished", "partial")

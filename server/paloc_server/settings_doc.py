@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from paloc_server.config import ENV_PREFIX, Settings
+from paloc_server.core.config import ENV_PREFIX, Settings
 
 START = "<!-- settings:start -->"
 END = "<!-- settings:end -->"

@@ -18,8 +18,8 @@ from limits import RateLimitItem, RateLimitItemPerSecond
 from limits.storage import storage_from_string
 from limits.strategies import MovingWindowRateLimiter
 
-from paloc_server.auth import check_password, hash_password
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
+from paloc_server.core.security import check_password, hash_password
 from paloc_server.models import User
 
 _DECOY_HASH = hash_password(secrets.token_urlsafe(16))  # checked when there is no real hash

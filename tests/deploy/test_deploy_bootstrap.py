@@ -8,7 +8,7 @@ from pathlib import Path
 from fastapi.testclient import TestClient
 
 from paloc_server.app import create_app
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
 
 def login(settings: Settings, username: str, password: str) -> int:

@@ -10,7 +10,7 @@ import subprocess
 import pytest
 
 from helpers.service import PALOC, REPO, service_env
-from paloc_server.config import ENV_PREFIX, Settings
+from paloc_server.core.config import ENV_PREFIX, Settings
 from paloc_server.settings_doc import section_of, settings_table
 
 DOC = REPO / "docs" / "deployment.md"

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from helpers.service import drop_pg_schema, pg_schema_url
-from paloc_server.config import Settings
-from paloc_server.db import make_engine, make_sessionmaker, migrate
+from paloc_server.core.config import Settings
+from paloc_server.core.db import make_engine, make_sessionmaker, migrate
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])

@@ -10,8 +10,8 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 
 from helpers.service import drop_pg_schema, pg_schema_url
-from paloc_server.config import Settings
-from paloc_server.db import make_engine, migrate
+from paloc_server.core.config import Settings
+from paloc_server.core.db import make_engine, migrate
 from paloc_server.models import Base
 
 

@@ -24,7 +24,7 @@ from helpers.service import (
     write_small_map,
 )
 from paloc_server.client import TUS, Client, ServiceError
-from paloc_server.storage import sha256_file
+from paloc_server.core.storage import sha256_file
 
 
 @pytest.fixture(scope="module")

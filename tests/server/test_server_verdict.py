@@ -17,13 +17,13 @@ from helpers.db import new_run
 from paloc.commands.verdict import EXIT_DEGRADED, EXIT_FAIL, check_min_coverage, verdict_exit
 from paloc.core.trajectory import Trajectory, TrajectoryError
 from paloc.errors import ConfigError
+from paloc_server.api.routes.runs import list_runs
 from paloc_server.commands.score import ground_truth_warning
+from paloc_server.core.storage import Storage
 from paloc_server.jobs import claim
 from paloc_server.models import Artifact, Run, User
-from paloc_server.routes.runs import list_runs
 from paloc_server.run_quality import backfill, quality_fields
 from paloc_server.scoring import ground_truth_poses
-from paloc_server.storage import Storage
 
 
 def engine_quality(verdict: str, coverage: float, bridged: tuple[int, int] | None = None) -> dict:

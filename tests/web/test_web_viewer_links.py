@@ -13,16 +13,16 @@ import pytest
 from fastapi import HTTPException
 from fastapi.testclient import TestClient
 
-from paloc_server.app import create_app
-from paloc_server.config import Settings
-from paloc_server.routes.viewer import (
+from paloc_server.api.routes.viewer import (
     LINK_SECONDS,
     check_signature,
     sign,
     signed_scene_url,
     signing_key,
 )
-from paloc_server.storage import Storage
+from paloc_server.app import create_app
+from paloc_server.core.config import Settings
+from paloc_server.core.storage import Storage
 
 
 @pytest.fixture

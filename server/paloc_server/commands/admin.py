@@ -10,8 +10,8 @@ app = typer.Typer(help="Administer the service database (users, tokens).", no_ar
 
 
 def _session():  # type: ignore[no-untyped-def]
-    from paloc_server.config import get_settings
-    from paloc_server.db import make_engine, make_sessionmaker, migrate
+    from paloc_server.core.config import get_settings
+    from paloc_server.core.db import make_engine, make_sessionmaker, migrate
 
     settings = get_settings()
     engine = make_engine(settings)
@@ -22,7 +22,7 @@ def _session():  # type: ignore[no-untyped-def]
 def token_lifetime():  # type: ignore[no-untyped-def]
     from datetime import timedelta
 
-    from paloc_server.config import get_settings
+    from paloc_server.core.config import get_settings
 
     return timedelta(days=get_settings().api_token_days)
 
@@ -37,7 +37,7 @@ def create_user(
     """Create a user and print a first API token (shown once)."""
     from paloc.errors import ConfigError
     from paloc_server import crud
-    from paloc_server.auth import issue_token
+    from paloc_server.core.security import issue_token
 
     if role not in ("admin", "member"):
         raise ConfigError("--role", f"must be admin or member, not {role!r}")
@@ -58,7 +58,7 @@ def create_token(
     """Print a new API token for an existing user."""
     from paloc.errors import ConfigError
     from paloc_server import crud
-    from paloc_server.auth import issue_token
+    from paloc_server.core.security import issue_token
 
     with _session() as db:
         user = crud.user_by_name(db, username)
@@ -102,9 +102,9 @@ def prune_uploads(
 
     from sqlalchemy import select
 
-    from paloc_server.config import get_settings
+    from paloc_server.core.config import get_settings
+    from paloc_server.core.storage import Storage
     from paloc_server.models import Upload, utcnow
-    from paloc_server.storage import Storage
 
     storage = Storage(get_settings().storage_path)
     with _session() as db:

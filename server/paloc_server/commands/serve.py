@@ -33,10 +33,10 @@ def serve(
     os.environ["PALOC_DATA_DIR"] = str(data_dir.resolve())
     import uvicorn
 
-    from paloc_server.config import get_settings
-    from paloc_server.db import make_engine, make_sessionmaker, migrate
-    from paloc_server.logs import configure_logging
-    from paloc_server.storage import Storage
+    from paloc_server.core.config import get_settings
+    from paloc_server.core.db import make_engine, make_sessionmaker, migrate
+    from paloc_server.core.logs import configure_logging
+    from paloc_server.core.storage import Storage
 
     settings = get_settings()
     configure_logging(settings)

@@ -41,7 +41,7 @@ def worker(
         if value is not None:
             os.environ[f"PALOC_{name}"] = str(value)
     if healthcheck:
-        from paloc_server.config import get_settings
+        from paloc_server.core.config import get_settings
         from paloc_server.jobs.health import is_healthy
 
         healthy, reason = is_healthy(get_settings())

@@ -10,7 +10,8 @@ from __future__ import annotations
 import os
 import threading
 
-from paloc_server.db import migrate
+from paloc_server.core.db import migrate
+from paloc_server.core.logs import configure_logging
 from paloc_server.jobs.context import job_context
 from paloc_server.jobs.health import start_health
 from paloc_server.jobs.parent import die_with_supervisor
@@ -18,7 +19,6 @@ from paloc_server.jobs.reaper import start_reaper
 from paloc_server.jobs.registry import start_registry
 from paloc_server.jobs.runner import worker_name
 from paloc_server.jobs.tasks import get_huey
-from paloc_server.logs import configure_logging
 
 
 def run_consumer(workers: int | None = None) -> None:

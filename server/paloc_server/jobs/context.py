@@ -8,9 +8,9 @@ from functools import lru_cache
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from paloc_server.config import Settings, get_settings
-from paloc_server.db import make_engine, make_sessionmaker
-from paloc_server.storage import Storage
+from paloc_server.core.config import Settings, get_settings
+from paloc_server.core.db import make_engine, make_sessionmaker
+from paloc_server.core.storage import Storage
 
 
 @dataclass

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sqlalchemy import text
 
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
 log = logging.getLogger("paloc.jobs")
 MISSED_CHECKS = 3  # stale after this many periods without a good check

@@ -10,8 +10,8 @@ import mimetypes
 import re
 from pathlib import Path
 
+from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact
-from paloc_server.storage import Storage
 
 KINDS = {
     "trajectory.tum": "trajectory_tum",

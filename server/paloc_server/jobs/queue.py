@@ -7,7 +7,7 @@ from __future__ import annotations
 from huey import RedisHuey, SqliteHuey
 from huey.api import Huey
 
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
 
 def make_huey(settings: Settings) -> Huey:

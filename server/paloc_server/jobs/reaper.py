@@ -24,11 +24,11 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from paloc_server.core.storage import Storage
 from paloc_server.jobs.context import JobContext
 from paloc_server.jobs.registry import forget_gone
 from paloc_server.jobs.tasks import enqueue
 from paloc_server.models import Run, RunAttempt, utcnow
-from paloc_server.storage import Storage
 
 log = logging.getLogger("paloc.jobs")
 REQUEUE_QUEUED_FACTOR = 10

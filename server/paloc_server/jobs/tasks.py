@@ -14,7 +14,7 @@ from typing import Any
 from huey.api import Huey, TaskWrapper
 from huey.signals import SIGNAL_INTERRUPTED
 
-from paloc_server.config import get_settings
+from paloc_server.core.config import get_settings
 from paloc_server.jobs.queue import make_huey
 from paloc_server.jobs.runner import execute, release_interrupted
 

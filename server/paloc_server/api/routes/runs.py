@@ -12,10 +12,9 @@ from fastapi.responses import FileResponse, PlainTextResponse
 from sqlalchemy import case, select, update
 
 from paloc_server import crud
-from paloc_server.auth import DB, CurrentUser
+from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.compare import compare_runs
 from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, utcnow
-from paloc_server.routes.deps import SettingsDep, StorageDep
 from paloc_server.schemas import (
     Comparison,
     RunCreate,

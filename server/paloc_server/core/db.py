@@ -16,9 +16,9 @@ from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.orm import Session, sessionmaker
 
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
-_MIGRATIONS = Path(__file__).parent / "migrations"
+_MIGRATIONS = Path(__file__).parents[1] / "migrations"
 _PG_LOCK_KEY = 731_905_117
 
 

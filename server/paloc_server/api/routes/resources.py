@@ -9,9 +9,8 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from paloc_server import crud
-from paloc_server.auth import DB, CurrentUser
+from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.models import PriorMap, Run, Sequence
-from paloc_server.routes.deps import StorageDep
 from paloc_server.schemas import ResourceOut, ShareCreate, ShareOut
 
 Id = Path(ge=1, le=2**31 - 1)

@@ -13,7 +13,7 @@ import sys
 from datetime import UTC, datetime
 from typing import Any
 
-from paloc_server.config import Settings
+from paloc_server.core.config import Settings
 
 UVICORN_LOGGERS = ("uvicorn", "uvicorn.error", "uvicorn.access")
 PLAIN_FORMAT = "%(asctime)s %(levelname)s %(name)s %(message)s"

@@ -10,9 +10,9 @@ from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import delete, or_, select, update
 
 from paloc_server import crud
-from paloc_server.auth import DB, AdminUser, CurrentUser, issue_token
+from paloc_server.api.deps import DB, AdminUser, CurrentUser, SettingsDep
+from paloc_server.core.security import issue_token
 from paloc_server.models import ApiToken, User, utcnow
-from paloc_server.routes.deps import SettingsDep
 from paloc_server.schemas import Login, NewToken, TokenCreate, TokenOut, UserCreate, UserOut
 from paloc_server.sign_in import verify
 

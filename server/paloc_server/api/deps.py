@@ -1,13 +1,10 @@
-"""API tokens and passwords. Only hashes are stored: sha256 for random tokens, scrypt for
-passwords. Every token expires; every route except ``/healthz``, ``/readyz`` and sign-in
-depends on ``current_user``.
+"""What routes depend on: a database session, the current user (from an API token; every
+route except ``/healthz``, ``/readyz`` and sign-in depends on ``current_user``), the app's
+storage and settings.
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
-import secrets
 from collections.abc import Iterator
 from datetime import timedelta
 from typing import Annotated
@@ -17,9 +14,11 @@ from fastapi.security import APIKeyQuery, HTTPAuthorizationCredentials, HTTPBear
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from paloc_server.core.config import Settings
+from paloc_server.core.security import hash_token
+from paloc_server.core.storage import Storage
 from paloc_server.models import ApiToken, User, utcnow
 
-TOKEN_PREFIX = "paloc_"
 LAST_USED_RESOLUTION = timedelta(minutes=1)
 _bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
 _query_token = APIKeyQuery(
@@ -27,46 +26,6 @@ _query_token = APIKeyQuery(
     auto_error=False,
     description="API token, for EventSource (it cannot send headers)",
 )
-
-
-def hash_token(token: str) -> str:
-    return hashlib.sha256(token.encode()).hexdigest()
-
-
-def new_token() -> str:
-    return TOKEN_PREFIX + secrets.token_urlsafe(32)
-
-
-def hash_password(password: str) -> str:
-    salt = secrets.token_bytes(16)
-    digest = hashlib.scrypt(password.encode(), salt=salt, n=2**14, r=8, p=1)
-    return f"scrypt${salt.hex()}${digest.hex()}"
-
-
-def check_password(password: str, stored: str | None) -> bool:
-    if not stored or not stored.startswith("scrypt$"):
-        return False
-    _, salt, digest = stored.split("$")
-    candidate = hashlib.scrypt(password.encode(), salt=bytes.fromhex(salt), n=2**14, r=8, p=1)
-    return hmac.compare_digest(candidate.hex(), digest)
-
-
-def issue_token(
-    db: Session, user: User, name: str, lifetime: timedelta, sign_in: bool = False
-) -> tuple[str, ApiToken]:
-    """Create a token for ``user`` that expires after ``lifetime``; the plain value is returned
-    once (with its row) and never stored."""
-    token = new_token()
-    row = ApiToken(
-        user_id=user.id,
-        name=name,
-        token_hash=hash_token(token),
-        sign_in=sign_in,
-        expires_at=utcnow() + lifetime,
-    )
-    db.add(row)
-    db.flush()
-    return token, row
 
 
 def get_db(request: Request) -> Iterator[Session]:
@@ -131,3 +90,15 @@ def require_admin(user: CurrentUser) -> User:
 
 
 AdminUser = Annotated[User, Depends(require_admin)]
+
+
+def get_storage(request: Request) -> Storage:
+    return request.app.state.storage
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+StorageDep = Annotated[Storage, Depends(get_storage)]
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]

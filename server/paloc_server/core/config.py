@@ -76,7 +76,8 @@ class Settings(BaseSettings):
         description="the compute entry point, `module:function`",
     )
     web_dir: Path | None = Field(
-        default=None, description="web UI directory served at `/`; the repo's `web/` if unset"
+        default=None,
+        description="web UI directory served at `/`; the package's `paloc_server/web/` if unset",
     )
     cors_origins: list[str] = Field(
         default=[], description='allowed CORS origins, a JSON list such as `["https://gt.lab"]`'

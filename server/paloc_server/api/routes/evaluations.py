@@ -16,11 +16,11 @@ from sqlalchemy import select
 
 from paloc.errors import PalocError
 from paloc_server import crud
-from paloc_server.auth import DB, CurrentUser
+from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
+from paloc_server.api.routes.runs import trajectory_path
+from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
-from paloc_server.routes.deps import SettingsDep, StorageDep
-from paloc_server.routes.runs import trajectory_path
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
 from paloc_server.scoring import (
     ScoreParams,
@@ -29,7 +29,6 @@ from paloc_server.scoring import (
     score_map,
     score_trajectory,
 )
-from paloc_server.storage import Storage
 
 router = APIRouter(tags=["evaluations"])
 Id = Path(ge=1, le=2**31 - 1)

@@ -26,11 +26,10 @@ from pydantic import BaseModel
 from sqlalchemy import select
 
 from paloc_server import crud
-from paloc_server.auth import DB, CurrentUser
+from paloc_server.api.deps import DB, CurrentUser, StorageDep
+from paloc_server.api.routes.evaluations import _visible_evaluation
+from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
-from paloc_server.routes.deps import StorageDep
-from paloc_server.routes.evaluations import _visible_evaluation
-from paloc_server.storage import Storage
 
 log = logging.getLogger("paloc_server")
 SCENE_KIND = "viewer_scene"

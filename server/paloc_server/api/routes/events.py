@@ -21,9 +21,9 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from paloc_server import crud
-from paloc_server.auth import StreamUser
+from paloc_server.api.deps import StreamUser
+from paloc_server.api.routes.runs import run_detail
 from paloc_server.models import Run, User
-from paloc_server.routes.runs import run_detail
 
 POLL_SECONDS = 0.5
 HEARTBEAT_SECONDS = 15.0  # a comment line, so idle proxies keep the connection open

@@ -12,10 +12,9 @@ from sqlalchemy import select
 from starlette.requests import ClientDisconnect
 
 from paloc_server import uploads as tus
-from paloc_server.auth import DB, CurrentUser
+from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.filenames import clean_filename, clean_label
 from paloc_server.models import Upload
-from paloc_server.routes.deps import SettingsDep, StorageDep
 from paloc_server.schemas import UploadOut
 
 router = APIRouter(prefix="/uploads", tags=["uploads"])
