@@ -6,13 +6,14 @@ with them; anything else is reported as not found, so ids of others do not leak.
 
 from __future__ import annotations
 
+from datetime import timedelta
 from typing import Any, TypeVar
 
-from sqlalchemy import Select, or_, select
+from sqlalchemy import Select, delete, or_, select, update
 from sqlalchemy.orm import Session
 
 from paloc_server.core.security import hash_password
-from paloc_server.models import PriorMap, Run, Sequence, Share, User
+from paloc_server.models import ApiToken, PriorMap, Run, Sequence, Share, Upload, User, utcnow
 
 T = TypeVar("T", Sequence, PriorMap, Run)
 KINDS: dict[str, type] = {"sequence": Sequence, "map": PriorMap, "run": Run}
@@ -43,6 +44,47 @@ def create_user(
 
 def user_by_name(db: Session, username: str) -> User | None:
     return db.scalar(select(User).where(User.username == username))
+
+
+def users(db: Session) -> list[User]:
+    return list(db.scalars(select(User).order_by(User.id)))
+
+
+def tokens_of(db: Session, user_id: int) -> list[ApiToken]:
+    """A user's API tokens, revoked and expired ones included, oldest first."""
+    return list(
+        db.scalars(select(ApiToken).where(ApiToken.user_id == user_id).order_by(ApiToken.id))
+    )
+
+
+def revoke_tokens(db: Session, user_id: int) -> int:
+    """Revoke every token of a user (a lost laptop, a leaked CI secret); how many were live."""
+    return db.execute(
+        update(ApiToken).where(ApiToken.user_id == user_id, ~ApiToken.revoked).values(revoked=True)
+    ).rowcount
+
+
+def rotate_sign_in_tokens(db: Session, user: User, keep: int) -> None:
+    """Sign-in does not grow the token list: expired or revoked sign-in tokens, and the
+    oldest live ones beyond ``keep``, are deleted (which revokes them)."""
+    mine = (ApiToken.user_id == user.id, ApiToken.sign_in)
+    db.execute(
+        delete(ApiToken).where(*mine, or_(ApiToken.revoked, ApiToken.expires_at <= utcnow()))
+    )
+    live = db.scalars(select(ApiToken.id).where(*mine).order_by(ApiToken.id.desc())).all()
+    if len(live) > keep:
+        db.execute(delete(ApiToken).where(ApiToken.id.in_(live[keep:])))
+
+
+def unfinished_uploads(db: Session, older_than: timedelta) -> list[Upload]:
+    """Uploads still in progress that were started more than ``older_than`` ago."""
+    return list(
+        db.scalars(
+            select(Upload).where(
+                Upload.state == "uploading", Upload.created_at < utcnow() - older_than
+            )
+        )
+    )
 
 
 def _kind_of(model: type) -> str:

@@ -72,21 +72,14 @@ def create_token(
 @app.command("revoke-tokens")
 def revoke_tokens(username: Annotated[str, typer.Argument(help="existing user")]) -> None:
     """Revoke every API token of a user (a lost laptop, a leaked CI secret)."""
-    from sqlalchemy import update
-
     from paloc.errors import ConfigError
     from paloc_server import crud
-    from paloc_server.models import ApiToken
 
     with _session() as db:
         user = crud.user_by_name(db, username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        count = db.execute(
-            update(ApiToken)
-            .where(ApiToken.user_id == user.id, ~ApiToken.revoked)
-            .values(revoked=True)
-        ).rowcount
+        count = crud.revoke_tokens(db, user.id)
         db.commit()
     typer.echo(f"revoked {count} tokens of {username}")
 
@@ -100,19 +93,13 @@ def prune_uploads(
     """Delete unfinished uploads (rows and part files) older than --older-than-days."""
     from datetime import timedelta
 
-    from sqlalchemy import select
-
+    from paloc_server import crud
     from paloc_server.core.config import get_settings
     from paloc_server.core.storage import Storage
-    from paloc_server.models import Upload, utcnow
 
     storage = Storage(get_settings().storage_path)
     with _session() as db:
-        old = db.scalars(
-            select(Upload).where(
-                Upload.state == "uploading", Upload.created_at < utcnow() - timedelta(days=days)
-            )
-        ).all()
+        old = crud.unfinished_uploads(db, timedelta(days=days))
         for upload in old:
             storage.upload_part(upload.id).unlink(missing_ok=True)
             db.delete(upload)

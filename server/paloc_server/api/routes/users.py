@@ -7,30 +7,17 @@ from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Request
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import delete, or_, select, update
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, AdminUser, CurrentUser, SettingsDep
 from paloc_server.core.security import issue_token
-from paloc_server.models import ApiToken, User, utcnow
+from paloc_server.models import ApiToken, User
 from paloc_server.schemas import Login, NewToken, TokenCreate, TokenOut, UserCreate, UserOut
 from paloc_server.sign_in import verify
 
 public = APIRouter(tags=["auth"])
 router = APIRouter(tags=["users"])
 Id = Path(ge=1, le=2**31 - 1)
-
-
-def _rotate_sign_in_tokens(db: DB, user: User, keep: int) -> None:
-    """Sign-in does not grow the token list: expired or revoked sign-in tokens, and the
-    oldest live ones beyond ``keep``, are deleted (which revokes them)."""
-    mine = (ApiToken.user_id == user.id, ApiToken.sign_in)
-    db.execute(
-        delete(ApiToken).where(*mine, or_(ApiToken.revoked, ApiToken.expires_at <= utcnow()))
-    )
-    live = db.scalars(select(ApiToken.id).where(*mine).order_by(ApiToken.id.desc())).all()
-    if len(live) > keep:
-        db.execute(delete(ApiToken).where(ApiToken.id.in_(live[keep:])))
 
 
 @public.post(
@@ -49,7 +36,7 @@ async def login(body: Login, db: DB, request: Request, settings: SettingsDep) ->
         raise HTTPException(401, "wrong username or password")
     assert user is not None
     await run_in_threadpool(guard.succeeded, body.username)
-    _rotate_sign_in_tokens(db, user, settings.max_sign_in_tokens - 1)
+    crud.rotate_sign_in_tokens(db, user, settings.max_sign_in_tokens - 1)
     token, row = issue_token(
         db, user, "sign-in", timedelta(hours=settings.sign_in_token_hours), sign_in=True
     )
@@ -66,7 +53,7 @@ def me(user: CurrentUser) -> User:
 
 @router.get("/users", response_model=list[UserOut], summary="All users (admin)")
 def list_users(db: DB, _admin: AdminUser) -> list[User]:
-    return list(db.scalars(select(User).order_by(User.id)))
+    return crud.users(db)
 
 
 @router.post("/users", response_model=UserOut, status_code=201, summary="Create a user (admin)")
@@ -82,7 +69,7 @@ def create_user(body: UserCreate, db: DB, _admin: AdminUser) -> User:
     "/users/{ident}/tokens", response_model=list[TokenOut], summary="A user's API tokens (admin)"
 )
 def user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> list[ApiToken]:
-    return list(db.scalars(select(ApiToken).where(ApiToken.user_id == ident).order_by(ApiToken.id)))
+    return crud.tokens_of(db, ident)
 
 
 @router.delete(
@@ -93,15 +80,13 @@ def user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> list[ApiToken]:
 def revoke_user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> None:
     if db.get(User, ident) is None:
         raise crud.NotFoundError("user", ident)
-    db.execute(update(ApiToken).where(ApiToken.user_id == ident).values(revoked=True))
+    crud.revoke_tokens(db, ident)
     db.commit()
 
 
 @router.get("/tokens", response_model=list[TokenOut], summary="Your API tokens")
 def list_tokens(db: DB, user: CurrentUser) -> list[ApiToken]:
-    return list(
-        db.scalars(select(ApiToken).where(ApiToken.user_id == user.id).order_by(ApiToken.id))
-    )
+    return crud.tokens_of(db, user.id)
 
 
 @router.post("/tokens", response_model=NewToken, status_code=201, summary="New API token")
