@@ -16,6 +16,12 @@ app.command("submit")(submit.submit)
 app.command("score")(score.score)
 app.add_typer(admin.app, name="admin")
 
+# ``paloc --help`` lists the commands in the order it always has: the service's after eval-map
+_service = app.registered_commands[-4:]
+del app.registered_commands[-4:]
+_at = 1 + next(i for i, c in enumerate(app.registered_commands) if c.name == "eval-map")
+app.registered_commands[_at:_at] = _service
+
 
 def main() -> None:
     """Entry point of the ``paloc`` script (exit codes as ``paloc.cli.main``)."""
