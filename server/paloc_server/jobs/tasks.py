@@ -20,6 +20,7 @@ from paloc_server.jobs.runner import execute, release_interrupted
 
 
 def process_run(run_id: int) -> None:
+    """The one task: compute a run (the ``runs`` table holds the rest; retries re-enqueue)."""
     execute(run_id, enqueue)
 
 
