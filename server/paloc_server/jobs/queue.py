@@ -4,13 +4,17 @@
 
 from __future__ import annotations
 
-from huey import RedisHuey, SqliteHuey
-from huey.api import Huey
+from typing import TYPE_CHECKING
 
 from paloc_server.core.config import Settings
 
+if TYPE_CHECKING:  # huey is imported when a queue is built: the API starts without it
+    from huey.api import Huey
+
 
 def make_huey(settings: Settings) -> Huey:
+    from huey import RedisHuey, SqliteHuey
+
     if settings.redis_url:
         return RedisHuey(settings.queue_name, url=settings.redis_url, results=False)
     settings.data_dir.mkdir(parents=True, exist_ok=True)

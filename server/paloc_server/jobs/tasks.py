@@ -1,5 +1,6 @@
 """Huey task definitions, bound to the configured queue on first use (``get_huey``), so that
-importing this module reads no settings and opens no queue.
+importing this module reads no settings, opens no queue and does not even import huey (the
+API imports it at start-up, through the reaper, and answers sooner without).
 
 The runner never imports this module: it is handed ``enqueue`` for its retries and
 hand-backs, which keeps the dependency one way (tasks -> runner).
@@ -9,14 +10,14 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import Any
-
-from huey.api import Huey, TaskWrapper
-from huey.signals import SIGNAL_INTERRUPTED
+from typing import TYPE_CHECKING, Any
 
 from paloc_server.core.config import get_settings
 from paloc_server.jobs.queue import make_huey
 from paloc_server.jobs.runner import execute, release_interrupted
+
+if TYPE_CHECKING:
+    from huey.api import Huey, TaskWrapper
 
 
 def process_run(run_id: int) -> None:
@@ -45,6 +46,8 @@ _binding = threading.Lock()  # API request threads may enqueue at the same momen
 
 def queue() -> Queue:
     """This process's queue, built from the settings on first use."""
+    from huey.signals import SIGNAL_INTERRUPTED
+
     with _binding:
         if not _bound:
             huey = make_huey(get_settings())
