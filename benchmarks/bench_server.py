@@ -21,8 +21,7 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_server_harness import start_service, stop_service, write_small_bag, write_small_map  # noqa: E402
-
+from helpers.service import start_service, stop_service, write_small_bag, write_small_map  # noqa: E402
 from paloc_server.client import Client, ServiceError  # noqa: E402
 
 
@@ -45,7 +44,7 @@ def make_file(path: Path, size: int) -> None:
 
 def bench_upload(client: Client, api_pid: int, path: Path) -> dict[str, float]:
     size = path.stat().st_size
-    from paloc_server.storage import sha256_file
+    from paloc_server.core.storage import sha256_file
 
     sha = sha256_file(path)
     baseline = peak_rss_mib(api_pid)
