@@ -17,6 +17,8 @@ from paloc.io.trajectory_io import write_tum
 
 PARTIAL = range(120, 170)  # a corridor along x: x unconstrained, the factor partial
 SKIPPED = range(200, 215)  # map factor dropped
+BRIDGED = SKIPPED  # the verdict: odometry and IMU carried the pose there
+LOST = range(290, 295)
 
 
 def _write_pcd(path: Path, points: np.ndarray) -> None:
@@ -41,9 +43,12 @@ def write_run(
     n: int = 300,
     spacing: float = 0.5,
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    verdict: bool = True,
 ) -> Path:
     """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
     map-factor frames, covariances, an assembled map with a growing error, and run.json.
+    With ``verdict`` (an engine that certifies), each frame has a status: the skipped frames
+    bridged, a few at the end lost, the rest certified, and run.json a degraded verdict.
     ``offset`` moves everything (e.g. to UTM coordinates)."""
     run = root / "run"
     run.mkdir(parents=True)
@@ -71,6 +76,8 @@ def write_run(
             "s_z": 0.6,
             "flagged_axes": "",
             "kept_rank": 6,
+            "fitness": round(0.9 - 0.001 * k, 4),
+            "d_e": 40.0 + (k % 50),
         }
         if k in PARTIAL:
             row.update(map_mode="partial", s_x=0.05, flagged_axes="x", kept_rank=5)
@@ -82,6 +89,9 @@ def write_run(
                 "map_mode": "skipped",
                 "map_reason": "few inliers",
             }
+        if verdict:
+            status = "bridged" if k in BRIDGED else "lost" if k in LOST else "certified"
+            row.update(status=status, status_reason="" if status == "certified" else "no map")
         rows.append(row)
     with open(run / "diagnostics.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
@@ -90,9 +100,18 @@ def write_run(
     near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
     offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
     _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
-    (run / "run.json").write_text(
-        json.dumps({"status": "finished", "map": str(root / "prior.pcd"), "frames": n})
-    )
+    info: dict = {"status": "finished", "map": str(root / "prior.pcd"), "frames": n}
+    if verdict:
+        lost = [k for k in LOST if k < n]
+        bridged = [k for k in BRIDGED if k < n]
+        info["quality"] = {
+            "verdict": "degraded",
+            "certified_coverage": round(1 - (len(lost) + len(bridged)) / n, 5),
+            "frames": {"certified": n - len(lost) - len(bridged), "bridged": len(bridged),
+                       "lost": len(lost)},
+            "longest_gap_s": 1.5,
+        }
+    (run / "run.json").write_text(json.dumps(info))
     return run
 
 
@@ -176,20 +195,41 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
     assert times == sorted(times) and times[-1] < rec.duration
 
 
-def test_trajectory_segments_carry_the_map_factor_mode(recording):
-    from paloc.viewer import palette
-
-    _, rec = recording
+def trajectory_rgb(rec) -> np.ndarray:
+    """The colour of every trajectory segment in a recording, in pose order."""
     steps = sorted(
         (m["name"], m["props"])
         for _, m in rec.messages
-        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/")
+        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/step_")
     )
-    rgb = np.vstack(
+    return np.vstack(
         [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
     )
+
+
+def test_trajectory_segments_carry_the_certification(recording):
+    from paloc.viewer import palette
+
+    rgb = trajectory_rgb(recording[1])
     assert len(rgb) == 299  # one segment per consecutive pose pair
     pose = np.arange(1, 300)  # segment j leads to pose j + 1
+    assert (rgb[np.isin(pose, BRIDGED)] == palette.STATUS["bridged"]).all()
+    assert (rgb[np.isin(pose, LOST)] == palette.STATUS["lost"]).all()
+    other = ~np.isin(pose, [*BRIDGED, *LOST])
+    assert (rgb[other] == palette.STATUS["certified"]).all()
+
+
+def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
+    from paloc.viewer import palette
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    run_dir = write_run(tmp_path, verdict=False)
+    rgb = trajectory_rgb(
+        read_viser(record_scene(run_dir, tmp_path / "s.viser", options=SceneOptions(max_steps=10)))
+    )
+    pose = np.arange(1, 300)
     assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
     assert (rgb[np.isin(pose, SKIPPED)] == palette.MODE["skipped"]).all()
     other = ~np.isin(pose, [*PARTIAL, *SKIPPED])
@@ -290,9 +330,9 @@ def test_error_colors_go_from_blue_on_the_map_to_red_off_it():
     pts = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.1], [1.0, 1.0, 0.5]])
     np.testing.assert_allclose(distances_to(ref, pts, 0.2), [0.0, 0.1, 0.2], atol=1e-9)
     rgb = error_colors(ref, pts, 0.2).astype(int)
-    assert rgb[0, 2] > 100 and rgb[0, 0] == 0  # blue
-    assert rgb[2, 0] > 100 and rgb[2, 2] == 0  # red
-    assert rgb[1, 1] > 200  # mid-range is green-ish on jet
+    assert rgb[0, 2] > 150 and rgb[0, 2] > 2 * rgb[0, 0]  # blue
+    assert rgb[2, 0] > 150 and rgb[2, 0] > 4 * rgb[2, 2]  # red
+    assert rgb[1, 1] > 200  # mid-range is green-ish on turbo
 
 
 def test_bounded_downsample_keeps_the_bound():

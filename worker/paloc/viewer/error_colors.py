@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.viewer import palette
+
 
 def distances_to(reference: np.ndarray, points: np.ndarray, clip: float) -> np.ndarray:
     """Nearest-neighbour distance of each point to ``reference``, capped at ``clip`` (m).
@@ -19,16 +21,8 @@ def distances_to(reference: np.ndarray, points: np.ndarray, clip: float) -> np.n
     return np.minimum(d, clip)
 
 
-def jet(values: np.ndarray) -> np.ndarray:
-    """(N,) in [0, 1] -> (N, 3) uint8 on matplotlib's jet colormap."""
-    from matplotlib import colormaps
-
-    rgb = colormaps["jet"](np.clip(values, 0.0, 1.0))[:, :3]
-    return (rgb * 255).round().astype(np.uint8)
-
-
 def error_colors(reference: np.ndarray, points: np.ndarray, clip: float) -> np.ndarray:
     """(N, 3) uint8 colours of ``points`` by distance to ``reference`` (0 blue .. clip red)."""
     if clip <= 0:
         raise ValueError(f"clip must be positive, got {clip}")
-    return jet(distances_to(reference, points, clip) / clip)
+    return palette.turbo(distances_to(reference, points, clip) / clip)

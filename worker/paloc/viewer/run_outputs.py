@@ -26,10 +26,25 @@ class Diagnostics:
     mode: np.ndarray  # (N,) str: full / partial / skipped / disabled / "" (no row)
     ratios: np.ndarray  # (N, 3) s_x, s_y, s_z in [0, 1]; NaN where no degeneracy analysis ran
     flagged: np.ndarray  # (N,) str: the flagged translation axes, e.g. "x" or "xz"
+    status: np.ndarray  # (N,) str: certified / bridged / lost from the verdict, "" (no column)
+    status_reason: np.ndarray  # (N,) str
+    fitness: np.ndarray  # (N,) map registration fitness; NaN where none ran
+    d_e: np.ndarray  # (N,) degeneracy measure D_e; NaN where none ran
 
     @classmethod
     def empty(cls, n: int) -> Diagnostics:
-        return cls(np.full(n, "", dtype=object), np.full((n, 3), np.nan), np.full(n, "", object))
+        def text() -> np.ndarray:
+            return np.full(n, "", dtype=object)
+
+        return cls(
+            text(), np.full((n, 3), np.nan), text(), text(), text(), np.full(n, np.nan),
+            np.full(n, np.nan),
+        )
+
+    @property
+    def has_status(self) -> bool:
+        """Whether the run carries the per-frame verdict (older engines wrote none)."""
+        return bool((self.status != "").any())
 
 
 @dataclass
@@ -46,6 +61,12 @@ class RunOutputs:
 
     def __len__(self) -> int:
         return len(self.trajectory)
+
+    @property
+    def quality(self) -> dict:
+        """The run's verdict block from run.json (empty for engines that wrote none)."""
+        block = self.run_info.get("quality")
+        return block if isinstance(block, dict) else {}
 
 
 def _float(text: str | None) -> float:
@@ -77,6 +98,10 @@ def read_diagnostics(path: Path, n: int) -> Diagnostics:
         diag.mode[k] = row.get("map_mode") or ""
         diag.ratios[k] = [_float(row.get(f"s_{a}")) for a in "xyz"]
         diag.flagged[k] = row.get("flagged_axes") or ""
+        diag.status[k] = row.get("status") or ""
+        diag.status_reason[k] = row.get("status_reason") or ""
+        diag.fitness[k] = _float(row.get("fitness"))
+        diag.d_e[k] = _float(row.get("d_e"))
     return diag
 
 

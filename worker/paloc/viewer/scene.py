@@ -6,6 +6,12 @@ and a growing trajectory; the trajectory is split into one line-segment node per
 step, all sent once up front, so advancing a step is a visibility toggle of one node instead of
 re-sending the whole polyline: the file then grows linearly, not quadratically, with the steps.
 
+What the scene is for: seeing at a glance which stretches of the trajectory are ground
+truth. The trajectory is thick and coloured by the quality verdict (or a per-frame value),
+the map is small points coloured by height that stay in the background, degenerate frames
+carry arrows along their weak direction, and a legend over the view says what each colour
+means (``legend.py``). Large maps are sent with a level of detail (``lod.py``).
+
 Survey maps are often in UTM (1e6 m), where float32 (what the client draws with) is spaced
 0.06-0.125 m apart; so far from the origin everything is shown relative to ``origin``, a round
 point near the trajectory (``paloc.io.local_origin``), and only distances computed here in
@@ -19,34 +25,46 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.io.local_origin import local_origin
-from paloc.viewer import palette
+from paloc.viewer import frame_values, palette
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
 from paloc.viewer.error_colors import error_colors
+from paloc.viewer.legend import Entry, Legend, send
+from paloc.viewer.lod import LodInfo, lod_downsample
 from paloc.viewer.run_outputs import MAP_MODES, RunOutputs
 
 
 @dataclass
 class SceneOptions:
-    max_map_points: int = 300_000  # prior map, after bounded voxel downsampling
+    max_map_points: int = 300_000  # prior map, after the level-of-detail downsampling
     max_assembled_points: int = 200_000  # error-coloured assembled map
     error_clip: float = 0.2  # m; distance shown as full red
     max_steps: int = 100  # animation steps (trajectory chunks); 3 messages per step
     max_axes: int = 150  # coordinate frames along the trajectory
     max_ellipsoids: int = 150
-    line_px: float = 4.0  # trajectory thickness in screen pixels
+    max_weak: int = 120  # degenerate frames that get weak-direction arrows
+    line_px: float = 6.0  # trajectory thickness in screen pixels
+    odometry_px: float = 2.0
     ceiling: float | None = None  # m above the highest pose: map points higher are not shown
+    colour_by: str | None = None  # one of frame_values.COLOURINGS; None: certification
+    lod_radius: float | None = None  # m around the trajectory at full detail; None: auto
+    map_point_size: float | None = None  # m; None: from the level of detail's voxel
 
 
 @dataclass
 class SceneStats:
     prior_points: int = 0
     prior_voxel: float = 0.0
+    lod: LodInfo = field(default_factory=LodInfo)
     assembled_points: int = 0
     axes: int = 0
     ellipsoids: int = 0
+    weak_arrows: int = 0
     steps: int = 0
     mode_counts: dict[str, int] = field(default_factory=dict)
+    status_counts: dict[str, int] = field(default_factory=dict)
+    height_range: tuple[float, float] = (0.0, 0.0)  # m, true z of the map colour ramp's ends
+    ground_z: float = 0.0  # m, drawn z of the grid
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # subtracted from every coordinate
 
 
@@ -73,6 +91,33 @@ def path_spread(positions: np.ndarray):
     return lambda spacing: max(2, int(length / spacing))
 
 
+def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
+    """(N, 3) per pose -> (N-1, 2, 3) per segment: a segment takes the colour of the pose it
+    leads to, so a bridged stretch is coloured from its first bridged frame."""
+    return np.repeat(pose_colors[1:, None], 2, axis=1)
+
+
+def weak_arrows(run: RunOutputs, length: float, max_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Double arrows along each flagged (weak) body axis of up to ``max_count`` degenerate
+    frames: ((M, 2, 3) start/end in the run's coordinates, (M,) frame index)."""
+    from scipy.spatial.transform import Rotation
+
+    flagged = run.diagnostics.flagged
+    idx = evenly(np.flatnonzero([bool(f) for f in flagged]), max_count)
+    if not len(idx):
+        return np.zeros((0, 2, 3)), idx
+    rot = Rotation.from_quat(run.trajectory.quaternions[idx]).as_matrix()
+    starts, ends, frames = [], [], []
+    for j, k in enumerate(idx):
+        for axis in sorted(set(str(flagged[k])) & set("xyz")):
+            d = rot[j][:, "xyz".index(axis)] * length
+            p = run.trajectory.positions[k]
+            starts += [p, p]
+            ends += [p + d, p - d]
+            frames += [k, k]
+    return np.stack([np.array(starts), np.array(ends)], axis=1), np.array(frames)
+
+
 class RunScene:
     """Scene nodes of one run inside ``server``; ``show_until(k)`` moves it to pose ``k``."""
 
@@ -87,6 +132,7 @@ class RunScene:
         self.options = opt = options or SceneOptions()
         self.stats = SceneStats()
         self.layers: dict[str, list] = {}  # GUI label -> node handles, for visibility toggles
+        self._server = server
         self._scene = scene = server.scene
         traj = run.trajectory
         self.n = n = len(traj)
@@ -96,16 +142,14 @@ class RunScene:
         self.wxyzs = traj.quaternions_wxyz
         self.unit = unit = scene_unit(positions)
         self._set_camera(server, positions)
+        scene.set_background_image(
+            np.full((4, 4, 3), palette.BACKGROUND, np.uint8), format="png"
+        )
 
         below = self._below_ceiling(traj.positions)
+        map_z = None
         if prior_points is not None:
-            pts, voxel = bounded_downsample(below(prior_points), opt.max_map_points)
-            pts = pts - origin
-            self.stats.prior_points, self.stats.prior_voxel = len(pts), voxel
-            self._layer("Prior map", scene.add_point_cloud(
-                "/prior_map", pts, palette.PRIOR_MAP, point_size=max(voxel, 0.04),
-                precision="float32",
-            ))
+            map_z = self._add_prior_map(below(prior_points))
         if run.assembled_map is not None and len(run.assembled_map):
             pts, voxel = bounded_downsample(below(run.assembled_map), opt.max_assembled_points)
             if prior_points is not None:
@@ -113,15 +157,17 @@ class RunScene:
             else:
                 colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
             self.stats.assembled_points = len(pts)
+            # the prior map by height is the backdrop; the run's own map is there to check
             self._layer("Assembled map (error)", scene.add_point_cloud(
-                "/assembled_map", pts - origin, colors, point_size=max(voxel, 0.05),
-                precision="float32",
+                "/assembled_map", pts - origin, colors, point_size=self._point_size(voxel),
+                precision="float32", point_shading="flat", visible=prior_points is None,
             ))
+        self._add_grid(scene, positions, map_z)
 
         if run.odometry is not None and len(run.odometry) > 1:
             self._layer("Odometry", scene.add_line_segments(
                 "/odometry", polyline(run.odometry.positions - origin), palette.ODOMETRY,
-                thickness=opt.line_px, thickness_units="screen",
+                thickness=opt.odometry_px, thickness_units="screen",
             ))
         self._add_mode_markers(scene, unit)
 
@@ -130,7 +176,7 @@ class RunScene:
         self.stats.axes = len(axes)
         self._layer("Pose frames", scene.add_batched_axes(
             "/poses", self.wxyzs[axes], positions[axes],
-            axes_length=1.5 * unit, axes_radius=0.1 * unit,
+            axes_length=1.5 * unit, axes_radius=0.1 * unit, visible=False,
         ))
         ell = degeneracy_ellipsoids(
             run, radius=1.2 * unit, max_count=min(opt.max_ellipsoids, spread(3.0 * unit))
@@ -138,18 +184,32 @@ class RunScene:
         self.stats.ellipsoids = len(ell)
         if len(ell):
             vertices, faces = icosphere(2)
+            # the arrows below say the same more plainly; the ellipsoids stay one click away
             self._layer("Degeneracy ellipsoids", scene.add_batched_meshes_simple(
                 "/degeneracy", vertices, faces, ell.wxyzs, ell.positions - origin,
                 batched_scales=ell.scales, batched_colors=ell.colors, opacity=0.5,
+                visible=False,
+            ))
+        arrows, _ = weak_arrows(run, 3.0 * unit, min(opt.max_weak, spread(4.0 * unit)))
+        self.stats.weak_arrows = len(arrows)
+        if len(arrows):
+            self._layer("Weak directions", scene.add_arrows(
+                "/weak_directions", (arrows - origin).astype(np.float32),
+                palette.WEAK_DIRECTION, shaft_radius=0.07 * unit, head_radius=0.22 * unit,
+                head_length=0.5 * unit,
             ))
 
         # growing trajectory: one hidden node per step; the tail covers poses between steps
         self.frames = step_frames(n, opt.max_steps)
         self.stats.steps = len(self.frames) - 1
+        self.stats.status_counts = {
+            s: int((run.diagnostics.status == s).sum()) for s in palette.STATUS
+        }
+        self.colouring = frame_values.colouring(
+            run, opt.colour_by or frame_values.default_colouring(run)
+        )
         segments = polyline(positions)
-        # a segment takes the mode of the pose it leads to, so a partial stretch shows amber
-        colors = np.repeat(palette.mode_colors(run.diagnostics.mode)[1:, None], 2, axis=1)
-        self._colors = colors
+        self._colors = colors = segment_colors(self.colouring.colors)
         self._chunks = [
             scene.add_line_segments(
                 f"/trajectory/step_{i:03d}", segments[a:b], colors[a:b],
@@ -164,6 +224,57 @@ class RunScene:
             position=positions[0], wxyz=self.wxyzs[0],
         )
         self.k = 0
+        send(server, self.legend())
+
+    # -- layers ---------------------------------------------------------------------------------
+    def _point_size(self, voxel: float) -> float:
+        """Small points: about 70 % of the voxel they stand for, so surfaces read as
+        surfaces without the squares merging into a wash."""
+        if self.options.map_point_size is not None:
+            return self.options.map_point_size
+        return float(np.clip(0.7 * voxel, 0.015, 0.08)) if voxel > 0 else 0.02
+
+    def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
+        """The prior map, densest near the trajectory, coloured by height; returns its z."""
+        opt = self.options
+        extent = float(np.linalg.norm(np.ptp(self.positions[:, :2], axis=0)))
+        radius = opt.lod_radius or max(8.0, 0.3 * extent)
+        pts, lod = lod_downsample(points, self.run.trajectory.positions, opt.max_map_points,
+                                  radius)
+        lo, hi = palette.height_range(pts[:, 2])
+        self.stats.prior_points, self.stats.prior_voxel, self.stats.lod = len(pts), lod.voxel, lod
+        self.stats.height_range = (lo, hi)
+        self._layer("Prior map (height)", self._scene.add_point_cloud(
+            "/prior_map", pts - self.origin, palette.height_colors(pts[:, 2], lo, hi),
+            point_size=self._point_size(lod.voxel), precision="float32", point_shading="flat",
+        ))
+        return pts[:, 2] - self.origin[2]
+
+    def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
+        """A ground grid (1 m cells, 10 m sections) under the trajectory, at the map's floor
+        when there is a map, and the map frame's axes."""
+        if map_z is not None and len(map_z):
+            ground = float(np.percentile(map_z, 1))
+        else:
+            ground = float(positions[:, 2].min()) - 1.0
+        self.stats.ground_z = ground
+        lo, hi = positions[:, :2].min(axis=0), positions[:, :2].max(axis=0)
+        size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
+        centre = (lo + hi) / 2
+        self._layer("Grid", scene.add_grid(
+            "/grid", float(size[0]), float(size[1]), cell_size=1.0, section_size=10.0,
+            cell_color=palette.GRID_CELL, section_color=palette.GRID_SECTION,
+            position=(float(centre[0]), float(centre[1]), ground - 0.01),
+            fade_distance=float(3 * size.max()), shadow_opacity=0.0,
+        ))
+        axes_at = np.zeros(3) if (np.abs(centre) < size / 2).all() else np.array(
+            [*(centre - size / 2), 0.0]
+        )
+        axes_at[2] = ground
+        self._layer("Map axes", scene.add_frame(
+            "/map_axes", axes_length=max(1.0, 3.0 * self.unit), axes_radius=0.06 * max(
+                1.0, 3.0 * self.unit), origin_radius=0.0, position=tuple(axes_at),
+        ))
 
     def _below_ceiling(self, positions: np.ndarray):
         """Filter for map points under the ceiling option (to look into a building from above;
@@ -177,26 +288,87 @@ class RunScene:
         self.layers.setdefault(label, []).append(handle)
 
     def _set_camera(self, server, positions: np.ndarray) -> None:
-        """Look at the trajectory from above and behind its start, the whole path in view."""
-        centre = positions.mean(axis=0)
-        diag = max(float(np.linalg.norm(np.ptp(positions, axis=0))), 8.0)  # rooms too
-        server.initial_camera.look_at = tuple(centre)
-        server.initial_camera.position = tuple(centre + diag * np.array([-0.3, -0.5, 0.45]))
+        """Frame the whole trajectory: looking at its bounding box's centre from the south-
+        west, 40 degrees above the horizon, far enough that the box fits the view."""
+        lo, hi = positions.min(axis=0), positions.max(axis=0)
+        centre = (lo + hi) / 2
+        radius = max(float(np.linalg.norm(hi - lo)) / 2, 4.0)  # rooms too
+        distance = 1.15 * radius / np.tan(np.radians(50.0) / 2)  # the client's default fov
+        elev, azim = np.radians(40.0), np.radians(-120.0)
+        direction = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim),
+                              np.sin(elev)])
+        server.initial_camera.look_at = tuple(float(v) for v in centre)
+        server.initial_camera.position = tuple(float(v) for v in centre + distance * direction)
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
     def _add_mode_markers(self, scene, unit: float) -> None:
         modes = self.run.diagnostics.mode
+        certified = self.run.diagnostics.has_status
         for mode in MAP_MODES:
             idx = np.flatnonzero(modes == mode)
             self.stats.mode_counts[mode] = len(idx)
             if len(idx):
-                # the trajectory's colour already tells the mode; markers would hide the line
-                # and the ellipsoids, so only the rare skipped poses are marked at start
+                # the trajectory's colour already tells the story; markers would hide the
+                # line, so only the rare skipped poses of a run without a verdict are marked
                 self._layer(f"Map factor: {mode}", scene.add_point_cloud(
                     f"/map_factor/{mode}", self.positions[idx],
                     palette.MODE[mode], point_size=0.8 * unit, point_shape="circle",
-                    precision="float32", visible=mode == "skipped",
+                    precision="float32", visible=mode == "skipped" and not certified,
                 ))
+
+    # -- colours and legend ---------------------------------------------------------------------
+    def colour_by(self, name: str) -> None:
+        """Recolour the trajectory (one of ``frame_values.COLOURINGS``) and its legend."""
+        self.colouring = frame_values.colouring(self.run, name)
+        self._colors = segment_colors(self.colouring.colors)
+        for chunk, a, b in zip(self._chunks, self.frames[:-1], self.frames[1:], strict=True):
+            chunk.colors = self._colors[a:b]
+        if self._tail is not None:
+            start = int(self.frames[max(int(np.searchsorted(self.frames, self.k, "right")) - 1,
+                                        0)])
+            self._tail.colors = self._colors[start:self.k]
+        send(self._server, self.legend())
+
+    def legend(self) -> Legend:
+        """What the colours mean, for the scene's current state."""
+        run, c, stats = self.run, self.colouring, self.stats
+        verdict = run.quality.get("verdict")
+        title = "Trajectory: " + (f"verdict {verdict}" if verdict else c.name)
+        legend = Legend(title)
+        hexc = palette.to_hex
+        if c.name == frame_values.CERTIFICATION:
+            legend.section("trajectory colour: certification", [
+                Entry(s, f"{s} ({stats.status_counts.get(s, 0)} frames)", hexc(rgb), shape="line")
+                for s, rgb in palette.STATUS.items()
+            ])
+        elif c.name == frame_values.MAP_FACTOR:
+            legend.section("trajectory colour: map factor", [
+                Entry(m, f"{m} ({stats.mode_counts.get(m, 0)} frames)", hexc(rgb), shape="line")
+                for m, rgb in palette.MODE.items()
+            ])
+        else:
+            legend.section(f"trajectory colour: {c.name}", [Entry(
+                f"trajectory-{c.name}", c.name, gradient=palette.turbo_css(), shape="bar",
+                low=frame_values.format_value(c.low, c.unit),
+                high=frame_values.format_value(c.high, c.unit),
+            )])
+        other = []
+        if run.odometry is not None:
+            other.append(Entry("odometry", "odometry alone", hexc(palette.ODOMETRY), shape="line"))
+        if stats.weak_arrows:
+            other.append(Entry("weak-direction", "weak direction of a degenerate frame",
+                               hexc(palette.WEAK_DIRECTION)))
+        if stats.prior_points:
+            lo, hi = stats.height_range
+            other.append(Entry("map-height", "prior map height", gradient=palette.height_css(),
+                               shape="bar", low=f"{lo:.1f} m", high=f"{hi:.1f} m"))
+        if stats.assembled_points:
+            other.append(Entry("assembled-error", "run's map: distance to prior (hidden)",
+                               gradient=palette.turbo_css(), shape="bar", low="0 m",
+                               high=f"{self.options.error_clip:g} m"))
+        legend.section("scene", other)
+        legend.note = "grid: 1 m cells, 10 m sections; axes x red, y green, z blue"
+        return legend
 
     def show_until(self, k: int) -> None:
         """Body frame at pose ``k``, trajectory drawn up to it. Unchanged nodes send nothing."""
