@@ -102,3 +102,42 @@ def test_paloc_view_errors_are_one_line(run_dir, tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and bad.stderr.strip() == "error: --steps: must be at least 1, got 0"
+
+
+def test_colour_by_recolours_the_trajectory_and_the_legend(run_dir):
+    from paloc.viewer import frame_values, palette
+    from paloc.viewer.live import LiveViewer
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+
+    run = load_run(run_dir)
+    viewer = LiveViewer(run, port=0, options=SceneOptions(max_steps=10))
+    try:
+        assert viewer.colour.value == "certification"
+        assert "certified (120 frames)" in viewer.legend.content
+        assert "verdict degraded" in viewer.legend.content
+        first = viewer.scene._chunks[0].colors.copy()
+        assert (first[:, 0] == palette.for_lines(palette.STATUS["certified"])).all()
+        viewer.colour.value = "speed"
+        colors = viewer.scene._chunks[0].colors
+        assert not np.array_equal(colors, first)
+        speed = frame_values.speed(run)
+        lo, hi = frame_values.robust_range(speed)
+        want = palette.for_lines(palette.turbo((speed[1:] - lo) / (hi - lo)))
+        np.testing.assert_array_equal(colors[:, 0], want[: len(colors)])
+        assert "speed" in viewer.legend.content and "m/s" in viewer.legend.content
+        viewer.colour.value = "D_e"  # values the synthetic run carries: 40 .. 89
+        assert "D_e" in viewer.legend.content and "40" in viewer.legend.content
+        for name in frame_values.COLOURINGS:  # every choice works, even without the data
+            viewer.colour.value = name
+    finally:
+        viewer.stop()
+
+
+def test_frame_summary_reports_the_certification(tmp_path):
+    from paloc.viewer.live import frame_summary
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(write_run(tmp_path, n=220, spacing=2.0))
+    assert "status: certified" in frame_summary(run, 10)
+    assert "status: bridged (no map)" in frame_summary(run, 205)

@@ -213,10 +213,11 @@ def test_trajectory_segments_carry_the_certification(recording):
     rgb = trajectory_rgb(recording[1])
     assert len(rgb) == 299  # one segment per consecutive pose pair
     pose = np.arange(1, 300)  # segment j leads to pose j + 1
-    assert (rgb[np.isin(pose, BRIDGED)] == palette.STATUS["bridged"]).all()
-    assert (rgb[np.isin(pose, LOST)] == palette.STATUS["lost"]).all()
+    shown = {s: palette.for_lines(c) for s, c in palette.STATUS.items()}
+    assert (rgb[np.isin(pose, BRIDGED)] == shown["bridged"]).all()
+    assert (rgb[np.isin(pose, LOST)] == shown["lost"]).all()
     other = ~np.isin(pose, [*BRIDGED, *LOST])
-    assert (rgb[other] == palette.STATUS["certified"]).all()
+    assert (rgb[other] == shown["certified"]).all()
 
 
 def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
@@ -230,10 +231,11 @@ def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
         read_viser(record_scene(run_dir, tmp_path / "s.viser", options=SceneOptions(max_steps=10)))
     )
     pose = np.arange(1, 300)
-    assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
-    assert (rgb[np.isin(pose, SKIPPED)] == palette.MODE["skipped"]).all()
+    shown = {m: palette.for_lines(c) for m, c in palette.MODE.items()}
+    assert (rgb[np.isin(pose, PARTIAL)] == shown["partial"]).all()
+    assert (rgb[np.isin(pose, SKIPPED)] == shown["skipped"]).all()
     other = ~np.isin(pose, [*PARTIAL, *SKIPPED])
-    assert (rgb[other] == palette.MODE["full"]).all()
+    assert (rgb[other] == shown["full"]).all()
 
 
 def test_missing_prior_map_still_records(tmp_path):

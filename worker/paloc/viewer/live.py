@@ -2,7 +2,9 @@
 
 A live server has no timeline widget (only recordings get one), so time is a "Frame" slider;
 "Playing" advances it from a background thread at the run's own pace times "Speed". The
-frame's map-factor diagnostics are shown under the slider, and each layer can be hidden.
+frame's diagnostics (certification, map factor) are shown under the slider, "Colour by"
+switches the trajectory between the certification and a per-frame value, the legend follows
+it, and each layer can be hidden.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import threading
 
 import numpy as np
 
+from paloc.viewer import frame_values
 from paloc.viewer.run_outputs import RunOutputs
 from paloc.viewer.scene import RunScene, SceneOptions
 
@@ -22,7 +25,11 @@ def frame_summary(run: RunOutputs, k: int) -> str:
     t = run.trajectory.timestamps[k] - run.trajectory.timestamps[0]
     d = run.diagnostics
     xyz = ", ".join(f"{v:.2f}" for v in run.trajectory.positions[k])
-    parts = [f"**frame {k}** t = {t:.1f} s", f"xyz = ({xyz}) m", f"map factor: {d.mode[k] or '-'}"]
+    parts = [f"**frame {k}** t = {t:.1f} s", f"xyz = ({xyz}) m"]
+    if d.status[k]:
+        reason = f" ({d.status_reason[k]})" if d.status_reason[k] else ""
+        parts.append(f"status: {d.status[k]}{reason}")
+    parts.append(f"map factor: {d.mode[k] or '-'}")
     if np.isfinite(d.ratios[k]).all():
         s = ", ".join(f"{v:.2f}" for v in d.ratios[k])
         parts.append(f"s_xyz = ({s})" + (f" flagged {d.flagged[k]}" if d.flagged[k] else ""))
@@ -55,6 +62,11 @@ class LiveViewer:
         self.playing = gui.add_checkbox("Playing", False)
         self.speed = gui.add_slider("Speed", min=0.25, max=8.0, step=0.25, initial_value=1.0)
         self.info = gui.add_markdown(frame_summary(run, n - 1))
+        self.colour = gui.add_dropdown(
+            "Colour by", frame_values.COLOURINGS, initial_value=self.scene.colouring.name
+        )
+        with gui.add_folder("Legend"):
+            self.legend = gui.add_markdown(self.scene.legend().markdown())
         if any(self.scene.stats.origin):
             origin = ", ".join(f"{v:.0f}" for v in self.scene.stats.origin)
             gui.add_markdown(f"scene drawn relative to ({origin}) m")
@@ -63,6 +75,7 @@ class LiveViewer:
                 box = gui.add_checkbox(label, all(h.visible for h in handles))
                 box.on_update(lambda _, hs=handles, b=box: self._set_visible(hs, b.value))
         self.slider.on_update(lambda _: self.show(int(self.slider.value)))
+        self.colour.on_update(lambda _: self.colour_by(str(self.colour.value)))
         self.playing.on_update(lambda _: self._on_play())
         self.show(n - 1)
         self._thread = threading.Thread(target=self._play_loop, name="paloc-view", daemon=True)
@@ -76,6 +89,11 @@ class LiveViewer:
         with self._lock:
             self.scene.show_until(k)
             self.info.content = frame_summary(self.run, self.scene.k)
+
+    def colour_by(self, name: str) -> None:
+        with self._lock:
+            self.scene.colour_by(name)
+            self.legend.content = self.scene.legend().markdown()
 
     @staticmethod
     def _set_visible(handles: list, visible: bool) -> None:

@@ -102,3 +102,15 @@ def height_css() -> str:
     return "linear-gradient(90deg, " + ", ".join(
         f"{to_hex(rgb)} {pos * 100:.0f}%" for pos, rgb in HEIGHT_STOPS
     ) + ")"
+
+
+def for_lines(rgb: np.ndarray | tuple[int, int, int]) -> np.ndarray:
+    """Colours to send for line segments and arrows so they show as ``rgb``.
+
+    viser's client draws the colours of lines and arrows as linear values and then encodes
+    them to sRGB, which washes them out (certified green came out mint, measured in
+    Chromium); point colours are shown as sent. Decoding sRGB here cancels that.
+    """
+    c = np.asarray(rgb, float) / 255.0
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return (linear * 255).round().astype(np.uint8)

@@ -93,8 +93,9 @@ def path_spread(positions: np.ndarray):
 
 def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
     """(N, 3) per pose -> (N-1, 2, 3) per segment: a segment takes the colour of the pose it
-    leads to, so a bridged stretch is coloured from its first bridged frame."""
-    return np.repeat(pose_colors[1:, None], 2, axis=1)
+    leads to, so a bridged stretch is coloured from its first bridged frame. In the values
+    the client needs to show them (``palette.for_lines``)."""
+    return np.repeat(palette.for_lines(pose_colors[1:])[:, None], 2, axis=1)
 
 
 def weak_arrows(run: RunOutputs, length: float, max_count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -142,7 +143,7 @@ class RunScene:
         self.wxyzs = traj.quaternions_wxyz
         self.unit = unit = scene_unit(positions)
         self._set_camera(server, positions)
-        scene.set_background_image(
+        scene.set_background_image(  # dark, as RViz and Foxglove: the colours stand out
             np.full((4, 4, 3), palette.BACKGROUND, np.uint8), format="png"
         )
 
@@ -166,7 +167,8 @@ class RunScene:
 
         if run.odometry is not None and len(run.odometry) > 1:
             self._layer("Odometry", scene.add_line_segments(
-                "/odometry", polyline(run.odometry.positions - origin), palette.ODOMETRY,
+                "/odometry", polyline(run.odometry.positions - origin),
+                palette.for_lines(palette.ODOMETRY),
                 thickness=opt.odometry_px, thickness_units="screen",
             ))
         self._add_mode_markers(scene, unit)
@@ -195,8 +197,8 @@ class RunScene:
         if len(arrows):
             self._layer("Weak directions", scene.add_arrows(
                 "/weak_directions", (arrows - origin).astype(np.float32),
-                palette.WEAK_DIRECTION, shaft_radius=0.07 * unit, head_radius=0.22 * unit,
-                head_length=0.5 * unit,
+                palette.for_lines(palette.WEAK_DIRECTION), shaft_radius=0.07 * unit,
+                head_radius=0.22 * unit, head_length=0.5 * unit,
             ))
 
         # growing trajectory: one hidden node per step; the tail covers poses between steps
@@ -293,7 +295,7 @@ class RunScene:
         lo, hi = positions.min(axis=0), positions.max(axis=0)
         centre = (lo + hi) / 2
         radius = max(float(np.linalg.norm(hi - lo)) / 2, 4.0)  # rooms too
-        distance = 1.15 * radius / np.tan(np.radians(50.0) / 2)  # the client's default fov
+        distance = 0.85 * radius / np.tan(np.radians(50.0) / 2)  # the client's default fov
         elev, azim = np.radians(40.0), np.radians(-120.0)
         direction = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim),
                               np.sin(elev)])
