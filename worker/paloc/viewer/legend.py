@@ -3,8 +3,9 @@
 viser records no GUI in a ``.viser`` file, so the legend is a small HTML panel that a
 ``RunJavascriptMessage`` (which recordings keep and the client runs) puts into the page; the
 live server sends the same message, and again when the trajectory's colouring changes. The
-panel is rebuilt, never appended (the client replays the message when a playback loops), and
-every entry carries ``data-*`` attributes so a test can read it back from the DOM.
+script also paints the page's background dark. The panel is rebuilt, never appended (the
+client replays the message when a playback loops), and every entry carries ``data-*``
+attributes so a test can read it back from the DOM.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from __future__ import annotations
 import html
 import json
 from dataclasses import dataclass, field
+
+from paloc.viewer import palette
 
 PANEL_ID = "paloc-legend"
 
@@ -73,7 +76,8 @@ class Legend:
 
     def script(self) -> str:
         """JavaScript that (re)builds the panel in the viewer page."""
-        return _SCRIPT.replace("__ID__", PANEL_ID).replace("__CSS__", json.dumps(_CSS)).replace(
+        return _SCRIPT.replace("__BG__", palette.to_hex(palette.BACKGROUND)).replace(
+            "__ID__", PANEL_ID).replace("__CSS__", json.dumps(_CSS)).replace(
             "__HTML__", json.dumps(self.html())
         )
 
@@ -95,6 +99,9 @@ _CSS = (
 )
 
 _SCRIPT = """(() => {
+  // the dark background, as CSS behind the transparent canvas (a background image would
+  // halve the frame rate of software WebGL)
+  document.querySelectorAll("canvas").forEach((c) => { c.style.background = "__BG__"; });
   let style = document.getElementById("__ID__-style");
   if (!style) {
     style = document.createElement("style");

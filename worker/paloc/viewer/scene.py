@@ -119,6 +119,28 @@ def weak_arrows(run: RunOutputs, length: float, max_count: int) -> tuple[np.ndar
     return np.stack([np.array(starts), np.array(ends)], axis=1), np.array(frames)
 
 
+def grid_segments(
+    centre: np.ndarray, size: np.ndarray, z: float, cell: float = 1.0, section: float = 10.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(cell lines, section lines) as (K, 2, 3) float32 segments of a ``size`` grid at
+    height ``z``, lines on multiples of ``cell`` (sections on multiples of ``section``)."""
+    lo, hi = centre - size / 2, centre + size / 2
+    cells, sections = [], []
+    for axis in (0, 1):
+        other = 1 - axis
+        for v in np.arange(np.ceil(lo[axis] / cell) * cell, hi[axis] + 1e-9, cell):
+            a, b = np.zeros(3), np.zeros(3)
+            a[axis] = b[axis] = v
+            a[other], b[other] = lo[other], hi[other]
+            a[2] = b[2] = z
+            on_section = abs(v / section - round(v / section)) < 1e-6
+            (sections if on_section else cells).append((a, b))
+    def pack(lines: list) -> np.ndarray:
+        return np.array(lines, np.float32).reshape(-1, 2, 3)
+
+    return pack(cells), pack(sections)
+
+
 class RunScene:
     """Scene nodes of one run inside ``server``; ``show_until(k)`` moves it to pose ``k``."""
 
@@ -143,9 +165,6 @@ class RunScene:
         self.wxyzs = traj.quaternions_wxyz
         self.unit = unit = scene_unit(positions)
         self._set_camera(server, positions)
-        scene.set_background_image(  # dark, as RViz and Foxglove: the colours stand out
-            np.full((4, 4, 3), palette.BACKGROUND, np.uint8), format="png"
-        )
 
         below = self._below_ceiling(traj.positions)
         map_z = None
@@ -254,7 +273,8 @@ class RunScene:
 
     def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
         """A ground grid (1 m cells, 10 m sections) under the trajectory, at the map's floor
-        when there is a map, and the map frame's axes."""
+        when there is a map, and the map frame's axes. The grid is plain line segments:
+        viser's own grid is a full-screen shader that software WebGL draws at 2 fps."""
         if map_z is not None and len(map_z):
             ground = float(np.percentile(map_z, 1))
         else:
@@ -263,12 +283,12 @@ class RunScene:
         lo, hi = positions[:, :2].min(axis=0), positions[:, :2].max(axis=0)
         size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
         centre = (lo + hi) / 2
-        self._layer("Grid", scene.add_grid(
-            "/grid", float(size[0]), float(size[1]), cell_size=1.0, section_size=10.0,
-            cell_color=palette.GRID_CELL, section_color=palette.GRID_SECTION,
-            position=(float(centre[0]), float(centre[1]), ground - 0.01),
-            fade_distance=float(3 * size.max()), shadow_opacity=0.0,
-        ))
+        cells, sections = grid_segments(centre, size, ground - 0.01)
+        for name, segs, rgb in (("/grid/cells", cells, palette.GRID_CELL),
+                                ("/grid/sections", sections, palette.GRID_SECTION)):
+            self._layer("Grid", scene.add_line_segments(
+                name, segs, palette.for_lines(rgb), thickness=1.0, thickness_units="screen",
+            ))
         axes_at = np.zeros(3) if (np.abs(centre) < size / 2).all() else np.array(
             [*(centre - size / 2), 0.0]
         )
