@@ -22,7 +22,9 @@ def view(
         Path | None,
         typer.Option("--record", help="Write a .viser recording here instead of serving."),
     ] = None,
-    max_map_points: Annotated[int, typer.Option(help="Prior map points to show.")] = 300_000,
+    max_map_points: Annotated[
+        int, typer.Option(help="Prior map points shown at start (a finer level is hidden).")
+    ] = 60_000,
     steps: Annotated[int, typer.Option(help="Animation steps in a recording.")] = 100,
     ceiling: Annotated[
         float | None,

@@ -69,7 +69,7 @@ class Legend:
             lines.append(f"*{heading}*")
             for e in entries:
                 if e.shape == "bar":
-                    lines.append(f"- {e.label}: {e.low} (blue) – {e.high} (red)")
+                    lines.append(f"- {e.label}: {e.low} – {e.high}")
                 else:
                     lines.append(f"- {e.label} `{e.color}`")
         return "  \n".join(lines)
@@ -99,9 +99,17 @@ _CSS = (
 )
 
 _SCRIPT = """(() => {
-  // the dark background, as CSS behind the transparent canvas (a background image would
-  // halve the frame rate of software WebGL)
-  document.querySelectorAll("canvas").forEach((c) => { c.style.background = "__BG__"; });
+  // the dark background, as CSS on the page behind the transparent WebGL canvas (a
+  // background image would halve the frame rate of software WebGL; a background on the
+  // canvas itself hides the scene)
+  document.body.style.background = "__BG__";
+  document.querySelectorAll("canvas").forEach((c) => {
+    for (let e = c.parentElement; e && e !== document.body; e = e.parentElement) {
+      if (getComputedStyle(e).backgroundColor === "rgb(255, 255, 255)") {
+        e.style.background = "__BG__";
+      }
+    }
+  });
   let style = document.getElementById("__ID__-style");
   if (!style) {
     style = document.createElement("style");

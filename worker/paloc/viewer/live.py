@@ -65,7 +65,7 @@ class LiveViewer:
         self.colour = gui.add_dropdown(
             "Colour by", frame_values.COLOURINGS, initial_value=self.scene.colouring.name
         )
-        with gui.add_folder("Legend"):
+        with gui.add_folder("Legend", expand_by_default=False):  # also drawn over the view
             self.legend = gui.add_markdown(self.scene.legend().markdown())
         if any(self.scene.stats.origin):
             origin = ", ".join(f"{v:.0f}" for v in self.scene.stats.origin)

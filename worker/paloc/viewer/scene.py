@@ -36,14 +36,17 @@ from paloc.viewer.run_outputs import MAP_MODES, RunOutputs
 
 @dataclass
 class SceneOptions:
-    max_map_points: int = 300_000  # prior map, after the level-of-detail downsampling
+    # prior map points sent, after the level-of-detail downsampling: what software WebGL
+    # draws at an interactive rate (docs/viewer.md); the detail layer (hidden) has more
+    max_map_points: int = 60_000
+    max_detail_points: int = 300_000  # 0: no detail layer
     max_assembled_points: int = 200_000  # error-coloured assembled map
     error_clip: float = 0.2  # m; distance shown as full red
     max_steps: int = 100  # animation steps (trajectory chunks); 3 messages per step
     max_axes: int = 150  # coordinate frames along the trajectory
     max_ellipsoids: int = 150
     max_weak: int = 120  # degenerate frames that get weak-direction arrows
-    line_px: float = 6.0  # trajectory thickness in screen pixels
+    line_px: float = 7.0  # trajectory thickness in screen pixels
     odometry_px: float = 2.0
     ceiling: float | None = None  # m above the highest pose: map points higher are not shown
     colour_by: str | None = None  # one of frame_values.COLOURINGS; None: certification
@@ -55,6 +58,7 @@ class SceneOptions:
 class SceneStats:
     prior_points: int = 0
     prior_voxel: float = 0.0
+    detail_points: int = 0  # the hidden finer level of detail
     lod: LodInfo = field(default_factory=LodInfo)
     assembled_points: int = 0
     axes: int = 0
@@ -89,6 +93,17 @@ def path_spread(positions: np.ndarray):
     """count(spacing): how many markers fit along the path ``spacing`` metres apart (>= 2)."""
     length = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
     return lambda spacing: max(2, int(length / spacing))
+
+
+def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
+    """Median nearest-neighbour distance of a sample of ``points`` (m); 0.03 without."""
+    if points is None or len(points) < 2:
+        return 0.03
+    from scipy.spatial import cKDTree
+
+    pick = points[np.linspace(0, len(points) - 1, min(sample, len(points))).astype(int)]
+    d, _ = cKDTree(points).query(pick, k=2)
+    return float(np.median(d[:, 1]))
 
 
 def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
@@ -179,7 +194,7 @@ class RunScene:
             self.stats.assembled_points = len(pts)
             # the prior map by height is the backdrop; the run's own map is there to check
             self._layer("Assembled map (error)", scene.add_point_cloud(
-                "/assembled_map", pts - origin, colors, point_size=self._point_size(voxel),
+                "/assembled_map", pts - origin, colors, point_size=self._point_size(voxel, pts),
                 precision="float32", point_shading="flat", visible=prior_points is None,
             ))
         self._add_grid(scene, positions, map_z)
@@ -248,27 +263,41 @@ class RunScene:
         send(server, self.legend())
 
     # -- layers ---------------------------------------------------------------------------------
-    def _point_size(self, voxel: float) -> float:
-        """Small points: about 70 % of the voxel they stand for, so surfaces read as
-        surfaces without the squares merging into a wash."""
+    def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
+        """Small points: about 60 % of the spacing they stand for (the voxel, or the
+        map's own spacing when it was not downsampled), so surfaces read as surfaces
+        without the squares merging into a wash."""
         if self.options.map_point_size is not None:
             return self.options.map_point_size
-        return float(np.clip(0.7 * voxel, 0.015, 0.08)) if voxel > 0 else 0.02
+        spacing = voxel if voxel > 0 else point_spacing(points)
+        return float(np.clip(0.6 * spacing, 0.01, 0.08))
 
     def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
-        """The prior map, densest near the trajectory, coloured by height; returns its z."""
+        """The prior map, densest near the trajectory, coloured by height; returns its z.
+
+        Two levels of detail: the map shown at start fits ``max_map_points``; a finer one
+        (``max_detail_points``, hidden) can be switched on to look closer."""
         opt = self.options
         extent = float(np.linalg.norm(np.ptp(self.positions[:, :2], axis=0)))
         radius = opt.lod_radius or max(8.0, 0.3 * extent)
-        pts, lod = lod_downsample(points, self.run.trajectory.positions, opt.max_map_points,
-                                  radius)
+        anchors = self.run.trajectory.positions
+        pts, lod = lod_downsample(points, anchors, opt.max_map_points, radius)
         lo, hi = palette.height_range(pts[:, 2])
         self.stats.prior_points, self.stats.prior_voxel, self.stats.lod = len(pts), lod.voxel, lod
         self.stats.height_range = (lo, hi)
         self._layer("Prior map (height)", self._scene.add_point_cloud(
             "/prior_map", pts - self.origin, palette.height_colors(pts[:, 2], lo, hi),
-            point_size=self._point_size(lod.voxel), precision="float32", point_shading="flat",
+            point_size=self._point_size(lod.voxel, pts), precision="float32",
+            point_shading="flat",
         ))
+        if opt.max_detail_points > len(pts) and len(points) > len(pts):
+            fine, fine_lod = lod_downsample(points, anchors, opt.max_detail_points, radius)
+            self.stats.detail_points = len(fine)
+            self._layer("Prior map, more detail (slower)", self._scene.add_point_cloud(
+                "/prior_map_detail", fine - self.origin, palette.height_colors(fine[:, 2], lo, hi),
+                point_size=self._point_size(fine_lod.voxel, fine), precision="float32",
+                point_shading="flat", visible=False,
+            ))
         return pts[:, 2] - self.origin[2]
 
     def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
@@ -383,7 +412,8 @@ class RunScene:
         if stats.prior_points:
             lo, hi = stats.height_range
             other.append(Entry("map-height", "prior map height", gradient=palette.height_css(),
-                               shape="bar", low=f"{lo:.1f} m", high=f"{hi:.1f} m"))
+                               shape="bar", low=f"{round(lo, 1) + 0.0:.1f} m",
+                               high=f"{round(hi, 1) + 0.0:.1f} m"))
         if stats.assembled_points:
             other.append(Entry("assembled-error", "run's map: distance to prior (hidden)",
                                gradient=palette.turbo_css(), shape="bar", low="0 m",
