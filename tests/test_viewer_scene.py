@@ -110,6 +110,16 @@ def write_run(
             "frames": {"certified": n - len(lost) - len(bridged), "bridged": len(bridged),
                        "lost": len(lost)},
             "longest_gap_s": 1.5,
+            "longest_bridged_s": 1.5,
+            "longest_lost_s": 0.5,
+            "segments": [
+                {"status": kind, "frames": [f[0], f[-1]], "t": [t[f[0]], t[f[-1]]],
+                 "seconds": 0.1 * len(f), "reason": "no map"}
+                for kind, f in (("bridged", bridged), ("lost", lost)) if f
+            ],
+            "reasons": ["certified coverage below 99.0 %"],
+            "thresholds": {"pass_coverage": 0.99, "pass_max_gap_s": 5.0,
+                           "degraded_coverage": 0.9},
         }
     (run / "run.json").write_text(json.dumps(info))
     return run

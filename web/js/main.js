@@ -1,7 +1,7 @@
 // Hash router: #/login, #/data, #/new, #/runs, #/run/<id>, #/compare?ids=1,2. Each page's
 // render(main, params) may return a cleanup function (closes its event stream) run on navigation.
 import { api, session } from "./api.js";
-import { clearBanner, h, showError } from "./ui.js";
+import { clearBanner, h, setTitle, showError } from "./ui.js";
 import * as login from "./pages/login.js";
 import * as data from "./pages/data.js";
 import * as newRun from "./pages/new_run.js";
@@ -10,6 +10,9 @@ import * as run from "./pages/run.js";
 import * as compare from "./pages/compare.js";
 
 const PAGES = { login, data, new: newRun, runs, run, compare };
+// The tab's title names the page (a run page refines it with its verdict once loaded).
+const TITLES = { login: "Sign in", data: "Sequences & maps", new: "New run", runs: "Runs",
+                 run: (id) => `Run #${id}`, compare: "Compare" };
 let cleanup = null;
 let generation = 0; // a newer navigation supersedes a page that is still loading
 
@@ -39,10 +42,16 @@ async function route() {
   document.getElementById("nav").hidden = !session.token;
   const main = document.getElementById("app");
   main.replaceChildren();
+  const key = session.token ? (PAGES[name] ? name : "runs") : "login";
+  const title = TITLES[key];
+  setTitle(typeof title === "function" ? title(arg) : title);
   main.dataset.page = name || "runs";
   main.dataset.ready = "0";
+  main.setAttribute("aria-busy", "true");
+  const loading = h("p", { class: "loading muted", id: "page-loading", role: "status" },
+    "Loading…");
   const box = h("div");
-  main.append(box);
+  main.append(loading, box);
   let stop = null;
   try {
     stop = await page.render(box, { id: arg, query: new URLSearchParams(query || "") });
@@ -50,6 +59,8 @@ async function route() {
     if (mine === generation) showError(error);
   }
   if (mine !== generation) { if (stop) stop(); box.remove(); return; }
+  loading.remove();
+  main.removeAttribute("aria-busy");
   cleanup = stop || null;
   main.dataset.ready = "1";
 }

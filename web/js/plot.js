@@ -4,6 +4,7 @@ import { h } from "./ui.js";
 
 const NS = "http://www.w3.org/2000/svg";
 const PAD = { l: 58, r: 14, t: 10, b: 34 };
+const STRIP_H = 8; // px: the certification strip along the top of a time series
 export const COLORS = ["#2f6fde", "#e4572e", "#17a398", "#8f5bd6", "#f0a202", "#4c566a"];
 
 export function svg(tag, attrs = {}) {
@@ -43,9 +44,11 @@ function equalize(view, w, ht) {
            y0: cy - (s * ht) / 2, y1: cy + (s * ht) / 2 };
 }
 
-// series: [{name, x, y, color?, dashed?}]; bands: [{x0, x1, color, label}] drawn underneath.
-export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 260, equal = false,
-                       width = 600, format = (v) => v.toFixed(3) }) {
+// series: [{name, x, y, color?, dashed?, width?}] (a non-finite y breaks the line); bands:
+// [{x0, x1, color, label}] drawn underneath; strip: [{x0, x1, color, label, status}] drawn as a
+// thin bar along the top (the certification over time).
+export function plot({ series, bands = [], strip = [], xLabel = "", yLabel = "", height = 260,
+                       equal = false, width = 600, format = (v) => v.toFixed(3) }) {
   series = series.map((s, i) => ({ color: COLORS[i % COLORS.length], ...s }));
   const root = svg("svg", { viewBox: `0 0 ${width} ${height}`, role: "img" });
   const tip = h("div", { class: "tip", hidden: true });
@@ -83,6 +86,14 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
       body.append(svg("rect", { x: X(b.x0), y: PAD.t, width: Math.max(X(b.x1) - X(b.x0), 0.5),
                                 height: ht, fill: b.color, opacity: 0.35 }));
     }
+    for (const b of strip) {
+      const rect = svg("rect", { x: X(b.x0), y: PAD.t, width: Math.max(X(b.x1) - X(b.x0), 1),
+        height: STRIP_H, fill: b.color, "data-status": b.status || "", class: "strip" });
+      const title = svg("title");
+      title.textContent = b.label;
+      rect.append(title);
+      body.append(rect);
+    }
     const tx = ticks(view.x0, view.x1, 8), ty = ticks(view.y0, view.y1, 5);
     for (const v of tx.values) {
       root.append(svg("line", { x1: X(v), x2: X(v), y1: PAD.t, y2: PAD.t + ht,
@@ -101,12 +112,17 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
     }
     for (const s of series) {
       const step = Math.max(1, Math.floor(s.x.length / 3000));
-      const pts = [];
+      const runs = [[]];
       for (let i = 0; i < s.x.length; i += step) {
-        if (Number.isFinite(s.y[i])) pts.push(`${X(s.x[i]).toFixed(1)},${Y(s.y[i]).toFixed(1)}`);
+        if (Number.isFinite(s.y[i]) && Number.isFinite(s.x[i])) {
+          runs[runs.length - 1].push(`${X(s.x[i]).toFixed(1)},${Y(s.y[i]).toFixed(1)}`);
+        } else if (runs[runs.length - 1].length) runs.push([]);
       }
-      body.append(svg("polyline", { points: pts.join(" "), fill: "none", stroke: s.color,
-        "stroke-width": 1.6, "stroke-dasharray": s.dashed ? "5 3" : "none" }));
+      for (const pts of runs.filter((r) => r.length)) {
+        body.append(svg("polyline", { points: pts.join(" "), fill: "none", stroke: s.color,
+          "stroke-width": s.width || 1.6, "stroke-dasharray": s.dashed ? "5 3" : "none",
+          "stroke-linecap": "round", "data-series": s.name }));
+      }
     }
     root.append(body);
     root.append(svg("rect", { x: PAD.l, y: PAD.t, width: w, height: ht, fill: "none",
@@ -162,6 +178,7 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
     for (const s of series) {
       let best = -1, bestD = Infinity;
       for (let i = 0; i < s.x.length; i++) {
+        if (!Number.isFinite(s.y[i])) continue;
         const d = equal ? (s.x[i] - p.x) ** 2 + (s.y[i] - p.y) ** 2 : Math.abs(s.x[i] - p.x);
         if (d < bestD) { bestD = d; best = i; }
       }
@@ -172,6 +189,8 @@ export function plot({ series, bands = [], xLabel = "", yLabel = "", height = 26
     }
     const band = bands.find((b) => p.x >= b.x0 && p.x <= b.x1);
     if (band && !equal) lines.push(band.label);
+    const cert = strip.find((b) => p.x >= b.x0 && p.x <= b.x1);
+    if (cert && !equal) lines.push(cert.label);
     return lines;
   }
 

@@ -33,6 +33,20 @@ export function showInfo(text) {
 
 export function clearBanner() { banner().hidden = true; }
 
+export function setTitle(text) { document.title = text ? `${text} · PALoc-GT` : "PALoc-GT"; }
+
+// The API's times are UTC, sometimes without the "Z".
+const utcDate = (iso) => new Date(/[zZ]|[+-]\d\d:?\d\d$/.test(iso) ? iso : `${iso}Z`);
+
+// A time in the user's locale; hovering shows it in UTC.
+export function timeEl(iso) {
+  if (!iso) return "–";
+  const d = utcDate(iso);
+  return h("time", { datetime: d.toISOString(),
+                     title: `${d.toISOString().replace("T", " ").slice(0, 19)} UTC` },
+    d.toLocaleString());
+}
+
 export const fmt = {
   num: (v, digits = 3) => (v === null || v === undefined || Number.isNaN(v) ? "–"
     : Number(v).toFixed(digits)),
@@ -44,7 +58,7 @@ export const fmt = {
     while (n >= 1024 && i < units.length - 1) { n /= 1024; i++; }
     return `${n.toFixed(i ? 1 : 0)} ${units[i]}`;
   },
-  time: (iso) => (iso ? new Date(iso.endsWith("Z") ? iso : `${iso}Z`).toLocaleString() : "–"),
+  time: (iso) => (iso ? utcDate(iso).toLocaleString() : "–"),
   secs: (s) => (s === null || s === undefined ? "–" : s < 90 ? `${s.toFixed(0)} s`
     : `${(s / 60).toFixed(1)} min`),
 };
@@ -87,13 +101,39 @@ export function runProgress(run) {
     h("small", { class: "muted" }, text));
 }
 
-export function table(headers, rows) {
+// A table; with ``href(i)`` each row is reachable with the keyboard: Tab or the arrow keys
+// move between rows, Enter opens the row's page (a click on the row does too).
+export function table(headers, rows, { href = null, label = null } = {}) {
   const numeric = (i) => rows.length && rows[0][i] instanceof Node
     && rows[0][i].classList.contains("num");
-  return h("table", {}, h("thead", {}, h("tr", {}, headers.map((c, i) =>
-    h("th", { class: numeric(i) ? "num" : null }, c)))),
-    h("tbody", {}, rows.map((r) => h("tr", {}, r.map((c) =>
-      (c instanceof Node && c.tagName === "TD" ? c : h("td", {}, c)))))));
+  const row = (r, i) => {
+    const tr = h("tr", {}, r.map((c) =>
+      (c instanceof Node && c.tagName === "TD" ? c : h("td", {}, c))));
+    const target = href ? href(i) : null;
+    if (target) {
+      tr.tabIndex = 0;
+      tr.classList.add("link");
+      tr.dataset.href = target;
+      tr.addEventListener("keydown", (event) => {
+        const next = { ArrowDown: tr.nextElementSibling, ArrowUp: tr.previousElementSibling };
+        if (event.key === "Enter" && event.target === tr) location.hash = target;
+        else if (next[event.key]?.tabIndex === 0) { event.preventDefault(); next[event.key].focus(); }
+      });
+      tr.addEventListener("click", (event) => {
+        if (!event.target.closest("a, button, input, select, label")) location.hash = target;
+      });
+    }
+    return tr;
+  };
+  return h("table", { "aria-label": label }, h("thead", {}, h("tr", {}, headers.map((c, i) =>
+    h("th", { scope: "col", class: numeric(i) ? "num" : null }, c)))),
+    h("tbody", {}, rows.map(row)));
+}
+
+// What a page shows when it has nothing to list: a sentence and where to go next.
+export function emptyState(text, ...next) {
+  return h("div", { class: "empty", role: "status" }, h("p", {}, text), next.length
+    ? h("p", {}, next) : null);
 }
 
 export const numCell = (text) => h("td", { class: "num" }, text);

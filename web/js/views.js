@@ -95,8 +95,31 @@ export function evaluationTiming(evaluation) {
 
 export function topView(tracks, height = 420) {
   return plot({ equal: true, height, xLabel: "x [m]", yLabel: "y [m]", format: (v) => v.toFixed(2),
-    series: tracks.map((t) => ({ name: t.name, x: t.traj.x, y: t.traj.y, t: t.traj.t,
-                                 dashed: t.dashed })) });
+    series: tracks.flatMap((t) => (t.byStatus ? statusSeries(t.name, t.traj, t.byStatus)
+      : [{ name: t.name, x: t.traj.x, y: t.traj.y, t: t.traj.t, dashed: t.dashed }])) });
+}
+
+// A trajectory's status per pose, from the diagnostics rows (matched by time; poses without
+// a row have none); null when the rows carry no certification.
+export function poseStatus(traj, rows) {
+  if (!traj || !rows.some((r) => r.status)) return null;
+  const framed = rows.filter((r) => r.frame >= 0 && r.status);
+  const out = new Array(traj.t.length).fill("");
+  let j = 0;
+  for (let i = 0; i < traj.t.length; i++) {
+    while (j + 1 < framed.length && framed[j + 1].t <= traj.t[i] + 1e-4) j++;
+    if (framed.length && Math.abs(framed[j].t - traj.t[i]) < 1e-4) out[i] = framed[j].status;
+  }
+  return out;
+}
+
+// One top-view series per certification status, in the timeline's colours: each keeps the
+// trajectory's points of its status (and the next one, so stretches join) and NaN elsewhere.
+export function statusSeries(name, traj, status) {
+  return Object.entries(STATUS_COLORS).filter(([s]) => status.includes(s)).map(([s, color]) => {
+    const y = traj.y.map((v, i) => (status[i] === s || status[i - 1] === s ? v : NaN));
+    return { name: `${name}: ${s}`, x: traj.x, y, t: traj.t, color, width: 3, status: s };
+  });
 }
 
 // Consecutive frames with the same map factor mode and flagged axes become one band.
@@ -115,11 +138,15 @@ export function degeneracyBands(rows) {
   return bands;
 }
 
-export function diagnosticsViews(text) {
+export function diagnosticsViews(text, quality = null) {
   const rows = parseCsv(text).filter((r) => r.frame >= 0);
   if (!rows.length) return [h("p", { class: "muted" }, "no diagnostics")];
   const t0 = rows[0].t, t = rows.map((r) => r.t - t0);
   const bands = degeneracyBands(rows);
+  const cert = certificationBands(rows, quality);
+  const strip = cert.unit === "s" ? cert.bands.map((b) => ({ x0: b.x0, x1: b.x1,
+    status: b.status, color: STATUS_COLORS[b.status] || STATUS_COLORS.lost,
+    label: `${b.status}, frames ${b.f0}–${b.f1}${b.reason ? `: ${b.reason}` : ""}` })) : [];
   const counts = {};
   for (const r of rows) counts[r.map_mode] = (counts[r.map_mode] || 0) + 1;
   const flagged = {};
@@ -134,7 +161,9 @@ export function diagnosticsViews(text) {
       h("span", { style: `background:${MODE_COLORS[m] || "#f08c8c"};padding:1px 6px;`
                   + "margin-right:6px;border-radius:3px" }, `${m}: ${n}`)),
       flaggedText ? ` · weak axes (frames): ${flaggedText}` : ""),
-    h("div", { id: "plot-degeneracy" }, plot({ bands, height: 200, xLabel: "time [s]",
+    h("p", { class: "muted" }, "Bar along the top: the certification of each frame "
+      + "(green certified, amber bridged, red lost)."),
+    h("div", { id: "plot-degeneracy" }, plot({ bands, strip, height: 200, xLabel: "time [s]",
       yLabel: "kept rank / D_e", series: [
         { name: "kept rank", x: t, y: col("kept_rank") },
         { name: "D_e", x: t, y: col("d_e") }] })),

@@ -1,7 +1,8 @@
 // Compare runs of one sequence and the SLAM trajectories scored against them: overlaid top
 // views, each run against the first (no alignment), the evaluations and the leaderboard.
 import { api } from "../api.js";
-import { fmt, h, numCell, showError, stateBadge, table, verdictBadge } from "../ui.js";
+import { emptyState, fmt, h, numCell, showError, stateBadge, table, verdictBadge }
+  from "../ui.js";
 import { evaluationTable, evaluationTrajectory, runTrajectory, topView } from "../views.js";
 
 function picker(runs, chosen) {
@@ -24,7 +25,7 @@ async function sequencePicker(main) {
   main.append(h("div", { class: "card" }, h("h2", {}, "Pick a sequence"),
     sequences.length ? table(["id", "name"], sequences.map((s) =>
       [s.id, h("a", { href: `#/compare?sequence=${s.id}` }, s.name)]))
-      : h("p", { class: "muted" }, "No sequences yet.")));
+      : emptyState("No sequences yet.", h("a", { href: "#/data" }, "Upload one"), ".")));
 }
 
 function differences(comparison) {

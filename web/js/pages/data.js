@@ -2,7 +2,7 @@
 // per file, then the reader's metadata once the server validated it.
 import { api } from "../api.js";
 import { EXTENSIONS, kindOf, upload } from "../tus.js";
-import { fmt, h, showError, table } from "../ui.js";
+import { emptyState, fmt, h, showError, table, timeEl } from "../ui.js";
 
 function uploadRow(file) {
   const bar = h("div", { style: "width:0%" });
@@ -37,17 +37,17 @@ const mapInfo = (info) => [info.format, `${info.count} points`,
 async function listing(box) {
   const [sequences, maps] = await Promise.all([api.get("/sequences"), api.get("/maps")]);
   const rows = (items, describe, kind) => items.map((r) => [r.id, r.name, describe(r.info || {}),
-    fmt.bytes(r.size), fmt.time(r.created_at),
+    fmt.bytes(r.size), timeEl(r.created_at),
     kind === "sequence" ? h("a", { href: `#/new?sequence=${r.id}` }, "new run") : ""]);
   box.replaceChildren(
     h("h2", {}, "Sequences"),
     sequences.length ? table(["id", "name", "metadata", "size", "uploaded", ""],
                              rows(sequences, sequenceInfo, "sequence"))
-      : h("p", { class: "muted" }, "none yet"),
+      : emptyState("No sequences yet: drop a bag above."),
     h("h2", {}, "Maps"),
     maps.length ? table(["id", "name", "metadata", "size", "uploaded", ""],
                         rows(maps, mapInfo, "map"))
-      : h("p", { class: "muted" }, "none yet"));
+      : emptyState("No prior maps yet: drop a map above."));
   box.querySelectorAll("table").forEach((t, i) => { t.id = i ? "maps" : "sequences"; });
 }
 

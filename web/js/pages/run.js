@@ -2,10 +2,10 @@
 // metrics, evaluations (and scoring a SLAM trajectory), trajectory top view, diagnostics plots
 // with the degeneracy timeline, logs, downloads, viewer.
 import { api, authHeaders } from "../api.js";
-import { fmt, h, numCell, runProgress, showError, showInfo, stateBadge, table, verdictBadge,
-         verdictOf } from "../ui.js";
+import { emptyState, fmt, h, numCell, runProgress, setTitle, showError, showInfo, stateBadge,
+         table, timeEl, verdictBadge, verdictOf } from "../ui.js";
 import { certificationTimeline, certifiedPoses, diagnosticsViews, errorOverTime, evaluationBars,
-         evaluationTable, evaluationTiming, evaluationTrajectory, runTrajectory,
+         evaluationTable, evaluationTiming, evaluationTrajectory, poseStatus, runTrajectory,
          topView } from "../views.js";
 import { parseCsv } from "../parse.js";
 import { watchRuns } from "../events.js";
@@ -29,7 +29,7 @@ function header(run, names) {
       h("dt", {}, "attempt"), h("dd", {}, `${run.attempt} of ${run.max_attempts}`),
       h("dt", {}, "worker"), h("dd", {}, run.worker || "–"),
       h("dt", {}, "started / finished"),
-      h("dd", {}, `${fmt.time(run.started_at)} / ${fmt.time(run.finished_at)}`)),
+      h("dd", {}, timeEl(run.started_at), " / ", timeEl(run.finished_at))),
     run.error ? h("p", { class: "error", id: "run-error" }, `Failed: ${run.error}`) : null);
 }
 
@@ -92,6 +92,7 @@ async function download(run, artifact) {
 }
 
 function downloads(run) {
+  if (!run.artifacts.length) return emptyState("This run has no outputs.");
   return table(["output", "file", "size", "sha256"], run.artifacts.map((a) => [
     a.kind, h("a", { href: "#", onclick: (e) => { e.preventDefault(); download(run, a); } },
       a.filename), numCell(fmt.bytes(a.size)), h("code", {}, a.sha256.slice(0, 12))]));
@@ -155,23 +156,26 @@ async function results(run, box) {
     ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e),
        dashed: true, ...evaluationTiming(e),
        gt: e.report?.ground_truth?.frames === "certified" ? certified : null })));
-  const tracks = [{ name: "ground truth", traj }, ...(odom ? [{ name: "odometry", traj: odom }]
-    : []), ...slam].filter((t) => t.traj);
+  const status = poseStatus(traj, rows);
+  const tracks = [{ name: "ground truth", traj, byStatus: status },
+    ...(odom ? [{ name: "odometry", traj: odom }] : []), ...slam].filter((t) => t.traj);
   const evalBox = h("div", { id: "evaluations" }, evaluations.length
     ? [evaluationTable(evaluations), evaluationBars(evaluations), traj ? h("div",
       { id: "plot-error" }, h("h2", {}, "Position error over time (after alignment)"),
       errorOverTime(traj, slam, Math.max(...slam.map((t) => t.maxDt)))) : null]
-    : h("p", { class: "muted" }, "No SLAM trajectory scored against this run yet."));
+    : emptyState("No SLAM trajectory scored against this run yet: score one below."));
   box.replaceChildren(
     h("div", { class: "card", id: "certification" }, h("h2", {}, "Certification timeline"),
       certificationTimeline(rows, run.quality)),
     h("div", { class: "grid2" },
       h("div", { class: "card", id: "metrics" }, h("h2", {}, "Metrics"), metrics(report),
         h("h2", {}, "3D viewer"), viewerLink(run)),
-      h("div", { class: "card", id: "plot-top" }, h("h2", {}, "Top view"), topView(tracks))),
+      h("div", { class: "card", id: "plot-top" }, h("h2", {}, "Top view"),
+        status ? h("p", { class: "muted" }, "The ground truth in the certification's colours.")
+          : null, topView(tracks))),
     h("div", { class: "card" }, h("h2", {}, "Evaluations"), evalBox,
       scoreForm(run, () => results(run, box))),
-    h("div", { class: "card", id: "diagnostics" }, diagnosticsViews(diag)),
+    h("div", { class: "card", id: "diagnostics" }, diagnosticsViews(diag, run.quality)),
     h("div", { class: "card", id: "downloads" }, h("h2", {}, "Downloads"), downloads(run)));
 }
 
@@ -185,6 +189,8 @@ export async function render(main, { id }) {
     api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }));
   const update = async (run) => {
     top.replaceChildren(header(run, names));
+    const verdict = verdictOf(run);
+    setTitle(`Run #${run.id} · ${verdict && verdict !== "unrated" ? verdict : run.state}`);
     if (run.attempt > 0) {
       logs.textContent = (await api.text(`/runs/${id}/logs`).catch(() => ""))
         || "(the engine wrote nothing to its log)";
@@ -193,6 +199,8 @@ export async function render(main, { id }) {
       stop();
       if (run.state === "succeeded" && !shown) {
         shown = true;
+        resultBox.replaceChildren(h("p", { class: "loading muted", role: "status" },
+          "Loading the results…"));
         await results(run, resultBox);
       }
     }

@@ -1,8 +1,8 @@
 // All visible runs with live state and progress (pushed by the run event stream).
 import { api } from "../api.js";
 import { watchRuns } from "../events.js";
-import { fmt, h, runProgress, showError, stateBadge, table, verdictBadge, verdictOf }
-  from "../ui.js";
+import { emptyState, fmt, h, runProgress, showError, stateBadge, table, timeEl, verdictBadge,
+         verdictOf } from "../ui.js";
 
 const LIMIT = 200; // as many as the event stream watches
 const REDRAW_MS = 100; // a burst of events (every run on connect) is drawn once
@@ -50,8 +50,10 @@ export async function render(main) {
         h("a", { href: `#/compare?sequence=${r.sequence_id}`, title: "compare runs of it" },
           seq[r.sequence_id] || `#${r.sequence_id}`), map[r.map_id] || `#${r.map_id}`,
         r.preset || "default", stateBadge(r), verdictCell(r), runProgress(r),
-        fmt.time(r.created_at), h("span", { class: "error" }, r.error || "")]))
-      : h("p", { class: "muted" }, "No runs yet."));
+        timeEl(r.created_at), h("span", { class: "error" }, r.error || "")]),
+      { href: (i) => `#/run/${rows[i].id}`, label: "runs" })
+      : emptyState("No runs yet.", h("a", { href: "#/data" }, "Upload a sequence and a map"),
+        ", then ", h("a", { href: "#/new" }, "start a run"), "."));
     box.querySelectorAll("tbody tr").forEach((tr, i) => {
       tr.dataset.run = rows[i].id;
       tr.dataset.state = rows[i].state;

@@ -264,13 +264,13 @@ class RunScene:
 
     # -- layers ---------------------------------------------------------------------------------
     def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
-        """Small points: about 60 % of the spacing they stand for (the voxel, or the
-        map's own spacing when it was not downsampled), so surfaces read as surfaces
-        without the squares merging into a wash."""
+        """Small points: 40 % of the spacing they stand for (the voxel, or the map's own
+        spacing when it was not downsampled), so surfaces read as surfaces and the squares
+        do not merge into a wash."""
         if self.options.map_point_size is not None:
             return self.options.map_point_size
         spacing = voxel if voxel > 0 else point_spacing(points)
-        return float(np.clip(0.6 * spacing, 0.01, 0.08))
+        return float(np.clip(0.4 * spacing, 0.01, 0.05))
 
     def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
         """The prior map, densest near the trajectory, coloured by height; returns its z.
