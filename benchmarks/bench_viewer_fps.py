@@ -4,9 +4,9 @@ A synthetic site (ground, walls, pillars, boxes; ``--points`` points, 2 M by def
 loop trajectory through it are recorded to a ``.viser`` file with the viewer's level of
 detail (``--budget`` map points sent), served with viser's client, and opened at 1400x900 in
 Debian's chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``). While the
-camera is orbited by mouse drags (so the client redraws every frame), requestAnimationFrame
-callbacks are counted for ``--seconds``; that count per second is the frame rate the user
-sees. ``--budget 0`` sends the whole map, for comparison.
+camera is orbited by pointer drags (so the client redraws every frame), requestAnimationFrame
+callbacks are counted in ``--windows`` windows of ``--seconds``; the median count per second
+is the frame rate the user sees. ``--budget 0`` sends the whole map, for comparison.
 
     python benchmarks/bench_viewer_fps.py                       # 2 M points, default budget
     python benchmarks/bench_viewer_fps.py --budget 0            # the whole map
@@ -100,7 +100,7 @@ _ORBIT = """(() => {
 })()"""
 
 
-def measure(url: str, seconds: float, settle: float) -> dict:
+def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
     """Frames per second while the camera is dragged around, and while it is left alone."""
     chromium = find_chromium()
     if chromium is None:
@@ -134,10 +134,12 @@ def measure(url: str, seconds: float, settle: float) -> dict:
                 end = cdp.call("Runtime.evaluate", expression="window.__n")["result"]["value"]
                 return (end - start) / (time.monotonic() - t0)
 
-            orbiting = fps("orbit")
+            # windows one after the other: the median says what a user sees on this machine
+            # at this load; the first windows can still overlap the scene's loading
+            orbit = [round(fps("orbit"), 1) for _ in range(windows)]
             moved = cdp.call("Runtime.evaluate", expression="window.__moves")["result"]["value"]
-            return {"fps_orbiting": round(orbiting, 1), "fps_idle": round(fps("idle"), 1),
-                    "pointer_moves": moved}
+            return {"fps_orbiting": float(np.median(orbit)), "fps_orbiting_windows": orbit,
+                    "fps_idle": round(fps("idle"), 1), "pointer_moves": moved}
         finally:
             proc.terminate()
             proc.wait(10)
@@ -148,9 +150,12 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=2_000_000)
     parser.add_argument("--budget", type=int, default=SceneOptions.max_map_points,
                         help="map points sent (0: all)")
+    parser.add_argument("--detail", type=int, default=SceneOptions.max_detail_points,
+                        help="points of the hidden finer level (0: none)")
     parser.add_argument("--point-size", type=float, default=None, help="m (default: auto)")
-    parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--settle", type=float, default=20.0)
+    parser.add_argument("--seconds", type=float, default=5.0, help="per window")
+    parser.add_argument("--settle", type=float, default=30.0)
+    parser.add_argument("--windows", type=int, default=5, help="measurement windows")
     args = parser.parse_args()
 
     prior = site_map(args.points)
@@ -158,9 +163,9 @@ def main() -> None:
         site = Path(tmp) / "site"
         shutil.copytree(client_dir(), site)
         budget = args.budget or len(prior) + 1
-        info = record_run(loop_run(), site / "scene.viser",
-                          SceneOptions(max_map_points=budget, max_steps=100,
-                                       map_point_size=args.point_size), max_duration=60.0,
+        options = SceneOptions(max_map_points=budget, max_steps=100,
+                               max_detail_points=args.detail, map_point_size=args.point_size)
+        info = record_run(loop_run(), site / "scene.viser", options, max_duration=60.0,
                           prior_points=prior)
         handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
         handler.log_message = lambda *a: None  # type: ignore[method-assign]
@@ -168,13 +173,15 @@ def main() -> None:
         threading.Thread(target=httpd.serve_forever, daemon=True).start()
         try:
             url = playback_url(f"http://127.0.0.1:{httpd.server_address[1]}", "scene.viser")
-            fps = measure(url, args.seconds, args.settle)
+            fps = measure(url, args.seconds, args.settle, args.windows)
         finally:
             httpd.shutdown()
     load = Path("/proc/loadavg").read_text().split()[:3]
     print(json.dumps({
         "date": time.strftime("%Y-%m-%d"), "map_points": len(prior),
-        "points_sent": info.stats.prior_points, "lod_voxel_m": round(info.stats.lod.voxel, 3),
+        "points_sent": info.stats.prior_points,
+        "detail_points_hidden": info.stats.detail_points,
+        "lod_voxel_m": round(info.stats.lod.voxel, 3),
         "ring_points": info.stats.lod.ring_points, "file_mb": round(info.bytes / 1e6, 2),
         "point_size_m": args.point_size or "auto",
         "window": f"{WIDTH}x{HEIGHT}", "load_average": load, **fps,

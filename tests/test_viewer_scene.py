@@ -402,3 +402,46 @@ def test_mode_colors():
         palette.MODE["skipped"],
         palette.MODE["full"],
     ]
+
+
+def test_a_scored_slam_trajectory_and_map_are_coloured_by_their_error(run_dir, tmp_path):
+    """A SLAM result that drifts along the loop: the error grows, and so does the colour on
+    both trajectories (blue first, red last); its map is off by the same drift."""
+    from paloc.io.map_loader import load_map
+    from paloc.viewer import palette
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.slam_overlay import score_slam
+    from paloc.viewer.viser_file import read_viser
+
+    run = load_run(run_dir)
+    gt = run.trajectory
+    drift = np.column_stack([np.linspace(0, 0.5, len(gt)), np.zeros((len(gt), 2))])
+    write_tum(tmp_path / "slam.tum", Trajectory(gt.timestamps, gt.positions + drift,
+                                                gt.quaternions))
+    prior = load_map(run.prior_map).points
+    slam_map = prior[::5] + np.array([0.0, 0.0, 0.1])  # the ground 0.1 m above the prior
+    overlay = score_slam(gt, tmp_path / "slam.tum", "none", slam_map=slam_map,
+                         prior_points=prior)
+    assert len(overlay.errors) == len(gt)
+    np.testing.assert_allclose(overlay.errors, drift[:, 0], atol=1e-6)
+    path = tmp_path / "slam.viser"
+    info = record_run(run, path, SceneOptions(max_steps=10), prior_points=prior, slam=overlay)
+    rec = read_viser(path)
+    lines = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "LineSegmentsMessage"}
+    slam_rgb = np.frombuffer(rec.buffer(lines["/slam/trajectory"]["colors"]),
+                             np.uint8).reshape(-1, 2, 3)[:, 0].astype(int)
+    assert slam_rgb[0, 2] > slam_rgb[0, 0] and slam_rgb[-1, 0] > slam_rgb[-1, 2]  # blue .. red
+    gt_rgb = trajectory_rgb(rec)  # the ground truth takes the same colours by default
+    np.testing.assert_array_equal(gt_rgb, slam_rgb)
+    clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
+    map_rgb = np.frombuffer(rec.buffer(clouds["/slam/map"]["colors"]), np.uint8).reshape(-1, 3)
+    map_xyz = np.frombuffer(rec.buffer(clouds["/slam/map"]["points"]), np.float32).reshape(-1, 3)
+    ground = map_xyz[:, 2] < 0.15
+    want = palette.turbo(np.array([0.1 / overlay.map_clip]))[0]  # mid-scale: green-cyan
+    assert ground.mean() > 0.5
+    assert (np.abs(map_rgb[ground].astype(int) - want).max(axis=1) <= 3).all()
+    assert info.stats.slam_map_points > 0
+    script = next(m["source"] for _, m in rec.messages if m["type"] == "RunJavascriptMessage")
+    assert "ATE RMSE" in script and "SLAM map: distance to prior map (ACC)" in script

@@ -16,6 +16,7 @@ from paloc.viewer import palette
 from paloc.viewer.run_outputs import RunOutputs
 
 CERTIFICATION, MAP_FACTOR = "certification", "map factor"
+SLAM_ERROR = "SLAM error"  # only with a scored SLAM trajectory (slam_overlay.py)
 SCALARS = ("map fitness", "D_e", "covariance trace", "speed")
 COLOURINGS = (CERTIFICATION, MAP_FACTOR, *SCALARS)
 

@@ -13,9 +13,9 @@ import threading
 
 import numpy as np
 
-from paloc.viewer import frame_values
 from paloc.viewer.run_outputs import RunOutputs
 from paloc.viewer.scene import RunScene, SceneOptions
+from paloc.viewer.slam_overlay import SlamOverlay
 
 TICK = 0.1  # s between play steps
 
@@ -48,12 +48,13 @@ class LiveViewer:
         port: int = 8080,
         options: SceneOptions | None = None,
         prior_points: np.ndarray | None = None,
+        slam: SlamOverlay | None = None,
     ):
         import viser
 
         self.run = run
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
-        self.scene = RunScene(self.server, run, options, prior_points)
+        self.scene = RunScene(self.server, run, options, prior_points, slam)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         n = len(run)
@@ -63,7 +64,7 @@ class LiveViewer:
         self.speed = gui.add_slider("Speed", min=0.25, max=8.0, step=0.25, initial_value=1.0)
         self.info = gui.add_markdown(frame_summary(run, n - 1))
         self.colour = gui.add_dropdown(
-            "Colour by", frame_values.COLOURINGS, initial_value=self.scene.colouring.name
+            "Colour by", self.scene.colourings, initial_value=self.scene.colouring.name
         )
         with gui.add_folder("Legend", expand_by_default=False):  # also drawn over the view
             self.legend = gui.add_markdown(self.scene.legend().markdown())

@@ -18,6 +18,7 @@ import numpy as np
 from paloc.viewer.offline_server import offline_server
 from paloc.viewer.run_outputs import RunOutputs, load_run
 from paloc.viewer.scene import RunScene, SceneOptions, SceneStats
+from paloc.viewer.slam_overlay import SlamOverlay
 
 log = logging.getLogger(__name__)
 
@@ -51,14 +52,16 @@ def record_run(
     options: SceneOptions | None = None,
     max_duration: float = 60.0,
     prior_points: np.ndarray | None = None,
+    slam: SlamOverlay | None = None,
 ) -> RecordingInfo:
-    """Write the animated scene of ``run``; ``prior_points`` defaults to ``run.prior_map``."""
+    """Write the animated scene of ``run``; ``prior_points`` defaults to ``run.prior_map``;
+    ``slam`` adds a scored SLAM trajectory (and map) coloured by its error."""
     t0 = time.perf_counter()
     out_path = Path(out_path)
     if prior_points is None:
         prior_points = load_prior(run)
     with offline_server() as server:
-        scene = RunScene(server, run, options, prior_points)
+        scene = RunScene(server, run, options, prior_points, slam)
         serializer = server.get_scene_serializer()
         sleeps = step_sleeps(run.trajectory.timestamps, scene.frames, max_duration)
         for frame, sleep in zip(scene.frames[1:], sleeps, strict=True):

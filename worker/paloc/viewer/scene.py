@@ -32,6 +32,7 @@ from paloc.viewer.error_colors import error_colors
 from paloc.viewer.legend import Entry, Legend, send
 from paloc.viewer.lod import LodInfo, lod_downsample
 from paloc.viewer.run_outputs import MAP_MODES, RunOutputs
+from paloc.viewer.slam_overlay import SlamOverlay
 
 
 @dataclass
@@ -59,6 +60,7 @@ class SceneStats:
     prior_points: int = 0
     prior_voxel: float = 0.0
     detail_points: int = 0  # the hidden finer level of detail
+    slam_map_points: int = 0
     lod: LodInfo = field(default_factory=LodInfo)
     assembled_points: int = 0
     axes: int = 0
@@ -104,6 +106,16 @@ def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
     pick = points[np.linspace(0, len(points) - 1, min(sample, len(points))).astype(int)]
     d, _ = cKDTree(points).query(pick, k=2)
     return float(np.median(d[:, 1]))
+
+
+def _errors_of(shown: np.ndarray, points: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    """The errors of ``points`` carried to their downsampled ``shown`` points (nearest)."""
+    if len(shown) == len(points):
+        return errors
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(points).query(shown, k=1, workers=1)
+    return errors[idx]
 
 
 def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
@@ -165,8 +177,10 @@ class RunScene:
         run: RunOutputs,
         options: SceneOptions | None = None,
         prior_points: np.ndarray | None = None,
+        slam: SlamOverlay | None = None,
     ):
         self.run = run
+        self.slam = slam
         self.options = opt = options or SceneOptions()
         self.stats = SceneStats()
         self.layers: dict[str, list] = {}  # GUI label -> node handles, for visibility toggles
@@ -241,9 +255,11 @@ class RunScene:
         self.stats.status_counts = {
             s: int((run.diagnostics.status == s).sum()) for s in palette.STATUS
         }
-        self.colouring = frame_values.colouring(
-            run, opt.colour_by or frame_values.default_colouring(run)
-        )
+        if slam is not None:
+            self._add_slam(scene, slam)
+        default = frame_values.SLAM_ERROR if slam is not None else frame_values.default_colouring(
+            run)
+        self.colouring = self._colouring(opt.colour_by or default)
         segments = polyline(positions)
         self._colors = colors = segment_colors(self.colouring.colors)
         self._chunks = [
@@ -368,9 +384,46 @@ class RunScene:
                 ))
 
     # -- colours and legend ---------------------------------------------------------------------
+    @property
+    def colourings(self) -> tuple[str, ...]:
+        """What the trajectory can be coloured by in this scene."""
+        extra = (frame_values.SLAM_ERROR,) if self.slam is not None else ()
+        return (*extra, *frame_values.COLOURINGS)
+
+    def _colouring(self, name: str) -> frame_values.Colouring:
+        if name == frame_values.SLAM_ERROR:
+            if self.slam is None:
+                raise ValueError("no SLAM trajectory was scored in this scene")
+            errors = self.slam.gt_errors(self.n)
+            return frame_values.Colouring(name, self.slam.colors(errors), 0.0, self.slam.clip,
+                                          "m")
+        return frame_values.colouring(self.run, name)
+
+    def _add_slam(self, scene, slam: SlamOverlay) -> None:
+        """The SLAM trajectory (aligned) and its map, coloured by their errors."""
+        pts = slam.estimate.positions - self.origin
+        colors = segment_colors(slam.colors(slam.errors))
+        self._layer(f"SLAM: {slam.label}", scene.add_line_segments(
+            "/slam/trajectory", polyline(pts), colors, thickness=self.options.line_px - 2,
+            thickness_units="screen",
+        ))
+        if slam.map_points is not None:
+            shown, voxel = bounded_downsample(slam.map_points, self.options.max_assembled_points)
+            if slam.map_errors is not None:
+                errors = _errors_of(shown, slam.map_points, slam.map_errors)
+                colors = palette.turbo(errors / slam.map_clip)
+            else:
+                colors = np.tile(np.array(palette.NO_STATUS, np.uint8), (len(shown), 1))
+            self.stats.slam_map_points = len(shown)
+            self._layer(f"SLAM map: {slam.label} (error)", scene.add_point_cloud(
+                "/slam/map", shown - self.origin, colors,
+                point_size=self._point_size(voxel, shown), precision="float32",
+                point_shading="flat",
+            ))
+
     def colour_by(self, name: str) -> None:
-        """Recolour the trajectory (one of ``frame_values.COLOURINGS``) and its legend."""
-        self.colouring = frame_values.colouring(self.run, name)
+        """Recolour the trajectory (one of ``colourings``) and its legend."""
+        self.colouring = self._colouring(name)
         self._colors = segment_colors(self.colouring.colors)
         for chunk, a, b in zip(self._chunks, self.frames[:-1], self.frames[1:], strict=True):
             chunk.colors = self._colors[a:b]
@@ -397,6 +450,12 @@ class RunScene:
                 Entry(m, f"{m} ({stats.mode_counts.get(m, 0)} frames)", hexc(rgb), shape="line")
                 for m, rgb in palette.MODE.items()
             ])
+        elif c.name == frame_values.SLAM_ERROR:
+            legend.section(f"SLAM {self.slam.label}: ATE RMSE {self.slam.rmse * 100:.1f} cm", [
+                Entry("slam-error", "position error (both trajectories)",
+                      gradient=palette.turbo_css(), shape="bar", low="0 m",
+                      high=f"{self.slam.clip:.3g} m"),
+            ])
         else:
             legend.section(f"trajectory colour: {c.name}", [Entry(
                 f"trajectory-{c.name}", c.name, gradient=palette.turbo_css(), shape="bar",
@@ -414,6 +473,10 @@ class RunScene:
             other.append(Entry("map-height", "prior map height", gradient=palette.height_css(),
                                shape="bar", low=f"{round(lo, 1) + 0.0:.1f} m",
                                high=f"{round(hi, 1) + 0.0:.1f} m"))
+        if stats.slam_map_points:
+            other.append(Entry("slam-map-error", "SLAM map: distance to prior map (ACC)",
+                               gradient=palette.turbo_css(), shape="bar", low="0 m",
+                               high=f"{self.slam.map_clip:.3g} m"))
         if stats.assembled_points:
             other.append(Entry("assembled-error", "run's map: distance to prior (hidden)",
                                gradient=palette.turbo_css(), shape="bar", low="0 m",
