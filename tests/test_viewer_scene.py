@@ -445,3 +445,38 @@ def test_a_scored_slam_trajectory_and_map_are_coloured_by_their_error(run_dir, t
     assert info.stats.slam_map_points > 0
     script = next(m["source"] for _, m in rec.messages if m["type"] == "RunJavascriptMessage")
     assert "ATE RMSE" in script and "SLAM map: distance to prior map (ACC)" in script
+
+
+def test_level_of_detail_keeps_the_budget_and_is_densest_near_the_trajectory():
+    from scipy.spatial import cKDTree
+
+    from paloc.viewer.lod import lod_downsample
+
+    pts = synthetic_map(0.05)  # ~0.5 M points over 40 x 30 m
+    anchors = np.array([[-15.0, 0.0, 1.0], [-12.0, 0.0, 1.0]])  # a trajectory at one end
+    out, info = lod_downsample(pts, anchors, 20_000, radius=5.0)
+    assert 5_000 < len(out) <= 20_000 and info.voxel > 0.05
+    assert sum(info.ring_points) == len(out) and len(info.ring_points) == 3
+    d, _ = cKDTree(anchors).query(out)
+    # points per square metre of ground near the trajectory vs far from it
+    ground = np.abs(out[:, 2]) < 1e-6
+    near = ground & (d < 5.0)
+    far = ground & (d > 15.0)
+    near_area = np.pi * 5.0**2 / 2 + 3.0 * 10.0  # roughly: two discs around the anchors
+    assert near.sum() / near_area > 3 * far.sum() / (40 * 30 - 3 * near_area)
+    same, info0 = lod_downsample(pts[:100], anchors, 20_000, radius=5.0)
+    assert len(same) == 100 and info0.voxel == 0.0
+
+
+def test_the_legend_panel_is_rebuilt_not_appended_and_escapes_text():
+    from paloc.viewer.legend import PANEL_ID, Entry, Legend
+
+    legend = Legend("Run <1>")
+    legend.section("trajectory", [Entry("certified", "certified (3 frames)", "#3fb56b")])
+    html = legend.html()
+    assert "Run &lt;1&gt;" in html and 'data-key="certified"' in html
+    assert 'data-color="#3fb56b"' in html
+    script = legend.script()
+    assert f'getElementById("{PANEL_ID}")' in script and "innerHTML" in script
+    assert "appendChild(panel)" in script.split("if (!panel)")[1].split("}")[0]
+    assert "- certified (3 frames) `#3fb56b`" in legend.markdown()
