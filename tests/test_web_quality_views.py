@@ -15,6 +15,7 @@ and records its scene as it does for real runs. Then, from the DOM and the scene
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import os
@@ -88,11 +89,22 @@ def browser(served, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browse
         browser.close()
 
 
+SLOW_S = 180.0  # software WebGL on a loaded machine: the viewer page can block for long
+
+
+def slow_eval(browser: Browser, expression: str):  # type: ignore[no-untyped-def]
+    """``browser.eval`` with a timeout long enough for the viewer page's slowest frames."""
+    result = browser.call("Runtime.evaluate", timeout=SLOW_S, expression=expression,
+                          awaitPromise=True, returnByValue=True)
+    assert "exceptionDetails" not in result, result
+    return result["result"].get("value")
+
+
 @pytest.fixture(autouse=True)
 def no_page_exceptions(browser: Browser) -> Iterator[None]:
     browser.events.clear()
     yield
-    browser.eval("1")
+    slow_eval(browser, "1")
     assert browser.exceptions() == []
 
 
@@ -201,6 +213,7 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
     assert (rgb[certified] == palette.for_lines(palette.STATUS["certified"])).all()
 
     browser.goto(f"{service.url}{link['viewer_url']}")
+    browser.call("Runtime.evaluate", timeout=SLOW_S, expression="1")  # the page is up
     legend = browser.wait(
         "document.getElementById('paloc-legend') && Array.from(document.querySelectorAll("
         "'#paloc-legend .pl-row')).map((r) => [r.dataset.key, r.dataset.color, r.textContent])",
@@ -213,17 +226,19 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
     assert entries["bridged"][1] == f"bridged ({len(BRIDGED)} frames)"
     assert entries["lost"][1] == f"lost ({len(LOST)} frames)"
     assert "weak-direction" in entries and "map-height" in entries and "odometry" in entries
-    title = browser.eval("document.querySelector('#paloc-legend .pl-title').textContent")
+    title = slow_eval(browser, "document.querySelector('#paloc-legend .pl-title').textContent")
     assert title == "Trajectory: verdict degraded"
     # the rendered canvas: green and amber trajectory pixels (playback grows the trajectory up
     # to the bridged stretch at 20 s of 30 s; the scene fades in while loading)
-    deadline, green, amber = time.monotonic() + 120, 0, 0
+    deadline, green, amber = time.monotonic() + 240, 0, 0
     while time.monotonic() < deadline:
-        browser.eval("document.querySelectorAll('.mantine-Notification-closeButton')"
-                     ".forEach((b) => b.click())")
-        png = browser.screenshot()
-        box = browser.eval("(() => { const r = document.getElementById('paloc-legend')"
-                           ".getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()")
+        slow_eval(browser, "document.querySelectorAll('.mantine-Notification-closeButton')"
+                           ".forEach((b) => b.click())")
+        png = base64.b64decode(browser.call("Page.captureScreenshot", timeout=SLOW_S,
+                                            format="png")["data"])
+        box = slow_eval(browser, "(() => { const r = document.getElementById('paloc-legend')"
+                                 ".getBoundingClientRect(); return [r.x, r.y, r.width, r.height];"
+                                 " })()")
         green = _colour_pixels(png, "certified", box)
         amber = _colour_pixels(png, "bridged", box)
         if green > 200 and amber > 30:
