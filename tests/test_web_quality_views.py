@@ -214,11 +214,13 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
 
     browser.goto(f"{service.url}{link['viewer_url']}")
     browser.call("Runtime.evaluate", timeout=SLOW_S, expression="1")  # the page is up
-    legend = browser.wait(
-        "document.getElementById('paloc-legend') && Array.from(document.querySelectorAll("
-        "'#paloc-legend .pl-row')).map((r) => [r.dataset.key, r.dataset.color, r.textContent])",
-        timeout=90, what="the legend over the viewer",
-    )
+    legend, deadline = None, time.monotonic() + SLOW_S
+    while not legend and time.monotonic() < deadline:  # the scene's script builds the legend
+        legend = slow_eval(browser, "document.getElementById('paloc-legend') && Array.from("
+                                    "document.querySelectorAll('#paloc-legend .pl-row')).map("
+                                    "(r) => [r.dataset.key, r.dataset.color, r.textContent])")
+        time.sleep(0.5)
+    assert legend, "no legend over the viewer"
     entries = {key: (color, text) for key, color, text in legend}
     for status, hex_color in STATUS_HEX.items():
         assert entries[status][0] == hex_color
