@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -350,3 +351,15 @@ def noisy_copy(gt: Path, target: Path, sigma: float) -> Path:
 def initial_pose(sequence: Path) -> list[float]:
     meta = json.loads((sequence / "metadata.json").read_text())
     return [v for row in meta["initial_pose"]["T_world_body"] for v in row]
+
+
+def synthetic_engine(
+    bag, map_path, out_dir, config=None, initial_pose=None, progress=None, cancel=None
+):  # type: ignore[no-untyped-def]  # noqa: ANN001
+    """Copies the run directory ``PALOC_TEST_SYNTHETIC_RUN`` into ``out_dir``."""
+    source = Path(os.environ["PALOC_TEST_SYNTHETIC_RUN"])
+    for path in source.iterdir():
+        shutil.copy(path, Path(out_dir) / path.name)
+    if progress is not None:
+        frames = json.loads((source / "run.json").read_text())["frames"]
+        progress(frames, frames)

@@ -13,9 +13,9 @@ from paloc.engine.outputs import DIAG_COLUMNS
 from paloc.io.trajectory_io import write_tum
 
 PARTIAL = range(120, 170)  # a corridor along x: x unconstrained, the factor partial
-
-
 SKIPPED = range(200, 215)  # map factor dropped
+BRIDGED = SKIPPED  # the verdict: odometry and IMU carried the pose there
+LOST = range(290, 295)
 
 
 def _write_pcd(path: Path, points: np.ndarray) -> None:
@@ -40,9 +40,12 @@ def write_run(
     n: int = 300,
     spacing: float = 0.5,
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    verdict: bool = True,
 ) -> Path:
     """A finished-looking run directory: a 10 Hz loop, drifting odometry, partial and skipped
     map-factor frames, covariances, an assembled map with a growing error, and run.json.
+    With ``verdict`` (an engine that certifies), each frame has a status: the skipped frames
+    bridged, a few at the end lost, the rest certified, and run.json a degraded verdict.
     ``offset`` moves everything (e.g. to UTM coordinates)."""
     run = root / "run"
     run.mkdir(parents=True)
@@ -70,6 +73,8 @@ def write_run(
             "s_z": 0.6,
             "flagged_axes": "",
             "kept_rank": 6,
+            "fitness": round(0.9 - 0.001 * k, 4),
+            "d_e": 40.0 + (k % 50),
         }
         if k in PARTIAL:
             row.update(map_mode="partial", s_x=0.05, flagged_axes="x", kept_rank=5)
@@ -81,6 +86,9 @@ def write_run(
                 "map_mode": "skipped",
                 "map_reason": "few inliers",
             }
+        if verdict:
+            status = "bridged" if k in BRIDGED else "lost" if k in LOST else "certified"
+            row.update(status=status, status_reason="" if status == "certified" else "no map")
         rows.append(row)
     with open(run / "diagnostics.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
@@ -89,7 +97,46 @@ def write_run(
     near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
     offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
     _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))
-    (run / "run.json").write_text(
-        json.dumps({"status": "finished", "map": str(root / "prior.pcd"), "frames": n})
-    )
+    info: dict = {"status": "finished", "map": str(root / "prior.pcd"), "frames": n}
+    if verdict:
+        lost = [k for k in LOST if k < n]
+        bridged = [k for k in BRIDGED if k < n]
+        info["quality"] = {
+            "verdict": "degraded",
+            "certified_coverage": round(1 - (len(lost) + len(bridged)) / n, 5),
+            "frames": {
+                "certified": n - len(lost) - len(bridged),
+                "bridged": len(bridged),
+                "lost": len(lost),
+            },
+            "longest_gap_s": 1.5,
+            "longest_bridged_s": 1.5,
+            "longest_lost_s": 0.5,
+            "segments": [
+                {
+                    "status": kind,
+                    "frames": [f[0], f[-1]],
+                    "t": [t[f[0]], t[f[-1]]],
+                    "seconds": 0.1 * len(f),
+                    "reason": "no map",
+                }
+                for kind, f in (("bridged", bridged), ("lost", lost))
+                if f
+            ],
+            "reasons": ["certified coverage below 99.0 %"],
+            "thresholds": {"pass_coverage": 0.99, "pass_max_gap_s": 5.0, "degraded_coverage": 0.9},
+        }
+    (run / "run.json").write_text(json.dumps(info))
     return run
+
+
+def trajectory_rgb(rec) -> np.ndarray:
+    """The colour of every trajectory segment in a recording, in pose order."""
+    steps = sorted(
+        (m["name"], m["props"])
+        for _, m in rec.messages
+        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/step_")
+    )
+    return np.vstack(
+        [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
+    )
