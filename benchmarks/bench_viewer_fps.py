@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paloc.eval.trajectory import Trajectory
+from paloc.core.trajectory import Trajectory
 from paloc.viewer.client import client_dir, playback_url
 from paloc.viewer.recording import record_run
 from paloc.viewer.run_outputs import Diagnostics, RunOutputs

@@ -149,7 +149,8 @@ def test_the_core_names_no_server_module() -> None:
 
 
 # what each package of the core may import (besides itself): the ground floor (core, errors)
-# imports nothing, io only the ground floor, the rest sits on io
+# imports nothing, io only the ground floor, the rest sits on io; the viewer, a tool, may also
+# score (it colours a SLAM result by the errors ``paloc eval`` reports)
 LAYERS = {
     "paloc.errors": set(),
     "paloc.core": {"paloc.errors"},
@@ -157,7 +158,7 @@ LAYERS = {
     "paloc.sim": {"paloc.core", "paloc.errors", "paloc.io"},
     "paloc.engine": {"paloc.core", "paloc.errors", "paloc.io"},
     "paloc.eval": {"paloc", "paloc.core", "paloc.errors", "paloc.io"},
-    "paloc.viewer": {"paloc.core", "paloc.errors", "paloc.io"},
+    "paloc.viewer": {"paloc.core", "paloc.errors", "paloc.io", "paloc.eval"},
 }
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paloc.eval.trajectory import Trajectory
+from paloc.core.trajectory import Trajectory
 from paloc.viewer import palette
 
 
