@@ -8,8 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers.viewer import PARTIAL, SKIPPED, synthetic_map, write_run
+from helpers.viewer import (
+    BRIDGED,
+    LOST,
+    PARTIAL,
+    SKIPPED,
+    synthetic_map,
+    trajectory_rgb,
+    write_run,
+)
+from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
+from paloc.io.trajectory_io import write_tum
 
 
 @pytest.fixture(scope="module")
@@ -92,24 +102,35 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
     assert times == sorted(times) and times[-1] < rec.duration
 
 
-def test_trajectory_segments_carry_the_map_factor_mode(recording):
+def test_trajectory_segments_carry_the_certification(recording):
     from paloc.viewer import palette
 
-    _, rec = recording
-    steps = sorted(
-        (m["name"], m["props"])
-        for _, m in rec.messages
-        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/")
-    )
-    rgb = np.vstack(
-        [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
-    )
+    rgb = trajectory_rgb(recording[1])
     assert len(rgb) == 299  # one segment per consecutive pose pair
     pose = np.arange(1, 300)  # segment j leads to pose j + 1
-    assert (rgb[np.isin(pose, PARTIAL)] == palette.MODE["partial"]).all()
-    assert (rgb[np.isin(pose, SKIPPED)] == palette.MODE["skipped"]).all()
+    shown = {s: palette.for_lines(c) for s, c in palette.STATUS.items()}
+    assert (rgb[np.isin(pose, BRIDGED)] == shown["bridged"]).all()
+    assert (rgb[np.isin(pose, LOST)] == shown["lost"]).all()
+    other = ~np.isin(pose, [*BRIDGED, *LOST])
+    assert (rgb[other] == shown["certified"]).all()
+
+
+def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
+    from paloc.viewer import palette
+    from paloc.viewer.recording import record_scene
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.viser_file import read_viser
+
+    run_dir = write_run(tmp_path, verdict=False)
+    rgb = trajectory_rgb(
+        read_viser(record_scene(run_dir, tmp_path / "s.viser", options=SceneOptions(max_steps=10)))
+    )
+    pose = np.arange(1, 300)
+    shown = {m: palette.for_lines(c) for m, c in palette.MODE.items()}
+    assert (rgb[np.isin(pose, PARTIAL)] == shown["partial"]).all()
+    assert (rgb[np.isin(pose, SKIPPED)] == shown["skipped"]).all()
     other = ~np.isin(pose, [*PARTIAL, *SKIPPED])
-    assert (rgb[other] == palette.MODE["full"]).all()
+    assert (rgb[other] == shown["full"]).all()
 
 
 def test_missing_prior_map_still_records(tmp_path):
@@ -206,9 +227,9 @@ def test_error_colors_go_from_blue_on_the_map_to_red_off_it():
     pts = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.1], [1.0, 1.0, 0.5]])
     np.testing.assert_allclose(distances_to(ref, pts, 0.2), [0.0, 0.1, 0.2], atol=1e-9)
     rgb = error_colors(ref, pts, 0.2).astype(int)
-    assert rgb[0, 2] > 100 and rgb[0, 0] == 0  # blue
-    assert rgb[2, 0] > 100 and rgb[2, 2] == 0  # red
-    assert rgb[1, 1] > 200  # mid-range is green-ish on jet
+    assert rgb[0, 2] > 150 and rgb[0, 2] > 2 * rgb[0, 0]  # blue
+    assert rgb[2, 0] > 150 and rgb[2, 0] > 4 * rgb[2, 2]  # red
+    assert rgb[1, 1] > 200  # mid-range is green-ish on turbo
 
 
 def test_bounded_downsample_keeps_the_bound():
@@ -266,3 +287,84 @@ def test_mode_colors():
         palette.MODE["skipped"],
         palette.MODE["full"],
     ]
+
+
+def test_a_scored_slam_trajectory_and_map_are_coloured_by_their_error(run_dir, tmp_path):
+    """A SLAM result that drifts along the loop: the error grows, and so does the colour on
+    both trajectories (blue first, red last); its map is off by the same drift."""
+    from paloc.io.map_loader import load_map
+    from paloc.viewer import palette
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.slam_overlay import score_slam
+    from paloc.viewer.viser_file import read_viser
+
+    run = load_run(run_dir)
+    gt = run.trajectory
+    drift = np.column_stack([np.linspace(0, 0.5, len(gt)), np.zeros((len(gt), 2))])
+    write_tum(
+        tmp_path / "slam.tum", Trajectory(gt.timestamps, gt.positions + drift, gt.quaternions)
+    )
+    prior = load_map(run.prior_map).points
+    slam_map = prior[::5] + np.array([0.0, 0.0, 0.1])  # the ground 0.1 m above the prior
+    overlay = score_slam(gt, tmp_path / "slam.tum", "none", slam_map=slam_map, prior_points=prior)
+    assert len(overlay.errors) == len(gt)
+    np.testing.assert_allclose(overlay.errors, drift[:, 0], atol=1e-6)
+    path = tmp_path / "slam.viser"
+    info = record_run(run, path, SceneOptions(max_steps=10), prior_points=prior, slam=overlay)
+    rec = read_viser(path)
+    lines = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "LineSegmentsMessage"}
+    slam_rgb = (
+        np.frombuffer(rec.buffer(lines["/slam/trajectory"]["colors"]), np.uint8)
+        .reshape(-1, 2, 3)[:, 0]
+        .astype(int)
+    )
+    assert slam_rgb[0, 2] > slam_rgb[0, 0] and slam_rgb[-1, 0] > slam_rgb[-1, 2]  # blue .. red
+    gt_rgb = trajectory_rgb(rec)  # the ground truth takes the same colours by default
+    np.testing.assert_array_equal(gt_rgb, slam_rgb)
+    clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
+    map_rgb = np.frombuffer(rec.buffer(clouds["/slam/map"]["colors"]), np.uint8).reshape(-1, 3)
+    map_xyz = np.frombuffer(rec.buffer(clouds["/slam/map"]["points"]), np.float32).reshape(-1, 3)
+    ground = map_xyz[:, 2] < 0.15
+    want = palette.turbo(np.array([0.1 / overlay.map_clip]))[0]  # mid-scale: green-cyan
+    assert ground.mean() > 0.5
+    assert (np.abs(map_rgb[ground].astype(int) - want).max(axis=1) <= 3).all()
+    assert info.stats.slam_map_points > 0
+    script = next(m["source"] for _, m in rec.messages if m["type"] == "RunJavascriptMessage")
+    assert "ATE RMSE" in script and "SLAM map: distance to prior map (ACC)" in script
+
+
+def test_level_of_detail_keeps_the_budget_and_is_densest_near_the_trajectory():
+    from scipy.spatial import cKDTree
+
+    from paloc.viewer.lod import lod_downsample
+
+    pts = synthetic_map(0.05)  # ~0.5 M points over 40 x 30 m
+    anchors = np.array([[-15.0, 0.0, 1.0], [-12.0, 0.0, 1.0]])  # a trajectory at one end
+    out, info = lod_downsample(pts, anchors, 20_000, radius=5.0)
+    assert 5_000 < len(out) <= 20_000 and info.voxel > 0.05
+    assert sum(info.ring_points) == len(out) and len(info.ring_points) == 3
+    d, _ = cKDTree(anchors).query(out)
+    # points per square metre of ground near the trajectory vs far from it
+    ground = np.abs(out[:, 2]) < 1e-6
+    near = ground & (d < 5.0)
+    far = ground & (d > 15.0)
+    near_area = np.pi * 5.0**2 / 2 + 3.0 * 10.0  # roughly: two discs around the anchors
+    assert near.sum() / near_area > 3 * far.sum() / (40 * 30 - 3 * near_area)
+    same, info0 = lod_downsample(pts[:100], anchors, 20_000, radius=5.0)
+    assert len(same) == 100 and info0.voxel == 0.0
+
+
+def test_the_legend_panel_is_rebuilt_not_appended_and_escapes_text():
+    from paloc.viewer.legend import PANEL_ID, Entry, Legend
+
+    legend = Legend("Run <1>")
+    legend.section("trajectory", [Entry("certified", "certified (3 frames)", "#3fb56b")])
+    html = legend.html()
+    assert "Run &lt;1&gt;" in html and 'data-key="certified"' in html
+    assert 'data-color="#3fb56b"' in html
+    script = legend.script()
+    assert f'getElementById("{PANEL_ID}")' in script and "innerHTML" in script
+    assert "appendChild(panel)" in script.split("if (!panel)")[1].split("}")[0]
+    assert "- certified (3 frames) `#3fb56b`" in legend.markdown()
