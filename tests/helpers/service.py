@@ -160,7 +160,9 @@ class Service:
                     return self.api
             except httpx.TransportError:
                 time.sleep(0.1)
-        raise RuntimeError(f"API did not start:\n{self.api.tail()}")
+        log = self.api.tail()
+        self.api.kill9()  # not left running behind the failed test
+        raise RuntimeError(f"API did not start:\n{log}")
 
     def start_worker(self) -> Proc:
         worker = Proc([*PALOC, "worker"], self.env, self.root / f"worker{len(self.workers)}.log")
