@@ -76,10 +76,16 @@ class Legend:
 
     def script(self) -> str:
         """JavaScript that (re)builds the panel in the viewer page."""
-        return _SCRIPT.replace("__BG__", palette.to_hex(palette.BACKGROUND)).replace(
-            "__ID__", PANEL_ID).replace("__CSS__", json.dumps(_CSS)).replace(
-            "__HTML__", json.dumps(self.html())
-        )
+        import hashlib
+
+        body = self.html()
+        version = hashlib.sha1(body.encode()).hexdigest()[:12]
+        fills = {"__BG__": palette.to_hex(palette.BACKGROUND), "__V__": version,
+                 "__ID__": PANEL_ID, "__CSS__": json.dumps(_CSS), "__HTML__": json.dumps(body)}
+        script = _SCRIPT
+        for key, value in fills.items():
+            script = script.replace(key, value)
+        return script
 
 
 _CSS = (
@@ -99,6 +105,9 @@ _CSS = (
 )
 
 _SCRIPT = """(() => {
+  // the client runs this again whenever a playback loops: do nothing when it is in place
+  const current = document.getElementById("__ID__");
+  if (current && current.dataset.v === "__V__") return;
   // the dark background, as CSS on the page behind the transparent WebGL canvas (a
   // background image would halve the frame rate of software WebGL; a background on the
   // canvas itself hides the scene)
@@ -126,6 +135,7 @@ _SCRIPT = """(() => {
     document.body.appendChild(panel);
   }
   panel.innerHTML = __HTML__;
+  panel.dataset.v = "__V__";
 })();"""
 
 
