@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -226,7 +227,10 @@ def test_start_runs_and_watch_them_finish(
     open_page(browser, service, "runs")
     seen = set()
     browser.wait(f"document.querySelector('tr[data-run=\"{first}\"]')")
-    for _ in range(600):  # the runs list updates itself: watch the states go by
+    # the runs list updates itself: watch the states go by (three engine runs one after the
+    # other: minutes on a loaded 2-core machine)
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
         states = browser.eval(
             "Object.fromEntries([...document.querySelectorAll('tr[data-run]')]"
             ".map(r => [r.dataset.run, r.dataset.state]))"
