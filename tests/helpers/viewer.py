@@ -131,12 +131,22 @@ def write_run(
 
 
 def trajectory_rgb(rec) -> np.ndarray:
-    """The colour of every trajectory segment in a recording, in pose order."""
-    steps = sorted(
-        (m["name"], m["props"])
-        for _, m in rec.messages
-        if m["type"] == "LineSegmentsMessage" and m["name"].startswith("/trajectory/step_")
-    )
+    """The colour of every trajectory segment in a recording, in pose order: from the blocks
+    of steps drawn at its end, which tile the whole trajectory."""
+    visible: dict[str, bool] = {}
+    props: dict[str, dict] = {}
+    for _, m in rec.messages:
+        name = m.get("name", "")
+        if not name.startswith("/trajectory/steps_"):
+            continue
+        if m["type"] == "LineSegmentsMessage":
+            props[name], visible[name] = m["props"], m["props"].get("visible", True)
+        elif m["type"] == "SetSceneNodeVisibilityMessage":
+            visible[name] = m["visible"]
     return np.vstack(
-        [np.frombuffer(rec.buffer(p["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0] for _, p in steps]
+        [
+            np.frombuffer(rec.buffer(props[name]["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0]
+            for name in sorted(props)
+            if visible[name]
+        ]
     )

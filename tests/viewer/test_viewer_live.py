@@ -56,14 +56,18 @@ def test_frame_slider_moves_the_body_and_grows_the_trajectory(run_dir):
     viewer = LiveViewer(run, port=0, options=SceneOptions(max_steps=10))
     try:
         scene = viewer.scene
-        assert scene.k == 119 and all(c.visible for c in scene._chunks)  # opens on the end
+        from paloc.viewer.scene import prefix_blocks
+
+        shown = [b for b, h in scene._blocks.items() if h.visible]
+        assert scene.k == 119 and shown == prefix_blocks(10)  # opens on the end: 2 nodes
         viewer.slider.value = 40
         np.testing.assert_allclose(scene.body.position, run.trajectory.positions[40])
         assert scene.k == 40 and "frame 40" in viewer.info.content
-        drawn = sum(len(c.points) for c in scene._chunks if c.visible) + len(scene._tail.points)
+        drawn = sum(len(h.points) for h in scene._blocks.values() if h.visible)
+        drawn += len(scene._tail.points)
         assert drawn == 40  # segments from pose 0 up to pose 40
         viewer.slider.value = 0
-        assert not any(c.visible for c in scene._chunks) and not scene._tail.visible
+        assert not any(h.visible for h in scene._blocks.values()) and not scene._tail.visible
         viewer.playing.value = True
         time.sleep(1.0)
         assert viewer.slider.value > 0  # the play thread advances the frame
@@ -117,10 +121,11 @@ def test_colour_by_recolours_the_trajectory_and_the_legend(run_dir):
         assert viewer.colour.value == "certification"
         assert "certified (120 frames)" in viewer.legend.content
         assert "verdict degraded" in viewer.legend.content
-        first = viewer.scene._chunks[0].colors.copy()
+        block = viewer.scene._blocks[(0, 1)]  # the first step
+        first = block.colors.copy()
         assert (first[:, 0] == palette.for_lines(palette.STATUS["certified"])).all()
         viewer.colour.value = "speed"
-        colors = viewer.scene._chunks[0].colors
+        colors = block.colors
         assert not np.array_equal(colors, first)
         speed = frame_values.speed(run)
         lo, hi = frame_values.robust_range(speed)

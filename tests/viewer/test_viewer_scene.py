@@ -72,9 +72,13 @@ def test_recording_has_every_layer(recording):
         "/map_factor/partial",
         "/map_factor/skipped",
     } <= clouds
+    from paloc.viewer.scene import step_blocks
+
     lines = rec.nodes("LineSegmentsMessage")
-    assert "/odometry" in lines
-    assert sum(name.startswith("/trajectory/step_") for name in lines) == 100
+    assert "/odometry" in lines and "/grid" in lines
+    # the trajectory in power-of-two blocks of the 100 steps: 100 nodes, never 100 drawn
+    blocks = {f"/trajectory/steps_{a:03d}_{a + n:03d}" for a, n in step_blocks(100)}
+    assert {name for name in lines if name.startswith("/trajectory/")} == blocks
     assert rec.nodes("BatchedAxesMessage") == ["/poses"]
     assert rec.nodes("BatchedMeshesMessage") == ["/degeneracy"]
     assert "/body" in rec.nodes("FrameMessage")
@@ -86,7 +90,8 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
     _, rec = recording
     assert 29.0 < rec.duration < 31.0  # 300 poses at 10 Hz play in real time (+0.5 s hold)
     anim = rec.after(0.0)
-    assert 200 <= len(anim) <= 300  # bounded: one visibility + body position/orientation per step
+    # bounded: body position/orientation per step and the blocks that change (2 on average)
+    assert 300 <= len(anim) <= 500
     visible: dict[str, bool] = {}
     body = None
     for _, m in rec.messages:  # replay like the client: the last state wins
@@ -94,8 +99,9 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
             visible[m["name"]] = m["visible"]
         if m["type"] == "SetPositionMessage" and m["name"] == "/body":
             body = m["position"]
-    steps = [name for name in visible if name.startswith("/trajectory/step_")]
-    assert len(steps) == 100 and all(visible[name] for name in steps)
+    shown = sorted(n for n, v in visible.items() if v and n.startswith("/trajectory/"))
+    # the whole trajectory at the end, in three nodes: steps 0-63, 64-95, 96-99
+    assert shown == [f"/trajectory/steps_{a}" for a in ("000_064", "064_096", "096_100")]
     last = load_run(run_dir).trajectory.positions[-1]
     np.testing.assert_allclose(body, last, atol=1e-6)
     times = [t for t, _ in rec.messages]
@@ -165,7 +171,9 @@ def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     assert prior["props"]["precision"] == "float32"
     n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
     assert 500 < n_points <= 2000
-    assert len(rec.after(0.0)) <= 30
+    # the map is sent once: the animation is the body's pose and the blocks of the trajectory
+    # that change (18 visibility toggles over 10 steps)
+    assert len(rec.after(0.0)) <= 40
 
 
 def test_far_coordinates_are_drawn_near_the_origin(tmp_path):

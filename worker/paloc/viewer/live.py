@@ -71,6 +71,10 @@ class LiveViewer:
         if any(self.scene.stats.origin):
             origin = ", ".join(f"{v:.0f}" for v in self.scene.stats.origin)
             gui.add_markdown(f"scene drawn relative to ({origin}) m")
+        if self.scene.stats.prior_points:
+            # the map is sent decimated (a point budget); this shows it whole where one looks
+            near = gui.add_button("Full map detail around the view")
+            near.on_click(lambda event: self.detail_near(event.client))
         with gui.add_folder("Layers", expand_by_default=False):
             for label, handles in self.scene.layers.items():
                 box = gui.add_checkbox(label, all(h.visible for h in handles))
@@ -95,6 +99,11 @@ class LiveViewer:
         with self._lock:
             self.scene.colour_by(name)
             self.legend.content = self.scene.legend().markdown()
+
+    def detail_near(self, client) -> int:
+        """Full map detail around the point ``client``'s camera looks at."""
+        with self._lock:
+            return self.scene.detail_near(np.asarray(client.camera.look_at))
 
     @staticmethod
     def _set_visible(handles: list, visible: bool) -> None:

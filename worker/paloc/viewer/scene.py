@@ -2,9 +2,12 @@
 
 The same scene serves the recording (``recording.py``, played back with viser's timeline) and
 the live server (``live.py``, driven by a frame slider). Time is shown by a moving body frame
-and a growing trajectory; the trajectory is split into one line-segment node per animation
-step, all sent once up front, so advancing a step is a visibility toggle of one node instead of
-re-sending the whole polyline: the file then grows linearly, not quadratically, with the steps.
+and a growing trajectory. The trajectory is sent once up front as line-segment nodes over
+aligned power-of-two blocks of animation steps (``prefix_blocks``): any drawn prefix is a
+handful of visible nodes (at most log2(steps) + 1), and advancing a step toggles the visibility
+of a few of them instead of re-sending the polyline, so the file grows as steps x log2(steps),
+not quadratically. Each visible node is a draw call, and software WebGL pays dearly for each
+one (docs/viewer.md, "Where the frame time goes"): one node per step cost more than the map.
 
 What the scene is for: seeing at a glance which stretches of the trajectory are ground
 truth. The trajectory is thick and coloured by the quality verdict (or a per-frame value),
@@ -60,6 +63,7 @@ class SceneStats:
     prior_points: int = 0
     prior_voxel: float = 0.0
     detail_points: int = 0  # the hidden finer level of detail
+    near_points: int = 0  # full-detail map around the view, sent on request (live server)
     slam_map_points: int = 0
     lod: LodInfo = field(default_factory=LodInfo)
     assembled_points: int = 0
@@ -83,6 +87,22 @@ def polyline(points: np.ndarray) -> np.ndarray:
 def step_frames(n: int, max_steps: int) -> np.ndarray:
     """Pose indices where animation steps end, 0 first and n-1 last (at most max_steps + 1)."""
     return np.unique(np.linspace(0, n - 1, max(1, min(max_steps, n - 1)) + 1).round().astype(int))
+
+
+def prefix_blocks(done: int) -> list[tuple[int, int]]:
+    """(start, size) blocks of steps tiling steps [0, done), largest first, each aligned to its
+    own power-of-two size: the binary digits of ``done``, so at most log2(done) + 1 blocks."""
+    blocks, start = [], 0
+    for level in range(int(done).bit_length() - 1, -1, -1):
+        if done >> level & 1:
+            blocks.append((start, 1 << level))
+            start += 1 << level
+    return blocks
+
+
+def step_blocks(steps: int) -> list[tuple[int, int]]:
+    """Every block that a prefix of ``steps`` steps is drawn with (``prefix_blocks``)."""
+    return sorted({b for done in range(1, steps + 1) for b in prefix_blocks(done)})
 
 
 def scene_unit(positions: np.ndarray) -> float:
@@ -187,6 +207,9 @@ class RunScene:
         self.layers: dict[str, list] = {}  # GUI label -> node handles, for visibility toggles
         self._server = server
         self._scene = scene = server.scene
+        self._prior: np.ndarray | None = None  # the whole map (under the ceiling), true coordinates
+        self._near = None
+        self.lod_radius = 0.0
         traj = run.trajectory
         self.n = n = len(traj)
         self.origin = origin = local_origin(traj.positions)
@@ -299,17 +322,16 @@ class RunScene:
         self.colouring = self._colouring(opt.colour_by or default)
         segments = polyline(positions)
         self._colors = colors = segment_colors(self.colouring.colors)
-        self._chunks = [
-            scene.add_line_segments(
-                f"/trajectory/step_{i:03d}",
-                segments[a:b],
-                colors[a:b],
+        self._blocks = {
+            (a, size): scene.add_line_segments(
+                f"/trajectory/steps_{a:03d}_{a + size:03d}",
+                *self._block_lines(segments, colors, a, size),
                 thickness=opt.line_px,
                 thickness_units="screen",
                 visible=False,
             )
-            for i, (a, b) in enumerate(zip(self.frames[:-1], self.frames[1:], strict=True))
-        ]
+            for a, size in step_blocks(self.stats.steps)
+        }
         self._segments = segments
         self._tail = None
         self.body = scene.add_frame(
@@ -322,6 +344,13 @@ class RunScene:
         )
         self.k = 0
         send(server, self.legend())
+
+    def _block_lines(
+        self, segments: np.ndarray, colors: np.ndarray, start: int, size: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Segments and colours of the steps [start, start + size)."""
+        a, b = int(self.frames[start]), int(self.frames[start + size])
+        return segments[a:b], colors[a:b]
 
     # -- layers ---------------------------------------------------------------------------------
     def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
@@ -340,7 +369,8 @@ class RunScene:
         (``max_detail_points``, hidden) can be switched on to look closer."""
         opt = self.options
         extent = float(np.linalg.norm(np.ptp(self.positions[:, :2], axis=0)))
-        radius = opt.lod_radius or max(8.0, 0.3 * extent)
+        self.lod_radius = radius = opt.lod_radius or max(8.0, 0.3 * extent)
+        self._prior = points
         anchors = self.run.trajectory.positions
         pts, lod = lod_downsample(points, anchors, opt.max_map_points, radius)
         lo, hi = palette.height_range(pts[:, 2])
@@ -374,6 +404,35 @@ class RunScene:
             )
         return pts[:, 2] - self.origin[2]
 
+    def detail_near(self, centre: np.ndarray, radius: float | None = None) -> int:
+        """Send the prior map at its full resolution within ``radius`` (horizontal; default
+        the level of detail's inner radius) of ``centre`` (drawn coordinates), replacing the
+        previous such patch; voxel-downsampled only beyond ``max_detail_points``. The map
+        sent at start fits the point budget; this keeps every point of it reachable where
+        the user looks. Returns the points sent."""
+        if self._prior is None or not len(self._prior):
+            return 0
+        radius = radius or self.lod_radius
+        centre = np.asarray(centre, float)[:2] + self.origin[:2]
+        near = self._prior[((self._prior[:, :2] - centre) ** 2).sum(axis=1) <= radius**2]
+        if self._near is not None:
+            self._near.remove()
+            self._near, self.stats.near_points = None, 0
+        if not len(near):
+            return 0
+        pts, voxel = bounded_downsample(near, max(self.options.max_detail_points, 1))
+        lo, hi = self.stats.height_range
+        self._near = self._scene.add_point_cloud(
+            "/prior_map_near",
+            pts - self.origin,
+            palette.height_colors(pts[:, 2], lo, hi),
+            point_size=self._point_size(voxel, pts),
+            precision="float32",
+            point_shading="flat",
+        )
+        self.stats.near_points = len(pts)
+        return len(pts)
+
     def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
         """A ground grid (1 m cells, 10 m sections) under the trajectory, at the map's floor
         when there is a map, and the map frame's axes. The grid is plain line segments:
@@ -387,20 +446,23 @@ class RunScene:
         size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
         centre = (lo + hi) / 2
         cells, sections = grid_segments(centre, size, ground - 0.01)
-        for name, segs, rgb in (
-            ("/grid/cells", cells, palette.GRID_CELL),
-            ("/grid/sections", sections, palette.GRID_SECTION),
-        ):
-            self._layer(
-                "Grid",
-                scene.add_line_segments(
-                    name,
-                    segs,
-                    palette.for_lines(rgb),
-                    thickness=1.0,
-                    thickness_units="screen",
-                ),
-            )
+        colors = np.concatenate(
+            [
+                np.broadcast_to(palette.for_lines(rgb), (len(segs), 2, 3))
+                for segs, rgb in ((cells, palette.GRID_CELL), (sections, palette.GRID_SECTION))
+            ]
+        )
+        # one node, so one draw call: cells and sections differ by their vertex colours
+        self._layer(
+            "Grid",
+            scene.add_line_segments(
+                "/grid",
+                np.concatenate([cells, sections]),
+                colors,
+                thickness=1.0,
+                thickness_units="screen",
+            ),
+        )
         axes_at = (
             np.zeros(3)
             if (np.abs(centre) < size / 2).all()
@@ -519,8 +581,8 @@ class RunScene:
         """Recolour the trajectory (one of ``colourings``) and its legend."""
         self.colouring = self._colouring(name)
         self._colors = segment_colors(self.colouring.colors)
-        for chunk, a, b in zip(self._chunks, self.frames[:-1], self.frames[1:], strict=True):
-            chunk.colors = self._colors[a:b]
+        for (a, size), block in self._blocks.items():
+            block.colors = self._block_lines(self._segments, self._colors, a, size)[1]
         if self._tail is not None:
             start = int(self.frames[max(int(np.searchsorted(self.frames, self.k, "right")) - 1, 0)])
             self._tail.colors = self._colors[start : self.k]
@@ -632,8 +694,9 @@ class RunScene:
         """Body frame at pose ``k``, trajectory drawn up to it. Unchanged nodes send nothing."""
         k = int(np.clip(k, 0, self.n - 1))
         done = int(np.searchsorted(self.frames, k, side="right")) - 1  # steps fully drawn
-        for i, chunk in enumerate(self._chunks):
-            chunk.visible = i < done  # handles send only changes
+        shown = set(prefix_blocks(max(done, 0)))
+        for block, handle in self._blocks.items():
+            handle.visible = block in shown  # handles send only changes
         start = int(self.frames[max(done, 0)])
         if k > start:
             if self._tail is None:
