@@ -3,13 +3,23 @@
 A synthetic site (ground, walls, pillars, boxes; ``--points`` points, 2 M by default) and a
 loop trajectory through it are recorded to a ``.viser`` file with the viewer's level of
 detail (``--budget`` map points sent), served with viser's client, and opened at 1400x900 in
-Debian's chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``). While the
-camera is orbited by pointer drags (so the client redraws every frame), requestAnimationFrame
-callbacks are counted in ``--windows`` windows of ``--seconds``; the median count per second
-is the frame rate the user sees. ``--budget 0`` sends the whole map, for comparison.
+Debian's chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``). The camera is
+orbited with real mouse drags (CDP ``Input.dispatchMouseEvent``, left button held) while the
+recording plays, in ``--windows`` windows of ``--seconds``.
+
+What is counted are redraws of the scene, not requestAnimationFrame callbacks: the client
+renders on demand, so a page whose camera does not move runs rAF at 40+ fps while drawing
+nothing (the earlier version of this benchmark counted those and dispatched synthetic
+pointer events that did not move the camera). A script injected before the page loads
+counts ``clear`` calls on the canvas's own framebuffer, one per scene render. The chromium
+processes' CPU time per redraw is reported too: on a shared machine it varies less than the
+frame rate, which is the share of CPU chromium gets divided by it. The WebGL renderer
+(``UNMASKED_RENDERER_WEBGL``) is printed with the figures.
 
     python benchmarks/bench_viewer_fps.py                       # 2 M points, default budget
+    python benchmarks/bench_viewer_fps.py --budget 25000        # the small scene
     python benchmarks/bench_viewer_fps.py --budget 0            # the whole map
+    python benchmarks/bench_viewer_fps.py --empty               # an empty animated scene
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ import argparse
 import functools
 import http.server
 import json
+import os
 import shutil
 import subprocess
 import tempfile
@@ -76,32 +87,56 @@ def loop_run(n: int = 600) -> RunOutputs:
     return RunOutputs(Path("."), Trajectory(t, pos, quat), None, None, diag, None, None, {}, [])
 
 
-# Counts requestAnimationFrame callbacks; in "orbit" mode each callback also drags the camera
-# (pointer events on the canvas, as a held mouse button), so the client redraws every frame
-# and the count is its frame rate. Driven from inside the page: no round trip per frame.
-_ORBIT = """(() => {
-  const c = document.querySelector("canvas"), r = c.getBoundingClientRect();
-  const cx = r.left + r.width / 2, cy = r.top + r.height / 2;
-  const ev = (type, x, buttons) => c.dispatchEvent(new PointerEvent(type, { clientX: x,
-    clientY: cy, pointerId: 1, pointerType: "mouse", isPrimary: true, button: 0, buttons,
-    bubbles: true, cancelable: true }));
-  window.__n = 0; window.__moves = 0; window.__mode = "idle";
-  let down = false, k = 0;
-  (function tick() {
-    window.__n++;
-    if (window.__mode === "orbit") {
-      if (!down) { ev("pointerdown", cx, 1); down = true; }
-      k++; window.__moves++;
-      ev("pointermove", cx + 150 * Math.sin(k / 20), 1);
-    } else if (down) { ev("pointerup", cx, 0); down = false; }
-    requestAnimationFrame(tick);
-  })();
-  return 0;
+# Injected before the page's own scripts: counts scene renders (clears of the default
+# framebuffer; shadow maps and other render targets are bound framebuffers) and rAF callbacks.
+_COUNTERS = """(() => {
+  const c = window.__paloc = { renders: 0, raf: 0, attributes: null };
+  for (const C of [WebGL2RenderingContext, WebGLRenderingContext]) {
+    const bind = C.prototype.bindFramebuffer, clear = C.prototype.clear;
+    C.prototype.bindFramebuffer = function (target, fb) {
+      this.__fb = fb;
+      return bind.call(this, target, fb);
+    };
+    C.prototype.clear = function (mask) {
+      if (!this.__fb) { c.renders++; c.attributes = c.attributes || this.getContextAttributes(); }
+      return clear.call(this, mask);
+    };
+  }
+  (function tick() { c.raf++; requestAnimationFrame(tick); })();
+})();"""
+
+_RENDERER = """(() => {
+  const gl = document.createElement("canvas").getContext("webgl2");
+  const info = gl.getExtension("WEBGL_debug_renderer_info");
+  return info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
 })()"""
 
 
+def tree_cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` and all its descendants (from /proc)."""
+    parents: dict[int, int] = {}
+    ticks: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        parents[int(entry)] = int(fields[1])
+        ticks[int(entry)] = int(fields[11]) + int(fields[12])
+    tree, frontier = {pid}, [pid]
+    while frontier:
+        parent = frontier.pop()
+        children = [p for p, pp in parents.items() if pp == parent and p not in tree]
+        tree.update(children)
+        frontier += children
+    return sum(ticks.get(p, 0) for p in tree) / os.sysconf("SC_CLK_TCK")
+
+
 def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
-    """Frames per second while the camera is dragged around, and while it is left alone."""
+    """Redraws per second while the camera is dragged around, and while it is left alone."""
     chromium = find_chromium()
     if chromium is None:
         raise SystemExit("no chromium (apt-get install chromium)")
@@ -120,6 +155,8 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
         )
         try:
             cdp = open_page(Path(profile), proc, 60)
+            cdp.call("Page.enable")
+            cdp.call("Page.addScriptToEvaluateOnNewDocument", source=_COUNTERS)
             cdp.call(
                 "Emulation.setDeviceMetricsOverride",
                 width=WIDTH,
@@ -128,38 +165,82 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                 mobile=False,
             )
             cdp.call("Page.navigate", url=url)
+
+            def js(expression: str):
+                return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
+
             deadline = time.monotonic() + 120
-            while not cdp.call("Runtime.evaluate", expression="!!document.querySelector('canvas')")[
-                "result"
-            ].get("value"):
+            while not js("!!document.querySelector('canvas')"):
                 if time.monotonic() > deadline:
                     raise TimeoutError("no canvas")
                 time.sleep(0.5)
             time.sleep(settle)
-            cdp.call("Runtime.evaluate", expression=_ORBIT)
+            cx, cy = WIDTH / 2, HEIGHT / 2
 
-            def fps(mode: str) -> float:
-                cdp.call("Runtime.evaluate", expression=f"window.__mode = '{mode}'; 0")
-                time.sleep(1.0)  # let the mode take hold
-                start = cdp.call("Runtime.evaluate", expression="window.__n")["result"]["value"]
-                t0 = time.monotonic()
-                time.sleep(seconds)
-                end = cdp.call("Runtime.evaluate", expression="window.__n")["result"]["value"]
-                return (end - start) / (time.monotonic() - t0)
+            def mouse(kind: str, x: float, buttons: int) -> None:
+                cdp.call(
+                    "Input.dispatchMouseEvent",
+                    type=kind,
+                    x=x,
+                    y=cy,
+                    button="left",
+                    buttons=buttons,
+                    clickCount=1 if kind != "mouseMoved" else 0,
+                )
+
+            def window(orbit: bool) -> dict:
+                if orbit:
+                    mouse("mousePressed", cx, 1)
+                renders, raf = js("window.__paloc.renders"), js("window.__paloc.raf")
+                cpu, t0, k = tree_cpu_seconds(proc.pid), time.monotonic(), 0
+                while time.monotonic() - t0 < seconds:
+                    if orbit:  # a drag back and forth, 200 px either side
+                        k += 1
+                        mouse("mouseMoved", cx + 200 * np.sin(k / 15), 1)
+                    time.sleep(1 / 60)
+                dt = time.monotonic() - t0
+                renders = js("window.__paloc.renders") - renders
+                raf = js("window.__paloc.raf") - raf
+                cpu = tree_cpu_seconds(proc.pid) - cpu
+                if orbit:
+                    mouse("mouseReleased", cx, 0)
+                time.sleep(0.5)
+                return {
+                    "fps": round(renders / dt, 1),
+                    "raf_fps": round(raf / dt, 1),
+                    "cpu_ms_per_frame": round(1000 * cpu / max(renders, 1), 1),
+                    "cpu_cores": round(cpu / dt, 2),
+                }
 
             # windows one after the other: the median says what a user sees on this machine
             # at this load; the first windows can still overlap the scene's loading
-            orbit = [round(fps("orbit"), 1) for _ in range(windows)]
-            moved = cdp.call("Runtime.evaluate", expression="window.__moves")["result"]["value"]
+            orbit = [window(True) for _ in range(windows)]
+            idle = window(False)
             return {
-                "fps_orbiting": float(np.median(orbit)),
-                "fps_orbiting_windows": orbit,
-                "fps_idle": round(fps("idle"), 1),
-                "pointer_moves": moved,
+                "renderer": js(_RENDERER),
+                "antialias": js("window.__paloc.attributes && window.__paloc.attributes.antialias"),
+                "fps_orbiting": float(np.median([w["fps"] for w in orbit])),
+                "cpu_ms_per_frame": float(np.median([w["cpu_ms_per_frame"] for w in orbit])),
+                "windows": orbit,
+                "idle": idle,
             }
         finally:
             proc.terminate()
             proc.wait(10)
+
+
+def empty_recording(path: Path, seconds: float = 60.0) -> None:
+    """A recording with nothing to draw but a timeline (a hidden frame that moves): what
+    viser's client costs by itself while it plays a scene."""
+    from paloc.viewer.offline_server import offline_server
+
+    with offline_server() as server:
+        serializer = server.get_scene_serializer()
+        node = server.scene.add_frame("/nothing", show_axes=False)
+        for i in range(100):
+            serializer.insert_sleep(seconds / 100)
+            node.position = (0.01 * i, 0.0, 0.0)
+        path.write_bytes(serializer.serialize())
 
 
 def main() -> None:
@@ -176,24 +257,38 @@ def main() -> None:
     )
     parser.add_argument("--point-size", type=float, default=None, help="m (default: auto)")
     parser.add_argument("--seconds", type=float, default=5.0, help="per window")
-    parser.add_argument("--settle", type=float, default=30.0)
+    parser.add_argument("--settle", type=float, default=20.0)
     parser.add_argument("--windows", type=int, default=5, help="measurement windows")
+    parser.add_argument("--empty", action="store_true", help="an empty animated scene")
     args = parser.parse_args()
 
-    prior = site_map(args.points)
+    load_before = Path("/proc/loadavg").read_text().split()[:3]
     with tempfile.TemporaryDirectory(prefix="paloc-fps-site-") as tmp:
         site = Path(tmp) / "site"
         shutil.copytree(client_dir(), site)
-        budget = args.budget or len(prior) + 1
-        options = SceneOptions(
-            max_map_points=budget,
-            max_steps=100,
-            max_detail_points=args.detail,
-            map_point_size=args.point_size,
-        )
-        info = record_run(
-            loop_run(), site / "scene.viser", options, max_duration=60.0, prior_points=prior
-        )
+        scene: dict = {"scene": "empty, animated"}
+        if args.empty:
+            empty_recording(site / "scene.viser")
+        else:
+            prior = site_map(args.points)
+            options = SceneOptions(
+                max_map_points=args.budget or len(prior) + 1,
+                max_steps=100,
+                max_detail_points=args.detail,
+                map_point_size=args.point_size,
+            )
+            info = record_run(
+                loop_run(), site / "scene.viser", options, max_duration=60.0, prior_points=prior
+            )
+            scene = {
+                "map_points": len(prior),
+                "points_sent": info.stats.prior_points,
+                "detail_points_hidden": info.stats.detail_points,
+                "lod_voxel_m": round(info.stats.lod.voxel, 3),
+                "ring_points": info.stats.lod.ring_points,
+                "file_mb": round(info.bytes / 1e6, 2),
+                "point_size_m": args.point_size or "auto",
+            }
         handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
         handler.log_message = lambda *a: None  # type: ignore[method-assign]
         httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
@@ -203,20 +298,15 @@ def main() -> None:
             fps = measure(url, args.seconds, args.settle, args.windows)
         finally:
             httpd.shutdown()
-    load = Path("/proc/loadavg").read_text().split()[:3]
     print(
         json.dumps(
             {
-                "date": time.strftime("%Y-%m-%d"),
-                "map_points": len(prior),
-                "points_sent": info.stats.prior_points,
-                "detail_points_hidden": info.stats.detail_points,
-                "lod_voxel_m": round(info.stats.lod.voxel, 3),
-                "ring_points": info.stats.lod.ring_points,
-                "file_mb": round(info.bytes / 1e6, 2),
-                "point_size_m": args.point_size or "auto",
+                "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                "cpus": os.cpu_count(),
+                **scene,
                 "window": f"{WIDTH}x{HEIGHT}",
-                "load_average": load,
+                "load_average_before": load_before,
+                "load_average_after": Path("/proc/loadavg").read_text().split()[:3],
                 **fps,
             }
         )
