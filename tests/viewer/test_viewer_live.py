@@ -147,3 +147,25 @@ def test_frame_summary_reports_the_certification(tmp_path):
     run = load_run(write_run(tmp_path, n=220, spacing=2.0))
     assert "status: certified" in frame_summary(run, 10)
     assert "status: bridged (no map)" in frame_summary(run, 205)
+
+
+def test_full_map_detail_around_the_view(run_dir):
+    from types import SimpleNamespace
+
+    from paloc.io.map_loader import load_map
+    from paloc.viewer.live import LiveViewer
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import SceneOptions
+
+    run = load_run(run_dir)
+    prior = load_map(run.prior_map).points
+    options = SceneOptions(max_map_points=300, max_steps=10)
+    viewer = LiveViewer(run, port=0, options=options, prior_points=prior)
+    try:
+        assert 0 < viewer.scene.stats.prior_points <= 300 < len(prior)
+        client = SimpleNamespace(camera=SimpleNamespace(look_at=np.array([0.0, 0.0, 0.0])))
+        sent = viewer.detail_near(client)  # what the panel's button does for its client
+        radius = viewer.scene.lod_radius
+        assert sent == int((np.hypot(prior[:, 0], prior[:, 1]) <= radius).sum()) > 300
+    finally:
+        viewer.stop()

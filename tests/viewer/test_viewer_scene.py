@@ -376,3 +376,68 @@ def test_the_legend_panel_is_rebuilt_not_appended_and_escapes_text():
     assert f'getElementById("{PANEL_ID}")' in script and "innerHTML" in script
     assert "appendChild(panel)" in script.split("if (!panel)")[1].split("}")[0]
     assert "- certified (3 frames) `#3fb56b`" in legend.markdown()
+
+
+def test_any_drawn_prefix_of_the_trajectory_is_a_few_nodes():
+    from paloc.viewer.scene import prefix_blocks, step_blocks
+
+    blocks = set(step_blocks(100))
+    for done in range(101):
+        tiles = prefix_blocks(done)
+        covered = [s for a, n in tiles for s in range(a, a + n)]
+        assert covered == list(range(done))  # in order, no overlap, no gap
+        assert len(tiles) <= 7 and set(tiles) <= blocks
+    assert len(blocks) == 100 and prefix_blocks(100) == [(0, 64), (64, 32), (96, 4)]
+
+
+def _sent_clouds(path) -> dict[str, tuple[np.ndarray, bool]]:
+    """Point clouds a client is sent at the start of a recording: name -> (points, visible)."""
+    from paloc.viewer.viser_file import read_viser
+
+    rec = read_viser(path)
+    clouds: dict[str, tuple[np.ndarray, bool]] = {}
+    for t, m in rec.messages:
+        if t > 0.0:
+            break
+        if m["type"] == "PointCloudMessage":
+            pts = np.frombuffer(rec.buffer(m["props"]["points"]), np.float32).reshape(-1, 3)
+            clouds[m["name"]] = (pts, True)
+        elif m["type"] == "SetSceneNodeVisibilityMessage" and m["name"] in clouds:
+            clouds[m["name"]] = (clouds[m["name"]][0], m["visible"])
+    return clouds
+
+
+def test_the_map_sent_fits_the_point_budget_and_the_whole_map_stays_reachable(tmp_path):
+    from paloc.viewer.offline_server import offline_server
+    from paloc.viewer.recording import record_run
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import RunScene, SceneOptions
+
+    prior = synthetic_map(0.05)  # ~0.6 M points over 40 x 30 m
+    run = load_run(write_run(tmp_path, n=120, spacing=1.0))
+    options = SceneOptions(max_map_points=8_000, max_detail_points=40_000, max_steps=10)
+    record_run(run, tmp_path / "scene.viser", options, prior_points=prior)
+    clouds = _sent_clouds(tmp_path / "scene.viser")
+    shown, visible = clouds["/prior_map"]
+    assert visible and 2_000 < len(shown) <= 8_000
+    detail, detail_visible = clouds["/prior_map_detail"]
+    assert not detail_visible and len(shown) < len(detail) <= 40_000
+    drawn = sum(len(p) for name, (p, v) in clouds.items() if v and name.startswith("/prior"))
+    assert drawn <= 8_000  # what software WebGL draws at start: the budget
+
+    # on request, every map point around the view is sent at its full resolution
+    with offline_server() as server:
+        scene = RunScene(server, run, SceneOptions(max_map_points=8_000), prior)
+        assert scene.detail_near(np.array([5.0, 0.0, 0.0]), radius=3.0) > 0
+        sent = scene.detail_near(np.array([-5.0, 1.0, 0.0]), radius=3.0)  # replaces the first
+        serializer = server.get_scene_serializer()
+        (tmp_path / "near.viser").write_bytes(serializer.serialize())
+    clouds = _sent_clouds(tmp_path / "near.viser")
+    want = prior[np.hypot(prior[:, 0] + 5.0, prior[:, 1] - 1.0) <= 3.0]
+    near, near_visible = clouds["/prior_map_near"]
+    assert near_visible and sent == len(near) == len(want) > 10_000
+    np.testing.assert_allclose(np.sort(near, axis=0), np.sort(want, axis=0), atol=1e-5)
+    assert [name for name in clouds if name.startswith("/prior_map_near")] == ["/prior_map_near"]
+    with offline_server() as server:  # bounded all the same: the detail budget
+        scene = RunScene(server, run, SceneOptions(max_detail_points=2_000), prior)
+        assert 500 < scene.detail_near(np.zeros(3), radius=10.0) <= 2_000
