@@ -24,7 +24,7 @@ def view(
     ] = None,
     max_map_points: Annotated[
         int, typer.Option(help="Prior map points shown at start (a finer level is hidden).")
-    ] = 60_000,
+    ] = 20_000,
     steps: Annotated[int, typer.Option(help="Animation steps in a recording.")] = 100,
     slam: Annotated[
         Path | None,

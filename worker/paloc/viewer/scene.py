@@ -40,9 +40,10 @@ from paloc.viewer.slam_overlay import SlamOverlay
 
 @dataclass
 class SceneOptions:
-    # prior map points sent, after the level-of-detail downsampling: what software WebGL
-    # draws at an interactive rate (docs/viewer.md); the detail layer (hidden) has more
-    max_map_points: int = 60_000
+    # prior map points drawn at start, after the level-of-detail downsampling: software WebGL
+    # pays ~4 us of CPU per point per frame (docs/viewer.md), so 20 k points are ~80 ms; the
+    # detail layer (hidden) and the full detail around the view (live) have more
+    max_map_points: int = 20_000
     max_detail_points: int = 300_000  # 0: no detail layer
     max_assembled_points: int = 200_000  # error-coloured assembled map
     error_clip: float = 0.2  # m; distance shown as full red
