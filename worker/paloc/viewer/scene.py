@@ -421,7 +421,8 @@ class RunScene:
             self._near, self.stats.near_points = None, 0
         if not len(near):
             return 0
-        pts, voxel = bounded_downsample(near, max(self.options.max_detail_points, 1))
+        budget = self.options.max_detail_points or SceneOptions.max_detail_points
+        pts, voxel = bounded_downsample(near, budget)
         lo, hi = self.stats.height_range
         self._near = self._scene.add_point_cloud(
             "/prior_map_near",
