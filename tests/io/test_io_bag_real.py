@@ -12,38 +12,6 @@ from paloc.io.bag_reader import SequenceReader
 from paloc.io.bag_variants import McapChunkWriter, join_split_ros2
 from paloc.io.bag_writer import BagWriter
 
-PC2 = "sensor_msgs/msg/PointCloud2"
-
-
-def pointcloud_msg(store, cloud: np.ndarray, stamp_ns: int, frame: str = "lidar"):
-    """A ROS2 PointCloud2 of a structured array, as drivers publish it."""
-    from paloc.io.pointcloud2 import dtype_to_fields
-
-    fields, step, big = dtype_to_fields(cloud.dtype)
-    types = store.types
-    height, width = (1, cloud.shape[0]) if cloud.ndim == 1 else cloud.shape
-    return types[PC2](
-        header=types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](
-                sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000
-            ),
-            frame_id=frame,
-        ),
-        height=height,
-        width=width,
-        fields=[
-            types["sensor_msgs/msg/PointField"](
-                name=f.name, offset=f.offset, datatype=f.datatype, count=f.count
-            )
-            for f in fields
-        ],
-        is_bigendian=big,
-        point_step=step,
-        row_step=step * width,
-        data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
-        is_dense=False,
-    )
-
 
 def assert_scans_match(scans, truth):
     assert len(scans) == len(truth)
@@ -63,9 +31,7 @@ def test_mcap_written_by_the_mcap_library_with_compressed_chunks(tmp_path, compr
     path = tmp_path / f"rec_{compression}.mcap"
     with McapChunkWriter(path, compression, chunk_size=64 * 1024) as writer:
         for cloud, stamp_ns, _, _ in truth:
-            writer.write(
-                "/os/points", PC2, stamp_ns, pointcloud_msg(writer.typestore, cloud, stamp_ns)
-            )
+            writer.write_pointcloud2("/os/points", stamp_ns, "lidar", cloud)
     with path.open("rb") as f:
         chunks = {c.compression for c in make_reader(f).get_summary().chunk_indexes}
     assert chunks == {compression}
@@ -435,7 +401,7 @@ def test_storage_reports_compression_and_files(tmp_path):
         with SequenceReader(tmp_path / name) as reader:
             found[name] = reader.info().storage
     with McapChunkWriter(tmp_path / "chunks.mcap", "lz4") as writer:
-        writer.write("/points", PC2, stamp_ns, pointcloud_msg(writer.typestore, cloud, stamp_ns))
+        writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
     with SequenceReader(tmp_path / "chunks.mcap") as reader:
         found["chunks.mcap"] = reader.info().storage
     assert found["plain.bag"] == {"files": ["plain.bag"], "compression": ["none"]}
@@ -543,30 +509,52 @@ def handheld_motion():
     return stamps, poses, imu
 
 
+def noisy_rotations(poses: np.ndarray, sigma: float, seed: int = 0) -> np.ndarray:
+    """The poses' rotations, each perturbed by an independent random rotation of ``sigma``
+    rad per axis: the error of a scan-to-map odometry is one of each pose."""
+    from scipy.spatial.transform import Rotation
+
+    noise = np.random.default_rng(seed).normal(0, sigma, (len(poses), 3))
+    return Rotation.from_rotvec(noise).as_matrix() @ poses[:, :3, :3]
+
+
 @pytest.mark.parametrize("true", [0.0, 0.03, -0.045])
 def test_time_offset_is_estimated_from_turn_angles(handheld_motion, true):
-    """Odometry angles with 1 mrad noise per scan pair (KISS-ICP's order) against a gyro whose
-    stamps run ``true`` s ahead; the estimate is within 3 standard errors and 5 ms."""
-    from paloc.engine.imu_lidar_offset import estimate_time_offset, rotation_angles
+    """Odometry orientations with 1 mrad of noise per pose and axis (KISS-ICP's order) against
+    a gyro whose stamps run ``true`` s ahead; the estimate is within 3 standard errors and 5 ms."""
+    from paloc.engine.imu_lidar_offset import estimate_time_offset
     from paloc.io.types import ImuData
 
     stamps, poses, imu = handheld_motion
-    angles = rotation_angles(poses) + np.random.default_rng(0).normal(0, 1e-3, len(poses) - 1)
-    est = estimate_time_offset(stamps, angles, ImuData(imu.t + true, imu.acc, imu.gyr))
+    rotations = noisy_rotations(poses, 1e-3)
+    est = estimate_time_offset(stamps, rotations, ImuData(imu.t + true, imu.acc, imu.gyr))
     assert est.observable and est.pairs > 100
     assert abs(est.offset - true) < min(5e-3, 3 * est.std + 1e-4)
     assert est.std < 3e-3 and "ms (IMU stamps ahead" in est.label
 
 
-def test_time_offset_of_a_still_sensor_is_not_observable(handheld_motion):
-    from paloc.engine.imu_lidar_offset import estimate_time_offset, rotation_angles
+def test_a_window_of_scans_beats_consecutive_scans_on_noisy_poses(handheld_motion):
+    """Pose noise of 3 mrad: consecutive scans (a 0.1 s window) leave the offset unobservable,
+    windows of 0.5 s find it within 5 ms with a smaller standard error."""
+    from paloc.engine.imu_lidar_offset import estimate_time_offset
     from paloc.io.types import ImuData
 
     stamps, poses, imu = handheld_motion
-    still = np.tile(np.eye(4), (len(poses), 1, 1))
-    est = estimate_time_offset(
-        stamps, rotation_angles(still), ImuData(imu.t, imu.acc, np.zeros_like(imu.gyr))
-    )
+    rotations = noisy_rotations(poses, 3e-3, seed=1)
+    shifted = ImuData(imu.t + 0.03, imu.acc, imu.gyr)
+    step = estimate_time_offset(stamps, rotations, shifted, window=0.1)
+    windows = estimate_time_offset(stamps, rotations, shifted, window=0.5)
+    assert windows.observable and abs(windows.offset - 0.03) < 5e-3
+    assert not step.observable and windows.std < step.std
+
+
+def test_time_offset_of_a_still_sensor_is_not_observable(handheld_motion):
+    from paloc.engine.imu_lidar_offset import estimate_time_offset
+    from paloc.io.types import ImuData
+
+    stamps, poses, imu = handheld_motion
+    still = np.tile(np.eye(3), (len(poses), 1, 1))
+    est = estimate_time_offset(stamps, still, ImuData(imu.t, imu.acc, np.zeros_like(imu.gyr)))
     assert not est.observable and est.offset is None and "not observable" in est.label
 
 

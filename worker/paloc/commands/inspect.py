@@ -129,7 +129,7 @@ def inspect(
             min=0,
             help=(
                 "Scans of LiDAR odometry used to estimate the LiDAR/IMU time offset "
-                "(experimental: not yet reliable on KISS-ICP's turn angles; 0, the default, skips)."
+                "(a few hundred with turns in them; 0, the default, skips)."
             ),
         ),
     ] = 0,
@@ -165,8 +165,8 @@ def inspect(
 def _time_offset(reader, scans: int) -> dict:
     """LiDAR/IMU clock offset from the first ``scans`` scans (engine/imu_lidar_offset.py)."""
     from paloc.engine.config import EngineConfig
-    from paloc.engine.imu_lidar_offset import estimate_time_offset, odometry_angles
+    from paloc.engine.imu_lidar_offset import estimate_time_offset, odometry_rotations
 
-    stamps, angles = odometry_angles(reader, EngineConfig(), scans)
-    found = estimate_time_offset(stamps, angles, reader.imu())
+    stamps, rotations = odometry_rotations(reader, EngineConfig(), scans)
+    found = estimate_time_offset(stamps, rotations, reader.imu())
     return {**found.to_dict(), "label": found.label}

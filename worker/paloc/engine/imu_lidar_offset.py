@@ -1,23 +1,31 @@
 """The offset between the IMU's and the LiDAR's clocks, from how much the sensor turned.
 
-Between two scans the LiDAR odometry turns by an angle theta_k; the gyro, integrated over the
-same interval of its own clock, turns by phi_k(o) when its stamps run ``o`` s ahead of the
+Over a window of scans the LiDAR odometry turns by an angle theta_k; the gyro, integrated over
+the same interval of its own clock, turns by phi_k(o) when its stamps run ``o`` s ahead of the
 LiDAR's (imu_stamp = lidar_time + o). The rotation *angle* does not depend on the frame it
 is expressed in, so the LiDAR->IMU extrinsic need not be known, nor the gyro bias be small
 next to the rates of a moving sensor. ``o`` minimises sum_k (theta_k - phi_k(o))^2 over a
 grid of 1 ms in [-search, search] and then 0.05 ms around the best; the pairs that disagree
 most (beyond 3 median absolute deviations at the coarse optimum: a failed registration) are
-left out, and so are still pairs. The estimate is only reported as observable when the
-sensor turned enough and the cost has a clear minimum (the cost 20 ms away is at least 1.5x
-the minimum); its standard error follows from the residual and the slope of phi in o.
+left out, and so are still pairs.
 
-Small-angle approximation: phi is the norm of the integrated rate vector; over 0.1 s at
-1 rad/s the error is below 1e-3 of the angle.
+Windows, not consecutive scans: a scan-to-map odometry's rotation error is an error of each
+pose, not of each step, so the angle between scans k and k+W carries the same error as the one
+between k and k+1 while the timing signal (the change of the turn rate between the window's
+ends) grows with W. On KISS-ICP's poses of simulated handheld walks, steps of one scan put the
+optimum up to 6 ms off with a cost nearly flat in ``o``; windows of 0.5 s gave 1-2 ms.
+
+The standard error follows from the residual and the slope of phi in o, inflated by the square
+root of the window's length in scans (overlapping windows share their errors). The estimate is
+reported as observable when the sensor turned enough and the standard error is small; the
+contrast (the cost 20 ms away over the minimum) is reported too.
+
+Small-angle approximation: phi is the norm of the integrated rate vector; over 0.5 s at
+1 rad/s the error is below 1e-2 of the angle, the same at every offset.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -26,7 +34,8 @@ from paloc.io.types import ImuData
 
 MIN_RATE = 0.1  # rad/s: rms turn rate below which the offset is not observable
 STILL = 0.05  # rad/s: scan pairs turning slower than this are left out
-CLEAR = 1.5  # cost ratio 20 ms from the minimum that counts as a clear minimum
+MAX_STD = 5e-3  # s: standard error above which the offset is not observable
+WINDOW = 0.5  # s: odometry angles are taken between scans this far apart
 
 
 @dataclass
@@ -69,12 +78,27 @@ def gyro_angles(imu: ImuData, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
     return np.linalg.norm(at(t1) - at(t0), axis=-1)
 
 
+def window_pairs(stamps: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (k, k + W) of scans ``window`` s apart (W from the median scan period)."""
+    period = float(np.median(np.diff(stamps))) if len(stamps) > 1 else window
+    steps = max(1, int(round(window / max(period, 1e-6))))
+    first = np.arange(max(len(stamps) - steps, 0))
+    return first, first + steps
+
+
 def estimate_time_offset(
-    stamps: np.ndarray, angles: np.ndarray, imu: ImuData, search: float = 0.2
+    stamps: np.ndarray,
+    rotations: np.ndarray,
+    imu: ImuData,
+    search: float = 0.2,
+    window: float = WINDOW,
 ) -> TimeOffset:
-    """``stamps`` (K,) LiDAR scan times; ``angles`` (K-1,) odometry angle between scans k, k+1."""
-    stamps, angles = np.asarray(stamps, float), np.asarray(angles, float)
-    t0, t1 = stamps[:-1], stamps[1:]
+    """``stamps`` (K,) LiDAR scan times; ``rotations`` (K, 3, 3) odometry orientations."""
+    stamps = np.asarray(stamps, float)
+    i, j = window_pairs(stamps, window)
+    steps = int(j[0] - i[0]) if len(i) else 1
+    t0, t1 = stamps[i], stamps[j]
+    angles = rotation_angles(np.asarray(rotations)[i], np.asarray(rotations)[j])
     inside = (t0 - search >= imu.t[0]) & (t1 + search <= imu.t[-1]) & np.isfinite(angles)
     t0, t1, theta = t0[inside], t1[inside], angles[inside]
     rms_rate = float(np.sqrt(np.mean((theta / (t1 - t0)) ** 2))) if theta.size else 0.0
@@ -105,21 +129,20 @@ def estimate_time_offset(
     n = int(keep.sum())
     rms = float(np.sqrt(minimum / n))
     slope = np.diff(residuals(np.array([offset - 1e-3, offset + 1e-3]), keep), axis=0)[0] / 2e-3
-    std = rms / max(float(np.sqrt(np.sum(slope**2))), 1e-12)
-    observable = rms_rate >= MIN_RATE and contrast >= CLEAR
-    return TimeOffset(offset, n, rms, std, rms_rate, contrast, observable, search)
+    std = np.sqrt(steps) * rms / max(float(np.sqrt(np.sum(slope**2))), 1e-12)
+    observable = rms_rate >= MIN_RATE and std <= MAX_STD
+    return TimeOffset(offset, n, rms, float(std), rms_rate, contrast, observable, search)
 
 
-def rotation_angles(poses: Iterable[np.ndarray]) -> np.ndarray:
-    """Angle between consecutive 4x4 poses."""
-    Rs = np.asarray([p[:3, :3] for p in poses])
-    rel = np.einsum("nji,njk->nik", Rs[:-1], Rs[1:])
+def rotation_angles(R0: np.ndarray, R1: np.ndarray) -> np.ndarray:
+    """Angle of the rotation from each R0 to the R1 beside it ((N, 3, 3) each)."""
+    rel = np.einsum("nji,njk->nik", R0, R1)
     cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
     return np.arccos(cos)
 
 
-def odometry_angles(reader, cfg, max_scans: int = 150) -> tuple[np.ndarray, np.ndarray]:
-    """Scan stamps and odometry turn angles of the first ``max_scans`` scans, from the
+def odometry_rotations(reader, cfg, max_scans: int = 150) -> tuple[np.ndarray, np.ndarray]:
+    """Scan stamps and odometry orientations of the first ``max_scans`` scans, from the
     LiDAR alone (KISS-ICP without the IMU, so that its timing cannot leak in)."""
     from paloc.engine.odometry import KissOdometry
 
@@ -131,15 +154,12 @@ def odometry_angles(reader, cfg, max_scans: int = 150) -> tuple[np.ndarray, np.n
         None,
         cfg.input.max_points,
     )
-    stamps, poses = [], []
+    stamps, rotations = [], []
     for scan in reader.scans():
         if len(scan) < cfg.input.min_points:
             continue
-        step = odom.step(scan)
         stamps.append(scan.stamp)
-        poses.append(step.T)
+        rotations.append(odom.step(scan).T[:3, :3])
         if len(stamps) == max_scans:
             break
-    if len(poses) < 2:
-        return np.asarray(stamps), np.zeros(0)
-    return np.asarray(stamps), rotation_angles(poses)
+    return np.asarray(stamps), np.asarray(rotations).reshape(-1, 3, 3)
