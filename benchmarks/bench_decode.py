@@ -116,10 +116,7 @@ def _mcap_chunks(compression: str):
         ):
             for i in range(scans):  # clouds through rosbags' CDR serializer, one message each
                 cloud = synth_sweep(i, rng)
-                msg = _pointcloud2(writer.typestore, cloud, T0_NS + i * 100_000_000)
-                writer.write(
-                    "/os/points", "sensor_msgs/msg/PointCloud2", T0_NS + i * 100_000_000, msg
-                )
+                writer.write_pointcloud2("/os/points", T0_NS + i * 100_000_000, "os_lidar", cloud)
             raw, (at, _, gyr_at, acc_at) = template._imu_template("os_imu", None, None)
             for k, stamp in enumerate(stamps.tolist()):
                 buf = bytearray(raw)
@@ -129,32 +126,6 @@ def _mcap_chunks(compression: str):
                 writer.write_raw("/os/imu", "sensor_msgs/msg/Imu", stamp, bytes(buf))
 
     return write
-
-
-def _pointcloud2(store, cloud: np.ndarray, stamp_ns: int):
-    from paloc.io.pointcloud2 import dtype_to_fields
-
-    fields, step, big = dtype_to_fields(cloud.dtype)
-    t = store.types
-    return t["sensor_msgs/msg/PointCloud2"](
-        header=t["std_msgs/msg/Header"](
-            stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
-            frame_id="os_lidar",
-        ),
-        height=cloud.shape[0],
-        width=cloud.shape[1],
-        fields=[
-            t["sensor_msgs/msg/PointField"](
-                name=f.name, offset=f.offset, datatype=f.datatype, count=f.count
-            )
-            for f in fields
-        ],
-        is_bigendian=big,
-        point_step=step,
-        row_step=step * cloud.shape[1],
-        data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
-        is_dense=False,
-    )
 
 
 def _livox(path: Path, scans: int, n_imu: int) -> None:

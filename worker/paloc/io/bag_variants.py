@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from paloc.errors import ConfigError
 from paloc.io.livox import register_livox
+from paloc.io.pointcloud2 import pointcloud2_message
 
 MCAP_COMPRESSIONS = ("zstd", "lz4", "none")
 
@@ -76,6 +77,16 @@ class McapChunkWriter:
     def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any) -> None:
         data = bytes(self.typestore.serialize_cdr(msg, msgtype))
         self._writer.add_message(self._channel(topic, msgtype), int(stamp_ns), data, int(stamp_ns))
+
+    def write_pointcloud2(self, topic: str, stamp_ns: int, frame_id: str, cloud: Any) -> None:
+        """A structured array as a PointCloud2 (ROS2 header), as drivers publish it."""
+        types = self.typestore.types
+        stamp = types["builtin_interfaces/msg/Time"](
+            sec=int(stamp_ns) // 1_000_000_000, nanosec=int(stamp_ns) % 1_000_000_000
+        )
+        header = types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+        msg = pointcloud2_message(types, cloud, header)
+        self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg)
 
     def write_raw(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
         """An already CDR-serialized message."""

@@ -21,7 +21,7 @@ from rosbags.typesys.base import Nodetype
 from paloc.errors import ConfigError
 from paloc.io.bag_reader import IMU, imu_offsets
 from paloc.io.livox import register_livox
-from paloc.io.pointcloud2 import dtype_to_fields
+from paloc.io.pointcloud2 import pointcloud2_message
 
 FORMATS = ("ros1", "mcap", "sqlite")
 _SUFFIX_FORMAT = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite"}
@@ -237,35 +237,8 @@ class BagWriter:
         record_ns: int | None = None,
     ) -> None:
         """sensor_msgs/PointCloud2 from a structured array, (H, W) organized or (N,)."""
-        cloud = np.asarray(cloud)
-        if cloud.ndim == 1:
-            height, width = 1, cloud.shape[0]
-        elif cloud.ndim == 2:
-            height, width = cloud.shape
-        else:
-            raise ValueError(f"cloud must be (N,) or (H, W), got shape {cloud.shape}")
-        fields, point_step, bigendian = dtype_to_fields(cloud.dtype)
-        names = cloud.dtype.names
-        dense = all(k in names for k in ("x", "y", "z")) and bool(
-            np.isfinite(cloud["x"]).all()
-            and np.isfinite(cloud["y"]).all()
-            and np.isfinite(cloud["z"]).all()
-        )
-        point_field = self.typestore.types["sensor_msgs/msg/PointField"]
-        msg = self.typestore.types["sensor_msgs/msg/PointCloud2"](
-            header=self.header(stamp_ns, frame_id, topic),
-            height=height,
-            width=width,
-            fields=[
-                point_field(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-                for f in fields
-            ],
-            is_bigendian=bigendian,
-            point_step=point_step,
-            row_step=point_step * width,
-            data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
-            is_dense=dense,
-        )
+        header = self.header(stamp_ns, frame_id, topic)
+        msg = pointcloud2_message(self.typestore.types, cloud, header)
         self.write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg, record_ns=record_ns)
 
     def write_imu(

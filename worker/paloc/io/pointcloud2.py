@@ -81,6 +81,40 @@ def dtype_to_fields(dtype: np.dtype) -> tuple[list[PointFieldSpec], int, bool]:
     return fields, int(dtype.itemsize), orders == {">"}
 
 
+def pointcloud2_message(types: Any, cloud: np.ndarray, header: Any) -> Any:
+    """sensor_msgs/PointCloud2 of a structured array, (H, W) organized or (N,), built with a
+    rosbags typestore's ``types``; dense when every x, y, z is finite (as drivers set it)."""
+    cloud = np.asarray(cloud)
+    if cloud.ndim == 1:
+        height, width = 1, cloud.shape[0]
+    elif cloud.ndim == 2:
+        height, width = cloud.shape
+    else:
+        raise ValueError(f"cloud must be (N,) or (H, W), got shape {cloud.shape}")
+    fields, point_step, bigendian = dtype_to_fields(cloud.dtype)
+    names = cloud.dtype.names
+    dense = all(k in names for k in ("x", "y", "z")) and bool(
+        np.isfinite(cloud["x"]).all()
+        and np.isfinite(cloud["y"]).all()
+        and np.isfinite(cloud["z"]).all()
+    )
+    point_field = types["sensor_msgs/msg/PointField"]
+    return types["sensor_msgs/msg/PointCloud2"](
+        header=header,
+        height=height,
+        width=width,
+        fields=[
+            point_field(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
+            for f in fields
+        ],
+        is_bigendian=bigendian,
+        point_step=point_step,
+        row_step=point_step * width,
+        data=np.ascontiguousarray(cloud).reshape(-1).view(np.uint8),
+        is_dense=dense,
+    )
+
+
 def _field_attr(field: Any, name: str) -> Any:
     return field[name] if isinstance(field, dict) else getattr(field, name)
 
