@@ -62,7 +62,7 @@ class Upload(Base):
     __tablename__ = "uploads"
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
-    kind: Mapped[str] = mapped_column(String(16))  # sequence | map
+    kind: Mapped[str] = mapped_column(String(16))  # sequence | map | trajectory
     filename: Mapped[str] = mapped_column(String(255))
     name: Mapped[str] = mapped_column(String(255), default="")
     length: Mapped[int] = mapped_column(BigInteger)
@@ -71,6 +71,8 @@ class Upload(Base):
     state: Mapped[str] = mapped_column(String(16), default="uploading")  # or complete, rejected
     reason: Mapped[str | None] = mapped_column(Text)
     resource_id: Mapped[int | None] = mapped_column(Integer)
+    # a benchmark trajectory (kind ``trajectory``) is stored as is, not registered
+    storage_key: Mapped[str | None] = mapped_column(String(512))
     duplicate: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
 
@@ -190,6 +192,85 @@ class Share(Base):
     kind: Mapped[str] = mapped_column(String(16))  # sequence | map | run
     resource_id: Mapped[int] = mapped_column(Integer)
     user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+
+
+class Suite(Base):
+    """A benchmark: a named set of sequences whose ground truths are designated runs.
+
+    Which run is the ground truth of which sequence lives in versions (``SuiteVersion``), so
+    re-designating one keeps every earlier version, and the scores against it, readable."""
+
+    __tablename__ = "suites"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    description: Mapped[str] = mapped_column(Text, default="")
+    formula: Mapped[dict[str, Any]] = mapped_column(default=dict)  # benchmark.formula
+    params: Mapped[dict[str, Any]] = mapped_column(default=dict)  # scoring.ScoreParams
+    quota_per_day: Mapped[int | None] = mapped_column(Integer)
+    version: Mapped[int] = mapped_column(Integer, default=1)  # the current one
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class SuiteVersion(Base):
+    __tablename__ = "suite_versions"
+    __table_args__ = (UniqueConstraint("suite_id", "version"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    suite_id: Mapped[int] = mapped_column(ForeignKey("suites.id", ondelete="CASCADE"), index=True)
+    version: Mapped[int] = mapped_column(Integer)
+    note: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class SuiteSequence(Base):
+    """One sequence of a suite version: its name (what submitted files are called), the run
+    whose trajectory is its ground truth, and whether that ground truth is hidden."""
+
+    __tablename__ = "suite_sequences"
+    __table_args__ = (UniqueConstraint("version_id", "name"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    version_id: Mapped[int] = mapped_column(
+        ForeignKey("suite_versions.id", ondelete="CASCADE"), index=True
+    )
+    name: Mapped[str] = mapped_column(String(64))
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), index=True)
+    hidden: Mapped[bool] = mapped_column(Boolean, default=False)
+    position: Mapped[int] = mapped_column(Integer, default=0)
+
+
+class Submission(Base):
+    """One trajectory per sequence of a suite, uploaded at once; ``files`` maps a sequence
+    name to its stored file, so every version of the suite can score it again."""
+
+    __tablename__ = "submissions"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    suite_id: Mapped[int] = mapped_column(ForeignKey("suites.id", ondelete="CASCADE"), index=True)
+    owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    label: Mapped[str] = mapped_column(String(255), default="")
+    files: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow, index=True)
+
+
+class SubmissionScore(Base):
+    """A submission scored against one suite version: overall figures as columns (the
+    leaderboard sorts on them), per-sequence figures and reports in ``sequences``."""
+
+    __tablename__ = "submission_scores"
+    __table_args__ = (UniqueConstraint("submission_id", "version"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    submission_id: Mapped[int] = mapped_column(
+        ForeignKey("submissions.id", ondelete="CASCADE"), index=True
+    )
+    version: Mapped[int] = mapped_column(Integer)
+    evaluator_version: Mapped[str] = mapped_column(String(64))
+    score: Mapped[float] = mapped_column(Float)
+    ate_rmse: Mapped[float | None] = mapped_column(Float)
+    rpe_rmse: Mapped[float | None] = mapped_column(Float)
+    drift_pct: Mapped[float | None] = mapped_column(Float)
+    drift_deg_per_m: Mapped[float | None] = mapped_column(Float)
+    coverage: Mapped[float] = mapped_column(Float)
+    sequences: Mapped[list[Any]] = mapped_column(default=list)
+    scored_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
 
 
 class Worker(Base):
