@@ -26,6 +26,8 @@ from paloc_server.api.routes import (
     presets,
     resources,
     runs,
+    submissions,
+    suites,
     uploads,
     users,
     viewer,
@@ -139,6 +141,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         presets.router,
         runs.router,
         evaluations.router,
+        suites.router,
+        submissions.router,
         viewer.router,
     ):
         protected.include_router(router)

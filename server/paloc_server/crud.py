@@ -29,6 +29,10 @@ class ForbiddenError(Exception):
     """The caller may see the resource but not change it."""
 
 
+class ConflictError(Exception):
+    """The change clashes with what exists (409), e.g. a name already taken."""
+
+
 def create_user(
     db: Session, username: str, role: str = "member", password: str | None = None
 ) -> User:

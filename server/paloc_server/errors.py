@@ -14,7 +14,8 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from paloc.errors import PalocError
-from paloc_server.crud import ForbiddenError, NotFoundError
+from paloc_server.benchmark.quota import QuotaError
+from paloc_server.crud import ConflictError, ForbiddenError, NotFoundError
 from paloc_server.inspect_upload import RejectedError
 from paloc_server.uploads import TUS_VERSION, TusError
 
@@ -30,8 +31,19 @@ def install(app: FastAPI) -> None:
 
     app.add_exception_handler(NotFoundError, handler(404))
     app.add_exception_handler(ForbiddenError, handler(403))
+    app.add_exception_handler(ConflictError, handler(409))
     app.add_exception_handler(PalocError, handler(422))
     app.add_exception_handler(RejectedError, handler(422))
+
+    async def quota(_request: Request, error: Exception) -> JSONResponse:
+        assert isinstance(error, QuotaError)
+        return JSONResponse(
+            {"detail": str(error)},
+            status_code=429,
+            headers={"Retry-After": str(error.retry_after)},
+        )
+
+    app.add_exception_handler(QuotaError, quota)
 
     async def tus_error(_request: Request, error: Exception) -> JSONResponse:
         assert isinstance(error, TusError)

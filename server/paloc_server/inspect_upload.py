@@ -14,7 +14,9 @@ from paloc_server.redact import user_message
 
 SEQUENCE_SUFFIXES = (".bag", ".mcap", ".db3")
 MAP_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".e57")
-SUFFIXES = {"sequence": SEQUENCE_SUFFIXES, "map": MAP_SUFFIXES}
+# a benchmark submission's trajectory (or a zip of them), checked when it is submitted
+TRAJECTORY_SUFFIXES = (".tum", ".txt", ".csv", ".kitti", ".zip")
+SUFFIXES = {"sequence": SEQUENCE_SUFFIXES, "map": MAP_SUFFIXES, "trajectory": TRAJECTORY_SUFFIXES}
 
 
 class RejectedError(Exception):

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
+
+M = TypeVar("M", bound=BaseModel)
 
 
 class ORM(BaseModel):
@@ -201,6 +203,11 @@ class RunOut(ORM):
 class RunDetail(RunOut):
     attempts: list[AttemptOut] = []
     artifacts: list[ArtifactOut] = []
+    ground_truth_hidden: str | None = Field(
+        default=None,
+        description="the benchmark whose hidden ground truth this run is, when you may not "
+        "see its poses, outputs or plots",
+    )
 
 
 class EvaluationOut(ORM):
@@ -231,7 +238,136 @@ class LeaderboardEntry(BaseModel):
     )
 
 
+def parse_options(model: type[M], data: dict[str, Any], where: str) -> M:
+    """``data`` as ``model``, or a ``ConfigError`` (422) naming the first bad key."""
+    from pydantic import ValidationError
+
+    from paloc.errors import ConfigError
+
+    try:
+        return model.model_validate(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        raise ConfigError(
+            ".".join([where, *(str(p) for p in first["loc"][:1])]), first["msg"]
+        ) from None
+
+
 class Comparison(BaseModel):
     runs: list[RunDetail]
     reference_run_id: int
     differences: list[dict[str, Any]]
+
+
+# -- benchmarks --------------------------------------------------------------------------------
+SequenceName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
+
+
+class SuiteSequenceIn(Request):
+    name: SequenceName = Field(description="what submitted files are named (`NAME.tum`)")
+    run_id: Ident = Field(description="the run whose trajectory is the ground truth")
+    hidden: bool = Field(default=False, description="hide the ground truth from members")
+
+
+class SuiteCreate(Request):
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = Field(default="", max_length=4000)
+    formula: dict[str, Any] = Field(
+        default_factory=dict, description="the score formula (`ScoreFormula`), e.g. `scale_m`"
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="evaluation options for every submission (`ScoreParams`)"
+    )
+    quota_per_day: int | None = Field(
+        default=5, ge=1, le=10_000, strict=True, description="per user in any 24 h; null: none"
+    )
+    sequences: list[SuiteSequenceIn] = Field(min_length=1, max_length=200)
+
+
+class Designation(Request):
+    run_id: Ident
+    hidden: bool = False
+
+
+class SuiteSequenceOut(BaseModel):
+    name: str
+    hidden: bool
+    run_id: int | None = Field(description="null for a hidden sequence, unless you may see it")
+
+
+class SuiteVersionOut(ORM):
+    version: int
+    note: str
+    created_at: datetime
+
+
+class SuiteOut(ORM):
+    id: int
+    owner_id: int
+    name: str
+    description: str
+    formula: dict[str, Any]
+    params: dict[str, Any]
+    quota_per_day: int | None
+    version: int = Field(description="the current version")
+    created_at: datetime
+
+
+class SuiteDetail(SuiteOut):
+    formula_text: str
+    shown_version: int
+    versions: list[SuiteVersionOut]
+    sequences: list[SuiteSequenceOut]
+    submissions_today: int = Field(description="your submissions in the last 24 h")
+
+
+class SubmissionFromUploads(Request):
+    label: str = Field(default="", max_length=255)
+    uploads: list[str] = Field(
+        min_length=1, max_length=200, description="ids of completed `trajectory` uploads"
+    )
+
+
+class SubmissionOut(BaseModel):
+    id: int
+    suite_id: int
+    label: str
+    username: str
+    created_at: datetime
+    version: int
+    evaluator_version: str | None
+    score: float | None
+    ate_rmse: float | None
+    rpe_rmse: float | None
+    drift_pct: float | None
+    drift_deg_per_m: float | None
+    coverage: float | None
+
+
+class SubmissionDetail(SubmissionOut):
+    formula_text: str
+    sequences: list[dict[str, Any]] = Field(
+        description="per sequence: figures, and the report unless its ground truth is hidden"
+    )
+
+
+class LeaderboardRow(BaseModel):
+    rank: int
+    label: str
+    username: str
+    submissions: int = Field(description="submissions of the label the row stands for")
+    submission_id: int
+    score: float | None
+    ate_rmse: float | None
+    rpe_rmse: float | None
+    drift_pct: float | None
+    drift_deg_per_m: float | None
+    coverage: float | None
+    created_at: datetime
+
+
+class SubmissionComparison(BaseModel):
+    version: int
+    a: SubmissionOut
+    b: SubmissionOut
+    sequences: list[dict[str, Any]]

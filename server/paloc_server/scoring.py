@@ -19,8 +19,12 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from paloc.core.trajectory import Trajectory, TrajectoryError
+from paloc_server.core.storage import Storage
+from paloc_server.models import Artifact, Run
 
 STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 
@@ -105,6 +109,44 @@ def score_trajectory(
     )
     evaluation = evaluate_trajectories(ref, est, options)
     return {**json.loads(to_json(trajectory_report(evaluation, inputs))), "ground_truth": note}
+
+
+def trajectory_path(db: Session, storage: Storage, run_id: int) -> Path | None:
+    """The run's ground-truth trajectory (TUM), or None before it succeeded."""
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run_id, Artifact.kind == "trajectory_tum"
+        )
+    )
+    return storage.path(key) if key else None
+
+
+def score_against_run(
+    db: Session,
+    storage: Storage,
+    run: Run,
+    reference: Path,
+    estimate: Path,
+    score: ScoreParams,
+    inputs: dict[str, Any],
+) -> dict[str, Any]:
+    """Score against the run's certified poses (or all, as ``score.frames`` says); the
+    report's ``ground_truth`` also carries the run's verdict, so a score against a degraded
+    ground truth says so wherever it is shown."""
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run.id, Artifact.kind == "diagnostics"
+        )
+    )
+    certified = certified_times(storage.path(key) if key else None)
+    report = score_trajectory(reference, estimate, score, inputs, certified)
+    quality = run.quality or {}
+    report["ground_truth"].update(
+        run_id=run.id,
+        verdict=quality.get("verdict"),
+        certified_coverage=quality.get("certified_coverage"),
+    )
+    return report
 
 
 def score_map(

@@ -72,8 +72,8 @@ def validate_creation(
 ) -> str:
     """Refuse an upload that can never complete; returns the extension (``filename`` is
     already cleaned by ``paloc_server.filenames``)."""
-    if kind not in ("sequence", "map"):
-        raise TusError(400, "Upload-Metadata: kind must be 'sequence' or 'map'")
+    if kind not in ("sequence", "map", "trajectory"):
+        raise TusError(400, "Upload-Metadata: kind must be 'sequence', 'map' or 'trajectory'")
     if not filename:
         raise TusError(400, "Upload-Metadata: filename is required (and must be printable)")
     if length == 0:
@@ -146,6 +146,12 @@ def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
             (f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}"),
         )
         part.unlink(missing_ok=True)
+        db.commit()
+        return upload
+    if upload.kind == "trajectory":  # read when submitted to a benchmark, not registered
+        suffix = check_suffix(upload.kind, upload.filename)
+        upload.storage_key, _ = storage.put_file(part, digest, move=True, suffix=suffix)
+        upload.state = "complete"
         db.commit()
         return upload
     existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)

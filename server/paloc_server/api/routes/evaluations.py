@@ -7,7 +7,7 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FsPath
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, File, Form, HTTPException, Path, UploadFile
 from fastapi.concurrency import run_in_threadpool
@@ -17,37 +17,23 @@ from sqlalchemy import select
 from paloc.errors import PalocError
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
-from paloc_server.api.routes.runs import trajectory_path
+from paloc_server.benchmark.hidden import guard_truth
 from paloc_server.core.storage import Storage
-from paloc_server.models import Artifact, Evaluation, PriorMap, Run, Sequence
+from paloc_server.models import Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
 from paloc_server.scoring import (
     ScoreParams,
-    certified_times,
     headline,
+    score_against_run,
     score_map,
-    score_trajectory,
+    trajectory_path,
 )
+from paloc_server.spooling import spool_upload
 
 router = APIRouter(tags=["evaluations"])
 Id = Path(ge=1, le=2**31 - 1)
 TRAJECTORY_SUFFIXES = {"tum": ".tum", "kitti": ".kitti", "euroc": ".csv"}
-
-
-def _spool(upload: UploadFile, limit: int, directory: FsPath, suffix: str) -> FsPath:
-    """Copy an uploaded form file to disk in bounded chunks, enforcing the size limit."""
-    target = directory / f"upload{suffix}"
-    size = 0
-    with open(target, "wb") as out:
-        while block := upload.file.read(1024 * 1024):
-            size += len(block)
-            if size > limit:
-                raise HTTPException(413, f"{upload.filename}: larger than {limit} bytes")
-            out.write(block)
-    if size == 0:
-        raise HTTPException(422, f"{upload.filename}: the file is empty")
-    return target
 
 
 def _suffix(filename: str | None, fmt: str, allowed: tuple[str, ...] | None = None) -> str:
@@ -69,34 +55,6 @@ def _score_params(params: str) -> ScoreParams:
         first = error.errors()[0]
         where = ".".join(["params", *(str(p) for p in first["loc"][:1])])
         raise HTTPException(422, f"{where}: {first['msg']}") from error
-
-
-def _score_against_run(
-    db: DB,
-    storage: Storage,
-    run: Run,
-    reference: FsPath,
-    estimate: FsPath,
-    score: ScoreParams,
-    inputs: dict[str, Any],
-) -> dict[str, Any]:
-    """Score against the run's certified poses (or all, as ``score.frames`` says); the
-    report's ``ground_truth`` also carries the run's verdict, so a score against a degraded
-    ground truth says so wherever it is shown."""
-    key = db.scalar(
-        select(Artifact.storage_key).where(
-            Artifact.run_id == run.id, Artifact.kind == "diagnostics"
-        )
-    )
-    certified = certified_times(storage.path(key) if key else None)
-    report = score_trajectory(reference, estimate, score, inputs, certified)
-    quality = run.quality or {}
-    report["ground_truth"].update(
-        run_id=run.id,
-        verdict=quality.get("verdict"),
-        certified_coverage=quality.get("certified_coverage"),
-    )
-    return report
 
 
 @contextmanager
@@ -128,6 +86,7 @@ async def create(
     map: Annotated[UploadFile | None, File(description="estimated map")] = None,
 ) -> Evaluation:
     run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)  # scored through its benchmark, within the quota
     score = _score_params(params)
     reference = trajectory_path(db, storage, run.id)
     if run.state != "succeeded" or reference is None:
@@ -137,7 +96,7 @@ async def create(
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
         tmpdir = FsPath(tmp)
         est = await run_in_threadpool(
-            _spool,
+            spool_upload,
             trajectory,
             settings.max_small_upload_bytes,
             tmpdir,
@@ -155,14 +114,14 @@ async def create(
         }
         with _user_paths(names, storage):
             report = await run_in_threadpool(
-                _score_against_run, db, storage, run, reference, est, score, inputs
+                score_against_run, db, storage, run, reference, est, score, inputs
             )
         traj_key, traj_sha = storage.put_file(est, suffix=est.suffix)
         map_key = None
         if map is not None and map.filename:
             map_suffix = _suffix(map.filename, "", MAP_SUFFIXES)
             est_map = await run_in_threadpool(
-                _spool, map, settings.max_upload_bytes, tmpdir, map_suffix
+                spool_upload, map, settings.max_upload_bytes, tmpdir, map_suffix
             )
             prior = db.get(PriorMap, run.map_id)
             prior_path = storage.path(prior.storage_key)
@@ -221,7 +180,7 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
         {estimate: f"evaluation {ident} trajectory", reference: f"run {run.id} trajectory"}, storage
     ):
         report = await run_in_threadpool(
-            _score_against_run, db, storage, run, reference, estimate, score, inputs
+            score_against_run, db, storage, run, reference, estimate, score, inputs
         )
     if evaluation.map_key:
         prior = db.get(PriorMap, run.map_id)

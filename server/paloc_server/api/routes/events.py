@@ -56,7 +56,7 @@ def changed_runs(
         runs = (
             db.scalars(select(Run).where(Run.id.in_(changed)).order_by(Run.id)) if changed else []
         )
-        return [run_detail(db, run).model_dump_json() for run in runs]
+        return [run_detail(db, run, user).model_dump_json() for run in runs]
 
 
 async def stream(

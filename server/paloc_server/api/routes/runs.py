@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from pathlib import Path as FsPath
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
@@ -13,8 +12,9 @@ from sqlalchemy import case, select, update
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
+from paloc_server.benchmark.hidden import guard_truth, hidden_from
 from paloc_server.compare import compare_runs
-from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, utcnow
+from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, User, utcnow
 from paloc_server.schemas import (
     Comparison,
     RunCreate,
@@ -23,6 +23,7 @@ from paloc_server.schemas import (
     ShareCreate,
     ShareOut,
 )
+from paloc_server.scoring import trajectory_path
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -30,8 +31,15 @@ Id = Path(ge=1, le=2**31 - 1)
 LOG_TAIL = 1024 * 1024
 
 
-def run_detail(db: DB, run: Run) -> RunDetail:
+def run_detail(db: DB, run: Run, user: User | None = None) -> RunDetail:
+    """The run's status; for a hidden benchmark ground truth that ``user`` may not see, the
+    initial pose (a pose of the ground truth) is left out and ``ground_truth_hidden`` says
+    by which benchmark."""
     detail = RunDetail.model_validate(run)
+    if user is not None:
+        detail.ground_truth_hidden = hidden_from(db, user, run)
+        if detail.ground_truth_hidden:
+            detail.initial_pose = None
     detail.attempts = list(
         db.scalars(
             select(RunAttempt).where(RunAttempt.run_id == run.id).order_by(RunAttempt.attempt)
@@ -41,15 +49,6 @@ def run_detail(db: DB, run: Run) -> RunDetail:
         db.scalars(select(Artifact).where(Artifact.run_id == run.id).order_by(Artifact.kind))
     )
     return detail
-
-
-def trajectory_path(db: DB, storage: StorageDep, run_id: int) -> FsPath | None:
-    key = db.scalar(
-        select(Artifact.storage_key).where(
-            Artifact.run_id == run_id, Artifact.kind == "trajectory_tum"
-        )
-    )
-    return storage.path(key) if key else None
 
 
 def _check_request(body: RunCreate) -> None:
@@ -143,9 +142,11 @@ def compare(
     runs = [crud.get_visible(db, Run, i, user) for i in ids if 0 < i < 2**31]
     if len(runs) < 2:
         raise HTTPException(422, "give at least two valid run ids")
+    for run in runs:
+        guard_truth(db, user, run)
     paths = [(r.id, trajectory_path(db, storage, r.id)) for r in runs]
     return Comparison(
-        runs=[run_detail(db, r) for r in runs],
+        runs=[run_detail(db, r, user) for r in runs],
         reference_run_id=runs[0].id,
         differences=compare_runs(paths),
     )
@@ -153,7 +154,7 @@ def compare(
 
 @router.get("/{ident}", response_model=RunDetail, summary="Run status, progress, attempts")
 def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
-    return run_detail(db, crud.get_visible(db, Run, ident, user))
+    return run_detail(db, crud.get_visible(db, Run, ident, user), user)
 
 
 @router.post(
@@ -209,6 +210,7 @@ def logs(
     attempt: Annotated[int | None, Query(ge=1, le=1000)] = None,
 ) -> PlainTextResponse:
     run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)  # a log may print poses
     number = attempt or run.attempt
     row = db.scalar(
         select(RunAttempt).where(RunAttempt.run_id == ident, RunAttempt.attempt == number)
@@ -231,7 +233,7 @@ def download(
     kind: Annotated[str, Path(max_length=64)],
     ident: int = Id,
 ) -> FileResponse:
-    crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
     artifact = db.scalar(select(Artifact).where(Artifact.run_id == ident, Artifact.kind == kind))
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")

@@ -72,7 +72,12 @@ def create(
     meta = tus.parse_metadata(upload_metadata)
     sha = meta.get("sha256") or None
     filename = clean_filename(meta.get("filename", ""))
-    tus.validate_creation(meta.get("kind"), filename, upload_length, settings.max_upload_bytes, sha)
+    limit = (
+        settings.max_small_upload_bytes
+        if meta.get("kind") == "trajectory"
+        else settings.max_upload_bytes
+    )
+    tus.validate_creation(meta.get("kind"), filename, upload_length, limit, sha)
     upload = Upload(
         id=uuid.uuid4().hex,
         owner_id=user.id,

@@ -28,6 +28,7 @@ from sqlalchemy import select
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.api.routes.evaluations import _visible_evaluation
+from paloc_server.benchmark.hidden import guard_truth
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
 
@@ -92,7 +93,7 @@ def _scene(db: DB, run_id: int) -> Artifact:
     summary="A short-lived link that opens the run's recorded scene in the 3D viewer",
 )
 def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> ViewerLink:
-    crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
     _scene(db, ident)
     url, expires = signed_scene_url(signing_key(storage), ident)
     return ViewerLink(

@@ -1,0 +1,155 @@
+"""Benchmarks: create a suite, read it at any version, re-designate a sequence's ground
+truth (a new version, every submission scored again), leaderboards and comparisons."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import PlainTextResponse
+
+from paloc_server import crud_suites
+from paloc_server.api.deps import DB, CurrentUser, StorageDep
+from paloc_server.benchmark import lifecycle
+from paloc_server.benchmark.formula import ScoreFormula
+from paloc_server.benchmark.leaderboard import Aggregate, Scored, SortKey, board, figures_of, to_csv
+from paloc_server.benchmark.presentation import compare_sequences, submission_detail, suite_detail
+from paloc_server.models import Suite
+from paloc_server.schemas import (
+    Designation,
+    LeaderboardRow,
+    SubmissionComparison,
+    SuiteCreate,
+    SuiteDetail,
+    SuiteOut,
+    parse_options,
+)
+from paloc_server.scoring import ScoreParams
+
+router = APIRouter(prefix="/suites", tags=["benchmarks"])
+Id = Path(ge=1, le=2**31 - 1)
+Version = Annotated[int | None, Query(ge=1, le=2**31 - 1, description="default: the current")]
+
+
+@router.get("", response_model=list[SuiteOut], summary="Benchmarks, newest first")
+def list_suites(db: DB, user: CurrentUser) -> list[Suite]:
+    return crud_suites.suites(db)
+
+
+@router.post("", response_model=SuiteDetail, status_code=201, summary="Create a benchmark")
+def create(body: SuiteCreate, db: DB, user: CurrentUser, storage: StorageDep) -> SuiteDetail:
+    fields = {
+        "name": body.name,
+        "description": body.description,
+        "formula": parse_options(ScoreFormula, body.formula, "formula").model_dump(),
+        "params": parse_options(ScoreParams, body.params, "params").model_dump(),
+        "quota_per_day": body.quota_per_day,
+    }
+    sequences = [(s.name, s.run_id, s.hidden) for s in body.sequences]
+    suite = lifecycle.create_suite(db, storage, user, fields, sequences)
+    db.commit()
+    return suite_detail(db, user, suite, None)
+
+
+@router.get("/{ident}", response_model=SuiteDetail, summary="A benchmark at one version")
+def get_one(db: DB, user: CurrentUser, version: Version = None, ident: int = Id) -> SuiteDetail:
+    return suite_detail(db, user, crud_suites.get_suite(db, ident), version)
+
+
+@router.put(
+    "/{ident}/sequences/{name}",
+    response_model=SuiteDetail,
+    summary="Designate a sequence's ground-truth run: a new version, every submission rescored",
+)
+async def designate(
+    body: Designation,
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    name: Annotated[str, Path(max_length=64)],
+    ident: int = Id,
+) -> SuiteDetail:
+    suite = crud_suites.get_suite(db, ident)
+    await run_in_threadpool(
+        lifecycle.designate, db, storage, suite, user, name, body.run_id, body.hidden
+    )
+    db.commit()
+    return suite_detail(db, user, suite, None)
+
+
+@router.post(
+    "/{ident}/rescore",
+    response_model=SuiteDetail,
+    summary="Score every submission again with the current evaluator (current version)",
+)
+async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> SuiteDetail:
+    suite = crud_suites.get_suite(db, ident)
+    crud_suites.check_maintainer(suite, user)
+    await run_in_threadpool(lifecycle.rescore, db, storage, suite)
+    db.commit()
+    return suite_detail(db, user, suite, None)
+
+
+@router.get(
+    "/{ident}/leaderboard",
+    response_model=list[LeaderboardRow],
+    summary="One row per method label: best, latest or median of the latest N; JSON or CSV",
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def leaderboard(
+    db: DB,
+    user: CurrentUser,
+    ident: int = Id,
+    version: Version = None,
+    sequence: Annotated[str | None, Query(max_length=64, description="one sequence")] = None,
+    aggregate: Aggregate = "best",
+    n: Annotated[int, Query(ge=1, le=100, description="median of the latest n")] = 3,
+    sort: SortKey = "score",
+    reverse: bool = False,
+    label: Annotated[str | None, Query(max_length=255, description="labels containing")] = None,
+    format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
+) -> list[dict] | PlainTextResponse:
+    suite = crud_suites.get_suite(db, ident)
+    number = version or suite.version
+    names = {s.name for s in crud_suites.sequences_of(db, suite, number)}
+    if sequence is not None and sequence not in names:
+        raise crud_suites.NotFoundError(f"benchmark {suite.name!r} sequence", sequence)
+    scored = [
+        Scored(submission, username, figures)
+        for submission, score, username in crud_suites.scores_of(db, suite.id, number)
+        if (figures := figures_of(score, sequence)) is not None
+    ]
+    rows = board(scored, aggregate, n, sort, reverse, label)
+    if format == "csv":
+        filename = f"{suite.name}-v{number}{f'-{sequence}' if sequence else ''}.csv"
+        return PlainTextResponse(
+            to_csv(rows),
+            media_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+        )
+    return rows
+
+
+@router.get(
+    "/{ident}/compare",
+    response_model=SubmissionComparison,
+    summary="Two submissions sequence by sequence",
+)
+def compare(
+    db: DB,
+    user: CurrentUser,
+    a: Annotated[int, Query(ge=1, le=2**31 - 1)],
+    b: Annotated[int, Query(ge=1, le=2**31 - 1)],
+    version: Version = None,
+    ident: int = Id,
+) -> SubmissionComparison:
+    suite = crud_suites.get_suite(db, ident)
+    number = version or suite.version
+    first, second = (
+        submission_detail(db, user, suite, crud_suites.submission_of_suite(db, suite, i), number)
+        for i in (a, b)
+    )
+    return SubmissionComparison(
+        version=number, a=first, b=second, sequences=compare_sequences(first, second)
+    )

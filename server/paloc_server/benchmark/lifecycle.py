@@ -1,0 +1,131 @@
+"""What changes a benchmark: creating a suite, re-designating a sequence's ground truth (a
+new version, every submission scored again against it, the old version and its scores kept),
+scoring everything again with the current evaluator, and taking a submission."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from paloc_server import crud, crud_suites
+from paloc_server.benchmark.evaluate import SubmissionResult, score_submission
+from paloc_server.benchmark.files import SubmissionError, collect
+from paloc_server.benchmark.quota import check_quota
+from paloc_server.core.storage import Storage
+from paloc_server.models import Run, Submission, SubmissionScore, Suite, User, utcnow
+from paloc_server.scoring import trajectory_path
+
+
+def ground_truth_run(db: Session, storage: Storage, user: User, run_id: int, name: str) -> Run:
+    """A run ``user`` may designate: their own (any, for an admin) with a trajectory."""
+    run = crud.get_owned(db, Run, run_id, user)
+    if run.state != "succeeded" or trajectory_path(db, storage, run.id) is None:
+        raise SubmissionError(
+            f"sequence {name}: run {run_id} has no ground truth yet (state {run.state})"
+        )
+    return run
+
+
+def create_suite(
+    db: Session,
+    storage: Storage,
+    owner: User,
+    fields: dict[str, Any],
+    sequences: list[tuple[str, int, bool]],
+) -> Suite:
+    if crud_suites.suite_by_name(db, fields["name"]) is not None:
+        raise crud.ConflictError(f"a benchmark named {fields['name']!r} exists already")
+    names = [name for name, _, _ in sequences]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise SubmissionError(f"sequences: {', '.join(repeated)} named more than once")
+    for name, run_id, _ in sequences:
+        ground_truth_run(db, storage, owner, run_id, name)
+    suite = Suite(owner_id=owner.id, **fields)
+    db.add(suite)
+    db.flush()
+    crud_suites.add_version(db, suite, sequences, "created")
+    return suite
+
+
+def store_score(
+    db: Session, submission: Submission, version: int, result: SubmissionResult
+) -> SubmissionScore:
+    """Insert or replace the submission's score against ``version``."""
+    row = crud_suites.score_of(db, submission.id, version) or SubmissionScore(
+        submission_id=submission.id, version=version
+    )
+    row.evaluator_version = result.evaluator_version
+    row.sequences = result.sequences
+    row.scored_at = utcnow()
+    for name, value in result.overall.items():
+        setattr(row, name, value)
+    db.add(row)
+    db.flush()
+    return row
+
+
+def _stored_files(storage: Storage, submission: Submission) -> dict[str, tuple[str, Path]]:
+    return {
+        name: (entry["filename"], storage.path(entry["key"]))
+        for name, entry in submission.files.items()
+    }
+
+
+def rescore(db: Session, storage: Storage, suite: Suite, version: int | None = None) -> int:
+    """Score every submission of the suite against ``version`` (the current one) with the
+    current evaluator; a submission the version cannot score keeps a row saying why."""
+    number = version or suite.version
+    sequences = crud_suites.sequences_of(db, suite, number)
+    submissions = crud_suites.submissions_of(db, suite.id)
+    for submission in submissions:
+        files = _stored_files(storage, submission)
+        result = score_submission(db, storage, suite, sequences, files, strict=False)
+        store_score(db, submission, number, result)
+    return len(submissions)
+
+
+def designate(
+    db: Session, storage: Storage, suite: Suite, user: User, name: str, run_id: int, hidden: bool
+) -> int:
+    """Make ``run_id`` the ground truth of sequence ``name`` in a new version; returns how
+    many submissions were scored again."""
+    crud_suites.check_maintainer(suite, user)
+    current = crud_suites.sequences_of(db, suite)
+    if name not in {s.name for s in current}:
+        raise crud.NotFoundError(f"benchmark {suite.name!r} sequence", name)
+    ground_truth_run(db, storage, user, run_id, name)
+    rows = [
+        (s.name, run_id, hidden) if s.name == name else (s.name, s.run_id, s.hidden)
+        for s in current
+    ]
+    crud_suites.add_version(db, suite, rows, f"sequence {name}: ground truth run {run_id}")
+    return rescore(db, storage, suite)
+
+
+def submit(
+    db: Session,
+    storage: Storage,
+    suite: Suite,
+    user: User,
+    label: str,
+    files: list[tuple[str, Path]],
+    workdir: Path,
+    limit: int,
+) -> Submission:
+    """Check the quota, validate and score every file, then store the submission."""
+    check_quota(db, suite, user)
+    sequences = crud_suites.sequences_of(db, suite)
+    found = collect(files, [s.name for s in sequences], workdir, limit)
+    result = score_submission(db, storage, suite, sequences, found)
+    stored = {}
+    for name, (filename, path) in found.items():
+        key, sha = storage.put_file(path, suffix=path.suffix)
+        stored[name] = {"filename": filename, "key": key, "sha256": sha}
+    submission = Submission(suite_id=suite.id, owner_id=user.id, label=label, files=stored)
+    db.add(submission)
+    db.flush()
+    store_score(db, submission, suite.version, result)
+    return submission
