@@ -43,6 +43,14 @@ def hiding_suite(db: Session, run_id: int) -> str | None:
     )
 
 
+def hidden_run_ids(db: Session, run_ids: list[int]) -> set[int]:
+    """Which of ``run_ids`` are (or were) the hidden ground truth of a suite sequence."""
+    rows = db.scalars(
+        select(SuiteSequence.run_id).where(SuiteSequence.run_id.in_(run_ids), SuiteSequence.hidden)
+    )
+    return set(rows)
+
+
 def sees_truth(user: User, run: Run) -> bool:
     return user.role == "admin" or run.owner_id == user.id
 

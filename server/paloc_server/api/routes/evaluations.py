@@ -156,7 +156,8 @@ def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
     if evaluation is None:
         raise crud.NotFoundError("evaluation", ident)
     if user.role != "admin" and evaluation.owner_id != user.id:
-        crud.get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
+        run = crud.get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
+        guard_truth(db, user, run)
     return evaluation
 
 
@@ -208,7 +209,7 @@ def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
     summary="Evaluations scored against a run",
 )
 def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
-    crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
     return list(
         db.scalars(select(Evaluation).where(Evaluation.run_id == ident).order_by(Evaluation.id))
     )

@@ -12,7 +12,7 @@ from sqlalchemy import case, select, update
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
-from paloc_server.benchmark.hidden import guard_truth, hidden_from
+from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
 from paloc_server.compare import compare_runs
 from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, User, utcnow
 from paloc_server.schemas import (
@@ -115,7 +115,7 @@ def list_runs(
         ),
     ] = "newest",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-) -> list[Run]:
+) -> list[Run | RunOut]:
     stmt = crud.visible(select(Run), Run, user)
     if state:
         stmt = stmt.where(Run.state == state)
@@ -125,7 +125,12 @@ def list_runs(
         stmt = stmt.where(
             Run.quality_verdict.is_(None) if verdict == "none" else Run.quality_verdict == verdict
         )
-    return list(db.scalars(stmt.order_by(*SORTS[sort]).limit(limit)))
+    runs = list(db.scalars(stmt.order_by(*SORTS[sort]).limit(limit)))
+    hidden = hidden_run_ids(db, [r.id for r in runs if not sees_truth(user, r)])
+    return [
+        RunOut.model_validate(r).model_copy(update={"initial_pose": None}) if r.id in hidden else r
+        for r in runs
+    ]
 
 
 @router.get(
