@@ -1,13 +1,14 @@
 """The installed ``paloc`` command: the core's typer app plus the service commands.
 
 The core (``paloc.cli``) knows nothing of the service; this module adds ``serve``, ``worker``,
-``submit``, ``score`` and ``admin`` to the same app, so one command offers everything.
+``submit``, ``score``, ``admin`` and ``benchmark`` to the same app, so one command offers
+everything.
 """
 
 from __future__ import annotations
 
 from paloc import cli as core
-from paloc_server.commands import admin, score, serve, submit, worker
+from paloc_server.commands import admin, benchmark, score, serve, submit, worker
 
 app = core.app
 app.command("serve")(serve.serve)
@@ -15,6 +16,7 @@ app.command("worker")(worker.worker)
 app.command("submit")(submit.submit)
 app.command("score")(score.score)
 app.add_typer(admin.app, name="admin")
+app.add_typer(benchmark.app, name="benchmark")
 
 # ``paloc --help`` lists the commands in the order it always has: the service's after eval-map
 _service = app.registered_commands[-4:]
