@@ -64,6 +64,20 @@ def add_user(sessions, name: str, role: str = "member") -> str:  # type: ignore[
     return token
 
 
+def publish_into_service(service, username: str, rows: dict[str, np.ndarray]) -> dict[str, int]:  # type: ignore[no-untyped-def]
+    """``publish_run`` into a running service's database and storage, one run per entry."""
+    from paloc_server.core.config import Settings
+    from paloc_server.core.db import make_engine, make_sessionmaker
+
+    settings = Settings(data_dir=Path(service.env["PALOC_DATA_DIR"]))
+    engine = make_engine(settings)
+    try:
+        sessions, storage = make_sessionmaker(engine), Storage(settings.storage_path)
+        return {name: publish_run(sessions, storage, username, r) for name, r in rows.items()}
+    finally:
+        engine.dispose()
+
+
 def publish_run(sessions, storage: Storage, username: str, rows: np.ndarray) -> int:  # type: ignore[no-untyped-def]
     """A succeeded run of ``username`` whose ground truth is ``rows`` (every frame
     certified), with the outputs a real run has; returns its id."""

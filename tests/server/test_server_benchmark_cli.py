@@ -12,10 +12,7 @@ import httpx
 import pytest
 
 from helpers.service import PALOC, REPO, Service, start_service, stop_service
-from helpers.suites import estimate, ground_truth, publish_run, tum_text
-from paloc_server.core.config import Settings
-from paloc_server.core.db import make_engine, make_sessionmaker
-from paloc_server.core.storage import Storage
+from helpers.suites import estimate, ground_truth, publish_into_service, tum_text
 
 ROWS = {"a": ground_truth(t0=100.0), "b": ground_truth(t0=500.0, bend=5.0)}
 
@@ -26,11 +23,7 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Service, 
     service, admin = start_service(root / "svc")
     try:
         member = service.create_user("member")
-        settings = Settings(data_dir=Path(service.env["PALOC_DATA_DIR"]))
-        engine = make_engine(settings)
-        sessions, storage = make_sessionmaker(engine), Storage(settings.storage_path)
-        runs = {name: publish_run(sessions, storage, "admin", rows) for name, rows in ROWS.items()}
-        engine.dispose()
+        runs = publish_into_service(service, "admin", ROWS)
         sequences = [
             {"name": "a", "run_id": runs["a"]},
             {"name": "b", "run_id": runs["b"], "hidden": True},

@@ -1,4 +1,5 @@
-// Hash router: #/login, #/data, #/new, #/runs, #/run/<id>, #/compare?ids=1,2. Each page's
+// Hash router: #/login, #/data, #/new, #/runs, #/run/<id>, #/compare?ids=1,2, #/benchmarks,
+// #/benchmark/<id>?version=N, #/benchmark-compare/<id>?a=1&b=2. Each page's
 // render(main, params) may return a cleanup function (closes its event stream) run on navigation.
 import { api, session } from "./api.js";
 import { clearBanner, h, setTitle, showError } from "./ui.js";
@@ -8,11 +9,17 @@ import * as newRun from "./pages/new_run.js";
 import * as runs from "./pages/runs.js";
 import * as run from "./pages/run.js";
 import * as compare from "./pages/compare.js";
+import * as benchmarks from "./pages/benchmarks.js";
+import * as benchmark from "./pages/benchmark.js";
+import * as benchmarkCompare from "./pages/benchmark_compare.js";
 
-const PAGES = { login, data, new: newRun, runs, run, compare };
+const PAGES = { login, data, new: newRun, runs, run, compare, benchmarks, benchmark,
+                "benchmark-compare": benchmarkCompare };
 // The tab's title names the page (a run page refines it with its verdict once loaded).
 const TITLES = { login: "Sign in", data: "Sequences & maps", new: "New run", runs: "Runs",
-                 run: (id) => `Run #${id}`, compare: "Compare" };
+                 run: (id) => `Run #${id}`, compare: "Compare", benchmarks: "Benchmarks",
+                 benchmark: (id) => `Benchmark #${id}`,
+                 "benchmark-compare": "Compare submissions" };
 let cleanup = null;
 let generation = 0; // a newer navigation supersedes a page that is still loading
 

@@ -186,9 +186,19 @@ export async function render(main, { id }) {
   let shown = false, stop = () => {};
   const first = await api.get(`/runs/${id}`);
   const names = await Promise.all([api.get(`/sequences/${first.sequence_id}`),
-    api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }));
+    api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }))
+    .catch(() => ({})); // a run shared without its sequence and map: ids only
   const update = async (run) => {
     top.replaceChildren(header(run, names));
+    if (run.ground_truth_hidden) { // its poses, outputs, log and plots are not published
+      stop();
+      resultBox.replaceChildren(h("div", { class: "card", id: "hidden-truth" },
+        h("h2", {}, "Hidden ground truth"), h("p", {}, `This run is the hidden ground truth of `
+          + `benchmark ${run.ground_truth_hidden}: submit to the benchmark to be scored `
+          + "against it. Its trajectory, outputs, log and plots are not shown.")));
+      logs.textContent = "(not shown)";
+      return;
+    }
     const verdict = verdictOf(run);
     setTitle(`Run #${run.id} · ${verdict && verdict !== "unrated" ? verdict : run.state}`);
     if (run.attempt > 0) {
