@@ -286,7 +286,7 @@ class SuiteCreate(Request):
 
 class Designation(Request):
     run_id: Ident
-    hidden: bool = False
+    hidden: bool | None = Field(default=None, description="default: as the sequence was")
 
 
 class SuiteSequenceOut(BaseModel):

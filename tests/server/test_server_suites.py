@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from helpers.suites import add_user, estimate, ground_truth, publish_run, tum_text, zipped
+from paloc_server.api.routes.events import changed_runs
 from paloc_server.app import create_app
 from paloc_server.core.config import Settings
 
@@ -193,6 +195,7 @@ def test_redesignation_makes_a_version_rescores_and_keeps_the_old(bench: Bench) 
     detail = response.json()
     assert detail["version"] == 2 and [v["version"] for v in detail["versions"]] == [1, 2]
     assert detail["sequences"][0]["run_id"] == new_run
+    assert [s["hidden"] for s in detail["sequences"]] == [False, True]  # as they were
     old = bench.call("member", "GET", f"/suites/{suite}?version=1").json()
     assert old["sequences"][0]["run_id"] == bench.runs["a"] and old["shown_version"] == 1
     v1 = bench.call("member", "GET", f"/submissions/{first['id']}?version=1").json()
@@ -322,6 +325,9 @@ def test_a_member_gets_no_hidden_ground_truth_by_any_route(bench: Bench) -> None
 
     run = bench.call("member", "GET", f"/runs/{hidden}").json()
     assert run["initial_pose"] is None and run["ground_truth_hidden"] == "hall"
+    member_id = bench.call("member", "GET", "/users/me").json()["id"]
+    pushed = changed_runs(bench.client.app.state.sessionmaker, member_id, hidden, {})
+    assert json.loads(pushed[0])["initial_pose"] is None  # nor in the run event stream
     listed = {r["id"]: r for r in bench.call("member", "GET", "/runs").json()}
     assert listed[hidden]["initial_pose"] is None and listed[public]["initial_pose"] is not None
     suite_view = bench.call("member", "GET", f"/suites/{suite}").json()

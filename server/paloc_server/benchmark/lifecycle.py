@@ -88,17 +88,26 @@ def rescore(db: Session, storage: Storage, suite: Suite, version: int | None = N
 
 
 def designate(
-    db: Session, storage: Storage, suite: Suite, user: User, name: str, run_id: int, hidden: bool
+    db: Session,
+    storage: Storage,
+    suite: Suite,
+    user: User,
+    name: str,
+    run_id: int,
+    hidden: bool | None,
 ) -> int:
-    """Make ``run_id`` the ground truth of sequence ``name`` in a new version; returns how
-    many submissions were scored again."""
+    """Make ``run_id`` the ground truth of sequence ``name`` in a new version (hidden as the
+    sequence was, unless ``hidden`` says otherwise); returns how many submissions were
+    scored again."""
     crud_suites.check_maintainer(suite, user)
     current = crud_suites.sequences_of(db, suite)
     if name not in {s.name for s in current}:
         raise crud.NotFoundError(f"benchmark {suite.name!r} sequence", name)
     ground_truth_run(db, storage, user, run_id, name)
     rows = [
-        (s.name, run_id, hidden) if s.name == name else (s.name, s.run_id, s.hidden)
+        (s.name, run_id, s.hidden if hidden is None else hidden)
+        if s.name == name
+        else (s.name, s.run_id, s.hidden)
         for s in current
     ]
     crud_suites.add_version(db, suite, rows, f"sequence {name}: ground truth run {run_id}")
