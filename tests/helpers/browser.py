@@ -104,6 +104,12 @@ class Browser:
                 )
             time.sleep(0.2)
 
+    def sign_in(self, base_url: str, token: str) -> None:
+        """Open the sign-in page and store ``token`` as the web UI keeps a signed-in user's."""
+        self.goto(f"{base_url}/#/login")
+        self.wait("document.getElementById('login-user')")
+        self.eval(f"localStorage.setItem('paloc.token', {json.dumps(token)})")
+
     def click(self, selector: str) -> None:
         self.eval(f"document.querySelector({json.dumps(selector)}).click()")
 

@@ -5,7 +5,6 @@ sequence by sequence; a member the hidden run is shared with sees no trace of it
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -34,9 +33,7 @@ def browser(served, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browse
     service, token, _ = served
     browser = Browser(tmp_path_factory.mktemp("chromium"))
     try:
-        browser.goto(f"{service.url}/#/login")
-        browser.wait("document.getElementById('login-user')")
-        browser.eval(f"localStorage.setItem('paloc.token', '{token}')")
+        browser.sign_in(service.url, token)
         yield browser
     finally:
         browser.close()
@@ -135,7 +132,7 @@ def test_a_member_sees_no_trace_of_the_hidden_ground_truth(served, browser: Brow
     shared = httpx.post(f"{service.url}/api/v1/runs/{runs['b']}/shares", headers=headers,
                         json={"username": "member"})  # fmt: skip
     assert shared.status_code == 201
-    browser.eval(f"localStorage.setItem('paloc.token', {json.dumps(member)})")
+    browser.sign_in(service.url, member)
     browser.goto(f"{service.url}/#/run/{runs['b']}")
     browser.wait("document.getElementById('hidden-truth')", what="the hidden-truth notice")
     assert not browser.eval("!!document.querySelector('#plot-top, #downloads, #evaluations')")

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from datetime import timedelta
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, HTTPException, Query, Request
 from fastapi.security import APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -101,4 +101,8 @@ def get_settings_dep(request: Request) -> Settings:
 
 
 StorageDep = Annotated[Storage, Depends(get_storage)]
+# ``?version=`` of a benchmark: which version to read or score against
+SuiteVersionQuery = Annotated[
+    int | None, Query(ge=1, le=2**31 - 1, description="benchmark version; default: the current")
+]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]

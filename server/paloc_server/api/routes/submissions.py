@@ -7,12 +7,12 @@ import tempfile
 from pathlib import Path as FsPath
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, HTTPException, Path, Query, UploadFile
+from fastapi import APIRouter, File, Form, HTTPException, Path, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
 from paloc_server import crud_suites
-from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
+from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep, SuiteVersionQuery
 from paloc_server.benchmark import lifecycle
 from paloc_server.benchmark.presentation import submission_detail, submission_out
 from paloc_server.core.config import Settings
@@ -115,7 +115,7 @@ def list_submissions(
     user: CurrentUser,
     ident: int = Id,
     mine: bool = False,
-    version: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    version: SuiteVersionQuery = None,
 ) -> list[SubmissionOut]:
     suite = crud_suites.get_suite(db, ident)
     number = version or suite.version
@@ -137,7 +137,7 @@ def get_one(
     db: DB,
     user: CurrentUser,
     ident: int = Id,
-    version: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    version: SuiteVersionQuery = None,
 ) -> SubmissionDetail:
     submission = crud_suites.get_submission(db, ident)
     suite = crud_suites.get_suite(db, submission.suite_id)

@@ -11,6 +11,7 @@ from fastapi.responses import PlainTextResponse
 
 from paloc_server import crud_suites
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
+from paloc_server.api.deps import SuiteVersionQuery as Version
 from paloc_server.benchmark import lifecycle
 from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.benchmark.leaderboard import Aggregate, Scored, SortKey, board, figures_of, to_csv
@@ -29,7 +30,6 @@ from paloc_server.scoring import ScoreParams
 
 router = APIRouter(prefix="/suites", tags=["benchmarks"])
 Id = Path(ge=1, le=2**31 - 1)
-Version = Annotated[int | None, Query(ge=1, le=2**31 - 1, description="default: the current")]
 
 
 @router.get("", response_model=list[SuiteOut], summary="Benchmarks, newest first")
