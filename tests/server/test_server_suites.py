@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from helpers.service import drop_pg_schema, pg_schema_url
 from helpers.suites import add_user, estimate, ground_truth, publish_run, tum_text, zipped
 from paloc_server.api.routes.events import changed_runs
 from paloc_server.app import create_app
@@ -62,9 +63,26 @@ def both(sigma: float, keep: float = 1.0, seed: int = 0) -> dict[str, str]:
     }
 
 
-@pytest.fixture
-def bench(tmp_path: Path) -> Iterator[Bench]:
-    app = create_app(Settings(data_dir=tmp_path / "data"))
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def bench(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Bench]:
+    """The API on SQLite or PostgreSQL with a maintainer, a member and an admin, and two
+    ground-truth runs of the maintainer."""
+    schema = None
+    if request.param == "postgres":
+        url, schema = pg_schema_url()
+        settings = Settings(data_dir=tmp_path / "data", database_url=url)
+    else:
+        settings = Settings(data_dir=tmp_path / "data")
+    app = create_app(settings)
+    try:
+        yield from _bench(app)
+    finally:
+        app.state.engine.dispose()
+        if schema:
+            drop_pg_schema(schema)
+
+
+def _bench(app) -> Iterator[Bench]:  # type: ignore[no-untyped-def]
     with TestClient(app) as client:
         sessions, storage = app.state.sessionmaker, app.state.storage
         tokens = {name: add_user(sessions, name) for name in ("maintainer", "member")}
