@@ -233,6 +233,22 @@ def test_redesignation_makes_a_version_rescores_and_keeps_the_old(bench: Bench) 
     )
 
 
+def test_a_ground_truth_the_stored_files_miss_scores_them_zero_with_the_reason(
+    bench: Bench,
+) -> None:
+    suite = bench.make_suite()["id"]
+    first = bench.submit("member", suite, both(0.01)).json()
+    later = bench.publish(ground_truth(t0=900.0))  # another recording: no time in common
+    moved = bench.call("maintainer", "PUT", f"/suites/{suite}/sequences/b",
+                       json={"run_id": later})  # fmt: skip
+    assert moved.status_code == 200, moved.text
+    rescored = bench.call("member", "GET", f"/submissions/{first['id']}").json()
+    a, b = rescored["sequences"]
+    assert a["score"] > 0 and b["score"] == 0.0 and b["ate_rmse"] is None
+    assert b["error"].startswith("b.tum: ") and "report" not in b  # still hidden
+    assert rescored["score"] == pytest.approx(a["score"] / 2)
+
+
 def test_leaderboard_best_latest_median_sort_filter_and_csv(bench: Bench) -> None:
     suite = bench.make_suite(quota_per_day=None)["id"]
     sigmas = {"lio": [0.03, 0.005, 0.02], "vio": [0.01, 0.09], "old-vio": [0.08]}

@@ -25,6 +25,8 @@ AGGREGATE_KEYS = (
     "matched",
     "ground_truth_poses",
     "score",
+    "filename",
+    "error",
 )
 
 
