@@ -5,6 +5,7 @@ sequence by sequence; a member the hidden run is shared with sees no trace of it
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -37,6 +38,13 @@ def browser(served, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browse
         yield browser
     finally:
         browser.close()
+
+
+def screenshot(browser: Browser, name: str) -> None:
+    """Into ``$PALOC_WEB_SCREENSHOTS`` when it is set (``docs/screenshots`` refreshes them)."""
+    where = os.environ.get("PALOC_WEB_SCREENSHOTS")
+    if where:
+        browser.screenshot(Path(where) / name, full_page=True)
 
 
 def results(directory: Path, sigma: float) -> list[Path]:
@@ -98,6 +106,7 @@ def test_create_submit_leaderboard_compare(served, browser: Browser, tmp_path: P
     submit(browser, results(tmp_path / "noisy", 0.04), "vio", 2)
     assert column(browser, 1) == ["lio", "vio"]  # best score first
     assert browser.eval("document.getElementById('suite-quota').textContent").startswith("2 of 5")
+    screenshot(browser, "benchmark.png")
     browser.click("th a[data-sort='ate_rmse']")  # smallest error first: still lio
     browser.wait("document.querySelector('#lb-sort').value === 'ate_rmse'")
     browser.click("th a[data-sort='ate_rmse']")  # again: the other way round
@@ -122,6 +131,7 @@ def test_create_submit_leaderboard_compare(served, browser: Browser, tmp_path: P
         ".map((tr) => tr.children[0].textContent)"
     )
     assert rows == ["a", "b (hidden)", "overall"]
+    screenshot(browser, "benchmark-compare.png")
     assert browser.exceptions() == []
 
 

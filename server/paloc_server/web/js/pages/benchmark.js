@@ -105,7 +105,8 @@ function boardTable(rows, state, redraw) {
                      state.sort = key; redraw(); } },
     text, state.sort === key ? (state.reverse ? " ▲" : " ▼") : "");
   if (!rows.length) return emptyState("No submissions scored against this version yet.");
-  return table(["rank", sortable("label", "label"), "user", "runs", sortable("score", "score"),
+  return table(["rank", sortable("label", "label"), "user", "submissions",
+                sortable("score", "score"),
                 sortable("ate_rmse", "ATE RMSE"), sortable("rpe_rmse", "RPE RMSE"),
                 sortable("drift_pct", "drift"), sortable("coverage", "coverage"),
                 sortable("created", "submitted")],
