@@ -9,6 +9,7 @@ import csv
 import io
 import json
 import math
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -321,6 +322,19 @@ def test_creating_a_suite_checks_names_runs_and_options(bench: Bench) -> None:
     assert "a named more than once" in create(sequences=twice)[1]
     assert create()[0] == 201
     assert create()[0] == 409
+
+
+def test_a_scene_link_from_before_the_hiding_stops_working(bench: Bench) -> None:
+    hidden = bench.runs["b"]
+    bench.call("maintainer", "POST", f"/runs/{hidden}/shares", json={"username": "member"})
+    link = bench.call("member", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    assert bench.client.get(link).text == "scene bytes"
+    time.sleep(1.5)  # links are stamped to the second
+    bench.make_suite()
+    refused = bench.client.get(link)
+    assert refused.status_code == 403 and "predates" in refused.json()["detail"]
+    fresh = bench.call("maintainer", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    assert bench.client.get(fresh).status_code == 200
 
 
 HIDDEN_KINDS = ("trajectory_tum", "diagnostics", "report", "viewer_scene")

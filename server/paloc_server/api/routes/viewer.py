@@ -15,6 +15,7 @@ import logging
 import os
 import secrets
 import time
+from datetime import UTC, datetime, timedelta
 from pathlib import Path as FsPath
 from typing import Annotated
 from urllib.parse import quote
@@ -28,7 +29,7 @@ from sqlalchemy import select
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.api.routes.evaluations import _visible_evaluation
-from paloc_server.benchmark.hidden import guard_truth
+from paloc_server.benchmark.hidden import guard_truth, hidden_since
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
 
@@ -76,6 +77,19 @@ def check_signature(key: bytes, run_id: int, expires: int, sig: str) -> None:
         raise HTTPException(403, "invalid scene link signature")
     if expires < time.time():
         raise HTTPException(403, "scene link expired; open the viewer again from the run page")
+
+
+def check_not_hidden_since(db: DB, run_id: int, expires: int) -> None:
+    """A link handed out before the run became a hidden benchmark ground truth may have gone
+    to a member; since then links go only to those who may see it (``viewer_link``)."""
+    since = hidden_since(db, run_id)
+    issued = datetime.fromtimestamp(expires - LINK_SECONDS, UTC).replace(tzinfo=None)
+    if since is not None and issued < since - timedelta(seconds=1):
+        raise HTTPException(
+            403,
+            "this scene link predates the run becoming a hidden benchmark ground truth; "
+            "open the viewer again from the run page",
+        )
 
 
 def _scene(db: DB, run_id: int) -> Artifact:
@@ -127,6 +141,7 @@ def scene_file(
     ident: int = Id,
 ) -> FileResponse:
     check_signature(signing_key(storage), ident, expires, sig)
+    check_not_hidden_since(db, ident, expires)
     artifact = _scene(db, ident)
     return FileResponse(
         storage.path(artifact.storage_key),
