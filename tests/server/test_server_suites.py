@@ -337,6 +337,23 @@ def test_a_scene_link_from_before_the_hiding_stops_working(bench: Bench) -> None
     assert bench.client.get(fresh).status_code == 200
 
 
+def test_a_members_evaluation_from_before_the_hiding_is_not_scored_again(bench: Bench) -> None:
+    """The report the member got before stays theirs; a new score against the hidden run is
+    refused like any other."""
+    hidden = bench.runs["b"]
+    bench.call("maintainer", "POST", f"/runs/{hidden}/shares", json={"username": "member"})
+    trajectory = ("e.tum", tum_text(estimate(B_ROWS, 0.01)).encode())
+    earlier = bench.call("member", "POST", f"/runs/{hidden}/evaluations",
+                         files={"trajectory": trajectory})  # fmt: skip
+    assert earlier.status_code == 201, earlier.text
+    bench.make_suite()
+    again = bench.call("member", "POST", f"/evaluations/{earlier.json()['id']}/rescore")
+    assert again.status_code == 403
+    assert "hidden ground truth of benchmark 'hall'" in again.json()["detail"]
+    by_owner = bench.call("admin", "POST", f"/evaluations/{earlier.json()['id']}/rescore")
+    assert by_owner.status_code == 200, by_owner.text
+
+
 HIDDEN_KINDS = ("trajectory_tum", "diagnostics", "report", "viewer_scene")
 
 

@@ -171,6 +171,7 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
     if user.role != "admin" and evaluation.owner_id != user.id:
         raise crud.ForbiddenError(f"evaluation {ident} belongs to another user")
     run = db.get(Run, evaluation.run_id)
+    guard_truth(db, user, run)  # an evaluation from before the run was hidden is not re-run
     reference = trajectory_path(db, storage, run.id)
     if reference is None:
         raise HTTPException(409, f"run {run.id} has no ground truth any more")
