@@ -93,8 +93,9 @@ def score_trajectory(
     certified: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The evaluation report, with ``ground_truth``: which reference poses were used."""
+    from paloc.eval.options import TrajectoryEvalOptions
     from paloc.eval.report import to_json, trajectory_report
-    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+    from paloc.eval.trajectory_eval import evaluate_trajectories
     from paloc.io.trajectory_io import read_trajectory
 
     ref, note = ground_truth_poses(read_trajectory(reference, "tum"), certified, params.frames)
@@ -152,7 +153,8 @@ def score_against_run(
 def score_map(
     reference_map: Path, estimate_map: Path, params: ScoreParams, inputs: dict[str, Any]
 ) -> dict[str, Any]:
-    from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps
+    from paloc.eval.map_metrics import evaluate_maps
+    from paloc.eval.options import MapEvalOptions
     from paloc.eval.report import map_report, to_json
     from paloc.io.map_loader import load_map
 

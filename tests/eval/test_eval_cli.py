@@ -90,7 +90,10 @@ def test_eval_errors_are_one_line(tmp_path) -> None:
     res = run("eval", ref, str(tmp_path / "bad.txt"))
     assert res.returncode == 2 and "bad.txt: line 2: 'zero' is not a number" in res.stderr
     res = run("eval", ref, est, "--align", "se4")
-    assert res.returncode == 2 and "align: unknown method 'se4'" in res.stderr
+    assert (
+        res.returncode == 2
+        and "align: Input should be 'none', 'se3', 'sim3' or 'origin' (got 'se4')" in res.stderr
+    )
 
 
 def test_eval_map_cli(tmp_path) -> None:

@@ -146,7 +146,8 @@ def test_rpe_metres_on_stationary_stretches_matches_evo() -> None:
 def test_full_pipeline_matches_evo(align: str) -> None:
     """evaluate_trajectories (offset, association, first-N alignment, APE, RPE in metres)
     against the same chain in evo."""
-    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+    from paloc.eval.options import TrajectoryEvalOptions
+    from paloc.eval.trajectory_eval import evaluate_trajectories
 
     ref, est = make_pair(11)
     n_align = 40 if align in ("se3", "sim3") else None

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from paloc.errors import PalocError
-from paloc.eval.map_metrics import MapEvalOptions, evaluate_maps, write_error_map
+from paloc.eval.map_metrics import evaluate_maps, write_error_map
+from paloc.eval.options import MapEvalOptions
 
 
 def grid_plane(step: float = 0.02, size: float = 2.0) -> np.ndarray:

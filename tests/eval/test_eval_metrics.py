@@ -11,10 +11,11 @@ from paloc.errors import ConfigError, PalocError
 from paloc.eval.alignment import compute_alignment
 from paloc.eval.ape import ape
 from paloc.eval.kitti_drift import kitti_drift
+from paloc.eval.options import TrajectoryEvalOptions
 from paloc.eval.rpe import rpe
 from paloc.eval.sync import AssociationError
 from paloc.eval.time_offset import estimate_time_offset
-from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+from paloc.eval.trajectory_eval import evaluate_trajectories
 
 
 def line(n: int = 11, step: float = 1.0, t0: float = 0.0, dt: float = 0.1) -> Trajectory:

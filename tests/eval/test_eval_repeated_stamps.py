@@ -22,8 +22,8 @@ from evo.tools import file_interface
 from helpers.evo import STATS, make_pair
 from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
+from paloc.eval.options import TrajectoryEvalOptions
 from paloc.eval.runner import evaluate_trajectory_files
-from paloc.eval.trajectory_eval import TrajectoryEvalOptions
 from paloc.io.trajectory_io import read_trajectory
 
 PR, Unit = evo_metrics.PoseRelation, evo_metrics.Unit

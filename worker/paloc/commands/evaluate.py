@@ -93,9 +93,9 @@ def evaluate(
     plots: Annotated[bool, typer.Option(help="Write plots (PNG and SVG) into --out.")] = True,
 ) -> None:
     """Score an estimated trajectory against a reference: APE/ATE, RPE, KITTI drift."""
+    from paloc.eval.options import TrajectoryEvalOptions
     from paloc.eval.report import to_json
     from paloc.eval.runner import evaluate_trajectory_files
-    from paloc.eval.trajectory_eval import TrajectoryEvalOptions
 
     opts = TrajectoryEvalOptions(
         align=align,
@@ -216,7 +216,7 @@ def evaluate_map(
     plots: Annotated[bool, typer.Option(help="Write the error histogram (PNG and SVG).")] = True,
 ) -> None:
     """Score an estimated map against a reference map: AC, COM, coverage, F-score, Chamfer."""
-    from paloc.eval.map_metrics import MapEvalOptions
+    from paloc.eval.options import MapEvalOptions
     from paloc.eval.report import to_json
     from paloc.eval.runner import evaluate_map_files
 

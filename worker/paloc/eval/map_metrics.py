@@ -26,42 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from paloc.errors import ConfigError, PalocError
+from paloc.errors import PalocError
+from paloc.eval.options import MapEvalOptions
 from paloc.io.local_origin import local_origin
 from paloc.io.map_loader import voxel_downsample
-
-MAPEVAL_THRESHOLDS = (0.2, 0.1, 0.08, 0.05, 0.01)
-
-
-@dataclass
-class MapEvalOptions:
-    thresholds: tuple[float, ...] = MAPEVAL_THRESHOLDS
-    icp_max_distance: float = 1.0  # correspondence distance for N_corr and for ICP
-    voxel: float | None = None  # downsample both maps first (MapEval: 0.01 m)
-    icp: bool = False
-    icp_method: str = "GICP"  # small_gicp: ICP, PLANE_ICP, GICP, VGICP
-    icp_voxel: float = 0.1  # downsampling used inside ICP only
-    initial_transform: np.ndarray | None = None  # 4x4 applied to the estimate first
-    workers: int = -1
-
-    def validate(self) -> None:
-        if not self.thresholds or any(not t > 0 for t in self.thresholds):
-            raise ConfigError("thresholds", f"need positive values, got {list(self.thresholds)}")
-        if not self.icp_max_distance > 0:
-            raise ConfigError("icp_max_distance", f"must be > 0, got {self.icp_max_distance}")
-        if self.voxel is not None and not self.voxel > 0:
-            raise ConfigError("voxel", f"must be > 0, got {self.voxel}")
-        if self.icp_method not in ("ICP", "PLANE_ICP", "GICP", "VGICP"):
-            raise ConfigError(
-                "icp_method", f"{self.icp_method!r}; choose ICP, PLANE_ICP, GICP, VGICP"
-            )
-
-    def to_dict(self) -> dict:
-        d = dict(self.__dict__)
-        d["thresholds"] = list(self.thresholds)
-        if self.initial_transform is not None:
-            d["initial_transform"] = np.asarray(self.initial_transform).tolist()
-        return d
 
 
 @dataclass
@@ -144,7 +112,7 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
         ref_ds,
         est_ds,
         init,
-        registration_type=opts.icp_method,
+        registration_type=opts.icp_method.value,
         downsampling_resolution=opts.icp_voxel,
         max_correspondence_distance=opts.icp_max_distance,
         voxel_resolution=max(opts.icp_max_distance, opts.icp_voxel),
@@ -196,7 +164,6 @@ def evaluate_maps(
     from scipy.spatial import cKDTree
 
     opts = options or MapEvalOptions()
-    opts.validate()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     ref = _check_points(ref_points, "reference")
@@ -204,9 +171,7 @@ def evaluate_maps(
     if opts.voxel:
         ref, est = voxel_downsample(ref, opts.voxel), voxel_downsample(est, opts.voxel)
         timings["voxel"] = time.perf_counter() - t0
-    T = np.eye(4) if opts.initial_transform is None else np.asarray(opts.initial_transform, float)
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        raise ConfigError("initial_transform", f"must be a finite 4x4 matrix, got {T.shape}")
+    T = np.eye(4) if opts.initial_transform is None else opts.initial_transform
     origin = local_origin(ref)
     ref, est, T = ref - origin, est - origin, _about(T, origin)
     icp = None

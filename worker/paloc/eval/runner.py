@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from paloc.errors import ConfigError
-from paloc.eval.map_metrics import MapEvalOptions, MapEvaluation, evaluate_maps, write_error_map
+from paloc.eval.map_metrics import MapEvaluation, evaluate_maps, write_error_map
+from paloc.eval.options import MapEvalOptions, TrajectoryEvalOptions
 from paloc.eval.report import map_report, trajectory_report, write_json
 from paloc.eval.trajectory_eval import (
-    TrajectoryEvalOptions,
     TrajectoryEvaluation,
     evaluate_trajectories,
     per_pose_table,
@@ -41,7 +41,6 @@ def evaluate_trajectory_files(
 ) -> tuple[dict, TrajectoryEvaluation]:
     """Trajectory report for two files/bags; writes report.json and friends into ``out``."""
     opts = options or TrajectoryEvalOptions()
-    opts.validate()
     if diagnostics is not None and not plots:
         raise ConfigError("diagnostics", "the degeneracy timeline is a plot: enable plots")
     ref_traj = read_trajectory(ref, ref_format, ref_topic, ref_times)
@@ -104,7 +103,6 @@ def evaluate_map_files(
     if error_map not in ERROR_MAP_FORMATS:
         raise ConfigError("error_map", f"{error_map!r}; choose one of {ERROR_MAP_FORMATS}")
     opts = options or MapEvalOptions()
-    opts.validate()
     ref_pm, est_pm = load_map(ref_map), load_map(est_map)
     mev = evaluate_maps(ref_pm.points, est_pm.points, opts)
     report = map_report(

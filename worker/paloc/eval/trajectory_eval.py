@@ -12,50 +12,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
-from paloc.errors import ConfigError
-from paloc.eval.alignment import METHODS, Alignment, compute_alignment
+from paloc.eval.alignment import Alignment, compute_alignment
 from paloc.eval.ape import APEResult, ape_per_axis, ape_relations
-from paloc.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
+from paloc.eval.kitti_drift import kitti_drift
+from paloc.eval.options import TrajectoryEvalOptions
 from paloc.eval.pose_error import UNITS
-from paloc.eval.rpe import DELTA_UNITS, RPEResult, rpe_relations
-from paloc.eval.sync import SYNC_METHODS, Association, associate
+from paloc.eval.rpe import RPEResult, rpe_relations
+from paloc.eval.sync import Association, associate
 from paloc.eval.time_offset import OffsetEstimate, estimate_time_offset
 
 APE_RELATIONS = ("translation", "rotation_angle_deg", "full")
 RPE_RELATIONS = ("translation", "rotation_angle_deg")
-
-
-@dataclass
-class TrajectoryEvalOptions:
-    align: str = "none"
-    n_align: int | None = None  # first N matched poses for se3/sim3; None = all
-    t_max_diff: float = 0.01
-    t_offset: float | str = 0.0  # seconds added to the estimate's stamps, or "auto"
-    sync: str = "nearest"  # or "interpolate" (the denser trajectory is resampled)
-    offset_search_s: float = 1.0
-    rpe_deltas: tuple[float, ...] = (1.0,)
-    rpe_unit: str = "f"
-    rpe_all_pairs: bool = False
-    rpe_pairs_from_reference: bool = False
-    rel_delta_tol: float = 0.1
-    kitti_lengths: tuple[float, ...] = KITTI_LENGTHS
-
-    def validate(self) -> None:
-        if self.align not in METHODS:
-            raise ConfigError("align", f"unknown method {self.align!r}; choose one of {METHODS}")
-        if self.rpe_unit not in DELTA_UNITS:
-            raise ConfigError("rpe_unit", f"{self.rpe_unit!r}; choose f (frames) or m (metres)")
-        if self.sync not in SYNC_METHODS:
-            raise ConfigError("sync", f"unknown method {self.sync!r}; choose one of {SYNC_METHODS}")
-        if isinstance(self.t_offset, str) and self.t_offset != "auto":
-            raise ConfigError("t_offset", f"{self.t_offset!r}; give seconds or 'auto'")
-        if not self.t_max_diff >= 0:
-            raise ConfigError("t_max_diff", f"must be >= 0 s, got {self.t_max_diff}")
-        if self.n_align is not None and self.n_align != -1 and self.n_align < 3:
-            raise ConfigError("n_align", f"needs at least 3 poses, got {self.n_align}")
-
-    def to_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
 
 @dataclass
@@ -105,7 +72,6 @@ def evaluate_trajectories(
     ref: Trajectory, est: Trajectory, options: TrajectoryEvalOptions | None = None
 ) -> TrajectoryEvaluation:
     opts = options or TrajectoryEvalOptions()
-    opts.validate()
     offset_estimate = None
     if opts.t_offset == "auto":
         offset_estimate = estimate_time_offset(ref, est, opts.align, opts.offset_search_s)

@@ -52,7 +52,8 @@ def score_slam(
     map_clip: float = 0.2,
 ) -> SlamOverlay:
     """Score ``slam_path`` against ``ground_truth`` and keep what the scene colours by."""
-    from paloc.eval.trajectory_eval import TrajectoryEvalOptions, evaluate_trajectories
+    from paloc.eval.options import TrajectoryEvalOptions
+    from paloc.eval.trajectory_eval import evaluate_trajectories
     from paloc.io.trajectory_io import read_trajectory
     from paloc.viewer.error_colors import distances_to
 
