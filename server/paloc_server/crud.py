@@ -9,11 +9,23 @@ from __future__ import annotations
 from datetime import timedelta
 from typing import Any, TypeVar
 
-from sqlalchemy import Select, delete, or_, select, update
+from sqlalchemy import Select, case, delete, or_, select, update
 from sqlalchemy.orm import Session
 
 from paloc_server.core.security import hash_password
-from paloc_server.models import ApiToken, PriorMap, Run, Sequence, Share, Upload, User, utcnow
+from paloc_server.models import (
+    ApiToken,
+    Artifact,
+    Evaluation,
+    PriorMap,
+    Run,
+    RunAttempt,
+    Sequence,
+    Share,
+    Upload,
+    User,
+    utcnow,
+)
 
 T = TypeVar("T", Sequence, PriorMap, Run)
 KINDS: dict[str, type] = {"sequence": Sequence, "map": PriorMap, "run": Run}
@@ -196,3 +208,123 @@ def create_run(
     db.add(run)
     db.flush()
     return run
+
+
+# worst first: fail, degraded, pass, then runs without a verdict
+_VERDICT_RANK = case({"fail": 0, "degraded": 1, "pass": 2}, value=Run.quality_verdict, else_=3)
+RUN_ORDERS = {
+    "newest": (Run.id.desc(),),
+    "oldest": (Run.id.asc(),),
+    "verdict": (_VERDICT_RANK, Run.id.desc()),
+    "coverage": (Run.certified_coverage.asc().nulls_last(), Run.id.desc()),
+    "gap": (Run.longest_gap_s.desc().nulls_last(), Run.id.desc()),
+}
+
+
+def runs_of(
+    db: Session,
+    user: User,
+    order: str = "newest",
+    limit: int = 100,
+    state: str | None = None,
+    sequence_id: int | None = None,
+    verdict: str | None = None,
+) -> list[Run]:
+    """The runs ``user`` may see, filtered (``verdict="none"``: runs without one)."""
+    stmt = visible(select(Run), Run, user)
+    if state:
+        stmt = stmt.where(Run.state == state)
+    if sequence_id:
+        stmt = stmt.where(Run.sequence_id == sequence_id)
+    if verdict:
+        stmt = stmt.where(
+            Run.quality_verdict.is_(None) if verdict == "none" else Run.quality_verdict == verdict
+        )
+    return list(db.scalars(stmt.order_by(*RUN_ORDERS[order]).limit(limit)))
+
+
+def attempts_of(db: Session, run_id: int) -> list[RunAttempt]:
+    stmt = select(RunAttempt).where(RunAttempt.run_id == run_id)
+    return list(db.scalars(stmt.order_by(RunAttempt.attempt)))
+
+
+def attempt_of(db: Session, run_id: int, number: int) -> RunAttempt | None:
+    return db.scalar(
+        select(RunAttempt).where(RunAttempt.run_id == run_id, RunAttempt.attempt == number)
+    )
+
+
+def artifacts_of(db: Session, run_id: int) -> list[Artifact]:
+    stmt = select(Artifact).where(Artifact.run_id == run_id)
+    return list(db.scalars(stmt.order_by(Artifact.kind)))
+
+
+def artifact_of(db: Session, run_id: int, kind: str) -> Artifact | None:
+    return db.scalar(select(Artifact).where(Artifact.run_id == run_id, Artifact.kind == kind))
+
+
+def cancel_run(db: Session, run_id: int) -> None:
+    """A queued run is cancelled at once; a running one is asked to stop (its worker kills
+    the compute process). Both in one transaction, whatever the run's state turns out to be."""
+    db.execute(
+        update(Run)
+        .where(Run.id == run_id, Run.state == "queued")
+        .values(
+            state="cancelled",
+            cancel_requested=True,
+            finished_at=utcnow(),
+            progress={"stage": "cancelled"},
+        )
+    )
+    db.execute(
+        update(Run).where(Run.id == run_id, Run.state == "running").values(cancel_requested=True)
+    )
+
+
+def run_fingerprints(db: Session, user: User, run_id: int | None, limit: int) -> list[Any]:
+    """(id, state, progress, attempt) of the newest runs ``user`` may see (or of one)."""
+    stmt = visible(select(Run.id, Run.state, Run.progress, Run.attempt), Run, user)
+    if run_id is not None:
+        stmt = stmt.where(Run.id == run_id)
+    return list(db.execute(stmt.order_by(Run.id.desc()).limit(limit)).all())
+
+
+def runs_by_ids(db: Session, ids: list[int]) -> list[Run]:
+    if not ids:
+        return []
+    return list(db.scalars(select(Run).where(Run.id.in_(ids)).order_by(Run.id)))
+
+
+def resources_of(db: Session, model: type[T], user: User, limit: int = 500) -> list[T]:
+    """The newest sequences or maps ``user`` may see."""
+    stmt = visible(select(model), model, user).order_by(model.id.desc())
+    return list(db.scalars(stmt.limit(limit)))
+
+
+def used_by_runs(db: Session, model: type, ident: int) -> bool:
+    """Whether a run uses the sequence or map ``ident``."""
+    column = Run.sequence_id if model is Sequence else Run.map_id
+    return db.scalar(select(Run.id).where(column == ident).limit(1)) is not None
+
+
+def uploads_of(db: Session, user: User, limit: int = 200) -> list[Upload]:
+    stmt = select(Upload).where(Upload.owner_id == user.id)
+    return list(db.scalars(stmt.order_by(Upload.created_at.desc()).limit(limit)))
+
+
+def evaluations_of_run(db: Session, run_id: int) -> list[Evaluation]:
+    stmt = select(Evaluation).where(Evaluation.run_id == run_id)
+    return list(db.scalars(stmt.order_by(Evaluation.id)))
+
+
+def scored_on_sequence(db: Session, sequence_id: int) -> list[Any]:
+    """(evaluation, its run's verdict) of every scored evaluation on the sequence's runs, best
+    ATE first."""
+    return list(
+        db.execute(
+            select(Evaluation, Run.quality_verdict)
+            .join(Run, Run.id == Evaluation.run_id)
+            .where(Run.sequence_id == sequence_id, Evaluation.ate_rmse.is_not(None))
+            .order_by(Evaluation.ate_rmse, Evaluation.id)
+        ).all()
+    )

@@ -12,7 +12,6 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, HTTPException, Path, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
-from sqlalchemy import select
 
 from paloc.errors import PalocError
 from paloc_server import crud
@@ -211,9 +210,7 @@ def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
 )
 def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
     guard_truth(db, user, crud.get_visible(db, Run, ident, user))
-    return list(
-        db.scalars(select(Evaluation).where(Evaluation.run_id == ident).order_by(Evaluation.id))
-    )
+    return crud.evaluations_of_run(db, ident)
 
 
 @router.get(
@@ -223,12 +220,7 @@ def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
 )
 def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardEntry]:
     crud.get_visible(db, Sequence, ident, user)
-    rows = db.execute(
-        select(Evaluation, Run.quality_verdict)
-        .join(Run, Run.id == Evaluation.run_id)
-        .where(Run.sequence_id == ident, Evaluation.ate_rmse.is_not(None))
-        .order_by(Evaluation.ate_rmse, Evaluation.id)
-    ).all()
+    rows = crud.scored_on_sequence(db, ident)
     best: dict[str, tuple[Evaluation, str | None]] = {}
     for row, verdict in rows:
         best.setdefault(row.label or f"evaluation {row.id}", (row, verdict))

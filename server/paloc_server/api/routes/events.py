@@ -17,13 +17,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from paloc_server import crud
 from paloc_server.api.deps import StreamUser
 from paloc_server.api.routes.runs import run_detail
-from paloc_server.models import Run, User
+from paloc_server.models import User
 
 POLL_SECONDS = 0.5
 HEARTBEAT_SECONDS = 15.0  # a comment line, so idle proxies keep the connection open
@@ -43,20 +42,16 @@ def changed_runs(
         user = db.get(User, user_id)
         if user is None:
             return None
-        stmt = crud.visible(select(Run.id, Run.state, Run.progress, Run.attempt), Run, user)
-        if run_id is not None:
-            stmt = stmt.where(Run.id == run_id)
-        rows = db.execute(stmt.order_by(Run.id.desc()).limit(MAX_RUNS)).all()
+        rows = crud.run_fingerprints(db, user, run_id, MAX_RUNS)
         fresh = {
             ident: json.dumps([state, progress, attempt], sort_keys=True, default=str)
             for ident, state, progress, attempt in rows
         }
         changed = sorted(i for i, fp in fresh.items() if seen.get(i) != fp)
         seen.update({i: fresh[i] for i in changed})
-        runs = (
-            db.scalars(select(Run).where(Run.id.in_(changed)).order_by(Run.id)) if changed else []
-        )
-        return [run_detail(db, run, user).model_dump_json() for run in runs]
+        return [
+            run_detail(db, run, user).model_dump_json() for run in crud.runs_by_ids(db, changed)
+        ]
 
 
 async def stream(

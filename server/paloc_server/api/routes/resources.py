@@ -6,11 +6,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Path
 from fastapi.responses import FileResponse
-from sqlalchemy import select
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
-from paloc_server.models import PriorMap, Run, Sequence
+from paloc_server.models import PriorMap, Sequence
 from paloc_server.schemas import ResourceOut, ShareCreate, ShareOut
 
 Id = Path(ge=1, le=2**31 - 1)
@@ -18,12 +17,10 @@ Id = Path(ge=1, le=2**31 - 1)
 
 def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: str) -> APIRouter:
     router = APIRouter(prefix=prefix, tags=[tag])
-    column = Run.sequence_id if model is Sequence else Run.map_id
 
     @router.get("", response_model=list[ResourceOut], summary=f"List {tag}")
     def list_all(db: DB, user: CurrentUser) -> list[Sequence | PriorMap]:
-        stmt = crud.visible(select(model), model, user).order_by(model.id.desc()).limit(500)
-        return list(db.scalars(stmt))
+        return crud.resources_of(db, model, user)
 
     @router.get("/{ident}", response_model=ResourceOut, summary=f"One of {tag}")
     def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Sequence | PriorMap:
@@ -46,7 +43,7 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
     @router.delete("/{ident}", status_code=204, summary=f"Delete one of {tag} (no runs)")
     def delete_one(db: DB, user: CurrentUser, ident: int = Id) -> None:
         obj = crud.get_owned(db, model, ident, user)
-        if db.scalar(select(Run.id).where(column == ident).limit(1)) is not None:
+        if crud.used_by_runs(db, model, ident):
             raise HTTPException(409, f"{tag} {ident} is used by runs")
         db.delete(obj)
         db.commit()

@@ -8,13 +8,12 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, PlainTextResponse
-from sqlalchemy import case, select, update
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
 from paloc_server.compare import compare_runs
-from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, User, utcnow
+from paloc_server.models import PriorMap, Run, Sequence, User
 from paloc_server.schemas import (
     Comparison,
     RunCreate,
@@ -40,14 +39,8 @@ def run_detail(db: DB, run: Run, user: User | None = None) -> RunDetail:
         detail.ground_truth_hidden = hidden_from(db, user, run)
         if detail.ground_truth_hidden:
             detail.initial_pose = None
-    detail.attempts = list(
-        db.scalars(
-            select(RunAttempt).where(RunAttempt.run_id == run.id).order_by(RunAttempt.attempt)
-        )
-    )
-    detail.artifacts = list(
-        db.scalars(select(Artifact).where(Artifact.run_id == run.id).order_by(Artifact.kind))
-    )
+    detail.attempts = crud.attempts_of(db, run.id)
+    detail.artifacts = crud.artifacts_of(db, run.id)
     return detail
 
 
@@ -86,17 +79,6 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
     return run_detail(db, run)
 
 
-# worst first: fail, degraded, pass, then runs without a verdict
-_VERDICT_RANK = case({"fail": 0, "degraded": 1, "pass": 2}, value=Run.quality_verdict, else_=3)
-SORTS = {
-    "newest": (Run.id.desc(),),
-    "oldest": (Run.id.asc(),),
-    "verdict": (_VERDICT_RANK, Run.id.desc()),
-    "coverage": (Run.certified_coverage.asc().nulls_last(), Run.id.desc()),
-    "gap": (Run.longest_gap_s.desc().nulls_last(), Run.id.desc()),
-}
-
-
 @router.get("", response_model=list[RunOut], summary="List runs")
 def list_runs(
     db: DB,
@@ -116,16 +98,7 @@ def list_runs(
     ] = "newest",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[Run | RunOut]:
-    stmt = crud.visible(select(Run), Run, user)
-    if state:
-        stmt = stmt.where(Run.state == state)
-    if sequence_id:
-        stmt = stmt.where(Run.sequence_id == sequence_id)
-    if verdict:
-        stmt = stmt.where(
-            Run.quality_verdict.is_(None) if verdict == "none" else Run.quality_verdict == verdict
-        )
-    runs = list(db.scalars(stmt.order_by(*SORTS[sort]).limit(limit)))
+    runs = crud.runs_of(db, user, sort, limit, state, sequence_id, verdict)
     hidden = hidden_run_ids(db, [r.id for r in runs if not sees_truth(user, r)])
     return [
         RunOut.model_validate(r).model_copy(update={"initial_pose": None}) if r.id in hidden else r
@@ -172,19 +145,7 @@ def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
     run = crud.get_owned(db, Run, ident, user)
     if run.state in ("succeeded", "failed", "cancelled"):
         raise HTTPException(409, f"run {ident} is already {run.state}")
-    db.execute(
-        update(Run)
-        .where(Run.id == ident, Run.state == "queued")
-        .values(
-            state="cancelled",
-            cancel_requested=True,
-            finished_at=utcnow(),
-            progress={"stage": "cancelled"},
-        )
-    )
-    db.execute(
-        update(Run).where(Run.id == ident, Run.state == "running").values(cancel_requested=True)
-    )
+    crud.cancel_run(db, ident)
     db.commit()
     db.refresh(run)
     return run
@@ -217,9 +178,7 @@ def logs(
     run = crud.get_visible(db, Run, ident, user)
     guard_truth(db, user, run)  # a log may print poses
     number = attempt or run.attempt
-    row = db.scalar(
-        select(RunAttempt).where(RunAttempt.run_id == ident, RunAttempt.attempt == number)
-    )
+    row = crud.attempt_of(db, ident, number)
     if row is None:
         raise HTTPException(404, f"run {ident} has no attempt {number}")
     path = storage.path(row.log_key) if row.log_key else storage.work_dir(ident, number) / "log.txt"
@@ -239,7 +198,7 @@ def download(
     ident: int = Id,
 ) -> FileResponse:
     guard_truth(db, user, crud.get_visible(db, Run, ident, user))
-    artifact = db.scalar(select(Artifact).where(Artifact.run_id == ident, Artifact.kind == kind))
+    artifact = crud.artifact_of(db, ident, kind)
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
     return FileResponse(

@@ -8,9 +8,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, HTTPException, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import select
 from starlette.requests import ClientDisconnect
 
+from paloc_server import crud
 from paloc_server import uploads as tus
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.filenames import clean_filename, clean_label
@@ -125,12 +125,7 @@ def status(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep) -> Up
 
 @router.get("", response_model=list[UploadOut], summary="Your uploads")
 def list_uploads(db: DB, user: CurrentUser, storage: StorageDep) -> list[UploadOut]:
-    rows = db.scalars(
-        select(Upload)
-        .where(Upload.owner_id == user.id)
-        .order_by(Upload.created_at.desc())
-        .limit(200)
-    ).all()
+    rows = crud.uploads_of(db, user)
     return [
         UploadOut.model_validate(u).model_copy(update={"offset": tus.offset_of(storage, u)})
         for u in rows
