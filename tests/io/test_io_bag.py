@@ -334,7 +334,7 @@ def test_generic_write_builds_nested_messages_from_dicts(tmp_path, fmt):
 
 @pytest.mark.parametrize("compression", [None, "lz4"])
 def test_ros1_imu_read_at_index_offsets_matches_chunk_reads(tmp_path, compression):
-    from paloc.io.bag_reader import ros1_direct_messages
+    from paloc.io.ros1_direct import ros1_direct_messages
 
     path = tmp_path / "direct.bag"
     truth, (imu_ns, acc, gyr) = write_sequence(path, "ros1", scans=3)

@@ -491,7 +491,7 @@ def shift_past_4gib(src, dst) -> None:
 
 @pytest.mark.parametrize("compression", [None, "lz4"])
 def test_ros1_bag_with_chunks_past_4_gib(tmp_path, compression):
-    from paloc.io.bag_reader import ros1_direct_messages
+    from paloc.io.ros1_direct import ros1_direct_messages
 
     small = tmp_path / "small.bag"
     truth = [sweep("ouster", i) for i in range(3)]

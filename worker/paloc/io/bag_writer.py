@@ -19,7 +19,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 
 from paloc.errors import ConfigError
-from paloc.io.bag_reader import IMU, imu_offsets
+from paloc.io.imu_messages import IMU, imu_offsets
 from paloc.io.livox import register_livox
 from paloc.io.pointcloud2 import dtype_to_fields
 
@@ -333,7 +333,7 @@ class BagWriter:
         self, frame_id: str, acc_cov: np.ndarray | None, gyr_cov: np.ndarray | None
     ) -> tuple[bytes, tuple[int, int, int, int]]:
         """A zero-stamp Imu serialized by rosbags and the byte offsets of its variable fields
-        (``bag_reader.imu_offsets``, which the reader parses them back from), per frame id
+        (``imu_messages.imu_offsets``, which the reader parses them back from), per frame id
         and covariances."""
         covs = tuple(
             np.zeros(9) if c is None else np.asarray(c, dtype=np.float64).reshape(9)
