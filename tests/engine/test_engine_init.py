@@ -13,13 +13,13 @@ from paloc.engine.config import InitConfig, MapFactorConfig
 from paloc.engine.initialization import (
     DegenerateStartError,
     InitialisationError,
-    Occupancy,
-    degenerate_axes,
-    floor_cells,
     initialise,
     relocalise,
 )
 from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_occupancy import Occupancy
+from paloc.engine.pose_verifier import degenerate_axes
+from paloc.engine.start_search import floor_cells
 
 
 def _plane(rng, origin, u, v, nu, nv, step=0.1):

@@ -14,8 +14,9 @@ import logging
 
 import numpy as np
 
-from paloc.engine.initialization import InitialisationError, InitResult, Region, initialise
+from paloc.engine.initialization import InitialisationError, InitResult, initialise
 from paloc.engine.inputs import Inputs
+from paloc.engine.start_search import Region
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,204 @@
+"""Where the first scan may be in the prior map: the hypotheses of the automatic start search.
+
+Roll and pitch come from gravity, so the search is over position and yaw only: positions at
+``height`` above every floor cell of the map (ramps and several storeys included), optionally
+within the ``Region`` a lost run can be in, each at ``yaw_steps`` yaws. A probe of near,
+non-ground scan points is pre-scored on every hypothesis against the map's occupancy, coarse
+then fine, and the best are handed to the refinement (``initialization``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from paloc.core.geometry import pose_matrix
+from paloc.engine.config import InitConfig
+from paloc.engine.map_factor import PriorMap
+from paloc.engine.map_occupancy import Occupancy
+
+
+@dataclass
+class Region:
+    """Where a lost run can be, from its prediction: within ``radius`` of ``position`` (and
+    1.5 m in height) and ``yaw_tolerance`` of ``yaw`` (rad). The IMU cannot be fooled by what
+    the scans show, so a place outside its drift envelope is not the run's, however well the
+    scan fits there."""
+
+    position: np.ndarray
+    radius: float
+    yaw: float
+    yaw_tolerance: float
+    height_tolerance: float = 1.5
+
+    def contains(self, T: np.ndarray) -> bool:
+        d = np.asarray(T[:3, 3]) - self.position
+        dyaw = abs(np.angle(np.exp(1j * (np.arctan2(T[1, 0], T[0, 0]) - self.yaw))))
+        return bool(
+            np.linalg.norm(d[:2]) <= self.radius
+            and abs(d[2]) <= self.height_tolerance
+            and dyaw <= self.yaw_tolerance
+        )
+
+
+def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
+    """Rotation that maps the measured 'up' (specific force at rest) onto world +z, zero yaw."""
+    if acc_body is None or np.linalg.norm(acc_body) < 1.0:
+        return np.eye(3)
+    up = acc_body / np.linalg.norm(acc_body)
+    rot, _ = Rotation.align_vectors([[0, 0, 1.0]], [up])
+    yaw = rot.as_euler("ZYX")[0]
+    return (Rotation.from_euler("Z", -yaw) * rot).as_matrix()
+
+
+def floor_cells(
+    prior: PriorMap, grid_step: float, floor_bin: float = 1.0, min_points: int = 10
+) -> np.ndarray:
+    """(M, 3): for each grid cell and each floor in it, the mean floor point of the cell.
+
+    Floors are found per cell rather than as global heights so that ramps, terrain and
+    several storeys all get hypotheses; points with vertical normals closer than
+    ``floor_bin`` in z are one floor (split bins of one floor are merged afterwards). The mean
+    rather than the cell centre keeps a hypothesis inside a passage narrower than the grid
+    (a centre 0.2 m from its wall would be dropped as inside the map).
+    """
+    up = np.abs(prior.normals[:, 2]) > 0.9
+    pts = prior.points[up]
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    key = np.column_stack(
+        [np.floor(pts[:, :2] / grid_step), np.floor(pts[:, 2] / floor_bin)]
+    ).astype(np.int64)
+    lo = key.min(axis=0)
+    span = key.max(axis=0) - lo + 1
+    code = ((key[:, 0] - lo[0]) * span[1] + (key[:, 1] - lo[1])) * span[2] + (key[:, 2] - lo[2])
+    ucode, inv, count = np.unique(code, return_inverse=True, return_counts=True)
+    mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
+    mean /= count[:, None]
+    keep = count >= min_points
+    if not keep.any():  # no cell holds a floor (a map of scattered points)
+        return np.zeros((0, 3))
+    cell, mean = ucode[keep] // span[2], mean[keep]
+    order = np.lexsort((mean[:, 2], cell))
+    cell, mean = cell[order], mean[order]
+    dup = np.concatenate([[False], (cell[1:] == cell[:-1]) & (np.diff(mean[:, 2]) < 0.5)])
+    return mean[~dup]
+
+
+def candidate_positions(
+    prior: PriorMap, cfg: InitConfig, region: Region | None = None
+) -> np.ndarray:
+    """(M, 3) sensor positions ``height`` above every floor cell, not inside the map;
+    with a ``region``, only those in it."""
+    floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
+    centers = floors + [0.0, 0.0, cfg.height]
+    if region is not None and len(centers):
+        c = np.asarray(region.position, float)
+        # the grid holds one hypothesis per cell: keep the cells the radius touches
+        near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= region.radius + cfg.grid_step
+        level = np.abs(centers[:, 2] - c[2]) <= region.height_tolerance + cfg.height
+        centers = centers[near & level]
+    if len(centers):  # the sensor cannot be inside a wall or an object
+        _, sq = prior.nearest(centers)
+        centers = centers[sq > 0.3**2]
+    return centers
+
+
+def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig) -> np.ndarray:
+    """Probe points: near ones first (a yaw or position off by half a grid step moves them
+    least), and not the floor below the sensor (it fits every hypothesis on a floor alike)."""
+    levelled_z = coarse @ R0[2]
+    rng_ = np.linalg.norm(coarse, axis=1)
+    for mask in (
+        (rng_ < cfg.probe_range) & (levelled_z > -cfg.ground_below),
+        levelled_z > -cfg.ground_below,
+        rng_ < cfg.probe_range,
+    ):
+        if mask.sum() >= 32:
+            pool = coarse[mask]
+            break
+    else:
+        pool = coarse
+    rng = np.random.default_rng(0)
+    return pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
+
+
+def _prescore(
+    occ: Occupancy,
+    centers: np.ndarray,
+    Rs: np.ndarray,
+    probe: np.ndarray,
+    cand: np.ndarray,
+) -> np.ndarray:
+    """Share of probe points near the map for each (centre, yaw) pair in ``cand``."""
+    rotated = np.einsum("yij,pj->ypi", Rs, probe)  # (yaw, point, 3)
+    out = np.zeros(len(cand))
+    chunk = max(1, 1_000_000 // len(probe))
+    for c0 in range(0, len(cand), chunk):
+        c = cand[c0 : c0 + chunk]
+        world = rotated[c[:, 1]] + centers[c[:, 0]][:, None, :]
+        out[c0 : c0 + chunk] = occ.hits(world.reshape(-1, 3)).reshape(len(c), -1).mean(1)
+    return out
+
+
+def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
+    c, s_ = np.cos(yaws), np.sin(yaws)
+    Rz = np.zeros((len(yaws), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
+    return Rz @ R0
+
+
+def search_starts(
+    occ: Occupancy,
+    centers: np.ndarray,
+    R0: np.ndarray,
+    probe: np.ndarray,
+    cfg: InitConfig,
+    region: Region | None = None,
+) -> tuple[list[np.ndarray], int]:
+    """Start poses for refinement, best pre-score first, and the number of hypotheses.
+
+    Stage A: a quarter of the probe on every (centre, yaw). Stage B: the whole probe on the
+    best 10 %, each also shifted by a quarter grid step along x and y and turned by a third of
+    a yaw step (15 variants): a start between grid nodes and yaws scores low on all of them
+    at a 0.5-1 m tolerance (a campus miss), and the best variant is the one refined.
+    """
+    step = 2 * np.pi / cfg.yaw_steps
+    yaws = np.arange(cfg.yaw_steps) * step
+    if region is not None and region.yaw_tolerance < np.pi:
+        off = np.abs(np.angle(np.exp(1j * (yaws - region.yaw))))
+        near = off <= region.yaw_tolerance + step / 2
+        yaws = yaws[near] if near.any() else yaws[[int(np.argmin(off))]]
+    cand = np.stack(np.meshgrid(np.arange(len(centers)), np.arange(len(yaws)), indexing="ij"), -1)
+    cand = cand.reshape(-1, 2)
+    score_a = _prescore(
+        occ, centers, _yaw_rotations(yaws, R0), probe[: max(16, len(probe) // 4)], cand
+    )
+    keep = cand[np.argsort(score_a)[::-1][: max(400, len(cand) // 10)]]
+    d = cfg.grid_step / 4  # the variants cover the cell: a start can lie at its corner
+    shifts = np.array(
+        [[0, 0, 0], [d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0],
+         [d, d, 0], [d, -d, 0], [-d, d, 0], [-d, -d, 0]],
+        dtype=float,
+    )  # fmt: skip
+    turns = np.array([0.0, step / 3, -step / 3])
+    v_centers = (centers[keep[:, 0]][:, None, :] + shifts[None]).reshape(-1, 3)
+    v_yaws = (yaws[keep[:, 1]][:, None] + turns[None]).reshape(-1)
+    pairs = np.stack(
+        np.meshgrid(np.arange(len(shifts)), np.arange(len(turns)), indexing="ij"), -1
+    ).reshape(-1, 2)  # (variant, [shift, turn])
+    k = np.arange(len(keep))[:, None]
+    v_cand = np.stack(
+        [k * len(shifts) + pairs[None, :, 0], k * len(turns) + pairs[None, :, 1]], -1
+    ).reshape(-1, 2)
+    Rs = _yaw_rotations(v_yaws, R0)
+    score_b = _prescore(occ, v_centers, Rs, probe, v_cand).reshape(len(keep), -1)
+    best_variant = score_b.argmax(axis=1)
+    order = np.argsort(score_b.max(axis=1))[::-1][: max(cfg.aligned_hypotheses, 1)]
+    starts = []
+    for i in order:
+        ci, yi = v_cand[i * len(pairs) + best_variant[i]]
+        starts.append(pose_matrix(Rs[yi], v_centers[ci]))
+    return starts, len(cand)
