@@ -21,7 +21,7 @@ import numpy as np
 
 from paloc.sim.lidar_models import LidarModel
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pack_points
-from paloc.sim.scenes import Raycaster
+from paloc.sim.raycaster import Raycaster
 from paloc.sim.trajectory import SplineTrajectory
 
 GRAZING_COS = 0.02

@@ -17,7 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from paloc.sim.scenes import Raycaster, Scene
+from paloc.sim.raycaster import Raycaster
+from paloc.sim.scene_types import Scene
 
 TLS_MIN_RANGE = 0.5
 TLS_MAX_RANGE = 130.0

@@ -39,7 +39,8 @@ from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
 from paloc.sim.prior_map import build_prior_map, cached_prior_map
-from paloc.sim.scenes import SCENES, Scene, build_scene
+from paloc.sim.scene_types import Scene
+from paloc.sim.scenes import SCENES, build_scene
 from paloc.sim.trajectory import PLATFORMS, SplineTrajectory, design_motion
 from paloc.sim.trajectory import Path as WalkPath
 

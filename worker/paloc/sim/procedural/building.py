@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.corridors import corridor_features
 from paloc.sim.procedural.geometry import Rect
 from paloc.sim.procedural.glass import Window, build_window, draw_windows, window_holes
@@ -20,7 +21,7 @@ from paloc.sim.procedural.platforms import PlacedPlatform, build_platform
 from paloc.sim.procedural.rooms import Furnished, furnish_room
 from paloc.sim.procedural.shell import Hole, build_shell
 from paloc.sim.procedural.things import GLASS_PREFIX, Thing, build_thing
-from paloc.sim.scenes import Builder, Part
+from paloc.sim.scene_types import Part
 
 
 @dataclass

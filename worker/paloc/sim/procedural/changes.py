@@ -20,7 +20,7 @@ import numpy as np
 
 from paloc.sim.procedural.geometry import Rect
 from paloc.sim.procedural.things import GLASS_PREFIX, Thing, build_thing, draw_thing
-from paloc.sim.scenes import Part
+from paloc.sim.scene_types import Part
 
 if TYPE_CHECKING:
     from paloc.sim.procedural.building import Building

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from paloc.sim.scenes import Part
+from paloc.sim.scene_types import Part
 
 SIDES = ("s", "e", "n", "w")
 OPPOSITE = {"s": "n", "n": "s", "e": "w", "w": "e"}

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, WallFrame
 from paloc.sim.procedural.layout import Door, PlatformSpec, Room
-from paloc.sim.scenes import Builder, Part
+from paloc.sim.scene_types import Part
 
 RAIL = 1.0
 APPROACH = 2.5  # m of straight lane before the foot

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from paloc.sim.procedural.people import Walker, person_hits
-from paloc.sim.scenes import Part, Raycaster, Scene
+from paloc.sim.raycaster import Raycaster
+from paloc.sim.scene_types import Part, Scene
 
 MAX_PANES = 4  # panes one ray can pass
 

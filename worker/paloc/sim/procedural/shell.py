@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, subtract
 from paloc.sim.procedural.layout import Corridor, FloorPlan, Room
-from paloc.sim.scenes import Builder
 
 WALL = 0.2
 SLAB = 0.2

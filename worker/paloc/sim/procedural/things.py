@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, footprint
-from paloc.sim.scenes import Builder, Part
+from paloc.sim.scene_types import Part
 
 BLACK_ALBEDO = (0.02, 0.05)
 GLASS_PREFIX = "glass:"

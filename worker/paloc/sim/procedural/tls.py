@@ -21,7 +21,7 @@ import numpy as np
 from paloc.sim.prior_map import station_rays, tls_scan
 from paloc.sim.procedural.building import Building
 from paloc.sim.procedural.raycast import WorldRaycaster
-from paloc.sim.scenes import Scene
+from paloc.sim.scene_types import Scene
 
 MAP_POINTS = (2_000_000, 6_000_000)
 STATION_HEIGHT = 1.5

@@ -27,7 +27,8 @@ from paloc.sim.procedural.raycast import WorldRaycaster
 from paloc.sim.procedural.route import Route, plan_route
 from paloc.sim.procedural.sensors import cruise_speed, draw_sensors
 from paloc.sim.procedural.tls import build_map, place_stations
-from paloc.sim.scenes import Raycaster, Scene
+from paloc.sim.raycaster import Raycaster
+from paloc.sim.scene_types import Scene
 from paloc.sim.trajectory import PLATFORMS, PathSpec, SplineTrajectory
 
 if TYPE_CHECKING:
