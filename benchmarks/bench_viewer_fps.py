@@ -31,7 +31,7 @@ from paloc.core.trajectory import Trajectory
 from paloc.viewer.client import client_dir, playback_url
 from paloc.viewer.recording import record_run
 from paloc.viewer.run_outputs import Diagnostics, RunOutputs
-from paloc.viewer.scene import SceneOptions
+from paloc.viewer.scene_options import SceneOptions
 from paloc.viewer.screenshot import FLAGS, find_chromium, open_page
 
 WIDTH, HEIGHT = 1400, 900

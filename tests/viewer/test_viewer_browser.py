@@ -23,7 +23,7 @@ def static_site(tmp_path):
     """An HTTP server on 127.0.0.1 with viser's index.html and a recording side by side."""
     from paloc.viewer.client import client_dir
     from paloc.viewer.recording import record_scene
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
 
     site = tmp_path / "site"
     shutil.copytree(client_dir(), site)

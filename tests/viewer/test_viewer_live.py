@@ -50,7 +50,7 @@ def test_paloc_view_serves_the_client(run_dir):
 def test_frame_slider_moves_the_body_and_grows_the_trajectory(run_dir):
     from paloc.viewer.live import LiveViewer
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
 
     run = load_run(run_dir)
     viewer = LiveViewer(run, port=0, options=SceneOptions(max_steps=10))
@@ -109,7 +109,7 @@ def test_colour_by_recolours_the_trajectory_and_the_legend(run_dir):
     from paloc.viewer import frame_values, palette
     from paloc.viewer.live import LiveViewer
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
 
     run = load_run(run_dir)
     viewer = LiveViewer(run, port=0, options=SceneOptions(max_steps=10))

@@ -118,7 +118,7 @@ def test_trajectory_segments_carry_the_certification(recording):
 def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
     from paloc.viewer import palette
     from paloc.viewer.recording import record_scene
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
     run_dir = write_run(tmp_path, verdict=False)
@@ -136,7 +136,7 @@ def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
 def test_missing_prior_map_still_records(tmp_path):
     from paloc.viewer.recording import record_run
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
     run_dir = write_run(tmp_path, n=50, spacing=1.0)
@@ -150,7 +150,7 @@ def test_missing_prior_map_still_records(tmp_path):
 
 def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     from paloc.viewer.recording import record_scene
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
     path = record_scene(
@@ -173,7 +173,7 @@ def test_far_coordinates_are_drawn_near_the_origin(tmp_path):
     while the error colours still come from float64 distances."""
     from paloc.viewer.recording import record_run
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
     utm = (500_123.0, 4_400_456.0, 30.0)
@@ -296,7 +296,7 @@ def test_a_scored_slam_trajectory_and_map_are_coloured_by_their_error(run_dir, t
     from paloc.viewer import palette
     from paloc.viewer.recording import record_run
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.slam_overlay import score_slam
     from paloc.viewer.viser_file import read_viser
 

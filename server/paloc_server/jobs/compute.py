@@ -109,7 +109,7 @@ def _record_scene(out: Path, map_path: Path) -> None:
     The ceiling keeps a room's roof and upper walls from hiding the trajectory."""
     try:
         from paloc.viewer.recording import record_scene
-        from paloc.viewer.scene import SceneOptions
+        from paloc.viewer.scene_options import SceneOptions
 
         record_scene(
             out,

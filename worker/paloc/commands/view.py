@@ -47,7 +47,7 @@ def view(
     from paloc.errors import ConfigError
     from paloc.viewer.recording import load_prior, record_run
     from paloc.viewer.run_outputs import load_run
-    from paloc.viewer.scene import SceneOptions
+    from paloc.viewer.scene_options import SceneOptions
 
     if steps < 1:
         raise ConfigError("--steps", f"must be at least 1, got {steps}")

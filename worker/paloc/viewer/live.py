@@ -14,7 +14,8 @@ import threading
 import numpy as np
 
 from paloc.viewer.run_outputs import RunOutputs
-from paloc.viewer.scene import RunScene, SceneOptions
+from paloc.viewer.scene import RunScene
+from paloc.viewer.scene_options import SceneOptions
 from paloc.viewer.slam_overlay import SlamOverlay
 
 TICK = 0.1  # s between play steps

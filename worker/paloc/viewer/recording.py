@@ -17,7 +17,8 @@ import numpy as np
 
 from paloc.viewer.offline_server import offline_server
 from paloc.viewer.run_outputs import RunOutputs, load_run
-from paloc.viewer.scene import RunScene, SceneOptions, SceneStats
+from paloc.viewer.scene import RunScene
+from paloc.viewer.scene_options import SceneOptions, SceneStats
 from paloc.viewer.slam_overlay import SlamOverlay
 
 log = logging.getLogger(__name__)

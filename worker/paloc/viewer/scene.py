@@ -10,7 +10,9 @@ What the scene is for: seeing at a glance which stretches of the trajectory are 
 truth. The trajectory is thick and coloured by the quality verdict (or a per-frame value),
 the map is small points coloured by height that stay in the background, degenerate frames
 carry arrows along their weak direction, and a legend over the view says what each colour
-means (``legend.py``). Large maps are sent with a level of detail (``lod.py``).
+means (``legend.py``). Large maps are sent with a level of detail (``lod.py``). The arrays
+it draws come from ``scene_geometry``, its legend's content from ``scene_legend``, its limits
+and counts are in ``scene_options``.
 
 Survey maps are often in UTM (1e6 m), where float32 (what the client draws with) is spaced
 0.06-0.125 m apart; so far from the origin everything is shown relative to ``origin``, a round
@@ -20,8 +22,6 @@ float64 use the true coordinates.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from paloc.io.local_origin import local_origin
@@ -29,144 +29,24 @@ from paloc.viewer import frame_values, palette
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
 from paloc.viewer.error_colors import error_colors
-from paloc.viewer.legend import Entry, Legend, send
-from paloc.viewer.lod import LodInfo, lod_downsample
+from paloc.viewer.legend import Legend, send
+from paloc.viewer.lod import lod_downsample
 from paloc.viewer.run_outputs import MAP_MODES, RunOutputs
+from paloc.viewer.scene_geometry import (
+    camera_view,
+    errors_of,
+    grid_segments,
+    path_spread,
+    point_spacing,
+    polyline,
+    scene_unit,
+    segment_colors,
+    step_frames,
+    weak_arrows,
+)
+from paloc.viewer.scene_legend import scene_legend
+from paloc.viewer.scene_options import SceneOptions, SceneStats
 from paloc.viewer.slam_overlay import SlamOverlay
-
-
-@dataclass
-class SceneOptions:
-    # prior map points sent, after the level-of-detail downsampling: what software WebGL
-    # draws at an interactive rate (docs/viewer.md); the detail layer (hidden) has more
-    max_map_points: int = 60_000
-    max_detail_points: int = 300_000  # 0: no detail layer
-    max_assembled_points: int = 200_000  # error-coloured assembled map
-    error_clip: float = 0.2  # m; distance shown as full red
-    max_steps: int = 100  # animation steps (trajectory chunks); 3 messages per step
-    max_axes: int = 150  # coordinate frames along the trajectory
-    max_ellipsoids: int = 150
-    max_weak: int = 120  # degenerate frames that get weak-direction arrows
-    line_px: float = 7.0  # trajectory thickness in screen pixels
-    odometry_px: float = 2.0
-    ceiling: float | None = None  # m above the highest pose: map points higher are not shown
-    colour_by: str | None = None  # one of frame_values.COLOURINGS; None: certification
-    lod_radius: float | None = None  # m around the trajectory at full detail; None: auto
-    map_point_size: float | None = None  # m; None: from the level of detail's voxel
-
-
-@dataclass
-class SceneStats:
-    prior_points: int = 0
-    prior_voxel: float = 0.0
-    detail_points: int = 0  # the hidden finer level of detail
-    slam_map_points: int = 0
-    lod: LodInfo = field(default_factory=LodInfo)
-    assembled_points: int = 0
-    axes: int = 0
-    ellipsoids: int = 0
-    weak_arrows: int = 0
-    steps: int = 0
-    mode_counts: dict[str, int] = field(default_factory=dict)
-    status_counts: dict[str, int] = field(default_factory=dict)
-    height_range: tuple[float, float] = (0.0, 0.0)  # m, true z of the map colour ramp's ends
-    ground_z: float = 0.0  # m, drawn z of the grid
-    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # subtracted from every coordinate
-
-
-def polyline(points: np.ndarray) -> np.ndarray:
-    """(N, 3) vertices -> (N-1, 2, 3) float32 segments for ``add_line_segments``."""
-    p = np.asarray(points, dtype=np.float32)
-    return np.stack([p[:-1], p[1:]], axis=1)
-
-
-def step_frames(n: int, max_steps: int) -> np.ndarray:
-    """Pose indices where animation steps end, 0 first and n-1 last (at most max_steps + 1)."""
-    return np.unique(np.linspace(0, n - 1, max(1, min(max_steps, n - 1)) + 1).round().astype(int))
-
-
-def scene_unit(positions: np.ndarray) -> float:
-    """A length (m) for marker sizes: about 1 % of the trajectory's extent."""
-    diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
-    return float(np.clip(diag / 100.0, 0.05, 2.0))
-
-
-def path_spread(positions: np.ndarray):
-    """count(spacing): how many markers fit along the path ``spacing`` metres apart (>= 2)."""
-    length = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
-    return lambda spacing: max(2, int(length / spacing))
-
-
-def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
-    """Median nearest-neighbour distance of a sample of ``points`` (m); 0.03 without."""
-    if points is None or len(points) < 2:
-        return 0.03
-    from scipy.spatial import cKDTree
-
-    pick = points[np.linspace(0, len(points) - 1, min(sample, len(points))).astype(int)]
-    d, _ = cKDTree(points).query(pick, k=2)
-    return float(np.median(d[:, 1]))
-
-
-def _errors_of(shown: np.ndarray, points: np.ndarray, errors: np.ndarray) -> np.ndarray:
-    """The errors of ``points`` carried to their downsampled ``shown`` points (nearest)."""
-    if len(shown) == len(points):
-        return errors
-    from scipy.spatial import cKDTree
-
-    _, idx = cKDTree(points).query(shown, k=1, workers=1)
-    return errors[idx]
-
-
-def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
-    """(N, 3) per pose -> (N-1, 2, 3) per segment: a segment takes the colour of the pose it
-    leads to, so a bridged stretch is coloured from its first bridged frame. In the values
-    the client needs to show them (``palette.for_lines``)."""
-    return np.repeat(palette.for_lines(pose_colors[1:])[:, None], 2, axis=1)
-
-
-def weak_arrows(run: RunOutputs, length: float, max_count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Double arrows along each flagged (weak) body axis of up to ``max_count`` degenerate
-    frames: ((M, 2, 3) start/end in the run's coordinates, (M,) frame index)."""
-    from scipy.spatial.transform import Rotation
-
-    flagged = run.diagnostics.flagged
-    idx = evenly(np.flatnonzero([bool(f) for f in flagged]), max_count)
-    if not len(idx):
-        return np.zeros((0, 2, 3)), idx
-    rot = Rotation.from_quat(run.trajectory.quaternions[idx]).as_matrix()
-    starts, ends, frames = [], [], []
-    for j, k in enumerate(idx):
-        for axis in sorted(set(str(flagged[k])) & set("xyz")):
-            d = rot[j][:, "xyz".index(axis)] * length
-            p = run.trajectory.positions[k]
-            starts += [p, p]
-            ends += [p + d, p - d]
-            frames += [k, k]
-    return np.stack([np.array(starts), np.array(ends)], axis=1), np.array(frames)
-
-
-def grid_segments(
-    centre: np.ndarray, size: np.ndarray, z: float, cell: float = 1.0, section: float = 10.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """(cell lines, section lines) as (K, 2, 3) float32 segments of a ``size`` grid at
-    height ``z``, lines on multiples of ``cell`` (sections on multiples of ``section``)."""
-    lo, hi = centre - size / 2, centre + size / 2
-    cells, sections = [], []
-    for axis in (0, 1):
-        other = 1 - axis
-        for v in np.arange(np.ceil(lo[axis] / cell) * cell, hi[axis] + 1e-9, cell):
-            a, b = np.zeros(3), np.zeros(3)
-            a[axis] = b[axis] = v
-            a[other], b[other] = lo[other], hi[other]
-            a[2] = b[2] = z
-            on_section = abs(v / section - round(v / section)) < 1e-6
-            (sections if on_section else cells).append((a, b))
-
-    def pack(lines: list) -> np.ndarray:
-        return np.array(lines, np.float32).reshape(-1, 2, 3)
-
-    return pack(cells), pack(sections)
 
 
 class RunScene:
@@ -430,18 +310,10 @@ class RunScene:
         self.layers.setdefault(label, []).append(handle)
 
     def _set_camera(self, server, positions: np.ndarray) -> None:
-        """Frame the whole trajectory: looking at its bounding box's centre from the south-
-        west, 40 degrees above the horizon, far enough that the box fits the view."""
-        lo, hi = positions.min(axis=0), positions.max(axis=0)
-        centre = (lo + hi) / 2
-        radius = max(float(np.linalg.norm(hi - lo)) / 2, 4.0)  # rooms too
-        distance = 0.85 * radius / np.tan(np.radians(50.0) / 2)  # the client's default fov
-        elev, azim = np.radians(40.0), np.radians(-120.0)
-        direction = np.array(
-            [np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)]
-        )
-        server.initial_camera.look_at = tuple(float(v) for v in centre)
-        server.initial_camera.position = tuple(float(v) for v in centre + distance * direction)
+        """Frame the whole trajectory (``camera_view``)."""
+        look_at, position = camera_view(positions)
+        server.initial_camera.look_at = tuple(float(v) for v in look_at)
+        server.initial_camera.position = tuple(float(v) for v in position)
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
     def _add_mode_markers(self, scene, unit: float) -> None:
@@ -498,7 +370,7 @@ class RunScene:
         if slam.map_points is not None:
             shown, voxel = bounded_downsample(slam.map_points, self.options.max_assembled_points)
             if slam.map_errors is not None:
-                errors = _errors_of(shown, slam.map_points, slam.map_errors)
+                errors = errors_of(shown, slam.map_points, slam.map_errors)
                 colors = palette.turbo(errors / slam.map_clip)
             else:
                 colors = np.tile(np.array(palette.NO_STATUS, np.uint8), (len(shown), 1))
@@ -528,105 +400,7 @@ class RunScene:
 
     def legend(self) -> Legend:
         """What the colours mean, for the scene's current state."""
-        run, c, stats = self.run, self.colouring, self.stats
-        verdict = run.quality.get("verdict")
-        title = "Trajectory: " + (f"verdict {verdict}" if verdict else c.name)
-        legend = Legend(title)
-        hexc = palette.to_hex
-        if c.name == frame_values.CERTIFICATION:
-            legend.section(
-                "trajectory colour: certification",
-                [
-                    Entry(
-                        s, f"{s} ({stats.status_counts.get(s, 0)} frames)", hexc(rgb), shape="line"
-                    )
-                    for s, rgb in palette.STATUS.items()
-                ],
-            )
-        elif c.name == frame_values.MAP_FACTOR:
-            legend.section(
-                "trajectory colour: map factor",
-                [
-                    Entry(m, f"{m} ({stats.mode_counts.get(m, 0)} frames)", hexc(rgb), shape="line")
-                    for m, rgb in palette.MODE.items()
-                ],
-            )
-        elif c.name == frame_values.SLAM_ERROR:
-            legend.section(
-                f"SLAM {self.slam.label}: ATE RMSE {self.slam.rmse * 100:.1f} cm",
-                [
-                    Entry(
-                        "slam-error",
-                        "position error (both trajectories)",
-                        gradient=palette.turbo_css(),
-                        shape="bar",
-                        low="0 m",
-                        high=f"{self.slam.clip:.3g} m",
-                    ),
-                ],
-            )
-        else:
-            legend.section(
-                f"trajectory colour: {c.name}",
-                [
-                    Entry(
-                        f"trajectory-{c.name}",
-                        c.name,
-                        gradient=palette.turbo_css(),
-                        shape="bar",
-                        low=frame_values.format_value(c.low, c.unit),
-                        high=frame_values.format_value(c.high, c.unit),
-                    )
-                ],
-            )
-        other = []
-        if run.odometry is not None:
-            other.append(Entry("odometry", "odometry alone", hexc(palette.ODOMETRY), shape="line"))
-        if stats.weak_arrows:
-            other.append(
-                Entry(
-                    "weak-direction",
-                    "weak direction of a degenerate frame",
-                    hexc(palette.WEAK_DIRECTION),
-                )
-            )
-        if stats.prior_points:
-            lo, hi = stats.height_range
-            other.append(
-                Entry(
-                    "map-height",
-                    "prior map height",
-                    gradient=palette.height_css(),
-                    shape="bar",
-                    low=f"{round(lo, 1) + 0.0:.1f} m",
-                    high=f"{round(hi, 1) + 0.0:.1f} m",
-                )
-            )
-        if stats.slam_map_points:
-            other.append(
-                Entry(
-                    "slam-map-error",
-                    "SLAM map: distance to prior map (ACC)",
-                    gradient=palette.turbo_css(),
-                    shape="bar",
-                    low="0 m",
-                    high=f"{self.slam.map_clip:.3g} m",
-                )
-            )
-        if stats.assembled_points:
-            other.append(
-                Entry(
-                    "assembled-error",
-                    "run's map: distance to prior (hidden)",
-                    gradient=palette.turbo_css(),
-                    shape="bar",
-                    low="0 m",
-                    high=f"{self.options.error_clip:g} m",
-                )
-            )
-        legend.section("scene", other)
-        legend.note = "grid: 1 m cells, 10 m sections; axes x red, y green, z blue"
-        return legend
+        return scene_legend(self)
 
     def show_until(self, k: int) -> None:
         """Body frame at pose ``k``, trajectory drawn up to it. Unchanged nodes send nothing."""

@@ -1,0 +1,122 @@
+"""What a run's scene draws, as arrays: line segments, animation steps, marker sizes and counts,
+weak-direction arrows and the ground grid.
+
+These are plain numpy functions of the run and its positions, apart from the viser nodes that
+``scene`` makes of them, so they can be read and tested without a server.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.viewer import palette
+from paloc.viewer.ellipsoids import evenly
+from paloc.viewer.run_outputs import RunOutputs
+
+
+def polyline(points: np.ndarray) -> np.ndarray:
+    """(N, 3) vertices -> (N-1, 2, 3) float32 segments for ``add_line_segments``."""
+    p = np.asarray(points, dtype=np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def step_frames(n: int, max_steps: int) -> np.ndarray:
+    """Pose indices where animation steps end, 0 first and n-1 last (at most max_steps + 1)."""
+    return np.unique(np.linspace(0, n - 1, max(1, min(max_steps, n - 1)) + 1).round().astype(int))
+
+
+def scene_unit(positions: np.ndarray) -> float:
+    """A length (m) for marker sizes: about 1 % of the trajectory's extent."""
+    diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
+    return float(np.clip(diag / 100.0, 0.05, 2.0))
+
+
+def path_spread(positions: np.ndarray):
+    """count(spacing): how many markers fit along the path ``spacing`` metres apart (>= 2)."""
+    length = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+    return lambda spacing: max(2, int(length / spacing))
+
+
+def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
+    """Median nearest-neighbour distance of a sample of ``points`` (m); 0.03 without."""
+    if points is None or len(points) < 2:
+        return 0.03
+    from scipy.spatial import cKDTree
+
+    pick = points[np.linspace(0, len(points) - 1, min(sample, len(points))).astype(int)]
+    d, _ = cKDTree(points).query(pick, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def errors_of(shown: np.ndarray, points: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    """The errors of ``points`` carried to their downsampled ``shown`` points (nearest)."""
+    if len(shown) == len(points):
+        return errors
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(points).query(shown, k=1, workers=1)
+    return errors[idx]
+
+
+def segment_colors(pose_colors: np.ndarray) -> np.ndarray:
+    """(N, 3) per pose -> (N-1, 2, 3) per segment: a segment takes the colour of the pose it
+    leads to, so a bridged stretch is coloured from its first bridged frame. In the values
+    the client needs to show them (``palette.for_lines``)."""
+    return np.repeat(palette.for_lines(pose_colors[1:])[:, None], 2, axis=1)
+
+
+def weak_arrows(run: RunOutputs, length: float, max_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Double arrows along each flagged (weak) body axis of up to ``max_count`` degenerate
+    frames: ((M, 2, 3) start/end in the run's coordinates, (M,) frame index)."""
+    from scipy.spatial.transform import Rotation
+
+    flagged = run.diagnostics.flagged
+    idx = evenly(np.flatnonzero([bool(f) for f in flagged]), max_count)
+    if not len(idx):
+        return np.zeros((0, 2, 3)), idx
+    rot = Rotation.from_quat(run.trajectory.quaternions[idx]).as_matrix()
+    starts, ends, frames = [], [], []
+    for j, k in enumerate(idx):
+        for axis in sorted(set(str(flagged[k])) & set("xyz")):
+            d = rot[j][:, "xyz".index(axis)] * length
+            p = run.trajectory.positions[k]
+            starts += [p, p]
+            ends += [p + d, p - d]
+            frames += [k, k]
+    return np.stack([np.array(starts), np.array(ends)], axis=1), np.array(frames)
+
+
+def grid_segments(
+    centre: np.ndarray, size: np.ndarray, z: float, cell: float = 1.0, section: float = 10.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(cell lines, section lines) as (K, 2, 3) float32 segments of a ``size`` grid at
+    height ``z``, lines on multiples of ``cell`` (sections on multiples of ``section``)."""
+    lo, hi = centre - size / 2, centre + size / 2
+    cells, sections = [], []
+    for axis in (0, 1):
+        other = 1 - axis
+        for v in np.arange(np.ceil(lo[axis] / cell) * cell, hi[axis] + 1e-9, cell):
+            a, b = np.zeros(3), np.zeros(3)
+            a[axis] = b[axis] = v
+            a[other], b[other] = lo[other], hi[other]
+            a[2] = b[2] = z
+            on_section = abs(v / section - round(v / section)) < 1e-6
+            (sections if on_section else cells).append((a, b))
+
+    def pack(lines: list) -> np.ndarray:
+        return np.array(lines, np.float32).reshape(-1, 2, 3)
+
+    return pack(cells), pack(sections)
+
+
+def camera_view(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(look-at point, camera position) that frame the whole trajectory: looking at its
+    bounding box's centre from the south-west, 40 degrees above the horizon, far enough that
+    the box fits the view."""
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 4.0)  # rooms too
+    distance = 0.85 * radius / np.tan(np.radians(50.0) / 2)  # the client's default fov
+    elev, azim = np.radians(40.0), np.radians(-120.0)
+    direction = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
+    return centre, centre + distance * direction
