@@ -25,10 +25,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from paloc.core.geometry import euler_to_matrix, matrix_to_quat, pose_matrix
 from paloc.errors import ConfigError
@@ -37,134 +35,17 @@ from paloc.io.trajectory_io import write_tum_ns
 from paloc.sim.imu import ImuNoise, ImuSamples, simulate_imu
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
-from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
 from paloc.sim.prior_map import build_prior_map, cached_prior_map
 from paloc.sim.scene_types import Scene
 from paloc.sim.scenes import SCENES, build_scene
+from paloc.sim.sim_config import IMU_RATES, SCAN_PERIOD_NS, SimConfig
+from paloc.sim.sim_metadata import IMU_FRAME, sequence_metadata
 from paloc.sim.trajectory import PLATFORMS, SplineTrajectory, design_motion
 from paloc.sim.trajectory import Path as WalkPath
 
-IMU_RATES = (200, 250, 320, 400)  # 1e9 / rate is an integer number of ns dividing 0.1 s
-SCAN_PERIOD_NS = 100_000_000
-IMU_TOPIC = "/imu/data"
-IMU_FRAME = "imu_link"
 BAG_NAMES = {"ros1": "sequence.bag", "mcap": "sequence_mcap", "sqlite": "sequence_sqlite"}
-PROCEDURAL_MIN_SECONDS = 5.0
-PROCEDURAL_FIELDS = {"world", "rooms", "people"}  # left out of a fixed scene's metadata
-# FusionPortable's LiDAR->IMU translation; a small rotation so the extrinsic is not identity
-DEFAULT_EXTRINSIC_XYZ = (-0.0369, 0.0079, -0.0228)
-DEFAULT_EXTRINSIC_RPY_DEG = (0.6, -0.9, 1.4)
 
 ProgressFn = Callable[[str, int, int], None]
-
-
-class SimConfig(BaseModel):
-    """Everything that defines a simulated sequence; the same config and seed give the same
-    files."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    world: Literal["scene", "procedural"] = Field(
-        "scene", description="a fixed scene, or a world drawn from the seed"
-    )
-    scene: Literal["mcr", "corridor", "multilevel", "campus"] = "mcr"
-    rooms: int | None = Field(None, ge=1, le=12, description="procedural: rooms (drawn 3-8)")
-    people: int | None = Field(None, ge=0, le=20, description="procedural: people (drawn 0-6)")
-    platform: Literal["handheld", "quadruped"] = "handheld"
-    lidar: Literal["os1-128", "os1-64", "os1-32", "vlp16", "hdl32", "hesai"] = "vlp16"
-    seconds: float = Field(20.0, gt=0, le=3600)
-    seed: int = 0
-    columns: int | None = Field(None, description="Ouster: 512, 1024 or 2048; others: firings")
-    range_noise: float = Field(0.03, ge=0, description="LiDAR range noise sigma, m")
-    dropout: float = Field(0.01, ge=0, lt=1, description="random no-return probability")
-    imu_rate: int = 400
-    acc_noise_density: float = Field(1.15e-3, ge=0)
-    acc_bias_rw: float = Field(3.73e-5, ge=0)
-    gyro_noise_density: float = Field(5.08e-5, ge=0)
-    gyro_bias_rw: float = Field(6.51e-7, ge=0)
-    acc_bias_sigma: float = Field(0.01, ge=0, description="initial acc bias drawn per axis")
-    gyro_bias_sigma: float = Field(2e-4, ge=0, description="initial gyro bias drawn per axis")
-    gravity: float = 9.81
-    noiseless: bool = Field(False, description="zero every noise, dropout and bias")
-    formats: list[Literal["ros1", "mcap", "sqlite"]] = Field(default_factory=lambda: ["ros1"])
-    map_resolution: float = Field(0.025, gt=0)
-    map_noise: float = Field(0.003, ge=0, description="TLS range noise sigma, m")
-    tls_step_deg: float | None = Field(None, gt=0, description="TLS angular step (scene's)")
-    write_map: bool = True
-    write_bags: bool = True
-    stationary_seconds: float = Field(3.0, ge=3.0)
-    speed: float | None = Field(None, gt=0, description="cruise speed (platform's range)")
-    path_start: float | None = Field(None, description="arc length along the scene path at t0")
-    start_time: float = Field(1_700_000_000.0, ge=0)
-    extrinsic_xyz: tuple[float, float, float] = DEFAULT_EXTRINSIC_XYZ
-    extrinsic_rpy_deg: tuple[float, float, float] = DEFAULT_EXTRINSIC_RPY_DEG
-    lidar_topic: str | None = None
-    imu_topic: str = IMU_TOPIC
-    overwrite: bool = False
-
-    @field_validator("imu_rate")
-    @classmethod
-    def _rate(cls, v: int) -> int:
-        if v not in IMU_RATES:
-            raise ValueError(f"imu_rate must be one of {IMU_RATES} (its period must divide 0.1 s)")
-        return v
-
-    @field_validator("start_time")
-    @classmethod
-    def _start(cls, v: float) -> float:
-        ns = round(v * 1e9)
-        if ns % SCAN_PERIOD_NS:
-            raise ValueError("start_time must be a multiple of 0.1 s")
-        return v
-
-    @field_validator("formats")
-    @classmethod
-    def _formats(cls, v: list[str]) -> list[str]:
-        if not v:
-            raise ValueError("give at least one format")
-        return list(dict.fromkeys(v))
-
-    @model_validator(mode="after")
-    def _check(self) -> SimConfig:
-        if self.world == "procedural":
-            fixed = {"scene", "path_start", "stationary_seconds"} & self.model_fields_set
-            if fixed:
-                raise ValueError(f"{sorted(fixed)} are for fixed scenes, not procedural worlds")
-            if "seconds" in self.model_fields_set and self.seconds < PROCEDURAL_MIN_SECONDS:
-                raise ValueError(f"procedural sequences need seconds >= {PROCEDURAL_MIN_SECONDS}")
-            if self.columns is not None and "lidar" in self.model_fields_set:
-                get_model(self.lidar, self.columns)
-            return self
-        if self.rooms is not None or self.people is not None:
-            raise ValueError("rooms and people are for world='procedural'")
-        minimum = 2 * (self.stationary_seconds + 0.1) + 1.0
-        if self.seconds < minimum:
-            raise ValueError(
-                f"seconds must be >= {minimum:g} (two stationary periods of "
-                f"{self.stationary_seconds:g} s and some motion)"
-            )
-        if self.columns is not None:
-            get_model(self.lidar, self.columns)  # raises on unsupported columns
-        return self
-
-    # effective values -----------------------------------------------------------------------
-    @property
-    def start_ns(self) -> int:
-        return round(self.start_time * 1e9)
-
-    def effective_noise(self) -> dict:
-        z = self.noiseless
-        return {
-            "range_noise": 0.0 if z else self.range_noise,
-            "dropout": 0.0 if z else self.dropout,
-            "acc_noise_density": 0.0 if z else self.acc_noise_density,
-            "acc_bias_rw": 0.0 if z else self.acc_bias_rw,
-            "gyro_noise_density": 0.0 if z else self.gyro_noise_density,
-            "gyro_bias_rw": 0.0 if z else self.gyro_bias_rw,
-            "acc_bias_sigma": 0.0 if z else self.acc_bias_sigma,
-            "gyro_bias_sigma": 0.0 if z else self.gyro_bias_sigma,
-            "map_noise": 0.0 if z else self.map_noise,
-        }
 
 
 @dataclass
@@ -393,7 +274,7 @@ def simulate_sequence(
     clock["scans"] = time.perf_counter()
 
     stationary = traj.stationary_intervals(min_length=1.0)
-    meta = _metadata(
+    meta = sequence_metadata(
         config,
         scene,
         model,
@@ -435,109 +316,6 @@ def simulate_sequence(
         map_points=map_points,
         timings=timings,
     )
-
-
-def _metadata(
-    config,
-    scene,
-    model,
-    T_bl,
-    motion,
-    noise,
-    ba0,
-    bg0,
-    files,
-    out,
-    lidar_topic,
-    scan_abs_ns,
-    imu_abs_ns,
-    stationary,
-    map_points,
-    points_total,
-    traj,
-) -> dict:
-    start_ns = config.start_ns
-    tfield, tunit, tref = TIME_FIELDS[model.layout]
-    dump = config.model_dump(
-        mode="json", exclude=PROCEDURAL_FIELDS if config.world == "scene" else None
-    )
-    return {
-        "format": "paloc-sim/1",
-        "scene": scene.name,
-        "scene_description": scene.description,
-        "platform": config.platform,
-        "lidar": {
-            **model.summary(),
-            "elevations_deg": list(model.elevations_deg),
-            "point_fields": [list(f) for f in pointfields(LAYOUTS[model.layout])],
-            "point_step": LAYOUTS[model.layout].itemsize,
-            "time_field": {"name": tfield, "unit": tunit, "reference": tref},
-        },
-        "topics": {
-            "lidar": lidar_topic,
-            "lidar_msgtype": "sensor_msgs/msg/PointCloud2",
-            "imu": config.imu_topic,
-            "imu_msgtype": "sensor_msgs/msg/Imu",
-        },
-        "frames": {"world": "world (= map)", "body": IMU_FRAME, "lidar": model.frame_id},
-        "seed": config.seed,
-        "config": dump,
-        "noise": {
-            "lidar_range_sigma": noise["range_noise"],
-            "lidar_dropout": noise["dropout"],
-            "imu": {
-                "acc_noise_density": noise["acc_noise_density"],
-                "acc_bias_random_walk": noise["acc_bias_rw"],
-                "gyro_noise_density": noise["gyro_noise_density"],
-                "gyro_bias_random_walk": noise["gyro_bias_rw"],
-                "acc_bias_initial": [float(v) for v in ba0],
-                "gyro_bias_initial": [float(v) for v in bg0],
-                "units": "m/s^2/sqrt(Hz), m/s^3/sqrt(Hz), rad/s/sqrt(Hz), rad/s^2/sqrt(Hz)",
-            },
-            "map_range_sigma": noise["map_noise"],
-        },
-        "imu_rate": config.imu_rate,
-        "scan_rate": model.rate_hz,
-        "T_imu_lidar": T_bl.tolist(),
-        "T_imu_lidar_note": "4x4, maps LiDAR-frame points into the IMU (body) frame",
-        "gravity": [0.0, 0.0, -float(config.gravity)],
-        "gravity_note": "world z up; the IMU reports specific force (+g on z when level, still)",
-        "stationary_intervals": [
-            [(start_ns + round(a * 1e9)) * 1e-9, (start_ns + round(b * 1e9)) * 1e-9]
-            for a, b in stationary
-        ],
-        "stationary_intervals_relative": [[a, b] for a, b in stationary],
-        "start_stamp": start_ns * 1e-9,
-        "end_stamp": (start_ns + round(config.seconds * 1e9)) * 1e-9,
-        "first_scan_stamp": int(scan_abs_ns[0]) * 1e-9,
-        "last_scan_stamp": int(scan_abs_ns[-1]) * 1e-9,
-        "start_ns": start_ns,
-        "num_scans": len(scan_abs_ns),
-        "num_imu": len(imu_abs_ns),
-        "num_points": int(points_total) if config.write_bags else None,
-        "initial_pose": {
-            "T_world_body": _pose_matrix(traj, 0.0),
-            "T_world_lidar": (np.asarray(_pose_matrix(traj, 0.0)) @ T_bl).tolist(),
-        },
-        "trajectory": {
-            k: (float(v) if isinstance(v, float | np.floating) else v) for k, v in motion.items()
-        },
-        "map": {
-            "resolution": config.map_resolution,
-            "points": None if map_points is None else len(map_points),
-            "tls_stations": [list(s) for s in scene.tls_stations],
-            "tls_step_deg": config.tls_step_deg or scene.tls_step_deg,
-            "frame": "world",
-        },
-        "moved_object": scene.moved,
-        "degenerate_point": scene.degenerate_point,
-        "files": {k: str(p.relative_to(out)) for k, p in files.items()},
-    }
-
-
-def _pose_matrix(traj: SplineTrajectory, t: float) -> list:
-    R, p = traj.pose(np.array([t]))
-    return pose_matrix(R[0], p[0]).tolist()
 
 
 __all__ = ["SimConfig", "SimResult", "simulate_sequence", "MODELS", "SCENES", "IMU_RATES"]

@@ -33,7 +33,7 @@ from paloc.sim.trajectory import PLATFORMS, PathSpec, SplineTrajectory
 
 if TYPE_CHECKING:
     from paloc.sim.lidar import Sweep
-    from paloc.sim.simulate import SimConfig
+    from paloc.sim.sim_config import SimConfig
 
 GENERATOR = "paloc-procedural/1"
 SENSOR_FIELDS = (

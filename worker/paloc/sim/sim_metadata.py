@@ -1,0 +1,121 @@
+"""``metadata.json`` of a simulated sequence: everything needed to interpret its files.
+
+The simulator's files are only ground truth with their description: topics and frames, the
+LiDAR's point layout and time convention, the noise actually applied (with the drawn initial
+biases), the extrinsic, gravity, the stationary intervals, stamps and counts, the initial
+pose, the trajectory's parameters, the prior map and the moved object (``docs/simulator.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.core.geometry import pose_matrix
+from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
+from paloc.sim.trajectory import SplineTrajectory
+
+IMU_FRAME = "imu_link"
+PROCEDURAL_FIELDS = {"world", "rooms", "people"}  # left out of a fixed scene's metadata
+
+
+def sequence_metadata(
+    config,
+    scene,
+    model,
+    T_bl,
+    motion,
+    noise,
+    ba0,
+    bg0,
+    files,
+    out,
+    lidar_topic,
+    scan_abs_ns,
+    imu_abs_ns,
+    stationary,
+    map_points,
+    points_total,
+    traj,
+) -> dict:
+    start_ns = config.start_ns
+    tfield, tunit, tref = TIME_FIELDS[model.layout]
+    dump = config.model_dump(
+        mode="json", exclude=PROCEDURAL_FIELDS if config.world == "scene" else None
+    )
+    return {
+        "format": "paloc-sim/1",
+        "scene": scene.name,
+        "scene_description": scene.description,
+        "platform": config.platform,
+        "lidar": {
+            **model.summary(),
+            "elevations_deg": list(model.elevations_deg),
+            "point_fields": [list(f) for f in pointfields(LAYOUTS[model.layout])],
+            "point_step": LAYOUTS[model.layout].itemsize,
+            "time_field": {"name": tfield, "unit": tunit, "reference": tref},
+        },
+        "topics": {
+            "lidar": lidar_topic,
+            "lidar_msgtype": "sensor_msgs/msg/PointCloud2",
+            "imu": config.imu_topic,
+            "imu_msgtype": "sensor_msgs/msg/Imu",
+        },
+        "frames": {"world": "world (= map)", "body": IMU_FRAME, "lidar": model.frame_id},
+        "seed": config.seed,
+        "config": dump,
+        "noise": {
+            "lidar_range_sigma": noise["range_noise"],
+            "lidar_dropout": noise["dropout"],
+            "imu": {
+                "acc_noise_density": noise["acc_noise_density"],
+                "acc_bias_random_walk": noise["acc_bias_rw"],
+                "gyro_noise_density": noise["gyro_noise_density"],
+                "gyro_bias_random_walk": noise["gyro_bias_rw"],
+                "acc_bias_initial": [float(v) for v in ba0],
+                "gyro_bias_initial": [float(v) for v in bg0],
+                "units": "m/s^2/sqrt(Hz), m/s^3/sqrt(Hz), rad/s/sqrt(Hz), rad/s^2/sqrt(Hz)",
+            },
+            "map_range_sigma": noise["map_noise"],
+        },
+        "imu_rate": config.imu_rate,
+        "scan_rate": model.rate_hz,
+        "T_imu_lidar": T_bl.tolist(),
+        "T_imu_lidar_note": "4x4, maps LiDAR-frame points into the IMU (body) frame",
+        "gravity": [0.0, 0.0, -float(config.gravity)],
+        "gravity_note": "world z up; the IMU reports specific force (+g on z when level, still)",
+        "stationary_intervals": [
+            [(start_ns + round(a * 1e9)) * 1e-9, (start_ns + round(b * 1e9)) * 1e-9]
+            for a, b in stationary
+        ],
+        "stationary_intervals_relative": [[a, b] for a, b in stationary],
+        "start_stamp": start_ns * 1e-9,
+        "end_stamp": (start_ns + round(config.seconds * 1e9)) * 1e-9,
+        "first_scan_stamp": int(scan_abs_ns[0]) * 1e-9,
+        "last_scan_stamp": int(scan_abs_ns[-1]) * 1e-9,
+        "start_ns": start_ns,
+        "num_scans": len(scan_abs_ns),
+        "num_imu": len(imu_abs_ns),
+        "num_points": int(points_total) if config.write_bags else None,
+        "initial_pose": {
+            "T_world_body": _pose_matrix(traj, 0.0),
+            "T_world_lidar": (np.asarray(_pose_matrix(traj, 0.0)) @ T_bl).tolist(),
+        },
+        "trajectory": {
+            k: (float(v) if isinstance(v, float | np.floating) else v) for k, v in motion.items()
+        },
+        "map": {
+            "resolution": config.map_resolution,
+            "points": None if map_points is None else len(map_points),
+            "tls_stations": [list(s) for s in scene.tls_stations],
+            "tls_step_deg": config.tls_step_deg or scene.tls_step_deg,
+            "frame": "world",
+        },
+        "moved_object": scene.moved,
+        "degenerate_point": scene.degenerate_point,
+        "files": {k: str(p.relative_to(out)) for k, p in files.items()},
+    }
+
+
+def _pose_matrix(traj: SplineTrajectory, t: float) -> list:
+    R, p = traj.pose(np.array([t]))
+    return pose_matrix(R[0], p[0]).tolist()
