@@ -6,12 +6,12 @@ Factors: prior on X(0) from the initial alignment, LO (BetweenFactorPose3), IM (
 the bias of the interval, plus a bias random-walk link between intervals), ZV (V(k) = 0), NM
 (identity between X(k-1), X(k)), NG (gravity_factor), DM (robust Gaussian prior from
 map_factor).
-Every factor is also kept in ``self.graph`` so the batch pass sees the whole problem.
+Every factor is also kept in ``self.graph`` so the batch pass sees the whole problem. A solve
+that fails numerically is stabilised and solved again (``solver_failures``).
 """
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass, field
 
@@ -22,15 +22,13 @@ from gtsam.symbol_shorthand import B, G, V, X
 from paloc.engine.config import EngineConfig
 from paloc.engine.gravity_factor import make_gravity_factor
 from paloc.engine.imu_factor import bias_link_sigmas
-from paloc.errors import PalocError
-
-
-class SolverError(PalocError):
-    """The factor graph could not be solved, even after stabilising it."""
-
-
-# A failed ISAM2 update names the variable it could not eliminate ("Symbol: v123").
-_SYMBOL = re.compile(r"Symbol: ([a-z])(\d+)")
+from paloc.engine.solver_failures import (
+    check_finite,
+    named_keys,
+    stabilising_priors,
+    typed_value,
+    unsolvable,
+)
 
 
 def _diag(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
@@ -263,7 +261,7 @@ class PalocGraph:
         try:
             self.isam.update(self.new_factors, self.new_values)
             estimate = self.isam.calculateEstimate()
-            _check_finite(estimate, self._newest_keys())
+            check_finite(estimate, self._newest_keys())
         except RuntimeError as error:
             estimate = self._restart(error)
         self.new_factors = gtsam.NonlinearFactorGraph()
@@ -286,7 +284,7 @@ class PalocGraph:
             values = gtsam.Values(self.estimate)
             for key in self.initial.keys():  # noqa: SIM118 - gtsam.Values does not iterate
                 if not values.exists(key):
-                    values.insert(key, _value(self.initial, key))
+                    values.insert(key, typed_value(self.initial, key))
             params = gtsam.ISAM2Params()
             params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
             params.relinearizeSkip = self.cfg.graph.relinearize_skip
@@ -294,17 +292,13 @@ class PalocGraph:
             try:
                 isam.update(self.graph, values)
                 estimate = isam.calculateEstimate()
-                _check_finite(estimate, list(estimate.keys()))
+                check_finite(estimate, list(estimate.keys()))
             except RuntimeError as again:
                 error = again
                 continue
             self.isam = isam
             return estimate
-        text = str(error).strip()
-        line = text.splitlines()[0] if text else type(error).__name__
-        symbol = _SYMBOL.search(text)
-        near = f" at {symbol.group(1)}{symbol.group(2)}" if symbol else ""
-        raise SolverError(f"frame {self.n - 1}: the factor graph cannot be solved ({line}{near})")
+        raise unsolvable(error, self.n - 1)
 
     def _newest_keys(self) -> list[int]:
         k = self.n - 1
@@ -312,30 +306,10 @@ class PalocGraph:
 
     def _stabilise(self, message: str) -> None:
         """Weak priors on the variable named in the solver's message, else the newest states."""
-        match = _SYMBOL.search(message)
-        keys = [gtsam.Symbol(match.group(1), int(match.group(2))).key()] if match else []
-        keys = [k for k in keys if self.estimate.exists(k) or self.initial.exists(k)]
-        keys = keys or self._newest_keys()
-        ic = self.cfg.imu
-        for key in keys:
-            sym = gtsam.Symbol(key)
-            value = _value(self.estimate if self.estimate.exists(key) else self.initial, key)
-            char = chr(sym.chr())
-            if char == "x":
-                factor = gtsam.PriorFactorPose3(key, value, _diag(1.0, 1.0))
-            elif char == "v":
-                factor = gtsam.PriorFactorVector(
-                    key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
-                )
-            elif char == "b":
-                sig = np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
-                factor = gtsam.PriorFactorConstantBias(
-                    key, value, gtsam.noiseModel.Diagonal.Sigmas(sig)
-                )
-            else:
-                factor = gtsam.PriorFactorPoint3(
-                    key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
-                )
+        keys = [k for k in named_keys(message) if self.estimate.exists(k) or self.initial.exists(k)]
+        for factor in stabilising_priors(
+            keys or self._newest_keys(), self.estimate, self.initial, self.cfg.imu
+        ):
             self.graph.add(factor)
             self.stats.count("stabilising_prior")
 
@@ -376,7 +350,7 @@ class PalocGraph:
             try:
                 opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
                 result = opt.optimize()
-                _check_finite(result, list(result.keys()))
+                check_finite(result, list(result.keys()))
                 info["iterations"] = int(opt.iterations())
                 info["error_after"] = float(self.graph.error(result))
                 if not info["error_after"] <= before:
@@ -409,32 +383,3 @@ class PalocGraph:
             if self.has_gravity and self.estimate.exists(G(0))
             else None
         )
-
-
-def _value(values: gtsam.Values, key: int):
-    """The typed value of ``key`` (the states this graph holds)."""
-    char = chr(gtsam.Symbol(key).chr())
-    if char == "x":
-        return values.atPose3(key)
-    if char == "v":
-        return values.atVector(key)
-    if char == "b":
-        return values.atConstantBias(key)
-    return values.atPoint3(key)
-
-
-def _check_finite(values: gtsam.Values, keys: list[int]) -> None:
-    """A solve that produced NaN or inf is a failure too (gtsam does not always say so)."""
-    for key in keys:
-        if not values.exists(key):
-            continue
-        sym = gtsam.Symbol(key)
-        char = chr(sym.chr())
-        if char == "x":
-            v = values.atPose3(key).matrix()
-        elif char == "b":
-            v = values.atConstantBias(key).vector()
-        else:
-            v = np.asarray(_value(values, key))
-        if not np.all(np.isfinite(v)):
-            raise RuntimeError(f"non-finite solution (Symbol: {char}{sym.index()})")

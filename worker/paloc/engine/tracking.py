@@ -18,10 +18,11 @@ import numpy as np
 
 from paloc.engine.diagnostics import map_row
 from paloc.engine.frames import Frame, FrameSource
-from paloc.engine.graph import PalocGraph, SolverError
+from paloc.engine.graph import PalocGraph
 from paloc.engine.inputs import Inputs
 from paloc.engine.quality import FrameTrust, fit_share, observed_directions
 from paloc.engine.relocaliser import Relocaliser
+from paloc.engine.solver_failures import SolverError
 from paloc.engine.start import Start
 from paloc.engine.trust import LOST, LossMonitor, tangent
 from paloc.engine.zupt import StopTracker

@@ -1,0 +1,97 @@
+"""What the factor graph does when a solve fails numerically, and how it tells.
+
+A velocity or bias that only a missing or degenerate factor would have fixed makes the system
+indeterminate; ISAM2 then raises, or returns NaN. The graph stabilises itself with weak priors
+on the variable the solver named (or on the newest states) and solves again; this module
+holds the pieces of that: reading the variable out of gtsam's message, the weak priors, the
+finiteness check and the ``SolverError`` raised when nothing helps.
+"""
+
+from __future__ import annotations
+
+import re
+
+import gtsam
+import numpy as np
+
+from paloc.engine.config import ImuConfig
+from paloc.errors import PalocError
+
+
+class SolverError(PalocError):
+    """The factor graph could not be solved, even after stabilising it."""
+
+
+# A failed ISAM2 update names the variable it could not eliminate ("Symbol: v123").
+_SYMBOL = re.compile(r"Symbol: ([a-z])(\d+)")
+
+
+def named_keys(message: str) -> list[int]:
+    """The key of the variable a failed solve names in its message (none if it names none)."""
+    match = _SYMBOL.search(message)
+    return [gtsam.Symbol(match.group(1), int(match.group(2))).key()] if match else []
+
+
+def unsolvable(error: Exception, frame: int) -> SolverError:
+    """The error of a graph that stabilising did not make solvable at ``frame``."""
+    text = str(error).strip()
+    line = text.splitlines()[0] if text else type(error).__name__
+    symbol = _SYMBOL.search(text)
+    near = f" at {symbol.group(1)}{symbol.group(2)}" if symbol else ""
+    return SolverError(f"frame {frame}: the factor graph cannot be solved ({line}{near})")
+
+
+def stabilising_priors(
+    keys: list[int], estimate: gtsam.Values, initial: gtsam.Values, ic: ImuConfig
+) -> list:
+    """A weak prior on each of ``keys`` at its estimate (else its initial value): 1 m / 1 rad
+    on poses, 1 m/s on velocities, the bias prior on biases, 1 m on the gravity point."""
+    factors = []
+    for key in keys:
+        sym = gtsam.Symbol(key)
+        value = typed_value(estimate if estimate.exists(key) else initial, key)
+        char = chr(sym.chr())
+        if char == "x":
+            factor = gtsam.PriorFactorPose3(
+                key, value, gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0] * 3 + [1.0] * 3))
+            )
+        elif char == "v":
+            factor = gtsam.PriorFactorVector(key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
+        elif char == "b":
+            sig = np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
+            factor = gtsam.PriorFactorConstantBias(
+                key, value, gtsam.noiseModel.Diagonal.Sigmas(sig)
+            )
+        else:
+            factor = gtsam.PriorFactorPoint3(key, value, gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
+        factors.append(factor)
+    return factors
+
+
+def typed_value(values: gtsam.Values, key: int):
+    """The typed value of ``key`` (the states this graph holds)."""
+    char = chr(gtsam.Symbol(key).chr())
+    if char == "x":
+        return values.atPose3(key)
+    if char == "v":
+        return values.atVector(key)
+    if char == "b":
+        return values.atConstantBias(key)
+    return values.atPoint3(key)
+
+
+def check_finite(values: gtsam.Values, keys: list[int]) -> None:
+    """A solve that produced NaN or inf is a failure too (gtsam does not always say so)."""
+    for key in keys:
+        if not values.exists(key):
+            continue
+        sym = gtsam.Symbol(key)
+        char = chr(sym.chr())
+        if char == "x":
+            v = values.atPose3(key).matrix()
+        elif char == "b":
+            v = values.atConstantBias(key).vector()
+        else:
+            v = np.asarray(typed_value(values, key))
+        if not np.all(np.isfinite(v)):
+            raise RuntimeError(f"non-finite solution (Symbol: {char}{sym.index()})")
