@@ -46,7 +46,7 @@ def main() -> None:
     from paloc.io.map_loader import load_map
     from paloc.sim.lidar_models import get_model
     from paloc.sim.scenes import build_scene
-    from paloc.sim.trajectory import Path as WalkPath
+    from paloc.sim.walk_path import Path as WalkPath
 
     cfg = load_config(None, "vlp16")
     elev = get_model(args.lidar).elevations_deg

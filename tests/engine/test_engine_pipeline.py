@@ -93,7 +93,7 @@ def _static_scan(scene, T, elev_deg, columns=900):
 def test_automatic_initialisation_from_several_start_poses(seq):
     from paloc.sim.lidar_models import get_model
     from paloc.sim.scenes import build_scene
-    from paloc.sim.trajectory import Path
+    from paloc.sim.walk_path import Path
 
     scene = build_scene("mcr")
     path = Path(scene.path)

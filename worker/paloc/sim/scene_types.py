@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.sim.raycaster import Raycaster
-from paloc.sim.trajectory import PathSpec
+from paloc.sim.walk_path import PathSpec
 
 
 @dataclass

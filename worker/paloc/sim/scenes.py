@@ -28,7 +28,7 @@ import numpy as np
 
 from paloc.sim.mesh_builder import Builder, yaw_pitch_rotation
 from paloc.sim.scene_types import Scene
-from paloc.sim.trajectory import PathSpec
+from paloc.sim.walk_path import PathSpec
 
 SCENES = ("mcr", "corridor", "multilevel", "campus")
 

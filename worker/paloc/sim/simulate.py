@@ -32,16 +32,18 @@ from paloc.core.geometry import euler_to_matrix, matrix_to_quat, pose_matrix
 from paloc.errors import ConfigError
 from paloc.io.point_clouds import write_pcd, write_ply
 from paloc.io.trajectory_io import write_tum_ns
+from paloc.sim.gait import PLATFORMS
 from paloc.sim.imu import ImuNoise, ImuSamples, simulate_imu
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
+from paloc.sim.motion_design import design_motion
 from paloc.sim.prior_map import build_prior_map, cached_prior_map
 from paloc.sim.scene_types import Scene
 from paloc.sim.scenes import SCENES, build_scene
 from paloc.sim.sim_config import IMU_RATES, SCAN_PERIOD_NS, SimConfig
 from paloc.sim.sim_metadata import IMU_FRAME, sequence_metadata
-from paloc.sim.trajectory import PLATFORMS, SplineTrajectory, design_motion
-from paloc.sim.trajectory import Path as WalkPath
+from paloc.sim.trajectory import SplineTrajectory
+from paloc.sim.walk_path import Path as WalkPath
 
 BAG_NAMES = {"ros1": "sequence.bag", "mcap": "sequence_mcap", "sqlite": "sequence_sqlite"}
 

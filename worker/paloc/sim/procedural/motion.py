@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 
+from paloc.sim.gait import Platform, draw_gait, gait_pose
 from paloc.sim.procedural.path import OpenPath
-from paloc.sim.trajectory import Platform, draw_gait, gait_pose
 
 DT = 0.001  # s, the designed motion's time grid
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from paloc.sim.trajectory import fillet_arc
+from paloc.sim.walk_path import fillet_arc
 
 
 def _resample_open(pts: np.ndarray, ds: float) -> np.ndarray:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from paloc.sim.gait import PLATFORMS
 from paloc.sim.procedural.building import Building, build_building
 from paloc.sim.procedural.changes import apply_changes
 from paloc.sim.procedural.motion import MotionLimits, PausePlan, RouteMotion, design_route_motion
@@ -29,7 +30,8 @@ from paloc.sim.procedural.sensors import cruise_speed, draw_sensors
 from paloc.sim.procedural.tls import build_map, place_stations
 from paloc.sim.raycaster import Raycaster
 from paloc.sim.scene_types import Scene
-from paloc.sim.trajectory import PLATFORMS, PathSpec, SplineTrajectory
+from paloc.sim.trajectory import SplineTrajectory
+from paloc.sim.walk_path import PathSpec
 
 if TYPE_CHECKING:
     from paloc.sim.lidar import Sweep
