@@ -8,35 +8,44 @@ pose, the trajectory's parameters, the prior map and the moved object (``docs/si
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from paloc.core.geometry import pose_matrix
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
 from paloc.sim.trajectory import SplineTrajectory
 
+if TYPE_CHECKING:
+    from paloc.sim.lidar_models import LidarModel
+    from paloc.sim.scene_types import Scene
+    from paloc.sim.sim_config import SimConfig
+
 IMU_FRAME = "imu_link"
 PROCEDURAL_FIELDS = {"world", "rooms", "people"}  # left out of a fixed scene's metadata
 
 
 def sequence_metadata(
-    config,
-    scene,
-    model,
-    T_bl,
-    motion,
-    noise,
-    ba0,
-    bg0,
-    files,
-    out,
-    lidar_topic,
-    scan_abs_ns,
-    imu_abs_ns,
-    stationary,
-    map_points,
-    points_total,
-    traj,
+    config: SimConfig,
+    scene: Scene,
+    model: LidarModel,
+    T_bl: np.ndarray,
+    motion: dict,
+    noise: dict,
+    ba0: np.ndarray,
+    bg0: np.ndarray,
+    files: dict[str, Path],
+    out: Path,
+    lidar_topic: str,
+    scan_abs_ns: np.ndarray,
+    imu_abs_ns: np.ndarray,
+    stationary: list[tuple[float, float]],
+    map_points: np.ndarray | None,
+    points_total: int,
+    traj: SplineTrajectory,
 ) -> dict:
+    """The content of ``metadata.json``; ``T_bl`` is T_imu_lidar, stamps are absolute ns."""
     start_ns = config.start_ns
     tfield, tunit, tref = TIME_FIELDS[model.layout]
     dump = config.model_dump(
