@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import logging
-from pathlib import Path as FsPath
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, PlainTextResponse
-from sqlalchemy import case, select, update
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
+from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
 from paloc_server.compare import compare_runs
-from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, utcnow
+from paloc_server.models import PriorMap, Run, Sequence, User
 from paloc_server.schemas import (
     Comparison,
     RunCreate,
@@ -23,6 +22,7 @@ from paloc_server.schemas import (
     ShareCreate,
     ShareOut,
 )
+from paloc_server.scoring import trajectory_path
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -30,26 +30,18 @@ Id = Path(ge=1, le=2**31 - 1)
 LOG_TAIL = 1024 * 1024
 
 
-def run_detail(db: DB, run: Run) -> RunDetail:
+def run_detail(db: DB, run: Run, user: User | None = None) -> RunDetail:
+    """The run's status; for a hidden benchmark ground truth that ``user`` may not see, the
+    initial pose (a pose of the ground truth) is left out and ``ground_truth_hidden`` says
+    by which benchmark."""
     detail = RunDetail.model_validate(run)
-    detail.attempts = list(
-        db.scalars(
-            select(RunAttempt).where(RunAttempt.run_id == run.id).order_by(RunAttempt.attempt)
-        )
-    )
-    detail.artifacts = list(
-        db.scalars(select(Artifact).where(Artifact.run_id == run.id).order_by(Artifact.kind))
-    )
+    if user is not None:
+        detail.ground_truth_hidden = hidden_from(db, user, run)
+        if detail.ground_truth_hidden:
+            detail.initial_pose = None
+    detail.attempts = crud.attempts_of(db, run.id)
+    detail.artifacts = crud.artifacts_of(db, run.id)
     return detail
-
-
-def trajectory_path(db: DB, storage: StorageDep, run_id: int) -> FsPath | None:
-    key = db.scalar(
-        select(Artifact.storage_key).where(
-            Artifact.run_id == run_id, Artifact.kind == "trajectory_tum"
-        )
-    )
-    return storage.path(key) if key else None
 
 
 def _check_request(body: RunCreate) -> None:
@@ -87,17 +79,6 @@ async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsD
     return run_detail(db, run)
 
 
-# worst first: fail, degraded, pass, then runs without a verdict
-_VERDICT_RANK = case({"fail": 0, "degraded": 1, "pass": 2}, value=Run.quality_verdict, else_=3)
-SORTS = {
-    "newest": (Run.id.desc(),),
-    "oldest": (Run.id.asc(),),
-    "verdict": (_VERDICT_RANK, Run.id.desc()),
-    "coverage": (Run.certified_coverage.asc().nulls_last(), Run.id.desc()),
-    "gap": (Run.longest_gap_s.desc().nulls_last(), Run.id.desc()),
-}
-
-
 @router.get("", response_model=list[RunOut], summary="List runs")
 def list_runs(
     db: DB,
@@ -116,17 +97,13 @@ def list_runs(
         ),
     ] = "newest",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-) -> list[Run]:
-    stmt = crud.visible(select(Run), Run, user)
-    if state:
-        stmt = stmt.where(Run.state == state)
-    if sequence_id:
-        stmt = stmt.where(Run.sequence_id == sequence_id)
-    if verdict:
-        stmt = stmt.where(
-            Run.quality_verdict.is_(None) if verdict == "none" else Run.quality_verdict == verdict
-        )
-    return list(db.scalars(stmt.order_by(*SORTS[sort]).limit(limit)))
+) -> list[Run | RunOut]:
+    runs = crud.runs_of(db, user, sort, limit, state, sequence_id, verdict)
+    hidden = hidden_run_ids(db, [r.id for r in runs if not sees_truth(user, r)])
+    return [
+        RunOut.model_validate(r).model_copy(update={"initial_pose": None}) if r.id in hidden else r
+        for r in runs
+    ]
 
 
 @router.get(
@@ -143,9 +120,11 @@ def compare(
     runs = [crud.get_visible(db, Run, i, user) for i in ids if 0 < i < 2**31]
     if len(runs) < 2:
         raise HTTPException(422, "give at least two valid run ids")
+    for run in runs:
+        guard_truth(db, user, run)
     paths = [(r.id, trajectory_path(db, storage, r.id)) for r in runs]
     return Comparison(
-        runs=[run_detail(db, r) for r in runs],
+        runs=[run_detail(db, r, user) for r in runs],
         reference_run_id=runs[0].id,
         differences=compare_runs(paths),
     )
@@ -153,7 +132,7 @@ def compare(
 
 @router.get("/{ident}", response_model=RunDetail, summary="Run status, progress, attempts")
 def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
-    return run_detail(db, crud.get_visible(db, Run, ident, user))
+    return run_detail(db, crud.get_visible(db, Run, ident, user), user)
 
 
 @router.post(
@@ -166,19 +145,7 @@ def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
     run = crud.get_owned(db, Run, ident, user)
     if run.state in ("succeeded", "failed", "cancelled"):
         raise HTTPException(409, f"run {ident} is already {run.state}")
-    db.execute(
-        update(Run)
-        .where(Run.id == ident, Run.state == "queued")
-        .values(
-            state="cancelled",
-            cancel_requested=True,
-            finished_at=utcnow(),
-            progress={"stage": "cancelled"},
-        )
-    )
-    db.execute(
-        update(Run).where(Run.id == ident, Run.state == "running").values(cancel_requested=True)
-    )
+    crud.cancel_run(db, ident)
     db.commit()
     db.refresh(run)
     return run
@@ -209,10 +176,9 @@ def logs(
     attempt: Annotated[int | None, Query(ge=1, le=1000)] = None,
 ) -> PlainTextResponse:
     run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)  # a log may print poses
     number = attempt or run.attempt
-    row = db.scalar(
-        select(RunAttempt).where(RunAttempt.run_id == ident, RunAttempt.attempt == number)
-    )
+    row = crud.attempt_of(db, ident, number)
     if row is None:
         raise HTTPException(404, f"run {ident} has no attempt {number}")
     path = storage.path(row.log_key) if row.log_key else storage.work_dir(ident, number) / "log.txt"
@@ -231,8 +197,8 @@ def download(
     kind: Annotated[str, Path(max_length=64)],
     ident: int = Id,
 ) -> FileResponse:
-    crud.get_visible(db, Run, ident, user)
-    artifact = db.scalar(select(Artifact).where(Artifact.run_id == ident, Artifact.kind == kind))
+    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
+    artifact = crud.artifact_of(db, ident, kind)
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
     return FileResponse(
