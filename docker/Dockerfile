@@ -1,28 +1,43 @@
-# syntax=docker/dockerfile:1
 # One image for the API and the workers. It is built by the README's own installer
 # (scripts/install.sh): the same Debian packages (scripts/system-packages.txt) and the same
-# pip install, so the image and a hand-made machine cannot drift apart.
+# pip install, so the image and a hand-made machine cannot drift apart. Needs BuildKit (the
+# default builder of Docker 23 and later; DOCKER_BUILDKIT=1 on older engines).
 #
 #   docker compose -f docker/compose.yaml build        (context: the repository root)
-#   docker run --rm paloc-gt:latest version
-FROM python:3.11-slim-bookworm
+#   docker run --rm paloc-gt:latest version --packages
+#
+# BASE: any Debian 12 image with python3.11 and its venv module; the public default for
+# users, a locally made one (scripts/docker-local-images.sh) where no registry is reachable.
+ARG BASE=python:3.11-slim-bookworm
+FROM ${BASE}
 
 # optional dependency groups: the service's (server) always, e.g. --build-arg
 # PALOC_EXTRAS=server,test for the test tools too
 ARG PALOC_EXTRAS="server"
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     MPLBACKEND=Agg
 
 WORKDIR /app
+# Two passes of the same installer: the first, with the package metadata only, installs every
+# dependency (its layer is reused until pyproject.toml or the scripts change); the second adds
+# the sources, which then takes seconds. pip's downloads stay in a BuildKit cache, not in the
+# image. An optional build secret `pip-cert` is a CA bundle for pip (a TLS-intercepting proxy).
 COPY pyproject.toml README.md ./
 COPY scripts/ scripts/
+RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \
+    --mount=type=secret,id=pip-cert \
+    if [ -s /run/secrets/pip-cert ]; then export PIP_CERT=/run/secrets/pip-cert; fi \
+    && PALOC_EXTRAS="${PALOC_EXTRAS}" PYTHON=python3.11 bash scripts/install.sh \
+    && rm -rf /var/lib/apt/lists/*
 COPY worker/ worker/
 COPY server/ server/
-RUN PALOC_EXTRAS="${PALOC_EXTRAS}" PYTHON=python3.11 bash scripts/install.sh \
-    && rm -rf /var/lib/apt/lists/* /root/.cache
+RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \
+    --mount=type=secret,id=pip-cert \
+    if [ -s /run/secrets/pip-cert ]; then export PIP_CERT=/run/secrets/pip-cert; fi \
+    && PALOC_EXTRAS="${PALOC_EXTRAS}" PYTHON=python3.11 bash scripts/install.sh \
+    && rm -rf /var/lib/apt/lists/*
 
 RUN useradd --uid 10001 --user-group --create-home --shell /usr/sbin/nologin paloc \
     && mkdir -p /data /storage \

@@ -12,6 +12,9 @@ x-paloc-image: &paloc-image
   build:
     context: ..
     dockerfile: docker/Dockerfile
+    args:
+      # a Debian 12 image with python3.11; scripts/docker-local-images.sh makes one locally
+      BASE: ${PALOC_BASE_IMAGE:-python:3.11-slim-bookworm}
   image: ${PALOC_IMAGE:-paloc-gt:latest}
 
 x-paloc-env: &paloc-env
@@ -31,7 +34,7 @@ x-paloc-env: &paloc-env
 
 services:
   postgres:
-    image: postgres:16-bookworm
+    image: ${POSTGRES_IMAGE:-postgres:16-bookworm}
     environment:
       POSTGRES_USER: ${POSTGRES_USER:-paloc}
       POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-paloc}
@@ -47,7 +50,7 @@ services:
     restart: unless-stopped
 
   redis:
-    image: redis:7-bookworm
+    image: ${REDIS_IMAGE:-redis:7-bookworm}
     command: ["redis-server", "--appendonly", "yes"]
     volumes:
       - redisdata:/data

@@ -33,4 +33,9 @@ fi
 # test; the image installs server only (no test tools)
 EXTRAS="${PALOC_EXTRAS-server,test}"
 .venv/bin/python -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
-echo "installed: $(.venv/bin/paloc version) in .venv"
+if [[ -d worker/paloc ]]; then
+  echo "installed: $(.venv/bin/paloc version) in .venv"
+else
+  # docker/Dockerfile's first pass: the package metadata only, to install the dependencies
+  echo "installed the dependencies in .venv (no sources yet)"
+fi

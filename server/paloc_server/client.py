@@ -79,6 +79,16 @@ class Client:
             headers={"Authorization": f"Bearer {token}"},
         )
 
+    @classmethod
+    def sign_in(cls, base_url: str, username: str, password: str, timeout: float = 120.0) -> Client:
+        """A client with the token of a password sign-in (``POST /auth/login``, as the web UI)."""
+        response = httpx.post(
+            f"{base_url.rstrip('/')}/api/v1/auth/login",
+            json={"username": username, "password": password},
+            timeout=timeout,
+        )
+        return cls(base_url, _check(response).json()["token"], timeout)
+
     def close(self) -> None:
         self.http.close()
 

@@ -103,6 +103,16 @@ def test_configuration_comes_from_the_environment() -> None:
     assert worker["environment"]["PALOC_LOG_FORMAT"] == "plain"
     assert api["environment"]["PALOC_FORWARDED_ALLOW_IPS"] == "10.0.0.0/8"
     assert api["ports"] == ["0.0.0.0:9000:8000/tcp"]
+    # every image can come from elsewhere (a mirror, or local stand-ins)
+    local = resolved(
+        PALOC_BASE_IMAGE="local/python:3.11",
+        POSTGRES_IMAGE="local/postgres:15",
+        REDIS_IMAGE="local/redis:7",
+    )["services"]
+    assert local["api"]["build"]["args"]["BASE"] == "local/python:3.11"
+    assert local["postgres"]["image"] == "local/postgres:15"
+    assert local["redis"]["image"] == "local/redis:7"
+    assert config["services"]["api"]["build"]["args"]["BASE"] == "python:3.11-slim-bookworm"
 
 
 def test_broken_compose_file_is_rejected(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -133,7 +143,8 @@ def test_image_installs_through_the_readme_installer() -> None:
         line for line in DOCKERFILE.read_text().splitlines() if line and not line.startswith("#")
     ]
     text = "\n".join(instructions)
-    assert instructions[0] == "FROM python:3.11-slim-bookworm"
+    # the public base for users, replaceable by a local one (scripts/docker-local-images.sh)
+    assert instructions[:2] == ["ARG BASE=python:3.11-slim-bookworm", "FROM ${BASE}"]
     assert re.search(r"^RUN .*bash scripts/install\.sh", text, re.M)
     assert "COPY scripts/ scripts/" in text  # install.sh and the package list
     # nothing else installs packages, so the image cannot drift from install.sh

@@ -32,7 +32,7 @@ def test_every_setting_has_a_description() -> None:
 
 def test_compose_and_env_example_use_only_real_settings() -> None:
     used = set(re.findall(r"\bPALOC_[A-Z_]+", COMPOSE.read_text() + ENV_EXAMPLE.read_text()))
-    compose_only = {"PALOC_IMAGE", "PALOC_PUBLISH", "PALOC_WORKERS"}
+    compose_only = {"PALOC_IMAGE", "PALOC_BASE_IMAGE", "PALOC_PUBLISH", "PALOC_WORKERS"}
     assert used - SETTINGS - compose_only == set()
     doc = DOC.read_text()
     # the compose-level variables (not settings) are documented too

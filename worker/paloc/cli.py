@@ -30,11 +30,22 @@ def _root() -> None:
 
 
 @app.command("version")
-def version() -> None:
+def version(
+    packages: bool = typer.Option(
+        False,
+        "--packages",
+        help="Also the Python version and every installed dependency of paloc[server], "
+        "one name==version a line (compare two installs, e.g. the image and a machine).",
+    ),
+) -> None:
     """Print the package version."""
     from paloc import __version__
 
     typer.echo(__version__)
+    if packages:
+        from paloc.versions import version_lines
+
+        typer.echo("\n".join(version_lines()))
 
 
 # Each subcommand module registers here: app.command("name")(module.function)
