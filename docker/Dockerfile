@@ -21,11 +21,11 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 # Two passes of the same installer: the first, with the package metadata only, installs every
-# dependency (its layer is reused until pyproject.toml or the scripts change); the second adds
+# dependency (its layer is reused until pyproject.toml or the installer change); the second adds
 # the sources, which then takes seconds. pip's downloads stay in a BuildKit cache, not in the
 # image. An optional build secret `pip-cert` is a CA bundle for pip (a TLS-intercepting proxy).
 COPY pyproject.toml README.md ./
-COPY scripts/ scripts/
+COPY scripts/install.sh scripts/system-packages.txt scripts/
 RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \
     --mount=type=secret,id=pip-cert \
     if [ -s /run/secrets/pip-cert ]; then export PIP_CERT=/run/secrets/pip-cert; fi \

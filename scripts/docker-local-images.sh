@@ -5,8 +5,9 @@
 #   paloc-local/python:3.11         + Debian's python3.11 and venv (for docker/Dockerfile's BASE)
 #   paloc-local/postgres:15         + Debian's postgresql, started like the official image
 #   paloc-local/redis:7             + Debian's redis-server
-# Images already present are kept, and the debootstrap tree is cached as a tarball in
-# $PALOC_DOCKER_CACHE, so a second run takes seconds. Prints the variables that select them:
+# The Debian base is imported once (its debootstrap tree cached as a tarball in
+# $PALOC_DOCKER_CACHE); the others are rebuilt from docker/local/, all cache hits when
+# nothing changed, so a second run takes seconds. Prints the variables that select them:
 #   PALOC_BASE_IMAGE=... POSTGRES_IMAGE=... REDIS_IMAGE=...
 # An admin with registry access needs none of this: the defaults are the official images.
 set -euo pipefail
@@ -60,75 +61,20 @@ if ! have "$DEBIAN"; then
   docker import -c 'CMD ["bash"]' "$tarball" "$DEBIAN" >/dev/null
 fi
 
-# one small Dockerfile each, from stdin (no context needed); apt reaches the mirror over the
-# host network, as pip does in docker/Dockerfile
+# the recipes are docker/local/*.Dockerfile; a rebuild with nothing changed is all cache hits.
+# apt reaches the mirror over the host network, as pip does in docker/Dockerfile.
 build() {
-  local tag=$1
-  have "$tag" && return 0
+  local tag=$1 name=$2
   log "building $tag"
-  docker build --network host --build-arg "BASE=$DEBIAN" -t "$tag" -q - >/dev/null
+  docker build --network host --build-arg "BASE=$DEBIAN" -f "docker/local/$name.Dockerfile" \
+    -t "$tag" -q docker/local >/dev/null 2>"$CACHE/build-$name.log" || {
+    echo "error: $tag did not build, see $CACHE/build-$name.log" >&2
+    exit 1
+  }
 }
-
-build "$PYTHON" <<'EOF'
-ARG BASE
-FROM ${BASE}
-RUN apt-get update -q \
-    && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
-       python3.11 python3.11-venv \
-    && rm -rf /var/lib/apt/lists/*
-CMD ["python3.11"]
-EOF
-
-# like the official postgres image: POSTGRES_USER/_PASSWORD/_DB create the cluster's first
-# user and database on first start, data in /var/lib/postgresql/data, pg_isready on PATH
-build "$POSTGRES" <<'EOF'
-ARG BASE
-FROM ${BASE}
-RUN apt-get update -q \
-    && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
-       postgresql-15 gosu \
-    && rm -rf /var/lib/apt/lists/* \
-    && mkdir -p /var/lib/postgresql/data /var/run/postgresql \
-    && chown -R postgres:postgres /var/lib/postgresql /var/run/postgresql \
-    && printf '%s\n' \
-      '#!/bin/bash' \
-      'set -euo pipefail' \
-      'export PATH=/usr/lib/postgresql/15/bin:$PATH PGDATA=/var/lib/postgresql/data' \
-      'chown postgres:postgres "$PGDATA"' \
-      'if [[ ! -s "$PGDATA/PG_VERSION" ]]; then' \
-      '  gosu postgres initdb -U "$POSTGRES_USER" --pwfile=<(echo "$POSTGRES_PASSWORD") --auth-local=trust --auth-host=scram-sha-256 >/dev/null' \
-      '  echo "listen_addresses = '"'"'*'"'"'" >> "$PGDATA/postgresql.conf"' \
-      '  echo "host all all all scram-sha-256" >> "$PGDATA/pg_hba.conf"' \
-      '  gosu postgres pg_ctl -w -o "-c listen_addresses=" start >/dev/null' \
-      '  if [[ "$POSTGRES_DB" != postgres ]]; then' \
-      '    gosu postgres psql -q -U "$POSTGRES_USER" -d postgres -c "CREATE DATABASE \"$POSTGRES_DB\""' \
-      '  fi' \
-      '  gosu postgres pg_ctl -w stop >/dev/null' \
-      'fi' \
-      'exec gosu postgres postgres "$@"' >/usr/local/bin/docker-entrypoint.sh \
-    && chmod +x /usr/local/bin/docker-entrypoint.sh
-ENV PATH=/usr/lib/postgresql/15/bin:$PATH POSTGRES_USER=postgres POSTGRES_DB=postgres
-STOPSIGNAL SIGINT
-ENTRYPOINT ["docker-entrypoint.sh"]
-EOF
-
-build "$REDIS" <<'EOF'
-ARG BASE
-FROM ${BASE}
-RUN apt-get update -q \
-    && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends redis-server \
-    && rm -rf /var/lib/apt/lists/* \
-    && mkdir -p /data && chown redis:redis /data \
-    && printf '%s\n' \
-      '#!/bin/sh' \
-      '# as the official image: no protected mode (the compose network is the boundary)' \
-      'if [ "$1" = redis-server ]; then shift; exec redis-server --protected-mode no "$@"; fi' \
-      'exec "$@"' >/usr/local/bin/docker-entrypoint.sh \
-    && chmod +x /usr/local/bin/docker-entrypoint.sh
-WORKDIR /data
-USER redis
-ENTRYPOINT ["docker-entrypoint.sh"]
-CMD ["redis-server"]
-EOF
+mkdir -p "$CACHE"
+build "$PYTHON" python
+build "$POSTGRES" postgres
+build "$REDIS" redis
 
 echo "PALOC_BASE_IMAGE=$PYTHON POSTGRES_IMAGE=$POSTGRES REDIS_IMAGE=$REDIS"

@@ -142,11 +142,11 @@ def test_image_installs_through_the_readme_installer() -> None:
     instructions = [
         line for line in DOCKERFILE.read_text().splitlines() if line and not line.startswith("#")
     ]
-    text = "\n".join(instructions)
+    text = "\n".join(instructions).replace("\\\n", " ")  # one line per instruction
     # the public base for users, replaceable by a local one (scripts/docker-local-images.sh)
     assert instructions[:2] == ["ARG BASE=python:3.11-slim-bookworm", "FROM ${BASE}"]
     assert re.search(r"^RUN .*bash scripts/install\.sh", text, re.M)
-    assert "COPY scripts/ scripts/" in text  # install.sh and the package list
+    assert "COPY scripts/install.sh scripts/system-packages.txt scripts/" in text
     # nothing else installs packages, so the image cannot drift from install.sh
     assert not re.search(r"apt-get install|apt install|pip install|\bconda\b", text)
     assert re.search(r"^USER (?!root|0\b)\w+", text, re.M)

@@ -37,6 +37,11 @@ RUNS = 6
 WORKERS = 3
 IMAGE = os.environ.get("PALOC_IMAGE", "paloc-gt:latest")
 REPORT = os.environ.get("PALOC_DEPLOY_REPORT")
+# where two installs of the same requirements may differ because their Python differs
+INTERPRETER_DEPENDENT = {
+    "setuptools": "the venv's seed, bundled with the interpreter (ensurepip)",
+    "async-timeout": "redis requires it on Python before 3.11.3 only",
+}
 
 
 def report(line: str) -> None:
@@ -70,19 +75,28 @@ def test_image_is_lean_and_matches_the_readme_install() -> None:
         entrypoint="sh",
     )
     assert compilers.strip() == "", f"compilers in the image: {compilers.split()}"
-    image_lines = in_image(IMAGE, "version", "--packages").splitlines()
-    host = subprocess.run(
-        [*PALOC, "version", "--packages"], capture_output=True, text=True, check=True, cwd=REPO
-    ).stdout.splitlines()
-    # the interpreter's patch release comes with the base image; every package must match
-    assert [x for x in image_lines if not x.startswith("python ")] == [
-        x for x in host if not x.startswith("python ")
-    ]
+    image = versions(in_image(IMAGE, "version", "--packages"))
+    host = versions(
+        subprocess.run(
+            [*PALOC, "version", "--packages"], capture_output=True, text=True, check=True, cwd=REPO
+        ).stdout
+    )
+    differ = {n for n in image.keys() | host.keys() if image.get(n) != host.get(n)}
+    assert differ <= set(INTERPRETER_DEPENDENT) | {"python"}, {
+        n: (image.get(n), host.get(n)) for n in differ
+    }
     report(
         f"image {IMAGE}: {image_size_mb(IMAGE):.0f} MB, user paloc (uid 10001), no compiler; "
-        f"{len(image_lines) - 2} packages, all the same versions as this machine's "
-        f"scripts/install.sh (image {image_lines[1]}, machine {host[1]})"
+        f"{len(image) - 2} packages of paloc[server], the same versions as this machine's "
+        f"scripts/install.sh except the interpreter's own: "
+        + ", ".join(f"{n} {image.get(n, '-')} vs {host.get(n, '-')}" for n in sorted(differ))
     )
+
+
+def versions(output: str) -> dict[str, str]:
+    """``paloc version --packages`` as {name: version} (python included)."""
+    lines = output.strip().splitlines()[1:]  # the first line is paloc's own version
+    return dict(line.split("==", 1) if "==" in line else line.split(" ", 1) for line in lines)
 
 
 def trajectory_digests(client: Client, runs: list[dict[str, Any]], out: Path) -> dict[int, str]:
