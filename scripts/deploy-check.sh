@@ -96,7 +96,7 @@ trap 'rm -f "$report"' EXIT
 cat "$report"
 
 PALOC_DOCKER_TESTS=1 PALOC_IMAGE="$IMAGE" PALOC_DEPLOY_REPORT="$report" MPLBACKEND=Agg \
-  .venv/bin/python -m pytest -p no:cacheprovider -n 0 -q -s -m docker \
+  .venv/bin/python -m pytest -p no:cacheprovider -n 0 -q -s -m docker --basetemp /tmp/paloc-deploy-check \
   tests/deploy/test_deploy_docker.py
 
 echo "load after: $(uptime)" | tee -a "$report"

@@ -1,6 +1,6 @@
 #!/bin/bash
 # As the official image's entrypoint: on first start (empty data directory) create the cluster
-# with POSTGRES_USER as superuser (password POSTGRES_PASSWORD, needed over TCP) and the database
+# (UTF-8) with POSTGRES_USER as superuser (password POSTGRES_PASSWORD, needed over TCP) and the database
 # POSTGRES_DB; then run the server as user postgres. Other commands run as given.
 set -euo pipefail
 if [[ "${1:-postgres}" != postgres && "${1:0:1}" != - ]]; then
@@ -16,7 +16,7 @@ if [[ ! -s "$PGDATA/PG_VERSION" ]]; then
   pwfile=$(mktemp)
   printf '%s\n' "$POSTGRES_PASSWORD" >"$pwfile"
   chown postgres "$pwfile"
-  gosu postgres initdb -U "$user" --pwfile="$pwfile" --auth-local=trust \
+  gosu postgres initdb -U "$user" --pwfile="$pwfile" --encoding=UTF8 --locale=C.UTF-8 --auth-local=trust \
     --auth-host=scram-sha-256 >/dev/null
   rm -f "$pwfile"
   echo "listen_addresses = '*'" >>"$PGDATA/postgresql.conf"

@@ -262,6 +262,9 @@ def test_compose_deployment_with_faults(tmp_path: Path) -> None:
             f"{makespan:.0f} s = {RUNS * 3600 / makespan:.0f} runs/hour, mean run "
             f"{sum(computes) / len(computes):.1f} s; load {os.getloadavg()[0]:.1f}"
         )
+    except BaseException:
+        report(f"failed; container logs in {compose.save_logs(tmp_path / 'container-logs')}")
+        raise
     finally:
         left = compose.destroy()
     assert left == {"containers": [], "networks": [], "volumes": []}, left

@@ -127,6 +127,16 @@ class Compose:
         )
         return result.stdout + result.stderr
 
+    def save_logs(self, directory: Path) -> Path:
+        """Every container's log (stopped ones too) as ``<service>-<id>.log`` in directory."""
+        directory.mkdir(parents=True, exist_ok=True)
+        for container in self.containers(every=True):
+            service = self.inspect(container)["Config"]["Labels"].get(
+                "com.docker.compose.service", "container"
+            )
+            write_text(directory / f"{service}-{container[:12]}.log", self.logs(container))
+        return directory
+
     def leftovers(self) -> dict[str, list[str]]:
         """The project's containers, networks and volumes that still exist."""
         label = f"label={LABEL}={self.project}"
