@@ -78,12 +78,13 @@ services:
     volumes:
       - storage:/storage
       - apidata:/data
+    # timeouts leave room for a busy host: on 2 cores at load 17 a Python start took 13 s
     healthcheck:
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3)"]
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=20)"]
       interval: 10s
-      timeout: 5s
+      timeout: 30s
       retries: 5
-      start_period: 20s
+      start_period: 60s
     depends_on:
       postgres:
         condition: service_healthy
@@ -108,9 +109,9 @@ services:
     healthcheck:
       test: ["CMD", "paloc", "worker", "--healthcheck"]
       interval: 10s
-      timeout: 10s
+      timeout: 30s
       retries: 3
-      start_period: 30s
+      start_period: 60s
     depends_on:
       postgres:
         condition: service_healthy
