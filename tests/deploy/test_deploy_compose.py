@@ -158,7 +158,7 @@ def test_installer_reads_the_shared_package_list_named_in_the_readme() -> None:
     assert "scripts/system-packages.txt" in install
     assert not re.search(r"SYSTEM_PACKAGES=\(", install)  # no second, hard-coded list
     packages = package_list()
-    assert packages == ["libusb-1.0-0", "libgomp1"]
+    assert packages == ["libusb-1.0-0", "libgomp1", "libegl1", "libgl1", "libx11-6"]
     readme = (REPO / "README.md").read_text()
     setup = readme[readme.index("## Set-up") : readme.index("## Using it")]
     assert all(f"`{pkg}`" in setup for pkg in packages)
