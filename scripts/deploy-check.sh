@@ -14,6 +14,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# the engine and the tools, from Debian where missing (PALOC_SKIP_APT=1: never)
+missing=()
+for tool in dockerd:docker.io docker-compose:docker-compose debootstrap:debootstrap; do
+  command -v "${tool%%:*}" >/dev/null || missing+=("${tool#*:}")
+done
+if [[ ${#missing[@]} -gt 0 && "${PALOC_SKIP_APT:-0}" != 1 && $(id -u) -eq 0 ]] \
+  && command -v apt-get >/dev/null; then
+  echo "installing ${missing[*]}"
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}" \
+    >/tmp/paloc-deploy-apt.log 2>&1 || echo "apt-get install ${missing[*]} failed (/tmp/paloc-deploy-apt.log)"
+fi
+
 if ! docker info >/dev/null 2>&1 && [[ "${PALOC_WITH_DOCKER:-}" != 1 ]]; then
   PALOC_WITH_DOCKER=1 exec bash scripts/with-docker.sh bash scripts/deploy-check.sh "$@"
 fi
