@@ -86,20 +86,22 @@ cert="${PIP_CERT:-$(.venv/bin/python -m pip config get global.cert 2>/dev/null |
 secret=()
 [[ -n "$cert" && -s "$cert" ]] && secret=(--secret "id=pip-cert,src=$cert")
 
+# this run's files (build log, report, pytest's directory), removed at the end unless it failed
+work=$(mktemp -d /tmp/paloc-deploy-check.XXXXXX)
+report="$work/report.txt"
+
 echo "building $IMAGE from $PALOC_BASE_IMAGE"
 started=$(date +%s)
 if ! "${build[@]}" --network host --progress plain "${secret[@]}" \
-  --build-arg "BASE=$PALOC_BASE_IMAGE" -f docker/Dockerfile -t "$IMAGE" . >/tmp/paloc-build.log 2>&1; then
-  tail -n 30 /tmp/paloc-build.log >&2
-  echo "error: the image did not build (log above, whole in /tmp/paloc-build.log)" >&2
+  --build-arg "BASE=$PALOC_BASE_IMAGE" -f docker/Dockerfile -t "$IMAGE" . >"$work/build.log" 2>&1; then
+  tail -n 30 "$work/build.log" >&2
+  echo "error: the image did not build (log above, whole in $work/build.log)" >&2
   exit 1
 fi
 build_seconds=$(($(date +%s) - started))
 docker image prune -f >/dev/null # the previous build's layers, now untagged
 size=$(docker image inspect --format '{{.Size}}' "$IMAGE")
 
-report=$(mktemp /tmp/paloc-deploy-report.XXXXXX)
-trap 'rm -f "$report"' EXIT
 {
   echo "$(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
   echo "load before: $load_before"
@@ -108,10 +110,11 @@ trap 'rm -f "$report"' EXIT
 cat "$report"
 
 PALOC_DOCKER_TESTS=1 PALOC_IMAGE="$IMAGE" PALOC_DEPLOY_REPORT="$report" MPLBACKEND=Agg \
-  .venv/bin/python -m pytest -p no:cacheprovider -n 0 -q -s -m docker --basetemp /tmp/paloc-deploy-check \
+  .venv/bin/python -m pytest -p no:cacheprovider -n 0 -q -s -m docker --basetemp "$work/pytest" \
   tests/deploy/test_deploy_docker.py
 
 echo "load after: $(uptime)" | tee -a "$report"
 echo "deploy check passed in $(($(date +%s) - check_started)) s" | tee -a "$report"
 echo "--- report"
 cat "$report"
+rm -rf "$work"
