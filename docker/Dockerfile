@@ -24,13 +24,17 @@ WORKDIR /app
 # dependency (its layer is reused until pyproject.toml or the installer change); the second adds
 # the sources, which then takes seconds. pip's downloads stay in a BuildKit cache, not in the
 # image. An optional build secret `pip-cert` is a CA bundle for pip (a TLS-intercepting proxy).
-COPY pyproject.toml README.md ./
+COPY pyproject.toml ./
 COPY scripts/install.sh scripts/system-packages.txt scripts/
+# (README.md is the package's long description only: an empty one keeps README edits from
+# rebuilding the dependency layer; the second pass installs with the real one)
 RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \
     --mount=type=secret,id=pip-cert \
     if [ -s /run/secrets/pip-cert ]; then export PIP_CERT=/run/secrets/pip-cert; fi \
+    && touch README.md \
     && PALOC_EXTRAS="${PALOC_EXTRAS}" PYTHON=python3.11 bash scripts/install.sh \
     && rm -rf /var/lib/apt/lists/*
+COPY README.md ./
 COPY worker/ worker/
 COPY server/ server/
 RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \
