@@ -25,7 +25,7 @@ WORKDIR /app
 # the sources, which then takes seconds. pip's downloads stay in a BuildKit cache, not in the
 # image. An optional build secret `pip-cert` is a CA bundle for pip (a TLS-intercepting proxy).
 COPY pyproject.toml ./
-COPY scripts/install.sh scripts/system-packages.txt scripts/
+COPY scripts/install.sh scripts/system-packages.txt scripts/constraints.txt scripts/
 # (README.md is the package's long description only: an empty one keeps README edits from
 # rebuilding the dependency layer; the second pass installs with the real one)
 RUN --mount=type=cache,target=/root/.cache/pip,sharing=locked \

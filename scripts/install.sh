@@ -32,7 +32,9 @@ fi
 # PALOC_EXTRAS: the optional dependency groups: server (the service: API, queue, workers) and
 # test; the image installs server only (no test tools)
 EXTRAS="${PALOC_EXTRAS-server,test}"
-.venv/bin/python -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
+# scripts/constraints.txt pins every dependency of paloc[server], so that the image and this
+# machine have the same versions whenever each was installed
+.venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".${EXTRAS:+[$EXTRAS]}"
 if [[ -d worker/paloc ]]; then
   echo "installed: $(.venv/bin/paloc version) in .venv"
 else

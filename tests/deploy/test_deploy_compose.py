@@ -146,7 +146,10 @@ def test_image_installs_through_the_readme_installer() -> None:
     # the public base for users, replaceable by a local one (scripts/docker-local-images.sh)
     assert instructions[:2] == ["ARG BASE=python:3.11-slim-bookworm", "FROM ${BASE}"]
     assert re.search(r"^RUN .*bash scripts/install\.sh", text, re.M)
-    assert "COPY scripts/install.sh scripts/system-packages.txt scripts/" in text
+    assert (
+        "COPY scripts/install.sh scripts/system-packages.txt scripts/constraints.txt scripts/"
+        in text
+    )
     # nothing else installs packages, so the image cannot drift from install.sh
     assert not re.search(r"apt-get install|apt install|pip install|\bconda\b", text)
     assert re.search(r"^USER (?!root|0\b)\w+", text, re.M)
