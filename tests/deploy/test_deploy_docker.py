@@ -122,7 +122,9 @@ def queue(client: Client, seq: int, pmap: int, bag: Path) -> list[int]:
 
 
 def finish(client: Client, ids: list[int]) -> list[dict[str, Any]]:
-    return [client.wait(run_id, poll_s=1, timeout_s=900) for run_id in ids]
+    # generous: on a saturated 2-core machine a run took 400-700 s, and a re-queued one waits
+    # behind the others (900 s per run was too short there)
+    return [client.wait(run_id, poll_s=1, timeout_s=3600) for run_id in ids]
 
 
 def utc_seconds(text: str) -> float:
