@@ -12,6 +12,9 @@ x-paloc-image: &paloc-image
   build:
     context: ..
     dockerfile: docker/Dockerfile
+    args:
+      # a Debian 12 image with python3.11; scripts/docker-local-images.sh makes one locally
+      BASE: ${PALOC_BASE_IMAGE:-python:3.11-slim-bookworm}
   image: ${PALOC_IMAGE:-paloc-gt:latest}
 
 x-paloc-env: &paloc-env
@@ -31,7 +34,7 @@ x-paloc-env: &paloc-env
 
 services:
   postgres:
-    image: postgres:16-bookworm
+    image: ${POSTGRES_IMAGE:-postgres:16-bookworm}
     environment:
       POSTGRES_USER: ${POSTGRES_USER:-paloc}
       POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-paloc}
@@ -47,7 +50,7 @@ services:
     restart: unless-stopped
 
   redis:
-    image: redis:7-bookworm
+    image: ${REDIS_IMAGE:-redis:7-bookworm}
     command: ["redis-server", "--appendonly", "yes"]
     volumes:
       - redisdata:/data
@@ -75,12 +78,13 @@ services:
     volumes:
       - storage:/storage
       - apidata:/data
+    # timeouts leave room for a busy host: on 2 cores at load 17 a Python start took 13 s
     healthcheck:
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3)"]
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=20)"]
       interval: 10s
-      timeout: 5s
+      timeout: 30s
       retries: 5
-      start_period: 20s
+      start_period: 60s
     depends_on:
       postgres:
         condition: service_healthy
@@ -105,9 +109,9 @@ services:
     healthcheck:
       test: ["CMD", "paloc", "worker", "--healthcheck"]
       interval: 10s
-      timeout: 10s
+      timeout: 30s
       retries: 3
-      start_period: 30s
+      start_period: 60s
     depends_on:
       postgres:
         condition: service_healthy

@@ -32,5 +32,12 @@ fi
 # PALOC_EXTRAS: the optional dependency groups: server (the service: API, queue, workers) and
 # test; the image installs server only (no test tools)
 EXTRAS="${PALOC_EXTRAS-server,test}"
-.venv/bin/python -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
-echo "installed: $(.venv/bin/paloc version) in .venv"
+# scripts/constraints.txt pins every dependency of paloc[server], so that the image and this
+# machine have the same versions whenever each was installed
+.venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".${EXTRAS:+[$EXTRAS]}"
+if [[ -d worker/paloc ]]; then
+  echo "installed: $(.venv/bin/paloc version) in .venv"
+else
+  # docker/Dockerfile's first pass: the package metadata only, to install the dependencies
+  echo "installed the dependencies in .venv (no sources yet)"
+fi

@@ -103,6 +103,16 @@ def test_configuration_comes_from_the_environment() -> None:
     assert worker["environment"]["PALOC_LOG_FORMAT"] == "plain"
     assert api["environment"]["PALOC_FORWARDED_ALLOW_IPS"] == "10.0.0.0/8"
     assert api["ports"] == ["0.0.0.0:9000:8000/tcp"]
+    # every image can come from elsewhere (a mirror, or local stand-ins)
+    local = resolved(
+        PALOC_BASE_IMAGE="local/python:3.11",
+        POSTGRES_IMAGE="local/postgres:15",
+        REDIS_IMAGE="local/redis:7",
+    )["services"]
+    assert local["api"]["build"]["args"]["BASE"] == "local/python:3.11"
+    assert local["postgres"]["image"] == "local/postgres:15"
+    assert local["redis"]["image"] == "local/redis:7"
+    assert config["services"]["api"]["build"]["args"]["BASE"] == "python:3.11-slim-bookworm"
 
 
 def test_broken_compose_file_is_rejected(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -132,10 +142,14 @@ def test_image_installs_through_the_readme_installer() -> None:
     instructions = [
         line for line in DOCKERFILE.read_text().splitlines() if line and not line.startswith("#")
     ]
-    text = "\n".join(instructions)
-    assert instructions[0] == "FROM python:3.11-slim-bookworm"
+    text = "\n".join(instructions).replace("\\\n", " ")  # one line per instruction
+    # the public base for users, replaceable by a local one (scripts/docker-local-images.sh)
+    assert instructions[:2] == ["ARG BASE=python:3.11-slim-bookworm", "FROM ${BASE}"]
     assert re.search(r"^RUN .*bash scripts/install\.sh", text, re.M)
-    assert "COPY scripts/ scripts/" in text  # install.sh and the package list
+    assert (
+        "COPY scripts/install.sh scripts/system-packages.txt scripts/constraints.txt scripts/"
+        in text
+    )
     # nothing else installs packages, so the image cannot drift from install.sh
     assert not re.search(r"apt-get install|apt install|pip install|\bconda\b", text)
     assert re.search(r"^USER (?!root|0\b)\w+", text, re.M)
@@ -147,7 +161,7 @@ def test_installer_reads_the_shared_package_list_named_in_the_readme() -> None:
     assert "scripts/system-packages.txt" in install
     assert not re.search(r"SYSTEM_PACKAGES=\(", install)  # no second, hard-coded list
     packages = package_list()
-    assert packages == ["libusb-1.0-0", "libgomp1"]
+    assert packages == ["libusb-1.0-0", "libgomp1", "libegl1", "libgl1", "libx11-6"]
     readme = (REPO / "README.md").read_text()
     setup = readme[readme.index("## Set-up") : readme.index("## Using it")]
     assert all(f"`{pkg}`" in setup for pkg in packages)
