@@ -54,8 +54,6 @@ def report(line: str) -> None:
 
 @pytest.fixture(scope="module", autouse=True)
 def engine() -> None:
-    if os.environ.get("PALOC_DOCKER_TESTS") != "1":
-        pytest.skip("the docker deployment check runs from scripts/deploy-check.sh")
     reason = engine_reason()
     if reason:
         pytest.skip(reason)
