@@ -99,6 +99,8 @@ services:
       <<: *paloc-env
       PALOC_WORKER_CONCURRENCY: ${PALOC_WORKER_CONCURRENCY:-1}
       PALOC_WORKER_HEALTH_FILE: /tmp/paloc-worker-health
+      # each prior map's structure, built once and shared by the workers (docs/engine.md)
+      PALOC_MAP_CACHE: /storage/map-cache
     volumes:
       - storage:/storage
     deploy:

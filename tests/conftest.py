@@ -17,3 +17,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if docker:
         config.hook.pytest_deselected(items=docker)
         items[:] = [item for item in items if not item.get_closest_marker("docker")]
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _map_cache(tmp_path_factory) -> None:
+    """Runs cache their prior maps' structure (``paloc.engine.map_cache``): in the session's
+    temporary directory, never in the user's home."""
+    if "PALOC_MAP_CACHE" not in os.environ:
+        os.environ["PALOC_MAP_CACHE"] = str(tmp_path_factory.mktemp("map-cache"))

@@ -61,9 +61,14 @@ def normal(seq):
 
 
 def test_the_same_input_twice_gives_the_same_trajectory(seq, normal, tmp_path):
-    out, _ = normal
+    """The second run takes the map's structure from the cache the first one filled."""
+    out, first = normal
     again = tmp_path / "again"
-    run(seq / "sequence.bag", seq / "map.pcd", again, _cfg(seq))
+    second = run(seq / "sequence.bag", seq / "map.pcd", again, _cfg(seq))
+    assert (first.run_info["map_cache"]["hit"], second.run_info["map_cache"]["hit"]) == (
+        False,
+        True,
+    )
     for name in ("trajectory.tum", "covariance.npy", "odometry.tum"):
         assert (again / name).read_bytes() == (out / name).read_bytes(), name
 

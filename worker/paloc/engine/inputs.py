@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.engine import map_cache
 from paloc.engine.config import EngineConfig
 from paloc.engine.map_factor import PriorMap
 from paloc.errors import ConfigError, InputFileError
@@ -80,6 +81,7 @@ class Inputs:
     total: int  # frames the progress callback counts to
     timing: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
+    map_cache: dict = field(default_factory=dict)  # run.json["map_cache"]: key, hit, seconds
 
     @property
     def use_imu(self) -> bool:
@@ -144,11 +146,40 @@ class Inputs:
         self.close()
 
 
+def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]:
+    """The prior map's structure from the cache (``map_cache``) or built, and stored, here;
+    also (local origin, raw point count, the map's warnings) and what the cache did."""
+    from paloc.io.map_loader import load_map
+
+    mc, root = cfg.map_factor, map_cache.cache_dir()
+    t0 = time.perf_counter()
+    key = map_cache.cache_key(map_path, mc, root) if root is not None else None
+    hit = map_cache.load(root, key) if key is not None else None
+    if hit is not None:
+        prior = PriorMap.from_arrays(
+            hit.cloud_points, hit.cloud_normals, hit.has_normal, cfg.num_threads
+        )
+        info = {"key": key, "hit": True, "seconds": time.perf_counter() - t0}
+        return prior, (hit.origin, hit.raw_points, hit.warnings), info
+    raw = load_map(map_path)
+    origin = np.asarray(raw.info.local_origin, dtype=np.float64)
+    prior = PriorMap(
+        raw.points - origin if origin.any() else raw.points,
+        mc.map_voxel,
+        mc.normal_neighbors,
+        cfg.num_threads,
+        mc.max_surface_variation,
+    )
+    built = (origin, len(raw), list(raw.info.warnings))
+    del raw
+    if key is not None:
+        map_cache.store(root, key, map_cache.MapStructure(*prior.arrays(), *built))
+    return prior, built, {"key": key, "hit": False, "seconds": time.perf_counter() - t0}
+
+
 def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
     """Read the bag's topics and IMU, the extrinsic and the map; one-line errors naming the
     file or field for anything missing."""
-    from paloc.io.map_loader import load_map
-
     t0 = time.perf_counter()
     reader = SequenceReader(
         bag,
@@ -171,16 +202,8 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
         read_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        mc = cfg.map_factor
-        raw = load_map(map_path)
-        origin = np.asarray(raw.info.local_origin, dtype=np.float64)
-        prior = PriorMap(
-            raw.points - origin,
-            mc.map_voxel,
-            mc.normal_neighbors,
-            cfg.num_threads,
-            mc.max_surface_variation,
-        )
+        prior, structure, cache_use = prior_map(map_path, cfg)
+        origin, raw_count, map_warnings = structure
         if len(prior) < 100:
             raise InputFileError(map_path, f"only {len(prior)} map points after downsampling")
         map_s = time.perf_counter() - t0
@@ -198,13 +221,14 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             extrinsic_source=source,
             prior=prior,
             origin=origin,
-            map_points_raw=len(raw),
+            map_points_raw=raw_count,
             scans=info.scan_count,
             start=info.start + cfg.input.start if cfg.input.start is not None else None,
             stop=info.start + cfg.input.stop if cfg.input.stop is not None else None,
             total=total,
             timing={"read_setup_s": read_s, "map_setup_s": map_s},
-            warnings=list(raw.info.warnings),
+            warnings=list(map_warnings),
+            map_cache=cache_use,
         )
     except BaseException:
         reader.close()

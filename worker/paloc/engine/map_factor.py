@@ -58,20 +58,40 @@ class PriorMap:
         # downsampled and tree-built on one thread: small_gicp's parallel voxel grid returns
         # the points in a run-dependent order, and every later sum over them then differs in
         # the last digits (the same inputs must give the same trajectory); it is not slower
-        self.cloud = small_gicp.voxelgrid_sampling(pts, voxel, num_threads=1)
-        self.tree = small_gicp.KdTree(self.cloud, num_threads=1)
-        small_gicp.estimate_normals(
-            self.cloud, self.tree, num_neighbors=neighbors, num_threads=threads
-        )
-        self.points = np.asarray(self.cloud.points())[:, :3]
-        self.normals = np.asarray(self.cloud.normals())[:, :3]
+        cloud = small_gicp.voxelgrid_sampling(pts, voxel, num_threads=1)
+        tree = small_gicp.KdTree(cloud, num_threads=1)
+        small_gicp.estimate_normals(cloud, tree, num_neighbors=neighbors, num_threads=threads)
+        self._adopt(np.asarray(cloud.points()), np.asarray(cloud.normals()), tree, threads)
         nb, _ = self.tree.batch_knn_search(self.points, neighbors, num_threads=threads)
         planar = surface_variation(self.points, nb) < max_surface_variation
         # small_gicp leaves zero normals where it is unsure; checked once, not per query
         unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
         self.has_normal = unit & planar
-        self.threads = threads
+
+    def _adopt(
+        self, points4: np.ndarray, normals4: np.ndarray, tree: small_gicp.KdTree, threads: int
+    ) -> None:
+        self._points4, self._normals4 = points4, normals4
+        self.points, self.normals = points4[:, :3], normals4[:, :3]
+        self.tree, self.threads = tree, threads
         self.caches: dict = {}  # structures derived from the map once (initialisation)
+
+    @classmethod
+    def from_arrays(
+        cls, points4: np.ndarray, normals4: np.ndarray, has_normal: np.ndarray, threads: int = 2
+    ) -> PriorMap:
+        """The map as ``arrays`` gave it (stored by ``map_cache``): only the KD-tree is built
+        again, over the same points in the same order, so every query answers the same."""
+        self = cls.__new__(cls)
+        points4 = np.ascontiguousarray(points4, dtype=np.float64)
+        tree = small_gicp.KdTree(small_gicp.PointCloud(points4), num_threads=1)
+        self._adopt(points4, np.ascontiguousarray(normals4, dtype=np.float64), tree, threads)
+        self.has_normal = np.asarray(has_normal, dtype=bool)
+        return self
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(points (M, 4), normals (M, 4), has_normal (M,)) in small_gicp's layout."""
+        return self._points4, self._normals4, self.has_normal
 
     def __len__(self) -> int:
         return int(self.points.shape[0])

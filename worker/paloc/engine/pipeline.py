@@ -76,6 +76,7 @@ def run(
                 "raw": inputs.map_points_raw,
                 "downsampled": len(inputs.prior),
             }
+            run_info["map_cache"] = inputs.map_cache
             first = first_scan(inputs, cancel)
             start = initialise(inputs, first, inputs.to_local(initial_pose), progress, cancel)
             run_info["initialisation"] = start.info
