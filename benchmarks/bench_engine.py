@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
-from paloc.engine.config import EngineConfig, load_config
+from paloc.engine.config import EngineConfig, deep_merge, load_config, parse_overrides
 from paloc.engine.initialization import DegenerateStartError
 from paloc.errors import PalocError
 from paloc.eval.alignment import compute_alignment
@@ -161,6 +161,13 @@ def main() -> None:
         help="only the ablation study: corridor (degenerate) and mcr with 8 s stops (stationary)",
     )
     ap.add_argument("--no-baselines", action="store_true")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="config overrides for every run (JSON values), e.g. odometry.icp_convergence=1e-3",
+    )
     args = ap.parse_args()
 
     if args.ablations:
@@ -173,7 +180,7 @@ def main() -> None:
         secs = args.corridor_seconds if scene == "corridor" else args.seconds
         seq = simulate(scene, platform, lidar, secs, seed, args.out)
         gt = read_tum(seq / "gt_scans.tum")
-        base = imu_overrides(seq)
+        base = deep_merge(imu_overrides(seq), parse_overrides(args.set))
         configs = {"PALoc": base}
         tag = f" seed {seed}" if len(args.seeds) > 1 else ""
         res: dict = {"sequence": f"{scene}/{platform}/{lidar}{tag}"}

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from paloc.engine.config import EngineConfig, list_presets, load_config
+from paloc.engine.config import EngineConfig, list_presets, load_config, parse_overrides
 from paloc.errors import ConfigError
 
 
@@ -58,3 +58,16 @@ def test_presets_only_by_catalogue_name(preset: str) -> None:
 
 def test_defaults_are_valid() -> None:
     assert EngineConfig().num_threads >= 1
+
+
+def test_command_line_overrides_nest_and_parse_json_values() -> None:
+    items = ["odometry.icp_convergence=1e-3", "input.stop=5.5", "preset=vlp16", "imu.enabled=false"]
+    assert parse_overrides(items) == {
+        "odometry": {"icp_convergence": 1e-3},
+        "input": {"stop": 5.5},
+        "preset": "vlp16",
+        "imu": {"enabled": False},
+    }
+    with pytest.raises(ConfigError) as caught:
+        parse_overrides(["odometry.voxel_size"])
+    assert caught.value.field == "--set" and "KEY=VALUE" in str(caught.value)

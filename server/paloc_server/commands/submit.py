@@ -22,29 +22,6 @@ def _progress_line(run: dict) -> str:
     return f"run {run['id']}: {run['state']} {p.get('stage') or ''}{frames}{eta}"
 
 
-def parse_sets(items: list[str]) -> dict:
-    """``a.b=1`` strings to nested overrides; values are JSON when they parse as JSON."""
-    import json
-
-    from paloc.errors import ConfigError
-
-    out: dict = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        node = out
-        *parents, leaf = key.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out
-
-
 def submit(
     bag: Annotated[Path, typer.Argument(exists=True, dir_okay=False, help="bag to process")],
     map: Annotated[Path, typer.Option("--map", exists=True, dir_okay=False, help="prior map")],
@@ -80,7 +57,7 @@ def submit(
     quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
     from paloc.commands.options import initial_pose as pose_option
     from paloc.commands.verdict import check_min_coverage
-    from paloc.engine.config import _deep_merge
+    from paloc.engine.config import deep_merge, parse_overrides
     from paloc.errors import ConfigError
     from paloc_server.client import sidecar_overrides
     from paloc_server.commands.service_client import fail, one_line_errors, open_client
@@ -89,7 +66,7 @@ def submit(
     if not wait and (min_coverage is not None or allow_degraded):
         flag = "--min-coverage" if min_coverage is not None else "--allow-degraded"
         raise ConfigError(flag, "needs --wait (the verdict is known once the run is done)")
-    overrides = _deep_merge(sidecar_overrides(bag), parse_sets(sets or []))
+    overrides = deep_merge(sidecar_overrides(bag), parse_overrides(sets or []))
     pose = pose_option(initial_pose, initial_pose_file)
     client = open_client(server, token)
     with one_line_errors(server):

@@ -46,6 +46,10 @@ class OdometryConfig(_Strict):
     source: Literal["kiss_icp", "external"] = "kiss_icp"
     voxel_size: float = Field(0.5, ge=0.01, le=10)  # KISS-ICP map voxel; scans at 0.5x, 1.5x of it
     max_points_per_voxel: int = Field(20, ge=1, le=1000)
+    # KISS-ICP stops when a Gauss-Newton step is below this (norm of [rad, m]); from the
+    # IMU-rotated prediction 1e-3 is as accurate as KISS-ICP's 1e-4 and needs half the steps
+    icp_convergence: float = Field(1e-4, gt=0, le=1)
+    icp_max_iterations: int = Field(500, ge=1, le=10_000)
     initial_threshold: float = Field(2.0, gt=0, le=100)
     min_motion_th: float = Field(0.1, ge=0, le=100)
     deskew: bool = True  # per-point times; IMU rotation when an IMU exists
@@ -289,11 +293,30 @@ class EngineConfig(_Strict):
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _deep_merge(base: dict, override: dict) -> dict:
+def parse_overrides(items: list[str], field: str = "--set") -> dict:
+    """``a.b=1`` strings to nested overrides; values are JSON when they parse as JSON."""
+    out: dict = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(field, f"expected KEY=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
+
+
+def deep_merge(base: dict, override: dict) -> dict:
     out = dict(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+            out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
     return out
@@ -325,9 +348,9 @@ def load_config(
     if preset:
         if preset not in list_presets():  # a name from the catalogue, never a path
             raise ConfigError("preset", f"unknown preset {preset!r}; known: {list_presets()}")
-        data = _deep_merge(data, _read_yaml(PRESET_DIR / f"{preset}.yaml"))
-    data = _deep_merge(data, file_data)
-    data = _deep_merge(data, overrides or {})
+        data = deep_merge(data, _read_yaml(PRESET_DIR / f"{preset}.yaml"))
+    data = deep_merge(data, file_data)
+    data = deep_merge(data, overrides or {})
     data["preset"] = preset
     try:
         return EngineConfig.model_validate(data)

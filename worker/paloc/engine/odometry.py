@@ -51,6 +51,8 @@ class KissOdometry:
         kcfg.mapping.max_points_per_voxel = cfg.max_points_per_voxel
         kcfg.adaptive_threshold.initial_threshold = cfg.initial_threshold
         kcfg.adaptive_threshold.min_motion_th = cfg.min_motion_th
+        kcfg.registration.convergence_criterion = cfg.icp_convergence
+        kcfg.registration.max_num_iterations = cfg.icp_max_iterations
         # one thread: KISS-ICP sums its normal equations with a parallel reduction whose
         # order depends on scheduling, so two runs would differ in the last digits
         kcfg.registration.max_num_threads = 1
