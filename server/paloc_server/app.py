@@ -37,7 +37,7 @@ from paloc_server.core.config import Settings, get_settings
 from paloc_server.core.db import make_engine, make_sessionmaker, migrate
 from paloc_server.core.storage import Storage
 from paloc_server.proxy import ForwardedHeadersMiddleware
-from paloc_server.run_quality import backfill as backfill_quality
+from paloc_server.services.run_quality import backfill as backfill_quality
 from paloc_server.sign_in import SignInGuard
 
 log = logging.getLogger("paloc_server")

@@ -16,8 +16,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from paloc.errors import PalocError
 from paloc_server.benchmark.quota import QuotaError
 from paloc_server.crud import ConflictError, ForbiddenError, NotFoundError
-from paloc_server.inspect_upload import RejectedError
-from paloc_server.uploads import TUS_VERSION, TusError
+from paloc_server.services.inspect_upload import RejectedError
+from paloc_server.services.uploads import TUS_VERSION, TusError
 
 log = logging.getLogger("paloc_server")
 

@@ -129,8 +129,8 @@ class Run(Base):
     queued_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(DateTime)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime)
-    # the engine's verdict on a succeeded run (``paloc_server.run_quality``); NULL before
-    # then, and for an engine that wrote none
+    # the engine's verdict on a succeeded run (``paloc_server.services.run_quality``); NULL
+    # before then, and for an engine that wrote none
     engine_status: Mapped[str | None] = mapped_column(String(16))  # finished | partial
     quality_verdict: Mapped[str | None] = mapped_column(String(16), index=True)
     certified_coverage: Mapped[float | None] = mapped_column(Float)

@@ -22,8 +22,8 @@ from paloc_server.commands.score import ground_truth_warning
 from paloc_server.core.storage import Storage
 from paloc_server.jobs import claim
 from paloc_server.models import Artifact, Run, User
-from paloc_server.run_quality import backfill, quality_fields
-from paloc_server.scoring import ground_truth_poses
+from paloc_server.services.run_quality import backfill, quality_fields
+from paloc_server.services.scoring import ground_truth_poses
 
 
 def engine_quality(verdict: str, coverage: float, bridged: tuple[int, int] | None = None) -> dict:

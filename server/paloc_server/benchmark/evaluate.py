@@ -1,6 +1,6 @@
 """Scoring a submission against one suite version with the service's evaluator
-(``paloc_server.scoring``, i.e. ``paloc.eval``): per sequence ATE, RPE, KITTI drift, coverage
-and points, and the overall figures the leaderboard sorts on."""
+(``paloc_server.services.scoring``, i.e. ``paloc.eval``): per sequence ATE, RPE, KITTI drift,
+coverage and points, and the overall figures the leaderboard sorts on."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.core.storage import Storage
 from paloc_server.models import Run, Suite, SuiteSequence
 from paloc_server.redact import user_message
-from paloc_server.scoring import ScoreParams, headline, score_against_run, trajectory_path
+from paloc_server.services.scoring import ScoreParams, headline, score_against_run, trajectory_path
 
 UNSCORED = {"ate_rmse": None, "rpe_rmse": None, "drift_pct": None, "drift_deg_per_m": None,
             "coverage": 0.0, "matched": 0, "ground_truth_poses": 0, "score": 0.0}  # fmt: skip

@@ -15,7 +15,7 @@ from paloc_server.benchmark.files import SubmissionError, collect
 from paloc_server.benchmark.quota import check_quota
 from paloc_server.core.storage import Storage
 from paloc_server.models import Run, Submission, SubmissionScore, Suite, User, utcnow
-from paloc_server.scoring import trajectory_path
+from paloc_server.services.scoring import trajectory_path
 
 
 def ground_truth_run(db: Session, storage: Storage, user: User, run_id: int, name: str) -> Run:

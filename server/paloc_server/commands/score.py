@@ -36,7 +36,7 @@ def score(
     warning when the ground truth's quality verdict is not pass; exit 1 if the ATE RMSE
     exceeds --max-ate."""
     from paloc_server.commands.service_client import fail, one_line_errors, open_client
-    from paloc_server.scoring import headline
+    from paloc_server.services.scoring import headline
 
     client = open_client(server, token)
     params = {"align": align, "format": fmt, "frames": "all" if all_frames else "certified"}

@@ -57,8 +57,8 @@ def serve(
         worker.start()
     try:
         if demo:
-            from paloc_server.demo import DEMO_PASSWORD, DEMO_USER, prepare_demo
             from paloc_server.jobs.tasks import enqueue
+            from paloc_server.services.demo import DEMO_PASSWORD, DEMO_USER, prepare_demo
 
             with make_sessionmaker(engine)() as db:
                 run_id = prepare_demo(

@@ -28,7 +28,7 @@ from paloc_server.jobs.failures import exit_reason
 from paloc_server.jobs.jsonfile import read_json, write_json
 from paloc_server.jobs.outputs import store_outputs
 from paloc_server.models import PriorMap, Run, Sequence
-from paloc_server.run_quality import quality_fields, read_report
+from paloc_server.services.run_quality import quality_fields, read_report
 
 log = logging.getLogger("paloc.jobs")
 Requeue = Callable[[int], None]  # puts a run id back on the queue (``tasks.enqueue``)

@@ -21,7 +21,7 @@ from paloc_server.core.storage import Storage
 from paloc_server.models import Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
-from paloc_server.scoring import (
+from paloc_server.services.scoring import (
     ScoreParams,
     headline,
     score_against_run,
@@ -90,7 +90,7 @@ async def create(
     reference = trajectory_path(db, storage, run.id)
     if run.state != "succeeded" or reference is None:
         raise HTTPException(409, f"run {ident} has no ground truth yet (state {run.state})")
-    from paloc_server.inspect_upload import MAP_SUFFIXES
+    from paloc_server.services.inspect_upload import MAP_SUFFIXES
 
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
         tmpdir = FsPath(tmp)

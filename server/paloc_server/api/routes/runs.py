@@ -12,7 +12,6 @@ from fastapi.responses import FileResponse, PlainTextResponse
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
-from paloc_server.compare import compare_runs
 from paloc_server.models import PriorMap, Run, Sequence, User
 from paloc_server.schemas import (
     Comparison,
@@ -22,7 +21,8 @@ from paloc_server.schemas import (
     ShareCreate,
     ShareOut,
 )
-from paloc_server.scoring import trajectory_path
+from paloc_server.services.compare import compare_runs
+from paloc_server.services.scoring import trajectory_path
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])

@@ -26,7 +26,7 @@ from paloc_server.schemas import (
     SuiteOut,
     parse_options,
 )
-from paloc_server.scoring import ScoreParams
+from paloc_server.services.scoring import ScoreParams
 
 router = APIRouter(prefix="/suites", tags=["benchmarks"])
 Id = Path(ge=1, le=2**31 - 1)

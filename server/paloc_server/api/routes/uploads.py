@@ -11,11 +11,11 @@ from fastapi.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
 from paloc_server import crud
-from paloc_server import uploads as tus
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.filenames import clean_filename, clean_label
 from paloc_server.models import Upload
 from paloc_server.schemas import UploadOut
+from paloc_server.services import uploads as tus
 
 router = APIRouter(prefix="/uploads", tags=["uploads"])
 _locks: dict[str, asyncio.Lock] = {}

@@ -18,8 +18,8 @@ from sqlalchemy.orm import Session
 
 from paloc_server import crud
 from paloc_server.core.storage import Storage, sha256_file
-from paloc_server.inspect_upload import RejectedError, check_suffix, inspect_file
 from paloc_server.models import Upload
+from paloc_server.services.inspect_upload import RejectedError, check_suffix, inspect_file
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,termination,checksum"

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from paloc.errors import PalocError
-from paloc_server.scoring import ScoreParams, headline, score_trajectory
+from paloc_server.services.scoring import ScoreParams, headline, score_trajectory
 
 
 def compare_runs(trajectories: list[tuple[int, Path | None]]) -> list[dict[str, Any]]:

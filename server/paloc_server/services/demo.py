@@ -12,8 +12,8 @@ from sqlalchemy.orm import Session
 from paloc_server import crud
 from paloc_server.client import sidecar_overrides
 from paloc_server.core.storage import Storage
-from paloc_server.inspect_upload import inspect_file
 from paloc_server.models import Run, User
+from paloc_server.services.inspect_upload import inspect_file
 
 DEMO_USER, DEMO_PASSWORD = "demo", "demo-password"
 

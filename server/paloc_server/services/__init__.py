@@ -1,0 +1,2 @@
+"""The service logic the API routes, the workers and the service commands call: tus uploads,
+upload inspection, scoring, comparison of runs, the demo content and a run's quality verdict."""
