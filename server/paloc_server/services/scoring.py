@@ -15,36 +15,95 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc.core.trajectory import Trajectory, TrajectoryError
+from paloc.eval.options import (
+    Align,
+    DeltaUnit,
+    EvalOptions,
+    MapEvalOptions,
+    TrajectoryEvalOptions,
+)
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
 
 STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 
 
-class ScoreParams(BaseModel):
-    """Evaluation choices a client may set; recorded next to the numbers. Every number is
-    finite and in a range the evaluator can use (an unknown key is refused)."""
+class _Option(NamedTuple):
+    """One evaluation choice of the API as an option of ``paloc.eval``: the option's type,
+    with the API's default and the range a request may use."""
 
+    model: type[EvalOptions]
+    name: str  # the option's field
+    default: Any
+    limits: dict[str, Any] = {}
+    shape: Any = None  # the type the API takes when it is not the option's (one RPE step)
+
+
+# name in the request -> the option it sets (docs/api.md, "Evaluations")
+OPTIONS = {
+    "align": _Option(TrajectoryEvalOptions, "align", Align.SE3),
+    "n_align": _Option(
+        TrajectoryEvalOptions, "n_align", None, {"ge": 3, "le": 10**9, "strict": True}
+    ),
+    "t_max_diff": _Option(TrajectoryEvalOptions, "t_max_diff", 0.02, {"ge": 0, "le": 10}),
+    "t_offset": _Option(
+        TrajectoryEvalOptions,
+        "t_offset",
+        0.0,
+        shape=Annotated[float, Field(ge=-3600, le=3600)] | Literal["auto"],
+    ),
+    "rpe_delta": _Option(TrajectoryEvalOptions, "rpe_deltas", 1.0, {"gt": 0, "le": 10**6}, float),
+    "rpe_unit": _Option(TrajectoryEvalOptions, "rpe_unit", DeltaUnit.FRAMES),
+    "map_voxel": _Option(MapEvalOptions, "voxel", 0.1, {"ge": 0.001, "le": 10}),
+    "map_icp": _Option(MapEvalOptions, "icp", False, {"strict": True}),
+}
+
+
+def _field(option: _Option) -> tuple[Any, Any]:
+    kind = option.shape or option.model.model_fields[option.name].annotation
+    return kind, Field(option.default, **option.limits)
+
+
+class _ScoreParams(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    format: Literal["auto", "tum", "kitti", "euroc"] = "auto"
-    align: Literal["se3", "sim3", "origin", "none"] = "se3"
-    n_align: int | None = Field(default=None, ge=3, le=10**9, strict=True)
-    t_max_diff: float = Field(default=0.02, ge=0, le=10)
-    t_offset: Annotated[float, Field(ge=-3600, le=3600)] | Literal["auto"] = 0.0
-    rpe_delta: float = Field(default=1.0, gt=0, le=10**6)
-    rpe_unit: Literal["f", "m"] = "f"
-    map_voxel: float | None = Field(default=0.1, ge=0.001, le=10)
-    map_icp: bool = Field(default=False, strict=True)
-    frames: Literal["certified", "all"] = "certified"
+    def trajectory_options(self) -> TrajectoryEvalOptions:
+        """The trajectory evaluation these choices ask for."""
+        return TrajectoryEvalOptions(
+            align=self.align,
+            n_align=self.n_align,
+            t_max_diff=self.t_max_diff,
+            t_offset=self.t_offset,
+            rpe_deltas=(self.rpe_delta,),
+            rpe_unit=self.rpe_unit,
+        )
+
+    def map_options(self) -> MapEvalOptions:
+        """The map evaluation these choices ask for; ``map_voxel`` applies when the maps are
+        loaded (``score_map``)."""
+        return MapEvalOptions(icp=self.map_icp)
+
+
+# Evaluation choices a client may set; recorded next to the numbers. Every number is finite
+# and in a range the evaluator can use (an unknown key is refused). ``format`` is the
+# uploaded trajectory's, ``frames`` the run poses scored against (certified or all); the
+# others are options of ``paloc.eval`` (``OPTIONS``).
+ScoreParams = create_model(
+    "ScoreParams",
+    __base__=_ScoreParams,
+    __module__=__name__,
+    format=(Literal["auto", "tum", "kitti", "euroc"], "auto"),
+    **{name: _field(option) for name, option in OPTIONS.items()},
+    frames=(Literal["certified", "all"], "certified"),
+)
 
 
 def certified_times(diagnostics: Path | None) -> np.ndarray | None:
@@ -93,22 +152,13 @@ def score_trajectory(
     certified: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The evaluation report, with ``ground_truth``: which reference poses were used."""
-    from paloc.eval.options import TrajectoryEvalOptions
     from paloc.eval.report import to_json, trajectory_report
     from paloc.eval.trajectory_eval import evaluate_trajectories
     from paloc.io.trajectory_io import read_trajectory
 
     ref, note = ground_truth_poses(read_trajectory(reference, "tum"), certified, params.frames)
     est = read_trajectory(estimate, params.format)
-    options = TrajectoryEvalOptions(
-        align=params.align,
-        n_align=params.n_align,
-        t_max_diff=params.t_max_diff,
-        t_offset=params.t_offset,
-        rpe_deltas=(params.rpe_delta,),
-        rpe_unit=params.rpe_unit,
-    )
-    evaluation = evaluate_trajectories(ref, est, options)
+    evaluation = evaluate_trajectories(ref, est, params.trajectory_options())
     return {**json.loads(to_json(trajectory_report(evaluation, inputs))), "ground_truth": note}
 
 
@@ -154,13 +204,12 @@ def score_map(
     reference_map: Path, estimate_map: Path, params: ScoreParams, inputs: dict[str, Any]
 ) -> dict[str, Any]:
     from paloc.eval.map_metrics import evaluate_maps
-    from paloc.eval.options import MapEvalOptions
     from paloc.eval.report import map_report, to_json
     from paloc.io.map_loader import load_map
 
     ref = load_map(reference_map, voxel=params.map_voxel).points
     est = load_map(estimate_map, voxel=params.map_voxel).points
-    evaluation = evaluate_maps(ref, est, MapEvalOptions(icp=params.map_icp))
+    evaluation = evaluate_maps(ref, est, params.map_options())
     return json.loads(to_json(map_report(evaluation, inputs)))
 
 

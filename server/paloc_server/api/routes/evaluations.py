@@ -141,7 +141,7 @@ async def create(
         trajectory_key=traj_key,
         trajectory_sha256=traj_sha,
         map_key=map_key,
-        params=score.model_dump(),
+        params=score.model_dump(mode="json"),
         report=report,
         ate_rmse=ate,
     )

@@ -43,7 +43,7 @@ def create(body: SuiteCreate, db: DB, user: CurrentUser, storage: StorageDep) ->
         "name": body.name,
         "description": body.description,
         "formula": parse_options(ScoreFormula, body.formula, "formula").model_dump(),
-        "params": parse_options(ScoreParams, body.params, "params").model_dump(),
+        "params": parse_options(ScoreParams, body.params, "params").model_dump(mode="json"),
         "quota_per_day": body.quota_per_day,
     }
     sequences = [(s.name, s.run_id, s.hidden) for s in body.sequences]
