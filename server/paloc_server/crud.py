@@ -312,6 +312,17 @@ def uploads_of(db: Session, user: User, limit: int = 200) -> list[Upload]:
     return list(db.scalars(stmt.order_by(Upload.created_at.desc()).limit(limit)))
 
 
+def get_visible_evaluation(db: Session, ident: int, user: User) -> Evaluation:
+    """An evaluation as its owner, an admin or a reader of its run may see it (else not
+    found); a hidden ground truth's guard is the caller's (``benchmark.hidden``)."""
+    evaluation = db.get(Evaluation, ident)
+    if evaluation is None:
+        raise NotFoundError("evaluation", ident)
+    if user.role != "admin" and evaluation.owner_id != user.id:
+        get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
+    return evaluation
+
+
 def evaluations_of_run(db: Session, run_id: int) -> list[Evaluation]:
     stmt = select(Evaluation).where(Evaluation.run_id == run_id)
     return list(db.scalars(stmt.order_by(Evaluation.id)))

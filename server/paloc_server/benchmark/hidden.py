@@ -11,8 +11,8 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from paloc_server.crud import ForbiddenError
-from paloc_server.models import Run, Suite, SuiteSequence, SuiteVersion, User
+from paloc_server.crud import ForbiddenError, get_visible_evaluation
+from paloc_server.models import Evaluation, Run, Suite, SuiteSequence, SuiteVersion, User
 
 # what a hidden sequence's result shows to members: aggregate figures, no report
 AGGREGATE_KEYS = (
@@ -77,6 +77,15 @@ def guard_truth(db: Session, user: User, run: Run) -> None:
             f"run {run.id} is the hidden ground truth of benchmark {suite!r}: its poses, "
             "outputs and plots are not published; submit to the benchmark to be scored"
         )
+
+
+def visible_evaluation(db: Session, user: User, ident: int) -> Evaluation:
+    """An evaluation ``user`` may see (``crud.get_visible_evaluation``); a reader of a hidden
+    ground truth's run is refused (403) someone else's evaluation against it."""
+    evaluation = get_visible_evaluation(db, ident, user)
+    if user.role != "admin" and evaluation.owner_id != user.id:
+        guard_truth(db, user, db.get(Run, evaluation.run_id))
+    return evaluation
 
 
 def hidden_from(db: Session, user: User, run: Run) -> str | None:

@@ -16,7 +16,7 @@ from pydantic import ValidationError
 from paloc.errors import PalocError
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
-from paloc_server.benchmark.hidden import guard_truth
+from paloc_server.benchmark.hidden import guard_truth, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
@@ -150,23 +150,13 @@ async def create(
     return evaluation
 
 
-def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
-    evaluation = db.get(Evaluation, ident)
-    if evaluation is None:
-        raise crud.NotFoundError("evaluation", ident)
-    if user.role != "admin" and evaluation.owner_id != user.id:
-        run = crud.get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
-        guard_truth(db, user, run)
-    return evaluation
-
-
 @router.post(
     "/evaluations/{ident}/rescore",
     response_model=EvaluationOut,
     summary="Score the stored inputs again with the current evaluator version",
 )
 async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> Evaluation:
-    evaluation = _visible_evaluation(db, ident, user)
+    evaluation = visible_evaluation(db, user, ident)
     if user.role != "admin" and evaluation.owner_id != user.id:
         raise crud.ForbiddenError(f"evaluation {ident} belongs to another user")
     run = db.get(Run, evaluation.run_id)
@@ -200,7 +190,7 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
 
 @router.get("/evaluations/{ident}", response_model=EvaluationOut, summary="One evaluation")
 def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
-    return _visible_evaluation(db, ident, user)
+    return visible_evaluation(db, user, ident)
 
 
 @router.get(

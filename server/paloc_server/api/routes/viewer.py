@@ -24,12 +24,10 @@ from fastapi import APIRouter, FastAPI, HTTPException, Path, Query, Request
 from fastapi.responses import FileResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
-from sqlalchemy import select
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
-from paloc_server.api.routes.evaluations import _visible_evaluation
-from paloc_server.benchmark.hidden import guard_truth, hidden_since
+from paloc_server.benchmark.hidden import guard_truth, hidden_since, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, Run
 
@@ -93,9 +91,7 @@ def check_not_hidden_since(db: DB, run_id: int, expires: int) -> None:
 
 
 def _scene(db: DB, run_id: int) -> Artifact:
-    artifact = db.scalar(
-        select(Artifact).where(Artifact.run_id == run_id, Artifact.kind == SCENE_KIND)
-    )
+    artifact = crud.artifact_of(db, run_id, SCENE_KIND)
     if artifact is None:
         raise HTTPException(404, f"run {run_id} has no recorded 3D scene")
     return artifact
@@ -123,7 +119,7 @@ def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id)
 def evaluation_trajectory(
     db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
 ) -> FileResponse:
-    evaluation = _visible_evaluation(db, ident, user)
+    evaluation = visible_evaluation(db, user, ident)
     path: FsPath = storage.path(evaluation.trajectory_key)
     return FileResponse(path, media_type="text/plain", filename=f"evaluation-{ident}{path.suffix}")
 
