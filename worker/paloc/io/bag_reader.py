@@ -12,7 +12,6 @@ of a bag are told by ``bag_files``, the summary of what it holds by ``sequence_i
 from __future__ import annotations
 
 import logging
-import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -23,8 +22,10 @@ import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_files import bag_errors, bag_format, bag_storage
+from paloc.io.bag_topics import choose_topic, topic_infos
 from paloc.io.imu_messages import IMU, imu_block
-from paloc.io.imu_units import AccUnit, detect_acc_unit
+from paloc.io.imu_samples import tidy_imu
+from paloc.io.imu_units import AccUnit
 from paloc.io.livox import (
     CUSTOM_MSG_TYPES,
     custom_points,
@@ -34,11 +35,11 @@ from paloc.io.livox import (
     register_livox,
     same_points,
 )
-from paloc.io.message_stamps import header_stamp_ns, seconds
+from paloc.io.message_stamps import header_stamp_ns, raw_header_stamp_ns, seconds
 from paloc.io.pointcloud2 import decode_pointcloud2
 from paloc.io.ros1_direct import ros1_direct_messages
 from paloc.io.sequence_info import SequenceInfo, check_sequence, describe_sequence
-from paloc.io.stream_health import StreamHealth, stream_health
+from paloc.io.stream_health import StreamHealth
 from paloc.io.tf_tree import TF_STATIC, Lookup, TfTree
 from paloc.io.types import ImuData, Scan, TopicInfo
 
@@ -48,8 +49,6 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 LIDAR_TYPES = (POINTCLOUD2, *CUSTOM_MSG_TYPES)
 IMU_BLOCK = 4096  # Imu messages parsed per numpy block
 RATE_SAMPLE = 20  # intervals used to estimate a topic's rate when the index has no times
-# words in topic names of clouds that are outputs of some processing, not the raw sensor
-_PROCESSED = ("deskew", "registered", "map", "filtered", "downsampl", "local", "global", "undist")
 
 
 class SequenceReader:
@@ -90,7 +89,7 @@ class SequenceReader:
             self._reader = AnyReader(files, default_typestore=typestore)
             self._reader.open()
         try:
-            self._topics = self._topic_infos()
+            self._topics = topic_infos(self._reader, self.is_ros1)
             self.lidar_topic = self._choose(lidar_topic, LIDAR_TYPES, "lidar_topic", require_lidar)
             self.imu_topic = self._choose(imu_topic, (IMU,), "imu_topic", False)
         except BaseException:
@@ -127,24 +126,6 @@ class SequenceReader:
             raise InputFileError(self.path, f"{what}: {detail}{hint}") from None
 
     # -- topics ---------------------------------------------------------------------------
-    def _topic_infos(self) -> list[TopicInfo]:
-        """Topics with counts from the index; rates only where the index has every time."""
-        reader = self._reader
-        by_topic: dict[str, list[Any]] = {}
-        for conn in reader.connections:
-            by_topic.setdefault(conn.topic, []).append(conn)
-        out = []
-        for topic, conns in sorted(by_topic.items()):
-            count = sum(c.msgcount for c in conns)
-            rate = None
-            if self.is_ros1 and count > 1:  # a ROS1 index has every message's time
-                times = [e.time for c in conns for e in c.owner.indexes.get(c.id, ())]
-                span = (max(times) - min(times)) * 1e-9
-                rate = (count - 1) / span if span > 0 else None
-            extra = {"rate_from": "index" if rate else None, "connections": len(conns)}
-            out.append(TopicInfo(topic, conns[0].msgtype, count, rate, extra))
-        return out
-
     def _estimate_rates(self, leading: int = RATE_SAMPLE) -> None:
         """Fill missing rates from the record times of each topic's first messages.
 
@@ -174,41 +155,7 @@ class SequenceReader:
     def _choose(
         self, override: str | None, msgtypes: tuple[str, ...], option: str, required: bool
     ) -> str | None:
-        candidates = [t for t in self._topics if t.msgtype in msgtypes]
-        listing = ", ".join(f"{t.name} ({t.msgtype})" for t in self._topics) or "none"
-        wanted = " or ".join(msgtypes)
-        if override is not None:
-            match = next((t for t in self._topics if t.name == override), None)
-            if match is None:
-                raise ConfigError(
-                    option, f"topic {override!r} is not in {self.path}; topics: {listing}"
-                )
-            if match.msgtype not in msgtypes:
-                raise ConfigError(
-                    option, f"topic {override!r} has type {match.msgtype}, expected {wanted}"
-                )
-            return override
-        if not candidates:
-            if required:
-                nor = " (nor a Livox CustomMsg)" if len(msgtypes) > 1 else ""
-                raise InputFileError(self.path, f"no {msgtypes[0]} topic{nor}; topics: {listing}")
-            return None
-
-        def score(t: TopicInfo) -> tuple:
-            raw = not any(w in t.name.lower() for w in _PROCESSED)
-            return (raw, t.count, t.name)
-
-        best = max(candidates, key=score)
-        if len(candidates) > 1:
-            log.info(
-                "%s: several %s topics (%s); using %s (override with --%s)",
-                self.path,
-                wanted,
-                ", ".join(t.name for t in candidates),
-                best.name,
-                option.replace("_", "-"),
-            )
-        return best.name
+        return choose_topic(self.path, self._topics, override, msgtypes, option, required)
 
     def _connections(self, topic: str) -> list[Any]:
         conns = [c for c in self._reader.connections if c.topic == topic]
@@ -342,24 +289,10 @@ class SequenceReader:
                 if len(block) == IMU_BLOCK:
                     flush()
         flush()
-        t, acc, gyr = t[:n], acc[:n], gyr[:n]
-        self.imu_health = stream_health(t)
-        if not self.imu_health.clean:
-            log.warning("%s: %s: %s", self.path, topic, self.imu_health.label)
-        if n > 1 and np.any(np.diff(t) < 0):
-            log.warning("%s: %s stamps are not monotonic; sorting them", self.path, topic)
-            order = np.argsort(t, kind="stable")
-            t, acc, gyr = t[order], acc[order], gyr[order]
-        if n > 1 and np.any(np.diff(t) == 0):  # one sample per instant (the first recorded)
-            unique = np.concatenate([[True], np.diff(t) != 0])
-            t, acc, gyr = t[unique], acc[unique], gyr[unique]
-        self.acc_unit = detect_acc_unit(acc, gyr, self.acc_unit_option)
-        if self.acc_unit.unit == "g":
-            log.warning("%s: %s acceleration is in %s", self.path, topic, self.acc_unit.label)
-            acc = acc * self.acc_unit.scale
-        elif self.acc_unit.unit == "unknown":
-            log.warning("%s: %s acceleration unit %s", self.path, topic, self.acc_unit.label)
-        return ImuData(seconds(t), acc, gyr)
+        imu, self.imu_health, self.acc_unit = tidy_imu(
+            self.path, topic, t[:n], acc[:n], gyr[:n], self.acc_unit_option
+        )
+        return imu
 
     # -- summary --------------------------------------------------------------------------
     def record_span(self) -> tuple[float, float]:
@@ -384,15 +317,8 @@ class SequenceReader:
         """int64 header stamps (ns) of a topic's messages in record order, read from the bytes
         without deserializing: sec/nanosec are bytes 4..12 in ROS1 (after seq) and in CDR
         (after the encapsulation header) for every message that starts with a Header."""
-        out = []
         with self._guard(f"cannot read {topic}"):
-            for _, t_ns, raw in self._raw_bytes(topic):
-                head = bytes(raw[:12])
-                if len(head) < 12:
-                    out.append(t_ns)
-                    continue
-                sec, nsec = struct.unpack_from("<II", head, 4)
-                out.append(sec * 1_000_000_000 + nsec)
+            out = [raw_header_stamp_ns(raw, t_ns) for _, t_ns, raw in self._raw_bytes(topic)]
         return np.asarray(out, dtype=np.int64)
 
     def storage(self) -> dict:

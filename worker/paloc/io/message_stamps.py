@@ -7,6 +7,7 @@ equal.
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 
@@ -26,3 +27,14 @@ def header_stamp_ns(msg: Any, fallback_ns: int) -> int:
     if header is None:
         return fallback_ns
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def raw_header_stamp_ns(raw: Any, fallback_ns: int) -> int:
+    """The header stamp in ns of a serialized message, without deserializing it: sec/nanosec
+    are bytes 4..12 in ROS1 (after seq) and in CDR (after the encapsulation header) for every
+    message that starts with a Header; ``fallback_ns`` for a message shorter than that."""
+    head = bytes(raw[:12])
+    if len(head) < 12:
+        return fallback_ns
+    sec, nsec = struct.unpack_from("<II", head, 4)
+    return sec * 1_000_000_000 + nsec
