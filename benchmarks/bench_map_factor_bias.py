@@ -6,7 +6,7 @@ taken at the previous sweep start (the old engine's choice). Each is registered 
 prior map starting from the exact pose, and the error of the result is printed: rotation as a
 world-frame rotation vector (roll, pitch, yaw about x, y, z) in mrad, position in cm. A
 systematic rotation error here leaks gravity into the IMU chain wherever the map cannot observe
-the position (docs/engine.md, "What is still wrong").
+the position (docs/engine.md, "What is still weak").
 
     .venv/bin/python benchmarks/bench_map_factor_bias.py SEQ_DIR --preset vlp16 --step 15
 """
