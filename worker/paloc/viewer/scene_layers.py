@@ -1,0 +1,234 @@
+"""The still layers of a run's scene: the prior map (height colours, level of detail, the
+full-resolution patch where the user looks), the ground grid and the map axes, the map-factor
+markers, the scored SLAM trajectory and its map, and the initial camera.
+
+``SceneLayers`` is a part of ``RunScene`` (``scene.py``): its methods work on the attributes
+``RunScene.__init__`` sets (``options``, ``stats``, ``origin``, ``positions``, ``run``,
+``unit``, ``layers``, ``_scene``, ``_prior``, ``_near``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from paloc.viewer import palette
+from paloc.viewer.downsample import bounded_downsample
+from paloc.viewer.lod import lod_downsample
+from paloc.viewer.run_outputs import MAP_MODES
+from paloc.viewer.scene_geometry import (
+    camera_view,
+    errors_of,
+    grid_segments,
+    point_spacing,
+    polyline,
+    segment_colors,
+)
+from paloc.viewer.scene_options import SceneOptions
+from paloc.viewer.slam_overlay import SlamOverlay
+
+
+class SceneLayers:
+    """The layers' methods of ``RunScene``."""
+
+    # -- layers ---------------------------------------------------------------------------------
+    def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
+        """Small points: 40 % of the spacing they stand for (the voxel, or the map's own
+        spacing when it was not downsampled), so surfaces read as surfaces and the squares
+        do not merge into a wash."""
+        if self.options.map_point_size is not None:
+            return self.options.map_point_size
+        spacing = voxel if voxel > 0 else point_spacing(points)
+        return float(np.clip(0.4 * spacing, 0.01, 0.05))
+
+    def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
+        """The prior map, densest near the trajectory, coloured by height; returns its z.
+
+        Two levels of detail: the map shown at start fits ``max_map_points``; a finer one
+        (``max_detail_points``, hidden) can be switched on to look closer."""
+        opt = self.options
+        extent = float(np.linalg.norm(np.ptp(self.positions[:, :2], axis=0)))
+        self.lod_radius = radius = opt.lod_radius or max(8.0, 0.3 * extent)
+        self._prior = points
+        anchors = self.run.trajectory.positions
+        pts, lod = lod_downsample(points, anchors, opt.max_map_points, radius)
+        lo, hi = palette.height_range(pts[:, 2])
+        self.stats.prior_points, self.stats.prior_voxel, self.stats.lod = len(pts), lod.voxel, lod
+        self.stats.height_range = (lo, hi)
+        self._layer(
+            "Prior map (height)",
+            self._scene.add_point_cloud(
+                "/prior_map",
+                pts - self.origin,
+                palette.height_colors(pts[:, 2], lo, hi),
+                point_size=self._point_size(lod.voxel, pts),
+                precision="float32",
+                point_shading="flat",
+            ),
+        )
+        if opt.max_detail_points > len(pts) and len(points) > len(pts):
+            fine, fine_lod = lod_downsample(points, anchors, opt.max_detail_points, radius)
+            self.stats.detail_points = len(fine)
+            self._layer(
+                "Prior map, more detail (slower)",
+                self._scene.add_point_cloud(
+                    "/prior_map_detail",
+                    fine - self.origin,
+                    palette.height_colors(fine[:, 2], lo, hi),
+                    point_size=self._point_size(fine_lod.voxel, fine),
+                    precision="float32",
+                    point_shading="flat",
+                    visible=False,
+                ),
+            )
+        return pts[:, 2] - self.origin[2]
+
+    def detail_near(self, centre: np.ndarray, radius: float | None = None) -> int:
+        """Send the prior map at its full resolution within ``radius`` (horizontal; default
+        the level of detail's inner radius) of ``centre`` (drawn coordinates), replacing the
+        previous such patch; voxel-downsampled only beyond ``max_detail_points``. The map
+        sent at start fits the point budget; this keeps every point of it reachable where
+        the user looks. Returns the points sent."""
+        if self._prior is None or not len(self._prior):
+            return 0
+        radius = radius or self.lod_radius
+        centre = np.asarray(centre, float)[:2] + self.origin[:2]
+        near = self._prior[((self._prior[:, :2] - centre) ** 2).sum(axis=1) <= radius**2]
+        if self._near is not None:
+            self._near.remove()
+            self._near, self.stats.near_points = None, 0
+        if not len(near):
+            return 0
+        budget = self.options.max_detail_points or SceneOptions.max_detail_points
+        pts, voxel = bounded_downsample(near, budget)
+        lo, hi = self.stats.height_range
+        self._near = self._scene.add_point_cloud(
+            "/prior_map_near",
+            pts - self.origin,
+            palette.height_colors(pts[:, 2], lo, hi),
+            point_size=self._point_size(voxel, pts),
+            precision="float32",
+            point_shading="flat",
+        )
+        self.stats.near_points = len(pts)
+        return len(pts)
+
+    def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
+        """A ground grid (1 m cells, 10 m sections) under the trajectory, at the map's floor
+        when there is a map, and the map frame's axes. The grid is plain line segments:
+        viser's own grid is a full-screen shader that software WebGL draws at 2 fps."""
+        if map_z is not None and len(map_z):
+            ground = float(np.percentile(map_z, 1))
+        else:
+            ground = float(positions[:, 2].min()) - 1.0
+        self.stats.ground_z = ground
+        lo, hi = positions[:, :2].min(axis=0), positions[:, :2].max(axis=0)
+        size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
+        centre = (lo + hi) / 2
+        cells, sections = grid_segments(centre, size, ground - 0.01)
+        colors = np.concatenate(
+            [
+                np.broadcast_to(palette.for_lines(rgb), (len(segs), 2, 3))
+                for segs, rgb in ((cells, palette.GRID_CELL), (sections, palette.GRID_SECTION))
+            ]
+        )
+        # one node, so one draw call: cells and sections differ by their vertex colours
+        self._layer(
+            "Grid",
+            scene.add_line_segments(
+                "/grid",
+                np.concatenate([cells, sections]),
+                colors,
+                thickness=1.0,
+                thickness_units="screen",
+            ),
+        )
+        axes_at = (
+            np.zeros(3)
+            if (np.abs(centre) < size / 2).all()
+            else np.array([*(centre - size / 2), 0.0])
+        )
+        axes_at[2] = ground
+        self._layer(
+            "Map axes",
+            scene.add_frame(
+                "/map_axes",
+                axes_length=max(1.0, 3.0 * self.unit),
+                axes_radius=0.06 * max(1.0, 3.0 * self.unit),
+                origin_radius=0.0,
+                position=tuple(axes_at),
+            ),
+        )
+
+    def _below_ceiling(self, positions: np.ndarray):
+        """Filter for map points under the ceiling option (to look into a building from above;
+        the map is gravity-aligned, z up). Identity without the option."""
+        if self.options.ceiling is None:
+            return lambda points: points
+        top = float(positions[:, 2].max()) + self.options.ceiling
+        return lambda points: points[points[:, 2] <= top]
+
+    def _layer(self, label: str, handle) -> None:
+        self.layers.setdefault(label, []).append(handle)
+
+    def _set_camera(self, server, positions: np.ndarray) -> None:
+        """Frame the whole trajectory (``camera_view``)."""
+        look_at, position = camera_view(positions)
+        server.initial_camera.look_at = tuple(float(v) for v in look_at)
+        server.initial_camera.position = tuple(float(v) for v in position)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def _add_mode_markers(self, scene, unit: float) -> None:
+        modes = self.run.diagnostics.mode
+        certified = self.run.diagnostics.has_status
+        for mode in MAP_MODES:
+            idx = np.flatnonzero(modes == mode)
+            self.stats.mode_counts[mode] = len(idx)
+            if len(idx):
+                # the trajectory's colour already tells the story; markers would hide the
+                # line, so only the rare skipped poses of a run without a verdict are marked
+                self._layer(
+                    f"Map factor: {mode}",
+                    scene.add_point_cloud(
+                        f"/map_factor/{mode}",
+                        self.positions[idx],
+                        palette.MODE[mode],
+                        point_size=0.8 * unit,
+                        point_shape="circle",
+                        precision="float32",
+                        visible=mode == "skipped" and not certified,
+                    ),
+                )
+
+    def _add_slam(self, scene, slam: SlamOverlay) -> None:
+        """The SLAM trajectory (aligned) and its map, coloured by their errors."""
+        pts = slam.estimate.positions - self.origin
+        colors = segment_colors(slam.colors(slam.errors))
+        self._layer(
+            f"SLAM: {slam.label}",
+            scene.add_line_segments(
+                "/slam/trajectory",
+                polyline(pts),
+                colors,
+                thickness=self.options.line_px - 2,
+                thickness_units="screen",
+            ),
+        )
+        if slam.map_points is not None:
+            shown, voxel = bounded_downsample(slam.map_points, self.options.max_assembled_points)
+            if slam.map_errors is not None:
+                errors = errors_of(shown, slam.map_points, slam.map_errors)
+                colors = palette.turbo(errors / slam.map_clip)
+            else:
+                colors = np.tile(np.array(palette.NO_STATUS, np.uint8), (len(shown), 1))
+            self.stats.slam_map_points = len(shown)
+            self._layer(
+                f"SLAM map: {slam.label} (error)",
+                scene.add_point_cloud(
+                    "/slam/map",
+                    shown - self.origin,
+                    colors,
+                    point_size=self._point_size(voxel, shown),
+                    precision="float32",
+                    point_shading="flat",
+                ),
+            )
