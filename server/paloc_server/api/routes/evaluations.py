@@ -16,12 +16,12 @@ from pydantic import ValidationError
 from paloc.errors import PalocError
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
-from paloc_server.benchmark.hidden import guard_truth
+from paloc_server.benchmark.hidden import guard_truth, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Evaluation, PriorMap, Run, Sequence
 from paloc_server.redact import user_message
 from paloc_server.schemas import EvaluationOut, LeaderboardEntry
-from paloc_server.scoring import (
+from paloc_server.services.scoring import (
     ScoreParams,
     headline,
     score_against_run,
@@ -90,7 +90,7 @@ async def create(
     reference = trajectory_path(db, storage, run.id)
     if run.state != "succeeded" or reference is None:
         raise HTTPException(409, f"run {ident} has no ground truth yet (state {run.state})")
-    from paloc_server.inspect_upload import MAP_SUFFIXES
+    from paloc_server.services.inspect_upload import MAP_SUFFIXES
 
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
         tmpdir = FsPath(tmp)
@@ -141,22 +141,12 @@ async def create(
         trajectory_key=traj_key,
         trajectory_sha256=traj_sha,
         map_key=map_key,
-        params=score.model_dump(),
+        params=score.model_dump(mode="json"),
         report=report,
         ate_rmse=ate,
     )
     db.add(evaluation)
     db.commit()
-    return evaluation
-
-
-def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
-    evaluation = db.get(Evaluation, ident)
-    if evaluation is None:
-        raise crud.NotFoundError("evaluation", ident)
-    if user.role != "admin" and evaluation.owner_id != user.id:
-        run = crud.get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
-        guard_truth(db, user, run)
     return evaluation
 
 
@@ -166,7 +156,7 @@ def _visible_evaluation(db: DB, ident: int, user: CurrentUser) -> Evaluation:
     summary="Score the stored inputs again with the current evaluator version",
 )
 async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> Evaluation:
-    evaluation = _visible_evaluation(db, ident, user)
+    evaluation = visible_evaluation(db, user, ident)
     if user.role != "admin" and evaluation.owner_id != user.id:
         raise crud.ForbiddenError(f"evaluation {ident} belongs to another user")
     run = db.get(Run, evaluation.run_id)
@@ -200,7 +190,7 @@ async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = I
 
 @router.get("/evaluations/{ident}", response_model=EvaluationOut, summary="One evaluation")
 def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
-    return _visible_evaluation(db, ident, user)
+    return visible_evaluation(db, user, ident)
 
 
 @router.get(

@@ -26,7 +26,7 @@ from paloc_server.schemas import (
     SuiteOut,
     parse_options,
 )
-from paloc_server.scoring import ScoreParams
+from paloc_server.services.scoring import ScoreParams
 
 router = APIRouter(prefix="/suites", tags=["benchmarks"])
 Id = Path(ge=1, le=2**31 - 1)
@@ -43,7 +43,7 @@ def create(body: SuiteCreate, db: DB, user: CurrentUser, storage: StorageDep) ->
         "name": body.name,
         "description": body.description,
         "formula": parse_options(ScoreFormula, body.formula, "formula").model_dump(),
-        "params": parse_options(ScoreParams, body.params, "params").model_dump(),
+        "params": parse_options(ScoreParams, body.params, "params").model_dump(mode="json"),
         "quota_per_day": body.quota_per_day,
     }
     sequences = [(s.name, s.run_id, s.hidden) for s in body.sequences]
