@@ -33,13 +33,13 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _child_paloc(seq: str, preset: str, out: str) -> dict:
+def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> dict:
     import time
 
     from paloc.engine.pipeline import run
 
     t0 = time.perf_counter()
-    r = run(Path(seq) / "sequence.bag", Path(seq) / "map.pcd", out, None, preset)
+    r = run(Path(seq) / "sequence.bag", Path(seq) / map_file, out, None, preset)
     wall = time.perf_counter() - t0
     t = r.run_info["timing"]
     rows = [d for d in r.diagnostics if "ms_total" in d]
@@ -62,7 +62,29 @@ def _child_paloc(seq: str, preset: str, out: str) -> dict:
         "assembly_s": assembly_s,
         "other_s": wall - setup_s - init_s - frames_s - t["smoothing_s"] - assembly_s,
         "peak_rss_mb": _peak_rss_mb(),
+        "map_points": r.run_info["map_points"],
+        "map_cache": r.run_info["map_cache"],
     }
+
+
+def dense_map(seq: Path, millions: float) -> str:
+    """The sequence's prior map resampled to ``millions`` of points (cached file): each point
+    repeated with 3 mm of Gaussian scatter, as a denser scan of the same site would give."""
+    import numpy as np
+
+    from paloc.io.point_clouds import read_pcd_xyz, write_pcd
+
+    name = f"map-{millions:g}M.pcd"
+    if not (seq / name).exists():
+        base = read_pcd_xyz(seq / "map.pcd")
+        n = int(millions * 1e6)
+        rng = np.random.default_rng(0)
+        out = np.empty((n, 3), dtype=np.float32)
+        for s in range(0, n, 5_000_000):  # in chunks: 50 M points are 1.2 GB as float64
+            idx = rng.integers(0, len(base), min(5_000_000, n - s))
+            out[s : s + len(idx)] = base[idx] + rng.normal(scale=0.003, size=(len(idx), 3))
+        write_pcd(seq / name, out)
+    return name
 
 
 def _child_kiss(seq: str) -> dict:
@@ -136,11 +158,23 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, nargs="+", default=[12.0])
     ap.add_argument("--lidars", nargs="*", default=list(LIDARS))
     ap.add_argument("--no-kiss", action="store_true", help="skip the KISS-ICP-alone runs")
+    ap.add_argument(
+        "--map-points",
+        type=float,
+        nargs="*",
+        default=[],
+        metavar="MILLIONS",
+        help="only the map-size study: the first LiDAR's sequence against maps of these sizes, "
+        "each run twice (map cache cold, then warm)",
+    )
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import simulate
 
     print(f"cpus: {os.cpu_count()}")
+    if args.map_points:
+        map_sizes(args, simulate)
+        return
     rows = []
     for seconds in args.seconds:
         for lidar in args.lidars:
@@ -176,6 +210,37 @@ def main() -> None:
             f"| {lidar} | {seconds:.0f} | {p['frames']} | {p['wall_s']:.2f} | "
             f"{p['setup_s']:.2f} | {p['init_s']:.2f} | {p['frames_s']:.2f} | "
             f"{p['smoothing_s']:.2f} | {p['assembly_s']:.2f} | {p['other_s']:.2f} |"
+        )
+
+
+def map_sizes(args, simulate) -> None:
+    """Per-frame time and setup against map size, cold and warm map cache."""
+    import shutil
+
+    lidar = args.lidars[0]
+    seq = simulate("mcr", "handheld", lidar, args.seconds[0], 1, args.out)
+    cache = args.out / "map-cache"
+    os.environ["PALOC_MAP_CACHE"] = str(cache)
+    rows = []
+    for millions in args.map_points:
+        name = dense_map(seq, millions)
+        shutil.rmtree(cache, ignore_errors=True)
+        for state in ("cold", "warm"):
+            before = _load()
+            p = measure("paloc", str(seq), PRESET[lidar], str(seq / "out" / "maps"), name)
+            rows.append((millions, state, p, before, _load()))
+            print(millions, state, json.dumps(p), flush=True)
+    print(f"\n{lidar}, {args.seconds[0]:.0f} s clip (mcr, handheld):\n")
+    print("| map points | after downsampling | map cache | setup s | ms/frame | frames/s | wall s "
+          "| peak RSS MB | load avg before/after | cores busy with other jobs |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for _, state, p, before, after in rows:
+        m = p["map_points"]
+        print(
+            f"| {m['raw'] / 1e6:.1f} M | {m['downsampled'] / 1e6:.2f} M | {state} | "
+            f"{p['setup_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | {p['fps']:.1f} | "
+            f"{p['wall_s']:.1f} | {p['peak_rss_mb']:.0f} | {before.split()[0]} / "
+            f"{after.split()[0]} | {p['others_cores']:.1f} |"
         )
 
 

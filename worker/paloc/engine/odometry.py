@@ -169,6 +169,9 @@ class KissOdometry:
         vs = self.kcfg.mapping.voxel_size
         frame = voxel_down_sample(body_mid, vs * 0.5)
         source = voxel_down_sample(frame, vs * 1.5)
+        if len(source) > self.cfg.max_source_points:
+            pick = np.linspace(0, len(source) - 1, self.cfg.max_source_points).astype(np.int64)
+            source = source[pick]
         sigma = self.threshold.get_threshold()
         guess = self.last_pose @ self.prediction(scan.stamp + t_mid)
         new_pose = self.registration.align_points_to_map(
