@@ -3,6 +3,8 @@
 Every file is first written under a ``.partial`` name in the output directory and renamed only
 after all of them exist; ``run.json`` (status, config, versions, timings) is written last, and on
 failure or cancellation it is the only file that appears, with the status and the error.
+While the run tracks, ``live.json`` holds the trajectory so far (``live.py``); committing or
+aborting removes it.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.engine.live import LIVE_FILE
 from paloc.io.local_origin import FAR_M
 
 TRAJECTORY_FILES = (
@@ -93,7 +96,7 @@ class OutputWriter:
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.staged: list[str] = []
-        for name in (*TRAJECTORY_FILES, "run.json"):  # stale results of an older run
+        for name in (*TRAJECTORY_FILES, "run.json", LIVE_FILE):  # stale results of an older run
             (self.dir / name).unlink(missing_ok=True)
 
     def _tmp(self, name: str) -> Path:
@@ -144,6 +147,7 @@ class OutputWriter:
             os.replace(self.dir / f"{name}.partial", self.dir / name)
         run_info = {**run_info, "status": run_info.get("status", "finished"), "files": self.staged}
         self.write_run_json(run_info)
+        (self.dir / LIVE_FILE).unlink(missing_ok=True)  # the results replace the live view
 
     def abort(self, run_info: dict) -> None:
         """Drop staged files; run.json records why (status failed/cancelled)."""
@@ -152,6 +156,7 @@ class OutputWriter:
         (self.dir / "map.partial.pcd").unlink(missing_ok=True)
         self.staged = []
         self.write_run_json(run_info)
+        (self.dir / LIVE_FILE).unlink(missing_ok=True)
 
     def write_run_json(self, run_info: dict) -> None:
         run_info = {**run_info, "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}

@@ -26,6 +26,7 @@ from paloc.engine.deferred_start import StartWatch, deferred_start
 from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
+from paloc.engine.live import LiveTrajectory
 from paloc.engine.outputs import OutputWriter, assemble_map, package_versions
 from paloc.engine.quality import Quality, certify
 from paloc.engine.smoothing import Smoothed, smooth
@@ -80,7 +81,9 @@ def run(
             first = first_scan(inputs, cancel)
             start = initialise(inputs, first, inputs.to_local(initial_pose), progress, cancel)
             run_info["initialisation"] = start.info
-            start, tracked = track(inputs, first, start, progress, cancel)
+            live = LiveTrajectory(writer.dir, inputs.to_map)  # for a viewer following the run
+            start, tracked = track(inputs, first, start, progress, cancel, live)
+            live.write(tracked.trust, stage="smoothing")
             run_info["initialisation"] = start.info
             smoothed = smooth(tracked.graph, tracked.frames, solvable=tracked.ended_early is None)
             unconfirmed = start.info.get("confirmation", {}).get("unconfirmed")
@@ -116,17 +119,19 @@ def initialise(
         return deferred_start(inputs, first, refused, progress, cancel)
 
 
-def track(inputs: Inputs, first: FirstScan, start: Start, progress, cancel) -> tuple[Start, Track]:
+def track(
+    inputs: Inputs, first: FirstScan, start: Start, progress, cancel, live=None
+) -> tuple[Start, Track]:
     """The tracking pass from ``start``, watched while an automatic start is not confirmed
     (``StartWatch``): if later scans place the run at another of the places that fitted the
     first scan, or the tracking breaks off over the first seconds of motion, the places that
     fitted (this one included: a burst of bad scans breaks tracking off too) are put to the
     vote of later scans (a deferred start), and the run is tracked again from the one they
-    confirm; when none is confirmed, the start is refused."""
+    confirm; when none is confirmed, the start is refused. ``live`` follows each pass."""
     if start.info.get("method") != "automatic" or not inputs.cfg.init.deferred:
-        return start, Tracker(inputs, start).run(progress, cancel)
+        return start, Tracker(inputs, start, live=live).run(progress, cancel)
     watch = StartWatch(inputs, start)
-    result = Tracker(inputs, start, watch=watch).run(progress, cancel)
+    result = Tracker(inputs, start, watch=watch, live=live).run(progress, cancel)
     if watch.restart is None:
         start.info["confirmation"] = watch.summary()
         if watch.vote is not None and not watch.voted:
@@ -142,7 +147,7 @@ def track(inputs: Inputs, first: FirstScan, start: Start, progress, cancel) -> t
     else:
         refused = DegenerateStartError(f"initial pose: {watch.restart}", watch.candidates, [])
         start = deferred_start(inputs, first, refused, progress, cancel)
-    return start, Tracker(inputs, start).run(progress, cancel)
+    return start, Tracker(inputs, start, live=live).run(progress, cancel)
 
 
 def write(

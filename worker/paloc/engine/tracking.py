@@ -20,6 +20,7 @@ from paloc.engine.diagnostics import map_row
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph
 from paloc.engine.inputs import Inputs
+from paloc.engine.live import LiveTrajectory
 from paloc.engine.quality import FrameTrust, fit_share, observed_directions
 from paloc.engine.relocaliser import Relocaliser
 from paloc.engine.solver_failures import SolverError
@@ -91,7 +92,8 @@ class Tracker:
     """One pass: the graph from ``start`` at the first usable frame, every later frame added.
 
     ``recover``: relocalise when no registration has been trusted for a while (off for a
-    deferred start's passes, which have their own search).
+    deferred start's passes, which have their own search). ``live``: the trajectory so far,
+    for a viewer that follows the run (``live.LiveTrajectory``; it only reads the state).
     """
 
     def __init__(
@@ -101,6 +103,7 @@ class Tracker:
         weak_directions: bool = True,
         watch: Watch | None = None,
         recover: bool = True,
+        live: LiveTrajectory | None = None,
     ):
         from paloc.engine.imu_factor import preintegration_params
         from paloc.engine.map_factor import MapMatcher
@@ -109,6 +112,7 @@ class Tracker:
         self.cfg = cfg = inputs.cfg
         self.start = start
         self.watch = watch
+        self.live = live
         # tracking a degenerate start keeps the free direction free: a weak measurement along
         # it would pull the track towards the map and bend the shift that places frame 0
         mcfg = cfg.map_factor
@@ -134,6 +138,8 @@ class Tracker:
         source = FrameSource(self.inputs, progress, cancel)
         self._odometry = source.odometry
         self.track.diag = source.diag
+        if self.live is not None:
+            self.live.begin(self.inputs.total)
         try:
             for frame in source:
                 if self.frame(frame):
@@ -207,6 +213,8 @@ class Tracker:
         track.stamps.append(stamp)
         track.odo_poses.append(odo_T)
         track.map_clouds.append(self._map_cloud(step.points))
+        if self.live is not None:
+            self.live.add(stamp, graph.pose(self.k), track.trust)
         return False
 
     def _preintegrate(self, t0: float, t1: float):

@@ -1,0 +1,105 @@
+"""The trajectory so far (``live.json``) that a viewer following a running run polls: written
+at most once per interval, atomically, in the map's frame, with each frame's tracking state
+read again at every write; read back by ``read_live``; removed when the outputs are committed
+or aborted."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+
+from paloc.engine.live import LIVE_FILE, LiveTrajectory, frame_state, read_live
+from paloc.engine.outputs import OutputWriter
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def pose(x: float, yaw: float = 0.0) -> np.ndarray:
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[0, 3] = x
+    return T
+
+
+def test_frame_state_names_what_the_tracking_knew():
+    assert frame_state(True, "tracking") == "registered"
+    assert frame_state(False, "tracking") == "bridging"
+    assert frame_state(False, "bridging") == "bridging"
+    assert frame_state(False, "lost") == "lost"
+
+
+def test_writes_at_most_once_per_interval_and_reads_back(tmp_path):
+    clock = Clock()
+    shift = np.array([1000.0, 2000.0, 0.0])
+
+    def to_map(T: np.ndarray) -> np.ndarray:
+        out = T.copy()
+        out[:, :3, 3] += shift
+        return out
+
+    live = LiveTrajectory(tmp_path, to_map, every_s=1.0, clock=clock)
+    live.begin(total=10)
+    trust = []
+    for k in range(5):
+        clock.now = 0.3 * k  # writes at 0.0 and 1.2 s
+        trust.append(SimpleNamespace(trusted=k != 3, state="tracking"))
+        live.add(100.0 + 0.1 * k, pose(0.5 * k, yaw=0.1 * k), trust)
+        if k == 3:
+            assert read_live(tmp_path / LIVE_FILE)["frames"] == 1  # not rewritten at 0.9 s
+    doc = read_live(tmp_path / LIVE_FILE)
+    assert doc["frames"] == 5 and doc["frames_total"] == 10 and doc["pass"] == 1
+    assert doc["stage"] == "tracking"
+    assert doc["t"] == [100.0, 100.1, 100.2, 100.3, 100.4]
+    assert np.allclose(doc["xyz"], [[1000.0 + 0.5 * k, 2000.0, 0.0] for k in range(5)])
+    yaw = 0.1 * np.arange(5)
+    assert np.allclose(doc["wxyz"], np.column_stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw,
+                                                      np.sin(yaw / 2)]), atol=1e-5)  # fmt: skip
+    assert doc["state"] == ["registered"] * 3 + ["bridging", "registered"]
+    # a gap that closes changes earlier frames' states: the next write has them
+    trust[3].state = "lost"
+    live.write(trust, stage="smoothing")
+    doc = read_live(tmp_path / LIVE_FILE)
+    assert doc["state"][3] == "lost" and doc["stage"] == "smoothing"
+    assert [p.name for p in tmp_path.iterdir()] == [LIVE_FILE]  # no temporary file left
+    # a new tracking pass starts over
+    live.begin(total=10)
+    live.add(100.0, pose(0.0), trust[:1])
+    doc = read_live(tmp_path / LIVE_FILE)
+    assert doc["pass"] == 2 and doc["frames"] == 1
+
+
+def test_read_live_refuses_what_is_not_a_live_document(tmp_path):
+    path = tmp_path / LIVE_FILE
+    assert read_live(path) is None
+    path.write_text("{half")
+    assert read_live(path) is None
+    path.write_text(json.dumps({"format": "something else"}))
+    assert read_live(path) is None
+    path.write_text(json.dumps([1, 2]))
+    assert read_live(path) is None
+
+
+def test_committed_or_aborted_outputs_leave_no_live_file(tmp_path):
+    for end in ("commit", "abort"):
+        out = tmp_path / end
+        writer = OutputWriter(out)
+        live = LiveTrajectory(out)
+        live.begin()
+        live.add(0.0, np.eye(4), [SimpleNamespace(trusted=True, state="tracking")])
+        assert (out / LIVE_FILE).exists()
+        getattr(writer, end)({"status": "finished"})
+        assert not (out / LIVE_FILE).exists()
+        assert json.loads((out / "run.json").read_text())["status"] == "finished"
+    # a stale live file of an earlier run in the same directory goes too
+    (tmp_path / "commit" / LIVE_FILE).write_text("{}")
+    OutputWriter(tmp_path / "commit")
+    assert not (tmp_path / "commit" / LIVE_FILE).exists()
