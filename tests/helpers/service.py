@@ -365,3 +365,50 @@ def synthetic_engine(
     if progress is not None:
         frames = json.loads((source / "run.json").read_text())["frames"]
         progress(frames, frames)
+
+
+def live_synthetic_engine(
+    bag, map_path, out_dir, config=None, initial_pose=None, progress=None, cancel=None
+):  # type: ignore[no-untyped-def]  # noqa: ANN001
+    """``synthetic_engine`` that first tracks the run's frames one by one as the engine does
+    (``live.json`` through ``LiveTrajectory``, states from the run's diagnostics), pausing
+    after each frame listed in ``PALOC_TEST_HOLD_AT`` until the file ``<PALOC_TEST_GATE>.<k>``
+    exists, and before finishing until ``<PALOC_TEST_GATE>.end`` exists."""
+    import csv
+    from types import SimpleNamespace
+
+    from paloc.engine.live import LiveTrajectory
+    from paloc.io.trajectory_io import read_tum
+
+    source = Path(os.environ["PALOC_TEST_SYNTHETIC_RUN"])
+    gate = os.environ["PALOC_TEST_GATE"]
+    holds = {int(k) for k in os.environ.get("PALOC_TEST_HOLD_AT", "").split(",") if k}
+    pace = float(os.environ.get("PALOC_TEST_FRAME_S", "0.01"))
+    traj = read_tum(source / "trajectory.tum")
+    with open(source / "diagnostics.csv") as handle:
+        status = {int(r["frame"]): r["status"] for r in csv.DictReader(handle)}
+    live = LiveTrajectory(out_dir, every_s=0.2)
+    live.begin(len(traj))
+    trust: list = []
+    poses = traj.matrices()
+
+    def hold(name: str) -> None:
+        while not Path(f"{gate}.{name}").exists():
+            if cancel is not None and cancel():
+                raise RuntimeError("cancelled")
+            time.sleep(0.05)
+
+    for k in range(len(traj)):
+        time.sleep(pace)
+        state = {"certified": "tracking", "bridged": "bridging"}.get(status.get(k, ""), "lost")
+        trust.append(SimpleNamespace(trusted=state == "tracking", state=state))
+        live.add(traj.timestamps[k], poses[k], trust)
+        if progress is not None:
+            progress(k + 1, len(traj))
+        if k + 1 in holds:
+            live.write(trust)
+            hold(str(k + 1))
+    live.write(trust, stage="smoothing")
+    hold("end")
+    live.remove()  # as committing the outputs does
+    synthetic_engine(bag, map_path, out_dir, config, initial_pose, None, cancel)

@@ -15,8 +15,10 @@ from fastapi.testclient import TestClient
 
 from paloc_server.api.routes.viewer import (
     LINK_SECONDS,
+    LIVE_SECONDS,
     check_signature,
     sign,
+    signed_live_query,
     signed_scene_url,
     signing_key,
 )
@@ -53,6 +55,23 @@ def test_signed_links_expire_and_name_their_run(tmp_path: Path) -> None:
         with pytest.raises(HTTPException, match=why) as info:
             check_signature(key, run, when, sig)
         assert info.value.status_code == 403
+
+
+def test_live_links_are_signed_for_their_own_purpose(client: TestClient, tmp_path: Path) -> None:
+    key = signing_key(Storage(tmp_path / "data" / "storage"))
+    query, expires = signed_live_query(key, 5)
+    assert expires - time.time() > LINK_SECONDS and expires - time.time() <= LIVE_SECONDS
+    sig = query.split("sig=")[1]
+    check_signature(key, 5, expires, sig, "live")
+    with pytest.raises(HTTPException, match="signature"):  # not a scene link
+        check_signature(key, 5, expires, sig)
+    scene_url, scene_expires = signed_scene_url(key, 5)
+    scene_sig = scene_url.split("sig=")[1]
+    as_live = client.get(f"/scenes/5/live.json?expires={scene_expires}&sig={scene_sig}")
+    assert as_live.status_code == 403  # a scene link does not open the live state
+    gone = client.get(f"/scenes/5/live.json?{query}")  # a valid link to a run that is gone
+    assert gone.status_code == 404
+    assert client.get("/scenes/5/live.viser").status_code == 422  # no signature at all
 
 
 def test_viewer_client_and_scene_route(client: TestClient, tmp_path: Path) -> None:

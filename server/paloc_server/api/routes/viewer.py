@@ -5,6 +5,13 @@ viser's client loads ``?playbackPath=`` with a plain ``fetch()`` (no Authorizati
 the signed URL carries its own proof: ``/scenes/{run}/scene.viser?expires=T&sig=HMAC(run:T)``.
 An authenticated ``GET /api/v1/runs/{id}/viewer`` hands one out. The HMAC key is a random file
 on the storage root, so every API process sharing that root accepts the same links.
+
+A run that is queued or running has no recorded scene yet: its link opens the live scene
+(``/scenes/{run}/live.viser``, built on request from the prior map and the trajectory so far,
+``paloc.viewer.live_scene``), whose script polls ``/scenes/{run}/live.json`` (the engine's
+``live.json`` from the attempt's work directory, and the run's state) and grows the trajectory;
+when the run has succeeded the answer carries a fresh link to the final scene. Live links are
+signed for another purpose and last longer (a run can take hours).
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from typing import Annotated
 from urllib.parse import quote
 
 from fastapi import APIRouter, FastAPI, HTTPException, Path, Query, Request
-from fastapi.responses import FileResponse, RedirectResponse
+from fastapi.responses import FileResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
@@ -29,11 +36,13 @@ from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_since, visible_evaluation
 from paloc_server.core.storage import Storage
-from paloc_server.models import Artifact, Run
+from paloc_server.models import Artifact, PriorMap, Run
 
 log = logging.getLogger("paloc_server")
 SCENE_KIND = "viewer_scene"
 LINK_SECONDS = 15 * 60  # the client fetches the scene once, right after the link is opened
+LIVE_SECONDS = 12 * 3600  # the live scene polls for as long as the run takes
+LIVE_STATES = ("queued", "running")
 Id = Path(ge=1, le=2**31 - 1)
 
 router = APIRouter(tags=["viewer"])  # under /api/v1, needs a token
@@ -44,6 +53,7 @@ class ViewerLink(BaseModel):
     scene_url: str
     viewer_url: str
     expires: int
+    live: bool = False  # the run is not finished: the link follows it as it is computed
 
 
 def signing_key(storage: Storage) -> bytes:
@@ -58,8 +68,8 @@ def signing_key(storage: Storage) -> bytes:
     return path.read_bytes()
 
 
-def sign(key: bytes, run_id: int, expires: int) -> str:
-    return hmac.new(key, f"scene:{run_id}:{expires}".encode(), hashlib.sha256).hexdigest()
+def sign(key: bytes, run_id: int, expires: int, purpose: str = "scene") -> str:
+    return hmac.new(key, f"{purpose}:{run_id}:{expires}".encode(), hashlib.sha256).hexdigest()
 
 
 def signed_scene_url(key: bytes, run_id: int, now: float | None = None) -> tuple[str, int]:
@@ -70,18 +80,30 @@ def signed_scene_url(key: bytes, run_id: int, now: float | None = None) -> tuple
     )
 
 
-def check_signature(key: bytes, run_id: int, expires: int, sig: str) -> None:
-    if not hmac.compare_digest(sign(key, run_id, expires).encode(), sig.encode()):
+def signed_live_query(key: bytes, run_id: int, now: float | None = None) -> tuple[str, int]:
+    """``expires=T&sig=...`` of a live link (the live scene and its polls share it)."""
+    expires = int(now if now is not None else time.time()) + LIVE_SECONDS
+    return f"expires={expires}&sig={sign(key, run_id, expires, 'live')}", expires
+
+
+def viewer_url(scene_url: str) -> str:
+    return f"/viewer/?playbackPath={quote(scene_url, safe='/')}"
+
+
+def check_signature(
+    key: bytes, run_id: int, expires: int, sig: str, purpose: str = "scene"
+) -> None:
+    if not hmac.compare_digest(sign(key, run_id, expires, purpose).encode(), sig.encode()):
         raise HTTPException(403, "invalid scene link signature")
     if expires < time.time():
         raise HTTPException(403, "scene link expired; open the viewer again from the run page")
 
 
-def check_not_hidden_since(db: DB, run_id: int, expires: int) -> None:
+def check_not_hidden_since(db: DB, run_id: int, expires: int, seconds: int = LINK_SECONDS) -> None:
     """A link handed out before the run became a hidden benchmark ground truth may have gone
     to a member; since then links go only to those who may see it (``viewer_link``)."""
     since = hidden_since(db, run_id)
-    issued = datetime.fromtimestamp(expires - LINK_SECONDS, UTC).replace(tzinfo=None)
+    issued = datetime.fromtimestamp(expires - seconds, UTC).replace(tzinfo=None)
     if since is not None and issued < since - timedelta(seconds=1):
         raise HTTPException(
             403,
@@ -103,12 +125,15 @@ def _scene(db: DB, run_id: int) -> Artifact:
     summary="A short-lived link that opens the run's recorded scene in the 3D viewer",
 )
 def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> ViewerLink:
-    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
+    if run.state in LIVE_STATES:
+        query, expires = signed_live_query(signing_key(storage), ident)
+        url = f"/scenes/{ident}/live.viser?{query}"
+        return ViewerLink(scene_url=url, expires=expires, viewer_url=viewer_url(url), live=True)
     _scene(db, ident)
     url, expires = signed_scene_url(signing_key(storage), ident)
-    return ViewerLink(
-        scene_url=url, expires=expires, viewer_url=f"/viewer/?playbackPath={quote(url, safe='/')}"
-    )
+    return ViewerLink(scene_url=url, expires=expires, viewer_url=viewer_url(url))
 
 
 @router.get(
@@ -144,6 +169,77 @@ def scene_file(
         media_type="application/octet-stream",
         headers={"Cache-Control": "private, max-age=900"},
     )
+
+
+Expires = Annotated[int, Query(ge=0, le=2**63 - 1)]
+Signature = Annotated[str, Query(pattern="^[0-9a-f]{64}$")]
+NO_STORE = {"Cache-Control": "no-store"}  # the live scene and its state change as the run goes
+
+
+def _live_run(db: DB, storage: Storage, ident: int, expires: int, sig: str) -> Run:
+    check_signature(signing_key(storage), ident, expires, sig, "live")
+    check_not_hidden_since(db, ident, expires, LIVE_SECONDS)
+    run = db.get(Run, ident)
+    if run is None:
+        raise HTTPException(404, f"run {ident} does not exist any more")
+    return run
+
+
+def _live_document(storage: Storage, run: Run) -> dict | None:
+    from paloc.engine.live import LIVE_FILE, read_live
+
+    if run.state != "running" or run.attempt < 1:
+        return None
+    return read_live(storage.work_dir(run.id, run.attempt) / "out" / LIVE_FILE)
+
+
+@public.get(
+    "/scenes/{ident}/live.viser",
+    response_class=Response,
+    summary="The scene of a queued or running run, which follows it (link from /runs/{id}/viewer)",
+)
+def live_scene(
+    db: DB, storage: StorageDep, expires: Expires, sig: Signature, ident: int = Id
+) -> Response:
+    from paloc.io.map_loader import load_map
+    from paloc.viewer.live_scene import live_recording
+    from paloc_server.jobs.compute import SCENE_CEILING_M
+
+    run = _live_run(db, storage, ident, expires, sig)
+    prior_map = db.get(PriorMap, run.map_id)
+    points = load_map(storage.path(prior_map.storage_key)).points if prior_map else None
+    data = live_recording(
+        points,
+        _live_document(storage, run),
+        f"/scenes/{ident}/live.json?expires={expires}&sig={sig}",
+        title=f"Live: run #{ident}",
+        ceiling=SCENE_CEILING_M,
+    )
+    return Response(data, media_type="application/octet-stream", headers=NO_STORE)
+
+
+@public.get(
+    "/scenes/{ident}/live.json",
+    summary="A running run's trajectory so far and state, polled by its live scene",
+)
+def live_state(
+    db: DB, storage: StorageDep, expires: Expires, sig: Signature, ident: int = Id
+) -> Response:
+    import json
+
+    run = _live_run(db, storage, ident, expires, sig)
+    progress = run.progress or {}
+    answer = {
+        "state": run.state,
+        "stage": progress.get("stage"),
+        "frames_total": progress.get("frames_total"),
+        "error": run.error,
+        "live": _live_document(storage, run),
+        "viewer_url": None,
+    }
+    if run.state == "succeeded" and crud.artifact_of(db, ident, SCENE_KIND) is not None:
+        answer["viewer_url"] = viewer_url(signed_scene_url(signing_key(storage), ident)[0])
+    return Response(json.dumps(answer), media_type="application/json", headers=NO_STORE)
 
 
 @public.get("/viewer", include_in_schema=False)

@@ -99,10 +99,12 @@ function downloads(run) {
 }
 
 function viewerLink(run) {
-  if (!run.artifacts.some((a) => a.kind === "viewer_scene")) {
+  const live = !FINAL.includes(run.state); // the live scene follows the run as it is computed
+  if (!live && !run.artifacts.some((a) => a.kind === "viewer_scene")) {
     return h("p", { class: "muted" }, "No 3D scene was recorded for this run.");
   }
-  const link = h("a", { id: "viewer-link", target: "_blank", href: "#" }, "Open the 3D viewer");
+  const link = h("a", { id: live ? "live-viewer-link" : "viewer-link", target: "_blank",
+    href: "#" }, live ? "Follow the run in the 3D viewer" : "Open the 3D viewer");
   let expires = 0;
   const refresh = async () => {
     const answer = await api.get(`/runs/${run.id}/viewer`);
@@ -115,8 +117,10 @@ function viewerLink(run) {
     try { await refresh(); window.open(link.href, "_blank"); } catch (error) { showError(error); }
   });
   refresh().catch(showError);
-  return h("p", {}, link, h("span", { class: "muted" },
-    " (playback of the run: prior map, trajectory, degenerate frames)"));
+  return h("p", {}, link, h("span", { class: "muted" }, live
+    ? " (live: the trajectory grows as frames are tracked; the final scene opens when the run "
+      + "has finished)"
+    : " (playback of the run: prior map, trajectory, degenerate frames)"));
 }
 
 function scoreForm(run, onDone) {
@@ -216,6 +220,12 @@ export async function render(main, { id }) {
     }
   };
   await update(first);
-  if (!FINAL.includes(first.state)) stop = watchRuns(update, { runId: id });
+  if (!FINAL.includes(first.state)) {
+    if (!first.ground_truth_hidden) {
+      resultBox.replaceChildren(h("div", { class: "card", id: "live-viewer" },
+        h("h2", {}, "3D viewer"), viewerLink(first)));
+    }
+    stop = watchRuns(update, { runId: id });
+  }
   return () => stop();
 }
