@@ -170,6 +170,20 @@ class QualityOut(BaseModel):
     )
 
 
+class SimulatorAte(BaseModel):
+    """A run's ATE against the simulator's exact ground truth (a simulated sequence)."""
+
+    reference: str
+    alignment: Literal["none"]
+    max_time_diff_s: float
+    poses: int = Field(description="poses matched to a ground-truth pose")
+    estimate_poses: int
+    rmse_m: float
+    mean_m: float
+    median_m: float
+    max_m: float
+
+
 class RunOut(ORM):
     id: int
     owner_id: int

@@ -14,6 +14,7 @@ from paloc_server.client import sidecar_overrides
 from paloc_server.core.storage import Storage
 from paloc_server.models import Run, User
 from paloc_server.services.inspect_upload import inspect_file
+from paloc_server.services.simulator_truth import register_truth
 
 DEMO_USER, DEMO_PASSWORD = "demo", "demo-password"
 
@@ -51,6 +52,7 @@ def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: i
         db, DEMO_USER, "member", DEMO_PASSWORD
     )
     sequence = _register(db, storage, user, "sequence", bag)
+    register_truth(storage, sequence, bag.parent)  # the run page shows the ATE against it
     prior_map = _register(db, storage, user, "map", map_path)
     db.commit()
     if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:

@@ -20,9 +20,11 @@ from paloc_server.schemas import (
     RunOut,
     ShareCreate,
     ShareOut,
+    SimulatorAte,
 )
 from paloc_server.services.compare import compare_runs
 from paloc_server.services.scoring import trajectory_path
+from paloc_server.services.simulator_truth import ate_against_truth, truth_path
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -133,6 +135,29 @@ def compare(
 @router.get("/{ident}", response_model=RunDetail, summary="Run status, progress, attempts")
 def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
     return run_detail(db, crud.get_visible(db, Run, ident, user), user)
+
+
+@router.get(
+    "/{ident}/simulator-truth",
+    response_model=SimulatorAte,
+    summary="ATE against the simulator's exact ground truth (a simulated sequence: the demo)",
+)
+def simulator_truth(
+    db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
+) -> SimulatorAte:
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
+    reference = truth_path(storage, db.get(Sequence, run.sequence_id))
+    if reference is None:
+        raise HTTPException(
+            404,
+            f"run {ident}'s sequence has no simulator ground truth (the demo's has: it is "
+            "simulated)",
+        )
+    estimate = trajectory_path(db, storage, ident)
+    if estimate is None:
+        raise HTTPException(409, f"run {ident} has no trajectory yet ({run.state})")
+    return SimulatorAte(**ate_against_truth(reference, estimate))
 
 
 @router.post(

@@ -147,7 +147,28 @@ function scoreForm(run, onDone) {
   return form;
 }
 
-async function results(run, box) {
+// A simulated sequence (the demo) has the simulator's exact ground truth: the run's ATE
+// against it, computed by the service's evaluator with no alignment.
+function fmtLength(m) {
+  return m < 1 ? `${(m * 1000).toFixed(1)} mm` : `${m.toFixed(3)} m`;
+}
+
+async function simulatorAte(run) {
+  try {
+    const ate = await api.get(`/runs/${run.id}/simulator-truth`);
+    return h("div", { class: "card", id: "simulator-ate", "data-rmse-m": ate.rmse_m,
+      "data-max-m": ate.max_m },
+      h("strong", {}, `ATE vs simulator ground truth: ${fmtLength(ate.rmse_m)} `
+        + `(max ${fmtLength(ate.max_m)})`),
+      h("span", { class: "muted" }, ` · RMSE over ${ate.poses} of ${ate.estimate_poses} poses, `
+        + "no alignment: the simulator's exact body poses at the scan stamps"));
+  } catch (error) {
+    return h("p", { class: "error", id: "simulator-ate" },
+      `ATE vs simulator ground truth: ${error.message}`);
+  }
+}
+
+async function results(run, box, names = {}) {
   const [report, traj, odom, diag, evaluations] = await Promise.all([
     api.text(`/runs/${run.id}/artifacts/report`).then(JSON.parse).catch(() => ({})),
     runTrajectory(run), runTrajectory(run, "odometry_tum"),
@@ -160,6 +181,7 @@ async function results(run, box) {
     ({ name: e.label || `evaluation ${e.id}`, traj: await evaluationTrajectory(e),
        dashed: true, ...evaluationTiming(e),
        gt: e.report?.ground_truth?.frames === "certified" ? certified : null })));
+  const truth = names.truth ? await simulatorAte(run) : null;
   const status = poseStatus(traj, rows);
   const tracks = [{ name: "ground truth", traj, byStatus: status },
     ...(odom ? [{ name: "odometry", traj: odom }] : []), ...slam].filter((t) => t.traj);
@@ -168,7 +190,7 @@ async function results(run, box) {
       { id: "plot-error" }, h("h2", {}, "Position error over time (after alignment)"),
       errorOverTime(traj, slam, Math.max(...slam.map((t) => t.maxDt)))) : null]
     : emptyState("No SLAM trajectory scored against this run yet: score one below."));
-  box.replaceChildren(
+  box.replaceChildren(...(truth ? [truth] : []),
     h("div", { class: "card", id: "certification" }, h("h2", {}, "Certification timeline"),
       certificationTimeline(rows, run.quality)),
     h("div", { class: "grid2" },
@@ -178,7 +200,7 @@ async function results(run, box) {
         status ? h("p", { class: "muted" }, "The ground truth in the certification's colours.")
           : null, topView(tracks))),
     h("div", { class: "card" }, h("h2", {}, "Evaluations"), evalBox,
-      scoreForm(run, () => results(run, box))),
+      scoreForm(run, () => results(run, box, names))),
     h("div", { class: "card", id: "diagnostics" }, diagnosticsViews(diag, run.quality)),
     h("div", { class: "card", id: "downloads" }, h("h2", {}, "Downloads"), downloads(run)));
 }
@@ -190,7 +212,8 @@ export async function render(main, { id }) {
   let shown = false, stop = () => {};
   const first = await api.get(`/runs/${id}`);
   const names = await Promise.all([api.get(`/sequences/${first.sequence_id}`),
-    api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name }))
+    api.get(`/maps/${first.map_id}`)]).then(([s, m]) => ({ sequence: s.name, map: m.name,
+      truth: Boolean(s.info?.simulator_ground_truth) }))
     .catch(() => ({})); // a run shared without its sequence and map: ids only
   const update = async (run) => {
     top.replaceChildren(header(run, names));
@@ -215,7 +238,7 @@ export async function render(main, { id }) {
         shown = true;
         resultBox.replaceChildren(h("p", { class: "loading muted", role: "status" },
           "Loading the results…"));
-        await results(run, resultBox);
+        await results(run, resultBox, names);
       }
     }
   };
