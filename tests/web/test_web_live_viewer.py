@@ -123,6 +123,9 @@ def test_the_viewer_follows_a_running_run_and_opens_the_final_scene(live_run, br
     assert line == HOLD - 1
     panel = wait_eval(browser, "document.getElementById('paloc-live')?.dataset.frames")
     assert panel == str(HOLD)
+    assert slow_eval(browser, "document.title") == f"Live: run #{ident} · PALoc-GT"
+    icon = "document.querySelector('link[rel=icon]').getAttribute('href')"
+    assert slow_eval(browser, icon) == "/favicon.svg"
     legend = slow_eval(
         browser,
         "Array.from(document.querySelectorAll('#paloc-legend .pl-row')).map((r) => r.dataset.key)",
@@ -168,6 +171,7 @@ def test_the_viewer_follows_a_running_run_and_opens_the_final_scene(live_run, br
         ".some((k) => k.startsWith('/trajectory/'))",
         what="the final scene's trajectory",
     )
+    assert slow_eval(browser, "document.title") == "3D viewer · PALoc-GT"
     done = httpx.get(f"{service.url}/api/v1/runs/{ident}", headers=auth).json()
     assert done["state"] == "succeeded"
     assert "live_json" not in {a["kind"] for a in done["artifacts"]}

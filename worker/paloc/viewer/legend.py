@@ -117,6 +117,11 @@ _SCRIPT = """(() => {
   // background image would halve the frame rate of software WebGL; a background on the
   // canvas itself hides the scene)
   document.body.style.background = "__BG__";
+  // the tab names the page and carries the web UI's icon, not the viewer library's
+  if (!document.title.endsWith("PALoc-GT")) document.title = "3D viewer · PALoc-GT";
+  if (location.pathname.startsWith("/viewer/")) { // served by the web service
+    document.querySelectorAll("link[rel=icon]").forEach((l) => { l.href = "/favicon.svg"; });
+  }
   document.querySelectorAll("canvas").forEach((c) => {
     for (let e = c.parentElement; e && e !== document.body; e = e.parentElement) {
       if (getComputedStyle(e).backgroundColor === "rgb(255, 255, 255)") {

@@ -170,7 +170,7 @@ def live_recording(
             wxyz=wxyz,
         )
         send(server, live_legend(title, height))
-        _send_script(server, live_script(poll_url, origin, document))
+        _send_script(server, live_script(poll_url, origin, document, title))
         return server.get_scene_serializer().serialize()
 
 
@@ -180,7 +180,9 @@ def _send_script(server, source: str) -> None:
     server._websock_server.queue_message(_messages.RunJavascriptMessage(source=source))
 
 
-def live_script(poll_url: str, origin: np.ndarray, document: dict | None) -> str:
+def live_script(
+    poll_url: str, origin: np.ndarray, document: dict | None, title: str = "Live run"
+) -> str:
     config = {
         "url": poll_url,
         "origin": [float(v) for v in origin],
@@ -191,6 +193,7 @@ def live_script(poll_url: str, origin: np.ndarray, document: dict | None) -> str
         "id": PANEL_ID,
         "pass": (document or {}).get("pass", 0),
         "frames": (document or {}).get("frames", 0),
+        "title": title,
     }
     return _SCRIPT.replace("__CONFIG__", json.dumps(config))
 
@@ -198,6 +201,7 @@ def live_script(poll_url: str, origin: np.ndarray, document: dict | None) -> str
 _SCRIPT = r"""(() => {
   if (window.__palocLive) return; // the client runs recorded messages again on a loop
   const cfg = __CONFIG__;
+  document.title = `${cfg.title} · PALoc-GT`;
   const live = (window.__palocLive = {
     frames: cfg.frames, pass: cfg.pass, polls: 0, state: "", follow: false, drawn: cfg.frames,
   });
