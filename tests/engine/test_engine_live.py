@@ -10,7 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from paloc.engine.live import LIVE_FILE, LiveTrajectory, frame_state, read_live
+from paloc.engine.live import LIVE_FILE, LiveTrajectory, frame_state, read_live, read_live_text
 from paloc.engine.outputs import OutputWriter
 
 
@@ -70,6 +70,7 @@ def test_writes_at_most_once_per_interval_and_reads_back(tmp_path):
     doc = read_live(tmp_path / LIVE_FILE)
     assert doc["state"][3] == "lost" and doc["stage"] == "smoothing"
     assert [p.name for p in tmp_path.iterdir()] == [LIVE_FILE]  # no temporary file left
+    assert json.loads(read_live_text(tmp_path / LIVE_FILE)) == doc  # passed on as written
     # a new tracking pass starts over
     live.begin(total=10)
     live.add(100.0, pose(0.0), trust[:1])
@@ -81,7 +82,9 @@ def test_read_live_refuses_what_is_not_a_live_document(tmp_path):
     path = tmp_path / LIVE_FILE
     assert read_live(path) is None
     path.write_text("{half")
-    assert read_live(path) is None
+    assert read_live(path) is None and read_live_text(path) is None
+    path.write_text('{"format":"paloc-live/1","frames":')  # cut short
+    assert read_live(path) is None and read_live_text(path) is None
     path.write_text(json.dumps({"format": "something else"}))
     assert read_live(path) is None
     path.write_text(json.dumps([1, 2]))
@@ -103,3 +106,16 @@ def test_committed_or_aborted_outputs_leave_no_live_file(tmp_path):
     (tmp_path / "commit" / LIVE_FILE).write_text("{}")
     OutputWriter(tmp_path / "commit")
     assert not (tmp_path / "commit" / LIVE_FILE).exists()
+
+
+def test_quaternions_keep_their_sign_from_frame_to_frame(tmp_path):
+    live = LiveTrajectory(tmp_path, every_s=0.0)
+    live.begin()
+    trust = []
+    for yaw in np.linspace(0.0, 3 * np.pi, 12):  # w = cos(yaw / 2) changes sign on the way
+        trust.append(SimpleNamespace(trusted=True, state="tracking"))
+        live.add(float(yaw), pose(0.0, yaw), trust)
+    q = np.array(read_live(tmp_path / LIVE_FILE)["wxyz"])
+    assert q[0, 0] == 1.0 and (np.einsum("ij,ij->i", q[1:], q[:-1]) > 0).all()
+    assert np.allclose(np.abs(q[:, 3]), np.abs(np.sin(np.linspace(0.0, 3 * np.pi, 12) / 2)),
+                       atol=1e-5)  # fmt: skip

@@ -38,7 +38,9 @@ def frame_state(trusted: bool, state: str) -> str:
 class LiveTrajectory:
     """Collects the frames of the current tracking pass and writes them every ``every_s``.
 
-    ``to_map`` maps engine poses (N, 4, 4) into the map's frame (``Inputs.to_map``)."""
+    ``to_map`` maps engine poses (N, 4, 4) into the map's frame (``Inputs.to_map``). Each
+    frame is turned into its JSON text once, when it is added, so a write only joins text
+    and the states: about 7 ms for 10 000 frames (0.5 MB)."""
 
     def __init__(
         self,
@@ -56,9 +58,15 @@ class LiveTrajectory:
         self._reset()
 
     def _reset(self) -> None:
-        self.stamps: list[float] = []
-        self.poses: list[np.ndarray] = []
+        self._t: list[str] = []
+        self._xyz: list[str] = []
+        self._wxyz: list[str] = []
+        self._q: np.ndarray | None = None  # the last quaternion, for sign continuity
         self.last = -np.inf
+
+    @property
+    def frames(self) -> int:
+        return len(self._t)
 
     def begin(self, total: int | None = None) -> None:
         """A new tracking pass (a restart from another start replaces the frames so far)."""
@@ -69,53 +77,85 @@ class LiveTrajectory:
     def add(self, stamp: float, pose: np.ndarray, trust: list) -> None:
         """One tracked frame; ``trust`` is the pass's trust records so far (their states
         change when a gap closes, so they are read again at every write)."""
-        self.stamps.append(float(stamp))
-        self.poses.append(np.asarray(pose, dtype=np.float64))
-        now = self.clock()
-        if now - self.last >= self.every_s:
+        from scipy.spatial.transform import Rotation
+
+        T = np.asarray(pose, dtype=np.float64)
+        if self.to_map is not None:
+            T = self.to_map(T[None])[0]
+        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+        q = np.array([w, x, y, z])
+        if (self._q is None and w < 0) or (self._q is not None and q @ self._q < 0):
+            q = -q  # the same rotation, no sign flip between neighbours
+        self._q = q
+        self._t.append(_number(stamp, 6))
+        self._xyz.append("[" + ",".join(_number(v, 4) for v in T[:3, 3]) + "]")
+        self._wxyz.append("[" + ",".join(_number(v, 5) for v in q) + "]")
+        if self.clock() - self.last >= self.every_s:
             self.write(trust)
 
     def write(self, trust: list, stage: str = "tracking") -> None:
         self.last = self.clock()
-        write_live(self.path, self.document(trust, stage))
+        write_live(self.path, self.text(trust, stage))
 
-    def document(self, trust: list, stage: str = "tracking") -> dict[str, Any]:
-        from paloc.core.geometry import matrix_to_quat
-
-        n = len(self.stamps)
-        poses = np.asarray(self.poses).reshape(n, 4, 4)
-        if self.to_map is not None and n:
-            poses = self.to_map(poses)
-        xyzw = matrix_to_quat(poses[:, :3, :3]).reshape(n, 4) if n else np.zeros((0, 4))
+    def text(self, trust: list, stage: str = "tracking") -> str:
+        """The document as JSON text (``document`` parsed)."""
+        n = self.frames
         states = [frame_state(r.trusted, r.state) for r in trust[:n]]
         states += ["bridging"] * (n - len(states))
-        return {
+        head = {
             "format": FORMAT,
             "pass": self.passes,
             "stage": stage,
             "frames": n,
             "frames_total": self.total,
-            "t": [round(t, 6) for t in self.stamps],
-            "xyz": np.round(poses[:, :3, 3], 4).tolist(),
-            "wxyz": np.round(xyzw[:, [3, 0, 1, 2]], 5).tolist(),
-            "state": states,
         }
+        return (
+            json.dumps(head, separators=(",", ":"))[:-1]
+            + ',"t":['
+            + ",".join(self._t)
+            + '],"xyz":['
+            + ",".join(self._xyz)
+            + '],"wxyz":['
+            + ",".join(self._wxyz)
+            + '],"state":'
+            + json.dumps(states, separators=(",", ":"))
+            + "}"
+        )
+
+    def document(self, trust: list, stage: str = "tracking") -> dict[str, Any]:
+        return json.loads(self.text(trust, stage))
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
 
 
-def write_live(path: Path, document: dict[str, Any]) -> None:
+def _number(value: float, digits: int) -> str:
+    """``value`` rounded, as JSON (finite: the poses and stamps of tracked frames)."""
+    return repr(round(float(value), digits) + 0.0)
+
+
+def write_live(path: Path, text: str) -> None:
     """Atomic: a temporary file in the same directory, renamed over ``path``."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(document, separators=(",", ":")))
+    tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def read_live_text(path: str | Path) -> str | None:
+    """The live document's JSON text at ``path`` as written (a server passes it on without
+    parsing it), or None when there is none (not yet, or no more)."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        return None
+    return text if text.startswith(f'{{"format":"{FORMAT}"') and text.endswith("}") else None
 
 
 def read_live(path: str | Path) -> dict[str, Any] | None:
     """The live document at ``path``, or None when there is none (not yet, or no more)."""
+    text = read_live_text(path)
     try:
-        document = json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        document = json.loads(text) if text is not None else None
+    except json.JSONDecodeError:
         return None
     return document if isinstance(document, dict) and document.get("format") == FORMAT else None

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import logging
 import os
 import secrets
@@ -185,12 +186,13 @@ def _live_run(db: DB, storage: Storage, ident: int, expires: int, sig: str) -> R
     return run
 
 
-def _live_document(storage: Storage, run: Run) -> dict | None:
-    from paloc.engine.live import LIVE_FILE, read_live
+def _live_text(storage: Storage, run: Run) -> str | None:
+    """The engine's ``live.json`` of the run's current attempt, as written, or None."""
+    from paloc.engine.live import LIVE_FILE, read_live_text
 
     if run.state != "running" or run.attempt < 1:
         return None
-    return read_live(storage.work_dir(run.id, run.attempt) / "out" / LIVE_FILE)
+    return read_live_text(storage.work_dir(run.id, run.attempt) / "out" / LIVE_FILE)
 
 
 @public.get(
@@ -210,7 +212,7 @@ def live_scene(
     points = load_map(storage.path(prior_map.storage_key)).points if prior_map else None
     data = live_recording(
         points,
-        _live_document(storage, run),
+        _parsed(_live_text(storage, run)),
         f"/scenes/{ident}/live.json?expires={expires}&sig={sig}",
         title=f"Live: run #{ident}",
         ceiling=SCENE_CEILING_M,
@@ -225,8 +227,6 @@ def live_scene(
 def live_state(
     db: DB, storage: StorageDep, expires: Expires, sig: Signature, ident: int = Id
 ) -> Response:
-    import json
-
     run = _live_run(db, storage, ident, expires, sig)
     progress = run.progress or {}
     answer = {
@@ -234,12 +234,20 @@ def live_state(
         "stage": progress.get("stage"),
         "frames_total": progress.get("frames_total"),
         "error": run.error,
-        "live": _live_document(storage, run),
         "viewer_url": None,
     }
     if run.state == "succeeded" and crud.artifact_of(db, ident, SCENE_KIND) is not None:
         answer["viewer_url"] = viewer_url(signed_scene_url(signing_key(storage), ident)[0])
-    return Response(json.dumps(answer), media_type="application/json", headers=NO_STORE)
+    # the live document is passed on as the engine wrote it (up to ~0.5 MB, polled each second)
+    body = json.dumps(answer)[:-1] + ', "live": ' + (_live_text(storage, run) or "null") + "}"
+    return Response(body, media_type="application/json", headers=NO_STORE)
+
+
+def _parsed(text: str | None) -> dict | None:
+    try:
+        return json.loads(text) if text is not None else None
+    except json.JSONDecodeError:  # the scene is built without the frames so far
+        return None
 
 
 @public.get("/viewer", include_in_schema=False)
