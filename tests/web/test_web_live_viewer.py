@@ -17,6 +17,8 @@ at frame 100, then after tracking, until the test lets it go on. So, determinist
 from __future__ import annotations
 
 import json
+import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -139,6 +141,17 @@ def test_the_viewer_follows_a_running_run_and_opens_the_final_scene(live_run, br
     origin = xyz[-1] - marker
     assert np.allclose(origin, np.round(origin)), origin  # a round local origin (0 here)
 
+    status = slow_eval(browser, "document.querySelector('#paloc-live .pl-status').textContent")
+    assert status == f"tracking: {HOLD} frames of {N}"
+    if os.environ.get("PALOC_WEB_SCREENSHOTS"):  # docs/viewer-live.png
+        time.sleep(5)  # the map fades in
+        slow_eval(
+            browser,
+            "document.querySelectorAll('.mantine-Notification-closeButton')"
+            ".forEach((b) => b.click())",
+        )
+        time.sleep(1)
+        browser.screenshot(Path(os.environ["PALOC_WEB_SCREENSHOTS"]) / "viewer-live.png")
     # let it go on: the line grows to every frame, the bridged stretch in amber
     (gate.parent / f"{gate.name}.{HOLD}").touch()
     wait_eval(

@@ -302,7 +302,8 @@ _SCRIPT = r"""(() => {
     panel.dataset.frames = String(live.drawn);
     panel.dataset.state = answer.state;
     const total = (doc && doc.frames_total) || answer.frames_total;
-    const count = `${live.drawn} frames` + (total ? ` of ${total}` : "");
+    const count = `${live.drawn} frame${live.drawn === 1 ? "" : "s"}`
+      + (total ? ` of ${total}` : "");
     if (answer.state === "succeeded") {
       if (answer.viewer_url) {
         say(`finished (${count}): opening the final scene…`);
@@ -321,9 +322,11 @@ _SCRIPT = r"""(() => {
       say(`${count} tracked; this viewer cannot be updated in place: reload the page`);
     } else if (answer.state === "queued") {
       say("queued: waiting for a worker…");
+    } else if (!doc && live.drawn) { // tracking is over: the engine writes, the worker records
+      say(`tracked ${count}; ` + (answer.stage === "recording" ? "recording the final scene…"
+        : "writing the results…"));
     } else if (!doc) {
-      say(answer.stage === "recording" ? `tracked ${count}; recording the final scene…`
-        : `${answer.stage || "starting"}: waiting for the first tracked frames…`);
+      say(`${answer.stage || "starting"}: waiting for the first tracked frames…`);
     } else {
       say(`${doc.stage === "smoothing" ? "smoothing" : "tracking"}: ${count}`);
     }
