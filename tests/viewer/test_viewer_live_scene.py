@@ -74,3 +74,20 @@ def test_live_recording_before_the_first_frame(tmp_path):
     assert "/live/current" in names and "/live/trajectory" not in names
     messages = _messages(live_recording(None, None, "/x"), tmp_path)  # no map either
     assert "/grid" in {m.get("name") for m in messages}
+
+
+def _look_at(data: bytes, tmp_path) -> np.ndarray:
+    messages = _messages(data, tmp_path)
+    return np.array(next(m["look_at"] for m in messages if m["type"] == "SetCameraLookAtMessage"))
+
+
+def test_an_early_run_is_framed_with_the_map_around_it(tmp_path):
+    """A big map, two frames in a corner: the camera looks at the corner, not the map's
+    middle; a long trajectory so far is framed alone."""
+    prior = np.random.default_rng(2).uniform([-200, -200, 0], [200, 200, 3], (20000, 3))
+    early = _document(tmp_path, n=2, offset=(150.0, 150.0, 0.0))
+    look = _look_at(live_recording(prior, early, "/x"), tmp_path)
+    assert np.linalg.norm(look[:2] - [150.0, 150.0]) < 25
+    long = _document(tmp_path, n=300, offset=(-100.0, 0.0, 0.0))  # x from -100 to -40
+    look = _look_at(live_recording(prior, long, "/x"), tmp_path)
+    assert np.allclose(look[:2], [-70.1, 0.0], atol=0.5)

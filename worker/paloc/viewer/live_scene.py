@@ -61,6 +61,23 @@ def live_segments(
     return polyline(xyz).astype(np.float32), np.repeat(colours[1:, None], 2, axis=1)
 
 
+VIEW_M = 20.0  # a trajectory shorter than this is shown with the map this far around it
+
+
+def view_extent(positions: np.ndarray, prior_points: np.ndarray | None) -> np.ndarray:
+    """What the starting camera frames: the trajectory so far once it spans ``VIEW_M``;
+    before that, with the map around its last pose (or around the map's middle before the
+    first frame), so that a run opened early shows where it is, not a whole campus or a
+    close-up of two poses."""
+    if len(positions) and np.ptp(positions[:, :2], axis=0).max() >= VIEW_M:
+        return positions
+    if prior_points is None:
+        return positions if len(positions) else np.zeros((1, 3))
+    centre = positions[-1] if len(positions) else np.median(prior_points, axis=0)
+    near = prior_points[np.abs(prior_points[:, :2] - centre[:2]).max(axis=1) <= VIEW_M]
+    return np.vstack([positions.reshape(-1, 3), near, centre[None]])
+
+
 def live_legend(title: str, height: tuple[float, float] | None) -> Legend:
     legend = Legend(title)
     legend.section(
@@ -146,7 +163,7 @@ def live_recording(
             thickness=1.0,
             thickness_units="screen",
         )
-        look_at, eye = camera_view(extent - origin)
+        look_at, eye = camera_view(view_extent(positions, prior_points) - origin)
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in eye)
         server.initial_camera.up = (0.0, 0.0, 1.0)
