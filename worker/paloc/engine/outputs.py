@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.engine.frame_clouds import FrameClouds, VoxelMerge
 from paloc.engine.live import LIVE_FILE
 from paloc.io.local_origin import FAR_M
 
@@ -165,17 +166,19 @@ class OutputWriter:
         os.replace(tmp, self.dir / "run.json")
 
 
-def assemble_map(clouds: list[np.ndarray], poses: np.ndarray, voxel: float) -> np.ndarray:
-    """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged."""
-    import small_gicp
-
-    parts = [
-        c @ P[:3, :3].T.astype(np.float32) + P[:3, 3].astype(np.float32)
-        for c, P in zip(clouds, poses, strict=True)
-        if len(c)
-    ]
-    merged = np.vstack(parts).astype(np.float64) if parts else np.zeros((0, 3))
-    return np.asarray(small_gicp.voxelgrid_sampling(merged, voxel).points())[:, :3]
+def assemble_map(clouds: FrameClouds, poses: np.ndarray, voxel: float) -> np.ndarray:
+    """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged a
+    chunk of frames at a time (``frame_clouds``)."""
+    merge = VoxelMerge(voxel)
+    for first, part in clouds.chunks():
+        placed = [
+            c.astype(np.float64) @ P[:3, :3].T + P[:3, 3]
+            for c, P in zip(part, poses[first : first + len(part)], strict=True)
+            if len(c)
+        ]
+        if placed:
+            merge.add(np.vstack(placed))
+    return merge.centroids()
 
 
 def _json_default(obj):

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.engine.diagnostics import map_row
+from paloc.engine.frame_clouds import FrameClouds
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph
 from paloc.engine.inputs import Inputs
@@ -71,7 +72,7 @@ class Track:
     graph: PalocGraph
     stamps: list[float] = field(default_factory=list)
     odo_poses: list[np.ndarray] = field(default_factory=list)  # front end, odometry frame
-    map_clouds: list[np.ndarray] = field(default_factory=list)  # per frame, for the map
+    map_clouds: FrameClouds = field(default_factory=FrameClouds)  # per frame, for the map
     diag: list[dict] = field(default_factory=list)  # one row per scan, skipped ones included
     trust: list[FrameTrust] = field(default_factory=list)  # per frame
     warnings: list[str] = field(default_factory=list)
