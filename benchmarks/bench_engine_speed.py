@@ -167,11 +167,24 @@ def main() -> None:
         help="only the map-size study: the first LiDAR's sequence against maps of these sizes, "
         "each run twice (map cache cold, then warm)",
     )
+    ap.add_argument("--plot", type=Path, default=None, help="map-size study: draw it to this PNG")
+    ap.add_argument(
+        "--lengths",
+        type=float,
+        nargs="*",
+        default=[],
+        metavar="SECONDS",
+        help="only the length study: the first LiDAR on mcr clips of these lengths against a "
+        "map of --map-points[0] million points (warm cache): peak RSS and frames/s",
+    )
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import simulate
 
     print(f"cpus: {os.cpu_count()}")
+    if args.lengths:
+        lengths(args, simulate)
+        return
     if args.map_points:
         map_sizes(args, simulate)
         return
@@ -230,6 +243,8 @@ def map_sizes(args, simulate) -> None:
             p = measure("paloc", str(seq), PRESET[lidar], str(seq / "out" / "maps"), name)
             rows.append((millions, state, p, before, _load()))
             print(millions, state, json.dumps(p), flush=True)
+    if args.plot:
+        plot_map_sizes([(m, state, p) for m, state, p, _, _ in rows], args.plot)
     print(f"\n{lidar}, {args.seconds[0]:.0f} s clip (mcr, handheld):\n")
     print("| map points | after downsampling | map cache | setup s | ms/frame | frames/s | wall s "
           "| peak RSS MB | load avg before/after | cores busy with other jobs |")  # fmt: skip
@@ -241,6 +256,57 @@ def map_sizes(args, simulate) -> None:
             f"{p['setup_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | {p['fps']:.1f} | "
             f"{p['wall_s']:.1f} | {p['peak_rss_mb']:.0f} | {before.split()[0]} / "
             f"{after.split()[0]} | {p['others_cores']:.1f} |"
+        )
+
+
+def plot_map_sizes(rows: list[tuple[float, str, dict]], path: Path) -> None:
+    """ms per frame and setup seconds against map points, cold and warm map cache."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110)
+    for state, colour in (("cold", "#c0392b"), ("warm", "#2471a3")):
+        pick = [(m, p) for m, s, p in rows if s == state]
+        x = [m for m, _ in pick]
+        left.plot(x, [p["per_frame_ms"]["ms_total"] for _, p in pick], "o-", color=colour,
+                  label=f"map cache {state}")  # fmt: skip
+        right.plot(x, [p["setup_s"] for _, p in pick], "o-", color=colour, label=state)
+    for ax, title in ((left, "ms per frame"), (right, "setup s (map load + structure)")):
+        ax.set_xscale("log")
+        ax.set_xlabel("prior map points (millions)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0)
+    left.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def lengths(args, simulate) -> None:
+    """Peak RSS and speed against sequence length, one map (its structure cached)."""
+    lidar, millions = args.lidars[0], (args.map_points or [20.0])[0]
+    os.environ["PALOC_MAP_CACHE"] = str(args.out / "map-cache")
+    rows = []
+    for seconds in args.lengths:
+        seq = simulate("mcr", "handheld", lidar, seconds, 1, args.out)
+        before = _load()
+        p = measure(
+            "paloc", str(seq), PRESET[lidar], str(seq / "out" / "length"), dense_map(seq, millions)
+        )
+        rows.append((seconds, p, before, _load()))
+        print(seconds, json.dumps(p), flush=True)
+    print(f"\n{lidar}, mcr handheld, {millions:g} M-point map (structure cached):\n")
+    print("| clip s | frames | wall s | frames/s | x real time | ms/frame | peak RSS MB | "
+          "load avg before/after | cores busy with other jobs |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for seconds, p, before, after in rows:
+        print(
+            f"| {seconds:.0f} | {p['frames']} | {p['wall_s']:.0f} | {p['fps']:.1f} | "
+            f"{seconds / p['wall_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | "
+            f"{p['peak_rss_mb']:.0f} | {before.split()[0]} / {after.split()[0]} | "
+            f"{p['others_cores']:.1f} |"
         )
 
 
