@@ -20,7 +20,12 @@ from helpers.service import (
 from paloc_server.client import Client, ServiceError
 
 PUBLIC = {("/healthz", "get"), ("/readyz", "get"), ("/api/v1/auth/login", "post")}
-SIGNED = {("/scenes/{ident}/scene.viser", "get")}  # an HMAC-signed link is the credential
+# an HMAC-signed link is the credential
+SIGNED = {
+    ("/scenes/{ident}/scene.viser", "get"),
+    ("/scenes/{ident}/live.viser", "get"),
+    ("/scenes/{ident}/live.json", "get"),
+}
 
 
 @pytest.fixture(scope="module")

@@ -45,6 +45,11 @@ class Settings(BaseSettings):
         "worker (same path on every machine); "
         "`$PALOC_DATA_DIR/storage` if unset",
     )
+    map_cache: str | None = Field(
+        default=None,
+        description="where workers keep each prior map's structure, built once per map "
+        "(docs/engine.md); `$PALOC_STORAGE_ROOT/map-cache` if unset, `off` to disable",
+    )
     queue_name: str = Field(
         default="paloc",
         min_length=1,

@@ -29,7 +29,8 @@ def run_consumer(workers: int | None = None) -> None:
     migrate(ctx.engine, ctx.settings)
     # the engine caches each prior map's structure (paloc.engine.map_cache); by default in the
     # storage every worker shares, so a map is built once per deployment, not once per worker
-    os.environ.setdefault("PALOC_MAP_CACHE", str(ctx.settings.storage_path / "map-cache"))
+    cache = ctx.settings.map_cache or str(ctx.settings.storage_path / "map-cache")
+    os.environ["PALOC_MAP_CACHE"] = cache
     huey = get_huey()
     slots = workers or ctx.settings.worker_concurrency
     stop = threading.Event()

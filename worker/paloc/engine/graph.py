@@ -59,6 +59,9 @@ class GraphStats:
         self.factors[name] = self.factors.get(name, 0) + 1
 
 
+KEEP_EVERY = 50  # frames between full estimates kept for a restart
+
+
 class PalocGraph:
     def __init__(self, cfg: EngineConfig, use_imu: bool):
         self.cfg = cfg
@@ -71,7 +74,9 @@ class PalocGraph:
         self.initial = gtsam.Values()
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
-        self.estimate = gtsam.Values()
+        self._estimate = gtsam.Values()
+        self._stale = False  # ISAM2 holds a newer solution than _estimate
+        self._since_kept: list[gtsam.Values] = []  # each good update's newest states
         self.n = 0
         self.stamps: list[float] = []
         self.has_gravity = False
@@ -260,14 +265,73 @@ class PalocGraph:
         t0 = time.perf_counter()
         try:
             self.isam.update(self.new_factors, self.new_values)
-            estimate = self.isam.calculateEstimate()
-            check_finite(estimate, self._newest_keys())
+            newest = self._newest_estimate()
+            check_finite(newest, self._newest_keys())
+            self._stale = True
+            self._since_kept.append(newest)
+            if len(self._since_kept) >= KEEP_EVERY:
+                self.estimate  # noqa: B018 - the good estimate a restart would start from
         except RuntimeError as error:
-            estimate = self._restart(error)
+            self.estimate = self._last_good()
+            self.estimate = self._restart(error)
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
-        self.estimate = estimate
         self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
+
+    @property
+    def estimate(self) -> gtsam.Values:
+        """Every state's current estimate. Computed on demand: the whole of it costs time in
+        the number of frames, and per frame only the newest states are read (``pose``,
+        ``velocity``, ``bias`` ask ISAM2 for one key each, the same numbers bit for bit).
+        Kept every ``KEEP_EVERY`` frames: after a failed update, the solver restarts from
+        the last kept estimate and the initial values of the frames since."""
+        if self._stale:
+            self._estimate = self.isam.calculateEstimate()
+            self._stale = False
+            self._since_kept = []
+        return self._estimate
+
+    @estimate.setter
+    def estimate(self, values: gtsam.Values) -> None:
+        self._estimate, self._stale, self._since_kept = values, False, []
+
+    def _last_good(self) -> gtsam.Values:
+        """After a failed update ISAM2 may hold half of it: the last full estimate kept, with
+        each later frame's states as they were estimated when that frame was the newest."""
+        values = gtsam.Values(self._estimate)
+        for newest in self._since_kept:
+            for key in newest.keys():  # noqa: SIM118 - gtsam.Values does not iterate
+                if values.exists(key):
+                    values.update(key, typed_value(newest, key))
+                else:
+                    values.insert(key, typed_value(newest, key))
+        return values
+
+    def _newest_estimate(self) -> gtsam.Values:
+        """The newest states' estimate, key by key (what ``check_finite`` looks at)."""
+        values = gtsam.Values()
+        for key in self._newest_keys():
+            if not self.isam.valueExists(key):
+                continue
+            char = chr(gtsam.Symbol(key).chr())
+            if char == "x":
+                values.insert(key, self.isam.calculateEstimatePose3(key))
+            elif char == "b":
+                values.insert(key, self.isam.calculateEstimateConstantBias(key))
+            else:
+                values.insert(key, self.isam.calculateEstimateVector(key))
+        return values
+
+    def _current(self, key: int, kind: str):
+        """One state's estimate (None when the solver has none): from ISAM2 without computing
+        all the others while they are not needed."""
+        if not self._stale:
+            if not self._estimate.exists(key):
+                return None
+            return getattr(self._estimate, f"at{kind}")(key)
+        if not self.isam.valueExists(key):
+            return None
+        return getattr(self.isam, f"calculateEstimate{kind}")(key)
 
     def _restart(self, error: Exception, attempts: int = 3) -> gtsam.Values:
         """A fresh ISAM2 over the whole graph from the last good estimate, after a weak prior
@@ -314,23 +378,20 @@ class PalocGraph:
             self.stats.count("stabilising_prior")
 
     def pose(self, k: int) -> np.ndarray:
-        if self.estimate.exists(X(k)):
-            return self.estimate.atPose3(X(k)).matrix()
-        return self.initial.atPose3(X(k)).matrix()
+        current = self._current(X(k), "Pose3")
+        return (current if current is not None else self.initial.atPose3(X(k))).matrix()
 
     def velocity(self, k: int) -> np.ndarray:
-        if self.use_imu and self.estimate.exists(V(k)):
-            return self.estimate.atVector(V(k))
-        return np.zeros(3)
+        current = self._current(V(k), "Vector") if self.use_imu else None
+        return np.asarray(current) if current is not None else np.zeros(3)
 
     def bias(self, k: int) -> gtsam.imuBias.ConstantBias:
         """The bias state frame k uses."""
         if k >= len(self.bias_of):
             return gtsam.imuBias.ConstantBias()
         key = B(self.bias_of[k])
-        if self.estimate.exists(key):
-            return self.estimate.atConstantBias(key)
-        return self.initial.atConstantBias(key)
+        current = self._current(key, "ConstantBias")
+        return current if current is not None else self.initial.atConstantBias(key)
 
     def smooth(self) -> tuple[gtsam.Values, dict]:
         """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate.
