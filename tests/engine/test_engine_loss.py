@@ -3,8 +3,10 @@ VLP-16 sequence in the motion-capture-like hall."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
 import shutil
 
 import gtsam
@@ -53,10 +55,25 @@ def _errors(seq, out) -> np.ndarray:
     return np.linalg.norm(est.positions - gt.positions[i], axis=1)
 
 
+@contextlib.contextmanager
+def _map_cache(path):
+    """``PALOC_MAP_CACHE`` set to ``path`` for the block (a cache no other test has filled)."""
+    before = os.environ.get("PALOC_MAP_CACHE")
+    os.environ["PALOC_MAP_CACHE"] = str(path)
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["PALOC_MAP_CACHE"]
+        else:
+            os.environ["PALOC_MAP_CACHE"] = before
+
+
 @pytest.fixture(scope="module")
 def normal(seq):
     out = seq / "normal"
-    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq))
+    with _map_cache(seq / "map-cache"):
+        r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq))
     return out, r
 
 
@@ -64,7 +81,8 @@ def test_the_same_input_twice_gives_the_same_trajectory(seq, normal, tmp_path):
     """The second run takes the map's structure from the cache the first one filled."""
     out, first = normal
     again = tmp_path / "again"
-    second = run(seq / "sequence.bag", seq / "map.pcd", again, _cfg(seq))
+    with _map_cache(seq / "map-cache"):
+        second = run(seq / "sequence.bag", seq / "map.pcd", again, _cfg(seq))
     assert (first.run_info["map_cache"]["hit"], second.run_info["map_cache"]["hit"]) == (
         False,
         True,
