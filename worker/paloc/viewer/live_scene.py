@@ -25,6 +25,7 @@ from paloc.viewer.legend import Entry, Legend, send
 from paloc.viewer.lod import lod_downsample
 from paloc.viewer.offline_server import offline_server
 from paloc.viewer.scene_geometry import camera_view, grid_segments, polyline, scene_unit
+from paloc.viewer.scene_legend import height_entry
 
 PANEL_ID = "paloc-live"
 POLL_MS = 1000
@@ -89,16 +90,7 @@ def live_legend(title: str, height: tuple[float, float] | None) -> Legend:
     )
     other = [Entry("current-frame", "current frame (axes)", "#ececec")]
     if height is not None:
-        other.append(
-            Entry(
-                "map-height",
-                "prior map height",
-                gradient=palette.height_css(),
-                shape="bar",
-                low=f"{round(height[0], 1) + 0.0:.1f} m",
-                high=f"{round(height[1], 1) + 0.0:.1f} m",
-            )
-        )
+        other.append(height_entry(*height))
     legend.section("scene", other)
     legend.note = (
         "live: the filter's poses as tracked; the smoothed trajectory and its certification "

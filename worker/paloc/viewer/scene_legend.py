@@ -17,6 +17,18 @@ if TYPE_CHECKING:
     from paloc.viewer.scene import RunScene
 
 
+def height_entry(lo: float, hi: float) -> Entry:
+    """The prior map's height colour bar, from ``lo`` to ``hi`` m."""
+    return Entry(
+        "map-height",
+        "prior map height",
+        gradient=palette.height_css(),
+        shape="bar",
+        low=f"{round(lo, 1) + 0.0:.1f} m",
+        high=f"{round(hi, 1) + 0.0:.1f} m",
+    )
+
+
 def scene_legend(scene: RunScene) -> Legend:
     """What the colours mean, for the scene's current state."""
     run, c, stats = scene.run, scene.colouring, scene.stats
@@ -81,16 +93,7 @@ def scene_legend(scene: RunScene) -> Legend:
         )
     if stats.prior_points:
         lo, hi = stats.height_range
-        other.append(
-            Entry(
-                "map-height",
-                "prior map height",
-                gradient=palette.height_css(),
-                shape="bar",
-                low=f"{round(lo, 1) + 0.0:.1f} m",
-                high=f"{round(hi, 1) + 0.0:.1f} m",
-            )
-        )
+        other.append(height_entry(lo, hi))
     if stats.slam_map_points:
         other.append(
             Entry(
