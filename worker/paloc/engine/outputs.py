@@ -131,16 +131,11 @@ class OutputWriter:
     def point_map(self, points: np.ndarray) -> None:
         """Binary PCD in float32, or float64 far from zero (UTM), where float32 steps are
         coarser than a millimetre."""
-        from paloc.io.point_clouds import write_cloud
+        from paloc.io.point_clouds import write_pcd
 
         points = np.asarray(points, np.float64)
         far = len(points) and np.abs(points).max() >= FAR_M
-        tmp = self._tmp("map.pcd")
-        # open3d picks the writer from the extension, so write under .pcd and move
-        staging = self.dir / "map.partial.pcd"
-        if not write_cloud(staging, points if far else points.astype(np.float32)):
-            raise OSError(f"{staging}: open3d could not write the map")
-        os.replace(staging, tmp)
+        write_pcd(self._tmp("map.pcd"), points, np.float64 if far else np.float32)
 
     def commit(self, run_info: dict) -> None:
         """Rename every staged file into place, then write run.json (status=finished)."""
