@@ -26,6 +26,8 @@ from paloc.engine.degeneracy import (
     weak_information,
 )
 
+PARALLEL_QUERY = 50_000  # nearest-neighbour queries below this many run on one thread
+
 
 def surface_variation(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000):
     """lambda_min / trace of the covariance of each point's neighbours (indices (N, k))."""
@@ -99,11 +101,16 @@ class PriorMap:
     def nearest(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Index (-1: none) and squared distance of the nearest map point of each query.
 
+        A frame's few thousand queries run on one thread: OpenMP's second thread saves half
+        a millisecond on an idle machine and costs several where other jobs hold the cores
+        (3000 queries: 1.1 ms on one thread, 2.3-8 ms on two beside one busy core).
+
         ``batch_knn_search`` with k = 1 returns numpy arrays; ``batch_nearest_neighbor_search``
         returns Python lists whose conversion cost ~1.3 ms per 3000 points, per iteration.
         """
+        threads = self.threads if len(query) >= PARALLEL_QUERY else 1
         idx, sq = self.tree.batch_knn_search(
-            np.ascontiguousarray(query, dtype=np.float64), 1, num_threads=self.threads
+            np.ascontiguousarray(query, dtype=np.float64), 1, num_threads=threads
         )
         return idx[:, 0].astype(np.int64), sq[:, 0]
 
