@@ -202,6 +202,8 @@ def main() -> None:
             res[name]["fps"] = info["frames"] / info["timing"]["total_s"]
             res[name]["map_factor"] = info["map_factor"]
             res[name]["init"] = info["initialisation"]["method"]
+            res[name]["verdict"] = info["quality"]["verdict"]
+            res[name]["coverage"] = info["quality"]["certified_coverage"]
             if name.startswith("PALoc"):
                 res["odometry"] = errors(gt, read_tum(out / "odometry.tum"), "se3")
                 if not args.no_baselines:
@@ -285,7 +287,8 @@ def print_row(res: dict, flush: bool = False) -> None:
         if k != "sequence" and "error" in v:
             parts.append(f"{k}: failed: {v['error']}")
         elif k != "sequence":
-            parts.append(f"{k}: ATE {v['ate'] * 100:.2f} cm RPE {v['rpe'] * 100:.2f} cm")
+            verdict = f" {v['verdict']} {100 * v['coverage']:.1f} %" if "verdict" in v else ""
+            parts.append(f"{k}: ATE {v['ate'] * 100:.2f} cm RPE {v['rpe'] * 100:.2f} cm{verdict}")
     print(" | ".join(parts), file=sys.stderr, flush=flush)
 
 

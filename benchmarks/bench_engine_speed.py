@@ -34,6 +34,13 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def _children_peak_rss_mb() -> float:
+    """Peak RSS of this process's finished children: the front-end process (0 in line)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
 def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> dict:
     import time
 
@@ -63,6 +70,7 @@ def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> 
         "assembly_s": assembly_s,
         "other_s": wall - setup_s - init_s - frames_s - t["smoothing_s"] - assembly_s,
         "peak_rss_mb": _peak_rss_mb(),
+        "front_end_peak_rss_mb": _children_peak_rss_mb(),
         "map_points": r.run_info["map_points"],
         "map_cache": r.run_info["map_cache"],
     }
@@ -314,22 +322,23 @@ def lengths(args, simulate) -> None:
     rows = []
     for seconds in args.lengths:
         seq = simulate("mcr", "handheld", lidar, seconds, 1, args.out)
+        name = dense_map(seq, millions)
+        warm_map_cache(seq / name, PRESET[lidar])
         before = _load()
-        p = measure(
-            "paloc", str(seq), PRESET[lidar], str(seq / "out" / "length"), dense_map(seq, millions)
-        )
+        p = measure("paloc", str(seq), PRESET[lidar], str(seq / "out" / "length"), name)
         rows.append((seconds, p, before, _load()))
         print(seconds, json.dumps(p), flush=True)
     print(f"\n{lidar}, mcr handheld, {millions:g} M-point map (structure cached):\n")
     print("| clip s | frames | wall s | frames/s | x real time | ms/frame | peak RSS MB | "
-          "load avg before/after | cores busy with other jobs |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+          "front-end process peak RSS MB | load avg before/after | "
+          "cores busy with other jobs |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for seconds, p, before, after in rows:
         print(
             f"| {seconds:.0f} | {p['frames']} | {p['wall_s']:.0f} | {p['fps']:.1f} | "
             f"{seconds / p['wall_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | "
-            f"{p['peak_rss_mb']:.0f} | {before.split()[0]} / {after.split()[0]} | "
-            f"{p['others_cores']:.1f} |"
+            f"{p['peak_rss_mb']:.0f} | {p['front_end_peak_rss_mb']:.0f} | {before.split()[0]} / "
+            f"{after.split()[0]} | {p['others_cores']:.1f} |"
         )
 
 

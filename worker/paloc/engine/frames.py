@@ -12,9 +12,8 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from paloc.engine.inputs import Inputs
+from paloc.engine.odometry import valid_points
 from paloc.errors import PalocError
 from paloc.io.types import Scan
 
@@ -64,9 +63,8 @@ class FrameSource:
             if self.cancel is not None and self.cancel():
                 raise RunCancelledError(f"cancelled after {self.done - 1} of {inp.total} frames")
             started = time.perf_counter()
-            rng = np.linalg.norm(scan.points, axis=1) if len(scan) else np.zeros(0)
-            valid = int(np.sum((rng > cfg.min_range) & (rng < cfg.max_range)))
-            if valid < cfg.min_points:
+            valid = valid_points(scan.points, cfg.min_range, cfg.max_range)
+            if valid < cfg.min_points or make_step is None:
                 msg = (
                     f"scan at {scan.stamp:.3f} s has {valid} valid points "
                     f"(< {cfg.min_points}); skipped"

@@ -82,6 +82,7 @@ class Inputs:
     timing: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
     map_cache: dict = field(default_factory=dict)  # run.json["map_cache"]: key, hit, seconds
+    front_end: object | None = None  # front_end_process.FrontEndProcess, shared by the passes
 
     @property
     def use_imu(self) -> bool:
@@ -119,6 +120,10 @@ class Inputs:
         cfg = self.cfg
         if cfg.odometry.source == "external":
             return ExternalOdometry(self.reader, cfg.odometry)
+        runner, release, proc = None, None, self.front_end
+        if proc is not None and not proc.in_use:  # one pass at a time; another runs in line
+            proc.in_use, runner = True, proc
+            release = lambda: setattr(proc, "in_use", False)  # noqa: E731
         return KissOdometry(
             cfg.odometry,
             self.T_imu_lidar,
@@ -126,6 +131,9 @@ class Inputs:
             cfg.input.max_range,
             self.imu,
             cfg.input.max_points,
+            cfg.input.min_points,
+            runner,
+            release,
         )
 
     def accel_mean(self, stamp: float) -> np.ndarray | None:
@@ -137,6 +145,8 @@ class Inputs:
         return w.acc.mean(axis=0) if len(w) else None
 
     def close(self) -> None:
+        if self.front_end is not None:
+            self.front_end.close()
         self.reader.close()
 
     def __enter__(self) -> Inputs:
@@ -177,6 +187,22 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
     return prior, built, {"key": key, "hit": False, "seconds": time.perf_counter() - t0}
 
 
+def start_front_end(cfg: EngineConfig, T_imu_lidar: np.ndarray, imu: ImuData | None):
+    """The KISS-ICP front end in a child process (``odometry.parallel``), or None: in line."""
+    from paloc.engine.front_end_process import FrontEndProcess, can_start_process
+
+    oc = cfg.odometry
+    if oc.source != "kiss_icp" or not oc.parallel or cfg.num_threads < 2:
+        return None
+    if not can_start_process():
+        return None
+    try:
+        return FrontEndProcess(oc, T_imu_lidar, cfg.input.min_range, cfg.input.max_range, imu)
+    except OSError as error:  # no process to be had (limits): the same front end in line
+        log.warning("front end runs in line: %s", error)
+        return None
+
+
 def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
     """Read the bag's topics and IMU, the extrinsic and the map; one-line errors naming the
     file or field for anything missing."""
@@ -187,6 +213,7 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
         imu_topic=cfg.input.imu_topic,
         acc_unit=cfg.input.imu_acc_unit,
     )
+    front_end = None
     try:
         info = reader.info()
         imu = reader.imu() if reader.imu_topic else None
@@ -199,6 +226,8 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
                 "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
             )
         T_imu_lidar, source = extrinsic(cfg, bag, reader)
+        # started before the map loads, so that its imports overlap the map's
+        front_end = start_front_end(cfg, T_imu_lidar, imu)
         read_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -229,7 +258,10 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             timing={"read_setup_s": read_s, "map_setup_s": map_s},
             warnings=list(map_warnings),
             map_cache=cache_use,
+            front_end=front_end,
         )
     except BaseException:
+        if front_end is not None:
+            front_end.close()
         reader.close()
         raise

@@ -1,9 +1,9 @@
 """Front-end LiDAR odometry, loosely coupled to the graph: relative poses + deskewed scans.
 
-``KissOdometry`` is KISS-ICP's registration, adaptive threshold and voxel-hash local map
-(the ``kiss_icp`` package) driven with our own deskewing (IMU rotation + constant velocity,
-``deskew.py``) and an IMU-rotated prediction, all in the body (IMU) frame so the poses are
-body poses. ``ExternalOdometry`` replays odometry recorded in the bag instead.
+``KissOdometry`` drives KISS-ICP's registration (``kiss_front_end.py``, in line or ahead of
+the back end in a child process: ``front_end_process.py``) and deskews each sweep for the back
+end with the back end's state; all in the body (IMU) frame so the poses are body poses.
+``ExternalOdometry`` replays odometry recorded in the bag instead.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from paloc.core.geometry import pose_from_quaternion, pose_matrix, so3_log
+from paloc.core.geometry import pose_from_quaternion
 from paloc.engine.config import OdometryConfig
-from paloc.engine.deskew import deskew, rotation_between, sweep_motion
+from paloc.engine.deskew import deskew
 from paloc.engine.imu_motion import ImuMotion
 from paloc.io.types import ImuData, Scan
 
@@ -26,8 +26,17 @@ class OdometryStep:
     points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
 
 
+def valid_points(points: np.ndarray, min_range: float, max_range: float) -> int:
+    """Points of a sweep within the range limits (a sweep with too few is skipped)."""
+    rng = np.linalg.norm(points, axis=1) if len(points) else np.zeros(0)
+    return int(np.sum((rng > min_range) & (rng < max_range)))
+
+
 class KissOdometry:
-    """KISS-ICP scan-to-local-map ICP on body-frame, motion-compensated scans."""
+    """The KISS-ICP front end as a pass sees it: sweeps filtered here and registered by a
+    ``KissFrontEnd`` (in line, or in a child process that runs ahead: ``front_end_process``),
+    then deskewed for the back end with the back end's state (IMU propagation from its last
+    estimate, its velocity), so that the map factor registers the best-deskewed sweep."""
 
     def __init__(
         self,
@@ -37,61 +46,34 @@ class KissOdometry:
         max_range: float,
         imu: ImuData | None = None,
         max_points: int = 40_000,
+        min_points: int = 1,
+        runner=None,
+        release=None,
     ):
-        from kiss_icp.config import KISSConfig
-        from kiss_icp.mapping import get_voxel_hash_map
-        from kiss_icp.registration import get_registration
-        from kiss_icp.threshold import get_threshold_estimator
+        from paloc.engine.front_end_process import InlineFrontEnd
+        from paloc.engine.kiss_front_end import KissFrontEnd
 
-        kcfg = KISSConfig()
-        kcfg.data.max_range = max_range
-        kcfg.data.min_range = min_range
-        kcfg.data.deskew = False
-        kcfg.mapping.voxel_size = cfg.voxel_size
-        kcfg.mapping.max_points_per_voxel = cfg.max_points_per_voxel
-        kcfg.adaptive_threshold.initial_threshold = cfg.initial_threshold
-        kcfg.adaptive_threshold.min_motion_th = cfg.min_motion_th
-        kcfg.registration.convergence_criterion = cfg.icp_convergence
-        kcfg.registration.max_num_iterations = cfg.icp_max_iterations
-        # one thread: KISS-ICP sums its normal equations with a parallel reduction whose
-        # order depends on scheduling, so two runs would differ in the last digits
-        kcfg.registration.max_num_threads = 1
-        self.kcfg = kcfg
+        if runner is None:
+            runner = InlineFrontEnd(KissFrontEnd(cfg, T_imu_lidar, min_range, max_range, imu))
+        runner.begin()
+        self.runner, self.release = runner, release
         self.cfg = cfg
-        self.registration = get_registration(kcfg)
-        self.local_map = get_voxel_hash_map(kcfg)
-        self.threshold = get_threshold_estimator(kcfg)
         self.T_imu_lidar = T_imu_lidar
         self.imu = imu if imu is not None and len(imu) > 1 else None
         self.min_range, self.max_range = min_range, max_range
-        self.max_points = max_points
+        self.max_points, self.min_points = max_points, min_points
         self.velocity_hint: np.ndarray | None = None
         self.imu_state: tuple | None = None
-        self.last_pose = np.eye(4)
-        self.last_delta = np.eye(4)
-        self.last_stamp: float | None = None
-        self.last_dt = 0.1
+        self.submitted = 0
+        self.consumed = -1
 
     def reset(self) -> None:
         """Start again from an empty local map (its poses are in a new frame from here on):
         after the front end disagreed with the IMU several frames in a row, its local map
         holds scans registered at wrong poses and every later registration would inherit
         them."""
-        from kiss_icp.mapping import get_voxel_hash_map
-        from kiss_icp.threshold import get_threshold_estimator
-
-        self.local_map = get_voxel_hash_map(self.kcfg)
-        self.threshold = get_threshold_estimator(self.kcfg)
-        self.last_pose = np.eye(4)
-        self.last_delta = np.eye(4)
-        self.last_stamp = None
-
-    def _velocities(self, for_deskew: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        dt = max(self.last_dt, 1e-3)
-        v = self.last_delta[:3, 3] / dt
-        if for_deskew and self.velocity_hint is not None:
-            v = self.velocity_hint
-        return v, so3_log(self.last_delta[:3, :3]) / dt
+        if self.runner is not None:
+            self.runner.reset(self.consumed)
 
     def set_velocity(self, v_body: np.ndarray | None) -> None:
         """Body-frame velocity from the back end (IMU + map), used for the next deskew instead
@@ -122,73 +104,66 @@ class KissOdometry:
             return None
         return ImuMotion.propagate(self.imu, t0, t_end, v, g, ba, bg)
 
-    def prediction(self, stamp: float) -> np.ndarray:
-        """Relative motion from the last registered instant to ``stamp``: constant velocity,
-        gyro rotation if any."""
-        if self.last_stamp is None:
-            return np.eye(4)
-        dt = stamp - self.last_stamp
-        v, w = self._velocities()
-        from scipy.spatial.transform import Rotation
-
-        R = rotation_between(self.imu, self.last_stamp, stamp) if self.imu is not None else None
-        return pose_matrix(R if R is not None else Rotation.from_rotvec(w * dt).as_matrix(), v * dt)
-
     def frames(self, reader, start: float | None, stop: float | None):
-        """(scan, compute-the-step) per sweep; the step runs only for scans that are used."""
-        for scan in reader.scans(start=start, stop=stop):
-            yield scan, (lambda s=scan: self.step(s))
+        """(scan, compute-the-step) per sweep. Sweeps are handed to the front end a few ahead
+        (``LOOKAHEAD``) so that a child process registers them while the back end works;
+        sweeps with fewer than ``min_points`` valid points are not registered (the pass skips
+        them)."""
+        from collections import deque
+
+        from paloc.engine.front_end_process import LOOKAHEAD
+
+        window: deque = deque()
+        try:
+            for scan in reader.scans(start=start, stop=stop):
+                usable = valid_points(scan.points, self.min_range, self.max_range)
+                window.append(self._submit(scan) if usable >= self.min_points else (scan,))
+                if len(window) > LOOKAHEAD:
+                    yield self._frame(*window.popleft())
+            while window:
+                yield self._frame(*window.popleft())
+        finally:
+            self.close()
 
     def step(self, scan: Scan) -> OdometryStep:
-        from kiss_icp.voxelization import voxel_down_sample
+        """Register one sweep now (callers that drive the front end scan by scan)."""
+        return self._step(*self._submit(scan))
 
+    def close(self) -> None:
+        """Hand a shared front-end process back (a later pass may use it)."""
+        if self.release is not None:
+            self.release()
+            self.release, self.runner = None, None
+
+    def _submit(self, scan: Scan) -> tuple:
         raw = np.asarray(scan.points)
         sq = np.einsum("ij,ij->i", raw, raw)
         keep = np.flatnonzero((sq > self.min_range**2) & (sq < self.max_range**2))
         if len(keep) > self.max_points:  # stride: keeps the beam/time spread of the sweep
             keep = keep[np.linspace(0, len(keep) - 1, self.max_points).astype(np.int64)]
         pts, times = raw[keep].astype(np.float64), scan.times[keep]
-        v, w = self._velocities(for_deskew=True)
+        seq = self.submitted
+        self.submitted += 1
+        self.runner.submit(seq, scan.stamp, pts, times)
+        return scan, seq, pts, times
+
+    def _frame(self, scan: Scan, *submitted):
+        return scan, (lambda: self._step(scan, *submitted)) if submitted else None
+
+    def _step(self, scan: Scan, seq: int, pts: np.ndarray, times: np.ndarray) -> OdometryStep:
+        front = self.runner.result(seq)
+        self.consumed = seq
+        v = self.velocity_hint if self.velocity_hint is not None else front.velocity
         t_max = float(times.max()) if len(times) else 0.0
         motion = self._imu_motion(scan.stamp, scan.stamp + t_max)
         if motion is not None:
             lidar_body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
             body = motion.deskew(lidar_body, times, scan.stamp)
         elif self.cfg.deskew:
-            body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, w, self.imu)
+            body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, front.omega, self.imu)
         else:
             body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
-        # register the scan referred to mid-sweep (see deskew.py), report the start pose
-        t_mid = 0.5 * t_max if self.cfg.deskew else 0.0
-        if motion is not None:
-            M = motion.between(scan.stamp, scan.stamp + t_mid)
-        else:
-            M = sweep_motion(scan.stamp, t_mid, v, w, self.imu)
-        M_inv = np.linalg.inv(M)
-        body_mid = body @ M_inv[:3, :3].T + M_inv[:3, 3]
-        vs = self.kcfg.mapping.voxel_size
-        frame = voxel_down_sample(body_mid, vs * 0.5)
-        source = voxel_down_sample(frame, vs * 1.5)
-        if len(source) > self.cfg.max_source_points:
-            pick = np.linspace(0, len(source) - 1, self.cfg.max_source_points).astype(np.int64)
-            source = source[pick]
-        sigma = self.threshold.get_threshold()
-        guess = self.last_pose @ self.prediction(scan.stamp + t_mid)
-        new_pose = self.registration.align_points_to_map(
-            points=source,
-            voxel_map=self.local_map,
-            initial_guess=guess,
-            max_correspondance_distance=3 * sigma,
-            kernel=sigma,
-        )
-        self.threshold.update_model_deviation(np.linalg.inv(guess) @ new_pose)
-        self.local_map.update(frame, new_pose)
-        if self.last_stamp is not None:
-            self.last_dt = scan.stamp + t_mid - self.last_stamp
-        self.last_delta = np.linalg.inv(self.last_pose) @ new_pose
-        self.last_pose = new_pose
-        self.last_stamp = scan.stamp + t_mid  # time of last_pose (mid-sweep)
-        return OdometryStep(scan.stamp, new_pose @ M_inv, body)
+        return OdometryStep(scan.stamp, front.T, body)
 
 
 class ExternalOdometry:

@@ -1,0 +1,173 @@
+"""The KISS-ICP front end on the second core: a child process that registers sweeps ahead of
+the back end, with results bit for bit those of the same front end run in line.
+
+The front end needs nothing from the back end (``kiss_front_end.py``), so the child can be
+given sweeps as soon as they are decoded and work on sweep k+1 while the back end works on
+sweep k. The one thing the back end tells it is to start again (``reset``) after sweep k; the
+child may have registered later sweeps already, so it keeps the last few it was given,
+starts again and registers those once more. Results carry the number of resets they follow
+(an epoch), and the stale ones are dropped: whatever the timing, every sweep's result is the
+one the in-line front end (``InlineFrontEnd``) gives for the same calls.
+
+KISS-ICP's and numpy's calls hold the GIL, so a thread would not overlap them: a process does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import socket
+import subprocess
+import sys
+from collections import deque
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import numpy as np
+
+from paloc.engine.config import OdometryConfig
+from paloc.engine.kiss_front_end import FrontEndStep, KissFrontEnd
+from paloc.errors import PalocError
+from paloc.io.types import ImuData
+
+LOOKAHEAD = 3  # sweeps given to the child before the back end asks for the first of them
+
+
+class InlineFrontEnd:
+    """The front end in this process, each sweep registered when its result is asked for."""
+
+    def __init__(self, front: KissFrontEnd):
+        self.front = front
+        self.pending: dict[int, tuple] = {}
+
+    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+        self.pending[seq] = (stamp, points, times)
+
+    def result(self, seq: int) -> FrontEndStep:
+        return self.front.step(*self.pending.pop(seq))
+
+    def reset(self, after: int) -> None:
+        """Start again from an empty local map for the sweeps after ``after``."""
+        self.front.reset()
+
+    def begin(self) -> None:
+        """A new pass: empty local map, nothing pending."""
+        self.pending.clear()
+        self.front.reset()
+
+    def close(self) -> None:
+        self.pending.clear()
+
+
+def _serve(conn) -> None:
+    """The child: register each sweep as it arrives; on a reset, start again and register the
+    kept sweeps after the given one again, under the new epoch."""
+    try:
+        front = KissFrontEnd(*conn.recv())
+        kept: deque = deque(maxlen=LOOKAHEAD + 2)
+        epoch = 0
+        while True:
+            msg = conn.recv()
+            if msg[0] == "sweep":
+                _, seq, stamp, points, times = msg
+                kept.append((seq, stamp, points, times))
+                conn.send(("step", epoch, seq, front.step(stamp, points, times)))
+            elif msg[0] == "reset":
+                _, epoch, after = msg
+                front.reset()
+                for seq, stamp, points, times in list(kept):
+                    if seq > after:
+                        conn.send(("step", epoch, seq, front.step(stamp, points, times)))
+            elif msg[0] == "begin":
+                _, epoch = msg
+                kept.clear()
+                front.reset()
+            else:
+                return
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):
+        return
+    except BaseException as error:  # reported to the parent, which raises it as its own
+        with contextlib.suppress(OSError):
+            conn.send(("error", f"{type(error).__name__}: {error}"))
+
+
+class FrontEndProcess:
+    """The front end in a child process, given sweeps ahead (``LOOKAHEAD``)."""
+
+    def __init__(
+        self,
+        cfg: OdometryConfig,
+        T_imu_lidar: np.ndarray,
+        min_range: float,
+        max_range: float,
+        imu: ImuData | None,
+    ):
+        # a fresh interpreter (no forked library threads) started as a module, not by
+        # multiprocessing's spawn, which would import the caller's __main__ again
+        ours, theirs = socket.socketpair()
+        package_root = str(Path(__file__).resolve().parents[2])  # where ``paloc`` imports from
+        path = os.environ.get("PYTHONPATH")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "paloc.engine.front_end_process", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL,
+            env={**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [package_root, path]))},
+        )
+        theirs.close()
+        self.conn = Connection(ours.detach())
+        self._send((cfg, T_imu_lidar, min_range, max_range, imu))
+        self.epoch = 0
+        self.ready: dict[int, FrontEndStep] = {}
+        self.in_use = False
+
+    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+        self._send(("sweep", seq, stamp, points, times))
+
+    def result(self, seq: int) -> FrontEndStep:
+        while seq not in self.ready:
+            try:
+                msg = self.conn.recv()
+            except (EOFError, OSError) as error:
+                raise PalocError(f"the front-end process stopped ({error or 'no reply'})") from None
+            if msg[0] == "error":
+                raise PalocError(f"front end: {msg[1]}")
+            _, epoch, got, step = msg
+            if epoch == self.epoch:
+                self.ready[got] = step
+        return self.ready.pop(seq)
+
+    def reset(self, after: int) -> None:
+        self.epoch += 1
+        self.ready = {s: r for s, r in self.ready.items() if s <= after}
+        self._send(("reset", self.epoch, after))
+
+    def begin(self) -> None:
+        self.epoch += 1
+        self.ready.clear()
+        self._send(("begin", self.epoch))
+
+    def _send(self, msg: tuple) -> None:
+        try:
+            self.conn.send(msg)
+        except (BrokenPipeError, OSError) as error:
+            raise PalocError(f"the front-end process stopped ({error})") from None
+
+    def close(self) -> None:
+        with contextlib.suppress(BrokenPipeError, OSError):
+            self.conn.send(("close",))
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+        self.conn.close()
+
+
+def can_start_process() -> bool:
+    """False inside a daemonic process (which may not have children)."""
+    return not mp.current_process().daemon
+
+
+if __name__ == "__main__":
+    _serve(Connection(int(sys.argv[1])))
