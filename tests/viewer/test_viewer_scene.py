@@ -75,7 +75,7 @@ def test_recording_has_every_layer(recording):
     from paloc.viewer.scene import step_blocks
 
     lines = rec.nodes("LineSegmentsMessage")
-    assert "/odometry" in lines and "/grid" in lines
+    assert "/odometry" in lines and "/grid" in lines and "/grid_cells" in clouds
     # the trajectory in power-of-two blocks of the 100 steps: 100 nodes, never 100 drawn
     blocks = {f"/trajectory/steps_{a:03d}_{a + n:03d}" for a, n in step_blocks(100)}
     assert {name for name in lines if name.startswith("/trajectory/")} == blocks
@@ -441,3 +441,16 @@ def test_the_map_sent_fits_the_point_budget_and_the_whole_map_stays_reachable(tm
     with offline_server() as server:  # bounded all the same: the detail budget
         scene = RunScene(server, run, SceneOptions(max_detail_points=2_000), prior)
         assert 500 < scene.detail_near(np.zeros(3), radius=10.0) <= 2_000
+
+
+def test_the_grid_draws_sections_as_lines_and_cells_as_dots():
+    from paloc.viewer.scene_geometry import grid_dots, grid_segments
+
+    centre, size = np.array([5.0, 0.0]), np.array([30.0, 20.0])
+    _, sections = grid_segments(centre, size, -1.0)
+    dots = grid_dots(centre, size, -1.0)
+    assert len(sections) == 4 + 3  # x = -10, 0, 10, 20; y = -10, 0, 10
+    assert len(dots) == (31 - 4) * (21 - 3)  # every 1 m crossing off the section lines
+    assert dots.dtype == np.float32 and (dots[:, 2] == -1.0).all()
+    assert (np.abs(np.round(dots[:, :2]) - dots[:, :2]) < 1e-6).all()
+    assert not (np.round(dots[:, :2]) % 10 == 0).any()

@@ -21,10 +21,11 @@ import numpy as np
 
 from paloc.io.local_origin import local_origin
 from paloc.viewer import palette
+from paloc.viewer.grid import add_grid
 from paloc.viewer.legend import Entry, Legend, send
 from paloc.viewer.lod import lod_downsample
 from paloc.viewer.offline_server import offline_server
-from paloc.viewer.scene_geometry import camera_view, grid_segments, polyline, scene_unit
+from paloc.viewer.scene_geometry import camera_view, polyline, scene_unit
 from paloc.viewer.scene_legend import height_entry
 
 PANEL_ID = "paloc-live"
@@ -139,22 +140,7 @@ def live_recording(
                 point_shading="flat",
             )
         lo, hi = (extent - origin)[:, :2].min(axis=0), (extent - origin)[:, :2].max(axis=0)
-        cells, sections = grid_segments(
-            (lo + hi) / 2, 10.0 * np.ceil((hi - lo + 10.0) / 10.0), ground - 0.01
-        )
-        colours = np.concatenate(
-            [
-                np.broadcast_to(palette.for_lines(rgb), (len(segs), 2, 3))
-                for segs, rgb in ((cells, palette.GRID_CELL), (sections, palette.GRID_SECTION))
-            ]
-        )
-        scene.add_line_segments(
-            "/grid",
-            np.concatenate([cells, sections]),
-            colours,
-            thickness=1.0,
-            thickness_units="screen",
-        )
+        add_grid(scene, (lo + hi) / 2, 10.0 * np.ceil((hi - lo + 10.0) / 10.0), ground - 0.01)
         look_at, eye = camera_view(view_extent(positions, prior_points) - origin)
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in eye)

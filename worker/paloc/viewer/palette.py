@@ -31,8 +31,8 @@ WEAK_DIRECTION = (255, 64, 200)  # magenta arrows along a degenerate frame's wea
 TRAJECTORY = MODE["full"]
 ELLIPSOID_OK = (240, 150, 150)  # pink: no axis flagged
 ELLIPSOID_DEGENERATE = (150, 0, 0)  # dark red: at least one translation axis flagged
-GRID_CELL = (52, 58, 70)
 GRID_SECTION = (84, 92, 108)
+GRID_DOT = (74, 82, 98)  # the 1 m crossings: a dot shows less than a line, so lighter
 
 # height ramp: (position in [0, 1], RGB)
 HEIGHT_STOPS = ((0.0, (46, 64, 110)), (0.45, (92, 128, 170)), (1.0, (236, 230, 214)))

@@ -125,6 +125,22 @@ def grid_segments(
     return pack(cells), pack(sections)
 
 
+def grid_dots(
+    centre: np.ndarray, size: np.ndarray, z: float, cell: float = 1.0, section: float = 10.0
+) -> np.ndarray:
+    """(K, 3) float32 crossings of the ``cell`` lines of a ``size`` grid at height ``z`` that
+    lie on no ``section`` line (those are drawn as lines)."""
+    lo, hi = centre - size / 2, centre + size / 2
+    axes = [np.arange(np.ceil(lo[i] / cell) * cell, hi[i] + 1e-9, cell) for i in (0, 1)]
+    x, y = (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))
+
+    def on_section(v: np.ndarray) -> np.ndarray:
+        return np.abs(v / section - np.round(v / section)) < 1e-6
+
+    keep = ~(on_section(x) | on_section(y))
+    return np.column_stack([x[keep], y[keep], np.full(int(keep.sum()), z)]).astype(np.float32)
+
+
 def camera_view(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(look-at point, camera position) that frame the whole trajectory: looking at its
     bounding box's centre from the south-west, 40 degrees above the horizon, far enough that

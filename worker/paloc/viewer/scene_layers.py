@@ -13,12 +13,12 @@ import numpy as np
 
 from paloc.viewer import palette
 from paloc.viewer.downsample import bounded_downsample
+from paloc.viewer.grid import add_grid
 from paloc.viewer.lod import lod_downsample
 from paloc.viewer.run_outputs import MAP_MODES
 from paloc.viewer.scene_geometry import (
     camera_view,
     errors_of,
-    grid_segments,
     point_spacing,
     polyline,
     segment_colors,
@@ -113,9 +113,9 @@ class SceneLayers:
         return len(pts)
 
     def _add_grid(self, scene, positions: np.ndarray, map_z: np.ndarray | None) -> None:
-        """A ground grid (1 m cells, 10 m sections) under the trajectory, at the map's floor
-        when there is a map, and the map frame's axes. The grid is plain line segments:
-        viser's own grid is a full-screen shader that software WebGL draws at 2 fps."""
+        """A ground grid (1 m cells as dots, 10 m sections as lines) under the trajectory, at
+        the map's floor when there is a map, and the map frame's axes. viser's own grid is a
+        full-screen shader that software WebGL draws at 2 fps."""
         if map_z is not None and len(map_z):
             ground = float(np.percentile(map_z, 1))
         else:
@@ -124,24 +124,9 @@ class SceneLayers:
         lo, hi = positions[:, :2].min(axis=0), positions[:, :2].max(axis=0)
         size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
         centre = (lo + hi) / 2
-        cells, sections = grid_segments(centre, size, ground - 0.01)
-        colors = np.concatenate(
-            [
-                np.broadcast_to(palette.for_lines(rgb), (len(segs), 2, 3))
-                for segs, rgb in ((cells, palette.GRID_CELL), (sections, palette.GRID_SECTION))
-            ]
-        )
-        # one node, so one draw call: cells and sections differ by their vertex colours
-        self._layer(
-            "Grid",
-            scene.add_line_segments(
-                "/grid",
-                np.concatenate([cells, sections]),
-                colors,
-                thickness=1.0,
-                thickness_units="screen",
-            ),
-        )
+        # one node per kind, so two draw calls (``grid.py``: why the cells are dots)
+        for handle in add_grid(scene, centre, size, ground - 0.01):
+            self._layer("Grid", handle)
         axes_at = (
             np.zeros(3)
             if (np.abs(centre) < size / 2).all()

@@ -117,5 +117,5 @@ def scene_legend(scene: RunScene) -> Legend:
             )
         )
     legend.section("scene", other)
-    legend.note = "grid: 1 m cells, 10 m sections; axes x red, y green, z blue"
+    legend.note = "grid: dots every 1 m, lines every 10 m; axes x red, y green, z blue"
     return legend
