@@ -12,9 +12,12 @@ renders on demand, so a page whose camera does not move runs rAF at 40+ fps whil
 nothing (the earlier version of this benchmark counted those and dispatched synthetic
 pointer events that did not move the camera). A script injected before the page loads
 counts ``clear`` calls on the canvas's own framebuffer, one per scene render. The chromium
-processes' CPU time per redraw is reported too: on a shared machine it varies less than the
-frame rate, which is the share of CPU chromium gets divided by it. The WebGL renderer
-(``UNMASKED_RENDERER_WEBGL``) is printed with the figures.
+processes' CPU time per redraw is reported too, in all and by process type (the GPU
+process is where SwiftShader draws): on a shared machine it varies less than the frame rate,
+which is the share of CPU chromium gets divided by it. So are the draw calls and the bytes of
+buffer data uploaded per redraw (a scene that re-sent its map every frame would show there)
+and the size of the canvas's drawing buffer. The WebGL renderer (``UNMASKED_RENDERER_WEBGL``)
+is printed with the figures.
 
     python benchmarks/bench_viewer_fps.py                       # 2 M points, default budget
     python benchmarks/bench_viewer_fps.py --budget 25000        # the small scene
@@ -29,6 +32,7 @@ import functools
 import http.server
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -90,20 +94,39 @@ def loop_run(n: int = 600) -> RunOutputs:
 # Injected before the page's own scripts: counts scene renders (clears of the default
 # framebuffer; shadow maps and other render targets are bound framebuffers) and rAF callbacks.
 _COUNTERS = """(() => {
-  const c = window.__paloc = { renders: 0, raf: 0, attributes: null };
+  const c = window.__paloc = { renders: 0, raf: 0, attributes: null, draws: 0, uploaded: 0 };
   for (const C of [WebGL2RenderingContext, WebGLRenderingContext]) {
-    const bind = C.prototype.bindFramebuffer, clear = C.prototype.clear;
-    C.prototype.bindFramebuffer = function (target, fb) {
+    const P = C.prototype, bind = P.bindFramebuffer, clear = P.clear;
+    P.bindFramebuffer = function (target, fb) {
       this.__fb = fb;
       return bind.call(this, target, fb);
     };
-    C.prototype.clear = function (mask) {
+    P.clear = function (mask) {
       if (!this.__fb) { c.renders++; c.attributes = c.attributes || this.getContextAttributes(); }
       return clear.call(this, mask);
     };
+    for (const name of ["drawArrays", "drawElements", "drawArraysInstanced",
+                        "drawElementsInstanced"]) {
+      const draw = P[name];
+      if (draw) P[name] = function (...args) { c.draws++; return draw.apply(this, args); };
+    }
+    for (const [name, arg] of [["bufferData", 1], ["bufferSubData", 2]]) {
+      const upload = P[name];  // vertex data sent to the GPU (a re-sent map would show here)
+      P[name] = function (...args) {
+        c.uploaded += (args[arg] && args[arg].byteLength) || 0;
+        return upload.apply(this, args);
+      };
+    }
   }
   (function tick() { c.raf++; requestAnimationFrame(tick); })();
 })();"""
+
+# the drawing buffer of the scene's canvas (the largest one): viser's client lowers its pixel
+# ratio to 0.75 when the frame rate is low, so under SwiftShader it is 1050 x 645, not the
+# page's 1400 x 860
+_CANVAS_SIZE = """JSON.stringify([...document.querySelectorAll("canvas")]
+  .map(c => [c.width, c.height]).sort((a, b) => b[0] - a[0])[0] || null)"""
+GPU = "gpu-process"  # where WebGL runs, SwiftShader included
 
 _RENDERER = """(() => {
   const gl = document.createElement("canvas").getContext("webgl2");
@@ -112,27 +135,35 @@ _RENDERER = """(() => {
 })()"""
 
 
-def tree_cpu_seconds(pid: int) -> float:
-    """User + system CPU seconds of ``pid`` and all its descendants (from /proc)."""
+def tree_cpu_seconds(pid: int) -> dict[str, float]:
+    """User + system CPU seconds of ``pid`` and all its descendants (from /proc), by chromium
+    process type (``gpu-process``, ``renderer``, ...; ``browser`` for the main process)."""
     parents: dict[int, int] = {}
     ticks: dict[int, int] = {}
+    kinds: dict[int, str] = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
         try:
             stat = Path(f"/proc/{entry}/stat").read_text()
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ")
         except OSError:
             continue
         fields = stat[stat.rindex(")") + 2 :].split()
         parents[int(entry)] = int(fields[1])
         ticks[int(entry)] = int(fields[11]) + int(fields[12])
+        kind = re.search(rb"--type=(\S+)", cmdline)  # chromium rewrites its argv as one string
+        kinds[int(entry)] = kind.group(1).decode() if kind else "browser"
     tree, frontier = {pid}, [pid]
     while frontier:
         parent = frontier.pop()
         children = [p for p, pp in parents.items() if pp == parent and p not in tree]
         tree.update(children)
         frontier += children
-    return sum(ticks.get(p, 0) for p in tree) / os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for p in tree & ticks.keys():
+        out[kinds[p]] = out.get(kinds[p], 0.0) + ticks[p] / os.sysconf("SC_CLK_TCK")
+    return out
 
 
 def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
@@ -192,7 +223,8 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                 if orbit:
                     mouse("mousePressed", cx, 1)
                 renders, raf = js("window.__paloc.renders"), js("window.__paloc.raf")
-                cpu, t0, k = tree_cpu_seconds(proc.pid), time.monotonic(), 0
+                draws, uploaded = js("window.__paloc.draws"), js("window.__paloc.uploaded")
+                cpu0, t0, k = tree_cpu_seconds(proc.pid), time.monotonic(), 0
                 while time.monotonic() - t0 < seconds:
                     if orbit:  # a drag back and forth, 200 px either side
                         k += 1
@@ -201,7 +233,11 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                 dt = time.monotonic() - t0
                 renders = js("window.__paloc.renders") - renders
                 raf = js("window.__paloc.raf") - raf
-                cpu = tree_cpu_seconds(proc.pid) - cpu
+                draws = js("window.__paloc.draws") - draws
+                uploaded = js("window.__paloc.uploaded") - uploaded
+                cpu1 = tree_cpu_seconds(proc.pid)
+                by_kind = {kind: cpu1[kind] - cpu0.get(kind, 0.0) for kind in cpu1}
+                cpu = sum(by_kind.values())
                 if orbit:
                     mouse("mouseReleased", cx, 0)
                 time.sleep(0.5)
@@ -209,7 +245,15 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                     "fps": round(renders / dt, 1),
                     "raf_fps": round(raf / dt, 1),
                     "cpu_ms_per_frame": round(1000 * cpu / max(renders, 1), 1),
+                    "cpu_ms_per_frame_by_process": {
+                        kind: round(1000 * v / max(renders, 1), 1)
+                        for kind, v in sorted(by_kind.items())
+                        if v > 0
+                    },
                     "cpu_cores": round(cpu / dt, 2),
+                    "draw_calls_per_frame": round(draws / max(renders, 1), 1),
+                    "bytes_uploaded_per_frame": round(uploaded / max(renders, 1)),
+                    "canvas": json.loads(js(_CANVAS_SIZE)),
                 }
 
             # windows one after the other: the median says what a user sees on this machine
@@ -221,6 +265,9 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                 "antialias": js("window.__paloc.attributes && window.__paloc.attributes.antialias"),
                 "fps_orbiting": float(np.median([w["fps"] for w in orbit])),
                 "cpu_ms_per_frame": float(np.median([w["cpu_ms_per_frame"] for w in orbit])),
+                "gpu_process_ms_per_frame": float(
+                    np.median([w["cpu_ms_per_frame_by_process"].get(GPU, 0) for w in orbit])
+                ),
                 "windows": orbit,
                 "idle": idle,
             }
