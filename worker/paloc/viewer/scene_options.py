@@ -15,7 +15,7 @@ from paloc.viewer.lod import LodInfo
 @dataclass
 class SceneOptions:
     # prior map points drawn at start, after the level-of-detail downsampling: software WebGL
-    # pays ~4 us of CPU per point per frame (docs/viewer.md), so 20 k points are ~80 ms; the
+    # pays ~2.6 us of CPU per point per frame (docs/viewer.md), so 18 k points are ~45 ms; the
     # detail layer (hidden) and the full detail around the view (live) have more
     max_map_points: int = 20_000
     max_detail_points: int = 300_000  # 0: no detail layer
