@@ -102,3 +102,16 @@ def test_a_run_with_the_front_end_in_a_process_writes_the_same_files(seq, tmp_pa
         assert result.run_info["status"] == "finished"
         digests.append({n: hashlib.sha256((out / n).read_bytes()).hexdigest() for n in names})
     assert digests[0] == digests[1]
+
+
+def test_a_front_end_process_that_cannot_start_leaves_the_front_end_in_line(seq, monkeypatch):
+    import paloc.engine.front_end_process as fep
+
+    monkeypatch.setattr(fep.sys, "executable", "/bin/false")  # exits at once, says nothing
+    cfg = load_config(None, "vlp16")
+    with open_inputs(seq / "sequence.bag", seq / "map.pcd", cfg) as inputs:
+        odometry = inputs.odometry()
+        assert inputs.front_end is None
+        assert odometry.runner is not None
+        steps = [make_step() for _, make_step in odometry.frames(inputs.reader, None, None)]
+    assert len(steps) > 60

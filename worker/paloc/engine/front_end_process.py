@@ -65,6 +65,7 @@ def _serve(conn) -> None:
     kept sweeps after the given one again, under the new epoch."""
     try:
         front = KissFrontEnd(*conn.recv())
+        conn.send(("ready",))
         kept: deque = deque(maxlen=LOOKAHEAD + 2)
         epoch = 0
         while True:
@@ -116,10 +117,24 @@ class FrontEndProcess:
         )
         theirs.close()
         self.conn = Connection(ours.detach())
-        self._send((cfg, T_imu_lidar, min_range, max_range, imu))
         self.epoch = 0
         self.ready: dict[int, FrontEndStep] = {}
         self.in_use = False
+        self.started: bool | None = None  # None: not yet known
+        try:
+            self.conn.send((cfg, T_imu_lidar, min_range, max_range, imu))
+        except OSError:  # the child is gone already
+            self.started = False
+
+    def wait_started(self, timeout: float = 120.0) -> bool:
+        """Whether the child came up (imported and built its front end); False when it
+        could not, and then the caller runs the front end in line."""
+        if self.started is None:
+            try:
+                self.started = self.conn.poll(timeout) and self.conn.recv() == ("ready",)
+            except (EOFError, OSError):
+                self.started = False
+        return self.started
 
     def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
         self._send(("sweep", seq, stamp, points, times))

@@ -121,6 +121,10 @@ class Inputs:
         if cfg.odometry.source == "external":
             return ExternalOdometry(self.reader, cfg.odometry)
         runner, release, proc = None, None, self.front_end
+        if proc is not None and not proc.wait_started():
+            log.warning("the front-end process did not start; the front end runs in line")
+            proc.close()
+            proc = self.front_end = None
         if proc is not None and not proc.in_use:  # one pass at a time; another runs in line
             proc.in_use, runner = True, proc
             release = lambda: setattr(proc, "in_use", False)  # noqa: E731
