@@ -17,9 +17,11 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import queue
 import socket
 import subprocess
 import sys
+import threading
 from collections import deque
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -121,10 +123,22 @@ class FrontEndProcess:
         self.ready: dict[int, FrontEndStep] = {}
         self.in_use = False
         self.started: bool | None = None  # None: not yet known
-        try:
-            self.conn.send((cfg, T_imu_lidar, min_range, max_range, imu))
-        except OSError:  # the child is gone already
-            self.started = False
+        # a sweep is larger than the socket's buffer, so a send waits until the child reads,
+        # which it does between registrations: a thread sends, and the back end goes on
+        self.outbox: queue.Queue = queue.Queue()
+        self.send_error: OSError | None = None
+        self.sender = threading.Thread(target=self._sending, name="paloc-front-end-send")
+        self.sender.daemon = True
+        self.sender.start()
+        self.outbox.put((cfg, T_imu_lidar, min_range, max_range, imu))
+
+    def _sending(self) -> None:
+        while (msg := self.outbox.get()) is not None:
+            try:
+                self.conn.send(msg)
+            except OSError as error:  # the child is gone; the next call says so
+                self.send_error = error
+                return
 
     def wait_started(self, timeout: float = 120.0) -> bool:
         """Whether the child came up (imported and built its front end); False when it
@@ -163,19 +177,20 @@ class FrontEndProcess:
         self._send(("begin", self.epoch))
 
     def _send(self, msg: tuple) -> None:
-        try:
-            self.conn.send(msg)
-        except (BrokenPipeError, OSError) as error:
-            raise PalocError(f"the front-end process stopped ({error})") from None
+        if self.send_error is not None:
+            raise PalocError(f"the front-end process stopped ({self.send_error})")
+        self.outbox.put(msg)
 
     def close(self) -> None:
-        with contextlib.suppress(BrokenPipeError, OSError):
-            self.conn.send(("close",))
+        self.outbox.put(("close",))
+        self.outbox.put(None)
+        self.sender.join(5)
         try:
             self.proc.wait(5)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(5)
+        self.sender.join(5)
         self.conn.close()
 
 

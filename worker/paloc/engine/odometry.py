@@ -27,9 +27,11 @@ class OdometryStep:
 
 
 def valid_points(points: np.ndarray, min_range: float, max_range: float) -> int:
-    """Points of a sweep within the range limits (a sweep with too few is skipped)."""
-    rng = np.linalg.norm(points, axis=1) if len(points) else np.zeros(0)
-    return int(np.sum((rng > min_range) & (rng < max_range)))
+    """Points of a sweep within the range limits (a sweep with too few is skipped); squared
+    ranges, as the front end's own filter compares them."""
+    pts = np.asarray(points)
+    sq = np.einsum("ij,ij->i", pts, pts) if len(pts) else np.zeros(0)
+    return int(np.count_nonzero((sq > min_range**2) & (sq < max_range**2)))
 
 
 class KissOdometry:
