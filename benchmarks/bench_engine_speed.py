@@ -51,11 +51,12 @@ def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> 
     wall = time.perf_counter() - t0
     t = r.run_info["timing"]
     rows = [d for d in r.diagnostics if "ms_total" in d]
-    first = rows[0]  # its ms_total also holds the initialisation
-    init_s = (
+    first = rows[0]  # its ms_total can hold the start's confirmation
+    in_first = (
         first["ms_total"] - first["ms_deskew_odom"] - first["ms_map"] - first["ms_graph"]
     ) / 1e3
-    frames_s = sum(d["ms_total"] for d in rows) / 1e3 - init_s
+    frames_s = sum(d["ms_total"] for d in rows) / 1e3 - in_first
+    init_s = t.get("initialisation_s", in_first)
     setup_s = t["read_setup_s"] + t["map_setup_s"]
     assembly_s = t.get("map_assembly_s", 0.0)
     return {

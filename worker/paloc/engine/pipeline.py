@@ -78,8 +78,10 @@ def run(
                 "downsampled": len(inputs.prior),
             }
             run_info["map_cache"] = inputs.map_cache
+            t0 = time.perf_counter()
             first = first_scan(inputs, cancel)
             start = initialise(inputs, first, inputs.to_local(initial_pose), progress, cancel)
+            inputs.timing["initialisation_s"] = time.perf_counter() - t0
             run_info["initialisation"] = start.info
             live = LiveTrajectory(writer.dir, inputs.to_map)  # for a viewer following the run
             start, tracked = track(inputs, first, start, progress, cancel, live)
