@@ -33,7 +33,10 @@ stop_dockerd() {
   for _ in $(seq 1 60); do kill -0 "$dockerd_pid" 2>/dev/null || break; sleep 0.5; done
   kill -KILL "$dockerd_pid" 2>/dev/null || true
   wait "$dockerd_pid" 2>/dev/null || true
-  rm -rf "$state"
+  # dockerd can leave its network namespace mounted under the exec root; unmount it first,
+  # and never let the clean-up decide the command's exit status
+  umount "$state/exec/netns/default" 2>/dev/null || true
+  rm -rf "$state" 2>/dev/null || echo "with-docker: $state left behind (a mount is busy)"
 }
 trap stop_dockerd EXIT
 # a CI timeout or ^C still stops dockerd: the EXIT trap runs on these exits too
