@@ -28,6 +28,7 @@ is printed with the figures.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import http.server
 import json
@@ -166,12 +167,14 @@ def tree_cpu_seconds(pid: int) -> dict[str, float]:
     return out
 
 
-def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
-    """Redraws per second while the camera is dragged around, and while it is left alone."""
+@contextlib.contextmanager
+def counting_page(url: str, prefix: str = "paloc-fps-"):
+    """Debian's chromium at WIDTH x HEIGHT with the redraw counters injected before ``url``
+    loads; yields (DevTools session, the browser process), which is ended on the way out."""
     chromium = find_chromium()
     if chromium is None:
         raise SystemExit("no chromium (apt-get install chromium)")
-    with tempfile.TemporaryDirectory(prefix="paloc-fps-") as profile:
+    with tempfile.TemporaryDirectory(prefix=prefix) as profile:
         proc = subprocess.Popen(
             [
                 chromium,
@@ -196,84 +199,90 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
                 mobile=False,
             )
             cdp.call("Page.navigate", url=url)
-
-            def js(expression: str):
-                return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
-
-            deadline = time.monotonic() + 120
-            while not js("!!document.querySelector('canvas')"):
-                if time.monotonic() > deadline:
-                    raise TimeoutError("no canvas")
-                time.sleep(0.5)
-            time.sleep(settle)
-            cx, cy = WIDTH / 2, HEIGHT / 2
-
-            def mouse(kind: str, x: float, buttons: int) -> None:
-                cdp.call(
-                    "Input.dispatchMouseEvent",
-                    type=kind,
-                    x=x,
-                    y=cy,
-                    button="left",
-                    buttons=buttons,
-                    clickCount=1 if kind != "mouseMoved" else 0,
-                )
-
-            def window(orbit: bool) -> dict:
-                if orbit:
-                    mouse("mousePressed", cx, 1)
-                renders, raf = js("window.__paloc.renders"), js("window.__paloc.raf")
-                draws, uploaded = js("window.__paloc.draws"), js("window.__paloc.uploaded")
-                cpu0, t0, k = tree_cpu_seconds(proc.pid), time.monotonic(), 0
-                while time.monotonic() - t0 < seconds:
-                    if orbit:  # a drag back and forth, 200 px either side
-                        k += 1
-                        mouse("mouseMoved", cx + 200 * np.sin(k / 15), 1)
-                    time.sleep(1 / 60)
-                dt = time.monotonic() - t0
-                renders = js("window.__paloc.renders") - renders
-                raf = js("window.__paloc.raf") - raf
-                draws = js("window.__paloc.draws") - draws
-                uploaded = js("window.__paloc.uploaded") - uploaded
-                cpu1 = tree_cpu_seconds(proc.pid)
-                by_kind = {kind: cpu1[kind] - cpu0.get(kind, 0.0) for kind in cpu1}
-                cpu = sum(by_kind.values())
-                if orbit:
-                    mouse("mouseReleased", cx, 0)
-                time.sleep(0.5)
-                return {
-                    "fps": round(renders / dt, 1),
-                    "raf_fps": round(raf / dt, 1),
-                    "cpu_ms_per_frame": round(1000 * cpu / max(renders, 1), 1),
-                    "cpu_ms_per_frame_by_process": {
-                        kind: round(1000 * v / max(renders, 1), 1)
-                        for kind, v in sorted(by_kind.items())
-                        if v > 0
-                    },
-                    "cpu_cores": round(cpu / dt, 2),
-                    "draw_calls_per_frame": round(draws / max(renders, 1), 1),
-                    "bytes_uploaded_per_frame": round(uploaded / max(renders, 1)),
-                    "canvas": json.loads(js(_CANVAS_SIZE)),
-                }
-
-            # windows one after the other: the median says what a user sees on this machine
-            # at this load; the first windows can still overlap the scene's loading
-            orbit = [window(True) for _ in range(windows)]
-            idle = window(False)
-            return {
-                "renderer": js(_RENDERER),
-                "antialias": js("window.__paloc.attributes && window.__paloc.attributes.antialias"),
-                "fps_orbiting": float(np.median([w["fps"] for w in orbit])),
-                "cpu_ms_per_frame": float(np.median([w["cpu_ms_per_frame"] for w in orbit])),
-                "gpu_process_ms_per_frame": float(
-                    np.median([w["cpu_ms_per_frame_by_process"].get(GPU, 0) for w in orbit])
-                ),
-                "windows": orbit,
-                "idle": idle,
-            }
+            yield cdp, proc
         finally:
             proc.terminate()
             proc.wait(10)
+
+
+def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
+    """Redraws per second while the camera is dragged around, and while it is left alone."""
+    with counting_page(url) as (cdp, proc):
+
+        def js(expression: str):
+            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
+
+        deadline = time.monotonic() + 120
+        while not js("!!document.querySelector('canvas')"):
+            if time.monotonic() > deadline:
+                raise TimeoutError("no canvas")
+            time.sleep(0.5)
+        time.sleep(settle)
+        cx, cy = WIDTH / 2, HEIGHT / 2
+
+        def mouse(kind: str, x: float, buttons: int) -> None:
+            cdp.call(
+                "Input.dispatchMouseEvent",
+                type=kind,
+                x=x,
+                y=cy,
+                button="left",
+                buttons=buttons,
+                clickCount=1 if kind != "mouseMoved" else 0,
+            )
+
+        def window(orbit: bool) -> dict:
+            if orbit:
+                mouse("mousePressed", cx, 1)
+            renders, raf = js("window.__paloc.renders"), js("window.__paloc.raf")
+            draws, uploaded = js("window.__paloc.draws"), js("window.__paloc.uploaded")
+            cpu0, t0, k = tree_cpu_seconds(proc.pid), time.monotonic(), 0
+            while time.monotonic() - t0 < seconds:
+                if orbit:  # a drag back and forth, 200 px either side
+                    k += 1
+                    mouse("mouseMoved", cx + 200 * np.sin(k / 15), 1)
+                time.sleep(1 / 60)
+            dt = time.monotonic() - t0
+            renders = js("window.__paloc.renders") - renders
+            raf = js("window.__paloc.raf") - raf
+            draws = js("window.__paloc.draws") - draws
+            uploaded = js("window.__paloc.uploaded") - uploaded
+            cpu1 = tree_cpu_seconds(proc.pid)
+            by_kind = {kind: cpu1[kind] - cpu0.get(kind, 0.0) for kind in cpu1}
+            cpu = sum(by_kind.values())
+            if orbit:
+                mouse("mouseReleased", cx, 0)
+            time.sleep(0.5)
+            return {
+                "fps": round(renders / dt, 1),
+                "raf_fps": round(raf / dt, 1),
+                "cpu_ms_per_frame": round(1000 * cpu / max(renders, 1), 1),
+                "cpu_ms_per_frame_by_process": {
+                    kind: round(1000 * v / max(renders, 1), 1)
+                    for kind, v in sorted(by_kind.items())
+                    if v > 0
+                },
+                "cpu_cores": round(cpu / dt, 2),
+                "draw_calls_per_frame": round(draws / max(renders, 1), 1),
+                "bytes_uploaded_per_frame": round(uploaded / max(renders, 1)),
+                "canvas": json.loads(js(_CANVAS_SIZE)),
+            }
+
+        # windows one after the other: the median says what a user sees on this machine
+        # at this load; the first windows can still overlap the scene's loading
+        orbit = [window(True) for _ in range(windows)]
+        idle = window(False)
+        return {
+            "renderer": js(_RENDERER),
+            "antialias": js("window.__paloc.attributes && window.__paloc.attributes.antialias"),
+            "fps_orbiting": float(np.median([w["fps"] for w in orbit])),
+            "cpu_ms_per_frame": float(np.median([w["cpu_ms_per_frame"] for w in orbit])),
+            "gpu_process_ms_per_frame": float(
+                np.median([w["cpu_ms_per_frame_by_process"].get(GPU, 0) for w in orbit])
+            ),
+            "windows": orbit,
+            "idle": idle,
+        }
 
 
 def empty_recording(path: Path, seconds: float = 60.0) -> None:

@@ -19,18 +19,15 @@ import argparse
 import contextlib
 import io
 import json
-import subprocess
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from bench_viewer_fps import _COUNTERS, HEIGHT, WIDTH, loop_run, site_map, tree_cpu_seconds
+from bench_viewer_fps import HEIGHT, WIDTH, counting_page, loop_run, site_map, tree_cpu_seconds
 
 from paloc.viewer.scene import RunScene
 from paloc.viewer.scene_geometry import prefix_blocks
 from paloc.viewer.scene_options import SceneOptions
-from paloc.viewer.screenshot import FLAGS, find_chromium, open_page
 
 # what each configuration hides; "everything" leaves viser's client with nothing to draw
 CONFIGS = {
@@ -70,81 +67,52 @@ def main() -> None:
     scene = RunScene(server, run, SceneOptions(max_steps=100), site_map(args.points))
     scene.show_until(len(run.trajectory) - 1)
     nodes = handles(scene)
-    chromium = find_chromium()
-    if chromium is None:
-        raise SystemExit("no chromium (apt-get install chromium)")
     results: dict[str, list[tuple[float, float]]] = {name: [] for name in CONFIGS}
-    with tempfile.TemporaryDirectory(prefix="paloc-layers-") as profile:
-        proc = subprocess.Popen(
-            [
-                chromium,
-                *FLAGS,
-                f"--user-data-dir={profile}",
-                f"--window-size={WIDTH},{HEIGHT}",
-                "--remote-debugging-port=0",
-                "about:blank",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            cdp = open_page(Path(profile), proc, 60)
-            cdp.call("Page.enable")
-            cdp.call("Page.addScriptToEvaluateOnNewDocument", source=_COUNTERS)
+    url = f"http://127.0.0.1:{server.get_port()}/"
+    with counting_page(url, "paloc-layers-") as (cdp, proc):
+
+        def js(expression: str):
+            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
+
+        deadline = time.monotonic() + 120
+        while not js("!!document.querySelector('canvas')"):
+            if time.monotonic() > deadline:
+                raise TimeoutError("no canvas")
+            time.sleep(0.5)
+        time.sleep(args.settle)
+        cx, cy, k = WIDTH / 2, HEIGHT / 2, 0
+
+        def mouse(kind: str, x: float, buttons: int) -> None:
             cdp.call(
-                "Emulation.setDeviceMetricsOverride",
-                width=WIDTH,
-                height=HEIGHT,
-                deviceScaleFactor=1,
-                mobile=False,
+                "Input.dispatchMouseEvent",
+                type=kind,
+                x=x,
+                y=cy,
+                button="left",
+                buttons=buttons,
+                clickCount=1 if kind != "mouseMoved" else 0,
             )
-            cdp.call("Page.navigate", url=f"http://127.0.0.1:{server.get_port()}/")
 
-            def js(expression: str):
-                return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
-
-            deadline = time.monotonic() + 120
-            while not js("!!document.querySelector('canvas')"):
-                if time.monotonic() > deadline:
-                    raise TimeoutError("no canvas")
-                time.sleep(0.5)
-            time.sleep(args.settle)
-            cx, cy, k = WIDTH / 2, HEIGHT / 2, 0
-
-            def mouse(kind: str, x: float, buttons: int) -> None:
-                cdp.call(
-                    "Input.dispatchMouseEvent",
-                    type=kind,
-                    x=x,
-                    y=cy,
-                    button="left",
-                    buttons=buttons,
-                    clickCount=1 if kind != "mouseMoved" else 0,
-                )
-
-            for _ in range(args.rounds):
-                for name, hidden in CONFIGS.items():
-                    for what, hs in nodes.items():
-                        for h in hs:
-                            h.visible = what not in hidden
-                    time.sleep(1.0)
+        for _ in range(args.rounds):
+            for name, hidden in CONFIGS.items():
+                for what, hs in nodes.items():
+                    for h in hs:
+                        h.visible = what not in hidden
+                time.sleep(1.0)
+                x = cx + 200 * np.sin(k / 15)
+                mouse("mousePressed", x, 1)
+                renders = js("window.__paloc.renders")
+                cpu0, t0 = sum(tree_cpu_seconds(proc.pid).values()), time.monotonic()
+                while time.monotonic() - t0 < args.seconds:
+                    k += 1  # a drag back and forth, 200 px either side
                     x = cx + 200 * np.sin(k / 15)
-                    mouse("mousePressed", x, 1)
-                    renders = js("window.__paloc.renders")
-                    cpu0, t0 = sum(tree_cpu_seconds(proc.pid).values()), time.monotonic()
-                    while time.monotonic() - t0 < args.seconds:
-                        k += 1  # a drag back and forth, 200 px either side
-                        x = cx + 200 * np.sin(k / 15)
-                        mouse("mouseMoved", x, 1)
-                        time.sleep(1 / 60)
-                    dt = time.monotonic() - t0
-                    renders = js("window.__paloc.renders") - renders
-                    cpu = sum(tree_cpu_seconds(proc.pid).values()) - cpu0
-                    mouse("mouseReleased", x, 0)
-                    results[name].append((1000 * cpu / max(renders, 1), renders / dt))
-        finally:
-            proc.terminate()
-            proc.wait(10)
+                    mouse("mouseMoved", x, 1)
+                    time.sleep(1 / 60)
+                dt = time.monotonic() - t0
+                renders = js("window.__paloc.renders") - renders
+                cpu = sum(tree_cpu_seconds(proc.pid).values()) - cpu0
+                mouse("mouseReleased", x, 0)
+                results[name].append((1000 * cpu / max(renders, 1), renders / dt))
             with contextlib.redirect_stdout(io.StringIO()):
                 server.stop()
     summary = {}
