@@ -118,8 +118,9 @@ class KissOdometry:
         window: deque = deque()
         try:
             for scan in reader.scans(start=start, stop=stop):
-                usable = valid_points(scan.points, self.min_range, self.max_range)
-                window.append(self._submit(scan) if usable >= self.min_points else (scan,))
+                pts, times, valid = self._in_range(scan)
+                usable = valid >= self.min_points
+                window.append(self._submit(scan, pts, times) if usable else (scan,))
                 if len(window) > LOOKAHEAD:
                     yield self._frame(*window.popleft())
             while window:
@@ -129,7 +130,7 @@ class KissOdometry:
 
     def step(self, scan: Scan) -> OdometryStep:
         """Register one sweep now (callers that drive the front end scan by scan)."""
-        return self._step(*self._submit(scan))
+        return self._step(*self._submit(scan, *self._in_range(scan)[:2]))
 
     def close(self) -> None:
         """Hand a shared front-end process back (a later pass may use it)."""
@@ -137,13 +138,18 @@ class KissOdometry:
             self.release()
             self.release, self.runner = None, None
 
-    def _submit(self, scan: Scan) -> tuple:
+    def _in_range(self, scan: Scan) -> tuple[np.ndarray, np.ndarray, int]:
+        """The sweep's points within range (thinned to ``max_points``), their times, and how
+        many were within range (``valid_points``)."""
         raw = np.asarray(scan.points)
-        sq = np.einsum("ij,ij->i", raw, raw)
+        sq = np.einsum("ij,ij->i", raw, raw) if len(raw) else np.zeros(0)
         keep = np.flatnonzero((sq > self.min_range**2) & (sq < self.max_range**2))
-        if len(keep) > self.max_points:  # stride: keeps the beam/time spread of the sweep
-            keep = keep[np.linspace(0, len(keep) - 1, self.max_points).astype(np.int64)]
-        pts, times = raw[keep].astype(np.float64), scan.times[keep]
+        valid = len(keep)
+        if valid > self.max_points:  # stride: keeps the beam/time spread of the sweep
+            keep = keep[np.linspace(0, valid - 1, self.max_points).astype(np.int64)]
+        return raw[keep].astype(np.float64), scan.times[keep], valid
+
+    def _submit(self, scan: Scan, pts: np.ndarray, times: np.ndarray) -> tuple:
         seq = self.submitted
         self.submitted += 1
         self.runner.submit(seq, scan.stamp, pts, times)
