@@ -65,3 +65,32 @@ def test_deskew_recovers_a_static_scene_from_a_sweep_started_later():
     M = motion.between(stamp, stamp + 0.05)
     R_m, p_m = truth(np.array([stamp + 0.05]))
     np.testing.assert_allclose(M[:3, 3], R_s[0].T @ (p_m[0] - p_s[0]), atol=1e-9)
+
+
+def test_deskew_does_not_depend_on_the_order_of_the_points():
+    """Sweeps come sorted by time, and are taken a block per IMU interval; points out of order
+    (a driver that interleaves returns) must give the same points in their own order."""
+    imu, truth, v0 = _turning_and_accelerating()
+    rng = np.random.default_rng(1)
+    stamp, times = 0.1, np.sort(rng.uniform(-0.01, 0.12, 2000))  # outside the sweep: clipped
+    points = rng.uniform(-20, 20, (2000, 3))
+    motion = ImuMotion.propagate(imu, 0.0, 0.2, v0, G_WORLD, np.zeros(3), np.zeros(3))
+    in_order = motion.deskew(points, times, stamp)
+    shuffle = rng.permutation(len(points))
+    np.testing.assert_array_equal(
+        motion.deskew(points[shuffle], times[shuffle], stamp), in_order[shuffle]
+    )
+    assert motion.deskew(points[:0], times[:0], stamp).shape == (0, 3)
+
+
+def test_gyro_rotation_of_many_points_matches_the_rotation_at_each_instant():
+    from paloc.engine.deskew import gyro_rotations
+
+    imu, truth, _ = _turning_and_accelerating(rate=2.0)
+    rots = gyro_rotations(imu, 0.05, 0.17)
+    rng = np.random.default_rng(2)
+    t = rng.uniform(0.05, 0.17, 300)
+    points = rng.uniform(-30, 30, (300, 3))
+    expected = np.einsum("nij,nj->ni", truth(t - 0.05)[0], points)  # constant rate
+    # to second order in the angle within one 2.5 ms interval: 5 mrad -> 2e-8 rad, 0.6 um at 30 m
+    np.testing.assert_allclose(rots.apply(t, points), expected, rtol=0, atol=2e-6)

@@ -20,13 +20,6 @@ from paloc.core.geometry import pose_matrix, rodrigues
 from paloc.io.types import ImuData
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b for (N, 3) arrays (np.cross costs 2-3x more on these sizes)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
-
-
 class GyroRotations:
     """R(t) (body at t0 -> body at t) on [t0, t1] from piecewise-constant gyro samples.
 
@@ -56,15 +49,59 @@ class GyroRotations:
         j, tau = self._split(t)
         return self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
 
-    def apply(self, t: np.ndarray, points: np.ndarray, split=None) -> np.ndarray:
-        """R(t_i) p_i for many points: q = R_j p, then Exp(a tau) q to second order with
-        a = R_j w_j (the angle within a sample interval is a few mrad, error < 1e-8 rad).
-        ``split``: ``_split(t)`` when the caller already has it."""
-        j, tau = self._split(t) if split is None else split
-        q = np.einsum("nij,nj->ni", self.Rs[j], points)
-        a = self.rates[j] * tau[:, None]
-        aq = _cross(a, q)
-        return q + aq + 0.5 * _cross(a, aq)
+    def coefficients(self) -> np.ndarray:
+        """Per interval j, R(t) = L0 + tau L1 + tau^2 L2 to second order in the angle within it
+        (a few mrad: error < 1e-8 rad): R_j Exp(w tau) = (I + tau [a] + tau^2/2 [a]^2) R_j with
+        a = R_j w_j. (M-1, 3, 3, 3), k = 0..2 on axis 1."""
+        K = np.zeros((len(self.rates), 3, 3))
+        a = self.rates
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+        KR = K @ self.Rs[:-1]
+        return np.stack([self.Rs[:-1], KR, 0.5 * (K @ KR)], axis=1)
+
+    def apply(self, t: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """R(t_i) p_i for many points."""
+        lin = self.coefficients()
+        return per_interval(points, t, self.ts, lin, np.zeros(lin.shape[:3]))
+
+
+def per_interval(
+    points: np.ndarray, t: np.ndarray, ts: np.ndarray, lin: np.ndarray, off: np.ndarray
+) -> np.ndarray:
+    """sum_k tau^k (lin[j, k] p + off[j, k]) for each point p at time t, with j its interval of
+    ``ts`` and tau the time since the interval's start (t clipped to [ts[0], ts[-1]]).
+
+    Points are taken a block per interval (sorted by time, as a sweep's points come): one
+    (9, 4) x (4, n) product per IMU sample interval, then the polynomial over all points at
+    once, instead of gathering a 3x3 matrix per point (a 29 k-point sweep: 1 ms instead of 4.7).
+    """
+    t = np.clip(np.asarray(t, dtype=np.float64), ts[0], ts[-1])
+    pts = np.asarray(points, dtype=np.float64)
+    order = None
+    if len(t) > 1 and np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind="stable")
+        t, pts = t[order], pts[order]
+    m = len(ts) - 1
+    cuts = np.r_[0, np.searchsorted(t, ts[1:m], side="left"), len(t)]
+    # per interval, (9, 4): rows (term k, axis i), columns x, y, z, 1; points as columns
+    A = np.concatenate([lin.reshape(m, 9, 3), off.reshape(m, 9, 1)], 2)
+    columns = np.empty((4, len(pts)))
+    columns[:3], columns[3] = pts.T, 1.0
+    y = np.empty((9, len(pts)))
+    for j in np.flatnonzero(cuts[1:] > cuts[:-1]):
+        np.matmul(A[j], columns[:, cuts[j] : cuts[j + 1]], out=y[:, cuts[j] : cuts[j + 1]])
+    tau = t - np.repeat(ts[:-1], np.diff(cuts))
+    out = np.empty_like(pts)
+    for i in range(3):  # Horner, a row at a time (a (3, N) -> (N, 3) transpose costs 0.5 ms)
+        row = y[6 + i] * tau
+        row += y[3 + i]
+        row *= tau
+        row += y[i]
+        out[:, i] = row
+    if order is not None:
+        out[order] = out.copy()
+    return out
 
 
 def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from paloc.core.geometry import pose_matrix
-from paloc.engine.deskew import GyroRotations, sample_intervals
+from paloc.engine.deskew import GyroRotations, per_interval, sample_intervals
 from paloc.io.types import ImuData
 
 
@@ -82,9 +82,11 @@ class ImuMotion:
         return np.linalg.inv(self.pose(ta)) @ self.pose(tb)
 
     def deskew(self, points_body: np.ndarray, times: np.ndarray, stamp: float) -> np.ndarray:
-        """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``."""
+        """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``:
+        R_s^T (R(t) p + p(t) - p_s), a polynomial in the time into each IMU sample interval."""
         t = stamp + np.clip(np.asarray(times, dtype=np.float64), 0.0, None)
-        split = self.rots._split(t)  # one interval lookup for rotation and position
-        world0 = self.rots.apply(t, points_body, split) + self.position(t, split)
         T_s = self.pose(stamp)
-        return (world0 - T_s[:3, 3]) @ T_s[:3, :3]
+        R_sT = T_s[:3, :3].T
+        lin = R_sT @ self.rots.coefficients()
+        off = np.stack([self.p[:-1] - T_s[:3, 3], self.v[:-1], 0.5 * self.alpha], axis=1) @ R_sT.T
+        return per_interval(points_body, t, self.rots.ts, lin, off)
