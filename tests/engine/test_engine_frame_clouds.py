@@ -52,3 +52,46 @@ def test_the_assembled_map_places_each_frame_at_its_pose():
     merged = assemble_map(store, poses, 0.05)
     assert len(merged) == 3 * 400
     assert sorted(np.unique(np.round(merged[:, 0], 6))) == [1.0, 2.0, 3.0]
+
+
+class _Later:
+    """A cloud computed elsewhere, come once ``arrive()`` is called."""
+
+    def __init__(self, cloud: np.ndarray):
+        self.cloud, self.come, self.asked = cloud, False, 0
+
+    def arrive(self) -> None:
+        self.come = True
+
+    def ready(self) -> bool:
+        return self.come
+
+    def get(self) -> np.ndarray:
+        self.asked += 1
+        return self.cloud
+
+
+def test_pending_clouds_are_written_in_frame_order_when_they_come():
+    clouds = [np.full((k + 1, 3), k, np.float32) for k in range(5)]
+    later = {1: _Later(clouds[1]), 3: _Later(clouds[3])}
+    store = FrameClouds()
+    for k, cloud in enumerate(clouds):
+        store.append(later.get(k, cloud))
+    assert len(store) == 5
+    later[3].arrive()  # the later one first: still behind frame 1
+    store.settle()
+    assert later[3].asked == 0
+    later[1].arrive()
+    store.settle()
+    assert later[1].asked == later[3].asked == 1
+    flat = [c for _, part in store.chunks(2) for c in part]
+    assert all(np.array_equal(a, b) for a, b in zip(flat, clouds, strict=True))
+
+
+def test_reading_the_clouds_waits_for_the_pending_ones():
+    pending = _Later(np.ones((4, 3), np.float32))
+    store = FrameClouds()
+    store.append(np.zeros((2, 3), np.float32))
+    store.append(pending)
+    parts = [c for _, part in store.chunks() for c in part]  # get() even though not ready()
+    assert [len(c) for c in parts] == [2, 4] and pending.asked == 1

@@ -94,7 +94,7 @@ def test_a_front_end_process_that_dies_is_a_one_line_error(seq):
 @pytest.mark.slow
 def test_a_run_with_the_front_end_in_a_process_writes_the_same_files(seq, tmp_path):
     digests = []
-    names = ("trajectory.tum", "odometry.tum", "covariance.npy")
+    names = ("trajectory.tum", "odometry.tum", "covariance.npy", "map.pcd")  # map: the child's
     for parallel in (True, False):
         cfg = load_config(None, "vlp16", {"odometry": {"parallel": parallel}})
         out = tmp_path / f"parallel-{parallel}"

@@ -9,6 +9,9 @@ starts again and registers those once more. Results carry the number of resets t
 (an epoch), and the stale ones are dropped: whatever the timing, every sweep's result is the
 one the in-line front end (``InlineFrontEnd``) gives for the same calls.
 
+The child also computes each frame's share of the assembled map from the back end's deskewed
+sweep (``frame_clouds.map_share``): 3 ms a frame that the back end would otherwise spend.
+
 KISS-ICP's and numpy's calls hold the GIL, so a thread would not overlap them: a process does.
 """
 
@@ -29,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from paloc.engine.config import OdometryConfig
+from paloc.engine.frame_clouds import map_share
 from paloc.engine.kiss_front_end import FrontEndStep, KissFrontEnd
 from paloc.errors import PalocError
 from paloc.io.types import ImuData
@@ -52,6 +56,9 @@ class InlineFrontEnd:
     def reset(self, after: int) -> None:
         """Start again from an empty local map for the sweeps after ``after``."""
         self.front.reset()
+
+    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+        return map_share(points, voxel, max_points)
 
     def begin(self) -> None:
         """A new pass: empty local map, nothing pending."""
@@ -86,6 +93,9 @@ def _serve(conn) -> None:
                 _, epoch = msg
                 kept.clear()
                 front.reset()
+            elif msg[0] == "share":
+                _, key, points, voxel, max_points = msg
+                conn.send(("share", key, map_share(points, voxel, max_points)))
             else:
                 return
     except (EOFError, BrokenPipeError, KeyboardInterrupt):
@@ -121,6 +131,8 @@ class FrontEndProcess:
         self.conn = Connection(ours.detach())
         self.epoch = 0
         self.ready: dict[int, FrontEndStep] = {}
+        self.shares: dict[tuple[int, int], np.ndarray] = {}  # (pass, sweep) -> map share
+        self.passes = 0
         self.in_use = False
         self.started: bool | None = None  # None: not yet known
         # a sweep is larger than the socket's buffer, so a send waits until the child reads,
@@ -155,16 +167,29 @@ class FrontEndProcess:
 
     def result(self, seq: int) -> FrontEndStep:
         while seq not in self.ready:
-            try:
-                msg = self.conn.recv()
-            except (EOFError, OSError) as error:
-                raise PalocError(f"the front-end process stopped ({error or 'no reply'})") from None
-            if msg[0] == "error":
-                raise PalocError(f"front end: {msg[1]}")
-            _, epoch, got, step = msg
-            if epoch == self.epoch:
-                self.ready[got] = step
+            self._receive()
         return self.ready.pop(seq)
+
+    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+        """The sweep's share of the map, computed by the child: pending until it comes."""
+        key = (self.passes, seq)
+        self._send(("share", key, points, voxel, max_points))
+        return _PendingShare(self, key)
+
+    def _receive(self) -> None:
+        """One message from the child: a sweep's result (kept if of this epoch) or a share."""
+        try:
+            msg = self.conn.recv()
+        except (EOFError, OSError) as error:
+            raise PalocError(f"the front-end process stopped ({error or 'no reply'})") from None
+        if msg[0] == "error":
+            raise PalocError(f"front end: {msg[1]}")
+        if msg[0] == "share":
+            self.shares[msg[1]] = msg[2]
+            return
+        _, epoch, got, step = msg
+        if epoch == self.epoch:
+            self.ready[got] = step
 
     def reset(self, after: int) -> None:
         self.epoch += 1
@@ -173,7 +198,9 @@ class FrontEndProcess:
 
     def begin(self) -> None:
         self.epoch += 1
+        self.passes += 1
         self.ready.clear()
+        self.shares.clear()  # an earlier pass's: its track was settled, or dropped
         self._send(("begin", self.epoch))
 
     def _send(self, msg: tuple) -> None:
@@ -192,6 +219,25 @@ class FrontEndProcess:
             self.proc.wait(5)
         self.sender.join(5)
         self.conn.close()
+
+
+class _PendingShare:
+    """A map share the child is computing (``frame_clouds.PendingCloud``)."""
+
+    def __init__(self, process: FrontEndProcess, key: tuple[int, int]):
+        self.process, self.key = process, key
+
+    def ready(self) -> bool:
+        while self.key not in self.process.shares and self.process.conn.poll(0):
+            self.process._receive()
+        return self.key in self.process.shares
+
+    def get(self) -> np.ndarray:
+        while self.key not in self.process.shares:
+            if self.process.passes != self.key[0]:
+                raise PalocError("a map share was asked for after its pass had ended")
+            self.process._receive()
+        return self.process.shares.pop(self.key)
 
 
 def can_start_process() -> bool:

@@ -24,6 +24,7 @@ class OdometryStep:
     stamp: float
     T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
     points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
+    seq: int = -1  # the sweep's number in its pass (front ends that number them)
 
 
 def valid_points(points: np.ndarray, min_range: float, max_range: float) -> int:
@@ -171,7 +172,13 @@ class KissOdometry:
             body = deskew(pts, times, scan.stamp, self.T_imu_lidar, v, front.omega, self.imu)
         else:
             body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
-        return OdometryStep(scan.stamp, front.T, body)
+        return OdometryStep(scan.stamp, front.T, body, seq)
+
+    def map_share(self, step: OdometryStep, voxel: float, max_points: int):
+        """The step's share of the assembled map (``frame_clouds.map_share``), from the
+        front end's process when it has one (then pending: it mostly waits, the back end
+        does not)."""
+        return self.runner.map_share(step.seq, step.points, voxel, max_points)
 
 
 class ExternalOdometry:
@@ -209,6 +216,11 @@ class ExternalOdometry:
 
     def set_imu_state(self, *state) -> None:
         """The recorded clouds are already deskewed."""
+
+    def map_share(self, step: OdometryStep, voxel: float, max_points: int) -> np.ndarray:
+        from paloc.engine.frame_clouds import map_share
+
+        return map_share(step.points, voxel, max_points)
 
     def frames(self, reader=None, start: float | None = None, stop: float | None = None):
         """(cloud, step) for each registered cloud with an odometry message within max_gap."""

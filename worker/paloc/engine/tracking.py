@@ -148,6 +148,7 @@ class Tracker:
         except SolverError as error:
             self.track.ended_early = str(error)
             self.track.warnings.append(f"the run ended early: {error}")
+        self.track.map_clouds.settle(wait=True)  # before another pass uses the front end
         self.track.warnings = source.warnings + self.track.warnings
         return self.track
 
@@ -213,7 +214,7 @@ class Tracker:
         self.rows_by_frame[self.k] = row
         track.stamps.append(stamp)
         track.odo_poses.append(odo_T)
-        track.map_clouds.append(self._map_cloud(step.points))
+        track.map_clouds.append(self._map_cloud(step))
         if self.live is not None:
             self.live.add(stamp, graph.pose(self.k), track.trust)
         return False
@@ -393,15 +394,10 @@ class Tracker:
                 b.gyroscope(),
             )
 
-    def _map_cloud(self, points: np.ndarray) -> np.ndarray:
-        """The frame's share of the assembled map (float32, capped: bounded memory)."""
-        import small_gicp
-
+    def _map_cloud(self, step):
+        """The frame's share of the assembled map (``frame_clouds.map_share``), computed by
+        the front end's process when it has one."""
         oc = self.cfg.output
         if not oc.assemble_map or self.k % max(oc.map_every, 1):
             return np.zeros((0, 3), np.float32)
-        cloud = small_gicp.voxelgrid_sampling(points, oc.map_voxel)
-        kept = np.asarray(cloud.points())[:, :3].astype(np.float32)
-        if len(kept) > oc.max_points_per_frame:
-            kept = kept[np.linspace(0, len(kept) - 1, oc.max_points_per_frame).astype(np.int64)]
-        return kept
+        return self._odometry.map_share(step, oc.map_voxel, oc.max_points_per_frame)
