@@ -41,7 +41,7 @@ def _inline(inputs) -> KissOdometry:
 def _drive(odometry: KissOdometry, inputs, resets: set[int]) -> list:
     """Every frame's step, with the back end's feedback and restarts after ``resets``."""
     steps = []
-    for k, (_, make_step) in enumerate(odometry.frames(inputs.reader, None, None)):
+    for k, (_, _, make_step) in enumerate(odometry.frames(inputs.reader, None, None)):
         step = make_step()
         steps.append((step.stamp, step.T, step.points))
         odometry.set_velocity(np.array([0.3, 0.01 * k, 0.0]))
@@ -87,7 +87,7 @@ def test_a_front_end_process_that_dies_is_a_one_line_error(seq):
         inputs.front_end.proc.kill()
         inputs.front_end.proc.wait()
         with pytest.raises(PalocError, match="front-end process stopped"):
-            for _, make_step in odometry.frames(inputs.reader, None, None):
+            for _, _, make_step in odometry.frames(inputs.reader, None, None):
                 make_step()
 
 
@@ -113,5 +113,5 @@ def test_a_front_end_process_that_cannot_start_leaves_the_front_end_in_line(seq,
         odometry = inputs.odometry()
         assert inputs.front_end is None
         assert odometry.runner is not None
-        steps = [make_step() for _, make_step in odometry.frames(inputs.reader, None, None)]
+        steps = [make_step() for _, _, make_step in odometry.frames(inputs.reader, None, None)]
     assert len(steps) > 60

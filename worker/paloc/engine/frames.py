@@ -13,7 +13,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from paloc.engine.inputs import Inputs
-from paloc.engine.odometry import valid_points
 from paloc.errors import PalocError
 from paloc.io.types import Scan
 
@@ -58,12 +57,11 @@ class FrameSource:
 
     def __iter__(self) -> Iterator[Frame]:
         inp, cfg = self.inputs, self.inputs.cfg.input
-        for scan, make_step in self.odometry.frames(inp.reader, inp.start, inp.stop):
+        for scan, valid, make_step in self.odometry.frames(inp.reader, inp.start, inp.stop):
             self.done += 1
             if self.cancel is not None and self.cancel():
                 raise RunCancelledError(f"cancelled after {self.done - 1} of {inp.total} frames")
             started = time.perf_counter()
-            valid = valid_points(scan.points, cfg.min_range, cfg.max_range)
             if valid < cfg.min_points or make_step is None:
                 msg = (
                     f"scan at {scan.stamp:.3f} s has {valid} valid points "

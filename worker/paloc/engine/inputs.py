@@ -119,7 +119,9 @@ class Inputs:
 
         cfg = self.cfg
         if cfg.odometry.source == "external":
-            return ExternalOdometry(self.reader, cfg.odometry)
+            return ExternalOdometry(
+                self.reader, cfg.odometry, cfg.input.min_range, cfg.input.max_range
+            )
         runner, release, proc = None, None, self.front_end
         if proc is not None and not proc.wait_started():
             log.warning("the front-end process did not start; the front end runs in line")

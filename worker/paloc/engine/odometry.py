@@ -108,7 +108,8 @@ class KissOdometry:
         return ImuMotion.propagate(self.imu, t0, t_end, v, g, ba, bg)
 
     def frames(self, reader, start: float | None, stop: float | None):
-        """(scan, compute-the-step) per sweep. Sweeps are handed to the front end a few ahead
+        """(scan, its points within range, compute-the-step) per sweep. Sweeps are handed to
+        the front end a few ahead
         (``LOOKAHEAD``) so that a child process registers them while the back end works;
         sweeps with fewer than ``min_points`` valid points are not registered (the pass skips
         them)."""
@@ -121,7 +122,7 @@ class KissOdometry:
             for scan in reader.scans(start=start, stop=stop):
                 pts, times, valid = self._in_range(scan)
                 usable = valid >= self.min_points
-                window.append(self._submit(scan, pts, times) if usable else (scan,))
+                window.append((valid, *self._submit(scan, pts, times)) if usable else (valid, scan))
                 if len(window) > LOOKAHEAD:
                     yield self._frame(*window.popleft())
             while window:
@@ -156,8 +157,8 @@ class KissOdometry:
         self.runner.submit(seq, scan.stamp, pts, times)
         return scan, seq, pts, times
 
-    def _frame(self, scan: Scan, *submitted):
-        return scan, (lambda: self._step(scan, *submitted)) if submitted else None
+    def _frame(self, valid: int, scan: Scan, *submitted):
+        return scan, valid, (lambda: self._step(scan, *submitted)) if submitted else None
 
     def _step(self, scan: Scan, seq: int, pts: np.ndarray, times: np.ndarray) -> OdometryStep:
         front = self.runner.result(seq)
@@ -188,7 +189,14 @@ class ExternalOdometry:
     ``/cloud_registered_body``); each cloud is paired with the odometry message closest in time.
     """
 
-    def __init__(self, reader, cfg: OdometryConfig, max_gap: float = 0.05):
+    def __init__(
+        self,
+        reader,
+        cfg: OdometryConfig,
+        min_range: float = 0.0,
+        max_range: float = np.inf,
+        max_gap: float = 0.05,
+    ):
         from paloc.errors import ConfigError
 
         if not cfg.odom_topic or not cfg.cloud_topic:
@@ -206,6 +214,7 @@ class ExternalOdometry:
         self.poses = np.asarray(poses)
         self.reader = reader
         self.cfg = cfg
+        self.min_range, self.max_range = min_range, max_range
         self.max_gap = max_gap
 
     def reset(self) -> None:
@@ -223,10 +232,12 @@ class ExternalOdometry:
         return map_share(step.points, voxel, max_points)
 
     def frames(self, reader=None, start: float | None = None, stop: float | None = None):
-        """(cloud, step) for each registered cloud with an odometry message within max_gap."""
+        """(cloud, points in range, step) for each registered cloud with an odometry message
+        within max_gap."""
         for scan in self.reader.scans(self.cfg.cloud_topic, start, stop):
             i = int(np.argmin(np.abs(self.stamps - scan.stamp)))
             if abs(self.stamps[i] - scan.stamp) > self.max_gap:
                 continue
             step = OdometryStep(scan.stamp, self.poses[i], np.asarray(scan.points, np.float64))
-            yield scan, (lambda st=step: st)
+            valid = valid_points(scan.points, self.min_range, self.max_range)
+            yield scan, valid, (lambda st=step: st)
