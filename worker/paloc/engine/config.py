@@ -45,16 +45,16 @@ class InputConfig(_Strict):
 class OdometryConfig(_Strict):
     source: Literal["kiss_icp", "external"] = "kiss_icp"
     voxel_size: float = Field(0.5, ge=0.01, le=10)  # KISS-ICP map voxel; scans at 0.5x, 1.5x of it
-    # KISS-ICP's correspondences are searched among the points of 27 voxels: 10 per voxel
-    # instead of KISS-ICP's 20 halves the search and registers as well on the suite
-    max_points_per_voxel: int = Field(10, ge=1, le=1000)
+    # KISS-ICP's correspondences are searched among the points of 27 voxels: 5 per voxel
+    # instead of KISS-ICP's 20 is a quarter of the search and registers as well on the suite
+    max_points_per_voxel: int = Field(5, ge=1, le=1000)
     # KISS-ICP stops when a Gauss-Newton step is below this (norm of [rad, m]); from the
     # IMU-rotated prediction 1e-3 is as accurate as KISS-ICP's 1e-4 and needs half the steps
     icp_convergence: float = Field(1e-3, gt=0, le=1)
     icp_max_iterations: int = Field(500, ge=1, le=10_000)
     # registration cost is points x iterations: a wide outdoor sweep gives 4x the voxels of a
     # room and needs no more of them to be registered well; thinned evenly beyond this
-    max_source_points: int = Field(800, ge=100, le=10**8)
+    max_source_points: int = Field(600, ge=100, le=10**8)
     initial_threshold: float = Field(2.0, gt=0, le=100)
     min_motion_th: float = Field(0.1, ge=0, le=100)
     deskew: bool = True  # per-point times; IMU rotation when an IMU exists
