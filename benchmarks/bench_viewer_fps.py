@@ -316,7 +316,15 @@ def main() -> None:
     parser.add_argument("--settle", type=float, default=20.0)
     parser.add_argument("--windows", type=int, default=5, help="measurement windows")
     parser.add_argument("--empty", action="store_true", help="an empty animated scene")
+    parser.add_argument(
+        "--option",
+        nargs="*",
+        default=[],
+        metavar="NAME=VALUE",
+        help="other SceneOptions fields (JSON values), e.g. line_px=4",
+    )
     args = parser.parse_args()
+    extra = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.option)}
 
     load_before = Path("/proc/loadavg").read_text().split()[:3]
     with tempfile.TemporaryDirectory(prefix="paloc-fps-site-") as tmp:
@@ -332,6 +340,7 @@ def main() -> None:
                 max_steps=100,
                 max_detail_points=args.detail,
                 map_point_size=args.point_size,
+                **extra,
             )
             info = record_run(
                 loop_run(), site / "scene.viser", options, max_duration=60.0, prior_points=prior
@@ -344,6 +353,7 @@ def main() -> None:
                 "ring_points": info.stats.lod.ring_points,
                 "file_mb": round(info.bytes / 1e6, 2),
                 "point_size_m": args.point_size or "auto",
+                "options": extra,
             }
         handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
         handler.log_message = lambda *a: None  # type: ignore[method-assign]
