@@ -254,6 +254,10 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
         time.sleep(2)
     (tmp_path / "viewer.png").write_bytes(png)
     assert green > 200 and amber > 30, (green, amber, tmp_path / "viewer.png")
-    if shots():
+    if shots():  # for the docs: the map has faded in fully a few seconds later
+        time.sleep(6)
+        png = base64.b64decode(
+            browser.call("Page.captureScreenshot", timeout=SLOW_S, format="png")["data"]
+        )
         (shots() / "viewer-quality.png").write_bytes(png)
         (shots() / "viewer-quality.json").write_text(json.dumps(legend, indent=1))

@@ -14,7 +14,7 @@ import numpy as np
 from paloc.viewer import palette
 from paloc.viewer.scene_geometry import grid_dots, grid_segments
 
-DOT_SIZE = 0.06  # m
+DOT_SIZE = 0.04  # m: smaller than the map's points, which are the subject
 
 
 def add_grid(scene, centre: np.ndarray, size: np.ndarray, z: float) -> list:
