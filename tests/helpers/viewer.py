@@ -130,9 +130,11 @@ def write_run(
     return run
 
 
-def trajectory_rgb(rec) -> np.ndarray:
-    """The colour of every trajectory segment in a recording, in pose order: from the blocks
-    of steps drawn at its end, which tile the whole trajectory."""
+def trajectory_rgb(rec, positions: np.ndarray) -> np.ndarray:
+    """The colour of every trajectory segment (pose j to j + 1) in a recording, in pose order:
+    from the blocks of steps drawn at its end, which tile the whole trajectory. A drawn segment
+    may stand for several pose pairs of one colour (``scene_geometry.merged_lines``); its ends
+    are poses, found along ``positions`` (the run's, in order)."""
     visible: dict[str, bool] = {}
     props: dict[str, dict] = {}
     for _, m in rec.messages:
@@ -143,10 +145,21 @@ def trajectory_rgb(rec) -> np.ndarray:
             props[name], visible[name] = m["props"], m["props"].get("visible", True)
         elif m["type"] == "SetSceneNodeVisibilityMessage":
             visible[name] = m["visible"]
-    return np.vstack(
-        [
-            np.frombuffer(rec.buffer(props[name]["colors"]), np.uint8).reshape(-1, 2, 3)[:, 0]
-            for name in sorted(props)
-            if visible[name]
-        ]
+    shown = [name for name in sorted(props) if visible[name]]
+    ends = np.vstack(
+        [np.frombuffer(rec.buffer(props[n]["points"]), np.float32).reshape(-1, 2, 3) for n in shown]
     )
+    rgb = np.vstack(
+        [np.frombuffer(rec.buffer(props[n]["colors"]), np.uint8).reshape(-1, 2, 3) for n in shown]
+    )[:, 0]
+    drawn = np.asarray(positions, np.float64) - np.asarray(positions[0]) + ends[0, 0]
+    out = np.zeros((len(drawn) - 1, 3), np.uint8)
+    at = 0
+    for (start, end), colour in zip(ends, rgb, strict=True):
+        assert np.allclose(drawn[at], start, atol=1e-3), f"segment does not start at pose {at}"
+        close = np.flatnonzero(np.abs(drawn[at + 1 :] - end).max(axis=1) < 1e-3)
+        assert len(close), f"no pose after {at} ends the segment"
+        out[at : at + 1 + close[0]] = colour
+        at += 1 + close[0]
+    assert at == len(drawn) - 1, "the blocks do not reach the last pose"
+    return out

@@ -63,9 +63,12 @@ def test_frame_slider_moves_the_body_and_grows_the_trajectory(run_dir):
         viewer.slider.value = 40
         np.testing.assert_allclose(scene.body.position, run.trajectory.positions[40])
         assert scene.k == 40 and "frame 40" in viewer.info.content
-        drawn = sum(len(h.points) for h in scene._blocks.values() if h.visible)
-        drawn += len(scene._tail.points)
-        assert drawn == 40  # segments from pose 0 up to pose 40
+        visible = [h for _, h in sorted(scene._blocks.items()) if h.visible] + [scene._tail]
+        chain = np.vstack([h.points for h in visible])  # one polyline from pose 0 to pose 40
+        np.testing.assert_allclose(chain[1:, 0], chain[:-1, 1], atol=1e-6)
+        drawn = run.trajectory.positions - scene.origin
+        np.testing.assert_allclose(chain[0, 0], drawn[0], atol=1e-4)
+        np.testing.assert_allclose(chain[-1, 1], drawn[40], atol=1e-4)
         viewer.slider.value = 0
         assert not any(h.visible for h in scene._blocks.values()) and not scene._tail.visible
         viewer.playing.value = True

@@ -108,11 +108,12 @@ def test_recording_animates_to_the_last_pose(recording, run_dir):
     assert times == sorted(times) and times[-1] < rec.duration
 
 
-def test_trajectory_segments_carry_the_certification(recording):
+def test_trajectory_segments_carry_the_certification(recording, run_dir):
     from paloc.viewer import palette
+    from paloc.viewer.run_outputs import load_run
 
-    rgb = trajectory_rgb(recording[1])
-    assert len(rgb) == 299  # one segment per consecutive pose pair
+    rgb = trajectory_rgb(recording[1], load_run(run_dir).trajectory.positions)
+    assert len(rgb) == 299  # a colour for every consecutive pose pair
     pose = np.arange(1, 300)  # segment j leads to pose j + 1
     shown = {s: palette.for_lines(c) for s, c in palette.STATUS.items()}
     assert (rgb[np.isin(pose, BRIDGED)] == shown["bridged"]).all()
@@ -124,12 +125,14 @@ def test_trajectory_segments_carry_the_certification(recording):
 def test_without_a_verdict_the_trajectory_shows_the_map_factor_mode(tmp_path):
     from paloc.viewer import palette
     from paloc.viewer.recording import record_scene
+    from paloc.viewer.run_outputs import load_run
     from paloc.viewer.scene_options import SceneOptions
     from paloc.viewer.viser_file import read_viser
 
     run_dir = write_run(tmp_path, verdict=False)
     rgb = trajectory_rgb(
-        read_viser(record_scene(run_dir, tmp_path / "s.viser", options=SceneOptions(max_steps=10)))
+        read_viser(record_scene(run_dir, tmp_path / "s.viser", options=SceneOptions(max_steps=10))),
+        load_run(run_dir).trajectory.positions,
     )
     pose = np.arange(1, 300)
     shown = {m: palette.for_lines(c) for m, c in palette.MODE.items()}
@@ -329,7 +332,7 @@ def test_a_scored_slam_trajectory_and_map_are_coloured_by_their_error(run_dir, t
         .astype(int)
     )
     assert slam_rgb[0, 2] > slam_rgb[0, 0] and slam_rgb[-1, 0] > slam_rgb[-1, 2]  # blue .. red
-    gt_rgb = trajectory_rgb(rec)  # the ground truth takes the same colours by default
+    gt_rgb = trajectory_rgb(rec, gt.positions)  # the ground truth takes the same colours
     np.testing.assert_array_equal(gt_rgb, slam_rgb)
     clouds = {m["name"]: m["props"] for _, m in rec.messages if m["type"] == "PointCloudMessage"}
     map_rgb = np.frombuffer(rec.buffer(clouds["/slam/map"]["colors"]), np.uint8).reshape(-1, 3)

@@ -192,6 +192,7 @@ def _colour_pixels(png: bytes, kind: str, legend: list[float]) -> int:
 
 def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_path):  # type: ignore[no-untyped-def]
     from paloc.viewer import palette
+    from paloc.viewer.run_outputs import load_run
     from paloc.viewer.viser_file import read_viser
 
     service, token, ident = served
@@ -201,7 +202,8 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
     # the scene itself: every trajectory segment in its frame's status colour
     scene = tmp_path / "scene.viser"
     scene.write_bytes(httpx.get(f"{service.url}{link['scene_url']}").content)
-    rgb = trajectory_rgb(read_viser(scene))
+    positions = load_run(write_run(tmp_path / "same", n=N, spacing=0.25)).trajectory.positions
+    rgb = trajectory_rgb(read_viser(scene), positions)  # the run the service was given
     pose = np.arange(1, N)
     for status, frames in (("bridged", BRIDGED), ("lost", LOST)):
         assert (rgb[np.isin(pose, frames)] == palette.for_lines(palette.STATUS[status])).all()

@@ -36,6 +36,7 @@ from paloc.viewer.error_colors import error_colors
 from paloc.viewer.legend import Legend, send
 from paloc.viewer.run_outputs import RunOutputs
 from paloc.viewer.scene_geometry import (
+    merged_lines,
     path_spread,
     polyline,
     prefix_blocks,
@@ -210,9 +211,14 @@ class RunScene(SceneLayers):
     def _block_lines(
         self, segments: np.ndarray, colors: np.ndarray, start: int, size: int
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Segments and colours of the steps [start, start + size)."""
+        """Segments and colours of the steps [start, start + size), runs of one colour merged
+        (``merged_lines``) within a twentieth of the scene's unit: below a pixel at the
+        starting view."""
         a, b = int(self.frames[start]), int(self.frames[start + size])
-        return segments[a:b], colors[a:b]
+        vertices = (
+            np.vstack([segments[a:b, 0], segments[b - 1 : b, 1]]) if b > a else segments[:0, 0]
+        )
+        return merged_lines(vertices, colors[a:b], 0.05 * self.unit)
 
     # -- colours and legend ---------------------------------------------------------------------
     @property
@@ -233,8 +239,8 @@ class RunScene(SceneLayers):
         """Recolour the trajectory (one of ``colourings``) and its legend."""
         self.colouring = self._colouring(name)
         self._colors = segment_colors(self.colouring.colors)
-        for (a, size), block in self._blocks.items():
-            block.colors = self._block_lines(self._segments, self._colors, a, size)[1]
+        for (a, size), block in self._blocks.items():  # runs of one colour change with it
+            block.points, block.colors = self._block_lines(self._segments, self._colors, a, size)
         if self._tail is not None:
             start = int(self.frames[max(int(np.searchsorted(self.frames, self.k, "right")) - 1, 0)])
             self._tail.colors = self._colors[start : self.k]

@@ -20,6 +20,51 @@ def polyline(points: np.ndarray) -> np.ndarray:
     return np.stack([p[:-1], p[1:]], axis=1)
 
 
+def merged_lines(
+    vertices: np.ndarray, colors: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A polyline's segments ((N-1, 2, 3) ``colors``, one per vertex pair) with each run of one
+    colour simplified to the vertices that keep it within ``tolerance`` (m) of the original
+    (Douglas-Peucker): software WebGL draws a thick line per segment with its width added at
+    both ends, so 600 short segments cost 20 ms more per redraw than 60 long ones. Returns
+    (M, 2, 3) float32 segments and their (M, 2, 3) colours; every kept endpoint is one of
+    ``vertices`` and a run's colour never spreads into its neighbours."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if len(v) < 2:
+        return np.zeros((0, 2, 3), np.float32), np.zeros((0, 2, 3), np.uint8)
+    first = colors[:, 0]
+    change = np.flatnonzero((first[1:] != first[:-1]).any(axis=1)) + 1
+    bounds = np.r_[0, change, len(first)]  # segment runs [bounds[i], bounds[i+1])
+    keep = np.zeros(len(v), bool)
+    keep[bounds] = True  # run ends: the colour changes exactly where it did
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        _douglas_peucker(v, int(a), int(b), tolerance, keep)
+    kept = np.flatnonzero(keep)
+    segments = np.stack([v[kept[:-1]], v[kept[1:]]], axis=1).astype(np.float32)
+    return segments, colors[kept[:-1]]
+
+
+def _douglas_peucker(v: np.ndarray, a: int, b: int, tol: float, keep: np.ndarray) -> None:
+    """Mark in ``keep`` the vertices of v[a..b] that hold the chain within ``tol``."""
+    stack = [(a, b)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        chord = v[j] - v[i]
+        rel = v[i + 1 : j] - v[i]
+        length = np.linalg.norm(chord)
+        if length > 1e-12:
+            dist = np.linalg.norm(np.cross(rel, chord / length), axis=1)
+        else:
+            dist = np.linalg.norm(rel, axis=1)
+        worst = int(np.argmax(dist))
+        if dist[worst] > tol:
+            m = i + 1 + worst
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+
+
 def step_frames(n: int, max_steps: int) -> np.ndarray:
     """Pose indices where animation steps end, 0 first and n-1 last (at most max_steps + 1)."""
     return np.unique(np.linspace(0, n - 1, max(1, min(max_steps, n - 1)) + 1).round().astype(int))
