@@ -80,3 +80,21 @@ def test_web_ui_is_served_next_to_the_api(tmp_path: Path) -> None:
         assert httpx.get(f"{service.url}/openapi.json").json()["info"]["title"] == "PALoc-GT"
     finally:
         stop_service(service)
+
+
+def test_a_database_it_cannot_reach_is_one_line_naming_the_setting(tmp_path: Path) -> None:
+    import subprocess
+
+    for url, says in (
+        ("postgresql+psycopg://lab:secret@127.0.0.1:1/gt", "cannot use the database"),
+        ("nosuch://somewhere", "not a database URL we can use"),
+    ):
+        env = service_env(tmp_path / "data", database_url=url)
+        for command in (["serve", "--port", str(free_port())], ["worker"]):
+            done = subprocess.run(
+                [*PALOC, *command], env=env, capture_output=True, text=True, timeout=120
+            )
+            lines = done.stderr.strip().splitlines()
+            assert done.returncode == 2 and len(lines) == 1, done.stderr
+            assert lines[0].startswith("error: PALOC_DATABASE_URL: ") and says in lines[0]
+            assert "secret" not in done.stderr  # the password is not printed

@@ -14,15 +14,30 @@ from pathlib import Path
 from alembic import command
 from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event, text
+from sqlalchemy.exc import ArgumentError, DBAPIError, NoSuchModuleError
 from sqlalchemy.orm import Session, sessionmaker
 
+from paloc.errors import PalocError
 from paloc_server.core.config import Settings
 
 _MIGRATIONS = Path(__file__).parents[1] / "migrations"
 _PG_LOCK_KEY = 731_905_117
 
 
+class DatabaseError(PalocError):
+    """The configured database cannot be used (bad URL, not reachable, refused us)."""
+
+
 def make_engine(settings: Settings) -> Engine:
+    try:
+        return _make_engine(settings)
+    except (ArgumentError, NoSuchModuleError) as error:
+        raise DatabaseError(
+            f"PALOC_DATABASE_URL: not a database URL we can use ({error})"
+        ) from None
+
+
+def _make_engine(settings: Settings) -> Engine:
     url = settings.sqlalchemy_url
     if url.startswith("sqlite"):
         settings.data_dir.mkdir(parents=True, exist_ok=True)
@@ -69,6 +84,15 @@ def _migration_lock(engine: Engine, settings: Settings) -> Iterator[None]:
 
 
 def migrate(engine: Engine, settings: Settings) -> None:
-    """Bring the schema to the newest revision (idempotent, safe to run concurrently)."""
-    with _migration_lock(engine, settings):
-        command.upgrade(_alembic_config(engine), "head")
+    """Bring the schema to the newest revision (idempotent, safe to run concurrently). The
+    first statement the service sends: a database it cannot reach is one line here, naming
+    the setting, not a driver's traceback."""
+    try:
+        with _migration_lock(engine, settings):
+            command.upgrade(_alembic_config(engine), "head")
+    except DBAPIError as error:
+        where = engine.url.render_as_string(hide_password=True)
+        reason = str(error.orig).strip().splitlines()[0] if error.orig else str(error)
+        raise DatabaseError(
+            f"PALOC_DATABASE_URL: cannot use the database {where}: {reason}"
+        ) from None
