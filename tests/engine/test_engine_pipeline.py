@@ -69,12 +69,33 @@ def test_outputs_complete(seq, result):
     for col in ("d_e", "s_x", "map_mode", "inliers", "ms_map", "stationary"):
         assert col in header
     assert (out / "map.pcd").stat().st_size > 1000
+    _the_scans_lie_on_the_map(out, seq / "map.pcd", result.frames)
     assert len((out / "times.txt").read_text().split()) == result.frames
     assert not list(out.glob("*.partial*"))
     # the sequence starts still: ZUPT and the gravity factor must have fired
     assert info["factors"].get("zv", 0) > 5 and info["factors"].get("ng", 0) > 5
     g = np.asarray(info["gravity_estimate"])
     assert abs(np.linalg.norm(g) - 1) < 0.01 and g[2] < -0.99
+
+
+def _the_scans_lie_on_the_map(out, map_path, frames: int) -> None:
+    """scans.npz: every frame's own scan (thinned), which at its generated pose lies on the
+    prior map (what the viewer's current-scan overlay shows)."""
+    from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
+
+    from paloc.io.map_loader import load_map
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(out, map_path)
+    assert run.scans is not None and list(run.scans.frames) == list(range(frames))
+    assert np.diff(run.scans.offsets).max() <= 1000
+    prior = cKDTree(load_map(map_path).points)
+    for k in (0, frames // 2, frames - 1):
+        frame, body = run.scans.at(k)
+        R = Rotation.from_quat(run.trajectory.quaternions[frame]).as_matrix()
+        placed = body @ R.T + run.trajectory.positions[frame]
+        assert np.median(prior.query(placed)[0]) < 0.05, k
 
 
 def _static_scan(scene, T, elev_deg, columns=900):

@@ -35,6 +35,22 @@ def synthetic_map(spacing: float) -> np.ndarray:
     return np.vstack([ground, *walls])
 
 
+SCAN_EVERY = 10  # frames with a scan in the synthetic run's scans.npz
+
+
+def _write_scans(path: Path, prior: np.ndarray, pos, quat, every: int) -> None:
+    """Every ``every``-th frame's scan: the prior map within 6 m, in that frame's body frame,
+    so a scan placed at its pose lies exactly on the map."""
+    from scipy.spatial.transform import Rotation
+
+    frames, parts = list(range(0, len(pos), every)), []
+    for k in frames:
+        near = prior[np.linalg.norm(prior - pos[k], axis=1) < 6.0][:300]
+        parts.append(Rotation.from_quat(quat[k]).inv().apply(near - pos[k]).astype(np.float32))
+    offsets = np.cumsum([0, *(len(c) for c in parts)])
+    np.savez(path, frames=np.array(frames), offsets=offsets, points=np.vstack(parts))
+
+
 def write_run(
     root: Path,
     n: int = 300,
@@ -94,6 +110,7 @@ def write_run(
         writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
+    _write_scans(run / "scans.npz", prior, pos, quat, every=SCAN_EVERY)
     near = prior[np.linalg.norm(prior[:, :2] - offset[:2], axis=1) < 14][::2]
     offset = 0.3 * (near[:, 0] - near[:, 0].min()) / np.ptp(near[:, 0])  # 0 .. 0.3 m along x
     _write_pcd(run / "map.pcd", near + np.column_stack([np.zeros((len(near), 2)), offset]))

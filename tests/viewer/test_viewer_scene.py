@@ -175,8 +175,10 @@ def test_prior_map_is_float32_and_bounded(run_dir, tmp_path):
     n_points = rec.buffer(prior["props"]["points"]).nbytes // 12
     assert 500 < n_points <= 2000
     # the map is sent once: the animation is the body's pose and the blocks of the trajectory
-    # that change (18 visibility toggles over 10 steps)
-    assert len(rec.after(0.0)) <= 40
+    # that change (18 visibility toggles over 10 steps), and the current scan's points
+    later = rec.after(0.0)
+    scan = [m for _, m in later if m.get("name") == "/current_scan"]
+    assert len(later) - len(scan) <= 40 and 0 < len(scan) <= 2 * 10
 
 
 def test_far_coordinates_are_drawn_near_the_origin(tmp_path):
@@ -457,3 +459,44 @@ def test_the_grid_draws_sections_as_lines_and_cells_as_dots():
     assert dots.dtype == np.float32 and (dots[:, 2] == -1.0).all()
     assert (np.abs(np.round(dots[:, :2]) - dots[:, :2]) < 1e-6).all()
     assert not (np.round(dots[:, :2]) % 10 == 0).any()
+
+
+def test_the_current_scan_follows_the_frame_and_lies_on_the_map(run_dir, recording):
+    """The run's own scans (scans.npz), placed at the generated poses, on the prior map: the
+    recording moves the overlay at each step to the latest sampled frame."""
+    from scipy.spatial import cKDTree
+
+    from helpers.viewer import SCAN_EVERY
+    from paloc.io.map_loader import load_map
+    from paloc.viewer.run_outputs import load_run
+
+    run = load_run(run_dir)
+    assert run.scans is not None and list(run.scans.frames) == list(range(0, 300, SCAN_EVERY))
+    assert run.scans.at(45)[0] == 40 and run.scans.at(299)[0] == 290
+    prior = cKDTree(load_map(run.prior_map).points)
+    kinds = ("PointCloudMessage", "SceneNodeUpdateMessage")
+    updates = [
+        (t, m)
+        for t, m in recording[1].messages
+        if m.get("name") == "/current_scan" and m["type"] in kinds
+    ]
+    assert len(updates) >= 10  # one per step that reaches a new sampled frame
+    last = updates[-1][1]
+    raw = last["props"]["points"] if "props" in last else last["updates"]["points"]
+    placed = np.frombuffer(recording[1].buffer(raw), np.float32).reshape(-1, 3)
+    assert prior.query(placed)[0].max() < 1e-3  # on the map, at pose 290
+    far = np.linalg.norm(placed - run.trajectory.positions[290], axis=1)
+    assert far.max() < 6.0 + 1e-3  # the scan of frame 290, not of another one
+
+
+def test_a_broken_scans_file_is_named(run_dir, tmp_path):
+    import shutil
+
+    from paloc.viewer.run_outputs import load_run
+
+    bad = tmp_path / "run"
+    shutil.copytree(run_dir, bad)
+    np.savez(bad / "scans.npz", frames=np.array([5, 3]), offsets=np.array([0, 1, 2]),
+             points=np.zeros((2, 3), np.float32))  # fmt: skip
+    with pytest.raises(InputFileError, match="scans.npz"):
+        load_run(bad)

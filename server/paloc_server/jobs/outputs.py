@@ -20,6 +20,7 @@ KINDS = {
     "odometry.tum": "odometry_tum",
     "diagnostics.csv": "diagnostics",
     "map.pcd": "assembled_map",
+    "scans.npz": "frame_scans",
     "run.json": "report",
     "report.json": "report",
     "scene.json": "viewer_scene",
@@ -33,6 +34,7 @@ MEDIA = {
     ".pcd": "application/octet-stream",
     ".json": "application/json",
     ".txt": "text/plain",
+    ".npz": "application/octet-stream",
 }
 
 

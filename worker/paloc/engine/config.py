@@ -278,6 +278,8 @@ class OutputConfig(_Strict):
     assemble_map: bool = True
     map_every: int = Field(1, ge=1, le=10**6)  # use every n-th scan for the assembled map
     max_points_per_frame: int = Field(8000, ge=1, le=10**8)  # per-scan points kept for the map
+    # each frame's own points in scans.npz, for a viewer's current-scan overlay (0: none)
+    scan_points: int = Field(1000, ge=0, le=10**6)
 
 
 class EngineConfig(_Strict):

@@ -31,7 +31,9 @@ TRAJECTORY_FILES = (
     "diagnostics.csv",
     "odometry.tum",
     "map.pcd",
+    "scans.npz",
 )
+MAX_SCAN_FRAMES = 2000  # frames in scans.npz: a 30-min run keeps every 9th (about 24 MB)
 
 DIAG_COLUMNS = [
     "frame",
@@ -137,6 +139,12 @@ class OutputWriter:
         far = len(points) and np.abs(points).max() >= FAR_M
         write_pcd(self._tmp("map.pcd"), points, np.float64 if far else np.float32)
 
+    def frame_scans(self, frames: np.ndarray, offsets: np.ndarray, points: np.ndarray) -> None:
+        """``scans.npz``: frame ``frames[i]``'s points (body frame, float32) are
+        ``points[offsets[i]:offsets[i + 1]]``."""
+        with open(self._tmp("scans.npz"), "wb") as fh:
+            np.savez(fh, frames=frames, offsets=offsets, points=points)
+
     def commit(self, run_info: dict) -> None:
         """Rename every staged file into place, then write run.json (status=finished)."""
         for name in self.staged:
@@ -174,6 +182,28 @@ def assemble_map(clouds: FrameClouds, poses: np.ndarray, voxel: float) -> np.nda
         if placed:
             merge.add(np.vstack(placed))
     return merge.centroids()
+
+
+def frame_scans(
+    clouds: FrameClouds, max_points: int, max_frames: int = MAX_SCAN_FRAMES
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A thinned sample of the frames' own clouds (their shares of the map, body frame) for a
+    viewer to overlay the current scan: at most ``max_frames`` frames, evenly strided, each
+    evenly thinned to ``max_points``. (frames, offsets, points) as ``OutputWriter.frame_scans``
+    takes them."""
+    stride = max(1, -(-len(clouds) // max_frames))
+    frames, parts = [], []
+    for first, part in clouds.chunks():
+        for k in range(-first % stride, len(part), stride):
+            cloud = part[k]
+            if len(cloud) > max_points:
+                cloud = cloud[np.linspace(0, len(cloud) - 1, max_points).astype(np.int64)]
+            if len(cloud):
+                frames.append(first + k)
+                parts.append(cloud)
+    offsets = np.cumsum([0, *(len(c) for c in parts)]).astype(np.int64)
+    points = np.vstack(parts).astype(np.float32) if parts else np.zeros((0, 3), np.float32)
+    return np.asarray(frames, np.int64), offsets, points
 
 
 def _json_default(obj):

@@ -28,6 +28,7 @@ STATUS = {  # the quality verdict per frame; web/js/views.js STATUS_COLORS has t
 }
 NO_STATUS = (150, 156, 168)  # a frame the verdict does not cover
 WEAK_DIRECTION = (255, 64, 200)  # magenta arrows along a degenerate frame's weak axis
+CURRENT_SCAN = (80, 220, 255)  # cyan: the run's own scan of the frame shown, on the map
 TRAJECTORY = MODE["full"]
 ELLIPSOID_OK = (240, 150, 150)  # pink: no axis flagged
 ELLIPSOID_DEGENERATE = (150, 0, 0)  # dark red: at least one translation axis flagged

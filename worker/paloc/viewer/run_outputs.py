@@ -53,6 +53,45 @@ class Diagnostics:
 
 
 @dataclass
+class FrameScans:
+    """A sample of the run's own scans (``scans.npz``, body frame), for the current-scan
+    overlay: frame ``frames[i]`` has ``points[offsets[i]:offsets[i + 1]]``."""
+
+    frames: np.ndarray  # (M,) increasing frame indices
+    offsets: np.ndarray  # (M + 1,)
+    points: np.ndarray  # (P, 3) float32
+
+    @classmethod
+    def read(cls, path: Path, n: int) -> FrameScans:
+        try:
+            with np.load(path) as npz:
+                frames, offsets, points = npz["frames"], npz["offsets"], npz["points"]
+        except (OSError, ValueError, KeyError) as error:
+            raise InputFileError(path, f"cannot read the frames' scans ({error})") from error
+        ok = (
+            frames.ndim == 1
+            and offsets.shape == (len(frames) + 1,)
+            and points.ndim == 2
+            and points.shape[1] == 3
+            and (len(frames) == 0 or (offsets[0] == 0 and offsets[-1] == len(points)))
+            and bool(np.all(np.diff(offsets) >= 0))
+            and bool(np.all(np.diff(frames) > 0))
+            and (len(frames) == 0 or (frames[0] >= 0 and frames[-1] < n))
+        )
+        if not ok:
+            raise InputFileError(path, f"not a scan sample of a {n}-pose trajectory")
+        return cls(frames.astype(np.int64), offsets.astype(np.int64), points)
+
+    def at(self, k: int) -> tuple[int, np.ndarray]:
+        """The latest sampled frame at or before ``k`` and its points (-1 and none before the
+        first)."""
+        i = int(np.searchsorted(self.frames, k, side="right")) - 1
+        if i < 0:
+            return -1, self.points[:0]
+        return int(self.frames[i]), self.points[self.offsets[i] : self.offsets[i + 1]]
+
+
+@dataclass
 class RunOutputs:
     run_dir: Path
     trajectory: Trajectory
@@ -63,6 +102,7 @@ class RunOutputs:
     prior_map: Path | None
     run_info: dict
     warnings: list[str]
+    scans: FrameScans | None = None  # the run's own scans (older engines wrote none)
 
     def __len__(self) -> int:
         return len(self.trajectory)
@@ -165,6 +205,9 @@ def load_run(run_dir: str | Path, map_path: str | Path | None = None) -> RunOutp
         except InputFileError as error:  # e.g. an empty map of a run with no usable scans
             warnings.append(f"assembled map not shown: {error}")
 
+    scans_path = run_dir / "scans.npz"
+    scans = FrameScans.read(scans_path, n) if scans_path.is_file() else None
+
     prior: Path | None = None
     if map_path is not None:
         prior = Path(map_path)
@@ -188,4 +231,5 @@ def load_run(run_dir: str | Path, map_path: str | Path | None = None) -> RunOutp
         prior,
         run_info,
         warnings,
+        scans,
     )

@@ -30,6 +30,7 @@ import numpy as np
 
 from paloc.io.local_origin import local_origin
 from paloc.viewer import frame_values, palette
+from paloc.viewer.current_scan import CurrentScan
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
 from paloc.viewer.error_colors import error_colors
@@ -205,6 +206,11 @@ class RunScene(SceneLayers):
             position=positions[0],
             wxyz=self.wxyzs[0],
         )
+        self.scan = None
+        if run.scans is not None and len(run.scans.frames):
+            self.scan = CurrentScan(scene, run.scans, positions, traj.quaternions)
+            self._layer("Current scan", self.scan.handle)
+            self.scan.show(0)
         self.k = 0
         send(server, self.legend())
 
@@ -275,4 +281,6 @@ class RunScene(SceneLayers):
             self._tail.visible = False
         self.body.position = self.positions[k]
         self.body.wxyz = self.wxyzs[k]
+        if self.scan is not None:
+            self.scan.show(k)
         self.k = k

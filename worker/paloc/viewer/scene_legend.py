@@ -83,6 +83,8 @@ def scene_legend(scene: RunScene) -> Legend:
     other = []
     if run.odometry is not None:
         other.append(Entry("odometry", "odometry alone", hexc(palette.ODOMETRY), shape="line"))
+    if scene.scan is not None:
+        other.append(Entry("current-scan", "the frame's own scan", hexc(palette.CURRENT_SCAN)))
     if stats.weak_arrows:
         other.append(
             Entry(
