@@ -500,3 +500,23 @@ def test_a_broken_scans_file_is_named(run_dir, tmp_path):
              points=np.zeros((2, 3), np.float32))  # fmt: skip
     with pytest.raises(InputFileError, match="scans.npz"):
         load_run(bad)
+
+
+def test_the_current_scan_keeps_under_the_ceiling(run_dir):
+    import viser
+
+    from paloc.viewer.run_outputs import load_run
+    from paloc.viewer.scene import RunScene
+    from paloc.viewer.scene_options import SceneOptions
+
+    run = load_run(run_dir)
+    server = viser.ViserServer(port=0, verbose=False)
+    try:
+        scene = RunScene(server, run, SceneOptions(ceiling=0.5, max_steps=10))
+        scene.show_until(150)
+        assert scene.scan.frame == 150
+        top = run.trajectory.positions[:, 2].max() + 0.5 - scene.origin[2]
+        shown = np.asarray(scene.scan.handle.points)
+        assert shown[:, 2].max() <= top + 1e-5 and shown[:, 2].min() < top - 1.0  # walls cut
+    finally:
+        server.stop()

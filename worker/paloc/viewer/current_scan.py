@@ -21,9 +21,17 @@ POINT_SIZE = 0.05  # m: a little larger than the map's points, which it lies on
 class CurrentScan:
     """``show(k)`` moves the overlay to the latest sampled frame at or before pose ``k``."""
 
-    def __init__(self, scene, scans: FrameScans, positions: np.ndarray, quaternions: np.ndarray):
-        """``positions``: drawn (origin subtracted); ``quaternions``: xyzw, one per pose."""
-        self.scans, self.positions = scans, positions
+    def __init__(
+        self,
+        scene,
+        scans: FrameScans,
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        ceiling: float | None = None,
+    ):
+        """``positions``: drawn (origin subtracted); ``quaternions``: xyzw, one per pose;
+        ``ceiling``: drawn z above which a scan's points are not shown (as the map's)."""
+        self.scans, self.positions, self.ceiling = scans, positions, ceiling
         self.rotations = Rotation.from_quat(quaternions)
         self.size = int(np.diff(scans.offsets).max()) if len(scans.frames) else 0
         self.frame = -2
@@ -40,6 +48,10 @@ class CurrentScan:
     def points_at(self, frame: int, body: np.ndarray) -> np.ndarray:
         """The scan of ``frame`` placed at its pose, padded to the overlay's size."""
         placed = self.rotations[frame].apply(body) + self.positions[frame]
+        if self.ceiling is not None:
+            placed = placed[placed[:, 2] <= self.ceiling]
+        if not len(placed):
+            placed = self.positions[frame][None]
         out = np.empty((self.size, 3), np.float32)
         out[: len(placed)] = placed
         out[len(placed) :] = placed[0]

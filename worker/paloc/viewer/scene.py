@@ -208,7 +208,10 @@ class RunScene(SceneLayers):
         )
         self.scan = None
         if run.scans is not None and len(run.scans.frames):
-            self.scan = CurrentScan(scene, run.scans, positions, traj.quaternions)
+            ceiling = None
+            if opt.ceiling is not None:  # as the map's (``_below_ceiling``), in drawn z
+                ceiling = float(traj.positions[:, 2].max()) + opt.ceiling - origin[2]
+            self.scan = CurrentScan(scene, run.scans, positions, traj.quaternions, ceiling)
             self._layer("Current scan", self.scan.handle)
             self.scan.show(0)
         self.k = 0
