@@ -1,8 +1,9 @@
 """Frame rate of the 3D viewer on a large prior map, in headless Chromium with software WebGL.
 
 A synthetic site (ground, walls, pillars, boxes; ``--points`` points, 2 M by default) and a
-loop trajectory through it are recorded to a ``.viser`` file with the viewer's level of
-detail (``--budget`` map points sent), served with viser's client, and opened at 1400x900 in
+loop trajectory through it (with the current-scan overlay, 1000 points) are recorded to a
+``.viser`` file with the viewer's level of detail (``--budget`` map points sent), served with
+viser's client, and opened at 1400x900 in
 Debian's chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``). The camera is
 orbited with real mouse drags (CDP ``Input.dispatchMouseEvent``, left button held) while the
 recording plays, in ``--windows`` windows of ``--seconds``.
@@ -46,7 +47,7 @@ import numpy as np
 from paloc.core.trajectory import Trajectory
 from paloc.viewer.client import client_dir, playback_url
 from paloc.viewer.recording import record_run
-from paloc.viewer.run_outputs import Diagnostics, RunOutputs
+from paloc.viewer.run_outputs import Diagnostics, FrameScans, RunOutputs
 from paloc.viewer.scene_options import SceneOptions
 from paloc.viewer.screenshot import FLAGS, find_chromium, open_page
 
@@ -79,7 +80,22 @@ def site_map(n_points: int, seed: int = 0) -> np.ndarray:
     return pts + rng.normal(0, 0.01, pts.shape)
 
 
-def loop_run(n: int = 600) -> RunOutputs:
+def loop_scans(pos: np.ndarray, quat: np.ndarray, site: np.ndarray, every: int = 6) -> FrameScans:
+    """What ``scans.npz`` gives the viewer: 1000 points of the site within 20 m of every
+    ``every``-th pose, in that pose's body frame (the current-scan overlay)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    frames, parts = np.arange(0, len(pos), every), []
+    for k in frames:
+        near = site[np.linalg.norm(site[:, :2] - pos[k, :2], axis=1) < 20.0]
+        pick = near[rng.choice(len(near), 1000, replace=False)]
+        parts.append(Rotation.from_quat(quat[k]).inv().apply(pick - pos[k]).astype(np.float32))
+    return FrameScans(frames, np.arange(len(frames) + 1) * 1000, np.vstack(parts))
+
+
+def loop_run(n: int = 600, site: np.ndarray | None = None) -> RunOutputs:
+    """A 40 x 24 m loop at 10 Hz, bridged for 5 s; with ``site``, its scans of it."""
     t = np.arange(n) * 0.1
     a = np.linspace(0, 2 * np.pi, n, endpoint=False)
     pos = np.column_stack([20 * np.cos(a), 12 * np.sin(a), np.full(n, 1.2)])
@@ -89,7 +105,10 @@ def loop_run(n: int = 600) -> RunOutputs:
     diag.status[:] = "certified"
     diag.status[250:300] = "bridged"
     diag.mode[:] = "full"
-    return RunOutputs(Path("."), Trajectory(t, pos, quat), None, None, diag, None, None, {}, [])
+    scans = None if site is None else loop_scans(pos, quat, site)
+    return RunOutputs(
+        Path("."), Trajectory(t, pos, quat), None, None, diag, None, None, {}, [], scans
+    )
 
 
 # Injected before the page's own scripts: counts scene renders (clears of the default
@@ -343,7 +362,11 @@ def main() -> None:
                 **extra,
             )
             info = record_run(
-                loop_run(), site / "scene.viser", options, max_duration=60.0, prior_points=prior
+                loop_run(site=prior),
+                site / "scene.viser",
+                options,
+                max_duration=60.0,
+                prior_points=prior,
             )
             scene = {
                 "map_points": len(prior),
