@@ -114,8 +114,13 @@ class RunScene(SceneLayers):
                 "Odometry",
                 scene.add_line_segments(
                     "/odometry",
-                    polyline(run.odometry.positions - origin),
-                    palette.for_lines(palette.ODOMETRY),
+                    *merged_lines(  # one colour: one run, a few segments (``merged_lines``)
+                        run.odometry.positions - origin,
+                        np.broadcast_to(
+                            palette.for_lines(palette.ODOMETRY), (len(run.odometry) - 1, 2, 3)
+                        ),
+                        0.05 * unit,
+                    ),
                     thickness=opt.odometry_px,
                     thickness_units="screen",
                 ),
