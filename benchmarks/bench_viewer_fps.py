@@ -224,6 +224,20 @@ def counting_page(url: str, prefix: str = "paloc-fps-"):
             proc.wait(10)
 
 
+def mouse_event(cdp, kind: str, x: float, y: float, buttons: int) -> None:
+    """A real mouse event with the left button (held while ``buttons`` is 1): what moves
+    viser's camera, where events dispatched from inside the page do not."""
+    cdp.call(
+        "Input.dispatchMouseEvent",
+        type=kind,
+        x=x,
+        y=y,
+        button="left",
+        buttons=buttons,
+        clickCount=1 if kind != "mouseMoved" else 0,
+    )
+
+
 def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
     """Redraws per second while the camera is dragged around, and while it is left alone."""
     with counting_page(url) as (cdp, proc):
@@ -240,15 +254,7 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
         cx, cy = WIDTH / 2, HEIGHT / 2
 
         def mouse(kind: str, x: float, buttons: int) -> None:
-            cdp.call(
-                "Input.dispatchMouseEvent",
-                type=kind,
-                x=x,
-                y=cy,
-                button="left",
-                buttons=buttons,
-                clickCount=1 if kind != "mouseMoved" else 0,
-            )
+            mouse_event(cdp, kind, x, cy, buttons)
 
         def window(orbit: bool) -> dict:
             if orbit:

@@ -23,7 +23,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_viewer_fps import HEIGHT, WIDTH, counting_page, loop_run, site_map, tree_cpu_seconds
+from bench_viewer_fps import (
+    HEIGHT,
+    WIDTH,
+    counting_page,
+    loop_run,
+    mouse_event,
+    site_map,
+    tree_cpu_seconds,
+)
 
 from paloc.viewer.scene import RunScene
 from paloc.viewer.scene_geometry import prefix_blocks
@@ -83,15 +91,7 @@ def main() -> None:
         cx, cy, k = WIDTH / 2, HEIGHT / 2, 0
 
         def mouse(kind: str, x: float, buttons: int) -> None:
-            cdp.call(
-                "Input.dispatchMouseEvent",
-                type=kind,
-                x=x,
-                y=cy,
-                button="left",
-                buttons=buttons,
-                clickCount=1 if kind != "mouseMoved" else 0,
-            )
+            mouse_event(cdp, kind, x, cy, buttons)
 
         for _ in range(args.rounds):
             for name, hidden in CONFIGS.items():
