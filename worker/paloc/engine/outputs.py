@@ -169,11 +169,43 @@ class OutputWriter:
         os.replace(tmp, self.dir / "run.json")
 
 
-def assemble_map(clouds: FrameClouds, poses: np.ndarray, voxel: float) -> np.ndarray:
+class ScanSample:
+    """A thinned sample of the frames' own clouds (their shares of the map, body frame) for a
+    viewer to overlay the current scan: at most ``max_frames`` frames, evenly strided, each
+    evenly thinned to ``max_points``. Filled by ``assemble_map`` as it reads the clouds, so
+    they are read once; ``arrays()`` as ``OutputWriter.frame_scans`` takes them."""
+
+    def __init__(self, frames: int, max_points: int, max_frames: int = MAX_SCAN_FRAMES):
+        self.stride = max(1, -(-frames // max_frames))
+        self.max_points = max_points
+        self.frames: list[int] = []
+        self.parts: list[np.ndarray] = []
+
+    def add(self, first: int, part: list[np.ndarray]) -> None:
+        """The clouds of frames ``first``, ``first + 1``, ..."""
+        for k in range(-first % self.stride, len(part), self.stride):
+            cloud = part[k]
+            if len(cloud) > self.max_points:
+                cloud = cloud[np.linspace(0, len(cloud) - 1, self.max_points).astype(np.int64)]
+            if len(cloud):
+                self.frames.append(first + k)
+                self.parts.append(cloud)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        offsets = np.cumsum([0, *(len(c) for c in self.parts)]).astype(np.int64)
+        points = np.vstack(self.parts) if self.parts else np.zeros((0, 3))
+        return np.asarray(self.frames, np.int64), offsets, points.astype(np.float32)
+
+
+def assemble_map(
+    clouds: FrameClouds, poses: np.ndarray, voxel: float, sample: ScanSample | None = None
+) -> np.ndarray:
     """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged a
-    chunk of frames at a time (``frame_clouds``)."""
+    chunk of frames at a time (``frame_clouds``); ``sample`` is given each chunk too."""
     merge = VoxelMerge(voxel)
     for first, part in clouds.chunks():
+        if sample is not None:
+            sample.add(first, part)
         placed = [
             c.astype(np.float64) @ P[:3, :3].T + P[:3, 3]
             for c, P in zip(part, poses[first : first + len(part)], strict=True)
@@ -182,28 +214,6 @@ def assemble_map(clouds: FrameClouds, poses: np.ndarray, voxel: float) -> np.nda
         if placed:
             merge.add(np.vstack(placed))
     return merge.centroids()
-
-
-def frame_scans(
-    clouds: FrameClouds, max_points: int, max_frames: int = MAX_SCAN_FRAMES
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A thinned sample of the frames' own clouds (their shares of the map, body frame) for a
-    viewer to overlay the current scan: at most ``max_frames`` frames, evenly strided, each
-    evenly thinned to ``max_points``. (frames, offsets, points) as ``OutputWriter.frame_scans``
-    takes them."""
-    stride = max(1, -(-len(clouds) // max_frames))
-    frames, parts = [], []
-    for first, part in clouds.chunks():
-        for k in range(-first % stride, len(part), stride):
-            cloud = part[k]
-            if len(cloud) > max_points:
-                cloud = cloud[np.linspace(0, len(cloud) - 1, max_points).astype(np.int64)]
-            if len(cloud):
-                frames.append(first + k)
-                parts.append(cloud)
-    offsets = np.cumsum([0, *(len(c) for c in parts)]).astype(np.int64)
-    points = np.vstack(parts).astype(np.float32) if parts else np.zeros((0, 3), np.float32)
-    return np.asarray(frames, np.int64), offsets, points
 
 
 def _json_default(obj):

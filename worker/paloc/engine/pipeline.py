@@ -27,7 +27,7 @@ from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
 from paloc.engine.live import LiveTrajectory
-from paloc.engine.outputs import OutputWriter, assemble_map, frame_scans, package_versions
+from paloc.engine.outputs import OutputWriter, ScanSample, assemble_map, package_versions
 from paloc.engine.quality import Quality, certify
 from paloc.engine.smoothing import Smoothed, smooth
 from paloc.engine.start import FirstScan, Start, first_scan, given_start, place_start
@@ -180,10 +180,12 @@ def write(
     timing = {**inputs.timing, "smoothing_s": smoothed.seconds}
     if cfg.output.assemble_map:
         t0 = time.perf_counter()
-        local = assemble_map(track.map_clouds, smoothed.poses, cfg.output.map_voxel)
+        points = cfg.output.scan_points
+        sample = ScanSample(len(track.map_clouds), points) if points else None
+        local = assemble_map(track.map_clouds, smoothed.poses, cfg.output.map_voxel, sample)
         writer.point_map(local + inputs.origin)
-        if cfg.output.scan_points:
-            writer.frame_scans(*frame_scans(track.map_clouds, cfg.output.scan_points))
+        if sample is not None:
+            writer.frame_scans(*sample.arrays())
         timing["map_assembly_s"] = time.perf_counter() - t0
     timing.update(
         frames=track.frames,
