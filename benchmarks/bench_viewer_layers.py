@@ -42,9 +42,20 @@ CONFIGS = {
     "whole scene": (),
     "without the map": ("map",),
     "without the trajectory": ("trajectory",),
-    "without the grid": ("grid",),
-    "without the body and map axes": ("body",),
-    "everything hidden": ("map", "trajectory", "grid", "body"),
+    "without the grid's lines": ("grid lines",),
+    "without the grid's dots": ("grid dots",),
+    "without the body's axes": ("body",),
+    "without the map axes": ("map axes",),
+    "without the current scan": ("scan",),
+    "everything hidden": (
+        "map",
+        "trajectory",
+        "grid lines",
+        "grid dots",
+        "body",
+        "map axes",
+        "scan",
+    ),
 }
 
 
@@ -54,8 +65,11 @@ def handles(scene: RunScene) -> dict[str, list]:
     return {
         "map": scene.layers["Prior map (height)"],
         "trajectory": [h for block, h in scene._blocks.items() if block in drawn],
-        "grid": scene.layers["Grid"],
-        "body": [scene.body, *scene.layers["Map axes"]],
+        "grid lines": scene.layers["Grid"][:1],
+        "grid dots": scene.layers["Grid"][1:],
+        "body": [scene.body],
+        "map axes": scene.layers["Map axes"],
+        "scan": scene.layers.get("Current scan", []),
     }
 
 
@@ -71,12 +85,15 @@ def main() -> None:
     load_before = Path("/proc/loadavg").read_text().split()[:3]
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    run = loop_run()
-    scene = RunScene(server, run, SceneOptions(max_steps=100), site_map(args.points))
+    site = site_map(args.points)
+    run = loop_run(site=site)
+    scene = RunScene(server, run, SceneOptions(max_steps=100), site)
     scene.show_until(len(run.trajectory) - 1)
     nodes = handles(scene)
     results: dict[str, list[tuple[float, float]]] = {name: [] for name in CONFIGS}
-    url = f"http://127.0.0.1:{server.get_port()}/"
+    # the pixel ratio pinned at the 0.75 the client settles on under SwiftShader: left to
+    # adapt, it rises after the light configurations and the next one is drawn larger
+    url = f"http://127.0.0.1:{server.get_port()}/?fixedDpr=0.75"
     with counting_page(url, "paloc-layers-") as (cdp, proc):
 
         def js(expression: str):
@@ -113,8 +130,8 @@ def main() -> None:
                 cpu = sum(tree_cpu_seconds(proc.pid).values()) - cpu0
                 mouse("mouseReleased", x, 0)
                 results[name].append((1000 * cpu / max(renders, 1), renders / dt))
-            with contextlib.redirect_stdout(io.StringIO()):
-                server.stop()
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
     summary = {}
     for name, rows in results.items():
         ms, fps = np.array(rows).T

@@ -20,6 +20,7 @@ from helpers.viewer import (
 from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
 from paloc.io.trajectory_io import write_tum
+from paloc.viewer.scene_geometry import grid_dots, grid_segments
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +82,7 @@ def test_recording_has_every_layer(recording):
     assert {name for name in lines if name.startswith("/trajectory/")} == blocks
     assert rec.nodes("BatchedAxesMessage") == ["/poses"]
     assert rec.nodes("BatchedMeshesMessage") == ["/degeneracy"]
-    assert "/body" in rec.nodes("FrameMessage")
+    assert "/body" in lines and "/map_axes" in lines  # axes as lines (axes.py)
 
 
 def test_recording_animates_to_the_last_pose(recording, run_dir):
@@ -449,7 +450,6 @@ def test_the_map_sent_fits_the_point_budget_and_the_whole_map_stays_reachable(tm
 
 
 def test_the_grid_draws_sections_as_lines_and_cells_as_dots():
-    from paloc.viewer.scene_geometry import grid_dots, grid_segments
 
     centre, size = np.array([5.0, 0.0]), np.array([30.0, 20.0])
     _, sections = grid_segments(centre, size, -1.0)
@@ -459,6 +459,51 @@ def test_the_grid_draws_sections_as_lines_and_cells_as_dots():
     assert dots.dtype == np.float32 and (dots[:, 2] == -1.0).all()
     assert (np.abs(np.round(dots[:, :2]) - dots[:, :2]) < 1e-6).all()
     assert not (np.round(dots[:, :2]) % 10 == 0).any()
+
+
+def test_a_large_site_gets_coarser_grid_cells_and_the_legend_says_so():
+    """A point costs software WebGL the same whatever its size, so the grid keeps to
+    MAX_DOTS dots: 1 m cells on a room or a yard, 2 m or 5 m beyond, none on a campus."""
+    from paloc.viewer.grid import MAX_DOTS, cell_size
+    from paloc.viewer.scene_legend import grid_words
+
+    centre = np.zeros(2)
+    assert cell_size(centre, np.array([30.0, 20.0])) == 1.0
+    assert cell_size(centre, np.array([70.0, 50.0])) == 2.0
+    assert cell_size(centre, np.array([150.0, 100.0])) == 5.0
+    assert cell_size(centre, np.array([400.0, 300.0])) is None
+    for size in ([70.0, 50.0], [150.0, 100.0]):
+        cell = cell_size(centre, np.array(size))
+        assert 0 < len(grid_dots(centre, np.array(size), 0.0, cell)) <= MAX_DOTS
+    assert grid_words(2.0) == "dots every 2 m, lines every 10 m"
+    assert grid_words(None) == "lines every 10 m"
+
+
+def test_axes_are_three_coloured_lines_that_move_with_the_pose(recording):
+    """The body's axes and the map's are line segments (viser's frame mesh costs software
+    WebGL as much as a thousand points): x red, y green, z blue, from the node's origin."""
+    from paloc.viewer import palette
+
+    _, rec = recording
+    for name in ("/body", "/map_axes"):
+        m = next(m for _, m in rec.messages if m.get("name") == name)
+        assert m["type"] == "LineSegmentsMessage"
+        ends = np.frombuffer(rec.buffer(m["props"]["points"]), np.float32).reshape(3, 2, 3)
+        assert (ends[:, 0] == 0).all()
+        length = ends[:, 1].max()
+        np.testing.assert_allclose(ends[:, 1], length * np.eye(3))
+        colours = np.frombuffer(rec.buffer(m["props"]["colors"]), np.uint8).reshape(3, 2, 3)
+        np.testing.assert_array_equal(colours[:, 0], palette.for_lines(np.array(palette.AXES)))
+    moves = [m for _, m in rec.messages if m["type"] == "SetPositionMessage"]
+    assert sum(m["name"] == "/body" for m in moves) > 10
+
+
+def test_sparse_map_levels_get_larger_points_up_to_a_bound():
+    from paloc.viewer.scene_geometry import MAP_POINT_SIZE, map_point_size
+
+    assert map_point_size(0.05) == pytest.approx(0.02)  # 40 % of the spacing
+    assert map_point_size(0.8) == MAP_POINT_SIZE[1]  # a yard's coarse level: capped
+    assert map_point_size(0.001) == MAP_POINT_SIZE[0]
 
 
 def test_the_current_scan_follows_the_frame_and_lies_on_the_map(run_dir, recording):

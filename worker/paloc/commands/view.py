@@ -23,8 +23,12 @@ def view(
         typer.Option("--record", help="Write a .viser recording here instead of serving."),
     ] = None,
     max_map_points: Annotated[
-        int, typer.Option(help="Prior map points shown at start (a finer level is hidden).")
-    ] = 20_000,
+        int | None,
+        typer.Option(
+            help="Prior map points shown at start (a finer level is hidden); default: the "
+            "viewer's budget, SceneOptions.max_map_points."
+        ),
+    ] = None,
     steps: Annotated[int, typer.Option(help="Animation steps in a recording.")] = 100,
     slam: Annotated[
         Path | None,
@@ -51,6 +55,8 @@ def view(
 
     if steps < 1:
         raise ConfigError("--steps", f"must be at least 1, got {steps}")
+    if max_map_points is None:
+        max_map_points = SceneOptions.max_map_points
     if max_map_points < 1:
         raise ConfigError("--max-map-points", f"must be at least 1, got {max_map_points}")
     logging.getLogger("websockets").setLevel(logging.WARNING)

@@ -21,17 +21,18 @@ import numpy as np
 
 from paloc.io.local_origin import local_origin
 from paloc.viewer import palette
+from paloc.viewer.axes import BODY_AXES_PX, add_axes
 from paloc.viewer.grid import add_grid
 from paloc.viewer.legend import Entry, Legend, send
 from paloc.viewer.lod import lod_downsample
 from paloc.viewer.offline_server import offline_server
-from paloc.viewer.scene_geometry import camera_view, polyline, scene_unit
-from paloc.viewer.scene_legend import height_entry
+from paloc.viewer.scene_geometry import camera_view, map_point_size, polyline, scene_unit
+from paloc.viewer.scene_legend import grid_words, height_entry
+from paloc.viewer.scene_options import SceneOptions
 
 PANEL_ID = "paloc-live"
 POLL_MS = 1000
 LINE_PX = 7.0
-MAX_MAP_POINTS = 20_000
 STATE_COLOURS = {  # live state -> the certification colour it will most likely become
     "registered": palette.STATUS["certified"],
     "bridging": palette.STATUS["bridged"],
@@ -80,7 +81,9 @@ def view_extent(positions: np.ndarray, prior_points: np.ndarray | None) -> np.nd
     return np.vstack([positions.reshape(-1, 3), near, centre[None]])
 
 
-def live_legend(title: str, height: tuple[float, float] | None) -> Legend:
+def live_legend(
+    title: str, height: tuple[float, float] | None, grid_cell: float | None = 1.0
+) -> Legend:
     legend = Legend(title)
     legend.section(
         "trajectory so far: tracking state",
@@ -95,7 +98,7 @@ def live_legend(title: str, height: tuple[float, float] | None) -> Legend:
     legend.section("scene", other)
     legend.note = (
         "live: the filter's poses as tracked; the smoothed trajectory and its certification "
-        "come when the run ends"
+        f"come when the run ends; grid: {grid_words(grid_cell)}"
     )
     return legend
 
@@ -128,19 +131,23 @@ def live_recording(
                 positions if len(positions) else prior_points[:: max(1, len(prior_points) // 50)]
             )
             span = float(np.linalg.norm(np.ptp(extent[:, :2], axis=0)))
-            pts, lod = lod_downsample(prior_points, anchors, MAX_MAP_POINTS, max(8.0, 0.3 * span))
+            pts, lod = lod_downsample(
+                prior_points, anchors, SceneOptions.max_map_points, max(8.0, 0.3 * span)
+            )
             height = palette.height_range(pts[:, 2])
             ground = float(np.percentile(pts[:, 2], 1)) - origin[2]
             scene.add_point_cloud(
                 "/prior_map",
                 (pts - origin).astype(np.float32),
                 palette.height_colors(pts[:, 2], *height),
-                point_size=float(np.clip(0.4 * (lod.voxel or 0.05), 0.01, 0.05)),
+                point_size=map_point_size(lod.voxel, pts),
                 precision="float32",
                 point_shading="flat",
             )
         lo, hi = (extent - origin)[:, :2].min(axis=0), (extent - origin)[:, :2].max(axis=0)
-        add_grid(scene, (lo + hi) / 2, 10.0 * np.ceil((hi - lo + 10.0) / 10.0), ground - 0.01)
+        _, cell = add_grid(
+            scene, (lo + hi) / 2, 10.0 * np.ceil((hi - lo + 10.0) / 10.0), ground - 0.01
+        )
         look_at, eye = camera_view(view_extent(positions, prior_points) - origin)
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in eye)
@@ -156,15 +163,8 @@ def live_recording(
             )
         last = positions[-1] - origin if len(positions) else look_at
         wxyz = tuple(document["wxyz"][-1]) if len(positions) else (1.0, 0.0, 0.0, 0.0)
-        scene.add_frame(
-            "/live/current",
-            axes_length=4.0 * unit,
-            axes_radius=0.25 * unit,
-            origin_radius=0.5 * unit,
-            position=tuple(float(v) for v in last),
-            wxyz=wxyz,
-        )
-        send(server, live_legend(title, height))
+        add_axes(scene, "/live/current", 4.0 * unit, BODY_AXES_PX, last, wxyz)
+        send(server, live_legend(title, height, cell))
         _send_script(server, live_script(poll_url, origin, document, title))
         return server.get_scene_serializer().serialize()
 

@@ -32,6 +32,7 @@ CURRENT_SCAN = (80, 220, 255)  # cyan: the run's own scan of the frame shown, on
 TRAJECTORY = MODE["full"]
 ELLIPSOID_OK = (240, 150, 150)  # pink: no axis flagged
 ELLIPSOID_DEGENERATE = (150, 0, 0)  # dark red: at least one translation axis flagged
+AXES = ((230, 60, 60), (70, 200, 90), (70, 130, 255))  # x, y, z
 GRID_SECTION = (84, 92, 108)
 GRID_DOT = (74, 82, 98)  # the 1 m crossings: a dot shows less than a line, so lighter
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from paloc.io.local_origin import local_origin
 from paloc.viewer import frame_values, palette
+from paloc.viewer.axes import BODY_AXES_PX, add_axes
 from paloc.viewer.current_scan import CurrentScan
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
@@ -203,14 +204,7 @@ class RunScene(SceneLayers):
         }
         self._segments = segments
         self._tail = None
-        self.body = scene.add_frame(
-            "/body",
-            axes_length=4.0 * unit,
-            axes_radius=0.25 * unit,
-            origin_radius=0.5 * unit,
-            position=positions[0],
-            wxyz=self.wxyzs[0],
-        )
+        self.body = add_axes(scene, "/body", 4.0 * unit, BODY_AXES_PX, positions[0], self.wxyzs[0])
         self.scan = None
         if run.scans is not None and len(run.scans.frames):
             ceiling = None

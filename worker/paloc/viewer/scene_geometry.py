@@ -109,6 +109,18 @@ def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
     return float(np.median(d[:, 1]))
 
 
+MAP_POINT_SIZE = (0.01, 0.12)  # m, the smallest and largest map point
+
+
+def map_point_size(voxel: float, points: np.ndarray | None = None) -> float:
+    """Map points 40 % of the spacing they stand for (the voxel, or the points' own spacing
+    when they were not downsampled): surfaces read as surfaces and the points do not merge
+    into a wash. Software WebGL pays per point, not per pixel (docs/viewer.md), so a sparse
+    level of detail gets larger points rather than more of them, up to 12 cm."""
+    spacing = voxel if voxel > 0 else point_spacing(points)
+    return float(np.clip(0.4 * spacing, *MAP_POINT_SIZE))
+
+
 def errors_of(shown: np.ndarray, points: np.ndarray, errors: np.ndarray) -> np.ndarray:
     """The errors of ``points`` carried to their downsampled ``shown`` points (nearest)."""
     if len(shown) == len(points):

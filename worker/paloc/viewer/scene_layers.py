@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from paloc.viewer import palette
+from paloc.viewer.axes import MAP_AXES_PX, add_axes
 from paloc.viewer.downsample import bounded_downsample
 from paloc.viewer.grid import add_grid
 from paloc.viewer.lod import lod_downsample
@@ -19,7 +20,7 @@ from paloc.viewer.run_outputs import MAP_MODES
 from paloc.viewer.scene_geometry import (
     camera_view,
     errors_of,
-    point_spacing,
+    map_point_size,
     polyline,
     segment_colors,
 )
@@ -32,13 +33,10 @@ class SceneLayers:
 
     # -- layers ---------------------------------------------------------------------------------
     def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
-        """Small points: 40 % of the spacing they stand for (the voxel, or the map's own
-        spacing when it was not downsampled), so surfaces read as surfaces and the squares
-        do not merge into a wash."""
+        """The option's size, or ``map_point_size`` for this level of detail."""
         if self.options.map_point_size is not None:
             return self.options.map_point_size
-        spacing = voxel if voxel > 0 else point_spacing(points)
-        return float(np.clip(0.4 * spacing, 0.01, 0.05))
+        return map_point_size(voxel, points)
 
     def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
         """The prior map, densest near the trajectory, coloured by height; returns its z.
@@ -125,7 +123,8 @@ class SceneLayers:
         size = 10.0 * np.ceil((hi - lo + 10.0) / 10.0)
         centre = (lo + hi) / 2
         # one node per kind, so two draw calls (``grid.py``: why the cells are dots)
-        for handle in add_grid(scene, centre, size, ground - 0.01):
+        handles, self.stats.grid_cell = add_grid(scene, centre, size, ground - 0.01)
+        for handle in handles:
             self._layer("Grid", handle)
         axes_at = (
             np.zeros(3)
@@ -135,13 +134,7 @@ class SceneLayers:
         axes_at[2] = ground
         self._layer(
             "Map axes",
-            scene.add_frame(
-                "/map_axes",
-                axes_length=max(1.0, 3.0 * self.unit),
-                axes_radius=0.06 * max(1.0, 3.0 * self.unit),
-                origin_radius=0.0,
-                position=tuple(axes_at),
-            ),
+            add_axes(scene, "/map_axes", max(1.0, 3.0 * self.unit), MAP_AXES_PX, axes_at),
         )
 
     def _below_ceiling(self, positions: np.ndarray):

@@ -17,6 +17,12 @@ if TYPE_CHECKING:
     from paloc.viewer.scene import RunScene
 
 
+def grid_words(cell: float | None) -> str:
+    """What the grid's marks stand for, as the legend says it."""
+    dots = f"dots every {cell:g} m, " if cell else ""
+    return f"{dots}lines every 10 m"
+
+
 def height_entry(lo: float, hi: float) -> Entry:
     """The prior map's height colour bar, from ``lo`` to ``hi`` m."""
     return Entry(
@@ -119,5 +125,5 @@ def scene_legend(scene: RunScene) -> Legend:
             )
         )
     legend.section("scene", other)
-    legend.note = "grid: dots every 1 m, lines every 10 m; axes x red, y green, z blue"
+    legend.note = f"grid: {grid_words(stats.grid_cell)}; axes x red, y green, z blue"
     return legend

@@ -15,9 +15,10 @@ from paloc.viewer.lod import LodInfo
 @dataclass
 class SceneOptions:
     # prior map points drawn at start, after the level-of-detail downsampling: software WebGL
-    # pays ~2.6 us of CPU per point per frame (docs/viewer.md), so 18 k points are ~45 ms; the
-    # detail layer (hidden) and the full detail around the view (live) have more
-    max_map_points: int = 20_000
+    # pays ~4 us of CPU per point per redraw whatever its size (docs/viewer.md), so 10 k
+    # points are ~40 ms of the 100 ms a redraw may take at 20 fps on two cores; the detail
+    # layer (hidden) and the full detail around the view (live) have more
+    max_map_points: int = 10_000
     max_detail_points: int = 300_000  # 0: no detail layer
     max_assembled_points: int = 200_000  # error-coloured assembled map
     error_clip: float = 0.2  # m; distance shown as full red
@@ -50,4 +51,5 @@ class SceneStats:
     status_counts: dict[str, int] = field(default_factory=dict)
     height_range: tuple[float, float] = (0.0, 0.0)  # m, true z of the map colour ramp's ends
     ground_z: float = 0.0  # m, drawn z of the grid
+    grid_cell: float | None = 1.0  # m between the grid's dots; None: sections only
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # subtracted from every coordinate
