@@ -18,12 +18,21 @@ process is where SwiftShader draws): on a shared machine it varies less than the
 which is the share of CPU chromium gets divided by it. So are the draw calls and the bytes of
 buffer data uploaded per redraw (a scene that re-sent its map every frame would show there)
 and the size of the canvas's drawing buffer. The WebGL renderer (``UNMASKED_RENDERER_WEBGL``)
-is printed with the figures.
+is printed with the figures, and so is ``cpu_reference_ms``, a fixed single-thread workload
+timed just before: a virtual machine's speed drifts from minute to minute, and the frame rate
+with it.
 
     python benchmarks/bench_viewer_fps.py                       # 2 M points, default budget
     python benchmarks/bench_viewer_fps.py --budget 25000        # the small scene
     python benchmarks/bench_viewer_fps.py --budget 0            # the whole map
     python benchmarks/bench_viewer_fps.py --empty               # an empty animated scene
+    python benchmarks/bench_viewer_fps.py --per-draw            # ms per draw call instead
+
+``--per-draw`` times each draw call of a redraw on its own: a one-pixel ``readPixels``
+before and after it makes the GPU process finish it (the time of a ``readPixels`` alone is
+taken off). That serialises SwiftShader's work, so the frame rate it leaves is no measure;
+what it gives is each draw's share, keyed by primitive and vertex count (a point cloud of
+N points is ``points n=N``; viser's background quad is ``triangles n=6``).
 """
 
 from __future__ import annotations
@@ -52,6 +61,21 @@ from paloc.viewer.scene_options import SceneOptions
 from paloc.viewer.screenshot import FLAGS, find_chromium, open_page
 
 WIDTH, HEIGHT = 1400, 900
+
+
+def cpu_reference_ms(repeats: int = 3) -> float:
+    """Median ms of a fixed single-thread workload (300 k chained SHA-256 digests): this VM's
+    speed of the moment, which varies by +-15 % from minute to minute and moves the frame
+    rate with it."""
+    import hashlib
+
+    times = []
+    for _ in range(repeats):
+        t0, digest = time.perf_counter(), b"x"
+        for _ in range(300_000):
+            digest = hashlib.sha256(digest).digest()
+        times.append(1000 * (time.perf_counter() - t0))
+    return round(float(np.median(times)), 1)
 
 
 def site_map(n_points: int, seed: int = 0) -> np.ndarray:
@@ -141,6 +165,36 @@ _COUNTERS = """(() => {
   (function tick() { c.raf++; requestAnimationFrame(tick); })();
 })();"""
 
+# Injected instead of _COUNTERS with --per-draw: wall ms per draw call, each made to finish.
+_PER_DRAW = """(() => {
+  const cost = window.__paloc_cost = {};
+  const c = window.__paloc = { renders: 0 };
+  const names = { 0: "points", 1: "lines", 4: "triangles", 5: "triangle strip" };
+  const P = WebGL2RenderingContext.prototype, bind = P.bindFramebuffer, clear = P.clear;
+  P.bindFramebuffer = function (target, fb) { this.__fb = fb; return bind.call(this, target, fb); };
+  P.clear = function (mask) { if (!this.__fb) c.renders++; return clear.call(this, mask); };
+  const px = new Uint8Array(4);
+  for (const name of ["drawArrays", "drawElements", "drawArraysInstanced",
+                      "drawElementsInstanced"]) {
+    const draw = P[name];
+    P[name] = function (...a) {
+      const sync = () => this.readPixels(0, 0, 1, 1, this.RGBA, this.UNSIGNED_BYTE, px);
+      sync();
+      const t0 = performance.now();
+      const out = draw.apply(this, a);
+      sync();
+      const t1 = performance.now();
+      sync();
+      const alone = performance.now() - t1;
+      const n = name.startsWith("drawArrays") ? a[2] : a[1];
+      const inst = name.endsWith("Instanced") ? ` x${a[a.length - 1]} instances` : "";
+      const key = `${names[a[0]] || a[0]} n=${n}${inst}${this.__fb ? " (offscreen)" : ""}`;
+      cost[key] = (cost[key] || 0) + (t1 - t0 - alone);
+      return out;
+    };
+  }
+})();"""
+
 # the drawing buffer of the scene's canvas (the largest one): viser's client lowers its pixel
 # ratio to 0.75 when the frame rate is low, so under SwiftShader it is 1050 x 645, not the
 # page's 1400 x 860
@@ -187,9 +241,10 @@ def tree_cpu_seconds(pid: int) -> dict[str, float]:
 
 
 @contextlib.contextmanager
-def counting_page(url: str, prefix: str = "paloc-fps-"):
-    """Debian's chromium at WIDTH x HEIGHT with the redraw counters injected before ``url``
-    loads; yields (DevTools session, the browser process), which is ended on the way out."""
+def counting_page(url: str, prefix: str = "paloc-fps-", script: str = _COUNTERS):
+    """Debian's chromium at WIDTH x HEIGHT with the redraw counters (or ``script``) injected
+    before ``url`` loads; yields (DevTools session, the browser process), which is ended on
+    the way out."""
     chromium = find_chromium()
     if chromium is None:
         raise SystemExit("no chromium (apt-get install chromium)")
@@ -209,7 +264,7 @@ def counting_page(url: str, prefix: str = "paloc-fps-"):
         try:
             cdp = open_page(Path(profile), proc, 60)
             cdp.call("Page.enable")
-            cdp.call("Page.addScriptToEvaluateOnNewDocument", source=_COUNTERS)
+            cdp.call("Page.addScriptToEvaluateOnNewDocument", source=script)
             cdp.call(
                 "Emulation.setDeviceMetricsOverride",
                 width=WIDTH,
@@ -310,6 +365,39 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
         }
 
 
+def per_draw(url: str, seconds: float, settle: float) -> dict:
+    """Wall ms per redraw of each kind of draw call while orbiting (``_PER_DRAW``)."""
+    with counting_page(url, script=_PER_DRAW) as (cdp, _):
+
+        def js(expression: str):
+            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
+
+        deadline = time.monotonic() + 120
+        while not js("!!document.querySelector('canvas')"):
+            if time.monotonic() > deadline:
+                raise TimeoutError("no canvas")
+            time.sleep(0.5)
+        time.sleep(settle)
+        js("for (const k in window.__paloc_cost) delete window.__paloc_cost[k]")
+        renders = js("window.__paloc.renders")
+        cx, cy = WIDTH / 2, HEIGHT / 2
+        mouse_event(cdp, "mousePressed", cx, cy, 1)
+        t0, k = time.monotonic(), 0
+        while time.monotonic() - t0 < seconds:
+            k += 1
+            mouse_event(cdp, "mouseMoved", cx + 200 * np.sin(k / 15), cy, 1)
+            time.sleep(1 / 60)
+        mouse_event(cdp, "mouseReleased", cx, cy, 0)
+        renders = max(js("window.__paloc.renders") - renders, 1)
+        cost = json.loads(js("JSON.stringify(window.__paloc_cost)"))
+        ranked = sorted(cost.items(), key=lambda kv: -kv[1])
+        return {
+            "redraws": renders,
+            "ms_per_redraw_by_draw": {key: round(ms / renders, 2) for key, ms in ranked},
+            "ms_per_redraw_all_draws": round(sum(cost.values()) / renders, 1),
+        }
+
+
 def empty_recording(path: Path, seconds: float = 60.0) -> None:
     """A recording with nothing to draw but a timeline (a hidden frame that moves): what
     viser's client costs by itself while it plays a scene."""
@@ -342,6 +430,9 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=5, help="measurement windows")
     parser.add_argument("--empty", action="store_true", help="an empty animated scene")
     parser.add_argument(
+        "--per-draw", action="store_true", help="ms per draw call (each made to finish)"
+    )
+    parser.add_argument(
         "--option",
         nargs="*",
         default=[],
@@ -352,6 +443,7 @@ def main() -> None:
     extra = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.option)}
 
     load_before = Path("/proc/loadavg").read_text().split()[:3]
+    reference = cpu_reference_ms()
     with tempfile.TemporaryDirectory(prefix="paloc-fps-site-") as tmp:
         site = Path(tmp) / "site"
         shutil.copytree(client_dir(), site)
@@ -390,7 +482,10 @@ def main() -> None:
         threading.Thread(target=httpd.serve_forever, daemon=True).start()
         try:
             url = playback_url(f"http://127.0.0.1:{httpd.server_address[1]}", "scene.viser")
-            fps = measure(url, args.seconds, args.settle, args.windows)
+            if args.per_draw:
+                fps = per_draw(url, args.seconds * args.windows, args.settle)
+            else:
+                fps = measure(url, args.seconds, args.settle, args.windows)
         finally:
             httpd.shutdown()
     print(
@@ -402,6 +497,7 @@ def main() -> None:
                 "window": f"{WIDTH}x{HEIGHT}",
                 "load_average_before": load_before,
                 "load_average_after": Path("/proc/loadavg").read_text().split()[:3],
+                "cpu_reference_ms": reference,
                 **fps,
             }
         )
