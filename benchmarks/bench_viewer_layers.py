@@ -11,6 +11,12 @@ chromium processes' CPU ms per redraw, and the redraws per second.
 
     python benchmarks/bench_viewer_layers.py
     python benchmarks/bench_viewer_layers.py --rounds 5 --seconds 4
+    python benchmarks/bench_viewer_layers.py --map-variants   # the map: its points' number
+                                                              # against their size
+
+With ``--map-variants`` the configurations are the map drawn as a random subset of its
+points (all, a half, a quarter, none) at its own point size and at others, the rest of the
+scene as it is: whether a point costs software WebGL per point or per pixel.
 """
 
 from __future__ import annotations
@@ -73,12 +79,46 @@ def handles(scene: RunScene) -> dict[str, list]:
     }
 
 
+def layer_configs(scene: RunScene) -> dict[str, list]:
+    """CONFIGS as the handles each one hides."""
+    nodes = handles(scene)
+    return {name: [h for what in hidden for h in nodes[what]] for name, hidden in CONFIGS.items()}
+
+
+def map_variant_configs(server, scene: RunScene, seed: int = 0) -> dict[str, list]:
+    """The map replaced by subsets of its points at several sizes, one shown at a time."""
+    shown = scene.layers["Prior map (height)"][0]
+    points, colours = np.asarray(shown.points), np.asarray(shown.colors)
+    size, n = float(shown.point_size), len(points)
+    rng = np.random.default_rng(seed)
+    variants = {}
+    for count, point_size in [
+        (n, size), (n, 0.01), (n, size / 2), (n // 2, size), (n // 2, size * 2**0.5),
+        (n // 4, size),
+    ]:  # fmt: skip
+        pick = rng.choice(n, count, replace=False)
+        variants[f"{count} points of {point_size:.3f} m"] = server.scene.add_point_cloud(
+            f"/variants/{count}_{point_size:.3f}",
+            points[pick],
+            colours[pick],
+            point_size=point_size,
+            precision="float32",
+            point_shading="flat",
+            visible=False,
+        )
+    every = [shown, *variants.values()]
+    configs = {name: [h for h in every if h is not v] for name, v in variants.items()}
+    configs["no map"] = every
+    return configs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--points", type=int, default=2_000_000)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=3.0, help="per window")
     parser.add_argument("--settle", type=float, default=10.0)
+    parser.add_argument("--map-variants", action="store_true", help="map points vs their size")
     args = parser.parse_args()
     import viser
 
@@ -89,8 +129,9 @@ def main() -> None:
     run = loop_run(site=site)
     scene = RunScene(server, run, SceneOptions(max_steps=100), site)
     scene.show_until(len(run.trajectory) - 1)
-    nodes = handles(scene)
-    results: dict[str, list[tuple[float, float]]] = {name: [] for name in CONFIGS}
+    configs = map_variant_configs(server, scene) if args.map_variants else layer_configs(scene)
+    toggled = {id(h): h for hs in configs.values() for h in hs}.values()
+    results: dict[str, list[tuple[float, float]]] = {name: [] for name in configs}
     # the pixel ratio pinned at the 0.75 the client settles on under SwiftShader: left to
     # adapt, it rises after the light configurations and the next one is drawn larger
     url = f"http://127.0.0.1:{server.get_port()}/?fixedDpr=0.75"
@@ -111,10 +152,10 @@ def main() -> None:
             mouse_event(cdp, kind, x, cy, buttons)
 
         for _ in range(args.rounds):
-            for name, hidden in CONFIGS.items():
-                for what, hs in nodes.items():
-                    for h in hs:
-                        h.visible = what not in hidden
+            for name, hidden in configs.items():
+                hidden_ids = {id(h) for h in hidden}
+                for h in toggled:
+                    h.visible = id(h) not in hidden_ids
                 time.sleep(1.0)
                 x = cx + 200 * np.sin(k / 15)
                 mouse("mousePressed", x, 1)

@@ -498,12 +498,15 @@ def test_axes_are_three_coloured_lines_that_move_with_the_pose(recording):
     assert sum(m["name"] == "/body" for m in moves) > 10
 
 
-def test_sparse_map_levels_get_larger_points_up_to_a_bound():
+def test_sparse_map_levels_seen_from_afar_get_larger_points():
     from paloc.viewer.scene_geometry import MAP_POINT_SIZE, map_point_size
 
     assert map_point_size(0.05) == pytest.approx(0.02)  # 40 % of the spacing
-    assert map_point_size(0.8) == MAP_POINT_SIZE[1]  # a yard's coarse level: capped
     assert map_point_size(0.001) == MAP_POINT_SIZE[0]
+    assert map_point_size(0.2, view_distance=9.0) == MAP_POINT_SIZE[1]  # a room: 5 cm at most
+    yard = map_point_size(0.8, view_distance=42.0)  # a yard's coarse level, seen from 42 m
+    assert yard == pytest.approx(0.105)  # ~2.7 px where the camera looks
+    assert map_point_size(0.1, view_distance=42.0) == pytest.approx(0.04)  # dense: as before
 
 
 def test_the_current_scan_follows_the_frame_and_lies_on_the_map(run_dir, recording):

@@ -126,6 +126,7 @@ def live_recording(
         scene = server.scene
         height = None
         ground = float(extent[:, 2].min()) - 1.0
+        look_at, eye = camera_view(view_extent(positions, prior_points) - origin)
         if prior_points is not None:
             anchors = (
                 positions if len(positions) else prior_points[:: max(1, len(prior_points) // 50)]
@@ -140,7 +141,7 @@ def live_recording(
                 "/prior_map",
                 (pts - origin).astype(np.float32),
                 palette.height_colors(pts[:, 2], *height),
-                point_size=map_point_size(lod.voxel, pts),
+                point_size=map_point_size(lod.voxel, pts, float(np.linalg.norm(eye - look_at))),
                 precision="float32",
                 point_shading="flat",
             )
@@ -148,7 +149,6 @@ def live_recording(
         _, cell = add_grid(
             scene, (lo + hi) / 2, 10.0 * np.ceil((hi - lo + 10.0) / 10.0), ground - 0.01
         )
-        look_at, eye = camera_view(view_extent(positions, prior_points) - origin)
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in eye)
         server.initial_camera.up = (0.0, 0.0, 1.0)

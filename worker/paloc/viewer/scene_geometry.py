@@ -109,16 +109,22 @@ def point_spacing(points: np.ndarray | None, sample: int = 2000) -> float:
     return float(np.median(d[:, 1]))
 
 
-MAP_POINT_SIZE = (0.01, 0.12)  # m, the smallest and largest map point
+MAP_POINT_SIZE = (0.01, 0.05)  # m: the smallest map point, and the largest on a near view
+POINT_PER_VIEW_METRE = 0.0025  # m of point per m from the camera: ~2.7 px on a 1000 px view
 
 
-def map_point_size(voxel: float, points: np.ndarray | None = None) -> float:
+def map_point_size(
+    voxel: float, points: np.ndarray | None = None, view_distance: float | None = None
+) -> float:
     """Map points 40 % of the spacing they stand for (the voxel, or the points' own spacing
     when they were not downsampled): surfaces read as surfaces and the points do not merge
     into a wash. Software WebGL pays per point, not per pixel (docs/viewer.md), so a sparse
-    level of detail gets larger points rather than more of them, up to 12 cm."""
+    level of detail seen from afar (``view_distance``, m from the starting camera to what it
+    looks at) gets larger points rather than more of them: up to about 2.7 px there, and
+    never more than 5 cm on a view nearer than 20 m, where a larger point is a blot."""
     spacing = voxel if voxel > 0 else point_spacing(points)
-    return float(np.clip(0.4 * spacing, *MAP_POINT_SIZE))
+    largest = max(MAP_POINT_SIZE[1], POINT_PER_VIEW_METRE * (view_distance or 0.0))
+    return float(np.clip(0.4 * spacing, MAP_POINT_SIZE[0], largest))
 
 
 def errors_of(shown: np.ndarray, points: np.ndarray, errors: np.ndarray) -> np.ndarray:

@@ -31,12 +31,14 @@ from paloc.viewer.slam_overlay import SlamOverlay
 class SceneLayers:
     """The layers' methods of ``RunScene``."""
 
+    view_distance: float | None = None  # m from the starting camera to its target
+
     # -- layers ---------------------------------------------------------------------------------
     def _point_size(self, voxel: float, points: np.ndarray | None = None) -> float:
-        """The option's size, or ``map_point_size`` for this level of detail."""
+        """The option's size, or ``map_point_size`` for this level of detail and view."""
         if self.options.map_point_size is not None:
             return self.options.map_point_size
-        return map_point_size(voxel, points)
+        return map_point_size(voxel, points, self.view_distance)
 
     def _add_prior_map(self, points: np.ndarray) -> np.ndarray:
         """The prior map, densest near the trajectory, coloured by height; returns its z.
@@ -151,6 +153,7 @@ class SceneLayers:
     def _set_camera(self, server, positions: np.ndarray) -> None:
         """Frame the whole trajectory (``camera_view``)."""
         look_at, position = camera_view(positions)
+        self.view_distance = float(np.linalg.norm(position - look_at))
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in position)
         server.initial_camera.up = (0.0, 0.0, 1.0)
