@@ -293,19 +293,26 @@ def mouse_event(cdp, kind: str, x: float, y: float, buttons: int) -> None:
     )
 
 
+def scene_page(cdp, settle: float):
+    """Wait (up to 2 min) for the page's canvas, then ``settle`` seconds for the scene to
+    load; returns an evaluator of page expressions."""
+
+    def js(expression: str):
+        return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
+
+    deadline = time.monotonic() + 120
+    while not js("!!document.querySelector('canvas')"):
+        if time.monotonic() > deadline:
+            raise TimeoutError("no canvas")
+        time.sleep(0.5)
+    time.sleep(settle)
+    return js
+
+
 def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
     """Redraws per second while the camera is dragged around, and while it is left alone."""
     with counting_page(url) as (cdp, proc):
-
-        def js(expression: str):
-            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
-
-        deadline = time.monotonic() + 120
-        while not js("!!document.querySelector('canvas')"):
-            if time.monotonic() > deadline:
-                raise TimeoutError("no canvas")
-            time.sleep(0.5)
-        time.sleep(settle)
+        js = scene_page(cdp, settle)
         cx, cy = WIDTH / 2, HEIGHT / 2
 
         def mouse(kind: str, x: float, buttons: int) -> None:
@@ -368,16 +375,7 @@ def measure(url: str, seconds: float, settle: float, windows: int = 5) -> dict:
 def per_draw(url: str, seconds: float, settle: float) -> dict:
     """Wall ms per redraw of each kind of draw call while orbiting (``_PER_DRAW``)."""
     with counting_page(url, script=_PER_DRAW) as (cdp, _):
-
-        def js(expression: str):
-            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
-
-        deadline = time.monotonic() + 120
-        while not js("!!document.querySelector('canvas')"):
-            if time.monotonic() > deadline:
-                raise TimeoutError("no canvas")
-            time.sleep(0.5)
-        time.sleep(settle)
+        js = scene_page(cdp, settle)
         js("for (const k in window.__paloc_cost) delete window.__paloc_cost[k]")
         renders = js("window.__paloc.renders")
         cx, cy = WIDTH / 2, HEIGHT / 2

@@ -35,6 +35,7 @@ from bench_viewer_fps import (
     counting_page,
     loop_run,
     mouse_event,
+    scene_page,
     site_map,
     tree_cpu_seconds,
 )
@@ -136,16 +137,7 @@ def main() -> None:
     # adapt, it rises after the light configurations and the next one is drawn larger
     url = f"http://127.0.0.1:{server.get_port()}/?fixedDpr=0.75"
     with counting_page(url, "paloc-layers-") as (cdp, proc):
-
-        def js(expression: str):
-            return cdp.call("Runtime.evaluate", expression=expression)["result"].get("value")
-
-        deadline = time.monotonic() + 120
-        while not js("!!document.querySelector('canvas')"):
-            if time.monotonic() > deadline:
-                raise TimeoutError("no canvas")
-            time.sleep(0.5)
-        time.sleep(args.settle)
+        js = scene_page(cdp, args.settle)
         cx, cy, k = WIDTH / 2, HEIGHT / 2, 0
 
         def mouse(kind: str, x: float, buttons: int) -> None:
