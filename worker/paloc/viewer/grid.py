@@ -21,13 +21,19 @@ MAX_DOTS = 600
 CELLS = (1.0, 2.0, 5.0)  # m, divisors of the 10 m sections
 
 
-def cell_size(centre: np.ndarray, size: np.ndarray) -> float | None:
-    """The finest of ``CELLS`` whose crossings under a ``size`` grid are at most
-    ``MAX_DOTS``; None if even the coarsest has more."""
+def cell_dots(centre: np.ndarray, size: np.ndarray, z: float) -> tuple[float | None, np.ndarray]:
+    """The finest of ``CELLS`` whose crossings under a ``size`` grid at height ``z`` are at
+    most ``MAX_DOTS``, and those crossings; (None, no dots) if even the coarsest has more."""
     for cell in CELLS:
-        if len(grid_dots(centre, size, 0.0, cell)) <= MAX_DOTS:
-            return cell
-    return None
+        dots = grid_dots(centre, size, z, cell)
+        if len(dots) <= MAX_DOTS:
+            return (cell if len(dots) else None), dots
+    return None, np.zeros((0, 3), np.float32)
+
+
+def cell_size(centre: np.ndarray, size: np.ndarray) -> float | None:
+    """The cell size ``cell_dots`` picks (m; None: no dots)."""
+    return cell_dots(centre, size, 0.0)[0]
 
 
 def add_grid(scene, centre: np.ndarray, size: np.ndarray, z: float) -> tuple[list, float | None]:
@@ -43,8 +49,7 @@ def add_grid(scene, centre: np.ndarray, size: np.ndarray, z: float) -> tuple[lis
             thickness_units="screen",
         )
     ]
-    cell = cell_size(centre, size)
-    dots = grid_dots(centre, size, z, cell) if cell else np.zeros((0, 3), np.float32)
+    cell, dots = cell_dots(centre, size, z)
     if len(dots):
         handles.append(
             scene.add_point_cloud(
@@ -56,4 +61,4 @@ def add_grid(scene, centre: np.ndarray, size: np.ndarray, z: float) -> tuple[lis
                 point_shading="flat",
             )
         )
-    return handles, cell if len(dots) else None
+    return handles, cell

@@ -81,9 +81,7 @@ def view_extent(positions: np.ndarray, prior_points: np.ndarray | None) -> np.nd
     return np.vstack([positions.reshape(-1, 3), near, centre[None]])
 
 
-def live_legend(
-    title: str, height: tuple[float, float] | None, grid_cell: float | None = 1.0
-) -> Legend:
+def live_legend(title: str, height: tuple[float, float] | None, grid_cell: float | None) -> Legend:
     legend = Legend(title)
     legend.section(
         "trajectory so far: tracking state",
