@@ -148,7 +148,13 @@ class ImuConfig(_Strict):
 class InitConfig(_Strict):
     grid_step: float = Field(2.0, ge=0.05, le=1000)  # m between position hypotheses
     yaw_steps: int = Field(24, ge=1, le=3600)
-    height: float = Field(1.0, ge=0, le=100)  # m above each detected floor
+    # m above each detected floor; None: the first scan's ground gives it (carrier_height),
+    # else every one of fallback_heights is searched
+    height: float | None = Field(None, ge=0, le=100)
+    fallback_heights: list[float] = Field(
+        [0.4, 0.8, 1.2, 1.6, 2.0, 2.4], min_length=1, max_length=12
+    )  # every carrier from 0.2 to 2.6 m within 0.2 m of one of them
+    max_height: float = Field(3.0, gt=0, le=100)  # m: the ground is searched this far below
     coarse_voxel: float = Field(0.8, ge=0.01, le=100)
     max_hypotheses_refined: int = Field(16, ge=1, le=10_000)
     # the best pre-scored hypotheses aligned quickly and ranked by their fit before the full

@@ -3,7 +3,8 @@
 Automatic: roll and pitch come from gravity (the accelerometer at the start; level without an
 IMU), so the search is over position and yaw only. Position hypotheses lie on a grid over the
 map's floors, found per grid cell (points with upward normals, grouped by height: ramps and
-several storeys included), at ``height`` above each floor; each is tried at ``yaw_steps`` yaws.
+several storeys included), at the carrier's height above each floor (from the first scan's
+ground, ``carrier_height``); each is tried at ``yaw_steps`` yaws.
 All hypotheses are pre-scored against a dilated voxel occupancy of the map (share of a probe
 of near, non-ground scan points that land near the map), coarse then fine, the best few are
 refined by coarse-to-fine point-to-plane ICP, and the winner is accepted only if its inlier
@@ -22,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from paloc.engine.carrier_height import ground_height
 from paloc.engine.config import InitConfig
 from paloc.engine.map_factor import PriorMap
 from paloc.engine.pose_verifier import SearchScan, Verifier, verifier
@@ -72,6 +74,8 @@ class InitResult:
     alternatives: list = field(default_factory=list)
     # a distinct place fits within ``confirm_margin``: later scans must confirm this one
     tentative: bool = False
+    heights: list = field(default_factory=list)  # carrier heights searched above the floors
+    height_source: str = ""  # "config" | "scan ground" | "fallback"
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -147,13 +151,14 @@ def initialise(
         return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
     R0 = level_rotation(acc_body)
-    centers = candidate_positions(prior, cfg, region)
+    heights, height_source = search_heights(scan_body, R0, cfg)
+    centers = candidate_positions(prior, cfg, heights, region)
     if len(centers) == 0:
         where = " near the prediction" if region is not None else ""
         raise InitialisationError(
             f"initial pose: the map has no floor-like surface to search over{where}"
         )
-    probe = probe_points(scan.coarse, R0, cfg)
+    probe = probe_points(scan.coarse, R0, cfg, min(heights))
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried = search_starts(occ, centers, R0, probe, cfg, region)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
@@ -202,7 +207,20 @@ def initialise(
         runner,
         alternatives=alternatives[1 : 1 + MAX_ALTERNATIVES],
         tentative=tentative,
+        heights=[round(h, 3) for h in heights],
+        height_source=height_source,
     )
+
+
+def search_heights(scan_body: np.ndarray, R0: np.ndarray, cfg: InitConfig):
+    """The carrier heights the search places hypotheses at, and where they came from: the
+    configured one, the first scan's ground (``carrier_height``), else every fallback."""
+    if cfg.height is not None:
+        return [float(cfg.height)], "config"
+    h = ground_height(scan_body, R0, cfg.max_height)
+    if h is not None:
+        return [h], "scan ground"
+    return [float(v) for v in cfg.fallback_heights], "fallback"
 
 
 def _families(results: list, directions: list[np.ndarray], margin: float) -> list[np.ndarray]:

@@ -1,8 +1,9 @@
 """Where the first scan may be in the prior map: the hypotheses of the automatic start search.
 
 Roll and pitch come from gravity, so the search is over position and yaw only: positions at
-``height`` above every floor cell of the map (ramps and several storeys included), optionally
-within the ``Region`` a lost run can be in, each at ``yaw_steps`` yaws. A probe of near,
+the carrier's height (``carrier_height``) above every floor cell of the map (ramps and several
+storeys included), optionally within the ``Region`` a lost run can be in, each at
+``yaw_steps`` yaws. A probe of near,
 non-ground scan points is pre-scored on every hypothesis against the map's occupancy, coarse
 then fine, and the best are handed to the refinement (``initialization``).
 """
@@ -88,17 +89,17 @@ def floor_cells(
 
 
 def candidate_positions(
-    prior: PriorMap, cfg: InitConfig, region: Region | None = None
+    prior: PriorMap, cfg: InitConfig, heights: list[float], region: Region | None = None
 ) -> np.ndarray:
-    """(M, 3) sensor positions ``height`` above every floor cell, not inside the map;
-    with a ``region``, only those in it."""
+    """(M, 3) sensor positions at each of ``heights`` above every floor cell, not inside
+    the map; with a ``region``, only those in it."""
     floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
-    centers = floors + [0.0, 0.0, cfg.height]
+    centers = np.vstack([floors + [0.0, 0.0, h] for h in heights]) if len(floors) else floors
     if region is not None and len(centers):
         c = np.asarray(region.position, float)
         # the grid holds one hypothesis per cell: keep the cells the radius touches
         near = np.linalg.norm(centers[:, :2] - c[:2], axis=1) <= region.radius + cfg.grid_step
-        level = np.abs(centers[:, 2] - c[2]) <= region.height_tolerance + cfg.height
+        level = np.abs(centers[:, 2] - c[2]) <= region.height_tolerance
         centers = centers[near & level]
     if len(centers):  # the sensor cannot be inside a wall or an object
         _, sq = prior.nearest(centers)
@@ -106,14 +107,17 @@ def candidate_positions(
     return centers
 
 
-def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig) -> np.ndarray:
+def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: float) -> np.ndarray:
     """Probe points: near ones first (a yaw or position off by half a grid step moves them
-    least), and not the floor below the sensor (it fits every hypothesis on a floor alike)."""
+    least), and not the floor below the sensor (it fits every hypothesis on a floor alike):
+    points further below than ``ground_below``, or half the carrier ``height`` when that is
+    less (a quadruped's floor is 0.3-0.5 m below its sensor)."""
     levelled_z = coarse @ R0[2]
     rng_ = np.linalg.norm(coarse, axis=1)
+    ground = min(cfg.ground_below, 0.5 * height)
     for mask in (
-        (rng_ < cfg.probe_range) & (levelled_z > -cfg.ground_below),
-        levelled_z > -cfg.ground_below,
+        (rng_ < cfg.probe_range) & (levelled_z > -ground),
+        levelled_z > -ground,
         rng_ < cfg.probe_range,
     ):
         if mask.sum() >= 32:

@@ -8,7 +8,7 @@ the procedural worlds share both.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -79,6 +79,13 @@ class GaitDraw:
     wf: np.ndarray  # (2, 3) cycles per metre walked (lateral, vertical)
     wp: np.ndarray  # (2, 3) rad
     wa: np.ndarray  # (2, 3) m
+
+
+def carrier(name: str, height: float | None = None) -> Platform:
+    """The platform ``name``, carried at ``height`` (m) instead of its own when given: a
+    backpack mast, a car roof or a trolley moves like one of them at another height."""
+    platform = PLATFORMS[name]
+    return platform if height is None else replace(platform, height=float(height))
 
 
 def draw_gait(rng: np.random.Generator, platform: Platform) -> GaitDraw:

@@ -36,6 +36,9 @@ class SimConfig(BaseModel):
     rooms: int | None = Field(None, ge=1, le=12, description="procedural: rooms (drawn 3-8)")
     people: int | None = Field(None, ge=0, le=20, description="procedural: people (drawn 0-6)")
     platform: Literal["handheld", "quadruped"] = "handheld"
+    carrier_height: float | None = Field(
+        None, ge=0.2, le=3.0, description="IMU above the floor, m (the platform's by default)"
+    )
     lidar: Literal["os1-128", "os1-64", "os1-32", "vlp16", "hdl32", "hesai"] = "vlp16"
     seconds: float = Field(20.0, gt=0, le=3600)
     seed: int = 0

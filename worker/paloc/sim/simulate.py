@@ -32,7 +32,7 @@ from paloc.core.geometry import euler_to_matrix, matrix_to_quat, pose_matrix
 from paloc.errors import ConfigError
 from paloc.io.point_clouds import write_pcd, write_ply
 from paloc.io.trajectory_io import write_tum_ns
-from paloc.sim.gait import PLATFORMS
+from paloc.sim.gait import carrier
 from paloc.sim.imu import ImuNoise, ImuSamples, simulate_imu
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import MODELS, LidarModel, get_model
@@ -94,7 +94,7 @@ def build_trajectory(config: SimConfig, scene: Scene) -> tuple[SplineTrajectory,
     rng = np.random.default_rng([config.seed, 0])
     pose_fn, plan = design_motion(
         path,
-        PLATFORMS[config.platform],
+        carrier(config.platform, config.carrier_height),
         config.seconds,
         config.stationary_seconds + 0.1,
         rng,

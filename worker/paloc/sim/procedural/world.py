@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from paloc.sim.gait import PLATFORMS
+from paloc.sim.gait import carrier
 from paloc.sim.procedural.building import Building, build_building
 from paloc.sim.procedural.changes import apply_changes
 from paloc.sim.procedural.checks import check_motion
@@ -150,7 +150,14 @@ def prepare_procedural(config: SimConfig) -> ProceduralWorld:
         for leg in route.legs()
     ]
     pose_fn, motion = design_route_motion(
-        paths, PLATFORMS[cfg.platform], lim, plan, cfg.seconds, rng, region_fn(bld), swings
+        paths,
+        carrier(cfg.platform, cfg.carrier_height),
+        lim,
+        plan,
+        cfg.seconds,
+        rng,
+        region_fn(bld),
+        swings,
     )
     traj = SplineTrajectory(pose_fn, 0.0, cfg.seconds)
     stations = place_stations(bld, np.random.default_rng([int(cfg.seed), 400]))
