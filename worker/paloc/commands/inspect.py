@@ -113,16 +113,78 @@ def _print_map(info: dict) -> None:
         console.print(f"[yellow]warning: {warning}[/yellow]")
 
 
+def _print_pcap(info: dict) -> None:
+    from rich.console import Console
+
+    console = Console()
+    console.print(f"[bold]{info['path']}[/bold]  (Ouster pcap)")
+    console.print(f"metadata: {info['metadata']}")
+    sensor = " ".join(
+        x
+        for x in (
+            info["sensor"],
+            f"sn {info['serial']}" if info["serial"] else "",
+            info["firmware"],
+        )
+        if x
+    )
+    console.print(
+        f"sensor {sensor or '?'}, mode {info['lidar_mode']}, lidar profile {info['profile']} "
+        f"({info['pixels_per_column']} x {info['columns_per_frame']}, "
+        f"{info['packet_size']} B packets on UDP port {info['udp_port_lidar'] or 'any'})"
+    )
+    pts = info["points_per_sweep"]
+    rate = "-" if info["rate_hz"] is None else f"{info['rate_hz']:.2f} Hz"
+    duration = "-" if info["duration"] is None else f"{info['duration']:.2f} s"
+    console.print(
+        f"{info['sweeps']} sweeps ({info['complete_sweeps']} complete), {rate}, over {duration} "
+        f"from {info['start']:.3f} s (sensor clock); {info['lidar_packets']} lidar packets"
+        + (
+            f", {info['fragmented_datagrams']} reassembled from IP fragments"
+            if info["fragmented_datagrams"]
+            else ""
+        )
+    )
+    console.print(
+        f"points per sweep (valid returns): mean {pts['mean']:.0f}, min {pts['min']}, "
+        f"max {pts['max']} of {info['pixels_per_column'] * info['columns_per_frame']}"
+    )
+    if info["imu_error"]:
+        console.print(f"[yellow]imu: {info['imu_error']}[/yellow]")
+    elif info["imu_samples"]:
+        imu_rate = "-" if info["imu_rate_hz"] is None else f"{info['imu_rate_hz']:.1f} Hz"
+        console.print(f"imu: {info['imu_samples']} samples, {imu_rate} ({info['imu_profile']})")
+    else:
+        console.print("[yellow]no IMU packets[/yellow]")
+    console.print("convert for a run: paloc convert-ouster PCAP --out BAG")
+
+
+def _pcap_info(path: Path, meta: Path | None) -> dict:
+    from paloc.io.ouster_info import describe_pcap
+    from paloc.io.ouster_metadata import OusterMetadata
+    from paloc.io.ouster_pcap import find_metadata
+
+    metadata = OusterMetadata.load(meta if meta is not None else find_metadata(path))
+    return {"kind": "ouster-pcap", **describe_pcap(path, metadata).to_dict()}
+
+
 def inspect(
     path: Annotated[
         Path,
         typer.Argument(
-            help="A bag (.bag, .mcap, .db3, ROS2 bag dir) or a map (.pcd .ply .las .laz .e57)."
+            help="A bag (.bag, .mcap, .db3, ROS2 bag dir), a map (.pcd .ply .las .laz .e57) or "
+            "an Ouster recording (.pcap, with its metadata JSON beside it or given by --meta)."
         ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
     lidar_topic: Annotated[str | None, typer.Option(help="PointCloud2 topic to use.")] = None,
     imu_topic: Annotated[str | None, typer.Option(help="Imu topic to use.")] = None,
+    meta: Annotated[
+        Path | None,
+        typer.Option(
+            "--meta", help="Ouster metadata JSON of a .pcap (default: the one beside it)."
+        ),
+    ] = None,
     offset_scans: Annotated[
         int,
         typer.Option(
@@ -140,11 +202,15 @@ def inspect(
     time span and counts, compression and split files, the share of missing returns, the
     IMU's acceleration unit, dropped messages and clock jumps, the extrinsic in /tf_static
     and the LiDAR/IMU time offset estimated from the first scans. For a map: its points and
-    extent. Also a ROS1 split-bag directory.
+    extent. Also a ROS1 split-bag directory. For an Ouster pcap: sensor, profile, sweeps,
+    points per sweep, rate and IMU samples.
     """
     from paloc.io.map_loader import is_map_path, map_info
 
-    if is_map_path(path):
+    if path.suffix.lower() == ".pcap":
+        info = _pcap_info(path, meta)
+        printer = _print_pcap
+    elif is_map_path(path):
         info = {"kind": "map", **map_info(path).to_dict()}
         printer = _print_map
     else:

@@ -28,14 +28,29 @@ _SERIAL_BITS = (1 << 40) - 1
 
 @dataclass
 class OusterFrame:
-    """One frame as the sensor measured it (staggered: column = measurement id)."""
+    """One frame as the sensor measured it (staggered: column = measurement id).
+
+    The images are stored column by column, (W, H), the order in which packets fill them and
+    points are taken in time order; ``range_mm`` and ``reflectivity`` are their (H, W) views,
+    the layout of ouster-sdk's ``LidarScan`` fields.
+    """
 
     frame_id: int
-    range_mm: np.ndarray  # (H, W) uint32, 0 = no return or column not valid
-    reflectivity: np.ndarray  # (H, W) uint16
+    range_wh: np.ndarray  # (W, H) uint32 mm, 0 = no return or column not valid
+    reflectivity_wh: np.ndarray  # (W, H) uint16
     timestamp_ns: np.ndarray  # (W,) uint64, 0 for columns not received
     valid: np.ndarray  # (W,) bool: received with the valid status bit
     packets: int = 0
+
+    @property
+    def range_mm(self) -> np.ndarray:
+        """(H, W) range image in mm."""
+        return self.range_wh.T
+
+    @property
+    def reflectivity(self) -> np.ndarray:
+        """(H, W) reflectivity image."""
+        return self.reflectivity_wh.T
 
     @property
     def columns(self) -> int:
@@ -105,8 +120,8 @@ class FrameAssembler:
         h, w = self.meta.pixels_per_column, self.meta.columns_per_frame
         return OusterFrame(
             frame_id,
-            np.zeros((h, w), np.uint32),
-            np.zeros((h, w), np.uint16),
+            np.zeros((w, h), np.uint32),
+            np.zeros((w, h), np.uint16),
             np.zeros(w, np.uint64),
             np.zeros(w, bool),
         )
@@ -130,8 +145,8 @@ class FrameAssembler:
         pixels = columns["pixels"]  # (C, H) structured
         ranges = self.meta.profile.ranges_mm(pixels)
         ranges[~valid] = 0
-        frame.range_mm[:, mid] = ranges.T
-        frame.reflectivity[:, mid] = pixels["reflectivity"].T
+        frame.range_wh[mid] = ranges
+        frame.reflectivity_wh[mid] = pixels["reflectivity"]
 
     def _check_headers(self, packets: np.ndarray) -> None:
         kinds = packets["packet_type"]

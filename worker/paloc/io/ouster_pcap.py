@@ -123,21 +123,21 @@ def read_frames(
 
 def frame_to_scan(frame: OusterFrame, lut: XyzLut) -> Scan:
     """A ``Scan`` of a frame: valid returns in column-then-beam order."""
-    take = (frame.range_mm > 0).T & frame.valid[:, None]  # (W, H), time order
-    r = frame.range_mm.T[take].astype(np.float64)[:, None]
-    points = r * lut.direction.transpose(1, 0, 2)[take] + lut.offset.transpose(1, 0, 2)[take]
+    beams = frame.range_wh.shape[1]
+    take = (frame.range_wh > 0) & frame.valid[:, None]  # (W, H): time order
+    index = np.flatnonzero(take)
+    cols, rings = np.divmod(index, beams)
     first = frame.first_ns
     column_t = (frame.timestamp_ns.astype(np.int64) - first) * 1e-9  # (W,)
-    cols, rings = np.nonzero(take)
-    received = int(frame.valid.sum()) * frame.range_mm.shape[0]
+    missing = int(frame.valid.sum()) * beams - len(index)
     return Scan(
         stamp=float(seconds(first)),
-        points=points.astype(np.float32),
+        points=lut.points(frame.range_wh, index).astype(np.float32),
         times=column_t[cols],
-        intensity=frame.reflectivity.T[take].astype(np.float32),
+        intensity=frame.reflectivity_wh.reshape(-1)[index].astype(np.float32),
         ring=rings.astype(np.uint16),
-        dropped=received - len(r),
-        dropped_zero=received - len(r),
+        dropped=missing,
+        dropped_zero=missing,
         time_field=TIME_FIELD,
     )
 
@@ -151,17 +151,18 @@ def read_sweeps(
         yield frame_to_scan(frame, lut)
 
 
-def read_imu(pcap: str | Path, meta: OusterMetadata, imu_port: int | None = None) -> ImuData:
-    """The IMU samples of a pcap (LEGACY IMU profile) in m/s^2 and rad/s, in the IMU frame
-    (``meta.imu_to_sensor`` places it), stamped with the gyro timestamp as ouster-ros does;
-    empty if the file holds no IMU packet."""
+def imu_samples(
+    pcap: str | Path, meta: OusterMetadata, imu_port: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps ns int64, acc m/s^2, gyr rad/s) of the IMU packets (LEGACY IMU profile), in
+    stamp order, one per stamp; see ``read_imu``."""
     pcap = Path(pcap)
     if meta.imu_profile != "LEGACY":
         raise InputFileError(
             meta.path, f"IMU profile {meta.imu_profile!r} is not supported (LEGACY only)"
         )
     port = imu_port or meta.udp_port_imu
-    raw = bytearray()
+    raw = bytearray()  # 48 B a sample, less than the float64 arrays returned
     for datagram in UdpReader(pcap, None if port is None else {port}):
         if len(datagram.payload) != IMU_PACKET_SIZE:
             if port is None:
@@ -172,14 +173,17 @@ def read_imu(pcap: str | Path, meta: OusterMetadata, imu_port: int | None = None
                 f"{datagram.offset}); a LEGACY IMU packet has {IMU_PACKET_SIZE}",
             )
         raw += datagram.payload
-    if not raw:
-        return ImuData.empty()
     samples = np.frombuffer(bytes(raw), dtype=IMU_DTYPE)
     stamps = samples["gyr_ns"].astype(np.int64)
     order = np.argsort(stamps, kind="stable")
-    keep = order[np.r_[True, np.diff(stamps[order]) > 0]]
-    return ImuData(
-        t=seconds(stamps[keep]).astype(np.float64),
-        acc=samples["acc"][keep].astype(np.float64) * STANDARD_G,
-        gyr=np.deg2rad(samples["gyr"][keep].astype(np.float64)),
-    )
+    keep = order[np.r_[True, np.diff(stamps[order]) > 0]] if len(order) else order
+    acc = samples["acc"][keep].astype(np.float64) * STANDARD_G
+    return stamps[keep], acc, np.deg2rad(samples["gyr"][keep].astype(np.float64))
+
+
+def read_imu(pcap: str | Path, meta: OusterMetadata, imu_port: int | None = None) -> ImuData:
+    """The IMU samples of a pcap (LEGACY IMU profile: accelerometer in g, gyro in deg/s) in
+    m/s^2 and rad/s, in the IMU frame (``meta.imu_to_sensor`` places it), stamped with the
+    gyro timestamp as ouster-ros does; empty if the file holds no IMU packet."""
+    stamps, acc, gyr = imu_samples(pcap, meta, imu_port)
+    return ImuData(np.asarray(seconds(stamps), dtype=np.float64), acc, gyr)

@@ -16,6 +16,7 @@ in the lidar frame, then moved by ``lidar_to_sensor_transform`` (mm) into the se
 That is ``xyz = range * direction + offset`` per pixel, so the table holds ``direction`` and
 ``offset`` (in m per mm and m), and a sweep is one multiply-add over its range image. The
 columns are not destaggered: column ``m`` is the measurement block of measurement id ``m``.
+The table is stored column by column, (W, H, 3), as frames are (``ouster_frames``).
 """
 
 from __future__ import annotations
@@ -31,21 +32,28 @@ MM = 1e-3
 
 @dataclass(frozen=True)
 class XyzLut:
-    direction: np.ndarray  # (H, W, 3) m per mm of range
-    offset: np.ndarray  # (H, W, 3) m
+    direction_wh: np.ndarray  # (W, H, 3) m per mm of range
+    offset_wh: np.ndarray  # (W, H, 3) m
 
     def __call__(self, range_mm: np.ndarray) -> np.ndarray:
         """(H, W, 3) float64 metres of an (H, W) range image; (0, 0, 0) where range is 0."""
         r = np.asarray(range_mm, dtype=np.float64)[..., None]
-        return np.where(r > 0, r * self.direction + self.offset, 0.0)
+        xyz = r * self.direction_wh.transpose(1, 0, 2) + self.offset_wh.transpose(1, 0, 2)
+        return np.where(r > 0, xyz, 0.0)
+
+    def points(self, range_wh: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """(N, 3) float64 metres of the pixels at flat ``index`` of a (W, H) range image."""
+        r = range_wh.reshape(-1)[index].astype(np.float64)[:, None]
+        direction = np.take(self.direction_wh.reshape(-1, 3), index, axis=0)
+        return np.take(self.offset_wh.reshape(-1, 3), index, axis=0) + r * direction
 
 
 def xyz_lut(meta: OusterMetadata) -> XyzLut:
     """The table of one sensor's metadata."""
     w = meta.columns_per_frame
-    encoder = 2.0 * np.pi * (1.0 - np.arange(w) / w)[None, :]  # (1, W)
-    azimuth = -np.deg2rad(meta.beam_azimuth_angles)[:, None]  # (H, 1)
-    altitude = np.deg2rad(meta.beam_altitude_angles)[:, None]
+    encoder = 2.0 * np.pi * (1.0 - np.arange(w) / w)[:, None]  # (W, 1)
+    azimuth = -np.deg2rad(meta.beam_azimuth_angles)[None, :]  # (1, H)
+    altitude = np.deg2rad(meta.beam_altitude_angles)[None, :]
     along_x, along_z = meta.beam_to_lidar[0, 3], meta.beam_to_lidar[2, 3]
     n = np.hypot(along_x, along_z) if along_z != 0 else along_x
     cos_alt = np.cos(altitude)
