@@ -130,8 +130,11 @@ def _ip_checksum(header: bytes) -> int:
     return ~total & 0xFFFF
 
 
-def frames_of(d: Datagram, ident: int, mtu: int | None, vlan: bool, sll: bool) -> list[bytes]:
-    """Link-layer frames carrying one UDP datagram (IPv4 fragments when longer than ``mtu``)."""
+def frames_of(
+    d: Datagram, ident: int, mtu: int | None, vlan: bool, sll: bool, reverse: bool = False
+) -> list[bytes]:
+    """Link-layer frames carrying one UDP datagram (IPv4 fragments when longer than ``mtu``,
+    last fragment first when ``reverse``)."""
     udp = struct.pack(">HHHH", d.port, d.port, 8 + len(d.payload), 0) + d.payload
     step = len(udp) if mtu is None else (mtu - 20) // 8 * 8
     out = []
@@ -150,7 +153,7 @@ def frames_of(d: Datagram, ident: int, mtu: int | None, vlan: bool, sll: bool) -
             tag = struct.pack(">HH", 0x8100, 7) if vlan else b""
             link = b"\x02" * 6 + b"\x04" * 6 + tag + struct.pack(">H", 0x0800)
         out.append(link + ip + piece)
-    return out
+    return out[::-1] if reverse else out
 
 
 def write_pcap(
@@ -161,6 +164,7 @@ def write_pcap(
     mtu: int | None = None,
     vlan: bool = False,
     sll: bool = False,
+    reverse: bool = False,
 ) -> Path:
     """A classic pcap of ``datagrams`` in ``order`` byte order, micro- or nanosecond stamps."""
     magic = 0xA1B23C4D if nano else 0xA1B2C3D4
@@ -169,7 +173,7 @@ def write_pcap(
         f.write(struct.pack(order + "IHHiIII", magic, 2, 4, 0, 0, 65535, 113 if sll else 1))
         for ident, d in enumerate(datagrams):
             sec, frac = divmod(d.capture_ns, 1_000_000_000)
-            for frame in frames_of(d, ident & 0xFFFF, mtu, vlan, sll):
+            for frame in frames_of(d, ident & 0xFFFF, mtu, vlan, sll, reverse):
                 frac_ticks = frac * ticks // 1_000_000_000
                 f.write(struct.pack(order + "IIII", sec, frac_ticks, len(frame), len(frame)))
                 f.write(frame)

@@ -167,6 +167,7 @@ CONTAINERS = {
     "big-endian ns": {"order": ">", "nano": True},
     "vlan, fragments": {"vlan": True, "mtu": 1500},
     "sll, small fragments": {"sll": True, "mtu": 576},
+    "fragments last first": {"mtu": 1000, "reverse": True},
 }
 
 

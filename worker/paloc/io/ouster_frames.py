@@ -134,19 +134,23 @@ class FrameAssembler:
         self._count = 0
         if not self.legacy:
             self._check_headers(packets)
-        columns = packets["columns"].reshape(-1)
-        mid = columns["measurement_id"].astype(np.intp)
+        columns = packets["columns"]  # (packets, columns per packet): fields are views
+        h = self.meta.pixels_per_column
+        mid = columns["measurement_id"].reshape(-1).astype(np.intp)
         inside = mid < self.meta.columns_per_frame
-        columns, mid = columns[inside], mid[inside]
-        valid = (columns["status"] & 1).astype(bool)
-        frame = self._frame
-        frame.timestamp_ns[mid] = columns["timestamp"]
-        frame.valid[mid] = valid
-        pixels = columns["pixels"]  # (C, H) structured
-        ranges = self.meta.profile.ranges_mm(pixels)
+        valid = (columns["status"].reshape(-1) & 1).astype(bool)
+        ranges = self.meta.profile.ranges_mm(columns["pixels"]).reshape(-1, h)
         ranges[~valid] = 0
+        reflectivity = columns["pixels"]["reflectivity"].reshape(-1, h)
+        timestamps = columns["timestamp"].reshape(-1)
+        if not inside.all():  # drop the columns of a misconfigured sensor
+            mid, valid, ranges = mid[inside], valid[inside], ranges[inside]
+            reflectivity, timestamps = reflectivity[inside], timestamps[inside]
+        frame = self._frame
+        frame.timestamp_ns[mid] = timestamps
+        frame.valid[mid] = valid
         frame.range_wh[mid] = ranges
-        frame.reflectivity_wh[mid] = pixels["reflectivity"]
+        frame.reflectivity_wh[mid] = reflectivity
 
     def _check_headers(self, packets: np.ndarray) -> None:
         kinds = packets["packet_type"]

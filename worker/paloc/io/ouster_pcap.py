@@ -125,17 +125,17 @@ def frame_to_scan(frame: OusterFrame, lut: XyzLut) -> Scan:
     """A ``Scan`` of a frame: valid returns in column-then-beam order."""
     beams = frame.range_wh.shape[1]
     take = (frame.range_wh > 0) & frame.valid[:, None]  # (W, H): time order
-    index = np.flatnonzero(take)
-    cols, rings = np.divmod(index, beams)
+    per_column = take.sum(axis=1)
     first = frame.first_ns
     column_t = (frame.timestamp_ns.astype(np.int64) - first) * 1e-9  # (W,)
-    missing = int(frame.valid.sum()) * beams - len(index)
+    count = int(per_column.sum())
+    missing = int(frame.valid.sum()) * beams - count
     return Scan(
         stamp=float(seconds(first)),
-        points=lut.points(frame.range_wh, index).astype(np.float32),
-        times=column_t[cols],
-        intensity=frame.reflectivity_wh.reshape(-1)[index].astype(np.float32),
-        ring=rings.astype(np.uint16),
+        points=lut.points(frame.range_wh, take),
+        times=np.repeat(column_t, per_column),
+        intensity=frame.reflectivity_wh[take].astype(np.float32),
+        ring=np.broadcast_to(np.arange(beams, dtype=np.uint16), take.shape)[take],
         dropped=missing,
         dropped_zero=missing,
         time_field=TIME_FIELD,

@@ -16,7 +16,10 @@ in the lidar frame, then moved by ``lidar_to_sensor_transform`` (mm) into the se
 That is ``xyz = range * direction + offset`` per pixel, so the table holds ``direction`` and
 ``offset`` (in m per mm and m), and a sweep is one multiply-add over its range image. The
 columns are not destaggered: column ``m`` is the measurement block of measurement id ``m``.
-The table is stored column by column, (W, H, 3), as frames are (``ouster_frames``).
+The table is stored column by column, (W, H, 3), as frames are (``ouster_frames``), in
+float64 for images (``__call__``, as ouster-sdk's ``XYZLut``) and float32 for the points of a
+``Scan`` (``points``: a third of the time; float32 is exact for the integer mm ranges and the
+products are off by < 0.1 mm at 250 m, below the float32 step of the result itself).
 """
 
 from __future__ import annotations
@@ -35,17 +38,24 @@ class XyzLut:
     direction_wh: np.ndarray  # (W, H, 3) m per mm of range
     offset_wh: np.ndarray  # (W, H, 3) m
 
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "_direction32", self.direction_wh.reshape(-1, 3).astype(np.float32)
+        )
+        object.__setattr__(self, "_offset32", self.offset_wh.reshape(-1, 3).astype(np.float32))
+
     def __call__(self, range_mm: np.ndarray) -> np.ndarray:
         """(H, W, 3) float64 metres of an (H, W) range image; (0, 0, 0) where range is 0."""
         r = np.asarray(range_mm, dtype=np.float64)[..., None]
         xyz = r * self.direction_wh.transpose(1, 0, 2) + self.offset_wh.transpose(1, 0, 2)
         return np.where(r > 0, xyz, 0.0)
 
-    def points(self, range_wh: np.ndarray, index: np.ndarray) -> np.ndarray:
-        """(N, 3) float64 metres of the pixels at flat ``index`` of a (W, H) range image."""
-        r = range_wh.reshape(-1)[index].astype(np.float64)[:, None]
-        direction = np.take(self.direction_wh.reshape(-1, 3), index, axis=0)
-        return np.take(self.offset_wh.reshape(-1, 3), index, axis=0) + r * direction
+    def points(self, range_wh: np.ndarray, take: np.ndarray) -> np.ndarray:
+        """(N, 3) float32 metres of the pixels ``take`` (a (W, H) mask) of a (W, H) image,
+        in column-then-beam order."""
+        xyz = range_wh.reshape(-1, 1).astype(np.float32) * self._direction32
+        xyz += self._offset32
+        return xyz[take.reshape(-1)]
 
 
 def xyz_lut(meta: OusterMetadata) -> XyzLut:

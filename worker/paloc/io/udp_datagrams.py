@@ -91,11 +91,15 @@ def _network_layer(linktype: int, data: bytes) -> tuple[int, int] | None:
 
 
 class _Fragments:
-    """The fragments of one IPv4 datagram so far."""
+    """The fragments of one IPv4 datagram so far. Fragments arriving in order (as a sensor
+    sends them) are appended; any other order takes the general path, which checks overlaps."""
 
     def __init__(self) -> None:
         self.pieces: dict[int, bytes] = {}
         self.end: int | None = None  # payload length, known from the last fragment
+        self.filled = 0  # end of the bytes received from 0 on, while they come in order
+        self.in_order = True
+        self.size = 0  # bytes received
 
     def add(self, start: int, data: bytes, more: bool) -> bytes | None:
         """Add one fragment; the whole payload once every byte is there. ValueError if the
@@ -111,6 +115,14 @@ class _Fragments:
             self.end = stop
         if self.end is not None and stop > self.end:
             raise ValueError(f"fragment ends at byte {stop}, past the datagram end {self.end}")
+        if self.in_order and start == self.filled:
+            self.pieces[start] = data
+            self.filled = stop
+            self.size += len(data)
+            if self.filled == self.end:
+                return b"".join(self.pieces.values())
+            return None
+        self.in_order = False
         for other_start, other in self.pieces.items():
             lo, hi = max(start, other_start), min(stop, other_start + len(other))
             if (
@@ -118,8 +130,11 @@ class _Fragments:
                 and data[lo - start : hi - start] != other[lo - other_start : hi - other_start]
             ):
                 raise ValueError(f"overlapping fragments differ at bytes {lo}-{hi}")
+        if start in self.pieces:
+            self.size -= len(self.pieces[start])
         self.pieces[start] = data
-        if self.end is None:
+        self.size += len(data)
+        if self.end is None or self.size < self.end:
             return None
         covered = 0
         for piece_start in sorted(self.pieces):
