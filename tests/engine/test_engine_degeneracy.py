@@ -90,9 +90,10 @@ def test_box_room_not_flagged(rng):
 
 def test_without_degeneracy_handling_full_prior(rng):
     m = _match(corridor(rng), rng, _pose(), _pose(x=0.3), degeneracy=False)
-    assert m.mode == "full"
+    assert m.mode == "full" and m.free_directions is None
+    assert np.linalg.matrix_rank(m.information) == 6
     sigma = np.sqrt(np.diag(np.linalg.inv(m.information)))
-    assert sigma[3] < 10 * sigma[4]  # x is pinned (wrongly) as tightly as y
+    assert sigma[3] < 1.0  # x is claimed (wrongly), from the last tilts of its normals
 
 
 def test_partial_prior_leaves_degenerate_direction_free(rng):

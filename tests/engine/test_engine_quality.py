@@ -58,7 +58,7 @@ def _frames(prior, poses, trusted=None, states=None):
         ok = True if trusted is None else trusted[k]
         state = "tracking" if states is None else states[k]
         pts = _scan(prior, T)
-        fit = scan_fit(prior, pts, T, 0.3, 1.0) if ok else float("nan")
+        fit = scan_fit(prior, pts, T, 0.3) if ok else float("nan")
         why, failure = ("", "") if ok else ("fitness 0.20 < 0.50", "fitness")
         frame = FrameTrust(0.1 * k, ok, state, why, failure, pts, fit)
         if ok:  # registered where it is, measured in every direction
@@ -75,11 +75,11 @@ def _cov(n, sigma=0.005):
 def test_the_check_at_the_final_pose_measures_fit_and_offset(prior):
     T = _pose(4.0, 3.0, 0.3)
     pts = _scan(prior, T)
-    perfect = scan_fit(prior, pts, T, 0.3, 1.0)
+    perfect = scan_fit(prior, pts, T, 0.3)
     assert perfect > 0.85  # points at corners and edges have no planar neighbour
     far = T.copy()
     far[:3, 3] += [0.5, -0.4, 0.0]
-    assert scan_fit(prior, pts, far, 0.3, 1.0) < perfect - 0.2
+    assert scan_fit(prior, pts, far, 0.3) < perfect - 0.2
     off = T.copy()  # 9 cm and 1 degree: the fit hardly sees it, the offset does
     off[:3, 3] += [0.08, -0.05, 0.0]
     off[:3, :3] = _pose(0, 0, 0.32)[:3, :3]

@@ -78,7 +78,7 @@ class MapFactorConfig(_Strict):
     max_correspondence: float = Field(1.0, gt=0, le=100)  # m
     max_iterations: int = Field(10, ge=1, le=1000)
     min_inliers: int = Field(100, ge=0, le=10**7)
-    min_fitness: float = Field(0.3, ge=0, le=1)  # inlier share of scan points; below: skipped
+    min_fitness: float = Field(0.3, ge=0, le=1)  # fitness (share within fit_gate); below: skipped
     robust: Literal["huber", "cauchy", "none"] = "cauchy"
     robust_k: float = Field(3.0, gt=0, le=1000)  # on the whitened 6-DoF error (sigma units)
     point_kernel: float = Field(0.1, gt=0, le=100)  # m, Cauchy scale on point-to-plane residuals
@@ -93,10 +93,15 @@ class MapFactorConfig(_Strict):
     # char_length) after inflating its sigma by weak_inflation is kept; 0: always dropped
     weak_sigma: float = Field(0.05, ge=0, le=100)
     weak_inflation: float = Field(1.5, ge=1, le=1000)
-    # map points whose 10-neighbourhood has a surface variation lambda_min / trace above this
-    # are not planes (corners, edges, clutter) and carry no normal (~1e-4 on a wall, 0.02 at a
-    # floor-wall corner)
-    max_surface_variation: float = Field(0.005, gt=0, le=1)
+    # a map point carries a normal where its neighbourhood is a plane: thinner than this
+    # share of its narrower width (a scan ring's line, a corner, a bush are not) ...
+    max_thickness_ratio: float = Field(0.35, gt=0, le=1)
+    # ... and at most this many times the map's own noise thick (its median plane thickness)
+    noise_multiple: float = Field(4.0, gt=0, le=1000)
+    # m: the scan's own sigma along a normal; a residual's weight is point_sigma^2 over that
+    # plus its map plane's thickness and tilt (MapMatcher.plane_weights)
+    point_sigma: float = Field(0.02, gt=0, le=10)
+    fit_gate: float = Field(0.3, gt=0, le=100)  # m: a scan cell this near the map fits it
     # m rms along the matched normal up to which a scan voxel is one surface; wider voxels
     # (across a corner) lose weight as spread_max^2 / spread
     spread_max: float = Field(0.05, gt=0, le=10)

@@ -173,7 +173,12 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
     hit = map_cache.load(root, key) if key is not None else None
     if hit is not None:
         prior = PriorMap.from_arrays(
-            hit.cloud_points, hit.cloud_normals, hit.has_normal, cfg.num_threads
+            hit.cloud_points,
+            hit.cloud_normals,
+            hit.has_normal,
+            hit.plane_spread,
+            hit.noise,
+            cfg.num_threads,
         )
         info = {"key": key, "hit": True, "seconds": time.perf_counter() - t0}
         return prior, (hit.origin, hit.raw_points, hit.warnings), info
@@ -184,7 +189,8 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
         mc.map_voxel,
         mc.normal_neighbors,
         cfg.num_threads,
-        mc.max_surface_variation,
+        mc.max_thickness_ratio,
+        mc.noise_multiple,
     )
     built = (origin, len(raw), list(raw.info.warnings))
     del raw

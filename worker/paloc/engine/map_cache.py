@@ -30,8 +30,8 @@ from paloc.engine.config import MapFactorConfig
 
 log = logging.getLogger(__name__)
 
-FORMAT = 1  # bump when what is stored, or how it is built, changes
-ARRAYS = ("cloud_points", "cloud_normals", "has_normal")
+FORMAT = 2  # bump when what is stored, or how it is built, changes
+ARRAYS = ("cloud_points", "cloud_normals", "has_normal", "plane_spread")
 
 
 @dataclass
@@ -41,6 +41,8 @@ class MapStructure:
     cloud_points: np.ndarray  # (M, 4) float64: small_gicp's homogeneous layout
     cloud_normals: np.ndarray  # (M, 4) float64
     has_normal: np.ndarray  # (M,) bool
+    plane_spread: np.ndarray  # (M, 2) float64: thickness and width of each neighbourhood
+    noise: float  # the map's own noise (PriorMap.noise)
     origin: np.ndarray  # (3,) the map's local origin (map frame)
     raw_points: int  # points in the file
     warnings: list[str]
@@ -84,7 +86,8 @@ def cache_key(map_path: Path, mc: MapFactorConfig, root: Path | None = None) -> 
         "file": file_sha256(map_path, root),
         "map_voxel": mc.map_voxel,
         "normal_neighbors": mc.normal_neighbors,
-        "max_surface_variation": mc.max_surface_variation,
+        "max_thickness_ratio": mc.max_thickness_ratio,
+        "noise_multiple": mc.noise_multiple,
     }
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:32]
 
@@ -107,6 +110,7 @@ def load(root: Path, key: str) -> MapStructure | None:
         return None
     return MapStructure(
         **arrays,
+        noise=float(meta["noise"]),
         origin=np.asarray(meta["origin"], dtype=np.float64),
         raw_points=int(meta["raw_points"]),
         warnings=list(meta["warnings"]),
@@ -124,6 +128,7 @@ def store(root: Path, key: str, structure: MapStructure, limit_gb: float | None 
         meta = {
             "format": FORMAT,
             "rows": len(structure.has_normal),
+            "noise": structure.noise,
             "origin": structure.origin.tolist(),
             "raw_points": structure.raw_points,
             "warnings": structure.warnings,

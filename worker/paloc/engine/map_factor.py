@@ -29,23 +29,40 @@ from paloc.engine.degeneracy import (
 PARALLEL_QUERY = 50_000  # nearest-neighbour queries below this many run on one thread
 
 
-def surface_variation(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000):
-    """lambda_min / trace of the covariance of each point's neighbours (indices (N, k))."""
-    out = np.empty(len(neighbors))
+def plane_spread(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000) -> np.ndarray:
+    """(N, 2): the thickness and the narrower width of each point's neighbourhood (indices
+    (N, k)): the square roots of the smallest and middle eigenvalues of its covariance."""
+    out = np.empty((len(neighbors), 2))
     for s in range(0, len(neighbors), chunk):
         nb = points[neighbors[s : s + chunk]]
         d = nb - nb.mean(axis=1, keepdims=True)
-        lam = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", d, d))
-        out[s : s + chunk] = lam[:, 0] / np.maximum(lam.sum(axis=1), 1e-18)
+        lam = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", d, d) / nb.shape[1])
+        out[s : s + chunk] = np.sqrt(np.maximum(lam[:, :2], 0.0))
     return out
+
+
+def map_noise(spread: np.ndarray, max_ratio: float, floor: float) -> float:
+    """The map's own noise: the median thickness of its plane-like neighbourhoods (thinner
+    than ``max_ratio`` of their width), at least ``floor``. A TLS map of a hall is 1-2 mm
+    thick there, the accumulated sweeps of a mobile scanner 1-2 cm."""
+    plane_like = spread[:, 0] <= max_ratio * spread[:, 1]
+    if not plane_like.any():
+        return floor
+    return max(float(np.median(spread[plane_like, 0])), floor)
 
 
 class PriorMap:
     """Downsampled prior map with normals and a KD-tree, built once for the whole run.
 
-    Only points whose neighbourhood is a plane carry a normal: at a floor-wall corner the
-    voxel centroid sits between the surfaces and the fitted normal is tilted by up to 45
-    degrees, so a point-to-plane residual against it is biased by centimetres.
+    A point carries a normal where its neighbourhood defines one: a plane (thinner than
+    ``max_thickness_ratio`` of its width; a line of one scan ring, a corner or a bush is
+    not) no thicker than ``noise_multiple`` times the map's own noise (``map_noise``). At a
+    floor-wall corner the fitted normal is tilted by up to 45 degrees, a biased plane for
+    every scan point near it; a fixed thickness cut (the surface variation below 0.005 that
+    suits a TLS map of boxes) left a real street's map, 1-2 cm thick, with a normal on 31 %
+    of its voxels; relative to its own noise, 71 %, and a box world's the same as before.
+    ``spread`` (thickness, width) stays per point: a match weighs its residual by how well
+    the plane is known (``MapMatcher.plane_weights``).
     """
 
     def __init__(
@@ -54,7 +71,8 @@ class PriorMap:
         voxel: float,
         neighbors: int = 10,
         threads: int = 2,
-        max_surface_variation: float = 0.005,
+        max_thickness_ratio: float = 0.35,
+        noise_multiple: float = 4.0,
     ):
         pts = np.ascontiguousarray(points, dtype=np.float64)
         # downsampled and tree-built on one thread: small_gicp's parallel voxel grid returns
@@ -65,7 +83,11 @@ class PriorMap:
         small_gicp.estimate_normals(cloud, tree, num_neighbors=neighbors, num_threads=threads)
         self._adopt(np.asarray(cloud.points()), np.asarray(cloud.normals()), tree, threads)
         nb, _ = self.tree.batch_knn_search(self.points, neighbors, num_threads=threads)
-        planar = surface_variation(self.points, nb) < max_surface_variation
+        self.spread = plane_spread(self.points, nb)
+        self.noise = map_noise(self.spread, max_thickness_ratio, 0.01 * voxel)
+        planar = (self.spread[:, 0] <= max_thickness_ratio * self.spread[:, 1]) & (
+            self.spread[:, 0] <= noise_multiple * self.noise
+        )
         # small_gicp leaves zero normals where it is unsure; checked once, not per query
         unit = np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
         self.has_normal = unit & planar
@@ -80,7 +102,13 @@ class PriorMap:
 
     @classmethod
     def from_arrays(
-        cls, points4: np.ndarray, normals4: np.ndarray, has_normal: np.ndarray, threads: int = 2
+        cls,
+        points4: np.ndarray,
+        normals4: np.ndarray,
+        has_normal: np.ndarray,
+        spread: np.ndarray,
+        noise: float,
+        threads: int = 2,
     ) -> PriorMap:
         """The map as ``arrays`` gave it (stored by ``map_cache``): only the KD-tree is built
         again, over the same points in the same order, so every query answers the same."""
@@ -89,11 +117,14 @@ class PriorMap:
         tree = small_gicp.KdTree(small_gicp.PointCloud(points4), num_threads=1)
         self._adopt(points4, np.ascontiguousarray(normals4, dtype=np.float64), tree, threads)
         self.has_normal = np.asarray(has_normal, dtype=bool)
+        self.spread = np.asarray(spread, dtype=np.float64)
+        self.noise = float(noise)
         return self
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(points (M, 4), normals (M, 4), has_normal (M,)) in small_gicp's layout."""
-        return self._points4, self._normals4, self.has_normal
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """(points (M, 4), normals (M, 4), has_normal (M,), spread (M, 2), noise) in
+        small_gicp's layout: what ``from_arrays`` takes."""
+        return self._points4, self._normals4, self.has_normal, self.spread, self.noise
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -113,6 +144,20 @@ class PriorMap:
             np.ascontiguousarray(query, dtype=np.float64), 1, num_threads=threads
         )
         return idx[:, 0].astype(np.int64), sq[:, 0]
+
+    def fit(self, world: np.ndarray, gate: float) -> float:
+        """The fitness of points placed in the map: the share within ``gate`` of their
+        nearest map point. One measure for the start search, the tracking's trust test and
+        the certification, so that a fitness means the same number everywhere: normals play
+        no part (a scan point on a bush fits the map as well as one on a wall)."""
+        if len(world) == 0:
+            return 0.0
+        return near_share(self.nearest(world)[1], gate)
+
+
+def near_share(squared_distances: np.ndarray, gate: float) -> float:
+    """Share of squared nearest-map distances within ``gate`` (the fitness)."""
+    return float(np.mean(squared_distances < gate**2)) if len(squared_distances) else 0.0
 
 
 @dataclass
@@ -183,6 +228,8 @@ class _Associations:
     points: np.ndarray
     normals: np.ndarray
     targets: np.ndarray
+    spread: np.ndarray  # (n, 2) the map points' thickness and width
+    squared_distances: np.ndarray  # (all cells,) to the nearest map point: the fitness
 
 
 @dataclass
@@ -191,7 +238,7 @@ class MapMatch:
     T: np.ndarray  # 4x4 measured pose (degenerate components reset to the prediction)
     information: np.ndarray | None  # 6x6 in gtsam [rot, trans]
     inliers: int
-    fitness: float
+    fitness: float  # share of the scan cells within ``fit_gate`` of the map (PriorMap.fit)
     residual: float  # weighted rms point-to-plane residual, m
     degeneracy: DegeneracyResult | None
     reason: str = ""
@@ -215,9 +262,25 @@ class MapMatcher:
         ok = (idx >= 0) & (sq < max_dist**2)
         keep = np.flatnonzero(ok)
         keep = keep[self.map.has_normal[idx[keep]]]
+        m = idx[keep]
         return _Associations(
-            keep, src[keep], self.map.normals[idx[keep]], self.map.points[idx[keep]]
+            keep, src[keep], self.map.normals[m], self.map.points[m], self.map.spread[m], sq
         )
+
+    def plane_weights(self, a: _Associations, T: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Each residual's weight by how well its map plane is known: the scan's own sigma
+        (``point_sigma``) against that plus the plane's thickness and its tilt carried over
+        the in-plane distance to the map point (a point-to-distribution residual along the
+        normal). The tilt of a normal fitted to k points of width w and thickness s is about
+        s / (w sqrt(k)); on a road scanned in rings half a metre apart a scan point matches
+        a ring point 0.3 m away, where a 3 degree tilt is 1.5 cm of height. On a TLS map of
+        a hall every weight is within 1 % of 1."""
+        world = a.points @ T[:3, :3].T + T[:3, 3]
+        lateral_sq = np.maximum(np.sum((world - a.targets) ** 2, axis=1) - r**2, 0.0)
+        thick, wide = a.spread[:, 0], np.maximum(a.spread[:, 1], 1e-9)
+        tilt_sq = (thick / wide) ** 2 / self.cfg.normal_neighbors
+        sigma0_sq = self.cfg.point_sigma**2
+        return sigma0_sq / (sigma0_sq + thick**2 + lateral_sq * tilt_sq)
 
     @staticmethod
     def residuals(a: _Associations, T: np.ndarray):
@@ -236,8 +299,8 @@ class MapMatcher:
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
 
         ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
-        Returns the pose, the inlier points, their body-frame normals and residuals, and the
-        inliers' indices into ``src``.
+        Returns the pose, the final associations (``index`` into ``src``), the inliers'
+        body-frame normals and residuals.
 
         small_gicp's PLANE_ICP weights the residual vector element-wise by the normal, which
         is not the point-to-plane distance for tilted normals and biased the height by ~4 cm
@@ -261,7 +324,11 @@ class MapMatcher:
             n_b, r = self.residuals(a, T)
             if len(r) < 6:
                 break
-            w = cells.weights(a.index, n_b, cfg.spread_max) / (1.0 + (r / cfg.point_kernel) ** 2)
+            w = (
+                cells.weights(a.index, n_b, cfg.spread_max)
+                * self.plane_weights(a, T, r)
+                / (1.0 + (r / cfg.point_kernel) ** 2)
+            )
             J = point_to_plane_jacobians(a.points, n_b)
             Jw = J * w[:, None]
             H = Jw.T @ J
@@ -281,7 +348,7 @@ class MapMatcher:
         if a is None:
             a = self.associate(cells.points, T, cfg.max_correspondence)
         n_b, r = self.residuals(a, T)
-        return T, a.points, n_b, r, a.index
+        return T, a, n_b, r
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg
@@ -293,17 +360,19 @@ class MapMatcher:
             return self._skip(
                 T_pred, 0, 0.0, f"{n_src} scan points after downsampling", cells.points
             )
-        T, p, n_b, r, index = self.register(cells, T_pred)
+        T, a, n_b, r = self.register(cells, T_pred)
+        p = a.points
         residuals = np.full(n_src, np.nan)  # per cell at the registered pose (NaN: no match)
-        residuals[index] = r
+        residuals[a.index] = r
         inliers = len(r)
-        fitness = inliers / n_src
+        fitness = near_share(a.squared_distances, cfg.fit_gate)
         if inliers < cfg.min_inliers or fitness < cfg.min_fitness:
             return self._skip(T_pred, inliers, fitness, "too few map correspondences", cells.points)
-        # The noise model counts every voxel as one observation (Cauchy weights only): the
-        # counts fix where the registration lands, but weighting H by them tightened the
-        # factors by the densest voxels' residuals and cost 2-4 cm of corridor ATE.
-        w = 1.0 / (1.0 + (r / cfg.point_kernel) ** 2)
+        # The noise model counts every voxel as one observation (Cauchy and plane weights
+        # only): the counts fix where the registration lands, but weighting H by them
+        # tightened the factors by the densest voxels' residuals and cost 2-4 cm of corridor
+        # ATE. The plane weights whiten each residual by its own expected sigma.
+        w = self.plane_weights(a, T, r) / (1.0 + (r / cfg.point_kernel) ** 2)
         J = point_to_plane_jacobians(p, n_b)
         H = (J * w[:, None]).T @ J
         dof = max(float(w.sum()) - 6.0, 1.0)

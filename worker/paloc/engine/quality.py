@@ -10,7 +10,8 @@ Every frame ends up ``certified``, ``bridged`` or ``lost``, with the reason:
   not measure the IMU and the odometry hold the pose, and their uncertainty grows with time);
 - bridged: no trusted registration (the map factor was skipped or rejected, or the position
   uncertainty grew beyond the bound): odometry and IMU carried the pose between frames that
-  were held;
+  were held; or the frame is near a numerical failure of the solver, which the graph crossed
+  by starting a new segment;
 - lost: the run did not know where it was: the front end failed, the gap outlasted
   ``tracking.lost_after`` and ended away from the bridge (or not at all), a search found the
   run elsewhere than the bridge said, or the final pose left the scan's registration.
@@ -39,30 +40,16 @@ VERDICTS = ("pass", "degraded", "fail")
 class FitCheck:
     """The scan at a frame's final pose against the map, and against its registration."""
 
-    fitness: float  # share of check points within the gate of their map plane
+    fitness: float  # share of check points within the gate of the map (PriorMap.fit)
     offset_trans: float  # m: final pose - registered pose, along the measured directions
     offset_rot: float  # rad
 
 
-def fit_share(residuals: np.ndarray, gate: float) -> float:
-    """Share of points whose point-to-plane residual is within ``gate`` (NaN: unmatched)."""
-    r = np.asarray(residuals, float)
-    return float(np.mean(np.abs(np.nan_to_num(r, nan=np.inf)) < gate)) if len(r) else 0.0
-
-
-def scan_fit(prior: PriorMap, points: np.ndarray, T: np.ndarray, gate: float, max_dist: float):
-    """Fit of body points at pose T, matched as the map factor matches them (the nearest
-    planar map point within ``max_dist``): the share within ``gate`` of their plane."""
+def scan_fit(prior: PriorMap, points: np.ndarray, T: np.ndarray, gate: float) -> float:
+    """Fitness of body points at pose T (``PriorMap.fit``: the share within ``gate`` of
+    the map), the measure the registration was trusted by."""
     pts = np.asarray(points, np.float64)
-    if len(pts) == 0:
-        return 0.0
-    world = pts @ T[:3, :3].T + T[:3, 3]
-    idx, sq = prior.nearest(world)
-    ok = (idx >= 0) & (sq < max_dist**2)
-    ok[ok] = prior.has_normal[idx[ok]]
-    residuals = np.full(len(pts), np.nan)
-    residuals[ok] = np.einsum("ij,ij->i", prior.normals[idx[ok]], world[ok] - prior.points[idx[ok]])
-    return fit_share(residuals, gate)
+    return prior.fit(pts @ T[:3, :3].T + T[:3, 3], gate)
 
 
 def measured_offset(
@@ -102,6 +89,7 @@ class FrameTrust:
     online_fit: float  # FitCheck.fitness at the registered pose (NaN when not trusted)
     registered: np.ndarray | None = None  # 4x4 the trusted registration's measured pose
     observed: np.ndarray | None = None  # (6, d) the tangent directions it measures
+    solver: str = ""  # the solver failure near this frame (empty when there was none)
 
 
 @dataclass
@@ -140,7 +128,7 @@ def certify(
     sigma = position_sigma(covariances)
     status, reasons, checks = [], [], []
     for k, f in enumerate(frames):
-        fitness = scan_fit(prior, f.check_points, poses[k], qc.check_gate, mc.max_correspondence)
+        fitness = scan_fit(prior, f.check_points, poses[k], qc.check_gate)
         off = (
             measured_offset(f.registered, f.observed, poses[k], mc.char_length)
             if f.registered is not None
@@ -151,6 +139,10 @@ def certify(
         if f.state == "lost":
             status.append(LOST)
             reasons.append(f"lost: {f.reason}")
+            continue
+        if f.solver:
+            status.append(BRIDGED)
+            reasons.append(f.solver)
             continue
         if not held[k]:
             status.append(BRIDGED)

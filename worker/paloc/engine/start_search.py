@@ -85,7 +85,47 @@ def floor_cells(
     order = np.lexsort((mean[:, 2], cell))
     cell, mean = cell[order], mean[order]
     dup = np.concatenate([[False], (cell[1:] == cell[:-1]) & (np.diff(mean[:, 2]) < 0.5)])
-    return mean[~dup]
+    floors = mean[~dup]
+    return np.vstack([floors, enclosed_holes(floors, grid_step)])
+
+
+HOLE_REACH = 4  # cells: a hole this wide in every direction is filled
+
+
+def enclosed_holes(floors: np.ndarray, grid_step: float) -> np.ndarray:
+    """(H, 3) a floor point for each empty cell enclosed by floor: a floor cell within
+    ``HOLE_REACH`` cells along at least three of +x, -x, +y, -y, at the mean height of the
+    nearest of them.
+
+    A map made by a mobile or a single terrestrial scanner has no floor under the scanner
+    (a blind disc of 3-5 m on a vehicle roof) nor under parked cars, and a run that starts
+    where the map was taken starts in that hole: its nearest hypothesis 4 m away is too far
+    for the refinement. Cells outside the floor's outline have floor on two sides at most.
+    """
+    if len(floors) == 0:
+        return np.zeros((0, 3))
+    ij = np.floor(floors[:, :2] / grid_step).astype(np.int64)
+    lo = ij.min(axis=0) - HOLE_REACH  # margins wider than the reach: np.roll never wraps
+    ij -= lo
+    shape = tuple(ij.max(axis=0) + HOLE_REACH + 1)
+    z = np.full(shape, np.inf)
+    np.minimum.at(z, (ij[:, 0], ij[:, 1]), floors[:, 2])  # the lowest floor of a cell
+    has = np.isfinite(z)
+    found = np.zeros((4, *shape), bool)
+    nearest = np.full((4, *shape), np.nan)
+    for d, (axis, sign) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
+        for k in range(HOLE_REACH, 0, -1):  # the nearest last, so it wins
+            shifted_has = np.roll(has, -sign * k, axis=axis)
+            shifted_z = np.roll(z, -sign * k, axis=axis)
+            found[d] |= shifted_has
+            nearest[d] = np.where(shifted_has, shifted_z, nearest[d])
+    hole = ~has & (found.sum(axis=0) >= 3)
+    if not hole.any():
+        return np.zeros((0, 3))
+    hz = np.nanmean(np.where(found, nearest, np.nan)[:, hole], axis=0)
+    hi, hj = np.nonzero(hole)
+    xy = (np.column_stack([hi, hj]) + lo + 0.5) * grid_step
+    return np.column_stack([xy, hz])
 
 
 def candidate_positions(

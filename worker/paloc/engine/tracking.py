@@ -3,9 +3,10 @@
 Per frame, in order: the front end's step (deskewed scan, relative pose), the prediction of the
 pose (odometry, then the IMU), the registration against the prior map and its trust test
 (``trust.py``), the new state with its odometry (when the front end agrees with the IMU) and
-IMU factors, the stillness test (ZV/NM/NG), the map factor (when trusted), one ISAM2 update,
-recovery when nothing has been trusted for a while (``relocaliser.py``), and the back end's
-state fed back to the front end's deskew.
+IMU factors, the stillness test (ZV/NM/NG), the map factor (when trusted), one ISAM2 update
+(a numerical failure the graph recovers from by a new segment: the frames around it are not
+certified), recovery when nothing has been trusted for a while (``relocaliser.py``), and the
+back end's state fed back to the front end's deskew.
 """
 
 from __future__ import annotations
@@ -22,9 +23,8 @@ from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph
 from paloc.engine.inputs import Inputs
 from paloc.engine.live import LiveTrajectory
-from paloc.engine.quality import FrameTrust, fit_share, observed_directions
+from paloc.engine.quality import FrameTrust, observed_directions
 from paloc.engine.relocaliser import Relocaliser
-from paloc.engine.solver_failures import SolverError
 from paloc.engine.start import Start
 from paloc.engine.trust import LOST, LossMonitor, tangent
 from paloc.engine.zupt import StopTracker
@@ -76,8 +76,8 @@ class Track:
     diag: list[dict] = field(default_factory=list)  # one row per scan, skipped ones included
     trust: list[FrameTrust] = field(default_factory=list)  # per frame
     warnings: list[str] = field(default_factory=list)
-    ended_early: str | None = None  # why the pass stopped before the end of the bag
-    events: list[dict] = field(default_factory=list)  # front-end restarts, relocalisations
+    # front-end restarts, relocalisations, solver failures the graph recovered from
+    events: list[dict] = field(default_factory=list)
 
     @property
     def frames(self) -> int:
@@ -134,6 +134,9 @@ class Tracker:
         self.jump: np.ndarray | None = None  # a search placed the last frame here: new segment
         self.segment_start = 0  # first frame of the current graph segment
         self.last_restart = -np.inf  # stamp of the last front-end restart
+        self.recoveries_seen = 0  # the graph's solver recoveries handled so far
+        self.solver_reason = ""  # why frames up to solver_flag_until are not certified
+        self.solver_flag_until = -np.inf
 
     def run(self, progress=None, cancel=None) -> Track:
         source = FrameSource(self.inputs, progress, cancel)
@@ -141,15 +144,11 @@ class Tracker:
         self.track.diag = source.diag
         if self.live is not None:
             self.live.begin(self.inputs.total)
-        try:
-            for frame in source:
-                if self.frame(frame):
-                    break
-        except SolverError as error:
-            self.track.ended_early = str(error)
-            self.track.warnings.append(f"the run ended early: {error}")
+        for frame in source:
+            if self.frame(frame):
+                break
         self.track.map_clouds.settle(wait=True)  # before another pass uses the front end
-        self.track.warnings = source.warnings + self.track.warnings
+        self.track.warnings = source.warnings + self.track.warnings + self._solver_warnings()
         return self.track
 
     # -- one frame ------------------------------------------------------------------------------
@@ -189,7 +188,7 @@ class Tracker:
             row["map_mode"] = "disabled"
         if a.trusted:
             graph.add_map_factor(self.k, m.T, m.information, robust_kernel=not a.reacquired)
-        graph.update()
+        self._update(stamp)
         ms_graph = _ms(t_graph)
         if self.watch is not None and self.watch(self, self.k, f):
             return True
@@ -294,12 +293,14 @@ class Tracker:
         sel = np.linspace(0, len(pts) - 1, min(len(pts), qc.check_points)).astype(np.int64)
         pts = pts[sel]
         online = float("nan")
-        if a.trusted and m.residuals is not None:  # the registration's own fit of these points
-            online = fit_share(m.residuals[sel], qc.check_gate)
+        if a.trusted:  # the fit of these points at the registered pose
+            online = self.inputs.prior.fit(pts @ m.T[:3, :3].T + m.T[:3, 3], qc.check_gate)
         record = FrameTrust(
             stamp, a.trusted, self.monitor.state, a.reason, a.failure, pts.astype(np.float32),
             online,
         )  # fmt: skip
+        if stamp <= self.solver_flag_until:
+            record.solver = self.solver_reason
         if a.trusted:
             record.registered = m.T
             record.observed = observed_directions(
@@ -307,6 +308,58 @@ class Tracker:
             )
         self.track.trust.append(record)
         return record
+
+    def _update(self, stamp: float) -> None:
+        """The graph's update, and what follows when it had to start a new segment."""
+        self.graph.update(self.monitor.untrusted_for(stamp))
+        while self.recoveries_seen < len(self.graph.recoveries):
+            self._solver_recovered(self.graph.recoveries[self.recoveries_seen])
+            self.recoveries_seen += 1
+
+    def _solver_recovered(self, failure: dict) -> None:
+        """A numerical failure stabilising did not fix: the graph started a new segment at
+        the failing frame, from its last good state under weak priors. The frames within
+        ``graph.recovery_flag_seconds`` of it are not certified (the new segment's velocity
+        and bias start loose, and the old one ends on what could not be solved), the
+        stillness test and the IMU's prediction start afresh, as after a relocalisation."""
+        k, t = failure["frame"], failure["t"]
+        window = self.cfg.graph.recovery_flag_seconds
+        self.solver_reason = (
+            f"the solver failed at frame {k} ({failure['error']}); a new graph segment starts there"
+        )
+        self.solver_flag_until = t + window
+        for rec in reversed(self.track.trust):
+            if rec.stamp < t - window:
+                break
+            rec.solver = rec.solver or self.solver_reason
+        self.segment_start = k
+        self.stops = StopTracker(self.cfg.zupt.margin_frames)  # no NM across segments
+        self.m_prev = None
+        last = next((e for e in reversed(self.track.events) if "error" in e), None)
+        if last is not None and last["frames"][1] == k - 1 and last["error"] == failure["error"]:
+            last["frames"][1] = k  # the solver fails at every frame: one event
+            last["failures"] += 1
+            return
+        self.track.events.append(
+            {"frame": k, "t": t, "event": "solver failure: new graph segment",
+             "error": failure["error"], "frames": [k, k], "failures": 1,
+             "solved": failure["solved"]}
+        )  # fmt: skip
+
+    def _solver_warnings(self) -> list[str]:
+        window = self.cfg.graph.recovery_flag_seconds
+        out = []
+        for e in self.track.events:
+            if "error" not in e:
+                continue
+            a, b = e["frames"]
+            at = f"frame {a}" if a == b else f"every frame from {a} to {b}"
+            out.append(
+                f"the solver failed numerically at {at} ({e['error']}): the graph goes on "
+                f"in a new segment from the last good state, and the frames within "
+                f"{window:g} s are not certified"
+            )
+        return out
 
     def _close_gap(self, a) -> None:
         """A registration re-acquired after a gap: the gap's frames were bridged if the
@@ -353,7 +406,7 @@ class Tracker:
             m = self.matcher.match(f.step.points, found.T)
             if m.mode != "skipped":
                 self.graph.add_map_factor(self.k, m.T, m.information, robust_kernel=False)
-                self.graph.update()
+                self._update(stamp)
             record.trusted, record.state, record.reason = True, "tracking", ""
             return
         # the bridge was wrong: its frames are lost, and the next frame starts a new segment
