@@ -309,6 +309,34 @@ def test_corrupt_fragment(tmp_path):
     assert_one_line(err, beyond, "corrupt IPv4 fragment", "65535")
 
 
+def test_fuzzed_pcaps_decode_or_raise_input_file_errors(tmp_path):
+    """Flipped, cut and deleted bytes in a fragmented pcap: sweeps or an InputFileError."""
+    path = synthetic(tmp_path, metadata("RNG19_RFL8_SIG16_NIR16"), frames=2, mtu=1000)
+    meta = OusterMetadata.load(path.with_suffix(".json"))
+    data = path.read_bytes()
+    rng = np.random.default_rng(3)
+    outcomes = {"sweeps": 0, "error": 0}
+    for k in range(80):
+        b = bytearray(data)
+        at = int(rng.integers(24, len(b) - 64))
+        if k % 3 == 0:
+            b[at : at + 4] = rng.integers(0, 256, 4).astype(np.uint8).tobytes()
+        elif k % 3 == 1:
+            b = b[:at]
+        else:
+            del b[at : at + int(rng.integers(1, 3000))]
+        fuzzed = tmp_path / "fuzzed.pcap"
+        fuzzed.write_bytes(bytes(b))
+        try:
+            list(read_sweeps(fuzzed, meta))
+            read_imu(fuzzed, meta)
+            outcomes["sweeps"] += 1
+        except InputFileError as err:
+            assert "\n" not in str(err) and str(err).startswith(str(fuzzed))
+            outcomes["error"] += 1
+    assert outcomes["sweeps"] and outcomes["error"]
+
+
 def test_wrong_port_and_no_lidar_packets(tmp_path):
     meta_dict = metadata("RNG15_RFL8_NIR8", lidar_port=7600)
     path = synthetic(tmp_path, meta_dict, frames=1)  # packets on 7502, metadata says 7600
