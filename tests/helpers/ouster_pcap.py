@@ -165,18 +165,21 @@ def write_pcap(
     vlan: bool = False,
     sll: bool = False,
     reverse: bool = False,
+    snaplen: int = 65535,
 ) -> Path:
-    """A classic pcap of ``datagrams`` in ``order`` byte order, micro- or nanosecond stamps."""
+    """A classic pcap of ``datagrams`` in ``order`` byte order, micro- or nanosecond stamps;
+    frames longer than ``snaplen`` are cut to it, as a capture with that snaplen does."""
     magic = 0xA1B23C4D if nano else 0xA1B2C3D4
     ticks = 1_000_000_000 if nano else 1_000_000
     with Path(path).open("wb") as f:
-        f.write(struct.pack(order + "IHHiIII", magic, 2, 4, 0, 0, 65535, 113 if sll else 1))
+        f.write(struct.pack(order + "IHHiIII", magic, 2, 4, 0, 0, snaplen, 113 if sll else 1))
         for ident, d in enumerate(datagrams):
             sec, frac = divmod(d.capture_ns, 1_000_000_000)
             for frame in frames_of(d, ident & 0xFFFF, mtu, vlan, sll, reverse):
                 frac_ticks = frac * ticks // 1_000_000_000
-                f.write(struct.pack(order + "IIII", sec, frac_ticks, len(frame), len(frame)))
-                f.write(frame)
+                kept = frame[:snaplen]
+                f.write(struct.pack(order + "IIII", sec, frac_ticks, len(kept), len(frame)))
+                f.write(kept)
     return Path(path)
 
 

@@ -281,6 +281,15 @@ def test_corrupt_record_header_and_not_a_pcap(good, tmp_path):
         assert_one_line(err, tmp_path / name, "pcapng" if "ng" in name else "not a pcap")
 
 
+@pytest.mark.parametrize("mtu", [None, 576])
+def test_capture_cut_by_its_snaplen(tmp_path, mtu):
+    """tcpdump's old default snaplen (96 B) keeps the headers only: the lidar port is named."""
+    path = synthetic(tmp_path, metadata("RNG15_RFL8_NIR8"), frames=1, snaplen=96, mtu=mtu)
+    with pytest.raises(InputFileError) as err:
+        list(read_sweeps(path, OusterMetadata.load(path.with_suffix(".json"))))
+    assert_one_line(err, path, "UDP datagram to port 7502 cut to", "tcpdump -s 0")
+
+
 def test_corrupt_fragment(tmp_path):
     """Two fragments at the same offset with different bytes, and one past 64 KiB."""
     meta_dict = metadata("RNG15_RFL8_NIR8")
@@ -501,6 +510,12 @@ def test_inspect_pcap_errors_are_one_line(good, tmp_path):
     result = CliRunner().invoke(app, ["inspect", str(good), "--meta", str(tmp_path / "none.json")])
     assert result.exit_code != 0
     assert isinstance(result.exception, InputFileError) and "none.json" in str(result.exception)
+    pcapng = tmp_path / "rec.pcapng"  # the pcapng hint comes before any metadata lookup
+    pcapng.write_bytes(b"\x0a\x0d\x0d\x0a" + bytes(60))
+    for args in (["inspect", str(pcapng)], ["convert-ouster", str(pcapng), "--out", "x.bag"]):
+        result = CliRunner().invoke(app, args)
+        assert isinstance(result.exception, InputFileError)
+        assert "editcap -F pcap" in str(result.exception)
 
 
 def test_convert_round_trip_through_sequence_reader(real, real_scans, tmp_path):

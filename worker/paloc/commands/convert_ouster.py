@@ -36,15 +36,17 @@ def convert_ouster(
     from paloc.io.ouster_bag import convert_ouster as convert
     from paloc.io.ouster_metadata import OusterMetadata
     from paloc.io.ouster_pcap import find_metadata
+    from paloc.io.pcap_file import check_pcap
 
     console = Console(stderr=True)
+    check_pcap(pcap)
     metadata = OusterMetadata.load(meta if meta is not None else find_metadata(pcap))
     console.print(
         f"{pcap}: {metadata.prod_line or 'Ouster'} {metadata.lidar_mode} "
         f"{metadata.profile.name}, metadata {metadata.path}"
     )
     frame_bytes = (metadata.packet_size + 42) * metadata.packets_per_frame  # + Eth/IP/UDP
-    estimate = max(1, pcap.stat().st_size // frame_bytes) if pcap.is_file() else 1
+    estimate = max(1, pcap.stat().st_size // frame_bytes)
     with progress_bar("sweeps", console=console) as bar:
         task = bar.add_task("convert", total=estimate)
         summary = convert(

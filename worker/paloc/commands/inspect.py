@@ -163,7 +163,9 @@ def _pcap_info(path: Path, meta: Path | None) -> dict:
     from paloc.io.ouster_info import describe_pcap
     from paloc.io.ouster_metadata import OusterMetadata
     from paloc.io.ouster_pcap import find_metadata
+    from paloc.io.pcap_file import check_pcap
 
+    check_pcap(path)
     metadata = OusterMetadata.load(meta if meta is not None else find_metadata(path))
     return {"kind": "ouster-pcap", **describe_pcap(path, metadata).to_dict()}
 
@@ -207,7 +209,7 @@ def inspect(
     """
     from paloc.io.map_loader import is_map_path, map_info
 
-    if path.suffix.lower() == ".pcap":
+    if path.suffix.lower() in (".pcap", ".pcapng"):
         info = _pcap_info(path, meta)
         printer = _print_pcap
     elif is_map_path(path):

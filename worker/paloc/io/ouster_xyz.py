@@ -33,7 +33,7 @@ from paloc.io.ouster_metadata import OusterMetadata
 MM = 1e-3
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class XyzLut:
     direction_wh: np.ndarray  # (W, H, 3) m per mm of range
     offset_wh: np.ndarray  # (W, H, 3) m

@@ -79,6 +79,17 @@ def read_header(f: BinaryIO, path: Path) -> PcapHeader:
     return PcapHeader(order, ticks, snaplen, linktype & 0x0FFFFFFF)  # upper bits: FCS info
 
 
+def check_pcap(path: str | Path) -> PcapHeader:
+    """The global header of a pcap, so that a file that is not one (or is pcapng) is told
+    before anything else is looked up; InputFileError otherwise."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            return read_header(f, path)
+    except OSError as err:
+        raise InputFileError(path, f"cannot open: {err.strerror or err}") from None
+
+
 def pcap_records(path: str | Path) -> Iterator[tuple[PcapHeader, PcapRecord]]:
     """(global header, record) for each record, in file order, one record in memory at a time."""
     path = Path(path)
@@ -99,7 +110,7 @@ def pcap_records(path: str | Path) -> Iterator[tuple[PcapHeader, PcapRecord]]:
                     path, f"truncated: record header at byte {offset} has {len(head)} of 16 bytes"
                 )
             sec, frac, incl, orig = record.unpack(head)
-            if frac >= header.ticks_per_s or incl > MAX_RECORD or incl > max(orig, 0):
+            if frac >= header.ticks_per_s or incl > MAX_RECORD or incl > orig:
                 raise InputFileError(
                     path,
                     f"corrupt record header at byte {offset} "

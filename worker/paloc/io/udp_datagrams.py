@@ -62,6 +62,7 @@ class UdpStats:
     incomplete: int = 0  # fragments of datagrams never completed (or evicted)
     not_udp: int = 0  # records that are not UDP over IPv4/IPv6 (ARP, TCP, ...)
     cut: int = 0  # datagrams the capture cut short (snaplen), to ports not of interest
+    corrupt: int = 0  # datagrams to ports not of interest whose UDP length is wrong
     # (dst port, payload length) -> datagrams, for "no packets on port X" messages
     sizes: Counter = field(default_factory=Counter)
 
@@ -203,7 +204,9 @@ class UdpReader:
         more, start = bool(flags_frag & 0x2000), (flags_frag & 0x1FFF) * 8
         if not more and start == 0:
             return self._udp(record, body, cut)
-        if cut:  # a cut fragment cannot be reassembled
+        if cut:  # a cut fragment cannot be reassembled; the first one names its port
+            if start == 0 and len(body) >= 4:
+                self._cut(record, int.from_bytes(body[2:4], "big"), len(body), None)
             self.stats.cut += 1
             return None
         key = (data[at + 12 : at + 20], ident)
@@ -238,6 +241,16 @@ class UdpReader:
             return None
         raise self._error(record, f"frame of {len(record.data)} B too short for its {what}")
 
+    def _cut(self, record: PcapRecord, port: int, got: int, length: int | None) -> None:
+        """InputFileError if the capture cut a datagram to a port of interest."""
+        if self.ports is None or port in self.ports:
+            of = "" if length is None else f" of {length}"
+            raise self._error(
+                record,
+                f"UDP datagram to port {port} cut to {got}{of} B by the capture (snaplen "
+                f"{len(record.data)} B; record with `tcpdump -s 0`)",
+            )
+
     def _udp(self, record: PcapRecord, body: bytes, cut: bool) -> UdpDatagram | None:
         if len(body) < UDP_HEADER:
             if cut:
@@ -247,14 +260,12 @@ class UdpReader:
         src, dst, length = struct.unpack_from(">HHH", body)
         wanted = self.ports is None or dst in self.ports
         if length < UDP_HEADER or length > len(body):
-            if cut or length > len(body) and record.original_length > len(record.data):
-                if wanted:
-                    raise self._error(
-                        record,
-                        f"UDP datagram to port {dst} cut to {len(body)} of {length} B by the "
-                        f"capture (snaplen {len(record.data)}; record with `tcpdump -s 0`)",
-                    )
+            if cut or (length > len(body) and record.original_length > len(record.data)):
+                self._cut(record, dst, len(body), length)
                 self.stats.cut += 1
+                return None
+            if not wanted:  # a bad datagram to another port does not change what is read
+                self.stats.corrupt += 1
                 return None
             raise self._error(
                 record, f"UDP length {length} disagrees with its {len(body)}-byte IP payload"
