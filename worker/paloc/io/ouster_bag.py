@@ -15,7 +15,6 @@ Stamps are the sensor's own clock, exactly (integer ns from the packets).
 
 from __future__ import annotations
 
-import logging
 import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -29,8 +28,6 @@ from paloc.io.bag_writer import BagWriter
 from paloc.io.ouster_metadata import OusterMetadata
 from paloc.io.ouster_pcap import frame_to_scan, imu_samples, read_frames
 from paloc.io.ouster_xyz import xyz_lut
-
-log = logging.getLogger(__name__)
 
 POINTS_TOPIC = "/ouster/points"
 IMU_TOPIC = "/ouster/imu"

@@ -13,7 +13,6 @@ reflectivity; pixels without a return are dropped and counted in ``dropped_zero`
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +27,6 @@ from paloc.io.ouster_profiles import IMU_PACKET_SIZE
 from paloc.io.ouster_xyz import XyzLut, xyz_lut
 from paloc.io.types import ImuData, Scan
 from paloc.io.udp_datagrams import UdpReader, UdpStats
-
-log = logging.getLogger(__name__)
 
 STANDARD_G = 9.80665
 TIME_FIELD = "column timestamp"
