@@ -114,8 +114,10 @@ def _static_scan(scene, T, elev_deg, columns=900):
 @pytest.mark.parametrize("height, starts", [(1.3, 3), (0.35, 2), (2.4, 2)])
 def test_automatic_initialisation_from_several_start_poses(seq, height, starts):
     """Handheld, quadruped-low and mast-high carriers, no height configured: it comes from
-    the scan's ground; 2.4 m up in this 14 x 11 m hall the 16 beams barely reach the floor
-    (two rings, fewer points than a wall), and every fallback height is searched."""
+    the scan's ground plane. 2.4 m up in this 14 x 11 m hall the 16 beams barely reach the
+    floor (two rings, fewer points than a table top): the plane found may be a table's,
+    and the start must be found all the same (searched again at every fallback height
+    when nothing fits at the plane's)."""
     from paloc.sim.lidar_models import get_model
     from paloc.sim.scenes import build_scene
     from paloc.sim.walk_path import Path
@@ -135,10 +137,9 @@ def test_automatic_initialisation_from_several_start_poses(seq, height, starts):
         T[:3, 3] = [at["x"], at["y"], float(at["z"]) + height]
         scan = _static_scan(scene, T, elev)
         res = initialise(prior, scan, cfg, acc_body=np.array([0, 0, 9.81]))
-        if res.height_source == "scan ground":
+        if height < 2.0:
+            assert res.height_source == "scan ground", res
             assert abs(res.heights[0] - height) < 0.05
-        else:
-            assert height > 2.0 and res.height_source == "fallback", res
         assert np.linalg.norm(res.T[:3, 3] - T[:3, 3]) < 0.05, (s, res)
         dyaw = np.arctan2(res.T[1, 0], res.T[0, 0]) - yaw
         assert abs(np.angle(np.exp(1j * dyaw))) < 0.01

@@ -1,59 +1,105 @@
-"""How high the sensor is carried: from the ground the first scan sees below it.
+"""How high the sensor is carried, and which way is up: the ground plane of the first scan.
 
-The start search places its hypotheses at this height above every floor of the map. A fixed
-height fits one carrier: a handheld rig at 1.35 m, a quadruped at 0.5, a backpack mast at
-1.9, a car roof at 2 m; hypotheses 0.85 m off it leave the probe above or below the map and
-the search never comes near the true pose. A spinning LiDAR's lower beams hit the ground all
-round the sensor, so the levelled scan's densest height band below the sensor is the ground
-in almost every start (a car park, a street, a hall); where no such band stands out (a
-sensor facing up, a scan clipped below) the search tries ``InitConfig.fallback_heights``.
+The start search places its hypotheses at the carrier's height above every floor of the map.
+A fixed height fits one carrier: a handheld rig at 1.35 m, a quadruped at 0.5, a backpack
+mast at 1.9, a car roof at 2 m; hypotheses 0.85 m off leave the probe above or below the map
+and the search never comes near the true pose. A spinning LiDAR's lower beams hit the ground
+all round the sensor, so the first scan holds the ground as its largest near-horizontal
+plane below the sensor: a plane, not a height band, so that a sloped street gives the height
+under the sensor rather than at the rings' range. Its normal is a second "up": the
+accelerometer's is tilted by the carrier's acceleration when a run starts in motion (a car
+pulling away at 3.6 m/s^2 tilts it by 20 degrees).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-BAND = 0.05  # m: height bins of the ground search
-SECTOR = np.radians(1.0)  # azimuth bins of the polar grid
-RANGE_BIN = 0.25  # m: horizontal-range bins of the polar grid
-MIN_RADIUS, MAX_RADIUS = 0.5, 30.0  # m, horizontal: ground points used
+MIN_RADIUS, MAX_RADIUS = 0.5, 20.0  # m, horizontal: ground candidates used
 MIN_BELOW = 0.15  # m: points less far below the sensor are not its ground
-MIN_CELLS = 60  # polar cells the ground band must cover
-MIN_DEPTH = 1.5  # ... and range bins per azimuth sector on average (a wall has one)
+MAX_TILT = np.radians(25.0)  # a ground plane's normal this far from the guessed up at most
+INLIER = 0.05  # m from the plane
+TRIPLES = 20_000  # random point triples drawn ...
+TRIALS = 1024  # ... of which this many near-horizontal planes are scored
+SAMPLE = 6000  # candidate points the planes are scored on
+MIN_INLIERS = 60
+LOWER_SHARE = 0.3  # a plane 0.2 m or more below the best, with this share of its inliers, wins
+PARALLEL = np.radians(2.0)  # ... and is this parallel to it (a floor under a table top)
+REFITS = 3
 
 
-def ground_height(points_body: np.ndarray, R_level: np.ndarray, max_height: float) -> float | None:
-    """Height (m) of the sensor above the ground under it, or None when the scan shows none.
+@dataclass(frozen=True)
+class GroundPlane:
+    normal: np.ndarray  # (3,) unit, body frame, pointing up (towards the sensor)
+    height: float  # m: the sensor's distance above the plane
+    inliers: int
 
-    ``R_level`` levels the body frame (roll and pitch from gravity). The ground is the lowest
-    5 cm height band below the sensor that is a horizontal surface on a polar grid (1 degree
-    of azimuth by 0.25 m of horizontal range): it covers ``MIN_CELLS`` cells and 1.5 range
-    cells per direction, since a horizontal surface holds points at several ranges in one
-    direction, one per beam that reaches it, while a wall's band holds one range per
-    direction. Counting points picks a wall instead: the densest band of a 16-beam sensor
-    2.4 m up in a hall is 2 m above the floor, where its near-horizontal beams cross the
-    walls. The height is the mean of the points within one band of the chosen band's
-    centre, so the bin edges do not round it.
+
+def ground_plane(
+    points_body: np.ndarray, up_guess: np.ndarray, max_height: float
+) -> GroundPlane | None:
+    """The ground below the sensor, or None when the scan shows none: the lowest
+    near-horizontal plane (normal within 25 degrees of ``up_guess``) that is parallel to
+    the largest one and holds at least ``LOWER_SHARE`` of its inliers.
+
+    Walls are not candidates (their normals are horizontal). A 16-beam sensor in a hall
+    sees the floor in two or three rings, a tenth of the points below it, beside tables and
+    shelves: the planes are drawn from many random triples, only the near-horizontal ones
+    scored, and the lowest large one is the floor (the tables stand on it). Fixed-seed
+    sampling: the same scan gives the same plane.
     """
-    p = np.asarray(points_body, dtype=np.float64)[:, :3] @ R_level.T
-    horiz = np.hypot(p[:, 0], p[:, 1])
-    z = p[:, 2]
-    below = (horiz > MIN_RADIUS) & (horiz < MAX_RADIUS) & (z < -MIN_BELOW) & (z > -max_height)
-    if below.sum() < MIN_CELLS:
+    up = np.asarray(up_guess, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    p = np.asarray(points_body, dtype=np.float64)[:, :3]
+    z = p @ up
+    horiz = np.sqrt(np.maximum(np.einsum("ij,ij->i", p, p) - z**2, 0.0))
+    cand = p[(horiz > MIN_RADIUS) & (horiz < MAX_RADIUS) & (z < -MIN_BELOW) & (z > -max_height)]
+    if len(cand) < MIN_INLIERS:
         return None
-    zb = z[below]
-    band = np.floor((zb + max_height) / BAND).astype(np.int64)
-    sector = np.floor((np.arctan2(p[below, 1], p[below, 0]) + np.pi) / SECTOR).astype(np.int64)
-    ring = np.floor(horiz[below] / RANGE_BIN).astype(np.int64)
-    n_sectors, n_rings = int(2 * np.pi / SECTOR) + 1, int(MAX_RADIUS / RANGE_BIN) + 1
-    cells = np.unique((band * n_sectors + sector) * n_rings + ring)
-    cell_band = cells // (n_sectors * n_rings)
-    bands, covered = np.unique(cell_band, return_counts=True)
-    sectors = np.unique(cells // n_rings)  # (band, sector) pairs
-    _, per_band_sectors = np.unique(sectors // n_sectors, return_counts=True)
-    surface = np.flatnonzero((covered >= MIN_CELLS) & (covered >= MIN_DEPTH * per_band_sectors))
-    if len(surface) == 0:
+    rng = np.random.default_rng(0)
+    if len(cand) > SAMPLE:
+        cand = cand[rng.choice(len(cand), SAMPLE, replace=False)]
+    n, d = _level_planes(cand, up, rng)
+    if len(n) == 0:
         return None
-    centre = (bands[surface[0]] + 0.5) * BAND - max_height  # the lowest: tables stand on it
-    near = np.abs(zb - centre) <= BAND
-    return float(-zb[near].mean())
+    counts = (np.abs(cand @ n.T + d) < INLIER).sum(axis=0)
+    best = int(counts.argmax())
+    if counts[best] < MIN_INLIERS:
+        return None
+    parallel = n @ n[best] >= np.cos(PARALLEL)
+    lower = np.flatnonzero(
+        parallel & (d > d[best] + 0.2) & (counts >= max(LOWER_SHARE * counts[best], MIN_INLIERS))
+    )
+    if len(lower):
+        best = int(lower[np.argmax(d[lower])])
+    normal, height = n[best], d[best]
+    for _ in range(REFITS):
+        inliers = cand[np.abs(cand @ normal + height) < INLIER]
+        normal, height = _refit(inliers)
+    return GroundPlane(normal, height, len(inliers))
+
+
+def _level_planes(cand: np.ndarray, up: np.ndarray, rng: np.random.Generator):
+    """(normals (P, 3), offsets (P,)) of up to ``TRIALS`` planes through random triples of
+    ``cand`` whose normals are within ``MAX_TILT`` of ``up``, below the sensor."""
+    tri = cand[rng.integers(0, len(cand), size=(TRIPLES, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n, tri = n[ok] / norm[ok, None], tri[ok]
+    n *= np.sign(n @ up)[:, None]  # towards the sensor's side
+    d = -np.einsum("ij,ij->i", n, tri[:, 0])  # plane n.x + d = 0; d > 0 below the sensor
+    level = np.flatnonzero((n @ up >= np.cos(MAX_TILT)) & (d > MIN_BELOW))[:TRIALS]
+    return n[level], d[level]
+
+
+def _refit(inliers: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares plane of the inliers (the smallest principal axis), up towards the
+    sensor at the origin: (normal, the sensor's distance above it)."""
+    c = inliers.mean(axis=0)
+    normal = np.linalg.eigh(np.cov((inliers - c).T))[1][:, 0]
+    if normal @ -c < 0:
+        normal = -normal
+    return normal, float(normal @ -c)

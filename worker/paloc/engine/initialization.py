@@ -23,15 +23,15 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from paloc.engine.carrier_height import ground_height
 from paloc.engine.config import InitConfig
 from paloc.engine.map_factor import PriorMap
 from paloc.engine.pose_verifier import SearchScan, Verifier, verifier
 from paloc.engine.start_search import (
     Region,
+    SearchSetup,
     candidate_positions,
-    level_rotation,
     probe_points,
+    search_setup,
     search_starts,
 )
 from paloc.errors import PalocError
@@ -76,6 +76,7 @@ class InitResult:
     tentative: bool = False
     heights: list = field(default_factory=list)  # carrier heights searched above the floors
     height_source: str = ""  # "config" | "scan ground" | "fallback"
+    up_sources: list = field(default_factory=list)  # the ways up searched (SearchSetup)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -150,19 +151,19 @@ def initialise(
             )
         return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
-    R0 = level_rotation(acc_body)
-    heights, height_source = search_heights(scan_body, R0, cfg)
-    centers = candidate_positions(prior, cfg, heights, region)
-    if len(centers) == 0:
-        where = " near the prediction" if region is not None else ""
-        raise InitialisationError(
-            f"initial pose: the map has no floor-like surface to search over{where}"
-        )
-    probe = probe_points(scan.coarse, R0, cfg, min(heights))
-    occ = ver.occupancy(cfg.probe_tolerance / 2)
-    starts, n_tried = search_starts(occ, centers, R0, probe, cfg, region)
+    setup = search_setup(scan_body, acc_body, cfg)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
-    results = _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin)
+    results, n_tried = _search(ver, scan, prior, cfg, setup, region, margin)
+    if max((r[1] for r in results), default=0.0) < cfg.min_fitness and (
+        setup.height_source == "scan ground"
+    ):
+        # the ground plane was not the floor the map has under the sensor (a table, a
+        # platform the map lacks): every fallback height, as if no ground had been seen
+        tried = setup.heights[0]
+        setup.heights = [h for h in cfg.fallback_heights if abs(h - tried) > 0.1]
+        setup.height_source = "fallback"
+        more, n_more = _search(ver, scan, prior, cfg, setup, region, margin)
+        results, n_tried = results + more, n_tried + n_more
     if region is not None:  # a refinement may slide out of the envelope: not the run's place
         results = [r for r in results if region.contains(r[0])]
         if not results:
@@ -207,20 +208,37 @@ def initialise(
         runner,
         alternatives=alternatives[1 : 1 + MAX_ALTERNATIVES],
         tentative=tentative,
-        heights=[round(h, 3) for h in heights],
-        height_source=height_source,
+        heights=[round(h, 3) for h in setup.heights],
+        height_source=setup.height_source,
+        up_sources=setup.up_sources,
     )
 
 
-def search_heights(scan_body: np.ndarray, R0: np.ndarray, cfg: InitConfig):
-    """The carrier heights the search places hypotheses at, and where they came from: the
-    configured one, the first scan's ground (``carrier_height``), else every fallback."""
-    if cfg.height is not None:
-        return [float(cfg.height)], "config"
-    h = ground_height(scan_body, R0, cfg.max_height)
-    if h is not None:
-        return [h], "scan ground"
-    return [float(v) for v in cfg.fallback_heights], "fallback"
+def _search(
+    ver: Verifier,
+    scan: SearchScan,
+    prior: PriorMap,
+    cfg: InitConfig,
+    setup: SearchSetup,
+    region: Region | None,
+    margin: float,
+) -> tuple[list, int]:
+    """(T, fitness, rmse) of the refined hypotheses of ``setup``, and how many were tried:
+    the pre-score of every (position, yaw) per way up, the best aligned and refined."""
+    centers = candidate_positions(prior, cfg, setup.heights, region)
+    if len(centers) == 0:
+        where = " near the prediction" if region is not None else ""
+        raise InitialisationError(
+            f"initial pose: the map has no floor-like surface to search over{where}"
+        )
+    occ = ver.occupancy(cfg.probe_tolerance / 2)
+    starts, n_tried, probe = [], 0, None
+    for R0 in setup.rotations:
+        probe_r = probe_points(scan.coarse, R0, cfg, min(setup.heights))
+        found, n = search_starts(occ, centers, R0, probe_r, cfg, region)
+        starts, n_tried = starts + found, n_tried + n
+        probe = probe_r if probe is None else probe
+    return _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin), n_tried
 
 
 def _families(results: list, directions: list[np.ndarray], margin: float) -> list[np.ndarray]:

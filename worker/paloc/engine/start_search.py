@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from paloc.core.geometry import pose_matrix
+from paloc.engine.carrier_height import ground_plane
 from paloc.engine.config import InitConfig
 from paloc.engine.map_factor import PriorMap
 from paloc.engine.map_occupancy import Occupancy
@@ -42,6 +43,40 @@ class Region:
             and abs(d[2]) <= self.height_tolerance
             and dyaw <= self.yaw_tolerance
         )
+
+
+@dataclass
+class SearchSetup:
+    """Which ways up and at which carrier heights the search places its hypotheses."""
+
+    rotations: list[np.ndarray]  # levelling rotations (body -> level, zero yaw)
+    heights: list[float]  # m above the floors
+    height_source: str  # "config" | "scan ground" | "fallback"
+    up_sources: list[str]  # per rotation: "accelerometer" | "level" | "scan ground"
+
+
+UP_DISAGREEMENT = np.radians(2.0)  # the ground's up this far from the accelerometer's: both
+
+
+def search_setup(
+    scan_body: np.ndarray, acc_body: np.ndarray | None, cfg: InitConfig
+) -> SearchSetup:
+    """The accelerometer's up (level without an IMU) and the carrier height from the first
+    scan's ground plane (``carrier_height``); where the ground's up differs from the
+    accelerometer's by more than 2 degrees (a start in motion, or a sloped ground), both
+    are searched and the fit decides. Without a ground, every fallback height."""
+    has_acc = acc_body is not None and np.linalg.norm(acc_body) >= 1.0
+    up = np.asarray(acc_body, float) / np.linalg.norm(acc_body) if has_acc else np.eye(3)[2]
+    rotations, sources = [level_rotation(up)], ["accelerometer" if has_acc else "level"]
+    plane = ground_plane(scan_body, up, cfg.max_height)
+    if plane is not None and np.arccos(np.clip(plane.normal @ up, -1, 1)) > UP_DISAGREEMENT:
+        rotations.append(level_rotation(plane.normal))
+        sources.append("scan ground")
+    if cfg.height is not None:
+        return SearchSetup(rotations, [float(cfg.height)], "config", sources)
+    if plane is not None:
+        return SearchSetup(rotations, [plane.height], "scan ground", sources)
+    return SearchSetup(rotations, [float(h) for h in cfg.fallback_heights], "fallback", sources)
 
 
 def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
