@@ -2,12 +2,13 @@
 
 ``SimConfig`` is what ``paloc simulate``, the service's demo, the procedural worlds and the
 tests build and validate before anything is simulated (an IMU rate whose period divides the
-scan period, a start on a scan boundary, fields that belong to fixed scenes or to procedural
-worlds); the same config and seed give the same files.
+scan period, a start on a scan boundary, fields that belong to fixed scenes, to procedural
+worlds or to scanned worlds); the same config and seed give the same files.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -18,6 +19,18 @@ IMU_RATES = (200, 250, 320, 400)  # 1e9 / rate is an integer number of ns dividi
 SCAN_PERIOD_NS = 100_000_000
 IMU_TOPIC = "/imu/data"
 PROCEDURAL_MIN_SECONDS = 5.0
+SCANNED_FIELDS = frozenset(
+    {
+        "scan_map",
+        "scan_origin",
+        "scan_radius",
+        "scan_map_voxel",
+        "scan_mesh_depth",
+        "scan_density_quantile",
+        "scan_moved_object",
+    }
+)
+TLS_FIELDS = frozenset({"map_resolution", "map_noise", "tls_step_deg"})  # a TLS-made map's
 # FusionPortable's LiDAR->IMU translation; a small rotation so the extrinsic is not identity
 DEFAULT_EXTRINSIC_XYZ = (-0.0369, 0.0079, -0.0228)
 DEFAULT_EXTRINSIC_RPY_DEG = (0.6, -0.9, 1.4)
@@ -29,8 +42,8 @@ class SimConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    world: Literal["scene", "procedural"] = Field(
-        "scene", description="a fixed scene, or a world drawn from the seed"
+    world: Literal["scene", "procedural", "scanned"] = Field(
+        "scene", description="a fixed scene, a world drawn from the seed, or a real scan meshed"
     )
     scene: Literal["mcr", "corridor", "multilevel", "campus"] = "mcr"
     rooms: int | None = Field(None, ge=1, le=12, description="procedural: rooms (drawn 3-8)")
@@ -69,6 +82,24 @@ class SimConfig(BaseModel):
     lidar_topic: str | None = None
     imu_topic: str = IMU_TOPIC
     overwrite: bool = False
+    # scanned worlds (paloc.sim.scanned): the world is a mesh of real points, the map the points
+    scan_map: Path | None = Field(None, description="scanned: the real point cloud (a map file)")
+    scan_origin: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="scanned: where the scanner stood (normals face it)"
+    )
+    scan_radius: float = Field(
+        60.0, gt=0, description="scanned: real points kept within this horizontal distance, m"
+    )
+    scan_map_voxel: float = Field(0.03, gt=0, description="scanned: prior map voxel, m")
+    scan_mesh_depth: int | None = Field(
+        None, ge=5, le=12, description="scanned: Poisson octree depth (from the extent)"
+    )
+    scan_density_quantile: float = Field(
+        0.1, ge=0, lt=1, description="scanned: share of least-supported mesh vertices trimmed"
+    )
+    scan_moved_object: bool = Field(
+        False, description="scanned: a car in the world near the route, not in the map"
+    )
 
     @field_validator("imu_rate")
     @classmethod
@@ -94,6 +125,11 @@ class SimConfig(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> SimConfig:
+        scanned = SCANNED_FIELDS & self.model_fields_set
+        if self.world == "scanned":
+            self._check_scanned()
+        elif scanned:
+            raise ValueError(f"{sorted(scanned)} are for world='scanned'")
         if self.world == "procedural":
             fixed = {"scene", "path_start", "stationary_seconds"} & self.model_fields_set
             if fixed:
@@ -114,6 +150,16 @@ class SimConfig(BaseModel):
         if self.columns is not None:
             get_model(self.lidar, self.columns)  # raises on unsupported columns
         return self
+
+    def _check_scanned(self) -> None:
+        if self.scan_map is None:
+            raise ValueError("world='scanned' needs scan_map (a point cloud file)")
+        other = ({"scene", "rooms", "people"} | TLS_FIELDS) & self.model_fields_set
+        if other:
+            raise ValueError(
+                f"{sorted(other)} are not for world='scanned' (its map is the real points, "
+                "voxelised at scan_map_voxel)"
+            )
 
     # effective values -----------------------------------------------------------------------
     @property

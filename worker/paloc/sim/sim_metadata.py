@@ -15,6 +15,7 @@ import numpy as np
 
 from paloc.core.geometry import pose_matrix
 from paloc.sim.point_layouts import LAYOUTS, TIME_FIELDS, pointfields
+from paloc.sim.sim_config import SCANNED_FIELDS, TLS_FIELDS
 from paloc.sim.trajectory import SplineTrajectory
 
 if TYPE_CHECKING:
@@ -24,6 +25,12 @@ if TYPE_CHECKING:
 
 IMU_FRAME = "imu_link"
 PROCEDURAL_FIELDS = {"world", "rooms", "people"}  # left out of a fixed scene's metadata
+# what each world's metadata.config leaves out: the fields of the other kinds of world
+CONFIG_EXCLUDE = {
+    "scene": PROCEDURAL_FIELDS | SCANNED_FIELDS,
+    "procedural": SCANNED_FIELDS,
+    "scanned": {"scene", "rooms", "people"} | TLS_FIELDS,
+}
 
 
 def sequence_metadata(
@@ -48,9 +55,7 @@ def sequence_metadata(
     """The content of ``metadata.json``; ``T_bl`` is T_imu_lidar, stamps are absolute ns."""
     start_ns = config.start_ns
     tfield, tunit, tref = TIME_FIELDS[model.layout]
-    dump = config.model_dump(
-        mode="json", exclude=PROCEDURAL_FIELDS if config.world == "scene" else None
-    )
+    dump = config.model_dump(mode="json", exclude=set(CONFIG_EXCLUDE[config.world]))
     return {
         "format": "paloc-sim/1",
         "scene": scene.name,

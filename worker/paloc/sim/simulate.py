@@ -2,7 +2,9 @@
 
 ``simulate_sequence(SimConfig(...), out_dir)`` is the API (``paloc simulate`` is its CLI).
 ``SimConfig(world="procedural", seed=N)`` simulates a world drawn from the seed instead of a
-fixed scene (``paloc.sim.procedural``; every value left unset is drawn from the seed).
+fixed scene (``paloc.sim.procedural``; every value left unset is drawn from the seed);
+``SimConfig(world="scanned", scan_map=PATH)`` one whose surfaces are a mesh of real points
+(``paloc.sim.scanned``; the prior map is the real points).
 Files written into ``out_dir``:
 
 - ``sequence.bag`` (ros1), ``sequence_mcap/`` and ``sequence_sqlite/`` (ROS2 bag directories),
@@ -148,8 +150,14 @@ def simulate_sequence(
         if existing:
             raise ConfigError("out", f"{out} already holds {existing}; use overwrite")
 
-    proc = None
-    if config.world == "procedural":  # everything the config leaves open comes from the seed
+    proc = scan = None
+    if config.world == "scanned":  # a mesh of real points, a loop round the scanner
+        from paloc.sim.scanned.world import prepare_scanned
+
+        scan = prepare_scanned(config)
+        scene = scan.scene
+        traj, motion = build_trajectory(config, scene)
+    elif config.world == "procedural":  # everything the config leaves open comes from the seed
         from paloc.sim.procedural.world import prepare_procedural
 
         proc = prepare_procedural(config)
@@ -203,7 +211,11 @@ def simulate_sequence(
 
     # prior map
     map_points = None
-    if config.write_map and proc is not None:
+    if config.write_map and scan is not None:
+        map_points = scan.build_map()
+        write_pcd(files["map_pcd"], map_points)
+        write_ply(files["map_ply"], map_points)
+    elif config.write_map and proc is not None:
         map_points = proc.build_map(noise["map_noise"], lambda d, t: report("map", d, t))
         config = proc.config  # with the map's voxel size and TLS step
         write_pcd(files["map_pcd"], map_points)
@@ -297,11 +309,15 @@ def simulate_sequence(
     )
     if proc is not None:
         meta["world"] = proc.metadata()
+    if scan is not None:
+        meta["map"] = scan.map_metadata()
+        meta["world"] = scan.metadata()
     timings = {
         "trajectory_s": clock["trajectory"] - clock["start"],
         "imu_s": clock["imu"] - clock["trajectory"],
         "map_s": clock["map"] - clock["imu"],
         "scans_s": clock["scans"] - clock["map"],
+        **({} if scan is None else scan.timings),
     }
     files["metadata"].write_text(json.dumps(meta, indent=2) + "\n")
     return SimResult(
