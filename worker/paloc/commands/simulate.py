@@ -19,10 +19,24 @@ _SCENE_DEFAULTS = {
 }
 
 
+def _triple(text: str) -> tuple[float, float, float]:
+    from paloc.errors import ConfigError
+
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError("--scan-origin", f"{text!r} is not X,Y,Z") from None
+    return x, y, z
+
+
 def simulate(
     out: Annotated[Path, typer.Option("--out", help="output directory")],
     world: Annotated[
-        str, typer.Option("--world", help="scene (a fixed --scene) or procedural (from --seed)")
+        str,
+        typer.Option(
+            "--world",
+            help="scene (a fixed --scene), procedural (from --seed) or scanned (--scan-map)",
+        ),
     ] = "scene",
     scene: Annotated[
         str | None, typer.Option("--scene", help="mcr, corridor, multilevel or campus")
@@ -76,14 +90,30 @@ def simulate(
             "--map-resolution", help="prior map voxel, m (scene: 0.025; procedural: sized to 2-6 M)"
         ),
     ] = None,
+    scan_map: Annotated[
+        Path | None,
+        typer.Option("--scan-map", help="scanned: the real point cloud (PCD, PLY, LAS/LAZ, E57)"),
+    ] = None,
+    scan_origin: Annotated[
+        str | None,
+        typer.Option("--scan-origin", help="scanned: where the scanner stood, X,Y,Z (0,0,0)"),
+    ] = None,
+    scan_map_voxel: Annotated[
+        float | None,
+        typer.Option("--scan-map-voxel", help="scanned: prior map voxel, m (0.03)"),
+    ] = None,
+    moved_object: Annotated[
+        bool,
+        typer.Option("--moved-object", help="scanned: a car in the world, not in the map"),
+    ] = False,
     noiseless: Annotated[
         bool, typer.Option("--noiseless", help="no sensor noise, dropouts or biases")
     ] = False,
     no_map: Annotated[bool, typer.Option("--no-map", help="skip the prior map")] = False,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="replace existing files")] = False,
 ) -> None:
-    """Simulate LiDAR + IMU in a scene or a procedural world; write bag(s), a TLS prior map
-    and exact GT."""
+    """Simulate LiDAR + IMU in a scene, a procedural world or a scanned world (a mesh of real
+    points); write bag(s), a prior map and exact GT."""
     import time
 
     from pydantic import ValidationError
@@ -108,9 +138,19 @@ def simulate(
         "map_resolution": map_resolution,
     }
     kwargs = {k: v for k, v in given.items() if v is not None}
-    if world == "procedural" and scene is not None:
-        raise ConfigError("scene", "--scene is for --world scene; a procedural world has none")
-    if world != "procedural":
+    if world in ("procedural", "scanned") and scene is not None:
+        raise ConfigError("scene", f"--scene is for --world scene; a {world} world has none")
+    scanned = {
+        "scan_map": scan_map,
+        "scan_origin": _triple(scan_origin) if scan_origin is not None else None,
+        "scan_map_voxel": scan_map_voxel,
+        "scan_moved_object": moved_object or None,
+    }
+    kwargs.update({k: v for k, v in scanned.items() if v is not None})
+    if world == "scanned":  # a fixed scene's defaults, but its map is the real points
+        defaults = {k: v for k, v in _SCENE_DEFAULTS.items() if k != "map_resolution"}
+        kwargs = {**defaults, **kwargs}
+    elif world != "procedural":
         kwargs = {**_SCENE_DEFAULTS, **kwargs, "scene": scene or "mcr"}
     try:
         cfg = SimConfig(
@@ -139,7 +179,15 @@ def simulate(
 
         result = simulate_sequence(cfg, out, progress=progress)
     meta = result.metadata
-    if "world" in meta:
+    if meta.get("world", {}).get("kind") == "scanned":
+        w, t = meta["world"], result.timings
+        made = "from the cache" if t["mesh_cached"] else f"built in {t['mesh_build_s']:.1f} s"
+        console.print(
+            f"scanned world {w['source']['file']}: {w['source']['points']} real points, mesh "
+            f"{w['mesh']['triangles']} triangles ({made}), loop {w['route']['length']:.1f} m "
+            f"({w['route']['shape']})"
+        )
+    elif "world" in meta:
         c = result.config
         console.print(
             f"procedural world {c.seed}: {len(meta['world']['rooms'])} rooms, "
