@@ -278,10 +278,24 @@ class QualityConfig(_Strict):
 class GraphConfig(_Strict):
     relinearize_threshold: float = Field(0.01, gt=0, le=10)
     relinearize_skip: int = Field(1, ge=1, le=1000)
+    # ISAM2's elimination: gtsam's Cholesky calls a clique indeterminate when its last pivot
+    # is 2^12 times below the one before, which a long bridge reaches (the stiff IMU next to
+    # a position known to 0.1 m); QR has no such test
+    factorization: Literal["qr", "cholesky"] = "qr"
     batch_smoothing: bool = True
     batch_max_iterations: int = Field(30, ge=0, le=10_000)
     prior_sigma_rot: float = Field(0.01, gt=0, le=10)
     prior_sigma_trans: float = Field(0.05, gt=0, le=1000)
+    # a numerical failure that stabilising does not fix starts a new segment at the newest
+    # frame: its pose prior (m, rad; growing per s without a trusted registration), its
+    # velocity prior (m/s; the bias gets imu.bias_prior_*), and the frames this close (s)
+    # to the failure are not certified
+    recovery_sigma_trans: float = Field(0.05, gt=0, le=1000)
+    recovery_sigma_rot: float = Field(0.01, gt=0, le=10)
+    recovery_drift_trans: float = Field(0.1, ge=0, le=100)
+    recovery_drift_rot: float = Field(0.01, ge=0, le=10)
+    recovery_sigma_vel: float = Field(1.0, gt=0, le=100)
+    recovery_flag_seconds: float = Field(1.0, ge=0, le=3600)
 
 
 class OutputConfig(_Strict):

@@ -6,12 +6,17 @@ Factors: prior on X(0) from the initial alignment, LO (BetweenFactorPose3), IM (
 the bias of the interval, plus a bias random-walk link between intervals), ZV (V(k) = 0), NM
 (identity between X(k-1), X(k)), NG (gravity_factor), DM (robust Gaussian prior from
 map_factor).
-Every factor is also kept in ``self.graph`` so the batch pass sees the whole problem. A solve
-that fails numerically is stabilised and solved again (``solver_failures``).
+Every factor of a solved update is also kept in ``self.graph`` so the batch pass sees the
+whole problem. A solve that fails numerically is stabilised and solved again
+(``solver_failures``); when that does not help, the graph closes the current *segment* there
+and starts a new one at the newest frame, from its last good state under weak priors
+(``Segment``): the run goes on, and the batch pass and the marginals treat each segment on
+its own.
 """
 
 from __future__ import annotations
 
+import bisect
 import time
 from dataclasses import dataclass, field
 
@@ -24,10 +29,10 @@ from paloc.engine.gravity_factor import make_gravity_factor
 from paloc.engine.imu_factor import bias_link_sigmas
 from paloc.engine.solver_failures import (
     check_finite,
+    describe,
     named_keys,
     stabilising_priors,
     typed_value,
-    unsolvable,
 )
 
 
@@ -59,24 +64,39 @@ class GraphStats:
         self.factors[name] = self.factors.get(name, 0) + 1
 
 
+@dataclass
+class Segment:
+    """A closed part of the graph, solved on its own: the frames from ``first`` up to the
+    next segment's first, its factors, and their estimate (the last good one while
+    tracking, the batch pass's after smoothing). It may hold states of the frame the next
+    segment starts at; those are the next segment's."""
+
+    first: int
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+
+
 KEEP_EVERY = 50  # frames between full estimates kept for a restart
+RESTARTS = 3  # stabilised fresh solves of the segment before a new segment starts
 
 
 class PalocGraph:
     def __init__(self, cfg: EngineConfig, use_imu: bool):
         self.cfg = cfg
         self.use_imu = use_imu
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(cfg.graph.relinearize_threshold)
-        params.relinearizeSkip = cfg.graph.relinearize_skip
-        self.isam = gtsam.ISAM2(params)
-        self.graph = gtsam.NonlinearFactorGraph()
-        self.initial = gtsam.Values()
+        self.isam = self._isam2()
+        self.graph = gtsam.NonlinearFactorGraph()  # the current segment's solved factors
+        self.initial = gtsam.Values()  # the current segment's initial values
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
         self._estimate = gtsam.Values()
         self._stale = False  # ISAM2 holds a newer solution than _estimate
         self._since_kept: list[gtsam.Values] = []  # each good update's newest states
+        self._unsolved = False  # ISAM2 holds nothing of the current segment
+        self.segments: list[Segment] = []  # the closed ones, oldest first
+        self.segment_first = 0  # first frame of the current segment
+        # numerical failures that started a new segment: frame, t, error, solved
+        self.recoveries: list[dict] = []
         self.n = 0
         self.stamps: list[float] = []
         self.has_gravity = False
@@ -84,10 +104,17 @@ class PalocGraph:
         self.bias_of: list[int] = []  # frame k -> index j of its bias state B(j)
         self.bias_starts: list[float] = []  # stamp at which B(j) begins
 
+    def _isam2(self) -> gtsam.ISAM2:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
+        params.relinearizeSkip = self.cfg.graph.relinearize_skip
+        if self.cfg.graph.factorization == "qr":
+            params.factorization = gtsam.ISAM2Params.Factorization.QR
+        return gtsam.ISAM2(params)
+
     # -- building ---------------------------------------------------------------------------
     def _add(self, name: str, factor) -> None:
         self.new_factors.add(factor)
-        self.graph.add(factor)
         self.stats.count(name)
 
     def _insert(self, key: int, value) -> None:
@@ -114,16 +141,20 @@ class PalocGraph:
                     V(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
                 ),
             )
-            ic = self.cfg.imu
-            bias_sig = np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
             self._add(
                 "prior",
                 gtsam.PriorFactorConstantBias(
-                    B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(bias_sig)
+                    B(0), gtsam.imuBias.ConstantBias(), self._bias_prior_noise()
                 ),
             )
         self.stamps.append(stamp)
         self.n = 1
+
+    def _bias_prior_noise(self) -> gtsam.noiseModel.Diagonal:
+        ic = self.cfg.imu
+        return gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
+        )
 
     def add_frame(
         self,
@@ -233,7 +264,7 @@ class PalocGraph:
                     V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, zc.sigma_vel)
                 ),
             )
-        if k > 0:
+        if k > self.segment_first:
             self._add(
                 "nm",
                 gtsam.BetweenFactorPose3(
@@ -259,32 +290,40 @@ class PalocGraph:
             self._add("ng", make_gravity_factor(X(k), G(0), acc_mean, zc.sigma_gravity))
 
     # -- solving ----------------------------------------------------------------------------
-    def update(self) -> None:
-        """One ISAM2 update with this frame's factors; a numerical failure (an indeterminate
-        or non-finite system) is stabilised and solved again from scratch (``_restart``)."""
+    def update(self, untrusted_for: float = 0.0) -> None:
+        """One ISAM2 update with this frame's factors. A numerical failure (an indeterminate
+        or non-finite system) is stabilised and solved again from scratch (``_restart``);
+        if that does not help, a new segment starts at the newest frame (``_new_segment``;
+        ``untrusted_for``: seconds since the last trusted map registration, which loosen its
+        pose prior)."""
         t0 = time.perf_counter()
         try:
+            if self._unsolved:  # nothing to update: the segment is solved from scratch
+                raise RuntimeError("the segment has no solution yet")
             self.isam.update(self.new_factors, self.new_values)
             newest = self._newest_estimate()
             check_finite(newest, self._newest_keys())
+            self.graph.push_back(self.new_factors)
             self._stale = True
             self._since_kept.append(newest)
             if len(self._since_kept) >= KEEP_EVERY:
                 self.estimate  # noqa: B018 - the good estimate a restart would start from
         except RuntimeError as error:
             self.estimate = self._last_good()
-            self.estimate = self._restart(error)
+            failure = self._restart(error)
+            if failure is not None:
+                self._new_segment(failure, untrusted_for)
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
         self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
 
     @property
     def estimate(self) -> gtsam.Values:
-        """Every state's current estimate. Computed on demand: the whole of it costs time in
-        the number of frames, and per frame only the newest states are read (``pose``,
-        ``velocity``, ``bias`` ask ISAM2 for one key each, the same numbers bit for bit).
-        Kept every ``KEEP_EVERY`` frames: after a failed update, the solver restarts from
-        the last kept estimate and the initial values of the frames since."""
+        """The current segment's states' estimate. Computed on demand: the whole of it costs
+        time in the number of frames, and per frame only the newest states are read
+        (``pose``, ``velocity``, ``bias`` ask ISAM2 for one key each, the same numbers bit
+        for bit). Kept every ``KEEP_EVERY`` frames: after a failed update, the solver
+        restarts from the last kept estimate and the initial values of the frames since."""
         if self._stale:
             self._estimate = self.isam.calculateEstimate()
             self._stale = False
@@ -322,6 +361,159 @@ class PalocGraph:
                 values.insert(key, self.isam.calculateEstimateVector(key))
         return values
 
+    def _values_for(self, graph: gtsam.NonlinearFactorGraph) -> gtsam.Values:
+        """Every state ``graph`` holds: the current estimate, else its initial value."""
+        values = gtsam.Values()
+        for key in graph.keyVector():
+            source = self.estimate if self.estimate.exists(key) else self.initial
+            values.insert(key, typed_value(source, key))
+        return values
+
+    def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+        """A fresh ISAM2 over ``graph`` from ``values``: (isam, estimate); raises on failure."""
+        isam = self._isam2()
+        isam.update(graph, values)
+        estimate = isam.calculateEstimate()
+        check_finite(estimate, list(estimate.keys()))
+        return isam, estimate
+
+    def _restart(self, error: Exception) -> Exception | None:
+        """A fresh ISAM2 over the whole segment and the new factors, from the last good
+        estimate, after a weak prior on the variable the solver could not determine (or on
+        the newest states); up to ``RESTARTS`` times. None when it solved, else the last
+        error.
+
+        A velocity or bias that only a missing or degenerate factor would have fixed makes
+        the system indeterminate; a weak prior (1 m/s, the bias prior, 1 m / 1 rad) fixes it
+        without moving a determined state measurably.
+        """
+        graph = gtsam.NonlinearFactorGraph(self.graph)
+        graph.push_back(self.new_factors)
+        for _ in range(RESTARTS):
+            self.stats.count("solver_restart")
+            for factor in self._stabilising(str(error)):
+                graph.add(factor)
+                self.stats.count("stabilising_prior")
+            try:
+                self.isam, estimate = self._solve(graph, self._values_for(graph))
+            except RuntimeError as again:
+                error = again
+                continue
+            self.graph, self._unsolved = graph, False
+            self.estimate = estimate
+            return None
+        return error
+
+    def _new_segment(self, error: Exception, untrusted_for: float) -> None:
+        """Close the current segment before the newest frame k and start a new one at k.
+
+        The closed segment keeps what was solved (the graph before the failing update, its
+        last good estimate). Frame k starts the new one from its best known state: its last
+        good estimate, else the prediction it was added with; the velocity and bias of the
+        newest solved frame. Priors hold them loosely: the pose by ``graph.recovery_sigma_*``
+        grown by ``recovery_drift_*`` per second without a trusted registration (the drift
+        of what the pose was predicted from), the velocity by ``recovery_sigma_vel``, the
+        bias (a state of its own) by the bias prior. Frame k's own measurements (its map
+        factor) go in with them, unless they fail again; if even the priors alone cannot be
+        solved, the frame keeps those values and the next update solves the segment.
+        """
+        gc, k = self.cfg.graph, self.n - 1
+        good = self.estimate
+        T, v, b = self._state_for_new_segment(k, good)
+        own = {X(k), V(k)}
+        kept = gtsam.NonlinearFactorGraph()
+        for i in range(self.new_factors.size()):
+            factor = self.new_factors.at(i)
+            if factor is not None and set(factor.keys()) <= own:
+                kept.add(factor)
+        if k > self.segment_first:  # else the current segment is frame k alone: replaced
+            closed = Segment(self.segment_first, self.graph, self._values_for(self.graph))
+            self.segments.append(closed)
+        self.segment_first = k
+        self.has_gravity = False  # G(0) is the closed segment's; the next NG opens another
+        values = gtsam.Values()
+        values.insert(X(k), gtsam.Pose3(T))
+        rot = gc.recovery_sigma_rot + gc.recovery_drift_rot * untrusted_for
+        trans = gc.recovery_sigma_trans + gc.recovery_drift_trans * untrusted_for
+        priors = gtsam.NonlinearFactorGraph()
+        priors.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T), _diag(rot, trans)))
+        if self.use_imu:
+            j = len(self.bias_starts)  # a bias state of the new segment's own
+            self.bias_of[k] = j
+            self.bias_starts.append(self.stamps[k])
+            values.insert(V(k), v)
+            values.insert(B(j), b)
+            sigma = gtsam.noiseModel.Isotropic.Sigma(3, gc.recovery_sigma_vel)
+            priors.add(gtsam.PriorFactorVector(V(k), v, sigma))
+            priors.add(gtsam.PriorFactorConstantBias(B(j), b, self._bias_prior_noise()))
+        for _ in range(priors.size()):
+            self.stats.count("recovery_prior")
+        self.stats.count("solver_recovery")
+        self.initial = gtsam.Values(values)
+        with_own = gtsam.NonlinearFactorGraph(priors)
+        with_own.push_back(kept)
+        solved = False
+        for graph in (with_own, priors) if kept.size() else (priors,):
+            try:
+                self.isam, estimate = self._solve(graph, values)
+            except RuntimeError:
+                continue
+            self.graph, self.estimate, solved = graph, estimate, True
+            break
+        if not solved:  # nothing solves: the frame keeps its prior values for now
+            self.isam, self.graph, self.estimate = self._isam2(), priors, gtsam.Values(values)
+        self._unsolved = not solved
+        self.recoveries.append(
+            {"frame": k, "t": self.stamps[k], "error": describe(error), "solved": solved}
+        )
+
+    def _state_for_new_segment(self, k: int, good: gtsam.Values):
+        """Pose, velocity and bias a new segment at frame k starts from (finite)."""
+        T = None
+        for values in (good, self.initial):
+            if values.exists(X(k)):
+                T = values.atPose3(X(k)).matrix()
+                break
+        if T is None or not np.all(np.isfinite(T)):
+            T = self.pose(k - 1) if k > 0 else np.eye(4)
+        if not self.use_imu:
+            return T, None, None
+        if good.exists(V(k)):
+            v = np.asarray(good.atVector(V(k)))
+        elif k > 0:
+            v = self.velocity(k - 1)
+        else:
+            v = np.zeros(3)
+        key = B(self.bias_of[k])
+        if good.exists(key):
+            b = good.atConstantBias(key)
+        else:
+            b = self.bias(k - 1) if k > 0 else gtsam.imuBias.ConstantBias()
+        if not np.all(np.isfinite(v)):
+            v = np.zeros(3)
+        if not np.all(np.isfinite(b.vector())):
+            b = gtsam.imuBias.ConstantBias()
+        return T, v, b
+
+    def _newest_keys(self) -> list[int]:
+        k = self.n - 1
+        return [X(k)] + ([V(k), B(self.bias_of[k])] if self.use_imu else [])
+
+    def _stabilising(self, message: str) -> list:
+        """Weak priors on the variable named in the solver's message, else the newest states."""
+        keys = [k for k in named_keys(message) if self.estimate.exists(k) or self.initial.exists(k)]
+        return stabilising_priors(
+            keys or self._newest_keys(), self.estimate, self.initial, self.cfg.imu
+        )
+
+    # -- reading ----------------------------------------------------------------------------
+    def _closed(self, k: int) -> Segment | None:
+        """The closed segment frame k belongs to (None: the current one)."""
+        if k >= self.segment_first:
+            return None
+        i = bisect.bisect_right([s.first for s in self.segments], k) - 1
+        return self.segments[max(i, 0)]
+
     def _current(self, key: int, kind: str):
         """One state's estimate (None when the solver has none): from ISAM2 without computing
         all the others while they are not needed."""
@@ -333,114 +525,139 @@ class PalocGraph:
             return None
         return getattr(self.isam, f"calculateEstimate{kind}")(key)
 
-    def _restart(self, error: Exception, attempts: int = 3) -> gtsam.Values:
-        """A fresh ISAM2 over the whole graph from the last good estimate, after a weak prior
-        on the variable the solver could not determine (or on the newest states).
-
-        A velocity or bias that only a missing or degenerate factor would have fixed makes
-        the system indeterminate; a weak prior (1 m/s, the bias prior, 1 m / 1 rad) fixes it
-        without moving a determined state measurably. Raises ``SolverError`` when that does
-        not help.
-        """
-        for _ in range(attempts):
-            self.stats.count("solver_restart")
-            self._stabilise(str(error))
-            values = gtsam.Values(self.estimate)
-            for key in self.initial.keys():  # noqa: SIM118 - gtsam.Values does not iterate
-                if not values.exists(key):
-                    values.insert(key, typed_value(self.initial, key))
-            params = gtsam.ISAM2Params()
-            params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
-            params.relinearizeSkip = self.cfg.graph.relinearize_skip
-            isam = gtsam.ISAM2(params)
-            try:
-                isam.update(self.graph, values)
-                estimate = isam.calculateEstimate()
-                check_finite(estimate, list(estimate.keys()))
-            except RuntimeError as again:
-                error = again
-                continue
-            self.isam = isam
-            return estimate
-        raise unsolvable(error, self.n - 1)
-
-    def _newest_keys(self) -> list[int]:
-        k = self.n - 1
-        return [X(k)] + ([V(k), B(self.bias_of[k])] if self.use_imu else [])
-
-    def _stabilise(self, message: str) -> None:
-        """Weak priors on the variable named in the solver's message, else the newest states."""
-        keys = [k for k in named_keys(message) if self.estimate.exists(k) or self.initial.exists(k)]
-        for factor in stabilising_priors(
-            keys or self._newest_keys(), self.estimate, self.initial, self.cfg.imu
-        ):
-            self.graph.add(factor)
-            self.stats.count("stabilising_prior")
+    def _state(self, k: int, key: int, kind: str):
+        """State ``key`` of frame k: from its closed segment, else the current estimate, else
+        its initial value (None when there is none)."""
+        closed = self._closed(k)
+        if closed is not None:
+            return getattr(closed.values, f"at{kind}")(key) if closed.values.exists(key) else None
+        current = self._current(key, kind)
+        if current is None and self.initial.exists(key):
+            current = getattr(self.initial, f"at{kind}")(key)
+        return current
 
     def pose(self, k: int) -> np.ndarray:
-        current = self._current(X(k), "Pose3")
-        return (current if current is not None else self.initial.atPose3(X(k))).matrix()
+        return self._state(k, X(k), "Pose3").matrix()
 
     def velocity(self, k: int) -> np.ndarray:
-        current = self._current(V(k), "Vector") if self.use_imu else None
+        current = self._state(k, V(k), "Vector") if self.use_imu else None
         return np.asarray(current) if current is not None else np.zeros(3)
 
     def bias(self, k: int) -> gtsam.imuBias.ConstantBias:
         """The bias state frame k uses."""
         if k >= len(self.bias_of):
             return gtsam.imuBias.ConstantBias()
-        key = B(self.bias_of[k])
-        current = self._current(key, "ConstantBias")
-        return current if current is not None else self.initial.atConstantBias(key)
+        current = self._state(k, B(self.bias_of[k]), "ConstantBias")
+        return current if current is not None else gtsam.imuBias.ConstantBias()
 
-    def smooth(self) -> tuple[gtsam.Values, dict]:
-        """Batch Levenberg-Marquardt over the whole graph, started from the ISAM2 estimate.
+    def _parts(self) -> list[tuple[int, int, Segment]]:
+        """Every segment with the frames it owns [first, end); the current one last."""
+        current = Segment(self.segment_first, self.graph, self.estimate)
+        parts = [*self.segments, current]
+        ends = [s.first for s in parts[1:]] + [self.n]
+        return [(s.first, end, s) for s, end in zip(parts, ends, strict=True)]
 
-        If the batch pass fails numerically, or ends with a higher error or non-finite values
-        than it started from, the ISAM2 estimate is kept (``info["fallback"]`` says why).
+    def _lm_params(self) -> gtsam.LevenbergMarquardtParams:
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(self.cfg.graph.batch_max_iterations)
+        if self.cfg.graph.factorization == "qr":
+            params.setLinearSolverType("MULTIFRONTAL_QR")
+        return params
+
+    def smooth(self) -> dict:
+        """Batch Levenberg-Marquardt over each segment, started from its ISAM2 estimate.
+
+        A segment whose batch pass fails numerically, or ends with a higher error or
+        non-finite values than it started from, keeps its ISAM2 estimate (``info["fallback"]``
+        says why). The results replace the estimates ``poses`` and ``covariances`` read.
         """
         t0 = time.perf_counter()
-        start = self.estimate
         info: dict = {"batch": False}
-        result = start
+        parts = self._parts()
         if self.cfg.graph.batch_smoothing and self.n > 1:
-            params = gtsam.LevenbergMarquardtParams()
-            params.setMaxIterations(self.cfg.graph.batch_max_iterations)
-            before = float(self.graph.error(start))
-            info = {"batch": True, "error_before": before}
-            try:
-                opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
-                result = opt.optimize()
-                check_finite(result, list(result.keys()))
-                info["iterations"] = int(opt.iterations())
-                info["error_after"] = float(self.graph.error(result))
-                if not info["error_after"] <= before:
-                    info["fallback"] = "the batch pass raised the error; ISAM2 estimate kept"
-                    result = start
-            except RuntimeError as error:
-                line = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
-                info["fallback"] = f"the batch pass failed ({line}); ISAM2 estimate kept"
-                result = start
+            info = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
+            fallbacks = []
+            for i, (_, _, seg) in enumerate(parts):
+                name = f"segment {i}: " if len(parts) > 1 else ""
+                seg.values, why = self._smooth_segment(seg, info)
+                if why:
+                    fallbacks.append(name + why)
+            if len(parts) > 1:
+                info["segments"] = len(parts)
+            if fallbacks:
+                info["fallback"] = "; ".join(fallbacks)
+        self.estimate = parts[-1][2].values
         info["ms"] = (time.perf_counter() - t0) * 1e3
-        self.estimate = result
-        return result, info
+        return info
 
-    def poses(self, values: gtsam.Values | None = None, n: int | None = None) -> np.ndarray:
-        """(n, 4, 4) poses of the first n frames (all by default)."""
-        values = values or self.estimate
-        n = self.n if n is None else n
-        return np.stack([values.atPose3(X(k)).matrix() for k in range(n)])
+    def _smooth_segment(self, seg: Segment, info: dict) -> tuple[gtsam.Values, str]:
+        """One segment's batch pass: (its values, why it kept its start, or "")."""
+        start = seg.values
+        if seg.graph.size() == 0:
+            return start, ""
+        before = float(seg.graph.error(start))
+        info["error_before"] += before
+        try:
+            opt = gtsam.LevenbergMarquardtOptimizer(seg.graph, start, self._lm_params())
+            result = opt.optimize()
+            check_finite(result, list(result.keys()))
+            after = float(seg.graph.error(result))
+            info["iterations"] += int(opt.iterations())
+        except RuntimeError as error:
+            info["error_after"] += before
+            return start, f"the batch pass failed ({describe(error)}); ISAM2 estimate kept"
+        if not after <= before:
+            info["error_after"] += before
+            return start, "the batch pass raised the error; ISAM2 estimate kept"
+        info["error_after"] += after
+        return result, ""
 
-    def covariances(self, values: gtsam.Values | None = None, n: int | None = None) -> np.ndarray:
-        """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent."""
-        values = values or self.estimate
-        marginals = gtsam.Marginals(self.graph, values)
+    def poses(self, n: int | None = None) -> np.ndarray:
+        """(n, 4, 4) poses of the first n frames (all by default), each from its segment."""
         n = self.n if n is None else n
-        return np.stack([marginals.marginalCovariance(X(k)) for k in range(n)])
+        out = np.empty((n, 4, 4))
+        for first, end, seg in self._parts():
+            for k in range(first, min(end, n)):
+                out[k] = seg.values.atPose3(X(k)).matrix()
+        return out
+
+    def covariances(self, n: int | None = None) -> tuple[np.ndarray, list[str]]:
+        """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent, each
+        segment on its own; a segment whose marginals cannot be computed is NaN, and the
+        warnings say so. gtsam's ``Marginals`` (Cholesky) first; where its elimination calls
+        the system indeterminate, from a QR-eliminated ISAM2 at the same estimate."""
+        n = self.n if n is None else n
+        cov = np.full((n, 6, 6), np.nan)
+        warnings = []
+        for first, end, seg in self._parts():
+            frames = range(first, min(end, n))
+            if not frames:
+                continue
+            try:
+                cov[first : frames.stop] = _marginals(seg.graph, seg.values, frames)
+            except RuntimeError as error:
+                where = f" (frames {first}-{frames.stop - 1})" if self.segments else ""
+                warnings.append(f"marginal covariances failed{where}: {describe(error)}")
+        return cov, warnings
 
     def gravity(self) -> np.ndarray | None:
-        return (
-            self.estimate.atPoint3(G(0))
-            if self.has_gravity and self.estimate.exists(G(0))
-            else None
-        )
+        for values in [self.estimate] + [s.values for s in reversed(self.segments)]:
+            if values.exists(G(0)):
+                return values.atPoint3(G(0))
+        return None
+
+
+def _marginals(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, frames: range):
+    """Marginal pose covariances of ``frames``: Cholesky, else QR (see ``covariances``)."""
+    try:
+        marginals = gtsam.Marginals(graph, values)
+        return np.stack([marginals.marginalCovariance(X(k)) for k in frames])
+    except RuntimeError:
+        params = gtsam.ISAM2Params()
+        params.factorization = gtsam.ISAM2Params.Factorization.QR
+        isam = gtsam.ISAM2(params)
+        isam.update(graph, values)
+        out = np.stack([isam.marginalCovariance(X(k)) for k in frames])
+        if not np.all(np.isfinite(out)):
+            raise RuntimeError("non-finite marginal covariance") from None
+        return out

@@ -3,9 +3,9 @@ when the first scan cannot fix it) -> track (odometry, IMU, ZV/NM/NG, map factor
 detection and relocalisation) -> smooth (batch pass, marginals) -> certify (the quality
 verdict) -> write.
 
-A run that the solver cannot carry on ends early with what it has: ``run.json`` says
-``status: partial`` and names the frame, the trajectory so far is written, and the verdict
-is ``fail``.
+A numerical failure of the solver never ends the run: the graph goes on in a new segment
+(``graph.PalocGraph``), the frames around the failure are not certified, and ``run.json``
+counts it (``solver_recoveries``) and lists it in ``events``.
 
 ``run`` is the one entry point for the CLI and the worker service: it takes a progress
 callback ``progress(done, total)`` and a cancel check ``cancel() -> bool`` polled every frame.
@@ -87,11 +87,11 @@ def run(
             start, tracked = track(inputs, first, start, progress, cancel, live)
             live.write(tracked.trust, stage="smoothing")
             run_info["initialisation"] = start.info
-            smoothed = smooth(tracked.graph, tracked.frames, solvable=tracked.ended_early is None)
+            smoothed = smooth(tracked.graph, tracked.frames)
             unconfirmed = start.info.get("confirmation", {}).get("unconfirmed")
             quality = certify(
                 inputs.prior, tracked.trust, smoothed.poses, smoothed.covariances, cfg,
-                tracked.ended_early, unconfirmed,
+                doubt=unconfirmed,
             )  # fmt: skip
             result = write(writer, inputs, start, tracked, smoothed, quality, run_info)
     except BaseException as error:
@@ -101,9 +101,7 @@ def run(
         writer.abort(run_info)
         raise
     run_info["timing"]["total_s"] = time.perf_counter() - t_start
-    run_info["status"] = "partial" if tracked.ended_early else "finished"
-    if tracked.ended_early:
-        run_info["error"] = tracked.ended_early
+    run_info["status"] = "finished"
     writer.commit(run_info)
     return result
 
@@ -205,6 +203,7 @@ def write(
         frames=track.frames,
         map_factor=diagnostics.map_modes(track.diag),
         factors=graph.stats.factors,
+        solver_recoveries=graph.stats.factors.get("solver_recovery", 0),
         gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
         warnings=warnings,
         timing=timing,

@@ -2,9 +2,10 @@
 
 A velocity or bias that only a missing or degenerate factor would have fixed makes the system
 indeterminate; ISAM2 then raises, or returns NaN. The graph stabilises itself with weak priors
-on the variable the solver named (or on the newest states) and solves again; this module
-holds the pieces of that: reading the variable out of gtsam's message, the weak priors, the
-finiteness check and the ``SolverError`` raised when nothing helps.
+on the variable the solver named (or on the newest states) and solves again, and when that
+does not help it starts a new segment (``graph.PalocGraph``); this module holds the pieces:
+reading the variable out of gtsam's message, the one line that says what failed, the weak
+priors and the finiteness check.
 """
 
 from __future__ import annotations
@@ -15,15 +16,11 @@ import gtsam
 import numpy as np
 
 from paloc.engine.config import ImuConfig
-from paloc.errors import PalocError
-
-
-class SolverError(PalocError):
-    """The factor graph could not be solved, even after stabilising it."""
-
 
 # A failed ISAM2 update names the variable it could not eliminate ("Symbol: v123").
 _SYMBOL = re.compile(r"Symbol: ([a-z])(\d+)")
+# ... after the key's number: "... near variable\n8502796096475496533 (Symbol: v85)."
+_KEY = re.compile(r"\s*\d{6,}\s*(\(Symbol: [a-z]\d+\))?\.?\s*$")
 
 
 def named_keys(message: str) -> list[int]:
@@ -32,13 +29,15 @@ def named_keys(message: str) -> list[int]:
     return [gtsam.Symbol(match.group(1), int(match.group(2))).key()] if match else []
 
 
-def unsolvable(error: Exception, frame: int) -> SolverError:
-    """The error of a graph that stabilising did not make solvable at ``frame``."""
+def describe(error: Exception) -> str:
+    """One line for a failed solve: gtsam's first line, with the variable it names
+    ("Indeterminate linear system detected while working near variable v85")."""
     text = str(error).strip()
-    line = text.splitlines()[0] if text else type(error).__name__
+    line = _KEY.sub("", text.splitlines()[0]) if text else type(error).__name__
     symbol = _SYMBOL.search(text)
-    near = f" at {symbol.group(1)}{symbol.group(2)}" if symbol else ""
-    return SolverError(f"frame {frame}: the factor graph cannot be solved ({line}{near})")
+    if symbol and f"{symbol.group(1)}{symbol.group(2)}" not in line:
+        line = f"{line} {symbol.group(1)}{symbol.group(2)}"
+    return line or type(error).__name__
 
 
 def stabilising_priors(

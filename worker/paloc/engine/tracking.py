@@ -336,9 +336,10 @@ class Tracker:
         self.stops = StopTracker(self.cfg.zupt.margin_frames)  # no NM across segments
         self.m_prev = None
         last = next((e for e in reversed(self.track.events) if "error" in e), None)
-        if last is not None and last["frames"][1] == k - 1 and last["error"] == failure["error"]:
-            last["frames"][1] = k  # the solver fails at every frame: one event
+        if last is not None and last["frames"][1] == k - 1:
+            last["frames"][1] = k  # it fails again at the next frame: one event
             last["failures"] += 1
+            last["solved"] = failure["solved"]
             return
         self.track.events.append(
             {"frame": k, "t": t, "event": "solver failure: new graph segment",
