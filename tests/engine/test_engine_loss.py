@@ -1,5 +1,5 @@
-"""Loss detection, recovery, solver failures and determinism, end to end on a short simulated
-VLP-16 sequence in the motion-capture-like hall."""
+"""Loss detection, recovery, solver failures (and a long bridge the solver must carry) and
+determinism, end to end on a short simulated VLP-16 sequence in the motion-capture-like hall."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from helpers.engine import BURST, FlakyISAM2, burst_bag
+from helpers.engine import BURST, FailingISAM2, FlakyISAM2, burst_bag, frames_fail, link_fails
 from paloc.engine.config import load_config
 from paloc.engine.pipeline import run
 from paloc.io.bag_reader import SequenceReader
@@ -213,25 +213,111 @@ def test_an_indeterminate_system_is_stabilised_and_the_run_goes_on(seq, monkeypa
     assert r.run_info["status"] == "finished"
     assert r.run_info["factors"]["solver_restart"] >= 1
     assert r.run_info["factors"]["stabilising_prior"] >= 1
+    assert r.run_info["solver_recoveries"] == 0 and not r.run_info["events"]
     assert _errors(seq, tmp_path / "o").max() < 0.03
 
 
-def test_a_solver_that_keeps_failing_ends_a_partial_run_with_the_trajectory_so_far(
+def _failing(monkeypatch, fails) -> type[FailingISAM2]:
+    monkeypatch.setattr(FailingISAM2, "fails", staticmethod(fails))
+    monkeypatch.setattr(FailingISAM2, "failures", 0)
+    monkeypatch.setattr(gtsam, "ISAM2", FailingISAM2)
+    return FailingISAM2
+
+
+def _solver_run(seq, out, **over):
+    """A run whose solver fails somewhere: it finishes, every scan has a pose, and the
+    failure is an event, a counter and a warning."""
+    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq, **over))
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "finished" and "error" not in info
+    assert r.frames == 120 and len(read_tum(out / "trajectory.tum").timestamps) == 120
+    events = [e for e in info["events"] if e["event"] == "solver failure: new graph segment"]
+    assert info["solver_recoveries"] >= len(events) >= 1
+    assert sum("the solver failed numerically" in w for w in info["warnings"]) == len(events)
+    return info, events, np.array([row["status"] for row in _rows(out)]), _rows(out)
+
+
+def _near_failure(rows, frames) -> None:
+    """The frames within 1 s (graph.recovery_flag_seconds) of a failure are not certified,
+    and say why."""
+    for k in frames:
+        assert rows[k]["status"] == "bridged", rows[k]
+        assert "the solver failed at frame" in rows[k]["status_reason"], rows[k]
+        assert "linear system detected" in rows[k]["status_reason"], rows[k]
+        assert "a new graph segment starts there" in rows[k]["status_reason"], rows[k]
+
+
+def test_a_failure_no_restart_fixes_starts_a_new_segment_and_the_run_goes_on(
     seq, monkeypatch, tmp_path
 ):
+    """Every solve that holds the link into frame 60 fails (the frame's update and each
+    stabilised restart): the graph starts a new segment at frame 60 from the last good state,
+    the frames around it are bridged and say why, and the new segment is certified again."""
+    failing = _failing(monkeypatch, link_fails(60))
+    out = tmp_path / "o"
+    info, events, status, rows = _solver_run(seq, out)
+    assert failing.failures == 4  # the update and its three restarts
+    assert info["factors"]["solver_restart"] == 3 and info["solver_recoveries"] == 1
+    assert [(e["frames"], e["solved"]) for e in events] == [([60, 60], True)]
+    assert "near variable v60" in events[0]["error"]
+    _near_failure(rows, range(51, 71))
+    assert np.all(status[:49] == "certified") and np.all(status[75:] == "certified")
+    assert info["timing"]["smoothing"]["segments"] == 2
+    assert "fallback" not in info["timing"]["smoothing"]
+    assert np.isfinite(np.load(out / "covariance.npy")).all()
+    err = _errors(seq, out)
+    assert err[status == "certified"].max() < 0.03 and err.max() < 0.10
+
+
+def test_numerical_failures_over_several_frames_are_bridged_and_the_run_goes_on(
+    seq, monkeypatch, tmp_path
+):
+    """Every solve that holds a state of frames 60-62 fails, however it is tried: those
+    frames keep the poses they were predicted at, the next frame starts a new segment, and
+    the run is certified again a second later."""
+    _failing(monkeypatch, frames_fail(range(60, 63)))
+    out = tmp_path / "o"
+    info, events, status, rows = _solver_run(seq, out)
+    assert [e["frames"][0] for e in events] == [60] and events[0]["frames"][1] >= 62
+    assert events[0]["solved"] and info["solver_recoveries"] >= 3  # solved once past them
+    _near_failure(rows, range(51, 73))
+    assert np.all(status[:49] == "certified") and np.all(status[80:] == "certified")
+    err = _errors(seq, out)
+    assert err[status == "certified"].max() < 0.03 and err.max() < 0.10
+
+
+def test_a_solver_that_keeps_failing_still_gives_every_frame_a_pose(seq, monkeypatch, tmp_path):
+    """ISAM2 fails on every update from the 50th on: each frame starts a segment of its own
+    that cannot be solved and keeps the pose it was predicted at (odometry and IMU from the
+    last good state); nothing from there on is certified, and the verdict is fail."""
     from paloc.commands.run import report_quality
 
-    _flaky(monkeypatch, fail_from=50, times=10_000)
+    _flaky(monkeypatch, fail_from=50, times=10**9)
     out = tmp_path / "o"
-    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq))
-    info = json.loads((out / "run.json").read_text())
-    assert info["status"] == "partial"
-    assert info["error"].startswith("frame 49: the factor graph cannot be solved")
-    assert "\n" not in info["error"]
-    assert info["quality"]["verdict"] == "fail" and info["error"] in info["quality"]["reasons"]
-    assert r.frames == 49 and len(read_tum(out / "trajectory.tum").timestamps) == 49
-    assert _errors(seq, out).max() < 0.03  # what was solved is kept as it was
-    assert report_quality(info) == 4
+    info, events, status, rows = _solver_run(seq, out)
+    assert len(events) == 1 and events[0]["frames"] == [49, 119] and not events[0]["solved"]
+    assert info["solver_recoveries"] == 71
+    _near_failure(rows, range(40, 120))
+    assert np.all(status[:39] == "certified")
+    assert info["quality"]["verdict"] == "fail" and report_quality(info) == 4
+    err = _errors(seq, out)
+    assert err[status == "certified"].max() < 0.03 and err.max() < 0.3
+
+
+def test_a_long_bridge_on_odometry_and_imu_alone_stays_solvable(seq, tmp_path):
+    """No registration is ever trusted (and no search anchors one): 12 s of odometry and
+    IMU alone, 6 s of it walking. The solver never fails, the marginals are computed, and
+    every frame is bridged."""
+    out = tmp_path / "o"
+    over = {"tracking": {"min_fitness": 0.99, "recover": False}, "init": {"deferred": False}}
+    r = run(seq / "sequence.bag", seq / "map.pcd", out, _cfg(seq, **over))
+    info = r.run_info
+    assert info["status"] == "finished" and r.frames == 120
+    assert "solver_restart" not in info["factors"] and info["solver_recoveries"] == 0
+    assert not any("marginal" in w for w in info["warnings"])
+    assert np.isfinite(np.load(out / "covariance.npy")).all()
+    assert {row["status"] for row in _rows(out)} == {"bridged"}
+    assert _errors(seq, out).max() < 0.05
 
 
 def test_a_room_cut_out_of_the_map_is_bridged_and_re_acquired(tmp_path):

@@ -59,3 +59,63 @@ class FlakyISAM2:
 
     def __getattr__(self, name):
         return getattr(self._isam, name)
+
+
+class FailingISAM2:
+    """ISAM2 whose updates fail, as gtsam fails on an indeterminate system, whenever
+    ``fails(factor_keys, value_keys)`` says so (``factor_keys``: the key set of each factor
+    of the update, ``value_keys``: the keys of its new values); ``failures`` counts them."""
+
+    real = gtsam.ISAM2
+    failures = 0
+    symbol = "v60"
+
+    @staticmethod
+    def fails(factor_keys: list[set[int]], value_keys: set[int]) -> bool:
+        return False
+
+    def __init__(self, params=None):
+        self._isam = self.real(params) if params is not None else self.real()
+
+    def update(self, *args):
+        cls = type(self)
+        if len(args) >= 2:
+            graph, values = args[0], args[1]
+            keys = [set(graph.at(i).keys()) for i in range(graph.size()) if graph.at(i)]
+            if cls.fails(keys, set(values.keys())):
+                cls.failures += 1
+                raise RuntimeError(
+                    "Indeterminant linear system detected while working near variable "
+                    f"7782220156096217148 (Symbol: {cls.symbol})."
+                )
+        return self._isam.update(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._isam, name)
+
+
+def frames_fail(frames: range):
+    """``FailingISAM2.fails`` for: every update that holds a state of ``frames`` fails (the
+    solver cannot solve those frames, however it is tried)."""
+    from gtsam.symbol_shorthand import V, X
+
+    bad = {X(k) for k in frames} | {V(k) for k in frames}
+
+    def fails(factor_keys: list[set[int]], value_keys: set[int]) -> bool:
+        return bool(value_keys & bad) or any(keys & bad for keys in factor_keys)
+
+    return fails
+
+
+def link_fails(frame: int):
+    """``FailingISAM2.fails`` for: every update that holds a factor linking ``frame`` - 1 to
+    ``frame`` fails (stabilising and solving the whole graph again cannot help; a graph
+    without that link solves)."""
+    from gtsam.symbol_shorthand import V, X
+
+    before, after = {X(frame - 1), V(frame - 1)}, {X(frame), V(frame)}
+
+    def fails(factor_keys: list[set[int]], value_keys: set[int]) -> bool:
+        return any(keys & before and keys & after for keys in factor_keys)
+
+    return fails
