@@ -5,7 +5,6 @@ files, the metadata layouts, ``paloc inspect`` and the bag converter read back."
 from __future__ import annotations
 
 import json
-import os
 import struct
 import tracemalloc
 from pathlib import Path
@@ -24,6 +23,7 @@ from helpers.ouster_pcap import (
     polar_xyz,
     write_pcap,
 )
+from helpers.real_data import JSON, MAP, PCAP, require_real
 from paloc.cli import app
 from paloc.errors import InputFileError
 from paloc.io.bag_reader import SequenceReader
@@ -32,10 +32,6 @@ from paloc.io.ouster_metadata import OusterMetadata
 from paloc.io.ouster_pcap import find_metadata, read_frames, read_imu, read_sweeps
 from paloc.io.ouster_xyz import xyz_lut
 
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "real" / "ouster-sdk-samples"
-PCAP = REAL / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap"
-JSON = REAL / "OS-1-128_v2.3.0_1024x10.json"
-MAP = REAL / "OS-1-128_v2.3.0_1024x10_lb_n3_map-000.ply"
 SDK_VALID = [107647, 107357, 107532]  # valid returns per sweep, as ouster-sdk 1.0.1 decodes them
 WIDE = {"COLUMNS": "200", "NO_COLOR": "1"}
 T0 = 5_000_000_000  # sensor clock of the synthetic frames, ns
@@ -43,10 +39,7 @@ T0 = 5_000_000_000  # sensor clock of the synthetic frames, ns
 
 @pytest.fixture(scope="module")
 def real() -> Path:
-    if not PCAP.is_file() or not JSON.is_file():
-        if os.environ.get("CI"):
-            pytest.fail(f"{REAL} is missing: CI always has shared/real/ouster-sdk-samples")
-        pytest.skip(f"the real Ouster sample is not here ({REAL} is absent)")
+    require_real()
     return PCAP
 
 

@@ -25,8 +25,6 @@ TRIPLES = 20_000  # random point triples drawn ...
 TRIALS = 1024  # ... of which this many near-horizontal planes are scored
 SAMPLE = 6000  # candidate points the planes are scored on
 MIN_INLIERS = 60
-LOWER_SHARE = 0.3  # a plane 0.2 m or more below the best, with this share of its inliers, wins
-PARALLEL = np.radians(2.0)  # ... and is this parallel to it (a floor under a table top)
 REFITS = 3
 
 
@@ -40,15 +38,15 @@ class GroundPlane:
 def ground_plane(
     points_body: np.ndarray, up_guess: np.ndarray, max_height: float
 ) -> GroundPlane | None:
-    """The ground below the sensor, or None when the scan shows none: the lowest
-    near-horizontal plane (normal within 25 degrees of ``up_guess``) that is parallel to
-    the largest one and holds at least ``LOWER_SHARE`` of its inliers.
+    """The ground below the sensor, or None when the scan shows none: the near-horizontal
+    plane (normal within 25 degrees of ``up_guess``) with the most points within 5 cm.
 
-    Walls are not candidates (their normals are horizontal). A 16-beam sensor in a hall
-    sees the floor in two or three rings, a tenth of the points below it, beside tables and
-    shelves: the planes are drawn from many random triples, only the near-horizontal ones
-    scored, and the lowest large one is the floor (the tables stand on it). Fixed-seed
-    sampling: the same scan gives the same plane.
+    Walls are not candidates (their normals are horizontal). The planes are drawn from many
+    random triples and only the near-horizontal ones scored: a 16-beam sensor in a hall
+    sees the floor in a few rings, a fifth of the points below it. Where the floor holds
+    fewer points than the table tops (16 beams 2.4 m up in a small hall) the plane is a
+    table's, and the search at its height fits nothing: ``initialise`` then searches every
+    fallback height. Fixed-seed sampling: the same scan gives the same plane.
     """
     up = np.asarray(up_guess, dtype=np.float64)
     up = up / np.linalg.norm(up)
@@ -68,12 +66,6 @@ def ground_plane(
     best = int(counts.argmax())
     if counts[best] < MIN_INLIERS:
         return None
-    parallel = n @ n[best] >= np.cos(PARALLEL)
-    lower = np.flatnonzero(
-        parallel & (d > d[best] + 0.2) & (counts >= max(LOWER_SHARE * counts[best], MIN_INLIERS))
-    )
-    if len(lower):
-        best = int(lower[np.argmax(d[lower])])
     normal, height = n[best], d[best]
     for _ in range(REFITS):
         inliers = cand[np.abs(cand @ normal + height) < INLIER]
