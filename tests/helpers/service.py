@@ -313,7 +313,8 @@ def paced_engine(
 # -- the real engine with a solver that keeps failing ------------------------------------------
 def solver_failing_engine(bag, map_path, out_dir, config, **kwargs):  # type: ignore[no-untyped-def]
     """``paloc.engine.pipeline.run`` whose ISAM2 fails on every update from the 30th on (as
-    gtsam fails on an indeterminate system): the engine ends a partial run."""
+    gtsam fails on an indeterminate system): the run finishes, nothing from there on is
+    certified."""
     import gtsam
 
     from helpers.engine import FlakyISAM2

@@ -2,8 +2,8 @@
 walk: a scan burst from a displaced pose (frames 40-49) makes a degraded run, which must show
 as degraded in ``GET /runs/{id}``, the run list, ``paloc submit --wait`` (exit 3 and the
 verdict line), ``--min-coverage`` and ``paloc score``; the undisturbed walk shows pass; a
-solver that keeps failing ends a partial run that shows as partial and fail. The run page and
-the runs list are read back from Chromium's DOM."""
+solver that keeps failing still finishes the run, every frame with a pose, and it shows as
+fail. The run page and the runs list are read back from Chromium's DOM."""
 
 from __future__ import annotations
 
@@ -208,7 +208,12 @@ def test_score_against_a_degraded_run_uses_its_certified_poses_and_says_so(
     assert {e["ground_truth_verdict"] for e in board} == {"degraded"}
 
 
-def test_a_partial_run_shows_partial_and_fail(sim: Path, tmp_path: Path) -> None:
+def test_a_run_whose_solver_keeps_failing_finishes_and_shows_fail(
+    sim: Path, tmp_path: Path
+) -> None:
+    """ISAM2 fails on every update from the 30th on: the graph goes on in segments that keep
+    the predicted poses, the frames from the failure on are not certified, and the service
+    shows a finished run whose verdict is fail, with the solver's failure as the reason."""
     svc, token = start_service(
         tmp_path / "svc", "sqlite", PALOC_ENGINE="helpers.service:solver_failing_engine"
     )
@@ -218,16 +223,16 @@ def test_a_partial_run_shows_partial_and_fail(sim: Path, tmp_path: Path) -> None
                         "--set", "input.stop=3.5")  # fmt: skip
         assert result.returncode == 4, result.stderr[-3000:]
         run = Client(svc.url, token).run(run_id(result))
-        assert run["state"] == "succeeded" and run["engine_status"] == "partial"
+        assert run["state"] == "succeeded" and run["engine_status"] == "finished"
         quality = run["quality"]
-        assert quality["verdict"] == "fail"
-        assert quality["ended_early"].startswith("frame ")
-        assert "the factor graph cannot be solved" in quality["ended_early"]
+        assert quality["verdict"] == "fail" and quality["ended_early"] is None
         line = next(line for line in result.stderr.splitlines() if "quality FAIL" in line)
-        assert line.startswith(f"run {run['id']} (partial): quality FAIL")
-        assert f"the run ended early: {quality['ended_early']}" in line
-        trajectory = (tmp_path / "out" / "trajectory.tum").read_text().splitlines()
-        assert 0 < len(trajectory) < 35  # the trajectory so far, not the whole walk
+        assert line.startswith(f"run {run['id']}: quality FAIL")
+        assert "the solver failed at frame" in result.stderr
+        lines = (tmp_path / "out" / "trajectory.tum").read_text().splitlines()
+        trajectory = [line for line in lines if not line.startswith("#")]
+        assert len(trajectory) == sum(quality["frames"].values()) >= 34  # every frame's pose
+        assert quality["frames"]["certified"] < 30
     finally:
         stop_service(svc)
 
