@@ -7,7 +7,9 @@ kept when, every 0.1 m along the smoothed loop, there is ground under it (the lo
 surface, within 0.5 m of a real point, so not a Poisson extrapolation, and changing by at most
 0.2 m from one sample to the next) and no mesh vertex within 0.5 m horizontally between
 0.25 m above that ground (what is lower is stepped over) and the top of the body (the carrier
-height + 0.5 m, at least 1.9 m). Candidates are drawn until one is clear.
+height + 0.5 m, at least 1.9 m). Candidates are drawn until one is clear: each is first
+screened against a raster of the free space (``free_space``), and a survivor is checked
+exactly on the loop the motion will follow.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from paloc.errors import ConfigError
+from paloc.sim.scanned.free_space import FreeSpace
 from paloc.sim.scanned.ground import Ground
 from paloc.sim.walk_path import Path, PathSpec
 
@@ -30,7 +33,8 @@ MIN_BODY_TOP = 1.9  # m above the ground: a person carrying the rig
 GROUND_SUPPORT = 0.5  # m, ground under the loop at most this far from a real point
 MAX_STEP = 0.2  # m, ground height change between samples
 SAMPLE = 0.1  # m along the loop
-MAX_TRIES = 400
+MAX_TRIES = 10_000  # drawn loops screened against the raster (~0.2 ms each)
+SCREEN_MARGIN = 0.1  # m more clearance on the raster: the drawn outline is not yet smoothed
 CIRCLE_WAYPOINTS = 24
 
 
@@ -47,6 +51,7 @@ class Obstacles:
         pts = np.vstack([vertices, vertices[triangles].mean(axis=1)])
         reach = RADIUS_RANGE[1] + CENTRE_OFFSET + 2.0
         near = np.hypot(pts[:, 0] - centre[0], pts[:, 1] - centre[1]) <= reach
+        self.xyz = pts[near]
         self.z = pts[near, 2]
         self.tree = cKDTree(pts[near, :2])
 
@@ -65,6 +70,26 @@ class Obstacles:
         out = np.full(len(xy), np.inf)
         np.minimum.at(out, sample[inband], d)
         return out
+
+
+def outline(a: float, b: float, r: float, yaw: float, centre: np.ndarray) -> np.ndarray:
+    """Points every ~SAMPLE m on a rounded rectangle of half-sizes a, b and corner radius r
+    (a circle when r = a = b): the drawn loop before it is smoothed."""
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
+    out = []
+    for k, (sx, sy) in enumerate(corners):
+        c = np.array([sx * (a - r), sy * (b - r)])
+        th = np.pi / 2 * k + np.linspace(0, np.pi / 2, max(2, int(np.pi / 2 * r / SAMPLE)))
+        out.append(c + r * np.stack([np.cos(th), np.sin(th)], axis=1))
+        nxt = corners[(k + 1) % 4] * [a - r, b - r]
+        end = c + r * np.array([np.cos(th[-1]), np.sin(th[-1])])
+        start = nxt + r * np.array([np.cos(th[-1]), np.sin(th[-1])])
+        n = int(np.linalg.norm(start - end) / SAMPLE)
+        if n > 1:
+            out.append(end + (start - end) * np.linspace(0, 1, n + 1)[1:-1, None])
+    local = np.vstack(out)
+    R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    return local @ R.T + centre
 
 
 def _candidate(rng: np.random.Generator, centre: np.ndarray) -> tuple[np.ndarray, float, dict]:
@@ -116,9 +141,19 @@ def plan_loop(
     """The first drawn loop that passes every test; ConfigError when none of MAX_TRIES does."""
     top = max(MIN_BODY_TOP, carrier_height + HEAD_ROOM)
     step = int(round(SAMPLE / Path.DS))
-    refused = {"no_ground": 0, "ground_not_real": 0, "ground_step": 0, "blocked": 0}
-    for tries in range(1, MAX_TRIES + 1):
-        wp, corner, info = _candidate(rng, np.asarray(scan_origin[:2], dtype=np.float64))
+    centre = np.asarray(scan_origin[:2], dtype=np.float64)
+    reach = RADIUS_RANGE[1] + CENTRE_OFFSET + CLEARANCE + SCREEN_MARGIN + 0.5
+    free = FreeSpace(
+        ground, obstacles.xyz, support, centre, reach, (BAND_BOTTOM, top), GROUND_SUPPORT, MAX_STEP
+    )
+    refused = {"screened": 0, "no_ground": 0, "ground_not_real": 0, "ground_step": 0, "blocked": 0}
+    for tries in range(1, MAX_TRIES + 1 if free.area(CLEARANCE) > 0 else 1):
+        wp, corner, info = _candidate(rng, centre)
+        a, b = info["half_size"]
+        drawn = outline(a, b, corner, np.deg2rad(info["yaw_deg"]), np.asarray(info["centre"]))
+        if not free.clear(drawn, CLEARANCE + SCREEN_MARGIN):
+            refused["screened"] += 1
+            continue
         shape = Path(PathSpec(wp, tuple(wp[0]), corner_radius=corner))
         xy = shape.xy[::step]
         zg = ground(xy[:, 0], xy[:, 1])
@@ -158,5 +193,7 @@ def plan_loop(
         "scan_map",
         f"no closed loop of {RADIUS_RANGE[0]:g}-{RADIUS_RANGE[1]:g} m around scan_origin "
         f"{tuple(float(v) for v in scan_origin)} keeps {CLEARANCE} m clear of the mesh over real "
-        f"ground ({MAX_TRIES} drawn: {', '.join(f'{k} {v}' for k, v in refused.items())})",
+        f"ground ({sum(refused.values())} drawn: "
+        f"{', '.join(f'{k} {v}' for k, v in refused.items())}; "
+        f"{free.area(CLEARANCE):.0f} m2 free within {reach:.0f} m)",
     )
