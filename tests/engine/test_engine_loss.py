@@ -7,6 +7,7 @@ import contextlib
 import csv
 import json
 import os
+import re
 import shutil
 
 import gtsam
@@ -137,7 +138,9 @@ def test_a_scan_burst_from_a_displaced_pose_is_detected_bridged_and_recovered(se
     a, b = BURST
     for row in rows[a:b]:  # every burst frame: its registration rejected, the pose bridged
         assert row["trust"] == "0" and row["status"] == "bridged", row
-        assert "from the prediction" in row["trust_reason"]
+        # registered from the prediction, a displaced scan either fits the map badly there
+        # or is pulled to where it fits, away from the prediction
+        assert re.search(r"from the prediction|fitness [.0-9]+ < ", row["trust_reason"]), row
     assert rows[a]["odometry_rejected"] == "1" and rows[b]["odometry_rejected"] == "1"
     assert all(row["status"] == "certified" for row in rows[b:])  # recovered at once
     err = _errors(seq, out)

@@ -1,7 +1,7 @@
 """PALoc end to end (Fig. 3), in stages: open the inputs -> initialise (the start, deferred
 when the first scan cannot fix it) -> track (odometry, IMU, ZV/NM/NG, map factor, ISAM2; loss
-detection and relocalisation) -> smooth (batch pass, marginals) -> certify (the quality
-verdict) -> write.
+detection and relocalisation) -> smooth (batch pass, marginals) -> widen the covariances by
+what the registrations say (an honest sigma) -> certify (the quality verdict) -> write.
 
 A numerical failure of the solver never ends the run: the graph goes on in a new segment
 (``graph.PalocGraph``), the frames around the failure are not certified, and ``run.json``
@@ -32,6 +32,7 @@ from paloc.engine.quality import Quality, certify
 from paloc.engine.smoothing import Smoothed, smooth
 from paloc.engine.start import FirstScan, Start, first_scan, given_start, place_start
 from paloc.engine.tracking import Track, Tracker
+from paloc.engine.uncertainty import widened
 
 __all__ = ["RunCancelledError", "RunResult", "run"]
 
@@ -88,6 +89,7 @@ def run(
             live.write(tracked.trust, stage="smoothing")
             run_info["initialisation"] = start.info
             smoothed = smooth(tracked.graph, tracked.frames)
+            smoothed = widened(smoothed, tracked.trust, cfg.map_factor.char_length)
             unconfirmed = start.info.get("confirmation", {}).get("unconfirmed")
             quality = certify(
                 inputs.prior, tracked.trust, smoothed.poses, smoothed.covariances, cfg,
