@@ -78,6 +78,10 @@ def simulate(
         float | None, typer.Option("--dropout", help="LiDAR no-return probability")
     ] = None,
     speed: Annotated[float | None, typer.Option("--speed", help="cruise speed, m/s")] = None,
+    carrier_height: Annotated[
+        float | None,
+        typer.Option("--carrier-height", help="IMU above the floor, m (the platform's)"),
+    ] = None,
     rooms: Annotated[
         int | None, typer.Option("--rooms", help="procedural: number of rooms (drawn 3-8)")
     ] = None,
@@ -133,6 +137,7 @@ def simulate(
         "range_noise": range_noise,
         "dropout": dropout,
         "speed": speed,
+        "carrier_height": carrier_height,
         "rooms": rooms,
         "people": people,
         "map_resolution": map_resolution,
