@@ -89,7 +89,8 @@ def run(
             live.write(tracked.trust, stage="smoothing")
             run_info["initialisation"] = start.info
             smoothed = smooth(tracked.graph, tracked.frames)
-            smoothed = widened(smoothed, tracked.trust, cfg.map_factor.char_length)
+            map_error = cfg.quality.map_error_share * inputs.prior.noise
+            smoothed = widened(smoothed, tracked.trust, cfg.map_factor.char_length, map_error)
             unconfirmed = start.info.get("confirmation", {}).get("unconfirmed")
             quality = certify(
                 inputs.prior, tracked.trust, smoothed.poses, smoothed.covariances, cfg,

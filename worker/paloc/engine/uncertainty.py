@@ -10,7 +10,15 @@ sigma of 1.6 mm, a translation NEES of 20 where 3 is honest. Where a frame's fin
 its trusted registration disagree by a tangent offset ``d`` along the directions the
 registration measures, one of the two is off by ``d`` or more: each block of the covariance
 gets ``|d|^2`` added along every axis, so the reported sigma covers the disagreement (the
-certification's sigma bound then reads it too). Frames without a registration keep their marginal.
+certification's sigma bound then reads it too).
+
+What neither sees is an error both share: the map's own. A map whose surfaces are 1-2 cm
+thick (accumulated mobile sweeps, a real street) is off the world by millimetres over whole
+areas (its scanned world's mesh lies 2 mm above its ground points on average, 4.6 mm at
+10-15 m), and every registration there inherits it. A frame held by a registration gets
+``quality.map_error_share`` (0.2) of the map's noise (``PriorMap.noise``) on every axis: on
+a TLS map of boxes 0.3 mm, on the real street 2.5 mm. Frames without a registration keep
+their marginal.
 """
 
 from __future__ import annotations
@@ -35,13 +43,17 @@ def disagreement(frame: FrameTrust, T: np.ndarray, char_length: float) -> np.nda
     return (frame.observed @ (frame.observed.T @ xi)) / scale
 
 
-def widened(smoothed: Smoothed, frames: list[FrameTrust], char_length: float) -> Smoothed:
+def widened(
+    smoothed: Smoothed, frames: list[FrameTrust], char_length: float, map_error: float = 0.0
+) -> Smoothed:
     """``smoothed`` with each covariance widened by its disagreement, in every direction of
     its block (rotation, translation): the disagreement is a symptom of the frame's error,
-    whose direction it need not share."""
+    whose direction it need not share; and, where a registration held the frame, by
+    ``map_error`` (m; rotation as that over ``char_length``)."""
     cov = np.array(smoothed.covariances, dtype=np.float64, copy=True)
     for k, frame in enumerate(frames[: len(cov)]):
         d = disagreement(frame, smoothed.poses[k], char_length)
-        cov[k, :3, :3] += np.eye(3) * float(d[:3] @ d[:3])
-        cov[k, 3:, 3:] += np.eye(3) * float(d[3:] @ d[3:])
+        common = map_error**2 if frame.registered is not None else 0.0
+        cov[k, :3, :3] += np.eye(3) * (float(d[:3] @ d[:3]) + common / char_length**2)
+        cov[k, 3:, 3:] += np.eye(3) * (float(d[3:] @ d[3:]) + common)
     return replace(smoothed, covariances=cov)
