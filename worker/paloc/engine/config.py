@@ -76,6 +76,8 @@ class MapFactorConfig(_Strict):
     max_points: int = Field(3000, ge=10, le=10**7)  # after the voxel filter, thinned to this
     normal_neighbors: int = Field(10, ge=3, le=200)
     max_correspondence: float = Field(1.0, gt=0, le=100)  # m
+    # m: the registration goes on at this gate once converged at max_correspondence (None: off)
+    fine_correspondence: float | None = Field(0.3, gt=0, le=100)
     max_iterations: int = Field(10, ge=1, le=1000)
     min_inliers: int = Field(100, ge=0, le=10**7)
     min_fitness: float = Field(0.3, ge=0, le=1)  # fitness (share within fit_gate); below: skipped

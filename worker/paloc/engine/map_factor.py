@@ -310,20 +310,45 @@ class MapMatcher:
         are kept (residuals and normals re-evaluated exactly at the final pose) instead of
         paying one more KD-tree query for the same associations.
 
+        Two gates: ``max_correspondence`` (1 m) reaches a prediction half a metre off, then
+        ``fine_correspondence`` (0.3 m) leaves out the scan points far from any map point:
+        points in the map's holes (the blind disc under a mobile scanner, the gaps between
+        its scan rings) matched to a rim or a ring up to a metre away, whose plane does not
+        run on under them. From the exact pose of a quadruped's 16-beam sensor 0.55 m above
+        a real street they pulled the registration down by 14 mm (2 mm with the fine gate).
+
         A weak anchor (``anchor``) ties the pose to where it started: along a corridor the
         iterations otherwise slid metres along the free axis, and since that axis is only
         nearly the body's x axis, a 2.8 m slide left 7 cm in y and z once x was projected out.
         """
         cfg = self.cfg
         cells = src if isinstance(src, ScanCells) else ScanCells.single(src)
-        T_start = T
+        gates = [cfg.max_correspondence]
+        if cfg.fine_correspondence is not None and cfg.fine_correspondence < gates[0]:
+            gates.append(cfg.fine_correspondence)
+        T_start, result = T, None
+        for gate in gates:
+            T_gate, a = self._gauss_newton(cells, T, T_start, gate)
+            if len(a.index) < 6:
+                break  # the finer gate holds too few: keep the coarser result
+            T, result = T_gate, a
+        if result is None:
+            result = self.associate(cells.points, T, gates[0])
+        n_b, r = self.residuals(result, T)
+        return T, result, n_b, r
+
+    def _gauss_newton(
+        self, cells: ScanCells, T: np.ndarray, T_start: np.ndarray, gate: float
+    ) -> tuple[np.ndarray, _Associations]:
+        """Iterations at one correspondence gate from T; the pose and the associations
+        at it (those of the last step, which moved it by less than a millimetre)."""
+        cfg = self.cfg
         metric = np.array([cfg.char_length**2] * 3 + [1.0] * 3)  # rotation in metres
-        a = None
         for _ in range(cfg.max_iterations):
-            a = self.associate(cells.points, T, cfg.max_correspondence)
+            a = self.associate(cells.points, T, gate)
             n_b, r = self.residuals(a, T)
             if len(r) < 6:
-                break
+                return T, a
             w = (
                 cells.weights(a.index, n_b, cfg.spread_max)
                 * self.plane_weights(a, T, r)
@@ -337,18 +362,13 @@ class MapMatcher:
             try:
                 dx = -np.linalg.solve(H + mu * np.diag(metric), Jw.T @ r + mu * metric * offset)
             except np.linalg.LinAlgError:
-                break
+                return T, a
             T = T @ se3_exp(dx)
             if np.linalg.norm(dx[:3]) < cfg.converged_rot and np.linalg.norm(dx[3:]) < (
                 cfg.converged_trans
             ):
-                break
-        else:
-            a = None  # not converged: associate again at the final pose
-        if a is None:
-            a = self.associate(cells.points, T, cfg.max_correspondence)
-        n_b, r = self.residuals(a, T)
-        return T, a, n_b, r
+                return T, a
+        return T, self.associate(cells.points, T, gate)  # not converged: at the final pose
 
     def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
         cfg = self.cfg

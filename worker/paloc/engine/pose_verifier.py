@@ -77,7 +77,12 @@ class Verifier:
 
     def register(self, pts: np.ndarray, T: np.ndarray, gate: float) -> np.ndarray:
         """The map factor's Gauss-Newton at one gate; wide gates on the coarse map."""
-        mcfg = MapFactorConfig(max_correspondence=gate, point_kernel=gate / 2, max_iterations=6)
+        mcfg = MapFactorConfig(
+            max_correspondence=gate,
+            fine_correspondence=None,
+            point_kernel=gate / 2,
+            max_iterations=6,
+        )
         prior = self.coarse_map() if gate > 2 * self.cfg.fit_gate else self.prior
         # points beyond about half the gate rarely pull and are the slow KD-tree queries
         return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate / 2), T)[0]
