@@ -39,20 +39,48 @@ import numpy as np
 
 HELD_OUT = list(range(40))
 TUNING = list(range(1000, 1010))
+# The second held-out set, drawn before the defaults for real surfaces were tuned and never
+# looked at while tuning: 30 procedural worlds carried at a height drawn per seed, and 10
+# scanned worlds whose surfaces are real (the Ouster sample's map, shared/real), each with a
+# sensor, platform, carrier height and length drawn per seed. Tuned on instead: the fixed
+# scenes at seeds 11-12, scanned seeds 1-3 and the three real sweeps.
+HELD_OUT_2 = [f"p{s}" for s in range(3000, 3030)] + [f"s{s}" for s in range(100, 110)]
+REAL_MAP = (Path(__file__).resolve().parents[1].parent / "shared" / "real" / "ouster-sdk-samples"
+            / "OS-1-128_v2.3.0_1024x10_lb_n3_map-000.ply")  # fmt: skip
+SCANNED_LIDARS = ("vlp16", "hdl32", "hesai", "os1-32", "os1-64", "os1-128")
 PRESET = {"vlp16": "vlp16", "os1-64": "os1-64", "os1-128": "os1-128", "os1-32": "hesai",
           "hdl32": "hesai", "hesai": "hesai"}  # fmt: skip
 WRONG_START = 0.10  # m
 SILENT = 0.10  # m
 
 
-def simulate(seed: int, root: Path) -> Path:
-    """The procedural sequence of ``seed`` (cached while its bag exists)."""
+def world_args(seed: int | str) -> list[str]:
+    """``paloc simulate`` arguments of a case: an int is a procedural seed as it draws
+    itself; "pN" procedural seed N carried at a height drawn from N (0.3-1.8 m: a
+    quadruped to a backpack mast under the worlds' 2.0 m doors); "sN" a scanned world on the
+    real map with a sensor, platform, carrier height and length drawn from N."""
+    if isinstance(seed, int):
+        return ["--world", "procedural", "--seed", str(seed)]
+    n = int(seed[1:])
+    rng = np.random.default_rng([n, 30])
+    if seed[0] == "p":
+        height = round(float(rng.uniform(0.3, 1.8)), 2)
+        return ["--world", "procedural", "--seed", str(n), "--carrier-height", str(height)]
+    platform = str(rng.choice(["handheld", "quadruped"]))
+    height = rng.uniform(1.0, 2.5) if platform == "handheld" else rng.uniform(0.3, 0.7)
+    return ["--world", "scanned", "--scan-map", str(REAL_MAP), "--seed", str(n),
+            "--lidar", str(rng.choice(SCANNED_LIDARS)), "--platform", platform,
+            "--carrier-height", f"{height:.2f}",
+            "--seconds", str(int(rng.integers(40, 91)))]  # fmt: skip
+
+
+def simulate(seed: int | str, root: Path) -> Path:
+    """The sequence of ``seed`` (cached while its bag exists)."""
     out = root / f"seed-{seed}"
     if (out / "metadata.json").exists() and any(out.glob("sequence*")):
         return out
     shutil.rmtree(out, ignore_errors=True)
-    cmd = [sys.executable, "-m", "paloc.cli", "simulate", "--world", "procedural",
-           "--seed", str(seed), "--out", str(out)]  # fmt: skip
+    cmd = [sys.executable, "-m", "paloc.cli", "simulate", *world_args(seed), "--out", str(out)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return out
 
@@ -95,7 +123,9 @@ def evaluate(seq: Path, out: Path) -> dict:
     from paloc.io.trajectory_io import read_tum
 
     meta = json.loads((seq / "metadata.json").read_text())
-    row = {"seed": meta["seed"], **world_summary(meta)}
+    row = {"seed": seq.name.removeprefix("seed-"), **world_summary(meta)}
+    if isinstance(row["seed"], str) and row["seed"].isdigit():
+        row["seed"] = int(row["seed"])
     cfg = load_config(None, PRESET.get(meta["lidar"]["name"]), {"imu": imu_calibration(meta)})
     bag = seq / meta["files"].get("bag_ros1", "sequence.bag")
     t0 = time.perf_counter()
@@ -118,9 +148,11 @@ def evaluate(seq: Path, out: Path) -> dict:
     index = {round(float(t), 4): i for i, t in enumerate(gt.timestamps)}
     rows = [r for r in result.diagnostics if r.get("frame", -1) >= 0]
     gi = np.array([index[round(float(r["t"]), 4)] for r in rows])
-    err = np.linalg.norm(result.poses[:, :3, 3] - gt.positions[gi], axis=1)
+    e_world = result.poses[:, :3, 3] - gt.positions[gi]
+    err = np.linalg.norm(e_world, axis=1)
     status = np.array([r["status"] for r in rows])
     cert = status == "certified"
+    nees = translation_nees(out, result.poses, e_world)[cert]
     q = info["quality"]
     init = info["initialisation"]
     row.update(
@@ -131,6 +163,14 @@ def evaluate(seq: Path, out: Path) -> dict:
         cert_ate_cm=100 * float(np.sqrt(np.mean(err[cert] ** 2))) if cert.any() else None,
         cert_max_cm=100 * float(err[cert].max()) if cert.any() else None,
         silent=int(np.sum(cert & (err > SILENT))),
+        cert_z_bias_mm=1000 * float(e_world[cert, 2].mean()) if cert.any() else None,
+        nees_mean=float(np.nanmean(nees)) if np.isfinite(nees).any() else None,
+        nees_in95=float(np.mean(nees[np.isfinite(nees)] < CHI2_95_3))
+        if np.isfinite(nees).any()
+        else None,
+        nees_sum=float(np.nansum(nees)),
+        nees_frames=int(np.isfinite(nees).sum()),
+        nees_inside=int(np.sum(nees[np.isfinite(nees)] < CHI2_95_3)),
         coverage=q["certified_coverage"],
         verdict=q["verdict"],
         segments=len(q["segments"]),
@@ -147,7 +187,24 @@ def evaluate(seq: Path, out: Path) -> dict:
     return row
 
 
-def one(seed: int, root: Path, keep: bool) -> dict:
+CHI2_95_3 = 7.815  # the 95 % bound of a chi-square with 3 degrees of freedom
+
+
+def translation_nees(out: Path, poses: np.ndarray, e_world: np.ndarray) -> np.ndarray:
+    """(N,) e^T S^-1 e per frame: the position error in the body frame against the
+    reported translation covariance (NaN where there is none)."""
+    cov = np.load(out / "covariance.npy")[: len(poses), 3:, 3:]
+    e_body = np.einsum("nji,nj->ni", poses[:, :3, :3], e_world)
+    nees = np.full(len(poses), np.nan)
+    ok = np.all(np.isfinite(cov), axis=(1, 2))
+    if ok.any():
+        nees[ok] = np.einsum(
+            "ni,ni->n", e_body[ok], np.linalg.solve(cov[ok], e_body[ok, :, None])[..., 0]
+        )
+    return nees
+
+
+def one(seed: int | str, root: Path, keep: bool) -> dict:
     try:
         seq = simulate(seed, root)
     except subprocess.CalledProcessError as error:
@@ -163,6 +220,14 @@ def one(seed: int, root: Path, keep: bool) -> dict:
 def summary(rows: list[dict]) -> dict:
     done = [r for r in rows if r.get("outcome") in ("finished", "partial")]
     certified_ok = [r for r in done if r.get("cert_ate_cm") is not None and r["cert_ate_cm"] <= 3]
+    ates = [r["cert_ate_cm"] for r in done if r.get("cert_ate_cm") is not None]
+    biases = [r["cert_z_bias_mm"] for r in done if r.get("cert_z_bias_mm") is not None]
+    frames = sum(r.get("nees_frames", 0) for r in done)
+    nees = (
+        {"mean": sum(r["nees_sum"] for r in done if "nees_sum" in r) / frames,
+         "inside_95": sum(r.get("nees_inside", 0) for r in done) / frames, "frames": frames}
+        if frames else None
+    )  # fmt: skip
     return {
         "sequences": len(rows),
         "crashed": sum(r.get("outcome") == "crashed" for r in rows),
@@ -172,6 +237,9 @@ def summary(rows: list[dict]) -> dict:
         "silent_failures": sum(r.get("silent", 0) for r in done),
         "certified_ate_le_3cm": f"{len(certified_ok)} / {len(done)}",
         "coverage_ge_99": f"{sum(r['coverage'] >= 0.99 for r in done)} / {len(done)}",
+        "certified_ate_cm": {"median": float(np.median(ates)), "max": max(ates)} if ates else None,
+        "max_abs_mean_z_mm": max(abs(b) for b in biases) if biases else None,
+        "translation_nees": nees,
         "verdicts": {
             v: sum(r.get("verdict") == v for r in done) for v in ("pass", "degraded", "fail")
         },
@@ -194,11 +262,16 @@ def _fmt(v, digits=2) -> str:
     return str(v)
 
 
+def _pct(share: float | None) -> float | None:
+    return None if share is None else 100 * share
+
+
 def table(rows: list[dict]) -> str:
     head = ("| seed | lidar | platform | s | outcome | verdict | coverage % | ATE cert cm | "
-            "max cert cm | ATE all cm | max all cm | segments | start | frames/s |")  # fmt: skip
-    lines = [head, "|" + "---|" * 14]
-    for r in sorted(rows, key=lambda r: r["seed"]):
+            "max cert cm | ATE all cm | max all cm | z bias mm | NEES / in 95 % | segments | "
+            "start | frames/s |")  # fmt: skip
+    lines = [head, "|" + "---|" * 16]
+    for r in sorted(rows, key=lambda r: str(r["seed"])):
         cov = r.get("coverage")
         lines.append(
             "| "
@@ -215,6 +288,8 @@ def table(rows: list[dict]) -> str:
                     _fmt(r.get("cert_max_cm")),
                     _fmt(r.get("ate_cm")),
                     _fmt(r.get("max_cm")),
+                    _fmt(r.get("cert_z_bias_mm"), 1),
+                    f"{_fmt(r.get('nees_mean'), 1)} / {_fmt(_pct(r.get('nees_in95')), 0)}",
                     _fmt(r.get("segments")),
                     f"{r.get('start_method', '-')} {_fmt(r.get('start_err_cm'), 1)} cm",
                     _fmt(r.get("fps"), 1),
@@ -279,8 +354,15 @@ def write_docs(path: Path, text: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_robustness"))
-    ap.add_argument("--seeds", type=int, nargs="*", default=None, help="default: held-out 0-39")
-    ap.add_argument("--tuning", action="store_true", help="the tuning seeds 1000-1009 instead")
+    ap.add_argument(
+        "--seeds",
+        nargs="*",
+        default=None,
+        help="cases: N (procedural), pN, sN (see world_args); default: --set",
+    )
+    ap.add_argument("--set", choices=("held-out", "held-out-2", "tuning"), default="held-out",
+                    help="held-out: procedural 0-39; held-out-2: p3000-p3029 and s100-s109 "
+                    "(scanned, real surfaces); tuning: 1000-1009")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="sequences at once (2 cores: 1 or 2)")
     ap.add_argument("--keep", action="store_true", help="keep the bags")
     ap.add_argument("--results", type=Path, default=None,
@@ -288,7 +370,8 @@ def main() -> None:
     ap.add_argument("--docs", type=Path, default=None,
                     help="markdown file whose robustness section gets the table")  # fmt: skip
     args = ap.parse_args()
-    seeds = args.seeds if args.seeds else (TUNING if args.tuning else HELD_OUT)
+    sets = {"held-out": HELD_OUT, "held-out-2": HELD_OUT_2, "tuning": TUNING}
+    seeds = [int(s) if s.isdigit() else s for s in args.seeds] if args.seeds else sets[args.set]
     args.out.mkdir(parents=True, exist_ok=True)
     results_path = args.results or args.out / "results.json"
     rows = json.loads(results_path.read_text()) if results_path.exists() else []
