@@ -272,7 +272,7 @@ class QualityConfig(_Strict):
     max_sigma: float = Field(0.03, gt=0, le=100)
     # share of the map's own noise (PriorMap.noise) a registered frame keeps as an error its
     # neighbours share, added to its covariance (uncertainty.widened)
-    map_error_share: float = Field(0.2, ge=0, le=10)
+    map_error_share: float = Field(0.1, ge=0, le=10)
     # verdict: pass needs this certified coverage and no uncertified gap longer than
     # pass_max_gap (s); below degraded_coverage the run fails
     pass_coverage: float = Field(0.99, ge=0, le=1)

@@ -16,8 +16,8 @@ What neither sees is an error both share: the map's own. A map whose surfaces ar
 thick (accumulated mobile sweeps, a real street) is off the world by millimetres over whole
 areas (its scanned world's mesh lies 2 mm above its ground points on average, 4.6 mm at
 10-15 m), and every registration there inherits it. A frame held by a registration gets
-``quality.map_error_share`` (0.2) of the map's noise (``PriorMap.noise``) on every axis: on
-a TLS map of boxes 0.3 mm, on the real street 2.5 mm. Frames without a registration keep
+``quality.map_error_share`` (0.1) of the map's noise (``PriorMap.noise``) on every axis: on
+a TLS map of boxes 0.15 mm, on the real street 1.3 mm. Frames without a registration keep
 their marginal.
 """
 
