@@ -13,13 +13,13 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from paloc.engine.map_cache import cache_dir
 from paloc.sim.scanned.mesh import MeshParams, ScanMesh, build_mesh
 
 log = logging.getLogger(__name__)
@@ -29,12 +29,10 @@ SUBDIR = "scanned-meshes"
 
 
 def mesh_cache_dir() -> Path | None:
-    """Where meshes are kept, or None when ``PALOC_MAP_CACHE=off``."""
-    value = os.environ.get("PALOC_MAP_CACHE", "")
-    if value.lower() in ("off", "0", "none", "false"):
-        return None
-    root = Path(value) if value else Path.home() / ".cache" / "paloc" / "maps"
-    return root / SUBDIR
+    """Where meshes are kept (beside the prior maps' structures), or None when
+    ``PALOC_MAP_CACHE=off``."""
+    root = cache_dir()
+    return None if root is None else root / SUBDIR
 
 
 def mesh_key(file_sha256: str, params: MeshParams) -> str:
