@@ -300,10 +300,27 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-DOCS_START, DOCS_END = "<!-- robustness:start -->", "<!-- robustness:end -->"
+SECTION = {"held-out": "robustness", "held-out-2": "robustness-2", "tuning": "robustness-tuning"}
+WORLDS = {
+    "held-out": (
+        "Each seed draws a new world (rooms, corridors 5-40 m with featureless stretches, "
+        "ramps and platforms, a pillar hall, objects moved between the map scan and the "
+        "sequence, people, glass), a sensor (VLP-16, HDL-32, Hesai-like 32, OS1-32/64/128), "
+        "a platform (handheld with yaw rates up to 250 deg/s, or quadruped gait), IMU grade "
+        "and noise, and a 60-180 s route with pauses"
+    ),
+    "held-out-2": (
+        "pN: the procedural world of seed N (as above) carried at a height drawn from N "
+        "(0.3-1.8 m); sN: a scanned world, the real Ouster map's points meshed (real ground in "
+        "scan rings, facades, fences, trees; the prior map is the real points at 3 cm, 1.3 cm "
+        "thick), with a sensor, platform, carrier height (handheld 1.0-2.5 m, quadruped "
+        "0.3-0.7 m) and a 40-90 s loop drawn from N"
+    ),
+}
+WORLDS["tuning"] = WORLDS["held-out"]
 
 
-def report(rows: list[dict], seeds: list[int]) -> str:
+def report(rows: list[dict], seeds: list, which: str, results: Path) -> str:
     """The docs section: what was measured, at which commits, the table and the summary."""
     commits = sorted({r.get("commit", "unknown") for r in rows})
     loads = [r["load"] for r in rows if "load" in r]
@@ -313,18 +330,17 @@ def report(rows: list[dict], seeds: list[int]) -> str:
         else "load not recorded"
     )
     dates = sorted({r["date"] for r in rows if "date" in r}) or ["2026-12-17"]
+    seen = "tuned on" if which == "tuning" else "never looked at while tuning"
     return "\n".join(
         [
-            f"Held-out seeds {seeds[0]}-{seeds[-1]}, never looked at while tuning: {len(rows)} of "
+            f"Seeds {seeds[0]}-{seeds[-1]} ({which}), {seen}: {len(rows)} of "
             f"{len(seeds)} measured ({', '.join(dates)}; commits {', '.join(commits)}; 2 cores, "
             f"two sequences at a time, {load}, so frames/s is below what the machine does alone).",
-            "Each seed draws a new world (rooms, corridors 5-40 m with featureless stretches, "
-            "ramps and platforms, a pillar hall, objects moved between the map scan and the "
-            "sequence, people, glass), a sensor (VLP-16, HDL-32, Hesai-like 32, OS1-32/64/128), "
-            "a platform (handheld with yaw rates up to 250 deg/s, or quadruped gait), IMU grade "
-            "and noise, and a 60-180 s route with pauses; the engine runs end to end with the "
-            'automatic start and the IMU noise a user would enter; no alignment. "ATE cert" is '
-            "over the certified frames only.",
+            f"{WORLDS[which]}; the engine runs end to end with the automatic start and the IMU "
+            'noise a user would enter; no alignment. "ATE cert" is over the certified frames '
+            "only; z bias is the mean height error over them; NEES is the translation NEES of "
+            "the certified frames against the reported covariance (3 is honest; 95 % should "
+            "lie inside 7.81).",
             "",
             table(rows),
             "",
@@ -336,19 +352,19 @@ def report(rows: list[dict], seeds: list[int]) -> str:
             "",
             "The benchmark resumes from its rows file (`--results`), one row per seed with the "
             "commit it was measured at: `python benchmarks/bench_robustness.py --out /tmp/rob "
-            "--jobs 2 --results benchmarks/results/robustness-held-out.json "
-            "--docs docs/engine.md`.",
+            f"--set {which} --jobs 2 --results {results} --docs docs/engine.md`.",
         ]
     )
 
 
-def write_docs(path: Path, text: str) -> None:
+def write_docs(path: Path, text: str, section: str) -> None:
     """Replace the marked section of a markdown file (the rest of the file is left as it is)."""
+    start, end = f"<!-- {section}:start -->", f"<!-- {section}:end -->"
     doc = path.read_text()
-    if DOCS_START not in doc or DOCS_END not in doc:
-        raise SystemExit(f"{path}: no {DOCS_START} ... {DOCS_END} section to fill")
-    pattern = re.compile(re.escape(DOCS_START) + ".*?" + re.escape(DOCS_END), re.S)
-    path.write_text(pattern.sub(lambda _: f"{DOCS_START}\n{text}\n{DOCS_END}", doc))
+    if start not in doc or end not in doc:
+        raise SystemExit(f"{path}: no {start} ... {end} section to fill")
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    path.write_text(pattern.sub(lambda _: f"{start}\n{text}\n{end}", doc))
 
 
 def main() -> None:
@@ -389,7 +405,7 @@ def main() -> None:
     print()
     print(json.dumps(summary(rows), indent=1))
     if args.docs:
-        write_docs(args.docs, report(rows, seeds))
+        write_docs(args.docs, report(rows, seeds, args.set, results_path), SECTION[args.set])
 
 
 if __name__ == "__main__":
