@@ -154,8 +154,10 @@ def initialise(
     setup = search_setup(scan_body, acc_body, cfg)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
     results, n_tried = _search(ver, scan, prior, cfg, setup, region, margin)
-    if max((r[1] for r in results), default=0.0) < cfg.min_fitness and (
-        setup.height_source == "scan ground"
+    if (
+        max((r[1] for r in results), default=0.0) < cfg.min_fitness
+        and setup.height_source == "scan ground"
+        and region is None  # a lost run's search is repeated every second: kept cheap
     ):
         # the ground plane was not the floor the map has under the sensor (a table, a
         # platform the map lacks): every fallback height, as if no ground had been seen
