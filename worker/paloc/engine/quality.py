@@ -171,10 +171,15 @@ def certify(
             continue
         if sigma[k] > qc.max_sigma:
             status.append(BRIDGED)
-            reasons.append(
-                f"position held by IMU and odometry only (sigma {sigma[k] * 100:.1f} cm "
-                f"> {qc.max_sigma * 100:.1f})"
-            )
+            bound = f"sigma {sigma[k] * 100:.1f} cm > {qc.max_sigma * 100:.1f}"
+            if np.isfinite(c.offset_trans) and c.offset_trans >= 0.5 * sigma[k]:
+                # the sigma is widened by the disagreement (uncertainty.widened)
+                reasons.append(
+                    f"the final pose is {c.offset_trans * 100:.1f} cm off its registration "
+                    f"({bound})"
+                )
+            else:
+                reasons.append(f"position held by IMU and odometry only ({bound})")
             continue
         status.append(CERTIFIED)
         reasons.append("")
