@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from paloc.errors import ConfigError, InputFileError
 
@@ -150,6 +150,29 @@ class ImuConfig(_Strict):
     acc_link_sigma_min: float = Field(3e-5, gt=0, le=10)
     gyr_link_sigma_min: float = Field(3e-6, gt=0, le=10)
     max_gap: float = Field(0.05, gt=0, le=10)  # s: a longer gap between samples breaks the link
+    # saturated axes and impact spikes found (engine/imu_outliers.py), replaced by the local
+    # level, their frame's IMU factor down-weighted, left out of the stillness test
+    outlier_detection: bool = True
+    # the sensor's range (m/s^2, rad/s): a value at it or beyond is saturated; None: the
+    # stream's own clip level only
+    acc_range: float | None = Field(None, gt=0, le=1e4)
+    gyr_range: float | None = Field(None, gt=0, le=1e3)
+    spike_window: int = Field(9, ge=3, le=101)  # samples of the running median (odd)
+    spike_k: float = Field(10.0, gt=0, le=1000)  # a spike: this many local spreads off it
+    # floors of the local spread (a sigma): a still IMU's noise is never a spike
+    spike_floor_acc: float = Field(0.5, gt=0, le=1000)  # m/s^2
+    spike_floor_gyr: float = Field(0.05, gt=0, le=100)  # rad/s
+    # how far off a flagged sample's value is taken to be in the IMU factor (m/s^2, rad/s;
+    # a sample, not a density: 20 m/s^2 is 0.05 m/s of velocity over one 400 Hz sample)
+    outlier_acc_sigma: float = Field(20.0, gt=0, le=1e4)
+    outlier_gyr_sigma: float = Field(2.0, gt=0, le=1e3)
+
+    @field_validator("spike_window")
+    @classmethod
+    def _odd_window(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("must be odd (a median centred on the sample)")
+        return v
 
 
 class InitConfig(_Strict):
