@@ -21,6 +21,7 @@ import numpy as np
 
 from paloc.engine import map_cache
 from paloc.engine.config import EngineConfig
+from paloc.engine.imu_outliers import ImuOutliers, clean
 from paloc.engine.map_factor import PriorMap
 from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_reader import SequenceReader
@@ -83,6 +84,8 @@ class Inputs:
     warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
     map_cache: dict = field(default_factory=dict)  # run.json["map_cache"]: key, hit, seconds
     front_end: object | None = None  # front_end_process.FrontEndProcess, shared by the passes
+    # the IMU's saturated and spiking samples (``imu`` holds them replaced); None: not looked for
+    imu_outliers: ImuOutliers | None = None
 
     @property
     def use_imu(self) -> bool:
@@ -140,15 +143,39 @@ class Inputs:
             cfg.input.min_points,
             runner,
             release,
+            None if self.imu_outliers is None else self.imu_outliers.acc_clipped,
         )
 
-    def accel_mean(self, stamp: float) -> np.ndarray | None:
-        """Mean specific force around ``stamp`` (``init.accel_window``): gravity for the start."""
+    def imu_window(self, t0: float, t1: float) -> ImuData | None:
+        """The samples with t0 <= t < t1 that are not flagged (``imu_outliers``): what the
+        stillness test and the start's gravity average; None without an IMU."""
         if self.imu is None:
             return None
+        w = self.imu.window(t0, t1)
+        if self.imu_outliers is None or not len(w):
+            return w
+        i0 = int(np.searchsorted(self.imu.t, t0, side="left"))
+        keep = ~self.imu_outliers.flagged[i0 : i0 + len(w)]
+        return w if keep.all() else ImuData(w.t[keep], w.acc[keep], w.gyr[keep])
+
+    def imu_flagged(self, t0: float, t1: float) -> tuple[int, bool]:
+        """Flagged samples with t0 <= t < t1, and whether any of those is saturated (the
+        IMU's motion over the interval is not to be trusted for a prediction)."""
+        if self.imu is None or self.imu_outliers is None:
+            return 0, False
+        i0, i1 = np.searchsorted(self.imu.t, [t0, t1], side="left")
+        # the sample before t0 is held into the interval
+        i0 = max(int(i0) - 1, 0)
+        found = self.imu_outliers
+        return int(found.flagged[i0:i1].sum()), bool(found.saturated[i0:i1].any())
+
+    def accel_mean(self, stamp: float) -> np.ndarray | None:
+        """Mean specific force around ``stamp`` (``init.accel_window``): gravity for the start
+        (flagged samples left out: one impact of 300 m/s^2 among 200 samples tilts it by 0.15
+        rad)."""
         half = self.cfg.init.accel_window / 2
-        w = self.imu.window(stamp - half, stamp + half)
-        return w.acc.mean(axis=0) if len(w) else None
+        w = self.imu_window(stamp - half, stamp + half)
+        return w.acc.mean(axis=0) if w is not None and len(w) else None
 
     def close(self) -> None:
         if self.front_end is not None:
@@ -233,6 +260,17 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             imu = None
         if imu is not None and cfg.input.imu_time_offset:  # into the LiDAR clock
             imu = ImuData(imu.t - cfg.input.imu_time_offset, imu.acc, imu.gyr)
+        outliers = None
+        if imu is not None and cfg.imu.outlier_detection:  # before anything integrates it
+            imu, outliers = clean(imu, cfg.imu)
+            if outliers.flagged.any():
+                found = outliers.summary()
+                log.info(
+                    "%s: %d saturated and %d spiking IMU samples replaced by their local level",
+                    bag,
+                    found["saturated"],
+                    found["spikes"],
+                )
         if imu is None and cfg.input.require_imu:
             raise ConfigError(
                 "input.require_imu", f"{bag} has no IMU samples but the config requires an IMU"
@@ -271,6 +309,7 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             warnings=list(map_warnings),
             map_cache=cache_use,
             front_end=front_end,
+            imu_outliers=outliers,
         )
     except BaseException:
         if front_end is not None:

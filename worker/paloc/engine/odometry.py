@@ -52,7 +52,10 @@ class KissOdometry:
         min_points: int = 1,
         runner=None,
         release=None,
+        clipped: np.ndarray | None = None,
     ):
+        """``clipped`` (M,): IMU samples whose specific force is saturated (kept as clipped);
+        a sweep with any is deskewed with the back end's velocity and the gyro instead."""
         from paloc.engine.front_end_process import InlineFrontEnd
         from paloc.engine.kiss_front_end import KissFrontEnd
 
@@ -63,6 +66,7 @@ class KissOdometry:
         self.cfg = cfg
         self.T_imu_lidar = T_imu_lidar
         self.imu = imu if imu is not None and len(imu) > 1 else None
+        self.clipped = clipped if clipped is not None and clipped.any() else None
         self.min_range, self.max_range = min_range, max_range
         self.max_points, self.min_points = max_points, min_points
         self.velocity_hint: np.ndarray | None = None
@@ -105,6 +109,10 @@ class KissOdometry:
         t0, v, g, ba, bg = self.imu_state
         if not (t0 <= stamp and t_end - t0 < 1.0):
             return None
+        if self.clipped is not None:  # a clipped vibration reads 5 m/s^2 off: 2 cm per sweep
+            i0, i1 = np.searchsorted(self.imu.t, [t0, t_end])
+            if self.clipped[max(i0 - 1, 0) : i1 + 1].any():
+                return None
         return ImuMotion.propagate(self.imu, t0, t_end, v, g, ba, bg)
 
     def frames(self, reader, start: float | None, stop: float | None):

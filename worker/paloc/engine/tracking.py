@@ -167,9 +167,13 @@ class Tracker:
             T_prev = graph.pose(self.k)
             delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
             pim = self._preintegrate(track.stamps[-1], stamp)
-            # the IMU predicts once the segment's velocity state has settled
+            # the IMU predicts once the segment's velocity state has settled, and where it
+            # is not saturated (a clipped vibration reads 5 m/s^2 off: 0.2 m after 3 frames)
+            flagged, clipped = self.inputs.imu_flagged(track.stamps[-1], stamp)
+            row["imu_flagged"] = flagged
             settled = self.k - self.segment_start >= cfg.odometry.imu_prediction_after
-            T_imu = predict(graph, self.k, None, pim, 0) if pim is not None and settled else None
+            use = pim is not None and settled and not clipped
+            T_imu = predict(graph, self.k, None, pim, 0) if use else None
             T_odom = T_prev @ delta if delta is not None else T_prev
             T_guess = T_imu if T_imu is not None else T_odom
             if self.jump is not None:  # a new segment: the front end's step from where found
@@ -223,8 +227,9 @@ class Tracker:
             return None
         from paloc.engine.imu_factor import preintegrate
 
-        imu, bias = self.inputs.imu, self.graph.bias(self.k)
-        return preintegrate(self.pim_params, imu, t0, t1, bias, self.cfg.imu.max_gap)
+        imu, bias, ic = self.inputs.imu, self.graph.bias(self.k), self.cfg.imu
+        flagged = self.inputs.imu_outliers
+        return preintegrate(self.pim_params, imu, t0, t1, bias, ic.max_gap, flagged, ic)
 
     def _odometry_pose(self, T: np.ndarray) -> np.ndarray:
         """The front end's pose in one continuous odometry frame across its restarts."""
@@ -276,8 +281,8 @@ class Tracker:
             self.stops = StopTracker(cfg.zupt.margin_frames)  # no NM across segments
             self.m_prev = None
         self.front_end_restarted = False
-        imu = self.inputs.imu
-        window = imu.window(track.stamps[-1], stamp) if imu is not None else None
+        # the flagged samples stay out of the stillness statistics (and NG's mean)
+        window = self.inputs.imu_window(track.stamps[-1], stamp)
         motion = frame_motion(m, self.m_prev, delta, cfg.map_factor.char_length, cfg.zupt)
         z = detect(cfg.zupt, window, *motion)
         row["stationary"] = 0
