@@ -62,6 +62,15 @@ def coverage_warning(rows: list[dict], frames: int) -> str | None:
     return None
 
 
+def imu_outliers(found, rows: list[dict]) -> dict | None:
+    """``run.json["imu_outliers"]``: the IMU stream's saturated and spiking samples and the
+    frames whose interval holds any (``imu_flagged``); None when they were not looked for."""
+    if found is None:
+        return None
+    affected = sum(1 for r in rows if (r.get("imu_flagged") or 0) > 0)
+    return {**found.summary(), "frames_affected": affected}
+
+
 def add_quality(rows: list[dict], quality) -> None:
     """Each frame's certification into its row: status, reason, the check at the final pose
     (its fit, its offset from the registration) and the marginal position sigma."""

@@ -61,6 +61,7 @@ DIAG_COLUMNS = [
     "kept_rank",
     "stationary",
     "imu_still",
+    "imu_flagged",
     "trust",
     "track_state",
     "trust_reason",

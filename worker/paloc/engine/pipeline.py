@@ -212,6 +212,7 @@ def write(
         timing=timing,
         quality=quality.summary,
         events=track.events,
+        imu_outliers=diagnostics.imu_outliers(inputs.imu_outliers, track.diag),
     )
     return RunResult(
         Path(writer.dir), track.frames, stamps, poses, odo_map, track.diag, run_info, warnings
