@@ -1,4 +1,5 @@
-"""Faults for the engine: a burst of scans from a displaced pose, a solver that fails on cue."""
+"""Faults for the engine: a burst of scans from a displaced pose, a solver that fails on cue,
+impact spikes and clipping in the IMU."""
 
 from __future__ import annotations
 
@@ -27,6 +28,51 @@ def burst_bag(seq, dst, frames, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
             pts = np.asarray(scan.points, float)
             if frames[0] <= i < frames[1]:
                 pts = pts @ R.T + np.asarray(shift)
+            cloud = np.zeros(len(pts), dtype)
+            cloud["x"], cloud["y"], cloud["z"] = pts.T
+            cloud["time"] = scan.times
+            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
+    shutil.copy(seq / "metadata.json", dst / "metadata.json")
+    return dst / "sequence.bag"
+
+
+def imu_faults(t, acc, spikes=20, clip=(4.0, 5.0), clip_g=2.0, seed=0, quiet=0.6):
+    """``acc`` (M, 3) with faults of a real IMU: ``spikes`` impacts of 150-450 m/s^2 (either
+    sign) on one or two samples of a random axis, none within ``quiet`` s of the start (the
+    start's gravity); and over ``clip`` (s from the start) a vibration of up to 30 m/s^2 at
+    87 Hz on every axis, faded in and out over 0.1 s, that the accelerometer clips at
+    +-``clip_g`` g (the motion the vibration adds is 0.1 mm, its velocity 5 cm/s with no drift:
+    the truth still holds). Also the spikes' first samples."""
+    rng = np.random.default_rng(seed)
+    t = np.asarray(t, float) - t[0]
+    out = np.array(acc, float)
+    inside = np.flatnonzero((t >= quiet) & (t < t[-1] - 0.1))
+    first = np.sort(rng.choice(inside, spikes, replace=False))
+    for i in first:
+        axis, size = rng.integers(3), rng.uniform(150.0, 450.0) * rng.choice([-1.0, 1.0])
+        out[i : i + rng.integers(1, 3), axis] += size
+    if clip is not None:
+        burst = (t >= clip[0]) & (t < clip[1])
+        phase = rng.uniform(0, 2 * np.pi, 3)
+        tb = t[burst]
+        fade = np.minimum(np.minimum(tb - clip[0], clip[1] - tb) / 0.1, 1.0)
+        fade = 0.5 - 0.5 * np.cos(np.pi * fade)
+        out[burst] += 30.0 * fade[:, None] * np.sin(2 * np.pi * 87.0 * tb[:, None] + phase)
+        limit = clip_g * 9.81
+        out[burst] = np.clip(out[burst], -limit, limit)
+    return out, first
+
+
+def imu_fault_bag(seq, dst, **faults):
+    """The bag with ``imu_faults`` in its accelerometer; the scans as they were."""
+    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    dst.mkdir(parents=True, exist_ok=True)
+    with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
+        imu = reader.imu()
+        acc, _ = imu_faults(imu.t, imu.acc, **faults)
+        w.write_imu_batch("/imu", np.round(imu.t * 1e9), "imu", acc, imu.gyr)
+        for scan in reader.scans():
+            pts = np.asarray(scan.points, float)
             cloud = np.zeros(len(pts), dtype)
             cloud["x"], cloud["y"], cloud["z"] = pts.T
             cloud["time"] = scan.times

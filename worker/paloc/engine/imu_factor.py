@@ -13,9 +13,9 @@ A sample the outlier detection flagged (``imu_outliers``: saturated, or an impac
 replaced by its local level) is integrated as off by ``imu.outlier_acc_sigma`` (20 m/s^2) /
 ``outlier_gyr_sigma`` (2 rad/s) instead of the white noise, so that the factor of an interval
 with such samples is weaker and the map factor and the odometry outweigh it there. A clipped
-vibration reads 4.7 m/s^2 off on every sample of a 1 s burst, 0.47 m/s per frame: with the
-noise density 1000 times the STIM300's (23 m/s^2 a sample at 400 Hz) the run tracked through
-it, with 100 times the map factors' robust kernel gave way to the IMU and tracking was lost.
+vibration reads 4.7 m/s^2 off on every sample of a 1 s burst, 0.47 m/s per frame: at
+20 m/s^2 a sample the run tracks through it; at 2.3 m/s^2 (100 times the simulated STIM300's
+noise density) the map factors' robust kernel gave way to the IMU and tracking was lost.
 """
 
 from __future__ import annotations
