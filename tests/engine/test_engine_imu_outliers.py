@@ -56,6 +56,18 @@ def test_a_gait_flags_nothing(platform):
     assert not found.flagged.any()
 
 
+def test_a_stream_of_every_reading_twice_flags_nothing_but_its_clipping():
+    """A driver that publishes each reading twice repeats the largest value too: no clip
+    level there; clipped at +-1.2 g, the clipped peaks (held longer) are found."""
+    imu = _walk()
+    twice = lambda x: np.repeat(x[::2], 2, axis=0)[: len(x)]  # noqa: E731
+    doubled = ImuData(imu.t, twice(imu.acc), twice(imu.gyr))
+    assert not detect(doubled, ImuConfig()).flagged.any()
+    clipped = np.clip(doubled.acc, -1.2 * 9.81, 1.2 * 9.81)
+    found = detect(ImuData(imu.t, clipped, doubled.gyr), ImuConfig())
+    assert np.array_equal(found.acc_saturated, np.abs(clipped) >= 1.2 * 9.81)
+
+
 def test_fast_turns_flag_nothing():
     found = detect(_turns(), ImuConfig())
     assert not found.flagged.any()

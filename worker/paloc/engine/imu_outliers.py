@@ -5,8 +5,9 @@ strike, a bump) as one or two samples of hundreds of m/s^2. Integrated as they a
 sample of 300 m/s^2 at 400 Hz changes the velocity by 0.75 m/s. Per axis of every sample:
 
 - *saturated*: at the stream's own clip level (the axis's largest or smallest value, among
-  the samples that are not spikes, held by at least two consecutive samples and further
-  than the spread floor below from the axis's median; when no axis of the sensor goes beyond
+  the samples that are not spikes, held by at least two consecutive samples, and longer than
+  any other value of the axis is repeated, and further than the spread floor below from the
+  axis's median; when no axis of the sensor goes beyond
   it, it is the sensor's range, on every axis and of either sign), or at or beyond
   ``imu.acc_range`` / ``gyr_range`` when given;
 - *spike*: further from the running median of ``spike_window`` samples than ``spike_k``
@@ -90,24 +91,39 @@ def spikes(x: np.ndarray, window: int, k: float, floor: float) -> np.ndarray:
     return np.abs(x - level) > k * np.maximum(spread, floor)
 
 
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and ends (exclusive) of the runs where ``mask`` holds."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return edges[0::2], edges[1::2]
+
+
 def _in_runs(mask: np.ndarray, run: int) -> np.ndarray:
     """(M,) True where ``mask`` holds for ``run`` or more consecutive samples."""
-    if run <= 1:
-        return mask.copy()
-    m = mask.astype(np.int8)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], m, [0]])))
-    starts, ends = edges[0::2], edges[1::2]
+    starts, ends = _runs(mask)
     out = np.zeros(len(mask), bool)
-    for s, e in zip(starts[ends - starts >= run], ends[ends - starts >= run], strict=True):
+    long = ends - starts >= run
+    for s, e in zip(starts[long], ends[long], strict=True):
         out[s:e] = True
     return out
+
+
+def _longest_repeat(col: np.ndarray, mask: np.ndarray) -> int:
+    """Most consecutive samples of ``col`` with one value, among those in ``mask``: 1 for a
+    live stream, 2 where a driver publishes every reading twice, more in coarse steps."""
+    same = (col[1:] == col[:-1]) & mask[1:] & mask[:-1]
+    if not same.any():
+        return 1
+    starts, ends = _runs(same)
+    return int((ends - starts).max()) + 1
 
 
 def saturated(x: np.ndarray, spike: np.ndarray, limit: float | None, margin: float) -> np.ndarray:
     """(M, C) samples of one sensor at its clip level: at or beyond ``limit`` when given; and
     at an axis's own extreme (over the samples that do not ``spike``) where two consecutive
-    samples hold it and it lies more than ``margin`` from the axis's median (a still axis in
-    coarse steps repeats its largest value too). An extreme that no other axis exceeds is the
+    samples hold it (and more than any other value of the axis is repeated: a driver that
+    publishes every reading twice repeats the largest one too) and it lies more than
+    ``margin`` from the axis's median (a still axis in coarse steps repeats its largest
+    value too). An extreme that no other axis exceeds is the
     sensor's range: every axis at it, of either sign, is saturated (a vibration that clips
     at +2 g on every other sample may reach -2 g on single samples only)."""
     out = np.zeros(x.shape, bool)
@@ -122,11 +138,14 @@ def saturated(x: np.ndarray, spike: np.ndarray, limit: float | None, margin: flo
         if ok.sum() < SATURATION_RUN:
             continue
         middle = float(np.median(col[ok]))
-        for extreme in (col[ok].max(), col[ok].min()):
+        top_c, bottom_c = col[ok].max(), col[ok].min()
+        # a clip level is held longer than any other value of the axis is repeated
+        run = max(SATURATION_RUN, _longest_repeat(col, ok & (col < top_c) & (col > bottom_c)) + 1)
+        for extreme in (top_c, bottom_c):
             if abs(extreme - middle) <= margin:
                 continue
             at = (col == extreme) & ok
-            if not _in_runs(at, SATURATION_RUN).any():
+            if not _in_runs(at, run).any():
                 continue
             if abs(extreme) >= top:  # nothing but spikes beyond it: the sensor's range
                 out |= (np.abs(x) >= abs(extreme)) & keep
