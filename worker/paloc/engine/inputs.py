@@ -266,7 +266,8 @@ def open_inputs(bag: Path, map_path: Path, cfg: EngineConfig) -> Inputs:
             if outliers.flagged.any():
                 found = outliers.summary()
                 log.info(
-                    "%s: %d saturated and %d spiking IMU samples replaced by their local level",
+                    "%s: %d saturated IMU samples (down-weighted) and %d spiking ones "
+                    "(replaced by their local level)",
                     bag,
                     found["saturated"],
                     found["spikes"],

@@ -168,7 +168,8 @@ class Tracker:
             delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
             pim = self._preintegrate(track.stamps[-1], stamp)
             # the IMU predicts once the segment's velocity state has settled, and where it
-            # is not saturated (a clipped vibration reads 5 m/s^2 off: 0.2 m after 3 frames)
+            # is not saturated (a clipped vibration reads 5 m/s^2 off: its predictions were
+            # 0.17, 0.32 and 0.42 m off in three frames, and the registrations refused)
             flagged, clipped = self.inputs.imu_flagged(track.stamps[-1], stamp)
             row["imu_flagged"] = flagged
             settled = self.k - self.segment_start >= cfg.odometry.imu_prediction_after
