@@ -333,7 +333,7 @@ def report(rows: list[dict], seeds: list, which: str, results: Path) -> str:
     seen = "tuned on" if which == "tuning" else "never looked at while tuning"
     return "\n".join(
         [
-            f"Seeds {seeds[0]}-{seeds[-1]} ({which}), {seen}: {len(rows)} of "
+            f"Seeds {seeds[0]} to {seeds[-1]} ({which}), {seen}: {len(rows)} of "
             f"{len(seeds)} measured ({', '.join(dates)}; commits {', '.join(commits)}; 2 cores, "
             f"two sequences at a time, {load}, so frames/s is below what the machine does alone).",
             f"{WORLDS[which]}; the engine runs end to end with the automatic start and the IMU "
@@ -381,6 +381,8 @@ def main() -> None:
                     "(scanned, real surfaces); tuning: 1000-1009")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="sequences at once (2 cores: 1 or 2)")
     ap.add_argument("--keep", action="store_true", help="keep the bags")
+    ap.add_argument("--report-only", action="store_true",
+                    help="no new runs: the table and summary of the rows file")  # fmt: skip
     ap.add_argument("--results", type=Path, default=None,
                     help="rows, resumed if it exists (default: OUT/results.json)")  # fmt: skip
     ap.add_argument("--docs", type=Path, default=None,
@@ -392,7 +394,7 @@ def main() -> None:
     results_path = args.results or args.out / "results.json"
     rows = json.loads(results_path.read_text()) if results_path.exists() else []
     have = {r["seed"] for r in rows}
-    todo = [s for s in seeds if s not in have]
+    todo = [] if args.report_only else [s for s in seeds if s not in have]
     commit = _commit()
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         for row in pool.map(one, todo, [args.out] * len(todo), [args.keep] * len(todo)):
