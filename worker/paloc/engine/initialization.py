@@ -151,21 +151,9 @@ def initialise(
             )
         return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
-    setup = search_setup(scan_body, acc_body, cfg)
+    setup = search_setup(scan_body, acc_body, cfg, every_height=region is None)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
     results, n_tried = _search(ver, scan, prior, cfg, setup, region, margin)
-    if (
-        max((r[1] for r in results), default=0.0) < cfg.min_fitness
-        and setup.height_source == "scan ground"
-        and region is None  # a lost run's search is repeated every second: kept cheap
-    ):
-        # the ground plane was not the floor the map has under the sensor (a table, a
-        # platform the map lacks): every fallback height, as if no ground had been seen
-        tried = setup.heights[0]
-        setup.heights = [h for h in cfg.fallback_heights if abs(h - tried) > 0.1]
-        setup.height_source = "fallback"
-        more, n_more = _search(ver, scan, prior, cfg, setup, region, margin)
-        results, n_tried = results + more, n_tried + n_more
     if region is not None:  # a refinement may slide out of the envelope: not the run's place
         results = [r for r in results if region.contains(r[0])]
         if not results:
@@ -236,7 +224,7 @@ def _search(
     occ = ver.occupancy(cfg.probe_tolerance / 2)
     starts, n_tried, probe = [], 0, None
     for R0 in setup.rotations:
-        probe_r = probe_points(scan.coarse, R0, cfg, min(setup.heights))
+        probe_r = probe_points(scan.coarse, R0, cfg, setup.heights[0])
         found, n = search_starts(occ, centers, R0, probe_r, cfg, region)
         starts, n_tried = starts + found, n_tried + n
         probe = probe_r if probe is None else probe

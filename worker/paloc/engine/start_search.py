@@ -59,12 +59,21 @@ UP_DISAGREEMENT = np.radians(2.0)  # the ground's up this far from the accelerom
 
 
 def search_setup(
-    scan_body: np.ndarray, acc_body: np.ndarray | None, cfg: InitConfig
+    scan_body: np.ndarray,
+    acc_body: np.ndarray | None,
+    cfg: InitConfig,
+    every_height: bool = False,
 ) -> SearchSetup:
     """The accelerometer's up (level without an IMU) and the carrier height from the first
     scan's ground plane (``carrier_height``); where the ground's up differs from the
     accelerometer's by more than 2 degrees (a start in motion, or a sloped ground), both
-    are searched and the fit decides. Without a ground, every fallback height."""
+    are searched and the fit decides. Without a ground, every fallback height; with
+    ``every_height`` (the first scan's search), every fallback height beside the plane's
+    too: the largest level plane below a 16-beam sensor 1.1-1.3 m up in a large building
+    can be the ring its lowest near-horizontal beam draws on the walls 10-15 m away, 0.2 m
+    below the sensor, and a search at that height alone accepted a wrong place (fitness
+    0.63-0.71) that later scans then confirmed; at the true height the true place fits
+    better than any wrong one. A lost run's repeated search keeps to the plane's height."""
     has_acc = acc_body is not None and np.linalg.norm(acc_body) >= 1.0
     up = np.asarray(acc_body, float) / np.linalg.norm(acc_body) if has_acc else np.eye(3)[2]
     rotations, sources = [level_rotation(up)], ["accelerometer" if has_acc else "level"]
@@ -74,9 +83,13 @@ def search_setup(
         sources.append("scan ground")
     if cfg.height is not None:
         return SearchSetup(rotations, [float(cfg.height)], "config", sources)
-    if plane is not None:
-        return SearchSetup(rotations, [plane.height], "scan ground", sources)
-    return SearchSetup(rotations, [float(h) for h in cfg.fallback_heights], "fallback", sources)
+    fallback = [float(h) for h in cfg.fallback_heights]
+    if plane is None:
+        return SearchSetup(rotations, fallback, "fallback", sources)
+    heights = [plane.height]
+    if every_height:
+        heights += [h for h in fallback if abs(h - plane.height) > 0.1]
+    return SearchSetup(rotations, heights, "scan ground", sources)
 
 
 def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
