@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.cache_root import cache_root
 from paloc.engine.config import MapFactorConfig
 
 log = logging.getLogger(__name__)
@@ -50,10 +51,7 @@ class MapStructure:
 
 def cache_dir() -> Path | None:
     """The cache's directory, or None when ``PALOC_MAP_CACHE=off``."""
-    value = os.environ.get("PALOC_MAP_CACHE", "")
-    if value.lower() in ("off", "0", "none", "false"):
-        return None
-    return Path(value) if value else Path.home() / ".cache" / "paloc" / "maps"
+    return cache_root()
 
 
 def file_sha256(path: Path, root: Path | None = None) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paloc.engine.map_cache import cache_dir
+from paloc.core.cache_root import cache_root
 from paloc.sim.scanned.mesh import MeshParams, ScanMesh, build_mesh
 
 log = logging.getLogger(__name__)
@@ -31,7 +31,7 @@ SUBDIR = "scanned-meshes"
 def mesh_cache_dir() -> Path | None:
     """Where meshes are kept (beside the prior maps' structures), or None when
     ``PALOC_MAP_CACHE=off``."""
-    root = cache_dir()
+    root = cache_root()
     return None if root is None else root / SUBDIR
 
 
