@@ -81,7 +81,19 @@ def imu_fault_bag(seq, dst, **faults):
     return dst / "sequence.bag"
 
 
-class FlakyISAM2:
+class _WrappedISAM2:
+    """A real ISAM2 behind the subclass's ``update``: everything else goes to it."""
+
+    real = gtsam.ISAM2
+
+    def __init__(self, params=None):
+        self._isam = self.real(params) if params is not None else self.real()
+
+    def __getattr__(self, name):
+        return getattr(self._isam, name)
+
+
+class FlakyISAM2(_WrappedISAM2):
     """ISAM2 whose updates fail from the ``fail_from``-th on (``times`` of them), as gtsam
     fails on an indeterminate system."""
 
@@ -89,9 +101,6 @@ class FlakyISAM2:
     calls = 0
     fail_from = 30
     times = 1
-
-    def __init__(self, params=None):
-        self._isam = self.real(params) if params is not None else self.real()
 
     def update(self, *args):
         cls = type(self)
@@ -103,11 +112,8 @@ class FlakyISAM2:
             )
         return self._isam.update(*args)
 
-    def __getattr__(self, name):
-        return getattr(self._isam, name)
 
-
-class FailingISAM2:
+class FailingISAM2(_WrappedISAM2):
     """ISAM2 whose updates fail, as gtsam fails on an indeterminate system, whenever
     ``fails(factor_keys, value_keys)`` says so (``factor_keys``: the key set of each factor
     of the update, ``value_keys``: the keys of its new values); ``failures`` counts them."""
@@ -119,9 +125,6 @@ class FailingISAM2:
     @staticmethod
     def fails(factor_keys: list[set[int]], value_keys: set[int]) -> bool:
         return False
-
-    def __init__(self, params=None):
-        self._isam = self.real(params) if params is not None else self.real()
 
     def update(self, *args):
         cls = type(self)
@@ -135,9 +138,6 @@ class FailingISAM2:
                     f"7782220156096217148 (Symbol: {cls.symbol})."
                 )
         return self._isam.update(*args)
-
-    def __getattr__(self, name):
-        return getattr(self._isam, name)
 
 
 def frames_fail(frames: range):
