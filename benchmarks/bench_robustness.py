@@ -45,6 +45,10 @@ TUNING = list(range(1000, 1010))
 # sensor, platform, carrier height and length drawn per seed. Tuned on instead: the fixed
 # scenes at seeds 11-12, scanned seeds 1-3 and the three real sweeps.
 HELD_OUT_2 = [f"p{s}" for s in range(3000, 3030)] + [f"s{s}" for s in range(100, 110)]
+# The third held-out set, drawn after the real-surface defaults landed and before anything was
+# tuned against it: wider draws than the second (cruise speed, range noise, dropout, IMU rate,
+# a car moved since the survey, carriers up to 2.4 m on the scanned street).
+HELD_OUT_3 = [f"q{s}" for s in range(4000, 4020)] + [f"t{s}" for s in range(200, 220)]
 REAL_MAP = (Path(__file__).resolve().parents[1].parent / "shared" / "real" / "ouster-sdk-samples"
             / "OS-1-128_v2.3.0_1024x10_lb_n3_map-000.ply")  # fmt: skip
 SCANNED_LIDARS = ("vlp16", "hdl32", "hesai", "os1-32", "os1-64", "os1-128")
@@ -62,6 +66,8 @@ def world_args(seed: int | str) -> list[str]:
     if isinstance(seed, int):
         return ["--world", "procedural", "--seed", str(seed)]
     n = int(seed[1:])
+    if seed[0] in "qt":
+        return widened_args(seed[0], n)
     rng = np.random.default_rng([n, 30])
     if seed[0] == "p":
         height = round(float(rng.uniform(0.3, 1.8)), 2)
@@ -72,6 +78,28 @@ def world_args(seed: int | str) -> list[str]:
             "--lidar", str(rng.choice(SCANNED_LIDARS)), "--platform", platform,
             "--carrier-height", f"{height:.2f}",
             "--seconds", str(int(rng.integers(40, 91)))]  # fmt: skip
+
+
+def widened_args(kind: str, n: int) -> list[str]:
+    """Held-out-3: "qN" the procedural world of seed N, "tN" a scanned street, each with the
+    carrier height, cruise speed, range noise, dropout and IMU rate drawn from N (and for the
+    street a car moved since the survey in half of the seeds)."""
+    rng = np.random.default_rng([n, 31])
+    sensor = ["--speed", f"{rng.uniform(0.4, 2.5):.2f}",
+              "--range-noise", f"{rng.uniform(0.005, 0.04):.3f}",
+              "--dropout", f"{rng.uniform(0.0, 0.25):.2f}",
+              "--imu-rate", str(rng.choice([200, 250, 320, 400]))]  # fmt: skip
+    if kind == "q":
+        height = rng.uniform(0.3, 1.8)
+        return ["--world", "procedural", "--seed", str(n), "--carrier-height", f"{height:.2f}",
+                *sensor]  # fmt: skip
+    platform = str(rng.choice(["handheld", "quadruped"]))
+    height = rng.uniform(0.9, 2.4) if platform == "handheld" else rng.uniform(0.25, 0.8)
+    moved = ["--moved-object"] if rng.random() < 0.5 else []
+    return ["--world", "scanned", "--scan-map", str(REAL_MAP), "--seed", str(n),
+            "--lidar", str(rng.choice(SCANNED_LIDARS)), "--platform", platform,
+            "--carrier-height", f"{height:.2f}", "--seconds", str(int(rng.integers(40, 121))),
+            *sensor, *moved]  # fmt: skip
 
 
 def simulate(seed: int | str, root: Path) -> Path:
@@ -300,7 +328,8 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-SECTION = {"held-out": "robustness", "held-out-2": "robustness-2", "tuning": "robustness-tuning"}
+SECTION = {"held-out": "robustness", "held-out-2": "robustness-2", "held-out-3": "robustness-3",
+           "tuning": "robustness-tuning"}  # fmt: skip
 WORLDS = {
     "held-out": (
         "Each seed draws a new world (rooms, corridors 5-40 m with featureless stretches, "
@@ -317,6 +346,12 @@ WORLDS = {
         "0.3-0.7 m) and a 40-90 s loop drawn from N"
     ),
 }
+WORLDS["held-out-3"] = (
+    "qN: the procedural world of seed N; tN: the scanned street (as above, 40-120 s, a car "
+    "moved since the survey in about half); each with a carrier height (procedural 0.3-1.8 m, "
+    "handheld 0.9-2.4 m, quadruped 0.25-0.8 m), cruise speed 0.4-2.5 m/s, range noise "
+    "0.5-4 cm, dropout 0-25 % and IMU rate 200-400 Hz drawn from N"
+)
 WORLDS["tuning"] = WORLDS["held-out"]
 
 
@@ -376,9 +411,11 @@ def main() -> None:
         default=None,
         help="cases: N (procedural), pN, sN (see world_args); default: --set",
     )
-    ap.add_argument("--set", choices=("held-out", "held-out-2", "tuning"), default="held-out",
+    ap.add_argument("--set", choices=("held-out", "held-out-2", "held-out-3", "tuning"),
+                    default="held-out",
                     help="held-out: procedural 0-39; held-out-2: p3000-p3029 and s100-s109 "
-                    "(scanned, real surfaces); tuning: 1000-1009")  # fmt: skip
+                    "(scanned, real surfaces); held-out-3: q4000-q4019 and t200-t219 (wider "
+                    "draws); tuning: 1000-1009")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="sequences at once (2 cores: 1 or 2)")
     ap.add_argument("--keep", action="store_true", help="keep the bags")
     ap.add_argument("--report-only", action="store_true",
@@ -388,7 +425,8 @@ def main() -> None:
     ap.add_argument("--docs", type=Path, default=None,
                     help="markdown file whose robustness section gets the table")  # fmt: skip
     args = ap.parse_args()
-    sets = {"held-out": HELD_OUT, "held-out-2": HELD_OUT_2, "tuning": TUNING}
+    sets = {"held-out": HELD_OUT, "held-out-2": HELD_OUT_2, "held-out-3": HELD_OUT_3,
+            "tuning": TUNING}  # fmt: skip
     seeds = [int(s) if s.isdigit() else s for s in args.seeds] if args.seeds else sets[args.set]
     args.out.mkdir(parents=True, exist_ok=True)
     results_path = args.results or args.out / "results.json"
