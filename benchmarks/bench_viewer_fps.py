@@ -4,7 +4,7 @@ A synthetic site (ground, walls, pillars, boxes; ``--points`` points, 2 M by def
 loop trajectory through it (with the current-scan overlay, 1000 points) are recorded to a
 ``.viser`` file with the viewer's level of detail (``--budget`` map points sent), served with
 viser's client, and opened at 1400x900 in
-Debian's chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``). The camera is
+Debian's chromium with SwiftShader (the flags of ``paloc.viewer.chromium``). The camera is
 orbited with real mouse drags (CDP ``Input.dispatchMouseEvent``, left button held) while the
 recording plays, in ``--windows`` windows of ``--seconds``.
 
@@ -45,7 +45,6 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import tempfile
 import threading
 import time
@@ -54,11 +53,11 @@ from pathlib import Path
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
+from paloc.viewer.chromium import Chromium, find_chromium
 from paloc.viewer.client import client_dir, playback_url
 from paloc.viewer.recording import record_run
 from paloc.viewer.run_outputs import Diagnostics, FrameScans, RunOutputs
 from paloc.viewer.scene_options import SceneOptions
-from paloc.viewer.screenshot import FLAGS, find_chromium, open_page
 
 WIDTH, HEIGHT = 1400, 900
 
@@ -241,42 +240,18 @@ def tree_cpu_seconds(pid: int) -> dict[str, float]:
 
 
 @contextlib.contextmanager
-def counting_page(url: str, prefix: str = "paloc-fps-", script: str = _COUNTERS):
+def counting_page(url: str, script: str = _COUNTERS):
     """Debian's chromium at WIDTH x HEIGHT with the redraw counters (or ``script``) injected
     before ``url`` loads; yields (DevTools session, the browser process), which is ended on
     the way out."""
-    chromium = find_chromium()
-    if chromium is None:
+    if find_chromium() is None:
         raise SystemExit("no chromium (apt-get install chromium)")
-    with tempfile.TemporaryDirectory(prefix=prefix) as profile:
-        proc = subprocess.Popen(
-            [
-                chromium,
-                *FLAGS,
-                f"--user-data-dir={profile}",
-                f"--window-size={WIDTH},{HEIGHT}",
-                "--remote-debugging-port=0",
-                "about:blank",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            cdp = open_page(Path(profile), proc, 60)
-            cdp.call("Page.enable")
-            cdp.call("Page.addScriptToEvaluateOnNewDocument", source=script)
-            cdp.call(
-                "Emulation.setDeviceMetricsOverride",
-                width=WIDTH,
-                height=HEIGHT,
-                deviceScaleFactor=1,
-                mobile=False,
-            )
-            cdp.call("Page.navigate", url=url)
-            yield cdp, proc
-        finally:
-            proc.terminate()
-            proc.wait(10)
+    with Chromium(width=WIDTH, height=HEIGHT, timeout=60) as browser:
+        cdp = browser.page
+        cdp.call("Page.enable")
+        cdp.call("Page.addScriptToEvaluateOnNewDocument", source=script)
+        cdp.call("Page.navigate", url=url)
+        yield cdp, browser.proc
 
 
 def mouse_event(cdp, kind: str, x: float, y: float, buttons: int) -> None:

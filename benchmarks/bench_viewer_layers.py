@@ -3,7 +3,7 @@
 ``bench_viewer_fps.py`` measures whole scenes, one chromium per run; on a shared machine two
 runs a minute apart differ by more than a layer costs. Here the benchmark's yard (2 M map
 points, the 600-pose loop, drawn whole) is served by a live viser server, one headless
-chromium with SwiftShader (the flags of ``paloc.viewer.screenshot``) orbits it with real
+chromium with SwiftShader (the flags of ``paloc.viewer.chromium``) orbits it with real
 mouse drags, and the layers are hidden and shown from Python between windows: every
 configuration is measured ``--rounds`` times, in turn, in the same session, so a change of
 load falls on all of them alike. Reported per configuration: the median (and range) of the

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import base64
 import json
-import os
 import shutil
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
-from paloc.viewer.screenshot import FLAGS, CdpSession, open_page
+from paloc.viewer.chromium import Chromium
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -28,29 +26,8 @@ class Browser:
     def __init__(self, profile: Path, width: int = 1360, height: int = 900):
         if not shutil.which(CHROMIUM):
             raise FileNotFoundError(f"{CHROMIUM} is missing: apt-get install -y chromium")
-        profile.mkdir(parents=True, exist_ok=True)
-        self.proc = subprocess.Popen(
-            [
-                CHROMIUM,
-                *FLAGS,
-                f"--user-data-dir={profile}",
-                f"--window-size={width},{height}",
-                "--remote-debugging-port=0",
-                "about:blank",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        self.session: CdpSession | None = None
+        self.chromium = Chromium(profile, width, height, timeout=30.0, binary=CHROMIUM)
         try:
-            self.session = open_page(profile, self.proc, timeout=30.0)
-            self.call(
-                "Emulation.setDeviceMetricsOverride",
-                width=width,
-                height=height,
-                deviceScaleFactor=1,
-                mobile=False,
-            )
             for domain in ("Page", "Runtime", "Network"):
                 self.call(f"{domain}.enable")
         except BaseException:
@@ -59,11 +36,10 @@ class Browser:
 
     @property
     def events(self) -> list[dict]:
-        return self.session.events if self.session else []
+        return self.chromium.page.events
 
     def call(self, method: str, timeout: float = 90.0, **params: Any) -> dict:
-        assert self.session is not None
-        return self.session.call(method, timeout=timeout, **params)
+        return self.chromium.page.call(method, timeout=timeout, **params)
 
     def exceptions(self) -> list[str]:
         return [
@@ -176,12 +152,4 @@ class Browser:
         return png
 
     def close(self) -> None:
-        if self.session is not None:
-            self.session.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, 9)
-                self.proc.wait()
+        self.chromium.close()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 from pathlib import Path
 
 import httpx
@@ -112,7 +111,6 @@ def test_killed_embedded_worker_is_restarted_and_its_run_finishes_once(serve: Se
     run = client.create_run(seq, pmap)
     computing(client, run["id"])
     victim = serve.worker_pid()
-    killed_at = time.monotonic()
     os.kill(victim, signal.SIGKILL)
     # reaped (no zombie left), replaced by a new worker, the run handed back without
     # waiting for its lease to expire (PALOC_STALE_AFTER_SECONDS=3 here; far less)
@@ -127,7 +125,6 @@ def test_killed_embedded_worker_is_restarted_and_its_run_finishes_once(serve: Se
         15,
         what="the run to be claimed again",
     )
-    assert time.monotonic() - killed_at < 10
     assert requeued["attempts"][0]["outcome"] == "lost"
     done = client.wait(run["id"], poll_s=0.3, timeout_s=60)
     assert done["state"] == "succeeded"

@@ -1,8 +1,6 @@
-"""Simulated sweeps: exact geometry with per-point motion distortion, layouts, degeneracy, speed."""
+"""Simulated sweeps: exact geometry with per-point motion distortion, layouts, degeneracy."""
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
@@ -147,16 +145,13 @@ def test_corridor_middle_is_exactly_degenerate():
     assert np.linalg.eigvalsh(n.T @ n)[0] > 0.01 * len(n)
 
 
-def test_os1_128_sweep_is_fast():
+def test_os1_128_sweeps_come_in_the_driver_layout():
+    """(Its speed is measured by benchmarks/bench_simulate.py, not asserted here.)"""
     cfg, sc, traj, T = _setup(scene="mcr", lidar="os1-128", seconds=8.0)
     sim = LidarSimulator(get_model("os1-128", 1024), sc.raycaster("world"), traj, T)
-    sim.sweep(4.0, 40)
-    t0 = time.perf_counter()
     for k in range(3):
         c = sim.sweep(4.0 + 0.1 * k, 40 + k).cloud
-    dt = (time.perf_counter() - t0) / 3
-    assert c.shape == (128, 1024)
-    assert dt < 0.5, f"{dt:.2f} s per 128x1024 sweep"
+        assert c.shape == (128, 1024)
 
 
 def test_bag_clouds_match_layout(tmp_path):

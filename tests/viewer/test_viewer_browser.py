@@ -53,20 +53,22 @@ FLOOR = 10.0  # grey levels; a blank canvas is 0
 
 
 def test_recording_renders_in_chromium(static_site, tmp_path):
+    from paloc.viewer.chromium import find_chromium
     from paloc.viewer.client import playback_url
-    from paloc.viewer.screenshot import find_chromium, screenshot
+    from paloc.viewer.screenshot import screenshot
 
     assert find_chromium() is not None, (
         "no chromium: apt-get install -y --no-install-recommends chromium (scripts/test.sh does)"
     )
-    # the scene fades in while it loads, slower on a busy machine: wait for it, up to 90 s
+    # the scene fades in while it loads, slower on a busy machine: wait for it (the bound only
+    # stops a hang; at load 5 it takes tens of seconds)
     scene = screenshot(
         playback_url(static_site, "runs/scene.viser"),
         tmp_path / "scene.png",
         960,
         600,
         settle=4,
-        timeout=90,
+        timeout=300,
         ready=lambda png: _canvas_std(png) > FLOOR,
     )
     assert _canvas_std(scene.read_bytes()) > FLOOR
