@@ -233,7 +233,7 @@ def test_the_viewer_shows_the_certification_and_its_legend(served, browser, tmp_
     assert title == "Trajectory: verdict degraded"
     # the rendered canvas: green and amber trajectory pixels (playback grows the trajectory up
     # to the bridged stretch at 20 s of 30 s; the scene fades in while loading)
-    deadline, green, amber = time.monotonic() + 240, 0, 0
+    deadline, green, amber = time.monotonic() + 600, 0, 0  # the bound only stops a hang
     while time.monotonic() < deadline:
         slow_eval(
             browser,
