@@ -150,7 +150,8 @@ def test_the_core_names_no_server_module() -> None:
 
 # what each package of the core may import (besides itself): the ground floor (core, errors)
 # imports nothing, io only the ground floor, the rest sits on io; the viewer, a tool, may also
-# score (it colours a SLAM result by the errors ``paloc eval`` reports)
+# score (it colours a SLAM result by the errors ``paloc eval`` reports); export delivers a run's
+# files, so it sits on io like the engine
 LAYERS = {
     "paloc.errors": set(),
     "paloc.core": {"paloc.errors"},
@@ -158,6 +159,7 @@ LAYERS = {
     "paloc.sim": {"paloc.core", "paloc.errors", "paloc.io"},
     "paloc.engine": {"paloc.core", "paloc.errors", "paloc.io"},
     "paloc.eval": {"paloc", "paloc.core", "paloc.errors", "paloc.io"},
+    "paloc.export": {"paloc.core", "paloc.errors", "paloc.io"},
     "paloc.viewer": {"paloc.core", "paloc.errors", "paloc.io", "paloc.eval"},
 }
 
