@@ -46,6 +46,46 @@ def check_outputs(client: Client, run: dict, out: Path) -> Path:
     return trajectory
 
 
+def check_export(client: Client, run_id: int, sequence: Path, tmp_path: Path) -> None:
+    """The run's ground truth at 50 Hz as CSV with sigmas and flags, KITTI as a zip, another
+    frame; bad requests are a 422 naming the field."""
+    import io
+    import zipfile
+
+    from paloc.io.trajectory_io import read_tum
+
+    url = f"/api/v1/runs/{run_id}/trajectory"
+    csv_answer = client.http.get(url, params={"rate": 50, "format": "csv"})
+    assert csv_answer.status_code == 200, csv_answer.text
+    lines = csv_answer.text.splitlines()
+    assert lines[0].startswith("# paloc ground truth from") and "certified" in lines[0]
+    rows = [r.split(",") for r in lines if not r.startswith("#")][1:]
+    frames = np.loadtxt(client.download(run_id, "trajectory_tum", tmp_path / "frames.tum"))
+    assert len(rows) == int((frames[-1, 0] - frames[0, 0]) * 50 + 1e-6) + 1
+    assert {r[14] for r in rows} <= {"certified", "bridged", "lost"} and {r[15] for r in rows} == {
+        "imu"
+    }
+    truth = read_tum(sequence / "gt_imu.tum")
+    poses = np.array([[float(v) for v in r[:4]] for r in rows])
+    err = np.linalg.norm(poses[:, 1:4] - truth.interpolate(poses[:, 0]).positions, axis=1)
+    assert np.median(err) < 0.03, np.median(err)
+    kitti = client.http.get(url, params={"rate": 10, "format": "kitti", "frame": "lidar"})
+    assert kitti.status_code == 200 and kitti.headers["content-type"] == "application/zip"
+    names = zipfile.ZipFile(io.BytesIO(kitti.content)).namelist()
+    assert sorted(names) == [
+        f"run{run_id}_ground_truth_lidar.kitti",
+        f"run{run_id}_ground_truth_lidar.times.txt",
+    ]
+    for params, field in (
+        ({"rate": 50, "extrinsic": "1 2 3"}, "extrinsic"),
+        ({"at": "1.0,2.0"}, "stamps"),
+        ({"rate": 50, "frame": "camera_left"}, "frame"),
+    ):
+        bad = client.http.get(url, params=params)
+        assert bad.status_code == 422 and bad.json()["detail"].startswith(f"{field}: "), bad.text
+    assert client.http.get(url, params={"rate": 0}).status_code == 422
+
+
 def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
     service, token = start_service(tmp_path / "svc", "sqlite")
     try:
@@ -90,6 +130,7 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         assert run["state"] == "succeeded"
         check_outputs(client, run, tmp_path)
         assert (out / "trajectory.tum").read_bytes() == (tmp_path / "trajectory.tum").read_bytes()
+        check_export(client, run_id, sequence, tmp_path)
         estimate = noisy_copy(sequence / "gt_scans.tum", tmp_path / "slam.tum", 0.02)
 
         def score(limit: float) -> subprocess.CompletedProcess:

@@ -63,6 +63,11 @@ def deliver(run_dir: str | Path, out: str | Path, request: ExportRequest) -> Del
     T_imu_sensor = sensor_extrinsic(request.frame, request.extrinsic, run.imu_lidar_extrinsic, bag)
     imu = read_imu(run, bag, notes) if request.use_imu else None
     result = resample(run, stamps, imu, T_imu_sensor)
+    if len(result.trajectory) == 0:
+        raise ConfigError(
+            "stamps",
+            f"none of the {len(stamps)} stamps is inside the run's {run.trajectory.span_text()}",
+        )
     frame = request.frame if request.extrinsic is None else request.frame or "sensor"
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     files = write_result(Path(out), result, request.fmt, frame, str(run.directory))

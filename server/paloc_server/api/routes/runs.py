@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import logging
+import shutil
+import tempfile
+from pathlib import Path as FsPath
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, PlainTextResponse
+from starlette.background import BackgroundTask
 
+from paloc.export.deliver import ExportRequest
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
@@ -25,6 +30,7 @@ from paloc_server.schemas import (
 from paloc_server.services.compare import compare_runs
 from paloc_server.services.scoring import trajectory_path
 from paloc_server.services.simulator_truth import ate_against_truth, truth_path
+from paloc_server.services.trajectory_export import export_trajectory
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -212,6 +218,67 @@ def logs(
     with open(path, "rb") as handle:
         handle.seek(max(0, path.stat().st_size - LOG_TAIL))
         return PlainTextResponse(handle.read().decode(errors="replace"))
+
+
+@router.get(
+    "/{ident}/trajectory",
+    summary="The ground truth at any stamps, in any frame and format",
+    response_class=FileResponse,
+)
+async def trajectory(
+    db: DB,
+    user: CurrentUser,
+    storage: StorageDep,
+    ident: int = Id,
+    at: Annotated[
+        str | None,
+        Query(max_length=2_000_000, description="Comma-separated stamps (s, or ns of 16+ digits)."),
+    ] = None,
+    rate: Annotated[
+        float | None, Query(gt=0, le=2000, description="Stamps every 1/rate s.")
+    ] = None,
+    topic: Annotated[
+        str | None, Query(max_length=256, description="The header stamps of a topic of the bag.")
+    ] = None,
+    frame: Annotated[
+        str, Query(max_length=128, description="imu, lidar or a /tf_static frame of the bag.")
+    ] = "imu",
+    extrinsic: Annotated[
+        str | None,
+        Query(
+            max_length=1024, description="T_imu_sensor: 16 numbers (4x4) or 7 (x y z qx qy qz qw)."
+        ),
+    ] = None,
+    format: Annotated[  # noqa: A002 - the query parameter's public name
+        Literal["tum", "kitti", "euroc", "csv", "bag", "mcap"], Query()
+    ] = "tum",
+    imu: Annotated[bool, Query(description="false: SE(3) interpolation between frames.")] = True,
+) -> FileResponse:
+    """Poses between LiDAR frames from the IMU's motion, with covariance and certification; a
+    stamp in an uncertified span is flagged in every format, one outside the run has no pose.
+    KITTI (poses + times) and MCAP (a bag directory) come as a zip."""
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
+    scratch = FsPath(tempfile.mkdtemp(dir=storage.root / "tmp", prefix="export-"))
+    try:
+        stamps = None
+        if at is not None:
+            stamps = scratch / "stamps.txt"
+            stamps.write_text(at.replace(",", "\n"))
+        request = ExportRequest(stamps, rate, topic, None, frame, extrinsic, format, imu)
+        path, name = await run_in_threadpool(export_trajectory, db, storage, run, request, scratch)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    media = "application/zip" if name.endswith(".zip") else "application/octet-stream"
+    if format in ("tum", "kitti", "euroc", "csv") and not name.endswith(".zip"):
+        media = "text/csv" if name.endswith(".csv") else "text/plain"
+    return FileResponse(
+        path,
+        media_type=media,
+        filename=name,
+        background=BackgroundTask(shutil.rmtree, scratch, ignore_errors=True),
+    )
 
 
 @router.get("/{ident}/artifacts/{kind}", summary="Download one output", response_class=FileResponse)

@@ -1,0 +1,56 @@
+"""A succeeded run's ground truth at the stamps, in the frame and format a client asks for.
+
+The run's stored outputs are linked into a scratch run directory and handed to the core's
+``deliver`` with the sequence's stored bag (its IMU and /tf_static); a result of several files
+(KITTI's poses and times, an MCAP bag directory) comes back as one zip.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+from sqlalchemy.orm import Session
+
+from paloc.export.deliver import SUFFIX, ExportRequest, deliver
+from paloc_server import crud
+from paloc_server.core.storage import Storage
+from paloc_server.crud import ConflictError
+from paloc_server.models import Run, Sequence
+
+RUN_FILES = {  # artifact kind -> the engine's file name
+    "trajectory_tum": "trajectory.tum",
+    "covariance_npy": "covariance.npy",
+    "diagnostics": "diagnostics.csv",
+    "report": "run.json",
+}
+
+
+def export_trajectory(
+    db: Session, storage: Storage, run: Run, request: ExportRequest, scratch: Path
+) -> tuple[Path, str]:
+    """(file to send, its download name) under ``scratch``."""
+    run_dir = scratch / "run"
+    run_dir.mkdir()
+    for kind, name in RUN_FILES.items():
+        artifact = crud.artifact_of(db, run.id, kind)
+        if artifact is not None:
+            (run_dir / name).symlink_to(storage.path(artifact.storage_key))
+    if not (run_dir / "trajectory.tum").exists():
+        raise ConflictError(f"run {run.id} has no trajectory yet ({run.state})")
+    sequence = db.get(Sequence, run.sequence_id)
+    if request.bag is None and sequence is not None:
+        request.bag = storage.path(sequence.storage_key)
+    stem = f"run{run.id}_ground_truth_{request.frame}"
+    out = scratch / "out" / f"{stem}{SUFFIX[request.fmt]}"
+    delivery = deliver(run_dir, out, request)
+    if len(delivery.files) == 1 and delivery.files[0].is_file():
+        return delivery.files[0], out.name
+    bundle = scratch / f"{stem}.zip"
+    with zipfile.ZipFile(bundle, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in delivery.files:
+            members = sorted(path.rglob("*")) if path.is_dir() else [path]
+            for member in members:
+                if member.is_file():
+                    zf.write(member, member.relative_to(out.parent))
+    return bundle, bundle.name
