@@ -321,6 +321,18 @@ def test_run_page_metrics_and_plots(
     downloads = browser.eval("document.getElementById('downloads').textContent")
     assert "trajectory.tum" in downloads and "diagnostics.csv" in downloads
     assert "scene.viser" in downloads
+    # the ground truth at 100 Hz as CSV from the form: the download the browser is handed
+    browser.eval(
+        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () {"
+        " window.__downloads.push([this.download, this.href]); }"
+    )
+    browser.type("#export-rate", "100")
+    browser.click("#export-form button")
+    name = browser.wait("window.__downloads[0]?.[0]", timeout=60, what="the export download")
+    assert name == f"run{run}_ground_truth_imu.csv"
+    text = browser.eval("fetch(window.__downloads[0][1]).then((r) => r.text())")
+    rows = [r for r in text.splitlines() if not r.startswith("#")]
+    assert rows[0].startswith("t,x,y,z,qx,qy,qz,qw,sigma_x_m") and len(rows) > 100
     with api_client(browser, service) as client:
         log = client.get(f"/runs/{run}/logs").text
     shown = browser.eval("document.getElementById('run-log').textContent")

@@ -98,6 +98,39 @@ function downloads(run) {
       a.filename), numCell(fmt.bytes(a.size)), h("code", {}, a.sha256.slice(0, 12))]));
 }
 
+// The ground truth at any rate, in the IMU's or the LiDAR's frame, in the format a lab reads:
+// between LiDAR frames by the IMU's motion, each pose with its sigma and certification.
+function exportForm(run) {
+  const rate = h("input", { id: "export-rate", type: "number", min: "1", max: "2000", step: "any",
+    value: "200" });
+  const frame = h("select", { id: "export-frame" },
+    ["imu", "lidar"].map((f) => h("option", { value: f }, f)));
+  const format = h("select", { id: "export-format" }, [["csv", "CSV with sigmas and flags"],
+    ["tum", "TUM"], ["euroc", "EuRoC CSV"], ["kitti", "KITTI + times (zip)"],
+    ["bag", "ROS1 bag"], ["mcap", "MCAP (zip)"]].map(([v, t]) => h("option", { value: v }, t)));
+  const form = h("form", { class: "row", id: "export-form" },
+    h("div", {}, h("label", {}, "rate (Hz)"), rate), h("div", {}, h("label", {}, "frame"), frame),
+    h("div", {}, h("label", {}, "format"), format),
+    h("button", { type: "submit" }, "Download ground truth"));
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    const query = new URLSearchParams({ rate: rate.value, frame: frame.value,
+      format: format.value });
+    try {
+      const response = await fetch(`/api/v1/runs/${run.id}/trajectory?${query}`,
+                                   { headers: authHeaders() });
+      if (!response.ok) throw new Error((await response.json()).detail);
+      const name = /filename="?([^";]+)"?/.exec(response.headers.get("content-disposition")
+        || "")?.[1] || `run${run.id}_ground_truth.${format.value}`;
+      const url = URL.createObjectURL(await response.blob());
+      h("a", { href: url, download: name }).click();
+      setTimeout(() => URL.revokeObjectURL(url), 10000);
+    } catch (error) { showError(error); }
+  });
+  return h("div", {}, h("p", { class: "muted" }, "Poses at any rate: between LiDAR frames by "
+    + "the IMU's motion; a pose in an uncertified span is flagged in every format."), form);
+}
+
 function viewerLink(run) {
   const live = !FINAL.includes(run.state); // the live scene follows the run as it is computed
   if (!live && !run.artifacts.some((a) => a.kind === "viewer_scene")) {
@@ -202,7 +235,8 @@ async function results(run, box, names = {}) {
     h("div", { class: "card" }, h("h2", {}, "Evaluations"), evalBox,
       scoreForm(run, () => results(run, box, names))),
     h("div", { class: "card", id: "diagnostics" }, diagnosticsViews(diag, run.quality)),
-    h("div", { class: "card", id: "downloads" }, h("h2", {}, "Downloads"), downloads(run)));
+    h("div", { class: "card", id: "downloads" }, h("h2", {}, "Downloads"), downloads(run),
+      h("h2", {}, "Ground truth at any rate"), exportForm(run)));
 }
 
 export async function render(main, { id }) {
