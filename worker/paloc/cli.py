@@ -56,6 +56,7 @@ app.command("eval-map")(__import__("paloc.commands.evaluate", fromlist=["x"]).ev
 app.command("simulate")(__import__("paloc.commands.simulate", fromlist=["x"]).simulate)
 app.command("view")(__import__("paloc.commands.view", fromlist=["x"]).view)
 app.command("export")(__import__("paloc.commands.export", fromlist=["x"]).export)
+app.command("certificate")(__import__("paloc.commands.certificate", fromlist=["x"]).certificate)
 app.command("convert-ouster")(
     __import__("paloc.commands.convert_ouster", fromlist=["x"]).convert_ouster
 )

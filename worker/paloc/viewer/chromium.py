@@ -187,3 +187,25 @@ def _group_members(group: int) -> list[int]:
         if fields[0] != "Z" and int(fields[2]) == group:
             members.append(int(stat.parent.name))
     return members
+
+
+def print_to_pdf(url: str, out: str | Path, timeout: float = 120.0) -> Path:
+    """``url`` printed to PDF by Chromium's own print (A4, the page's print styles)."""
+    import base64
+
+    out = Path(out)
+    with Chromium(timeout=timeout) as browser:
+        browser.page.call("Page.enable")
+        browser.page.call("Page.navigate", url=url)
+        deadline = time.monotonic() + timeout
+        ready = "document.readyState === 'complete'"
+        while not browser.page.call("Runtime.evaluate", expression=ready)["result"].get("value"):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{url} did not load in {timeout:.0f} s")
+            time.sleep(0.1)
+        pdf = browser.page.call(
+            "Page.printToPDF", timeout=timeout, preferCSSPageSize=True, printBackground=True
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(base64.b64decode(pdf["data"]))
+    return out

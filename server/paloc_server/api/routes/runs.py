@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse
 from starlette.background import BackgroundTask
 
 from paloc.export.deliver import ExportRequest
@@ -30,7 +30,7 @@ from paloc_server.schemas import (
 from paloc_server.services.compare import compare_runs
 from paloc_server.services.scoring import trajectory_path
 from paloc_server.services.simulator_truth import ate_against_truth, truth_path
-from paloc_server.services.trajectory_export import export_trajectory
+from paloc_server.services.trajectory_export import certificate_page, export_trajectory
 
 log = logging.getLogger("paloc_server")
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -279,6 +279,24 @@ async def trajectory(
         filename=name,
         background=BackgroundTask(shutil.rmtree, scratch, ignore_errors=True),
     )
+
+
+@router.get(
+    "/{ident}/certificate",
+    summary="The run's certificate: one self-contained HTML page to publish",
+    response_class=HTMLResponse,
+)
+async def certificate(
+    db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
+) -> HTMLResponse:
+    """Verdict, coverage, certification along time, top view, sigma along the path, degenerate
+    segments, the inputs' sha256, engine version, config hash and thresholds; print it from
+    the browser for the PDF."""
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
+    with tempfile.TemporaryDirectory(dir=storage.root / "tmp", prefix="certificate-") as tmp:
+        page = await run_in_threadpool(certificate_page, db, storage, run, FsPath(tmp))
+    return HTMLResponse(page)
 
 
 @router.get("/{ident}/artifacts/{kind}", summary="Download one output", response_class=FileResponse)

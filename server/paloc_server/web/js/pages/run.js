@@ -131,6 +131,22 @@ function exportForm(run) {
     + "the IMU's motion; a pose in an uncertified span is flagged in every format."), form);
 }
 
+// The certificate is one self-contained page: opened from a blob (the request carries the
+// token), printed from the browser for the PDF.
+function certificateLink(run) {
+  const link = h("a", { href: "#", id: "certificate-link" }, "Open the certificate");
+  link.addEventListener("click", async (event) => {
+    event.preventDefault();
+    try {
+      const html = await api.text(`/runs/${run.id}/certificate`);
+      window.open(URL.createObjectURL(new Blob([html], { type: "text/html" })), "_blank");
+    } catch (error) { showError(error); }
+  });
+  return h("p", {}, link, h("span", { class: "muted" }, " (verdict, certification, sigma, "
+    + "inputs' sha256, engine version and thresholds on one page to publish; print it for a "
+    + "PDF)"));
+}
+
 function viewerLink(run) {
   const live = !FINAL.includes(run.state); // the live scene follows the run as it is computed
   if (!live && !run.artifacts.some((a) => a.kind === "viewer_scene")) {
@@ -228,7 +244,8 @@ async function results(run, box, names = {}) {
       certificationTimeline(rows, run.quality)),
     h("div", { class: "grid2" },
       h("div", { class: "card", id: "metrics" }, h("h2", {}, "Metrics"), metrics(report),
-        h("h2", {}, "3D viewer"), viewerLink(run)),
+        h("h2", {}, "3D viewer"), viewerLink(run), h("h2", {}, "Certificate"),
+        certificateLink(run)),
       h("div", { class: "card", id: "plot-top" }, h("h2", {}, "Top view"),
         status ? h("p", { class: "muted" }, "The ground truth in the certification's colours.")
           : null, topView(tracks))),
