@@ -10,7 +10,15 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from paloc.engine.live import LIVE_FILE, LiveTrajectory, frame_state, read_live, read_live_text
+from paloc.engine.live import (
+    LIVE_FILE,
+    TAIL_OVERLAP,
+    LiveTrajectory,
+    frame_state,
+    live_tail,
+    read_live,
+    read_live_text,
+)
 from paloc.engine.outputs import OutputWriter
 
 
@@ -119,3 +127,25 @@ def test_quaternions_keep_their_sign_from_frame_to_frame(tmp_path):
     assert q[0, 0] == 1.0 and (np.einsum("ij,ij->i", q[1:], q[:-1]) > 0).all()
     assert np.allclose(np.abs(q[:, 3]), np.abs(np.sin(np.linspace(0.0, 3 * np.pi, 12) / 2)),
                        atol=1e-5)  # fmt: skip
+
+
+def test_a_viewer_that_has_frames_gets_only_the_rest(tmp_path):
+    live = LiveTrajectory(tmp_path, lambda T: T, every_s=0.0, clock=Clock())
+    live.begin(total=400)
+    trust = []
+    for k in range(300):
+        trust.append(SimpleNamespace(trusted=True, state="tracking"))
+        live.add(100.0 + 0.1 * k, pose(0.1 * k), trust)
+    text = read_live_text(tmp_path / LIVE_FILE)
+    whole = json.loads(text)
+    tail = json.loads(live_tail(text, after=250, passes=1))
+    start = 250 - TAIL_OVERLAP
+    assert tail["from"] == start and tail["frames"] == 300
+    for key in ("t", "xyz", "wxyz", "state"):
+        assert tail[key] == whole[key][start:]
+    # merged as the live scene merges it: the whole document again
+    assert whole["xyz"][:start] + tail["xyz"] == whole["xyz"]
+    # another pass, or more frames than there are: the whole document
+    assert json.loads(live_tail(text, after=250, passes=2))["from"] == 0
+    assert json.loads(live_tail(text, after=301, passes=1))["xyz"] == whole["xyz"]
+    assert len(live_tail(text, after=300, passes=1)) < len(text) / 2

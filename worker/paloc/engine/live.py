@@ -159,3 +159,22 @@ def read_live(path: str | Path) -> dict[str, Any] | None:
     except json.JSONDecodeError:
         return None
     return document if isinstance(document, dict) and document.get("format") == FORMAT else None
+
+
+TAIL_OVERLAP = 100  # frames sent again: the states of the last frames may still change
+
+
+def live_tail(text: str, after: int, passes: int) -> str:
+    """The live document from frame ``after`` on (less ``TAIL_OVERLAP``), for a viewer that has
+    drawn ``after`` frames of pass ``passes``: a 30-min run's document is ~0.7 MB, polled each
+    second. ``from`` says where the arrays start; another pass (smoothing rewrites every pose)
+    or a shorter document gives the whole document (``from`` 0)."""
+    doc = json.loads(text)
+    start = max(0, after - TAIL_OVERLAP)
+    if doc.get("pass") != passes or after > doc.get("frames", 0):
+        start = 0
+    for key in ("t", "xyz", "wxyz", "state"):
+        if isinstance(doc.get(key), list):
+            doc[key] = doc[key][start:]
+    doc["from"] = start
+    return json.dumps(doc, separators=(",", ":"))

@@ -266,10 +266,23 @@ _SCRIPT = r"""(() => {
     }
   }
 
+  // the frames received so far; a document from frame ``from`` on replaces the ones after it
+  const have = { t: [], xyz: [], wxyz: [], state: [] };
+  function merged(doc) {
+    const from = doc.from || 0;
+    for (const key of Object.keys(have)) {
+      have[key] = have[key].slice(0, from).concat(doc[key] || []);
+    }
+    return { ...doc, ...have, frames: have.xyz.length };
+  }
+
   async function poll() {
     let answer;
     try {
-      const response = await fetch(cfg.url, { cache: "no-store" });
+      // only the frames this scene lacks (a 30-min run's whole document is ~0.7 MB)
+      const tail = `after=${have.xyz.length}&pass=${live.pass || 0}`;
+      const response = await fetch(cfg.url + (cfg.url.includes("?") ? "&" : "?") + tail,
+                                   { cache: "no-store" });
       if (response.status === 403 || response.status === 404) {
         const detail = (await response.json().catch(() => ({}))).detail;
         say(detail || `the live link stopped working (${response.status})`);
@@ -285,7 +298,7 @@ _SCRIPT = r"""(() => {
     }
     live.polls += 1;
     live.state = answer.state;
-    const doc = answer.live;
+    const doc = answer.live && merged(answer.live);
     if (doc && (doc.frames !== live.drawn || doc.pass !== live.pass || doc.stage !== live.stage)) {
       live.pass = doc.pass;
       live.stage = doc.stage;

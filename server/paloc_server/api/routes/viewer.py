@@ -33,6 +33,7 @@ from fastapi.responses import FileResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
+from paloc.engine.live import live_tail
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_since, visible_evaluation
@@ -225,7 +226,13 @@ def live_scene(
     summary="A running run's trajectory so far and state, polled by its live scene",
 )
 def live_state(
-    db: DB, storage: StorageDep, expires: Expires, sig: Signature, ident: int = Id
+    db: DB,
+    storage: StorageDep,
+    expires: Expires,
+    sig: Signature,
+    ident: int = Id,
+    after: Annotated[int | None, Query(ge=0, le=10_000_000)] = None,
+    passes: Annotated[int | None, Query(alias="pass", ge=0, le=1000)] = None,
 ) -> Response:
     run = _live_run(db, storage, ident, expires, sig)
     progress = run.progress or {}
@@ -238,8 +245,15 @@ def live_state(
     }
     if run.state == "succeeded" and crud.artifact_of(db, ident, SCENE_KIND) is not None:
         answer["viewer_url"] = viewer_url(signed_scene_url(signing_key(storage), ident)[0])
-    # the live document is passed on as the engine wrote it (up to ~0.5 MB, polled each second)
-    body = json.dumps(answer)[:-1] + ', "live": ' + (_live_text(storage, run) or "null") + "}"
+    # the live document as the engine wrote it, or from frame ``after`` on for a scene that has
+    # drawn that many of pass ``pass`` (a 30-min run's whole document is ~0.7 MB a poll)
+    text = _live_text(storage, run)
+    if text is not None and after is not None and passes is not None:
+        try:
+            text = live_tail(text, after, passes)
+        except (json.JSONDecodeError, AttributeError):  # being rewritten: the whole next time
+            text = None
+    body = json.dumps(answer)[:-1] + ', "live": ' + (text or "null") + "}"
     return Response(body, media_type="application/json", headers=NO_STORE)
 
 
