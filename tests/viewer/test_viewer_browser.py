@@ -81,3 +81,37 @@ def test_recording_renders_in_chromium(static_site, tmp_path):
         settle=4,
     )
     assert _canvas_std(empty.read_bytes()) < 1.0
+
+
+def test_viser_notices_do_not_cover_the_legend(static_site):
+    """viser's "software WebGL" notice opens top left, where the legend is: it is moved."""
+    import time
+
+    from paloc.viewer.chromium import Chromium
+    from paloc.viewer.client import playback_url
+    from paloc.viewer.legend import PANEL_ID
+
+    rect = (
+        "(() => {{ const e = document.querySelector({sel!r}); if (!e) return null;"
+        " const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }})()"
+    )
+    with Chromium(width=1280, height=800) as browser:
+        browser.page.call("Page.navigate", url=playback_url(static_site, "runs/scene.viser"))
+        deadline, boxes = time.monotonic() + 300, (None, None)
+        while time.monotonic() < deadline and None in boxes:
+            boxes = tuple(
+                browser.page.call(
+                    "Runtime.evaluate", expression=rect.format(sel=sel), returnByValue=True
+                )["result"].get("value")
+                for sel in (f"#{PANEL_ID}", ".mantine-Notification-root")
+            )
+            time.sleep(0.5)
+    legend, notice = boxes
+    assert legend is not None and notice is not None, boxes
+    apart = (
+        notice[0] >= legend[2]
+        or notice[2] <= legend[0]
+        or notice[1] >= legend[3]
+        or notice[3] <= legend[1]
+    )
+    assert apart, (legend, notice)

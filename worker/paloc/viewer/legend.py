@@ -107,6 +107,10 @@ _CSS = (
     f"#{PANEL_ID} .pl-bar{{width:70px;height:9px;border-radius:2px;flex:none}}"
     f"#{PANEL_ID} .pl-ends{{color:#9aa4b5;margin-left:auto;white-space:nowrap}}"
     f"#{PANEL_ID} .pl-note{{color:#9aa4b5;margin-top:6px}}"
+    # viser's notices (e.g. "software WebGL") sit top left, under the legend: bottom right,
+    # above the playback bar, instead
+    ".mantine-Notifications-root{top:auto!important;left:auto!important;right:1em!important;"
+    "bottom:4.5em!important}"
 )
 
 _SCRIPT = """(() => {
