@@ -10,6 +10,7 @@ committed ones).
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import os
@@ -333,11 +334,26 @@ def test_run_page_metrics_and_plots(
     text = browser.eval("fetch(window.__downloads[0][1]).then((r) => r.text())")
     rows = [r for r in text.splitlines() if not r.startswith("#")]
     assert rows[0].startswith("t,x,y,z,qx,qy,qz,qw,sigma_x_m") and len(rows) > 100
+    # the certificate opens as a page of its own, renders and prints to PDF
+    browser.eval("window.__opened = []; window.open = (url) => { window.__opened.push(url); }")
+    browser.eval(  # a real click event: anchors' click() records downloads since the export
+        "document.getElementById('certificate-link').dispatchEvent("
+        "new MouseEvent('click', {bubbles: true, cancelable: true}))"
+    )
+    page_url = browser.wait("window.__opened[0]", timeout=60, what="the certificate")
     with api_client(browser, service) as client:
         log = client.get(f"/runs/{run}/logs").text
     shown = browser.eval("document.getElementById('run-log').textContent")
     assert shown == (log or "(the engine wrote nothing to its log)")
     browser.screenshot(shots / "run.png", full_page=True)
+    browser.goto(page_url)
+    browser.wait("document.getElementById('verdict')", what="the certificate's verdict")
+    text = browser.eval("document.body.textContent")
+    assert "Ground-truth certificate: run " in text and "sha256" in text and "config hash" in text
+    assert browser.eval("document.querySelectorAll('svg.top line').length") > 10
+    browser.screenshot(shots / "certificate.png", full_page=True)
+    pdf = base64.b64decode(browser.call("Page.printToPDF", preferCSSPageSize=True)["data"])
+    assert pdf.startswith(b"%PDF") and len(pdf) > 10_000
 
 
 def canvas_std(png: bytes) -> float:
