@@ -281,7 +281,12 @@ def certificate_html(
         "<h2>Thresholds</h2>",
         _table(("threshold", "value"), [(k, v) for k, v in sorted(thresholds.items())]),
         "<h2>Configuration</h2>",
-        f"<pre>{html.escape(json.dumps(config, indent=1, sort_keys=True))}</pre>",
+        "<pre>"
+        + "\n".join(
+            html.escape(f"{key}: {json.dumps(value, sort_keys=True)}")
+            for key, value in sorted(config.items())
+        )
+        + "</pre>",
         "</body></html>",
     ]
     return "\n".join(parts) + "\n"
