@@ -61,6 +61,24 @@ class Settings(BaseSettings):
     max_small_upload_bytes: int = Field(
         default=256 * 1024**2, gt=0, description="largest trajectory file for an evaluation"
     )
+    upload_validation_memory_bytes: int | None = Field(
+        default=None,
+        gt=0,
+        description="address-space limit (`RLIMIT_AS`) of the child process that validates a "
+        "completed upload, the readers' libraries (about 1 GB) included; unset: min(4 GiB, "
+        "half of the machine's RAM), at least 2 GiB",
+    )
+    upload_validation_seconds: float = Field(
+        default=120.0,
+        gt=0,
+        description="wall-time limit of that child; an upload whose validation runs "
+        "longer is rejected naming the limit",
+    )
+    upload_validator: str = Field(
+        default="paloc_server.services.inspect_upload:inspect_file",
+        pattern=r"^[\w.]+:\w+$",
+        description="the upload validation entry point, `module:function`, run in that child",
+    )
     heartbeat_seconds: float = Field(default=2.0, gt=0, description="worker heartbeat period")
     stale_after_seconds: float = Field(
         default=30.0,

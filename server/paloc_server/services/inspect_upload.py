@@ -61,7 +61,7 @@ def inspect_file(kind: str, path: Path, filename: str) -> dict[str, Any]:
     names = {path.resolve(): filename, path: filename}
     try:
         return _sequence_info(path) if kind == "sequence" else _map_info(path)
-    except RejectedError:
+    except (RejectedError, MemoryError):  # running out of memory is the limit's, not the file's
         raise
     except PalocError as error:
         problem = getattr(error, "problem", None) or str(error)

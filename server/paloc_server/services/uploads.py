@@ -4,7 +4,8 @@ The part file on the storage root is the state: its size is the offset, so an up
 a dropped connection and a restarted API alike. Bytes are streamed to disk in bounded
 buffers. On the last byte the whole file is hashed, checked against the client's sha256,
 matched against earlier uploads (duplicates reuse the stored sequence or map), validated with
-the shared readers, and only then moved into content-addressed storage.
+the shared readers in a child process under a memory and a time limit (``validate_child``),
+and only then moved into content-addressed storage.
 """
 
 from __future__ import annotations
@@ -14,12 +15,13 @@ import binascii
 import hashlib
 from pathlib import Path
 
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from paloc_server import crud
 from paloc_server.core.storage import Storage, sha256_file
 from paloc_server.models import Upload
-from paloc_server.services.inspect_upload import RejectedError, check_suffix, inspect_file
+from paloc_server.services.inspect_upload import RejectedError, check_suffix
+from paloc_server.services.validate_child import Limits, validate
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,termination,checksum"
@@ -135,53 +137,79 @@ class ChunkWriter:
         return self.written
 
 
-def finalize(db: Session, storage: Storage, upload: Upload) -> Upload:
-    """Verify, deduplicate, validate and register a fully received upload."""
-    part = storage.upload_part(upload.id)
+def _reject(db: Session, upload: Upload, reason: str) -> Upload:
+    upload.state, upload.reason = "rejected", reason
+    db.commit()
+    return upload
+
+
+def finalize(
+    sessions: sessionmaker[Session],
+    storage: Storage,
+    upload_id: str,
+    limits: Limits,
+    validator: str,
+) -> Upload:
+    """Verify, deduplicate, validate and register a fully received upload.
+
+    No database transaction is open while the file is hashed or validated: validation runs in
+    a child process under ``limits`` (``validate_child``) and may take minutes, and an open
+    write transaction would hold SQLite's write lock for all of it. Short transactions before
+    and after it read the upload and record the outcome."""
+    part = storage.upload_part(upload_id)
     digest = sha256_file(part)
-    upload.sha256 = digest
-    if upload.expected_sha256 and upload.expected_sha256.lower() != digest:
-        upload.state, upload.reason = (
-            "rejected",
-            (f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}"),
-        )
-        part.unlink(missing_ok=True)
-        db.commit()
-        return upload
-    if upload.kind == "trajectory":  # read when submitted to a benchmark, not registered
-        suffix = check_suffix(upload.kind, upload.filename)
-        upload.storage_key, _ = storage.put_file(part, digest, move=True, suffix=suffix)
-        upload.state = "complete"
-        db.commit()
-        return upload
-    existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
-    if existing is not None:
-        upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
-        part.unlink(missing_ok=True)
-        db.commit()
-        return upload
+    with sessions() as db:
+        upload = db.get(Upload, upload_id)
+        assert upload is not None
+        upload.sha256 = digest
+        if upload.expected_sha256 and upload.expected_sha256.lower() != digest:
+            part.unlink(missing_ok=True)
+            return _reject(
+                db,
+                upload,
+                f"sha256 mismatch: client said {upload.expected_sha256}, received {digest}",
+            )
+        if upload.kind == "trajectory":  # read when submitted to a benchmark, not registered
+            suffix = check_suffix(upload.kind, upload.filename)
+            upload.storage_key, _ = storage.put_file(part, digest, move=True, suffix=suffix)
+            upload.state = "complete"
+            db.commit()
+            return upload
+        existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
+        if existing is not None:
+            upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
+            part.unlink(missing_ok=True)
+            db.commit()
+            return upload
+        db.commit()  # the digest; validation below runs without a transaction
     suffix = check_suffix(upload.kind, upload.filename)  # one of the readers' extensions
     checked = part.with_name(f"{upload.id}{suffix}")
     part.rename(checked)  # readers pick the format from the extension
     try:
-        info = inspect_file(upload.kind, checked, upload.filename)
+        info = validate(upload.kind, checked, upload.filename, limits, validator)
     except RejectedError as error:
-        upload.state, upload.reason = "rejected", error.reason
         checked.unlink(missing_ok=True)
+        with sessions() as db:
+            return _reject(db, db.merge(upload, load=True), error.reason)
+    key, _ = storage.put_file(checked, digest, move=True, suffix=suffix)
+    with sessions() as db:
+        upload = db.merge(upload, load=True)
+        existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
+        if existing is not None:  # the same file finished validating meanwhile
+            upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
+            db.commit()
+            return upload
+        resource = crud.add_resource(
+            db,
+            upload.kind,
+            upload.owner_id,
+            upload.name,
+            upload.filename,
+            digest,
+            upload.length,
+            key,
+            info,
+        )
+        upload.state, upload.resource_id = "complete", resource.id
         db.commit()
         return upload
-    key, _ = storage.put_file(checked, digest, move=True, suffix=suffix)
-    resource = crud.add_resource(
-        db,
-        upload.kind,
-        upload.owner_id,
-        upload.name,
-        upload.filename,
-        digest,
-        upload.length,
-        key,
-        info,
-    )
-    upload.state, upload.resource_id = "complete", resource.id
-    db.commit()
-    return upload

@@ -16,6 +16,7 @@ from paloc_server.filenames import clean_filename, clean_label
 from paloc_server.models import Upload
 from paloc_server.schemas import UploadOut
 from paloc_server.services import uploads as tus
+from paloc_server.services.validate_child import Limits
 
 router = APIRouter(prefix="/uploads", tags=["uploads"])
 _locks: dict[str, asyncio.Lock] = {}
@@ -161,6 +162,7 @@ async def patch(
     db: DB,
     user: CurrentUser,
     storage: StorageDep,
+    settings: SettingsDep,
     upload_offset: Annotated[int, Header(ge=0, le=2**62)],
     content_type: Annotated[str | None, Header()] = None,
     tus_resumable: Annotated[str | None, Header()] = None,
@@ -173,6 +175,7 @@ async def patch(
     upload = _own_upload(db, upload_id, user)
     if upload.state != "uploading":
         raise HTTPException(409, f"upload is already {upload.state}")
+    db.close()  # no connection or transaction is held while the body arrives or is validated
     lock = _locks.setdefault(upload_id, asyncio.Lock())
     if lock.locked():
         raise HTTPException(423, "another PATCH to this upload is in progress")
@@ -180,7 +183,16 @@ async def patch(
         async with lock:
             offset = await _receive(request, storage, upload, upload_offset, checksum)
             if offset == upload.length:
-                await run_in_threadpool(tus.finalize, db, storage, upload)
+                # in a worker thread that waits for the validating child process: the event
+                # loop and the database stay free for every other request meanwhile
+                await run_in_threadpool(
+                    tus.finalize,
+                    request.app.state.sessionmaker,
+                    storage,
+                    upload.id,
+                    Limits.from_settings(settings),
+                    settings.upload_validator,
+                )
     finally:
         _locks.pop(upload_id, None)
     return Response(status_code=204, headers={**TUS_HEADERS, "Upload-Offset": str(offset)})
