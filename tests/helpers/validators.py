@@ -3,6 +3,7 @@
 
 - ``sleepy.*`` never finishes (the time limit must stop it);
 - ``hungry.*`` allocates memory until it is refused (the memory limit must stop it);
+- ``crashy.*`` dies of SIGSEGV, as a reader's native code might;
 - ``gated.*`` writes ``<PALOC_TEST_GATE>.started``, then waits for ``<PALOC_TEST_GATE>.open``
   before validating for real, so a test can act while a validation is in progress;
 - anything else is validated for real.
@@ -11,6 +12,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -31,6 +33,8 @@ def staged(kind: str, path: Path, filename: str) -> dict[str, Any]:
         while len(held) * CHUNK < SAFETY_CAP:
             held.append(bytearray(CHUNK))  # zero-filled: the pages are really used
         return {"count": len(held)}
+    if stem == "crashy":
+        os.kill(os.getpid(), signal.SIGSEGV)
     if stem == "gated":
         gate = os.environ["PALOC_TEST_GATE"]
         Path(f"{gate}.started").write_text(str(os.getpid()))

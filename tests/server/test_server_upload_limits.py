@@ -90,6 +90,16 @@ def test_memory_hungry_validation_is_stopped_naming_the_limit(
     assert not part.exists()  # nothing left behind
 
 
+def test_crashed_validation_is_a_rejection_not_a_server_error(
+    client: Client, tmp_path: Path
+) -> None:
+    response = _send(client, write_small_map(tmp_path / "crashy.pcd"))
+    assert response.status_code == 204, response.text
+    status = _status(client, response)
+    assert status["state"] == "rejected"
+    assert status["reason"].startswith("crashy.pcd: validation crashed (SIGSEGV)")
+
+
 def test_other_writes_complete_while_a_validation_runs(
     service: Service, client: Client, tmp_path: Path
 ) -> None:
