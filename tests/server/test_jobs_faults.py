@@ -1,11 +1,12 @@
 """Job runner under faults, with real API and worker processes and a paced stand-in engine:
 a worker killed with SIGKILL mid-run, cancel of a running run, crashes and bounded retries,
-input errors, and two workers competing for the same runs."""
+input errors, two workers competing for the same runs, and a run over its wall-time limit."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -96,8 +97,6 @@ def test_killed_worker_run_is_requeued_and_succeeds_once(make, backend: str) -> 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_cancel_kills_the_compute_process_within_5_s(make, backend: str) -> None:
-    import time
-
     service, client, seq, pmap = make(backend, frames=600)
     service.start_worker()
     run = client.create_run(seq, pmap)
@@ -245,3 +244,25 @@ def test_engine_error_fails_once_with_a_one_line_reason(make) -> None:
     assert "\n" not in run["error"] and "Traceback" not in run["error"]
     assert "Traceback" in client.http.get(f"/api/v1/runs/{run['id']}/logs").text
     assert sum(e.startswith("start") for e in journal(service)) == 1
+
+
+def test_run_over_its_time_limit_fails_naming_the_limit(make) -> None:
+    from paloc_server.jobs.time_limit import format_seconds
+
+    service, client, seq, pmap = make(
+        "sqlite",
+        frames=200,  # 20 s at 0.1 s a frame, far past the limit
+        PALOC_RUN_TIME_LIMIT_FACTOR="4",
+        PALOC_RUN_TIME_LIMIT_MIN_SECONDS="0.5",
+    )
+    duration = client.get(f"/sequences/{seq}")["info"]["duration"]
+    service.start_worker()
+    started = time.monotonic()
+    run = client.wait(client.create_run(seq, pmap)["id"], poll_s=0.2, timeout_s=60)
+    assert time.monotonic() - started < 15
+    assert run["state"] == "failed" and run["attempt"] == 1  # not retried: it would time out again
+    limit, length = format_seconds(4 * duration), format_seconds(duration)
+    assert run["error"] == f"run exceeded its {limit} time limit (4 × the {length} sequence)"
+    assert [a["outcome"] for a in run["attempts"]] == ["failed"]
+    assert run["attempts"][0]["error"] == run["error"]
+    assert not any(e.startswith("finish") for e in journal(service))

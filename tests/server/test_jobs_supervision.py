@@ -1,8 +1,8 @@
 """The service survives its own processes dying: ``paloc serve`` restarts its embedded worker
-and hands its runs back, a killed ``paloc serve`` takes its worker along, the API reaps runs
-when no worker is left, ``/readyz`` and ``/healthz`` tell whether a worker is alive, a killed
-compute process is retried, and lost attempts leave no work directory behind. Real processes
-killed with SIGKILL, the paced stand-in engine, SQLite."""
+(also one stopped with SIGSTOP) and hands its runs back, a killed ``paloc serve`` takes its
+worker along, the API reaps runs when no worker is left, ``/readyz`` and ``/healthz`` tell
+whether a worker is alive, a killed compute process is retried, and lost attempts leave no
+work directory behind. Real processes killed with SIGKILL, the paced stand-in engine, SQLite."""
 
 from __future__ import annotations
 
@@ -136,6 +136,50 @@ def test_killed_embedded_worker_is_restarted_and_its_run_finishes_once(serve: Se
     assert sum(e.startswith("finish") for e in journal(serve)) == 1
     health = httpx.get(f"{serve.url}/healthz").json()
     assert health["status"] == "ok" and health["workers"] == 1
+
+
+def test_stopped_embedded_worker_is_killed_and_replaced_and_its_run_finishes(
+    tmp_path: Path,
+) -> None:
+    """A worker that is alive but makes no progress (SIGSTOP) is killed with SIGKILL within
+    its lease (PALOC_STALE_AFTER_SECONDS=3 here), its compute process goes with it, a new
+    worker takes over and the run is computed again (the lost attempt counts as a retry)."""
+    serve = Serve(tmp_path, frames=100)  # 10 s: the stopped worker's attempt cannot finish
+    try:
+        _stopped_worker_is_replaced(serve)
+    finally:
+        serve.stop()
+
+
+def _stopped_worker_is_replaced(serve: Serve) -> None:
+    serve.start()
+    client = Client(serve.url, Service(serve.root, serve.env).create_user("root", "admin"))
+    seq, pmap = upload_inputs(client, serve.root)
+    run = client.create_run(seq, pmap)
+    running = computing(client, run["id"])
+    victim, compute = serve.worker_pid(), running["worker_pid"]
+    os.kill(victim, signal.SIGSTOP)
+    stopped_at = time.monotonic()
+    try:
+        wait_for(
+            lambda: not os.path.exists(f"/proc/{victim}"), 15, what="the stopped worker killed"
+        )
+    finally:
+        if os.path.exists(f"/proc/{victim}"):
+            os.kill(victim, signal.SIGKILL)  # not left stopped behind a failed test
+    assert time.monotonic() - stopped_at < 3 + 3  # the lease and a check period or two
+    wait_for(lambda: not alive(compute), 5, what="its compute process to die with it")
+    replacement = wait_for(
+        lambda: [p for p in children(serve.proc.pid) if p != victim],  # type: ignore[union-attr]
+        15,
+        what="a new embedded worker",
+    )[0]
+    done = client.wait(run["id"], poll_s=0.3, timeout_s=90)
+    assert done["state"] == "succeeded"
+    assert done["worker"].endswith(f":{replacement}")
+    assert [a["outcome"] for a in done["attempts"]] == ["lost", "succeeded"]
+    assert sum(e.startswith("finish") for e in journal(serve)) == 1
+    assert "made no progress" in serve.proc.log.read_text()  # type: ignore[union-attr]
 
 
 def test_killed_serve_takes_its_worker_along_and_the_run_survives(serve: Serve) -> None:

@@ -1,7 +1,7 @@
 """``paloc serve``: API, web UI and one embedded worker on localhost, in one command.
 
-The worker is supervised (``paloc_server.jobs.supervisor``): restarted with back-off when it dies,
-and it stops when serve dies, even by SIGKILL.
+The worker is supervised (``paloc_server.jobs.supervisor``): restarted with back-off when it dies
+or stops making progress (SIGSTOP, a hang), and it stops when serve dies, even by SIGKILL.
 """
 
 from __future__ import annotations
@@ -46,13 +46,20 @@ def serve(
     migrate(engine, settings)
     worker = None
     if workers > 0:
-        from paloc_server.jobs.supervisor import WorkerSupervisor, hand_back_runs
+        from paloc_server.jobs.supervisor import (
+            WorkerSupervisor,
+            hand_back_runs,
+            stuck_after_s,
+            worker_silence_s,
+        )
 
         worker = WorkerSupervisor(
             [sys.executable, "-m", "paloc_server.cli", "worker", "--concurrency", str(workers)],
             os.environ.copy(),
             settings.worker_restart_max_seconds,
             hand_back_runs,
+            silence=worker_silence_s,
+            stuck_after_s=stuck_after_s(settings),
         )
         worker.start()
     try:

@@ -93,6 +93,19 @@ class Settings(BaseSettings):
         ge=1,
         description="attempts per run (crashes and lost workers count; input errors fail at once)",
     )
+    run_time_limit_seconds: float | None = Field(
+        default=None,
+        gt=0,
+        description="wall-time limit of one run attempt; unset: max(the minimum below, "
+        "the factor below × the sequence's duration). A run over it fails (no retry) with "
+        "the limit in its reason",
+    )
+    run_time_limit_factor: float = Field(
+        default=20.0, gt=0, description="the time limit per second of the recording"
+    )
+    run_time_limit_min_seconds: float = Field(
+        default=600.0, gt=0, description="the smallest time limit derived from the sequence"
+    )
     engine: str = Field(
         default="paloc.engine.pipeline:run",
         pattern=r"^[\w.]+:\w+$",

@@ -2,7 +2,8 @@
 
 The supervisor (a huey worker thread) claims the run, starts ``paloc_server.jobs.compute`` in a new
 session (its own process group), and every tick reads the child's progress, refreshes the
-heartbeat and checks the cancel flag. Cancel or a lost lease kills the whole group. A crash
+heartbeat and checks the cancel flag. Cancel, a lost lease or the attempt's wall-time limit
+(``paloc_server.jobs.time_limit``) kills the whole group. A crash
 is retried up to ``max_attempts`` if it is transient (``paloc_server.jobs.failures``); a permanent
 failure (bad input, an engine error on that input) fails the run at once.
 """
@@ -27,6 +28,7 @@ from paloc_server.jobs.context import JobContext, job_context
 from paloc_server.jobs.failures import exit_reason
 from paloc_server.jobs.jsonfile import read_json, write_json
 from paloc_server.jobs.outputs import store_outputs
+from paloc_server.jobs.time_limit import TimeLimit, run_time_limit
 from paloc_server.models import PriorMap, Run, Sequence
 from paloc_server.services.run_quality import quality_fields, read_report
 
@@ -71,11 +73,12 @@ def with_eta(progress: dict[str, Any] | None) -> dict[str, Any] | None:
     return progress
 
 
-def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
+def _prepare(ctx: JobContext, run_id: int, attempt: int) -> tuple[Path, TimeLimit]:
     with ctx.sessions() as db:
         run = db.get(Run, run_id)
         sequence = db.get(Sequence, run.sequence_id)
         prior_map = db.get(PriorMap, run.map_id)
+        limit = run_time_limit(ctx.settings, sequence.info)
         work = ctx.storage.work_dir(run_id, attempt)
         shutil.rmtree(work, ignore_errors=True)
         work.mkdir(parents=True)
@@ -95,7 +98,7 @@ def _prepare(ctx: JobContext, run_id: int, attempt: int) -> Path:
                 "initial_pose": run.initial_pose,
             },
         )
-    return work
+    return work, limit
 
 
 def _spawn(work: Path) -> subprocess.Popen:
@@ -111,13 +114,22 @@ def _spawn(work: Path) -> subprocess.Popen:
 
 
 def _supervise(
-    ctx: JobContext, run_id: int, attempt: int, proc: subprocess.Popen, work: Path
+    ctx: JobContext,
+    run_id: int,
+    attempt: int,
+    proc: subprocess.Popen,
+    work: Path,
+    limit: TimeLimit,
 ) -> str:
-    """Wait for the child; returns 'exited', 'cancelled' or 'lost'."""
+    """Wait for the child; returns 'exited', 'cancelled', 'lost' or 'timeout'."""
     last_beat = 0.0
+    deadline = time.monotonic() + limit.seconds
     while True:
         if proc.poll() is not None:
             return "exited"
+        if time.monotonic() > deadline:
+            kill_group(proc)
+            return "timeout"
         with ctx.sessions() as db:
             flag = claim.cancel_requested(db, run_id, attempt)
             if flag is None:
@@ -148,10 +160,19 @@ def _conclude(
     work: Path,
     returncode: int | None,
     requeue: Requeue,
+    limit: TimeLimit,
 ) -> None:
     log_key = _store_log(ctx, work)
     progress = read_json(work / "progress.json")
     with ctx.sessions() as db:
+        if outcome == "timeout":  # it would take as long again: no retry
+            reason = limit.reason()
+            if claim.finish(
+                db, run_id, attempt, "failed", reason, {**(progress or {}), "stage": "failed"}
+            ):
+                claim.end_attempt(db, run_id, attempt, "failed", reason, log_key)
+            db.commit()
+            return
         if outcome == "lost":
             claim.end_attempt(db, run_id, attempt, "lost", "lease lost", log_key)
             db.commit()
@@ -216,11 +237,11 @@ def execute(run_id: int, requeue: Requeue) -> str | None:
     if attempt is None:
         return None
     log.info("run %s attempt %s started", run_id, attempt)
-    work = _prepare(ctx, run_id, attempt)
+    work, limit = _prepare(ctx, run_id, attempt)
     proc = _spawn(work)
     _computing[run_id] = proc
     try:
-        outcome = _supervise(ctx, run_id, attempt, proc, work)
+        outcome = _supervise(ctx, run_id, attempt, proc, work, limit)
     except BaseException:
         kill_group(proc)
         raise
@@ -230,7 +251,7 @@ def execute(run_id: int, requeue: Requeue) -> str | None:
         _releasing.discard(run_id)
         log.info("run %s attempt %s: handed back at shutdown", run_id, attempt)
         return "lost"
-    _conclude(ctx, run_id, attempt, outcome, work, proc.returncode, requeue)
+    _conclude(ctx, run_id, attempt, outcome, work, proc.returncode, requeue, limit)
     ctx.storage.remove_work_dir(work)  # outputs and log are in storage now
     log.info("run %s attempt %s: %s (exit %s)", run_id, attempt, outcome, proc.returncode)
     return outcome
