@@ -5,6 +5,7 @@ in progress. Real API process, stand-in validators (``helpers.validators``)."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from pathlib import Path
@@ -14,7 +15,9 @@ import pytest
 
 from helpers.service import Service, start_service, stop_service, wait_for, write_small_map
 from paloc_server.client import TUS, Client
+from paloc_server.core.config import Settings
 from paloc_server.core.storage import sha256_file
+from paloc_server.services.validate_child import Limits
 
 TIME_LIMIT_S = 6
 MEMORY_LIMIT = 1536 * 1024**2  # address space: the readers' libraries take about 1 GB
@@ -57,6 +60,16 @@ def _send(client: Client, path: Path) -> httpx.Response:
 
 def _status(client: Client, response: httpx.Response) -> dict:
     return client.get(response.request.url.path.removeprefix("/api/v1"))
+
+
+def test_default_limits_are_sized_to_the_machine() -> None:
+    ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    limits = Limits.from_settings(Settings())
+    assert limits.memory_bytes == max(2 * 1024**3, min(4 * 1024**3, ram // 2))
+    assert limits.seconds == 120
+    assert (
+        Limits.from_settings(Settings(upload_validation_memory_bytes=10**9)).memory_bytes == 10**9
+    )
 
 
 def test_real_validation_in_the_child_registers_the_map(client: Client, tmp_path: Path) -> None:
