@@ -102,3 +102,15 @@ def test_stamps_files_rates_and_their_bounds(tmp_path) -> None:
             stamps_at_rate(0.0, 1.0, bad)
     with pytest.raises(ConfigError, match="stamps"):
         stamps_at_rate(0.0, 1e6, 2000.0)
+
+
+def test_the_stamps_of_a_topic_of_the_bag(sim, tmp_path) -> None:
+    run = truth_run(tmp_path, sim)
+    out = deliver(run, tmp_path / "at_lidar.tum", ExportRequest(topic="/velodyne_points"))
+    frames = read_tum(sim["gt_scans"])
+    assert np.allclose(out.result.trajectory.timestamps, frames.timestamps, rtol=0, atol=1e-6)
+    assert np.allclose(out.result.trajectory.positions, frames.positions, atol=1e-9)
+    with pytest.raises(InputFileError, match="no topic '/camera'"):
+        deliver(run, tmp_path / "x.tum", ExportRequest(topic="/camera"))
+    with pytest.raises(ConfigError, match="frame: 'camera' is not linked"):
+        deliver(run, tmp_path / "x.tum", ExportRequest(rate=10.0, frame="camera"))
