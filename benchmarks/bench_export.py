@@ -42,8 +42,17 @@ SEQUENCES = (  # name, simulate arguments, preset
         "os1-64",
     ),
     (
-        "corridor quadruped, VLP-16, IMU 250 Hz",
-        ["--scene", "corridor", "--platform", "quadruped", "--lidar", "vlp16", "--imu-rate", "250"],
+        "multilevel quadruped, VLP-16, IMU 250 Hz",
+        [
+            "--scene",
+            "multilevel",
+            "--platform",
+            "quadruped",
+            "--lidar",
+            "vlp16",
+            "--imu-rate",
+            "250",
+        ],
         "vlp16",
     ),
 )
@@ -78,7 +87,12 @@ def bench(name: str, args: list[str], preset: str, seconds: float, work: Path) -
     exact_frames = truth_run(work / "exact", files)
     truth = read_tum(sim / "gt_imu.tum")
     out = []
-    for frames, label in ((exact_frames, "exact"), (run, "engine")):
+    runs = [(exact_frames, "exact")]
+    if (run / "trajectory.tum").is_file():
+        runs.append((run, "engine"))
+    else:  # said in the table, not hidden
+        print(f"{name}: the engine's run wrote no trajectory", flush=True)
+    for frames, label in runs:
         for use_imu in (True, False):
             t0 = time.perf_counter()
             csv = work / f"{label}_{use_imu}.csv"
