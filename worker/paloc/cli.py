@@ -13,6 +13,16 @@ import sys
 
 import typer
 
+from paloc.commands import (
+    certificate,
+    convert_ouster,
+    evaluate,
+    export,
+    inspect,
+    run,
+    simulate,
+    view,
+)
 from paloc.errors import PalocError
 
 app = typer.Typer(
@@ -48,18 +58,15 @@ def version(
         typer.echo("\n".join(version_lines()))
 
 
-# Each subcommand module registers here: app.command("name")(module.function)
-app.command("inspect")(__import__("paloc.commands.inspect", fromlist=["inspect"]).inspect)
-app.command("run")(__import__("paloc.commands.run", fromlist=["run"]).run)
-app.command("eval")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate)
-app.command("eval-map")(__import__("paloc.commands.evaluate", fromlist=["x"]).evaluate_map)
-app.command("simulate")(__import__("paloc.commands.simulate", fromlist=["x"]).simulate)
-app.command("view")(__import__("paloc.commands.view", fromlist=["x"]).view)
-app.command("export")(__import__("paloc.commands.export", fromlist=["x"]).export)
-app.command("certificate")(__import__("paloc.commands.certificate", fromlist=["x"]).certificate)
-app.command("convert-ouster")(
-    __import__("paloc.commands.convert_ouster", fromlist=["x"]).convert_ouster
-)
+app.command("inspect")(inspect.inspect)
+app.command("run")(run.run)
+app.command("eval")(evaluate.evaluate)
+app.command("eval-map")(evaluate.evaluate_map)
+app.command("simulate")(simulate.simulate)
+app.command("view")(view.view)
+app.command("export")(export.export)
+app.command("certificate")(certificate.certificate)
+app.command("convert-ouster")(convert_ouster.convert_ouster)
 
 
 def main(cli: typer.Typer = app) -> None:
