@@ -100,6 +100,8 @@ def test_create_submit_leaderboard_compare(served, browser: Browser, tmp_path: P
         "[...document.querySelectorAll('#suite-overview tbody tr')].map((tr) => tr.textContent)"
     )
     assert sequences[0].startswith("a") and "hidden" in sequences[1]
+    spec = browser.eval("document.getElementById('submit-spec').textContent")
+    assert "TUM" in spec and "IMU" in spec and "Alignment: se3" in spec, spec
 
     submit(browser, results(tmp_path / "good", 0.01), "lio", 1)
     assert "scored" in browser.eval("document.getElementById('banner').textContent")

@@ -38,6 +38,17 @@ function overview(suite) {
         : h("a", { href: `#/run/${s.run_id}` }, `run #${s.run_id}`)]), { label: "sequences" }));
 }
 
+// What a submission must be and what the scorer does with it (docs/api.md#submissions).
+function submissionSpec(suite) {
+  const p = suite.params || {};
+  const align = p.align || "se3";
+  return "Formats: TUM (t x y z qx qy qz qw, seconds), EuRoC CSV (t[ns], p, q_wxyz) or KITTI. "
+    + "Poses of the rig's IMU, stamped in the bag's clock; each ground-truth pose is paired "
+    + `with the nearest pose within ${p.t_max_diff ?? 0.02} s. Alignment: ${align}`
+    + (align === "none" ? " (poses in the prior map's frame)." : " (any world frame).")
+    + " The plots show trajectories after this alignment.";
+}
+
 function submitForm(suite, onDone) {
   const files = h("input", { type: "file", id: "submit-files", multiple: true,
                              accept: ".tum,.txt,.csv,.kitti,.zip" });
@@ -47,6 +58,7 @@ function submitForm(suite, onDone) {
     h("h2", {}, "Submit"),
     h("p", { class: "muted" }, "One trajectory per sequence named by it (",
       suite.sequences.map((s) => `${s.name}.tum`).join(", "), "), or one zip of them."),
+    h("p", { class: "muted", id: "submit-spec" }, submissionSpec(suite)),
     h("div", { class: "row" }, files, label, go));
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
