@@ -375,6 +375,8 @@ def test_a_member_gets_no_hidden_ground_truth_by_any_route(bench: Bench) -> None
         *(("GET", f"/runs/{hidden}/artifacts/{kind}") for kind in HIDDEN_KINDS),
         ("GET", f"/runs/{hidden}/logs"),
         ("GET", f"/runs/{hidden}/viewer"),
+        ("GET", f"/runs/{hidden}/trajectory?rate=50"),
+        ("GET", f"/runs/{hidden}/certificate"),
         ("GET", f"/runs/compare?ids={public}&ids={hidden}"),
         ("GET", f"/runs/{hidden}/evaluations"),
         ("GET", f"/evaluations/{evaluation}"),
