@@ -9,14 +9,55 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
+import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from paloc.errors import ConfigError, InputFileError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+MAX_YAW_PROBE_WORK = 65_536  # init.yaw_steps x init.probe_points (the default is 3072)
+RIGID_TOLERANCE = 1e-6  # |R R^T - I| and |det R - 1| of an extrinsic
+
+
+def rigid_problem(matrix: object, tolerance: float = RIGID_TOLERANCE) -> str | None:
+    """Why ``matrix`` is not a 4x4 rigid transform (rotation and translation), or None.
+
+    An extrinsic is typed into a config, not printed by a program: a scale, a shear, a
+    reflection or a missing last row is a mistake, and a scaled one (mm for m) makes every
+    scan 1000 times its size, which the front end takes minutes to fail on."""
+    try:
+        T = np.asarray(matrix, dtype=float)
+    except (TypeError, ValueError):
+        return "must be a 4x4 matrix of numbers"
+    if T.shape != (4, 4):
+        return f"must be 4x4 (row-major), got shape {T.shape}"
+    if not np.all(np.isfinite(T)):
+        return "every number must be finite"
+    if not np.any(T):
+        return "is all zero (not a transform; leave it out for the bag's own extrinsic)"
+    if not np.allclose(T[3], [0, 0, 0, 1], rtol=0, atol=tolerance):
+        return "the last row must be 0 0 0 1"
+    R = T[:3, :3]
+    error = float(np.abs(R @ R.T - np.eye(3)).max())
+    if error > tolerance:
+        return (
+            f"the 3x3 rotation is not orthonormal (|R R^T - I| = {error:.3g} > "
+            f"{tolerance:g}; a scale or a shear is not an extrinsic)"
+        )
+    if abs(float(np.linalg.det(R)) - 1.0) > tolerance:
+        return "the 3x3 rotation has determinant -1 (a reflection, not a rotation)"
+    return None
 
 
 class _Strict(BaseModel):
@@ -37,9 +78,24 @@ class InputConfig(_Strict):
     min_range: float = Field(0.5, ge=0, le=1000)
     max_range: float = Field(80.0, gt=0, le=10_000)
     min_points: int = Field(200, ge=0, le=10**7)  # sparser scans are skipped (warning)
-    max_points: int = Field(40_000, ge=1, le=10**8)  # denser: thinned evenly in firing order
-    start: float | None = Field(None, ge=0)  # seconds from the bag start
-    stop: float | None = Field(None, gt=0)
+    max_points: int = Field(40_000, ge=1, le=10**7)  # denser: thinned evenly in firing order
+    start: float | None = Field(None, ge=0, le=1e7)  # seconds from the bag start
+    stop: float | None = Field(None, gt=0, le=1e7)
+
+    @field_validator("T_imu_lidar")
+    @classmethod
+    def _rigid(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is not None and (problem := rigid_problem(v)) is not None:
+            raise ValueError(problem)
+        return v
+
+    @field_validator("stop")
+    @classmethod
+    def _after_start(cls, v: float | None, info: ValidationInfo) -> float | None:
+        start = info.data.get("start")
+        if v is not None and start is not None and v <= start:
+            raise ValueError(f"must be after input.start ({start:g} s), got {v:g} s")
+        return v
 
 
 class OdometryConfig(_Strict):
@@ -47,11 +103,11 @@ class OdometryConfig(_Strict):
     voxel_size: float = Field(0.5, ge=0.01, le=10)  # KISS-ICP map voxel; scans at 0.5x, 1.5x of it
     # KISS-ICP's correspondences are searched among the points of 27 voxels: 5 per voxel
     # instead of KISS-ICP's 20 is a quarter of the search and registers as well on the suite
-    max_points_per_voxel: int = Field(5, ge=1, le=1000)
+    max_points_per_voxel: int = Field(5, ge=1, le=100)
     # KISS-ICP stops when a Gauss-Newton step is below this (norm of [rad, m]); from the
     # IMU-rotated prediction 1e-3 is as accurate as KISS-ICP's 1e-4 and needs half the steps
     icp_convergence: float = Field(1e-3, gt=0, le=1)
-    icp_max_iterations: int = Field(500, ge=1, le=10_000)
+    icp_max_iterations: int = Field(500, ge=1, le=1000)
     # registration cost is points x iterations: a wide outdoor sweep gives 4x the voxels of a
     # room and needs no more of them to be registered well; thinned evenly beyond this
     max_source_points: int = Field(600, ge=100, le=10**8)
@@ -71,14 +127,14 @@ class OdometryConfig(_Strict):
 
 class MapFactorConfig(_Strict):
     enabled: bool = True
-    map_voxel: float = Field(0.1, ge=0.001, le=10)  # prior map is downsampled once at load
+    map_voxel: float = Field(0.1, ge=0.01, le=10)  # prior map is downsampled once at load
     scan_voxel: float = Field(0.4, ge=0.01, le=10)  # scan points used for registration
-    max_points: int = Field(3000, ge=10, le=10**7)  # after the voxel filter, thinned to this
+    max_points: int = Field(3000, ge=10, le=10**6)  # after the voxel filter, thinned to this
     normal_neighbors: int = Field(10, ge=3, le=200)
     max_correspondence: float = Field(1.0, gt=0, le=100)  # m
     # m: the registration goes on at this gate once converged at max_correspondence (None: off)
     fine_correspondence: float | None = Field(0.3, gt=0, le=100)
-    max_iterations: int = Field(10, ge=1, le=1000)
+    max_iterations: int = Field(10, ge=1, le=100)
     min_inliers: int = Field(100, ge=0, le=10**7)
     min_fitness: float = Field(0.3, ge=0, le=1)  # fitness (share within fit_gate); below: skipped
     robust: Literal["huber", "cauchy", "none"] = "cauchy"
@@ -176,21 +232,21 @@ class ImuConfig(_Strict):
 
 
 class InitConfig(_Strict):
-    grid_step: float = Field(2.0, ge=0.05, le=1000)  # m between position hypotheses
-    yaw_steps: int = Field(24, ge=1, le=3600)
+    grid_step: float = Field(2.0, ge=0.25, le=1000)  # m between position hypotheses
+    yaw_steps: int = Field(24, ge=1, le=360)
     # m above each detected floor; None: the first scan's ground gives it (carrier_height),
     # else every one of fallback_heights is searched
     height: float | None = Field(None, ge=0, le=100)
-    fallback_heights: list[float] = Field(
+    fallback_heights: list[Annotated[float, Field(ge=0, le=100)]] = Field(
         [0.4, 0.8, 1.2, 1.6, 2.0, 2.4], min_length=1, max_length=12
     )  # every carrier from 0.2 to 2.6 m within 0.2 m of one of them
     max_height: float = Field(3.0, gt=0, le=100)  # m: the ground is searched this far below
-    coarse_voxel: float = Field(0.8, ge=0.01, le=100)
-    max_hypotheses_refined: int = Field(16, ge=1, le=10_000)
+    coarse_voxel: float = Field(0.8, ge=0.05, le=100)
+    max_hypotheses_refined: int = Field(16, ge=1, le=1000)
     # the best pre-scored hypotheses aligned quickly and ranked by their fit before the full
     # refinement of the best max_hypotheses_refined
-    aligned_hypotheses: int = Field(256, ge=1, le=100_000)
-    probe_points: int = Field(128, ge=1, le=10**6)  # scan points used to pre-score every hypothesis
+    aligned_hypotheses: int = Field(256, ge=1, le=10_000)
+    probe_points: int = Field(128, ge=1, le=4096)  # scan points used to pre-score every hypothesis
     probe_range: float = Field(15.0, gt=0, le=1000)  # m, probe points from within this range
     probe_tolerance: float = Field(1.0, gt=0, le=100)  # m, a probe point this near the map counts
     min_fitness: float = Field(0.6, ge=0, le=1)  # inlier share at 0.3 m after refinement
@@ -201,7 +257,7 @@ class InitConfig(_Strict):
     confirm_margin: float = Field(0.1, ge=0, le=1)
     confirm_hits: int = Field(2, ge=1, le=100)  # ... by this many later scans in a row
     confirm_places: int = Field(4, ge=2, le=100)  # the best places that fitted take part
-    confirm_tries: int = Field(20, ge=1, le=10_000)  # later scans tried, at most
+    confirm_tries: int = Field(20, ge=1, le=1000)  # later scans tried, at most
     # an accepted start must keep tracking (trusted registrations) over its first seconds of
     # motion: this long and this far, with no gap without a trusted registration over
     # confirm_gap s; otherwise it is confirmed against the other places that fit
@@ -217,17 +273,29 @@ class InitConfig(_Strict):
     deferred_moved: float = Field(0.5, ge=0, le=1000)  # m ... once the estimate moved this far
     # m: sigma of the first-pose prior along the body axes a given start cannot be checked on
     given_free_sigma: float = Field(1e-3, gt=0, le=10)
-    floor_bin: float = Field(1.0, gt=0, le=100)  # m: floor points this close in z: one floor
+    floor_bin: float = Field(1.0, ge=0.05, le=100)  # m: floor points this close in z: one floor
     floor_min_points: int = Field(10, ge=1, le=10**6)  # floor points a hypothesis cell needs
     ground_below: float = Field(0.4, ge=0, le=100)  # m: probe points further below are floor
     fit_gate: float = Field(0.3, gt=0, le=100)  # m: inlier distance of the acceptance test
     pull_shift: float = Field(0.3, gt=0, le=100)  # m: the observability test shifts this far
     pull_back: float = Field(0.05, gt=0, le=100)  # m: ... and the scan must pull it back so near
-    slide_step: float = Field(0.5, gt=0, le=100)  # m: offsets of the search along a free line
-    slide_refined: int = Field(6, ge=1, le=1000)  # best offsets (1 m apart) refined per slide
+    slide_step: float = Field(0.5, ge=0.05, le=100)  # m: offsets of the search along a free line
+    slide_refined: int = Field(6, ge=1, le=100)  # best offsets (1 m apart) refined per slide
     slide_fit_margin: float = Field(0.05, ge=0, le=1)  # fits this close to the best are slid
     weak_ratio: float = Field(0.1, gt=0, le=1)  # position information below this share: weak
     prune_slack: float = Field(0.05, ge=0, le=1)  # bound this far below the best: pruned
+
+    @model_validator(mode="after")
+    def _bounded_search(self) -> InitConfig:
+        # the pre-score holds a probe point per yaw per kept hypothesis: the product, not
+        # either factor, is what the memory of the search grows with
+        work = self.yaw_steps * self.probe_points
+        if work > MAX_YAW_PROBE_WORK:
+            raise ValueError(
+                f"init.yaw_steps x init.probe_points is {work}, at most {MAX_YAW_PROBE_WORK} "
+                f"(the start search's memory grows with it)"
+            )
+        return self
 
 
 class TrackingConfig(_Strict):
@@ -278,7 +346,7 @@ class QualityConfig(_Strict):
 
     # frames without a trusted registration inside a gap this short (s) stay certified
     max_gap: float = Field(0.5, ge=0, le=3600)
-    check_points: int = Field(512, ge=16, le=10**6)  # scan points kept per frame for the check
+    check_points: int = Field(512, ge=16, le=10**5)  # scan points kept per frame for the check
     check_gate: float = Field(0.3, gt=0, le=100)  # m: inlier distance of that check
     # the final pose must fit the scan nearly as well as the registration did ...
     fit_drop: float = Field(0.1, ge=0, le=1)
@@ -311,7 +379,7 @@ class GraphConfig(_Strict):
     # a position known to 0.1 m); QR has no such test
     factorization: Literal["qr", "cholesky"] = "qr"
     batch_smoothing: bool = True
-    batch_max_iterations: int = Field(30, ge=0, le=10_000)
+    batch_max_iterations: int = Field(30, ge=0, le=1000)
     prior_sigma_rot: float = Field(0.01, gt=0, le=10)
     prior_sigma_trans: float = Field(0.05, gt=0, le=1000)
     # a numerical failure that stabilising does not fix starts a new segment at the newest
@@ -327,12 +395,12 @@ class GraphConfig(_Strict):
 
 
 class OutputConfig(_Strict):
-    map_voxel: float = Field(0.1, ge=0.001, le=10)
+    map_voxel: float = Field(0.1, ge=0.01, le=10)
     assemble_map: bool = True
     map_every: int = Field(1, ge=1, le=10**6)  # use every n-th scan for the assembled map
-    max_points_per_frame: int = Field(8000, ge=1, le=10**8)  # per-scan points kept for the map
+    max_points_per_frame: int = Field(8000, ge=1, le=10**6)  # per-scan points kept for the map
     # each frame's own points in scans.npz, for a viewer's current-scan overlay (0: none)
-    scan_points: int = Field(1000, ge=0, le=10**6)
+    scan_points: int = Field(1000, ge=0, le=10**5)
 
 
 class EngineConfig(_Strict):
@@ -347,7 +415,7 @@ class EngineConfig(_Strict):
     output: OutputConfig = Field(default_factory=OutputConfig)
     tracking: TrackingConfig = Field(default_factory=TrackingConfig)
     quality: QualityConfig = Field(default_factory=QualityConfig)
-    num_threads: int = Field(2, ge=1, le=256)
+    num_threads: int = Field(2, ge=1, le=64)
 
     def config_hash(self) -> str:
         """Short sha256 of the canonical JSON, recorded in run.json to tell runs apart."""

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.pose import ROTATION_TOLERANCE
 from paloc.engine import map_cache
-from paloc.engine.config import EngineConfig
+from paloc.engine.config import EngineConfig, rigid_problem
 from paloc.engine.imu_outliers import ImuOutliers, clean
 from paloc.engine.map_factor import PriorMap
 from paloc.errors import ConfigError, InputFileError
@@ -41,6 +42,10 @@ def _metadata_extrinsic(bag: Path) -> tuple[np.ndarray, str] | None:
         raise InputFileError(meta, f"not valid JSON ({error})") from error
     if "T_imu_lidar" not in data:
         return None
+    # a file written by another program may print its rotation to a few decimals
+    problem = rigid_problem(data["T_imu_lidar"], ROTATION_TOLERANCE)
+    if problem is not None:
+        raise InputFileError(meta, f"T_imu_lidar {problem}")
     return np.asarray(data["T_imu_lidar"], dtype=float).reshape(4, 4), str(meta)
 
 
