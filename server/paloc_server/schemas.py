@@ -22,9 +22,10 @@ class UserOut(ORM):
 
 
 class Request(BaseModel):
-    """A request body: finite numbers only, and ids that are integers (not ``true``)."""
+    """A request body: finite numbers only, ids that are integers (not ``true``), and no field
+    it does not know (a misspelt one, `overides`, is a 422, not silently ignored)."""
 
-    model_config = ConfigDict(allow_inf_nan=False)
+    model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
 
 
 class UserCreate(Request):

@@ -109,6 +109,58 @@ def test_run_requests_are_validated_before_queueing(service: Service, http: http
     assert http.get("/api/v1/runs").json() == []  # nothing was queued
 
 
+SCALED = [[1000.0, 0, 0, 0.1], [0, 1000.0, 0, 0], [0, 0, 1000.0, 0], [0, 0, 0, 1]]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field", "why"),
+    [
+        ({"input": {"T_imu_lidar": SCALED}}, "input.T_imu_lidar", "orthonormal"),
+        ({"input": {"T_imu_lidar": [[0.0] * 4] * 4}}, "input.T_imu_lidar", "all zero"),
+        ({"input": {"start": 30.0, "stop": 10.0}}, "input.stop", "input.start"),
+        ({"init": {"yaw_steps": 10**6}}, "init.yaw_steps", "360"),
+        ({"init": {"grid_step": 0.001}}, "init.grid_step", "0.25"),
+        ({"odometry": {"icp_max_iterations": 10**9}}, "odometry.icp_max_iterations", "1000"),
+    ],
+)
+def test_run_config_is_validated_completely_at_creation(
+    service: Service, http: httpx.Client, overrides: dict, field: str, why: str
+) -> None:
+    body = assert_json_4xx(
+        http.post(
+            "/api/v1/runs",
+            json={"sequence_id": service.seq, "map_id": service.map, "overrides": overrides},
+        ),
+        422,
+    )  # type: ignore[attr-defined]
+    assert body["detail"].startswith(field) and why in body["detail"], body
+    assert http.get("/api/v1/runs").json() == []
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "body", "field"),
+    [
+        ("post", "/runs", {"initial_pos": [0, 0, 0, 0, 0, 0, 1]}, "initial_pos"),
+        ("post", "/runs", {"overides": {"odometry": {"voxel_size": 0.3}}}, "overides"),
+        ("post", "/auth/login", {"username": "a", "password": "b", "otp": "1"}, "otp"),
+        ("post", "/tokens", {"name": "x", "expires": 3}, "expires"),
+        ("post", "/users", {"username": "someone", "password": "p" * 12, "admin": True}, "admin"),
+        ("post", "/runs/1/shares", {"username": "x", "write": True}, "write"),
+        ("post", "/suites", {"name": "s", "sequences": [], "quota": 1}, "quota"),
+        ("post", "/suites/1/submissions/uploads", {"uploads": ["x"], "lable": "a"}, "lable"),
+    ],
+)
+def test_unknown_fields_are_refused_everywhere(
+    service: Service, http: httpx.Client, method: str, path: str, body: dict, field: str
+) -> None:
+    if path == "/runs":
+        body = {"sequence_id": service.seq, "map_id": service.map, **body}  # type: ignore[attr-defined]
+    response = http.request(method.upper(), f"/api/v1{path}", json=body)
+    detail = assert_json_4xx(response, 422)["detail"]
+    assert field in str(detail), detail
+    assert http.get("/api/v1/runs").json() == []
+
+
 def post_raw(http: httpx.Client, path: str, text: str) -> httpx.Response:
     """JSON text as sent, e.g. with ``Infinity``, which Python's json module accepts."""
     return http.post(path, content=text.encode(), headers={"Content-Type": "application/json"})

@@ -66,6 +66,30 @@ def test_unreachable_server_is_one_line(inputs: tuple[Path, Path]) -> None:
     )
 
 
+@pytest.mark.parametrize(
+    ("setting", "words"),
+    [
+        ("input.T_imu_lidar=[[1000,0,0,0],[0,1000,0,0],[0,0,1000,0],[0,0,0,1]]", "orthonormal"),
+        ("odometry.bogus=1", "odometry.bogus"),
+        ("input.start=9", "input.stop"),
+    ],
+)
+def test_submit_validates_set_before_uploading(
+    inputs: tuple[Path, Path], setting: str, words: str
+) -> None:
+    """Refused before any connection: nothing listens at the server, so an upload attempt
+    would say "cannot reach" instead."""
+    bag, pmap = inputs
+    server = f"http://127.0.0.1:{free_port()}"
+    extra = ["--set", "input.stop=3"] if setting.startswith("input.start") else []
+    result = paloc(
+        "submit", str(bag), "--map", str(pmap), "--token", "t", "--server", server,
+        "--set", setting, *extra,
+    )  # fmt: skip
+    assert_one_line_error(result, 2, words)
+    assert "cannot reach" not in result.stderr and "uploading" not in result.stderr
+
+
 def test_wait_timeout_cancels_the_run_unless_kept(
     inputs: tuple[Path, Path], tmp_path: Path
 ) -> None:

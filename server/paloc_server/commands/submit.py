@@ -57,7 +57,7 @@ def submit(
     quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
     from paloc.commands.options import initial_pose as pose_option
     from paloc.commands.verdict import check_min_coverage
-    from paloc.engine.config import deep_merge, parse_overrides
+    from paloc.engine.config import deep_merge, load_config, parse_overrides
     from paloc.errors import ConfigError
     from paloc_server.client import sidecar_overrides
     from paloc_server.commands.service_client import fail, one_line_errors, open_client
@@ -67,6 +67,8 @@ def submit(
         flag = "--min-coverage" if min_coverage is not None else "--allow-degraded"
         raise ConfigError(flag, "needs --wait (the verdict is known once the run is done)")
     overrides = deep_merge(sidecar_overrides(bag), parse_overrides(sets or []))
+    # what the service refuses at run creation, refused before gigabytes are uploaded
+    load_config(preset=preset or None, overrides=overrides)
     pose = pose_option(initial_pose, initial_pose_file)
     client = open_client(server, token)
     with one_line_errors(server):
