@@ -251,6 +251,21 @@ class Submission(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow, index=True)
 
 
+class QuotaClaim(Base):
+    """One use of a user's daily submission quota to a suite, taken before the submission
+    is validated (a refused one uses it too). ``slot`` is below the suite's quota and unique
+    per user and suite: two requests cannot take the same one, so concurrent submissions
+    never exceed the quota; a slot older than the window is taken again by an update."""
+
+    __tablename__ = "quota_claims"
+    __table_args__ = (UniqueConstraint("suite_id", "owner_id", "slot"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    suite_id: Mapped[int] = mapped_column(ForeignKey("suites.id", ondelete="CASCADE"), index=True)
+    owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    slot: Mapped[int] = mapped_column(Integer)
+    claimed_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
 class SubmissionScore(Base):
     """A submission scored against one suite version: overall figures as columns (the
     leaderboard sorts on them), per-sequence figures and reports in ``sequences``."""

@@ -333,7 +333,9 @@ class SuiteDetail(SuiteOut):
     shown_version: int
     versions: list[SuiteVersionOut]
     sequences: list[SuiteSequenceOut]
-    submissions_today: int = Field(description="your submissions in the last 24 h")
+    submissions_today: int = Field(
+        description="your submissions in the last 24 h, refused ones too (what the quota counts)"
+    )
 
 
 class SubmissionFromUploads(Request):

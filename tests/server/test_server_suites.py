@@ -138,7 +138,7 @@ def test_bad_submissions_are_one_clear_error(bench: Bench) -> None:
                          files=[("files", ("x.zip", b"PK no zip"))])  # fmt: skip
     assert not_zip.status_code == 422 and "x.zip: not a readable zip" in not_zip.json()["detail"]
     listed = bench.call("member", "GET", f"/suites/{suite}/submissions").json()
-    assert listed == []  # nothing refused was stored (nor counts against the quota)
+    assert listed == []  # nothing refused was stored (but each used a quota slot)
 
 
 def test_a_tus_upload_per_sequence_is_one_submission(bench: Bench) -> None:
@@ -185,6 +185,35 @@ def test_quota_refuses_the_next_submission_with_retry_after(bench: Bench) -> Non
     assert bench.submit("member", other, both(0.01)).status_code == 201
     for _ in range(3):
         assert bench.submit("admin", suite, both(0.01)).status_code == 201
+
+
+def test_a_refused_submission_counts_against_the_quota(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=2)["id"]
+    broken = bench.submit("member", suite, {**both(0.01), "b.tum": "not a trajectory\n"})
+    assert broken.status_code == 422
+    assert bench.call("member", "GET", f"/suites/{suite}").json()["submissions_today"] == 1
+    assert bench.submit("member", suite, both(0.01)).status_code == 201
+    refused = bench.submit("member", suite, both(0.01, seed=4))
+    assert refused.status_code == 429 and "refused ones count too" in refused.json()["detail"]
+    assert len(bench.call("member", "GET", f"/suites/{suite}/submissions?mine=true").json()) == 1
+
+
+def test_a_refusal_does_not_reveal_the_hidden_ground_truth(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=None)["id"]
+    for shift, keep in ((1000.0, 1.0), (0.0, 0.005)):  # no time in common; two poses
+        rows = estimate(B_ROWS, 0.01, keep=keep)
+        rows[:, 0] += shift
+        refused = bench.submit("member", suite, {**both(0.01), "b.tum": tum_text(rows)})
+        assert refused.status_code == 422, refused.text
+        detail = refused.json()["detail"]
+        assert detail.startswith("b.tum: ") and "hidden ground truth" in detail, detail
+        span = f"{B_ROWS[0, 0]:.1f}"[:3]  # 500.0: the hidden reference's first stamp
+        assert span not in detail and "spans" not in detail and "300" not in detail, detail
+    # a public sequence's refusal still says why in full
+    rows = estimate(A_ROWS, 0.01)
+    rows[:, 0] += 1000.0
+    public = bench.submit("member", suite, {**both(0.01), "a.tum": tum_text(rows)})
+    assert public.status_code == 422 and "spans" in public.json()["detail"]
 
 
 def test_the_coverage_rule_scores_a_partial_trajectory_zero(bench: Bench) -> None:

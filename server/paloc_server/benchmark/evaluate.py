@@ -11,7 +11,8 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from paloc.errors import PalocError
+from paloc.core.trajectory import TrajectoryError
+from paloc.errors import InputFileError, PalocError
 from paloc_server.benchmark.files import SubmissionError
 from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.core.storage import Storage
@@ -21,6 +22,12 @@ from paloc_server.services.scoring import ScoreParams, headline, score_against_r
 
 UNSCORED = {"ate_rmse": None, "rpe_rmse": None, "drift_pct": None, "drift_deg_per_m": None,
             "coverage": 0.0, "matched": 0, "ground_truth_poses": 0, "score": 0.0}  # fmt: skip
+HIDDEN_REASON = "cannot be scored against the sequence's hidden ground truth"
+HIDDEN_REASONS = {
+    "AssociationError": "too few of its poses match the hidden ground truth's times (check "
+    "the file's time stamps: the same clock as the sequence's bag)",
+    "AlignmentError": "its poses matched to the hidden ground truth cannot be aligned to it",
+}
 METRICS = ("score", "ate_rmse", "rpe_rmse", "drift_pct", "drift_deg_per_m", "coverage")
 
 
@@ -58,6 +65,14 @@ def sequence_figures(report: dict[str, Any], formula: ScoreFormula) -> dict[str,
     }
 
 
+def _about_the_file_only(error: PalocError) -> bool:
+    """A malformed submitted file (its own lines, shape, times), not how it fits the truth."""
+    text = str(error).lower()
+    return isinstance(error, (InputFileError, TrajectoryError)) and not any(
+        word in text for word in ("reference", "ground truth", "ground-truth", "spans")
+    )
+
+
 def _score_one(
     db: Session,
     storage: Storage,
@@ -74,6 +89,11 @@ def _score_one(
     try:
         return score_against_run(db, storage, run, reference, estimate, params, inputs)
     except PalocError as error:
+        if sequence.hidden and not _about_the_file_only(error):
+            # the evaluator's reasons describe both sides (the reference's time span, its
+            # pose count): of a hidden ground truth nothing but that it did not fit is said
+            reason = HIDDEN_REASONS.get(type(error).__name__, HIDDEN_REASON)
+            raise SubmissionError(f"{filename}: {reason}") from None
         names = {estimate: filename, reference: f"the ground truth of {sequence.name}"}
         message = user_message(str(error), names, [storage.root.resolve(), storage.root])
         raise SubmissionError(

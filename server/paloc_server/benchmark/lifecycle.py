@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from paloc_server import crud, crud_suites
 from paloc_server.benchmark.evaluate import SubmissionResult, score_submission
 from paloc_server.benchmark.files import SubmissionError, collect
-from paloc_server.benchmark.quota import check_quota
+from paloc_server.benchmark.quota import claim_quota
 from paloc_server.core.storage import Storage
 from paloc_server.models import Run, Submission, SubmissionScore, Suite, User, utcnow
 from paloc_server.services.scoring import trajectory_path
@@ -124,8 +124,9 @@ def submit(
     workdir: Path,
     limit: int,
 ) -> Submission:
-    """Check the quota, validate and score every file, then store the submission."""
-    check_quota(db, suite, user)
+    """Take a quota slot (kept when the submission is refused), validate and score every
+    file, then store the submission."""
+    claim_quota(db, suite, user)
     sequences = crud_suites.sequences_of(db, suite)
     found = collect(files, [s.name for s in sequences], workdir, limit)
     result = score_submission(db, storage, suite, sequences, found)

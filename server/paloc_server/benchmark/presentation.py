@@ -12,8 +12,8 @@ from paloc_server import crud_suites
 from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.benchmark.hidden import visible_result
 from paloc_server.benchmark.leaderboard import NUMBERS
-from paloc_server.benchmark.quota import WINDOW
-from paloc_server.models import Run, Submission, SubmissionScore, Suite, User, utcnow
+from paloc_server.benchmark.quota import used_today
+from paloc_server.models import Run, Submission, SubmissionScore, Suite, User
 from paloc_server.schemas import (
     SubmissionDetail,
     SubmissionOut,
@@ -35,11 +35,6 @@ def sees(user: User, owner_id: int | None) -> bool:
 def suite_detail(db: Session, user: User, suite: Suite, version: int | None) -> SuiteDetail:
     sequences = crud_suites.sequences_of(db, suite, version)
     owners = truth_owners(db, {s.run_id for s in sequences})
-    today = [
-        s
-        for s in crud_suites.submissions_of(db, suite.id, user.id)
-        if s.created_at > utcnow() - WINDOW
-    ]
     return SuiteDetail(
         **{k: getattr(suite, k) for k in SuiteDetail.model_fields if hasattr(suite, k)},
         formula_text=ScoreFormula(**suite.formula).text(),
@@ -53,7 +48,7 @@ def suite_detail(db: Session, user: User, suite: Suite, version: int | None) -> 
             )
             for s in sequences
         ],
-        submissions_today=len(today),
+        submissions_today=used_today(db, suite, user),
     )
 
 
