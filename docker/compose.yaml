@@ -68,7 +68,7 @@ services:
       <<: *paloc-env
       PALOC_HOST: 0.0.0.0
       PALOC_PORT: "8000"
-      PALOC_FORWARDED_ALLOW_IPS: ${PALOC_FORWARDED_ALLOW_IPS:-127.0.0.1}
+      PALOC_FORWARDED_ALLOW_IPS: ${PALOC_FORWARDED_ALLOW_IPS:-}
       PALOC_CORS_ORIGINS: ${PALOC_CORS_ORIGINS:-[]}
       # the first admin, created at the first start (empty: none; use `run --rm api admin ...`)
       PALOC_ADMIN_USERNAME: ${PALOC_ADMIN_USERNAME:-}

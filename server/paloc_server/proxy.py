@@ -4,8 +4,9 @@
 Behind nginx or Traefik the API sees the proxy's address, ``http`` and an internal host name,
 so absolute URLs it generates (tus ``Location`` headers) would point at the container. uvicorn
 handles Proto and For but not Host; this middleware adds Host and applies all three from the
-app itself, trusting only ``PALOC_FORWARDED_ALLOW_IPS``, so the trust rule is the same however
-the app is served (``paloc serve`` turns uvicorn's own handling off).
+app itself, trusting only ``PALOC_FORWARDED_ALLOW_IPS`` (default: no peer, not even loopback),
+so the trust rule is the same however the app is served (``paloc serve`` turns uvicorn's own
+handling off).
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 class ForwardedHeadersMiddleware:
     """Rewrite Host from ``X-Forwarded-Host``, then scheme and client as uvicorn does."""
 
-    def __init__(self, app: ASGI3Application, trusted_hosts: str = "127.0.0.1") -> None:
-        self.inner = ProxyHeadersMiddleware(app, trusted_hosts)
+    def __init__(self, app: ASGI3Application, trusted_hosts: str = "") -> None:
+        # none by default: a forwarded address from a peer nobody named would let any local
+        # process (or a proxy that passes the header on) pick the address sign-in limits count
+        hosts = [h.strip() for h in trusted_hosts.split(",") if h.strip()]
+        self.inner = ProxyHeadersMiddleware(app, hosts if hosts != ["*"] else "*")
 
     async def __call__(
         self, scope: Scope, receive: ASGIReceiveCallable, send: ASGISendCallable

@@ -19,6 +19,8 @@ END = "<!-- settings:end -->"
 def _default(value: Any) -> str:
     if value is None:
         return "unset"
+    if value == "":
+        return "empty"
     if isinstance(value, Path):
         return f"`{value}`"
     if isinstance(value, list):

@@ -83,3 +83,40 @@ def test_forwarded_headers_from_an_untrusted_peer_are_ignored(tmp_path: Path) ->
     log = service.api.log.read_text()
     assert "203.0.113.7" not in log
     assert "POST /api/v1/uploads" in log and not log.lstrip().startswith("{")
+
+
+def sign_in(service: Service, name: str, forwarded_for: str) -> httpx.Response:
+    return httpx.post(
+        f"{service.url}/api/v1/auth/login",
+        json={"username": name, "password": "a guess"},
+        headers={"X-Forwarded-For": forwarded_for},
+        timeout=30,
+    )
+
+
+def test_by_default_no_peer_is_trusted_so_the_address_limit_holds(tmp_path: Path) -> None:
+    """A loopback peer's ``X-Forwarded-For`` chose the address the sign-in limit counts: one
+    new address per guess was unlimited guessing. Trusted only where a setting names them."""
+    for name in ("default", "trusting"):
+        (tmp_path / name).mkdir()
+    service, token = serve(tmp_path / "default", PALOC_SIGN_IN_FAILURES_PER_ADDRESS="3")
+    try:
+        codes = [sign_in(service, f"user{i}", f"198.51.100.{i}").status_code for i in range(5)]
+        assert codes == [401, 401, 401, 429, 429], codes
+        location = create_upload(service, token).headers["Location"]
+        assert location.startswith(f"{service.url}/api/v1/uploads/"), location
+    finally:
+        service.stop()
+    assert "203.0.113.7" not in service.api.log.read_text()
+    trusting, _ = serve(
+        tmp_path / "trusting",
+        PALOC_SIGN_IN_FAILURES_PER_ADDRESS="3",
+        PALOC_FORWARDED_ALLOW_IPS="127.0.0.1",
+    )
+    try:  # behind a named proxy the forwarded address is the client's, and counted as such
+        codes = [sign_in(trusting, f"user{i}", f"198.51.100.{i}").status_code for i in range(5)]
+        assert codes == [401] * 5, codes
+        same = [sign_in(trusting, f"other{i}", "198.51.100.200").status_code for i in range(4)]
+        assert same == [401, 401, 401, 429], same
+    finally:
+        trusting.stop()

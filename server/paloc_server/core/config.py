@@ -137,10 +137,11 @@ class Settings(BaseSettings):
     )
     port: int = Field(default=8000, ge=1, le=65535, description="port `paloc serve` binds")
     forwarded_allow_ips: str = Field(
-        default="127.0.0.1",
+        default="",
         description="comma-separated proxy addresses or networks "
         "whose `X-Forwarded-Proto`/`-For`/`-Host` "
-        "headers are trusted; `*` trusts every peer",
+        "headers are trusted (default none: the peer's address is the client's); "
+        "`*` trusts every peer",
     )
     log_format: Literal["plain", "json"] = Field(
         default="plain",
