@@ -10,7 +10,11 @@ import sys
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from sqlalchemy.orm import Session
 
 from helpers.service import (
     Service,
@@ -19,7 +23,9 @@ from helpers.service import (
     write_small_bag,
     write_small_map,
 )
+from helpers.suites import estimate, ground_truth, publish_into_service, tum_text
 from paloc_server.client import Client
+from paloc_server.core.config import Settings
 
 
 @pytest.fixture(scope="module")
@@ -285,6 +291,111 @@ def test_evaluation_needs_ground_truth(
     assert_json_4xx(response, 422)
     assert_json_4xx(http.post(f"/api/v1/runs/{run['id']}/evaluations"), 422)
     http.post(f"/api/v1/runs/{run['id']}/cancel")
+
+
+def _pcd(xyz: np.ndarray, points: int | None = None) -> bytes:
+    n = len(xyz) if points is None else points
+    header = (
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n"
+    )
+    return header.encode() + np.asarray(xyz, np.float32).tobytes()
+
+
+GOOD_XYZ = np.random.default_rng(1).uniform(-10, 10, (2000, 3))
+TRUTH = ground_truth()
+
+
+@pytest.fixture(scope="module")
+def truth_run(service: Service) -> int:
+    """A succeeded run with a ground truth, of the uploaded sequence and map (the stand-ins
+    ``publish_run`` made, without files, are removed)."""
+    from paloc_server.core.db import make_engine
+    from paloc_server.models import PriorMap, Run
+    from paloc_server.models import Sequence as SequenceRow
+
+    run_id = publish_into_service(service, "admin", {"gt": TRUTH})["gt"]
+    settings = Settings(data_dir=Path(service.env["PALOC_DATA_DIR"]))
+    engine = make_engine(settings)
+    try:
+        with Session(engine) as db:
+            run = db.get(Run, run_id)
+            assert run is not None
+            stand_ins = db.get(SequenceRow, run.sequence_id), db.get(PriorMap, run.map_id)
+            run.sequence_id, run.map_id = service.seq, service.map  # type: ignore[attr-defined]
+            db.flush()
+            for row in stand_ins:
+                db.delete(row)
+            db.commit()
+    finally:
+        engine.dispose()
+    return run_id
+
+
+def post_map(http: httpx.Client, run_id: int, body: bytes, name: str = "est.pcd"):  # type: ignore[no-untyped-def]
+    return http.post(
+        f"/api/v1/runs/{run_id}/evaluations",
+        files={
+            "trajectory": ("est.tum", tum_text(estimate(TRUTH, 0.01)).encode()),
+            "map": (name, body),
+        },
+        timeout=120,
+    )
+
+
+def test_a_map_evaluation_scores_a_good_map(http: httpx.Client, truth_run: int) -> None:
+    response = post_map(http, truth_run, _pcd(GOOD_XYZ))
+    assert response.status_code == 201, response.text
+    assert response.json()["report"]["map_evaluation"]
+
+
+@pytest.mark.parametrize(
+    ("body", "why"),
+    [
+        (_pcd(np.vstack([GOOD_XYZ, [[1e9, 0.0, 0.0]]])), "from the origin"),  # open3d overflow
+        (_pcd(np.vstack([GOOD_XYZ, [[0.0, -3e7, 0.0]]])), "from the origin"),
+        (_pcd(np.full((50, 3), np.nan)), "finite"),
+        (_pcd(np.full((50, 3), np.inf)), "finite"),
+        (_pcd(np.array([[np.nan, 0, 0], [np.inf, 1, 1], [-np.inf, 2, 2]])), "finite"),
+        (_pcd(np.zeros((0, 3))), ""),
+        (b"", ""),
+        (_pcd(GOOD_XYZ)[: len(_pcd(GOOD_XYZ)) // 2], ""),  # truncated binary data
+        (_pcd(GOOD_XYZ)[:60], ""),  # truncated header
+        (b"\x00\xff" * 300, ""),
+    ],
+)
+def test_hostile_evaluation_maps_are_a_4xx_with_a_reason(
+    http: httpx.Client, truth_run: int, body: bytes, why: str
+) -> None:
+    detail = assert_json_4xx(post_map(http, truth_run, body))["detail"]
+    assert isinstance(detail, str) and "\n" not in detail and why in detail, detail
+    assert "Traceback" not in detail and "/tmp" not in detail
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    coordinates=st.lists(
+        st.tuples(*[st.floats(width=32, allow_nan=True, allow_infinity=True)] * 3),
+        min_size=0,
+        max_size=40,
+    ),
+    declared=st.one_of(st.none(), st.integers(0, 100)),
+    cut=st.one_of(st.none(), st.integers(0, 400)),
+)
+def test_fuzzed_evaluation_maps_never_give_a_server_error(
+    http: httpx.Client,
+    truth_run: int,
+    coordinates: list[tuple[float, float, float]],
+    declared: int | None,
+    cut: int | None,
+) -> None:
+    """Arbitrary float32 coordinates (NaN, inf, huge, subnormal), a point count that lies,
+    and truncation at any byte: a 201 or a 4xx, never a 500."""
+    body = _pcd(np.array(coordinates, dtype=np.float32).reshape(-1, 3), declared)
+    if cut is not None:
+        body = body[:cut]
+    response = post_map(http, truth_run, body)
+    assert response.status_code < 500, (response.status_code, response.text)
 
 
 def test_compare_needs_two_runs(http: httpx.Client) -> None:

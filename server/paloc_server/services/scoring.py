@@ -23,6 +23,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc.core.trajectory import Trajectory, TrajectoryError
+from paloc.errors import InputFileError, PalocError
 from paloc.eval.options import (
     Align,
     DeltaUnit,
@@ -200,15 +201,31 @@ def score_against_run(
     return report
 
 
+def _map_points(path: Path, name: str) -> np.ndarray:
+    """A map file's finite points; a file the reader fails on is an ``InputFileError``."""
+    from paloc.io.map_loader import load_map
+
+    try:
+        return load_map(path).points
+    except PalocError:
+        raise
+    except (ValueError, OSError, RuntimeError, EOFError, IndexError) as error:
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise InputFileError(path, f"{name} map is not a readable point cloud ({reason})") from None
+
+
 def score_map(
     reference_map: Path, estimate_map: Path, params: ScoreParams, inputs: dict[str, Any]
 ) -> dict[str, Any]:
-    from paloc.eval.map_metrics import evaluate_maps
+    from paloc.eval.map_metrics import check_extent, evaluate_maps
     from paloc.eval.report import map_report, to_json
-    from paloc.io.map_loader import load_map
+    from paloc.io.map_loader import voxel_downsample
 
-    ref = load_map(reference_map, voxel=params.map_voxel).points
-    est = load_map(estimate_map, voxel=params.map_voxel).points
+    # the extent is checked before voxelising: a point at 1e9 m would overflow the grid
+    ref, est = _map_points(reference_map, "reference"), _map_points(estimate_map, "estimated")
+    for points, name in ((ref, "reference"), (est, "estimated")):
+        check_extent(points, params.map_voxel, name)
+    ref, est = voxel_downsample(ref, params.map_voxel), voxel_downsample(est, params.map_voxel)
     evaluation = evaluate_maps(ref, est, params.map_options())
     return json.loads(to_json(map_report(evaluation, inputs)))
 

@@ -79,6 +79,34 @@ def _check_points(points: np.ndarray, name: str) -> np.ndarray:
     return p
 
 
+# A map is a site, not the planet: beyond this from its origin a point is a corrupt value or a
+# unit mistake (ECEF coordinates stay below 6.4e6 m) ...
+MAX_COORDINATE_M = 1e7
+# ... and a voxel grid at most this many cells along an axis (open3d indexes voxels with
+# 32-bit integers and refuses wider grids with an exception, not a reason)
+MAX_VOXELS_PER_AXIS = 2**30
+
+
+def check_extent(points: np.ndarray, voxel: float | None, name: str) -> None:
+    """Refuse, naming the map, a cloud that cannot be voxelised at ``voxel`` m (finite
+    points assumed): a point absurdly far off, or an extent too wide for the grid."""
+    if len(points) == 0:
+        return
+    far = float(np.abs(points).max())
+    if far > MAX_COORDINATE_M:
+        raise PalocError(
+            f"{name} map: a point lies {far:.3g} m from the origin (at most "
+            f"{MAX_COORDINATE_M:.0e} m; a corrupt point, or millimetres for metres?)"
+        )
+    if voxel:
+        extent = float((points.max(axis=0) - points.min(axis=0)).max())
+        if extent / voxel > MAX_VOXELS_PER_AXIS:
+            raise PalocError(
+                f"{name} map: its extent of {extent:.3g} m is {extent / voxel:.3g} voxels of "
+                f"{voxel:g} m along an axis (at most 2^30); use a larger voxel"
+            )
+
+
 def _nn_distances(
     tree, queries: np.ndarray, order: np.ndarray, bound: float, workers: int
 ) -> np.ndarray:
@@ -168,6 +196,9 @@ def evaluate_maps(
     t0 = time.perf_counter()
     ref = _check_points(ref_points, "reference")
     est = _check_points(est_points, "estimated")
+    for points, name in ((ref, "reference"), (est, "estimated")):
+        for voxel in (opts.voxel, opts.icp_voxel if opts.icp else None):
+            check_extent(points, voxel, name)
     if opts.voxel:
         ref, est = voxel_downsample(ref, opts.voxel), voxel_downsample(est, opts.voxel)
         timings["voxel"] = time.perf_counter() - t0
