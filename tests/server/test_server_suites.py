@@ -9,7 +9,6 @@ import csv
 import io
 import json
 import math
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -354,16 +353,39 @@ def test_creating_a_suite_checks_names_runs_and_options(bench: Bench) -> None:
 
 
 def test_a_scene_link_from_before_the_hiding_stops_working(bench: Bench) -> None:
+    """Checked when the link is served: a member's link issued the instant before the run is
+    hidden (it used to pass within ~1.6 s, links being stamped to the second) stops working;
+    its owner's and an admin's, issued before or after, keep working."""
     hidden = bench.runs["b"]
     bench.call("maintainer", "POST", f"/runs/{hidden}/shares", json={"username": "member"})
     link = bench.call("member", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    owners = bench.call("maintainer", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
     assert bench.client.get(link).text == "scene bytes"
-    time.sleep(1.5)  # links are stamped to the second
-    bench.make_suite()
+    bench.make_suite()  # at once: no second passes between the link and the hiding
     refused = bench.client.get(link)
-    assert refused.status_code == 403 and "predates" in refused.json()["detail"]
+    assert refused.status_code == 403, refused.text
+    assert "hidden ground truth of benchmark 'hall'" in refused.json()["detail"]
+    assert bench.client.get(owners).status_code == 200
     fresh = bench.call("maintainer", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
     assert bench.client.get(fresh).status_code == 200
+    admins = bench.call("admin", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    assert bench.client.get(admins).status_code == 200
+    assert bench.call("member", "GET", f"/runs/{hidden}/viewer").status_code == 403
+
+
+def test_a_live_link_from_before_the_hiding_stops_working(bench: Bench) -> None:
+    from paloc_server.api.routes.viewer import signed_live_query, signing_key
+
+    hidden = bench.runs["b"]
+    key = signing_key(bench.client.app.state.storage)  # type: ignore[attr-defined]
+    member_query, _ = signed_live_query(key, hidden)
+    owner_query, _ = signed_live_query(key, hidden, truth=True)
+    assert bench.client.get(f"/scenes/{hidden}/live.json?{member_query}").status_code == 200
+    bench.make_suite()
+    refused = bench.client.get(f"/scenes/{hidden}/live.json?{member_query}")
+    assert refused.status_code == 403 and "hidden ground truth" in refused.json()["detail"]
+    kept = bench.client.get(f"/scenes/{hidden}/live.json?{owner_query}")
+    assert kept.status_code == 200, kept.text
 
 
 def test_a_members_evaluation_from_before_the_hiding_is_not_scored_again(bench: Bench) -> None:

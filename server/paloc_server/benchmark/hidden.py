@@ -5,10 +5,9 @@ maintainer who computed it) and admins see everything."""
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc_server.crud import ForbiddenError, get_visible_evaluation
@@ -43,15 +42,6 @@ def hiding_suite(db: Session, run_id: int) -> str | None:
         .join(SuiteSequence, SuiteSequence.version_id == SuiteVersion.id)
         .where(SuiteSequence.run_id == run_id, SuiteSequence.hidden)
         .limit(1)
-    )
-
-
-def hidden_since(db: Session, run_id: int) -> datetime | None:
-    """When ``run_id`` first became a hidden ground truth (naive UTC), or None."""
-    return db.scalar(
-        select(func.min(SuiteVersion.created_at))
-        .join(SuiteSequence, SuiteSequence.version_id == SuiteVersion.id)
-        .where(SuiteSequence.run_id == run_id, SuiteSequence.hidden)
     )
 
 

@@ -23,7 +23,6 @@ import logging
 import os
 import secrets
 import time
-from datetime import UTC, datetime, timedelta
 from pathlib import Path as FsPath
 from typing import Annotated
 from urllib.parse import quote
@@ -35,7 +34,7 @@ from pydantic import BaseModel
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
-from paloc_server.benchmark.hidden import guard_truth, hidden_since, visible_evaluation
+from paloc_server.benchmark.hidden import guard_truth, hiding_suite, sees_truth, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, PriorMap, Run
 
@@ -69,22 +68,27 @@ def signing_key(storage: Storage) -> bytes:
     return path.read_bytes()
 
 
-def sign(key: bytes, run_id: int, expires: int, purpose: str = "scene") -> str:
-    return hmac.new(key, f"{purpose}:{run_id}:{expires}".encode(), hashlib.sha256).hexdigest()
+def sign(key: bytes, run_id: int, expires: int, purpose: str = "scene", truth: bool = False) -> str:
+    """The link's HMAC; ``truth``: issued to someone who may see the run even when it is a
+    hidden benchmark ground truth (its owner, an admin), checked again when it is served."""
+    scope = f"{purpose}+truth" if truth else purpose
+    return hmac.new(key, f"{scope}:{run_id}:{expires}".encode(), hashlib.sha256).hexdigest()
 
 
-def signed_scene_url(key: bytes, run_id: int, now: float | None = None) -> tuple[str, int]:
+def signed_scene_url(
+    key: bytes, run_id: int, now: float | None = None, truth: bool = False
+) -> tuple[str, int]:
     expires = int(now if now is not None else time.time()) + LINK_SECONDS
-    return (
-        f"/scenes/{run_id}/scene.viser?expires={expires}&sig={sign(key, run_id, expires)}",
-        expires,
-    )
+    sig = sign(key, run_id, expires, truth=truth)
+    return f"/scenes/{run_id}/scene.viser?expires={expires}&sig={sig}", expires
 
 
-def signed_live_query(key: bytes, run_id: int, now: float | None = None) -> tuple[str, int]:
+def signed_live_query(
+    key: bytes, run_id: int, now: float | None = None, truth: bool = False
+) -> tuple[str, int]:
     """``expires=T&sig=...`` of a live link (the live scene and its polls share it)."""
     expires = int(now if now is not None else time.time()) + LIVE_SECONDS
-    return f"expires={expires}&sig={sign(key, run_id, expires, 'live')}", expires
+    return f"expires={expires}&sig={sign(key, run_id, expires, 'live', truth)}", expires
 
 
 def viewer_url(scene_url: str) -> str:
@@ -93,23 +97,27 @@ def viewer_url(scene_url: str) -> str:
 
 def check_signature(
     key: bytes, run_id: int, expires: int, sig: str, purpose: str = "scene"
-) -> None:
-    if not hmac.compare_digest(sign(key, run_id, expires, purpose).encode(), sig.encode()):
+) -> bool:
+    """Refuse (403) a forged or expired link; True when it was issued with ``truth``."""
+    given = sig.encode()
+    truth = hmac.compare_digest(sign(key, run_id, expires, purpose, True).encode(), given)
+    if not truth and not hmac.compare_digest(sign(key, run_id, expires, purpose).encode(), given):
         raise HTTPException(403, "invalid scene link signature")
     if expires < time.time():
         raise HTTPException(403, "scene link expired; open the viewer again from the run page")
+    return truth
 
 
-def check_not_hidden_since(db: DB, run_id: int, expires: int, seconds: int = LINK_SECONDS) -> None:
-    """A link handed out before the run became a hidden benchmark ground truth may have gone
-    to a member; since then links go only to those who may see it (``viewer_link``)."""
-    since = hidden_since(db, run_id)
-    issued = datetime.fromtimestamp(expires - seconds, UTC).replace(tzinfo=None)
-    if since is not None and issued < since - timedelta(seconds=1):
+def check_not_hidden(db: DB, run_id: int, truth: bool) -> None:
+    """Checked when the link is served, not when it was issued: a link that went to someone
+    who may not see a hidden ground truth stops working the moment the run becomes one,
+    however shortly before that it was handed out."""
+    suite = None if truth else hiding_suite(db, run_id)
+    if suite is not None:
         raise HTTPException(
             403,
-            "this scene link predates the run becoming a hidden benchmark ground truth; "
-            "open the viewer again from the run page",
+            f"run {run_id} is now the hidden ground truth of benchmark {suite!r}: this scene "
+            "link no longer opens; open the viewer again from the run page",
         )
 
 
@@ -128,12 +136,13 @@ def _scene(db: DB, run_id: int) -> Artifact:
 def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> ViewerLink:
     run = crud.get_visible(db, Run, ident, user)
     guard_truth(db, user, run)
+    truth = sees_truth(user, run)
     if run.state in LIVE_STATES:
-        query, expires = signed_live_query(signing_key(storage), ident)
+        query, expires = signed_live_query(signing_key(storage), ident, truth=truth)
         url = f"/scenes/{ident}/live.viser?{query}"
         return ViewerLink(scene_url=url, expires=expires, viewer_url=viewer_url(url), live=True)
     _scene(db, ident)
-    url, expires = signed_scene_url(signing_key(storage), ident)
+    url, expires = signed_scene_url(signing_key(storage), ident, truth=truth)
     return ViewerLink(scene_url=url, expires=expires, viewer_url=viewer_url(url))
 
 
@@ -162,8 +171,7 @@ def scene_file(
     sig: Annotated[str, Query(pattern="^[0-9a-f]{64}$")],
     ident: int = Id,
 ) -> FileResponse:
-    check_signature(signing_key(storage), ident, expires, sig)
-    check_not_hidden_since(db, ident, expires)
+    check_not_hidden(db, ident, check_signature(signing_key(storage), ident, expires, sig))
     artifact = _scene(db, ident)
     return FileResponse(
         storage.path(artifact.storage_key),
@@ -177,13 +185,14 @@ Signature = Annotated[str, Query(pattern="^[0-9a-f]{64}$")]
 NO_STORE = {"Cache-Control": "no-store"}  # the live scene and its state change as the run goes
 
 
-def _live_run(db: DB, storage: Storage, ident: int, expires: int, sig: str) -> Run:
-    check_signature(signing_key(storage), ident, expires, sig, "live")
-    check_not_hidden_since(db, ident, expires, LIVE_SECONDS)
+def _live_run(db: DB, storage: Storage, ident: int, expires: int, sig: str) -> tuple[Run, bool]:
+    """The run of a live link, and whether the link was issued with ``truth``."""
+    truth = check_signature(signing_key(storage), ident, expires, sig, "live")
+    check_not_hidden(db, ident, truth)
     run = db.get(Run, ident)
     if run is None:
         raise HTTPException(404, f"run {ident} does not exist any more")
-    return run
+    return run, truth
 
 
 def _live_text(storage: Storage, run: Run) -> str | None:
@@ -207,7 +216,7 @@ def live_scene(
     from paloc.viewer.live_scene import live_recording
     from paloc_server.jobs.compute import SCENE_CEILING_M
 
-    run = _live_run(db, storage, ident, expires, sig)
+    run, _ = _live_run(db, storage, ident, expires, sig)
     prior_map = db.get(PriorMap, run.map_id)
     points = load_map(storage.path(prior_map.storage_key)).points if prior_map else None
     data = live_recording(
@@ -227,7 +236,7 @@ def live_scene(
 def live_state(
     db: DB, storage: StorageDep, expires: Expires, sig: Signature, ident: int = Id
 ) -> Response:
-    run = _live_run(db, storage, ident, expires, sig)
+    run, truth = _live_run(db, storage, ident, expires, sig)
     progress = run.progress or {}
     answer = {
         "state": run.state,
@@ -237,7 +246,8 @@ def live_state(
         "viewer_url": None,
     }
     if run.state == "succeeded" and crud.artifact_of(db, ident, SCENE_KIND) is not None:
-        answer["viewer_url"] = viewer_url(signed_scene_url(signing_key(storage), ident)[0])
+        scene = signed_scene_url(signing_key(storage), ident, truth=truth)[0]
+        answer["viewer_url"] = viewer_url(scene)
     # the live document is passed on as the engine wrote it (up to ~0.5 MB, polled each second)
     body = json.dumps(answer)[:-1] + ', "live": ' + (_live_text(storage, run) or "null") + "}"
     return Response(body, media_type="application/json", headers=NO_STORE)
