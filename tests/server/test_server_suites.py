@@ -336,6 +336,36 @@ def test_two_submissions_compare_sequence_by_sequence(bench: Bench) -> None:
     assert stray.status_code == 404
 
 
+def test_leaderboard_csv_neutralises_formula_cells(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=None)["id"]
+    labels = ['=HYPERLINK("http://evil.example","click")', "+cmd|' /C calc'!A0", "-2+3",
+              "@SUM(A1:A9)", "plain"]  # fmt: skip
+    for seed, label in enumerate(labels):
+        response = bench.submit("member", suite, both(0.01 + 0.01 * seed, seed=seed), label)
+        assert response.status_code == 201, response.text
+    exported = bench.call("member", "GET", f"/suites/{suite}/leaderboard?format=csv")
+    rows = {r["label"].lstrip("'"): r for r in csv.DictReader(io.StringIO(exported.text))}
+    assert set(rows) == set(labels)
+    for label in labels[:-1]:
+        assert rows[label]["label"] == "'" + label, rows[label]
+    assert rows["plain"]["label"] == "plain"
+    assert float(rows["plain"]["ate_rmse"]) > 0  # numbers stay numbers
+
+
+def test_csv_cells_starting_like_a_formula_are_prefixed() -> None:
+    from datetime import datetime
+
+    from paloc_server.benchmark.leaderboard import to_csv
+
+    row = {"rank": 1, "label": "\t=1+1", "username": "@bob", "submissions": 1,
+           "submission_id": 1, "score": -3.5, "created_at": datetime(2026, 1, 1)}  # fmt: skip
+    for start in ("=", "+", "-", "@", "\t", "\r"):
+        text = to_csv([{**row, "label": f"{start}x"}])
+        parsed = next(csv.DictReader(io.StringIO(text)))
+        assert parsed["label"] == f"'{start}x" and parsed["username"] == "'@bob"
+        assert parsed["score"] == "-3.5"
+
+
 def test_creating_a_suite_checks_names_runs_and_options(bench: Bench) -> None:
     def create(who: str = "maintainer", **body) -> tuple[int, str]:  # type: ignore[no-untyped-def]
         body = {"name": "x", "sequences": [{"name": "a", "run_id": bench.runs["a"]}], **body}

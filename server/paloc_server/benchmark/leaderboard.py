@@ -106,10 +106,24 @@ def board(
     return ranked
 
 
+# a cell a spreadsheet would run as a formula (=HYPERLINK(...), +cmd, -2+3, @SUM)
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def safe_cell(value: Any) -> Any:
+    """A text cell that starts like a formula, prefixed with ``'`` so a spreadsheet shows it
+    as text; numbers (a negative one too) are left as they are."""
+    if isinstance(value, str) and value.startswith(FORMULA_STARTS):
+        return "'" + value
+    return value
+
+
 def to_csv(rows: list[dict[str, Any]]) -> str:
     out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
+    # RFC 4180 line ends: a cell holding a CR or LF is then quoted, not a broken row
+    writer = csv.DictWriter(out, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\r\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({**row, "created_at": row["created_at"].isoformat()})
+        cells = {**row, "created_at": row["created_at"].isoformat()}
+        writer.writerow({key: safe_cell(value) for key, value in cells.items()})
     return out.getvalue()
