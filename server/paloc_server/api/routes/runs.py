@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
+from pathlib import Path as FsPath
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.responses import FileResponse, PlainTextResponse, Response
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
-from paloc_server.models import PriorMap, Run, Sequence, User
+from paloc_server.models import Artifact, PriorMap, Run, Sequence, User
+from paloc_server.redact import redact_document
 from paloc_server.schemas import (
     Comparison,
     RunCreate,
@@ -214,18 +218,54 @@ def logs(
         return PlainTextResponse(handle.read().decode(errors="replace"))
 
 
+def _report(
+    db: DB, storage: StorageDep, settings: SettingsDep, run: Run, artifact: Artifact
+) -> Response:
+    """The engine's ``run.json`` as the user may see it: the inputs by the names they were
+    uploaded as, no path of the server's storage, work or cache directories."""
+    path = storage.path(artifact.storage_key)
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise HTTPException(409, f"run {run.id}'s report cannot be read") from None
+    names: dict[str | FsPath, str] = {}
+    for model, ident in ((Sequence, run.sequence_id), (PriorMap, run.map_id)):
+        row = db.get(model, ident)
+        if row is not None:
+            names[storage.path(row.storage_key)] = row.filename
+            names[storage.root / row.storage_key] = row.filename
+    from paloc.engine.map_cache import cache_dir
+
+    roots = [storage.root, storage.root.resolve(), settings.data_dir, settings.data_dir.resolve()]
+    cache = cache_dir()
+    roots += [cache, cache.resolve()] if cache is not None else []
+    body = json.dumps(redact_document(document, names, roots), indent=2).encode()
+    return Response(
+        body,
+        media_type=artifact.media_type,
+        headers={
+            "X-Sha256": hashlib.sha256(body).hexdigest(),
+            "Content-Disposition": f'attachment; filename="{artifact.filename}"',
+        },
+    )
+
+
 @router.get("/{ident}/artifacts/{kind}", summary="Download one output", response_class=FileResponse)
 def download(
     db: DB,
     user: CurrentUser,
     storage: StorageDep,
+    settings: SettingsDep,
     kind: Annotated[str, Path(max_length=64)],
     ident: int = Id,
-) -> FileResponse:
-    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
+) -> Response:
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
     artifact = crud.artifact_of(db, ident, kind)
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
+    if kind == "report":
+        return _report(db, storage, settings, run, artifact)
     return FileResponse(
         storage.path(artifact.storage_key),
         media_type=artifact.media_type,
