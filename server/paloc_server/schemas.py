@@ -34,6 +34,23 @@ class UserCreate(Request):
     password: str | None = Field(default=None, min_length=8, max_length=256)
 
 
+def check_new_user(
+    username: str, role: str, password: str | None, fields: dict[str, str] | None = None
+) -> None:
+    """The rules of ``POST /users`` (``UserCreate``) for a user made elsewhere (``paloc admin
+    create-user``): a ``ConfigError`` naming the field (as ``fields`` calls it) otherwise."""
+    from pydantic import ValidationError
+
+    from paloc.errors import ConfigError
+
+    try:
+        UserCreate(username=username, role=role, password=password)  # type: ignore[arg-type]
+    except ValidationError as error:
+        first = error.errors()[0]
+        name = str(first["loc"][0]) if first["loc"] else "username"
+        raise ConfigError((fields or {}).get(name, name), first["msg"]) from None
+
+
 class Login(Request):
     username: str = Field(max_length=64)
     password: str = Field(max_length=256)

@@ -12,6 +12,7 @@ import pytest
 from helpers.service import (
     PALOC,
     free_port,
+    service_env,
     start_service,
     stop_service,
     wait_for,
@@ -135,3 +136,34 @@ def test_wait_timeout_cancels_the_run_unless_kept(
         )
     finally:
         stop_service(service)
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["", "--password", "long enough pw"], "username"),
+        (["bad name", "--password", "long enough pw"], "username"),
+        (["x" * 65], "username"),
+        (["alice", "--password", "12345"], "--password"),
+        (["alice", "--password", ""], "--password"),
+        (["alice", "--role", "root"], "--role"),
+    ],
+)
+def test_admin_create_user_has_the_apis_rules(tmp_path: Path, args: list[str], words: str) -> None:
+    env = service_env(tmp_path / "data")
+    result = subprocess.run(
+        [*PALOC, "admin", "create-user", *args], env=env, capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert_one_line_error(result, 2, words)
+    assert not (tmp_path / "data" / "paloc.db").exists()  # refused before the database
+
+
+def test_admin_create_user_accepts_what_the_api_accepts(tmp_path: Path) -> None:
+    env = service_env(tmp_path / "data")
+    result = subprocess.run(
+        [*PALOC, "admin", "create-user", "alice.b@lab", "--password", "eight ch"],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip()  # the first token

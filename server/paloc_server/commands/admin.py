@@ -38,9 +38,12 @@ def create_user(
     from paloc.errors import ConfigError
     from paloc_server import crud
     from paloc_server.core.security import issue_token
+    from paloc_server.schemas import check_new_user
 
     if role not in ("admin", "member"):
         raise ConfigError("--role", f"must be admin or member, not {role!r}")
+    # the rules of the API's user creation (POST /users), before the database is opened
+    check_new_user(username, role, password, {"password": "--password", "role": "--role"})
     with _session() as db:
         if crud.user_by_name(db, username):
             raise ConfigError("username", f"user {username!r} already exists")
