@@ -67,8 +67,25 @@ def sidecar_overrides(bag: Path) -> dict[str, Any]:
     except (OSError, json.JSONDecodeError):
         return {}
     if isinstance(data, dict) and "T_imu_lidar" in data:
-        return {"input": {"T_imu_lidar": data["T_imu_lidar"]}}
+        return {"input": {"T_imu_lidar": _snapped(data["T_imu_lidar"])}}
     return {}
+
+
+def _snapped(matrix: Any) -> Any:
+    """A file's extrinsic printed to a few decimals, its rotation made exactly orthonormal
+    (the config takes rigid transforms only, to 1e-6); anything further from a rotation (a
+    scale, a reflection) is passed on as it is, for the config check to refuse."""
+    import numpy as np
+
+    from paloc.core.pose import ROTATION_TOLERANCE
+    from paloc.engine.config import rigid_problem
+
+    if rigid_problem(matrix) is None or rigid_problem(matrix, ROTATION_TOLERANCE) is not None:
+        return matrix
+    T = np.asarray(matrix, dtype=float)
+    u, _, vt = np.linalg.svd(T[:3, :3])
+    T[:3, :3], T[3] = u @ vt, [0.0, 0.0, 0.0, 1.0]
+    return T.tolist()
 
 
 class Client:

@@ -167,3 +167,24 @@ def test_admin_create_user_accepts_what_the_api_accepts(tmp_path: Path) -> None:
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip()  # the first token
+
+
+def test_a_sidecar_extrinsic_printed_to_a_few_decimals_is_made_rigid(tmp_path: Path) -> None:
+    import json
+
+    import numpy as np
+
+    from paloc.engine.config import load_config, rigid_problem
+    from paloc_server.client import sidecar_overrides
+
+    c, s = np.cos(0.5), np.sin(0.5)
+    rounded = np.round([[c, -s, 0, 0.1], [s, c, 0, 0], [0, 0, 1, 0.2], [0, 0, 0, 1]], 4)
+    (tmp_path / "metadata.json").write_text(json.dumps({"T_imu_lidar": rounded.tolist()}))
+    assert rigid_problem(rounded.tolist()) is not None  # 1e-4 off: not rigid to 1e-6
+    overrides = sidecar_overrides(tmp_path / "s.bag")
+    T = np.asarray(overrides["input"]["T_imu_lidar"])
+    assert rigid_problem(T.tolist()) is None and np.allclose(T, rounded, atol=1e-3)
+    load_config(overrides=overrides)  # what the service then accepts
+    scaled = (np.eye(4) * [1000, 1000, 1000, 1]).tolist()
+    (tmp_path / "metadata.json").write_text(json.dumps({"T_imu_lidar": scaled}))
+    assert sidecar_overrides(tmp_path / "s.bag")["input"]["T_imu_lidar"] == scaled  # refused later
