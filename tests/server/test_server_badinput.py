@@ -343,6 +343,26 @@ def post_map(http: httpx.Client, run_id: int, body: bytes, name: str = "est.pcd"
     )
 
 
+def test_unknown_form_fields_are_refused(http: httpx.Client, truth_run: int) -> None:
+    trajectory = ("est.tum", tum_text(estimate(TRUTH, 0.01)).encode())
+    response = http.post(
+        f"/api/v1/runs/{truth_run}/evaluations",
+        files={"trajectory": trajectory},
+        data={"parms": '{"align": "none"}'},
+    )
+    assert "parms" in assert_json_4xx(response, 422)["detail"]
+    response = http.post(
+        "/api/v1/suites/1/submissions", files={"files": trajectory}, data={"lable": "x"}
+    )
+    assert "lable" in assert_json_4xx(response, 422)["detail"]
+    fine = http.post(
+        f"/api/v1/runs/{truth_run}/evaluations",
+        files={"trajectory": trajectory},
+        data={"params": '{"align": "se3"}', "label": "ok"},
+    )
+    assert fine.status_code == 201, fine.text
+
+
 def test_a_map_evaluation_scores_a_good_map(http: httpx.Client, truth_run: int) -> None:
     response = post_map(http, truth_run, _pcd(GOOD_XYZ))
     assert response.status_code == 201, response.text

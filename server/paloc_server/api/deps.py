@@ -106,3 +106,20 @@ SuiteVersionQuery = Annotated[
     int | None, Query(ge=1, le=2**31 - 1, description="benchmark version; default: the current")
 ]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+def only_form_fields(*names: str):  # type: ignore[no-untyped-def]
+    """A dependency refusing (422) a form field the route does not take: a misspelt one
+    (``parms``) is an error, not silently ignored, as in JSON bodies (``schemas.Request``)."""
+
+    async def check(request: Request) -> None:
+        kind = request.headers.get("content-type", "")
+        if "multipart/form-data" not in kind and "x-www-form-urlencoded" not in kind:
+            return
+        unknown = sorted(set((await request.form()).keys()) - set(names))
+        if unknown:
+            raise HTTPException(
+                422, f"{unknown[0]}: not a field of this form (it takes {', '.join(names)})"
+            )
+
+    return Depends(check)

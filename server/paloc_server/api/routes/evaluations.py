@@ -15,7 +15,7 @@ from pydantic import ValidationError
 
 from paloc.errors import PalocError
 from paloc_server import crud
-from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
+from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep, only_form_fields
 from paloc_server.benchmark.hidden import guard_truth, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Evaluation, PriorMap, Run, Sequence
@@ -83,6 +83,7 @@ async def create(
     label: Annotated[str, Form(max_length=255)] = "",
     params: Annotated[str, Form(max_length=4096, description="ScoreParams as JSON")] = "{}",
     map: Annotated[UploadFile | None, File(description="estimated map")] = None,
+    _form: None = only_form_fields("trajectory", "label", "params", "map"),
 ) -> Evaluation:
     run = crud.get_visible(db, Run, ident, user)
     guard_truth(db, user, run)  # scored through its benchmark, within the quota

@@ -12,7 +12,14 @@ from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
 from paloc_server import crud_suites
-from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep, SuiteVersionQuery
+from paloc_server.api.deps import (
+    DB,
+    CurrentUser,
+    SettingsDep,
+    StorageDep,
+    SuiteVersionQuery,
+    only_form_fields,
+)
 from paloc_server.benchmark import lifecycle
 from paloc_server.benchmark.presentation import submission_detail, submission_out
 from paloc_server.core.config import Settings
@@ -57,6 +64,7 @@ async def create(
     files: Annotated[list[UploadFile], File(description="NAME.tum per sequence, or a zip")],
     label: Annotated[str, Form(max_length=255)] = "",
     ident: int = Id,
+    _form: None = only_form_fields("files", "label"),
 ) -> SubmissionDetail:
     crud_suites.get_suite(db, ident)
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
