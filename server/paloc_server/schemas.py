@@ -22,15 +22,33 @@ class UserOut(ORM):
 
 
 class Request(BaseModel):
-    """A request body: finite numbers only, and ids that are integers (not ``true``)."""
+    """A request body: finite numbers only, ids that are integers (not ``true``), and no field
+    it does not know (a misspelt one, `overides`, is a 422, not silently ignored)."""
 
-    model_config = ConfigDict(allow_inf_nan=False)
+    model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
 
 
 class UserCreate(Request):
     username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
     role: Literal["admin", "member"] = "member"
     password: str | None = Field(default=None, min_length=8, max_length=256)
+
+
+def check_new_user(
+    username: str, role: str, password: str | None, fields: dict[str, str] | None = None
+) -> None:
+    """The rules of ``POST /users`` (``UserCreate``) for a user made elsewhere (``paloc admin
+    create-user``): a ``ConfigError`` naming the field (as ``fields`` calls it) otherwise."""
+    from pydantic import ValidationError
+
+    from paloc.errors import ConfigError
+
+    try:
+        UserCreate(username=username, role=role, password=password)  # type: ignore[arg-type]
+    except ValidationError as error:
+        first = error.errors()[0]
+        name = str(first["loc"][0]) if first["loc"] else "username"
+        raise ConfigError((fields or {}).get(name, name), first["msg"]) from None
 
 
 class Login(Request):
@@ -332,7 +350,9 @@ class SuiteDetail(SuiteOut):
     shown_version: int
     versions: list[SuiteVersionOut]
     sequences: list[SuiteSequenceOut]
-    submissions_today: int = Field(description="your submissions in the last 24 h")
+    submissions_today: int = Field(
+        description="your submissions in the last 24 h, refused ones too (what the quota counts)"
+    )
 
 
 class SubmissionFromUploads(Request):

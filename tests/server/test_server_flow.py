@@ -84,6 +84,9 @@ def check_export(client: Client, run_id: int, sequence: Path, tmp_path: Path) ->
         bad = client.http.get(url, params=params)
         assert bad.status_code == 422 and bad.json()["detail"].startswith(f"{field}: "), bad.text
     assert client.http.get(url, params={"rate": 0}).status_code == 422
+    page = client.http.get(f"/api/v1/runs/{run_id}/certificate")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert "sequence.bag" in page.text and "map.pcd" in page.text  # as uploaded
 
 
 def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
@@ -131,6 +134,8 @@ def test_flow_sqlite_with_cli_clients(sequence: Path, tmp_path: Path) -> None:
         check_outputs(client, run, tmp_path)
         assert (out / "trajectory.tum").read_bytes() == (tmp_path / "trajectory.tum").read_bytes()
         check_export(client, run_id, sequence, tmp_path)
+        for path in (f"/api/v1/runs/{run_id}/certificate", f"/api/v1/runs/{run_id}/trajectory"):
+            assert str(service.root) not in client.http.get(path).text  # no server path
         estimate = noisy_copy(sequence / "gt_scans.tum", tmp_path / "slam.tum", 0.02)
 
         def score(limit: float) -> subprocess.CompletedProcess:

@@ -9,7 +9,6 @@ import csv
 import io
 import json
 import math
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,7 +137,7 @@ def test_bad_submissions_are_one_clear_error(bench: Bench) -> None:
                          files=[("files", ("x.zip", b"PK no zip"))])  # fmt: skip
     assert not_zip.status_code == 422 and "x.zip: not a readable zip" in not_zip.json()["detail"]
     listed = bench.call("member", "GET", f"/suites/{suite}/submissions").json()
-    assert listed == []  # nothing refused was stored (nor counts against the quota)
+    assert listed == []  # nothing refused was stored (but each used a quota slot)
 
 
 def test_a_tus_upload_per_sequence_is_one_submission(bench: Bench) -> None:
@@ -185,6 +184,35 @@ def test_quota_refuses_the_next_submission_with_retry_after(bench: Bench) -> Non
     assert bench.submit("member", other, both(0.01)).status_code == 201
     for _ in range(3):
         assert bench.submit("admin", suite, both(0.01)).status_code == 201
+
+
+def test_a_refused_submission_counts_against_the_quota(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=2)["id"]
+    broken = bench.submit("member", suite, {**both(0.01), "b.tum": "not a trajectory\n"})
+    assert broken.status_code == 422
+    assert bench.call("member", "GET", f"/suites/{suite}").json()["submissions_today"] == 1
+    assert bench.submit("member", suite, both(0.01)).status_code == 201
+    refused = bench.submit("member", suite, both(0.01, seed=4))
+    assert refused.status_code == 429 and "refused ones count too" in refused.json()["detail"]
+    assert len(bench.call("member", "GET", f"/suites/{suite}/submissions?mine=true").json()) == 1
+
+
+def test_a_refusal_does_not_reveal_the_hidden_ground_truth(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=None)["id"]
+    for shift, keep in ((1000.0, 1.0), (0.0, 0.005)):  # no time in common; two poses
+        rows = estimate(B_ROWS, 0.01, keep=keep)
+        rows[:, 0] += shift
+        refused = bench.submit("member", suite, {**both(0.01), "b.tum": tum_text(rows)})
+        assert refused.status_code == 422, refused.text
+        detail = refused.json()["detail"]
+        assert detail.startswith("b.tum: ") and "hidden ground truth" in detail, detail
+        span = f"{B_ROWS[0, 0]:.1f}"[:3]  # 500.0: the hidden reference's first stamp
+        assert span not in detail and "spans" not in detail and "300" not in detail, detail
+    # a public sequence's refusal still says why in full
+    rows = estimate(A_ROWS, 0.01)
+    rows[:, 0] += 1000.0
+    public = bench.submit("member", suite, {**both(0.01), "a.tum": tum_text(rows)})
+    assert public.status_code == 422 and "spans" in public.json()["detail"]
 
 
 def test_the_coverage_rule_scores_a_partial_trajectory_zero(bench: Bench) -> None:
@@ -308,6 +336,36 @@ def test_two_submissions_compare_sequence_by_sequence(bench: Bench) -> None:
     assert stray.status_code == 404
 
 
+def test_leaderboard_csv_neutralises_formula_cells(bench: Bench) -> None:
+    suite = bench.make_suite(quota_per_day=None)["id"]
+    labels = ['=HYPERLINK("http://evil.example","click")', "+cmd|' /C calc'!A0", "-2+3",
+              "@SUM(A1:A9)", "plain"]  # fmt: skip
+    for seed, label in enumerate(labels):
+        response = bench.submit("member", suite, both(0.01 + 0.01 * seed, seed=seed), label)
+        assert response.status_code == 201, response.text
+    exported = bench.call("member", "GET", f"/suites/{suite}/leaderboard?format=csv")
+    rows = {r["label"].lstrip("'"): r for r in csv.DictReader(io.StringIO(exported.text))}
+    assert set(rows) == set(labels)
+    for label in labels[:-1]:
+        assert rows[label]["label"] == "'" + label, rows[label]
+    assert rows["plain"]["label"] == "plain"
+    assert float(rows["plain"]["ate_rmse"]) > 0  # numbers stay numbers
+
+
+def test_csv_cells_starting_like_a_formula_are_prefixed() -> None:
+    from datetime import datetime
+
+    from paloc_server.benchmark.leaderboard import to_csv
+
+    row = {"rank": 1, "label": "\t=1+1", "username": "@bob", "submissions": 1,
+           "submission_id": 1, "score": -3.5, "created_at": datetime(2026, 1, 1)}  # fmt: skip
+    for start in ("=", "+", "-", "@", "\t", "\r"):
+        text = to_csv([{**row, "label": f"{start}x"}])
+        parsed = next(csv.DictReader(io.StringIO(text)))
+        assert parsed["label"] == f"'{start}x" and parsed["username"] == "'@bob"
+        assert parsed["score"] == "-3.5"
+
+
 def test_creating_a_suite_checks_names_runs_and_options(bench: Bench) -> None:
     def create(who: str = "maintainer", **body) -> tuple[int, str]:  # type: ignore[no-untyped-def]
         body = {"name": "x", "sequences": [{"name": "a", "run_id": bench.runs["a"]}], **body}
@@ -325,16 +383,39 @@ def test_creating_a_suite_checks_names_runs_and_options(bench: Bench) -> None:
 
 
 def test_a_scene_link_from_before_the_hiding_stops_working(bench: Bench) -> None:
+    """Checked when the link is served: a member's link issued the instant before the run is
+    hidden (it used to pass within ~1.6 s, links being stamped to the second) stops working;
+    its owner's and an admin's, issued before or after, keep working."""
     hidden = bench.runs["b"]
     bench.call("maintainer", "POST", f"/runs/{hidden}/shares", json={"username": "member"})
     link = bench.call("member", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    owners = bench.call("maintainer", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
     assert bench.client.get(link).text == "scene bytes"
-    time.sleep(1.5)  # links are stamped to the second
-    bench.make_suite()
+    bench.make_suite()  # at once: no second passes between the link and the hiding
     refused = bench.client.get(link)
-    assert refused.status_code == 403 and "predates" in refused.json()["detail"]
+    assert refused.status_code == 403, refused.text
+    assert "hidden ground truth of benchmark 'hall'" in refused.json()["detail"]
+    assert bench.client.get(owners).status_code == 200
     fresh = bench.call("maintainer", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
     assert bench.client.get(fresh).status_code == 200
+    admins = bench.call("admin", "GET", f"/runs/{hidden}/viewer").json()["scene_url"]
+    assert bench.client.get(admins).status_code == 200
+    assert bench.call("member", "GET", f"/runs/{hidden}/viewer").status_code == 403
+
+
+def test_a_live_link_from_before_the_hiding_stops_working(bench: Bench) -> None:
+    from paloc_server.api.routes.viewer import signed_live_query, signing_key
+
+    hidden = bench.runs["b"]
+    key = signing_key(bench.client.app.state.storage)  # type: ignore[attr-defined]
+    member_query, _ = signed_live_query(key, hidden)
+    owner_query, _ = signed_live_query(key, hidden, truth=True)
+    assert bench.client.get(f"/scenes/{hidden}/live.json?{member_query}").status_code == 200
+    bench.make_suite()
+    refused = bench.client.get(f"/scenes/{hidden}/live.json?{member_query}")
+    assert refused.status_code == 403 and "hidden ground truth" in refused.json()["detail"]
+    kept = bench.client.get(f"/scenes/{hidden}/live.json?{owner_query}")
+    assert kept.status_code == 200, kept.text
 
 
 def test_a_members_evaluation_from_before_the_hiding_is_not_scored_again(bench: Bench) -> None:

@@ -9,6 +9,7 @@ the inputs as they were uploaded (file name, size, sha256), not by their storage
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -17,9 +18,11 @@ from sqlalchemy.orm import Session
 from paloc.export.certificate import certificate_html
 from paloc.export.deliver import SUFFIX, ExportRequest, deliver
 from paloc_server import crud
+from paloc_server.core.config import Settings
 from paloc_server.core.storage import Storage
 from paloc_server.crud import ConflictError
 from paloc_server.models import PriorMap, Run, Sequence
+from paloc_server.services.run_report import visible_report
 
 RUN_FILES = {  # artifact kind -> the engine's file name
     "trajectory_tum": "trajectory.tum",
@@ -29,24 +32,38 @@ RUN_FILES = {  # artifact kind -> the engine's file name
 }
 
 
-def linked_run_dir(db: Session, storage: Storage, run: Run, scratch: Path) -> Path:
-    """The run's stored outputs as an engine run directory (symlinks) under ``scratch``."""
+def linked_run_dir(
+    db: Session, storage: Storage, settings: Settings, run: Run, scratch: Path
+) -> Path:
+    """The run's stored outputs as an engine run directory under ``scratch``: symlinks, and
+    the report as the user may see it (no server path can reach a page or a file header)."""
     run_dir = scratch / "run"
     run_dir.mkdir()
     for kind, name in RUN_FILES.items():
         artifact = crud.artifact_of(db, run.id, kind)
-        if artifact is not None:
-            (run_dir / name).symlink_to(storage.path(artifact.storage_key))
+        if artifact is None:
+            continue
+        stored = storage.path(artifact.storage_key)
+        if kind == "report":
+            report = visible_report(db, storage, settings, run, stored)
+            (run_dir / name).write_text(json.dumps(report))
+        else:
+            (run_dir / name).symlink_to(stored)
     if not (run_dir / "trajectory.tum").exists():
         raise ConflictError(f"run {run.id} has no trajectory yet ({run.state})")
     return run_dir
 
 
 def export_trajectory(
-    db: Session, storage: Storage, run: Run, request: ExportRequest, scratch: Path
+    db: Session,
+    storage: Storage,
+    settings: Settings,
+    run: Run,
+    request: ExportRequest,
+    scratch: Path,
 ) -> tuple[Path, str]:
     """(file to send, its download name) under ``scratch``."""
-    run_dir = linked_run_dir(db, storage, run, scratch)
+    run_dir = linked_run_dir(db, storage, settings, run, scratch)
     sequence = db.get(Sequence, run.sequence_id)
     if request.bag is None and sequence is not None:
         request.bag = storage.path(sequence.storage_key)
@@ -65,8 +82,10 @@ def export_trajectory(
     return bundle, bundle.name
 
 
-def certificate_page(db: Session, storage: Storage, run: Run, scratch: Path) -> str:
-    run_dir = linked_run_dir(db, storage, run, scratch)
+def certificate_page(
+    db: Session, storage: Storage, settings: Settings, run: Run, scratch: Path
+) -> str:
+    run_dir = linked_run_dir(db, storage, settings, run, scratch)
     sequence, prior = db.get(Sequence, run.sequence_id), db.get(PriorMap, run.map_id)
     inputs = [
         (role, item.filename, f"{item.size / 1e6:.1f} MB", item.sha256)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import shutil
 import tempfile
@@ -10,14 +12,14 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse
+from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse, Response
 from starlette.background import BackgroundTask
 
 from paloc.export.deliver import ExportRequest
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
 from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
-from paloc_server.models import PriorMap, Run, Sequence, User
+from paloc_server.models import Artifact, PriorMap, Run, Sequence, User
 from paloc_server.schemas import (
     Comparison,
     RunCreate,
@@ -28,6 +30,7 @@ from paloc_server.schemas import (
     SimulatorAte,
 )
 from paloc_server.services.compare import compare_runs
+from paloc_server.services.run_report import ReportUnreadableError, visible_report
 from paloc_server.services.scoring import trajectory_path
 from paloc_server.services.simulator_truth import ate_against_truth, truth_path
 from paloc_server.services.trajectory_export import certificate_page, export_trajectory
@@ -229,6 +232,7 @@ async def trajectory(
     db: DB,
     user: CurrentUser,
     storage: StorageDep,
+    settings: SettingsDep,
     ident: int = Id,
     at: Annotated[
         str | None,
@@ -266,7 +270,9 @@ async def trajectory(
             stamps = scratch / "stamps.txt"
             stamps.write_text(at.replace(",", "\n"))
         request = ExportRequest(stamps, rate, topic, None, frame, extrinsic, format, imu)
-        path, name = await run_in_threadpool(export_trajectory, db, storage, run, request, scratch)
+        path, name = await run_in_threadpool(
+            export_trajectory, db, storage, settings, run, request, scratch
+        )
     except BaseException:
         shutil.rmtree(scratch, ignore_errors=True)
         raise
@@ -287,7 +293,7 @@ async def trajectory(
     response_class=HTMLResponse,
 )
 async def certificate(
-    db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
+    db: DB, user: CurrentUser, storage: StorageDep, settings: SettingsDep, ident: int = Id
 ) -> HTMLResponse:
     """Verdict, coverage, certification along time, top view, sigma along the path, degenerate
     segments, the inputs' sha256, engine version, config hash and thresholds; print it from
@@ -295,8 +301,27 @@ async def certificate(
     run = crud.get_visible(db, Run, ident, user)
     guard_truth(db, user, run)
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp", prefix="certificate-") as tmp:
-        page = await run_in_threadpool(certificate_page, db, storage, run, FsPath(tmp))
+        page = await run_in_threadpool(certificate_page, db, storage, settings, run, FsPath(tmp))
     return HTMLResponse(page)
+
+
+def _report(
+    db: DB, storage: StorageDep, settings: SettingsDep, run: Run, artifact: Artifact
+) -> Response:
+    """The engine's ``run.json`` as the user may see it (``services.run_report``)."""
+    try:
+        document = visible_report(db, storage, settings, run, storage.path(artifact.storage_key))
+    except ReportUnreadableError as error:
+        raise HTTPException(409, str(error)) from None
+    body = json.dumps(document, indent=2).encode()
+    return Response(
+        body,
+        media_type=artifact.media_type,
+        headers={
+            "X-Sha256": hashlib.sha256(body).hexdigest(),
+            "Content-Disposition": f'attachment; filename="{artifact.filename}"',
+        },
+    )
 
 
 @router.get("/{ident}/artifacts/{kind}", summary="Download one output", response_class=FileResponse)
@@ -304,13 +329,17 @@ def download(
     db: DB,
     user: CurrentUser,
     storage: StorageDep,
+    settings: SettingsDep,
     kind: Annotated[str, Path(max_length=64)],
     ident: int = Id,
-) -> FileResponse:
-    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
+) -> Response:
+    run = crud.get_visible(db, Run, ident, user)
+    guard_truth(db, user, run)
     artifact = crud.artifact_of(db, ident, kind)
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
+    if kind == "report":
+        return _report(db, storage, settings, run, artifact)
     return FileResponse(
         storage.path(artifact.storage_key),
         media_type=artifact.media_type,
