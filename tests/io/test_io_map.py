@@ -163,7 +163,7 @@ def test_not_a_point_cloud(tmp_path, name, content, message):
 @pytest.mark.parametrize(
     ("name", "message"),
     [
-        ("cut.pcd", "corrupt PCD"),  # binary_compressed: open3d reads nothing
+        ("cut.pcd", "truncated PCD: compressed size"),  # binary_compressed, from its sizes
         ("cut_binary.pcd", "truncated PCD"),
         ("cut_ascii.pcd", "truncated PCD"),
         ("cut.ply", "truncated PLY"),  # open3d pads a cut PLY with zeros

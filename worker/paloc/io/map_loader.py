@@ -10,6 +10,7 @@ in float32 far from zero gets a warning that names the precision it has there.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
+from paloc.io.las_header import check_las_header
 from paloc.io.local_origin import float32_step, local_origin
 
 FORMATS = {".pcd": "pcd", ".ply": "ply", ".las": "las", ".laz": "laz", ".e57": "e57"}
@@ -84,6 +86,8 @@ class _Layout:
     count: int
     data_offset: int
     point_size: int | None
+    min_bytes: int = 0  # binary: the least the data can take (every element of a PLY)
+    rows: int = 0  # ascii: the lines of data the header declares (every element of a PLY)
 
 
 _PLY_SIZES = {
@@ -138,8 +142,16 @@ def _pcd_header(path: Path) -> _Layout:
     kind = keys["DATA"][0].lower() if keys["DATA"] else ""
     if kind not in ("ascii", "binary", "binary_compressed"):
         raise InputFileError(path, f"PCD DATA kind {kind!r} is not ascii/binary/binary_compressed")
+    if points < 0 or any(v < 1 for v in sizes + counts):
+        raise InputFileError(path, "PCD header has a negative POINTS or a SIZE/COUNT below 1")
+    if kind != "ascii" and not (len(sizes) == len(counts) == len(keys["FIELDS"])):
+        raise InputFileError(
+            path,
+            f"PCD header has {len(keys['FIELDS'])} FIELDS but {len(sizes)} SIZE and "
+            f"{len(counts)} COUNT values",
+        )
     size = sum(a * b for a, b in zip(sizes, counts, strict=False)) if sizes else None
-    return _Layout(kind, points, offset, size)
+    return _Layout(kind, points, offset, size, points * (size or 0), points)
 
 
 def _ply_header(path: Path) -> _Layout:
@@ -159,36 +171,93 @@ def _ply_header(path: Path) -> _Layout:
     vertex = next((i for i in elements if lines[i][1:2] == ["vertex"]), None)
     if vertex is None or len(lines[vertex]) < 3 or not lines[vertex][2].isdigit():
         raise InputFileError(path, "PLY has no vertex element")
+    rows = min_bytes = 0
+    for start, end in zip(elements, [*elements[1:], len(lines)], strict=True):
+        if len(lines[start]) < 3 or not lines[start][2].isdigit():
+            raise InputFileError(path, f"PLY element line {' '.join(lines[start])!r} has no count")
+        props = [ln for ln in lines[start + 1 : end] if ln[:1] == ["property"] and len(ln) > 2]
+        # the least one element takes in binary: its fixed fields and each list's count
+        least = sum(_PLY_SIZES.get(p[2] if p[1] == "list" else p[1], 1) for p in props)
+        rows += int(lines[start][2])
+        min_bytes += int(lines[start][2]) * least
     end = next((i for i in elements if i > vertex), len(lines))
     props = [ln for ln in lines[vertex + 1 : end] if ln[:1] == ["property"] and len(ln) > 2]
-    fixed = vertex == elements[0] and all(p[1] in _PLY_SIZES for p in props)
+    fixed = all(p[1] in _PLY_SIZES for p in props)
     size = sum(_PLY_SIZES[p[1]] for p in props) if fixed and props else None
-    return _Layout("ascii" if kind == "ascii" else "binary", int(lines[vertex][2]), offset, size)
+    return _Layout(
+        "ascii" if kind == "ascii" else "binary",
+        int(lines[vertex][2]),
+        offset,
+        size,
+        min_bytes,
+        rows,
+    )
 
 
 def _check_complete(path: Path, layout: _Layout, what: str) -> None:
-    """Truncated files: open3d pads them with zeros or stops early, with only a warning."""
-    if layout.kind == "binary" and layout.point_size:
-        need = layout.data_offset + layout.count * layout.point_size
-        have = path.stat().st_size
+    """Truncated files: open3d pads them with zeros or stops early, with only a warning; and
+    a header declaring more than the file holds would have it allocate for that many."""
+    have = path.stat().st_size
+    if layout.kind == "binary":
+        need = layout.data_offset + layout.min_bytes
+        if layout.point_size is None and what == "PCD":
+            raise InputFileError(path, "PCD header has no SIZE for its binary data")
         if have < need:
             raise InputFileError(
                 path,
                 f"truncated {what}: header declares {layout.count} points "
                 f"({need} bytes), the file has {have}",
             )
+    elif layout.kind == "binary_compressed":
+        _check_pcd_compressed(path, layout, have)
     elif layout.kind == "ascii":
         with path.open("rb") as f:
             f.seek(layout.data_offset)
             lines = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 24), b""))
-            f.seek(max(layout.data_offset, path.stat().st_size - 1))
+            f.seek(max(layout.data_offset, have - 1))
             lines += int(f.read(1) not in (b"\n", b""))
-        if lines < layout.count:
+        if lines < layout.rows:
+            others = layout.rows - layout.count
+            also = f" and {others} other elements" if others else ""
             raise InputFileError(
                 path,
-                f"truncated {what}: header declares {layout.count} points, "
+                f"truncated {what}: header declares {layout.count} points{also}, "
                 f"the file has {lines} lines of data",
             )
+
+
+LZF_MAX_RATIO = 100  # an LZF back-reference of 3 bytes copies at most 264
+
+
+def _check_pcd_compressed(path: Path, layout: _Layout, have: int) -> None:
+    """binary_compressed PCD: ``<u4 compressed size> <u4 uncompressed size>`` then LZF data;
+    both sizes checked against the file and the header before anything is decompressed."""
+    if layout.point_size is None:
+        raise InputFileError(path, "PCD header has no SIZE for its binary_compressed data")
+    with path.open("rb") as f:
+        f.seek(layout.data_offset)
+        raw = f.read(8)
+    if len(raw) < 8:
+        raise InputFileError(path, "truncated PCD: no compressed/uncompressed sizes after DATA")
+    packed, unpacked = struct.unpack("<II", raw)
+    expect = layout.count * layout.point_size
+    there = have - layout.data_offset - 8
+    if packed > there:
+        raise InputFileError(
+            path, f"truncated PCD: compressed size {packed} bytes, the file has {there}"
+        )
+    if unpacked != expect:
+        raise InputFileError(
+            path,
+            f"corrupt PCD: uncompressed size {unpacked} bytes, the header's {layout.count} "
+            f"points of {layout.point_size} bytes take {expect}",
+        )
+    if unpacked > LZF_MAX_RATIO * packed + 1024:
+        raise InputFileError(
+            path,
+            f"corrupt PCD: {packed} compressed bytes cannot expand to {unpacked} "
+            f"(LZF expands at most {LZF_MAX_RATIO}x)",
+        )
 
 
 def _read_open3d(path: Path) -> tuple[np.ndarray, str]:
@@ -208,9 +277,7 @@ def _read_las(path: Path) -> tuple[np.ndarray, str, float]:
     import laspy
     import lazrs
 
-    with path.open("rb") as f:
-        if f.read(4) != b"LASF":
-            raise InputFileError(path, "not a LAS/LAZ file (missing LASF signature)")
+    check_las_header(path)  # before laspy, which trusts every count of the header
     try:
         las = laspy.read(path)
     except (laspy.errors.LaspyException, lazrs.LazrsError, ValueError, OSError, EOFError) as err:
@@ -228,9 +295,7 @@ def _read_las(path: Path) -> tuple[np.ndarray, str, float]:
 def _read_e57(path: Path) -> np.ndarray:
     import pye57
 
-    with path.open("rb") as f:
-        if f.read(8) != b"ASTM-E57":  # checked first: libE57 prints a debug dump on bad files
-            raise InputFileError(path, "not an E57 file (missing ASTM-E57 signature)")
+    size = _check_e57_header(path)  # first: libE57 prints a debug dump on bad files
     try:
         e57 = pye57.E57(str(path))
     except Exception as err:  # libE57 raises its own exception types only
@@ -238,6 +303,16 @@ def _read_e57(path: Path) -> np.ndarray:
     try:
         parts = []
         for i in range(e57.scan_count):
+            try:
+                count = int(e57.get_header(i).point_count)
+            except Exception as err:  # noqa: BLE001 - libE57's own exception types
+                raise InputFileError(path, f"not a readable E57 file: {err}") from None
+            if count > E57_POINTS_PER_BYTE * size:  # read_scan allocates for the count
+                raise InputFileError(
+                    path,
+                    f"corrupt E57: scan {i} declares {count} points, more than the file's "
+                    f"{size} bytes can hold",
+                )
             data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
             parts.append(
                 np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]])
@@ -245,6 +320,37 @@ def _read_e57(path: Path) -> np.ndarray:
     finally:
         e57.close()
     return np.concatenate(parts).astype(np.float64) if parts else np.zeros((0, 3))
+
+
+E57_PAGE = 1024
+E57_POINTS_PER_BYTE = 8  # a point takes at least one bit (x, y, z bit-packed)
+
+
+def _check_e57_header(path: Path) -> int:
+    """The 48-byte E57 file header against the file: its physical length, the XML section
+    and the page size; the file size."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(48)
+    if head[:8] != b"ASTM-E57":
+        raise InputFileError(path, "not an E57 file (missing ASTM-E57 signature)")
+    if len(head) < 48:
+        raise InputFileError(path, f"truncated E57: {len(head)} bytes, the header needs 48")
+    major, _minor, length, xml_offset, xml_length, page = struct.unpack_from("<IIQQQQ", head, 8)
+    if major != 1 or page != E57_PAGE:
+        raise InputFileError(path, f"not a readable E57 file: version {major}, page size {page}")
+    if length != size:
+        raise InputFileError(
+            path, f"truncated or corrupt E57: header declares {length} bytes, the file has {size}"
+        )
+    # each 1024-byte page carries 1020 bytes of content and a CRC
+    if xml_offset >= size or xml_offset + xml_length * E57_PAGE // (E57_PAGE - 4) > size + E57_PAGE:
+        raise InputFileError(
+            path,
+            f"corrupt E57: XML section of {xml_length} bytes at byte {xml_offset} lies past the "
+            f"end of the file ({size} bytes)",
+        )
+    return size
 
 
 def _read_points(path: Path, fmt: str) -> tuple[np.ndarray, str, str, float | None]:
