@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from paloc.errors import InputFileError
+from paloc.io.bag_structure import DecompressionLimitError
 
 _MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
 
@@ -39,6 +40,7 @@ def bag_errors() -> tuple[type[BaseException], ...]:
         OverflowError,  # a corrupt record length...
         MemoryError,  # ...or one that asks for terabytes
         AssertionError,  # rosbags' own consistency checks (index vs record)
+        DecompressionLimitError,  # a chunk that expands past its declared size
     ]
     try:
         import apsw  # rosbags' sqlite3 storage
@@ -108,7 +110,10 @@ def bag_storage(path: Path, fmt: str, reader: Any) -> dict:
         names = {id(fn): name for name, fn in decompressors.items()}
         for sub in reader.readers:
             out["files"].append(sub.path.name)
-            kinds |= {names.get(id(c.decompressor), "?") for c in sub.chunks.values()}
+            kinds |= {
+                getattr(c.decompressor, "compression", None) or names.get(id(c.decompressor), "?")
+                for c in sub.chunks.values()
+            }
     else:
         paths = [path]
         if fmt == "ros2-dir":

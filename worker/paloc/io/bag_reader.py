@@ -22,6 +22,11 @@ import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_files import bag_errors, bag_format, bag_storage
+from paloc.io.bag_structure import (
+    bound_ros1_chunks,
+    check_bag_structure,
+    install_bounded_decompressors,
+)
 from paloc.io.bag_topics import choose_topic, topic_infos
 from paloc.io.imu_messages import IMU, imu_block
 from paloc.io.imu_samples import tidy_imu
@@ -49,6 +54,14 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 LIDAR_TYPES = (POINTCLOUD2, *CUSTOM_MSG_TYPES)
 IMU_BLOCK = 4096  # Imu messages parsed per numpy block
 RATE_SAMPLE = 20  # intervals used to estimate a topic's rate when the index has no times
+
+
+def _bag_files(path: Path, fmt: str) -> list[Path]:
+    if fmt == "ros1-split":
+        return sorted(path.glob("*.bag"))
+    if fmt == "ros2-dir":
+        return [p for p in path.iterdir() if p.is_file()]
+    return [path]
 
 
 class SequenceReader:
@@ -85,9 +98,16 @@ class SequenceReader:
         files = sorted(self.path.glob("*.bag")) if self.format == "ros1-split" else [self.path]
         typestore = get_typestore(store)
         register_livox(typestore)  # for bags that carry no message definitions
+        # lengths and counts checked against the file sizes before rosbags trusts them
+        chunk_sizes = check_bag_structure(self.path, self.format)
+        install_bounded_decompressors()
+        self._bytes = sum(p.stat().st_size for p in _bag_files(self.path, self.format))
         with self._guard("corrupt or truncated bag"):
             self._reader = AnyReader(files, default_typestore=typestore)
             self._reader.open()
+            if self.is_ros1:
+                for sub in self._reader.readers:
+                    bound_ros1_chunks(sub, chunk_sizes.get(Path(sub.path), {}))
         try:
             self._topics = topic_infos(self._reader, self.is_ros1)
             self.lidar_topic = self._choose(lidar_topic, LIDAR_TYPES, "lidar_topic", require_lidar)
@@ -259,7 +279,9 @@ class SequenceReader:
         if topic is None:
             log.warning("%s: no sensor_msgs/Imu topic; continuing without IMU", self.path)
             return ImuData.empty()
-        capacity = sum(c.msgcount for c in self._connections(topic))
+        # the index's count, but no more than the bag's bytes can hold (an Imu message
+        # takes > 300 bytes): a lying count must not allocate; an undercount grows below
+        capacity = min(sum(c.msgcount for c in self._connections(topic)), self._bytes // 64 + 1)
         t = np.empty(capacity, dtype=np.int64)
         acc = np.empty((capacity, 3))
         gyr = np.empty((capacity, 3))

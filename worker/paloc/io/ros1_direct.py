@@ -8,6 +8,7 @@ alone; this module does that, record by record.
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Iterator
 from typing import Any
@@ -48,16 +49,22 @@ def ros1_direct_messages(conns: list[Any]) -> Iterator[tuple[Any, int, bytes]] |
 
     def generate() -> Iterator[tuple[Any, int, bytes]]:
         files: dict[int, Any] = {}
+        sizes: dict[int, int] = {}
         try:
             for t_ns, pos, conn in entries:
                 f = files.get(id(conn.owner))
                 if f is None:
                     f = files[id(conn.owner)] = conn.owner.path.open("rb")
                 f.seek(pos)
+                end = sizes.setdefault(id(conn.owner), os.fstat(f.fileno()).st_size)
                 while True:  # connection records may precede the message in the chunk
                     (hlen,) = struct.unpack("<I", f.read(4))
+                    if f.tell() + hlen + 4 > end:  # read() would allocate hlen first
+                        raise struct.error(f"record header of {hlen} bytes past the end")
                     op = _ros1_record_op(f.read(hlen))
                     (dlen,) = struct.unpack("<I", f.read(4))
+                    if f.tell() + dlen > end:
+                        raise struct.error(f"record of {dlen} bytes past the end")
                     if op == 0x02:
                         yield conn, t_ns, f.read(dlen)
                         break
