@@ -239,6 +239,11 @@ def _ros1_chunk(f: BinaryIO, path: Path, pos: int, indexes: int, end: int) -> in
     compression = fields.get("compression", b"").decode("latin-1")
     if compression not in ("none", "bz2", "lz4"):
         return unpacked  # rosbags names the unsupported compression
+    if compression == "none" and unpacked != dlen:
+        raise _bad(
+            path,
+            f"uncompressed chunk at byte {pos} declares {unpacked} bytes and holds {dlen}",
+        )
     if compression != "none" and unpacked > CHUNK_LIMIT:
         raise _bad(
             path,

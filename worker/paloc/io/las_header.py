@@ -71,8 +71,8 @@ def check_las_header(path: Path) -> LasLayout:
         if point_offset < header_size or point_offset > size:
             raise _bad(
                 path,
-                f"LAS offset to point data {point_offset} lies outside the file "
-                f"(header {header_size} bytes, file {size} bytes)",
+                f"LAS offset to point data {point_offset} is not between the end of the "
+                f"header ({header_size}) and the end of the file ({size})",
             )
         count = legacy_count
         evlr_start = evlr_count = 0
@@ -107,7 +107,7 @@ def check_las_header(path: Path) -> LasLayout:
             if need > data:
                 raise _bad(
                     path,
-                    f"truncated LAS: header declares {count} points of {record_length} bytes "
+                    f"header declares {count} points of {record_length} bytes "
                     f"({need} bytes from offset {point_offset}), the file has {data}",
                 )
         else:
@@ -181,7 +181,7 @@ def _check_laz(
     f.seek(offset)
     raw = f.read(8)
     if len(raw) < 8:
-        raise _bad(path, f"truncated LAZ: no chunk table offset at byte {offset}")
+        raise _bad(path, f"no LAZ chunk table offset at byte {offset}")
     (table,) = struct.unpack("<q", raw)
     if table == -1:  # written without seeking back: the table offset is at the end
         return

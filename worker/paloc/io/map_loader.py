@@ -292,6 +292,41 @@ def _read_las(path: Path) -> tuple[np.ndarray, str, float]:
     return xyz, storage, float(max(scales))
 
 
+class _Delegate:
+    def __init__(self, inner: Any):
+        self._inner = inner
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
+class _CountedReads(_Delegate):
+    """A pye57 scan header whose point reader counts the records it actually read (pye57's
+    ``read_scan`` ignores that count)."""
+
+    read = 0
+
+    @property
+    def points(self) -> Any:
+        return _CountedNode(self._inner.points, self)
+
+
+class _CountedNode(_Delegate):
+    def __init__(self, inner: Any, counter: _CountedReads):
+        super().__init__(inner)
+        self._counter = counter
+
+    def reader(self, buffers: Any) -> Any:
+        return _CountedReader(self._inner.reader(buffers), self._counter)
+
+
+class _CountedReader(_CountedNode):
+    def read(self, *args: Any) -> int:
+        n = int(self._inner.read(*args))
+        self._counter.read += n
+        return n
+
+
 def _read_e57(path: Path) -> np.ndarray:
     import pye57
 
@@ -313,7 +348,21 @@ def _read_e57(path: Path) -> np.ndarray:
                     f"corrupt E57: scan {i} declares {count} points, more than the file's "
                     f"{size} bytes can hold",
                 )
-            data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
+            header = e57.get_header(i)
+            counted = _CountedReads(header)
+            e57.get_header = lambda _i, counted=counted: counted  # read_scan's reads, counted
+            try:
+                data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
+            except Exception as err:  # noqa: BLE001 - libE57's own exception types
+                raise InputFileError(path, f"corrupt E57 scan {i}: {err}") from None
+            finally:
+                del e57.get_header
+            if counted.read < count:  # pye57 leaves the points past the data uninitialised
+                raise InputFileError(
+                    path,
+                    f"truncated E57: scan {i} declares {count} points, its data holds "
+                    f"{counted.read}",
+                )
             parts.append(
                 np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]])
             )

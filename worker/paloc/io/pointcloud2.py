@@ -156,14 +156,22 @@ def cloud_view(msg: Any, source: str = "PointCloud2") -> np.ndarray:
     """Zero-copy (height, width) structured view of ``msg.data``; honours row_step padding."""
     height, width = int(msg.height), int(msg.width)
     point_step, row_step = int(msg.point_step), int(msg.row_step)
-    dtype = fields_to_dtype(list(msg.fields), point_step, bool(msg.is_bigendian), source)
     buf = np.asarray(msg.data, dtype=np.uint8) if not isinstance(msg.data, bytes) else msg.data
     nbytes = len(buf)
     if row_step < width * point_step:
         row_step = width * point_step  # some writers leave row_step 0
     need = (height - 1) * row_step + width * point_step if height and width else 0
-    if nbytes < need:
-        raise InputFileError(source, f"PointCloud2 data has {nbytes} bytes, header needs {need}")
+    if nbytes < need:  # checked first: the header's sizes are the message's own claims
+        raise InputFileError(
+            source,
+            f"PointCloud2 data has {nbytes} bytes, its header needs {need} (height {height}, "
+            f"width {width}, point_step {point_step}, row_step {row_step})",
+        )
+    if point_step > max(nbytes, 1 << 16):
+        raise InputFileError(
+            source, f"PointCloud2 point_step {point_step} exceeds its {nbytes} bytes of data"
+        )
+    dtype = fields_to_dtype(list(msg.fields), point_step, bool(msg.is_bigendian), source)
     return np.ndarray((height, width), dtype=dtype, buffer=buf, strides=(row_step, point_step))
 
 
