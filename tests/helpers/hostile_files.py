@@ -634,7 +634,7 @@ def _pcap_cases(base: bytes) -> list[tuple[str, bytes]]:
         ("pcapng", b"\x0a\x0d\x0d\x0a" + base[4:]),
         ("header-short", base[:20]),
         ("garbage", base[:24] + np.random.default_rng(18).bytes(4000)),
-        ("wrong-magic", b"\x00\x11\x22\x33" + base[4:]),
+        ("magic-unknown", b"\x00\x11\x22\x33" + base[4:]),
     ]
     cases += [(f"cut-record-{i}", base[: first + 16 + k]) for i, k in enumerate((3, 40, incl - 1))]
     cases += [(f"cut-header-{i}", base[: second + k]) for i, k in enumerate((1, 9, 15))]
@@ -825,5 +825,10 @@ def refuse(case: Hostile) -> str:
     try:
         READERS[case.format](case.path)
     except PalocError as error:
+        cause: BaseException | None = error
+        while cause is not None:  # refused because an allocation failed is not refused early
+            if isinstance(cause, MemoryError):
+                raise AssertionError(f"{case.path} ({case.kind}): MemoryError: {error}") from None
+            cause = cause.__cause__ or cause.__context__
         return str(error)
     raise AssertionError(f"{case.path} ({case.kind}) was read, not refused")
