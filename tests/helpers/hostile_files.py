@@ -109,6 +109,8 @@ def _pcd_cases() -> list[tuple[str, bytes]]:
         ("binary-size-zero", binary.replace(b"SIZE 4 4 4\n", b"SIZE 0 0 0\n")),
         ("binary-count-huge", binary.replace(b"COUNT 1 1 1\n", b"COUNT 1 1 100000000\n")),
         ("binary-negative", binary.replace(b"POINTS 100\n", b"POINTS -5\n")),
+        ("binary-width-4e9", binary.replace(b"WIDTH 100\n", b"WIDTH 4000000000\n")),
+        ("binary-height-4e9", binary.replace(b"HEIGHT 1\n", b"HEIGHT 4000000000\n")),
         ("ascii-points-4e9", _pcd("ascii", 4_000_000_000, b"1 2 3\n" * 10)),
         ("ascii-points-1e8", _pcd("ascii", 100_000_000, b"1 2 3\n" * 10)),
         ("compressed-points-1e8", compressed.replace(b"POINTS 100\n", b"POINTS 100000000\n")),
@@ -509,6 +511,12 @@ def _mcap_cases(base: bytes, bad_cloud: dict[str, bytes]) -> list[tuple[str, byt
         ("lz4-bomb", _mcap_unsummarised(base, "lz4", _bomb("lz4"))),
         ("zstd-garbage", _mcap_unsummarised(base, "zstd", np.random.default_rng(14).bytes(900))),
     ]
+    stats = next((r for r in recs if r[1] == 0x0B), None)
+    if stats is not None:
+        cases += [
+            ("statistics-count-4e12", _pack_into(base, stats[0] + 9, "<Q", HUGE64)),
+            ("statistics-channel-4e12", _pack_into(base, stats[0] + 9 + 46 + 2, "<Q", HUGE64)),
+        ]
     if index is not None:
         at = index[0] + 9
         (offsets,) = struct.unpack_from("<I", base, at + 32)
@@ -576,6 +584,43 @@ def _lying_clouds(fmt: str, root: Path) -> dict[str, Path]:
             writer.write("/points", "sensor_msgs/msg/PointCloud2", 10**18, msg, frame_id="lidar")
         out[name] = _single_file(path)
     return out
+
+
+def _lying_livox(fmt: str, root: Path) -> dict[str, bytes]:
+    """A bag of one Livox CustomMsg whose points array declares 4e9 points (and one whose
+    ``point_num`` does), patched in the file's plain chunk."""
+    from paloc.io.bag_writer import BagWriter
+
+    path = root / f"_livox_{fmt}{SUFFIX[fmt]}"
+    package = "livox_ros_driver"
+    with BagWriter(path, fmt) as writer:
+        types = writer.typestore.types
+        point = types[f"{package}/msg/CustomPoint"]
+        points = [
+            point(offset_time=i, x=1.0 + i, y=2.0, z=3.0, reflectivity=1, tag=16, line=0)
+            for i in range(10)
+        ]
+        msg = types[f"{package}/msg/CustomMsg"](
+            header=writer.header(10**18, "livox"),
+            timebase=10**18,
+            point_num=10,
+            lidar_id=0,
+            rsvd=np.zeros(3, np.uint8),
+            points=points,
+        )
+        writer.write("/livox/lidar", f"{package}/msg/CustomMsg", 10**18, msg)
+    data = _single_file(path).read_bytes()
+    path.unlink()
+    first = struct.pack("<I", 0) + struct.pack("<f", 1.0)  # offset_time 0, x 1.0
+    at = data.find(first)
+    if at < 0:
+        return {}
+    count = at - 4  # the points array's length, just before the first point
+    num = data.rfind(struct.pack("<I", 10), 0, count)  # point_num, before lidar_id/rsvd
+    return {
+        "livox-points-4e9": _pack_into(data, count, "<I", HUGE32),
+        "livox-point-num-4e9": _pack_into(_pack_into(data, count, "<I", HUGE32), num, "<I", HUGE32),
+    }
 
 
 def _bag_bases(root: Path) -> dict[str, Path]:
@@ -696,6 +741,9 @@ def hostile_files(root: Path) -> list[Hostile]:
         add("ros1", kind, data)
     for kind, data in _mcap_cases(bases["mcap"].read_bytes(), read["mcap"]):
         add("mcap", kind, data)
+    for fmt in ("ros1", "mcap"):
+        for kind, data in _lying_livox(fmt, root).items():
+            add(fmt, kind, data)
     for kind, data in _db3_cases(bases["db3"].read_bytes()):
         add("db3", kind, data)
     for kind, data in read["db3"].items():

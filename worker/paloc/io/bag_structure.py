@@ -274,6 +274,7 @@ def check_mcap(path: Path) -> None:
             raise InputFileError(path, "corrupt or truncated bag: MCAP file end magic is missing")
         end = size - 8
         pos = 8
+        room = size  # bytes messages can take: the file's and every chunk's uncompressed ones
         while pos < end:  # every record takes at least 9 bytes: bounded by the file size
             f.seek(pos)
             head = f.read(9)
@@ -288,7 +289,9 @@ def check_mcap(path: Path) -> None:
                     f"end of the data ({end})",
                 )
             if op == 0x06:
-                _mcap_chunk(f, path, pos, length)
+                room += _mcap_chunk(f, path, pos, length)
+            elif op == 0x0B:
+                _mcap_statistics(f, path, pos, length, room)
             elif op == 0x08:
                 _mcap_chunk_index(f, path, pos, length, end)
             elif op == 0x02:
@@ -309,7 +312,7 @@ def _mcap_string(f: BinaryIO, room: int) -> tuple[str, int]:
     return f.read(n).decode("latin-1"), n + 4
 
 
-def _mcap_chunk(f: BinaryIO, path: Path, pos: int, length: int) -> None:
+def _mcap_chunk(f: BinaryIO, path: Path, pos: int, length: int) -> int:
     if length < 40:
         raise _bad(path, f"MCAP chunk at byte {pos} has {length} bytes, less than its header")
     _start, _end, unpacked, _crc = struct.unpack("<QQQI", f.read(28))
@@ -323,6 +326,34 @@ def _mcap_chunk(f: BinaryIO, path: Path, pos: int, length: int) -> None:
             path, f"MCAP chunk at byte {pos} declares {packed} compressed bytes, {room} are there"
         )
     _check_unpacked(path, pos, compression, packed, unpacked)
+    return unpacked
+
+
+MCAP_MESSAGE_MIN = 31  # opcode, length, channel, sequence, two times: a message's least bytes
+
+
+def _mcap_statistics(f: BinaryIO, path: Path, pos: int, length: int, room: int) -> None:
+    """The statistics' message counts (what rosbags takes as each topic's count) against
+    the bytes the messages could take."""
+    raw = f.read(min(length, 46))
+    if len(raw) < 46:
+        raise _bad(path, f"MCAP statistics at byte {pos} have {length} bytes")
+    (count,) = struct.unpack_from("<Q", raw)
+    (map_len,) = struct.unpack_from("<I", raw, 42)
+    most = room // MCAP_MESSAGE_MIN
+    if count > most or 46 + map_len > length:
+        raise _bad(
+            path,
+            f"MCAP statistics at byte {pos} declare {count} messages, the file can hold "
+            f"at most {most}",
+        )
+    for channel, n in struct.iter_unpack("<HQ", f.read(map_len - map_len % 10)):
+        if n > count:
+            raise _bad(
+                path,
+                f"MCAP statistics at byte {pos} declare {n} messages on channel {channel}, "
+                f"more than the {count} of the file",
+            )
 
 
 def _check_unpacked(path: Path, pos: int, compression: str, packed: int, unpacked: int) -> None:

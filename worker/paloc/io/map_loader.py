@@ -142,6 +142,16 @@ def _pcd_header(path: Path) -> _Layout:
     kind = keys["DATA"][0].lower() if keys["DATA"] else ""
     if kind not in ("ascii", "binary", "binary_compressed"):
         raise InputFileError(path, f"PCD DATA kind {kind!r} is not ascii/binary/binary_compressed")
+    if "POINTS" in keys and "WIDTH" in keys and "HEIGHT" in keys:
+        try:
+            area = int(keys["WIDTH"][0]) * int(keys["HEIGHT"][0])
+        except (IndexError, ValueError):
+            raise InputFileError(path, "PCD header has no valid WIDTH/HEIGHT") from None
+        if area != points:  # as PCL refuses it
+            raise InputFileError(
+                path,
+                f"PCD header's WIDTH x HEIGHT ({area}) differs from its POINTS ({points})",
+            )
     if points < 0 or any(v < 1 for v in sizes + counts):
         raise InputFileError(path, "PCD header has a negative POINTS or a SIZE/COUNT below 1")
     if kind != "ascii" and not (len(sizes) == len(counts) == len(keys["FIELDS"])):
@@ -352,7 +362,8 @@ def _read_e57(path: Path) -> np.ndarray:
             counted = _CountedReads(header)
             e57.get_header = lambda _i, counted=counted: counted  # read_scan's reads, counted
             try:
-                data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
+                with np.errstate(invalid="ignore"):  # NaN rows are dropped and counted later
+                    data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
             except Exception as err:  # noqa: BLE001 - libE57's own exception types
                 raise InputFileError(path, f"corrupt E57 scan {i}: {err}") from None
             finally:
