@@ -23,6 +23,7 @@ import numpy as np
 
 MAP_FORMATS = ("pcd", "ply", "las", "laz", "e57")
 BAG_FORMATS = ("ros1", "mcap", "db3")
+DIR_FORMATS = ("ros2dir",)  # a ROS2 bag directory: metadata.yaml and its storage files
 TRAJECTORY_FORMATS = ("tum", "kitti", "csv")
 SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "db3": ".db3", "pcap": ".pcap", "csv": ".csv"}
 HUGE32, HUGE64 = 0xFFFF_FFF0, 4_000_000_000_000
@@ -31,7 +32,7 @@ HUGE32, HUGE64 = 0xFFFF_FFF0, 4_000_000_000_000
 @dataclass(frozen=True)
 class Hostile:
     path: Path
-    format: str  # pcd / ply / las / laz / e57 / ros1 / mcap / db3 / pcap / tum / kitti / csv
+    format: str  # pcd ply las laz e57 / ros1 mcap db3 ros2dir / pcap / tum kitti csv
     kind: str  # what is wrong, e.g. "las-vlr-count", "cut-50%", "bz2-bomb"
 
     @property
@@ -623,6 +624,31 @@ def _lying_livox(fmt: str, root: Path) -> dict[str, bytes]:
     }
 
 
+def _ros2_dirs(root: Path, mcaps: dict[str, bytes]) -> list[Hostile]:
+    """ROS2 bag directories (metadata.yaml + one .mcap) whose storage file lies, or whose
+    metadata is garbage."""
+    import shutil
+
+    from helpers.bags import write_sequence
+
+    template = root / "_ros2"
+    write_sequence(template, "mcap", scans=2, imu_rate=100)
+    inner = next(template.glob("*.mcap")).name
+    out = []
+    for kind in ("chunk-unpacked-huge", "chunk-packed-huge", "zstd-bomb", "cut-3", "garbage"):
+        path = root / f"ros2dir-{kind}"
+        shutil.copytree(template, path)
+        (path / inner).write_bytes(mcaps[kind])
+        out.append(Hostile(path, "ros2dir", kind))
+    for kind, text in (("metadata-garbage", ":\n\t- ]["), ("metadata-empty", "")):
+        path = root / f"ros2dir-{kind}"
+        shutil.copytree(template, path)
+        (path / "metadata.yaml").write_text(text)
+        out.append(Hostile(path, "ros2dir", kind))
+    shutil.rmtree(template)
+    return out
+
+
 def _bag_bases(root: Path) -> dict[str, Path]:
     from helpers.bags import write_sequence
 
@@ -744,6 +770,7 @@ def hostile_files(root: Path) -> list[Hostile]:
     for fmt in ("ros1", "mcap"):
         for kind, data in _lying_livox(fmt, root).items():
             add(fmt, kind, data)
+    cases += _ros2_dirs(root, dict(_mcap_cases(bases["mcap"].read_bytes(), {})))
     for kind, data in _db3_cases(bases["db3"].read_bytes()):
         add("db3", kind, data)
     for kind, data in read["db3"].items():
@@ -860,7 +887,7 @@ def _read_trajectory(path: Path) -> object:
 
 READERS: dict[str, Callable[[Path], object]] = {
     **dict.fromkeys(MAP_FORMATS, _read_map),
-    **dict.fromkeys(BAG_FORMATS, _read_bag),
+    **dict.fromkeys((*BAG_FORMATS, *DIR_FORMATS), _read_bag),
     "pcap": _read_pcap,
     **dict.fromkeys(TRAJECTORY_FORMATS, _read_trajectory),
 }

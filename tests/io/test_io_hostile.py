@@ -26,6 +26,7 @@ from typer.testing import CliRunner
 
 from helpers.hostile_files import (
     BAG_FORMATS,
+    DIR_FORMATS,
     MAP_FORMATS,
     TRAJECTORY_FORMATS,
     hostile_files,
@@ -36,7 +37,7 @@ from paloc.cli import app
 from paloc.errors import PalocError
 
 HANG = 20.0  # s: "does not hang", generous for a loaded 2-core machine
-FORMATS = (*MAP_FORMATS, *BAG_FORMATS, "pcap", *TRAJECTORY_FORMATS)
+FORMATS = (*MAP_FORMATS, *BAG_FORMATS, *DIR_FORMATS, "pcap", *TRAJECTORY_FORMATS)
 TESTS = Path(__file__).resolve().parents[1]
 
 
@@ -56,7 +57,7 @@ def test_corpus_covers_every_format(corpus):
     kinds = {c.kind for c in corpus}
     for kind in ("zero-length", "wrong-magic", "garbage", "bz2-bomb", "zstd-bomb", "cut-3"):
         assert kind in kinds
-    assert all(c.path.is_file() for c in corpus)
+    assert all(c.path.is_file() or c.format in DIR_FORMATS for c in corpus)
     assert len({c.path for c in corpus}) == len(corpus)
 
 
@@ -131,7 +132,7 @@ def test_refusals_fit_in_bounded_memory(corpus):
 RUNNER = CliRunner()
 
 
-@pytest.mark.parametrize("fmt", (*MAP_FORMATS, *BAG_FORMATS, "pcap"))
+@pytest.mark.parametrize("fmt", (*MAP_FORMATS, *BAG_FORMATS, *DIR_FORMATS, "pcap"))
 def test_inspect_refuses_each_file(corpus, fmt):
     """``paloc inspect`` (in process): a PalocError naming the file, nothing printed."""
     problems = []
