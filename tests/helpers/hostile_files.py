@@ -847,6 +847,18 @@ def valid_files(root: Path) -> list[Hostile]:
     return out
 
 
+def mutated(data: bytes, seed: int) -> bytes:
+    """``data`` with 1-8 bytes overwritten, mostly in its first 4 kB (where headers are)."""
+    import random
+
+    rng = random.Random(seed)
+    out = bytearray(data)
+    for _ in range(rng.randint(1, 8)):
+        end = min(len(out), 4096) if rng.random() < 0.8 else len(out)
+        out[rng.randrange(end)] = rng.randrange(256) if rng.random() < 0.5 else 0xFF
+    return bytes(out)
+
+
 # -- the entry points ---------------------------------------------------------------------
 def _read_map(path: Path) -> object:
     from paloc.io.map_loader import load_map

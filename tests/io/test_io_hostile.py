@@ -30,6 +30,7 @@ from helpers.hostile_files import (
     MAP_FORMATS,
     TRAJECTORY_FORMATS,
     hostile_files,
+    mutated,
     refuse,
     valid_files,
 )
@@ -190,3 +191,32 @@ def test_inspect_subprocess_each_format_and_the_probe(corpus):
     names = {c.path.name: c.path for c in corpus}
     for path in [*firsts.values(), *(names[n] for n in PROBE)]:
         _check_cli(path)
+
+
+@pytest.mark.slow
+def test_randomly_mutated_files_are_read_or_refused_in_one_line(tmp_path):
+    """Bytes overwritten at random in the valid files: each mutant is read, or refused with
+    one line naming it; no other exception, no hang."""
+    from helpers.hostile_files import READERS
+
+    problems = []
+    for valid in valid_files(tmp_path / "valid"):
+        data = valid.path.read_bytes()
+        for seed in range(25):
+            path = tmp_path / f"mutant{seed}{valid.path.suffix}"
+            path.write_bytes(mutated(data, seed))
+            if valid.format == "pcap":
+                path.with_suffix(".json").write_bytes(valid.path.with_suffix(".json").read_bytes())
+            start = time.perf_counter()
+            try:
+                READERS[valid.format](path)
+            except PalocError as error:
+                if not _one_line_naming(str(error), path):
+                    problems.append(f"{valid.id} #{seed}: {error!r}")
+            except AssertionError:
+                pass  # read, but without a LiDAR topic or sweeps
+            except Exception as error:  # noqa: BLE001 - the failure being looked for
+                problems.append(f"{valid.id} #{seed}: {type(error).__name__}: {error}")
+            if time.perf_counter() - start > HANG:
+                problems.append(f"{valid.id} #{seed}: took more than {HANG} s")
+    assert not problems, "\n".join(problems)

@@ -40,6 +40,7 @@ def bag_errors() -> tuple[type[BaseException], ...]:
         OverflowError,  # a corrupt record length...
         MemoryError,  # ...or one that asks for terabytes
         AssertionError,  # rosbags' own consistency checks (index vs record)
+        KeyError,  # a message record naming a connection the index does not have
         DecompressionLimitError,  # a chunk that expands past its declared size
     ]
     try:

@@ -306,6 +306,8 @@ def check_mcap(path: Path) -> None:
 
 
 def _mcap_string(f: BinaryIO, room: int) -> tuple[str, int]:
+    if room < 4:
+        return "", -1
     (n,) = struct.unpack("<I", f.read(4))
     if n > room - 4:
         return "", -1
@@ -420,6 +422,13 @@ def check_sqlite(path: Path) -> None:
 
 def check_bag_structure(path: Path, fmt: str) -> dict[Path, dict[int, int]]:
     """Check each file of a bag of format ``fmt``; ROS1 chunk sizes by file."""
+    try:
+        return _check_bag_structure(path, fmt)
+    except (struct.error, OSError, UnicodeDecodeError) as err:  # a record cut mid-field
+        raise _bad(path, f"unreadable record structure ({err})") from None
+
+
+def _check_bag_structure(path: Path, fmt: str) -> dict[Path, dict[int, int]]:
     out: dict[Path, dict[int, int]] = {}
     if fmt in ("ros1", "ros1-split"):
         for part in sorted(path.glob("*.bag")) if fmt == "ros1-split" else [path]:

@@ -270,13 +270,22 @@ def _check_pcd_compressed(path: Path, layout: _Layout, have: int) -> None:
         )
 
 
+def _first_line(err: BaseException) -> str:
+    """The first line of a library's error (libE57 appends a multi-line debug dump)."""
+    return next((ln.strip() for ln in str(err).splitlines() if ln.strip()), type(err).__name__)
+
+
 def _read_open3d(path: Path) -> tuple[np.ndarray, str]:
     """Positions via open3d's tensor reader (the legacy one returns zeros for some binary
     PCDs with mixed field sizes; the tensor one keeps double fields double), and their type."""
     import open3d as o3d
 
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        cloud = o3d.t.io.read_point_cloud(str(path))
+    try:
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            cloud = o3d.t.io.read_point_cloud(str(path))
+    except (UnicodeDecodeError, RuntimeError, ValueError) as err:  # a corrupt header's bytes
+        kind = path.suffix[1:].upper()
+        raise InputFileError(path, f"corrupt {kind}: {_first_line(err)}") from None
     if "positions" not in cloud.point:
         return np.zeros((0, 3)), "float64"
     positions = cloud.point.positions.numpy()
@@ -291,7 +300,9 @@ def _read_las(path: Path) -> tuple[np.ndarray, str, float]:
     try:
         las = laspy.read(path)
     except (laspy.errors.LaspyException, lazrs.LazrsError, ValueError, OSError, EOFError) as err:
-        raise InputFileError(path, f"truncated or corrupt LAS/LAZ file: {err}") from None
+        raise InputFileError(
+            path, f"truncated or corrupt LAS/LAZ file: {_first_line(err)}"
+        ) from None
     scales, offsets = las.header.scales, las.header.offsets
     storage = (
         f"int32 x scale {'/'.join(f'{v:g}' for v in scales)} m + offset "
@@ -344,14 +355,14 @@ def _read_e57(path: Path) -> np.ndarray:
     try:
         e57 = pye57.E57(str(path))
     except Exception as err:  # libE57 raises its own exception types only
-        raise InputFileError(path, f"not a readable E57 file: {err}") from None
+        raise InputFileError(path, f"not a readable E57 file: {_first_line(err)}") from None
     try:
         parts = []
         for i in range(e57.scan_count):
             try:
                 count = int(e57.get_header(i).point_count)
             except Exception as err:  # noqa: BLE001 - libE57's own exception types
-                raise InputFileError(path, f"not a readable E57 file: {err}") from None
+                raise InputFileError(path, f"not a readable E57 file: {_first_line(err)}") from None
             if count > E57_POINTS_PER_BYTE * size:  # read_scan allocates for the count
                 raise InputFileError(
                     path,
@@ -365,7 +376,7 @@ def _read_e57(path: Path) -> np.ndarray:
                 with np.errstate(invalid="ignore"):  # NaN rows are dropped and counted later
                     data = e57.read_scan(i, ignore_missing_fields=True, transform=True)
             except Exception as err:  # noqa: BLE001 - libE57's own exception types
-                raise InputFileError(path, f"corrupt E57 scan {i}: {err}") from None
+                raise InputFileError(path, f"corrupt E57 scan {i}: {_first_line(err)}") from None
             finally:
                 del e57.get_header
             if counted.read < count:  # pye57 leaves the points past the data uninitialised
