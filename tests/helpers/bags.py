@@ -45,14 +45,15 @@ def sweep(layout: str, index: int, rows: int = 16, cols: int = 128, seed: int = 
     return cloud, stamp_ns, xyz.reshape(-1, 3), t.reshape(-1)
 
 
-def write_sequence(path, fmt, layout="ouster", scans=3, imu_rate=200, extra=None):
-    """Bag with /points (+ /imu and /odom); returns the written truth."""
+def write_sequence(path, fmt, layout="ouster", scans=3, imu_rate=200, extra=None, compression=None):
+    """Bag with /points (+ /imu and /odom); returns the written truth. ``compression``:
+    BagWriter's (lz4/bz2 chunks for ros1, zstd per message for ROS2)."""
     truth = [sweep(layout, i) for i in range(scans)]
     n_imu = int(scans * PERIOD * imu_rate)
     imu_ns = T0_NS + np.arange(n_imu) * (int(1e9 / imu_rate) if imu_rate else 0)
     rng = np.random.default_rng(7)
     acc, gyr = rng.normal(0, 1, (n_imu, 3)) + [0, 0, 9.81], rng.normal(0, 0.1, (n_imu, 3))
-    with BagWriter(path, fmt) as writer:
+    with BagWriter(path, fmt, compression=compression) as writer:
         for cloud, stamp_ns, _, _ in truth:
             writer.write_pointcloud2("/points", stamp_ns, "lidar", cloud)
         if imu_rate:

@@ -649,6 +649,43 @@ def _ros2_dirs(root: Path, mcaps: dict[str, bytes]) -> list[Hostile]:
     return out
 
 
+def _zstd_declaring(size: int) -> bytes:
+    """One zstd frame of 256 MiB of zeros whose header declares ``size`` bytes instead."""
+    frame = bytearray(_bomb("zstd")[: len(_bomb("zstd")) // 8])
+    descriptor = frame[4]
+    assert descriptor >> 6 == 2 and not descriptor & 3, "a 4-byte content size, no dictionary"
+    at = 5 + (0 if (descriptor >> 5) & 1 else 1)
+    struct.pack_into("<I", frame, at, size)
+    return bytes(frame)
+
+
+def _ros2_message_bombs(root: Path) -> list[Hostile]:
+    """ROS2 SQLite bag directories compressed per message (zstd), whose first PointCloud2
+    is replaced by a frame declaring 4e9 bytes, or declaring 1000 and expanding to 256 MiB."""
+    import shutil
+    import sqlite3
+
+    from helpers.bags import write_sequence
+
+    template = root / "_ros2_zstd"
+    write_sequence(template, "sqlite", scans=2, imu_rate=100, compression="zstd")
+    out = []
+    for kind, size in (("message-declares-4e9", 4_000_000_000), ("message-lies-1000", 1000)):
+        path = root / f"ros2dir-{kind}"
+        shutil.copytree(template, path)
+        db = sqlite3.connect(next(path.glob("*.db3")))
+        with db:
+            (topic,) = db.execute("SELECT id FROM topics WHERE name = '/points'").fetchone()
+            (first,) = db.execute(
+                "SELECT min(id) FROM messages WHERE topic_id = ?", (topic,)
+            ).fetchone()
+            db.execute("UPDATE messages SET data = ? WHERE id = ?", (_zstd_declaring(size), first))
+        db.close()
+        out.append(Hostile(path, "ros2dir", kind))
+    shutil.rmtree(template)
+    return out
+
+
 def _bag_bases(root: Path) -> dict[str, Path]:
     from helpers.bags import write_sequence
 
@@ -771,6 +808,7 @@ def hostile_files(root: Path) -> list[Hostile]:
         for kind, data in _lying_livox(fmt, root).items():
             add(fmt, kind, data)
     cases += _ros2_dirs(root, dict(_mcap_cases(bases["mcap"].read_bytes(), {})))
+    cases += _ros2_message_bombs(root)
     for kind, data in _db3_cases(bases["db3"].read_bytes()):
         add("db3", kind, data)
     for kind, data in read["db3"].items():

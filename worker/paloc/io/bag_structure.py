@@ -101,7 +101,30 @@ class _BoundedZstd:
         return getattr(self._module, name)
 
     def decompress(self, data: bytes) -> bytes:
-        return bounded_decompress("zstd", data, CHUNK_LIMIT)
+        declared = zstd_content_size(data)
+        if declared is not None and declared > CHUNK_LIMIT:
+            raise DecompressionLimitError(
+                f"zstd message declares {declared} bytes (limit {CHUNK_LIMIT})"
+            )
+        # rosbag2 compresses each message in one frame, which declares its size
+        return bounded_decompress("zstd", data, CHUNK_LIMIT if declared is None else declared)
+
+
+def zstd_content_size(data: bytes) -> int | None:
+    """The content size a zstd frame's header declares (RFC 8878 3.1.1.1), None without."""
+    if len(data) < 5 or data[:4] != b"\x28\xb5\x2f\xfd":
+        return None
+    descriptor = data[4]
+    fcs, single, dict_flag = descriptor >> 6, (descriptor >> 5) & 1, descriptor & 3
+    size = {0: 1 if single else 0, 1: 2, 2: 4, 3: 8}[fcs]
+    if size == 0:
+        return None
+    at = 5 + (0 if single else 1) + (0, 1, 2, 4)[dict_flag]
+    field = data[at : at + size]
+    if len(field) < size:
+        return None
+    value = int.from_bytes(field, "little")
+    return value + 256 if size == 2 else value
 
 
 def install_bounded_decompressors() -> None:
