@@ -10,8 +10,8 @@ engine (``helpers.service:paced_engine``: a real compute process that heartbeats
 progress, without the engine's CPU load). Meanwhile two clients call ``GET /users/me`` and
 ``POST /tokens`` / ``POST /auth/login`` back to back. Prints p50/p99/max per phase (idle
 baseline, transfer, the last PATCH with the server's sha256 pass and validation in its child
-process) and the peak RSS of the API process and of the validation child, as a Markdown table
-for docs/deployment.md.
+process, then the tests' hostile corpus uploaded file by file) and the peak RSS of the API
+process and of the validation child, as a Markdown table for docs/deployment.md.
 """
 
 from __future__ import annotations
@@ -215,6 +215,8 @@ def main() -> None:
             except ServiceError as error:
                 outcome = f"rejected: {error}"
             t_done = time.perf_counter()
+            hostile = upload_hostile(client, root / "hostile")
+            t_hostile = time.perf_counter()
             time.sleep(2)
             for load in loads:
                 load.stop.set()
@@ -234,6 +236,11 @@ def main() -> None:
         (f"idle baseline ({t_upload - t_start:.0f} s)", t_start, t_upload),
         (f"upload transfer ({t_last - t_upload:.0f} s)", t_upload, t_last),
         (f"last PATCH: hash + validation ({t_done - t_last:.0f} s)", t_last, t_done),
+        (
+            f"{hostile['files']} hostile files uploaded ({t_hostile - t_done:.0f} s)",
+            t_done,
+            t_hostile,
+        ),
     ]
     names = ["GET /users/me", "POST /tokens", "POST /auth/login"]
     print(f"map: {size / 1e9:.2f} GB binary PLY (float64 x y z), upload {outcome}")
@@ -241,6 +248,12 @@ def main() -> None:
     print(
         f"run during the upload: {run['state']}, attempt {run['attempt']}, "
         f"{run['progress'].get('frames_done')} frames done"
+    )
+    print(
+        f"hostile corpus through the upload path: {hostile['files']} files, "
+        f"{hostile['refused']} refused with a one-line reason, {hostile['accepted']} accepted, "
+        f"slowest {hostile['max_s']:.2f} s ({hostile['slowest']}); multi-line or server "
+        f"errors: {hostile['bad']}"
     )
     print(f"load average before / after: {' '.join(load_before)} / {' '.join(load_after)}")
     print()
@@ -253,6 +266,36 @@ def main() -> None:
     print(f"| API (uvicorn), VmHWM | {api_hwm:.0f} MiB |")
     print(f"| API, sampled every 0.1 s | {sampler.api_peak:.0f} MiB |")
     print(f"| validation child, sampled every 0.1 s | {sampler.child_peak:.0f} MiB |")
+
+
+UPLOAD_KIND = {".bag": "sequence", ".mcap": "sequence", ".db3": "sequence", ".pcd": "map",
+               ".ply": "map", ".las": "map", ".laz": "map", ".e57": "map", ".tum": "trajectory",
+               ".txt": "trajectory", ".csv": "trajectory", ".kitti": "trajectory"}  # fmt: skip
+
+
+def upload_hostile(client: Client, root: Path) -> dict:
+    """Every file of the tests' hostile corpus through the real upload path (tus, then the
+    validation child): each must be refused in one line, never a 5xx. Directories (split ROS2
+    bags) and pcap files are not single uploads and are left out."""
+    from helpers.hostile_files import hostile_files
+
+    out = {"files": 0, "refused": 0, "accepted": 0, "bad": 0, "max_s": 0.0, "slowest": ""}
+    for case in hostile_files(root):
+        kind = UPLOAD_KIND.get(case.path.suffix.lower())
+        if case.path.is_dir() or kind is None:
+            continue
+        out["files"] += 1
+        t0 = time.perf_counter()
+        try:
+            client.upload(case.path, kind)
+            out["accepted"] += 1
+        except ServiceError as error:
+            one_line = "\n" not in str(error).strip() and error.status < 500
+            out["refused" if one_line else "bad"] += 1
+        seconds = time.perf_counter() - t0
+        if seconds > out["max_s"]:
+            out["max_s"], out["slowest"] = seconds, case.path.name
+    return out
 
 
 if __name__ == "__main__":
