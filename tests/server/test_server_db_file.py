@@ -56,3 +56,16 @@ def test_a_sqlite_url_elsewhere_is_private_too(tmp_path: Path) -> None:
     migrate(engine, settings)
     engine.dispose()
     assert mode(elsewhere) == 0o600
+
+
+def test_the_queue_database_is_private_too(tmp_path: Path) -> None:
+    from paloc_server.jobs.queue import make_huey
+
+    old = os.umask(0o022)
+    try:
+        huey = make_huey(Settings(data_dir=tmp_path / "data"))
+        huey.storage.conn.execute("SELECT 1")
+        for each in sorted((tmp_path / "data").glob("queue.db*")):
+            assert mode(each) == 0o600, (each.name, oct(mode(each)))
+    finally:
+        os.umask(old)

@@ -45,7 +45,11 @@ def _private_sqlite_file(url: str) -> None:
     database = make_url(url).database
     if not database or database == ":memory:" or database.startswith("file:"):
         return
-    path = Path(database)
+    private_sqlite_path(Path(database))
+
+
+def private_sqlite_path(path: Path) -> None:
+    """``path`` (and its ``-wal``/``-shm``) created or narrowed to 0600."""
     try:
         os.close(os.open(path, os.O_RDWR | os.O_CREAT, 0o600))
         for each in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from paloc_server.core.config import Settings
+from paloc_server.core.db import private_sqlite_path
 
 if TYPE_CHECKING:  # huey is imported when a queue is built: the API starts without it
     from huey.api import Huey
@@ -18,6 +19,6 @@ def make_huey(settings: Settings) -> Huey:
     if settings.redis_url:
         return RedisHuey(settings.queue_name, url=settings.redis_url, results=False)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
-    return SqliteHuey(
-        settings.queue_name, filename=str(settings.data_dir / "queue.db"), results=False
-    )
+    queue_db = settings.data_dir / "queue.db"
+    private_sqlite_path(queue_db)  # owner only, as paloc.db
+    return SqliteHuey(settings.queue_name, filename=str(queue_db), results=False)
