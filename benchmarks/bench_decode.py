@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import platform
 import re
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -31,10 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from paloc.io.bag_reader import SequenceReader
-from paloc.io.bag_variants import McapChunkWriter, join_split_ros2
-from paloc.io.bag_writer import BagWriter
-from paloc.sim.point_layouts import pack_points
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers.bag_variants import McapChunkWriter, join_split_ros2  # noqa: E402
+from paloc.io.bag_reader import SequenceReader  # noqa: E402
+from paloc.io.bag_writer import BagWriter  # noqa: E402
+from paloc.sim.point_layouts import pack_points  # noqa: E402
 
 ROWS, COLS, PERIOD, IMU_HZ = 128, 1024, 0.1, 200
 T0_NS = 1_700_000_000_000_000_000

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from helpers.bag_variants import McapChunkWriter, join_split_ros2
 from helpers.bags import PERIOD, T0_NS, sweep
 from paloc.io.bag_reader import SequenceReader
-from paloc.io.bag_variants import McapChunkWriter, join_split_ros2
 from paloc.io.bag_writer import BagWriter
 
 
