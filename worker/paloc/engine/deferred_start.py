@@ -175,7 +175,7 @@ def deferred_start(
             init.method = "deferred"
             info["shift_m"] = float(np.linalg.norm(init.T[:3, 3] - refused.candidates[0][:3, 3]))
             others = list(refused.candidates[1:])
-            return Start(init.T, None, {**init.to_dict(), "deferred": info}, alternatives=others)
+            return Start.of(init, others, deferred=info)
         i = info["family"]  # the scans confirmed another family: track from it
         refused.candidates.insert(0, refused.candidates.pop(i))  # free lines are shared
         probe = Probe(refused, inputs)
@@ -207,7 +207,7 @@ class StartWatch:
 
     def __post_init__(self) -> None:
         cfg = self.inputs.cfg.init
-        tentative = self.start.info.get("tentative", False)
+        tentative = self.start.tentative
         places = self.candidates[: cfg.confirm_places]
         self.vote = Vote(self.inputs, places, []) if tentative else None
 

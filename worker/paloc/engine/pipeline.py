@@ -131,7 +131,7 @@ def track(
     fitted (this one included: a burst of bad scans breaks tracking off too) are put to the
     vote of later scans (a deferred start), and the run is tracked again from the one they
     confirm; when none is confirmed, the start is refused. ``live`` follows each pass."""
-    if start.info.get("method") != "automatic" or not inputs.cfg.init.deferred:
+    if start.method != "automatic" or not inputs.cfg.init.deferred:
         return start, Tracker(inputs, start, live=live).run(progress, cancel)
     watch = StartWatch(inputs, start)
     result = Tracker(inputs, start, watch=watch, live=live).run(progress, cancel)

@@ -25,9 +25,17 @@ class Start:
 
     T: np.ndarray
     cov: np.ndarray | None  # 6x6 first-pose prior (gtsam order); None: the graph's default
-    info: dict  # run.json["initialisation"]
+    info: dict  # run.json["initialisation"]: the report, never read to decide
+    method: str  # "automatic" | "given" | "deferred"
+    tentative: bool = False  # another place fits nearly as well: later scans must confirm
     warnings: list[str] = field(default_factory=list)
     alternatives: list = field(default_factory=list)  # other places that fit the first scan
+
+    @classmethod
+    def of(cls, init: InitResult, alternatives: list | None = None, **report) -> Start:
+        """The start an initialisation found; ``report`` adds to its run.json entry."""
+        info = {**init.to_dict(), **report}
+        return cls(init.T, None, info, init.method, init.tentative, alternatives=alternatives or [])
 
 
 @dataclass
@@ -76,7 +84,7 @@ def given_start(inputs: Inputs, first: FirstScan, given: np.ndarray, warn: bool 
     cannot fix (with a warning when the caller gave it)."""
     cfg = inputs.cfg
     init = initialise(inputs.prior, first.points, cfg.init, first.acc, given, cfg.num_threads)
-    start = Start(init.T, None, init.to_dict())
+    start = Start.of(init)
     if init.degenerate_axes:
         if warn:
             start.warnings.append(
@@ -98,4 +106,4 @@ def place_start(inputs: Inputs, first: FirstScan, given: np.ndarray | None) -> S
     init = initialise(
         inputs.prior, first.points, cfg.init, first.acc, None, cfg.num_threads, confirm=confirm
     )
-    return Start(init.T, None, init.to_dict(), alternatives=init.alternatives)
+    return Start.of(init, init.alternatives)
