@@ -251,7 +251,8 @@ def main() -> None:
     )
     print(
         f"hostile corpus through the upload path: {hostile['files']} files, "
-        f"{hostile['refused']} refused with a one-line reason, {hostile['accepted']} accepted, "
+        f"{hostile['refused']} refused with a one-line reason, {hostile['accepted']} accepted "
+        f"({hostile['accepted_kinds']}), "
         f"slowest {hostile['max_s']:.2f} s ({hostile['slowest']}); multi-line or server "
         f"errors: {hostile['bad']}"
     )
@@ -280,6 +281,7 @@ def upload_hostile(client: Client, root: Path) -> dict:
     from helpers.hostile_files import hostile_files
 
     out = {"files": 0, "refused": 0, "accepted": 0, "bad": 0, "max_s": 0.0, "slowest": ""}
+    accepted: dict[str, int] = {}
     for case in hostile_files(root):
         kind = UPLOAD_KIND.get(case.path.suffix.lower())
         if case.path.is_dir() or kind is None:
@@ -289,12 +291,14 @@ def upload_hostile(client: Client, root: Path) -> dict:
         try:
             client.upload(case.path, kind)
             out["accepted"] += 1
+            accepted[kind] = accepted.get(kind, 0) + 1
         except ServiceError as error:
             one_line = "\n" not in str(error).strip() and error.status < 500
             out["refused" if one_line else "bad"] += 1
         seconds = time.perf_counter() - t0
         if seconds > out["max_s"]:
             out["max_s"], out["slowest"] = seconds, case.path.name
+    out["accepted_kinds"] = ", ".join(f"{n} {k}" for k, n in sorted(accepted.items())) or "none"
     return out
 
 
