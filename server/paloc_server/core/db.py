@@ -64,7 +64,15 @@ def _make_engine(settings: Settings) -> Engine:
     if url.startswith("sqlite"):
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         _private_sqlite_file(url)
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        # writers queue on SQLite's one write lock while holding their connection, and a
+        # submission holds two (its request's and its quota claim's): the pool covers two per
+        # thread of the API's threadpool (40), so a burst waits for the lock, never for the pool
+        engine = create_engine(
+            url,
+            connect_args={"check_same_thread": False, "timeout": 30},
+            pool_size=10,
+            max_overflow=70,
+        )
 
         @event.listens_for(engine, "connect")
         def _pragmas(dbapi_connection, _record) -> None:  # type: ignore[no-untyped-def]

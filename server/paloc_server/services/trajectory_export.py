@@ -67,6 +67,7 @@ def export_trajectory(
     sequence = db.get(Sequence, run.sequence_id)
     if request.bag is None and sequence is not None:
         request.bag = storage.path(sequence.storage_key)
+    request.source = f"run {run.id}" + (f" ({sequence.filename})" if sequence is not None else "")
     stem = f"run{run.id}_ground_truth_{request.frame}"
     out = scratch / "out" / f"{stem}{SUFFIX[request.fmt]}"
     delivery = deliver(run_dir, out, request)

@@ -44,6 +44,7 @@ class ExportRequest:
     fmt: str = "tum"
     use_imu: bool = True
     bag: Path | None = None  # the run's bag, if it moved since the run
+    source: str | None = None  # how the files' headers name the run (default: its directory)
 
 
 @dataclass
@@ -70,7 +71,8 @@ def deliver(run_dir: str | Path, out: str | Path, request: ExportRequest) -> Del
         )
     frame = request.frame if request.extrinsic is None else request.frame or "sensor"
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    files = write_result(Path(out), result, request.fmt, frame, str(run.directory))
+    source = request.source or str(run.directory)
+    files = write_result(Path(out), result, request.fmt, frame, source)
     if result.dropped["outside"] or result.dropped["gap"]:
         notes.append(
             f"{result.dropped['outside']} stamps outside the run's span and "
