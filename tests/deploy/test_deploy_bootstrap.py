@@ -39,3 +39,19 @@ def test_no_admin_without_the_variable(tmp_path: Path) -> None:
 
     users = sqlite3.connect(tmp_path / "paloc.db").execute("SELECT count(*) FROM users")
     assert users.fetchone()[0] == 0
+
+
+def test_an_admin_the_api_would_refuse_is_refused_at_start(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import pytest
+
+    from paloc.errors import ConfigError
+    from paloc_server.core.config import load_settings
+
+    for name, password, field in (
+        ("two words", "long enough", "PALOC_ADMIN_USERNAME"),
+        ("boss", "short", "PALOC_ADMIN_PASSWORD"),
+    ):
+        monkeypatch.setenv("PALOC_ADMIN_USERNAME", name)
+        monkeypatch.setenv("PALOC_ADMIN_PASSWORD", password)
+        with pytest.raises(ConfigError, match=field):
+            load_settings()

@@ -12,7 +12,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, SecretStr, ValidationError
+from pydantic import Field, SecretStr, ValidationError, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from paloc.errors import ConfigError
@@ -120,6 +120,8 @@ class Settings(BaseSettings):
     )
     admin_username: str | None = Field(
         default=None,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_.@-]*$",  # the rules of POST /users (empty: no admin)
         description="an admin user the API creates at start if no user of that name exists "
         "(a fresh deployment's first sign-in); never changes an existing user",
     )
@@ -196,6 +198,17 @@ class Settings(BaseSettings):
     @property
     def storage_path(self) -> Path:
         return self.storage_root or self.data_dir / "storage"
+
+    @field_validator("admin_password")
+    @classmethod
+    def _admin_password_rules(
+        cls, value: SecretStr | None, info: ValidationInfo
+    ) -> SecretStr | None:
+        """The rules of ``POST /users`` for the admin it creates: 8 to 256 characters."""
+        creates = bool(info.data.get("admin_username"))
+        if creates and value is not None and not 8 <= len(value.get_secret_value()) <= 256:
+            raise ValueError("must be 8 to 256 characters, as every password")
+        return value
 
     @property
     def sqlalchemy_url(self) -> str:
