@@ -8,6 +8,13 @@ the load average before and after each measurement is printed because the machin
 
     .venv/bin/python benchmarks/bench_engine_speed.py --seconds 12 30 --out /tmp/bench_engine
     .venv/bin/python benchmarks/bench_engine_speed.py --seconds 60 --map-millions 5  # the target
+    .venv/bin/python benchmarks/bench_engine_speed.py --losses --seconds 120  # through losses
+    .venv/bin/python benchmarks/bench_engine_speed.py --lengths 60 1800 --lidars vlp16
+
+``--losses``: the same sequences with their scans displaced for 1.2 s every 15 s (they fit
+the map at the wrong place: tracking is lost, bridged or relocalised each time) and an impact
+spike in the IMU every 3 s. It and ``--lengths`` print the per-frame cost of the first and
+the last fifth of each run: a cost that grows with the sequence shows there.
 """
 
 from __future__ import annotations
@@ -56,6 +63,9 @@ def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> 
         first["ms_total"] - first["ms_deskew_odom"] - first["ms_map"] - first["ms_graph"]
     ) / 1e3
     frames_s = sum(d["ms_total"] for d in rows) / 1e3 - in_first
+    fifth = max(len(rows) // 5, 1)
+    searches = [d["ms_search"] for d in r.diagnostics if "ms_search" in d]
+    statuses = [d.get("status", "") for d in rows]
     init_s = t.get("initialisation_s", in_first)
     setup_s = t["read_setup_s"] + t["map_setup_s"]
     assembly_s = t.get("map_assembly_s", 0.0)
@@ -74,7 +84,23 @@ def _child_paloc(seq: str, preset: str, out: str, map_file: str = "map.pcd") -> 
         "front_end_peak_rss_mb": _children_peak_rss_mb(),
         "map_points": r.run_info["map_points"],
         "map_cache": r.run_info["map_cache"],
+        # per-frame cost at the start and at the end of the run (the first row excluded: it
+        # can hold the start's confirmation)
+        "first_fifth_ms": _stage_means(rows[1 : fifth + 1]),
+        "last_fifth_ms": _stage_means(rows[-fifth:]),
+        "seconds": float(r.stamps[-1] - r.stamps[0]) if r.frames > 1 else 0.0,
+        "searches_ms": sorted(searches),
+        "events": [e["event"] for e in r.run_info["events"]],
+        "not_certified": sum(s != "certified" for s in statuses),
+        "verdict": r.run_info["quality"]["verdict"],
     }
+
+
+STAGES = ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
+
+
+def _stage_means(rows: list[dict]) -> dict:
+    return {k: sum(d[k] for d in rows) / max(len(rows), 1) for k in STAGES}
 
 
 def dense_map(seq: Path, millions: float) -> str:
@@ -204,11 +230,15 @@ def main() -> None:
         help="only the length study: the first LiDAR on mcr clips of these lengths against a "
         "map of --map-points[0] million points (warm cache): peak RSS and frames/s",
     )
+    ap.add_argument("--losses", action="store_true", help="only the forced-losses case")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import simulate
 
     print(f"cpus: {os.cpu_count()}")
+    if args.losses:
+        losses(args, simulate)
+        return
     if args.lengths:
         lengths(args, simulate)
         return
@@ -316,6 +346,60 @@ def plot_map_sizes(rows: list[tuple[float, str, dict]], path: Path) -> None:
     fig.savefig(path)
 
 
+LOSS_EVERY, LOSS_FRAMES = 150, 12  # frames (10 Hz): 1.2 s displaced every 15 s
+
+
+def losses(args, simulate) -> None:
+    """Per-frame cost, searches and real-time factor through forced losses."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from helpers.engine import fault_bag
+
+    rows = []
+    for seconds in args.seconds:
+        for lidar in args.lidars:
+            seq = simulate("mcr", "handheld", lidar, seconds, 1, args.out)
+            dst = seq.parent / f"{seq.name}-losses"
+            if not (dst / "sequence.bag").exists():
+                frames = int(seconds * 10)
+                bursts = [(a, a + LOSS_FRAMES) for a in range(LOSS_EVERY, frames, LOSS_EVERY)]
+                imu = {"spikes": max(int(seconds / 3), 1), "clip": None}
+                fault_bag(seq, dst, bursts=bursts, imu=imu)
+                (dst / "map.pcd").unlink(missing_ok=True)
+                (dst / "map.pcd").symlink_to(seq / "map.pcd")
+            warm_map_cache(dst / "map.pcd", PRESET[lidar])
+            before = _load()
+            p = measure("paloc", str(dst), PRESET[lidar], str(dst / "out" / "speed"))
+            rows.append((seconds, lidar, p, before, _load()))
+            print(lidar, seconds, json.dumps(p), flush=True)
+    print("\nForced losses (scans displaced 1.2 s every 15 s, an IMU spike every 3 s):\n")
+    print("| LiDAR | clip s | frames | events | frames not certified | searches: n, median, "
+          "max ms | ms/frame first fifth (graph) | last fifth (graph) | last / first | "
+          "x real time | peak RSS MB | load avg before/after |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for seconds, lidar, p, before, after in rows:
+        print(f"| {lidar} | {seconds:.0f} | {p['frames']} | {_events(p)} | "
+              f"{p['not_certified']} | {_searches(p)} | {_fifths(p)} | "
+              f"{p['seconds'] / p['wall_s']:.2f} | {p['peak_rss_mb']:.0f} | "
+              f"{before.split()[0]} / {after.split()[0]} |")  # fmt: skip
+
+
+def _events(p: dict) -> str:
+    kinds = sorted(set(p["events"]))
+    return ", ".join(f"{p['events'].count(k)} {k}" for k in kinds) or "none"
+
+
+def _searches(p: dict) -> str:
+    ms = p["searches_ms"]
+    return f"{len(ms)}, {ms[len(ms) // 2]:.0f}, {ms[-1]:.0f}" if ms else "0"
+
+
+def _fifths(p: dict) -> str:
+    """First and last fifth's ms per frame (graph stage), and their ratio."""
+    a, b = p["first_fifth_ms"], p["last_fifth_ms"]
+    return (f"{a['ms_total']:.1f} ({a['ms_graph']:.1f}) | {b['ms_total']:.1f} "
+            f"({b['ms_graph']:.1f}) | {b['ms_total'] / a['ms_total']:.2f}")  # fmt: skip
+
+
 def lengths(args, simulate) -> None:
     """Peak RSS and speed against sequence length, one map (its structure cached)."""
     lidar, millions = args.lidars[0], (args.map_points or [20.0])[0]
@@ -330,14 +414,15 @@ def lengths(args, simulate) -> None:
         rows.append((seconds, p, before, _load()))
         print(seconds, json.dumps(p), flush=True)
     print(f"\n{lidar}, mcr handheld, {millions:g} M-point map (structure cached):\n")
-    print("| clip s | frames | wall s | frames/s | x real time | ms/frame | peak RSS MB | "
+    print("| clip s | frames | wall s | frames/s | x real time | ms/frame | ms/frame first "
+          "fifth (graph) | last fifth (graph) | last / first | peak RSS MB | "
           "front-end process peak RSS MB | load avg before/after | "
           "cores busy with other jobs |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for seconds, p, before, after in rows:
         print(
             f"| {seconds:.0f} | {p['frames']} | {p['wall_s']:.0f} | {p['fps']:.1f} | "
-            f"{seconds / p['wall_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | "
+            f"{seconds / p['wall_s']:.2f} | {p['per_frame_ms']['ms_total']:.1f} | {_fifths(p)} | "
             f"{p['peak_rss_mb']:.0f} | {p['front_end_peak_rss_mb']:.0f} | {before.split()[0]} / "
             f"{after.split()[0]} | {p['others_cores']:.1f} |"
         )

@@ -14,7 +14,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from helpers.engine import BURST, FailingISAM2, FlakyISAM2, burst_bag, frames_fail, link_fails
+from helpers.engine import BURST, FailingSmoother, FlakySmoother, burst_bag, frames_fail, link_fails
 from paloc.engine.config import load_config
 from paloc.engine.pipeline import run
 from paloc.io.bag_reader import SequenceReader
@@ -204,10 +204,10 @@ def test_a_long_hole_is_found_again_by_a_search_and_tracked_as_a_new_segment(seq
 
 
 def _flaky(monkeypatch, fail_from: int, times: int):
-    monkeypatch.setattr(FlakyISAM2, "calls", 0)
-    monkeypatch.setattr(FlakyISAM2, "fail_from", fail_from)
-    monkeypatch.setattr(FlakyISAM2, "times", times)
-    monkeypatch.setattr(gtsam, "ISAM2", FlakyISAM2)
+    monkeypatch.setattr(FlakySmoother, "calls", 0)
+    monkeypatch.setattr(FlakySmoother, "fail_from", fail_from)
+    monkeypatch.setattr(FlakySmoother, "times", times)
+    monkeypatch.setattr(gtsam, "IncrementalFixedLagSmoother", FlakySmoother)
 
 
 def test_an_indeterminate_system_is_stabilised_and_the_run_goes_on(seq, monkeypatch, tmp_path):
@@ -220,11 +220,11 @@ def test_an_indeterminate_system_is_stabilised_and_the_run_goes_on(seq, monkeypa
     assert _errors(seq, tmp_path / "o").max() < 0.03
 
 
-def _failing(monkeypatch, fails) -> type[FailingISAM2]:
-    monkeypatch.setattr(FailingISAM2, "fails", staticmethod(fails))
-    monkeypatch.setattr(FailingISAM2, "failures", 0)
-    monkeypatch.setattr(gtsam, "ISAM2", FailingISAM2)
-    return FailingISAM2
+def _failing(monkeypatch, fails) -> type[FailingSmoother]:
+    monkeypatch.setattr(FailingSmoother, "fails", staticmethod(fails))
+    monkeypatch.setattr(FailingSmoother, "failures", 0)
+    monkeypatch.setattr(gtsam, "IncrementalFixedLagSmoother", FailingSmoother)
+    return FailingSmoother
 
 
 def _solver_run(seq, out, **over):
@@ -290,7 +290,7 @@ def test_numerical_failures_over_several_frames_are_bridged_and_the_run_goes_on(
 
 
 def test_a_solver_that_keeps_failing_still_gives_every_frame_a_pose(seq, monkeypatch, tmp_path):
-    """ISAM2 fails on every update from the 50th on: each frame starts a segment of its own
+    """The solver fails on every update from the 50th on: each frame starts a segment of its own
     that cannot be solved and keeps the pose it was predicted at (odometry and IMU from the
     last good state); nothing from there on is certified, and the verdict is fail."""
     from paloc.commands.run import report_quality

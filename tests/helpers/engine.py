@@ -18,22 +18,7 @@ BURST = (40, 50)  # frames replaced by scans from a displaced pose (4-5 s, walki
 def burst_bag(seq, dst, frames, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
     """The bag with the scans of ``frames`` moved rigidly, as if the sensor were elsewhere
     (1.7 m, 25 deg away): the scans still fit the map, at the wrong place."""
-    dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
-    R = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
-    dst.mkdir(parents=True, exist_ok=True)
-    with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
-        imu = reader.imu()
-        w.write_imu_batch("/imu", np.round(imu.t * 1e9), "imu", imu.acc, imu.gyr)
-        for i, scan in enumerate(reader.scans()):
-            pts = np.asarray(scan.points, float)
-            if frames[0] <= i < frames[1]:
-                pts = pts @ R.T + np.asarray(shift)
-            cloud = np.zeros(len(pts), dtype)
-            cloud["x"], cloud["y"], cloud["z"] = pts.T
-            cloud["time"] = scan.times
-            w.write_pointcloud2("/points", int(round(scan.stamp * 1e9)), "lidar", cloud)
-    shutil.copy(seq / "metadata.json", dst / "metadata.json")
-    return dst / "sequence.bag"
+    return fault_bag(seq, dst, bursts=[tuple(frames)], shift=shift, yaw_deg=yaw_deg)
 
 
 def imu_faults(t, acc, spikes=20, clip=(4.0, 5.0), clip_g=2.0, seed=0, quiet=0.6):
@@ -65,14 +50,24 @@ def imu_faults(t, acc, spikes=20, clip=(4.0, 5.0), clip_g=2.0, seed=0, quiet=0.6
 
 def imu_fault_bag(seq, dst, **faults):
     """The bag with ``imu_faults`` in its accelerometer; the scans as they were."""
+    return fault_bag(seq, dst, imu=faults)
+
+
+def fault_bag(seq, dst, bursts=(), imu=None, shift=(1.5, 0.8, 0.0), yaw_deg=25.0):
+    """The bag with the scans of each (first, end) of ``bursts`` moved rigidly by ``shift``
+    and ``yaw_deg`` (they fit the map at the wrong place: tracking is lost there), and, with
+    ``imu`` (``imu_faults``' arguments), faults in its accelerometer."""
     dtype = np.dtype([("x", "f4"), ("y", "f4"), ("z", "f4"), ("time", "f4")])
+    R = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
     dst.mkdir(parents=True, exist_ok=True)
     with SequenceReader(seq / "sequence.bag") as reader, BagWriter(dst / "sequence.bag") as w:
-        imu = reader.imu()
-        acc, _ = imu_faults(imu.t, imu.acc, **faults)
-        w.write_imu_batch("/imu", np.round(imu.t * 1e9), "imu", acc, imu.gyr)
-        for scan in reader.scans():
+        samples = reader.imu()
+        acc = samples.acc if imu is None else imu_faults(samples.t, samples.acc, **imu)[0]
+        w.write_imu_batch("/imu", np.round(samples.t * 1e9), "imu", acc, samples.gyr)
+        for i, scan in enumerate(reader.scans()):
             pts = np.asarray(scan.points, float)
+            if any(first <= i < end for first, end in bursts):
+                pts = pts @ R.T + np.asarray(shift)
             cloud = np.zeros(len(pts), dtype)
             cloud["x"], cloud["y"], cloud["z"] = pts.T
             cloud["time"] = scan.times
@@ -81,23 +76,23 @@ def imu_fault_bag(seq, dst, **faults):
     return dst / "sequence.bag"
 
 
-class _WrappedISAM2:
-    """A real ISAM2 behind the subclass's ``update``: everything else goes to it."""
+class _WrappedSmoother:
+    """The engine's real online solver (gtsam's ISAM2-based fixed-lag smoother) behind the
+    subclass's ``update``: everything else goes to it."""
 
-    real = gtsam.ISAM2
+    real = gtsam.IncrementalFixedLagSmoother
 
-    def __init__(self, params=None):
-        self._isam = self.real(params) if params is not None else self.real()
+    def __init__(self, *args):
+        self._isam = self.real(*args)
 
     def __getattr__(self, name):
         return getattr(self._isam, name)
 
 
-class FlakyISAM2(_WrappedISAM2):
-    """ISAM2 whose updates fail from the ``fail_from``-th on (``times`` of them), as gtsam
+class FlakySmoother(_WrappedSmoother):
+    """A solver whose updates fail from the ``fail_from``-th on (``times`` of them), as gtsam
     fails on an indeterminate system."""
 
-    real = gtsam.ISAM2
     calls = 0
     fail_from = 30
     times = 1
@@ -113,12 +108,11 @@ class FlakyISAM2(_WrappedISAM2):
         return self._isam.update(*args)
 
 
-class FailingISAM2(_WrappedISAM2):
-    """ISAM2 whose updates fail, as gtsam fails on an indeterminate system, whenever
+class FailingSmoother(_WrappedSmoother):
+    """A solver whose updates fail, as gtsam fails on an indeterminate system, whenever
     ``fails(factor_keys, value_keys)`` says so (``factor_keys``: the key set of each factor
     of the update, ``value_keys``: the keys of its new values); ``failures`` counts them."""
 
-    real = gtsam.ISAM2
     failures = 0
     symbol = "v60"
 
@@ -141,7 +135,7 @@ class FailingISAM2(_WrappedISAM2):
 
 
 def frames_fail(frames: range):
-    """``FailingISAM2.fails`` for: every update that holds a state of ``frames`` fails (the
+    """``FailingSmoother.fails`` for: every update that holds a state of ``frames`` fails (the
     solver cannot solve those frames, however it is tried)."""
     from gtsam.symbol_shorthand import V, X
 
@@ -154,7 +148,7 @@ def frames_fail(frames: range):
 
 
 def link_fails(frame: int):
-    """``FailingISAM2.fails`` for: every update that holds a factor linking ``frame`` - 1 to
+    """``FailingSmoother.fails`` for: every update that holds a factor linking ``frame`` - 1 to
     ``frame`` fails (stabilising and solving the whole graph again cannot help; a graph
     without that link solves)."""
     from gtsam.symbol_shorthand import V, X

@@ -312,16 +312,16 @@ def paced_engine(
 
 # -- the real engine with a solver that keeps failing ------------------------------------------
 def solver_failing_engine(bag, map_path, out_dir, config, **kwargs):  # type: ignore[no-untyped-def]
-    """``paloc.engine.pipeline.run`` whose ISAM2 fails on every update from the 30th on (as
+    """``paloc.engine.pipeline.run`` whose solver fails on every update from the 30th on (as
     gtsam fails on an indeterminate system): the run finishes, nothing from there on is
     certified."""
     import gtsam
 
-    from helpers.engine import FlakyISAM2
+    from helpers.engine import FlakySmoother
     from paloc.engine.pipeline import run
 
-    FlakyISAM2.calls, FlakyISAM2.fail_from, FlakyISAM2.times = 0, 30, 10**9
-    gtsam.ISAM2 = FlakyISAM2
+    FlakySmoother.calls, FlakySmoother.fail_from, FlakySmoother.times = 0, 30, 10**9
+    gtsam.IncrementalFixedLagSmoother = FlakySmoother
     return run(bag, map_path, out_dir, config, **kwargs)
 
 

@@ -211,7 +211,7 @@ def test_score_against_a_degraded_run_uses_its_certified_poses_and_says_so(
 def test_a_run_whose_solver_keeps_failing_finishes_and_shows_fail(
     sim: Path, tmp_path: Path
 ) -> None:
-    """ISAM2 fails on every update from the 30th on: the graph goes on in segments that keep
+    """The solver fails on every update from the 30th on: the graph goes on in segments that keep
     the predicted poses, the frames from the failure on are not certified, and the service
     shows a finished run whose verdict is fail, with the solver's failure as the reason."""
     svc, token = start_service(

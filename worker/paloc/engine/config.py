@@ -374,6 +374,9 @@ class QualityConfig(_Strict):
 class GraphConfig(_Strict):
     relinearize_threshold: float = Field(0.01, gt=0, le=10)
     relinearize_skip: int = Field(1, ge=1, le=1000)
+    # the online solver keeps the states of the last lag_seconds (older ones are marginalised:
+    # its cost per frame stays flat); the batch pass at the end solves the whole graph
+    lag_seconds: float = Field(10.0, gt=0, le=10**6)
     # ISAM2's elimination: gtsam's Cholesky calls a clique indeterminate when its last pivot
     # is 2^12 times below the one before, which a long bridge reaches (the stiff IMU next to
     # a position known to 0.1 m); QR has no such test

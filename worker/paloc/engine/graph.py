@@ -1,4 +1,5 @@
-"""The PALoc factor graph (Fig. 2): one state per LiDAR frame, ISAM2 online, LM batch at the end.
+"""The PALoc factor graph (Fig. 2): one state per LiDAR frame, ISAM2 online over a fixed lag
+(``online_solver``), LM batch over the whole graph at the end.
 
 States: X(k) body pose in the map frame; with an IMU also V(k) velocity and B(j) biases, one
 per ``imu.bias_interval`` seconds; one gravity direction G(0) shared by all NG factors.
@@ -27,6 +28,7 @@ from gtsam.symbol_shorthand import B, G, V, X
 from paloc.engine.config import EngineConfig
 from paloc.engine.gravity_factor import make_gravity_factor
 from paloc.engine.imu_factor import bias_link_sigmas
+from paloc.engine.online_solver import OnlineSolver, solve_fresh
 from paloc.engine.solver_failures import (
     check_finite,
     describe,
@@ -84,13 +86,13 @@ class PalocGraph:
     def __init__(self, cfg: EngineConfig, use_imu: bool):
         self.cfg = cfg
         self.use_imu = use_imu
-        self.isam = self._isam2()
+        self.online = self._session()
         self.graph = gtsam.NonlinearFactorGraph()  # the current segment's solved factors
         self.initial = gtsam.Values()  # the current segment's initial values
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
         self._estimate = gtsam.Values()
-        self._stale = False  # ISAM2 holds a newer solution than _estimate
+        self._stale = False  # the online solver holds a newer solution than _estimate
         self._since_kept: list[gtsam.Values] = []  # each good update's newest states
         self._unsolved = False  # ISAM2 holds nothing of the current segment
         self.segments: list[Segment] = []  # the closed ones, oldest first
@@ -103,14 +105,40 @@ class PalocGraph:
         self.stats = GraphStats()
         self.bias_of: list[int] = []  # frame k -> index j of its bias state B(j)
         self.bias_starts: list[float] = []  # stamp at which B(j) begins
+        self.bias_last: list[float] = []  # stamp of the last frame B(j) serves
 
-    def _isam2(self) -> gtsam.ISAM2:
+    def _params(self) -> gtsam.ISAM2Params:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
         params.relinearizeSkip = self.cfg.graph.relinearize_skip
         if self.cfg.graph.factorization == "qr":
             params.factorization = gtsam.ISAM2Params.Factorization.QR
-        return gtsam.ISAM2(params)
+        return params
+
+    def _session(self) -> OnlineSolver:
+        return OnlineSolver(self._params(), self.cfg.graph.lag_seconds)
+
+    def _timestamps(self, values: gtsam.Values) -> dict[int, float]:
+        """When each state of ``values`` was last measured (the online window keeps a state
+        until its stamp is ``graph.lag_seconds`` old): a frame's pose and velocity at the
+        frame, a bias at the last frame it serves, gravity (shared) at the newest frame;
+        the newest bias and gravity are refreshed at each update."""
+        newest = self.stamps[-1]
+        out = {}
+        for key in values.keys():  # noqa: SIM118 - gtsam.Values does not iterate
+            sym = gtsam.Symbol(key)
+            char, index = chr(sym.chr()), sym.index()
+            if char in "xv":
+                out[key] = self.stamps[index]
+            elif char == "b":
+                out[key] = self.bias_last[index]
+            else:
+                out[key] = newest
+        if self.use_imu:
+            out[B(self.bias_of[-1])] = newest
+        if self.has_gravity:
+            out[G(0)] = newest
+        return out
 
     # -- building ---------------------------------------------------------------------------
     def _add(self, name: str, factor) -> None:
@@ -135,6 +163,7 @@ class PalocGraph:
             self._insert(B(0), gtsam.imuBias.ConstantBias())
             self.bias_of.append(0)
             self.bias_starts.append(stamp)
+            self.bias_last.append(stamp)
             self._add(
                 "prior",
                 gtsam.PriorFactorVector(
@@ -235,6 +264,7 @@ class PalocGraph:
         seconds = stamp - self.bias_starts[j]
         if seconds < self.cfg.imu.bias_interval:
             self.bias_of.append(j)
+            self.bias_last[j] = stamp
             return
         self._insert(B(j + 1), self.bias(k - 1))
         noise = gtsam.noiseModel.Diagonal.Sigmas(bias_link_sigmas(self.cfg.imu, seconds))
@@ -242,6 +272,7 @@ class PalocGraph:
         self._add("bias_walk", gtsam.BetweenFactorConstantBias(B(j), B(j + 1), zero, noise))
         self.bias_of.append(j + 1)
         self.bias_starts.append(stamp)
+        self.bias_last.append(stamp)
 
     def add_map_factor(
         self, k: int, T_meas: np.ndarray, information: np.ndarray, robust_kernel: bool = True
@@ -300,16 +331,16 @@ class PalocGraph:
         try:
             if self._unsolved:  # nothing to update: the segment is solved from scratch
                 raise RuntimeError("the segment has no solution yet")
-            self.isam.update(self.new_factors, self.new_values)
+            self.online.update(self.new_factors, self.new_values, self._timestamps(self.new_values))
             newest = self._newest_estimate()
             check_finite(newest, self._newest_keys())
             self.graph.push_back(self.new_factors)
             self._stale = True
             self._since_kept.append(newest)
             if len(self._since_kept) >= KEEP_EVERY:
-                self.estimate  # noqa: B018 - the good estimate a restart would start from
+                self._keep()
         except RuntimeError as error:
-            self.estimate = self._last_good()
+            self._set_whole(self._last_good())
             failure = self._restart(error)
             if failure is not None:
                 self._new_segment(failure, untrusted_for)
@@ -317,65 +348,61 @@ class PalocGraph:
         self.new_values = gtsam.Values()
         self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
 
-    @property
-    def estimate(self) -> gtsam.Values:
-        """The current segment's states' estimate. Computed on demand: the whole of it costs
-        time in the number of frames, and per frame only the newest states are read
-        (``pose``, ``velocity``, ``bias`` ask ISAM2 for one key each, the same numbers bit
-        for bit). Kept every ``KEEP_EVERY`` frames: after a failed update, the solver
-        restarts from the last kept estimate and the initial values of the frames since."""
+    def _keep(self) -> None:
+        """Keep the window's estimate: after a failed update, the solver restarts from the
+        last one kept and the states each later frame had when it was the newest."""
         if self._stale:
-            self._estimate = self.isam.calculateEstimate()
+            self._estimate = self.online.window()
             self._stale = False
             self._since_kept = []
-        return self._estimate
 
-    @estimate.setter
-    def estimate(self, values: gtsam.Values) -> None:
+    def _set_whole(self, values: gtsam.Values) -> None:
+        """The current segment's states are ``values`` (a restart's, or the batch pass's)."""
         self._estimate, self._stale, self._since_kept = values, False, []
 
-    def _last_good(self) -> gtsam.Values:
-        """After a failed update ISAM2 may hold half of it: the last full estimate kept, with
-        each later frame's states as they were estimated when that frame was the newest."""
+    @property
+    def estimate(self) -> gtsam.Values:
+        """Every state of the current segment: those frozen when they left the online window,
+        and the window's (per frame only the newest states are read: ``pose``, ``velocity``,
+        ``bias`` ask the solver for one key each, the same numbers bit for bit)."""
+        self._keep()
         values = gtsam.Values(self._estimate)
+        values.insert_or_assign(self.online.frozen)
+        return values
+
+    def _last_good(self) -> gtsam.Values:
+        """After a failed update the solver may hold half of it: the last estimate kept and
+        the frozen states, with each later frame's states as they were estimated when that
+        frame was the newest."""
+        values = gtsam.Values(self._estimate)
+        values.insert_or_assign(self.online.frozen)
         for newest in self._since_kept:
-            for key in newest.keys():  # noqa: SIM118 - gtsam.Values does not iterate
-                if values.exists(key):
-                    values.update(key, typed_value(newest, key))
-                else:
-                    values.insert(key, typed_value(newest, key))
+            values.insert_or_assign(newest)
         return values
 
     def _newest_estimate(self) -> gtsam.Values:
         """The newest states' estimate, key by key (what ``check_finite`` looks at)."""
         values = gtsam.Values()
+        kinds = {"x": "Pose3", "b": "ConstantBias"}
         for key in self._newest_keys():
-            if not self.isam.valueExists(key):
-                continue
-            char = chr(gtsam.Symbol(key).chr())
-            if char == "x":
-                values.insert(key, self.isam.calculateEstimatePose3(key))
-            elif char == "b":
-                values.insert(key, self.isam.calculateEstimateConstantBias(key))
-            else:
-                values.insert(key, self.isam.calculateEstimateVector(key))
+            if self.online.exists(key):
+                kind = kinds.get(chr(gtsam.Symbol(key).chr()), "Vector")
+                values.insert(key, self.online.value(key, kind))
         return values
 
     def _values_for(self, graph: gtsam.NonlinearFactorGraph) -> gtsam.Values:
         """Every state ``graph`` holds: the current estimate, else its initial value."""
-        values = gtsam.Values()
+        values, estimate = gtsam.Values(), self.estimate
         for key in graph.keyVector():
-            source = self.estimate if self.estimate.exists(key) else self.initial
+            source = estimate if estimate.exists(key) else self.initial
             values.insert(key, typed_value(source, key))
         return values
 
     def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
-        """A fresh ISAM2 over ``graph`` from ``values``: (isam, estimate); raises on failure."""
-        isam = self._isam2()
-        isam.update(graph, values)
-        estimate = isam.calculateEstimate()
-        check_finite(estimate, list(estimate.keys()))
-        return isam, estimate
+        """A fresh online solver over ``graph`` from ``values``: (solver, estimate of every
+        state); raises on failure."""
+        lag = self.cfg.graph.lag_seconds
+        return solve_fresh(self._params(), lag, graph, values, self._timestamps(values))
 
     def _restart(self, error: Exception) -> Exception | None:
         """A fresh ISAM2 over the whole segment and the new factors, from the last good
@@ -395,12 +422,12 @@ class PalocGraph:
                 graph.add(factor)
                 self.stats.count("stabilising_prior")
             try:
-                self.isam, estimate = self._solve(graph, self._values_for(graph))
+                self.online, estimate = self._solve(graph, self._values_for(graph))
             except RuntimeError as again:
                 error = again
                 continue
             self.graph, self._unsolved = graph, False
-            self.estimate = estimate
+            self._set_whole(estimate)
             return None
         return error
 
@@ -441,6 +468,7 @@ class PalocGraph:
             j = len(self.bias_starts)  # a bias state of the new segment's own
             self.bias_of[k] = j
             self.bias_starts.append(self.stamps[k])
+            self.bias_last.append(self.stamps[k])
             values.insert(V(k), v)
             values.insert(B(j), b)
             sigma = gtsam.noiseModel.Isotropic.Sigma(3, gc.recovery_sigma_vel)
@@ -455,13 +483,15 @@ class PalocGraph:
         solved = False
         for graph in (with_own, priors) if kept.size() else (priors,):
             try:
-                self.isam, estimate = self._solve(graph, values)
+                self.online, estimate = self._solve(graph, values)
             except RuntimeError:
                 continue
-            self.graph, self.estimate, solved = graph, estimate, True
+            self.graph, solved = graph, True
+            self._set_whole(estimate)
             break
         if not solved:  # nothing solves: the frame keeps its prior values for now
-            self.isam, self.graph, self.estimate = self._isam2(), priors, gtsam.Values(values)
+            self.online, self.graph = self._session(), priors
+            self._set_whole(gtsam.Values(values))
         self._unsolved = not solved
         self.recoveries.append(
             {"frame": k, "t": self.stamps[k], "error": describe(error), "solved": solved}
@@ -501,10 +531,9 @@ class PalocGraph:
 
     def _stabilising(self, message: str) -> list:
         """Weak priors on the variable named in the solver's message, else the newest states."""
-        keys = [k for k in named_keys(message) if self.estimate.exists(k) or self.initial.exists(k)]
-        return stabilising_priors(
-            keys or self._newest_keys(), self.estimate, self.initial, self.cfg.imu
-        )
+        estimate = self.estimate
+        keys = [k for k in named_keys(message) if estimate.exists(k) or self.initial.exists(k)]
+        return stabilising_priors(keys or self._newest_keys(), estimate, self.initial, self.cfg.imu)
 
     # -- reading ----------------------------------------------------------------------------
     def _closed(self, k: int) -> Segment | None:
@@ -515,15 +544,15 @@ class PalocGraph:
         return self.segments[max(i, 0)]
 
     def _current(self, key: int, kind: str):
-        """One state's estimate (None when the solver has none): from ISAM2 without computing
-        all the others while they are not needed."""
-        if not self._stale:
-            if not self._estimate.exists(key):
-                return None
-            return getattr(self._estimate, f"at{kind}")(key)
-        if not self.isam.valueExists(key):
-            return None
-        return getattr(self.isam, f"calculateEstimate{kind}")(key)
+        """One state's estimate (None when the solver has none), without computing all the
+        others: the online window's newest, else the state frozen when it left the window,
+        else the estimate kept or set last."""
+        if self._stale and self.online.exists(key):
+            return self.online.value(key, kind)
+        for values in (self.online.frozen, self._estimate):
+            if values.exists(key):
+                return getattr(values, f"at{kind}")(key)
+        return None
 
     def _state(self, k: int, key: int, kind: str):
         """State ``key`` of frame k: from its closed segment, else the current estimate, else
@@ -586,7 +615,8 @@ class PalocGraph:
                 info["segments"] = len(parts)
             if fallbacks:
                 info["fallback"] = "; ".join(fallbacks)
-        self.estimate = parts[-1][2].values
+        self.online = self._session()  # tracking has ended: the window is released
+        self._set_whole(parts[-1][2].values)
         info["ms"] = (time.perf_counter() - t0) * 1e3
         return info
 
