@@ -80,7 +80,7 @@ def test_stationary_periods(noiseless_seq):
     imu = res.imu
     t = imu.t
     for a, b in iv:
-        m = (t >= a) & (t <= b)
+        m = (t >= a + 1 / 400) & (t <= b)  # the sample at a is the mean of the interval before
         assert m.sum() >= 3 * 400
         assert np.abs(imu.gyr[m]).max() < 1e-12
         assert np.ptp(imu.acc[m], axis=0).max() < 1e-12
@@ -114,3 +114,22 @@ def test_noise_statistics(tmp_path):
     np.testing.assert_allclose(gyr_err.std(axis=0), 5.08e-5 * np.sqrt(400), rtol=0.1)
     bias = res.metadata["noise"]["imu"]["acc_bias_initial"]
     np.testing.assert_allclose(res.imu.acc_bias[0], bias)
+
+
+def test_each_sample_is_the_mean_over_its_interval(noiseless_seq):
+    """A sample is what a real IMU reports: the mean over the interval ending at its stamp
+    (checked against a fine numerical mean), not the value at the stamp, which differs while
+    the rig moves."""
+    res, dt = noiseless_seq, 1 / 400
+    t = res.imu.t[400:1600:37]  # 1-4 s, moving
+    sub = t[:, None] - dt + dt * (np.arange(400) + 0.5)[None, :] / 400
+    f_sub, w_sub = res.trajectory.imu(sub.ravel(), 9.81)
+    i = np.searchsorted(res.imu.t, t)
+    np.testing.assert_allclose(
+        res.imu.acc_true[i], f_sub.reshape(len(t), 400, 3).mean(1), atol=1e-5
+    )
+    np.testing.assert_allclose(
+        res.imu.gyr_true[i], w_sub.reshape(len(t), 400, 3).mean(1), atol=1e-6
+    )
+    f_point, _ = res.trajectory.imu(t, 9.81)
+    assert np.abs(f_point - res.imu.acc_true[i]).max() > 1e-3

@@ -6,6 +6,12 @@ within a radius that grows with the time lost), and over the whole map once the 
 lost; a pose is taken only under the initialisation's acceptance tests (fit, no distinct
 runner-up, pulled back along every direction), so a place that fits as well as another is
 never taken.
+
+A local search first refines the prediction itself: where the bridge held (the common case:
+the IMU carried the run through a few bad scans), that one refinement lands within the
+tracking's gate of it and passes the same tests, in tens of milliseconds instead of the
+hundreds a search of the envelope costs. It is taken as a trusted registration would be
+(the tracking trusts one within its gate without a search); anything else goes to the search.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import numpy as np
 from paloc.engine.initialization import InitialisationError, InitResult, initialise
 from paloc.engine.inputs import Inputs
 from paloc.engine.start_search import Region
+from paloc.engine.trust import tangent
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +43,10 @@ class Relocaliser:
         second, so a place turned against the bridge, the mirror of a symmetric hall, is
         not the run's), and clearly better than any other place (``init.confirm_margin``)."""
         cfg = self.inputs.cfg
+        if kind == "local":
+            held = self._bridge_held(points, T_pred)
+            if held is not None:
+                return held
         # gravity in the body frame from the tracked attitude: the search keeps roll and pitch
         acc = T_pred[:3, :3].T @ np.array([0.0, 0.0, cfg.imu.gravity])
         yaw = float(np.arctan2(T_pred[1, 0], T_pred[0, 0]))
@@ -55,4 +66,20 @@ class Relocaliser:
         if found.tentative:  # another place fits nearly as well
             return None
         found.method = f"relocalised ({kind})"
+        return found
+
+    def _bridge_held(self, points: np.ndarray, T_pred: np.ndarray) -> InitResult | None:
+        """The prediction refined, if it stays within the tracking's gate and passes the
+        initialisation's tests (fit, rmse, pulled back along every axis); else None."""
+        cfg = self.inputs.cfg
+        try:
+            found = initialise(self.inputs.prior, points, cfg.init, None, T_pred, cfg.num_threads)
+        except InitialisationError:
+            return None
+        xi = tangent(T_pred, found.T)
+        near = np.linalg.norm(xi[3:]) <= cfg.tracking.gate_trans
+        near = near and np.linalg.norm(xi[:3]) <= cfg.tracking.gate_rot
+        if not near or found.degenerate_axes:
+            return None
+        found.method = "relocalised (local)"
         return found

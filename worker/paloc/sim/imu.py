@@ -1,5 +1,11 @@
 """IMU samples from the exact trajectory: specific force and angular rate in the body frame.
 
+Each sample is the mean over the sample interval that ends at its stamp, as a real IMU
+integrates (or averages its internal, faster samples) between outputs: a point sample would
+miss what happens between samples, a foot strike's transient or a vibration above half the
+rate. The mean is taken by 3-point Gauss-Legendre quadrature over the interval (the spline's
+acceleration is a cubic per knot span, so the force of a level motion is exact).
+
 Noise model (per axis, discrete time with period dt = 1/rate): white noise of standard deviation
 ``density / sqrt(dt)`` and a bias that starts at ``bias0`` and random-walks with increments of
 standard deviation ``bias_rw * sqrt(dt)``. Defaults are the STIM300 values FusionPortable
@@ -53,8 +59,8 @@ def simulate_imu(
     period_ns = 1_000_000_000 // int(rate)
     n = int(round(seconds * rate)) + 1
     t_ns = np.arange(n, dtype=np.int64) * period_ns
-    f, w = traj.imu(t_ns * 1e-9, gravity)
     dt = 1.0 / rate
+    f, w = interval_mean(traj, t_ns * 1e-9, dt, gravity)
     rng = np.random.default_rng([int(seed), 2])
     white_a = rng.normal(size=(n, 3)) * (noise.acc_noise_density / np.sqrt(dt))
     white_g = rng.normal(size=(n, 3)) * (noise.gyro_noise_density / np.sqrt(dt))
@@ -73,3 +79,16 @@ def simulate_imu(
         acc_bias=ba,
         gyr_bias=bg,
     )
+
+
+def interval_mean(
+    traj: SplineTrajectory, t: np.ndarray, dt: float, gravity: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean specific force and angular rate over (t - dt, t] of each stamp, (N, 3) each."""
+    nodes, weights = np.polynomial.legendre.leggauss(3)
+    f, w = np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    for node, weight in zip(nodes, weights, strict=True):
+        f_i, w_i = traj.imu(t - 0.5 * dt * (1.0 - node), gravity)
+        f += 0.5 * weight * f_i
+        w += 0.5 * weight * w_i
+    return f, w
