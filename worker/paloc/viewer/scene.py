@@ -14,9 +14,9 @@ truth. The trajectory is thick and coloured by the quality verdict (or a per-fra
 the map is small points coloured by height that stay in the background, degenerate frames
 carry arrows along their weak direction, and a legend over the view says what each colour
 means (``legend.py``). Large maps are sent with a level of detail (``lod.py``). The still
-layers (map, grid, markers, SLAM overlay) are built by ``scene_layers``, the arrays it draws
-come from ``scene_geometry``, its legend's content from ``scene_legend``, its limits and
-counts are in ``scene_options``.
+layers (maps, grid, odometry, SLAM overlay) are built by ``scene_layers``, the markers along
+the trajectory by ``scene_markers``, the arrays they draw come from ``scene_geometry``, the
+legend's content from ``scene_legend``, the limits and counts are in ``scene_options``.
 
 Survey maps are often in UTM (1e6 m), where float32 (what the client draws with) is spaced
 0.06-0.125 m apart; so far from the origin everything is shown relative to ``origin``, a round
@@ -32,29 +32,25 @@ from paloc.io.local_origin import local_origin
 from paloc.viewer import frame_values, palette
 from paloc.viewer.axes import BODY_AXES_PX, add_axes
 from paloc.viewer.current_scan import CurrentScan
-from paloc.viewer.downsample import bounded_downsample
-from paloc.viewer.ellipsoids import degeneracy_ellipsoids, evenly, icosphere
-from paloc.viewer.error_colors import error_colors
 from paloc.viewer.legend import Legend, send
 from paloc.viewer.run_outputs import RunOutputs
 from paloc.viewer.scene_geometry import (
     merged_lines,
-    path_spread,
     polyline,
     prefix_blocks,
     scene_unit,
     segment_colors,
     step_blocks,
     step_frames,
-    weak_arrows,
 )
 from paloc.viewer.scene_layers import SceneLayers
 from paloc.viewer.scene_legend import scene_legend
+from paloc.viewer.scene_markers import SceneMarkers
 from paloc.viewer.scene_options import SceneOptions, SceneStats
 from paloc.viewer.slam_overlay import SlamOverlay
 
 
-class RunScene(SceneLayers):
+class RunScene(SceneLayers, SceneMarkers):
     """Scene nodes of one run inside ``server``; ``show_until(k)`` moves it to pose ``k``."""
 
     def __init__(
@@ -65,138 +61,80 @@ class RunScene(SceneLayers):
         prior_points: np.ndarray | None = None,
         slam: SlamOverlay | None = None,
     ):
+        self._init_state(server, run, options, slam)
+        self._set_camera(server, self.positions)
+        self._add_maps(prior_points)
+        self._add_odometry()
+        self._add_path_markers()
+        self._plan_steps()
+        if slam is not None:
+            self._add_slam(self._scene, slam)
+        self._add_trajectory()
+        self._add_body()
+        self._add_current_scan()
+        self.k = 0
+        send(server, self.legend())
+
+    def _init_state(
+        self, server, run: RunOutputs, options: SceneOptions | None, slam: SlamOverlay | None
+    ) -> None:
+        """The run and what every layer is drawn with: positions relative to ``origin`` (see
+        the module's note on UTM) and the scene's length ``unit``."""
         self.run = run
         self.slam = slam
-        self.options = opt = options or SceneOptions()
+        self.options = options or SceneOptions()
         self.stats = SceneStats()
         self.layers: dict[str, list] = {}  # GUI label -> node handles, for visibility toggles
         self._server = server
-        self._scene = scene = server.scene
+        self._scene = server.scene
         self._prior: np.ndarray | None = None  # the whole map (under the ceiling), true coordinates
         self._near = None
         self.lod_radius = 0.0
         traj = run.trajectory
-        self.n = n = len(traj)
-        self.origin = origin = local_origin(traj.positions)
-        self.stats.origin = tuple(float(v) for v in origin)
-        self.positions = positions = traj.positions - origin  # what is drawn
+        self.n = len(traj)
+        self.origin = local_origin(traj.positions)
+        self.stats.origin = tuple(float(v) for v in self.origin)
+        self.positions = traj.positions - self.origin  # what is drawn
         self.wxyzs = traj.quaternions_wxyz
-        self.unit = unit = scene_unit(positions)
-        self._set_camera(server, positions)
+        self.unit = scene_unit(self.positions)
 
-        below = self._below_ceiling(traj.positions)
+    def _add_maps(self, prior_points: np.ndarray | None) -> None:
+        """The prior map, the run's assembled map, and the grid at the prior map's floor."""
+        below = self._below_ceiling(self.run.trajectory.positions)
         map_z = None
         if prior_points is not None:
             map_z = self._add_prior_map(below(prior_points))
-        if run.assembled_map is not None and len(run.assembled_map):
-            pts, voxel = bounded_downsample(below(run.assembled_map), opt.max_assembled_points)
-            if prior_points is not None:
-                colors = error_colors(prior_points, pts, opt.error_clip)
-            else:
-                colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
-            self.stats.assembled_points = len(pts)
-            # the prior map by height is the backdrop; the run's own map is there to check
-            self._layer(
-                "Assembled map (error)",
-                scene.add_point_cloud(
-                    "/assembled_map",
-                    pts - origin,
-                    colors,
-                    point_size=self._point_size(voxel, pts),
-                    precision="float32",
-                    point_shading="flat",
-                    visible=prior_points is None,
-                ),
-            )
-        self._add_grid(scene, positions, map_z)
+        assembled = self.run.assembled_map
+        if assembled is not None and len(assembled):
+            self._add_assembled_map(below(assembled), prior_points)
+        self._add_grid(self._scene, self.positions, map_z)
 
-        if run.odometry is not None and len(run.odometry) > 1:
-            self._layer(
-                "Odometry",
-                scene.add_line_segments(
-                    "/odometry",
-                    *merged_lines(  # one colour: one run, a few segments (``merged_lines``)
-                        run.odometry.positions - origin,
-                        np.broadcast_to(
-                            palette.for_lines(palette.ODOMETRY), (len(run.odometry) - 1, 2, 3)
-                        ),
-                        0.05 * unit,
-                    ),
-                    thickness=opt.odometry_px,
-                    thickness_units="screen",
-                ),
-            )
-        self._add_mode_markers(scene, unit)
-
-        spread = path_spread(positions)
-        axes = evenly(np.arange(n), min(opt.max_axes, spread(3.0 * unit)))
-        self.stats.axes = len(axes)
-        self._layer(
-            "Pose frames",
-            scene.add_batched_axes(
-                "/poses",
-                self.wxyzs[axes],
-                positions[axes],
-                axes_length=1.5 * unit,
-                axes_radius=0.1 * unit,
-                visible=False,
-            ),
-        )
-        ell = degeneracy_ellipsoids(
-            run, radius=1.2 * unit, max_count=min(opt.max_ellipsoids, spread(3.0 * unit))
-        )
-        self.stats.ellipsoids = len(ell)
-        if len(ell):
-            vertices, faces = icosphere(2)
-            # the arrows below say the same more plainly; the ellipsoids stay one click away
-            self._layer(
-                "Degeneracy ellipsoids",
-                scene.add_batched_meshes_simple(
-                    "/degeneracy",
-                    vertices,
-                    faces,
-                    ell.wxyzs,
-                    ell.positions - origin,
-                    batched_scales=ell.scales,
-                    batched_colors=ell.colors,
-                    opacity=0.5,
-                    visible=False,
-                ),
-            )
-        arrows, _ = weak_arrows(run, 3.0 * unit, min(opt.max_weak, spread(4.0 * unit)))
-        self.stats.weak_arrows = len(arrows)
-        if len(arrows):
-            self._layer(
-                "Weak directions",
-                scene.add_arrows(
-                    "/weak_directions",
-                    (arrows - origin).astype(np.float32),
-                    palette.for_lines(palette.WEAK_DIRECTION),
-                    shaft_radius=0.07 * unit,
-                    head_radius=0.22 * unit,
-                    head_length=0.5 * unit,
-                ),
-            )
-
-        # growing trajectory: one hidden node per step; the tail covers poses between steps
-        self.frames = step_frames(n, opt.max_steps)
+    # -- the moving parts: growing trajectory, body frame, current scan -------------------------
+    def _plan_steps(self) -> None:
+        """The poses each animation step ends at (``step_frames``), and the frame counts the
+        legend states."""
+        self.frames = step_frames(self.n, self.options.max_steps)
         self.stats.steps = len(self.frames) - 1
         self.stats.status_counts = {
-            s: int((run.diagnostics.status == s).sum()) for s in palette.STATUS
+            s: int((self.run.diagnostics.status == s).sum()) for s in palette.STATUS
         }
-        if slam is not None:
-            self._add_slam(scene, slam)
+
+    def _add_trajectory(self) -> None:
+        """The growing trajectory: one hidden node per aligned block of steps (``step_blocks``),
+        in the default colouring; ``show_until`` shows a few blocks and the tail after them."""
         default = (
-            frame_values.SLAM_ERROR if slam is not None else frame_values.default_colouring(run)
+            frame_values.SLAM_ERROR
+            if self.slam is not None
+            else frame_values.default_colouring(self.run)
         )
-        self.colouring = self._colouring(opt.colour_by or default)
-        segments = polyline(positions)
+        self.colouring = self._colouring(self.options.colour_by or default)
+        segments = polyline(self.positions)
         self._colors = colors = segment_colors(self.colouring.colors)
         self._blocks = {
-            (a, size): scene.add_line_segments(
+            (a, size): self._scene.add_line_segments(
                 f"/trajectory/steps_{a:03d}_{a + size:03d}",
                 *self._block_lines(segments, colors, a, size),
-                thickness=opt.line_px,
+                thickness=self.options.line_px,
                 thickness_units="screen",
                 visible=False,
             )
@@ -204,17 +142,25 @@ class RunScene(SceneLayers):
         }
         self._segments = segments
         self._tail = None
-        self.body = add_axes(scene, "/body", 4.0 * unit, BODY_AXES_PX, positions[0], self.wxyzs[0])
+
+    def _add_body(self) -> None:
+        """The body frame, moved to the pose shown."""
+        self.body = add_axes(
+            self._scene, "/body", 4.0 * self.unit, BODY_AXES_PX, self.positions[0], self.wxyzs[0]
+        )
+
+    def _add_current_scan(self) -> None:
+        """The scan of the frame shown, when the run saved scans; cut at the map's ceiling."""
         self.scan = None
-        if run.scans is not None and len(run.scans.frames):
-            ceiling = None
-            if opt.ceiling is not None:  # as the map's (``_below_ceiling``), in drawn z
-                ceiling = float(traj.positions[:, 2].max()) + opt.ceiling - origin[2]
-            self.scan = CurrentScan(scene, run.scans, positions, traj.quaternions, ceiling)
-            self._layer("Current scan", self.scan.handle)
-            self.scan.show(0)
-        self.k = 0
-        send(server, self.legend())
+        scans, traj = self.run.scans, self.run.trajectory
+        if scans is None or not len(scans.frames):
+            return
+        ceiling = None
+        if self.options.ceiling is not None:  # as the map's (``_below_ceiling``), in drawn z
+            ceiling = float(traj.positions[:, 2].max()) + self.options.ceiling - self.origin[2]
+        self.scan = CurrentScan(self._scene, scans, self.positions, traj.quaternions, ceiling)
+        self._layer("Current scan", self.scan.handle)
+        self.scan.show(0)
 
     def _block_lines(
         self, segments: np.ndarray, colors: np.ndarray, start: int, size: int

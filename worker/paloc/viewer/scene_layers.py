@@ -1,6 +1,7 @@
 """The still layers of a run's scene: the prior map (height colours, level of detail, the
-full-resolution patch where the user looks), the ground grid and the map axes, the map-factor
-markers, the scored SLAM trajectory and its map, and the initial camera.
+full-resolution patch where the user looks), the run's assembled map coloured by its error,
+the ground grid and the map axes, the odometry, the scored SLAM trajectory and its map, and
+the initial camera. The markers along the trajectory are ``scene_markers``'.
 
 ``SceneLayers`` is a part of ``RunScene`` (``scene.py``): its methods work on the attributes
 ``RunScene.__init__`` sets (``options``, ``stats``, ``origin``, ``positions``, ``run``,
@@ -14,13 +15,14 @@ import numpy as np
 from paloc.viewer import palette
 from paloc.viewer.axes import MAP_AXES_PX, add_axes
 from paloc.viewer.downsample import bounded_downsample
+from paloc.viewer.error_colors import error_colors
 from paloc.viewer.grid import add_grid
 from paloc.viewer.lod import lod_downsample
-from paloc.viewer.run_outputs import MAP_MODES
 from paloc.viewer.scene_geometry import (
     camera_view,
     errors_of,
     map_point_size,
+    merged_lines,
     polyline,
     segment_colors,
 )
@@ -81,6 +83,47 @@ class SceneLayers:
                 ),
             )
         return pts[:, 2] - self.origin[2]
+
+    def _add_assembled_map(self, points: np.ndarray, prior_points: np.ndarray | None) -> None:
+        """The run's own map, coloured by its distance to the prior map (``error_colors``).
+        Hidden when there is a prior map: the prior map by height is the backdrop, the run's
+        map is there to check."""
+        opt = self.options
+        pts, voxel = bounded_downsample(points, opt.max_assembled_points)
+        if prior_points is not None:
+            colors = error_colors(prior_points, pts, opt.error_clip)
+        else:
+            colors = np.tile(np.array(palette.TRAJECTORY, np.uint8), (len(pts), 1))
+        self.stats.assembled_points = len(pts)
+        self._layer(
+            "Assembled map (error)",
+            self._scene.add_point_cloud(
+                "/assembled_map",
+                pts - self.origin,
+                colors,
+                point_size=self._point_size(voxel, pts),
+                precision="float32",
+                point_shading="flat",
+                visible=prior_points is None,
+            ),
+        )
+
+    def _add_odometry(self) -> None:
+        """The odometry alone, thin and in one colour: one run, a few segments
+        (``merged_lines``)."""
+        odometry = self.run.odometry
+        if odometry is None or len(odometry) <= 1:
+            return
+        colors = np.broadcast_to(palette.for_lines(palette.ODOMETRY), (len(odometry) - 1, 2, 3))
+        self._layer(
+            "Odometry",
+            self._scene.add_line_segments(
+                "/odometry",
+                *merged_lines(odometry.positions - self.origin, colors, 0.05 * self.unit),
+                thickness=self.options.odometry_px,
+                thickness_units="screen",
+            ),
+        )
 
     def detail_near(self, centre: np.ndarray, radius: float | None = None) -> int:
         """Send the prior map at its full resolution within ``radius`` (horizontal; default
@@ -157,28 +200,6 @@ class SceneLayers:
         server.initial_camera.look_at = tuple(float(v) for v in look_at)
         server.initial_camera.position = tuple(float(v) for v in position)
         server.initial_camera.up = (0.0, 0.0, 1.0)
-
-    def _add_mode_markers(self, scene, unit: float) -> None:
-        modes = self.run.diagnostics.mode
-        certified = self.run.diagnostics.has_status
-        for mode in MAP_MODES:
-            idx = np.flatnonzero(modes == mode)
-            self.stats.mode_counts[mode] = len(idx)
-            if len(idx):
-                # the trajectory's colour already tells the story; markers would hide the
-                # line, so only the rare skipped poses of a run without a verdict are marked
-                self._layer(
-                    f"Map factor: {mode}",
-                    scene.add_point_cloud(
-                        f"/map_factor/{mode}",
-                        self.positions[idx],
-                        palette.MODE[mode],
-                        point_size=0.8 * unit,
-                        point_shape="circle",
-                        precision="float32",
-                        visible=mode == "skipped" and not certified,
-                    ),
-                )
 
     def _add_slam(self, scene, slam: SlamOverlay) -> None:
         """The SLAM trajectory (aligned) and its map, coloured by their errors."""
