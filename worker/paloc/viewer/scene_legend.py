@@ -37,93 +37,61 @@ def height_entry(lo: float, hi: float) -> Entry:
 
 def scene_legend(scene: RunScene) -> Legend:
     """What the colours mean, for the scene's current state."""
-    run, c, stats = scene.run, scene.colouring, scene.stats
-    verdict = run.quality.get("verdict")
-    title = "Trajectory: " + (f"verdict {verdict}" if verdict else c.name)
-    legend = Legend(title)
-    hexc = palette.to_hex
+    verdict = scene.run.quality.get("verdict")
+    legend = Legend("Trajectory: " + (f"verdict {verdict}" if verdict else scene.colouring.name))
+    legend.section(*trajectory_section(scene))
+    legend.section("scene", layer_entries(scene))
+    legend.note = f"grid: {grid_words(scene.stats.grid_cell)}; axes x red, y green, z blue"
+    return legend
+
+
+def trajectory_section(scene: RunScene) -> tuple[str, list[Entry]]:
+    """The heading and entries of the trajectory's current colouring."""
+    c, stats = scene.colouring, scene.stats
     if c.name == frame_values.CERTIFICATION:
-        legend.section(
-            "trajectory colour: certification",
-            [
-                Entry(s, f"{s} ({stats.status_counts.get(s, 0)} frames)", hexc(rgb), shape="line")
-                for s, rgb in palette.STATUS.items()
-            ],
-        )
-    elif c.name == frame_values.MAP_FACTOR:
-        legend.section(
-            "trajectory colour: map factor",
-            [
-                Entry(m, f"{m} ({stats.mode_counts.get(m, 0)} frames)", hexc(rgb), shape="line")
-                for m, rgb in palette.MODE.items()
-            ],
-        )
-    elif c.name == frame_values.SLAM_ERROR:
-        legend.section(
-            f"SLAM {scene.slam.label}: ATE RMSE {scene.slam.rmse * 100:.1f} cm",
-            [
-                Entry(
-                    "slam-error",
-                    "position error (both trajectories)",
-                    gradient=palette.turbo_css(),
-                    shape="bar",
-                    low="0 m",
-                    high=f"{scene.slam.clip:.3g} m",
-                ),
-            ],
-        )
-    else:
-        legend.section(
-            f"trajectory colour: {c.name}",
-            [
-                Entry(
-                    f"trajectory-{c.name}",
-                    c.name,
-                    gradient=palette.turbo_css(),
-                    shape="bar",
-                    low=frame_values.format_value(c.low, c.unit),
-                    high=frame_values.format_value(c.high, c.unit),
-                )
-            ],
-        )
+        return "trajectory colour: certification", _counted(palette.STATUS, stats.status_counts)
+    if c.name == frame_values.MAP_FACTOR:
+        return "trajectory colour: map factor", _counted(palette.MODE, stats.mode_counts)
+    if c.name == frame_values.SLAM_ERROR:
+        slam = scene.slam
+        return f"SLAM {slam.label}: ATE RMSE {slam.rmse * 100:.1f} cm", [
+            _turbo_bar("slam-error", "position error (both trajectories)", f"{slam.clip:.3g} m")
+        ]
+    low, high = (frame_values.format_value(v, c.unit) for v in (c.low, c.high))
+    return f"trajectory colour: {c.name}", [_turbo_bar(f"trajectory-{c.name}", c.name, high, low)]
+
+
+def layer_entries(scene: RunScene) -> list[Entry]:
+    """An entry for each other layer the scene holds, in the order the legend lists them."""
+    run, stats, hexc = scene.run, scene.stats, palette.to_hex
     other = []
     if run.odometry is not None:
         other.append(Entry("odometry", "odometry alone", hexc(palette.ODOMETRY), shape="line"))
     if scene.scan is not None:
         other.append(Entry("current-scan", "the frame's own scan", hexc(palette.CURRENT_SCAN)))
     if stats.weak_arrows:
-        other.append(
-            Entry(
-                "weak-direction",
-                "weak direction of a degenerate frame",
-                hexc(palette.WEAK_DIRECTION),
-            )
-        )
+        weak = "weak direction of a degenerate frame"
+        other.append(Entry("weak-direction", weak, hexc(palette.WEAK_DIRECTION)))
     if stats.prior_points:
         lo, hi = stats.height_range
         other.append(height_entry(lo, hi))
     if stats.slam_map_points:
-        other.append(
-            Entry(
-                "slam-map-error",
-                "SLAM map: distance to prior map (ACC)",
-                gradient=palette.turbo_css(),
-                shape="bar",
-                low="0 m",
-                high=f"{scene.slam.map_clip:.3g} m",
-            )
-        )
+        acc = "SLAM map: distance to prior map (ACC)"
+        other.append(_turbo_bar("slam-map-error", acc, f"{scene.slam.map_clip:.3g} m"))
     if stats.assembled_points:
-        other.append(
-            Entry(
-                "assembled-error",
-                "run's map: distance to prior (hidden)",
-                gradient=palette.turbo_css(),
-                shape="bar",
-                low="0 m",
-                high=f"{scene.options.error_clip:g} m",
-            )
-        )
-    legend.section("scene", other)
-    legend.note = f"grid: {grid_words(stats.grid_cell)}; axes x red, y green, z blue"
-    return legend
+        hidden = "run's map: distance to prior (hidden)"
+        other.append(_turbo_bar("assembled-error", hidden, f"{scene.options.error_clip:g} m"))
+    return other
+
+
+def _counted(colours: dict[str, tuple[int, int, int]], counts: dict[str, int]) -> list[Entry]:
+    """One line entry per value with its colour and how many frames have it."""
+    return [
+        Entry(key, f"{key} ({counts.get(key, 0)} frames)", palette.to_hex(rgb), shape="line")
+        for key, rgb in colours.items()
+    ]
+
+
+def _turbo_bar(key: str, label: str, high: str, low: str = "0 m") -> Entry:
+    """A colour bar of the turbo ramp from ``low`` to ``high``."""
+    return Entry(key, label, gradient=palette.turbo_css(), shape="bar", low=low, high=high)
