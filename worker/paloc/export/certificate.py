@@ -3,10 +3,10 @@
 It states how good the ground truth is and how it was made: the verdict and certified coverage,
 the certification along time, the top view coloured by certification, the position sigma along
 the path, the degenerate segments and their weak axes, the inputs (names, sizes, sha256), the
-engine version, the config hash and every threshold the verdict used. Inline SVG and CSS, no
-script and no external resource, print styles for A4 (the browser's print gives the PDF). The
-page is a function of the run directory and its inputs only (no time of its own), so
-the same run gives the same bytes.
+engine version, the config hash and every threshold the verdict used. Inline SVG (drawn by
+``certificate_figures``) and CSS, no script and no external resource, print styles for A4
+(the browser's print gives the PDF). The page is a function of the run directory and its
+inputs only (no time of its own), so the same run gives the same bytes.
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.export.certificate_figures import COLOURS, sigma_svg, timeline_svg, top_view_svg
 from paloc.export.run_result import RunResult, read_run
 
-COLOURS = {"certified": "#2e9e4f", "bridged": "#e39b16", "lost": "#c8322d", "unknown": "#8a8a8a"}
-RANK = {"certified": 0, "unknown": 1, "bridged": 2, "lost": 3}
 VERDICT_COLOURS = {"pass": "#2e9e4f", "degraded": "#e39b16", "fail": "#c8322d"}
 
 
@@ -79,80 +78,6 @@ def _degenerate_segments(run_dir: Path, t: np.ndarray) -> list[tuple[float, floa
     return segments
 
 
-def _timeline_svg(t: np.ndarray, status: np.ndarray, width: int = 900, height: int = 28) -> str:
-    rel = t - t[0]
-    span = max(rel[-1], 1e-9)
-    x = rel / span * width
-    edges = np.concatenate([x, [width]])
-    rects = []
-    start = 0
-    for k in range(1, len(t) + 1):
-        if k == len(t) or status[k] != status[start]:
-            colour = COLOURS.get(status[start], COLOURS["unknown"])
-            w = max(edges[k] - edges[start], 0.5)
-            rects.append(
-                f'<rect x="{edges[start]:.1f}" y="0" width="{w:.1f}" height="{height}" '
-                f'fill="{colour}"><title>{html.escape(str(status[start]))} '
-                f"{rel[start]:.1f}-{rel[k - 1]:.1f} s</title></rect>"
-            )
-            start = k
-    ticks = "".join(
-        f'<text x="{s / span * width:.1f}" y="{height + 14}" font-size="10">{s:.0f} s</text>'
-        for s in np.linspace(0, span, 6)
-    )
-    return (
-        f'<svg class="timeline" viewBox="0 0 {width + 30} {height + 18}" role="img" '
-        f'aria-label="certification along time">{"".join(rects)}{ticks}</svg>'
-    )
-
-
-def _top_view_svg(p: np.ndarray, status: np.ndarray, size: int = 460) -> str:
-    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
-    scale = (size - 20) / max(float((hi - lo).max()), 1e-6)
-    height = int(np.ceil((hi - lo)[1] * scale)) + 40  # room for the scale bar
-    xy = (p[:, :2] - lo) * scale + 10
-    xy[:, 1] = 10 + (hi[1] - p[:, 1]) * scale  # north up
-    lines = []
-    for k in range(len(p) - 1):
-        worse = max(status[k], status[k + 1], key=lambda s: RANK.get(s, 1))
-        colour = COLOURS.get(worse, COLOURS["unknown"])
-        lines.append(
-            f'<line x1="{xy[k, 0]:.1f}" y1="{xy[k, 1]:.1f}" x2="{xy[k + 1, 0]:.1f}" '
-            f'y2="{xy[k + 1, 1]:.1f}" stroke="{colour}"/>'
-        )
-    bar_m = float(10 ** np.floor(np.log10(max((hi - lo).max() / 3, 1e-3))))
-    bar = (
-        f'<line x1="10" y1="{height - 8}" x2="{10 + bar_m * scale:.1f}" y2="{height - 8}" '
-        f'stroke="#222" stroke-width="2"/><text x="12" y="{height - 12}" font-size="10">'
-        f"{bar_m:g} m</text>"
-    )
-    return (
-        f'<svg class="top" viewBox="0 0 {size} {height}" role="img" aria-label="top view">'
-        f'<g stroke-width="2" stroke-linecap="round">{"".join(lines)}</g>{bar}</svg>'
-    )
-
-
-def _sigma_svg(t: np.ndarray, sigma_mm: np.ndarray, width: int = 900, height: int = 160) -> str:
-    rel = t - t[0]
-    span = max(rel[-1], 1e-9)
-    top = max(float(np.nanmax(sigma_mm)) * 1.1, 1e-3)
-    x = 40 + rel / span * (width - 50)
-    y = height - 20 - sigma_mm / top * (height - 30)
-    points = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x, y, strict=True))
-    grid = "".join(
-        f'<line x1="40" x2="{width - 10}" y1="{height - 20 - v / top * (height - 30):.1f}" '
-        f'y2="{height - 20 - v / top * (height - 30):.1f}" stroke="#ddd"/>'
-        f'<text x="2" y="{height - 17 - v / top * (height - 30):.1f}" font-size="10">'
-        f"{v:.1f}</text>"
-        for v in np.linspace(0, top / 1.1, 4)
-    )
-    return (
-        f'<svg class="sigma" viewBox="0 0 {width} {height}" role="img" aria-label="sigma">'
-        f'{grid}<polyline fill="none" stroke="#2b5fb3" stroke-width="1.5" points="{points}"/>'
-        f'<text x="{width - 60}" y="{height - 4}" font-size="10">{span:.0f} s</text></svg>'
-    )
-
-
 def _table(head: tuple[str, ...], rows: list[tuple]) -> str:
     th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
     body = "".join(
@@ -190,21 +115,69 @@ def certificate_html(
     """The page; ``inputs`` (role, file, size, sha256) where the caller knows them (the service
     stores uploads under content keys), else read from the files run.json names."""
     run = read_run(run_dir)
-    info, traj, status = run.info, run.trajectory, run.status
-    quality = info.get("quality") if isinstance(info.get("quality"), dict) else {}
-    config = info.get("config") if isinstance(info.get("config"), dict) else {}
+    quality, config = _mapping(run.info, "quality"), _mapping(run.info, "config")
     verdict = str(quality.get("verdict", "none"))
-    coverage = quality.get("certified_coverage")
+    sigma_mm = _sigma_mm(run.covariance)
+    thresholds = {**(config.get("quality") or {}), **(quality.get("thresholds") or {})}
+    parts = [
+        *_heading(title or run.directory.name, verdict),
+        _table(("", ""), _summary_rows(run, quality, verdict, sigma_mm)),
+        *_figures(run, sigma_mm),
+        *_degenerate_section(run),
+        "<h2>Inputs</h2>",
+        _table(
+            ("input", "file", "size", "sha256"), inputs if inputs is not None else input_rows(run)
+        ),
+        "<h2>How it was made</h2>",
+        _table(("", ""), _made_rows(run, config)),
+        "<h2>Thresholds</h2>",
+        _table(("threshold", "value"), sorted(thresholds.items())),
+        "<h2>Configuration</h2>",
+        _configuration(config),
+        "</body></html>",
+    ]
+    return "\n".join(parts) + "\n"
+
+
+def _mapping(info: dict, key: str) -> dict:
+    """``info[key]`` if it is an object, else empty: a run.json from any version reads."""
+    value = info.get(key)
+    return value if isinstance(value, dict) else {}
+
+
+def _sigma_mm(covariance: np.ndarray | None) -> np.ndarray | None:
+    """The 1-sigma position uncertainty per frame (mm, the three axes combined)."""
+    if covariance is None:
+        return None
+    trans = covariance[:, 3:, 3:]
+    return 1000 * np.sqrt(np.clip(np.trace(trans, axis1=1, axis2=2), 0, None))
+
+
+def _heading(name: str, verdict: str) -> list[str]:
+    """The document's head and the page's title, what it is, and the verdict."""
+    colour = VERDICT_COLOURS.get(verdict, "#8a8a8a")
+    return [
+        "<!doctype html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>Ground-truth certificate: {html.escape(name)}</title>",
+        f"<style>{STYLE}</style></head><body>",
+        f"<h1>Ground-truth certificate: {html.escape(name)}</h1>",
+        '<p class="muted">A 6-DoF trajectory from LiDAR, IMU and a prior map (PALoc factor graph). '
+        "Certified frames are those whose pose the map confirms within the thresholds below.</p>",
+        f'<p><span class="verdict" id="verdict" style="background:{colour}">'
+        f"{html.escape(verdict.upper())}</span></p>",
+    ]
+
+
+def _summary_rows(
+    run: RunResult, quality: dict, verdict: str, sigma_mm: np.ndarray | None
+) -> list[tuple[str, str]]:
+    """How good the ground truth is, in a few rows under the verdict."""
+    traj, status = run.trajectory, run.status
     t = traj.timestamps
+    coverage = quality.get("certified_coverage")
     counts = {s: int((status == s).sum()) for s in ("certified", "bridged", "lost", "unknown")}
-    if run.covariance is not None:
-        trans = run.covariance[:, 3:, 3:]
-        sigma_mm = 1000 * np.sqrt(np.clip(np.trace(trans, axis1=1, axis2=2), 0, None))
-    else:
-        sigma_mm = None
-    degenerate = _degenerate_segments(run.directory, t)
-    name = title or run.directory.name
-    summary = [
+    rows = [
         ("verdict", verdict.upper()),
         ("certified coverage", "–" if coverage is None else f"{100 * float(coverage):.1f} %"),
         ("frames", f"{len(t)} ({', '.join(f'{v} {k}' for k, v in counts.items() if v)})"),
@@ -215,56 +188,42 @@ def certificate_html(
     if sigma_mm is not None:
         certified = status == "certified"
         pick = sigma_mm[certified] if certified.any() else sigma_mm
-        summary.append(
+        rows.append(
             (
                 "position sigma (certified)",
                 f"median {np.median(pick):.1f} mm, max {pick.max():.1f} mm",
             )
         )
-    made = [
-        ("engine", " ".join(f"{k} {v}" for k, v in (info.get("versions") or {}).items())),
-        ("config hash", str(info.get("config_hash", "–"))),
-        ("preset", str(config.get("preset") or "none")),
-        ("start", str((info.get("initialisation") or {}).get("method", "–"))),
-        ("written", str(info.get("written_at", "–"))),
-    ]
-    read = run.input
-    made += [
-        ("LiDAR topic", str(read.get("lidar_topic", "–"))),
-        ("IMU topic", str(read.get("imu_topic", "–"))),
-        ("T_imu_lidar", json.dumps(read.get("T_imu_lidar"))),
-        ("T_imu_lidar from", str(read.get("T_imu_lidar_source", "–"))),
-    ]
-    thresholds = {**(config.get("quality") or {}), **(quality.get("thresholds") or {})}
+    return rows
+
+
+def _figures(run: RunResult, sigma_mm: np.ndarray | None) -> list[str]:
+    """The certification along time and from above, and the sigma along the path."""
+    t, status = run.trajectory.timestamps, run.status
     legend = "".join(
         f'<span><i style="background:{COLOURS[s]}"></i>{s}</span>'
         for s in ("certified", "bridged", "lost")
     )
-    colour = VERDICT_COLOURS.get(verdict, "#8a8a8a")
     parts = [
-        "<!doctype html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>Ground-truth certificate: {html.escape(name)}</title>",
-        f"<style>{STYLE}</style></head><body>",
-        f"<h1>Ground-truth certificate: {html.escape(name)}</h1>",
-        '<p class="muted">A 6-DoF trajectory from LiDAR, IMU and a prior map (PALoc factor graph). '
-        "Certified frames are those whose pose the map confirms within the thresholds below.</p>",
-        f'<p><span class="verdict" id="verdict" style="background:{colour}">'
-        f"{html.escape(verdict.upper())}</span></p>",
-        _table(("", ""), summary),
         "<h2>Certification along time</h2>",
         f'<div class="legend">{legend}</div>',
-        _timeline_svg(t, status),
+        timeline_svg(t, status),
         '<div class="figures"><div><h2>Top view</h2>',
-        _top_view_svg(traj.positions, status),
+        top_view_svg(run.trajectory.positions, status),
         "</div></div>",
     ]
     if sigma_mm is not None:
         parts += [
             "<h2>Position sigma along the path (mm, 1σ, the three axes combined)</h2>",
-            _sigma_svg(t, sigma_mm),
+            sigma_svg(t, sigma_mm),
         ]
-    parts += [
+    return parts
+
+
+def _degenerate_section(run: RunResult) -> list[str]:
+    """The spans whose map constraint had weak axes, or a line saying there were none."""
+    degenerate = _degenerate_segments(run.directory, run.trajectory.timestamps)
+    return [
         "<h2>Degenerate segments (weak axes of the map constraint)</h2>",
         _table(
             ("from (s)", "to (s)", "weak axes", "frames"),
@@ -272,24 +231,32 @@ def certificate_html(
         )
         if degenerate
         else "<p>None: the map constrained every axis of every frame.</p>",
-        "<h2>Inputs</h2>",
-        _table(
-            ("input", "file", "size", "sha256"), inputs if inputs is not None else input_rows(run)
-        ),
-        "<h2>How it was made</h2>",
-        _table(("", ""), made),
-        "<h2>Thresholds</h2>",
-        _table(("threshold", "value"), [(k, v) for k, v in sorted(thresholds.items())]),
-        "<h2>Configuration</h2>",
-        "<pre>"
-        + "\n".join(
-            html.escape(f"{key}: {json.dumps(value, sort_keys=True)}")
-            for key, value in sorted(config.items())
-        )
-        + "</pre>",
-        "</body></html>",
     ]
-    return "\n".join(parts) + "\n"
+
+
+def _made_rows(run: RunResult, config: dict) -> list[tuple[str, str]]:
+    """How the trajectory was made: engine, configuration, start, and the inputs' topics."""
+    info, read = run.info, run.input
+    return [
+        ("engine", " ".join(f"{k} {v}" for k, v in (info.get("versions") or {}).items())),
+        ("config hash", str(info.get("config_hash", "–"))),
+        ("preset", str(config.get("preset") or "none")),
+        ("start", str((info.get("initialisation") or {}).get("method", "–"))),
+        ("written", str(info.get("written_at", "–"))),
+        ("LiDAR topic", str(read.get("lidar_topic", "–"))),
+        ("IMU topic", str(read.get("imu_topic", "–"))),
+        ("T_imu_lidar", json.dumps(read.get("T_imu_lidar"))),
+        ("T_imu_lidar from", str(read.get("T_imu_lidar_source", "–"))),
+    ]
+
+
+def _configuration(config: dict) -> str:
+    """Every configuration value, one ``key: JSON`` line each."""
+    lines = (
+        html.escape(f"{key}: {json.dumps(value, sort_keys=True)}")
+        for key, value in sorted(config.items())
+    )
+    return "<pre>" + "\n".join(lines) + "</pre>"
 
 
 def write_certificate(run_dir: str | Path, out: str | Path, title: str | None = None) -> Path:
