@@ -33,64 +33,69 @@ def _offset(text: str) -> float | str:
         raise ConfigError("t_offset", f"give seconds or 'auto', got {text!r}") from None
 
 
+# -- the arguments and options of ``paloc eval``, each spelled once as an Annotated type ---
+RefTrajectory = Annotated[
+    Path, typer.Argument(help="Reference trajectory: TUM/KITTI/EuRoC file or a bag.")
+]
+EstTrajectory = Annotated[
+    Path, typer.Argument(help="Estimated trajectory: TUM/KITTI/EuRoC file or a bag.")
+]
+Align = Annotated[str, typer.Option(help="none | se3 | sim3 | origin (Umeyama for se3/sim3).")]
+NAlign = Annotated[int, typer.Option(help="Use only the first N matched poses to align (-1: all).")]
+TMaxDiff = Annotated[float, typer.Option(help="Max time difference for a pose pair (s).")]
+TOffset = Annotated[str, typer.Option(help="Seconds added to EST stamps, or 'auto' to estimate.")]
+Sync = Annotated[str, typer.Option(help="nearest | interpolate (resample the denser trajectory).")]
+OffsetSearch = Annotated[float, typer.Option(help="Search range ±S (s) for --t-offset auto.")]
+RpeDelta = Annotated[str, typer.Option(help="RPE delta(s), comma-separated, e.g. '1,10,100'.")]
+RpeUnit = Annotated[str, typer.Option(help="RPE delta unit: f (frames) or m (metres).")]
+AllPairs = Annotated[bool, typer.Option(help="RPE over all pairs, not consecutive ones.")]
+PairsFromReference = Annotated[
+    bool,
+    typer.Option(help="Choose RPE pairs on the reference path (default: the estimate, like evo)."),
+]
+TrajectoryFormat = Annotated[str, typer.Option(help="auto | tum | kitti | euroc | bag")]
+RefTopic = Annotated[
+    str | None, typer.Option(help="Pose topic if REF is a bag; TF: /tf:PARENT:CHILD.")
+]
+EstTopic = Annotated[
+    str | None, typer.Option(help="Pose topic if EST is a bag; TF: /tf:PARENT:CHILD.")
+]
+RefTimes = Annotated[Path | None, typer.Option(help="Times file for a KITTI REF.")]
+EstTimes = Annotated[Path | None, typer.Option(help="Times file for a KITTI EST.")]
+Diagnostics = Annotated[
+    Path | None, typer.Option(help="Engine diagnostics CSV for a degeneracy plot.")
+]
+TrajectoryOut = Annotated[
+    Path | None, typer.Option(help="Directory for report.json, errors.csv and plots.")
+]
+# ``paloc eval-map`` takes it too
+JsonOut = Annotated[bool, typer.Option("--json", help="Print the JSON report to stdout.")]
+TrajectoryPlots = Annotated[bool, typer.Option(help="Write plots (PNG and SVG) into --out.")]
+
+
 def evaluate(
-    ref: Annotated[
-        Path, typer.Argument(help="Reference trajectory: TUM/KITTI/EuRoC file or a bag.")
-    ],
-    est: Annotated[
-        Path, typer.Argument(help="Estimated trajectory: TUM/KITTI/EuRoC file or a bag.")
-    ],
-    align: Annotated[
-        str, typer.Option(help="none | se3 | sim3 | origin (Umeyama for se3/sim3).")
-    ] = "none",
-    n_align: Annotated[
-        int, typer.Option(help="Use only the first N matched poses to align (-1: all).")
-    ] = -1,
-    t_max_diff: Annotated[
-        float, typer.Option(help="Max time difference for a pose pair (s).")
-    ] = 0.01,
-    t_offset: Annotated[
-        str, typer.Option(help="Seconds added to EST stamps, or 'auto' to estimate.")
-    ] = "0",
-    sync: Annotated[
-        str, typer.Option(help="nearest | interpolate (resample the denser trajectory).")
-    ] = "nearest",
-    offset_search: Annotated[
-        float, typer.Option(help="Search range ±S (s) for --t-offset auto.")
-    ] = 1.0,
-    rpe_delta: Annotated[
-        str, typer.Option(help="RPE delta(s), comma-separated, e.g. '1,10,100'.")
-    ] = "1",
-    rpe_unit: Annotated[str, typer.Option(help="RPE delta unit: f (frames) or m (metres).")] = "f",
-    all_pairs: Annotated[
-        bool, typer.Option(help="RPE over all pairs, not consecutive ones.")
-    ] = False,
-    pairs_from_reference: Annotated[
-        bool,
-        typer.Option(
-            help="Choose RPE pairs on the reference path (default: the estimate, like evo)."
-        ),
-    ] = False,
-    ref_format: Annotated[str, typer.Option(help="auto | tum | kitti | euroc | bag")] = "auto",
-    est_format: Annotated[str, typer.Option(help="auto | tum | kitti | euroc | bag")] = "auto",
-    ref_topic: Annotated[
-        str | None, typer.Option(help="Pose topic if REF is a bag; TF: /tf:PARENT:CHILD.")
-    ] = None,
-    est_topic: Annotated[
-        str | None, typer.Option(help="Pose topic if EST is a bag; TF: /tf:PARENT:CHILD.")
-    ] = None,
-    ref_times: Annotated[Path | None, typer.Option(help="Times file for a KITTI REF.")] = None,
-    est_times: Annotated[Path | None, typer.Option(help="Times file for a KITTI EST.")] = None,
-    diagnostics: Annotated[
-        Path | None, typer.Option(help="Engine diagnostics CSV for a degeneracy plot.")
-    ] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Directory for report.json, errors.csv and plots.")
-    ] = None,
-    json_out: Annotated[
-        bool, typer.Option("--json", help="Print the JSON report to stdout.")
-    ] = False,
-    plots: Annotated[bool, typer.Option(help="Write plots (PNG and SVG) into --out.")] = True,
+    ref: RefTrajectory,
+    est: EstTrajectory,
+    align: Align = "none",
+    n_align: NAlign = -1,
+    t_max_diff: TMaxDiff = 0.01,
+    t_offset: TOffset = "0",
+    sync: Sync = "nearest",
+    offset_search: OffsetSearch = 1.0,
+    rpe_delta: RpeDelta = "1",
+    rpe_unit: RpeUnit = "f",
+    all_pairs: AllPairs = False,
+    pairs_from_reference: PairsFromReference = False,
+    ref_format: TrajectoryFormat = "auto",
+    est_format: TrajectoryFormat = "auto",
+    ref_topic: RefTopic = None,
+    est_topic: EstTopic = None,
+    ref_times: RefTimes = None,
+    est_times: EstTimes = None,
+    diagnostics: Diagnostics = None,
+    out: TrajectoryOut = None,
+    json_out: JsonOut = False,
+    plots: TrajectoryPlots = True,
 ) -> None:
     """Score an estimated trajectory against a reference: APE/ATE, RPE, KITTI drift."""
     from paloc.eval.options import TrajectoryEvalOptions
@@ -210,9 +215,7 @@ def evaluate_map(
     out: Annotated[
         Path | None, typer.Option(help="Directory for report.json, plots, the error map.")
     ] = None,
-    json_out: Annotated[
-        bool, typer.Option("--json", help="Print the JSON report to stdout.")
-    ] = False,
+    json_out: JsonOut = False,
     plots: Annotated[bool, typer.Option(help="Write the error histogram (PNG and SVG).")] = True,
 ) -> None:
     """Score an estimated map against a reference map: AC, COM, coverage, F-score, Chamfer."""
