@@ -165,10 +165,22 @@ class _Fields:
         return self.integer(name, 1, 65535)
 
 
-def _parse(doc: Any, path: Path) -> OusterMetadata:
-    root = _Fields(path, doc)
-    nested = any(root.has(k) for k in ("sensor_info", "lidar_data_format", "beam_intrinsics"))
-    if nested:
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """Where each group of fields is: in its own object (firmware 2.4 on, ``nested``) or at
+    the top level (``data_format`` apart); the IMU transform, flattened, or identity."""
+
+    nested: bool
+    info: _Fields
+    fmt: _Fields
+    beams: _Fields
+    lidar: _Fields
+    config: _Fields
+    imu_to_sensor: np.ndarray  # (16,)
+
+
+def _layout(root: _Fields, path: Path) -> _Layout:
+    if any(root.has(k) for k in ("sensor_info", "lidar_data_format", "beam_intrinsics")):
         info = root.sub("sensor_info")
         fmt = root.sub("lidar_data_format")
         beams = root.sub("beam_intrinsics")
@@ -179,58 +191,28 @@ def _parse(doc: Any, path: Path) -> OusterMetadata:
             if root.has("imu_intrinsics")
             else np.eye(4).reshape(16)
         )
-    else:
-        info = fmt = beams = lidar = config = root
-        fmt = root.sub("data_format")
-        imu_to_sensor = (
-            root.numbers("imu_to_sensor_transform", 16)
-            if root.has("imu_to_sensor_transform")
-            else np.eye(4).reshape(16)
-        )
-    header_type = fmt.text("header_type", "STANDARD")
-    if header_type != "STANDARD":
-        raise fmt._fail("header_type", f"is {header_type!r}; only STANDARD packets are read")
-    profile_name = fmt.text("udp_profile_lidar", "LEGACY")  # absent before firmware 2.2
-    if profile_name not in PROFILES:
-        known = "a profile this reader does not decode" if profile_name in KNOWN_UNSUPPORTED else ""
-        raise fmt._fail(
-            "udp_profile_lidar",
-            f"is {profile_name!r}, {known or 'unknown'}; supported: {', '.join(PROFILES)}",
-        )
-    profile = PROFILES[profile_name]
-    pixels = fmt.integer("pixels_per_column", 1, MAX_PIXELS)
-    columns = fmt.integer("columns_per_frame", 1, MAX_COLUMNS)
-    per_packet = fmt.integer("columns_per_packet", 1, columns)
-    if profile.packet_size(pixels, per_packet) > 65_507:  # the largest UDP payload over IPv4
-        raise fmt._fail(
-            "columns_per_packet",
-            f"{per_packet} x {pixels} pixels makes a {profile.name} packet larger than UDP allows",
-        )
-    window = (0, columns - 1)
-    if fmt.has("column_window"):
-        w = fmt.numbers("column_window", 2)
-        if not (w == np.round(w)).all() or not (w >= 0).all() or not (w < columns).all():
-            raise fmt._fail("column_window", f"must be two columns in [0, {columns}), got {w}")
-        window = (int(w[0]), int(w[1]))
+        return _Layout(True, info, fmt, beams, lidar, config, imu_to_sensor)
+    fmt = root.sub("data_format")
+    imu_to_sensor = (
+        root.numbers("imu_to_sensor_transform", 16)
+        if root.has("imu_to_sensor_transform")
+        else np.eye(4).reshape(16)
+    )
+    return _Layout(False, root, fmt, root, root, root, imu_to_sensor)
+
+
+def _parse(doc: Any, path: Path) -> OusterMetadata:
+    """The metadata of ``doc``, every field checked in a fixed order (packet kind and
+    geometry, frame rate, beams, sensor): the first wrong field is the error."""
+    layout = _layout(_Fields(path, doc), path)
+    fmt, beams, info, config = layout.fmt, layout.beams, layout.info, layout.config
+    _check_header_type(fmt)
+    profile = _profile(fmt)
+    pixels, columns, per_packet = _packet_geometry(fmt, profile)
+    window = _column_window(fmt, columns)
     shift = fmt.numbers("pixel_shift_by_row", pixels) if fmt.has("pixel_shift_by_row") else None
-    mode = config.text("lidar_mode", "") if nested else root.text("lidar_mode", "")
-    match = _MODE.match(mode)
-    if match and int(match.group(2)) > 0:
-        rate = float(match.group(2))
-    elif fmt.has("fps"):
-        rate = fmt.number("fps")
-    else:
-        where = "config_params.lidar_mode" if nested else "lidar_mode"
-        raise InputFileError(
-            path, f"Ouster metadata field {where} is missing or not WIDTHxRATE, got {mode!r}"
-        )
-    if not 0 < rate <= 100:
-        raise InputFileError(path, f"Ouster metadata gives a frame rate of {rate} Hz")
-    beam_to_lidar = np.eye(4)
-    if beams.has("beam_to_lidar_transform"):  # firmware 2.5 / 3.0 on
-        beam_to_lidar = beams.numbers("beam_to_lidar_transform", 16).reshape(4, 4)
-    else:
-        beam_to_lidar[0, 3] = beams.number("lidar_origin_to_beam_origin_mm")
+    mode, rate = _frame_rate(layout, path)
+    beam_to_lidar = _beam_to_lidar(beams)
     init_id = None
     if info.has("initialization_id"):
         init_id = info.integer("initialization_id", 0, 2**24 - 1) or None
@@ -251,9 +233,78 @@ def _parse(doc: Any, path: Path) -> OusterMetadata:
         beam_altitude_angles=beams.numbers("beam_altitude_angles", pixels),
         beam_azimuth_angles=beams.numbers("beam_azimuth_angles", pixels),
         beam_to_lidar=beam_to_lidar,
-        lidar_to_sensor=lidar.numbers("lidar_to_sensor_transform", 16).reshape(4, 4),
-        imu_to_sensor=imu_to_sensor.reshape(4, 4),
+        lidar_to_sensor=layout.lidar.numbers("lidar_to_sensor_transform", 16).reshape(4, 4),
+        imu_to_sensor=layout.imu_to_sensor.reshape(4, 4),
         udp_port_lidar=config.port("udp_port_lidar"),
         udp_port_imu=config.port("udp_port_imu"),
         init_id=init_id,
     )
+
+
+def _check_header_type(fmt: _Fields) -> None:
+    header_type = fmt.text("header_type", "STANDARD")
+    if header_type != "STANDARD":
+        raise fmt._fail("header_type", f"is {header_type!r}; only STANDARD packets are read")
+
+
+def _profile(fmt: _Fields) -> LidarProfile:
+    name = fmt.text("udp_profile_lidar", "LEGACY")  # absent before firmware 2.2
+    if name not in PROFILES:
+        known = "a profile this reader does not decode" if name in KNOWN_UNSUPPORTED else ""
+        raise fmt._fail(
+            "udp_profile_lidar",
+            f"is {name!r}, {known or 'unknown'}; supported: {', '.join(PROFILES)}",
+        )
+    return PROFILES[name]
+
+
+def _packet_geometry(fmt: _Fields, profile: LidarProfile) -> tuple[int, int, int]:
+    """Pixels per column, columns per frame and per packet; a packet must fit in UDP."""
+    pixels = fmt.integer("pixels_per_column", 1, MAX_PIXELS)
+    columns = fmt.integer("columns_per_frame", 1, MAX_COLUMNS)
+    per_packet = fmt.integer("columns_per_packet", 1, columns)
+    if profile.packet_size(pixels, per_packet) > 65_507:  # the largest UDP payload over IPv4
+        raise fmt._fail(
+            "columns_per_packet",
+            f"{per_packet} x {pixels} pixels makes a {profile.name} packet larger than UDP allows",
+        )
+    return pixels, columns, per_packet
+
+
+def _column_window(fmt: _Fields, columns: int) -> tuple[int, int]:
+    """The columns the sensor sends (all without the field)."""
+    if not fmt.has("column_window"):
+        return (0, columns - 1)
+    w = fmt.numbers("column_window", 2)
+    if not (w == np.round(w)).all() or not (w >= 0).all() or not (w < columns).all():
+        raise fmt._fail("column_window", f"must be two columns in [0, {columns}), got {w}")
+    return (int(w[0]), int(w[1]))
+
+
+def _frame_rate(layout: _Layout, path: Path) -> tuple[str, float]:
+    """The lidar mode (``WIDTHxRATE``, may be empty) and the frame rate (Hz) it gives, or
+    the data format's ``fps`` without one."""
+    mode = layout.config.text("lidar_mode", "")
+    match = _MODE.match(mode)
+    if match and int(match.group(2)) > 0:
+        rate = float(match.group(2))
+    elif layout.fmt.has("fps"):
+        rate = layout.fmt.number("fps")
+    else:
+        where = "config_params.lidar_mode" if layout.nested else "lidar_mode"
+        raise InputFileError(
+            path, f"Ouster metadata field {where} is missing or not WIDTHxRATE, got {mode!r}"
+        )
+    if not 0 < rate <= 100:
+        raise InputFileError(path, f"Ouster metadata gives a frame rate of {rate} Hz")
+    return mode, rate
+
+
+def _beam_to_lidar(beams: _Fields) -> np.ndarray:
+    """The beam-to-lidar transform (mm): given from firmware 2.5 / 3.0 on, else a shift
+    along x by the beam origin offset."""
+    if beams.has("beam_to_lidar_transform"):
+        return beams.numbers("beam_to_lidar_transform", 16).reshape(4, 4)
+    beam_to_lidar = np.eye(4)
+    beam_to_lidar[0, 3] = beams.number("lidar_origin_to_beam_origin_mm")
+    return beam_to_lidar
