@@ -7,13 +7,18 @@ times the poses refer to.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
 from paloc.errors import InputFileError
 from paloc.io.trajectory_checks import checked_trajectory
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
 
 _POSE_TYPES = {
     "nav_msgs/msg/Odometry": lambda m: m.pose.pose,
@@ -45,15 +50,32 @@ def read_bag_trajectory(path: str | Path, topic: str | None) -> Trajectory:
     (``/tf:PARENT:CHILD``, also ``/tf_static``) keeps only direct PARENT->CHILD transforms,
     no chaining. Times are the message header stamps, the time the pose refers to.
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
     if topic is None:
         raise InputFileError(
             path, "a bag needs a pose topic (e.g. --est-topic /odom or /tf:map:base_link)"
         )
     name, parent, child = parse_topic_spec(topic)
+    reader = _open(path)
+    seen_pairs: set[str] = set()
+    try:
+        conns, is_tf = _pose_connections(reader, path, name, parent, child)
+        poses = list(_stamped_poses(reader, conns, is_tf, (parent, child), seen_pairs))
+    finally:
+        reader.close()
+    if not poses:
+        extra = f"; frame pairs present: {', '.join(sorted(seen_pairs))}" if seen_pairs else ""
+        raise InputFileError(path, f"no poses on {topic!r}{extra}")
+    t, pos, quat = (np.asarray(column) for column in zip(*poses, strict=True))
+    order = np.argsort(t, kind="stable")  # bag order is receive time, not stamp
+    return checked_trajectory(Path(f"{path}:{topic}"), t[order], pos[order], quat[order], None)
+
+
+def _open(path: Path) -> AnyReader:
+    """rosbags' AnyReader on the bag (a ROS2 bag's directory when given its storage file)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
     bag_path = (
         path.parent
         if path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists()
@@ -64,59 +86,63 @@ def read_bag_trajectory(path: str | Path, topic: str | None) -> Trajectory:
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
         raise InputFileError(path, f"cannot open bag: {exc}") from exc
-    try:
-        conns = [c for c in reader.connections if c.topic == name]
-        if not conns:
-            pose_topics = sorted(
-                {
-                    f"{c.topic} ({c.msgtype})"
-                    for c in reader.connections
-                    if c.msgtype in _POSE_TYPES
-                    or c.msgtype in _TF_TYPES
-                    or c.msgtype in _TRANSFORM_TYPES
-                }
-            )
-            raise InputFileError(
-                path, f"topic {name!r} not in bag; pose topics: {', '.join(pose_topics) or 'none'}"
-            )
-        msgtype = conns[0].msgtype
-        is_tf = msgtype in _TF_TYPES
-        if msgtype not in _POSE_TYPES and not is_tf and msgtype not in _TRANSFORM_TYPES:
-            raise InputFileError(
-                path,
-                f"topic {name!r} has type {msgtype}, not a pose type "
-                f"({', '.join([*_POSE_TYPES, *_TF_TYPES])})",
-            )
-        if is_tf and (parent is None or child is None):
-            raise InputFileError(path, f"TF topic {name!r} needs frames: {name}:PARENT:CHILD")
-        t, pos, quat = [], [], []
-        seen_pairs: set[str] = set()
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            if is_tf or conn.msgtype in _TRANSFORM_TYPES:
-                transforms = msg.transforms if is_tf else [msg]
-                for tf in transforms:
-                    p, c = tf.header.frame_id.strip("/"), tf.child_frame_id.strip("/")
-                    seen_pairs.add(f"{p}:{c}")
-                    if is_tf and (p != parent or c != child):
-                        continue
-                    tr, q = tf.transform.translation, tf.transform.rotation
-                    t.append(_stamp(tf.header))
-                    pos.append((tr.x, tr.y, tr.z))
-                    quat.append((q.x, q.y, q.z, q.w))
-            else:
-                pose = _POSE_TYPES[conn.msgtype](msg)
-                t.append(_stamp(msg.header))
-                pos.append((pose.position.x, pose.position.y, pose.position.z))
-                o = pose.orientation
-                quat.append((o.x, o.y, o.z, o.w))
-    finally:
-        reader.close()
-    if not t:
-        extra = f"; frame pairs present: {', '.join(sorted(seen_pairs))}" if seen_pairs else ""
-        raise InputFileError(path, f"no poses on {topic!r}{extra}")
-    order = np.argsort(np.asarray(t), kind="stable")  # bag order is receive time, not stamp
-    t_arr = np.asarray(t)[order]
-    return checked_trajectory(
-        Path(f"{path}:{topic}"), t_arr, np.asarray(pos)[order], np.asarray(quat)[order], None
-    )
+    return reader
+
+
+def _pose_connections(
+    reader: AnyReader, path: Path, name: str, parent: str | None, child: str | None
+) -> tuple[list, bool]:
+    """The connections of topic ``name`` and whether it is TF; errors list what there is."""
+    conns = [c for c in reader.connections if c.topic == name]
+    if not conns:
+        pose_topics = sorted(
+            {
+                f"{c.topic} ({c.msgtype})"
+                for c in reader.connections
+                if c.msgtype in _POSE_TYPES
+                or c.msgtype in _TF_TYPES
+                or c.msgtype in _TRANSFORM_TYPES
+            }
+        )
+        raise InputFileError(
+            path, f"topic {name!r} not in bag; pose topics: {', '.join(pose_topics) or 'none'}"
+        )
+    msgtype = conns[0].msgtype
+    is_tf = msgtype in _TF_TYPES
+    if msgtype not in _POSE_TYPES and not is_tf and msgtype not in _TRANSFORM_TYPES:
+        raise InputFileError(
+            path,
+            f"topic {name!r} has type {msgtype}, not a pose type "
+            f"({', '.join([*_POSE_TYPES, *_TF_TYPES])})",
+        )
+    if is_tf and (parent is None or child is None):
+        raise InputFileError(path, f"TF topic {name!r} needs frames: {name}:PARENT:CHILD")
+    return conns, is_tf
+
+
+Pose = tuple[float, tuple[float, float, float], tuple[float, float, float, float]]
+
+
+def _stamped_poses(
+    reader: AnyReader,
+    conns: list,
+    is_tf: bool,
+    frames: tuple[str | None, str | None],
+    seen_pairs: set[str],
+) -> Iterator[Pose]:
+    """(stamp, position, quaternion xyzw) of each pose on ``conns``, in bag order; TF keeps
+    only the ``frames`` PARENT->CHILD transforms, adding every pair it sees to ``seen_pairs``."""
+    for conn, _, raw in reader.messages(connections=conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        if is_tf or conn.msgtype in _TRANSFORM_TYPES:
+            for tf in msg.transforms if is_tf else [msg]:
+                pair = (tf.header.frame_id.strip("/"), tf.child_frame_id.strip("/"))
+                seen_pairs.add(":".join(pair))
+                if is_tf and pair != frames:
+                    continue
+                tr, q = tf.transform.translation, tf.transform.rotation
+                yield _stamp(tf.header), (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)
+        else:
+            pose = _POSE_TYPES[conn.msgtype](msg)
+            p, o = pose.position, pose.orientation
+            yield _stamp(msg.header), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)
