@@ -3,8 +3,8 @@
 Opening a bag goes through several libraries (rosbags, mcap, apsw, zstd), each with its own
 exceptions and its own way of listing compression. This module keeps that file-level
 knowledge in one place: the format of a path (checked against the file's magic bytes), the
-exception types that mean "not a (complete) bag", and the files and compression a bag is
-stored in, as ``paloc inspect`` reports them.
+exception types that mean "not a (complete) bag" and the error that says so, and the files
+and compression a bag is stored in, as ``paloc inspect`` reports them.
 """
 
 from __future__ import annotations
@@ -15,9 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from paloc.errors import InputFileError
-from paloc.io.bag_structure import DecompressionLimitError
+from paloc.io.bag_decompression import DecompressionLimitError
 
 _MAGIC = {"ros1": b"#ROSBAG V2.0\n", "mcap": b"\x89MCAP0\r\n", "sqlite": b"SQLite format 3\x00"}
+
+
+def corrupt_bag(path: Path, detail: str) -> InputFileError:
+    """The one-line error of a bag whose records do not hold together."""
+    return InputFileError(path, f"corrupt or truncated bag: {detail}")
 
 
 def bag_errors() -> tuple[type[BaseException], ...]:

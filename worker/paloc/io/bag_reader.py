@@ -21,12 +21,9 @@ from typing import Any
 import numpy as np
 
 from paloc.errors import ConfigError, InputFileError
+from paloc.io.bag_decompression import bound_ros1_chunks, install_bounded_decompressors
 from paloc.io.bag_files import bag_errors, bag_format, bag_storage
-from paloc.io.bag_structure import (
-    bound_ros1_chunks,
-    check_bag_structure,
-    install_bounded_decompressors,
-)
+from paloc.io.bag_structure import check_bag_structure
 from paloc.io.bag_topics import choose_topic, topic_infos
 from paloc.io.imu_messages import IMU, imu_block
 from paloc.io.imu_samples import tidy_imu
