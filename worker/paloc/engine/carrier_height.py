@@ -62,7 +62,7 @@ def ground_plane(
     n, d = _level_planes(cand, up, rng)
     if len(n) == 0:
         return None
-    counts = (np.abs(cand @ n.T + d) < INLIER).sum(axis=0)
+    counts = _inlier_counts(cand, n, d)
     best = int(counts.argmax())
     if counts[best] < MIN_INLIERS:
         return None
@@ -71,6 +71,16 @@ def ground_plane(
         inliers = cand[np.abs(cand @ normal + height) < INLIER]
         normal, height = _refit(inliers)
     return GroundPlane(normal, height, len(inliers))
+
+
+def _inlier_counts(cand: np.ndarray, n: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Points of ``cand`` within ``INLIER`` of each plane (n.x + d = 0). In float32 and
+    compared with the bounds on n.x, without forming |n.x + d|: the (6000, 1024) table is
+    what a relocalisation search spent most of its time on (a quarter of a second on two
+    busy cores); the bounds are centimetres, float32 resolves micrometres at 20 m."""
+    dots = cand.astype(np.float32) @ n.T.astype(np.float32)
+    low, high = (-INLIER - d).astype(np.float32), (INLIER - d).astype(np.float32)
+    return np.count_nonzero((dots > low) & (dots < high), axis=0)
 
 
 def _level_planes(cand: np.ndarray, up: np.ndarray, rng: np.random.Generator):
