@@ -19,7 +19,7 @@ def _still_graph(interval: float, frames: int) -> PalocGraph:
     graph.add_first(0.0, np.eye(4))
     for k in range(1, frames):
         graph.add_frame(0.1 * k, np.eye(4), np.eye(4), np.zeros(3))  # an IMU gap: no pim
-        graph.add_zupt(k, None)
+        graph.add_zupt(k)
     graph.update()
     return graph
 

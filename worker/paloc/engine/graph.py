@@ -9,10 +9,10 @@ the bias of the interval, plus a bias random-walk link between intervals), ZV (V
 map_factor).
 Every factor of a solved update is also kept in ``self.graph`` so the batch pass sees the
 whole problem. A solve that fails numerically is stabilised and solved again
-(``solver_failures``); when that does not help, the graph closes the current *segment* there
-and starts a new one at the newest frame, from its last good state under weak priors
-(``Segment``): the run goes on, and the batch pass and the marginals treat each segment on
-its own.
+(``graph_recovery``); when that does not help, the graph closes the current *segment* there
+and starts a new one at the newest frame, from its last good state under weak priors: the
+run goes on, and the batch pass and the marginals treat each segment on its own
+(``segments``).
 """
 
 from __future__ import annotations
@@ -26,35 +26,13 @@ import numpy as np
 from gtsam.symbol_shorthand import B, G, V, X
 
 from paloc.engine.config import EngineConfig
+from paloc.engine.graph_recovery import new_segment, restart
 from paloc.engine.gravity_factor import make_gravity_factor
 from paloc.engine.imu_factor import bias_link_sigmas
+from paloc.engine.noise_models import diagonal, odometry_covariance, robust
 from paloc.engine.online_solver import OnlineSolver, solve_fresh
-from paloc.engine.solver_failures import (
-    check_finite,
-    describe,
-    named_keys,
-    stabilising_priors,
-    typed_value,
-)
-
-
-def _diag(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
-    return gtsam.noiseModel.Diagonal.Sigmas(np.array([rot] * 3 + [trans] * 3))
-
-
-def odometry_covariance(cfg: EngineConfig, extra_cov: np.ndarray | None) -> np.ndarray:
-    """6x6 covariance (gtsam order) of one front-end step: nominal plus the conditioning extra."""
-    oc = cfg.odometry
-    cov = np.diag(np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3) ** 2)
-    return cov + extra_cov if extra_cov is not None else cov
-
-
-def robust(cfg_name: str, k: float, base):
-    if cfg_name == "huber":
-        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
-    if cfg_name == "cauchy":
-        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
-    return base
+from paloc.engine.segments import Segment, covariances, isam2_params, smooth_segments
+from paloc.engine.solver_failures import check_finite, typed_value
 
 
 @dataclass
@@ -66,35 +44,16 @@ class GraphStats:
         self.factors[name] = self.factors.get(name, 0) + 1
 
 
-@dataclass
-class Segment:
-    """A closed part of the graph, solved on its own: the frames from ``first`` up to the
-    next segment's first, its factors, and their estimate (the last good one while
-    tracking, the batch pass's after smoothing). It may hold states of the frame the next
-    segment starts at; those are the next segment's."""
-
-    first: int
-    graph: gtsam.NonlinearFactorGraph
-    values: gtsam.Values
-
-
-KEEP_EVERY = 50  # frames between full estimates kept for a restart
-RESTARTS = 3  # stabilised fresh solves of the segment before a new segment starts
-
-
 class PalocGraph:
     def __init__(self, cfg: EngineConfig, use_imu: bool):
         self.cfg = cfg
         self.use_imu = use_imu
-        self.online = self._session()
+        self.online = self.new_session()
         self.graph = gtsam.NonlinearFactorGraph()  # the current segment's solved factors
         self.initial = gtsam.Values()  # the current segment's initial values
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
-        self._estimate = gtsam.Values()
-        self._stale = False  # the online solver holds a newer solution than _estimate
-        self._since_kept: list[gtsam.Values] = []  # each good update's newest states
-        self._unsolved = False  # ISAM2 holds nothing of the current segment
+        self.unsolved = False  # ISAM2 holds nothing of the current segment
         self.segments: list[Segment] = []  # the closed ones, oldest first
         self.segment_first = 0  # first frame of the current segment
         # numerical failures that started a new segment: frame, t, error, solved
@@ -107,16 +66,8 @@ class PalocGraph:
         self.bias_starts: list[float] = []  # stamp at which B(j) begins
         self.bias_last: list[float] = []  # stamp of the last frame B(j) serves
 
-    def _params(self) -> gtsam.ISAM2Params:
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(self.cfg.graph.relinearize_threshold)
-        params.relinearizeSkip = self.cfg.graph.relinearize_skip
-        if self.cfg.graph.factorization == "qr":
-            params.factorization = gtsam.ISAM2Params.Factorization.QR
-        return params
-
-    def _session(self) -> OnlineSolver:
-        return OnlineSolver(self._params(), self.cfg.graph.lag_seconds)
+    def new_session(self) -> OnlineSolver:
+        return OnlineSolver(isam2_params(self.cfg.graph), self.cfg.graph.lag_seconds)
 
     def _timestamps(self, values: gtsam.Values) -> dict[int, float]:
         """When each state of ``values`` was last measured (the online window keeps a state
@@ -154,7 +105,7 @@ class PalocGraph:
         noise = (
             gtsam.noiseModel.Gaussian.Covariance(cov0)
             if cov0 is not None
-            else _diag(g.prior_sigma_rot, g.prior_sigma_trans)
+            else diagonal(g.prior_sigma_rot, g.prior_sigma_trans)
         )
         self._insert(X(0), gtsam.Pose3(T0))
         self._add("prior", gtsam.PriorFactorPose3(X(0), gtsam.Pose3(T0), noise))
@@ -173,13 +124,13 @@ class PalocGraph:
             self._add(
                 "prior",
                 gtsam.PriorFactorConstantBias(
-                    B(0), gtsam.imuBias.ConstantBias(), self._bias_prior_noise()
+                    B(0), gtsam.imuBias.ConstantBias(), self.bias_prior_noise()
                 ),
             )
         self.stamps.append(stamp)
         self.n = 1
 
-    def _bias_prior_noise(self) -> gtsam.noiseModel.Diagonal:
+    def bias_prior_noise(self) -> gtsam.noiseModel.Diagonal:
         ic = self.cfg.imu
         return gtsam.noiseModel.Diagonal.Sigmas(
             np.array([ic.bias_prior_acc] * 3 + [ic.bias_prior_gyr] * 3)
@@ -220,14 +171,14 @@ class PalocGraph:
                 noise = gtsam.noiseModel.Gaussian.Covariance(cov)
                 self.stats.count("odometry_inflated")
             else:
-                noise = _diag(self.cfg.odometry.sigma_rot, self.cfg.odometry.sigma_trans)
+                noise = diagonal(self.cfg.odometry.sigma_rot, self.cfg.odometry.sigma_trans)
             self._add(
                 "odometry",
                 gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(odom_delta), noise),
             )
         elif pim is None or not self.use_imu:  # nothing links the frame: hold it loosely
             self._add(
-                "pose_hold", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_guess), _diag(1.0, 1.0))
+                "pose_hold", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_guess), diagonal(1.0, 1.0))
             )
         if self.use_imu:
             self._insert(V(k), np.asarray(velocity_guess, float))
@@ -285,40 +236,34 @@ class PalocGraph:
         noise = robust(mc.robust, mc.robust_k, base) if robust_kernel else base
         self._add("map", gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_meas), noise))
 
-    def add_zupt(self, k: int, acc_mean: np.ndarray | None) -> None:
-        """ZV + NM for frame k (stationary since k-1), NG when an accelerometer mean is known."""
+    def add_zupt(self, k: int) -> None:
+        """ZV + NM for frame k (stationary since k-1)."""
         zc = self.cfg.zupt
         if self.use_imu:
-            self._add(
-                "zv",
-                gtsam.PriorFactorVector(
-                    V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, zc.sigma_vel)
-                ),
-            )
+            sigma = gtsam.noiseModel.Isotropic.Sigma(3, zc.sigma_vel)
+            self._add("zv", gtsam.PriorFactorVector(V(k), np.zeros(3), sigma))
         if k > self.segment_first:
-            self._add(
-                "nm",
-                gtsam.BetweenFactorPose3(
-                    X(k - 1), X(k), gtsam.Pose3(), _diag(zc.sigma_nm_rot, zc.sigma_nm_trans)
-                ),
-            )
-        if zc.gravity and acc_mean is not None and self.use_imu:
+            noise = diagonal(zc.sigma_nm_rot, zc.sigma_nm_trans)
+            self._add("nm", gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), noise))
+
+    def add_gravity(self, k: int, acc_mean: np.ndarray | None) -> None:
+        """NG for a still frame k whose accelerometer mean is known (``zupt.gravity``)."""
+        zc = self.cfg.zupt
+        if not zc.gravity or acc_mean is None:
+            return
+        if self.use_imu:
             # NG wants the direction of gravity; the raw mean also holds the accelerometer bias
             # (10 mg tilts it by 10 mrad), which the IMU factor is estimating anyway
             acc_mean = self.bias(k).correctAccelerometer(np.asarray(acc_mean, float))
-        if zc.gravity and acc_mean is not None and np.linalg.norm(acc_mean) > 1.0:
-            if not self.has_gravity:
-                self._insert(G(0), np.array([0.0, 0.0, -1.0]))
-                self._add(
-                    "prior",
-                    gtsam.PriorFactorPoint3(
-                        G(0),
-                        np.array([0.0, 0.0, -1.0]),
-                        gtsam.noiseModel.Isotropic.Sigma(3, zc.gravity_prior_sigma),
-                    ),
-                )
-                self.has_gravity = True
-            self._add("ng", make_gravity_factor(X(k), G(0), acc_mean, zc.sigma_gravity))
+        if np.linalg.norm(acc_mean) <= 1.0:
+            return
+        if not self.has_gravity:
+            down = np.array([0.0, 0.0, -1.0])
+            self._insert(G(0), down)
+            sigma = gtsam.noiseModel.Isotropic.Sigma(3, zc.gravity_prior_sigma)
+            self._add("prior", gtsam.PriorFactorPoint3(G(0), down, sigma))
+            self.has_gravity = True
+        self._add("ng", make_gravity_factor(X(k), G(0), acc_mean, zc.sigma_gravity))
 
     # -- solving ----------------------------------------------------------------------------
     def update(self, untrusted_for: float = 0.0) -> None:
@@ -329,68 +274,28 @@ class PalocGraph:
         pose prior)."""
         t0 = time.perf_counter()
         try:
-            if self._unsolved:  # nothing to update: the segment is solved from scratch
+            if self.unsolved:  # nothing to update: the segment is solved from scratch
                 raise RuntimeError("the segment has no solution yet")
             self.online.update(self.new_factors, self.new_values, self._timestamps(self.new_values))
-            newest = self._newest_estimate()
-            check_finite(newest, self._newest_keys())
+            newest = self.online.newest(self.newest_keys())
+            check_finite(newest, self.newest_keys())
             self.graph.push_back(self.new_factors)
-            self._stale = True
-            self._since_kept.append(newest)
-            if len(self._since_kept) >= KEEP_EVERY:
-                self._keep()
+            self.online.solved(newest)
         except RuntimeError as error:
-            self._set_whole(self._last_good())
-            failure = self._restart(error)
+            self.online.set_whole(self.online.last_good())
+            failure = restart(self, error)
             if failure is not None:
-                self._new_segment(failure, untrusted_for)
+                new_segment(self, failure, untrusted_for)
         self.new_factors = gtsam.NonlinearFactorGraph()
         self.new_values = gtsam.Values()
         self.stats.isam_ms.append((time.perf_counter() - t0) * 1e3)
 
-    def _keep(self) -> None:
-        """Keep the window's estimate: after a failed update, the solver restarts from the
-        last one kept and the states each later frame had when it was the newest."""
-        if self._stale:
-            self._estimate = self.online.window()
-            self._stale = False
-            self._since_kept = []
-
-    def _set_whole(self, values: gtsam.Values) -> None:
-        """The current segment's states are ``values`` (a restart's, or the batch pass's)."""
-        self._estimate, self._stale, self._since_kept = values, False, []
-
     @property
     def estimate(self) -> gtsam.Values:
-        """Every state of the current segment: those frozen when they left the online window,
-        and the window's (per frame only the newest states are read: ``pose``, ``velocity``,
-        ``bias`` ask the solver for one key each, the same numbers bit for bit)."""
-        self._keep()
-        values = gtsam.Values(self._estimate)
-        values.insert_or_assign(self.online.frozen)
-        return values
+        """Every state of the current segment (``OnlineSolver.whole``)."""
+        return self.online.whole()
 
-    def _last_good(self) -> gtsam.Values:
-        """After a failed update the solver may hold half of it: the last estimate kept and
-        the frozen states, with each later frame's states as they were estimated when that
-        frame was the newest."""
-        values = gtsam.Values(self._estimate)
-        values.insert_or_assign(self.online.frozen)
-        for newest in self._since_kept:
-            values.insert_or_assign(newest)
-        return values
-
-    def _newest_estimate(self) -> gtsam.Values:
-        """The newest states' estimate, key by key (what ``check_finite`` looks at)."""
-        values = gtsam.Values()
-        kinds = {"x": "Pose3", "b": "ConstantBias"}
-        for key in self._newest_keys():
-            if self.online.exists(key):
-                kind = kinds.get(chr(gtsam.Symbol(key).chr()), "Vector")
-                values.insert(key, self.online.value(key, kind))
-        return values
-
-    def _values_for(self, graph: gtsam.NonlinearFactorGraph) -> gtsam.Values:
+    def values_for(self, graph: gtsam.NonlinearFactorGraph) -> gtsam.Values:
         """Every state ``graph`` holds: the current estimate, else its initial value."""
         values, estimate = gtsam.Values(), self.estimate
         for key in graph.keyVector():
@@ -398,142 +303,17 @@ class PalocGraph:
             values.insert(key, typed_value(source, key))
         return values
 
-    def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+    def solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
         """A fresh online solver over ``graph`` from ``values``: (solver, estimate of every
         state); raises on failure."""
-        lag = self.cfg.graph.lag_seconds
-        return solve_fresh(self._params(), lag, graph, values, self._timestamps(values))
-
-    def _restart(self, error: Exception) -> Exception | None:
-        """A fresh ISAM2 over the whole segment and the new factors, from the last good
-        estimate, after a weak prior on the variable the solver could not determine (or on
-        the newest states); up to ``RESTARTS`` times. None when it solved, else the last
-        error.
-
-        A velocity or bias that only a missing or degenerate factor would have fixed makes
-        the system indeterminate; a weak prior (1 m/s, the bias prior, 1 m / 1 rad) fixes it
-        without moving a determined state measurably.
-        """
-        graph = gtsam.NonlinearFactorGraph(self.graph)
-        graph.push_back(self.new_factors)
-        for _ in range(RESTARTS):
-            self.stats.count("solver_restart")
-            for factor in self._stabilising(str(error)):
-                graph.add(factor)
-                self.stats.count("stabilising_prior")
-            try:
-                self.online, estimate = self._solve(graph, self._values_for(graph))
-            except RuntimeError as again:
-                error = again
-                continue
-            self.graph, self._unsolved = graph, False
-            self._set_whole(estimate)
-            return None
-        return error
-
-    def _new_segment(self, error: Exception, untrusted_for: float) -> None:
-        """Close the current segment before the newest frame k and start a new one at k.
-
-        The closed segment keeps what was solved (the graph before the failing update, its
-        last good estimate). Frame k starts the new one from its best known state: its last
-        good estimate, else the prediction it was added with; the velocity and bias of the
-        newest solved frame. Priors hold them loosely: the pose by ``graph.recovery_sigma_*``
-        grown by ``recovery_drift_*`` per second without a trusted registration (the drift
-        of what the pose was predicted from), the velocity by ``recovery_sigma_vel``, the
-        bias (a state of its own) by the bias prior. Frame k's own measurements (its map
-        factor) go in with them, unless they fail again; if even the priors alone cannot be
-        solved, the frame keeps those values and the next update solves the segment.
-        """
-        gc, k = self.cfg.graph, self.n - 1
-        good = self.estimate
-        T, v, b = self._state_for_new_segment(k, good)
-        own = {X(k), V(k)}
-        kept = gtsam.NonlinearFactorGraph()
-        for i in range(self.new_factors.size()):
-            factor = self.new_factors.at(i)
-            if factor is not None and set(factor.keys()) <= own:
-                kept.add(factor)
-        if k > self.segment_first:  # else the current segment is frame k alone: replaced
-            closed = Segment(self.segment_first, self.graph, self._values_for(self.graph))
-            self.segments.append(closed)
-        self.segment_first = k
-        self.has_gravity = False  # G(0) is the closed segment's; the next NG opens another
-        values = gtsam.Values()
-        values.insert(X(k), gtsam.Pose3(T))
-        rot = gc.recovery_sigma_rot + gc.recovery_drift_rot * untrusted_for
-        trans = gc.recovery_sigma_trans + gc.recovery_drift_trans * untrusted_for
-        priors = gtsam.NonlinearFactorGraph()
-        priors.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T), _diag(rot, trans)))
-        if self.use_imu:
-            j = len(self.bias_starts)  # a bias state of the new segment's own
-            self.bias_of[k] = j
-            self.bias_starts.append(self.stamps[k])
-            self.bias_last.append(self.stamps[k])
-            values.insert(V(k), v)
-            values.insert(B(j), b)
-            sigma = gtsam.noiseModel.Isotropic.Sigma(3, gc.recovery_sigma_vel)
-            priors.add(gtsam.PriorFactorVector(V(k), v, sigma))
-            priors.add(gtsam.PriorFactorConstantBias(B(j), b, self._bias_prior_noise()))
-        for _ in range(priors.size()):
-            self.stats.count("recovery_prior")
-        self.stats.count("solver_recovery")
-        self.initial = gtsam.Values(values)
-        with_own = gtsam.NonlinearFactorGraph(priors)
-        with_own.push_back(kept)
-        solved = False
-        for graph in (with_own, priors) if kept.size() else (priors,):
-            try:
-                self.online, estimate = self._solve(graph, values)
-            except RuntimeError:
-                continue
-            self.graph, solved = graph, True
-            self._set_whole(estimate)
-            break
-        if not solved:  # nothing solves: the frame keeps its prior values for now
-            self.online, self.graph = self._session(), priors
-            self._set_whole(gtsam.Values(values))
-        self._unsolved = not solved
-        self.recoveries.append(
-            {"frame": k, "t": self.stamps[k], "error": describe(error), "solved": solved}
+        gc = self.cfg.graph
+        return solve_fresh(
+            isam2_params(gc), gc.lag_seconds, graph, values, self._timestamps(values)
         )
 
-    def _state_for_new_segment(self, k: int, good: gtsam.Values):
-        """Pose, velocity and bias a new segment at frame k starts from (finite)."""
-        T = None
-        for values in (good, self.initial):
-            if values.exists(X(k)):
-                T = values.atPose3(X(k)).matrix()
-                break
-        if T is None or not np.all(np.isfinite(T)):
-            T = self.pose(k - 1) if k > 0 else np.eye(4)
-        if not self.use_imu:
-            return T, None, None
-        if good.exists(V(k)):
-            v = np.asarray(good.atVector(V(k)))
-        elif k > 0:
-            v = self.velocity(k - 1)
-        else:
-            v = np.zeros(3)
-        key = B(self.bias_of[k])
-        if good.exists(key):
-            b = good.atConstantBias(key)
-        else:
-            b = self.bias(k - 1) if k > 0 else gtsam.imuBias.ConstantBias()
-        if not np.all(np.isfinite(v)):
-            v = np.zeros(3)
-        if not np.all(np.isfinite(b.vector())):
-            b = gtsam.imuBias.ConstantBias()
-        return T, v, b
-
-    def _newest_keys(self) -> list[int]:
+    def newest_keys(self) -> list[int]:
         k = self.n - 1
         return [X(k)] + ([V(k), B(self.bias_of[k])] if self.use_imu else [])
-
-    def _stabilising(self, message: str) -> list:
-        """Weak priors on the variable named in the solver's message, else the newest states."""
-        estimate = self.estimate
-        keys = [k for k in named_keys(message) if estimate.exists(k) or self.initial.exists(k)]
-        return stabilising_priors(keys or self._newest_keys(), estimate, self.initial, self.cfg.imu)
 
     # -- reading ----------------------------------------------------------------------------
     def _closed(self, k: int) -> Segment | None:
@@ -543,24 +323,13 @@ class PalocGraph:
         i = bisect.bisect_right([s.first for s in self.segments], k) - 1
         return self.segments[max(i, 0)]
 
-    def _current(self, key: int, kind: str):
-        """One state's estimate (None when the solver has none), without computing all the
-        others: the online window's newest, else the state frozen when it left the window,
-        else the estimate kept or set last."""
-        if self._stale and self.online.exists(key):
-            return self.online.value(key, kind)
-        for values in (self.online.frozen, self._estimate):
-            if values.exists(key):
-                return getattr(values, f"at{kind}")(key)
-        return None
-
     def _state(self, k: int, key: int, kind: str):
         """State ``key`` of frame k: from its closed segment, else the current estimate, else
         its initial value (None when there is none)."""
         closed = self._closed(k)
         if closed is not None:
             return getattr(closed.values, f"at{kind}")(key) if closed.values.exists(key) else None
-        current = self._current(key, kind)
+        current = self.online.read(key, kind)
         if current is None and self.initial.exists(key):
             current = getattr(self.initial, f"at{kind}")(key)
         return current
@@ -586,13 +355,6 @@ class PalocGraph:
         ends = [s.first for s in parts[1:]] + [self.n]
         return [(s.first, end, s) for s, end in zip(parts, ends, strict=True)]
 
-    def _lm_params(self) -> gtsam.LevenbergMarquardtParams:
-        params = gtsam.LevenbergMarquardtParams()
-        params.setMaxIterations(self.cfg.graph.batch_max_iterations)
-        if self.cfg.graph.factorization == "qr":
-            params.setLinearSolverType("MULTIFRONTAL_QR")
-        return params
-
     def smooth(self) -> dict:
         """Batch Levenberg-Marquardt over each segment, started from its ISAM2 estimate.
 
@@ -604,43 +366,11 @@ class PalocGraph:
         info: dict = {"batch": False}
         parts = self._parts()
         if self.cfg.graph.batch_smoothing and self.n > 1:
-            info = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
-            fallbacks = []
-            for i, (_, _, seg) in enumerate(parts):
-                name = f"segment {i}: " if len(parts) > 1 else ""
-                seg.values, why = self._smooth_segment(seg, info)
-                if why:
-                    fallbacks.append(name + why)
-            if len(parts) > 1:
-                info["segments"] = len(parts)
-            if fallbacks:
-                info["fallback"] = "; ".join(fallbacks)
-        self.online = self._session()  # tracking has ended: the window is released
-        self._set_whole(parts[-1][2].values)
+            info = smooth_segments([seg for _, _, seg in parts], self.cfg.graph)
+        self.online = self.new_session()  # tracking has ended: the window is released
+        self.online.set_whole(parts[-1][2].values)
         info["ms"] = (time.perf_counter() - t0) * 1e3
         return info
-
-    def _smooth_segment(self, seg: Segment, info: dict) -> tuple[gtsam.Values, str]:
-        """One segment's batch pass: (its values, why it kept its start, or "")."""
-        start = seg.values
-        if seg.graph.size() == 0:
-            return start, ""
-        before = float(seg.graph.error(start))
-        info["error_before"] += before
-        try:
-            opt = gtsam.LevenbergMarquardtOptimizer(seg.graph, start, self._lm_params())
-            result = opt.optimize()
-            check_finite(result, list(result.keys()))
-            after = float(seg.graph.error(result))
-            info["iterations"] += int(opt.iterations())
-        except RuntimeError as error:
-            info["error_after"] += before
-            return start, f"the batch pass failed ({describe(error)}); ISAM2 estimate kept"
-        if not after <= before:
-            info["error_after"] += before
-            return start, "the batch pass raised the error; ISAM2 estimate kept"
-        info["error_after"] += after
-        return result, ""
 
     def poses(self, n: int | None = None) -> np.ndarray:
         """(n, 4, 4) poses of the first n frames (all by default), each from its segment."""
@@ -652,42 +382,11 @@ class PalocGraph:
         return out
 
     def covariances(self, n: int | None = None) -> tuple[np.ndarray, list[str]]:
-        """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent, each
-        segment on its own; a segment whose marginals cannot be computed is NaN, and the
-        warnings say so. gtsam's ``Marginals`` (Cholesky) first; where its elimination calls
-        the system indeterminate, from a QR-eliminated ISAM2 at the same estimate."""
-        n = self.n if n is None else n
-        cov = np.full((n, 6, 6), np.nan)
-        warnings = []
-        for first, end, seg in self._parts():
-            frames = range(first, min(end, n))
-            if not frames:
-                continue
-            try:
-                cov[first : frames.stop] = _marginals(seg.graph, seg.values, frames)
-            except RuntimeError as error:
-                where = f" (frames {first}-{frames.stop - 1})" if self.segments else ""
-                warnings.append(f"marginal covariances failed{where}: {describe(error)}")
-        return cov, warnings
+        """(n, 6, 6) marginal pose covariances of the first n frames (``segments``)."""
+        return covariances(self._parts(), self.n if n is None else n, self.cfg.graph)
 
     def gravity(self) -> np.ndarray | None:
         for values in [self.estimate] + [s.values for s in reversed(self.segments)]:
             if values.exists(G(0)):
                 return values.atPoint3(G(0))
         return None
-
-
-def _marginals(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, frames: range):
-    """Marginal pose covariances of ``frames``: Cholesky, else QR (see ``covariances``)."""
-    try:
-        marginals = gtsam.Marginals(graph, values)
-        return np.stack([marginals.marginalCovariance(X(k)) for k in frames])
-    except RuntimeError:
-        params = gtsam.ISAM2Params()
-        params.factorization = gtsam.ISAM2Params.Factorization.QR
-        isam = gtsam.ISAM2(params)
-        isam.update(graph, values)
-        out = np.stack([isam.marginalCovariance(X(k)) for k in frames])
-        if not np.all(np.isfinite(out)):
-            raise RuntimeError("non-finite marginal covariance") from None
-        return out

@@ -22,17 +22,24 @@ import gtsam
 from paloc.engine.solver_failures import check_finite, typed_value
 
 NO_LAG = 1e12  # s: a fresh solve keeps every state until it has solved them
+KEEP_EVERY = 50  # frames between window estimates kept for a restart
+KINDS = {"x": "Pose3", "b": "ConstantBias"}  # the rest (velocity, gravity) are vectors
 
 
 class OnlineSolver:
-    """One fixed-lag session: its window's keys with their timestamps, and the states frozen
-    when they left it. Keys of the window are read one at a time (``value``), as ISAM2's."""
+    """One fixed-lag session: its window's keys with their timestamps, the states frozen
+    when they left it, and the estimate kept for a restart. Per frame only the newest states
+    are read, one key at a time (``value``, ``read``): the whole estimate (``whole``) costs
+    time in the number of frames, and is the same numbers bit for bit."""
 
     def __init__(self, params: gtsam.ISAM2Params, lag: float):
         self.lag = lag
         self.smoother = gtsam.IncrementalFixedLagSmoother(NO_LAG, params)
         self.stamps: dict[int, float] = {}  # keys in the window -> their timestamp
         self.frozen = gtsam.Values()  # states marginalised out, at their last estimate
+        self.kept = gtsam.Values()  # the window's estimate at the last keep (or one set)
+        self.stale = False  # the smoother holds a newer solution than ``kept``
+        self.since_kept: list[gtsam.Values] = []  # each good update's newest states
 
     def exists(self, key: int) -> bool:
         return key in self.stamps
@@ -74,12 +81,65 @@ class OnlineSolver:
             self.smoother.setSmootherLag(NO_LAG)
         self.stamps = {key: stamp for key, stamp in merged.items() if stamp >= oldest}
 
+    def newest(self, keys: list[int]) -> gtsam.Values:
+        """These states' estimate, key by key (the newest frame's, for ``check_finite``)."""
+        values = gtsam.Values()
+        for key in keys:
+            if self.exists(key):
+                values.insert(
+                    key, self.value(key, KINDS.get(chr(gtsam.Symbol(key).chr()), "Vector"))
+                )
+        return values
+
+    def solved(self, newest: gtsam.Values) -> None:
+        """A good update: its newest states are remembered, and every ``KEEP_EVERY``
+        updates the window's estimate is kept (after a failed update the solver restarts
+        from the last one kept and the states each later frame had when it was the newest)."""
+        self.stale = True
+        self.since_kept.append(newest)
+        if len(self.since_kept) >= KEEP_EVERY:
+            self.keep()
+
+    def keep(self) -> None:
+        if self.stale:
+            self.kept, self.stale, self.since_kept = self.window(), False, []
+
+    def set_whole(self, values: gtsam.Values) -> None:
+        """The segment's states are ``values`` (a restart's, or the batch pass's)."""
+        self.kept, self.stale, self.since_kept = values, False, []
+
+    def whole(self) -> gtsam.Values:
+        """Every state of the segment: the frozen ones and the window's."""
+        self.keep()
+        values = gtsam.Values(self.kept)
+        values.insert_or_assign(self.frozen)
+        return values
+
+    def last_good(self) -> gtsam.Values:
+        """After a failed update the smoother may hold half of it: the estimate kept last
+        and the frozen states, with each later frame's states as they were estimated when
+        that frame was the newest."""
+        values = gtsam.Values(self.kept)
+        values.insert_or_assign(self.frozen)
+        for newest in self.since_kept:
+            values.insert_or_assign(newest)
+        return values
+
+    def read(self, key: int, kind: str):
+        """One state's estimate (None when there is none): the window's newest, else the
+        state frozen when it left the window, else the estimate kept or set last."""
+        if self.stale and self.exists(key):
+            return self.value(key, kind)
+        for values in (self.frozen, self.kept):
+            if values.exists(key):
+                return getattr(values, f"at{kind}")(key)
+        return None
+
     def _last(self, key: int, values: gtsam.Values):
         return self._read(key) if key in self.stamps else typed_value(values, key)
 
     def _read(self, key: int):
-        kind = {"x": "Pose3", "b": "ConstantBias"}.get(chr(gtsam.Symbol(key).chr()), "Vector")
-        return self.value(key, kind)
+        return self.value(key, KINDS.get(chr(gtsam.Symbol(key).chr()), "Vector"))
 
 
 def solve_fresh(

@@ -288,7 +288,8 @@ class Tracker:
         z = detect(cfg.zupt, window, *motion)
         row["stationary"] = 0
         for kk, zz in self.stops.push(self.k, z):
-            graph.add_zupt(kk, zz.acc_mean)
+            graph.add_zupt(kk)
+            graph.add_gravity(kk, zz.acc_mean)
             self.rows_by_frame.get(kk, row)["stationary"] = 1
         row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
 
