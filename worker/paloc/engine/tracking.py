@@ -66,6 +66,21 @@ def _ms(t0: float) -> float:
 
 
 @dataclass
+class Prediction:
+    """Where a frame is expected before its registration, and what that came from."""
+
+    T: np.ndarray  # the pose the registration starts from
+    T_prev: np.ndarray | None = None  # the previous frame's pose (None: the first frame)
+    T_imu: np.ndarray | None = None  # the IMU's prediction, where it is used
+    delta: np.ndarray | None = None  # the front end's step (None: restarted, not trusted)
+    pim: object = None  # the preintegrated IMU since the previous frame
+    imu_flagged: int = 0  # IMU samples flagged in the interval
+
+    def columns(self) -> dict:
+        return {} if self.T_prev is None else {"imu_flagged": self.imu_flagged}
+
+
+@dataclass
 class Track:
     """What a tracking pass leaves for smoothing, certification and the outputs."""
 
@@ -155,42 +170,16 @@ class Tracker:
     def frame(self, f: Frame) -> bool:
         """Add frame ``f`` to the graph; True when the watcher ends the pass."""
         cfg, graph, track = self.cfg, self.graph, self.track
-        step, stamp = f.step, f.scan.stamp
-        row: dict = {"t": f"{stamp:.9f}", "points": f.valid}
-        odo_T = self._odometry_pose(step.T)
-        if self.k < 0:
-            self.k = 0
-            graph.add_first(stamp, self.start.T, self.start.cov)
-            T_guess, delta, pim, T_prev, T_imu = self.start.T, None, None, None, None
-            row["stationary"] = ""
-        else:
-            T_prev = graph.pose(self.k)
-            delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
-            pim = self._preintegrate(track.stamps[-1], stamp)
-            # the IMU predicts once the segment's velocity state has settled, and where it
-            # is not saturated (a clipped vibration reads 5 m/s^2 off: its predictions were
-            # 0.17, 0.32 and 0.42 m off in three frames, and the registrations refused)
-            flagged, clipped = self.inputs.imu_flagged(track.stamps[-1], stamp)
-            row["imu_flagged"] = flagged
-            settled = self.k - self.segment_start >= cfg.odometry.imu_prediction_after
-            use = pim is not None and settled and not clipped
-            T_imu = predict(graph, self.k, None, pim, 0) if use else None
-            T_odom = T_prev @ delta if delta is not None else T_prev
-            T_guess = T_imu if T_imu is not None else T_odom
-            if self.jump is not None:  # a new segment: the front end's step from where found
-                T_guess = self.jump @ (delta if delta is not None else np.eye(4))
+        stamp = f.scan.stamp
+        odo_T = self._odometry_pose(f.step.T)
+        p = self._first(stamp) if self.k < 0 else self._predict(odo_T, stamp)
         t_map = time.perf_counter()
-        m = self.matcher.match(step.points, T_guess) if cfg.map_factor.enabled else None
+        m = self.matcher.match(f.step.points, p.T) if cfg.map_factor.enabled else None
         ms_map = _ms(t_map)
-        a = self.monitor.assess(m, T_guess, stamp)
+        a = self.monitor.assess(m, p.T, stamp)
         t_graph = time.perf_counter()
-        if track.stamps:  # not the first frame
-            self._add_state(stamp, T_guess, T_prev, T_imu, delta, pim, m, row)
+        state = self._add_state(stamp, p, m) if track.stamps else {"stationary": ""}
         self.m_prev = m
-        if m is not None:
-            row.update(map_row(m))
-        else:
-            row["map_mode"] = "disabled"
         if a.trusted:
             graph.add_map_factor(self.k, m.T, m.information, robust_kernel=not a.reacquired)
         self._update(stamp)
@@ -200,28 +189,58 @@ class Tracker:
         record = self._record(stamp, m, a)
         if a.reacquired:
             self._close_gap(a)
+        search = {}
         if self.relocalise is not None and not a.trusted:
-            self._search(f, stamp, record, row)
+            search = self._search(f, stamp, record)
         self._restart_front_end_if_failed(stamp)
         self._feed_back(stamp)
-        row.update(
-            frame=self.k,
-            trust=int(record.trusted),
-            track_state=record.state,
-            trust_reason=record.reason,
-            ms_deskew_odom=round(f.ms_odometry, 2),
-            ms_map=round(ms_map, 2),
-            ms_graph=round(ms_graph, 2),
-            ms_total=round(_ms(f.started), 2),
-        )
+        row = {
+            "t": f"{stamp:.9f}", "points": f.valid, **p.columns(), **state,
+            **(map_row(m) if m is not None else {"map_mode": "disabled"}), **search,
+            "frame": self.k, "trust": int(record.trusted), "track_state": record.state,
+            "trust_reason": record.reason, "ms_deskew_odom": round(f.ms_odometry, 2),
+            "ms_map": round(ms_map, 2), "ms_graph": round(ms_graph, 2),
+            "ms_total": round(_ms(f.started), 2),
+        }  # fmt: skip
+        self._store(stamp, row, odo_T, f.step)
+        return False
+
+    def _first(self, stamp: float) -> Prediction:
+        """The first frame: placed where the start says."""
+        self.k = 0
+        self.graph.add_first(stamp, self.start.T, self.start.cov)
+        return Prediction(self.start.T)
+
+    def _predict(self, odo_T: np.ndarray, stamp: float) -> Prediction:
+        """Where this frame is expected: the IMU's prediction once the segment's velocity
+        state has settled and where it is not saturated (a clipped vibration reads 5 m/s^2
+        off: its predictions were 0.17, 0.32 and 0.42 m off in three frames, and the
+        registrations refused), else the front end's step; after a search placed the run
+        elsewhere (a new segment), the front end's step from where it was found."""
+        graph, track = self.graph, self.track
+        T_prev = graph.pose(self.k)
+        delta = None if self.front_end_restarted else np.linalg.inv(track.odo_poses[-1]) @ odo_T
+        pim = self._preintegrate(track.stamps[-1], stamp)
+        flagged, clipped = self.inputs.imu_flagged(track.stamps[-1], stamp)
+        settled = self.k - self.segment_start >= self.cfg.odometry.imu_prediction_after
+        use = pim is not None and settled and not clipped
+        T_imu = predict(graph, self.k, None, pim, 0) if use else None
+        T_odom = T_prev @ delta if delta is not None else T_prev
+        T_guess = T_imu if T_imu is not None else T_odom
+        if self.jump is not None:
+            T_guess = self.jump @ (delta if delta is not None else np.eye(4))
+        return Prediction(T_guess, T_prev, T_imu, delta, pim, flagged)
+
+    def _store(self, stamp: float, row: dict, odo_T: np.ndarray, step) -> None:
+        """What the frame leaves: its diagnostics row, stamp, odometry pose, map share."""
+        track = self.track
         track.diag.append(row)
         self.rows_by_frame[self.k] = row
         track.stamps.append(stamp)
         track.odo_poses.append(odo_T)
         track.map_clouds.append(self._map_cloud(step))
         if self.live is not None:
-            self.live.add(stamp, graph.pose(self.k), track.trust)
-        return False
+            self.live.add(stamp, self.graph.pose(self.k), track.trust)
 
     def _preintegrate(self, t0: float, t1: float):
         if not self.inputs.use_imu:
@@ -238,60 +257,74 @@ class Tracker:
             self.odo_offset = self.track.odo_poses[-1] @ np.linalg.inv(T)
         return self.odo_offset @ T
 
-    def _add_state(self, stamp, T_guess, T_prev, T_imu, delta, pim, m, row: dict) -> None:
-        """The new state with its odometry (+IMU) link, and the stillness test's factors."""
-        from paloc.engine.degeneracy import conditioning_covariance
-        from paloc.engine.zupt import detect, frame_motion
-
+    def _add_state(self, stamp: float, p: Prediction, m) -> dict:
+        """The new state with its odometry (+IMU) link, and the stillness test's factors;
+        the frame's diagnostics columns of both."""
         cfg, graph, track = self.cfg, self.graph, self.track
         dt = max(stamp - track.stamps[-1], 1e-3)
         free = m.free_directions if m is not None else None
-        extra = None
-        if m is not None and m.degeneracy is not None and cfg.map_factor.degeneracy:
-            oc = cfg.odometry
-            extra = conditioning_covariance(
-                m.degeneracy,
-                cfg.map_factor.char_length,
-                oc.sigma_trans,
-                oc.lambda_ref,
-                oc.sigma_degenerate if self.inputs.use_imu else 3 * oc.sigma_trans,
-                free,
-            )
-        link = delta
-        anchored = self.monitor.untrusted_for(stamp) <= cfg.tracking.odometry_check_within
-        if delta is not None and T_imu is not None and anchored:
-            ok, dtrans, drot = self.monitor.check_odometry(tangent(T_prev @ delta, T_imu), free)
-            row["odometry_dtrans"] = round(dtrans, 4)
-            row["odometry_drot"] = round(drot, 5)
-            if not ok:
-                link = None  # the IMU alone links this frame
-                row["odometry_rejected"] = 1
-        anchor = None
+        link, columns = self._odometry_link(stamp, p, free)
+        pim, anchor = p.pim, None
         if self.jump is not None:
             tc = cfg.tracking
             sig = np.array([tc.reloc_sigma_rot] * 3 + [tc.reloc_sigma_trans] * 3)
             anchor, link, pim = np.diag(sig**2), None, None
-        v_guess = (T_guess[:3, 3] - T_prev[:3, 3]) / dt
+        v_guess = (p.T[:3, 3] - p.T_prev[:3, 3]) / dt
         if self.jump is not None:  # the bridge's velocity is as wrong as its pose
-            step = delta[:3, 3] / dt if delta is not None else np.zeros(3)
+            step = p.delta[:3, 3] / dt if p.delta is not None else np.zeros(3)
             v_guess = self.jump[:3, :3] @ step
-        self.k = graph.add_frame(stamp, T_guess, link, v_guess, pim, extra, anchor)
+        extra = self._conditioning(m, free)
+        self.k = graph.add_frame(stamp, p.T, link, v_guess, pim, extra, anchor)
         if self.jump is not None:
             self.jump = None
             self.segment_start = self.k
             self.stops = StopTracker(cfg.zupt.margin_frames)  # no NM across segments
             self.m_prev = None
         self.front_end_restarted = False
+        return {**columns, **self._stillness(stamp, p, m)}
+
+    def _conditioning(self, m, free) -> np.ndarray | None:
+        """The odometry's extra covariance where the scan's geometry is weak
+        (``degeneracy.conditioning_covariance``)."""
+        from paloc.engine.degeneracy import conditioning_covariance
+
+        cfg = self.cfg
+        if m is None or m.degeneracy is None or not cfg.map_factor.degeneracy:
+            return None
+        oc = cfg.odometry
+        sigma = oc.sigma_degenerate if self.inputs.use_imu else 3 * oc.sigma_trans
+        return conditioning_covariance(
+            m.degeneracy, cfg.map_factor.char_length, oc.sigma_trans, oc.lambda_ref, sigma, free
+        )
+
+    def _odometry_link(self, stamp: float, p: Prediction, free) -> tuple:
+        """The front end's step, unless it disagrees with the IMU's prediction while the run
+        is anchored (then the IMU alone links the frame); and the check's columns."""
+        anchored = self.monitor.untrusted_for(stamp) <= self.cfg.tracking.odometry_check_within
+        if p.delta is None or p.T_imu is None or not anchored:
+            return p.delta, {}
+        ok, dtrans, drot = self.monitor.check_odometry(tangent(p.T_prev @ p.delta, p.T_imu), free)
+        columns = {"odometry_dtrans": round(dtrans, 4), "odometry_drot": round(drot, 5)}
+        if ok:
+            return p.delta, columns
+        return None, {**columns, "odometry_rejected": 1}
+
+    def _stillness(self, stamp: float, p: Prediction, m) -> dict:
+        """The stillness test of this frame, and ZV/NM/NG for the frame it releases (a frame
+        ``zupt.margin_frames`` back, whose row says so now)."""
+        from paloc.engine.zupt import detect, frame_motion
+
+        cfg = self.cfg
         # the flagged samples stay out of the stillness statistics (and NG's mean)
-        window = self.inputs.imu_window(track.stamps[-1], stamp)
-        motion = frame_motion(m, self.m_prev, delta, cfg.map_factor.char_length, cfg.zupt)
+        window = self.inputs.imu_window(self.track.stamps[-1], stamp)
+        motion = frame_motion(m, self.m_prev, p.delta, cfg.map_factor.char_length, cfg.zupt)
         z = detect(cfg.zupt, window, *motion)
-        row["stationary"] = 0
+        columns = {"stationary": 0, "imu_still": "" if z.imu_still is None else int(z.imu_still)}
         for kk, zz in self.stops.push(self.k, z):
-            graph.add_zupt(kk)
-            graph.add_gravity(kk, zz.acc_mean)
-            self.rows_by_frame.get(kk, row)["stationary"] = 1
-        row["imu_still"] = "" if z.imu_still is None else int(z.imu_still)
+            self.graph.add_zupt(kk)
+            self.graph.add_gravity(kk, zz.acc_mean)
+            self.rows_by_frame.get(kk, columns)["stationary"] = 1
+        return columns
 
     def _record(self, stamp: float, m, a) -> FrameTrust:
         """What the certification needs of this frame: trust, state, check points, fit."""
@@ -387,19 +420,29 @@ class Tracker:
                 rec.state = LOST
             rec.reason = f"{rec.reason}; {end}"
 
-    def _search(self, f: Frame, stamp: float, record: FrameTrust, row: dict) -> None:
-        """Relocalise a frame nothing was trusted at, when the monitor says it is time."""
+    def _search(self, f: Frame, stamp: float, record: FrameTrust) -> dict:
+        """Relocalise a frame nothing was trusted at, when the monitor says it is time; the
+        search's diagnostics columns."""
         kind = self.monitor.search_due(stamp)
         if kind is None:
-            return
+            return {}
         T_k = self.graph.pose(self.k)
         radius, yaw_tol = self.monitor.search_envelope(stamp)
         t0 = time.perf_counter()
         found = self.relocalise(kind, f.step.points, T_k, radius, yaw_tol)
-        row["search"] = f"{kind}: {'found' if found is not None else 'nothing'}"
-        row["ms_search"] = round(_ms(t0), 2)
-        if found is None:
-            return
+        columns = {
+            "search": f"{kind}: {'found' if found is not None else 'nothing'}",
+            "ms_search": round(_ms(t0), 2),
+        }
+        if found is not None:
+            self._relocalised(f, stamp, record, kind, found)
+        return columns
+
+    def _relocalised(self, f: Frame, stamp: float, record: FrameTrust, kind: str, found) -> None:
+        """A search placed the frame: within the gate of the bridge, the bridge was right and
+        the registration anchors the frame; else the bridge's frames are lost and the next
+        frame starts a new segment where the search found the run."""
+        T_k = self.graph.pose(self.k)
         xi = tangent(T_k, found.T)
         moved, turned = float(np.linalg.norm(xi[3:])), float(np.linalg.norm(xi[:3]))
         self.track.events.append(
