@@ -7,10 +7,17 @@ reason, the check at the final pose, the position sigma), and the time each stag
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 MAP_MODES = ("full", "partial", "skipped", "scan_skipped")
 STAGES = ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
+
+
+def elapsed_ms(t0: float) -> float:
+    """Milliseconds since ``t0`` (``time.perf_counter``): a stage's column."""
+    return (time.perf_counter() - t0) * 1e3
 
 
 def map_row(m) -> dict:

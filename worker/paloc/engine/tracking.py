@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from paloc.engine.diagnostics import map_row
+from paloc.engine.diagnostics import elapsed_ms, map_row
 from paloc.engine.frame_clouds import FrameClouds
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph
@@ -26,7 +26,13 @@ from paloc.engine.live import LiveTrajectory
 from paloc.engine.quality import FrameTrust, observed_directions
 from paloc.engine.relocaliser import Relocaliser
 from paloc.engine.start import Start
-from paloc.engine.trust import LOST, LossMonitor, tangent
+from paloc.engine.tracking_recovery import (
+    close_gap,
+    relocalise_frame,
+    solver_recovered,
+    solver_warnings,
+)
+from paloc.engine.trust import LossMonitor, tangent
 from paloc.engine.zupt import StopTracker
 
 
@@ -59,10 +65,6 @@ def body_velocity(graph, k: int, use_imu: bool, stamps: list[float], stamp: floa
         return None
     rel = np.linalg.inv(graph.pose(k - 1)) @ graph.pose(k)
     return rel[:3, 3] / dt
-
-
-def _ms(t0: float) -> float:
-    return (time.perf_counter() - t0) * 1e3
 
 
 @dataclass
@@ -163,7 +165,7 @@ class Tracker:
             if self.frame(frame):
                 break
         self.track.map_clouds.settle(wait=True)  # before another pass uses the front end
-        self.track.warnings = source.warnings + self.track.warnings + self._solver_warnings()
+        self.track.warnings = source.warnings + self.track.warnings + solver_warnings(self)
         return self.track
 
     # -- one frame ------------------------------------------------------------------------------
@@ -175,23 +177,23 @@ class Tracker:
         p = self._first(stamp) if self.k < 0 else self._predict(odo_T, stamp)
         t_map = time.perf_counter()
         m = self.matcher.match(f.step.points, p.T) if cfg.map_factor.enabled else None
-        ms_map = _ms(t_map)
+        ms_map = elapsed_ms(t_map)
         a = self.monitor.assess(m, p.T, stamp)
         t_graph = time.perf_counter()
         state = self._add_state(stamp, p, m) if track.stamps else {"stationary": ""}
         self.m_prev = m
         if a.trusted:
             graph.add_map_factor(self.k, m.T, m.information, robust_kernel=not a.reacquired)
-        self._update(stamp)
-        ms_graph = _ms(t_graph)
+        self.update_graph(stamp)
+        ms_graph = elapsed_ms(t_graph)
         if self.watch is not None and self.watch(self, self.k, f):
             return True
         record = self._record(stamp, m, a)
         if a.reacquired:
-            self._close_gap(a)
+            close_gap(self, a)
         search = {}
         if self.relocalise is not None and not a.trusted:
-            search = self._search(f, stamp, record)
+            search = relocalise_frame(self, f, stamp, record)
         self._restart_front_end_if_failed(stamp)
         self._feed_back(stamp)
         row = {
@@ -200,7 +202,7 @@ class Tracker:
             "frame": self.k, "trust": int(record.trusted), "track_state": record.state,
             "trust_reason": record.reason, "ms_deskew_odom": round(f.ms_odometry, 2),
             "ms_map": round(ms_map, 2), "ms_graph": round(ms_graph, 2),
-            "ms_total": round(_ms(f.started), 2),
+            "ms_total": round(elapsed_ms(f.started), 2),
         }  # fmt: skip
         self._store(stamp, row, odo_T, f.step)
         return False
@@ -349,125 +351,12 @@ class Tracker:
         self.track.trust.append(record)
         return record
 
-    def _update(self, stamp: float) -> None:
+    def update_graph(self, stamp: float) -> None:
         """The graph's update, and what follows when it had to start a new segment."""
         self.graph.update(self.monitor.untrusted_for(stamp))
         while self.recoveries_seen < len(self.graph.recoveries):
-            self._solver_recovered(self.graph.recoveries[self.recoveries_seen])
+            solver_recovered(self, self.graph.recoveries[self.recoveries_seen])
             self.recoveries_seen += 1
-
-    def _solver_recovered(self, failure: dict) -> None:
-        """A numerical failure stabilising did not fix: the graph started a new segment at
-        the failing frame, from its last good state under weak priors. The frames within
-        ``graph.recovery_flag_seconds`` of it are not certified (the new segment's velocity
-        and bias start loose, and the old one ends on what could not be solved), the
-        stillness test and the IMU's prediction start afresh, as after a relocalisation."""
-        k, t = failure["frame"], failure["t"]
-        window = self.cfg.graph.recovery_flag_seconds
-        self.solver_reason = (
-            f"the solver failed at frame {k} ({failure['error']}); a new graph segment starts there"
-        )
-        self.solver_flag_until = t + window
-        for rec in reversed(self.track.trust):
-            if rec.stamp < t - window:
-                break
-            rec.solver = rec.solver or self.solver_reason
-        self.segment_start = k
-        self.stops = StopTracker(self.cfg.zupt.margin_frames)  # no NM across segments
-        self.m_prev = None
-        last = next((e for e in reversed(self.track.events) if "error" in e), None)
-        if last is not None and last["frames"][1] == k - 1:
-            last["frames"][1] = k  # it fails again at the next frame: one event
-            last["failures"] += 1
-            last["solved"] = failure["solved"]
-            return
-        self.track.events.append(
-            {"frame": k, "t": t, "event": "solver failure: new graph segment",
-             "error": failure["error"], "frames": [k, k], "failures": 1,
-             "solved": failure["solved"]}
-        )  # fmt: skip
-
-    def _solver_warnings(self) -> list[str]:
-        window = self.cfg.graph.recovery_flag_seconds
-        out = []
-        for e in self.track.events:
-            if "error" not in e:
-                continue
-            a, b = e["frames"]
-            at = f"frame {a}" if a == b else f"every frame from {a} to {b}"
-            out.append(
-                f"the solver failed numerically at {at} ({e['error']}): the graph goes on "
-                f"in a new segment from the last good state, and the frames within "
-                f"{window:g} s are not certified"
-            )
-        return out
-
-    def _close_gap(self, a) -> None:
-        """A registration re-acquired after a gap: the gap's frames were bridged if the
-        bridge ended near where the registration put the run, else they were lost."""
-        tc = self.cfg.tracking
-        gap = []
-        for rec in reversed(self.track.trust[:-1]):
-            if rec.trusted:
-                break
-            gap.append(rec)
-        consistent = a.innovation_trans <= tc.bridge_tolerance
-        end = f"re-acquired {a.innovation_trans:.2f} m from the bridge"
-        for rec in gap:
-            if consistent and rec.state == LOST:
-                rec.state = "bridging"
-            if not consistent:
-                rec.state = LOST
-            rec.reason = f"{rec.reason}; {end}"
-
-    def _search(self, f: Frame, stamp: float, record: FrameTrust) -> dict:
-        """Relocalise a frame nothing was trusted at, when the monitor says it is time; the
-        search's diagnostics columns."""
-        kind = self.monitor.search_due(stamp)
-        if kind is None:
-            return {}
-        T_k = self.graph.pose(self.k)
-        radius, yaw_tol = self.monitor.search_envelope(stamp)
-        t0 = time.perf_counter()
-        found = self.relocalise(kind, f.step.points, T_k, radius, yaw_tol)
-        columns = {
-            "search": f"{kind}: {'found' if found is not None else 'nothing'}",
-            "ms_search": round(_ms(t0), 2),
-        }
-        if found is not None:
-            self._relocalised(f, stamp, record, kind, found)
-        return columns
-
-    def _relocalised(self, f: Frame, stamp: float, record: FrameTrust, kind: str, found) -> None:
-        """A search placed the frame: within the gate of the bridge, the bridge was right and
-        the registration anchors the frame; else the bridge's frames are lost and the next
-        frame starts a new segment where the search found the run."""
-        T_k = self.graph.pose(self.k)
-        xi = tangent(T_k, found.T)
-        moved, turned = float(np.linalg.norm(xi[3:])), float(np.linalg.norm(xi[:3]))
-        self.track.events.append(
-            {"frame": self.k, "t": stamp, "event": f"relocalised ({kind})",
-             "moved_m": round(moved, 3), "turned_deg": round(float(np.rad2deg(turned)), 2),
-             "fitness": round(found.fitness, 4)}
-        )  # fmt: skip
-        tc = self.cfg.tracking
-        self.monitor.trust(stamp, found.fitness, reset=True)
-        if moved <= tc.gate_trans and turned <= tc.gate_rot:
-            # the bridge was right: the found registration anchors this frame
-            m = self.matcher.match(f.step.points, found.T)
-            if m.mode != "skipped":
-                self.graph.add_map_factor(self.k, m.T, m.information, robust_kernel=False)
-                self._update(stamp)
-            record.trusted, record.state, record.reason = True, "tracking", ""
-            return
-        # the bridge was wrong: its frames are lost, and the next frame starts a new segment
-        self.jump = found.T
-        why = f"a search found the run {moved:.2f} m / {np.rad2deg(turned):.1f} deg off the bridge"
-        for rec in reversed(self.track.trust[:-1]):
-            if rec.trusted:
-                break
-            rec.state, rec.reason = LOST, why
-        record.state, record.reason = LOST, why
 
     def _restart_front_end_if_failed(self, stamp: float) -> None:
         """A fresh front end after it disagreed with the IMU several frames in a row (at most
