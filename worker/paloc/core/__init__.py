@@ -2,6 +2,7 @@
 eval, viewer) may import, and which import none of them.
 
 ``geometry`` (rotations, quaternions, SE(3)), ``trajectory`` (the timed 6-DoF pose
-container) and ``pose`` (the one parser of a pose given by a user: text, file or numbers).
+container), ``pose`` (the one parser of a pose given by a user: text, file or numbers) and
+``arrays`` (the numpy array types of annotations).
 Errors live beside it in ``paloc.errors``.
 """

@@ -13,10 +13,15 @@ need it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
+
+from paloc.core.arrays import FloatArray
 
 
-def matrices_from_quaternions(q: np.ndarray) -> np.ndarray:
+def matrices_from_quaternions(q: FloatArray) -> FloatArray:
     """(N, 3, 3) rotation matrices of unit quaternions (N, 4) xyzw."""
     x, y, z, w = q.T
     xx, yy, zz = x * x, y * y, z * z
@@ -34,7 +39,7 @@ def matrices_from_quaternions(q: np.ndarray) -> np.ndarray:
     return R
 
 
-def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
+def quaternion_from_matrix(R: ArrayLike) -> FloatArray:
     """Unit quaternion xyzw of one rotation matrix, w >= 0.
 
     Bar-Itzhack's method: the eigenvector of the largest eigenvalue of a symmetric 4x4 matrix
@@ -56,13 +61,13 @@ def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
-def left_product_matrix(q: np.ndarray) -> np.ndarray:
+def left_product_matrix(q: FloatArray) -> FloatArray:
     """(4, 4) matrix L with L @ p = q ⊗ p for quaternions xyzw: one matmul rotates N poses."""
     x, y, z, w = q
     return np.array([[w, -z, y, x], [z, w, -x, y], [-y, x, w, z], [-x, -y, -z, w]])
 
 
-def pose_matrix(R: np.ndarray, t: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+def pose_matrix(R: ArrayLike, t: ArrayLike) -> FloatArray:
     """The 4x4 pose of rotation ``R`` (3x3) and translation ``t`` (3,)."""
     T = np.eye(4)
     T[:3, :3] = R
@@ -70,24 +75,22 @@ def pose_matrix(R: np.ndarray, t: np.ndarray | tuple[float, float, float]) -> np
     return T
 
 
-def pose_from_quaternion(
-    q_xyzw: np.ndarray | list[float], t: np.ndarray | tuple[float, float, float]
-) -> np.ndarray:
+def pose_from_quaternion(q_xyzw: FloatArray | Sequence[float], t: ArrayLike) -> FloatArray:
     """The 4x4 pose of a unit quaternion xyzw and a translation (scipy's conversion)."""
     from scipy.spatial.transform import Rotation
 
     return pose_matrix(Rotation.from_quat(q_xyzw).as_matrix(), t)
 
 
-def skew(v: np.ndarray) -> np.ndarray:
+def skew(v: FloatArray) -> FloatArray:
     """The 3x3 matrix [v]x with [v]x w = v x w."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
+def rodrigues(rotvecs: ArrayLike) -> FloatArray:
     """(N, 3) rotation vectors -> (N, 3, 3) matrices, vectorised (exact, small-angle safe)."""
     rv = np.atleast_2d(np.asarray(rotvecs, dtype=np.float64))
-    theta = np.linalg.norm(rv, axis=1)
+    theta: FloatArray = np.linalg.norm(rv, axis=1)  # numpy types norm(..., axis) as Any
     small = theta < 1e-8
     safe = np.where(small, 1.0, theta)
     a = np.where(small, 1.0 - theta**2 / 6, np.sin(theta) / safe)
@@ -98,28 +101,28 @@ def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
 
-def so3_log(R: np.ndarray) -> np.ndarray:
+def so3_log(R: FloatArray) -> FloatArray:
     """The rotation vector of ``R`` (scipy's)."""
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(R).as_rotvec()
 
 
-def se3_log(T: np.ndarray) -> np.ndarray:
+def se3_log(T: ArrayLike) -> FloatArray:
     """The tangent vector (rotation, translation) of a 4x4 pose, in gtsam's convention."""
     import gtsam
 
     return gtsam.Pose3.Logmap(gtsam.Pose3(T))
 
 
-def se3_exp(xi: np.ndarray) -> np.ndarray:
+def se3_exp(xi: ArrayLike) -> FloatArray:
     """The 4x4 pose of a tangent vector (rotation, translation), in gtsam's convention."""
     import gtsam
 
     return gtsam.Pose3.Expmap(xi).matrix()
 
 
-def euler_to_matrix(ang: np.ndarray) -> np.ndarray:
+def euler_to_matrix(ang: FloatArray) -> FloatArray:
     """(N, 3) yaw, pitch, roll -> (N, 3, 3) Rz(yaw) Ry(pitch) Rx(roll)."""
     y, p, r = ang[..., 0], ang[..., 1], ang[..., 2]
     cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
@@ -136,7 +139,7 @@ def euler_to_matrix(ang: np.ndarray) -> np.ndarray:
     return R
 
 
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+def matrix_to_quat(R: FloatArray) -> FloatArray:
     """(N, 3, 3) -> (N, 4) x, y, z, w with w >= 0 for the first and sign continuity after."""
     from scipy.spatial.transform import Rotation
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.geometry import pose_from_quaternion, pose_matrix
 from paloc.errors import ConfigError, InputFileError
 
@@ -22,11 +23,11 @@ QUATERNION_NORM_TOLERANCE = 1e-2  # printed quaternions are rounded; a zero one 
 ROTATION_TOLERANCE = 1e-3  # |R R^T - I| of a rotation printed to a few decimals
 
 
-def _orthonormal(R: np.ndarray) -> bool:
+def _orthonormal(R: FloatArray) -> bool:
     return np.allclose(R @ R.T, np.eye(3), atol=ROTATION_TOLERANCE)
 
 
-def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.ndarray | None:
+def parse_initial_pose(text: str | None = None, path: str | None = None) -> FloatArray | None:
     """'x y z roll pitch yaw' (m, rad) or a 4x4 text file -> 4x4 body pose in the map."""
     if text is not None and path is not None:
         raise ConfigError("--initial-pose", "give either --initial-pose or --initial-pose-file")
@@ -61,7 +62,7 @@ def parse_initial_pose(text: str | None = None, path: str | None = None) -> np.n
     return None
 
 
-def initial_pose_matrix(values: list[float] | None) -> np.ndarray | None:
+def initial_pose_matrix(values: list[float] | None) -> FloatArray | None:
     """7 numbers (x y z qx qy qz qw) or 16 (row-major 4x4) to a 4x4 body pose.
 
     A pose that can never be right (non-finite, zero or non-unit quaternion, a 4x4 whose

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from paloc.core.arrays import BoolArray, FloatArray, IntArray
 from paloc.core.geometry import (
     left_product_matrix,
     matrices_from_quaternions,
@@ -37,9 +39,9 @@ class TrajectoryError(PalocError):
 
 @dataclass
 class Trajectory:
-    timestamps: np.ndarray  # (N,) float64 seconds, non-decreasing
-    positions: np.ndarray  # (N, 3) float64 metres
-    quaternions: np.ndarray  # (N, 4) float64 xyzw, unit norm
+    timestamps: FloatArray  # (N,) seconds, non-decreasing
+    positions: FloatArray  # (N, 3) metres
+    quaternions: FloatArray  # (N, 4) xyzw, unit norm
     source: str | None = field(default=None, compare=False)  # file/topic, used in messages
 
     def __post_init__(self) -> None:
@@ -97,7 +99,7 @@ class Trajectory:
 
     @classmethod
     def from_matrices(
-        cls, timestamps: np.ndarray, T: np.ndarray, source: str | None = None
+        cls, timestamps: FloatArray, T: ArrayLike, source: str | None = None
     ) -> Trajectory:
         """Build from (N, 4, 4) homogeneous poses (world <- body)."""
         T = np.asarray(T, dtype=np.float64)
@@ -115,8 +117,8 @@ class Trajectory:
     @classmethod
     def from_rotations(
         cls,
-        timestamps: np.ndarray,
-        positions: np.ndarray,
+        timestamps: FloatArray,
+        positions: FloatArray,
         rotations: Rotation,
         source: str | None = None,
     ) -> Trajectory:
@@ -128,21 +130,21 @@ class Trajectory:
 
         return Rotation.from_quat(self.quaternions)
 
-    def rotation_matrices(self) -> np.ndarray:
+    def rotation_matrices(self) -> FloatArray:
         """(N, 3, 3), read-only; kept until ``quaternions`` is replaced, because APE, every RPE
         delta and every KITTI length ask for them again."""
-        cached = self.__dict__.get("_rotation_cache")
+        cached: tuple[FloatArray, FloatArray] | None = self.__dict__.get("_rotation_cache")
         if cached is not None and cached[0] is self.quaternions:
             return cached[1]
         R = matrices_from_quaternions(self.quaternions)
         self._cache_rotations(R)
         return R
 
-    def _cache_rotations(self, R: np.ndarray) -> None:
+    def _cache_rotations(self, R: FloatArray) -> None:
         R.setflags(write=False)
         self.__dict__["_rotation_cache"] = (self.quaternions, R)
 
-    def matrices(self) -> np.ndarray:
+    def matrices(self) -> FloatArray:
         """(N, 4, 4) homogeneous poses."""
         T = np.zeros((len(self), 4, 4))
         T[:, :3, :3] = self.rotation_matrices()
@@ -151,7 +153,7 @@ class Trajectory:
         return T
 
     @property
-    def quaternions_wxyz(self) -> np.ndarray:
+    def quaternions_wxyz(self) -> FloatArray:
         return self.quaternions[:, [3, 0, 1, 2]]
 
     @property
@@ -164,9 +166,9 @@ class Trajectory:
 
     def _with(
         self,
-        timestamps: np.ndarray | None = None,
-        positions: np.ndarray | None = None,
-        quaternions: np.ndarray | None = None,
+        timestamps: FloatArray | None = None,
+        positions: FloatArray | None = None,
+        quaternions: FloatArray | None = None,
     ) -> Trajectory:
         """A copy with some arrays replaced, skipping validation (inputs derive from valid data)."""
         out = object.__new__(Trajectory)
@@ -176,7 +178,7 @@ class Trajectory:
         out.source = self.source
         return out
 
-    def subset(self, index: np.ndarray) -> Trajectory:
+    def subset(self, index: IntArray | BoolArray) -> Trajectory:
         """Poses at ``index`` (int array or mask).
 
         Association may pick one pose twice (as evo does), so the result may repeat a stamp;
@@ -188,7 +190,7 @@ class Trajectory:
         """The same poses with ``offset`` seconds added to every timestamp."""
         return self._with(timestamps=self.timestamps + offset)
 
-    def transformed(self, T: np.ndarray, scale: float = 1.0) -> Trajectory:
+    def transformed(self, T: ArrayLike, scale: float = 1.0) -> Trajectory:
         """Left-multiply every pose by the similarity (s, R, t): p' = s R p + t, R' = R R_i.
 
         The quaternions are multiplied by R's quaternion as one (4, 4) matrix product, and the
@@ -204,7 +206,7 @@ class Trajectory:
         out._cache_rotations(np.matmul(R, self.rotation_matrices()))
         return out
 
-    def interpolate(self, times: np.ndarray) -> Trajectory:
+    def interpolate(self, times: ArrayLike) -> Trajectory:
         """Poses at ``times``: positions linear, orientations slerp (shortest arc) between the
         neighbouring poses; times outside the span are clamped to the first/last pose.
 
