@@ -13,9 +13,11 @@ c = tr(D S) / σ_x² (σ_x² the mean squared norm of the centred x), and t = μ
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.geometry import pose_matrix
 from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError, PalocError
@@ -30,20 +32,20 @@ class AlignmentError(PalocError):
 @dataclass
 class Alignment:
     method: str
-    rotation: np.ndarray  # (3, 3)
-    translation: np.ndarray  # (3,)
+    rotation: FloatArray  # (3, 3)
+    translation: FloatArray  # (3,)
     scale: float
     n_used: int  # matched poses the transform was estimated from (0 for none)
 
     @property
-    def matrix(self) -> np.ndarray:
+    def matrix(self) -> FloatArray:
         """4x4 similarity [sR t; 0 1] applied to the estimate."""
         return pose_matrix(self.scale * self.rotation, self.translation)
 
     def apply(self, traj: Trajectory) -> Trajectory:
         return traj.transformed(pose_matrix(self.rotation, self.translation), self.scale)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "method": self.method,
             "n_poses_used": self.n_used,
@@ -52,7 +54,7 @@ class Alignment:
         }
 
 
-def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
+def umeyama(x: FloatArray, y: FloatArray, with_scale: bool) -> tuple[FloatArray, FloatArray, float]:
     """(R, t, c) minimising Σ‖y_i − (c R x_i + t)‖² for (n, 3) point sets."""
     n = x.shape[0]
     mu_x, mu_y = x.mean(axis=0), y.mean(axis=0)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.trajectory import Trajectory
 from paloc.eval.pose_error import relative, scalar_error
 from paloc.eval.stats import statistics
@@ -19,8 +20,8 @@ from paloc.eval.stats import statistics
 @dataclass
 class APEResult:
     relation: str
-    error: np.ndarray  # (N,) per matched pose
-    stats: dict
+    error: FloatArray  # (N,) per matched pose
+    stats: dict[str, float]
 
 
 def ape(ref: Trajectory, est: Trajectory, relation: str = "translation") -> APEResult:
@@ -48,7 +49,7 @@ def ape_relations(
     return out
 
 
-def ape_per_axis(ref: Trajectory, est: Trajectory) -> dict[str, dict]:
+def ape_per_axis(ref: Trajectory, est: Trajectory) -> dict[str, dict[str, float]]:
     """Statistics of the signed position difference est − ref along x, y, z."""
     diff = est.positions - ref.positions
     return {axis: statistics(diff[:, k]) for k, axis in enumerate("xyz")}

@@ -9,6 +9,8 @@ Distances come from the reference, so the set of sub-paths does not depend on th
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
@@ -20,7 +22,7 @@ KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 
 def kitti_drift(
     ref: Trajectory, est: Trajectory, lengths: tuple[float, ...] = KITTI_LENGTHS, step: int = 10
-) -> dict:
+) -> dict[str, Any]:
     """Drift of matched poses; ``available`` is False when the path is shorter than min(L)."""
     dist = accumulated_distance(ref.positions)
     first = np.arange(0, len(ref), step)

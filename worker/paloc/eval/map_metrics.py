@@ -23,31 +23,37 @@ and the aligned estimate are reported in the maps' own frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.errors import PalocError
 from paloc.eval.options import MapEvalOptions
 from paloc.io.local_origin import local_origin
 from paloc.io.map_loader import voxel_downsample
 
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
+
 
 @dataclass
 class MapEvaluation:
     options: MapEvalOptions
-    transform: np.ndarray  # 4x4 applied to the estimate (initial, refined by ICP if asked)
+    transform: FloatArray  # 4x4 applied to the estimate (initial, refined by ICP if asked)
     n_est: int
     n_ref: int
     n_corr: int
-    d_est: np.ndarray  # (N_est,) est -> ref NN distance, in input order
-    d_ref: np.ndarray  # (N_ref,) ref -> est NN distance
-    per_threshold: list[dict]
+    d_est: FloatArray  # (N_est,) est -> ref NN distance, in input order
+    d_ref: FloatArray  # (N_ref,) ref -> est NN distance
+    per_threshold: list[dict[str, Any]]
     chamfer: float
-    est_aligned: np.ndarray | None = None  # estimate after T (for the error-coloured map)
-    icp: dict | None = None
-    timings_s: dict = field(default_factory=dict)
+    est_aligned: FloatArray  # estimate after T (for the error-coloured map)
+    icp: dict[str, Any] | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "options": self.options.to_dict(),
             "transform": self.transform.tolist(),
@@ -66,7 +72,7 @@ class MapEvaluation:
         }
 
 
-def _check_points(points: np.ndarray, name: str) -> np.ndarray:
+def _check_points(points: ArrayLike, name: str) -> FloatArray:
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] < 3:
         raise PalocError(f"{name} map: points have shape {p.shape}, expected (N, 3)")
@@ -87,7 +93,7 @@ MAX_COORDINATE_M = 1e7
 MAX_VOXELS_PER_AXIS = 2**30
 
 
-def check_extent(points: np.ndarray, voxel: float | None, name: str) -> None:
+def check_extent(points: FloatArray, voxel: float | None, name: str) -> None:
     """Refuse, naming the map, a cloud that cannot be voxelised at ``voxel`` m (finite
     points assumed): a point absurdly far off, or an extent too wide for the grid."""
     if len(points) == 0:
@@ -108,15 +114,18 @@ def check_extent(points: np.ndarray, voxel: float | None, name: str) -> None:
 
 
 def _nn_distances(
-    tree, queries: np.ndarray, order: np.ndarray, bound: float, workers: int
-) -> np.ndarray:
+    tree: cKDTree, queries: FloatArray, order: IntArray, bound: float, workers: int
+) -> FloatArray:
     """Exact NN distance of every query, in input order; ``order`` is a coherent query order.
 
     First pass bounded at ``bound`` (the largest threshold: cheap, covers most points), then
     the rest unbounded, so every distance is exact (Chamfer needs the far ones too).
     """
     q = queries[order]
-    d_sorted, _ = tree.query(q, workers=workers, distance_upper_bound=bound)
+    # an array for (N, 3) queries: scipy's types also allow one point's float
+    d_sorted = np.asarray(
+        tree.query(q, workers=workers, distance_upper_bound=bound)[0], dtype=np.float64
+    )
     far = ~np.isfinite(d_sorted)
     if far.any():
         d_sorted[far], _ = tree.query(q[far], workers=workers)
@@ -125,7 +134,19 @@ def _nn_distances(
     return d
 
 
-def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEvalOptions) -> dict:
+class _Registration(Protocol):
+    """What is read of small_gicp's ``RegistrationResult`` (small_gicp ships no types)."""
+
+    T_target_source: FloatArray  # 4x4
+    converged: bool
+    iterations: int
+    num_inliers: int
+    error: float
+
+
+def refine_icp(
+    ref: FloatArray, est: FloatArray, init: FloatArray, opts: MapEvalOptions
+) -> dict[str, Any]:
     """small_gicp registration of the estimate onto the reference, starting from ``init``.
 
     The result is kept only if ICP converged and did not lower the share of (downsampled)
@@ -136,7 +157,7 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
     from scipy.spatial import cKDTree
 
     ref_ds, est_ds = voxel_downsample(ref, opts.icp_voxel), voxel_downsample(est, opts.icp_voxel)
-    result = small_gicp.align(
+    result: _Registration = small_gicp.align(
         ref_ds,
         est_ds,
         init,
@@ -151,7 +172,7 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
     tree = cKDTree(ref_ds)
     tau = max(opts.thresholds)
 
-    def share(M: np.ndarray) -> float:
+    def share(M: FloatArray) -> float:
         d, _ = tree.query(est_ds @ M[:3, :3].T + M[:3, 3], distance_upper_bound=tau, workers=-1)
         return float(np.isfinite(d).mean())
 
@@ -183,7 +204,7 @@ def refine_icp(ref: np.ndarray, est: np.ndarray, init: np.ndarray, opts: MapEval
 
 
 def evaluate_maps(
-    ref_points: np.ndarray, est_points: np.ndarray, options: MapEvalOptions | None = None
+    ref_points: ArrayLike, est_points: ArrayLike, options: MapEvalOptions | None = None
 ) -> MapEvaluation:
     """All metrics of the module docstring for an estimated map against a reference map."""
     import time
@@ -245,7 +266,7 @@ def evaluate_maps(
     )
 
 
-def _about(T: np.ndarray, origin: np.ndarray) -> np.ndarray:
+def _about(T: FloatArray, origin: FloatArray) -> FloatArray:
     """The transform ``T`` of map coordinates written for coordinates relative to ``origin``
     (p_local = p - origin); ``-origin`` converts back."""
     out = np.array(T, dtype=np.float64)
@@ -253,7 +274,9 @@ def _about(T: np.ndarray, origin: np.ndarray) -> np.ndarray:
     return out
 
 
-def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr: int) -> dict:
+def _threshold_metrics(
+    d_est: FloatArray, d_ref: FloatArray, tau: float, n_corr: int
+) -> dict[str, Any]:
     inl = d_est <= tau
     n_in = int(inl.sum())
     com = n_in / d_est.size
@@ -273,7 +296,7 @@ def _threshold_metrics(d_est: np.ndarray, d_ref: np.ndarray, tau: float, n_corr:
     }
 
 
-def write_error_map(path: str, points: np.ndarray, d: np.ndarray, clip: float) -> None:
+def write_error_map(path: str, points: ArrayLike, d: FloatArray, clip: float) -> None:
     """The estimated map coloured by its error (jet, 0 -> blue, ≥ ``clip`` -> red), PCD/PLY."""
     from matplotlib import colormaps
 

@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from paloc.core.arrays import FloatArray
 from paloc.errors import ConfigError
 from paloc.eval.kitti_drift import KITTI_LENGTHS
 
@@ -71,7 +72,7 @@ class EvalOptions(BaseModel):
         except ValidationError as error:
             raise _config_error(error) from error
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return self.model_dump(mode="json")
 
 
@@ -111,7 +112,7 @@ class MapEvalOptions(EvalOptions):
     icp: bool = False
     icp_method: IcpMethod = IcpMethod.GICP
     icp_voxel: float = Field(default=0.1, gt=0)  # downsampling used inside ICP only
-    initial_transform: np.ndarray | None = None  # 4x4 applied to the estimate first
+    initial_transform: FloatArray | None = None  # 4x4 applied to the estimate first
     workers: int = -1
 
     @field_validator("thresholds")
@@ -123,7 +124,7 @@ class MapEvalOptions(EvalOptions):
 
     @field_validator("initial_transform", mode="before")
     @classmethod
-    def _matrix(cls, value: Any) -> np.ndarray | None:
+    def _matrix(cls, value: Any) -> FloatArray | None:
         if value is None:
             return None
         T = np.asarray(value, dtype=float)
@@ -131,7 +132,7 @@ class MapEvalOptions(EvalOptions):
             raise ValueError(f"must be a finite 4x4 matrix, got shape {T.shape}")
         return T
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         out = self.model_dump(mode="json", exclude={"initial_transform"})
         T = self.initial_transform
         out["initial_transform"] = None if T is None else T.tolist()

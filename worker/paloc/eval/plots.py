@@ -9,16 +9,25 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from paloc.errors import InputFileError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from paloc.eval.map_metrics import MapEvaluation
+    from paloc.eval.trajectory_eval import TrajectoryEvaluation
 
 
 def _figure(
     width: float = 8.0, height: float = 5.0, rows: int = 1, cols: int = 1, sharex: bool = False
-):
-    """(figure, axes) on the Agg backend; axes is one Axes for 1x1, else an array."""
+) -> tuple[Figure, Any]:
+    """(figure, axes) on the Agg backend; axes is one Axes for 1x1, else an array (so Any,
+    as matplotlib types it)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -27,7 +36,7 @@ def _figure(
     return plt.subplots(rows, cols, figsize=(width, height), sharex=sharex, constrained_layout=True)
 
 
-def _save(fig, stem: Path) -> list[Path]:
+def _save(fig: Figure, stem: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     stem.parent.mkdir(parents=True, exist_ok=True)
@@ -38,7 +47,7 @@ def _save(fig, stem: Path) -> list[Path]:
     return files
 
 
-def plot_trajectories_top(ev, stem: Path) -> list[Path]:
+def plot_trajectories_top(ev: TrajectoryEvaluation, stem: Path) -> list[Path]:
     """x-y view: full reference in grey, matched aligned estimate coloured by APE (m)."""
     from matplotlib.collections import LineCollection
 
@@ -48,7 +57,7 @@ def plot_trajectories_top(ev, stem: Path) -> list[Path]:
     err = ev.ape["translation"].error
     ax.plot(ref[:, 0], ref[:, 1], color="0.6", lw=1.5, label="reference")
     seg = np.stack([est[:-1, :2], est[1:, :2]], axis=1)
-    lc = LineCollection(seg, cmap="viridis", linewidths=1.5)
+    lc = LineCollection(list(seg), cmap="viridis", linewidths=1.5)  # a sequence of lines
     lc.set_array(0.5 * (err[:-1] + err[1:]))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label="APE translation [m]")
@@ -62,7 +71,7 @@ def plot_trajectories_top(ev, stem: Path) -> list[Path]:
     return _save(fig, stem)
 
 
-def plot_error_over_time(ev, stem: Path) -> list[Path]:
+def plot_error_over_time(ev: TrajectoryEvaluation, stem: Path) -> list[Path]:
     fig, (ax1, ax2) = _figure(9, 5, rows=2, sharex=True)
     t = ev.association.ref.timestamps
     t = t - t[0]
@@ -81,7 +90,7 @@ def plot_error_over_time(ev, stem: Path) -> list[Path]:
     return _save(fig, stem)
 
 
-def plot_rpe_boxes(ev, stem: Path) -> list[Path]:
+def plot_rpe_boxes(ev: TrajectoryEvaluation, stem: Path) -> list[Path]:
     fig, axes = _figure(9, 4, cols=2)
     for ax, key, label in (
         (axes[0], "translation", "RPE translation [m]"),
@@ -98,7 +107,7 @@ def plot_rpe_boxes(ev, stem: Path) -> list[Path]:
 NUMERIC_DIAG = ("d_e", "s_x", "s_y", "s_z", "fitness", "inliers")
 
 
-def read_diagnostics(path: Path) -> dict[str, np.ndarray]:
+def read_diagnostics(path: Path) -> dict[str, NDArray[Any]]:
     """Columns of the engine's per-frame CSV; needs ``t``, uses whichever others exist.
 
     Names are matched case-insensitively; ``map_factor`` and ``map_mode`` are synonyms.
@@ -113,7 +122,7 @@ def read_diagnostics(path: Path) -> dict[str, np.ndarray]:
     cols = {k.strip().lower(): k for k in rows[0] if k}
     if "t" not in cols:
         raise InputFileError(path, f"diagnostics CSV needs a 't' column; has {sorted(cols)}")
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, NDArray[Any]] = {}  # float64 columns, and map_factor's strings
     for name in ("t", *NUMERIC_DIAG):
         if name in cols:
             values = []
@@ -179,7 +188,7 @@ def plot_degeneracy(diag_path: Path, stem: Path) -> list[Path]:
     return _save(fig, stem)
 
 
-def plot_map_histogram(mev, stem: Path) -> list[Path]:
+def plot_map_histogram(mev: MapEvaluation, stem: Path) -> list[Path]:
     """Histogram of est -> reference NN distances up to icp_max_distance, with thresholds."""
     fig, ax = _figure(8, 4)
     d = mev.d_est[mev.d_est <= mev.options.icp_max_distance]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.trajectory import Trajectory
 from paloc.errors import ConfigError, PalocError
 from paloc.eval.pose_error import relative, scalar_error
@@ -32,23 +33,23 @@ class RPEResult:
     delta_unit: str
     all_pairs: bool
     pairs_from_reference: bool
-    pairs: np.ndarray  # (K, 2) index pairs into the matched trajectories
-    error: np.ndarray  # (K,)
-    stats: dict
+    pairs: IntArray  # (K, 2) index pairs into the matched trajectories
+    error: FloatArray  # (K,)
+    stats: dict[str, float]
 
 
-def accumulated_distance(positions: np.ndarray) -> np.ndarray:
+def accumulated_distance(positions: FloatArray) -> FloatArray:
     """Path length from the first pose to each pose."""
     steps = np.linalg.norm(positions[:-1] - positions[1:], axis=1)
     return np.concatenate(([0.0], np.cumsum(steps)))
 
 
-def pairs_by_frames(n: int, delta: int, all_pairs: bool) -> np.ndarray:
+def pairs_by_frames(n: int, delta: int, all_pairs: bool) -> IntArray:
     i = np.arange(max(n - delta, 0)) if all_pairs else np.arange(0, n, delta)[:-1]
     return np.column_stack([i, i + delta]).astype(int)
 
 
-def pairs_by_path(positions: np.ndarray, delta: float, tol: float, all_pairs: bool) -> np.ndarray:
+def pairs_by_path(positions: FloatArray, delta: float, tol: float, all_pairs: bool) -> IntArray:
     if all_pairs:
         return _all_pairs_by_path(accumulated_distance(positions), delta, tol)
     d = positions[1:] - positions[:-1]
@@ -64,7 +65,7 @@ def pairs_by_path(positions: np.ndarray, delta: float, tol: float, all_pairs: bo
     return np.column_stack([ids_arr[:-1], ids_arr[1:]])
 
 
-def _all_pairs_by_path(dist: np.ndarray, delta: float, tol: float) -> np.ndarray:
+def _all_pairs_by_path(dist: FloatArray, delta: float, tol: float) -> IntArray:
     """For each i the j > i minimising |dist[j] − dist[i] − delta| (first on ties)."""
     n = dist.size
     if n < 2:
@@ -85,7 +86,7 @@ def _all_pairs_by_path(dist: np.ndarray, delta: float, tol: float) -> np.ndarray
 
 def select_pairs(
     traj: Trajectory, delta: float, unit: str, all_pairs: bool, rel_delta_tol: float
-) -> np.ndarray:
+) -> IntArray:
     if unit == "f":
         if delta < 1 or float(delta) != int(delta):
             raise ConfigError(
@@ -154,8 +155,8 @@ def rpe_relations(
 
 
 def relative_errors(
-    ref: Trajectory, est: Trajectory, pairs: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+    ref: Trajectory, est: Trajectory, pairs: IntArray
+) -> tuple[FloatArray, FloatArray]:
     """Error poses (R (K,3,3), t (K,3)) for given index pairs; shared with KITTI drift."""
     R_ref, R_est = ref.rotation_matrices(), est.rotation_matrices()
     i, j = pairs[:, 0], pairs[:, 1]

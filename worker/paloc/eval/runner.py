@@ -7,6 +7,7 @@ output directory is given) and the in-memory evaluation, so a caller can render 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ def evaluate_trajectory_files(
     out: str | Path | None = None,
     diagnostics: str | Path | None = None,
     plots: bool = True,
-) -> tuple[dict, TrajectoryEvaluation]:
+) -> tuple[dict[str, Any], TrajectoryEvaluation]:
     """Trajectory report for two files/bags; writes report.json and friends into ``out``."""
     opts = options or TrajectoryEvalOptions()
     if diagnostics is not None and not plots:
@@ -96,7 +97,7 @@ def evaluate_map_files(
     out: str | Path | None = None,
     error_map: str = "ply",
     plots: bool = True,
-) -> tuple[dict, MapEvaluation]:
+) -> tuple[dict[str, Any], MapEvaluation]:
     """Map report for two map files; writes report.json, the error map and the histogram."""
     from paloc.io.map_loader import load_map
 

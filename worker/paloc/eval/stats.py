@@ -6,11 +6,12 @@ rmse = sqrt(mean(e²)), sse = Σe², std is the population standard deviation (d
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 STAT_NAMES = ("rmse", "mean", "median", "std", "min", "max", "sse")
 
 
-def statistics(error: np.ndarray) -> dict[str, float]:
+def statistics(error: ArrayLike) -> dict[str, float]:
     """Statistics of a non-empty 1-D error array as plain floats (JSON-ready)."""
     e = np.asarray(error, dtype=np.float64)
     if e.size == 0:

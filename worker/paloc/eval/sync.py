@@ -13,9 +13,11 @@ had is in the summary.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.trajectory import Trajectory
 from paloc.errors import PalocError
 
@@ -28,8 +30,8 @@ class AssociationError(PalocError):
 class Association:
     ref: Trajectory  # matched reference poses, in time order
     est: Trajectory  # matched estimate poses (their own, unshifted stamps)
-    ref_index: np.ndarray  # indices into the original reference (nearest pose if interpolated)
-    est_index: np.ndarray  # indices into the original estimate (nearest pose if interpolated)
+    ref_index: IntArray  # indices into the original reference (nearest pose if interpolated)
+    est_index: IntArray  # indices into the original estimate (nearest pose if interpolated)
     max_diff: float
     offset: float  # seconds added to the estimate's stamps before matching
     n_ref: int
@@ -43,11 +45,11 @@ class Association:
         return int(self.ref_index.shape[0])
 
     @property
-    def time_diff(self) -> np.ndarray:
+    def time_diff(self) -> FloatArray:
         """est stamp + offset - ref stamp, per matched pair."""
         return self.est.timestamps + self.offset - self.ref.timestamps
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         dt = np.abs(self.time_diff)
         return {
             "matched": self.n_matched,
@@ -63,8 +65,8 @@ class Association:
 
 
 def matching_indices(
-    short: np.ndarray, long: np.ndarray, max_diff: float
-) -> tuple[np.ndarray, np.ndarray]:
+    short: FloatArray, long: FloatArray, max_diff: float
+) -> tuple[IntArray, IntArray]:
     """For each stamp of ``short``: nearest of sorted ``long`` within max_diff (ties: earlier)."""
     if short.size == 0 or long.size == 0:
         return np.zeros(0, int), np.zeros(0, int)

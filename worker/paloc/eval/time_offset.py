@@ -11,6 +11,7 @@ Convention as evo's ``--t_offset``: the offset is added to the estimate's stamps
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ class OffsetEstimate:
     search_s: float
     coarse_step_s: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "offset_s": self.offset,
             "ate_rmse_m": self.ate_rmse,

@@ -8,9 +8,9 @@ RPE pair selection) is stored in the result next to the numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
-import numpy as np
-
+from paloc.core.arrays import FloatArray
 from paloc.core.trajectory import Trajectory
 from paloc.eval.alignment import Alignment, compute_alignment
 from paloc.eval.ape import APEResult, ape_per_axis, ape_relations
@@ -33,11 +33,11 @@ class TrajectoryEvaluation:
     offset_estimate: OffsetEstimate | None
     est_aligned: Trajectory  # matched estimate after alignment
     ape: dict[str, APEResult]
-    ape_axes: dict[str, dict]
+    ape_axes: dict[str, dict[str, float]]
     rpe: dict[str, list[RPEResult]]  # relation -> one result per delta
-    kitti: dict = field(default_factory=dict)
+    kitti: dict[str, Any] = field(default_factory=dict)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready body of the ``trajectory`` section of a report (no per-pose arrays)."""
         return {
             "options": self.options.to_dict(),
@@ -111,7 +111,7 @@ def evaluate_trajectories(
     )
 
 
-def per_pose_table(ev: TrajectoryEvaluation) -> dict[str, np.ndarray]:
+def per_pose_table(ev: TrajectoryEvaluation) -> dict[str, FloatArray]:
     """Per matched pose arrays for plots and CSV export."""
     return {
         "t": ev.association.ref.timestamps,
