@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs everything (scripts/install.sh), checks the style (ruff check, ruff format --check)
-# and runs the whole test suite.
+# and the types (mypy), and runs the whole test suite.
 # Extra arguments go to pytest, e.g. `bash scripts/test.sh -m "not slow"`.
 # The service tests marked postgres/redis need PostgreSQL (127.0.0.1:5432, database `test`)
 # and Redis (127.0.0.1:6379): they are started here when installed but not running.
@@ -11,13 +11,18 @@ cd "$(dirname "$0")/.."
 PALOC_EXTRA_APT="chromium docker-compose" bash scripts/install.sh
 export MPLBACKEND=Agg
 
-# style first: it takes seconds, the suite half an hour
+# style and types first: under a minute, the suite half an hour
 if ! .venv/bin/ruff check --quiet .; then
   echo "error: ruff check failed (see above; many are fixed by '.venv/bin/ruff check --fix')" >&2
   exit 1
 fi
 if ! .venv/bin/ruff format --check --quiet .; then
   echo "error: the files above are not formatted: run '.venv/bin/ruff format'" >&2
+  exit 1
+fi
+# the packages mypy checks, and how strictly, are in pyproject.toml ([tool.mypy])
+if ! .venv/bin/mypy; then
+  echo "error: mypy found type errors (see above; '.venv/bin/mypy' runs the same check)" >&2
   exit 1
 fi
 
