@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from paloc.sim.simulate import SimConfig, SimResult
 
 _STAGES = {"map": "TLS prior map", "scans": "LiDAR sweeps"}
 # what a fixed scene uses when an option is not given (a procedural world draws it instead)
@@ -29,105 +34,118 @@ def _triple(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+# the options, one alias each so that the command's signature stays readable
+Out = Annotated[Path, typer.Option("--out", help="output directory")]
+World = Annotated[
+    str,
+    typer.Option(
+        "--world",
+        help="scene (a fixed --scene), procedural (from --seed) or scanned (--scan-map)",
+    ),
+]
+SceneName = Annotated[
+    str | None, typer.Option("--scene", help="mcr, corridor, multilevel or campus")
+]
+Platform = Annotated[
+    str | None,
+    typer.Option("--platform", help="handheld or quadruped (scene: handheld; procedural: drawn)"),
+]
+Lidar = Annotated[
+    str | None,
+    typer.Option(
+        "--lidar",
+        help="os1-128, os1-64, os1-32, vlp16, hdl32, hesai (scene: os1-128; procedural: drawn)",
+    ),
+]
+Seconds = Annotated[
+    float | None,
+    typer.Option("--seconds", help="sequence length, s (scene: 30; procedural: drawn 60-180)"),
+]
+Seed = Annotated[int, typer.Option("--seed", help="random seed (procedural: the world)")]
+Formats = Annotated[
+    list[str] | None,
+    typer.Option("--formats", help="ros1, mcap, sqlite (repeat or comma-separate)"),
+]
+Columns = Annotated[int | None, typer.Option("--columns", help="Ouster 512/1024/2048 columns")]
+ImuRate = Annotated[
+    int | None,
+    typer.Option("--imu-rate", help="200, 250, 320 or 400 Hz (scene: 400; procedural: drawn)"),
+]
+RangeNoise = Annotated[
+    float | None,
+    typer.Option("--range-noise", help="LiDAR sigma, m (scene: 0.03; procedural: drawn)"),
+]
+Dropout = Annotated[float | None, typer.Option("--dropout", help="LiDAR no-return probability")]
+Speed = Annotated[float | None, typer.Option("--speed", help="cruise speed, m/s")]
+CarrierHeight = Annotated[
+    float | None,
+    typer.Option("--carrier-height", help="IMU above the floor, m (the platform's)"),
+]
+Rooms = Annotated[
+    int | None, typer.Option("--rooms", help="procedural: number of rooms (drawn 3-8)")
+]
+People = Annotated[
+    int | None, typer.Option("--people", help="procedural: people walking (drawn 0-6)")
+]
+MapResolution = Annotated[
+    float | None,
+    typer.Option(
+        "--map-resolution", help="prior map voxel, m (scene: 0.025; procedural: sized to 2-6 M)"
+    ),
+]
+ScanMap = Annotated[
+    Path | None,
+    typer.Option("--scan-map", help="scanned: the real point cloud (PCD, PLY, LAS/LAZ, E57)"),
+]
+ScanOrigin = Annotated[
+    str | None,
+    typer.Option("--scan-origin", help="scanned: where the scanner stood, X,Y,Z (0,0,0)"),
+]
+ScanMapVoxel = Annotated[
+    float | None,
+    typer.Option("--scan-map-voxel", help="scanned: prior map voxel, m (0.03)"),
+]
+MovedObject = Annotated[
+    bool,
+    typer.Option("--moved-object", help="scanned: a car in the world, not in the map"),
+]
+Noiseless = Annotated[bool, typer.Option("--noiseless", help="no sensor noise, dropouts or biases")]
+NoMap = Annotated[bool, typer.Option("--no-map", help="skip the prior map")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help="replace existing files")]
+
+
 def simulate(
-    out: Annotated[Path, typer.Option("--out", help="output directory")],
-    world: Annotated[
-        str,
-        typer.Option(
-            "--world",
-            help="scene (a fixed --scene), procedural (from --seed) or scanned (--scan-map)",
-        ),
-    ] = "scene",
-    scene: Annotated[
-        str | None, typer.Option("--scene", help="mcr, corridor, multilevel or campus")
-    ] = None,
-    platform: Annotated[
-        str | None,
-        typer.Option(
-            "--platform", help="handheld or quadruped (scene: handheld; procedural: drawn)"
-        ),
-    ] = None,
-    lidar: Annotated[
-        str | None,
-        typer.Option(
-            "--lidar",
-            help="os1-128, os1-64, os1-32, vlp16, hdl32, hesai (scene: os1-128; procedural: drawn)",
-        ),
-    ] = None,
-    seconds: Annotated[
-        float | None,
-        typer.Option("--seconds", help="sequence length, s (scene: 30; procedural: drawn 60-180)"),
-    ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="random seed (procedural: the world)")] = 0,
-    formats: Annotated[
-        list[str] | None,
-        typer.Option("--formats", help="ros1, mcap, sqlite (repeat or comma-separate)"),
-    ] = None,
-    columns: Annotated[
-        int | None, typer.Option("--columns", help="Ouster 512/1024/2048 columns")
-    ] = None,
-    imu_rate: Annotated[
-        int | None,
-        typer.Option("--imu-rate", help="200, 250, 320 or 400 Hz (scene: 400; procedural: drawn)"),
-    ] = None,
-    range_noise: Annotated[
-        float | None,
-        typer.Option("--range-noise", help="LiDAR sigma, m (scene: 0.03; procedural: drawn)"),
-    ] = None,
-    dropout: Annotated[
-        float | None, typer.Option("--dropout", help="LiDAR no-return probability")
-    ] = None,
-    speed: Annotated[float | None, typer.Option("--speed", help="cruise speed, m/s")] = None,
-    carrier_height: Annotated[
-        float | None,
-        typer.Option("--carrier-height", help="IMU above the floor, m (the platform's)"),
-    ] = None,
-    rooms: Annotated[
-        int | None, typer.Option("--rooms", help="procedural: number of rooms (drawn 3-8)")
-    ] = None,
-    people: Annotated[
-        int | None, typer.Option("--people", help="procedural: people walking (drawn 0-6)")
-    ] = None,
-    map_resolution: Annotated[
-        float | None,
-        typer.Option(
-            "--map-resolution", help="prior map voxel, m (scene: 0.025; procedural: sized to 2-6 M)"
-        ),
-    ] = None,
-    scan_map: Annotated[
-        Path | None,
-        typer.Option("--scan-map", help="scanned: the real point cloud (PCD, PLY, LAS/LAZ, E57)"),
-    ] = None,
-    scan_origin: Annotated[
-        str | None,
-        typer.Option("--scan-origin", help="scanned: where the scanner stood, X,Y,Z (0,0,0)"),
-    ] = None,
-    scan_map_voxel: Annotated[
-        float | None,
-        typer.Option("--scan-map-voxel", help="scanned: prior map voxel, m (0.03)"),
-    ] = None,
-    moved_object: Annotated[
-        bool,
-        typer.Option("--moved-object", help="scanned: a car in the world, not in the map"),
-    ] = False,
-    noiseless: Annotated[
-        bool, typer.Option("--noiseless", help="no sensor noise, dropouts or biases")
-    ] = False,
-    no_map: Annotated[bool, typer.Option("--no-map", help="skip the prior map")] = False,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace existing files")] = False,
+    out: Out,
+    world: World = "scene",
+    scene: SceneName = None,
+    platform: Platform = None,
+    lidar: Lidar = None,
+    seconds: Seconds = None,
+    seed: Seed = 0,
+    formats: Formats = None,
+    columns: Columns = None,
+    imu_rate: ImuRate = None,
+    range_noise: RangeNoise = None,
+    dropout: Dropout = None,
+    speed: Speed = None,
+    carrier_height: CarrierHeight = None,
+    rooms: Rooms = None,
+    people: People = None,
+    map_resolution: MapResolution = None,
+    scan_map: ScanMap = None,
+    scan_origin: ScanOrigin = None,
+    scan_map_voxel: ScanMapVoxel = None,
+    moved_object: MovedObject = False,
+    noiseless: Noiseless = False,
+    no_map: NoMap = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Simulate LiDAR + IMU in a scene, a procedural world or a scanned world (a mesh of real
     points); write bag(s), a prior map and exact GT."""
     import time
 
-    from pydantic import ValidationError
     from rich.console import Console
 
-    from paloc.commands.progress import progress_bar
-    from paloc.errors import ConfigError
-    from paloc.sim.simulate import SimConfig, simulate_sequence
-
-    fmts = [f.strip() for item in (formats or ["ros1"]) for f in item.split(",") if f.strip()]
     given = {
         "platform": platform,
         "lidar": lidar,
@@ -142,15 +160,41 @@ def simulate(
         "people": people,
         "map_resolution": map_resolution,
     }
-    kwargs = {k: v for k, v in given.items() if v is not None}
-    if world in ("procedural", "scanned") and scene is not None:
-        raise ConfigError("scene", f"--scene is for --world scene; a {world} world has none")
     scanned = {
         "scan_map": scan_map,
-        "scan_origin": _triple(scan_origin) if scan_origin is not None else None,
+        "scan_origin": scan_origin,
         "scan_map_voxel": scan_map_voxel,
         "scan_moved_object": moved_object or None,
     }
+    flags = {"noiseless": noiseless, "write_map": not no_map, "overwrite": overwrite}
+    cfg = _config(world, scene, seed, formats, given, scanned, flags)
+    console = Console(stderr=True)
+    t0 = time.perf_counter()
+    _report(console, _run(cfg, out, console), t0)
+
+
+def _config(
+    world: str,
+    scene: str | None,
+    seed: int,
+    formats: list[str] | None,
+    given: dict,
+    scanned: dict,
+    flags: dict,
+) -> SimConfig:
+    """The ``SimConfig`` of the options: ``None`` is left to the world's defaults (a fixed
+    scene's ``_SCENE_DEFAULTS``, a procedural world's draws); a bad value is a ConfigError."""
+    from pydantic import ValidationError
+
+    from paloc.errors import ConfigError
+    from paloc.sim.simulate import SimConfig
+
+    fmts = [f.strip() for item in (formats or ["ros1"]) for f in item.split(",") if f.strip()]
+    kwargs = {k: v for k, v in given.items() if v is not None}
+    if world in ("procedural", "scanned") and scene is not None:
+        raise ConfigError("scene", f"--scene is for --world scene; a {world} world has none")
+    if scanned["scan_origin"] is not None:
+        scanned = {**scanned, "scan_origin": _triple(scanned["scan_origin"])}
     kwargs.update({k: v for k, v in scanned.items() if v is not None})
     if world == "scanned":  # a fixed scene's defaults, but its map is the real points
         defaults = {k: v for k, v in _SCENE_DEFAULTS.items() if k != "map_resolution"}
@@ -158,22 +202,18 @@ def simulate(
     elif world != "procedural":
         kwargs = {**_SCENE_DEFAULTS, **kwargs, "scene": scene or "mcr"}
     try:
-        cfg = SimConfig(
-            world=world,
-            seed=seed,
-            formats=fmts,
-            noiseless=noiseless,
-            write_map=not no_map,
-            overwrite=overwrite,
-            **kwargs,
-        )
+        return SimConfig(world=world, seed=seed, formats=fmts, **flags, **kwargs)
     except ValidationError as error:
         first = error.errors()[0]
         field = ".".join(str(x) for x in first["loc"]) or "config"
         raise ConfigError(field, first["msg"]) from None
 
-    console = Console(stderr=True)
-    t0 = time.perf_counter()
+
+def _run(cfg: SimConfig, out: Path, console: Console) -> SimResult:
+    """``simulate_sequence`` with a progress bar per stage on ``console``."""
+    from paloc.commands.progress import progress_bar
+    from paloc.sim.simulate import simulate_sequence
+
     with progress_bar("[bold]paloc simulate[/] {task.description}", console=console) as bar:
         tasks: dict[str, int] = {}
 
@@ -182,7 +222,13 @@ def simulate(
                 tasks[stage] = bar.add_task(_STAGES.get(stage, stage), total=total)
             bar.update(tasks[stage], completed=done, total=total)
 
-        result = simulate_sequence(cfg, out, progress=progress)
+        return simulate_sequence(cfg, out, progress=progress)
+
+
+def _report(console: Console, result: SimResult, t0: float) -> None:
+    """What was simulated and in how long (on ``console``), then every file written (stdout)."""
+    import time
+
     meta = result.metadata
     if meta.get("world", {}).get("kind") == "scanned":
         w, t = meta["world"], result.timings
