@@ -16,7 +16,8 @@ from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.corridors import corridor_features
 from paloc.sim.procedural.geometry import Rect
 from paloc.sim.procedural.glass import Window, build_window, draw_windows, window_holes
-from paloc.sim.procedural.layout import FloorPlan, draw_floor_plan
+from paloc.sim.procedural.layout import draw_floor_plan
+from paloc.sim.procedural.plan import FloorPlan
 from paloc.sim.procedural.platforms import PlacedPlatform, build_platform
 from paloc.sim.procedural.rooms import Furnished, furnish_room
 from paloc.sim.procedural.shell import Hole, build_shell

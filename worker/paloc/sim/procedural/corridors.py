@@ -14,7 +14,7 @@ import numpy as np
 
 from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, subtract
-from paloc.sim.procedural.layout import Corridor
+from paloc.sim.procedural.plan import Corridor
 from paloc.sim.procedural.shell import SLAB, WALL, Hole, side_box
 
 END_MARGIN = 0.8  # m kept plain at a corridor's ends (junction headers, dead-end walls)

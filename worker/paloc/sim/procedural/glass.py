@@ -15,7 +15,7 @@ import numpy as np
 
 from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect
-from paloc.sim.procedural.layout import Room
+from paloc.sim.procedural.plan import Room
 from paloc.sim.procedural.shell import WALL, Hole, side_box
 from paloc.sim.procedural.things import GLASS_PREFIX
 

@@ -11,11 +11,17 @@ into a room). Everything here is plan geometry; ``shell`` and ``rooms`` turn it 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from paloc.sim.procedural.geometry import OPPOSITE, SIDES, Rect
+from paloc.sim.procedural.plan import (
+    Corridor,
+    Door,
+    FloorPlan,
+    PillarGrid,
+    PlatformSpec,
+    Room,
+)
 
 GAP = 1.2  # m between unrelated rectangles (two 0.2 m walls and air)
 DOOR_MARGIN = 0.8  # m of wall kept between an opening and a room corner or another opening
@@ -31,125 +37,6 @@ PLATFORM_RISE = (0.5, 4.0)
 def _q(x: float, step: float = 0.05) -> float:
     """Round drawn dimensions to 5 cm (readable metadata, no sliver geometry)."""
     return float(round(float(np.round(x / step)) * step, 6))
-
-
-@dataclass
-class Door:
-    side: str
-    center: float  # coordinate along the side (x on s/n sides, y on e/w sides)
-    width: float
-    height: float  # the corridor's ceiling
-    corridor: int
-
-    @property
-    def span(self) -> tuple[float, float]:
-        return (self.center - self.width / 2, self.center + self.width / 2)
-
-
-@dataclass
-class PillarGrid:
-    """Regular pillar grid of a car park: pillar lines and the walkway lines between them."""
-
-    xs: list[float]
-    ys: list[float]
-    size: float
-    aisles_x: list[float]  # x of walkway lines running along y (between pillar columns)
-    aisles_y: list[float]
-
-
-@dataclass
-class PlatformSpec:
-    """A raised platform / mezzanine against a wall, reached by a ramp or stairs (switchback)."""
-
-    rise: float
-    kind: str  # "ramp" or "stairs"
-    run: float  # horizontal length of the ramp / flight
-    deck_depth: float  # from the wall
-    lane_width: float  # ramp / flight width
-    landing: float  # length of the landing at the top
-    steps: int = 0
-    side: str | None = None  # chosen when the room is furnished
-    u0: float = 0.0  # deck start along the wall (WallFrame u)
-
-
-@dataclass
-class Room:
-    id: int
-    rect: Rect
-    height: float
-    kind: str  # "room" or "car_park"
-    doors: list[Door] = field(default_factory=list)
-    grid: PillarGrid | None = None
-    platform: PlatformSpec | None = None
-    hub: tuple[float, float] | None = None
-    albedo: dict = field(default_factory=dict)
-
-    def door_point(self, door: Door) -> tuple[float, float]:
-        line = self.rect.side_line(door.side)
-        return (door.center, line) if door.side in ("s", "n") else (line, door.center)
-
-
-@dataclass
-class Corridor:
-    id: int
-    axis: str  # "x" or "y": the direction it runs in
-    c: float  # centre line (y for axis x, x for axis y)
-    u0: float
-    u1: float
-    width: float
-    height: float
-    rooms: tuple[int | None, int | None]  # room at the u0 end, at the u1 end (None: dead end)
-    featureless: list[tuple[float, float]] = field(default_factory=list)  # u intervals
-    fully_featureless: bool = False
-    albedo: dict = field(default_factory=dict)
-
-    @property
-    def length(self) -> float:
-        return self.u1 - self.u0
-
-    @property
-    def rect(self) -> Rect:
-        hw = self.width / 2
-        if self.axis == "x":
-            return Rect(self.u0, self.c - hw, self.u1, self.c + hw)
-        return Rect(self.c - hw, self.u0, self.c + hw, self.u1)
-
-    def point(self, u: float, lateral: float = 0.0) -> tuple[float, float]:
-        return (u, self.c + lateral) if self.axis == "x" else (self.c - lateral, u)
-
-    def end_side(self, end: int) -> str:
-        """Side of the corridor rectangle at the u0 (0) or u1 (1) end."""
-        if self.axis == "x":
-            return "w" if end == 0 else "e"
-        return "s" if end == 0 else "n"
-
-    def stretch_rect(self, a: float, b: float) -> Rect:
-        hw = self.width / 2
-        if self.axis == "x":
-            return Rect(a, self.c - hw, b, self.c + hw)
-        return Rect(self.c - hw, a, self.c + hw, b)
-
-
-@dataclass
-class FloorPlan:
-    seed: int
-    rooms: list[Room]
-    corridors: list[Corridor]
-    car_park: int | None
-    platform_room: int | None
-    long_corridor: int | None
-
-    def rects(self) -> list[Rect]:
-        return [r.rect for r in self.rooms] + [c.rect for c in self.corridors]
-
-    def bounds(self) -> Rect:
-        rs = self.rects()
-        return Rect(
-            min(r.x0 for r in rs),
-            min(r.y0 for r in rs),
-            max(r.x1 for r in rs),
-            max(r.y1 for r in rs),
-        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -255,141 +142,177 @@ def draw_floor_plan(seed: int, n_rooms: int | None = None) -> FloorPlan:
         choices = [i for i in range(n) if i != car_park]
         platform_room = int(choices[int(rng.integers(len(choices)))]) if choices else None
     long_room = int(rng.integers(1, n)) if n > 1 and rng.random() < 0.75 else None
+    platforms: dict[int, PlatformSpec] = {}
+    if platform_room is not None:
+        platforms[platform_room] = _draw_platform(rng)
+    draw = _PlanDraw(rng, car_park, long_room, platforms)
+    for i in range(1, n):
+        if not any(draw.try_room(i) for _attempt in range(400)):
+            raise RuntimeError(f"seed {seed}: could not place room {i}")
+    for _ in range(int(rng.choice([0, 1, 1, 2]))):  # dead-end stubs (180-degree turns)
+        for _attempt in range(100):
+            if draw.try_stub():
+                break
+    _draw_featureless(draw.corridors, rng)
+    # platform rooms: the mezzanine hall is high enough for the deck and 2.5 m headroom
+    for i, spec in platforms.items():
+        draw.rooms[i].platform = spec
+        draw.rooms[i].height = max(draw.rooms[i].height, _q(spec.rise + 2.5))
+    long_corridor = next((c.id for c in draw.corridors if c.fully_featureless), None)
+    return FloorPlan(int(seed), draw.rooms, draw.corridors, car_park, platform_room, long_corridor)
 
-    def new_room(i: int, x0: float, y0: float, size: tuple[float, float], kind: str) -> Room:
+
+class _PlanDraw:
+    """The plan while it is drawn: rooms hang off placed rooms at the end of a corridor, each
+    attempt keeping ``GAP`` from everything already ``taken``; the rng is drawn in plan order."""
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        car_park: int | None,
+        long_room: int | None,
+        platforms: dict[int, PlatformSpec],
+    ) -> None:
+        self.rng = rng
+        self.car_park = car_park
+        self.long_room = long_room
+        # along the wall: approach, flight, landing and margins; across: deck, lane, walkway
+        self.needs = {
+            i: max(s.run + s.landing + 5.0, s.deck_depth + s.lane_width + 5.0)
+            for i, s in platforms.items()
+        }
+        size0 = _draw_room_size(rng, self.kind_of(0), self.needs.get(0, 0.0))
+        self.rooms = [self.new_room(0, 0.0, 0.0, size0, self.kind_of(0))]
+        self.corridors: list[Corridor] = []
+        self.taken: list[Rect] = [self.rooms[0].rect]
+
+    def kind_of(self, i: int) -> str:
+        return "car_park" if i == self.car_park else "room"
+
+    def new_room(self, i: int, x0: float, y0: float, size: tuple[float, float], kind: str) -> Room:
         rect = Rect(x0, y0, x0 + size[0], y0 + size[1])
-        room = Room(i, rect, 0.0, kind, albedo=_albedo(rng))
+        room = Room(i, rect, 0.0, kind, albedo=_albedo(self.rng))
         if kind == "car_park":
-            room.height = _q(rng.uniform(*CAR_PARK_HEIGHT))
-            room.grid = _pillar_grid(rect, rng)
+            room.height = _q(self.rng.uniform(*CAR_PARK_HEIGHT))
+            room.grid = _pillar_grid(rect, self.rng)
         else:
-            room.height = _q(rng.uniform(*ROOM_HEIGHT))
+            room.height = _q(self.rng.uniform(*ROOM_HEIGHT))
         return room
 
-    def kind_of(i: int) -> str:
-        return "car_park" if i == car_park else "room"
+    def clear(self, rect: Rect, ignore: list[Rect]) -> bool:
+        return all(rect.gap(o) >= GAP for o in self.taken if o not in ignore)
 
-    platforms: dict[int, PlatformSpec] = {}
-    needs: dict[int, float] = {}
-    if platform_room is not None:
-        spec = _draw_platform(rng)
-        platforms[platform_room] = spec
-        # along the wall: approach, flight, landing and margins; across: deck, lane, walkway
-        needs[platform_room] = max(
-            spec.run + spec.landing + 5.0, spec.deck_depth + spec.lane_width + 5.0
-        )
+    def draw_exit(self) -> tuple[Room, str, float]:
+        """A placed room, one of its sides and the width of a corridor leaving through it."""
+        parent = self.rooms[int(self.rng.integers(len(self.rooms)))]
+        side = SIDES[int(self.rng.integers(4))]
+        return parent, side, _q(self.rng.uniform(*CORRIDOR_WIDTH))
 
-    size0 = _draw_room_size(rng, kind_of(0), needs.get(0, 0.0))
-    rooms = [new_room(0, 0.0, 0.0, size0, kind_of(0))]
-    corridors: list[Corridor] = []
-    taken: list[Rect] = [rooms[0].rect]
+    def corridor_length(self, i: int) -> float:
+        """Mostly 5-15 m; 15-40 m sometimes; 20-40 m to the room behind the long corridor."""
+        if i == self.long_room:
+            return _q(self.rng.uniform(20.0, CORRIDOR_LENGTH[1]))
+        if self.rng.random() < 0.7:
+            return _q(self.rng.uniform(CORRIDOR_LENGTH[0], 15.0))
+        return _q(self.rng.uniform(15.0, CORRIDOR_LENGTH[1]))
 
-    def clear(rect: Rect, ignore: list[Rect]) -> bool:
-        return all(rect.gap(o) >= GAP for o in taken if o not in ignore)
+    def try_room(self, i: int) -> bool:
+        """One attempt at room ``i`` at the end of a new corridor; False when it does not fit."""
+        kind = self.kind_of(i)
+        parent, side, width = self.draw_exit()
+        length = self.corridor_length(i)
+        size = _draw_room_size(self.rng, kind, self.needs.get(i, 0.0))
+        center = _pick_center(parent, side, width, self.rng)
+        if center is None or not _door_ok(parent, side, center, width):
+            return False
+        axis, u0, u1 = _corridor_from(parent, side, center, length)
+        c_rect = _corridor_rect(axis, u0, u1, center, width)
+        # the new room's facing side touches the corridor's far end
+        room = self.new_room(i, 0.0, 0.0, size, kind)
+        off = _pick_center(room, OPPOSITE[side], width, self.rng)  # in the room at the origin
+        if off is None:
+            return False
+        x0, y0 = _room_origin(side, center - off, u0, u1, size)
+        r_rect = Rect(x0, y0, x0 + size[0], y0 + size[1])
+        if not self.clear(c_rect, [parent.rect]) or not self.clear(r_rect, []):
+            return False
+        room.rect = r_rect
+        if room.grid is not None:  # the grid was drawn for the room at the origin
+            room.grid = _shifted(room.grid, x0, y0)
+        h_c = _q(self.rng.uniform(2.3, min(3.2, parent.height, room.height)))
+        ends = (parent.id, i) if side in ("n", "e") else (i, parent.id)
+        corr = self.join(parent, side, center, (axis, u0, u1), width, h_c, ends)
+        if i == self.long_room:  # a room entered from a long corridor featureless end to end
+            corr.featureless = [(u0, u1)]
+            corr.fully_featureless = True
+        room.doors.append(Door(OPPOSITE[side], center, width, h_c, corr.id))
+        self.rooms.append(room)
+        self.taken += [c_rect, r_rect]
+        return True
 
-    for i in range(1, n):
-        kind = kind_of(i)
-        for _attempt in range(400):
-            parent = rooms[int(rng.integers(len(rooms)))]
-            side = SIDES[int(rng.integers(4))]
-            width = _q(rng.uniform(*CORRIDOR_WIDTH))
-            if i == long_room:
-                length = _q(rng.uniform(20.0, CORRIDOR_LENGTH[1]))
-            elif rng.random() < 0.7:
-                length = _q(rng.uniform(CORRIDOR_LENGTH[0], 15.0))
-            else:
-                length = _q(rng.uniform(15.0, CORRIDOR_LENGTH[1]))
-            size = _draw_room_size(rng, kind, needs.get(i, 0.0))
-            center = _pick_center(parent, side, width, rng)
-            if center is None or not _door_ok(parent, side, center, width):
-                continue
-            axis, u0, u1 = _corridor_from(parent, side, center, length)
-            c_rect = _corridor_rect(axis, u0, u1, center, width)
-            # the new room's facing side touches the corridor's far end
-            probe = new_room(i, 0.0, 0.0, size, kind)
-            slots = _door_slots(probe, OPPOSITE[side], width)
-            if isinstance(slots, list):
-                if not slots:
-                    continue
-                off = slots[int(rng.integers(len(slots)))]  # absolute in the probe = local
-            else:
-                if slots[1] < slots[0]:
-                    continue
-                off = _q(rng.uniform(*slots))
-            a0 = center - off  # the new room's start coordinate along the side
-            if side == "n":
-                x0, y0 = a0, u1
-            elif side == "s":
-                x0, y0 = a0, u0 - size[1]
-            elif side == "e":
-                x0, y0 = u1, a0
-            else:
-                x0, y0 = u0 - size[0], a0
-            r_rect = Rect(x0, y0, x0 + size[0], y0 + size[1])
-            if not clear(c_rect, [parent.rect]) or not clear(r_rect, []):
-                continue
-            room = probe
-            room.rect = r_rect
-            if room.grid is not None:  # the grid was drawn for the probe at the origin
-                g = room.grid
-                room.grid = PillarGrid(
-                    [x + x0 for x in g.xs],
-                    [y + y0 for y in g.ys],
-                    g.size,
-                    [x + x0 for x in g.aisles_x],
-                    [y + y0 for y in g.aisles_y],
-                )
-            cid = len(corridors)
-            h_c = _q(rng.uniform(2.3, min(3.2, parent.height, room.height)))
-            ends = (parent.id, i) if side in ("n", "e") else (i, parent.id)
-            corr = Corridor(cid, axis, center, u0, u1, width, h_c, ends, albedo=_albedo(rng))
-            if i == long_room:  # a room entered from a long corridor featureless end to end
-                corr.featureless = [(u0, u1)]
-                corr.fully_featureless = True
-            corridors.append(corr)
-            parent.doors.append(Door(side, center, width, h_c, cid))
-            room.doors.append(Door(OPPOSITE[side], center, width, h_c, cid))
-            rooms.append(room)
-            taken += [c_rect, r_rect]
-            break
-        else:
-            raise RuntimeError(f"seed {seed}: could not place room {i}")
+    def try_stub(self) -> bool:
+        """One attempt at a dead-end corridor 5-15 m long; False when it does not fit."""
+        parent, side, width = self.draw_exit()
+        length = _q(self.rng.uniform(5.0, 15.0))
+        center = _pick_center(parent, side, width, self.rng)
+        if center is None or not _door_ok(parent, side, center, width):
+            return False
+        axis, u0, u1 = _corridor_from(parent, side, center, length)
+        c_rect = _corridor_rect(axis, u0, u1, center, width)
+        if not self.clear(c_rect, [parent.rect]):
+            return False
+        h_c = _q(self.rng.uniform(2.3, min(3.2, parent.height)))
+        ends = (parent.id, None) if side in ("n", "e") else (None, parent.id)
+        self.join(parent, side, center, (axis, u0, u1), width, h_c, ends)
+        self.taken.append(c_rect)
+        return True
 
-    # dead-end stubs (180-degree turns in a corridor)
-    n_stubs = int(rng.choice([0, 1, 1, 2]))
-    for _ in range(n_stubs):
-        for _attempt in range(100):
-            parent = rooms[int(rng.integers(len(rooms)))]
-            side = SIDES[int(rng.integers(4))]
-            width = _q(rng.uniform(*CORRIDOR_WIDTH))
-            length = _q(rng.uniform(5.0, 15.0))
-            center = _pick_center(parent, side, width, rng)
-            if center is None or not _door_ok(parent, side, center, width):
-                continue
-            axis, u0, u1 = _corridor_from(parent, side, center, length)
-            c_rect = _corridor_rect(axis, u0, u1, center, width)
-            if not clear(c_rect, [parent.rect]):
-                continue
-            cid = len(corridors)
-            h_c = _q(rng.uniform(2.3, min(3.2, parent.height)))
-            ends = (parent.id, None) if side in ("n", "e") else (None, parent.id)
-            corridors.append(
-                Corridor(cid, axis, center, u0, u1, width, h_c, ends, albedo=_albedo(rng))
-            )
-            parent.doors.append(Door(side, center, width, h_c, cid))
-            taken.append(c_rect)
-            break
+    def join(
+        self,
+        parent: Room,
+        side: str,
+        center: float,
+        span: tuple[str, float, float],
+        width: float,
+        height: float,
+        ends: tuple[int | None, int | None],
+    ) -> Corridor:
+        """A new corridor leaving ``parent`` through a new door in ``side``."""
+        axis, u0, u1 = span
+        cid = len(self.corridors)
+        corr = Corridor(cid, axis, center, u0, u1, width, height, ends, albedo=_albedo(self.rng))
+        self.corridors.append(corr)
+        parent.doors.append(Door(side, center, width, height, cid))
+        return corr
 
-    # featureless stretches
+
+def _room_origin(
+    side: str, a0: float, u0: float, u1: float, size: tuple[float, float]
+) -> tuple[float, float]:
+    """The corner of a room whose ``side``-facing wall starts at ``a0`` at the corridor's end."""
+    if side == "n":
+        return a0, u1
+    if side == "s":
+        return a0, u0 - size[1]
+    if side == "e":
+        return u1, a0
+    return u0 - size[0], a0
+
+
+def _shifted(g: PillarGrid, x0: float, y0: float) -> PillarGrid:
+    return PillarGrid(
+        [x + x0 for x in g.xs],
+        [y + y0 for y in g.ys],
+        g.size,
+        [x + x0 for x in g.aisles_x],
+        [y + y0 for y in g.aisles_y],
+    )
+
+
+def _draw_featureless(corridors: list[Corridor], rng: np.random.Generator) -> None:
+    """A featureless stretch of 4-15 m in half the corridors of 6 m or more."""
     for corr in corridors:
         if not corr.fully_featureless and corr.length >= 6.0 and rng.random() < 0.5:
             ln = _q(rng.uniform(4.0, min(corr.length - 1.0, 15.0)))
             a = _q(rng.uniform(corr.u0 + 0.5, corr.u1 - 0.5 - ln))
             corr.featureless = [(a, a + ln)]
-
-    # platform rooms: the mezzanine hall is high enough for the deck and 2.5 m headroom
-    for i, spec in platforms.items():
-        rooms[i].platform = spec
-        rooms[i].height = max(rooms[i].height, _q(spec.rise + 2.5))
-    long_corridor = next((c.id for c in corridors if c.fully_featureless), None)
-    return FloorPlan(int(seed), rooms, corridors, car_park, platform_room, long_corridor)

@@ -18,7 +18,7 @@ import numpy as np
 
 from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, WallFrame
-from paloc.sim.procedural.layout import Door, PlatformSpec, Room
+from paloc.sim.procedural.plan import Door, PlatformSpec, Room
 from paloc.sim.scene_types import Part
 
 RAIL = 1.0

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.sim.procedural.geometry import Rect, WallFrame, segment_rect
-from paloc.sim.procedural.layout import Door, Room
+from paloc.sim.procedural.plan import Door, Room
 from paloc.sim.procedural.platforms import APPROACH, PlacedPlatform, door_zone, place_platform
 from paloc.sim.procedural.things import Thing, car_model, draw_thing
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from paloc.sim.procedural.building import Building
-from paloc.sim.procedural.layout import Corridor
+from paloc.sim.procedural.plan import Corridor
 
 STUB_END = 1.2  # m short of a dead end's wall
 

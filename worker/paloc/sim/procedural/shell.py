@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from paloc.sim.mesh_builder import Builder
 from paloc.sim.procedural.geometry import Rect, subtract
-from paloc.sim.procedural.layout import Corridor, FloorPlan, Room
+from paloc.sim.procedural.plan import Corridor, FloorPlan, Room
 
 WALL = 0.2
 SLAB = 0.2
