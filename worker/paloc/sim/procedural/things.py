@@ -168,15 +168,7 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
         size = (rng.uniform(1.2, 2.0), rng.uniform(0.6, 1.0), rng.uniform(0.72, 0.78))
         a = _albedo(rng, 0.4, 0.8, 0.05)
     elif kind == "shelf":
-        sx, sy, sz = rng.uniform(0.8, 2.5), rng.uniform(0.35, 0.6), rng.uniform(1.6, 2.4)
-        size = (sx, sy, min(sz, room_height - 0.3))
-        k = int(rng.integers(3, 6))
-        load = []
-        for _ in range(int(rng.integers(0, 2 * k))):
-            bw = rng.uniform(0.15, 0.35)
-            load.append((float(rng.uniform(-sx / 2 + bw, sx / 2 - bw)), float(bw)))
-        params = {"boards": k, "load": load, "load_albedo": _albedo(rng)}
-        a = _albedo(rng, 0.3, 0.8, 0.08)
+        size, params, a = _draw_shelf(rng, room_height)
     elif kind == "cabinet":
         size = (rng.uniform(0.8, 1.6), rng.uniform(0.45, 0.8), rng.uniform(0.9, 2.0))
         a = _albedo(rng, 0.3, 0.8, 0.2)
@@ -192,19 +184,7 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
         )
         a = _albedo(rng, 0.3, 0.7, 0.1)
     elif kind == "boxes":
-        stack = []
-        for _ in range(int(rng.integers(1, 5))):
-            stack.append(
-                (
-                    float(rng.uniform(0.3, 0.9)),
-                    float(rng.uniform(0.25, 0.6)),
-                    float(rng.uniform(-0.15, 0.15)),
-                )
-            )
-        w = max(s[0] for s in stack) * 1.25
-        size = (w, w, sum(s[1] for s in stack))
-        params = {"stack": stack}
-        a = _albedo(rng, 0.35, 0.75, 0.1)
+        size, params, a = _draw_boxes(rng)
     elif kind == "chair":
         size = (0.5, 0.5, 0.9)
         a = _albedo(rng, 0.2, 0.6, 0.15)
@@ -242,6 +222,37 @@ def draw_thing(kind: str, rng: np.random.Generator, room_height: float) -> Thing
     if kind == "black_panel":
         t.z0 = params["z0"]
     return t
+
+
+def _draw_shelf(
+    rng: np.random.Generator, room_height: float
+) -> tuple[tuple[float, float, float], dict, float]:
+    """Size, boards and the boxes loaded on them, and albedo of an open shelf."""
+    sx, sy, sz = rng.uniform(0.8, 2.5), rng.uniform(0.35, 0.6), rng.uniform(1.6, 2.4)
+    size = (sx, sy, min(sz, room_height - 0.3))
+    k = int(rng.integers(3, 6))
+    load = []
+    for _ in range(int(rng.integers(0, 2 * k))):
+        bw = rng.uniform(0.15, 0.35)
+        load.append((float(rng.uniform(-sx / 2 + bw, sx / 2 - bw)), float(bw)))
+    params = {"boards": k, "load": load, "load_albedo": _albedo(rng)}
+    return size, params, _albedo(rng, 0.3, 0.8, 0.08)
+
+
+def _draw_boxes(rng: np.random.Generator) -> tuple[tuple[float, float, float], dict, float]:
+    """A stack of 1-4 boxes (width, height, yaw offset each): its bounding size and albedo."""
+    stack = []
+    for _ in range(int(rng.integers(1, 5))):
+        stack.append(
+            (
+                float(rng.uniform(0.3, 0.9)),
+                float(rng.uniform(0.25, 0.6)),
+                float(rng.uniform(-0.15, 0.15)),
+            )
+        )
+    w = max(s[0] for s in stack) * 1.25
+    size = (w, w, sum(s[1] for s in stack))
+    return size, {"stack": stack}, _albedo(rng, 0.35, 0.75, 0.1)
 
 
 def car_model(rng: np.random.Generator) -> Thing:
