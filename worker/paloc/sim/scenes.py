@@ -195,17 +195,9 @@ def _corridor() -> Scene:
     )
 
 
-def _multilevel() -> Scene:
-    b = Builder()
-    rise, x0, x1 = 1.5, 0.0, 12.0
-    yr = 1.6  # ramp half width
-    b.aabb("lower_floor", (-14.2, -8.2, -0.2), (x1, 8.2, 0.0), 0.35)
-    b.aabb("upper_floor", (x1, -8.2, -0.2), (26.2, 8.2, rise), 0.4)
-    b.aabb("ceiling", (-14.2, -8.2, 6.0), (26.2, 8.2, 6.2), 0.8)
-    b.aabb("wall_n", (-14.2, 8.0, 0), (26.2, 8.2, 6), 0.7)
-    b.aabb("wall_s", (-14.2, -8.2, 0), (26.2, -8.0, 6), 0.7)
-    b.aabb("wall_w", (-14.2, -8.0, 0), (-14.0, 8.0, 6), 0.7)
-    b.aabb("wall_e", (26.0, -8.0, 0), (26.2, 8.0, 6), 0.7)
+def _ramp_and_stairs(b: Builder, x0: float, x1: float, rise: float, yr: float) -> None:
+    """The atrium's ramp (x0..x1, half width ``yr``) with handrails, the stairs beside it and
+    the balustrade along the upper floor's edge, which leaves both open."""
     b.prism_xz("ramp", [(x0, 0.0), (x1, 0.0), (x1, rise)], -yr, yr, 0.45)
     slope = np.arctan2(rise, x1 - x0)
     for y in (-yr - 0.05, yr + 0.05):
@@ -219,16 +211,28 @@ def _multilevel() -> Scene:
         for xp in np.linspace(x0 + 0.5, x1 - 0.5, 6):
             zt = rise * (xp - x0) / (x1 - x0)
             b.box("rail_post", (xp, y, (zt + 1.0) / 2), (0.05, 0.05, zt + 1.0), albedo=0.8)
-    # stairs beside the ramp
     n_steps = 10
     run = 6.0 / n_steps
     for i in range(n_steps):
         b.aabb(
             "step", (6.0 + i * run, 3.0, 0.0), (6.0 + (i + 1) * run, 5.0, (i + 1) * rise / 10), 0.5
         )
-    # balustrade along the upper edge, leaving the ramp and the stairs open
     for ya, yb in ((-8.0, -yr - 0.1), (yr + 0.1, 3.0), (5.0, 8.0)):
         b.aabb("balustrade", (x1 + 0.05, ya, rise), (x1 + 0.12, yb, rise + 1.0), 0.9)
+
+
+def _multilevel() -> Scene:
+    b = Builder()
+    rise, x0, x1 = 1.5, 0.0, 12.0
+    yr = 1.6  # ramp half width
+    b.aabb("lower_floor", (-14.2, -8.2, -0.2), (x1, 8.2, 0.0), 0.35)
+    b.aabb("upper_floor", (x1, -8.2, -0.2), (26.2, 8.2, rise), 0.4)
+    b.aabb("ceiling", (-14.2, -8.2, 6.0), (26.2, 8.2, 6.2), 0.8)
+    b.aabb("wall_n", (-14.2, 8.0, 0), (26.2, 8.2, 6), 0.7)
+    b.aabb("wall_s", (-14.2, -8.2, 0), (26.2, -8.0, 6), 0.7)
+    b.aabb("wall_w", (-14.2, -8.0, 0), (-14.0, 8.0, 6), 0.7)
+    b.aabb("wall_e", (26.0, -8.0, 0), (26.2, 8.0, 6), 0.7)
+    _ramp_and_stairs(b, x0, x1, rise, yr)
     for x, y in ((-6, 5), (-6, -5), (4, -5.5), (18, 5), (18, -5), (24, 0.0)):
         zb = rise if x > x1 else 0.0
         b.box("pillar", (x, y, (6.0 + zb) / 2), (0.6, 0.6, 6.0 - zb), albedo=0.7)
