@@ -33,7 +33,7 @@ from paloc.io.point_clouds import write_pcd, write_ply
 from paloc.sim.bag_recording import BagStreams, ProgressFn, open_bag_writers, record_sweeps
 from paloc.sim.ground_truth import scan_stamps, write_ground_truth
 from paloc.sim.lidar import LidarSimulator
-from paloc.sim.lidar_models import MODELS, get_model
+from paloc.sim.lidar_models import MODELS, LidarModel, get_model
 from paloc.sim.scenes import SCENES
 from paloc.sim.sequence_imu import sequence_imu
 from paloc.sim.sim_config import IMU_RATES, SimConfig
@@ -78,15 +78,7 @@ def simulate_sequence(
     clock["map"] = time.perf_counter()
 
     lidar_topic = config.lidar_topic or model.topic
-    lidar = LidarSimulator(
-        model,
-        world.lidar_raycaster(),
-        traj,
-        T_bl,
-        range_noise=noise["range_noise"],
-        dropout=noise["dropout"],
-        seed=config.seed,
-    )
+    lidar = _lidar_simulator(world, model, T_bl, noise)
     points_total = 0
     if config.write_bags:  # sweeps only feed the bags
         with open_bag_writers(files, config.formats) as writers:
@@ -127,6 +119,21 @@ def simulate_sequence(
         scan_stamps_ns=scans.abs_ns,
         map_points=map_points,
         timings=_timings(clock, world),
+    )
+
+
+def _lidar_simulator(
+    world: SimWorld, model: LidarModel, T_bl: np.ndarray, noise: dict
+) -> LidarSimulator:
+    """The LiDAR on the body, seeing what the world's raycaster returns, with the noise."""
+    return LidarSimulator(
+        model,
+        world.lidar_raycaster(),
+        world.trajectory,
+        T_bl,
+        range_noise=noise["range_noise"],
+        dropout=noise["dropout"],
+        seed=world.config.seed,
     )
 
 
