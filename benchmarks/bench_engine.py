@@ -96,8 +96,9 @@ def errors(gt: Trajectory, est: Trajectory, align: str) -> dict:
 def map_only_icp(bag: Path, map_path: Path, cfg: EngineConfig, T0: np.ndarray) -> Trajectory:
     """Baseline: per-frame full-prior ICP against the map, chained by odometry, no graph."""
     from paloc.engine.inputs import extrinsic
-    from paloc.engine.map_factor import MapMatcher, PriorMap
+    from paloc.engine.map_factor import MapMatcher
     from paloc.engine.odometry import KissOdometry
+    from paloc.engine.prior_map import PriorMap
     from paloc.io.bag_reader import SequenceReader
     from paloc.io.map_loader import load_map
 

@@ -42,7 +42,7 @@ def main() -> None:
 
     from paloc.engine.config import load_config
     from paloc.engine.initialization import InitialisationError, initialise
-    from paloc.engine.map_factor import PriorMap
+    from paloc.engine.prior_map import PriorMap
     from paloc.io.map_loader import load_map
     from paloc.sim.lidar_models import get_model
     from paloc.sim.scenes import build_scene

@@ -22,7 +22,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from paloc.engine.config import load_config
 from paloc.engine.deskew import deskew
-from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_factor import MapMatcher
+from paloc.engine.prior_map import PriorMap
 from paloc.io.bag_reader import SequenceReader
 from paloc.io.map_loader import load_map
 from paloc.io.trajectory_io import read_tum

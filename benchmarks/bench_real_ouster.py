@@ -24,8 +24,9 @@ import numpy as np
 
 from paloc.engine.config import load_config
 from paloc.engine.initialization import initialise
-from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_factor import MapMatcher
 from paloc.engine.pipeline import run
+from paloc.engine.prior_map import PriorMap
 from paloc.io.map_loader import load_map
 from paloc.io.ouster_bag import convert_ouster
 from paloc.io.ouster_metadata import OusterMetadata

@@ -7,7 +7,9 @@ import pytest
 from gtsam.symbol_shorthand import X
 
 from paloc.engine.config import MapFactorConfig
-from paloc.engine.map_factor import MapMatcher, PriorMap, ScanCells
+from paloc.engine.map_factor import MapMatcher
+from paloc.engine.prior_map import PriorMap
+from paloc.engine.scan_cells import ScanCells
 
 
 def _plane(rng, origin, u, v, nu, nv, step=0.1):

@@ -16,9 +16,10 @@ from paloc.engine.initialization import (
     initialise,
     relocalise,
 )
-from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_factor import MapMatcher
 from paloc.engine.map_occupancy import Occupancy
 from paloc.engine.pose_verifier import degenerate_axes
+from paloc.engine.prior_map import PriorMap
 from paloc.engine.start_search import floor_cells
 
 

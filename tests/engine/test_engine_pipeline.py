@@ -11,8 +11,8 @@ import pytest
 from paloc.core.pose import parse_initial_pose
 from paloc.engine.config import load_config
 from paloc.engine.initialization import DegenerateStartError, InitialisationError, initialise
-from paloc.engine.map_factor import PriorMap
 from paloc.engine.pipeline import RunCancelledError, run
+from paloc.engine.prior_map import PriorMap
 from paloc.errors import ConfigError, InputFileError, PalocError
 from paloc.io.map_loader import load_map
 from paloc.io.trajectory_io import read_tum

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from paloc.engine.config import EngineConfig
-from paloc.engine.map_factor import PriorMap
+from paloc.engine.prior_map import PriorMap
 from paloc.engine.quality import FrameTrust, certify, measured_offset, observed_directions, scan_fit
 
 

@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from paloc.engine.config import InitConfig
-from paloc.engine.map_factor import PriorMap
 from paloc.engine.pose_verifier import SearchScan, Verifier, verifier
+from paloc.engine.prior_map import PriorMap
 from paloc.engine.start_search import (
     Region,
     SearchSetup,

@@ -23,7 +23,7 @@ from paloc.core.pose import ROTATION_TOLERANCE
 from paloc.engine import map_cache
 from paloc.engine.config import EngineConfig, rigid_problem
 from paloc.engine.imu_outliers import ImuOutliers, clean
-from paloc.engine.map_factor import PriorMap
+from paloc.engine.prior_map import PriorMap
 from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_reader import SequenceReader
 from paloc.io.local_origin import shift_pose

@@ -14,8 +14,9 @@ import numpy as np
 import small_gicp
 
 from paloc.engine.config import InitConfig, MapFactorConfig
-from paloc.engine.map_factor import MapMatcher, PriorMap
+from paloc.engine.map_factor import MapMatcher
 from paloc.engine.map_occupancy import Occupancy
+from paloc.engine.prior_map import PriorMap
 
 # The refinement's structure (its tuning values are in ``InitConfig``): refinement stages
 # (gate m, scan resolution), the occupancy grids shared by the gates, and the tolerance of the

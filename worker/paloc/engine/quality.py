@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from paloc.engine.config import EngineConfig
-from paloc.engine.map_factor import PriorMap
+from paloc.engine.prior_map import PriorMap
 
 CERTIFIED, BRIDGED, LOST = "certified", "bridged", "lost"
 VERDICTS = ("pass", "degraded", "fail")

@@ -18,8 +18,8 @@ from scipy.spatial.transform import Rotation
 from paloc.core.geometry import pose_matrix
 from paloc.engine.carrier_height import ground_plane
 from paloc.engine.config import InitConfig
-from paloc.engine.map_factor import PriorMap
 from paloc.engine.map_occupancy import Occupancy
+from paloc.engine.prior_map import PriorMap
 
 
 @dataclass
