@@ -142,15 +142,7 @@ def initialise(
     ver = verifier(prior, cfg, threads)
     scan = SearchScan(scan_body, cfg)
     if given is not None:
-        T, fit, rmse = ver.refine(scan, np.asarray(given, float))
-        if fit < cfg.min_fitness or rmse > cfg.max_rmse:
-            raise InitialisationError(
-                f"initial pose: the given pose does not fit the map after refinement "
-                f"(inlier share {fit:.2f} < {cfg.min_fitness} "
-                f"or rmse {rmse:.3f} m > {cfg.max_rmse})"
-            )
-        return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
-
+        return _refine_given(ver, scan, np.asarray(given, float), cfg)
     setup = search_setup(scan_body, acc_body, cfg, every_height=region is None)
     margin = cfg.confirm_margin if confirm else cfg.ambiguity_margin
     results, n_tried = _search(ver, scan, prior, cfg, setup, region, margin)
@@ -202,6 +194,18 @@ def initialise(
         height_source=setup.height_source,
         up_sources=setup.up_sources,
     )
+
+
+def _refine_given(ver: Verifier, scan: SearchScan, given: np.ndarray, cfg: InitConfig):
+    """A given pose refined, under the same fit and rmse tests as a found one."""
+    T, fit, rmse = ver.refine(scan, given)
+    if fit < cfg.min_fitness or rmse > cfg.max_rmse:
+        raise InitialisationError(
+            f"initial pose: the given pose does not fit the map after refinement "
+            f"(inlier share {fit:.2f} < {cfg.min_fitness} "
+            f"or rmse {rmse:.3f} m > {cfg.max_rmse})"
+        )
+    return InitResult(T, "given", fit, rmse, 1, 1, None, ver.unpulled_axes(scan, T))
 
 
 def _search(
