@@ -18,7 +18,7 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from paloc import __version__
-from paloc_server import errors
+from paloc_server.api import errors
 from paloc_server.api.deps import current_user
 from paloc_server.api.routes import (
     evaluations,
