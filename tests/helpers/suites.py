@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from paloc_server import crud
-from paloc_server.core.security import issue_token
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, PriorMap, RunAttempt, Sequence, utcnow
 
@@ -59,7 +58,7 @@ def add_user(sessions, name: str, role: str = "member") -> str:  # type: ignore[
     """A user and an API token for them."""
     with sessions() as db:
         user = crud.create_user(db, name, role)
-        token, _ = issue_token(db, user, "tests", timedelta(days=1))
+        token, _ = crud.issue_token(db, user, "tests", timedelta(days=1))
         db.commit()
     return token
 

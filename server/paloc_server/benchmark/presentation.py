@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from paloc_server import crud_suites
+from paloc_server import crud
 from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.benchmark.hidden import visible_result
 from paloc_server.benchmark.leaderboard import NUMBERS
@@ -33,13 +33,13 @@ def sees(user: User, owner_id: int | None) -> bool:
 
 
 def suite_detail(db: Session, user: User, suite: Suite, version: int | None) -> SuiteDetail:
-    sequences = crud_suites.sequences_of(db, suite, version)
+    sequences = crud.sequences_of(db, suite, version)
     owners = truth_owners(db, {s.run_id for s in sequences})
     return SuiteDetail(
         **{k: getattr(suite, k) for k in SuiteDetail.model_fields if hasattr(suite, k)},
         formula_text=ScoreFormula(**suite.formula).text(),
         shown_version=version or suite.version,
-        versions=[SuiteVersionOut.model_validate(v) for v in crud_suites.versions_of(db, suite.id)],
+        versions=[SuiteVersionOut.model_validate(v) for v in crud.versions_of(db, suite.id)],
         sequences=[
             SuiteSequenceOut(
                 name=s.name,
@@ -80,7 +80,7 @@ def visible_sequences(
 def submission_detail(
     db: Session, user: User, suite: Suite, submission: Submission, version: int
 ) -> SubmissionDetail:
-    score = crud_suites.score_of(db, submission.id, version)
+    score = crud.score_of(db, submission.id, version)
     owner = db.get(User, submission.owner_id)
     base = submission_out(submission, score, owner.username if owner else "", version)
     return SubmissionDetail(

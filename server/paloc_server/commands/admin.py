@@ -37,7 +37,6 @@ def create_user(
     """Create a user and print a first API token (shown once)."""
     from paloc.errors import ConfigError
     from paloc_server import crud
-    from paloc_server.core.security import issue_token
     from paloc_server.schemas import check_new_user
 
     if role not in ("admin", "member"):
@@ -48,7 +47,7 @@ def create_user(
         if crud.user_by_name(db, username):
             raise ConfigError("username", f"user {username!r} already exists")
         user = crud.create_user(db, username, role, password)
-        token, _ = issue_token(db, user, token_name, token_lifetime())
+        token, _ = crud.issue_token(db, user, token_name, token_lifetime())
         db.commit()
     typer.echo(token)
 
@@ -61,13 +60,12 @@ def create_token(
     """Print a new API token for an existing user."""
     from paloc.errors import ConfigError
     from paloc_server import crud
-    from paloc_server.core.security import issue_token
 
     with _session() as db:
         user = crud.user_by_name(db, username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        token, _ = issue_token(db, user, name, token_lifetime())
+        token, _ = crud.issue_token(db, user, name, token_lifetime())
         db.commit()
     typer.echo(token)
 

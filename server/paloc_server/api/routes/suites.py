@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import PlainTextResponse
 
-from paloc_server import crud_suites
+from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
 from paloc_server.api.deps import SuiteVersionQuery as Version
 from paloc_server.benchmark import lifecycle
@@ -34,7 +34,7 @@ Id = Path(ge=1, le=2**31 - 1)
 
 @router.get("", response_model=list[SuiteOut], summary="Benchmarks, newest first")
 def list_suites(db: DB, user: CurrentUser) -> list[Suite]:
-    return crud_suites.suites(db)
+    return crud.all_suites(db)
 
 
 @router.post("", response_model=SuiteDetail, status_code=201, summary="Create a benchmark")
@@ -54,7 +54,7 @@ def create(body: SuiteCreate, db: DB, user: CurrentUser, storage: StorageDep) ->
 
 @router.get("/{ident}", response_model=SuiteDetail, summary="A benchmark at one version")
 def get_one(db: DB, user: CurrentUser, version: Version = None, ident: int = Id) -> SuiteDetail:
-    return suite_detail(db, user, crud_suites.get_suite(db, ident), version)
+    return suite_detail(db, user, crud.get_suite(db, ident), version)
 
 
 @router.put(
@@ -70,7 +70,7 @@ async def designate(
     name: Annotated[str, Path(max_length=64)],
     ident: int = Id,
 ) -> SuiteDetail:
-    suite = crud_suites.get_suite(db, ident)
+    suite = crud.get_suite(db, ident)
     await run_in_threadpool(
         lifecycle.designate, db, storage, suite, user, name, body.run_id, body.hidden
     )
@@ -84,8 +84,8 @@ async def designate(
     summary="Score every submission again with the current evaluator (current version)",
 )
 async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> SuiteDetail:
-    suite = crud_suites.get_suite(db, ident)
-    crud_suites.check_maintainer(suite, user)
+    suite = crud.get_suite(db, ident)
+    crud.check_maintainer(suite, user)
     await run_in_threadpool(lifecycle.rescore, db, storage, suite)
     db.commit()
     return suite_detail(db, user, suite, None)
@@ -110,14 +110,14 @@ def leaderboard(
     label: Annotated[str | None, Query(max_length=255, description="labels containing")] = None,
     format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
 ) -> list[dict] | PlainTextResponse:
-    suite = crud_suites.get_suite(db, ident)
+    suite = crud.get_suite(db, ident)
     number = version or suite.version
-    names = {s.name for s in crud_suites.sequences_of(db, suite, number)}
+    names = {s.name for s in crud.sequences_of(db, suite, number)}
     if sequence is not None and sequence not in names:
-        raise crud_suites.NotFoundError(f"benchmark {suite.name!r} sequence", sequence)
+        raise crud.NotFoundError(f"benchmark {suite.name!r} sequence", sequence)
     scored = [
         Scored(submission, username, figures)
-        for submission, score, username in crud_suites.scores_of(db, suite.id, number)
+        for submission, score, username in crud.scores_of(db, suite.id, number)
         if (figures := figures_of(score, sequence)) is not None
     ]
     rows = board(scored, aggregate, n, sort, reverse, label)
@@ -144,10 +144,10 @@ def compare(
     version: Version = None,
     ident: int = Id,
 ) -> SubmissionComparison:
-    suite = crud_suites.get_suite(db, ident)
+    suite = crud.get_suite(db, ident)
     number = version or suite.version
     first, second = (
-        submission_detail(db, user, suite, crud_suites.submission_of_suite(db, suite, i), number)
+        submission_detail(db, user, suite, crud.submission_of_suite(db, suite, i), number)
         for i in (a, b)
     )
     return SubmissionComparison(

@@ -10,7 +10,6 @@ from fastapi.concurrency import run_in_threadpool
 
 from paloc_server import crud
 from paloc_server.api.deps import DB, AdminUser, CurrentUser, SettingsDep
-from paloc_server.core.security import issue_token
 from paloc_server.models import ApiToken, User
 from paloc_server.schemas import Login, NewToken, TokenCreate, TokenOut, UserCreate, UserOut
 from paloc_server.sign_in import verify
@@ -37,7 +36,7 @@ async def login(body: Login, db: DB, request: Request, settings: SettingsDep) ->
     assert user is not None
     await run_in_threadpool(guard.succeeded, body.username)
     crud.rotate_sign_in_tokens(db, user, settings.max_sign_in_tokens - 1)
-    token, row = issue_token(
+    token, row = crud.issue_token(
         db, user, "sign-in", timedelta(hours=settings.sign_in_token_hours), sign_in=True
     )
     db.commit()
@@ -53,7 +52,7 @@ def me(user: CurrentUser) -> User:
 
 @router.get("/users", response_model=list[UserOut], summary="All users (admin)")
 def list_users(db: DB, _admin: AdminUser) -> list[User]:
-    return crud.users(db)
+    return crud.all_users(db)
 
 
 @router.post("/users", response_model=UserOut, status_code=201, summary="Create a user (admin)")
@@ -92,7 +91,7 @@ def list_tokens(db: DB, user: CurrentUser) -> list[ApiToken]:
 @router.post("/tokens", response_model=NewToken, status_code=201, summary="New API token")
 def create_token(body: TokenCreate, db: DB, user: CurrentUser, settings: SettingsDep) -> NewToken:
     days = min(body.expires_days or settings.api_token_days, settings.api_token_days)
-    token, row = issue_token(db, user, body.name, timedelta(days=days))
+    token, row = crud.issue_token(db, user, body.name, timedelta(days=days))
     db.commit()
     return NewToken(
         token=token, id=row.id, expires_at=row.expires_at, user=UserOut.model_validate(user)
