@@ -18,9 +18,9 @@ from typing import Any
 
 from paloc.core.pose import initial_pose_matrix
 from paloc.errors import PalocError
+from paloc_server.core.parent import die_with_parent
 from paloc_server.jobs.failures import classify, describe
 from paloc_server.jobs.jsonfile import read_json, write_json
-from paloc_server.jobs.parent import die_with_parent
 from paloc_server.redact import user_message
 
 

@@ -12,9 +12,9 @@ import threading
 
 from paloc_server.core.db import migrate
 from paloc_server.core.logs import configure_logging
+from paloc_server.core.parent import die_with_supervisor
 from paloc_server.jobs.context import job_context
 from paloc_server.jobs.health import start_health
-from paloc_server.jobs.parent import die_with_supervisor
 from paloc_server.jobs.reaper import start_reaper
 from paloc_server.jobs.registry import start_registry
 from paloc_server.jobs.runner import worker_name

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 
 from paloc_server.core.config import Settings
-from paloc_server.jobs.parent import PARENT_ENV
+from paloc_server.core.parent import PARENT_ENV
 
 log = logging.getLogger("paloc.serve")
 FIRST_BACKOFF_S = 0.5

@@ -172,7 +172,7 @@ def _write(path: Path, answer: dict[str, Any]) -> None:
 
 def main() -> int:
     spec = json.loads(sys.stdin.read())
-    from paloc_server.jobs.parent import die_with_parent
+    from paloc_server.core.parent import die_with_parent
 
     die_with_parent(int(spec["parent_pid"]))
     validator = _load(spec["validator"])

@@ -1,8 +1,10 @@
 """Children that die with their parent: ``PR_SET_PDEATHSIG`` and a check that the parent is
 still the one that started us (it may have died before the call took effect).
 
-Used by the compute process (SIGKILL when its worker dies) and by the worker that
-``paloc serve`` embeds (SIGTERM when serve dies, so it hands its runs back first).
+Used by the compute process (SIGKILL when its worker dies), the upload validation child
+(``services.validate_child``) and the worker that ``paloc serve`` embeds (SIGTERM when serve
+dies, so it hands its runs back first); in ``core`` because the jobs and the services both
+start such children.
 """
 
 from __future__ import annotations
