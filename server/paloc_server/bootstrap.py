@@ -26,9 +26,9 @@ def ensure_admin(sessions: sessionmaker[Session], settings: Settings) -> bool:
         return False
     password = settings.admin_password.get_secret_value() if settings.admin_password else None
     with sessions() as db:
-        if crud.user_by_name(db, username) is not None:
+        if crud.user_by_name(db, username=username) is not None:
             return False
-        crud.create_user(db, username, "admin", password or None)
+        crud.create_user(db, username=username, role="admin", password=password or None)
         try:
             db.commit()
         except IntegrityError:  # another API replica created it at the same moment

@@ -8,7 +8,7 @@ from paloc_server.models import PriorMap, Sequence, utcnow
 
 def new_run(sessions, max_attempts: int = 3) -> int:  # type: ignore[no-untyped-def]
     with sessions() as db:
-        user = crud.create_user(db, f"u{utcnow().timestamp()}")
+        user = crud.create_user(db, username=f"u{utcnow().timestamp()}")
         seq = Sequence(
             owner_id=user.id,
             name="s",
@@ -29,6 +29,15 @@ def new_run(sessions, max_attempts: int = 3) -> int:  # type: ignore[no-untyped-
         )
         db.add_all([seq, pmap])
         db.flush()
-        run = crud.create_run(db, user, seq, pmap, "", {}, None, max_attempts)
+        run = crud.create_run(
+            db,
+            owner=user,
+            sequence=seq,
+            prior_map=pmap,
+            preset="",
+            overrides={},
+            initial_pose=None,
+            max_attempts=max_attempts,
+        )
         db.commit()
         return run.id

@@ -57,8 +57,8 @@ def zipped(files: dict[str, str]) -> bytes:
 def add_user(sessions, name: str, role: str = "member") -> str:  # type: ignore[no-untyped-def]
     """A user and an API token for them."""
     with sessions() as db:
-        user = crud.create_user(db, name, role)
-        token, _ = crud.issue_token(db, user, "tests", timedelta(days=1))
+        user = crud.create_user(db, username=name, role=role)
+        token, _ = crud.issue_token(db, user=user, name="tests", lifetime=timedelta(days=1))
         db.commit()
     return token
 
@@ -81,7 +81,7 @@ def publish_run(sessions, storage: Storage, username: str, rows: np.ndarray) -> 
     """A succeeded run of ``username`` whose ground truth is ``rows`` (every frame
     certified), with the outputs a real run has; returns its id."""
     with sessions() as db:
-        user = crud.user_by_name(db, username)
+        user = crud.user_by_name(db, username=username)
         marker = f"{rows[0, 1]:.6f}{len(rows)}{utcnow().timestamp()}"
         seq = Sequence(owner_id=user.id, name="walk", filename="walk.bag", sha256=marker[:64],
                        size=1, storage_key="k", info={})  # fmt: skip
@@ -89,7 +89,16 @@ def publish_run(sessions, storage: Storage, username: str, rows: np.ndarray) -> 
                         size=1, storage_key="k", info={})  # fmt: skip
         db.add_all([seq, pmap])
         db.flush()
-        run = crud.create_run(db, user, seq, pmap, "", {}, [0, 0, 1, 0, 0, 0, 1], 3)
+        run = crud.create_run(
+            db,
+            owner=user,
+            sequence=seq,
+            prior_map=pmap,
+            preset="",
+            overrides={},
+            initial_pose=[0, 0, 1, 0, 0, 0, 1],
+            max_attempts=3,
+        )
         run.state, run.attempt, run.finished_at = "succeeded", 1, utcnow()
         run.quality_verdict, run.certified_coverage, run.quality = "pass", 1.0, PASS
         diagnostics = "frame,t,status\n" + "".join(

@@ -51,7 +51,7 @@ def sessions(request: pytest.FixtureRequest, tmp_path: Path):  # type: ignore[no
 
 def _suite_and_user(sessions, name: str) -> tuple[int, int]:  # type: ignore[no-untyped-def]
     with sessions() as db:
-        user = crud.create_user(db, f"u-{name}")
+        user = crud.create_user(db, username=f"u-{name}")
         suite = Suite(owner_id=user.id, name=name, quota_per_day=QUOTA)
         db.add(suite)
         db.commit()

@@ -72,7 +72,7 @@ def guard_truth(db: Session, user: User, run: Run) -> None:
 def visible_evaluation(db: Session, user: User, ident: int) -> Evaluation:
     """An evaluation ``user`` may see (``crud.get_visible_evaluation``); a reader of a hidden
     ground truth's run is refused (403) someone else's evaluation against it."""
-    evaluation = get_visible_evaluation(db, ident, user)
+    evaluation = get_visible_evaluation(db, ident=ident, user=user)
     if user.role != "admin" and evaluation.owner_id != user.id:
         guard_truth(db, user, db.get(Run, evaluation.run_id))
     return evaluation

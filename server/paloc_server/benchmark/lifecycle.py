@@ -20,7 +20,7 @@ from paloc_server.services.scoring import trajectory_path
 
 def ground_truth_run(db: Session, storage: Storage, user: User, run_id: int, name: str) -> Run:
     """A run ``user`` may designate: their own (any, for an admin) with a trajectory."""
-    run = crud.get_owned(db, Run, run_id, user)
+    run = crud.get_owned(db, model=Run, ident=run_id, user=user)
     if run.state != "succeeded" or trajectory_path(db, storage, run.id) is None:
         raise SubmissionError(
             f"sequence {name}: run {run_id} has no ground truth yet (state {run.state})"
@@ -35,7 +35,7 @@ def create_suite(
     fields: dict[str, Any],
     sequences: list[tuple[str, int, bool]],
 ) -> Suite:
-    if crud.suite_by_name(db, fields["name"]) is not None:
+    if crud.suite_by_name(db, name=fields["name"]) is not None:
         raise crud.ConflictError(f"a benchmark named {fields['name']!r} exists already")
     names = [name for name, _, _ in sequences]
     repeated = sorted({n for n in names if names.count(n) > 1})
@@ -46,7 +46,7 @@ def create_suite(
     suite = Suite(owner_id=owner.id, **fields)
     db.add(suite)
     db.flush()
-    crud.add_version(db, suite, sequences, "created")
+    crud.add_version(db, suite=suite, sequences=sequences, note="created")
     return suite
 
 
@@ -54,7 +54,7 @@ def store_score(
     db: Session, submission: Submission, version: int, result: SubmissionResult
 ) -> SubmissionScore:
     """Insert or replace the submission's score against ``version``."""
-    row = crud.score_of(db, submission.id, version) or SubmissionScore(
+    row = crud.score_of(db, submission_id=submission.id, version=version) or SubmissionScore(
         submission_id=submission.id, version=version
     )
     row.evaluator_version = result.evaluator_version
@@ -78,8 +78,8 @@ def rescore(db: Session, storage: Storage, suite: Suite, version: int | None = N
     """Score every submission of the suite against ``version`` (the current one) with the
     current evaluator; a submission the version cannot score keeps a row saying why."""
     number = version or suite.version
-    sequences = crud.sequences_of(db, suite, number)
-    submissions = crud.submissions_of(db, suite.id)
+    sequences = crud.sequences_of(db, suite=suite, version=number)
+    submissions = crud.submissions_of(db, suite_id=suite.id)
     for submission in submissions:
         files = _stored_files(storage, submission)
         result = score_submission(db, storage, suite, sequences, files, strict=False)
@@ -99,8 +99,8 @@ def designate(
     """Make ``run_id`` the ground truth of sequence ``name`` in a new version (hidden as the
     sequence was, unless ``hidden`` says otherwise); returns how many submissions were
     scored again."""
-    crud.check_maintainer(suite, user)
-    current = crud.sequences_of(db, suite)
+    crud.check_maintainer(suite=suite, user=user)
+    current = crud.sequences_of(db, suite=suite)
     if name not in {s.name for s in current}:
         raise crud.NotFoundError(f"benchmark {suite.name!r} sequence", name)
     ground_truth_run(db, storage, user, run_id, name)
@@ -110,7 +110,9 @@ def designate(
         else (s.name, s.run_id, s.hidden)
         for s in current
     ]
-    crud.add_version(db, suite, rows, f"sequence {name}: ground truth run {run_id}")
+    crud.add_version(
+        db, suite=suite, sequences=rows, note=f"sequence {name}: ground truth run {run_id}"
+    )
     return rescore(db, storage, suite)
 
 
@@ -127,7 +129,7 @@ def submit(
     """Take a quota slot (kept when the submission is refused), validate and score every
     file, then store the submission."""
     claim_quota(db, suite, user)
-    sequences = crud.sequences_of(db, suite)
+    sequences = crud.sequences_of(db, suite=suite)
     found = collect(files, [s.name for s in sequences], workdir, limit)
     result = score_submission(db, storage, suite, sequences, found)
     stored = {}

@@ -33,13 +33,15 @@ def sees(user: User, owner_id: int | None) -> bool:
 
 
 def suite_detail(db: Session, user: User, suite: Suite, version: int | None) -> SuiteDetail:
-    sequences = crud.sequences_of(db, suite, version)
+    sequences = crud.sequences_of(db, suite=suite, version=version)
     owners = truth_owners(db, {s.run_id for s in sequences})
     return SuiteDetail(
         **{k: getattr(suite, k) for k in SuiteDetail.model_fields if hasattr(suite, k)},
         formula_text=ScoreFormula(**suite.formula).text(),
         shown_version=version or suite.version,
-        versions=[SuiteVersionOut.model_validate(v) for v in crud.versions_of(db, suite.id)],
+        versions=[
+            SuiteVersionOut.model_validate(v) for v in crud.versions_of(db, suite_id=suite.id)
+        ],
         sequences=[
             SuiteSequenceOut(
                 name=s.name,
@@ -80,7 +82,7 @@ def visible_sequences(
 def submission_detail(
     db: Session, user: User, suite: Suite, submission: Submission, version: int
 ) -> SubmissionDetail:
-    score = crud.score_of(db, submission.id, version)
+    score = crud.score_of(db, submission_id=submission.id, version=version)
     owner = db.get(User, submission.owner_id)
     base = submission_out(submission, score, owner.username if owner else "", version)
     return SubmissionDetail(

@@ -44,10 +44,10 @@ def create_user(
     # the rules of the API's user creation (POST /users), before the database is opened
     check_new_user(username, role, password, {"password": "--password", "role": "--role"})
     with _session() as db:
-        if crud.user_by_name(db, username):
+        if crud.user_by_name(db, username=username):
             raise ConfigError("username", f"user {username!r} already exists")
-        user = crud.create_user(db, username, role, password)
-        token, _ = crud.issue_token(db, user, token_name, token_lifetime())
+        user = crud.create_user(db, username=username, role=role, password=password)
+        token, _ = crud.issue_token(db, user=user, name=token_name, lifetime=token_lifetime())
         db.commit()
     typer.echo(token)
 
@@ -62,10 +62,10 @@ def create_token(
     from paloc_server import crud
 
     with _session() as db:
-        user = crud.user_by_name(db, username)
+        user = crud.user_by_name(db, username=username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        token, _ = crud.issue_token(db, user, name, token_lifetime())
+        token, _ = crud.issue_token(db, user=user, name=name, lifetime=token_lifetime())
         db.commit()
     typer.echo(token)
 
@@ -77,10 +77,10 @@ def revoke_tokens(username: Annotated[str, typer.Argument(help="existing user")]
     from paloc_server import crud
 
     with _session() as db:
-        user = crud.user_by_name(db, username)
+        user = crud.user_by_name(db, username=username)
         if user is None:
             raise ConfigError("username", f"no user {username!r}")
-        count = crud.revoke_tokens(db, user.id)
+        count = crud.revoke_tokens(db, user_id=user.id)
         db.commit()
     typer.echo(f"revoked {count} tokens of {username}")
 
@@ -100,7 +100,7 @@ def prune_uploads(
 
     storage = Storage(get_settings().storage_path)
     with _session() as db:
-        old = crud.unfinished_uploads(db, timedelta(days=days))
+        old = crud.unfinished_uploads(db, older_than=timedelta(days=days))
         for upload in old:
             storage.upload_part(upload.id).unlink(missing_ok=True)
             db.delete(upload)

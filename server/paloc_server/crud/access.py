@@ -23,7 +23,7 @@ def _kind_of(model: type) -> str:
     return next(k for k, m in KINDS.items() if m is model)
 
 
-def visible(stmt: Select, model: type, user: User) -> Select:
+def visible(stmt: Select, *, model: type, user: User) -> Select:
     """Restrict a select over ``model`` to rows ``user`` may read."""
     if user.role == "admin":
         return stmt
@@ -33,24 +33,24 @@ def visible(stmt: Select, model: type, user: User) -> Select:
     return stmt.where(or_(model.owner_id == user.id, model.id.in_(shared)))
 
 
-def get_visible(db: Session, model: type[T], ident: int, user: User) -> T:
-    obj = db.scalar(visible(select(model).where(model.id == ident), model, user))
+def get_visible(db: Session, *, model: type[T], ident: int, user: User) -> T:
+    obj = db.scalar(visible(select(model).where(model.id == ident), model=model, user=user))
     if obj is None:
         raise NotFoundError(_kind_of(model), ident)
     return obj
 
 
-def get_owned(db: Session, model: type[T], ident: int, user: User) -> T:
+def get_owned(db: Session, *, model: type[T], ident: int, user: User) -> T:
     """Like ``get_visible`` but for changes: a shared reader gets 403."""
-    obj = get_visible(db, model, ident, user)
+    obj = get_visible(db, model=model, ident=ident, user=user)
     if user.role != "admin" and obj.owner_id != user.id:
         raise ForbiddenError(f"{_kind_of(model)} {ident} is shared with you read-only")
     return obj
 
 
-def share(db: Session, model: type, ident: int, owner: User, username: str) -> Share:
-    get_owned(db, model, ident, owner)
-    target = user_by_name(db, username)
+def share(db: Session, *, model: type, ident: int, owner: User, username: str) -> Share:
+    get_owned(db, model=model, ident=ident, user=owner)
+    target = user_by_name(db, username=username)
     if target is None:
         raise NotFoundError("user", username)
     kind = _kind_of(model)

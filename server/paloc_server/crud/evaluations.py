@@ -12,23 +12,24 @@ from paloc_server.crud.errors import NotFoundError
 from paloc_server.models import Evaluation, Run, User
 
 
-def get_visible_evaluation(db: Session, ident: int, user: User) -> Evaluation:
+def get_visible_evaluation(db: Session, *, ident: int, user: User) -> Evaluation:
     """An evaluation as its owner, an admin or a reader of its run may see it (else not
     found); a hidden ground truth's guard is the caller's (``benchmark.hidden``)."""
     evaluation = db.get(Evaluation, ident)
     if evaluation is None:
         raise NotFoundError("evaluation", ident)
     if user.role != "admin" and evaluation.owner_id != user.id:
-        get_visible(db, Run, evaluation.run_id, user)  # readers of the run may see it
+        # readers of the run may see it
+        get_visible(db, model=Run, ident=evaluation.run_id, user=user)
     return evaluation
 
 
-def evaluations_of_run(db: Session, run_id: int) -> list[Evaluation]:
+def evaluations_of_run(db: Session, *, run_id: int) -> list[Evaluation]:
     stmt = select(Evaluation).where(Evaluation.run_id == run_id)
     return list(db.scalars(stmt.order_by(Evaluation.id)))
 
 
-def scored_on_sequence(db: Session, sequence_id: int) -> list[Any]:
+def scored_on_sequence(db: Session, *, sequence_id: int) -> list[Any]:
     """(evaluation, its run's verdict) of every scored evaluation on the sequence's runs, best
     ATE first."""
     return list(

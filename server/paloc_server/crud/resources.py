@@ -13,7 +13,7 @@ from paloc_server.models import PriorMap, Run, Sequence, User
 
 
 def find_duplicate(
-    db: Session, kind: str, owner_id: int, sha256: str
+    db: Session, *, kind: str, owner_id: int, sha256: str
 ) -> Sequence | PriorMap | None:
     model = Sequence if kind == "sequence" else PriorMap
     return db.scalar(select(model).where(model.owner_id == owner_id, model.sha256 == sha256))
@@ -21,6 +21,7 @@ def find_duplicate(
 
 def add_resource(
     db: Session,
+    *,
     kind: str,
     owner_id: int,
     name: str,
@@ -45,13 +46,13 @@ def add_resource(
     return obj
 
 
-def resources_of(db: Session, model: type[T], user: User, limit: int = 500) -> list[T]:
+def resources_of(db: Session, *, model: type[T], user: User, limit: int = 500) -> list[T]:
     """The newest sequences or maps ``user`` may see."""
-    stmt = visible(select(model), model, user).order_by(model.id.desc())
+    stmt = visible(select(model), model=model, user=user).order_by(model.id.desc())
     return list(db.scalars(stmt.limit(limit)))
 
 
-def used_by_runs(db: Session, model: type, ident: int) -> bool:
+def used_by_runs(db: Session, *, model: type, ident: int) -> bool:
     """Whether a run uses the sequence or map ``ident``."""
     column = Run.sequence_id if model is Sequence else Run.map_id
     return db.scalar(select(Run.id).where(column == ident).limit(1)) is not None

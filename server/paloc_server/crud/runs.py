@@ -14,6 +14,7 @@ from paloc_server.models import Artifact, PriorMap, Run, RunAttempt, Sequence, U
 
 def create_run(
     db: Session,
+    *,
     owner: User,
     sequence: Sequence,
     prior_map: PriorMap,
@@ -51,6 +52,7 @@ RUN_ORDERS = {
 
 def runs_of(
     db: Session,
+    *,
     user: User,
     order: str = "newest",
     limit: int = 100,
@@ -59,7 +61,7 @@ def runs_of(
     verdict: str | None = None,
 ) -> list[Run]:
     """The runs ``user`` may see, filtered (``verdict="none"``: runs without one)."""
-    stmt = visible(select(Run), Run, user)
+    stmt = visible(select(Run), model=Run, user=user)
     if state:
         stmt = stmt.where(Run.state == state)
     if sequence_id:
@@ -71,27 +73,27 @@ def runs_of(
     return list(db.scalars(stmt.order_by(*RUN_ORDERS[order]).limit(limit)))
 
 
-def attempts_of(db: Session, run_id: int) -> list[RunAttempt]:
+def attempts_of(db: Session, *, run_id: int) -> list[RunAttempt]:
     stmt = select(RunAttempt).where(RunAttempt.run_id == run_id)
     return list(db.scalars(stmt.order_by(RunAttempt.attempt)))
 
 
-def attempt_of(db: Session, run_id: int, number: int) -> RunAttempt | None:
+def attempt_of(db: Session, *, run_id: int, number: int) -> RunAttempt | None:
     return db.scalar(
         select(RunAttempt).where(RunAttempt.run_id == run_id, RunAttempt.attempt == number)
     )
 
 
-def artifacts_of(db: Session, run_id: int) -> list[Artifact]:
+def artifacts_of(db: Session, *, run_id: int) -> list[Artifact]:
     stmt = select(Artifact).where(Artifact.run_id == run_id)
     return list(db.scalars(stmt.order_by(Artifact.kind)))
 
 
-def artifact_of(db: Session, run_id: int, kind: str) -> Artifact | None:
+def artifact_of(db: Session, *, run_id: int, kind: str) -> Artifact | None:
     return db.scalar(select(Artifact).where(Artifact.run_id == run_id, Artifact.kind == kind))
 
 
-def cancel_run(db: Session, run_id: int) -> None:
+def cancel_run(db: Session, *, run_id: int) -> None:
     """A queued run is cancelled at once; a running one is asked to stop (its worker kills
     the compute process). Both in one transaction, whatever the run's state turns out to be."""
     db.execute(
@@ -109,15 +111,15 @@ def cancel_run(db: Session, run_id: int) -> None:
     )
 
 
-def run_fingerprints(db: Session, user: User, run_id: int | None, limit: int) -> list[Any]:
+def run_fingerprints(db: Session, *, user: User, run_id: int | None, limit: int) -> list[Any]:
     """(id, state, progress, attempt) of the newest runs ``user`` may see (or of one)."""
-    stmt = visible(select(Run.id, Run.state, Run.progress, Run.attempt), Run, user)
+    stmt = visible(select(Run.id, Run.state, Run.progress, Run.attempt), model=Run, user=user)
     if run_id is not None:
         stmt = stmt.where(Run.id == run_id)
     return list(db.execute(stmt.order_by(Run.id.desc()).limit(limit)).all())
 
 
-def runs_by_ids(db: Session, ids: list[int]) -> list[Run]:
+def runs_by_ids(db: Session, *, ids: list[int]) -> list[Run]:
     if not ids:
         return []
     return list(db.scalars(select(Run).where(Run.id.in_(ids)).order_by(Run.id)))

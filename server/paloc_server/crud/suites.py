@@ -13,14 +13,14 @@ from paloc_server.crud.errors import ForbiddenError, NotFoundError
 from paloc_server.models import Suite, SuiteSequence, SuiteVersion, User
 
 
-def get_suite(db: Session, ident: int) -> Suite:
+def get_suite(db: Session, *, ident: int) -> Suite:
     suite = db.get(Suite, ident)
     if suite is None:
         raise NotFoundError("benchmark", ident)
     return suite
 
 
-def suite_by_name(db: Session, name: str) -> Suite | None:
+def suite_by_name(db: Session, *, name: str) -> Suite | None:
     return db.scalar(select(Suite).where(Suite.name == name))
 
 
@@ -28,13 +28,13 @@ def all_suites(db: Session) -> list[Suite]:
     return list(db.scalars(select(Suite).order_by(Suite.id.desc())))
 
 
-def check_maintainer(suite: Suite, user: User) -> None:
+def check_maintainer(*, suite: Suite, user: User) -> None:
     """Changing a suite is for its owner and admins (403 for anyone else)."""
     if user.role != "admin" and suite.owner_id != user.id:
         raise ForbiddenError(f"benchmark {suite.name!r} is maintained by another user")
 
 
-def versions_of(db: Session, suite_id: int) -> list[SuiteVersion]:
+def versions_of(db: Session, *, suite_id: int) -> list[SuiteVersion]:
     return list(
         db.scalars(
             select(SuiteVersion)
@@ -44,7 +44,7 @@ def versions_of(db: Session, suite_id: int) -> list[SuiteVersion]:
     )
 
 
-def sequences_of(db: Session, suite: Suite, version: int | None = None) -> list[SuiteSequence]:
+def sequences_of(db: Session, *, suite: Suite, version: int | None = None) -> list[SuiteSequence]:
     """The sequences of ``version`` (the current one by default), in the suite's order."""
     number = version or suite.version
     rows = list(
@@ -61,10 +61,10 @@ def sequences_of(db: Session, suite: Suite, version: int | None = None) -> list[
 
 
 def add_version(
-    db: Session, suite: Suite, sequences: list[tuple[str, int, bool]], note: str
+    db: Session, *, suite: Suite, sequences: list[tuple[str, int, bool]], note: str
 ) -> SuiteVersion:
     """A new version with (name, run id, hidden) per sequence, made the suite's current."""
-    number = max((v.version for v in versions_of(db, suite.id)), default=0) + 1
+    number = max((v.version for v in versions_of(db, suite_id=suite.id)), default=0) + 1
     version = SuiteVersion(suite_id=suite.id, version=number, note=note)
     db.add(version)
     db.flush()

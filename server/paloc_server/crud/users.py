@@ -12,7 +12,7 @@ from paloc_server.models import ApiToken, User, utcnow
 
 
 def create_user(
-    db: Session, username: str, role: str = "member", password: str | None = None
+    db: Session, *, username: str, role: str = "member", password: str | None = None
 ) -> User:
     if role not in ("admin", "member"):
         raise ValueError(f"role must be admin or member, not {role!r}")
@@ -24,7 +24,7 @@ def create_user(
     return user
 
 
-def user_by_name(db: Session, username: str) -> User | None:
+def user_by_name(db: Session, *, username: str) -> User | None:
     return db.scalar(select(User).where(User.username == username))
 
 
@@ -33,7 +33,7 @@ def all_users(db: Session) -> list[User]:
 
 
 def issue_token(
-    db: Session, user: User, name: str, lifetime: timedelta, sign_in: bool = False
+    db: Session, *, user: User, name: str, lifetime: timedelta, sign_in: bool = False
 ) -> tuple[str, ApiToken]:
     """Create a token for ``user`` that expires after ``lifetime``; the plain value is returned
     once (with its row) and never stored."""
@@ -50,21 +50,21 @@ def issue_token(
     return token, row
 
 
-def tokens_of(db: Session, user_id: int) -> list[ApiToken]:
+def tokens_of(db: Session, *, user_id: int) -> list[ApiToken]:
     """A user's API tokens, revoked and expired ones included, oldest first."""
     return list(
         db.scalars(select(ApiToken).where(ApiToken.user_id == user_id).order_by(ApiToken.id))
     )
 
 
-def revoke_tokens(db: Session, user_id: int) -> int:
+def revoke_tokens(db: Session, *, user_id: int) -> int:
     """Revoke every token of a user (a lost laptop, a leaked CI secret); how many were live."""
     return db.execute(
         update(ApiToken).where(ApiToken.user_id == user_id, ~ApiToken.revoked).values(revoked=True)
     ).rowcount
 
 
-def rotate_sign_in_tokens(db: Session, user: User, keep: int) -> None:
+def rotate_sign_in_tokens(db: Session, *, user: User, keep: int) -> None:
     """Sign-in does not grow the token list: expired or revoked sign-in tokens, and the
     oldest live ones beyond ``keep``, are deleted (which revokes them)."""
     mine = (ApiToken.user_id == user.id, ApiToken.sign_in)

@@ -36,20 +36,28 @@ def ensure_demo_data(directory: Path, seconds: float = 8.0) -> tuple[Path, Path]
 
 def _register(db: Session, storage: Storage, user: User, kind: str, path: Path):  # type: ignore[no-untyped-def]
     key, digest = storage.put_file(path, suffix=path.suffix)
-    existing = crud.find_duplicate(db, kind, user.id, digest)
+    existing = crud.find_duplicate(db, kind=kind, owner_id=user.id, sha256=digest)
     if existing is not None:
         return existing
     info = inspect_file(kind, storage.path(key), path.name)
     return crud.add_resource(
-        db, kind, user.id, f"demo {path.stem}", path.name, digest, path.stat().st_size, key, info
+        db,
+        kind=kind,
+        owner_id=user.id,
+        name=f"demo {path.stem}",
+        filename=path.name,
+        sha256=digest,
+        size=path.stat().st_size,
+        storage_key=key,
+        info=info,
     )
 
 
 def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: int) -> int | None:
     """Create the demo user, sequence, map and (once) a run; returns a new run id to queue."""
     bag, map_path = ensure_demo_data(directory)
-    user = crud.user_by_name(db, DEMO_USER) or crud.create_user(
-        db, DEMO_USER, "member", DEMO_PASSWORD
+    user = crud.user_by_name(db, username=DEMO_USER) or crud.create_user(
+        db, username=DEMO_USER, role="member", password=DEMO_PASSWORD
     )
     sequence = _register(db, storage, user, "sequence", bag)
     register_truth(storage, sequence, bag.parent)  # the run page shows the ATE against it
@@ -59,7 +67,14 @@ def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: i
         return None
     # no initial pose: the engine finds the first pose in the map by itself
     run = crud.create_run(
-        db, user, sequence, prior_map, "vlp16", sidecar_overrides(bag), None, max_attempts
+        db,
+        owner=user,
+        sequence=sequence,
+        prior_map=prior_map,
+        preset="vlp16",
+        overrides=sidecar_overrides(bag),
+        initial_pose=None,
+        max_attempts=max_attempts,
     )
     db.commit()
     return run.id

@@ -40,7 +40,7 @@ def linked_run_dir(
     run_dir = scratch / "run"
     run_dir.mkdir()
     for kind, name in RUN_FILES.items():
-        artifact = crud.artifact_of(db, run.id, kind)
+        artifact = crud.artifact_of(db, run_id=run.id, kind=kind)
         if artifact is None:
             continue
         stored = storage.path(artifact.storage_key)

@@ -175,7 +175,9 @@ def finalize(
             upload.state = "complete"
             db.commit()
             return upload
-        existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
+        existing = crud.find_duplicate(
+            db, kind=upload.kind, owner_id=upload.owner_id, sha256=digest
+        )
         if existing is not None:
             upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
             part.unlink(missing_ok=True)
@@ -194,21 +196,23 @@ def finalize(
     key, _ = storage.put_file(checked, digest, move=True, suffix=suffix)
     with sessions() as db:
         upload = db.merge(upload, load=True)
-        existing = crud.find_duplicate(db, upload.kind, upload.owner_id, digest)
+        existing = crud.find_duplicate(
+            db, kind=upload.kind, owner_id=upload.owner_id, sha256=digest
+        )
         if existing is not None:  # the same file finished validating meanwhile
             upload.state, upload.resource_id, upload.duplicate = "complete", existing.id, True
             db.commit()
             return upload
         resource = crud.add_resource(
             db,
-            upload.kind,
-            upload.owner_id,
-            upload.name,
-            upload.filename,
-            digest,
-            upload.length,
-            key,
-            info,
+            kind=upload.kind,
+            owner_id=upload.owner_id,
+            name=upload.name,
+            filename=upload.filename,
+            sha256=digest,
+            size=upload.length,
+            storage_key=key,
+            info=info,
         )
         upload.state, upload.resource_id = "complete", resource.id
         db.commit()

@@ -85,7 +85,7 @@ async def create(
     map: Annotated[UploadFile | None, File(description="estimated map")] = None,
     _form: None = only_form_fields("trajectory", "label", "params", "map"),
 ) -> Evaluation:
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)  # scored through its benchmark, within the quota
     score = _score_params(params)
     reference = trajectory_path(db, storage, run.id)
@@ -200,8 +200,8 @@ def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Evaluation:
     summary="Evaluations scored against a run",
 )
 def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
-    guard_truth(db, user, crud.get_visible(db, Run, ident, user))
-    return crud.evaluations_of_run(db, ident)
+    guard_truth(db, user, crud.get_visible(db, model=Run, ident=ident, user=user))
+    return crud.evaluations_of_run(db, run_id=ident)
 
 
 @router.get(
@@ -210,8 +210,8 @@ def for_run(db: DB, user: CurrentUser, ident: int = Id) -> list[Evaluation]:
     summary="Evaluations on a sequence's runs, best ATE first, one row per label",
 )
 def leaderboard(db: DB, user: CurrentUser, ident: int = Id) -> list[LeaderboardEntry]:
-    crud.get_visible(db, Sequence, ident, user)
-    rows = crud.scored_on_sequence(db, ident)
+    crud.get_visible(db, model=Sequence, ident=ident, user=user)
+    rows = crud.scored_on_sequence(db, sequence_id=ident)
     best: dict[str, tuple[Evaluation, str | None]] = {}
     for row, verdict in rows:
         best.setdefault(row.label or f"evaluation {row.id}", (row, verdict))

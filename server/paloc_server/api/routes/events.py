@@ -42,7 +42,7 @@ def changed_runs(
         user = db.get(User, user_id)
         if user is None:
             return None
-        rows = crud.run_fingerprints(db, user, run_id, MAX_RUNS)
+        rows = crud.run_fingerprints(db, user=user, run_id=run_id, limit=MAX_RUNS)
         fresh = {
             ident: json.dumps([state, progress, attempt], sort_keys=True, default=str)
             for ident, state, progress, attempt in rows
@@ -50,7 +50,7 @@ def changed_runs(
         changed = sorted(i for i, fp in fresh.items() if seen.get(i) != fp)
         seen.update({i: fresh[i] for i in changed})
         return [
-            run_detail(db, run, user).model_dump_json() for run in crud.runs_by_ids(db, changed)
+            run_detail(db, run, user).model_dump_json() for run in crud.runs_by_ids(db, ids=changed)
         ]
 
 

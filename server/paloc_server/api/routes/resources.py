@@ -20,11 +20,11 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
 
     @router.get("", response_model=list[ResourceOut], summary=f"List {tag}")
     def list_all(db: DB, user: CurrentUser) -> list[Sequence | PriorMap]:
-        return crud.resources_of(db, model, user)
+        return crud.resources_of(db, model=model, user=user)
 
     @router.get("/{ident}", response_model=ResourceOut, summary=f"One of {tag}")
     def get_one(db: DB, user: CurrentUser, ident: int = Id) -> Sequence | PriorMap:
-        return crud.get_visible(db, model, ident, user)
+        return crud.get_visible(db, model=model, ident=ident, user=user)
 
     @router.get(
         "/{ident}/file",
@@ -32,7 +32,7 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
         summary=f"Download the stored file of one of {tag} (owner, shares, admin)",
     )
     def download(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> FileResponse:
-        obj = crud.get_visible(db, model, ident, user)
+        obj = crud.get_visible(db, model=model, ident=ident, user=user)
         return FileResponse(
             storage.path(obj.storage_key),
             filename=obj.filename,
@@ -42,8 +42,8 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
 
     @router.delete("/{ident}", status_code=204, summary=f"Delete one of {tag} (no runs)")
     def delete_one(db: DB, user: CurrentUser, ident: int = Id) -> None:
-        obj = crud.get_owned(db, model, ident, user)
-        if crud.used_by_runs(db, model, ident):
+        obj = crud.get_owned(db, model=model, ident=ident, user=user)
+        if crud.used_by_runs(db, model=model, ident=ident):
             raise HTTPException(409, f"{tag} {ident} is used by runs")
         db.delete(obj)
         db.commit()
@@ -55,7 +55,7 @@ def resource_router(model: type[Sequence] | type[PriorMap], prefix: str, tag: st
         summary="Share read access with another user",
     )
     def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
-        row = crud.share(db, model, ident, user, body.username)
+        row = crud.share(db, model=model, ident=ident, owner=user, username=body.username)
         db.commit()
         return ShareOut.model_validate(row)
 

@@ -50,8 +50,8 @@ def run_detail(db: DB, run: Run, user: User | None = None) -> RunDetail:
         detail.ground_truth_hidden = hidden_from(db, user, run)
         if detail.ground_truth_hidden:
             detail.initial_pose = None
-    detail.attempts = crud.attempts_of(db, run.id)
-    detail.artifacts = crud.artifacts_of(db, run.id)
+    detail.attempts = crud.attempts_of(db, run_id=run.id)
+    detail.artifacts = crud.artifacts_of(db, run_id=run.id)
     return detail
 
 
@@ -67,18 +67,18 @@ def _check_request(body: RunCreate) -> None:
 
 @router.post("", response_model=RunDetail, status_code=201, summary="Queue a run")
 async def create(body: RunCreate, db: DB, user: CurrentUser, settings: SettingsDep) -> RunDetail:
-    sequence = crud.get_visible(db, Sequence, body.sequence_id, user)
-    prior_map = crud.get_visible(db, PriorMap, body.map_id, user)
+    sequence = crud.get_visible(db, model=Sequence, ident=body.sequence_id, user=user)
+    prior_map = crud.get_visible(db, model=PriorMap, ident=body.map_id, user=user)
     await run_in_threadpool(_check_request, body)
     run = crud.create_run(
         db,
-        user,
-        sequence,
-        prior_map,
-        body.preset,
-        body.overrides,
-        body.initial_pose,
-        settings.max_attempts,
+        owner=user,
+        sequence=sequence,
+        prior_map=prior_map,
+        preset=body.preset,
+        overrides=body.overrides,
+        initial_pose=body.initial_pose,
+        max_attempts=settings.max_attempts,
     )
     db.commit()
     from paloc_server.jobs.tasks import enqueue
@@ -109,7 +109,15 @@ def list_runs(
     ] = "newest",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[Run | RunOut]:
-    runs = crud.runs_of(db, user, sort, limit, state, sequence_id, verdict)
+    runs = crud.runs_of(
+        db,
+        user=user,
+        order=sort,
+        limit=limit,
+        state=state,
+        sequence_id=sequence_id,
+        verdict=verdict,
+    )
     hidden = hidden_run_ids(db, [r.id for r in runs if not sees_truth(user, r)])
     return [
         RunOut.model_validate(r).model_copy(update={"initial_pose": None}) if r.id in hidden else r
@@ -128,7 +136,7 @@ def compare(
     storage: StorageDep,
     ids: Annotated[list[int], Query(min_length=2, max_length=10)],
 ) -> Comparison:
-    runs = [crud.get_visible(db, Run, i, user) for i in ids if 0 < i < 2**31]
+    runs = [crud.get_visible(db, model=Run, ident=i, user=user) for i in ids if 0 < i < 2**31]
     if len(runs) < 2:
         raise HTTPException(422, "give at least two valid run ids")
     for run in runs:
@@ -143,7 +151,7 @@ def compare(
 
 @router.get("/{ident}", response_model=RunDetail, summary="Run status, progress, attempts")
 def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
-    return run_detail(db, crud.get_visible(db, Run, ident, user), user)
+    return run_detail(db, crud.get_visible(db, model=Run, ident=ident, user=user), user)
 
 
 @router.get(
@@ -154,7 +162,7 @@ def get_run(db: DB, user: CurrentUser, ident: int = Id) -> RunDetail:
 def simulator_truth(
     db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id
 ) -> SimulatorAte:
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)
     reference = truth_path(storage, db.get(Sequence, run.sequence_id))
     if reference is None:
@@ -176,10 +184,10 @@ def simulator_truth(
     summary="Cancel: a queued run at once, a running one by killing its process group",
 )
 def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
-    run = crud.get_owned(db, Run, ident, user)
+    run = crud.get_owned(db, model=Run, ident=ident, user=user)
     if run.state in ("succeeded", "failed", "cancelled"):
         raise HTTPException(409, f"run {ident} is already {run.state}")
-    crud.cancel_run(db, ident)
+    crud.cancel_run(db, run_id=ident)
     db.commit()
     db.refresh(run)
     return run
@@ -192,7 +200,7 @@ def cancel(db: DB, user: CurrentUser, ident: int = Id) -> Run:
     summary="Share read access to a run (status, outputs, evaluations)",
 )
 def share(body: ShareCreate, db: DB, user: CurrentUser, ident: int = Id) -> ShareOut:
-    row = crud.share(db, Run, ident, user, body.username)
+    row = crud.share(db, model=Run, ident=ident, owner=user, username=body.username)
     db.commit()
     return ShareOut.model_validate(row)
 
@@ -209,10 +217,10 @@ def logs(
     ident: int = Id,
     attempt: Annotated[int | None, Query(ge=1, le=1000)] = None,
 ) -> PlainTextResponse:
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)  # a log may print poses
     number = attempt or run.attempt
-    row = crud.attempt_of(db, ident, number)
+    row = crud.attempt_of(db, run_id=ident, number=number)
     if row is None:
         raise HTTPException(404, f"run {ident} has no attempt {number}")
     path = storage.path(row.log_key) if row.log_key else storage.work_dir(ident, number) / "log.txt"
@@ -261,7 +269,7 @@ async def trajectory(
     """Poses between LiDAR frames from the IMU's motion, with covariance and certification; a
     stamp in an uncertified span is flagged in every format, one outside the run has no pose.
     KITTI (poses + times) and MCAP (a bag directory) come as a zip."""
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)
     scratch = FsPath(tempfile.mkdtemp(dir=storage.root / "tmp", prefix="export-"))
     try:
@@ -298,7 +306,7 @@ async def certificate(
     """Verdict, coverage, certification along time, top view, sigma along the path, degenerate
     segments, the inputs' sha256, engine version, config hash and thresholds; print it from
     the browser for the PDF."""
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp", prefix="certificate-") as tmp:
         page = await run_in_threadpool(certificate_page, db, storage, settings, run, FsPath(tmp))
@@ -333,9 +341,9 @@ def download(
     kind: Annotated[str, Path(max_length=64)],
     ident: int = Id,
 ) -> Response:
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)
-    artifact = crud.artifact_of(db, ident, kind)
+    artifact = crud.artifact_of(db, run_id=ident, kind=kind)
     if artifact is None:
         raise HTTPException(404, f"run {ident} has no output {kind!r}")
     if kind == "report":

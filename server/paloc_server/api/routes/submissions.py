@@ -43,7 +43,7 @@ def _submit(
     files: list[tuple[str, FsPath]],
     workdir: FsPath,
 ) -> SubmissionDetail:
-    suite = crud.get_suite(db, suite_id)
+    suite = crud.get_suite(db, ident=suite_id)
     limit = settings.max_small_upload_bytes
     submission = lifecycle.submit(db, storage, suite, user, label, files, workdir, limit)
     db.commit()
@@ -66,7 +66,7 @@ async def create(
     ident: int = Id,
     _form: None = only_form_fields("files", "label"),
 ) -> SubmissionDetail:
-    crud.get_suite(db, ident)
+    crud.get_suite(db, ident=ident)
     with tempfile.TemporaryDirectory(dir=storage.root / "tmp") as tmp:
         workdir, spooled = FsPath(tmp), []
         for index, upload in enumerate(files):
@@ -125,10 +125,12 @@ def list_submissions(
     mine: bool = False,
     version: SuiteVersionQuery = None,
 ) -> list[SubmissionOut]:
-    suite = crud.get_suite(db, ident)
+    suite = crud.get_suite(db, ident=ident)
     number = version or suite.version
-    scores = {s.id: (score, name) for s, score, name in crud.scores_of(db, ident, number)}
-    rows = crud.submissions_of(db, ident, user.id if mine else None)
+    scores = {
+        s.id: (score, name) for s, score, name in crud.scores_of(db, suite_id=ident, version=number)
+    }
+    rows = crud.submissions_of(db, suite_id=ident, owner_id=user.id if mine else None)
     return [
         submission_out(s, *scores.get(s.id, (None, "")), number)
         for s in rows
@@ -147,6 +149,6 @@ def get_one(
     ident: int = Id,
     version: SuiteVersionQuery = None,
 ) -> SubmissionDetail:
-    submission = crud.get_submission(db, ident)
-    suite = crud.get_suite(db, submission.suite_id)
+    submission = crud.get_submission(db, ident=ident)
+    suite = crud.get_suite(db, ident=submission.suite_id)
     return submission_detail(db, user, suite, submission, version or suite.version)

@@ -54,7 +54,7 @@ def create(body: SuiteCreate, db: DB, user: CurrentUser, storage: StorageDep) ->
 
 @router.get("/{ident}", response_model=SuiteDetail, summary="A benchmark at one version")
 def get_one(db: DB, user: CurrentUser, version: Version = None, ident: int = Id) -> SuiteDetail:
-    return suite_detail(db, user, crud.get_suite(db, ident), version)
+    return suite_detail(db, user, crud.get_suite(db, ident=ident), version)
 
 
 @router.put(
@@ -70,7 +70,7 @@ async def designate(
     name: Annotated[str, Path(max_length=64)],
     ident: int = Id,
 ) -> SuiteDetail:
-    suite = crud.get_suite(db, ident)
+    suite = crud.get_suite(db, ident=ident)
     await run_in_threadpool(
         lifecycle.designate, db, storage, suite, user, name, body.run_id, body.hidden
     )
@@ -84,8 +84,8 @@ async def designate(
     summary="Score every submission again with the current evaluator (current version)",
 )
 async def rescore(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> SuiteDetail:
-    suite = crud.get_suite(db, ident)
-    crud.check_maintainer(suite, user)
+    suite = crud.get_suite(db, ident=ident)
+    crud.check_maintainer(suite=suite, user=user)
     await run_in_threadpool(lifecycle.rescore, db, storage, suite)
     db.commit()
     return suite_detail(db, user, suite, None)
@@ -110,14 +110,14 @@ def leaderboard(
     label: Annotated[str | None, Query(max_length=255, description="labels containing")] = None,
     format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
 ) -> list[dict] | PlainTextResponse:
-    suite = crud.get_suite(db, ident)
+    suite = crud.get_suite(db, ident=ident)
     number = version or suite.version
-    names = {s.name for s in crud.sequences_of(db, suite, number)}
+    names = {s.name for s in crud.sequences_of(db, suite=suite, version=number)}
     if sequence is not None and sequence not in names:
         raise crud.NotFoundError(f"benchmark {suite.name!r} sequence", sequence)
     scored = [
         Scored(submission, username, figures)
-        for submission, score, username in crud.scores_of(db, suite.id, number)
+        for submission, score, username in crud.scores_of(db, suite_id=suite.id, version=number)
         if (figures := figures_of(score, sequence)) is not None
     ]
     rows = board(scored, aggregate, n, sort, reverse, label)
@@ -144,10 +144,12 @@ def compare(
     version: Version = None,
     ident: int = Id,
 ) -> SubmissionComparison:
-    suite = crud.get_suite(db, ident)
+    suite = crud.get_suite(db, ident=ident)
     number = version or suite.version
     first, second = (
-        submission_detail(db, user, suite, crud.submission_of_suite(db, suite, i), number)
+        submission_detail(
+            db, user, suite, crud.submission_of_suite(db, suite=suite, ident=i), number
+        )
         for i in (a, b)
     )
     return SubmissionComparison(

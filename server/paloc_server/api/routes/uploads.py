@@ -126,7 +126,7 @@ def status(upload_id: str, db: DB, user: CurrentUser, storage: StorageDep) -> Up
 
 @router.get("", response_model=list[UploadOut], summary="Your uploads")
 def list_uploads(db: DB, user: CurrentUser, storage: StorageDep) -> list[UploadOut]:
-    rows = crud.uploads_of(db, user)
+    rows = crud.uploads_of(db, user=user)
     return [
         UploadOut.model_validate(u).model_copy(update={"offset": tus.offset_of(storage, u)})
         for u in rows

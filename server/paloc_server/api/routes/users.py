@@ -29,15 +29,19 @@ async def login(body: Login, db: DB, request: Request, settings: SettingsDep) ->
     guard = request.app.state.sign_in_guard
     address = request.client.host if request.client else "unknown"
     await run_in_threadpool(guard.check, body.username, address)
-    user = crud.user_by_name(db, body.username)
+    user = crud.user_by_name(db, username=body.username)
     if not await run_in_threadpool(verify, user, body.password):
         await run_in_threadpool(guard.failed, body.username, address)
         raise HTTPException(401, "wrong username or password")
     assert user is not None
     await run_in_threadpool(guard.succeeded, body.username)
-    crud.rotate_sign_in_tokens(db, user, settings.max_sign_in_tokens - 1)
+    crud.rotate_sign_in_tokens(db, user=user, keep=settings.max_sign_in_tokens - 1)
     token, row = crud.issue_token(
-        db, user, "sign-in", timedelta(hours=settings.sign_in_token_hours), sign_in=True
+        db,
+        user=user,
+        name="sign-in",
+        lifetime=timedelta(hours=settings.sign_in_token_hours),
+        sign_in=True,
     )
     db.commit()
     return NewToken(
@@ -57,9 +61,9 @@ def list_users(db: DB, _admin: AdminUser) -> list[User]:
 
 @router.post("/users", response_model=UserOut, status_code=201, summary="Create a user (admin)")
 def create_user(body: UserCreate, db: DB, _admin: AdminUser) -> User:
-    if crud.user_by_name(db, body.username):
+    if crud.user_by_name(db, username=body.username):
         raise HTTPException(409, f"user {body.username} exists")
-    user = crud.create_user(db, body.username, body.role, body.password)
+    user = crud.create_user(db, username=body.username, role=body.role, password=body.password)
     db.commit()
     return user
 
@@ -68,7 +72,7 @@ def create_user(body: UserCreate, db: DB, _admin: AdminUser) -> User:
     "/users/{ident}/tokens", response_model=list[TokenOut], summary="A user's API tokens (admin)"
 )
 def user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> list[ApiToken]:
-    return crud.tokens_of(db, ident)
+    return crud.tokens_of(db, user_id=ident)
 
 
 @router.delete(
@@ -79,19 +83,19 @@ def user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> list[ApiToken]:
 def revoke_user_tokens(db: DB, _admin: AdminUser, ident: int = Id) -> None:
     if db.get(User, ident) is None:
         raise crud.NotFoundError("user", ident)
-    crud.revoke_tokens(db, ident)
+    crud.revoke_tokens(db, user_id=ident)
     db.commit()
 
 
 @router.get("/tokens", response_model=list[TokenOut], summary="Your API tokens")
 def list_tokens(db: DB, user: CurrentUser) -> list[ApiToken]:
-    return crud.tokens_of(db, user.id)
+    return crud.tokens_of(db, user_id=user.id)
 
 
 @router.post("/tokens", response_model=NewToken, status_code=201, summary="New API token")
 def create_token(body: TokenCreate, db: DB, user: CurrentUser, settings: SettingsDep) -> NewToken:
     days = min(body.expires_days or settings.api_token_days, settings.api_token_days)
-    token, row = crud.issue_token(db, user, body.name, timedelta(days=days))
+    token, row = crud.issue_token(db, user=user, name=body.name, lifetime=timedelta(days=days))
     db.commit()
     return NewToken(
         token=token, id=row.id, expires_at=row.expires_at, user=UserOut.model_validate(user)

@@ -123,7 +123,7 @@ def check_not_hidden(db: DB, run_id: int, truth: bool) -> None:
 
 
 def _scene(db: DB, run_id: int) -> Artifact:
-    artifact = crud.artifact_of(db, run_id, SCENE_KIND)
+    artifact = crud.artifact_of(db, run_id=run_id, kind=SCENE_KIND)
     if artifact is None:
         raise HTTPException(404, f"run {run_id} has no recorded 3D scene")
     return artifact
@@ -135,7 +135,7 @@ def _scene(db: DB, run_id: int) -> Artifact:
     summary="A short-lived link that opens the run's recorded scene in the 3D viewer",
 )
 def viewer_link(db: DB, user: CurrentUser, storage: StorageDep, ident: int = Id) -> ViewerLink:
-    run = crud.get_visible(db, Run, ident, user)
+    run = crud.get_visible(db, model=Run, ident=ident, user=user)
     guard_truth(db, user, run)
     truth = sees_truth(user, run)
     if run.state in LIVE_STATES:
@@ -252,7 +252,7 @@ def live_state(
         "error": run.error,
         "viewer_url": None,
     }
-    if run.state == "succeeded" and crud.artifact_of(db, ident, SCENE_KIND) is not None:
+    if run.state == "succeeded" and crud.artifact_of(db, run_id=ident, kind=SCENE_KIND) is not None:
         scene = signed_scene_url(signing_key(storage), ident, truth=truth)[0]
         answer["viewer_url"] = viewer_url(scene)
     # the live document as the engine wrote it, or from frame ``after`` on for a scene that has
