@@ -10,7 +10,7 @@ from datetime import timedelta
 from sqlalchemy import update
 
 from helpers.db import new_run
-from paloc_server.jobs import claim
+from paloc_server import crud
 from paloc_server.jobs.reaper import reap
 from paloc_server.models import Run, RunAttempt, utcnow
 
@@ -23,7 +23,7 @@ def test_only_one_of_many_claimants_wins(sessions) -> None:  # type: ignore[no-u
     def contender(i: int) -> None:
         with sessions() as db:
             barrier.wait()
-            results.append(claim.claim(db, run_id, f"w{i}"))
+            results.append(crud.claim_run(db, run_id=run_id, worker=f"w{i}"))
 
     threads = [threading.Thread(target=contender, args=(i,)) for i in range(8)]
     for t in threads:
@@ -39,8 +39,8 @@ def test_only_one_of_many_claimants_wins(sessions) -> None:  # type: ignore[no-u
 def test_reaped_lease_rejects_the_old_holder(sessions) -> None:  # type: ignore[no-untyped-def]
     run_id = new_run(sessions)
     with sessions() as db:
-        attempt = claim.claim(db, run_id, "old")
-        assert claim.heartbeat(db, run_id, attempt, {"stage": "x"}, 123)
+        attempt = crud.claim_run(db, run_id=run_id, worker="old")
+        assert crud.heartbeat(db, run_id=run_id, attempt=attempt, progress={"stage": "x"}, pid=123)
         db.execute(
             update(Run)
             .where(Run.id == run_id)
@@ -48,11 +48,11 @@ def test_reaped_lease_rejects_the_old_holder(sessions) -> None:  # type: ignore[
         )
         db.commit()
         assert reap(db, stale_after_s=30) == [run_id]
-        assert not claim.heartbeat(db, run_id, attempt, None, None)
-        assert claim.cancel_requested(db, run_id, attempt) is None
-        assert not claim.finish(db, run_id, attempt, "succeeded")
+        assert not crud.heartbeat(db, run_id=run_id, attempt=attempt, progress=None, pid=None)
+        assert crud.cancel_requested(db, run_id=run_id, attempt=attempt) is None
+        assert not crud.finish_run(db, run_id=run_id, attempt=attempt, state="succeeded")
         db.commit()
-        second = claim.claim(db, run_id, "new")
+        second = crud.claim_run(db, run_id=run_id, worker="new")
         assert second == attempt + 1
         outcomes = [a.outcome for a in db.query(RunAttempt).order_by(RunAttempt.attempt)]
         assert outcomes == ["lost", None]
@@ -61,8 +61,8 @@ def test_reaped_lease_rejects_the_old_holder(sessions) -> None:  # type: ignore[
 def test_reaper_fails_after_max_attempts_and_spares_fresh_runs(sessions) -> None:  # type: ignore[no-untyped-def]
     stale_id, fresh_id = new_run(sessions, max_attempts=1), new_run(sessions)
     with sessions() as db:
-        claim.claim(db, stale_id, "w")
-        claim.claim(db, fresh_id, "w")
+        crud.claim_run(db, run_id=stale_id, worker="w")
+        crud.claim_run(db, run_id=fresh_id, worker="w")
         db.execute(
             update(Run)
             .where(Run.id == stale_id)

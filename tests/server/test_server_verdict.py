@@ -17,10 +17,10 @@ from helpers.db import new_run
 from paloc.commands.verdict import EXIT_DEGRADED, EXIT_FAIL, check_min_coverage, verdict_exit
 from paloc.core.trajectory import Trajectory, TrajectoryError
 from paloc.errors import ConfigError
+from paloc_server import crud
 from paloc_server.api.routes.runs import list_runs
 from paloc_server.commands.score import ground_truth_warning
 from paloc_server.core.storage import Storage
-from paloc_server.jobs import claim
 from paloc_server.models import Artifact, Run, User
 from paloc_server.services.run_quality import backfill, quality_fields
 from paloc_server.services.scoring import ground_truth_poses
@@ -88,10 +88,18 @@ def publish(sessions, quality: dict | None) -> int:  # type: ignore[no-untyped-d
     """A run claimed and finished as the worker does, with the verdict of ``quality``."""
     ident = new_run(sessions)
     with sessions() as db:
-        attempt = claim.claim(db, ident, "w")
+        attempt = crud.claim_run(db, run_id=ident, worker="w")
         report = {"status": "finished", **({"quality": quality} if quality else {})}
         fields = quality_fields(report)
-        assert claim.finish(db, ident, attempt, "succeeded", None, {"stage": "done"}, fields)
+        assert crud.finish_run(
+            db,
+            run_id=ident,
+            attempt=attempt,
+            state="succeeded",
+            error=None,
+            progress={"stage": "done"},
+            result=fields,
+        )
         db.commit()
     return ident
 

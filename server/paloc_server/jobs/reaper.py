@@ -21,56 +21,36 @@ import time
 from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
+from paloc_server import crud
 from paloc_server.core.storage import Storage
 from paloc_server.jobs.context import JobContext
-from paloc_server.jobs.registry import forget_gone
+from paloc_server.jobs.registry import FORGET_AFTER
 from paloc_server.jobs.tasks import enqueue
-from paloc_server.models import Run, RunAttempt, utcnow
+from paloc_server.models import utcnow
 
 log = logging.getLogger("paloc.jobs")
 REQUEUE_QUEUED_FACTOR = 10
 WORK_DIR = re.compile(r"run-(\d+)/attempt-(\d+)$")
 
 
-def _release(
-    db: Session,
-    run_id: int,
-    attempt: int,
-    max_attempts: int,
-    now: datetime,
-    reason: str,
-    *conditions: Any,
-) -> bool:
+def _release(db: Session, lease: Row[Any], now: datetime, reason: str, **held: Any) -> bool:
     """Take a running attempt away from its worker; True if the run should be enqueued."""
+    run_id, attempt, max_attempts = lease
     exhausted = attempt >= max_attempts
-    values = (
-        {"state": "failed", "finished_at": now, "error": f"worker lost {attempt} times; giving up"}
-        if exhausted
-        else {
-            "state": "queued",
-            "queued_at": now,
-            "worker": None,
-            "worker_pid": None,
-            "error": "worker lost; re-queued",
-        }
+    released = crud.release_lease(
+        db, run_id=run_id, attempt=attempt, give_up=exhausted, now=now, reason=reason, **held
     )
-    matched = db.execute(
-        update(Run)
-        .where(Run.id == run_id, Run.attempt == attempt, Run.state == "running", *conditions)
-        .values(heartbeat_at=None, **values)
-    ).rowcount
-    if not matched:
+    if not released:
         return False
-    db.execute(
-        update(RunAttempt)
-        .where(RunAttempt.run_id == run_id, RunAttempt.attempt == attempt)
-        .values(outcome="lost", finished_at=now, error=reason)
-    )
     log.warning(
-        "run %s attempt %s lost its worker (%s): %s", run_id, attempt, reason, values["state"]
+        "run %s attempt %s lost its worker (%s): %s",
+        run_id,
+        attempt,
+        reason,
+        "failed" if exhausted else "queued",
     )
     return not exhausted
 
@@ -79,26 +59,16 @@ def reap(db: Session, stale_after_s: float) -> list[int]:
     """Release runs with stale leases; returns the ids to enqueue again."""
     now = utcnow()
     cutoff = now - timedelta(seconds=stale_after_s)
-    stale = db.execute(
-        select(Run.id, Run.attempt, Run.max_attempts).where(
-            Run.state == "running", Run.heartbeat_at < cutoff
-        )
-    ).all()
     requeue = [
-        run_id
-        for run_id, attempt, max_attempts in stale
-        if _release(
-            db, run_id, attempt, max_attempts, now, "heartbeat stopped", Run.heartbeat_at < cutoff
-        )
+        lease.id
+        for lease in crud.stale_leases(db, heartbeat_before=cutoff)
+        if _release(db, lease, now, "heartbeat stopped", heartbeat_before=cutoff)
     ]
     forgotten_cutoff = now - timedelta(seconds=stale_after_s * REQUEUE_QUEUED_FACTOR)
-    forgotten = db.scalars(
-        select(Run.id).where(Run.state == "queued", Run.queued_at < forgotten_cutoff)
-    ).all()
-    for run_id in forgotten:
-        db.execute(update(Run).where(Run.id == run_id, Run.state == "queued").values(queued_at=now))
+    for run_id in crud.forgotten_queued(db, queued_before=forgotten_cutoff):
+        crud.refresh_queued_at(db, run_id=run_id, now=now)
         requeue.append(run_id)
-    forget_gone(db)
+    crud.forget_workers(db, seen_before=utcnow() - FORGET_AFTER)
     db.commit()
     return requeue
 
@@ -107,15 +77,10 @@ def release_worker(db: Session, worker: str) -> list[int]:
     """Release every run held by ``worker``, known to be dead (its supervisor reaped it),
     without waiting for its heartbeat to go stale; returns the ids to enqueue."""
     now = utcnow()
-    held = db.execute(
-        select(Run.id, Run.attempt, Run.max_attempts).where(
-            Run.state == "running", Run.worker == worker
-        )
-    ).all()
     requeue = [
-        run_id
-        for run_id, attempt, max_attempts in held
-        if _release(db, run_id, attempt, max_attempts, now, "worker died", Run.worker == worker)
+        lease.id
+        for lease in crud.leases_of_worker(db, worker=worker)
+        if _release(db, lease, now, "worker died", worker=worker)
     ]
     db.commit()
     return requeue
@@ -131,23 +96,12 @@ def sweep_work_dirs(db: Session, storage: Storage, min_age_s: float) -> int:
         if match is None or now - work.stat().st_mtime < min_age_s:
             continue
         run_id, attempt = int(match[1]), int(match[2])
-        held = db.scalar(
-            select(Run.id).where(Run.id == run_id, Run.attempt == attempt, Run.state == "running")
-        )
-        if held is not None:
+        if crud.lease_held(db, run_id=run_id, attempt=attempt):
             continue
         log_file = work / "log.txt"
         if log_file.exists():
             key = storage.put_file(log_file, suffix=".txt")[0]
-            db.execute(
-                update(RunAttempt)
-                .where(
-                    RunAttempt.run_id == run_id,
-                    RunAttempt.attempt == attempt,
-                    RunAttempt.log_key.is_(None),
-                )
-                .values(log_key=key)
-            )
+            crud.store_attempt_log(db, run_id=run_id, attempt=attempt, log_key=key)
             db.commit()
         storage.remove_work_dir(work)
         removed += 1

@@ -8,11 +8,10 @@ import logging
 import threading
 from datetime import timedelta
 
-from sqlalchemy import delete, func, select, update
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from paloc_server.models import Run, Worker, utcnow
+from paloc_server import crud
+from paloc_server.models import utcnow
 
 log = logging.getLogger("paloc.jobs")
 MISSED_BEATS = 3  # a worker not seen for this many periods (+ slack) counts as gone
@@ -24,40 +23,12 @@ def alive_after_s(period_s: float) -> float:
     return MISSED_BEATS * period_s + SLACK_S
 
 
-def beat(db: Session, name: str, pid: int, concurrency: int) -> None:
-    """Insert or refresh this worker's row."""
-    now = utcnow()
-    if db.execute(update(Worker).where(Worker.name == name).values(seen_at=now)).rowcount:
-        db.commit()
-        return
-    db.add(Worker(name=name, pid=pid, concurrency=concurrency, started_at=now, seen_at=now))
-    try:
-        db.commit()
-    except IntegrityError:  # a concurrent first beat of the same name
-        db.rollback()
-
-
-def forget(db: Session, name: str) -> None:
-    db.execute(delete(Worker).where(Worker.name == name))
-    db.commit()
-
-
-def forget_gone(db: Session) -> None:
-    db.execute(delete(Worker).where(Worker.seen_at < utcnow() - FORGET_AFTER))
-
-
 def readiness(db: Session, period_s: float) -> dict[str, float | int | None]:
     """Live workers and their slots, queued runs and the age of the oldest (s)."""
     now = utcnow()
     cutoff = now - timedelta(seconds=alive_after_s(period_s))
-    workers, slots = db.execute(
-        select(func.count(), func.coalesce(func.sum(Worker.concurrency), 0)).where(
-            Worker.seen_at >= cutoff
-        )
-    ).one()
-    queued, oldest = db.execute(
-        select(func.count(), func.min(Run.queued_at)).where(Run.state == "queued")
-    ).one()
+    workers, slots = crud.live_workers(db, seen_since=cutoff)
+    queued, oldest = crud.queued_runs(db)
     return {
         "workers": int(workers),
         "slots": int(slots),
@@ -80,14 +51,14 @@ def start_registry(
         while True:
             try:
                 with sessions() as db:
-                    beat(db, name, pid, concurrency)
+                    crud.beat_worker(db, name=name, pid=pid, concurrency=concurrency)
             except Exception as error:  # the database may be back at the next beat
                 log.warning("worker registry beat failed: %s", error)
             if stop.wait(period_s):
                 break
         try:
             with sessions() as db:
-                forget(db, name)
+                crud.forget_worker(db, name=name)
         except Exception as error:
             log.warning("could not remove worker %s from the registry: %s", name, error)
 

@@ -20,10 +20,13 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from paloc_server.jobs import claim
+from sqlalchemy.orm import Session
+
+from paloc_server import crud
 from paloc_server.jobs.context import JobContext, job_context
 from paloc_server.jobs.failures import exit_reason
 from paloc_server.jobs.jsonfile import read_json, write_json
@@ -131,7 +134,7 @@ def _supervise(
             kill_group(proc)
             return "timeout"
         with ctx.sessions() as db:
-            flag = claim.cancel_requested(db, run_id, attempt)
+            flag = crud.cancel_requested(db, run_id=run_id, attempt=attempt)
             if flag is None:
                 kill_group(proc)
                 return "lost"
@@ -141,7 +144,9 @@ def _supervise(
             if time.monotonic() - last_beat >= ctx.settings.heartbeat_seconds:
                 last_beat = time.monotonic()
                 progress = with_eta(read_json(work / "progress.json"))
-                if not claim.heartbeat(db, run_id, attempt, progress, proc.pid):
+                if not crud.heartbeat(
+                    db, run_id=run_id, attempt=attempt, progress=progress, pid=proc.pid
+                ):
                     kill_group(proc)
                     return "lost"
         time.sleep(TICK_S)
@@ -150,6 +155,41 @@ def _supervise(
 def _store_log(ctx: JobContext, work: Path) -> str | None:
     path = work / "log.txt"
     return ctx.storage.put_file(path, suffix=".txt")[0] if path.exists() else None
+
+
+@dataclass
+class _Ending:
+    """The attempt being concluded, with what every write of its end names."""
+
+    run_id: int
+    attempt: int
+    log_key: str | None
+    progress: dict[str, Any] | None
+
+    def finish(
+        self, db: Session, state: str, error: str | None, stage: str, result: Any = None
+    ) -> bool:
+        """The run's final state (``crud.finish_run``); False when the lease was lost."""
+        return crud.finish_run(
+            db,
+            run_id=self.run_id,
+            attempt=self.attempt,
+            state=state,
+            error=error,
+            progress={**(self.progress or {}), "stage": stage},
+            result=result,
+        )
+
+    def end(self, db: Session, outcome: str, error: str | None) -> None:
+        """The attempt's outcome, with its log."""
+        crud.end_attempt(
+            db,
+            run_id=self.run_id,
+            attempt=self.attempt,
+            outcome=outcome,
+            error=error,
+            log_key=self.log_key,
+        )
 
 
 def _conclude(
@@ -162,31 +202,21 @@ def _conclude(
     requeue: Requeue,
     limit: TimeLimit,
 ) -> None:
-    log_key = _store_log(ctx, work)
-    progress = read_json(work / "progress.json")
+    ending = _Ending(run_id, attempt, _store_log(ctx, work), read_json(work / "progress.json"))
     with ctx.sessions() as db:
         if outcome == "timeout":  # it would take as long again: no retry
             reason = limit.reason()
-            if claim.finish(
-                db, run_id, attempt, "failed", reason, {**(progress or {}), "stage": "failed"}
-            ):
-                claim.end_attempt(db, run_id, attempt, "failed", reason, log_key)
+            if ending.finish(db, "failed", reason, "failed"):
+                ending.end(db, "failed", reason)
             db.commit()
             return
         if outcome == "lost":
-            claim.end_attempt(db, run_id, attempt, "lost", "lease lost", log_key)
+            ending.end(db, "lost", "lease lost")
             db.commit()
             return
         if outcome == "cancelled":
-            claim.finish(
-                db,
-                run_id,
-                attempt,
-                "cancelled",
-                "cancelled by request",
-                {**(progress or {}), "stage": "cancelled"},
-            )
-            claim.end_attempt(db, run_id, attempt, "cancelled", None, log_key)
+            ending.finish(db, "cancelled", "cancelled by request", "cancelled")
+            ending.end(db, "cancelled", None)
             db.commit()
             return
         if returncode == 0:
@@ -196,17 +226,9 @@ def _conclude(
                 returncode, failure = 1, {"kind": "permanent", "message": str(error)}
             else:
                 verdict = quality_fields(read_report(work / "out" / "run.json"))
-                if claim.finish(
-                    db,
-                    run_id,
-                    attempt,
-                    "succeeded",
-                    None,
-                    {**(progress or {}), "stage": "done"},
-                    verdict,
-                ):
+                if ending.finish(db, "succeeded", None, "done", verdict):
                     db.add_all(artifacts)
-                    claim.end_attempt(db, run_id, attempt, "succeeded", None, log_key)
+                    ending.end(db, "succeeded", None)
                 db.commit()
                 return
         else:
@@ -217,11 +239,9 @@ def _conclude(
         run = db.get(Run, run_id)
         retry = failure["kind"] == "transient" and attempt < run.max_attempts
         state = "queued" if retry else "failed"
-        held = claim.finish(
-            db, run_id, attempt, state, failure["message"], {**(progress or {}), "stage": state}
-        )
+        held = ending.finish(db, state, failure["message"], state)
         if held:
-            claim.end_attempt(db, run_id, attempt, "failed", failure["message"], log_key)
+            ending.end(db, "failed", failure["message"])
         retry = retry and held
         db.commit()
     if retry:
@@ -233,7 +253,7 @@ def execute(run_id: int, requeue: Requeue) -> str | None:
     A transient failure with attempts left is handed to ``requeue``."""
     ctx = job_context()
     with ctx.sessions() as db:
-        attempt = claim.claim(db, run_id, worker_name())
+        attempt = crud.claim_run(db, run_id=run_id, worker=worker_name())
     if attempt is None:
         return None
     log.info("run %s attempt %s started", run_id, attempt)
@@ -271,9 +291,13 @@ def release_interrupted(run_id: int, requeue: Requeue) -> None:
         if run is None or run.state != "running" or run.worker != worker_name():
             return
         attempt = run.attempt
-        if not claim.finish(db, run_id, attempt, "queued", "worker shut down; re-queued"):
+        if not crud.finish_run(
+            db, run_id=run_id, attempt=attempt, state="queued", error="worker shut down; re-queued"
+        ):
             db.rollback()
             return
-        claim.end_attempt(db, run_id, attempt, "lost", "worker shut down")
+        crud.end_attempt(
+            db, run_id=run_id, attempt=attempt, outcome="lost", error="worker shut down"
+        )
         db.commit()
     requeue(run_id)

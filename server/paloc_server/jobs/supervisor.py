@@ -129,13 +129,13 @@ class WorkerSupervisor:
 
 def hand_back_runs(worker: str) -> None:
     """``on_death`` for serve: release the dead worker's runs and enqueue them again."""
+    from paloc_server import crud
     from paloc_server.jobs.context import job_context
     from paloc_server.jobs.reaper import enqueue_all, release_worker
-    from paloc_server.jobs.registry import forget
 
     with job_context().sessions() as db:
         ids = release_worker(db, worker)
-        forget(db, worker)
+        crud.forget_worker(db, name=worker)
     enqueue_all(ids)
     if ids:
         log.warning("runs %s of worker %s re-queued", ids, worker)
@@ -155,11 +155,10 @@ def stuck_after_s(settings: Settings) -> float:
 def worker_silence_s(worker: str) -> float | None:
     """``silence`` for serve: seconds since ``worker`` last refreshed its registry row (every
     ``PALOC_REAPER_SECONDS``), None before its first beat."""
-    from sqlalchemy import select
-
+    from paloc_server import crud
     from paloc_server.jobs.context import job_context
-    from paloc_server.models import Worker, utcnow
+    from paloc_server.models import utcnow
 
     with job_context().sessions() as db:
-        seen = db.scalar(select(Worker.seen_at).where(Worker.name == worker))
+        seen = crud.worker_seen_at(db, name=worker)
     return None if seen is None else (utcnow() - seen).total_seconds()
