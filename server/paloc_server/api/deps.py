@@ -11,13 +11,12 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Query, Request
 from fastapi.security import APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from paloc_server import crud
 from paloc_server.core.config import Settings
-from paloc_server.core.security import hash_token
 from paloc_server.core.storage import Storage
-from paloc_server.models import ApiToken, User, utcnow
+from paloc_server.models import User, utcnow
 
 LAST_USED_RESOLUTION = timedelta(minutes=1)
 _bearer = HTTPBearer(auto_error=False, description="API token from `paloc admin` or sign-in")
@@ -46,11 +45,7 @@ def user_for_token(db: Session, plain: str | None) -> User:
     """The token's user, or 401; shared by the header and the event stream's query token."""
     if not plain:
         raise HTTPException(401, "missing API token", headers={"WWW-Authenticate": "Bearer"})
-    row = db.execute(
-        select(ApiToken, User)
-        .join(User, User.id == ApiToken.user_id)
-        .where(ApiToken.token_hash == hash_token(plain), ~ApiToken.revoked)
-    ).first()
+    row = crud.find_token(db, plain=plain)
     if row is None:
         raise HTTPException(401, "invalid API token", headers={"WWW-Authenticate": "Bearer"})
     token, user = row

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc_server import crud
@@ -13,7 +12,7 @@ from paloc_server.benchmark.formula import ScoreFormula
 from paloc_server.benchmark.hidden import visible_result
 from paloc_server.benchmark.leaderboard import NUMBERS
 from paloc_server.benchmark.quota import used_today
-from paloc_server.models import Run, Submission, SubmissionScore, Suite, User
+from paloc_server.models import Submission, SubmissionScore, Suite, User
 from paloc_server.schemas import (
     SubmissionDetail,
     SubmissionOut,
@@ -23,18 +22,13 @@ from paloc_server.schemas import (
 )
 
 
-def truth_owners(db: Session, run_ids: set[int]) -> dict[int, int]:
-    rows = db.execute(select(Run.id, Run.owner_id).where(Run.id.in_(run_ids))).all()
-    return dict(rows)
-
-
 def sees(user: User, owner_id: int | None) -> bool:
     return user.role == "admin" or owner_id == user.id
 
 
 def suite_detail(db: Session, user: User, suite: Suite, version: int | None) -> SuiteDetail:
     sequences = crud.sequences_of(db, suite=suite, version=version)
-    owners = truth_owners(db, {s.run_id for s in sequences})
+    owners = crud.run_owners(db, run_ids={s.run_id for s in sequences})
     return SuiteDetail(
         **{k: getattr(suite, k) for k in SuiteDetail.model_fields if hasattr(suite, k)},
         formula_text=ScoreFormula(**suite.formula).text(),
@@ -75,7 +69,7 @@ def visible_sequences(
 ) -> list[dict[str, Any]]:
     if score is None:
         return []
-    owners = truth_owners(db, {e["run_id"] for e in score.sequences})
+    owners = crud.run_owners(db, run_ids={e["run_id"] for e in score.sequences})
     return [visible_result(e, sees(user, owners.get(e["run_id"]))) for e in score.sequences]
 
 

@@ -15,12 +15,10 @@ from __future__ import annotations
 
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select, update
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from paloc_server.models import QuotaClaim, Submission, Suite, User, utcnow
+from paloc_server import crud
+from paloc_server.models import Suite, User, utcnow
 
 WINDOW = timedelta(days=1)
 
@@ -37,40 +35,16 @@ def limited(suite: Suite, user: User) -> bool:
     return suite.quota_per_day is not None and user.role != "admin"
 
 
-def _active(suite_id: int, user_id: int, now: datetime):  # type: ignore[no-untyped-def]
-    return select(QuotaClaim).where(
-        QuotaClaim.suite_id == suite_id,
-        QuotaClaim.owner_id == user_id,
-        QuotaClaim.claimed_at > now - WINDOW,
-    )
-
-
 def used_today(db: Session, suite: Suite, user: User, now: datetime | None = None) -> int:
     """What the quota counts: the slots taken in the last 24 h (refused submissions too); for
     someone the quota does not limit, the submissions stored in that time."""
     now = now or utcnow()
-    if limited(suite, user):
-        query = _active(suite.id, user.id, now)
-    else:
-        query = select(Submission.id).where(
-            Submission.suite_id == suite.id,
-            Submission.owner_id == user.id,
-            Submission.created_at > now - WINDOW,
-        )
-    return db.scalar(select(func.count()).select_from(query.subquery())) or 0
+    count = crud.quota_claims_since if limited(suite, user) else crud.submissions_since
+    return count(db, suite_id=suite.id, owner_id=user.id, since=now - WINDOW)
 
 
 def _refuse(db: Session, suite: Suite, user: User, now: datetime) -> QuotaError:
-    oldest = db.scalar(
-        select(QuotaClaim.claimed_at)
-        .where(
-            QuotaClaim.suite_id == suite.id,
-            QuotaClaim.owner_id == user.id,
-            QuotaClaim.claimed_at > now - WINDOW,
-        )
-        .order_by(QuotaClaim.claimed_at)
-        .limit(1)
-    )
+    oldest = crud.oldest_quota_claim(db, suite_id=suite.id, owner_id=user.id, since=now - WINDOW)
     wait = max(1, int(((oldest or now) + WINDOW - now).total_seconds()) + 1)
     return QuotaError(
         f"quota: {suite.quota_per_day} submissions per day to benchmark {suite.name!r} are "
@@ -78,31 +52,6 @@ def _refuse(db: Session, suite: Suite, user: User, now: datetime) -> QuotaError:
         f"{wait % 3600 // 60} min",
         wait,
     )
-
-
-def _take_slot(db: Session, suite_id: int, user_id: int, slot: int, now: datetime) -> bool:
-    """One statement that takes ``slot`` or finds it taken; True when this call took it."""
-    expired = db.execute(
-        update(QuotaClaim)
-        .where(
-            QuotaClaim.suite_id == suite_id,
-            QuotaClaim.owner_id == user_id,
-            QuotaClaim.slot == slot,
-            QuotaClaim.claimed_at <= now - WINDOW,
-        )
-        .values(claimed_at=now)
-        .execution_options(synchronize_session=False)
-    )
-    if expired.rowcount == 1:
-        return True
-    insert = pg_insert if db.get_bind().dialect.name == "postgresql" else sqlite_insert
-    added = db.execute(
-        insert(QuotaClaim)
-        .values(suite_id=suite_id, owner_id=user_id, slot=slot, claimed_at=now)
-        .on_conflict_do_nothing(index_elements=["suite_id", "owner_id", "slot"])
-        .returning(QuotaClaim.id)
-    )
-    return added.scalar_one_or_none() is not None
 
 
 def claim_quota(db: Session, suite: Suite, user: User, now: datetime | None = None) -> None:
@@ -117,7 +66,15 @@ def claim_quota(db: Session, suite: Suite, user: User, now: datetime | None = No
         # count too; the slots below make the decision atomic
         if used_today(own, suite, user, now) < quota:
             for slot in range(quota):
-                if _take_slot(own, suite.id, user.id, slot, now):
+                taken = crud.take_quota_slot(
+                    own,
+                    suite_id=suite.id,
+                    owner_id=user.id,
+                    slot=slot,
+                    now=now,
+                    expired=now - WINDOW,
+                )
+                if taken:
                     own.commit()
                     return
                 own.commit()  # nothing written: end the transaction before the next slot

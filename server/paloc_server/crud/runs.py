@@ -123,3 +123,28 @@ def runs_by_ids(db: Session, *, ids: list[int]) -> list[Run]:
     if not ids:
         return []
     return list(db.scalars(select(Run).where(Run.id.in_(ids)).order_by(Run.id)))
+
+
+def run_owners(db: Session, *, run_ids: set[int]) -> dict[int, int]:
+    """Run id -> its owner's id."""
+    rows = db.execute(select(Run.id, Run.owner_id).where(Run.id.in_(run_ids))).all()
+    return dict(rows)
+
+
+def artifact_key(db: Session, *, run_id: int, kind: str) -> str | None:
+    """Where the run's output ``kind`` is stored, or None while it has none."""
+    return db.scalar(
+        select(Artifact.storage_key).where(Artifact.run_id == run_id, Artifact.kind == kind)
+    )
+
+
+def runs_missing_quality(db: Session) -> list[Any]:
+    """(run, its report's storage key or None) of succeeded runs without an engine status:
+    runs published before the verdict was stored."""
+    return list(
+        db.execute(
+            select(Run, Artifact.storage_key)
+            .outerjoin(Artifact, (Artifact.run_id == Run.id) & (Artifact.kind == "report"))
+            .where(Run.state == "succeeded", Run.engine_status.is_(None))
+        ).all()
+    )

@@ -75,3 +75,22 @@ def add_version(
     suite.version = number
     db.flush()
     return version
+
+
+def hiding_suite(db: Session, *, run_id: int) -> str | None:
+    """The name of a suite whose hidden ground truth ``run_id`` is (or was), else None."""
+    return db.scalar(
+        select(Suite.name)
+        .join(SuiteVersion, SuiteVersion.suite_id == Suite.id)
+        .join(SuiteSequence, SuiteSequence.version_id == SuiteVersion.id)
+        .where(SuiteSequence.run_id == run_id, SuiteSequence.hidden)
+        .limit(1)
+    )
+
+
+def hidden_run_ids(db: Session, *, run_ids: list[int]) -> set[int]:
+    """Which of ``run_ids`` are (or were) the hidden ground truth of a suite sequence."""
+    rows = db.scalars(
+        select(SuiteSequence.run_id).where(SuiteSequence.run_id.in_(run_ids), SuiteSequence.hidden)
+    )
+    return set(rows)

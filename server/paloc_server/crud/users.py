@@ -50,6 +50,16 @@ def issue_token(
     return token, row
 
 
+def find_token(db: Session, *, plain: str) -> tuple[ApiToken, User] | None:
+    """The unrevoked token whose value is ``plain`` (expired or not), with its user."""
+    row = db.execute(
+        select(ApiToken, User)
+        .join(User, User.id == ApiToken.user_id)
+        .where(ApiToken.token_hash == hash_token(plain), ~ApiToken.revoked)
+    ).first()
+    return None if row is None else (row[0], row[1])
+
+
 def tokens_of(db: Session, *, user_id: int) -> list[ApiToken]:
     """A user's API tokens, revoked and expired ones included, oldest first."""
     return list(

@@ -6,13 +6,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc_server import crud
 from paloc_server.client import sidecar_overrides
 from paloc_server.core.storage import Storage
-from paloc_server.models import Run, User
+from paloc_server.models import Sequence, User
 from paloc_server.services.inspect_upload import inspect_file
 from paloc_server.services.simulator_truth import register_truth
 
@@ -63,7 +62,7 @@ def prepare_demo(db: Session, storage: Storage, directory: Path, max_attempts: i
     register_truth(storage, sequence, bag.parent)  # the run page shows the ATE against it
     prior_map = _register(db, storage, user, "map", map_path)
     db.commit()
-    if db.scalar(select(Run.id).where(Run.sequence_id == sequence.id)) is not None:
+    if crud.used_by_runs(db, model=Sequence, ident=sequence.id):
         return None
     # no initial pose: the engine finds the first pose in the map by itself
     run = crud.create_run(

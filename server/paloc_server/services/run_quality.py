@@ -15,11 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from paloc_server import crud
 from paloc_server.core.storage import Storage
-from paloc_server.models import Artifact, Run
 from paloc_server.schemas import QualityOut
 
 log = logging.getLogger("paloc_server")
@@ -69,11 +68,7 @@ def read_report(path: Path) -> dict[str, Any] | None:
 def backfill(sessions: sessionmaker[Session], storage: Storage) -> int:
     """Fill the verdict of succeeded runs published without one; returns how many."""
     with sessions() as db:
-        rows = db.execute(
-            select(Run, Artifact.storage_key)
-            .outerjoin(Artifact, (Artifact.run_id == Run.id) & (Artifact.kind == "report"))
-            .where(Run.state == "succeeded", Run.engine_status.is_(None))
-        ).all()
+        rows = crud.runs_missing_quality(db)
         for run, key in rows:
             report = read_report(storage.path(key)) if key else None
             for name, value in quality_fields(report).items():

@@ -19,7 +19,6 @@ from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, create_model
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from paloc.core.trajectory import Trajectory, TrajectoryError
@@ -31,8 +30,9 @@ from paloc.eval.options import (
     MapEvalOptions,
     TrajectoryEvalOptions,
 )
+from paloc_server import crud
 from paloc_server.core.storage import Storage
-from paloc_server.models import Artifact, Run
+from paloc_server.models import Run
 
 STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 
@@ -165,11 +165,7 @@ def score_trajectory(
 
 def trajectory_path(db: Session, storage: Storage, run_id: int) -> Path | None:
     """The run's ground-truth trajectory (TUM), or None before it succeeded."""
-    key = db.scalar(
-        select(Artifact.storage_key).where(
-            Artifact.run_id == run_id, Artifact.kind == "trajectory_tum"
-        )
-    )
+    key = crud.artifact_key(db, run_id=run_id, kind="trajectory_tum")
     return storage.path(key) if key else None
 
 
@@ -185,11 +181,7 @@ def score_against_run(
     """Score against the run's certified poses (or all, as ``score.frames`` says); the
     report's ``ground_truth`` also carries the run's verdict, so a score against a degraded
     ground truth says so wherever it is shown."""
-    key = db.scalar(
-        select(Artifact.storage_key).where(
-            Artifact.run_id == run.id, Artifact.kind == "diagnostics"
-        )
-    )
+    key = crud.artifact_key(db, run_id=run.id, kind="diagnostics")
     certified = certified_times(storage.path(key) if key else None)
     report = score_trajectory(reference, estimate, score, inputs, certified)
     quality = run.quality or {}

@@ -18,7 +18,7 @@ from starlette.background import BackgroundTask
 from paloc.export.deliver import ExportRequest
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, SettingsDep, StorageDep
-from paloc_server.benchmark.hidden import guard_truth, hidden_from, hidden_run_ids, sees_truth
+from paloc_server.benchmark.hidden import guard_truth, hidden_from, sees_truth
 from paloc_server.models import Artifact, PriorMap, Run, Sequence, User
 from paloc_server.schemas import (
     Comparison,
@@ -118,7 +118,7 @@ def list_runs(
         sequence_id=sequence_id,
         verdict=verdict,
     )
-    hidden = hidden_run_ids(db, [r.id for r in runs if not sees_truth(user, r)])
+    hidden = crud.hidden_run_ids(db, run_ids=[r.id for r in runs if not sees_truth(user, r)])
     return [
         RunOut.model_validate(r).model_copy(update={"initial_pose": None}) if r.id in hidden else r
         for r in runs

@@ -35,7 +35,7 @@ from pydantic import BaseModel
 from paloc.engine.live import live_tail
 from paloc_server import crud
 from paloc_server.api.deps import DB, CurrentUser, StorageDep
-from paloc_server.benchmark.hidden import guard_truth, hiding_suite, sees_truth, visible_evaluation
+from paloc_server.benchmark.hidden import guard_truth, sees_truth, visible_evaluation
 from paloc_server.core.storage import Storage
 from paloc_server.models import Artifact, PriorMap, Run
 
@@ -113,7 +113,7 @@ def check_not_hidden(db: DB, run_id: int, truth: bool) -> None:
     """Checked when the link is served, not when it was issued: a link that went to someone
     who may not see a hidden ground truth stops working the moment the run becomes one,
     however shortly before that it was handed out."""
-    suite = None if truth else hiding_suite(db, run_id)
+    suite = None if truth else crud.hiding_suite(db, run_id=run_id)
     if suite is not None:
         raise HTTPException(
             403,
