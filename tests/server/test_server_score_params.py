@@ -1,13 +1,24 @@
-"""``ScoreParams``: the API's evaluation choices, their types taken from ``paloc.eval``'s
-options, with the request and stored JSON of docs/api.md."""
+"""``ScoreParams``: the API's evaluation choices, of the types of the ``paloc.eval`` options
+they set, with the request and stored JSON of docs/api.md."""
 
 from __future__ import annotations
 
 import pytest
 from pydantic import ValidationError
 
-from paloc.eval.options import Align, DeltaUnit
-from paloc_server.services.scoring import OPTIONS, ScoreParams
+from paloc.eval.options import Align, DeltaUnit, MapEvalOptions, TrajectoryEvalOptions
+from paloc_server.services.scoring import ScoreParams
+
+# choice -> the option of paloc.eval it sets, when the API takes the option's own type
+# (t_offset is bounded, rpe_delta is one of rpe_deltas)
+SAME_TYPE = {
+    "align": TrajectoryEvalOptions.model_fields["align"],
+    "n_align": TrajectoryEvalOptions.model_fields["n_align"],
+    "t_max_diff": TrajectoryEvalOptions.model_fields["t_max_diff"],
+    "rpe_unit": TrajectoryEvalOptions.model_fields["rpe_unit"],
+    "map_voxel": MapEvalOptions.model_fields["voxel"],
+    "map_icp": MapEvalOptions.model_fields["icp"],
+}
 
 DEFAULTS = {
     "format": "auto",
@@ -28,11 +39,9 @@ def test_defaults_are_the_documented_json() -> None:
     assert list(ScoreParams.model_fields) == list(DEFAULTS)
 
 
-def test_every_choice_names_an_option_and_takes_its_type() -> None:
-    for name, option in OPTIONS.items():
-        field = option.model.model_fields[option.name]
-        if option.shape is None:
-            assert ScoreParams.model_fields[name].annotation == field.annotation, name
+def test_every_choice_takes_the_type_of_its_option() -> None:
+    for name, field in SAME_TYPE.items():
+        assert ScoreParams.model_fields[name].annotation == field.annotation, name
     assert ScoreParams.model_fields["align"].annotation is Align
     assert ScoreParams.model_fields["rpe_unit"].annotation is DeltaUnit
 

@@ -15,21 +15,15 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal, NamedTuple
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy.orm import Session
 
 from paloc.core.trajectory import Trajectory, TrajectoryError
 from paloc.errors import InputFileError, PalocError
-from paloc.eval.options import (
-    Align,
-    DeltaUnit,
-    EvalOptions,
-    MapEvalOptions,
-    TrajectoryEvalOptions,
-)
+from paloc.eval.options import Align, DeltaUnit, MapEvalOptions, TrajectoryEvalOptions
 from paloc_server import crud
 from paloc_server.core.storage import Storage
 from paloc_server.models import Run
@@ -37,44 +31,25 @@ from paloc_server.models import Run
 STAMP_TOLERANCE_S = 1e-4  # a trajectory pose is the diagnostics row of the same frame
 
 
-class _Option(NamedTuple):
-    """One evaluation choice of the API as an option of ``paloc.eval``: the option's type,
-    with the API's default and the range a request may use."""
-
-    model: type[EvalOptions]
-    name: str  # the option's field
-    default: Any
-    limits: dict[str, Any] = {}
-    shape: Any = None  # the type the API takes when it is not the option's (one RPE step)
-
-
-# name in the request -> the option it sets (docs/api.md, "Evaluations")
-OPTIONS = {
-    "align": _Option(TrajectoryEvalOptions, "align", Align.SE3),
-    "n_align": _Option(
-        TrajectoryEvalOptions, "n_align", None, {"ge": 3, "le": 10**9, "strict": True}
-    ),
-    "t_max_diff": _Option(TrajectoryEvalOptions, "t_max_diff", 0.02, {"ge": 0, "le": 10}),
-    "t_offset": _Option(
-        TrajectoryEvalOptions,
-        "t_offset",
-        0.0,
-        shape=Annotated[float, Field(ge=-3600, le=3600)] | Literal["auto"],
-    ),
-    "rpe_delta": _Option(TrajectoryEvalOptions, "rpe_deltas", 1.0, {"gt": 0, "le": 10**6}, float),
-    "rpe_unit": _Option(TrajectoryEvalOptions, "rpe_unit", DeltaUnit.FRAMES),
-    "map_voxel": _Option(MapEvalOptions, "voxel", 0.1, {"ge": 0.001, "le": 10}),
-    "map_icp": _Option(MapEvalOptions, "icp", False, {"strict": True}),
-}
-
-
-def _field(option: _Option) -> tuple[Any, Any]:
-    kind = option.shape or option.model.model_fields[option.name].annotation
-    return kind, Field(option.default, **option.limits)
-
-
-class _ScoreParams(BaseModel):
+# Evaluation choices a client may set; recorded next to the numbers. Every number is finite
+# and in a range the evaluator can use (an unknown key is refused). ``format`` is the
+# uploaded trajectory's, ``frames`` the run poses scored against (certified or all); the
+# others set options of ``paloc.eval`` of the same type (``rpe_delta``: one of ``rpe_deltas``,
+# ``map_voxel``: ``MapEvalOptions.voxel``), with the API's defaults and limits (docs/api.md,
+# "Evaluations"). No docstring: it would become the JSON schema's description.
+class ScoreParams(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    format: Literal["auto", "tum", "kitti", "euroc"] = "auto"
+    align: Align = Align.SE3
+    n_align: int | None = Field(None, ge=3, le=10**9, strict=True)
+    t_max_diff: float = Field(0.02, ge=0, le=10)
+    t_offset: Annotated[float, Field(ge=-3600, le=3600)] | Literal["auto"] = 0.0
+    rpe_delta: float = Field(1.0, gt=0, le=10**6)
+    rpe_unit: DeltaUnit = DeltaUnit.FRAMES
+    map_voxel: float | None = Field(0.1, ge=0.001, le=10)
+    map_icp: bool = Field(False, strict=True)
+    frames: Literal["certified", "all"] = "certified"
 
     def trajectory_options(self) -> TrajectoryEvalOptions:
         """The trajectory evaluation these choices ask for."""
@@ -91,20 +66,6 @@ class _ScoreParams(BaseModel):
         """The map evaluation these choices ask for; ``map_voxel`` applies when the maps are
         loaded (``score_map``)."""
         return MapEvalOptions(icp=self.map_icp)
-
-
-# Evaluation choices a client may set; recorded next to the numbers. Every number is finite
-# and in a range the evaluator can use (an unknown key is refused). ``format`` is the
-# uploaded trajectory's, ``frames`` the run poses scored against (certified or all); the
-# others are options of ``paloc.eval`` (``OPTIONS``).
-ScoreParams = create_model(
-    "ScoreParams",
-    __base__=_ScoreParams,
-    __module__=__name__,
-    format=(Literal["auto", "tum", "kitti", "euroc"], "auto"),
-    **{name: _field(option) for name, option in OPTIONS.items()},
-    frames=(Literal["certified", "all"], "certified"),
-)
 
 
 def certified_times(diagnostics: Path | None) -> np.ndarray | None:
