@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
+from collections.abc import AsyncIterator, Callable
+from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,25 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # package data: an installed 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    app = FastAPI(
+        title="PALoc-GT",
+        version=__version__,
+        lifespan=_lifespan(settings),
+        description="Ground-truth trajectories from prior maps, and SLAM scoring.",
+    )
+    _attach_state(app, settings)
+    errors.install(app)
+    _add_middleware(app, settings)
+    _add_health_routes(app, settings)
+    app.include_router(_api_router())
+    viewer.install(app)  # /viewer/ (viser's client) and signed /scenes/ links
+    _mount_web(app, settings)
+    return app
+
+
+def _lifespan(settings: Settings) -> Callable[[FastAPI], AbstractAsyncContextManager[None]]:
+    """At start: migrate, ensure the admin, backfill verdicts, start the API's reaper; at
+    the end: stop it and close the database."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -63,19 +82,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         stop.set()
         app.state.engine.dispose()
 
-    app = FastAPI(
-        title="PALoc-GT",
-        version=__version__,
-        lifespan=lifespan,
-        description="Ground-truth trajectories from prior maps, and SLAM scoring.",
-    )
+    return lifespan
+
+
+def _attach_state(app: FastAPI, settings: Settings) -> None:
+    """What the routes reach through ``request.app.state`` (``api.deps``)."""
     engine = make_engine(settings)
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)
     app.state.storage = Storage(settings.storage_path)
     app.state.sign_in_guard = SignInGuard(settings)
-    errors.install(app)
+
+
+def _add_middleware(app: FastAPI, settings: Settings) -> None:
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -92,6 +112,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     # added last, so outermost: it sees the proxy's own address, before any rewrite
     app.add_middleware(ForwardedHeadersMiddleware, trusted_hosts=settings.forwarded_allow_ips)
+
+
+def _add_health_routes(app: FastAPI, settings: Settings) -> None:
+    """``/healthz`` and ``/readyz``, without auth: for load balancers and orchestrators."""
 
     def readiness() -> dict[str, Any]:
         """Live workers and the queue, from the database; the problem if it cannot answer."""
@@ -129,6 +153,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=200 if ready else 503,
         )
 
+
+def _api_router() -> APIRouter:
+    """``/api/v1``: sign-in and the event stream (their own auth), every other route behind
+    ``current_user``, and a JSON 404 for any other path under it."""
     api = APIRouter(prefix="/api/v1")
     api.include_router(users.public)
     api.include_router(events.router)  # ?token= auth (EventSource); before /runs/{ident}
@@ -154,9 +182,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def unknown(path: str) -> None:
         raise HTTPException(404, f"no such endpoint: /api/v1/{path}")
 
-    app.include_router(api)
-    viewer.install(app)  # /viewer/ (viser's client) and signed /scenes/ links
+    return api
+
+
+def _mount_web(app: FastAPI, settings: Settings) -> None:
+    """The web UI at ``/``, when its ``index.html`` is there (mounted last: it matches every
+    path the routes above did not)."""
     web = settings.web_dir or WEB_DIR
     if (web / "index.html").exists():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")
-    return app
