@@ -10,6 +10,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 PACKAGES = {"paloc": REPO / "worker" / "paloc", "paloc_server": REPO / "server" / "paloc_server"}
 
@@ -182,11 +184,84 @@ def test_the_core_packages_sit_on_the_ground_floor() -> None:
 
 
 def test_no_import_cycle() -> None:
+    """No cycle between the modules of ``paloc`` and ``paloc_server``. An edge per import:
+    ``import x.y`` is one to ``x.y``, ``from x import y`` one to ``x`` and, when ``y`` is a
+    submodule, one to ``x.y`` too. Imports inside functions count as well (an import cycle
+    that only a rare call closes still fails that call); those under ``if TYPE_CHECKING:``
+    do not, as they never run."""
     assert cycles(import_graph()) == []
 
 
 def test_the_cycle_finder_finds_a_cycle() -> None:
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def package_graph(top: str) -> dict[str, set[str]]:
+    """``import_graph`` within ``top`` with every module folded into its package: ``top.X``
+    for the subpackage or the top-level module X, ``top`` for the package's own
+    ``__init__``."""
+    graph: dict[str, set[str]] = {}
+    for module, targets in import_graph().items():
+        if module.split(".")[0] != top:
+            continue
+        source = ".".join(module.split(".")[:2])
+        inside = {".".join(t.split(".")[:2]) for t in targets if t.split(".")[0] == top}
+        graph.setdefault(source, set()).update(inside - {source})
+    return graph
+
+
+@pytest.mark.parametrize("top", PACKAGES)
+def test_no_package_cycle(top: str) -> None:
+    """No cycle between the packages either (``jobs`` -> ``services`` -> ``jobs``), though
+    each module alone may be acyclic: a package is understood, and replaced, as a whole."""
+    assert cycles(package_graph(top)) == []
+
+
+# the service's floors, lowest first: a package imports its own floor and those below, never
+# one above. The ground floor is core (settings, database, security, storage); then the
+# models, the API's shapes and helpers that import nothing of the service; crud (every query)
+# and what needs no more than the models; the logic and the workers; the HTTP API; and what
+# starts them. ``paloc_server`` itself is the package's ``__init__`` (it imports nothing).
+SERVER_FLOORS = [
+    {"paloc_server", "paloc_server.core"},
+    {
+        "paloc_server.models",
+        "paloc_server.schemas",
+        "paloc_server.filenames",
+        "paloc_server.redact",
+        "paloc_server.proxy",
+        "paloc_server.spooling",
+    },
+    {"paloc_server.crud", "paloc_server.migrations", "paloc_server.sign_in", "paloc_server.client"},
+    {
+        "paloc_server.services",
+        "paloc_server.benchmark",
+        "paloc_server.jobs",
+        "paloc_server.bootstrap",
+    },
+    {"paloc_server.api"},
+    {"paloc_server.app", "paloc_server.commands", "paloc_server.cli", "paloc_server.settings_doc"},
+]
+
+
+def test_the_service_packages_sit_on_their_floors() -> None:
+    """Every import of the service points down or sideways (imports inside functions and
+    under ``if TYPE_CHECKING:`` included): core imports no model, crud no service, nothing
+    below the API imports it."""
+    floor = {package: i for i, packages in enumerate(SERVER_FLOORS) for package in packages}
+    modules = module_files()
+    unplaced = sorted({".".join(m.split(".")[:2]) for m in modules if m.startswith("paloc_server")})
+    assert [p for p in unplaced if p not in floor] == [], "put new packages on a floor"
+    wrong = set()
+    for module, path in modules.items():
+        source = ".".join(module.split(".")[:2])
+        if source not in floor:
+            continue
+        for name in imported_names(module, path):
+            target = ".".join(name.split(".")[:2])
+            if floor.get(target, -1) > floor[source]:
+                wrong.add(f"{module} -> {target}")
+    assert not wrong, sorted(wrong)
 
 
 def test_no_test_file_imports_another() -> None:
