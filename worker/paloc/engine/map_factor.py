@@ -66,7 +66,7 @@ class MapMatcher:
     def associate(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> _Associations:
         """Nearest map point with a valid normal within ``max_dist`` for each scan point."""
         world = src @ T[:3, :3].T + T[:3, 3]
-        idx, sq = self.map.nearest(world)
+        idx, sq = self.map.nearest(world, max(max_dist, self.cfg.fit_gate))
         ok = (idx >= 0) & (sq < max_dist**2)
         keep = np.flatnonzero(ok)
         keep = keep[self.map.has_normal[idx[keep]]]

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import small_gicp
 
+from paloc.engine.map_occupancy import Occupancy
+
 PARALLEL_QUERY = 50_000  # nearest-neighbour queries below this many run on one thread
 
 
@@ -113,8 +115,18 @@ class PriorMap:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
-    def nearest(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Index (-1: none) and squared distance of the nearest map point of each query.
+    def nearest(
+        self, query: np.ndarray, within: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Index (-1: none) and squared distance of the nearest map point of each query;
+        with ``within`` (m), a query with no map point that near gets -1 and infinity.
+
+        A KD-tree search is at its slowest far from every point: 3000 queries near the map
+        take 1.3 ms, inside its bounding box 12 ms, 30 m above it 190 ms (a scan registered
+        at a wrong place, or the sky and the far streets of a scan larger than the map:
+        a third of a second per frame). A voxel occupancy of the map dilated by ``within``
+        (``map_occupancy``) answers "no map that near" with one gather, and only the rest
+        are searched: the same answer within ``within``.
 
         A frame's few thousand queries run on one thread: OpenMP's second thread saves half
         a millisecond on an idle machine and costs several where other jobs hold the cores
@@ -123,11 +135,26 @@ class PriorMap:
         ``batch_knn_search`` with k = 1 returns numpy arrays; ``batch_nearest_neighbor_search``
         returns Python lists whose conversion cost ~1.3 ms per 3000 points, per iteration.
         """
+        query = np.ascontiguousarray(query, dtype=np.float64)
+        if within is None:
+            return self._search(query)
+        near = np.flatnonzero(self._occupancy(within).hits(query))
+        idx, sq = np.full(len(query), -1, np.int64), np.full(len(query), np.inf)
+        idx[near], sq[near] = self._search(np.ascontiguousarray(query[near]))
+        return idx, sq
+
+    def _search(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         threads = self.threads if len(query) >= PARALLEL_QUERY else 1
-        idx, sq = self.tree.batch_knn_search(
-            np.ascontiguousarray(query, dtype=np.float64), 1, num_threads=threads
-        )
+        idx, sq = self.tree.batch_knn_search(query, 1, num_threads=threads)
         return idx[:, 0].astype(np.int64), sq[:, 0]
+
+    def _occupancy(self, within: float) -> Occupancy:
+        """The map's occupancy at voxels of ``within`` (built once per distance): a point
+        with map within ``within`` always hits it (the grid is dilated by a voxel)."""
+        grids = self.caches.setdefault("near", {})
+        if within not in grids:
+            grids[within] = Occupancy(self.points, within)
+        return grids[within]
 
     def fit(self, world: np.ndarray, gate: float) -> float:
         """The fitness of points placed in the map: the share within ``gate`` of their
@@ -136,7 +163,7 @@ class PriorMap:
         no part (a scan point on a bush fits the map as well as one on a wall)."""
         if len(world) == 0:
             return 0.0
-        return near_share(self.nearest(world)[1], gate)
+        return near_share(self.nearest(world, gate)[1], gate)
 
 
 def near_share(squared_distances: np.ndarray, gate: float) -> float:
