@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from paloc.core.trajectory import Trajectory
-from paloc.engine.config import EngineConfig, deep_merge, load_config, parse_overrides
+from paloc.engine.config import EngineConfig
+from paloc.engine.config_loader import deep_merge, load_config, parse_overrides
 from paloc.engine.initialization import DegenerateStartError
 from paloc.errors import PalocError
 from paloc.eval.alignment import compute_alignment

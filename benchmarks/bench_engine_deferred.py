@@ -29,7 +29,7 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import PRESET, errors, imu_overrides
 
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
     from paloc.engine.pipeline import run
     from paloc.errors import PalocError
     from paloc.io.trajectory_io import read_tum

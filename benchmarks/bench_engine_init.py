@@ -40,7 +40,7 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_engine import simulate
 
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
     from paloc.engine.initialization import InitialisationError, initialise
     from paloc.engine.prior_map import PriorMap
     from paloc.io.map_loader import load_map

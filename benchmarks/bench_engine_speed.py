@@ -157,7 +157,7 @@ def _child_kiss(seq: str) -> dict:
 def warm_map_cache(map_path: Path, preset: str) -> None:
     """Build the map's structure into the cache (if it is not there) before a measurement:
     the table is about the run a lab does on a site it has mapped before."""
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
     from paloc.engine.inputs import prior_map
 
     prior_map(map_path, load_config(None, preset))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.deskew import deskew
 from paloc.engine.map_factor import MapMatcher
 from paloc.engine.prior_map import PriorMap

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.initialization import initialise
 from paloc.engine.map_factor import MapMatcher
 from paloc.engine.pipeline import run

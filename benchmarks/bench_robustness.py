@@ -145,7 +145,7 @@ def world_summary(meta: dict) -> dict:
 
 def evaluate(seq: Path, out: Path) -> dict:
     """Run the engine on one sequence and score it against the exact ground truth."""
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
     from paloc.engine.pipeline import run
     from paloc.errors import PalocError
     from paloc.io.trajectory_io import read_tum

@@ -78,7 +78,7 @@ def _snapped(matrix: Any) -> Any:
     import numpy as np
 
     from paloc.core.pose import ROTATION_TOLERANCE
-    from paloc.engine.config import rigid_problem
+    from paloc.core.rigid import rigid_problem
 
     if rigid_problem(matrix) is None or rigid_problem(matrix, ROTATION_TOLERANCE) is not None:
         return matrix

@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from paloc.engine.config import EngineConfig, list_presets, load_config, parse_overrides
+from paloc.engine.config import EngineConfig
+from paloc.engine.config_loader import list_presets, load_config, parse_overrides
 from paloc.errors import ConfigError
 
 

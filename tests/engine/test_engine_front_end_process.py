@@ -7,7 +7,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.inputs import open_inputs
 from paloc.engine.odometry import KissOdometry
 from paloc.engine.pipeline import run

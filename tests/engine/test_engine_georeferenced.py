@@ -10,7 +10,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.pipeline import run
 from paloc.eval.pose_error import relative, rotation_angle
 from paloc.eval.sync import associate

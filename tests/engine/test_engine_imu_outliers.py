@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from helpers.engine import imu_fault_bag, imu_faults
-from paloc.engine.config import EngineConfig, ImuConfig, load_config
+from paloc.engine.config import EngineConfig, ImuConfig
+from paloc.engine.config_loader import load_config
 from paloc.engine.imu_factor import preintegrate, preintegration_params
 from paloc.engine.imu_outliers import clean, detect
 from paloc.engine.inputs import Inputs

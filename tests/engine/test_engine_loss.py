@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from helpers.engine import BURST, FailingSmoother, FlakySmoother, burst_bag, frames_fail, link_fails
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.pipeline import run
 from paloc.io.bag_reader import SequenceReader
 from paloc.io.bag_writer import BagWriter

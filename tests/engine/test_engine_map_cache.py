@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from paloc.engine import map_cache
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.inputs import prior_map
 from paloc.engine.prior_map import PriorMap
 from paloc.io.point_clouds import write_pcd as write_map

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from paloc.core.pose import parse_initial_pose
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.initialization import DegenerateStartError, InitialisationError, initialise
 from paloc.engine.pipeline import RunCancelledError, run
 from paloc.engine.prior_map import PriorMap

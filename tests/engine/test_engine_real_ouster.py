@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from helpers.real_data import JSON, MAP, PCAP, require_real
-from paloc.engine.config import load_config
+from paloc.engine.config_loader import load_config
 from paloc.engine.initialization import initialise
 from paloc.engine.map_factor import MapMatcher
 from paloc.engine.pipeline import run

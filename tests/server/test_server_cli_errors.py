@@ -174,7 +174,8 @@ def test_a_sidecar_extrinsic_printed_to_a_few_decimals_is_made_rigid(tmp_path: P
 
     import numpy as np
 
-    from paloc.engine.config import load_config, rigid_problem
+    from paloc.core.rigid import rigid_problem
+    from paloc.engine.config_loader import load_config
     from paloc_server.client import sidecar_overrides
 
     c, s = np.cos(0.5), np.sin(0.5)

@@ -67,7 +67,7 @@ def submit(
     """Upload BAG and MAP, queue a run. With --wait: download its results and print its
     quality verdict; exit 0 on pass, 3 degraded, 4 fail, 1 when the run failed."""
     from paloc.commands.options import initial_pose as pose_option
-    from paloc.engine.config import deep_merge, load_config, parse_overrides
+    from paloc.engine.config_loader import deep_merge, load_config, parse_overrides
     from paloc_server.client import sidecar_overrides
     from paloc_server.commands.service_client import one_line_errors, open_client
 

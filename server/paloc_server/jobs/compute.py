@@ -69,7 +69,7 @@ def main(work: Path, parent_pid: int) -> int:
     out = work / "out"
     out.mkdir(exist_ok=True)
     try:
-        from paloc.engine.config import load_config
+        from paloc.engine.config_loader import load_config
 
         config = load_config(preset=job["preset"] or None, overrides=job["overrides"])
         engine = _load_engine(job["engine"])

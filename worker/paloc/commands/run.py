@@ -32,7 +32,7 @@ def run(
 
     from paloc.commands.options import initial_pose as pose_option
     from paloc.commands.progress import progress_bar
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
     from paloc.engine.pipeline import run as run_pipeline
 
     cfg = load_config(config, preset)

@@ -1,4 +1,4 @@
-"""Engine configuration: pydantic models, YAML presets per sensor, and a stable hash.
+"""Engine configuration: the pydantic models of every tuning value, and a stable hash.
 
 Every field has a default that works on a 10 Hz spinning LiDAR indoors; presets only override
 what differs per sensor. The documentation of each default lives in docs/engine.md.
@@ -8,56 +8,20 @@ from __future__ import annotations
 
 import hashlib
 import json
-from pathlib import Path
 from typing import Annotated, Literal
 
-import numpy as np
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationError,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
-from paloc.errors import ConfigError, InputFileError
+from paloc.core.rigid import rigid_problem
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 MAX_YAW_PROBE_WORK = 65_536  # init.yaw_steps x init.probe_points (the default is 3072)
-RIGID_TOLERANCE = 1e-6  # |R R^T - I| and |det R - 1| of an extrinsic
-
-
-def rigid_problem(matrix: object, tolerance: float = RIGID_TOLERANCE) -> str | None:
-    """Why ``matrix`` is not a 4x4 rigid transform (rotation and translation), or None.
-
-    An extrinsic is typed into a config, not printed by a program: a scale, a shear, a
-    reflection or a missing last row is a mistake, and a scaled one (mm for m) makes every
-    scan 1000 times its size, which the front end takes minutes to fail on."""
-    try:
-        T = np.asarray(matrix, dtype=float)
-    except (TypeError, ValueError):
-        return "must be a 4x4 matrix of numbers"
-    if T.shape != (4, 4):
-        return f"must be 4x4 (row-major), got shape {T.shape}"
-    if not np.all(np.isfinite(T)):
-        return "every number must be finite"
-    if not np.any(T):
-        return "is all zero (not a transform; leave it out for the bag's own extrinsic)"
-    if not np.allclose(T[3], [0, 0, 0, 1], rtol=0, atol=tolerance):
-        return "the last row must be 0 0 0 1"
-    R = T[:3, :3]
-    error = float(np.abs(R @ R.T - np.eye(3)).max())
-    if error > tolerance:
-        return (
-            f"the 3x3 rotation is not orthonormal (|R R^T - I| = {error:.3g} > "
-            f"{tolerance:g}; a scale or a shear is not an extrinsic)"
-        )
-    if abs(float(np.linalg.det(R)) - 1.0) > tolerance:
-        return "the 3x3 rotation has determinant -1 (a reflection, not a rotation)"
-    return None
 
 
 class _Strict(BaseModel):
@@ -424,70 +388,3 @@ class EngineConfig(_Strict):
         """Short sha256 of the canonical JSON, recorded in run.json to tell runs apart."""
         text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def parse_overrides(items: list[str], field: str = "--set") -> dict:
-    """``a.b=1`` strings to nested overrides; values are JSON when they parse as JSON."""
-    out: dict = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(field, f"expected KEY=VALUE, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        node = out
-        *parents, leaf = key.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out
-
-
-def deep_merge(base: dict, override: dict) -> dict:
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _read_yaml(path: Path) -> dict:
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except OSError as error:
-        raise InputFileError(path, f"cannot read config ({error.strerror})") from error
-    except yaml.YAMLError as error:
-        raise InputFileError(path, f"not valid YAML ({error})") from error
-    if not isinstance(data, dict):
-        raise InputFileError(path, "config must be a YAML mapping")
-    return data
-
-
-def list_presets() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-
-
-def load_config(
-    path: str | Path | None = None, preset: str | None = None, overrides: dict | None = None
-) -> EngineConfig:
-    """Defaults <- preset <- file <- overrides. The file may name a preset itself."""
-    data: dict = {}
-    file_data = _read_yaml(Path(path)) if path else {}
-    preset = preset or file_data.get("preset")
-    if preset:
-        if preset not in list_presets():  # a name from the catalogue, never a path
-            raise ConfigError("preset", f"unknown preset {preset!r}; known: {list_presets()}")
-        data = deep_merge(data, _read_yaml(PRESET_DIR / f"{preset}.yaml"))
-    data = deep_merge(data, file_data)
-    data = deep_merge(data, overrides or {})
-    data["preset"] = preset
-    try:
-        return EngineConfig.model_validate(data)
-    except ValidationError as error:
-        first = error.errors()[0]
-        field = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(field, first["msg"]) from error

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from paloc.core.pose import ROTATION_TOLERANCE
+from paloc.core.rigid import rigid_problem
 from paloc.engine import map_cache
-from paloc.engine.config import EngineConfig, rigid_problem
+from paloc.engine.config import EngineConfig
 from paloc.engine.imu_outliers import ImuOutliers, clean
 from paloc.engine.prior_map import PriorMap
 from paloc.errors import ConfigError, InputFileError

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from paloc.engine.config import EngineConfig, load_config
+from paloc.engine.config import EngineConfig
+from paloc.engine.config_loader import load_config
 from paloc.engine.deferred_start import StartWatch, deferred_start
 from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError

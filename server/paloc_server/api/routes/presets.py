@@ -9,6 +9,6 @@ router = APIRouter(tags=["runs"])
 
 @router.get("/presets", response_model=list[str], summary="Engine presets a run may name")
 def list_presets() -> list[str]:
-    from paloc.engine.config import list_presets as catalogue
+    from paloc.engine.config_loader import list_presets as catalogue
 
     return catalogue()

@@ -59,7 +59,7 @@ def _check_request(body: RunCreate) -> None:
     """What the worker would refuse, refused now (``ConfigError`` is a 422 naming the field):
     the engine config with its preset and overrides, and the initial pose."""
     from paloc.core.pose import initial_pose_matrix
-    from paloc.engine.config import load_config
+    from paloc.engine.config_loader import load_config
 
     load_config(preset=body.preset or None, overrides=body.overrides)
     initial_pose_matrix(body.initial_pose)
