@@ -169,7 +169,8 @@ def test_the_runs_list_works_from_the_keyboard(served, browser):  # type: ignore
     browser.call(
         "Input.dispatchKeyEvent", type="keyUp", key="Enter", code="Enter", windowsVirtualKeyCode=13
     )
-    assert browser.wait("location.hash") == f"#/run/{ident}"
+    # the hash is "#/runs" until the key is handled: wait for the run's, not for any hash
+    assert browser.wait(f"location.hash === '#/run/{ident}'", what="the run's page") is True
     browser.wait("document.getElementById('run-verdict')")
 
 
