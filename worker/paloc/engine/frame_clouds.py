@@ -47,7 +47,7 @@ class FrameClouds:
     def __init__(self) -> None:
         self._file = tempfile.TemporaryFile(prefix="paloc-frame-clouds-")  # noqa: SIM115 - lives with the track
         self._counts: list[int] = []
-        self._waiting: deque[PendingCloud] = deque()
+        self._waiting: deque[np.ndarray | PendingCloud] = deque()
 
     def append(self, cloud: np.ndarray | PendingCloud) -> None:
         """The next frame's cloud, or one still pending (written when it and every earlier one

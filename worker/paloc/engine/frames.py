@@ -11,10 +11,14 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from paloc.engine.inputs import Inputs
 from paloc.errors import PalocError
 from paloc.io.types import Scan
+
+if TYPE_CHECKING:
+    from paloc.engine.odometry import Odometry, OdometryStep
 
 log = logging.getLogger(__name__)
 
@@ -28,7 +32,7 @@ class Frame:
     """A usable scan of the pass and the front end's step on it."""
 
     scan: Scan
-    step: object  # odometry.OdometryStep: body pose in the odometry frame, deskewed points
+    step: OdometryStep  # body pose in the odometry frame, deskewed points
     valid: int  # points within the range limits
     started: float  # perf_counter at the start of the frame (per-frame timing)
     ms_odometry: float
@@ -46,9 +50,9 @@ class FrameSource:
     inputs: Inputs
     progress: Callable[[int, int], None] | None = None
     cancel: Callable[[], bool] | None = None
-    odometry: object = None
+    odometry: Odometry | None = None
     done: int = 0
-    diag: list[dict] = field(default_factory=list)
+    diag: list[dict[str, object]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -57,6 +61,7 @@ class FrameSource:
 
     def __iter__(self) -> Iterator[Frame]:
         inp, cfg = self.inputs, self.inputs.cfg.input
+        assert self.odometry is not None  # set by __post_init__
         for scan, valid, make_step in self.odometry.frames(inp.reader, inp.start, inp.stop):
             self.done += 1
             if self.cancel is not None and self.cancel():

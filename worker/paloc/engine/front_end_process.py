@@ -45,7 +45,7 @@ class InlineFrontEnd:
 
     def __init__(self, front: KissFrontEnd):
         self.front = front
-        self.pending: dict[int, tuple] = {}
+        self.pending: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
 
     def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
         self.pending[seq] = (stamp, points, times)
@@ -57,7 +57,7 @@ class InlineFrontEnd:
         """Start again from an empty local map for the sweeps after ``after``."""
         self.front.reset()
 
-    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int) -> np.ndarray:
         return map_share(points, voxel, max_points)
 
     def begin(self) -> None:
@@ -69,13 +69,13 @@ class InlineFrontEnd:
         self.pending.clear()
 
 
-def _serve(conn) -> None:
+def _serve(conn: Connection) -> None:
     """The child: register each sweep as it arrives; on a reset, start again and register the
     kept sweeps after the given one again, under the new epoch."""
     try:
         front = KissFrontEnd(*conn.recv())
         conn.send(("ready",))
-        kept: deque = deque(maxlen=LOOKAHEAD + 2)
+        kept: deque[tuple[int, float, np.ndarray, np.ndarray]] = deque(maxlen=LOOKAHEAD + 2)
         epoch = 0
         while True:
             msg = conn.recv()
@@ -137,7 +137,7 @@ class FrontEndProcess:
         self.started: bool | None = None  # None: not yet known
         # a sweep is larger than the socket's buffer, so a send waits until the child reads,
         # which it does between registrations: a thread sends, and the back end goes on
-        self.outbox: queue.Queue = queue.Queue()
+        self.outbox: queue.Queue[tuple[object, ...] | None] = queue.Queue()
         self.send_error: OSError | None = None
         self.sender = threading.Thread(target=self._sending, name="paloc-front-end-send")
         self.sender.daemon = True
@@ -170,7 +170,9 @@ class FrontEndProcess:
             self._receive()
         return self.ready.pop(seq)
 
-    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+    def map_share(
+        self, seq: int, points: np.ndarray, voxel: float, max_points: int
+    ) -> _PendingShare:
         """The sweep's share of the map, computed by the child: pending until it comes."""
         key = (self.passes, seq)
         self._send(("share", key, points, voxel, max_points))
@@ -203,7 +205,7 @@ class FrontEndProcess:
         self.shares.clear()  # an earlier pass's: its track was settled, or dropped
         self._send(("begin", self.epoch))
 
-    def _send(self, msg: tuple) -> None:
+    def _send(self, msg: tuple[object, ...]) -> None:
         if self.send_error is not None:
             raise PalocError(f"the front-end process stopped ({self.send_error})")
         self.outbox.put(msg)

@@ -16,6 +16,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,10 @@ from paloc.errors import ConfigError, InputFileError
 from paloc.io.bag_reader import SequenceReader
 from paloc.io.local_origin import shift_pose
 from paloc.io.types import ImuData
+
+if TYPE_CHECKING:
+    from paloc.engine.front_end_process import FrontEndProcess
+    from paloc.engine.odometry import Odometry
 
 log = logging.getLogger(__name__)
 
@@ -86,10 +91,12 @@ class Inputs:
     start: float | None  # bag time window of the run (absolute s)
     stop: float | None
     total: int  # frames the progress callback counts to
-    timing: dict = field(default_factory=dict)
+    timing: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
-    map_cache: dict = field(default_factory=dict)  # run.json["map_cache"]: key, hit, seconds
-    front_end: object | None = None  # front_end_process.FrontEndProcess, shared by the passes
+    map_cache: dict[str, object] = field(
+        default_factory=dict
+    )  # run.json["map_cache"]: key, hit, seconds
+    front_end: FrontEndProcess | None = None  # shared by the passes
     # the IMU's saturated and spiking samples (``imu`` holds them replaced); None: not looked for
     imu_outliers: ImuOutliers | None = None
 
@@ -97,7 +104,7 @@ class Inputs:
     def use_imu(self) -> bool:
         return self.imu is not None and self.cfg.imu.enabled
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, object]:
         """``run.json["input"]``."""
         unit = self.reader.acc_unit if self.imu is not None else None
         health = self.reader.imu_health if self.imu is not None else None
@@ -122,7 +129,7 @@ class Inputs:
         """Engine pose(s) back into the map's frame (float64 adds: exact to ~1 nm at 10⁷ m)."""
         return shift_pose(T, self.origin)
 
-    def odometry(self):
+    def odometry(self) -> Odometry:
         """A fresh front end (every pass starts from an empty local map)."""
         from paloc.engine.odometry import ExternalOdometry, KissOdometry
 
@@ -191,11 +198,13 @@ class Inputs:
     def __enter__(self) -> Inputs:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]:
+def prior_map(
+    map_path: Path, cfg: EngineConfig
+) -> tuple[PriorMap, tuple[np.ndarray, int, list[str]], dict[str, object]]:
     """The prior map's structure from the cache (``map_cache``) or built, and stored, here;
     also (local origin, raw point count, the map's warnings) and what the cache did."""
     from paloc.io.map_loader import load_map
@@ -203,7 +212,7 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
     mc, root = cfg.map_factor, map_cache.cache_dir()
     t0 = time.perf_counter()
     key = map_cache.cache_key(map_path, mc, root) if root is not None else None
-    hit = map_cache.load(root, key) if key is not None else None
+    hit = map_cache.load(root, key) if root is not None and key is not None else None
     if hit is not None:
         prior = PriorMap.from_arrays(
             hit.cloud_points,
@@ -213,7 +222,7 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
             hit.noise,
             cfg.num_threads,
         )
-        info = {"key": key, "hit": True, "seconds": time.perf_counter() - t0}
+        info: dict[str, object] = {"key": key, "hit": True, "seconds": time.perf_counter() - t0}
         return prior, (hit.origin, hit.raw_points, hit.warnings), info
     raw = load_map(map_path)
     origin = np.asarray(raw.info.local_origin, dtype=np.float64)
@@ -227,12 +236,14 @@ def prior_map(map_path: Path, cfg: EngineConfig) -> tuple[PriorMap, tuple, dict]
     )
     built = (origin, len(raw), list(raw.info.warnings))
     del raw
-    if key is not None:
+    if root is not None and key is not None:
         map_cache.store(root, key, map_cache.MapStructure(*prior.arrays(), *built))
     return prior, built, {"key": key, "hit": False, "seconds": time.perf_counter() - t0}
 
 
-def start_front_end(cfg: EngineConfig, T_imu_lidar: np.ndarray, imu: ImuData | None):
+def start_front_end(
+    cfg: EngineConfig, T_imu_lidar: np.ndarray, imu: ImuData | None
+) -> FrontEndProcess | None:
     """The KISS-ICP front end in a child process (``odometry.parallel``), or None: in line."""
     from paloc.engine.front_end_process import FrontEndProcess, can_start_process
 

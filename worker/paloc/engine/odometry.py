@@ -8,7 +8,9 @@ end with the back end's state; all in the body (IMU) frame so the poses are body
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -18,6 +20,11 @@ from paloc.engine.deskew import deskew
 from paloc.engine.imu_motion import ImuMotion
 from paloc.io.types import ImuData, Scan
 
+if TYPE_CHECKING:
+    from paloc.engine.frame_clouds import PendingCloud
+    from paloc.engine.kiss_front_end import FrontEndStep
+    from paloc.io.bag_reader import SequenceReader
+
 
 @dataclass
 class OdometryStep:
@@ -25,6 +32,53 @@ class OdometryStep:
     T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
     points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
     seq: int = -1  # the sweep's number in its pass (front ends that number them)
+
+
+# what ``frames()`` yields per sweep: the scan, its points within range, and the call that
+# computes its step (None: too few points to register)
+FrameItem = tuple[Scan, int, "Callable[[], OdometryStep] | None"]
+
+
+class FrontEndRunner(Protocol):
+    """Where the KISS-ICP front end runs: ``front_end_process.InlineFrontEnd`` (in line) or
+    ``front_end_process.FrontEndProcess`` (a child process)."""
+
+    def begin(self) -> None: ...
+
+    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None: ...
+
+    def result(self, seq: int) -> FrontEndStep: ...
+
+    def reset(self, after: int) -> None: ...
+
+    def map_share(
+        self, seq: int, points: np.ndarray, voxel: float, max_points: int
+    ) -> np.ndarray | PendingCloud: ...
+
+
+class Odometry(Protocol):
+    """A pass's front end as the pass uses it: ``KissOdometry`` or ``ExternalOdometry``."""
+
+    def reset(self) -> None: ...
+
+    def set_velocity(self, v_body: np.ndarray | None) -> None: ...
+
+    def set_imu_state(
+        self,
+        stamp: float,
+        velocity_body: np.ndarray,
+        gravity_body: np.ndarray,
+        acc_bias: np.ndarray,
+        gyr_bias: np.ndarray,
+    ) -> None: ...
+
+    def map_share(
+        self, step: OdometryStep, voxel: float, max_points: int
+    ) -> np.ndarray | PendingCloud: ...
+
+    def frames(
+        self, reader: SequenceReader, start: float | None, stop: float | None
+    ) -> Iterator[FrameItem]: ...
 
 
 def valid_points(points: np.ndarray, min_range: float, max_range: float) -> int:
@@ -50,10 +104,10 @@ class KissOdometry:
         imu: ImuData | None = None,
         max_points: int = 40_000,
         min_points: int = 1,
-        runner=None,
-        release=None,
+        runner: FrontEndRunner | None = None,
+        release: Callable[[], None] | None = None,
         clipped: np.ndarray | None = None,
-    ):
+    ) -> None:
         """``clipped`` (M,): IMU samples whose specific force is saturated (kept as clipped);
         a sweep with any is deskewed with the back end's velocity and the gyro instead."""
         from paloc.engine.front_end_process import InlineFrontEnd
@@ -62,7 +116,8 @@ class KissOdometry:
         if runner is None:
             runner = InlineFrontEnd(KissFrontEnd(cfg, T_imu_lidar, min_range, max_range, imu))
         runner.begin()
-        self.runner, self.release = runner, release
+        self.runner: FrontEndRunner | None = runner
+        self.release = release
         self.cfg = cfg
         self.T_imu_lidar = T_imu_lidar
         self.imu = imu if imu is not None and len(imu) > 1 else None
@@ -70,7 +125,7 @@ class KissOdometry:
         self.min_range, self.max_range = min_range, max_range
         self.max_points, self.min_points = max_points, min_points
         self.velocity_hint: np.ndarray | None = None
-        self.imu_state: tuple | None = None
+        self.imu_state: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.submitted = 0
         self.consumed = -1
 
@@ -110,12 +165,15 @@ class KissOdometry:
         if not (t0 <= stamp and t_end - t0 < 1.0):
             return None
         if self.clipped is not None:  # a clipped vibration reads 5 m/s^2 off: 2 cm per sweep
+            assert self.imu is not None  # the clipped samples are the IMU's
             i0, i1 = np.searchsorted(self.imu.t, [t0, t_end])
             if self.clipped[max(i0 - 1, 0) : i1 + 1].any():
                 return None
         return ImuMotion.propagate(self.imu, t0, t_end, v, g, ba, bg)
 
-    def frames(self, reader, start: float | None, stop: float | None):
+    def frames(
+        self, reader: SequenceReader, start: float | None, stop: float | None
+    ) -> Iterator[FrameItem]:
         """(scan, its points within range, compute-the-step) per sweep. Sweeps are handed to
         the front end a few ahead
         (``LOOKAHEAD``) so that a child process registers them while the back end works;
@@ -125,7 +183,7 @@ class KissOdometry:
 
         from paloc.engine.front_end_process import LOOKAHEAD
 
-        window: deque = deque()
+        window: deque[tuple[int, Scan] | tuple[int, Scan, int, np.ndarray, np.ndarray]] = deque()
         try:
             for scan in reader.scans(start=start, stop=stop):
                 pts, times, valid = self._in_range(scan)
@@ -159,16 +217,30 @@ class KissOdometry:
             keep = keep[np.linspace(0, valid - 1, self.max_points).astype(np.int64)]
         return raw[keep].astype(np.float64), scan.times[keep], valid
 
-    def _submit(self, scan: Scan, pts: np.ndarray, times: np.ndarray) -> tuple:
+    def _submit(
+        self, scan: Scan, pts: np.ndarray, times: np.ndarray
+    ) -> tuple[Scan, int, np.ndarray, np.ndarray]:
         seq = self.submitted
         self.submitted += 1
+        assert self.runner is not None  # handed back by close()
         self.runner.submit(seq, scan.stamp, pts, times)
         return scan, seq, pts, times
 
-    def _frame(self, valid: int, scan: Scan, *submitted):
-        return scan, valid, (lambda: self._step(scan, *submitted)) if submitted else None
+    def _frame(
+        self,
+        valid: int,
+        scan: Scan,
+        seq: int | None = None,
+        pts: np.ndarray | None = None,
+        times: np.ndarray | None = None,
+    ) -> FrameItem:
+        """``seq``, ``pts``, ``times``: what ``_submit`` gave; none of them: not submitted."""
+        if seq is None or pts is None or times is None:
+            return scan, valid, None
+        return scan, valid, lambda: self._step(scan, seq, pts, times)
 
     def _step(self, scan: Scan, seq: int, pts: np.ndarray, times: np.ndarray) -> OdometryStep:
+        assert self.runner is not None  # handed back by close()
         front = self.runner.result(seq)
         self.consumed = seq
         v = self.velocity_hint if self.velocity_hint is not None else front.velocity
@@ -183,10 +255,13 @@ class KissOdometry:
             body = pts @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
         return OdometryStep(scan.stamp, front.T, body, seq)
 
-    def map_share(self, step: OdometryStep, voxel: float, max_points: int):
+    def map_share(
+        self, step: OdometryStep, voxel: float, max_points: int
+    ) -> np.ndarray | PendingCloud:
         """The step's share of the assembled map (``frame_clouds.map_share``), from the
         front end's process when it has one (then pending: it mostly waits, the back end
         does not)."""
+        assert self.runner is not None  # handed back by close()
         return self.runner.map_share(step.seq, step.points, voxel, max_points)
 
 
@@ -199,12 +274,12 @@ class ExternalOdometry:
 
     def __init__(
         self,
-        reader,
+        reader: SequenceReader,
         cfg: OdometryConfig,
         min_range: float = 0.0,
         max_range: float = np.inf,
         max_gap: float = 0.05,
-    ):
+    ) -> None:
         from paloc.errors import ConfigError
 
         if not cfg.odom_topic or not cfg.cloud_topic:
@@ -231,7 +306,7 @@ class ExternalOdometry:
     def set_velocity(self, v_body: np.ndarray | None) -> None:
         """The recorded odometry is final; nothing to feed back."""
 
-    def set_imu_state(self, *state) -> None:
+    def set_imu_state(self, *state: float | np.ndarray) -> None:
         """The recorded clouds are already deskewed."""
 
     def map_share(self, step: OdometryStep, voxel: float, max_points: int) -> np.ndarray:
@@ -239,7 +314,12 @@ class ExternalOdometry:
 
         return map_share(step.points, voxel, max_points)
 
-    def frames(self, reader=None, start: float | None = None, stop: float | None = None):
+    def frames(
+        self,
+        reader: SequenceReader | None = None,
+        start: float | None = None,
+        stop: float | None = None,
+    ) -> Iterator[FrameItem]:
         """(cloud, points in range, step) for each registered cloud with an odometry message
         within max_gap."""
         for scan in self.reader.scans(self.cfg.cloud_topic, start, stop):
@@ -248,4 +328,9 @@ class ExternalOdometry:
                 continue
             step = OdometryStep(scan.stamp, self.poses[i], np.asarray(scan.points, np.float64))
             valid = valid_points(scan.points, self.min_range, self.max_range)
-            yield scan, valid, (lambda st=step: st)
+            yield scan, valid, _given(step)
+
+
+def _given(step: OdometryStep) -> Callable[[], OdometryStep]:
+    """A step already computed, as the call that gives it."""
+    return lambda: step

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,8 +36,22 @@ from paloc.engine.tracking_recovery import (
 from paloc.engine.trust import LossMonitor, tangent
 from paloc.engine.zupt import StopTracker
 
+if TYPE_CHECKING:
+    import gtsam
 
-def predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
+    from paloc.engine.frame_clouds import PendingCloud
+    from paloc.engine.map_factor import MapMatch
+    from paloc.engine.odometry import Odometry, OdometryStep
+    from paloc.engine.trust import Assessment
+
+
+def predict(
+    graph: PalocGraph,
+    k: int,
+    T_odom: np.ndarray | None,
+    pim: gtsam.PreintegratedImuMeasurements | None,
+    after: int,
+) -> np.ndarray | None:
     """Pose of the next frame: the IMU prediction from state k once the velocity is settled.
 
     The odometry increment slides along directions the scan cannot observe (a corridor axis),
@@ -50,21 +65,26 @@ def predict(graph, k: int, T_odom: np.ndarray, pim, after: int) -> np.ndarray:
     import gtsam
 
     state = gtsam.NavState(gtsam.Pose3(graph.pose(k)), graph.velocity(k))
-    return pim.predict(state, graph.bias(k)).pose().matrix()
+    T: np.ndarray = pim.predict(state, graph.bias(k)).pose().matrix()
+    return T
 
 
-def body_velocity(graph, k: int, use_imu: bool, stamps: list[float], stamp: float):
+def body_velocity(
+    graph: PalocGraph, k: int, use_imu: bool, stamps: list[float], stamp: float
+) -> np.ndarray | None:
     """Back-end velocity of frame k in its body frame (IMU state, else pose difference)."""
     if k < 1:
         return None
     R = graph.pose(k)[:3, :3]
     if use_imu:
-        return R.T @ graph.velocity(k)
+        v_body: np.ndarray = R.T @ graph.velocity(k)
+        return v_body
     dt = stamp - stamps[-1] if stamps else 0.0
     if dt <= 0:
         return None
     rel = np.linalg.inv(graph.pose(k - 1)) @ graph.pose(k)
-    return rel[:3, 3] / dt
+    v_diff: np.ndarray = rel[:3, 3] / dt
+    return v_diff
 
 
 @dataclass
@@ -75,10 +95,10 @@ class Prediction:
     T_prev: np.ndarray | None = None  # the previous frame's pose (None: the first frame)
     T_imu: np.ndarray | None = None  # the IMU's prediction, where it is used
     delta: np.ndarray | None = None  # the front end's step (None: restarted, not trusted)
-    pim: object = None  # the preintegrated IMU since the previous frame
+    pim: gtsam.PreintegratedImuMeasurements | None = None  # the IMU since the previous frame
     imu_flagged: int = 0  # IMU samples flagged in the interval
 
-    def columns(self) -> dict:
+    def columns(self) -> dict[str, object]:
         return {} if self.T_prev is None else {"imu_flagged": self.imu_flagged}
 
 
@@ -90,11 +110,11 @@ class Track:
     stamps: list[float] = field(default_factory=list)
     odo_poses: list[np.ndarray] = field(default_factory=list)  # front end, odometry frame
     map_clouds: FrameClouds = field(default_factory=FrameClouds)  # per frame, for the map
-    diag: list[dict] = field(default_factory=list)  # one row per scan, skipped ones included
+    diag: list[dict[str, object]] = field(default_factory=list)  # per scan, skipped ones too
     trust: list[FrameTrust] = field(default_factory=list)  # per frame
     warnings: list[str] = field(default_factory=list)
     # front-end restarts, relocalisations, solver failures the graph recovered from
-    events: list[dict] = field(default_factory=list)
+    events: list[dict[str, object]] = field(default_factory=list)
 
     @property
     def frames(self) -> int:
@@ -122,7 +142,7 @@ class Tracker:
         watch: Watch | None = None,
         recover: bool = True,
         live: LiveTrajectory | None = None,
-    ):
+    ) -> None:
         from paloc.engine.imu_factor import preintegration_params
         from paloc.engine.map_factor import MapMatcher
 
@@ -143,8 +163,8 @@ class Tracker:
         self.monitor = LossMonitor(cfg.tracking)
         self.relocalise = Relocaliser(inputs) if recover and cfg.tracking.recover else None
         self.track = Track(self.graph)
-        self.rows_by_frame: dict[int, dict] = {}
-        self.m_prev = None
+        self.rows_by_frame: dict[int, dict[str, object]] = {}
+        self.m_prev: MapMatch | None = None
         self.k = -1
         self.front_end_restarted = False  # the next step is in a new odometry frame
         self.odo_offset = np.eye(4)  # keeps the stored odometry poses continuous
@@ -155,9 +175,14 @@ class Tracker:
         self.solver_reason = ""  # why frames up to solver_flag_until are not certified
         self.solver_flag_until = -np.inf
 
-    def run(self, progress=None, cancel=None) -> Track:
+    def run(
+        self,
+        progress: Callable[[int, int], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+    ) -> Track:
         source = FrameSource(self.inputs, progress, cancel)
-        self._odometry = source.odometry
+        assert source.odometry is not None  # set by FrameSource
+        self._odometry: Odometry = source.odometry
         self.track.diag = source.diag
         if self.live is not None:
             self.live.begin(self.inputs.total)
@@ -183,6 +208,7 @@ class Tracker:
         state = self._add_state(stamp, p, m) if track.stamps else {"stationary": ""}
         self.m_prev = m
         if a.trusted:
+            assert m is not None and m.information is not None  # trusted: a registration
             graph.add_map_factor(self.k, m.T, m.information, robust_kernel=not a.reacquired)
         self.update_graph(stamp)
         ms_graph = elapsed_ms(t_graph)
@@ -191,7 +217,7 @@ class Tracker:
         record = self._record(stamp, m, a)
         if a.reacquired:
             close_gap(self, a)
-        search = {}
+        search: dict[str, object] = {}
         if self.relocalise is not None and not a.trusted:
             search = relocalise_frame(self, f, stamp, record)
         self._restart_front_end_if_failed(stamp)
@@ -233,7 +259,9 @@ class Tracker:
             T_guess = self.jump @ (delta if delta is not None else np.eye(4))
         return Prediction(T_guess, T_prev, T_imu, delta, pim, flagged)
 
-    def _store(self, stamp: float, row: dict, odo_T: np.ndarray, step) -> None:
+    def _store(
+        self, stamp: float, row: dict[str, object], odo_T: np.ndarray, step: OdometryStep
+    ) -> None:
         """What the frame leaves: its diagnostics row, stamp, odometry pose, map share."""
         track = self.track
         track.diag.append(row)
@@ -244,11 +272,12 @@ class Tracker:
         if self.live is not None:
             self.live.add(stamp, self.graph.pose(self.k), track.trust)
 
-    def _preintegrate(self, t0: float, t1: float):
+    def _preintegrate(self, t0: float, t1: float) -> gtsam.PreintegratedImuMeasurements | None:
         if not self.inputs.use_imu:
             return None
         from paloc.engine.imu_factor import preintegrate
 
+        assert self.pim_params is not None and self.inputs.imu is not None  # use_imu
         imu, bias, ic = self.inputs.imu, self.graph.bias(self.k), self.cfg.imu
         flagged = self.inputs.imu_outliers
         return preintegrate(self.pim_params, imu, t0, t1, bias, ic.max_gap, flagged, ic)
@@ -257,9 +286,10 @@ class Tracker:
         """The front end's pose in one continuous odometry frame across its restarts."""
         if self.front_end_restarted and self.track.odo_poses:
             self.odo_offset = self.track.odo_poses[-1] @ np.linalg.inv(T)
-        return self.odo_offset @ T
+        T_continuous: np.ndarray = self.odo_offset @ T
+        return T_continuous
 
-    def _add_state(self, stamp: float, p: Prediction, m) -> dict:
+    def _add_state(self, stamp: float, p: Prediction, m: MapMatch | None) -> dict[str, object]:
         """The new state with its odometry (+IMU) link, and the stillness test's factors;
         the frame's diagnostics columns of both."""
         cfg, graph, track = self.cfg, self.graph, self.track
@@ -271,6 +301,7 @@ class Tracker:
             tc = cfg.tracking
             sig = np.array([tc.reloc_sigma_rot] * 3 + [tc.reloc_sigma_trans] * 3)
             anchor, link, pim = np.diag(sig**2), None, None
+        assert p.T_prev is not None  # a predicted frame, not the first
         v_guess = (p.T[:3, 3] - p.T_prev[:3, 3]) / dt
         if self.jump is not None:  # the bridge's velocity is as wrong as its pose
             step = p.delta[:3, 3] / dt if p.delta is not None else np.zeros(3)
@@ -285,7 +316,7 @@ class Tracker:
         self.front_end_restarted = False
         return {**columns, **self._stillness(stamp, p, m)}
 
-    def _conditioning(self, m, free) -> np.ndarray | None:
+    def _conditioning(self, m: MapMatch | None, free: np.ndarray | None) -> np.ndarray | None:
         """The odometry's extra covariance where the scan's geometry is weak
         (``degeneracy.conditioning_covariance``)."""
         from paloc.engine.degeneracy import conditioning_covariance
@@ -299,7 +330,9 @@ class Tracker:
             m.degeneracy, cfg.map_factor.char_length, oc.sigma_trans, oc.lambda_ref, sigma, free
         )
 
-    def _odometry_link(self, stamp: float, p: Prediction, free) -> tuple:
+    def _odometry_link(
+        self, stamp: float, p: Prediction, free: np.ndarray | None
+    ) -> tuple[np.ndarray | None, dict[str, float]]:
         """The front end's step, unless it disagrees with the IMU's prediction while the run
         is anchored (then the IMU alone links the frame); and the check's columns."""
         anchored = self.monitor.untrusted_for(stamp) <= self.cfg.tracking.odometry_check_within
@@ -311,7 +344,7 @@ class Tracker:
             return p.delta, columns
         return None, {**columns, "odometry_rejected": 1}
 
-    def _stillness(self, stamp: float, p: Prediction, m) -> dict:
+    def _stillness(self, stamp: float, p: Prediction, m: MapMatch | None) -> dict[str, object]:
         """The stillness test of this frame, and ZV/NM/NG for the frame it releases (a frame
         ``zupt.margin_frames`` back, whose row says so now)."""
         from paloc.engine.zupt import detect, frame_motion
@@ -321,14 +354,17 @@ class Tracker:
         window = self.inputs.imu_window(self.track.stamps[-1], stamp)
         motion = frame_motion(m, self.m_prev, p.delta, cfg.map_factor.char_length, cfg.zupt)
         z = detect(cfg.zupt, window, *motion)
-        columns = {"stationary": 0, "imu_still": "" if z.imu_still is None else int(z.imu_still)}
+        columns: dict[str, object] = {
+            "stationary": 0,
+            "imu_still": "" if z.imu_still is None else int(z.imu_still),
+        }
         for kk, zz in self.stops.push(self.k, z):
             self.graph.add_zupt(kk)
             self.graph.add_gravity(kk, zz.acc_mean)
             self.rows_by_frame.get(kk, columns)["stationary"] = 1
         return columns
 
-    def _record(self, stamp: float, m, a) -> FrameTrust:
+    def _record(self, stamp: float, m: MapMatch | None, a: Assessment) -> FrameTrust:
         """What the certification needs of this frame: trust, state, check points, fit."""
         qc = self.cfg.quality
         pts = m.points if m is not None and m.points is not None else np.zeros((0, 3))
@@ -336,6 +372,7 @@ class Tracker:
         pts = pts[sel]
         online = float("nan")
         if a.trusted:  # the fit of these points at the registered pose
+            assert m is not None and m.information is not None  # trusted: a registration
             online = self.inputs.prior.fit(pts @ m.T[:3, :3].T + m.T[:3, 3], qc.check_gate)
         record = FrameTrust(
             stamp, a.trusted, self.monitor.state, a.reason, a.failure, pts.astype(np.float32),
@@ -344,6 +381,7 @@ class Tracker:
         if stamp <= self.solver_flag_until:
             record.solver = self.solver_reason
         if a.trusted:
+            assert m is not None and m.information is not None  # trusted: a registration
             record.registered = m.T
             record.observed = observed_directions(
                 m.information, self.cfg.map_factor.char_length, qc.offset_sigma
@@ -387,7 +425,7 @@ class Tracker:
                 b.gyroscope(),
             )
 
-    def _map_cloud(self, step):
+    def _map_cloud(self, step: OdometryStep) -> np.ndarray | PendingCloud:
         """The frame's share of the assembled map (``frame_clouds.map_share``), computed by
         the front end's process when it has one."""
         oc = self.cfg.output

@@ -10,11 +10,16 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import ZuptConfig
 from paloc.io.types import ImuData
+
+if TYPE_CHECKING:
+    from paloc.engine.map_factor import MapMatch
 
 
 @dataclass
@@ -90,15 +95,23 @@ class StopTracker:
         return [self.recent[0]] if self.length >= 2 * self.margin + 1 else []
 
 
-def weak_map_directions(m, char_length: float, ratio: float) -> np.ndarray:
+def weak_map_directions(m: MapMatch, char_length: float, ratio: float) -> np.ndarray:
     """(6, d) tangent directions the map factor ``m`` measures poorly (or not at all):
     information below ``ratio`` of its strongest, rotation scaled by ``char_length``."""
     scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
+    assert m.information is not None  # a registration that was not skipped
     lam, U = np.linalg.eigh(m.information / np.outer(scale, scale))
-    return U[:, lam < ratio * lam.max()] / scale[:, None]
+    weak: FloatArray = U[:, lam < ratio * lam.max()] / scale[:, None]
+    return weak
 
 
-def frame_motion(m, m_prev, odom_delta: np.ndarray, char_length: float, cfg: ZuptConfig):
+def frame_motion(
+    m: MapMatch | None,
+    m_prev: MapMatch | None,
+    odom_delta: np.ndarray | None,
+    char_length: float,
+    cfg: ZuptConfig,
+) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Relative pose since the previous frame for the stillness test, and the tangent
     directions (6, d) to leave out of it: the map factor's where both frames have one
     (directions weak in either frame left out), else the front end's (this frame's free ones).
@@ -112,8 +125,7 @@ def frame_motion(m, m_prev, odom_delta: np.ndarray, char_length: float, cfg: Zup
     it cut the start stop of corridor/quadruped/os1-32 down to 4 of 30 frames.
     """
     free = m.free_directions if m is not None else None
-    usable = m is not None and m_prev is not None
-    if not usable or m.mode == "skipped" or m_prev.mode == "skipped":
+    if m is None or m_prev is None or m.mode == "skipped" or m_prev.mode == "skipped":
         return odom_delta, free
     ratio = cfg.still_weak_ratio
     weak = np.hstack([weak_map_directions(f, char_length, ratio) for f in (m, m_prev)])
