@@ -22,10 +22,14 @@ from __future__ import annotations
 
 import bisect
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from paloc.engine.frames import Frame
+from paloc.engine.graph import PalocGraph
 from paloc.engine.initialization import (
     DegenerateStartError,
     InitResult,
@@ -52,7 +56,9 @@ class Vote:
     hits: int = 0  # ... and how many in a row
     tries: int = 0
 
-    def __call__(self, graph, k: int, points: np.ndarray) -> tuple[int, InitResult] | None:
+    def __call__(
+        self, graph: PalocGraph, k: int, points: np.ndarray
+    ) -> tuple[int, InitResult] | None:
         """(family, the confirming scan's pose) once ``confirm_hits`` scans in a row placed
         the run in the same family; None while undecided (or not yet time to try)."""
         cfg = self.inputs.cfg
@@ -66,7 +72,7 @@ class Vote:
         self.last_try = T_k[:3, 3].copy()
         self.tries += 1
         C0_inv = np.linalg.inv(self.candidates[0])
-        starts = []
+        starts: list[tuple[np.ndarray, list[np.ndarray]]] = []
         for C in self.candidates:  # every family's view of this track
             M = C @ C0_inv
             starts.append((M @ T_k, [M[:3, :3] @ d for d in self.directions]))
@@ -105,13 +111,13 @@ class Probe:
     inputs: Inputs
     until: float = float("inf")  # bag time after which the pass gives up
     tracked: float = 0.0  # s of the bag tracked so far
-    found: tuple | None = None
+    found: tuple[np.ndarray | None, dict[str, Any]] | None = None
     vote: Vote = field(init=False)
 
     def __post_init__(self) -> None:
         self.vote = Vote(self.inputs, self.refused.candidates, self.refused.directions)
 
-    def __call__(self, tracker: Tracker, k: int, frame) -> bool:
+    def __call__(self, tracker: Tracker, k: int, frame: Frame) -> bool:
         stamp = frame.scan.stamp
         if k == 0:
             self.until = stamp + self.inputs.cfg.init.deferred_seconds
@@ -139,7 +145,7 @@ class Probe:
         )
         return True
 
-    def _first_pose(self, graph, k: int, found: InitResult) -> np.ndarray:
+    def _first_pose(self, graph: PalocGraph, k: int, found: InitResult) -> np.ndarray:
         """Frame 0 from the confirming scan: moved by the slide along the free directions only
         (one scan's refinement is rougher in rotation, mrad of pitch that 10 m back at frame 0
         are centimetres of height), or, for a discrete place, the first scan's own fit."""
@@ -153,7 +159,11 @@ class Probe:
 
 
 def deferred_start(
-    inputs: Inputs, first: FirstScan, refused: DegenerateStartError, progress=None, cancel=None
+    inputs: Inputs,
+    first: FirstScan,
+    refused: DegenerateStartError,
+    progress: Callable[[int, int], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
 ) -> Start:
     """Frame 0 of a run whose first scan cannot fix it: tracked from the first candidate
     until later scans place it in the map, then refined from the moved pose. If they confirm
@@ -219,7 +229,7 @@ class StartWatch:
     def _max_tries(self) -> int:
         return self.inputs.cfg.init.confirm_tries
 
-    def __call__(self, tracker: Tracker, k: int, frame) -> bool:
+    def __call__(self, tracker: Tracker, k: int, frame: Frame) -> bool:
         stamp = frame.scan.stamp
         if not self.confirmed and (self._broke_off(tracker, stamp) or self._searched(tracker)):
             return True
@@ -272,8 +282,8 @@ class StartWatch:
             self.confirmed = long_enough and moved >= cfg.confirm_distance
         return False
 
-    def summary(self) -> dict:
-        out = {"tracked_first_seconds": self.confirmed}
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"tracked_first_seconds": self.confirmed}
         if self.vote is not None:
             out.update(voted=self.voted, tries=self.vote.tries, places=len(self.vote.candidates))
         return out

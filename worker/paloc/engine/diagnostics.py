@@ -8,8 +8,17 @@ reason, the check at the final pose, the position sigma), and the time each stag
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from paloc.engine.imu_outliers import ImuOutliers
+    from paloc.engine.map_factor import MapMatch
+    from paloc.engine.quality import Quality
+
+# a row of diagnostics.csv, or an event of run.json: columns of mixed types, written as they are
+Row: TypeAlias = dict[str, Any]
 
 MAP_MODES = ("full", "partial", "skipped", "scan_skipped")
 STAGES = ("ms_deskew_odom", "ms_map", "ms_graph", "ms_total")
@@ -20,9 +29,9 @@ def elapsed_ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
-def map_row(m) -> dict:
+def map_row(m: MapMatch) -> Row:
     """The map factor's columns of a frame's row."""
-    row = {
+    row: Row = {
         "map_mode": m.mode,
         "map_reason": m.reason,
         "inliers": m.inliers,
@@ -46,13 +55,13 @@ def map_row(m) -> dict:
     return row
 
 
-def map_modes(rows: list[dict]) -> dict[str, int]:
+def map_modes(rows: list[Row]) -> dict[str, int]:
     """How many scans had each map-factor mode."""
     modes = [r.get("map_mode") for r in rows]
     return {m: modes.count(m) for m in MAP_MODES}
 
 
-def stage_means(rows: list[dict]) -> dict[str, float]:
+def stage_means(rows: list[Row]) -> dict[str, float]:
     """Mean milliseconds per frame of each stage."""
     return {
         name: float(np.mean([r[name] for r in rows if name in r])) if rows else 0.0
@@ -60,7 +69,7 @@ def stage_means(rows: list[dict]) -> dict[str, float]:
     }
 
 
-def coverage_warning(rows: list[dict], frames: int) -> str | None:
+def coverage_warning(rows: list[Row], frames: int) -> str | None:
     skipped = map_modes(rows)["skipped"]
     if frames and skipped > 0.5 * frames:
         return (
@@ -69,7 +78,7 @@ def coverage_warning(rows: list[dict], frames: int) -> str | None:
     return None
 
 
-def imu_outliers(found, rows: list[dict]) -> dict | None:
+def imu_outliers(found: ImuOutliers | None, rows: list[Row]) -> Row | None:
     """``run.json["imu_outliers"]``: the IMU stream's saturated and spiking samples and the
     frames whose interval holds any (``imu_flagged``); None when they were not looked for."""
     if found is None:
@@ -78,7 +87,7 @@ def imu_outliers(found, rows: list[dict]) -> dict | None:
     return {**found.summary(), "frames_affected": affected}
 
 
-def add_quality(rows: list[dict], quality) -> None:
+def add_quality(rows: list[Row], quality: Quality) -> None:
     """Each frame's certification into its row: status, reason, the check at the final pose
     (its fit, its offset from the registration) and the marginal position sigma."""
     for row in rows:
@@ -96,5 +105,5 @@ def add_quality(rows: list[dict], quality) -> None:
         )
 
 
-def _round(v: float, digits: int):
+def _round(v: float, digits: int) -> float | str:
     return "" if not np.isfinite(v) else round(v, digits)

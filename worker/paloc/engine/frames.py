@@ -18,6 +18,7 @@ from paloc.errors import PalocError
 from paloc.io.types import Scan
 
 if TYPE_CHECKING:
+    from paloc.engine.diagnostics import Row
     from paloc.engine.odometry import Odometry, OdometryStep
 
 log = logging.getLogger(__name__)
@@ -52,7 +53,7 @@ class FrameSource:
     cancel: Callable[[], bool] | None = None
     odometry: Odometry | None = None
     done: int = 0
-    diag: list[dict[str, object]] = field(default_factory=list)
+    diag: list[Row] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:

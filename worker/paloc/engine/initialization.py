@@ -20,11 +20,12 @@ measurements in ``pose_verifier``; this module decides between the results.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
 from paloc.engine.config import InitConfig
-from paloc.engine.pose_verifier import SearchScan, Verifier, verifier
+from paloc.engine.pose_verifier import Fit, SearchScan, Verifier, verifier
 from paloc.engine.prior_map import PriorMap
 from paloc.engine.start_search import (
     Region,
@@ -71,21 +72,23 @@ class InitResult:
     degenerate_axes: str = ""  # translation axes the first scan cannot fix (given pose only)
     # other distinct places that fit well (refined poses, best first): where the run may be if
     # its start is not confirmed by the first seconds of tracking
-    alternatives: list = field(default_factory=list)
+    alternatives: list[np.ndarray] = field(default_factory=list)
     # a distinct place fits within ``confirm_margin``: later scans must confirm this one
     tentative: bool = False
-    heights: list = field(default_factory=list)  # carrier heights searched above the floors
+    heights: list[float] = field(default_factory=list)  # carrier heights searched above the floors
     height_source: str = ""  # "config" | "scan ground" | "fallback"
-    up_sources: list = field(default_factory=list)  # the ways up searched (SearchSetup)
+    up_sources: list[str] = field(default_factory=list)  # the ways up searched (SearchSetup)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["T"] = np.asarray(self.T).round(6).tolist()
         d.pop("alternatives")
         return d
 
 
-def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) -> list:
+def _aligned(
+    ver: Verifier, probe: np.ndarray | None, starts: list[np.ndarray], cfg: InitConfig
+) -> list[np.ndarray]:
     """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
     of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
     ``max_hypotheses_refined`` are refined in full.
@@ -97,7 +100,8 @@ def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) ->
     """
     if len(starts) <= cfg.max_hypotheses_refined:
         return starts
-    scored = []
+    assert probe is not None  # None only without a way up, and then there are no starts
+    scored: list[tuple[float, np.ndarray]] = []
     for T in starts:
         T_a = ver.register(probe, T, 1.0)
         scored.append((ver.fit(probe, T_a)[0], T_a))
@@ -105,12 +109,19 @@ def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) ->
     return [T for _, T in scored[: cfg.max_hypotheses_refined]]
 
 
-def _refined(ver: Verifier, scan: SearchScan, starts: list, aligned: list, cfg, margin) -> list:
+def _refined(
+    ver: Verifier,
+    scan: SearchScan,
+    starts: list[np.ndarray],
+    aligned: list[np.ndarray],
+    cfg: InitConfig,
+    margin: float,
+) -> list[Fit]:
     """(T, fitness, rmse) of the aligned hypotheses refined in full; when none of them fits,
     the pre-score's best as they were too: outdoors a sparse probe can align away from the
     true place (a quadruped's low VLP-16 on a campus), where the pre-score's ranking held it.
     Only then, so that a start found by stage C is judged against the same runner-ups."""
-    results: list = []
+    results: list[Fit] = []
     for T in aligned:
         results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
     if aligned is not starts and max(r[1] for r in results) < cfg.min_fitness:
@@ -196,7 +207,9 @@ def initialise(
     )
 
 
-def _refine_given(ver: Verifier, scan: SearchScan, given: np.ndarray, cfg: InitConfig):
+def _refine_given(
+    ver: Verifier, scan: SearchScan, given: np.ndarray, cfg: InitConfig
+) -> InitResult:
     """A given pose refined, under the same fit and rmse tests as a found one."""
     T, fit, rmse = ver.refine(scan, given)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -216,7 +229,7 @@ def _search(
     setup: SearchSetup,
     region: Region | None,
     margin: float,
-) -> tuple[list, int]:
+) -> tuple[list[Fit], int]:
     """(T, fitness, rmse) of the refined hypotheses of ``setup``, and how many were tried:
     the pre-score of every (position, yaw) per way up, the best aligned and refined."""
     centers = candidate_positions(prior, cfg, setup.heights, region)
@@ -226,7 +239,8 @@ def _search(
             f"initial pose: the map has no floor-like surface to search over{where}"
         )
     occ = ver.occupancy(cfg.probe_tolerance / 2)
-    starts, n_tried, probe = [], 0, None
+    starts: list[np.ndarray] = []
+    n_tried, probe = 0, None
     for R0 in setup.rotations:
         probe_r = probe_points(scan.coarse, R0, cfg, setup.heights[0])
         found, n = search_starts(occ, centers, R0, probe_r, cfg, region)
@@ -235,7 +249,7 @@ def _search(
     return _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin), n_tried
 
 
-def _families(results: list, directions: list[np.ndarray], margin: float) -> list[np.ndarray]:
+def _families(results: list[Fit], directions: list[np.ndarray], margin: float) -> list[np.ndarray]:
     """One pose per family of fits within ``margin`` of the best (best first): poses that
     differ only by a slide along ``directions`` are one family."""
     best = results[0][1]
@@ -273,7 +287,7 @@ def relocalise(
     """
     ver = verifier(prior, cfg, threads)
     scan = SearchScan(scan_body, cfg)
-    results: list = []
+    results: list[Fit] = []
     family: list[int] = []
     for i, (T, directions) in enumerate(starts):
         results.append(ver.refine(scan, np.asarray(T, float), _skip_below(results, cfg)))
@@ -302,7 +316,7 @@ def relocalise(
     return InitResult(T, "deferred", fit, rmse, len(results), len(results), runner)
 
 
-def _runner_up(results: list) -> float | None:
+def _runner_up(results: list[Fit]) -> float | None:
     """Fitness of the best result more than 1 m from the first (best) one."""
     T = results[0][0]
     return next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
@@ -314,7 +328,7 @@ def yaw_between(A: np.ndarray, B: np.ndarray) -> float:
     return float(abs(np.angle(np.exp(1j * d))))
 
 
-def _skip_below(results: list, cfg: InitConfig, margin: float | None = None) -> float:
+def _skip_below(results: list[Fit], cfg: InitConfig, margin: float | None = None) -> float:
     """Fitness a hypothesis must be able to reach to matter: neither the best nor a runner-up
     close enough (``margin``, default the ambiguity margin) to make the start ambiguous."""
     best = max((r[1] for r in results if np.isfinite(r[2])), default=0.0)
@@ -323,8 +337,8 @@ def _skip_below(results: list, cfg: InitConfig, margin: float | None = None) -> 
 
 
 def _search_along_weak_directions(
-    ver: Verifier, scan: SearchScan, results: list, cfg: InitConfig, margin: float
-) -> list:
+    ver: Verifier, scan: SearchScan, results: list[Fit], cfg: InitConfig, margin: float
+) -> list[Fit]:
     """The best fit is weak along some direction (a corridor): slide each distinct-yaw good
     fit along its weak directions and return all refined poses, best first. Where the scan
     fits anywhere along the line, the hypotheses the pre-score picked are arbitrary points

@@ -18,12 +18,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from paloc.engine.config import EngineConfig
 from paloc.engine.config_loader import load_config
 from paloc.engine.deferred_start import StartWatch, deferred_start
+from paloc.engine.diagnostics import Row
 from paloc.engine.frames import RunCancelledError
 from paloc.engine.initialization import DegenerateStartError
 from paloc.engine.inputs import Inputs, open_inputs
@@ -45,8 +47,8 @@ class RunResult:
     stamps: np.ndarray
     poses: np.ndarray
     odometry: np.ndarray
-    diagnostics: list[dict]
-    run_info: dict
+    diagnostics: list[Row]
+    run_info: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
 
 
@@ -63,7 +65,7 @@ def run(
     t_start = time.perf_counter()
     cfg = config if isinstance(config, EngineConfig) else load_config(config, preset)
     writer = OutputWriter(out_dir)
-    run_info: dict = {
+    run_info: dict[str, Any] = {
         "status": "running",
         "bag": str(bag),
         "map": str(map_path),
@@ -111,7 +113,11 @@ def run(
 
 
 def initialise(
-    inputs: Inputs, first: FirstScan, given: np.ndarray | None, progress, cancel
+    inputs: Inputs,
+    first: FirstScan,
+    given: np.ndarray | None,
+    progress: Callable[[int, int], None] | None,
+    cancel: Callable[[], bool] | None,
 ) -> Start:
     """Frame 0 in the map: given, automatic, or deferred until later scans place it (the
     first scan fits several places, or a featureless passage anywhere along it)."""
@@ -124,7 +130,12 @@ def initialise(
 
 
 def track(
-    inputs: Inputs, first: FirstScan, start: Start, progress, cancel, live=None
+    inputs: Inputs,
+    first: FirstScan,
+    start: Start,
+    progress: Callable[[int, int], None] | None,
+    cancel: Callable[[], bool] | None,
+    live: LiveTrajectory | None = None,
 ) -> tuple[Start, Track]:
     """The tracking pass from ``start``, watched while an automatic start is not confirmed
     (``StartWatch``): if later scans place the run at another of the places that fitted the
@@ -161,7 +172,7 @@ def write(
     track: Track,
     smoothed: Smoothed,
     quality: Quality,
-    run_info: dict,
+    run_info: dict[str, Any],
 ) -> RunResult:
     """Stage every output file and fill ``run_info``; the caller commits them."""
     from paloc.engine import diagnostics
@@ -179,7 +190,7 @@ def write(
     writer.diagnostics(track.diag)
     if "T" in start.info:
         start.info["T"] = inputs.to_map(np.asarray(start.info["T"])).round(6).tolist()
-    timing = {**inputs.timing, "smoothing_s": smoothed.seconds}
+    timing: dict[str, Any] = {**inputs.timing, "smoothing_s": smoothed.seconds}
     if cfg.output.assemble_map:
         t0 = time.perf_counter()
         points = cfg.output.scan_points
@@ -203,12 +214,13 @@ def write(
     if q["verdict"] != "pass":
         warnings.append(f"quality {q['verdict'].upper()}: " + "; ".join(q["reasons"]))
     graph = track.graph
+    gravity = graph.gravity()
     run_info.update(
         frames=track.frames,
         map_factor=diagnostics.map_modes(track.diag),
         factors=graph.stats.factors,
         solver_recoveries=graph.stats.factors.get("solver_recovery", 0),
-        gravity_estimate=None if graph.gravity() is None else graph.gravity().tolist(),
+        gravity_estimate=None if gravity is None else gravity.tolist(),
         warnings=warnings,
         timing=timing,
         quality=quality.summary,

@@ -10,6 +10,8 @@ points that can have a map point within the gate; ``verifier`` keeps one per map
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import numpy as np
 import small_gicp
 
@@ -25,12 +27,14 @@ REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))
 OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)
 PRUNE_TOL = (2.0, 1.0)
 
+Fit: TypeAlias = tuple[np.ndarray, float, float]  # a refined pose: (T, fitness, rmse)
+
 
 def verifier(prior: PriorMap, cfg: InitConfig, threads: int) -> Verifier:
     """The map's verifier for this configuration, built once: its occupancy grids and coarse
     map cost a second on a large map, and relocalisation asks for them again and again."""
     key = (cfg.model_dump_json(), threads)
-    cache = prior.caches.setdefault("verifier", {})
+    cache: dict[tuple[str, int], Verifier] = prior.caches.setdefault("verifier", {})
     if key not in cache:
         cache[key] = Verifier(prior, cfg, threads)
     return cache[key]
@@ -86,11 +90,12 @@ class Verifier:
         )
         prior = self.coarse_map() if gate > 2 * self.cfg.fit_gate else self.prior
         # points beyond about half the gate rarely pull and are the slow KD-tree queries
-        return MapMatcher(prior, mcfg, self.threads).register(self._near(pts, T, gate / 2), T)[0]
+        T_reg: np.ndarray = MapMatcher(prior, mcfg, self.threads).register(
+            self._near(pts, T, gate / 2), T
+        )[0]
+        return T_reg
 
-    def refine(
-        self, scan: SearchScan, T: np.ndarray, skip_below: float = 0.0
-    ) -> tuple[np.ndarray, float, float]:
+    def refine(self, scan: SearchScan, T: np.ndarray, skip_below: float = 0.0) -> Fit:
         """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
         2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``fit_gate``.
 
@@ -122,7 +127,9 @@ class Verifier:
         rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else float("inf")
         return float(ok.mean()), rmse
 
-    def _translation_information(self, scan: SearchScan, T: np.ndarray):
+    def _translation_information(
+        self, scan: SearchScan, T: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """Eigen-decomposition of the point-to-plane information on the position (rotation
         marginalised out), body frame, weakest first; None with too few correspondences."""
         gate = self.cfg.fit_gate
@@ -189,7 +196,7 @@ class Verifier:
 
     def slide(
         self, scan: SearchScan, T: np.ndarray, d: np.ndarray, skip_below: float = 0.0
-    ) -> list:
+    ) -> list[Fit]:
         """Refined poses along the free world direction ``d`` of a degenerate fit.
 
         Where the scan fits anywhere along a corridor, the few points that tell the places
@@ -219,7 +226,7 @@ class Verifier:
                 picks.append(int(i))
             if len(picks) == self.cfg.slide_refined:
                 break
-        out = []
+        out: list[Fit] = []
         for i in picks:
             T_s = T.copy()
             T_s[:3, 3] += offsets[i] * d
@@ -233,7 +240,7 @@ def refine(
     T: np.ndarray,
     cfg: InitConfig,
     threads: int,
-):
+) -> Fit:
     """Coarse-to-fine refinement of one pose; returns (T, fitness, rmse)."""
     return verifier(prior, cfg, threads).refine(SearchScan(scan_body, cfg), np.asarray(T, float))
 

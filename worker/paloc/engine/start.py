@@ -8,7 +8,9 @@ later.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -25,14 +27,18 @@ class Start:
 
     T: np.ndarray
     cov: np.ndarray | None  # 6x6 first-pose prior (gtsam order); None: the graph's default
-    info: dict  # run.json["initialisation"]: the report, never read to decide
+    info: dict[str, Any]  # run.json["initialisation"]: the report, never read to decide
     method: str  # "automatic" | "given" | "deferred"
     tentative: bool = False  # another place fits nearly as well: later scans must confirm
     warnings: list[str] = field(default_factory=list)
-    alternatives: list = field(default_factory=list)  # other places that fit the first scan
+    alternatives: list[np.ndarray] = field(
+        default_factory=list
+    )  # other places that fit the first scan
 
     @classmethod
-    def of(cls, init: InitResult, alternatives: list | None = None, **report) -> Start:
+    def of(
+        cls, init: InitResult, alternatives: list[np.ndarray] | None = None, **report: Any
+    ) -> Start:
         """The start an initialisation found; ``report`` adds to its run.json entry."""
         info = {**init.to_dict(), **report}
         return cls(init.T, None, info, init.method, init.tentative, alternatives=alternatives or [])
@@ -47,7 +53,7 @@ class FirstScan:
     acc: np.ndarray | None
 
 
-def first_scan(inputs: Inputs, cancel=None) -> FirstScan:
+def first_scan(inputs: Inputs, cancel: Callable[[], bool] | None = None) -> FirstScan:
     """The first scan with enough valid points, stepped by a fresh front end (the tracking
     pass steps the same scan the same way)."""
     for frame in FrameSource(inputs, cancel=cancel):
@@ -59,7 +65,9 @@ def first_scan(inputs: Inputs, cancel=None) -> FirstScan:
     )
 
 
-def keep_given(init: InitResult, given: np.ndarray, cfg: EngineConfig):
+def keep_given(
+    init: InitResult, given: np.ndarray, cfg: EngineConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """The refined first pose with the given position along the axes the scan cannot fix,
     and a first-pose prior that holds it there.
 

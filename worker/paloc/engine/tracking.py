@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from paloc.engine.diagnostics import elapsed_ms, map_row
+from paloc.engine.diagnostics import Row, elapsed_ms, map_row
 from paloc.engine.frame_clouds import FrameClouds
 from paloc.engine.frames import Frame, FrameSource
 from paloc.engine.graph import PalocGraph
@@ -110,11 +110,11 @@ class Track:
     stamps: list[float] = field(default_factory=list)
     odo_poses: list[np.ndarray] = field(default_factory=list)  # front end, odometry frame
     map_clouds: FrameClouds = field(default_factory=FrameClouds)  # per frame, for the map
-    diag: list[dict[str, object]] = field(default_factory=list)  # per scan, skipped ones too
+    diag: list[Row] = field(default_factory=list)  # per scan, skipped ones too
     trust: list[FrameTrust] = field(default_factory=list)  # per frame
     warnings: list[str] = field(default_factory=list)
     # front-end restarts, relocalisations, solver failures the graph recovered from
-    events: list[dict[str, object]] = field(default_factory=list)
+    events: list[Row] = field(default_factory=list)
 
     @property
     def frames(self) -> int:
@@ -163,7 +163,7 @@ class Tracker:
         self.monitor = LossMonitor(cfg.tracking)
         self.relocalise = Relocaliser(inputs) if recover and cfg.tracking.recover else None
         self.track = Track(self.graph)
-        self.rows_by_frame: dict[int, dict[str, object]] = {}
+        self.rows_by_frame: dict[int, Row] = {}
         self.m_prev: MapMatch | None = None
         self.k = -1
         self.front_end_restarted = False  # the next step is in a new odometry frame
@@ -259,9 +259,7 @@ class Tracker:
             T_guess = self.jump @ (delta if delta is not None else np.eye(4))
         return Prediction(T_guess, T_prev, T_imu, delta, pim, flagged)
 
-    def _store(
-        self, stamp: float, row: dict[str, object], odo_T: np.ndarray, step: OdometryStep
-    ) -> None:
+    def _store(self, stamp: float, row: Row, odo_T: np.ndarray, step: OdometryStep) -> None:
         """What the frame leaves: its diagnostics row, stamp, odometry pose, map share."""
         track = self.track
         track.diag.append(row)

@@ -14,17 +14,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from paloc.engine.diagnostics import elapsed_ms
+from paloc.engine.diagnostics import Row, elapsed_ms
 from paloc.engine.frames import Frame
 from paloc.engine.quality import FrameTrust
 from paloc.engine.trust import LOST, tangent
 from paloc.engine.zupt import StopTracker
 
 if TYPE_CHECKING:
+    from paloc.engine.initialization import InitResult
     from paloc.engine.tracking import Tracker
+    from paloc.engine.trust import Assessment
 
 
-def solver_recovered(tracker: Tracker, failure: dict) -> None:
+def solver_recovered(tracker: Tracker, failure: Row) -> None:
     """A numerical failure stabilising did not fix: the graph started a new segment at
     the failing frame, from its last good state under weak priors. The frames within
     ``graph.recovery_flag_seconds`` of it are not certified (the new segment's velocity
@@ -58,7 +60,7 @@ def solver_recovered(tracker: Tracker, failure: dict) -> None:
 
 def solver_warnings(tracker: Tracker) -> list[str]:
     window = tracker.cfg.graph.recovery_flag_seconds
-    out = []
+    out: list[str] = []
     for e in tracker.track.events:
         if "error" not in e:
             continue
@@ -72,11 +74,11 @@ def solver_warnings(tracker: Tracker) -> list[str]:
     return out
 
 
-def close_gap(tracker: Tracker, a) -> None:
+def close_gap(tracker: Tracker, a: Assessment) -> None:
     """A registration re-acquired after a gap: the gap's frames were bridged if the
     bridge ended near where the registration put the run, else they were lost."""
     tc = tracker.cfg.tracking
-    gap = []
+    gap: list[FrameTrust] = []
     for rec in reversed(tracker.track.trust[:-1]):
         if rec.trusted:
             break
@@ -91,7 +93,7 @@ def close_gap(tracker: Tracker, a) -> None:
         rec.reason = f"{rec.reason}; {end}"
 
 
-def relocalise_frame(tracker: Tracker, f: Frame, stamp: float, record: FrameTrust) -> dict:
+def relocalise_frame(tracker: Tracker, f: Frame, stamp: float, record: FrameTrust) -> Row:
     """Relocalise a frame nothing was trusted at, when the monitor says it is time; the
     search's diagnostics columns."""
     kind = tracker.monitor.search_due(stamp)
@@ -100,6 +102,7 @@ def relocalise_frame(tracker: Tracker, f: Frame, stamp: float, record: FrameTrus
     T_k = tracker.graph.pose(tracker.k)
     radius, yaw_tol = tracker.monitor.search_envelope(stamp)
     t0 = time.perf_counter()
+    assert tracker.relocalise is not None  # called only where the tracker relocalises
     found = tracker.relocalise(kind, f.step.points, T_k, radius, yaw_tol)
     columns = {
         "search": f"{kind}: {'found' if found is not None else 'nothing'}",
@@ -111,7 +114,7 @@ def relocalise_frame(tracker: Tracker, f: Frame, stamp: float, record: FrameTrus
 
 
 def _relocalised(
-    tracker: Tracker, f: Frame, stamp: float, record: FrameTrust, kind: str, found
+    tracker: Tracker, f: Frame, stamp: float, record: FrameTrust, kind: str, found: InitResult
 ) -> None:
     """A search placed the frame: within the gate of the bridge, the bridge was right and
     the registration anchors the frame; else the bridge's frames are lost and the next
@@ -130,6 +133,7 @@ def _relocalised(
         # the bridge was right: the found registration anchors this frame
         m = tracker.matcher.match(f.step.points, found.T)
         if m.mode != "skipped":
+            assert m.information is not None  # a registration that was not skipped
             tracker.graph.add_map_factor(tracker.k, m.T, m.information, robust_kernel=False)
             tracker.update_graph(stamp)
         record.trusted, record.state, record.reason = True, "tracking", ""
