@@ -93,9 +93,8 @@ class Inputs:
     total: int  # frames the progress callback counts to
     timing: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # the map's (float32 far from zero)
-    map_cache: dict[str, object] = field(
-        default_factory=dict
-    )  # run.json["map_cache"]: key, hit, seconds
+    # run.json["map_cache"]: key, hit, seconds
+    map_cache: dict[str, object] = field(default_factory=dict)
     front_end: FrontEndProcess | None = None  # shared by the passes
     # the IMU's saturated and spiking samples (``imu`` holds them replaced); None: not looked for
     imu_outliers: ImuOutliers | None = None

@@ -31,9 +31,8 @@ class Start:
     method: str  # "automatic" | "given" | "deferred"
     tentative: bool = False  # another place fits nearly as well: later scans must confirm
     warnings: list[str] = field(default_factory=list)
-    alternatives: list[np.ndarray] = field(
-        default_factory=list
-    )  # other places that fit the first scan
+    # other places that fit the first scan
+    alternatives: list[np.ndarray] = field(default_factory=list)
 
     @classmethod
     def of(
