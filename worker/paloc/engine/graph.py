@@ -20,6 +20,7 @@ from __future__ import annotations
 import bisect
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -57,7 +58,7 @@ class PalocGraph:
         self.segments: list[Segment] = []  # the closed ones, oldest first
         self.segment_first = 0  # first frame of the current segment
         # numerical failures that started a new segment: frame, t, error, solved
-        self.recoveries: list[dict] = []
+        self.recoveries: list[dict[str, Any]] = []
         self.n = 0
         self.stamps: list[float] = []
         self.has_gravity = False
@@ -75,7 +76,7 @@ class PalocGraph:
         frame, a bias at the last frame it serves, gravity (shared) at the newest frame;
         the newest bias and gravity are refreshed at each update."""
         newest = self.stamps[-1]
-        out = {}
+        out: dict[int, float] = {}
         for key in values.keys():  # noqa: SIM118 - gtsam.Values does not iterate
             sym = gtsam.Symbol(key)
             char, index = chr(sym.chr()), sym.index()
@@ -92,11 +93,13 @@ class PalocGraph:
         return out
 
     # -- building ---------------------------------------------------------------------------
-    def _add(self, name: str, factor) -> None:
+    def _add(self, name: str, factor: gtsam.NonlinearFactor) -> None:
         self.new_factors.add(factor)
         self.stats.count(name)
 
-    def _insert(self, key: int, value) -> None:
+    def _insert(
+        self, key: int, value: gtsam.Pose3 | gtsam.imuBias.ConstantBias | np.ndarray
+    ) -> None:
         self.new_values.insert(key, value)
         self.initial.insert(key, value)
 
@@ -142,7 +145,7 @@ class PalocGraph:
         T_guess: np.ndarray,
         odom_delta: np.ndarray | None,
         velocity_guess: np.ndarray,
-        pim=None,
+        pim: gtsam.PreintegratedImuMeasurements | None = None,
         extra_cov: np.ndarray | None = None,
         anchor: np.ndarray | None = None,
     ) -> int:
@@ -303,7 +306,9 @@ class PalocGraph:
             values.insert(key, typed_value(source, key))
         return values
 
-    def solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+    def solve(
+        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
+    ) -> tuple[OnlineSolver, gtsam.Values]:
         """A fresh online solver over ``graph`` from ``values``: (solver, estimate of every
         state); raises on failure."""
         gc = self.cfg.graph
@@ -323,7 +328,7 @@ class PalocGraph:
         i = bisect.bisect_right([s.first for s in self.segments], k) - 1
         return self.segments[max(i, 0)]
 
-    def _state(self, k: int, key: int, kind: str):
+    def _state(self, k: int, key: int, kind: str) -> Any:
         """State ``key`` of frame k: from its closed segment, else the current estimate, else
         its initial value (None when there is none)."""
         closed = self._closed(k)
@@ -335,7 +340,8 @@ class PalocGraph:
         return current
 
     def pose(self, k: int) -> np.ndarray:
-        return self._state(k, X(k), "Pose3").matrix()
+        T: np.ndarray = self._state(k, X(k), "Pose3").matrix()
+        return T
 
     def velocity(self, k: int) -> np.ndarray:
         current = self._state(k, V(k), "Vector") if self.use_imu else None
@@ -355,7 +361,7 @@ class PalocGraph:
         ends = [s.first for s in parts[1:]] + [self.n]
         return [(s.first, end, s) for s, end in zip(parts, ends, strict=True)]
 
-    def smooth(self) -> dict:
+    def smooth(self) -> dict[str, Any]:
         """Batch Levenberg-Marquardt over each segment, started from its ISAM2 estimate.
 
         A segment whose batch pass fails numerically, or ends with a higher error or
@@ -363,7 +369,7 @@ class PalocGraph:
         says why). The results replace the estimates ``poses`` and ``covariances`` read.
         """
         t0 = time.perf_counter()
-        info: dict = {"batch": False}
+        info: dict[str, Any] = {"batch": False}
         parts = self._parts()
         if self.cfg.graph.batch_smoothing and self.n > 1:
             info = smooth_segments([seg for _, _, seg in parts], self.cfg.graph)

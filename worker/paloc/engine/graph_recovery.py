@@ -92,6 +92,7 @@ def new_segment(g: PalocGraph, error: Exception, untrusted_for: float) -> None:
         g.bias_of[k] = j
         g.bias_starts.append(g.stamps[k])
         g.bias_last.append(g.stamps[k])
+        assert v is not None and b is not None  # with the IMU, the state has both
         values.insert(V(k), v)
         values.insert(B(j), b)
         sigma = gtsam.noiseModel.Isotropic.Sigma(3, gc.recovery_sigma_vel)
@@ -119,7 +120,9 @@ def new_segment(g: PalocGraph, error: Exception, untrusted_for: float) -> None:
     g.recoveries.append({"frame": k, "t": g.stamps[k], "error": describe(error), "solved": solved})
 
 
-def _state_for_new_segment(g: PalocGraph, k: int, good: gtsam.Values):
+def _state_for_new_segment(
+    g: PalocGraph, k: int, good: gtsam.Values
+) -> tuple[np.ndarray, np.ndarray | None, gtsam.imuBias.ConstantBias | None]:
     """Pose, velocity and bias a new segment at frame k starts from (finite)."""
     T = None
     for values in (good, g.initial):
@@ -148,7 +151,7 @@ def _state_for_new_segment(g: PalocGraph, k: int, good: gtsam.Values):
     return T, v, b
 
 
-def _stabilising(g: PalocGraph, message: str) -> list:
+def _stabilising(g: PalocGraph, message: str) -> list[gtsam.NonlinearFactor]:
     """Weak priors on the variable named in the solver's message, else the newest states."""
     estimate = g.estimate
     keys = [k for k in named_keys(message) if estimate.exists(k) or g.initial.exists(k)]

@@ -79,16 +79,20 @@ def preintegrate(
     for k, dt in enumerate(dts):
         if dt <= 1e-6:
             continue
-        if acc_bad is not None and (acc_bad[k] or gyr_bad[k] or inflated):
+        if acc_bad is not None and gyr_bad is not None and (acc_bad[k] or gyr_bad[k] or inflated):
+            assert cfg is not None  # the flags are looked at only with a config
             inflated = bool(acc_bad[k] or gyr_bad[k])
             _noise(params, cfg, float(dt), bool(acc_bad[k]), bool(gyr_bad[k]))
         pim.integrateMeasurement(imu.acc[i0 + k], imu.gyr[i0 + k], float(dt))
     if inflated:
+        assert cfg is not None  # inflated only by the flags
         _noise(params, cfg, 1.0, False, False)  # what was integrated stays in the PIM
     return pim if pim.deltaTij() > 0 else None
 
 
-def _noise(p: gtsam.PreintegrationParams, cfg: ImuConfig, dt: float, acc_bad: bool, gyr_bad: bool):
+def _noise(
+    p: gtsam.PreintegrationParams, cfg: ImuConfig, dt: float, acc_bad: bool, gyr_bad: bool
+) -> None:
     """The noise of the next sample (held ``dt`` s): a flagged sensor's value is off by
     ``cfg.outlier_acc_sigma`` / ``outlier_gyr_sigma`` (gtsam takes a density: sigma^2 dt)."""
     acc = max(cfg.acc_noise**2, cfg.outlier_acc_sigma**2 * dt) if acc_bad else cfg.acc_noise**2

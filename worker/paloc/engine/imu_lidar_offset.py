@@ -27,10 +27,15 @@ Small-angle approximation: phi is the norm of the integrated rate vector; over 0
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from paloc.io.types import ImuData
+
+if TYPE_CHECKING:
+    from paloc.engine.config import EngineConfig
+    from paloc.io.bag_reader import SequenceReader
 
 MIN_RATE = 0.1  # rad/s: rms turn rate below which the offset is not observable
 STILL = 0.05  # rad/s: scan pairs turning slower than this are left out
@@ -49,7 +54,7 @@ class TimeOffset:
     observable: bool
     search: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @property
@@ -57,6 +62,8 @@ class TimeOffset:
         if self.offset is None or not self.observable:
             why = f"rms turn rate {self.rms_rate:.3f} rad/s over {self.pairs} scan pairs"
             return f"not observable ({why})"
+        # an observable offset has all of its statistics
+        assert self.std is not None and self.rms_residual is not None
         return (
             f"{self.offset * 1e3:+.1f} ms (IMU stamps ahead of the LiDAR's; from "
             f"{self.pairs} scan pairs, +-{self.std * 1e3:.1f} ms, residual "
@@ -68,14 +75,19 @@ class TimeOffset:
 def _integrated_rate(imu: ImuData) -> np.ndarray:
     """(M, 3) integral of the gyro rate from the first sample (trapezoids)."""
     steps = 0.5 * (imu.gyr[1:] + imu.gyr[:-1]) * np.diff(imu.t)[:, None]
-    return np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    cum: np.ndarray = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    return cum
 
 
 def gyro_angles(imu: ImuData, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
     """Angle turned over each [t0_k, t1_k] (IMU clock) by the integrated gyro."""
     cum = _integrated_rate(imu)
-    at = lambda t: np.stack([np.interp(t, imu.t, cum[:, i]) for i in range(3)], axis=-1)  # noqa: E731
-    return np.linalg.norm(at(t1) - at(t0), axis=-1)
+
+    def at(t: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(t, imu.t, cum[:, i]) for i in range(3)], axis=-1)
+
+    angles: np.ndarray = np.linalg.norm(at(t1) - at(t0), axis=-1)
+    return angles
 
 
 def window_pairs(stamps: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +123,8 @@ def estimate_time_offset(
 
     def residuals(offsets: np.ndarray, keep: np.ndarray) -> np.ndarray:
         o = offsets[:, None]
-        return gyro_angles(imu, t0[keep] + o, t1[keep] + o) - theta[keep]
+        r: np.ndarray = gyro_angles(imu, t0[keep] + o, t1[keep] + o) - theta[keep]
+        return r
 
     keep = np.ones(theta.size, bool)
     coarse = np.arange(-search, search + 1e-12, 1e-3)
@@ -138,10 +151,13 @@ def rotation_angles(R0: np.ndarray, R1: np.ndarray) -> np.ndarray:
     """Angle of the rotation from each R0 to the R1 beside it ((N, 3, 3) each)."""
     rel = np.einsum("nji,njk->nik", R0, R1)
     cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    return np.arccos(cos)
+    angles: np.ndarray = np.arccos(cos)
+    return angles
 
 
-def odometry_rotations(reader, cfg, max_scans: int = 150) -> tuple[np.ndarray, np.ndarray]:
+def odometry_rotations(
+    reader: SequenceReader, cfg: EngineConfig, max_scans: int = 150
+) -> tuple[np.ndarray, np.ndarray]:
     """Scan stamps and odometry orientations of the first ``max_scans`` scans, from the
     LiDAR alone (KISS-ICP without the IMU, so that its timing cannot leak in)."""
     from paloc.engine.odometry import KissOdometry
@@ -154,7 +170,8 @@ def odometry_rotations(reader, cfg, max_scans: int = 150) -> tuple[np.ndarray, n
         None,
         cfg.input.max_points,
     )
-    stamps, rotations = [], []
+    stamps: list[float] = []
+    rotations: list[np.ndarray] = []
     for scan in reader.scans():
         if len(scan) < cfg.input.min_points:
             continue

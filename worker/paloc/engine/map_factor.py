@@ -88,22 +88,27 @@ class MapMatcher:
         thick, wide = a.spread[:, 0], np.maximum(a.spread[:, 1], 1e-9)
         tilt_sq = (thick / wide) ** 2 / self.cfg.normal_neighbors
         sigma0_sq = self.cfg.point_sigma**2
-        return sigma0_sq / (sigma0_sq + thick**2 + lateral_sq * tilt_sq)
+        weights: np.ndarray = sigma0_sq / (sigma0_sq + thick**2 + lateral_sq * tilt_sq)
+        return weights
 
     @staticmethod
-    def residuals(a: _Associations, T: np.ndarray):
+    def residuals(a: _Associations, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame normals and signed point-to-plane residuals of ``a`` at pose T."""
         R, t = T[:3, :3], T[:3, 3]
         r = np.einsum("ij,ij->i", a.normals, a.points @ R.T + t - a.targets)
         return a.normals @ R, r
 
-    def correspondences(self, src: np.ndarray, T: np.ndarray, max_dist: float):
+    def correspondences(
+        self, src: np.ndarray, T: np.ndarray, max_dist: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Inlier body points, body-frame normals and signed point-to-plane residuals."""
         a = self.associate(src, T, max_dist)
         n_b, r = self.residuals(a, T)
         return a.points, n_b, r
 
-    def register(self, src: np.ndarray | ScanCells, T: np.ndarray):
+    def register(
+        self, src: np.ndarray | ScanCells, T: np.ndarray
+    ) -> tuple[np.ndarray, _Associations, np.ndarray, np.ndarray]:
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
 
         ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
@@ -270,7 +275,8 @@ class MapMatcher:
             step = -np.linalg.solve(A, (JF * w[:, None]).T @ r)
         except np.linalg.LinAlgError:
             return np.zeros(6)
-        return dirs @ step
+        along: np.ndarray = dirs @ step
+        return along
 
     def _floor(self, info: np.ndarray) -> np.ndarray:
         """Cap the information with a model-error floor: (Cov + F)^-1, F = diag(floor^2).
@@ -283,11 +289,16 @@ class MapMatcher:
         F = np.diag([self.cfg.sigma_floor_rot**2] * 3 + [self.cfg.sigma_floor_trans**2] * 3)
         info = 0.5 * (info + info.T)
         capped = info @ np.linalg.inv(np.eye(6) + F @ info)
-        return 0.5 * (capped + capped.T)
+        symmetric: np.ndarray = 0.5 * (capped + capped.T)
+        return symmetric
 
     @staticmethod
     def _skip(
-        T_pred: np.ndarray, inliers: int, fitness: float, reason: str, points=None
+        T_pred: np.ndarray,
+        inliers: int,
+        fitness: float,
+        reason: str,
+        points: np.ndarray | None = None,
     ) -> MapMatch:
         return MapMatch(
             "skipped", T_pred, None, inliers, fitness, float("nan"), None, reason, points=points

@@ -55,13 +55,17 @@ class Occupancy:
 
     def _code(self, ijk: np.ndarray) -> np.ndarray:
         ijk = ijk + self.OFFSET
-        return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+        code: np.ndarray = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+        return code
 
     def hits(self, points: np.ndarray) -> np.ndarray:
         ijk = np.floor(points / self.voxel).astype(np.int64)
         if self.grid is not None:
             ijk = np.clip(ijk - self.lo, 0, self.shape - 1)
-            return self.grid[ijk @ self.strides]
+            inside: np.ndarray = self.grid[ijk @ self.strides]
+            return inside
         code = self._code(ijk)
+        assert self.keys is not None  # the sparse form, without a grid
         idx = np.minimum(np.searchsorted(self.keys, code), len(self.keys) - 1)
-        return self.keys[idx] == code
+        found: np.ndarray = self.keys[idx] == code
+        return found

@@ -17,6 +17,8 @@ updates over at most twice the lag in between.
 
 from __future__ import annotations
 
+from typing import Any
+
 import gtsam
 
 from paloc.engine.solver_failures import check_finite, typed_value
@@ -44,7 +46,7 @@ class OnlineSolver:
     def exists(self, key: int) -> bool:
         return key in self.stamps
 
-    def value(self, key: int, kind: str):
+    def value(self, key: int, kind: str) -> Any:
         """The window's estimate of one state (``kind``: Pose3, Vector, ConstantBias)."""
         return getattr(self.smoother, f"calculateEstimate{kind}")(key)
 
@@ -67,7 +69,8 @@ class OnlineSolver:
         merged = {**self.stamps, **stamps}
         newest = max(merged.values())
         if newest - min(merged.values()) <= 2 * self.lag:
-            self.smoother.update(inside, values, stamps)
+            # gtsam's stub: its Mapping's key type (SupportsInt | SupportsIndex) is invariant
+            self.smoother.update(inside, values, stamps)  # type: ignore[arg-type]
             self.stamps = merged
             return
         oldest = newest - self.lag
@@ -76,7 +79,8 @@ class OnlineSolver:
                 self.frozen.insert(key, self._last(key, values))
         self.smoother.setSmootherLag(self.lag)
         try:
-            self.smoother.update(inside, values, stamps)
+            # gtsam's stub: its Mapping's key type (SupportsInt | SupportsIndex) is invariant
+            self.smoother.update(inside, values, stamps)  # type: ignore[arg-type]
         finally:
             self.smoother.setSmootherLag(NO_LAG)
         self.stamps = {key: stamp for key, stamp in merged.items() if stamp >= oldest}
@@ -125,7 +129,7 @@ class OnlineSolver:
             values.insert_or_assign(newest)
         return values
 
-    def read(self, key: int, kind: str):
+    def read(self, key: int, kind: str) -> Any:
         """One state's estimate (None when there is none): the window's newest, else the
         state frozen when it left the window, else the estimate kept or set last."""
         if self.stale and self.exists(key):
@@ -135,10 +139,10 @@ class OnlineSolver:
                 return getattr(values, f"at{kind}")(key)
         return None
 
-    def _last(self, key: int, values: gtsam.Values):
+    def _last(self, key: int, values: gtsam.Values) -> Any:
         return self._read(key) if key in self.stamps else typed_value(values, key)
 
-    def _read(self, key: int):
+    def _read(self, key: int) -> Any:
         return self.value(key, KINDS.get(chr(gtsam.Symbol(key).chr()), "Vector"))
 
 

@@ -9,6 +9,7 @@ the online estimate: the run never ends on it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -40,11 +41,11 @@ def isam2_params(gc: GraphConfig, factorization: str | None = None) -> gtsam.ISA
     return params
 
 
-def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict:
+def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict[str, Any]:
     """Batch Levenberg-Marquardt over each segment, started from its online estimate, which
     the result replaces (``values``). ``info["fallback"]`` says which kept their start."""
-    info: dict = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
-    fallbacks = []
+    info: dict[str, Any] = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
+    fallbacks: list[str] = []
     for i, seg in enumerate(parts):
         seg.values, why = smooth_segment(seg, gc, info)
         if why:
@@ -56,7 +57,7 @@ def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict:
     return info
 
 
-def smooth_segment(seg: Segment, gc: GraphConfig, info: dict) -> tuple[gtsam.Values, str]:
+def smooth_segment(seg: Segment, gc: GraphConfig, info: dict[str, Any]) -> tuple[gtsam.Values, str]:
     """One segment's batch pass: (its values, why it kept its start, or "")."""
     start = seg.values
     if seg.graph.size() == 0:

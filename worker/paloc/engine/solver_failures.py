@@ -11,6 +11,7 @@ priors and the finiteness check.
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -42,14 +43,15 @@ def describe(error: Exception) -> str:
 
 def stabilising_priors(
     keys: list[int], estimate: gtsam.Values, initial: gtsam.Values, ic: ImuConfig
-) -> list:
+) -> list[gtsam.NonlinearFactor]:
     """A weak prior on each of ``keys`` at its estimate (else its initial value): 1 m / 1 rad
     on poses, 1 m/s on velocities, the bias prior on biases, 1 m on the gravity point."""
-    factors = []
+    factors: list[gtsam.NonlinearFactor] = []
     for key in keys:
         sym = gtsam.Symbol(key)
         value = typed_value(estimate if estimate.exists(key) else initial, key)
         char = chr(sym.chr())
+        factor: gtsam.NonlinearFactor
         if char == "x":
             factor = gtsam.PriorFactorPose3(
                 key, value, gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0] * 3 + [1.0] * 3))
@@ -67,8 +69,9 @@ def stabilising_priors(
     return factors
 
 
-def typed_value(values: gtsam.Values, key: int):
-    """The typed value of ``key`` (the states this graph holds)."""
+def typed_value(values: gtsam.Values, key: int) -> Any:
+    """The typed value of ``key`` (the states this graph holds): a Pose3, a vector (velocity,
+    gravity) or a ConstantBias, by the key's letter, so Any to the caller."""
     char = chr(gtsam.Symbol(key).chr())
     if char == "x":
         return values.atPose3(key)
