@@ -80,10 +80,13 @@ def _inlier_counts(cand: np.ndarray, n: np.ndarray, d: np.ndarray) -> np.ndarray
     busy cores); the bounds are centimetres, float32 resolves micrometres at 20 m."""
     dots = cand.astype(np.float32) @ n.T.astype(np.float32)
     low, high = (-INLIER - d).astype(np.float32), (INLIER - d).astype(np.float32)
-    return np.count_nonzero((dots > low) & (dots < high), axis=0)
+    counts: np.ndarray = np.count_nonzero((dots > low) & (dots < high), axis=0)
+    return counts
 
 
-def _level_planes(cand: np.ndarray, up: np.ndarray, rng: np.random.Generator):
+def _level_planes(
+    cand: np.ndarray, up: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """(normals (P, 3), offsets (P,)) of up to ``TRIALS`` planes through random triples of
     ``cand`` whose normals are within ``MAX_TILT`` of ``up``, below the sensor."""
     tri = cand[rng.integers(0, len(cand), size=(TRIPLES, 3))]

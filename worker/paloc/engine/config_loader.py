@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import ValidationError
@@ -15,9 +16,9 @@ from paloc.errors import ConfigError, InputFileError
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 
 
-def parse_overrides(items: list[str], field: str = "--set") -> dict:
+def parse_overrides(items: list[str], field: str = "--set") -> dict[str, Any]:
     """``a.b=1`` strings to nested overrides; values are JSON when they parse as JSON."""
-    out: dict = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key:
@@ -34,7 +35,7 @@ def parse_overrides(items: list[str], field: str = "--set") -> dict:
     return out
 
 
-def deep_merge(base: dict, override: dict) -> dict:
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
@@ -44,7 +45,7 @@ def deep_merge(base: dict, override: dict) -> dict:
     return out
 
 
-def _read_yaml(path: Path) -> dict:
+def _read_yaml(path: Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except OSError as error:
@@ -61,10 +62,12 @@ def list_presets() -> list[str]:
 
 
 def load_config(
-    path: str | Path | None = None, preset: str | None = None, overrides: dict | None = None
+    path: str | Path | None = None,
+    preset: str | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> EngineConfig:
     """Defaults <- preset <- file <- overrides. The file may name a preset itself."""
-    data: dict = {}
+    data: dict[str, Any] = {}
     file_data = _read_yaml(Path(path)) if path else {}
     preset = preset or file_data.get("preset")
     if preset:

@@ -128,7 +128,8 @@ def restrict_information(
     result.kept_rank = int(np.sum(w > 1e-6 * top)) if w.max() > 0 else 0
     w = np.maximum(w, eps * top)
     Is_r = (U * w) @ U.T
-    return Is_r / np.outer(scale, scale)
+    restricted_info: np.ndarray = Is_r / np.outer(scale, scale)
+    return restricted_info
 
 
 def conditioning_covariance(
@@ -154,7 +155,8 @@ def conditioning_covariance(
     cov = (D * (gain * sigma_trans**2)) @ D.T
     if free is not None and free.size:
         cov = cov + sigma_cap**2 * free @ free.T
-    return 0.5 * (cov + cov.T)
+    symmetric: np.ndarray = 0.5 * (cov + cov.T)
+    return symmetric
 
 
 def weak_information(

@@ -47,7 +47,8 @@ class GyroRotations:
 
     def at(self, t: np.ndarray) -> np.ndarray:
         j, tau = self._split(t)
-        return self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
+        R: np.ndarray = self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
+        return R
 
     def coefficients(self) -> np.ndarray:
         """Per interval j, R(t) = L0 + tau L1 + tau^2 L2 to second order in the angle within it
@@ -163,10 +164,12 @@ def deskew(
     body = points_lidar @ T_imu_lidar[:3, :3].T + T_imu_lidar[:3, 3]
     t = np.clip(np.asarray(times, dtype=np.float64), 0.0, None)
     if t.size == 0 or t.max() <= 0:
-        return body
+        unmoved: np.ndarray = body
+        return unmoved
     rots = gyro_rotations(imu, stamp, stamp + float(t.max())) if imu is not None else None
     if rots is not None:
         rotated = rots.apply(stamp + t, body)
     else:
         rotated = np.einsum("nij,nj->ni", rodrigues(t[:, None] * np.asarray(omega, float)), body)
-    return rotated + t[:, None] * np.asarray(velocity, float)[None, :]
+    moved: np.ndarray = rotated + t[:, None] * np.asarray(velocity, float)[None, :]
+    return moved

@@ -41,12 +41,18 @@ def gravity_error(
     return err, Hp, Hg
 
 
-def _custom_error(acc_body: np.ndarray, this: gtsam.CustomFactor, values: gtsam.Values, H):
+def _custom_error(
+    acc_body: np.ndarray,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H: gtsam.JacobianVector | None,
+) -> np.ndarray:
     keys = this.keys()
     pose = values.atPose3(keys[0])
     g = values.atPoint3(keys[1])
     err, Hp, Hg = gravity_error(acc_body, pose, g, want_jacobians=H is not None)
     if H is not None:
+        assert Hp is not None and Hg is not None  # asked for with want_jacobians
         H[0] = Hp
         H[1] = Hg
     return err

@@ -60,6 +60,7 @@ class ImuMotion:
         if intervals is None:
             return None
         ts, idx = intervals
+        assert imu is not None  # the intervals are the IMU's
         return cls(
             ts,
             imu.gyr[idx] - np.asarray(gyr_bias, float),
@@ -68,10 +69,13 @@ class ImuMotion:
             gravity_body,
         )
 
-    def position(self, t: np.ndarray, split=None) -> np.ndarray:
+    def position(
+        self, t: np.ndarray, split: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
         j, tau = self.rots._split(t) if split is None else split
         tau = tau[:, None]
-        return self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
+        p: np.ndarray = self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
+        return p
 
     def pose(self, t: float) -> np.ndarray:
         """4x4 body pose at t in the t0 body frame."""
@@ -79,7 +83,8 @@ class ImuMotion:
 
     def between(self, ta: float, tb: float) -> np.ndarray:
         """4x4 motion of the body from ta to tb (expressed in the body frame at ta)."""
-        return np.linalg.inv(self.pose(ta)) @ self.pose(tb)
+        motion: np.ndarray = np.linalg.inv(self.pose(ta)) @ self.pose(tb)
+        return motion
 
     def deskew(self, points_body: np.ndarray, times: np.ndarray, stamp: float) -> np.ndarray:
         """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``:

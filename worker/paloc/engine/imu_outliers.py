@@ -60,14 +60,16 @@ class ImuOutliers:
     saturated: np.ndarray = field(init=False)
     acc_clipped: np.ndarray = field(init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.acc = (self.acc_saturated | self.acc_spike).any(axis=1)
         self.gyr = (self.gyr_saturated | self.gyr_spike).any(axis=1)
         self.flagged = self.acc | self.gyr
-        self.saturated = self.acc_saturated.any(axis=1) | self.gyr_saturated.any(axis=1)
+        self.saturated = np.logical_or(
+            self.acc_saturated.any(axis=1), self.gyr_saturated.any(axis=1)
+        )
         self.acc_clipped = (self.acc_saturated & ~self.acc_spike).any(axis=1)
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, int]:
         """Samples with a saturated axis, samples with a spike (and none saturated)."""
         spike = (self.acc_spike.any(axis=1) | self.gyr_spike.any(axis=1)) & ~self.saturated
         return {"saturated": int(self.saturated.sum()), "spikes": int(spike.sum())}
@@ -88,7 +90,8 @@ def spikes(x: np.ndarray, window: int, k: float, floor: float) -> np.ndarray:
     if len(x) < SPREAD_WINDOWS * window + 1:
         return np.zeros(x.shape, bool)
     level, spread = running_level(x, window)
-    return np.abs(x - level) > k * np.maximum(spread, floor)
+    far: np.ndarray = np.abs(x - level) > k * np.maximum(spread, floor)
+    return far
 
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

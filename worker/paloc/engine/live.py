@@ -18,9 +18,12 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from paloc.engine.quality import FrameTrust
 
 LIVE_FILE = "live.json"
 FORMAT = "paloc-live/1"
@@ -74,7 +77,7 @@ class LiveTrajectory:
         self.total = total
         self._reset()
 
-    def add(self, stamp: float, pose: np.ndarray, trust: list) -> None:
+    def add(self, stamp: float, pose: np.ndarray, trust: list[FrameTrust]) -> None:
         """One tracked frame; ``trust`` is the pass's trust records so far (their states
         change when a gap closes, so they are read again at every write)."""
         from scipy.spatial.transform import Rotation
@@ -93,11 +96,11 @@ class LiveTrajectory:
         if self.clock() - self.last >= self.every_s:
             self.write(trust)
 
-    def write(self, trust: list, stage: str = "tracking") -> None:
+    def write(self, trust: list[FrameTrust], stage: str = "tracking") -> None:
         self.last = self.clock()
         write_live(self.path, self.text(trust, stage))
 
-    def text(self, trust: list, stage: str = "tracking") -> str:
+    def text(self, trust: list[FrameTrust], stage: str = "tracking") -> str:
         """The document as JSON text (``document`` parsed)."""
         n = self.frames
         states = [frame_state(r.trusted, r.state) for r in trust[:n]]
@@ -122,8 +125,9 @@ class LiveTrajectory:
             + "}"
         )
 
-    def document(self, trust: list, stage: str = "tracking") -> dict[str, Any]:
-        return json.loads(self.text(trust, stage))
+    def document(self, trust: list[FrameTrust], stage: str = "tracking") -> dict[str, Any]:
+        parsed: dict[str, Any] = json.loads(self.text(trust, stage))
+        return parsed
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)

@@ -20,7 +20,7 @@ def odometry_covariance(cfg: EngineConfig, extra_cov: np.ndarray | None) -> np.n
     return cov + extra_cov if extra_cov is not None else cov
 
 
-def robust(cfg_name: str, k: float, base):
+def robust(cfg_name: str, k: float, base: gtsam.noiseModel.Base) -> gtsam.noiseModel.Base:
     """``base`` under a Huber or Cauchy kernel of width ``k`` (else ``base`` itself)."""
     if cfg_name == "huber":
         return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)

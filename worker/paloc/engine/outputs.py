@@ -16,6 +16,7 @@ import platform
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -125,7 +126,7 @@ class OutputWriter:
         with open(self._tmp("covariance.npy"), "wb") as fh:
             np.save(fh, np.asarray(cov, dtype=np.float64))
 
-    def diagnostics(self, rows: list[dict]) -> None:
+    def diagnostics(self, rows: list[dict[str, Any]]) -> None:
         with open(self._tmp("diagnostics.csv"), "w", newline="") as fh:
             writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
             writer.writeheader()
@@ -146,7 +147,7 @@ class OutputWriter:
         with open(self._tmp("scans.npz"), "wb") as fh:
             np.savez(fh, frames=frames, offsets=offsets, points=points)
 
-    def commit(self, run_info: dict) -> None:
+    def commit(self, run_info: dict[str, Any]) -> None:
         """Rename every staged file into place, then write run.json (status=finished)."""
         for name in self.staged:
             os.replace(self.dir / f"{name}.partial", self.dir / name)
@@ -154,7 +155,7 @@ class OutputWriter:
         self.write_run_json(run_info)
         (self.dir / LIVE_FILE).unlink(missing_ok=True)  # the results replace the live view
 
-    def abort(self, run_info: dict) -> None:
+    def abort(self, run_info: dict[str, Any]) -> None:
         """Drop staged files; run.json records why (status failed/cancelled)."""
         for name in self.staged:
             (self.dir / f"{name}.partial").unlink(missing_ok=True)
@@ -163,7 +164,7 @@ class OutputWriter:
         self.write_run_json(run_info)
         (self.dir / LIVE_FILE).unlink(missing_ok=True)
 
-    def write_run_json(self, run_info: dict) -> None:
+    def write_run_json(self, run_info: dict[str, Any]) -> None:
         run_info = {**run_info, "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         tmp = self.dir / "run.json.partial"
         tmp.write_text(json.dumps(run_info, indent=2, default=_json_default))
@@ -217,7 +218,7 @@ def assemble_map(
     return merge.centroids()
 
 
-def _json_default(obj):
+def _json_default(obj: object) -> object:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):

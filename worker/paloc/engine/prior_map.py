@@ -7,6 +7,8 @@ Built once per map (``map_cache`` stores its arrays); every frame's registration
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import small_gicp
 
@@ -84,7 +86,8 @@ class PriorMap:
         self._points4, self._normals4 = points4, normals4
         self.points, self.normals = points4[:, :3], normals4[:, :3]
         self.tree, self.threads = tree, threads
-        self.caches: dict = {}  # structures derived from the map once (initialisation)
+        # structures derived from the map once (initialisation), by kind
+        self.caches: dict[str, dict[Any, Any]] = {}
 
     @classmethod
     def from_arrays(
@@ -151,7 +154,7 @@ class PriorMap:
     def _occupancy(self, within: float) -> Occupancy:
         """The map's occupancy at voxels of ``within`` (built once per distance): a point
         with map within ``within`` always hits it (the grid is dilated by a voxel)."""
-        grids = self.caches.setdefault("near", {})
+        grids: dict[float, Occupancy] = self.caches.setdefault("near", {})
         if within not in grids:
             grids[within] = Occupancy(self.points, within)
         return grids[within]

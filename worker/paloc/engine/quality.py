@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -98,12 +99,13 @@ class Quality:
     reasons: list[str]
     checks: list[FitCheck]
     sigma: np.ndarray  # (N,) largest marginal position sigma, m
-    summary: dict  # run.json["quality"]
+    summary: dict[str, Any]  # run.json["quality"]
 
 
-def _runs(values: list) -> list[tuple[int, int]]:
+def _runs(values: list[str] | list[bool]) -> list[tuple[int, int]]:
     """[i0, i1) index ranges of equal consecutive values."""
-    out, i0 = [], 0
+    out: list[tuple[int, int]] = []
+    i0 = 0
     for i in range(1, len(values) + 1):
         if i == len(values) or values[i] != values[i0]:
             out.append((i0, i))
@@ -214,7 +216,14 @@ def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.nd
     return held
 
 
-def _summary(status, reasons, stamps, cfg, ended_early: str | None, doubt: str | None) -> dict:
+def _summary(
+    status: list[str],
+    reasons: list[str],
+    stamps: np.ndarray,
+    cfg: EngineConfig,
+    ended_early: str | None,
+    doubt: str | None,
+) -> dict[str, Any]:
     qc = cfg.quality
     n = len(status)
     counts = Counter(status)

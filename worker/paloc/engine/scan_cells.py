@@ -64,4 +64,5 @@ class ScanCells:
         """Weights of cells ``index`` matched to these normals, mean 1."""
         spread = np.einsum("ni,nij,nj->n", normals_body, self.covs[index], normals_body)
         w = self.counts[index] * np.minimum(1.0, spread_max**2 / np.maximum(spread, 1e-12))
-        return w / max(float(w.mean()), 1e-12) if len(w) else w
+        weights: np.ndarray = w / max(float(w.mean()), 1e-12) if len(w) else w
+        return weights

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from paloc.engine.graph import PalocGraph
 class Smoothed:
     poses: np.ndarray  # (N, 4, 4) body poses in the map frame
     covariances: np.ndarray  # (N, 6, 6) gtsam order [rot, trans], body tangent; NaN if failed
-    info: dict  # the batch pass: iterations, errors, ms
+    info: dict[str, Any]  # the batch pass: iterations, errors, ms
     seconds: float
     warnings: list[str] = field(default_factory=list)
 

@@ -75,7 +75,11 @@ def search_setup(
     0.63-0.71) that later scans then confirmed; at the true height the true place fits
     better than any wrong one. A lost run's repeated search keeps to the plane's height."""
     has_acc = acc_body is not None and np.linalg.norm(acc_body) >= 1.0
-    up = np.asarray(acc_body, float) / np.linalg.norm(acc_body) if has_acc else np.eye(3)[2]
+    up = (
+        np.asarray(acc_body, float) / np.linalg.norm(acc_body)
+        if has_acc and acc_body is not None
+        else np.eye(3)[2]
+    )
     rotations, sources = [level_rotation(up)], ["accelerometer" if has_acc else "level"]
     plane = ground_plane(scan_body, up, cfg.max_height)
     if plane is not None and np.arccos(np.clip(plane.normal @ up, -1, 1)) > UP_DISAGREEMENT:
@@ -124,8 +128,9 @@ def floor_cells(
     span = key.max(axis=0) - lo + 1
     code = ((key[:, 0] - lo[0]) * span[1] + (key[:, 1] - lo[1])) * span[2] + (key[:, 2] - lo[2])
     ucode, inv, count = np.unique(code, return_inverse=True, return_counts=True)
-    mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
-    mean /= count[:, None]
+    # numpy's stub types bincount as integer even with weights: divided out of place
+    sums = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
+    mean = sums / count[:, None]
     keep = count >= min_points
     if not keep.any():  # no cell holds a floor (a map of scattered points)
         return np.zeros((0, 3))
@@ -214,7 +219,10 @@ def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: fl
     else:
         pool = coarse
     rng = np.random.default_rng(0)
-    return pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
+    probe: np.ndarray = pool[
+        rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)
+    ]
+    return probe
 
 
 def _prescore(
@@ -239,7 +247,8 @@ def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
     c, s_ = np.cos(yaws), np.sin(yaws)
     Rz = np.zeros((len(yaws), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
-    return Rz @ R0
+    rotations: np.ndarray = Rz @ R0
+    return rotations
 
 
 def search_starts(

@@ -13,10 +13,14 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from paloc.engine.config import TrackingConfig
+
+if TYPE_CHECKING:
+    from paloc.engine.map_factor import MapMatch
 
 TRACKING, BRIDGING, LOST = "tracking", "bridging", "lost"
 
@@ -63,7 +67,7 @@ class LossMonitor:
     def reference_fitness(self) -> float | None:
         return float(np.median(self.fitness)) if self.fitness else None
 
-    def assess(self, m, T_guess: np.ndarray, stamp: float) -> Assessment:
+    def assess(self, m: MapMatch | None, T_guess: np.ndarray, stamp: float) -> Assessment:
         """Trust this frame's registration ``m`` (a ``MapMatch``) or say why not."""
         cfg = self.cfg
         if m is None:

@@ -40,7 +40,8 @@ def disagreement(frame: FrameTrust, T: np.ndarray, char_length: float) -> np.nda
         return np.zeros(6)
     scale = np.array([char_length] * 3 + [1.0] * 3)
     xi = tangent(frame.registered, T) * scale
-    return (frame.observed @ (frame.observed.T @ xi)) / scale
+    offset: np.ndarray = (frame.observed @ (frame.observed.T @ xi)) / scale
+    return offset
 
 
 def widened(
