@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, TypeAlias
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class OdometryStep:
 
 # what ``frames()`` yields per sweep: the scan, its points within range, and the call that
 # computes its step (None: too few points to register)
-FrameItem = tuple[Scan, int, "Callable[[], OdometryStep] | None"]
+FrameItem: TypeAlias = tuple[Scan, int, Callable[[], OdometryStep] | None]
 
 
 class FrontEndRunner(Protocol):
