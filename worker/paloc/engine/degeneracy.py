@@ -29,16 +29,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
+
 AXES = "xyz"
 
 
 @dataclass
 class DegeneracyResult:
     d_e: float
-    eigenvalues: np.ndarray  # (6,) normalised, ascending
-    eigenvectors: np.ndarray  # (6, 6) columns, tangent order
-    counts: np.ndarray  # (3,) N_x, N_y, N_z
-    ratios: np.ndarray  # (3,) s_x, s_y, s_z = N_i / N_max
+    eigenvalues: FloatArray  # (6,) normalised, ascending
+    eigenvectors: FloatArray  # (6, 6) columns, tangent order
+    counts: IntArray  # (3,) N_x, N_y, N_z
+    ratios: FloatArray  # (3,) s_x, s_y, s_z = N_i / N_max
     spectral_flag: bool
     axis_flags: list[str] = field(default_factory=list)
     dropped_eigen: int = 0
@@ -49,12 +51,12 @@ class DegeneracyResult:
         return self.kept_rank < 6
 
 
-def point_to_plane_jacobians(points_body: np.ndarray, normals_body: np.ndarray) -> np.ndarray:
+def point_to_plane_jacobians(points_body: FloatArray, normals_body: FloatArray) -> FloatArray:
     """(N, 6) rows [p x n_b, n_b]: d r / d xi for each correspondence."""
     return np.hstack([np.cross(points_body, normals_body), normals_body])
 
 
-def axis_counts(normals_body: np.ndarray) -> np.ndarray:
+def axis_counts(normals_body: FloatArray) -> IntArray:
     """N_x, N_y, N_z: correspondences whose normal is mostly along each body axis."""
     if len(normals_body) == 0:
         return np.zeros(3, dtype=int)
@@ -62,7 +64,7 @@ def axis_counts(normals_body: np.ndarray) -> np.ndarray:
     return np.bincount(best, minlength=3)[:3]
 
 
-def spectrum_measure(eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> float:
+def spectrum_measure(eigenvalues: FloatArray, eigenvectors: FloatArray) -> float:
     """Eq. (1) with v_i the state axis closest to eigenvector e_i (unit vectors)."""
     cos = np.max(np.abs(eigenvectors), axis=0)  # |e_i . v_i| for the best axis v_i
     lam = np.maximum(eigenvalues, 1e-12)
@@ -70,8 +72,8 @@ def spectrum_measure(eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> float
 
 
 def analyse(
-    H: np.ndarray,
-    normals_body: np.ndarray,
+    H: FloatArray,
+    normals_body: FloatArray,
     num_inliers: int,
     *,
     char_length: float,
@@ -102,8 +104,8 @@ def analyse(
 
 
 def restrict_information(
-    info: np.ndarray, result: DegeneracyResult, char_length: float, eps: float = 1e-9
-) -> np.ndarray:
+    info: FloatArray, result: DegeneracyResult, char_length: float, eps: float = 1e-9
+) -> FloatArray:
     """Information projected onto the well-conditioned subspace (a partial prior).
 
     Works in the scaled basis of ``analyse`` (x = S^-1 xi), where the eigenvectors are
@@ -128,7 +130,7 @@ def restrict_information(
     result.kept_rank = int(np.sum(w > 1e-6 * top)) if w.max() > 0 else 0
     w = np.maximum(w, eps * top)
     Is_r = (U * w) @ U.T
-    restricted_info: np.ndarray = Is_r / np.outer(scale, scale)
+    restricted_info: FloatArray = Is_r / np.outer(scale, scale)
     return restricted_info
 
 
@@ -138,8 +140,8 @@ def conditioning_covariance(
     sigma_trans: float,
     lambda_ref: float,
     sigma_cap: float,
-    free: np.ndarray | None = None,
-) -> np.ndarray:
+    free: FloatArray | None = None,
+) -> FloatArray:
     """Extra 6x6 covariance for a registration of this scan's geometry (the front end's).
 
     ICP covariance scales with H^-1: along a normalised eigen-direction with lambda_i below
@@ -155,13 +157,13 @@ def conditioning_covariance(
     cov = (D * (gain * sigma_trans**2)) @ D.T
     if free is not None and free.size:
         cov = cov + sigma_cap**2 * free @ free.T
-    symmetric: np.ndarray = 0.5 * (cov + cov.T)
+    symmetric: FloatArray = 0.5 * (cov + cov.T)
     return symmetric
 
 
 def weak_information(
-    info: np.ndarray, free: np.ndarray, sigma: float, char_length: float, inflation: float
-) -> tuple[np.ndarray, np.ndarray]:
+    info: FloatArray, free: FloatArray, sigma: float, char_length: float, inflation: float
+) -> tuple[FloatArray, FloatArray]:
     """What ``info`` measures along the ``free`` tangent directions to within ``sigma``.
 
     A flagged direction is not always unmeasured: where the scan sees the end of a passage,

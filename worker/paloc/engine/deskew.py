@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.geometry import pose_matrix, rodrigues
 from paloc.io.types import ImuData
 
@@ -27,7 +28,7 @@ class GyroRotations:
     then exact: R(t) = R(t_j) Exp(w_j (t - t_j)). All vectorised, no per-point Python.
     """
 
-    def __init__(self, ts: np.ndarray, omegas: np.ndarray):
+    def __init__(self, ts: FloatArray, omegas: FloatArray):
         self.ts = ts
         self.omegas = omegas  # (M-1, 3) rate held over [ts[j], ts[j+1])
         steps = rodrigues(omegas * np.diff(ts)[:, None])
@@ -39,18 +40,18 @@ class GyroRotations:
         # the rate of interval j expressed at the sweep start: R_j Exp(w tau) = Exp(R_j w tau) R_j
         self.rates = np.einsum("nij,nj->ni", Rs[:-1], omegas)
 
-    def _split(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _split(self, t: FloatArray) -> tuple[IntArray, FloatArray]:
         """Interval index of each instant and the time since that interval's start."""
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), self.ts[0], self.ts[-1])
         j = np.clip(np.searchsorted(self.ts, t, side="right") - 1, 0, len(self.ts) - 2)
         return j, t - self.ts[j]
 
-    def at(self, t: np.ndarray) -> np.ndarray:
+    def at(self, t: FloatArray) -> FloatArray:
         j, tau = self._split(t)
-        R: np.ndarray = self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
+        R: FloatArray = self.Rs[j] @ rodrigues(self.omegas[j] * tau[:, None])
         return R
 
-    def coefficients(self) -> np.ndarray:
+    def coefficients(self) -> FloatArray:
         """Per interval j, R(t) = L0 + tau L1 + tau^2 L2 to second order in the angle within it
         (a few mrad: error < 1e-8 rad): R_j Exp(w tau) = (I + tau [a] + tau^2/2 [a]^2) R_j with
         a = R_j w_j. (M-1, 3, 3, 3), k = 0..2 on axis 1."""
@@ -61,15 +62,15 @@ class GyroRotations:
         KR = K @ self.Rs[:-1]
         return np.stack([self.Rs[:-1], KR, 0.5 * (K @ KR)], axis=1)
 
-    def apply(self, t: np.ndarray, points: np.ndarray) -> np.ndarray:
+    def apply(self, t: FloatArray, points: FloatArray) -> FloatArray:
         """R(t_i) p_i for many points."""
         lin = self.coefficients()
         return per_interval(points, t, self.ts, lin, np.zeros(lin.shape[:3]))
 
 
 def per_interval(
-    points: np.ndarray, t: np.ndarray, ts: np.ndarray, lin: np.ndarray, off: np.ndarray
-) -> np.ndarray:
+    points: FloatArray, t: FloatArray, ts: FloatArray, lin: FloatArray, off: FloatArray
+) -> FloatArray:
     """sum_k tau^k (lin[j, k] p + off[j, k]) for each point p at time t, with j its interval of
     ``ts`` and tau the time since the interval's start (t clipped to [ts[0], ts[-1]]).
 
@@ -116,7 +117,7 @@ def gyro_rotations(imu: ImuData, t0: float, t1: float) -> GyroRotations | None:
 
 def sample_intervals(
     imu: ImuData | None, t0: float, t1: float, slack: float = 0.02
-) -> tuple[np.ndarray, np.ndarray] | None:
+) -> tuple[FloatArray, IntArray] | None:
     """[t0, t1] cut at the IMU sample times: the boundaries ``ts`` and, per interval, the index
     of the sample held over it. None when the IMU does not cover the interval."""
     if imu is None or len(imu) < 2 or imu.t[0] > t0 + slack or imu.t[-1] < t1 - slack:
@@ -131,15 +132,15 @@ def sample_intervals(
     return ts, idx
 
 
-def rotation_between(imu: ImuData, t0: float, t1: float) -> np.ndarray | None:
+def rotation_between(imu: ImuData, t0: float, t1: float) -> FloatArray | None:
     """R(body t0 -> body t1) from the gyro, 3x3, or None without IMU coverage."""
     rots = gyro_rotations(imu, t0, t1)
     return None if rots is None else rots.Rs[-1]
 
 
 def sweep_motion(
-    stamp: float, t: float, velocity: np.ndarray, omega: np.ndarray, imu: ImuData | None
-) -> np.ndarray:
+    stamp: float, t: float, velocity: FloatArray, omega: FloatArray, imu: ImuData | None
+) -> FloatArray:
     """4x4 body motion from the sweep start to ``stamp + t`` (same model as ``deskew``)."""
     R = rotation_between(imu, stamp, stamp + t) if imu is not None and t > 0 else None
     if R is None:
@@ -148,14 +149,14 @@ def sweep_motion(
 
 
 def deskew(
-    points_lidar: np.ndarray,
-    times: np.ndarray,
+    points_lidar: FloatArray,
+    times: FloatArray,
     stamp: float,
-    T_imu_lidar: np.ndarray,
-    velocity: np.ndarray,
-    omega: np.ndarray,
+    T_imu_lidar: FloatArray,
+    velocity: FloatArray,
+    omega: FloatArray,
     imu: ImuData | None = None,
-) -> np.ndarray:
+) -> FloatArray:
     """Body-frame points at the sweep start (float64, (N, 3)).
 
     ``velocity`` (m/s) and ``omega`` (rad/s, used without IMU) are the body motion of the previous
@@ -164,12 +165,12 @@ def deskew(
     body = points_lidar @ T_imu_lidar[:3, :3].T + T_imu_lidar[:3, 3]
     t = np.clip(np.asarray(times, dtype=np.float64), 0.0, None)
     if t.size == 0 or t.max() <= 0:
-        unmoved: np.ndarray = body
+        unmoved: FloatArray = body
         return unmoved
     rots = gyro_rotations(imu, stamp, stamp + float(t.max())) if imu is not None else None
     if rots is not None:
         rotated = rots.apply(stamp + t, body)
     else:
         rotated = np.einsum("nij,nj->ni", rodrigues(t[:, None] * np.asarray(omega, float)), body)
-    moved: np.ndarray = rotated + t[:, None] * np.asarray(velocity, float)[None, :]
+    moved: FloatArray = rotated + t[:, None] * np.asarray(velocity, float)[None, :]
     return moved

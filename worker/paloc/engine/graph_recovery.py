@@ -16,6 +16,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.noise_models import diagonal
 from paloc.engine.segments import Segment
 from paloc.engine.solver_failures import describe, named_keys, stabilising_priors
@@ -122,7 +123,7 @@ def new_segment(g: PalocGraph, error: Exception, untrusted_for: float) -> None:
 
 def _state_for_new_segment(
     g: PalocGraph, k: int, good: gtsam.Values
-) -> tuple[np.ndarray, np.ndarray | None, gtsam.imuBias.ConstantBias | None]:
+) -> tuple[FloatArray, FloatArray | None, gtsam.imuBias.ConstantBias | None]:
     """Pose, velocity and bias a new segment at frame k starts from (finite)."""
     T = None
     for values in (good, g.initial):

@@ -18,12 +18,13 @@ from functools import partial
 import gtsam
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.geometry import skew
 
 
 def gravity_error(
-    acc_body: np.ndarray, pose: gtsam.Pose3, g: np.ndarray, want_jacobians: bool = False
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    acc_body: FloatArray, pose: gtsam.Pose3, g: FloatArray, want_jacobians: bool = False
+) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
     """Residual (4,) and, on request, Jacobians w.r.t. pose (4x6) and gravity state (4x3)."""
     R = pose.rotation().matrix()
     u = R @ acc_body
@@ -42,11 +43,11 @@ def gravity_error(
 
 
 def _custom_error(
-    acc_body: np.ndarray,
+    acc_body: FloatArray,
     this: gtsam.CustomFactor,
     values: gtsam.Values,
     H: gtsam.JacobianVector | None,
-) -> np.ndarray:
+) -> FloatArray:
     keys = this.keys()
     pose = values.atPose3(keys[0])
     g = values.atPoint3(keys[1])
@@ -59,7 +60,7 @@ def _custom_error(
 
 
 def make_gravity_factor(
-    pose_key: int, gravity_key: int, acc_body: np.ndarray, sigma: float
+    pose_key: int, gravity_key: int, acc_body: FloatArray, sigma: float
 ) -> gtsam.CustomFactor:
     """NG on (pose, g) from the mean specific force of a stationary frame (body frame)."""
     acc = np.asarray(acc_body, dtype=float).reshape(3)

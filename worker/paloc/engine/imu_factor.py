@@ -23,6 +23,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import ImuConfig
 from paloc.engine.imu_outliers import ImuOutliers
 from paloc.io.types import ImuData
@@ -36,7 +37,7 @@ def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationParams:
     return p
 
 
-def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> np.ndarray:
+def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> FloatArray:
     """Sigmas [acc x3, gyro x3] of the bias change over ``seconds`` (random walk, floored)."""
     root = np.sqrt(max(seconds, 1e-3))
     acc = max(cfg.acc_bias_walk * root, cfg.acc_link_sigma_min)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.geometry import pose_matrix
 from paloc.engine.deskew import GyroRotations, per_interval, sample_intervals
 from paloc.io.types import ImuData
@@ -27,11 +28,11 @@ class ImuMotion:
 
     def __init__(
         self,
-        ts: np.ndarray,
-        gyr: np.ndarray,
-        acc: np.ndarray,
-        velocity_body: np.ndarray,
-        gravity_body: np.ndarray,
+        ts: FloatArray,
+        gyr: FloatArray,
+        acc: FloatArray,
+        velocity_body: FloatArray,
+        gravity_body: FloatArray,
     ):
         """``ts``: interval boundaries; ``gyr``, ``acc``: bias-corrected samples held over each."""
         self.rots = GyroRotations(ts, gyr)
@@ -50,10 +51,10 @@ class ImuMotion:
         imu: ImuData | None,
         t0: float,
         t1: float,
-        velocity_body: np.ndarray,
-        gravity_body: np.ndarray,
-        acc_bias: np.ndarray,
-        gyr_bias: np.ndarray,
+        velocity_body: FloatArray,
+        gravity_body: FloatArray,
+        acc_bias: FloatArray,
+        gyr_bias: FloatArray,
     ) -> ImuMotion | None:
         """The motion over [t0, t1] from the state at t0; None when the IMU does not cover it."""
         intervals = sample_intervals(imu, t0, t1)
@@ -70,23 +71,23 @@ class ImuMotion:
         )
 
     def position(
-        self, t: np.ndarray, split: tuple[np.ndarray, np.ndarray] | None = None
-    ) -> np.ndarray:
+        self, t: FloatArray, split: tuple[IntArray, FloatArray] | None = None
+    ) -> FloatArray:
         j, tau = self.rots._split(t) if split is None else split
         tau = tau[:, None]
-        p: np.ndarray = self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
+        p: FloatArray = self.p[j] + self.v[j] * tau + 0.5 * self.alpha[j] * tau**2
         return p
 
-    def pose(self, t: float) -> np.ndarray:
+    def pose(self, t: float) -> FloatArray:
         """4x4 body pose at t in the t0 body frame."""
         return pose_matrix(self.rots.at(np.array([t]))[0], self.position(np.array([t]))[0])
 
-    def between(self, ta: float, tb: float) -> np.ndarray:
+    def between(self, ta: float, tb: float) -> FloatArray:
         """4x4 motion of the body from ta to tb (expressed in the body frame at ta)."""
-        motion: np.ndarray = np.linalg.inv(self.pose(ta)) @ self.pose(tb)
+        motion: FloatArray = np.linalg.inv(self.pose(ta)) @ self.pose(tb)
         return motion
 
-    def deskew(self, points_body: np.ndarray, times: np.ndarray, stamp: float) -> np.ndarray:
+    def deskew(self, points_body: FloatArray, times: FloatArray, stamp: float) -> FloatArray:
         """Body-frame points measured at ``stamp + times`` moved to the body frame at ``stamp``:
         R_s^T (R(t) p + p(t) - p_s), a polynomial in the time into each IMU sample interval."""
         t = stamp + np.clip(np.asarray(times, dtype=np.float64), 0.0, None)

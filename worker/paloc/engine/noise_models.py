@@ -5,6 +5,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import EngineConfig
 
 
@@ -13,7 +14,7 @@ def diagonal(rot: float, trans: float) -> gtsam.noiseModel.Diagonal:
     return gtsam.noiseModel.Diagonal.Sigmas(np.array([rot] * 3 + [trans] * 3))
 
 
-def odometry_covariance(cfg: EngineConfig, extra_cov: np.ndarray | None) -> np.ndarray:
+def odometry_covariance(cfg: EngineConfig, extra_cov: FloatArray | None) -> FloatArray:
     """6x6 covariance (gtsam order) of one front-end step: nominal plus the conditioning extra."""
     oc = cfg.odometry
     cov = np.diag(np.array([oc.sigma_rot] * 3 + [oc.sigma_trans] * 3) ** 2)

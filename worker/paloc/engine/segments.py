@@ -15,6 +15,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import X
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import GraphConfig
 from paloc.engine.solver_failures import check_finite, describe
 
@@ -90,7 +91,7 @@ def _lm_params(gc: GraphConfig) -> gtsam.LevenbergMarquardtParams:
 
 def covariances(
     parts: list[tuple[int, int, Segment]], n: int, gc: GraphConfig
-) -> tuple[np.ndarray, list[str]]:
+) -> tuple[FloatArray, list[str]]:
     """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent, of each
     segment (first frame, end frame, segment) on its own; a segment whose marginals cannot
     be computed is NaN, and the warnings say so."""
@@ -108,7 +109,7 @@ def covariances(
     return cov, warnings
 
 
-def marginals(seg: Segment, frames: range, gc: GraphConfig) -> np.ndarray:
+def marginals(seg: Segment, frames: range, gc: GraphConfig) -> FloatArray:
     """(len(frames), 6, 6) marginal pose covariances: gtsam's ``Marginals`` (Cholesky),
     else, where its elimination calls the system indeterminate, a QR-eliminated ISAM2 at
     the same estimate. Raises when neither gives finite ones."""

@@ -7,15 +7,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
+from paloc.core.arrays import FloatArray
 from paloc.engine.graph import PalocGraph
 
 
 @dataclass
 class Smoothed:
-    poses: np.ndarray  # (N, 4, 4) body poses in the map frame
-    covariances: np.ndarray  # (N, 6, 6) gtsam order [rot, trans], body tangent; NaN if failed
+    poses: FloatArray  # (N, 4, 4) body poses in the map frame
+    covariances: FloatArray  # (N, 6, 6) gtsam order [rot, trans], body tangent; NaN if failed
     info: dict[str, Any]  # the batch pass: iterations, errors, ms
     seconds: float
     warnings: list[str] = field(default_factory=list)

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import TrackingConfig
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 TRACKING, BRIDGING, LOST = "tracking", "bridging", "lost"
 
 
-def tangent(T_from: np.ndarray, T_to: np.ndarray) -> np.ndarray:
+def tangent(T_from: FloatArray, T_to: FloatArray) -> FloatArray:
     """Log(T_from^-1 T_to) in gtsam's order [rot, trans] (right perturbation)."""
     import gtsam
 
@@ -67,7 +68,7 @@ class LossMonitor:
     def reference_fitness(self) -> float | None:
         return float(np.median(self.fitness)) if self.fitness else None
 
-    def assess(self, m: MapMatch | None, T_guess: np.ndarray, stamp: float) -> Assessment:
+    def assess(self, m: MapMatch | None, T_guess: FloatArray, stamp: float) -> Assessment:
         """Trust this frame's registration ``m`` (a ``MapMatch``) or say why not."""
         cfg = self.cfg
         if m is None:
@@ -120,7 +121,7 @@ class LossMonitor:
         return Assessment(False, reason, failure=failure)
 
     # -- the front end ----------------------------------------------------------------------
-    def check_odometry(self, xi: np.ndarray, free: np.ndarray | None) -> tuple[bool, float, float]:
+    def check_odometry(self, xi: FloatArray, free: FloatArray | None) -> tuple[bool, float, float]:
         """Does the front end's step agree with the IMU's? ``xi``: their difference (tangent,
         [rot, trans]); ``free`` (6, d): directions the scan cannot measure, where the front end
         slides legitimately (a corridor's axis) and which are left out. Returns (agrees, the

@@ -27,12 +27,13 @@ from dataclasses import replace
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.quality import FrameTrust
 from paloc.engine.smoothing import Smoothed
 from paloc.engine.trust import tangent
 
 
-def disagreement(frame: FrameTrust, T: np.ndarray, char_length: float) -> np.ndarray:
+def disagreement(frame: FrameTrust, T: FloatArray, char_length: float) -> FloatArray:
     """(6,) tangent offset (gtsam order [rot, trans], body frame) from the frame's
     registration to its final pose T along the directions the registration measures;
     zeros without a registration."""
@@ -40,7 +41,7 @@ def disagreement(frame: FrameTrust, T: np.ndarray, char_length: float) -> np.nda
         return np.zeros(6)
     scale = np.array([char_length] * 3 + [1.0] * 3)
     xi = tangent(frame.registered, T) * scale
-    offset: np.ndarray = (frame.observed @ (frame.observed.T @ xi)) / scale
+    offset: FloatArray = (frame.observed @ (frame.observed.T @ xi)) / scale
     return offset
 
 

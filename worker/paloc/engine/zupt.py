@@ -27,11 +27,11 @@ class ZuptDecision:
     stationary: bool
     imu_still: bool | None  # None: no IMU samples in the interval
     odom_still: bool
-    acc_mean: np.ndarray | None  # mean specific force (body) over the interval, for NG
+    acc_mean: FloatArray | None  # mean specific force (body) over the interval, for NG
 
 
 def detect(
-    cfg: ZuptConfig, imu: ImuData | None, delta: np.ndarray | None, free: np.ndarray | None = None
+    cfg: ZuptConfig, imu: ImuData | None, delta: FloatArray | None, free: FloatArray | None = None
 ) -> ZuptDecision:
     """``imu``: samples of the frame interval; ``delta``: odometry relative pose (4x4; None
     when unknown, e.g. right after a front-end restart: then not still); ``free`` (6, d):
@@ -95,7 +95,7 @@ class StopTracker:
         return [self.recent[0]] if self.length >= 2 * self.margin + 1 else []
 
 
-def weak_map_directions(m: MapMatch, char_length: float, ratio: float) -> np.ndarray:
+def weak_map_directions(m: MapMatch, char_length: float, ratio: float) -> FloatArray:
     """(6, d) tangent directions the map factor ``m`` measures poorly (or not at all):
     information below ``ratio`` of its strongest, rotation scaled by ``char_length``."""
     scale = np.array([char_length] * 3 + [1.0] * 3)  # rotation in metres
@@ -108,10 +108,10 @@ def weak_map_directions(m: MapMatch, char_length: float, ratio: float) -> np.nda
 def frame_motion(
     m: MapMatch | None,
     m_prev: MapMatch | None,
-    odom_delta: np.ndarray | None,
+    odom_delta: FloatArray | None,
     char_length: float,
     cfg: ZuptConfig,
-) -> tuple[np.ndarray | None, np.ndarray | None]:
+) -> tuple[FloatArray | None, FloatArray | None]:
     """Relative pose since the previous frame for the stillness test, and the tangent
     directions (6, d) to leave out of it: the map factor's where both frames have one
     (directions weak in either frame left out), else the front end's (this frame's free ones).
