@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
+
 MIN_RADIUS, MAX_RADIUS = 0.5, 20.0  # m, horizontal: ground candidates used
 MIN_BELOW = 0.15  # m: points less far below the sensor are not its ground
 MAX_TILT = np.radians(25.0)  # a ground plane's normal this far from the guessed up at most
@@ -30,13 +32,13 @@ REFITS = 3
 
 @dataclass(frozen=True)
 class GroundPlane:
-    normal: np.ndarray  # (3,) unit, body frame, pointing up (towards the sensor)
+    normal: FloatArray  # (3,) unit, body frame, pointing up (towards the sensor)
     height: float  # m: the sensor's distance above the plane
     inliers: int
 
 
 def ground_plane(
-    points_body: np.ndarray, up_guess: np.ndarray, max_height: float
+    points_body: FloatArray, up_guess: FloatArray, max_height: float
 ) -> GroundPlane | None:
     """The ground below the sensor, or None when the scan shows none: the near-horizontal
     plane (normal within 25 degrees of ``up_guess``) with the most points within 5 cm.
@@ -73,20 +75,20 @@ def ground_plane(
     return GroundPlane(normal, height, len(inliers))
 
 
-def _inlier_counts(cand: np.ndarray, n: np.ndarray, d: np.ndarray) -> np.ndarray:
+def _inlier_counts(cand: FloatArray, n: FloatArray, d: FloatArray) -> IntArray:
     """Points of ``cand`` within ``INLIER`` of each plane (n.x + d = 0). In float32 and
     compared with the bounds on n.x, without forming |n.x + d|: the (6000, 1024) table is
     what a relocalisation search spent most of its time on (a quarter of a second on two
     busy cores); the bounds are centimetres, float32 resolves micrometres at 20 m."""
     dots = cand.astype(np.float32) @ n.T.astype(np.float32)
     low, high = (-INLIER - d).astype(np.float32), (INLIER - d).astype(np.float32)
-    counts: np.ndarray = np.count_nonzero((dots > low) & (dots < high), axis=0)
+    counts: IntArray = np.count_nonzero((dots > low) & (dots < high), axis=0)
     return counts
 
 
 def _level_planes(
-    cand: np.ndarray, up: np.ndarray, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
+    cand: FloatArray, up: FloatArray, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray]:
     """(normals (P, 3), offsets (P,)) of up to ``TRIALS`` planes through random triples of
     ``cand`` whose normals are within ``MAX_TILT`` of ``up``, below the sensor."""
     tri = cand[rng.integers(0, len(cand), size=(TRIPLES, 3))]
@@ -100,7 +102,7 @@ def _level_planes(
     return n[level], d[level]
 
 
-def _refit(inliers: np.ndarray) -> tuple[np.ndarray, float]:
+def _refit(inliers: FloatArray) -> tuple[FloatArray, float]:
     """Least-squares plane of the inliers (the smallest principal axis), up towards the
     sensor at the origin: (normal, the sensor's distance above it)."""
     c = inliers.mean(axis=0)

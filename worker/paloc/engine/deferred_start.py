@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.frames import Frame
 from paloc.engine.graph import PalocGraph
 from paloc.engine.initialization import (
@@ -49,15 +50,15 @@ class Vote:
     """Later scans voting for one of the families of a start tracked from ``candidates[0]``."""
 
     inputs: Inputs
-    candidates: list[np.ndarray]
-    directions: list[np.ndarray]
-    last_try: np.ndarray | None = None
+    candidates: list[FloatArray]
+    directions: list[FloatArray]
+    last_try: FloatArray | None = None
     family: int | None = None  # the family the latest scans placed the run in ...
     hits: int = 0  # ... and how many in a row
     tries: int = 0
 
     def __call__(
-        self, graph: PalocGraph, k: int, points: np.ndarray
+        self, graph: PalocGraph, k: int, points: FloatArray
     ) -> tuple[int, InitResult] | None:
         """(family, the confirming scan's pose) once ``confirm_hits`` scans in a row placed
         the run in the same family; None while undecided (or not yet time to try)."""
@@ -72,7 +73,7 @@ class Vote:
         self.last_try = T_k[:3, 3].copy()
         self.tries += 1
         C0_inv = np.linalg.inv(self.candidates[0])
-        starts: list[tuple[np.ndarray, list[np.ndarray]]] = []
+        starts: list[tuple[FloatArray, list[FloatArray]]] = []
         for C in self.candidates:  # every family's view of this track
             M = C @ C0_inv
             starts.append((M @ T_k, [M[:3, :3] @ d for d in self.directions]))
@@ -111,7 +112,7 @@ class Probe:
     inputs: Inputs
     until: float = float("inf")  # bag time after which the pass gives up
     tracked: float = 0.0  # s of the bag tracked so far
-    found: tuple[np.ndarray | None, dict[str, Any]] | None = None
+    found: tuple[FloatArray | None, dict[str, Any]] | None = None
     vote: Vote = field(init=False)
 
     def __post_init__(self) -> None:
@@ -145,7 +146,7 @@ class Probe:
         )
         return True
 
-    def _first_pose(self, graph: PalocGraph, k: int, found: InitResult) -> np.ndarray:
+    def _first_pose(self, graph: PalocGraph, k: int, found: InitResult) -> FloatArray:
         """Frame 0 from the confirming scan: moved by the slide along the free directions only
         (one scan's refinement is rougher in rotation, mrad of pitch that 10 m back at frame 0
         are centimetres of height), or, for a discrete place, the first scan's own fit."""
@@ -222,7 +223,7 @@ class StartWatch:
         self.vote = Vote(self.inputs, places, []) if tentative else None
 
     @property
-    def candidates(self) -> list[np.ndarray]:
+    def candidates(self) -> list[FloatArray]:
         return [self.start.T, *self.start.alternatives]
 
     @property

@@ -26,6 +26,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, G, V, X
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import EngineConfig
 from paloc.engine.graph_recovery import new_segment, restart
 from paloc.engine.gravity_factor import make_gravity_factor
@@ -98,12 +99,12 @@ class PalocGraph:
         self.stats.count(name)
 
     def _insert(
-        self, key: int, value: gtsam.Pose3 | gtsam.imuBias.ConstantBias | np.ndarray
+        self, key: int, value: gtsam.Pose3 | gtsam.imuBias.ConstantBias | FloatArray
     ) -> None:
         self.new_values.insert(key, value)
         self.initial.insert(key, value)
 
-    def add_first(self, stamp: float, T0: np.ndarray, cov0: np.ndarray | None = None) -> None:
+    def add_first(self, stamp: float, T0: FloatArray, cov0: FloatArray | None = None) -> None:
         g = self.cfg.graph
         noise = (
             gtsam.noiseModel.Gaussian.Covariance(cov0)
@@ -142,12 +143,12 @@ class PalocGraph:
     def add_frame(
         self,
         stamp: float,
-        T_guess: np.ndarray,
-        odom_delta: np.ndarray | None,
-        velocity_guess: np.ndarray,
+        T_guess: FloatArray,
+        odom_delta: FloatArray | None,
+        velocity_guess: FloatArray,
         pim: gtsam.PreintegratedImuMeasurements | None = None,
-        extra_cov: np.ndarray | None = None,
-        anchor: np.ndarray | None = None,
+        extra_cov: FloatArray | None = None,
+        anchor: FloatArray | None = None,
     ) -> int:
         """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given).
 
@@ -229,7 +230,7 @@ class PalocGraph:
         self.bias_last.append(stamp)
 
     def add_map_factor(
-        self, k: int, T_meas: np.ndarray, information: np.ndarray, robust_kernel: bool = True
+        self, k: int, T_meas: FloatArray, information: FloatArray, robust_kernel: bool = True
     ) -> None:
         """DM at frame k. ``robust_kernel`` False for a registration re-acquired after a gap:
         the bridged chain has drifted, and the factor-level kernel would reject the very
@@ -249,7 +250,7 @@ class PalocGraph:
             noise = diagonal(zc.sigma_nm_rot, zc.sigma_nm_trans)
             self._add("nm", gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), noise))
 
-    def add_gravity(self, k: int, acc_mean: np.ndarray | None) -> None:
+    def add_gravity(self, k: int, acc_mean: FloatArray | None) -> None:
         """NG for a still frame k whose accelerometer mean is known (``zupt.gravity``)."""
         zc = self.cfg.zupt
         if not zc.gravity or acc_mean is None:
@@ -339,11 +340,11 @@ class PalocGraph:
             current = getattr(self.initial, f"at{kind}")(key)
         return current
 
-    def pose(self, k: int) -> np.ndarray:
-        T: np.ndarray = self._state(k, X(k), "Pose3").matrix()
+    def pose(self, k: int) -> FloatArray:
+        T: FloatArray = self._state(k, X(k), "Pose3").matrix()
         return T
 
-    def velocity(self, k: int) -> np.ndarray:
+    def velocity(self, k: int) -> FloatArray:
         current = self._state(k, V(k), "Vector") if self.use_imu else None
         return np.asarray(current) if current is not None else np.zeros(3)
 
@@ -378,7 +379,7 @@ class PalocGraph:
         info["ms"] = (time.perf_counter() - t0) * 1e3
         return info
 
-    def poses(self, n: int | None = None) -> np.ndarray:
+    def poses(self, n: int | None = None) -> FloatArray:
         """(n, 4, 4) poses of the first n frames (all by default), each from its segment."""
         n = self.n if n is None else n
         out = np.empty((n, 4, 4))
@@ -387,11 +388,11 @@ class PalocGraph:
                 out[k] = seg.values.atPose3(X(k)).matrix()
         return out
 
-    def covariances(self, n: int | None = None) -> tuple[np.ndarray, list[str]]:
+    def covariances(self, n: int | None = None) -> tuple[FloatArray, list[str]]:
         """(n, 6, 6) marginal pose covariances of the first n frames (``segments``)."""
         return covariances(self._parts(), self.n if n is None else n, self.cfg.graph)
 
-    def gravity(self) -> np.ndarray | None:
+    def gravity(self) -> FloatArray | None:
         for values in [self.estimate] + [s.values for s in reversed(self.segments)]:
             if values.exists(G(0)):
                 return values.atPoint3(G(0))

@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
+
 if TYPE_CHECKING:
     from paloc.engine.quality import FrameTrust
 
@@ -48,7 +50,7 @@ class LiveTrajectory:
     def __init__(
         self,
         out_dir: str | Path,
-        to_map: Callable[[np.ndarray], np.ndarray] | None = None,
+        to_map: Callable[[FloatArray], FloatArray] | None = None,
         every_s: float = EVERY_S,
         clock: Callable[[], float] = time.monotonic,
     ):
@@ -64,7 +66,7 @@ class LiveTrajectory:
         self._t: list[str] = []
         self._xyz: list[str] = []
         self._wxyz: list[str] = []
-        self._q: np.ndarray | None = None  # the last quaternion, for sign continuity
+        self._q: FloatArray | None = None  # the last quaternion, for sign continuity
         self.last = -np.inf
 
     @property
@@ -77,7 +79,7 @@ class LiveTrajectory:
         self.total = total
         self._reset()
 
-    def add(self, stamp: float, pose: np.ndarray, trust: list[FrameTrust]) -> None:
+    def add(self, stamp: float, pose: FloatArray, trust: list[FrameTrust]) -> None:
         """One tracked frame; ``trust`` is the pass's trust records so far (their states
         change when a gap closes, so they are read again at every write)."""
         from scipy.spatial.transform import Rotation

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import EngineConfig
 from paloc.engine.config_loader import load_config
 from paloc.engine.deferred_start import StartWatch, deferred_start
@@ -44,9 +45,9 @@ __all__ = ["RunCancelledError", "RunResult", "run"]
 class RunResult:
     out_dir: Path
     frames: int
-    stamps: np.ndarray
-    poses: np.ndarray
-    odometry: np.ndarray
+    stamps: FloatArray
+    poses: FloatArray
+    odometry: FloatArray
     diagnostics: list[Row]
     run_info: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
@@ -58,7 +59,7 @@ def run(
     out_dir: str | Path,
     config: EngineConfig | str | Path | None = None,
     preset: str | None = None,
-    initial_pose: np.ndarray | None = None,
+    initial_pose: FloatArray | None = None,
     progress: Callable[[int, int], None] | None = None,
     cancel: Callable[[], bool] | None = None,
 ) -> RunResult:
@@ -115,7 +116,7 @@ def run(
 def initialise(
     inputs: Inputs,
     first: FirstScan,
-    given: np.ndarray | None,
+    given: FloatArray | None,
     progress: Callable[[int, int], None] | None,
     cancel: Callable[[], bool] | None,
 ) -> Start:

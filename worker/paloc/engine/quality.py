@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import BoolArray, FloatArray
 from paloc.engine.config import EngineConfig
 from paloc.engine.prior_map import PriorMap
 
@@ -46,7 +47,7 @@ class FitCheck:
     offset_rot: float  # rad
 
 
-def scan_fit(prior: PriorMap, points: np.ndarray, T: np.ndarray, gate: float) -> float:
+def scan_fit(prior: PriorMap, points: np.ndarray, T: FloatArray, gate: float) -> float:
     """Fitness of body points at pose T (``PriorMap.fit``: the share within ``gate`` of
     the map), the measure the registration was trusted by."""
     pts = np.asarray(points, np.float64)
@@ -54,7 +55,7 @@ def scan_fit(prior: PriorMap, points: np.ndarray, T: np.ndarray, gate: float) ->
 
 
 def measured_offset(
-    registered: np.ndarray, observed: np.ndarray | None, T: np.ndarray, char_length: float
+    registered: FloatArray, observed: FloatArray | None, T: FloatArray, char_length: float
 ) -> tuple[float, float]:
     """How far pose T is from the registered pose along the directions the registration
     measures: ``observed`` (6, d) orthonormal in the scaled tangent (rotation times
@@ -69,7 +70,7 @@ def measured_offset(
     return float(np.linalg.norm(along[3:])), float(np.linalg.norm(along[:3]))
 
 
-def observed_directions(information: np.ndarray, char_length: float, sigma: float) -> np.ndarray:
+def observed_directions(information: FloatArray, char_length: float, sigma: float) -> FloatArray:
     """(6, d) orthonormal scaled directions that ``information`` pins to within ``sigma`` (m;
     rotation times ``char_length``)."""
     scale = np.array([char_length] * 3 + [1.0] * 3)
@@ -88,8 +89,8 @@ class FrameTrust:
     failure: str  # trust.Assessment.failure: what failed (empty when trusted)
     check_points: np.ndarray  # (n, 3) float32 body points for the final check
     online_fit: float  # FitCheck.fitness at the registered pose (NaN when not trusted)
-    registered: np.ndarray | None = None  # 4x4 the trusted registration's measured pose
-    observed: np.ndarray | None = None  # (6, d) the tangent directions it measures
+    registered: FloatArray | None = None  # 4x4 the trusted registration's measured pose
+    observed: FloatArray | None = None  # (6, d) the tangent directions it measures
     solver: str = ""  # the solver failure near this frame (empty when there was none)
 
 
@@ -98,7 +99,7 @@ class Quality:
     status: list[str]  # per frame
     reasons: list[str]
     checks: list[FitCheck]
-    sigma: np.ndarray  # (N,) largest marginal position sigma, m
+    sigma: FloatArray  # (N,) largest marginal position sigma, m
     summary: dict[str, Any]  # run.json["quality"]
 
 
@@ -116,8 +117,8 @@ def _runs(values: list[str] | list[bool]) -> list[tuple[int, int]]:
 def certify(
     prior: PriorMap,
     frames: list[FrameTrust],
-    poses: np.ndarray,
-    covariances: np.ndarray,
+    poses: FloatArray,
+    covariances: FloatArray,
     cfg: EngineConfig,
     ended_early: str | None = None,
     doubt: str | None = None,
@@ -189,7 +190,7 @@ def certify(
     return Quality(status, reasons, checks, sigma, summary)
 
 
-def position_sigma(covariances: np.ndarray) -> np.ndarray:
+def position_sigma(covariances: FloatArray) -> FloatArray:
     """(N,) largest marginal position sigma of each pose (m); NaN where the covariance could
     not be computed."""
     pos = np.asarray(covariances, float)[:, 3:, 3:]
@@ -200,7 +201,7 @@ def position_sigma(covariances: np.ndarray) -> np.ndarray:
     return sigma
 
 
-def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.ndarray:
+def _held(frames: list[FrameTrust], stamps: FloatArray, max_gap: float) -> BoolArray:
     """Frames with a trusted registration, or inside a short gap between two of them where
     the scans only failed to fit (an occlusion, a fitness drop): a gap in which a
     registration jumped away from the prediction (the scan fits elsewhere too) or the run
@@ -219,7 +220,7 @@ def _held(frames: list[FrameTrust], stamps: np.ndarray, max_gap: float) -> np.nd
 def _summary(
     status: list[str],
     reasons: list[str],
-    stamps: np.ndarray,
+    stamps: FloatArray,
     cfg: EngineConfig,
     ended_early: str | None,
     doubt: str | None,

@@ -20,6 +20,7 @@ import logging
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.initialization import InitialisationError, InitResult, initialise
 from paloc.engine.inputs import Inputs
 from paloc.engine.start_search import Region
@@ -35,7 +36,7 @@ class Relocaliser:
         self.inputs = inputs
 
     def __call__(
-        self, kind: str, points: np.ndarray, T_pred: np.ndarray, radius: float, yaw_tol: float
+        self, kind: str, points: FloatArray, T_pred: FloatArray, radius: float, yaw_tol: float
     ) -> InitResult | None:
         """The frame's pose, or None. "local": within ``radius`` (m) and ``yaw_tol`` (rad) of
         the prediction; "global": anywhere in the map, but still within ``yaw_tol`` of the
@@ -68,7 +69,7 @@ class Relocaliser:
         found.method = f"relocalised ({kind})"
         return found
 
-    def _bridge_held(self, points: np.ndarray, T_pred: np.ndarray) -> InitResult | None:
+    def _bridge_held(self, points: FloatArray, T_pred: FloatArray) -> InitResult | None:
         """The prediction refined, if it stays within the tracking's gate and passes the
         initialisation's tests (fit, rmse, pulled back along every axis); else None."""
         cfg = self.inputs.cfg

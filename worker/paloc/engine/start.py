@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import EngineConfig
 from paloc.engine.frames import FrameSource
 from paloc.engine.initialization import InitResult, initialise
@@ -25,18 +26,18 @@ from paloc.errors import InputFileError
 class Start:
     """Frame 0 of a tracking pass: its pose, the first-pose prior, and how it was found."""
 
-    T: np.ndarray
-    cov: np.ndarray | None  # 6x6 first-pose prior (gtsam order); None: the graph's default
+    T: FloatArray
+    cov: FloatArray | None  # 6x6 first-pose prior (gtsam order); None: the graph's default
     info: dict[str, Any]  # run.json["initialisation"]: the report, never read to decide
     method: str  # "automatic" | "given" | "deferred"
     tentative: bool = False  # another place fits nearly as well: later scans must confirm
     warnings: list[str] = field(default_factory=list)
     # other places that fit the first scan
-    alternatives: list[np.ndarray] = field(default_factory=list)
+    alternatives: list[FloatArray] = field(default_factory=list)
 
     @classmethod
     def of(
-        cls, init: InitResult, alternatives: list[np.ndarray] | None = None, **report: Any
+        cls, init: InitResult, alternatives: list[FloatArray] | None = None, **report: Any
     ) -> Start:
         """The start an initialisation found; ``report`` adds to its run.json entry."""
         info = {**init.to_dict(), **report}
@@ -48,8 +49,8 @@ class FirstScan:
     """The first usable scan, deskewed in the body frame, and gravity around it."""
 
     stamp: float
-    points: np.ndarray
-    acc: np.ndarray | None
+    points: FloatArray
+    acc: FloatArray | None
 
 
 def first_scan(inputs: Inputs, cancel: Callable[[], bool] | None = None) -> FirstScan:
@@ -65,8 +66,8 @@ def first_scan(inputs: Inputs, cancel: Callable[[], bool] | None = None) -> Firs
 
 
 def keep_given(
-    init: InitResult, given: np.ndarray, cfg: EngineConfig
-) -> tuple[np.ndarray, np.ndarray]:
+    init: InitResult, given: FloatArray, cfg: EngineConfig
+) -> tuple[FloatArray, FloatArray]:
     """The refined first pose with the given position along the axes the scan cannot fix,
     and a first-pose prior that holds it there.
 
@@ -86,7 +87,7 @@ def keep_given(
     return T, np.diag(sig**2)
 
 
-def given_start(inputs: Inputs, first: FirstScan, given: np.ndarray, warn: bool = True) -> Start:
+def given_start(inputs: Inputs, first: FirstScan, given: FloatArray, warn: bool = True) -> Start:
     """A given pose, refined by the first scan and verified; kept along the axes the scan
     cannot fix (with a warning when the caller gave it)."""
     cfg = inputs.cfg
@@ -102,7 +103,7 @@ def given_start(inputs: Inputs, first: FirstScan, given: np.ndarray, warn: bool 
     return start
 
 
-def place_start(inputs: Inputs, first: FirstScan, given: np.ndarray | None) -> Start:
+def place_start(inputs: Inputs, first: FirstScan, given: FloatArray | None) -> Start:
     """Frame 0: the given pose refined, or the automatic search. Raises
     ``DegenerateStartError`` when the first scan cannot fix the start (the caller may defer
     it, ``deferred_start.deferred_start``) and ``InitialisationError`` when nothing fits."""

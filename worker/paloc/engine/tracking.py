@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.diagnostics import Row, elapsed_ms, map_row
 from paloc.engine.frame_clouds import FrameClouds
 from paloc.engine.frames import Frame, FrameSource
@@ -48,10 +49,10 @@ if TYPE_CHECKING:
 def predict(
     graph: PalocGraph,
     k: int,
-    T_odom: np.ndarray | None,
+    T_odom: FloatArray | None,
     pim: gtsam.PreintegratedImuMeasurements | None,
     after: int,
-) -> np.ndarray | None:
+) -> FloatArray | None:
     """Pose of the next frame: the IMU prediction from state k once the velocity is settled.
 
     The odometry increment slides along directions the scan cannot observe (a corridor axis),
@@ -65,25 +66,25 @@ def predict(
     import gtsam
 
     state = gtsam.NavState(gtsam.Pose3(graph.pose(k)), graph.velocity(k))
-    T: np.ndarray = pim.predict(state, graph.bias(k)).pose().matrix()
+    T: FloatArray = pim.predict(state, graph.bias(k)).pose().matrix()
     return T
 
 
 def body_velocity(
     graph: PalocGraph, k: int, use_imu: bool, stamps: list[float], stamp: float
-) -> np.ndarray | None:
+) -> FloatArray | None:
     """Back-end velocity of frame k in its body frame (IMU state, else pose difference)."""
     if k < 1:
         return None
     R = graph.pose(k)[:3, :3]
     if use_imu:
-        v_body: np.ndarray = R.T @ graph.velocity(k)
+        v_body: FloatArray = R.T @ graph.velocity(k)
         return v_body
     dt = stamp - stamps[-1] if stamps else 0.0
     if dt <= 0:
         return None
     rel = np.linalg.inv(graph.pose(k - 1)) @ graph.pose(k)
-    v_diff: np.ndarray = rel[:3, 3] / dt
+    v_diff: FloatArray = rel[:3, 3] / dt
     return v_diff
 
 
@@ -91,10 +92,10 @@ def body_velocity(
 class Prediction:
     """Where a frame is expected before its registration, and what that came from."""
 
-    T: np.ndarray  # the pose the registration starts from
-    T_prev: np.ndarray | None = None  # the previous frame's pose (None: the first frame)
-    T_imu: np.ndarray | None = None  # the IMU's prediction, where it is used
-    delta: np.ndarray | None = None  # the front end's step (None: restarted, not trusted)
+    T: FloatArray  # the pose the registration starts from
+    T_prev: FloatArray | None = None  # the previous frame's pose (None: the first frame)
+    T_imu: FloatArray | None = None  # the IMU's prediction, where it is used
+    delta: FloatArray | None = None  # the front end's step (None: restarted, not trusted)
     pim: gtsam.PreintegratedImuMeasurements | None = None  # the IMU since the previous frame
     imu_flagged: int = 0  # IMU samples flagged in the interval
 
@@ -108,7 +109,7 @@ class Track:
 
     graph: PalocGraph
     stamps: list[float] = field(default_factory=list)
-    odo_poses: list[np.ndarray] = field(default_factory=list)  # front end, odometry frame
+    odo_poses: list[FloatArray] = field(default_factory=list)  # front end, odometry frame
     map_clouds: FrameClouds = field(default_factory=FrameClouds)  # per frame, for the map
     diag: list[Row] = field(default_factory=list)  # per scan, skipped ones too
     trust: list[FrameTrust] = field(default_factory=list)  # per frame
@@ -168,7 +169,7 @@ class Tracker:
         self.k = -1
         self.front_end_restarted = False  # the next step is in a new odometry frame
         self.odo_offset = np.eye(4)  # keeps the stored odometry poses continuous
-        self.jump: np.ndarray | None = None  # a search placed the last frame here: new segment
+        self.jump: FloatArray | None = None  # a search placed the last frame here: new segment
         self.segment_start = 0  # first frame of the current graph segment
         self.last_restart = -np.inf  # stamp of the last front-end restart
         self.recoveries_seen = 0  # the graph's solver recoveries handled so far
@@ -239,7 +240,7 @@ class Tracker:
         self.graph.add_first(stamp, self.start.T, self.start.cov)
         return Prediction(self.start.T)
 
-    def _predict(self, odo_T: np.ndarray, stamp: float) -> Prediction:
+    def _predict(self, odo_T: FloatArray, stamp: float) -> Prediction:
         """Where this frame is expected: the IMU's prediction once the segment's velocity
         state has settled and where it is not saturated (a clipped vibration reads 5 m/s^2
         off: its predictions were 0.17, 0.32 and 0.42 m off in three frames, and the
@@ -259,7 +260,7 @@ class Tracker:
             T_guess = self.jump @ (delta if delta is not None else np.eye(4))
         return Prediction(T_guess, T_prev, T_imu, delta, pim, flagged)
 
-    def _store(self, stamp: float, row: Row, odo_T: np.ndarray, step: OdometryStep) -> None:
+    def _store(self, stamp: float, row: Row, odo_T: FloatArray, step: OdometryStep) -> None:
         """What the frame leaves: its diagnostics row, stamp, odometry pose, map share."""
         track = self.track
         track.diag.append(row)
@@ -280,11 +281,11 @@ class Tracker:
         flagged = self.inputs.imu_outliers
         return preintegrate(self.pim_params, imu, t0, t1, bias, ic.max_gap, flagged, ic)
 
-    def _odometry_pose(self, T: np.ndarray) -> np.ndarray:
+    def _odometry_pose(self, T: FloatArray) -> FloatArray:
         """The front end's pose in one continuous odometry frame across its restarts."""
         if self.front_end_restarted and self.track.odo_poses:
             self.odo_offset = self.track.odo_poses[-1] @ np.linalg.inv(T)
-        T_continuous: np.ndarray = self.odo_offset @ T
+        T_continuous: FloatArray = self.odo_offset @ T
         return T_continuous
 
     def _add_state(self, stamp: float, p: Prediction, m: MapMatch | None) -> dict[str, object]:
@@ -314,7 +315,7 @@ class Tracker:
         self.front_end_restarted = False
         return {**columns, **self._stillness(stamp, p, m)}
 
-    def _conditioning(self, m: MapMatch | None, free: np.ndarray | None) -> np.ndarray | None:
+    def _conditioning(self, m: MapMatch | None, free: FloatArray | None) -> FloatArray | None:
         """The odometry's extra covariance where the scan's geometry is weak
         (``degeneracy.conditioning_covariance``)."""
         from paloc.engine.degeneracy import conditioning_covariance
@@ -329,13 +330,14 @@ class Tracker:
         )
 
     def _odometry_link(
-        self, stamp: float, p: Prediction, free: np.ndarray | None
-    ) -> tuple[np.ndarray | None, dict[str, float]]:
+        self, stamp: float, p: Prediction, free: FloatArray | None
+    ) -> tuple[FloatArray | None, dict[str, float]]:
         """The front end's step, unless it disagrees with the IMU's prediction while the run
         is anchored (then the IMU alone links the frame); and the check's columns."""
         anchored = self.monitor.untrusted_for(stamp) <= self.cfg.tracking.odometry_check_within
         if p.delta is None or p.T_imu is None or not anchored:
             return p.delta, {}
+        assert p.T_prev is not None  # a step has a previous frame
         ok, dtrans, drot = self.monitor.check_odometry(tangent(p.T_prev @ p.delta, p.T_imu), free)
         columns = {"odometry_dtrans": round(dtrans, 4), "odometry_drot": round(drot, 5)}
         if ok:
