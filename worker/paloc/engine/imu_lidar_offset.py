@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from paloc.core.arrays import BoolArray, FloatArray, IntArray
 from paloc.io.types import ImuData
 
 if TYPE_CHECKING:
@@ -72,25 +73,25 @@ class TimeOffset:
         )
 
 
-def _integrated_rate(imu: ImuData) -> np.ndarray:
+def _integrated_rate(imu: ImuData) -> FloatArray:
     """(M, 3) integral of the gyro rate from the first sample (trapezoids)."""
     steps = 0.5 * (imu.gyr[1:] + imu.gyr[:-1]) * np.diff(imu.t)[:, None]
-    cum: np.ndarray = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    cum: FloatArray = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
     return cum
 
 
-def gyro_angles(imu: ImuData, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+def gyro_angles(imu: ImuData, t0: FloatArray, t1: FloatArray) -> FloatArray:
     """Angle turned over each [t0_k, t1_k] (IMU clock) by the integrated gyro."""
     cum = _integrated_rate(imu)
 
-    def at(t: np.ndarray) -> np.ndarray:
+    def at(t: FloatArray) -> FloatArray:
         return np.stack([np.interp(t, imu.t, cum[:, i]) for i in range(3)], axis=-1)
 
-    angles: np.ndarray = np.linalg.norm(at(t1) - at(t0), axis=-1)
+    angles: FloatArray = np.linalg.norm(at(t1) - at(t0), axis=-1)
     return angles
 
 
-def window_pairs(stamps: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+def window_pairs(stamps: FloatArray, window: float) -> tuple[IntArray, IntArray]:
     """Index pairs (k, k + W) of scans ``window`` s apart (W from the median scan period)."""
     period = float(np.median(np.diff(stamps))) if len(stamps) > 1 else window
     steps = max(1, int(round(window / max(period, 1e-6))))
@@ -99,8 +100,8 @@ def window_pairs(stamps: np.ndarray, window: float) -> tuple[np.ndarray, np.ndar
 
 
 def estimate_time_offset(
-    stamps: np.ndarray,
-    rotations: np.ndarray,
+    stamps: FloatArray,
+    rotations: FloatArray,
     imu: ImuData,
     search: float = 0.2,
     window: float = WINDOW,
@@ -121,9 +122,9 @@ def estimate_time_offset(
     if theta.size < 10:
         return TimeOffset(None, int(theta.size), None, None, rms_rate, None, False, search)
 
-    def residuals(offsets: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    def residuals(offsets: FloatArray, keep: BoolArray) -> FloatArray:
         o = offsets[:, None]
-        r: np.ndarray = gyro_angles(imu, t0[keep] + o, t1[keep] + o) - theta[keep]
+        r: FloatArray = gyro_angles(imu, t0[keep] + o, t1[keep] + o) - theta[keep]
         return r
 
     keep = np.ones(theta.size, bool)
@@ -147,17 +148,17 @@ def estimate_time_offset(
     return TimeOffset(offset, n, rms, float(std), rms_rate, contrast, observable, search)
 
 
-def rotation_angles(R0: np.ndarray, R1: np.ndarray) -> np.ndarray:
+def rotation_angles(R0: FloatArray, R1: FloatArray) -> FloatArray:
     """Angle of the rotation from each R0 to the R1 beside it ((N, 3, 3) each)."""
     rel = np.einsum("nji,njk->nik", R0, R1)
     cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    angles: np.ndarray = np.arccos(cos)
+    angles: FloatArray = np.arccos(cos)
     return angles
 
 
 def odometry_rotations(
     reader: SequenceReader, cfg: EngineConfig, max_scans: int = 150
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """Scan stamps and odometry orientations of the first ``max_scans`` scans, from the
     LiDAR alone (KISS-ICP without the IMU, so that its timing cannot leak in)."""
     from paloc.engine.odometry import KissOdometry
@@ -171,7 +172,7 @@ def odometry_rotations(
         cfg.input.max_points,
     )
     stamps: list[float] = []
-    rotations: list[np.ndarray] = []
+    rotations: list[FloatArray] = []
     for scan in reader.scans():
         if len(scan) < cfg.input.min_points:
             continue

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import InitConfig
 from paloc.engine.pose_verifier import Fit, SearchScan, Verifier, verifier
 from paloc.engine.prior_map import PriorMap
@@ -54,7 +55,7 @@ class DegenerateStartError(InitialisationError):
     (``relocalise``).
     """
 
-    def __init__(self, message: str, candidates: list[np.ndarray], directions: list[np.ndarray]):
+    def __init__(self, message: str, candidates: list[FloatArray], directions: list[FloatArray]):
         super().__init__(message)
         self.candidates = candidates
         self.directions = directions
@@ -62,7 +63,7 @@ class DegenerateStartError(InitialisationError):
 
 @dataclass
 class InitResult:
-    T: np.ndarray
+    T: FloatArray
     method: str  # "automatic" | "given"
     fitness: float
     rmse: float
@@ -72,7 +73,7 @@ class InitResult:
     degenerate_axes: str = ""  # translation axes the first scan cannot fix (given pose only)
     # other distinct places that fit well (refined poses, best first): where the run may be if
     # its start is not confirmed by the first seconds of tracking
-    alternatives: list[np.ndarray] = field(default_factory=list)
+    alternatives: list[FloatArray] = field(default_factory=list)
     # a distinct place fits within ``confirm_margin``: later scans must confirm this one
     tentative: bool = False
     heights: list[float] = field(default_factory=list)  # carrier heights searched above the floors
@@ -87,8 +88,8 @@ class InitResult:
 
 
 def _aligned(
-    ver: Verifier, probe: np.ndarray | None, starts: list[np.ndarray], cfg: InitConfig
-) -> list[np.ndarray]:
+    ver: Verifier, probe: FloatArray | None, starts: list[FloatArray], cfg: InitConfig
+) -> list[FloatArray]:
     """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
     of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
     ``max_hypotheses_refined`` are refined in full.
@@ -101,7 +102,7 @@ def _aligned(
     if len(starts) <= cfg.max_hypotheses_refined:
         return starts
     assert probe is not None  # None only without a way up, and then there are no starts
-    scored: list[tuple[float, np.ndarray]] = []
+    scored: list[tuple[float, FloatArray]] = []
     for T in starts:
         T_a = ver.register(probe, T, 1.0)
         scored.append((ver.fit(probe, T_a)[0], T_a))
@@ -112,8 +113,8 @@ def _aligned(
 def _refined(
     ver: Verifier,
     scan: SearchScan,
-    starts: list[np.ndarray],
-    aligned: list[np.ndarray],
+    starts: list[FloatArray],
+    aligned: list[FloatArray],
     cfg: InitConfig,
     margin: float,
 ) -> list[Fit]:
@@ -132,10 +133,10 @@ def _refined(
 
 def initialise(
     prior: PriorMap,
-    scan_body: np.ndarray,
+    scan_body: FloatArray,
     cfg: InitConfig,
-    acc_body: np.ndarray | None = None,
-    given: np.ndarray | None = None,
+    acc_body: FloatArray | None = None,
+    given: FloatArray | None = None,
     threads: int = 2,
     region: Region | None = None,
     confirm: bool = False,
@@ -208,7 +209,7 @@ def initialise(
 
 
 def _refine_given(
-    ver: Verifier, scan: SearchScan, given: np.ndarray, cfg: InitConfig
+    ver: Verifier, scan: SearchScan, given: FloatArray, cfg: InitConfig
 ) -> InitResult:
     """A given pose refined, under the same fit and rmse tests as a found one."""
     T, fit, rmse = ver.refine(scan, given)
@@ -239,7 +240,7 @@ def _search(
             f"initial pose: the map has no floor-like surface to search over{where}"
         )
     occ = ver.occupancy(cfg.probe_tolerance / 2)
-    starts: list[np.ndarray] = []
+    starts: list[FloatArray] = []
     n_tried, probe = 0, None
     for R0 in setup.rotations:
         probe_r = probe_points(scan.coarse, R0, cfg, setup.heights[0])
@@ -249,11 +250,11 @@ def _search(
     return _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin), n_tried
 
 
-def _families(results: list[Fit], directions: list[np.ndarray], margin: float) -> list[np.ndarray]:
+def _families(results: list[Fit], directions: list[FloatArray], margin: float) -> list[FloatArray]:
     """One pose per family of fits within ``margin`` of the best (best first): poses that
     differ only by a slide along ``directions`` are one family."""
     best = results[0][1]
-    out: list[np.ndarray] = []
+    out: list[FloatArray] = []
     for T, fit, rmse in results:
         if fit < best - margin or not np.isfinite(rmse):
             continue
@@ -270,8 +271,8 @@ def _families(results: list[Fit], directions: list[np.ndarray], margin: float) -
 
 def relocalise(
     prior: PriorMap,
-    scan_body: np.ndarray,
-    starts: list[tuple[np.ndarray, list[np.ndarray]]],
+    scan_body: FloatArray,
+    starts: list[tuple[FloatArray, list[FloatArray]]],
     cfg: InitConfig,
     threads: int = 2,
     family_margin: float | None = None,
@@ -322,7 +323,7 @@ def _runner_up(results: list[Fit]) -> float | None:
     return next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
 
 
-def yaw_between(A: np.ndarray, B: np.ndarray) -> float:
+def yaw_between(A: FloatArray, B: FloatArray) -> float:
     """Absolute yaw difference of two poses, rad."""
     d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
     return float(abs(np.angle(np.exp(1j * d))))
@@ -346,7 +347,7 @@ def _search_along_weak_directions(
     equal places (refused as ambiguous or degenerate). Both yaws of a symmetric corridor are
     slid, so a mirror place that fits as well still trips the ambiguity test."""
     best_fit = results[0][1]
-    seeds: list[np.ndarray] = []
+    seeds: list[FloatArray] = []
     for T, fit, _ in results:
         yaw = np.arctan2(T[1, 0], T[0, 0])
         if fit < best_fit - cfg.slide_fit_margin:

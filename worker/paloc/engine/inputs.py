@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.pose import ROTATION_TOLERANCE
 from paloc.core.rigid import rigid_problem
 from paloc.engine import map_cache
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def _metadata_extrinsic(bag: Path) -> tuple[np.ndarray, str] | None:
+def _metadata_extrinsic(bag: Path) -> tuple[FloatArray, str] | None:
     meta = bag.parent / "metadata.json"
     if not meta.is_file():
         return None
@@ -57,7 +58,7 @@ def _metadata_extrinsic(bag: Path) -> tuple[np.ndarray, str] | None:
 
 def extrinsic(
     cfg: EngineConfig, bag: Path, reader: SequenceReader | None = None
-) -> tuple[np.ndarray, str]:
+) -> tuple[FloatArray, str]:
     """LiDAR->IMU transform and where it came from: config, else the bag's /tf_static (IMU
     frame <- LiDAR frame through the tree), else metadata.json next to the bag, else identity.
     A config that disagrees with /tf_static wins, with a warning."""
@@ -82,10 +83,10 @@ class Inputs:
     cfg: EngineConfig
     reader: SequenceReader
     imu: ImuData | None  # None when the bag has none (or fewer than 2 samples)
-    T_imu_lidar: np.ndarray
+    T_imu_lidar: FloatArray
     extrinsic_source: str
     prior: PriorMap  # in the local frame: map frame minus ``origin``
-    origin: np.ndarray  # (3,) map-frame position of the local frame's zero (often zero)
+    origin: FloatArray  # (3,) map-frame position of the local frame's zero (often zero)
     map_points_raw: int
     scans: int  # PointCloud2 messages on the LiDAR topic
     start: float | None  # bag time window of the run (absolute s)
@@ -120,11 +121,11 @@ class Inputs:
             "imu_health": None if health is None else health.label,
         }
 
-    def to_local(self, T: np.ndarray | None) -> np.ndarray | None:
+    def to_local(self, T: FloatArray | None) -> FloatArray | None:
         """Map-frame pose(s) (4, 4) or (N, 4, 4) into the frame the engine works in."""
         return None if T is None else shift_pose(T, -self.origin)
 
-    def to_map(self, T: np.ndarray) -> np.ndarray:
+    def to_map(self, T: FloatArray) -> FloatArray:
         """Engine pose(s) back into the map's frame (float64 adds: exact to ~1 nm at 10⁷ m)."""
         return shift_pose(T, self.origin)
 
@@ -181,7 +182,7 @@ class Inputs:
         found = self.imu_outliers
         return int(found.flagged[i0:i1].sum()), bool(found.saturated[i0:i1].any())
 
-    def accel_mean(self, stamp: float) -> np.ndarray | None:
+    def accel_mean(self, stamp: float) -> FloatArray | None:
         """Mean specific force around ``stamp`` (``init.accel_window``): gravity for the start
         (flagged samples left out: one impact of 300 m/s^2 among 200 samples tilts it by 0.15
         rad)."""
@@ -203,7 +204,7 @@ class Inputs:
 
 def prior_map(
     map_path: Path, cfg: EngineConfig
-) -> tuple[PriorMap, tuple[np.ndarray, int, list[str]], dict[str, object]]:
+) -> tuple[PriorMap, tuple[FloatArray, int, list[str]], dict[str, object]]:
     """The prior map's structure from the cache (``map_cache``) or built, and stored, here;
     also (local origin, raw point count, the map's warnings) and what the cache did."""
     from paloc.io.map_loader import load_map
@@ -241,7 +242,7 @@ def prior_map(
 
 
 def start_front_end(
-    cfg: EngineConfig, T_imu_lidar: np.ndarray, imu: ImuData | None
+    cfg: EngineConfig, T_imu_lidar: FloatArray, imu: ImuData | None
 ) -> FrontEndProcess | None:
     """The KISS-ICP front end in a child process (``odometry.parallel``), or None: in line."""
     from paloc.engine.front_end_process import FrontEndProcess, can_start_process

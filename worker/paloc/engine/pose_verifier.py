@@ -15,6 +15,7 @@ from typing import TypeAlias
 import numpy as np
 import small_gicp
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import InitConfig, MapFactorConfig
 from paloc.engine.map_factor import MapMatcher
 from paloc.engine.map_occupancy import Occupancy
@@ -27,7 +28,7 @@ REFINE_STAGES = ((2.0, "coarse"), (0.8, "coarse"), (0.3, "fine"))
 OCCUPANCY_VOXELS = (0.5, 1.0, 2.0)
 PRUNE_TOL = (2.0, 1.0)
 
-Fit: TypeAlias = tuple[np.ndarray, float, float]  # a refined pose: (T, fitness, rmse)
+Fit: TypeAlias = tuple[FloatArray, float, float]  # a refined pose: (T, fitness, rmse)
 
 
 def verifier(prior: PriorMap, cfg: InitConfig, threads: int) -> Verifier:
@@ -43,7 +44,7 @@ def verifier(prior: PriorMap, cfg: InitConfig, threads: int) -> Verifier:
 class SearchScan:
     """The first scan at the resolutions the search uses, computed once."""
 
-    def __init__(self, scan_body: np.ndarray, cfg: InitConfig):
+    def __init__(self, scan_body: FloatArray, cfg: InitConfig):
         self.full = np.ascontiguousarray(scan_body, dtype=np.float64)
         self.coarse = _downsample(self.full, cfg.coarse_voxel)
         self.fine = _downsample(self.full, cfg.coarse_voxel / 2.5)
@@ -76,11 +77,11 @@ class Verifier:
             self._coarse_map = PriorMap(self.prior.points, voxel, 10, self.threads)
         return self._coarse_map
 
-    def _near(self, pts: np.ndarray, T: np.ndarray, tol: float) -> np.ndarray:
+    def _near(self, pts: FloatArray, T: FloatArray, tol: float) -> FloatArray:
         near = self.occupancy(tol).hits(pts @ T[:3, :3].T + T[:3, 3])
         return pts[near] if near.sum() >= 20 else pts
 
-    def register(self, pts: np.ndarray, T: np.ndarray, gate: float) -> np.ndarray:
+    def register(self, pts: FloatArray, T: FloatArray, gate: float) -> FloatArray:
         """The map factor's Gauss-Newton at one gate; wide gates on the coarse map."""
         mcfg = MapFactorConfig(
             max_correspondence=gate,
@@ -90,12 +91,12 @@ class Verifier:
         )
         prior = self.coarse_map() if gate > 2 * self.cfg.fit_gate else self.prior
         # points beyond about half the gate rarely pull and are the slow KD-tree queries
-        T_reg: np.ndarray = MapMatcher(prior, mcfg, self.threads).register(
+        T_reg: FloatArray = MapMatcher(prior, mcfg, self.threads).register(
             self._near(pts, T, gate / 2), T
         )[0]
         return T_reg
 
-    def refine(self, scan: SearchScan, T: np.ndarray, skip_below: float = 0.0) -> Fit:
+    def refine(self, scan: SearchScan, T: FloatArray, skip_below: float = 0.0) -> Fit:
         """Coarse-to-fine point-to-plane ICP from T (the map factor's Gauss-Newton, gates
         2.0 -> 0.3 m); returns (T, fitness, rmse) measured at ``fit_gate``.
 
@@ -114,7 +115,7 @@ class Verifier:
             T = self.register(getattr(scan, which), T, gate)
         return (T, *self.fit(scan.fine, T))
 
-    def fit(self, pts: np.ndarray, T: np.ndarray) -> tuple[float, float]:
+    def fit(self, pts: FloatArray, T: FloatArray) -> tuple[float, float]:
         """Inlier share within ``fit_gate`` and their rmse."""
         gate = self.cfg.fit_gate
         world = pts @ T[:3, :3].T + T[:3, 3]
@@ -128,8 +129,8 @@ class Verifier:
         return float(ok.mean()), rmse
 
     def _translation_information(
-        self, scan: SearchScan, T: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray] | None:
+        self, scan: SearchScan, T: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
         """Eigen-decomposition of the point-to-plane information on the position (rotation
         marginalised out), body frame, weakest first; None with too few correspondences."""
         gate = self.cfg.fit_gate
@@ -143,7 +144,7 @@ class Verifier:
         H_tt = H[3:, 3:] - H[3:, :3] @ np.linalg.pinv(H[:3, :3]) @ H[:3, 3:]
         return np.linalg.eigh(H_tt)
 
-    def weak_directions(self, scan: SearchScan, T: np.ndarray) -> list[np.ndarray]:
+    def weak_directions(self, scan: SearchScan, T: FloatArray) -> list[FloatArray]:
         """World directions along which the scan's geometry is weak (information below
         ``weak_ratio`` of the strongest): a corridor's axis wherever along it T lies."""
         eig = self._translation_information(scan, T)
@@ -156,7 +157,7 @@ class Verifier:
             if lam < self.cfg.weak_ratio * w[-1]
         ]
 
-    def free_directions(self, scan: SearchScan, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    def free_directions(self, scan: SearchScan, T: FloatArray) -> list[tuple[str, FloatArray]]:
         """Directions (body axis letter, world unit vector) along which the scan cannot fix
         the position.
 
@@ -190,12 +191,12 @@ class Verifier:
                     break
         return free
 
-    def unpulled_axes(self, scan: SearchScan, T: np.ndarray) -> str:
+    def unpulled_axes(self, scan: SearchScan, T: FloatArray) -> str:
         """Body axes (x, y, z) along which the scan cannot fix the position."""
         return "".join(sorted({axis for axis, _ in self.free_directions(scan, T)}))
 
     def slide(
-        self, scan: SearchScan, T: np.ndarray, d: np.ndarray, skip_below: float = 0.0
+        self, scan: SearchScan, T: FloatArray, d: FloatArray, skip_below: float = 0.0
     ) -> list[Fit]:
         """Refined poses along the free world direction ``d`` of a degenerate fit.
 
@@ -236,8 +237,8 @@ class Verifier:
 
 def refine(
     prior: PriorMap,
-    scan_body: np.ndarray,
-    T: np.ndarray,
+    scan_body: FloatArray,
+    T: FloatArray,
     cfg: InitConfig,
     threads: int,
 ) -> Fit:
@@ -246,13 +247,13 @@ def refine(
 
 
 def degenerate_axes(
-    prior: PriorMap, scan_body: np.ndarray, T: np.ndarray, cfg: InitConfig | None = None
+    prior: PriorMap, scan_body: FloatArray, T: FloatArray, cfg: InitConfig | None = None
 ) -> str:
     """Translation axes along which this scan cannot fix the pose in the map."""
     cfg = cfg or InitConfig()
     return verifier(prior, cfg, prior.threads).unpulled_axes(SearchScan(scan_body, cfg), T)
 
 
-def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+def _downsample(points: FloatArray, voxel: float) -> FloatArray:
     cloud = small_gicp.voxelgrid_sampling(np.ascontiguousarray(points, np.float64), voxel)
     return np.asarray(cloud.points())[:, :3]

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.geometry import pose_matrix
 from paloc.engine.carrier_height import ground_plane
 from paloc.engine.config import InitConfig
@@ -29,13 +30,13 @@ class Region:
     the scans show, so a place outside its drift envelope is not the run's, however well the
     scan fits there."""
 
-    position: np.ndarray
+    position: FloatArray
     radius: float
     yaw: float
     yaw_tolerance: float
     height_tolerance: float = 1.5
 
-    def contains(self, T: np.ndarray) -> bool:
+    def contains(self, T: FloatArray) -> bool:
         d = np.asarray(T[:3, 3]) - self.position
         dyaw = abs(np.angle(np.exp(1j * (np.arctan2(T[1, 0], T[0, 0]) - self.yaw))))
         return bool(
@@ -49,7 +50,7 @@ class Region:
 class SearchSetup:
     """Which ways up and at which carrier heights the search places its hypotheses."""
 
-    rotations: list[np.ndarray]  # levelling rotations (body -> level, zero yaw)
+    rotations: list[FloatArray]  # levelling rotations (body -> level, zero yaw)
     heights: list[float]  # m above the floors
     height_source: str  # "config" | "scan ground" | "fallback"
     up_sources: list[str]  # per rotation: "accelerometer" | "level" | "scan ground"
@@ -59,8 +60,8 @@ UP_DISAGREEMENT = np.radians(2.0)  # the ground's up this far from the accelerom
 
 
 def search_setup(
-    scan_body: np.ndarray,
-    acc_body: np.ndarray | None,
+    scan_body: FloatArray,
+    acc_body: FloatArray | None,
     cfg: InitConfig,
     every_height: bool = False,
 ) -> SearchSetup:
@@ -96,7 +97,7 @@ def search_setup(
     return SearchSetup(rotations, heights, "scan ground", sources)
 
 
-def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
+def level_rotation(acc_body: FloatArray | None) -> FloatArray:
     """Rotation that maps the measured 'up' (specific force at rest) onto world +z, zero yaw."""
     if acc_body is None or np.linalg.norm(acc_body) < 1.0:
         return np.eye(3)
@@ -108,7 +109,7 @@ def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
 
 def floor_cells(
     prior: PriorMap, grid_step: float, floor_bin: float = 1.0, min_points: int = 10
-) -> np.ndarray:
+) -> FloatArray:
     """(M, 3): for each grid cell and each floor in it, the mean floor point of the cell.
 
     Floors are found per cell rather than as global heights so that ramps, terrain and
@@ -145,7 +146,7 @@ def floor_cells(
 HOLE_REACH = 4  # cells: a hole this wide in every direction is filled
 
 
-def enclosed_holes(floors: np.ndarray, grid_step: float) -> np.ndarray:
+def enclosed_holes(floors: FloatArray, grid_step: float) -> FloatArray:
     """(H, 3) a floor point for each empty cell enclosed by floor: a floor cell within
     ``HOLE_REACH`` cells along at least three of +x, -x, +y, -y, at the mean height of the
     nearest of them.
@@ -183,7 +184,7 @@ def enclosed_holes(floors: np.ndarray, grid_step: float) -> np.ndarray:
 
 def candidate_positions(
     prior: PriorMap, cfg: InitConfig, heights: list[float], region: Region | None = None
-) -> np.ndarray:
+) -> FloatArray:
     """(M, 3) sensor positions at each of ``heights`` above every floor cell, not inside
     the map; with a ``region``, only those in it."""
     floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
@@ -200,7 +201,7 @@ def candidate_positions(
     return centers
 
 
-def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: float) -> np.ndarray:
+def probe_points(coarse: FloatArray, R0: FloatArray, cfg: InitConfig, height: float) -> FloatArray:
     """Probe points: near ones first (a yaw or position off by half a grid step moves them
     least), and not the floor below the sensor (it fits every hypothesis on a floor alike):
     points further below than ``ground_below``, or half the carrier ``height`` when that is
@@ -219,7 +220,7 @@ def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: fl
     else:
         pool = coarse
     rng = np.random.default_rng(0)
-    probe: np.ndarray = pool[
+    probe: FloatArray = pool[
         rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)
     ]
     return probe
@@ -227,11 +228,11 @@ def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: fl
 
 def _prescore(
     occ: Occupancy,
-    centers: np.ndarray,
-    Rs: np.ndarray,
-    probe: np.ndarray,
-    cand: np.ndarray,
-) -> np.ndarray:
+    centers: FloatArray,
+    Rs: FloatArray,
+    probe: FloatArray,
+    cand: IntArray,
+) -> FloatArray:
     """Share of probe points near the map for each (centre, yaw) pair in ``cand``."""
     rotated = np.einsum("yij,pj->ypi", Rs, probe)  # (yaw, point, 3)
     out = np.zeros(len(cand))
@@ -243,22 +244,22 @@ def _prescore(
     return out
 
 
-def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
+def _yaw_rotations(yaws: np.ndarray, R0: FloatArray) -> FloatArray:
     c, s_ = np.cos(yaws), np.sin(yaws)
     Rz = np.zeros((len(yaws), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
-    rotations: np.ndarray = Rz @ R0
+    rotations: FloatArray = Rz @ R0
     return rotations
 
 
 def search_starts(
     occ: Occupancy,
-    centers: np.ndarray,
-    R0: np.ndarray,
-    probe: np.ndarray,
+    centers: FloatArray,
+    R0: FloatArray,
+    probe: FloatArray,
     cfg: InitConfig,
     region: Region | None = None,
-) -> tuple[list[np.ndarray], int]:
+) -> tuple[list[FloatArray], int]:
     """Start poses for refinement, best pre-score first, and the number of hypotheses.
 
     Stage A: a quarter of the probe on every (centre, yaw). Stage B: the whole probe on the
