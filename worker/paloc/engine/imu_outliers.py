@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import median_filter
 
+from paloc.core.arrays import BoolArray, FloatArray, IntArray
 from paloc.engine.config import ImuConfig
 from paloc.io.types import ImuData
 
@@ -50,24 +51,22 @@ class ImuOutliers:
     sensor's value is flagged on some axis), ``flagged`` (either), ``saturated`` (some axis
     of either), ``acc_clipped`` (a saturated specific force kept as it is: not a spike)."""
 
-    acc_saturated: np.ndarray
-    gyr_saturated: np.ndarray
-    acc_spike: np.ndarray
-    gyr_spike: np.ndarray
-    acc: np.ndarray = field(init=False)
-    gyr: np.ndarray = field(init=False)
-    flagged: np.ndarray = field(init=False)
-    saturated: np.ndarray = field(init=False)
-    acc_clipped: np.ndarray = field(init=False)
+    acc_saturated: BoolArray
+    gyr_saturated: BoolArray
+    acc_spike: BoolArray
+    gyr_spike: BoolArray
+    acc: BoolArray = field(init=False)
+    gyr: BoolArray = field(init=False)
+    flagged: BoolArray = field(init=False)
+    saturated: BoolArray = field(init=False)
+    acc_clipped: BoolArray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.acc = (self.acc_saturated | self.acc_spike).any(axis=1)
-        self.gyr = (self.gyr_saturated | self.gyr_spike).any(axis=1)
+        self.acc = _any_axis(self.acc_saturated | self.acc_spike)
+        self.gyr = _any_axis(self.gyr_saturated | self.gyr_spike)
         self.flagged = self.acc | self.gyr
-        self.saturated = np.logical_or(
-            self.acc_saturated.any(axis=1), self.gyr_saturated.any(axis=1)
-        )
-        self.acc_clipped = (self.acc_saturated & ~self.acc_spike).any(axis=1)
+        self.saturated = _any_axis(self.acc_saturated) | _any_axis(self.gyr_saturated)
+        self.acc_clipped = _any_axis(self.acc_saturated & ~self.acc_spike)
 
     def summary(self) -> dict[str, int]:
         """Samples with a saturated axis, samples with a spike (and none saturated)."""
@@ -75,7 +74,14 @@ class ImuOutliers:
         return {"saturated": int(self.saturated.sum()), "spikes": int(spike.sum())}
 
 
-def running_level(x: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+def _any_axis(flags: BoolArray) -> BoolArray:
+    """(M,): whether any axis of each sample of ``flags`` (M, C) is flagged."""
+    # numpy's stub types any(axis=1) as np.bool | array: a 1-d input would give a scalar
+    per_sample: BoolArray = flags.any(axis=1)  # type: ignore[assignment]
+    return per_sample
+
+
+def running_level(x: FloatArray, window: int) -> tuple[FloatArray, FloatArray]:
     """Running median of each column of ``x`` (M, C) over ``window`` samples, and the robust
     spread around it (sigma from the running median of the absolute deviations, over
     ``SPREAD_WINDOWS`` windows and one sample); mirrored at both ends."""
@@ -85,22 +91,22 @@ def running_level(x: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
     return level, MAD_SIGMA * mad
 
 
-def spikes(x: np.ndarray, window: int, k: float, floor: float) -> np.ndarray:
+def spikes(x: FloatArray, window: int, k: float, floor: float) -> BoolArray:
     """(M, C) samples further from their running median than k times the floored spread."""
     if len(x) < SPREAD_WINDOWS * window + 1:
         return np.zeros(x.shape, bool)
     level, spread = running_level(x, window)
-    far: np.ndarray = np.abs(x - level) > k * np.maximum(spread, floor)
+    far: BoolArray = np.abs(x - level) > k * np.maximum(spread, floor)
     return far
 
 
-def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _runs(mask: BoolArray) -> tuple[IntArray, IntArray]:
     """Starts and ends (exclusive) of the runs where ``mask`` holds."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
     return edges[0::2], edges[1::2]
 
 
-def _in_runs(mask: np.ndarray, run: int) -> np.ndarray:
+def _in_runs(mask: BoolArray, run: int) -> BoolArray:
     """(M,) True where ``mask`` holds for ``run`` or more consecutive samples."""
     starts, ends = _runs(mask)
     out = np.zeros(len(mask), bool)
@@ -110,7 +116,7 @@ def _in_runs(mask: np.ndarray, run: int) -> np.ndarray:
     return out
 
 
-def _longest_repeat(col: np.ndarray, mask: np.ndarray) -> int:
+def _longest_repeat(col: FloatArray, mask: BoolArray) -> int:
     """Most consecutive samples of ``col`` with one value, among those in ``mask``: 1 for a
     live stream, 2 where a driver publishes every reading twice, more in coarse steps."""
     same = (col[1:] == col[:-1]) & mask[1:] & mask[:-1]
@@ -120,7 +126,7 @@ def _longest_repeat(col: np.ndarray, mask: np.ndarray) -> int:
     return int((ends - starts).max()) + 1
 
 
-def saturated(x: np.ndarray, spike: np.ndarray, limit: float | None, margin: float) -> np.ndarray:
+def saturated(x: FloatArray, spike: BoolArray, limit: float | None, margin: float) -> BoolArray:
     """(M, C) samples of one sensor at its clip level: at or beyond ``limit`` when given; and
     at an axis's own extreme (over the samples that do not ``spike``) where two consecutive
     samples hold it (and more than any other value of the axis is repeated: a driver that
@@ -157,7 +163,7 @@ def saturated(x: np.ndarray, spike: np.ndarray, limit: float | None, margin: flo
     return out
 
 
-def replace(t: np.ndarray, x: np.ndarray, flags: np.ndarray, window: int) -> np.ndarray:
+def replace(t: FloatArray, x: FloatArray, flags: BoolArray, window: int) -> FloatArray:
     """``x`` with each flagged value replaced by the running median (over ``window``) at the
     nearest unflagged samples of its axis, interpolated in time (held beyond the ends)."""
     if not flags.any():

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.geometry import se3_exp, se3_log
 from paloc.engine.config import MapFactorConfig
 from paloc.engine.degeneracy import (
@@ -32,27 +33,27 @@ from paloc.engine.scan_cells import ScanCells
 class _Associations:
     """Scan cells (body) paired with their map point and world-frame map normal."""
 
-    index: np.ndarray  # into the registered cells
-    points: np.ndarray
-    normals: np.ndarray
-    targets: np.ndarray
-    spread: np.ndarray  # (n, 2) the map points' thickness and width
-    squared_distances: np.ndarray  # (all cells,) to the nearest map point: the fitness
+    index: IntArray  # into the registered cells
+    points: FloatArray
+    normals: FloatArray
+    targets: FloatArray
+    spread: FloatArray  # (n, 2) the map points' thickness and width
+    squared_distances: FloatArray  # (all cells,) to the nearest map point: the fitness
 
 
 @dataclass
 class MapMatch:
     mode: str  # "full" | "partial" | "skipped"
-    T: np.ndarray  # 4x4 measured pose (degenerate components reset to the prediction)
-    information: np.ndarray | None  # 6x6 in gtsam [rot, trans]
+    T: FloatArray  # 4x4 measured pose (degenerate components reset to the prediction)
+    information: FloatArray | None  # 6x6 in gtsam [rot, trans]
     inliers: int
     fitness: float  # share of the scan cells within ``fit_gate`` of the map (PriorMap.fit)
     residual: float  # weighted rms point-to-plane residual, m
     degeneracy: DegeneracyResult | None
     reason: str = ""
-    free_directions: np.ndarray | None = None  # (6, d) tangent directions flagged degenerate
-    points: np.ndarray | None = None  # (M, 3) the registered scan cells (body frame)
-    residuals: np.ndarray | None = None  # (M,) their point-to-plane residuals (NaN: no match)
+    free_directions: FloatArray | None = None  # (6, d) tangent directions flagged degenerate
+    points: FloatArray | None = None  # (M, 3) the registered scan cells (body frame)
+    residuals: FloatArray | None = None  # (M,) their point-to-plane residuals (NaN: no match)
 
 
 class MapMatcher:
@@ -63,7 +64,7 @@ class MapMatcher:
         self.cfg = cfg
         self.threads = threads
 
-    def associate(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> _Associations:
+    def associate(self, src: FloatArray, T: FloatArray, max_dist: float) -> _Associations:
         """Nearest map point with a valid normal within ``max_dist`` for each scan point."""
         world = src @ T[:3, :3].T + T[:3, 3]
         idx, sq = self.map.nearest(world, max(max_dist, self.cfg.fit_gate))
@@ -75,7 +76,7 @@ class MapMatcher:
             keep, src[keep], self.map.normals[m], self.map.points[m], self.map.spread[m], sq
         )
 
-    def plane_weights(self, a: _Associations, T: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def plane_weights(self, a: _Associations, T: FloatArray, r: FloatArray) -> FloatArray:
         """Each residual's weight by how well its map plane is known: the scan's own sigma
         (``point_sigma``) against that plus the plane's thickness and its tilt carried over
         the in-plane distance to the map point (a point-to-distribution residual along the
@@ -88,27 +89,27 @@ class MapMatcher:
         thick, wide = a.spread[:, 0], np.maximum(a.spread[:, 1], 1e-9)
         tilt_sq = (thick / wide) ** 2 / self.cfg.normal_neighbors
         sigma0_sq = self.cfg.point_sigma**2
-        weights: np.ndarray = sigma0_sq / (sigma0_sq + thick**2 + lateral_sq * tilt_sq)
+        weights: FloatArray = sigma0_sq / (sigma0_sq + thick**2 + lateral_sq * tilt_sq)
         return weights
 
     @staticmethod
-    def residuals(a: _Associations, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def residuals(a: _Associations, T: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Body-frame normals and signed point-to-plane residuals of ``a`` at pose T."""
         R, t = T[:3, :3], T[:3, 3]
         r = np.einsum("ij,ij->i", a.normals, a.points @ R.T + t - a.targets)
         return a.normals @ R, r
 
     def correspondences(
-        self, src: np.ndarray, T: np.ndarray, max_dist: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self, src: FloatArray, T: FloatArray, max_dist: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Inlier body points, body-frame normals and signed point-to-plane residuals."""
         a = self.associate(src, T, max_dist)
         n_b, r = self.residuals(a, T)
         return a.points, n_b, r
 
     def register(
-        self, src: np.ndarray | ScanCells, T: np.ndarray
-    ) -> tuple[np.ndarray, _Associations, np.ndarray, np.ndarray]:
+        self, src: FloatArray | ScanCells, T: FloatArray
+    ) -> tuple[FloatArray, _Associations, FloatArray, FloatArray]:
         """Point-to-plane Gauss-Newton with Cauchy IRLS weights, from T.
 
         ``src``: body points (equal weights) or ``ScanCells`` (weighted by count and spread).
@@ -151,8 +152,8 @@ class MapMatcher:
         return T, result, n_b, r
 
     def _gauss_newton(
-        self, cells: ScanCells, T: np.ndarray, T_start: np.ndarray, gate: float
-    ) -> tuple[np.ndarray, _Associations]:
+        self, cells: ScanCells, T: FloatArray, T_start: FloatArray, gate: float
+    ) -> tuple[FloatArray, _Associations]:
         """Iterations at one correspondence gate from T; the pose and the associations
         at it (those of the last step, which moved it by less than a millimetre)."""
         cfg = self.cfg
@@ -183,7 +184,7 @@ class MapMatcher:
                 return T, a
         return T, self.associate(cells.points, T, gate)  # not converged: at the final pose
 
-    def match(self, scan_body: np.ndarray, T_pred: np.ndarray) -> MapMatch:
+    def match(self, scan_body: FloatArray, T_pred: FloatArray) -> MapMatch:
         cfg = self.cfg
         cells = ScanCells.of(scan_body, cfg.scan_voxel)
         if len(cells) > cfg.max_points:  # evenly thinned; H and its noise scale with the count
@@ -262,7 +263,7 @@ class MapMatcher:
         )
 
     @staticmethod
-    def _unanchored(dirs: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def _unanchored(dirs: FloatArray, J: FloatArray, w: FloatArray, r: FloatArray) -> FloatArray:
         """Gauss-Newton step along ``dirs`` (6, d) without the registration's anchor.
 
         Along a weakly measured direction the anchor holds the registration near the
@@ -275,10 +276,10 @@ class MapMatcher:
             step = -np.linalg.solve(A, (JF * w[:, None]).T @ r)
         except np.linalg.LinAlgError:
             return np.zeros(6)
-        along: np.ndarray = dirs @ step
+        along: FloatArray = dirs @ step
         return along
 
-    def _floor(self, info: np.ndarray) -> np.ndarray:
+    def _floor(self, info: FloatArray) -> FloatArray:
         """Cap the information with a model-error floor: (Cov + F)^-1, F = diag(floor^2).
 
         Written as info (I + F info)^-1, which needs no inverse of a (near-)singular info.
@@ -289,16 +290,16 @@ class MapMatcher:
         F = np.diag([self.cfg.sigma_floor_rot**2] * 3 + [self.cfg.sigma_floor_trans**2] * 3)
         info = 0.5 * (info + info.T)
         capped = info @ np.linalg.inv(np.eye(6) + F @ info)
-        symmetric: np.ndarray = 0.5 * (capped + capped.T)
+        symmetric: FloatArray = 0.5 * (capped + capped.T)
         return symmetric
 
     @staticmethod
     def _skip(
-        T_pred: np.ndarray,
+        T_pred: FloatArray,
         inliers: int,
         fitness: float,
         reason: str,
-        points: np.ndarray | None = None,
+        points: FloatArray | None = None,
     ) -> MapMatch:
         return MapMatch(
             "skipped", T_pred, None, inliers, fitness, float("nan"), None, reason, points=points

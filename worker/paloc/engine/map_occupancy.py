@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from paloc.core.arrays import BoolArray, FloatArray, IntArray
+
 
 class Occupancy:
     """Voxel occupancy of the map, dilated by one voxel: is there map within ~1 voxel of p?
@@ -22,13 +24,13 @@ class Occupancy:
 
     OFFSET = 1 << 20
 
-    def __init__(self, points: np.ndarray, voxel: float, max_cells: int = 64_000_000):
+    def __init__(self, points: FloatArray, voxel: float, max_cells: int = 64_000_000):
         self.voxel = voxel
         ijk = np.floor(points / voxel).astype(np.int64)
         self.lo = ijk.min(axis=0) - 2
         self.shape = ijk.max(axis=0) - self.lo + 3
-        self.grid: np.ndarray | None = None
-        self.keys: np.ndarray | None = None
+        self.grid: BoolArray | None = None
+        self.keys: IntArray | None = None
         if int(np.prod(self.shape)) <= max_cells:
             g = np.zeros(tuple(self.shape), dtype=bool)
             g[tuple((ijk - self.lo).T)] = True
@@ -53,19 +55,19 @@ class Occupancy:
             d = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
             self.keys = np.unique(self._code((ijk[:, None, :] + d[None]).reshape(-1, 3)))
 
-    def _code(self, ijk: np.ndarray) -> np.ndarray:
+    def _code(self, ijk: IntArray) -> IntArray:
         ijk = ijk + self.OFFSET
-        code: np.ndarray = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+        code: IntArray = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
         return code
 
-    def hits(self, points: np.ndarray) -> np.ndarray:
+    def hits(self, points: FloatArray) -> BoolArray:
         ijk = np.floor(points / self.voxel).astype(np.int64)
         if self.grid is not None:
             ijk = np.clip(ijk - self.lo, 0, self.shape - 1)
-            inside: np.ndarray = self.grid[ijk @ self.strides]
+            inside: BoolArray = self.grid[ijk @ self.strides]
             return inside
         code = self._code(ijk)
         assert self.keys is not None  # the sparse form, without a grid
         idx = np.minimum(np.searchsorted(self.keys, code), len(self.keys) - 1)
-        found: np.ndarray = self.keys[idx] == code
+        found: BoolArray = self.keys[idx] == code
         return found

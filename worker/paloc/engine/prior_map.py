@@ -12,12 +12,13 @@ from typing import Any
 import numpy as np
 import small_gicp
 
+from paloc.core.arrays import BoolArray, FloatArray, IntArray
 from paloc.engine.map_occupancy import Occupancy
 
 PARALLEL_QUERY = 50_000  # nearest-neighbour queries below this many run on one thread
 
 
-def plane_spread(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000) -> np.ndarray:
+def plane_spread(points: FloatArray, neighbors: IntArray, chunk: int = 200_000) -> FloatArray:
     """(N, 2): the thickness and the narrower width of each point's neighbourhood (indices
     (N, k)): the square roots of the smallest and middle eigenvalues of its covariance."""
     out = np.empty((len(neighbors), 2))
@@ -29,7 +30,7 @@ def plane_spread(points: np.ndarray, neighbors: np.ndarray, chunk: int = 200_000
     return out
 
 
-def map_noise(spread: np.ndarray, max_ratio: float, floor: float) -> float:
+def map_noise(spread: FloatArray, max_ratio: float, floor: float) -> float:
     """The map's own noise: the median thickness of its plane-like neighbourhoods (thinner
     than ``max_ratio`` of their width), at least ``floor``. A TLS map of a hall is 1-2 mm
     thick there, the accumulated sweeps of a mobile scanner 1-2 cm."""
@@ -81,7 +82,7 @@ class PriorMap:
         self.has_normal = unit & planar
 
     def _adopt(
-        self, points4: np.ndarray, normals4: np.ndarray, tree: small_gicp.KdTree, threads: int
+        self, points4: FloatArray, normals4: FloatArray, tree: small_gicp.KdTree, threads: int
     ) -> None:
         self._points4, self._normals4 = points4, normals4
         self.points, self.normals = points4[:, :3], normals4[:, :3]
@@ -110,7 +111,7 @@ class PriorMap:
         self.noise = float(noise)
         return self
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    def arrays(self) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, float]:
         """(points (M, 4), normals (M, 4), has_normal (M,), spread (M, 2), noise) in
         small_gicp's layout: what ``from_arrays`` takes."""
         return self._points4, self._normals4, self.has_normal, self.spread, self.noise
@@ -119,8 +120,8 @@ class PriorMap:
         return int(self.points.shape[0])
 
     def nearest(
-        self, query: np.ndarray, within: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, query: FloatArray, within: float | None = None
+    ) -> tuple[IntArray, FloatArray]:
         """Index (-1: none) and squared distance of the nearest map point of each query;
         with ``within`` (m), a query with no map point that near gets -1 and infinity.
 
@@ -146,7 +147,7 @@ class PriorMap:
         idx[near], sq[near] = self._search(np.ascontiguousarray(query[near]))
         return idx, sq
 
-    def _search(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _search(self, query: FloatArray) -> tuple[IntArray, FloatArray]:
         threads = self.threads if len(query) >= PARALLEL_QUERY else 1
         idx, sq = self.tree.batch_knn_search(query, 1, num_threads=threads)
         return idx[:, 0].astype(np.int64), sq[:, 0]
@@ -159,7 +160,7 @@ class PriorMap:
             grids[within] = Occupancy(self.points, within)
         return grids[within]
 
-    def fit(self, world: np.ndarray, gate: float) -> float:
+    def fit(self, world: FloatArray, gate: float) -> float:
         """The fitness of points placed in the map: the share within ``gate`` of their
         nearest map point. One measure for the start search, the tracking's trust test and
         the certification, so that a fitness means the same number everywhere: normals play
@@ -169,6 +170,6 @@ class PriorMap:
         return near_share(self.nearest(world, gate)[1], gate)
 
 
-def near_share(squared_distances: np.ndarray, gate: float) -> float:
+def near_share(squared_distances: FloatArray, gate: float) -> float:
     """Share of squared nearest-map distances within ``gate`` (the fitness)."""
     return float(np.mean(squared_distances < gate**2)) if len(squared_distances) else 0.0

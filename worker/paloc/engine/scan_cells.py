@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray, IntArray
+
 
 @dataclass
 class ScanCells:
@@ -22,9 +24,9 @@ class ScanCells:
     0.07-0.1 m).
     """
 
-    points: np.ndarray  # (M, 3)
-    counts: np.ndarray  # (M,)
-    covs: np.ndarray  # (M, 3, 3)
+    points: FloatArray  # (M, 3)
+    counts: FloatArray  # (M,)
+    covs: FloatArray  # (M, 3, 3)
 
     @classmethod
     def of(cls, points: np.ndarray, voxel: float) -> ScanCells:
@@ -55,14 +57,14 @@ class ScanCells:
     def __len__(self) -> int:
         return len(self.points)
 
-    def take(self, index: np.ndarray) -> ScanCells:
+    def take(self, index: IntArray) -> ScanCells:
         return ScanCells(self.points[index], self.counts[index], self.covs[index])
 
     def weights(
-        self, index: np.ndarray, normals_body: np.ndarray, spread_max: float = 0.05
-    ) -> np.ndarray:
+        self, index: IntArray, normals_body: FloatArray, spread_max: float = 0.05
+    ) -> FloatArray:
         """Weights of cells ``index`` matched to these normals, mean 1."""
         spread = np.einsum("ni,nij,nj->n", normals_body, self.covs[index], normals_body)
         w = self.counts[index] * np.minimum(1.0, spread_max**2 / np.maximum(spread, 1e-12))
-        weights: np.ndarray = w / max(float(w.mean()), 1e-12) if len(w) else w
+        weights: FloatArray = w / max(float(w.mean()), 1e-12) if len(w) else w
         return weights
