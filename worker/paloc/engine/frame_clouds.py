@@ -20,6 +20,8 @@ from typing import Protocol
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
+
 
 def map_share(points: np.ndarray, voxel: float, max_points: int) -> np.ndarray:
     """A frame's share of the assembled map: its voxel centroids, float32, evenly thinned to
@@ -104,7 +106,7 @@ class VoxelMerge:
         self.sums = np.zeros((0, 3))
         self.counts = np.zeros(0, np.int64)
 
-    def add(self, points: np.ndarray) -> None:
+    def add(self, points: FloatArray) -> None:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         cells = np.floor(pts / self.voxel).astype(np.int64) + (1 << 20)  # 21 bits per axis
         inside = np.all((cells >= 0) & (cells < (1 << 21)), axis=1)
@@ -119,5 +121,5 @@ class VoxelMerge:
         counts += np.bincount(new, minlength=len(unique))
         self.keys, self.sums, self.counts = unique, sums, counts
 
-    def centroids(self) -> np.ndarray:
+    def centroids(self) -> FloatArray:
         return self.sums / self.counts[:, None]

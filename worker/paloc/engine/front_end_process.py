@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import OdometryConfig
 from paloc.engine.frame_clouds import map_share
 from paloc.engine.kiss_front_end import FrontEndStep, KissFrontEnd
@@ -45,9 +46,9 @@ class InlineFrontEnd:
 
     def __init__(self, front: KissFrontEnd):
         self.front = front
-        self.pending: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        self.pending: dict[int, tuple[float, FloatArray, FloatArray]] = {}
 
-    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+    def submit(self, seq: int, stamp: float, points: FloatArray, times: FloatArray) -> None:
         self.pending[seq] = (stamp, points, times)
 
     def result(self, seq: int) -> FrontEndStep:
@@ -57,7 +58,7 @@ class InlineFrontEnd:
         """Start again from an empty local map for the sweeps after ``after``."""
         self.front.reset()
 
-    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int) -> np.ndarray:
+    def map_share(self, seq: int, points: FloatArray, voxel: float, max_points: int) -> np.ndarray:
         return map_share(points, voxel, max_points)
 
     def begin(self) -> None:
@@ -75,7 +76,7 @@ def _serve(conn: Connection) -> None:
     try:
         front = KissFrontEnd(*conn.recv())
         conn.send(("ready",))
-        kept: deque[tuple[int, float, np.ndarray, np.ndarray]] = deque(maxlen=LOOKAHEAD + 2)
+        kept: deque[tuple[int, float, FloatArray, FloatArray]] = deque(maxlen=LOOKAHEAD + 2)
         epoch = 0
         while True:
             msg = conn.recv()
@@ -111,7 +112,7 @@ class FrontEndProcess:
     def __init__(
         self,
         cfg: OdometryConfig,
-        T_imu_lidar: np.ndarray,
+        T_imu_lidar: FloatArray,
         min_range: float,
         max_range: float,
         imu: ImuData | None,
@@ -162,7 +163,7 @@ class FrontEndProcess:
                 self.started = False
         return self.started
 
-    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+    def submit(self, seq: int, stamp: float, points: FloatArray, times: FloatArray) -> None:
         self._send(("sweep", seq, stamp, points, times))
 
     def result(self, seq: int) -> FrontEndStep:
@@ -171,7 +172,7 @@ class FrontEndProcess:
         return self.ready.pop(seq)
 
     def map_share(
-        self, seq: int, points: np.ndarray, voxel: float, max_points: int
+        self, seq: int, points: FloatArray, voxel: float, max_points: int
     ) -> _PendingShare:
         """The sweep's share of the map, computed by the child: pending until it comes."""
         key = (self.passes, seq)

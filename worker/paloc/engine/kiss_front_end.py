@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.core.geometry import pose_matrix, so3_log
 from paloc.engine.config import OdometryConfig
 from paloc.engine.deskew import deskew, rotation_between, sweep_motion
@@ -25,9 +26,9 @@ class FrontEndStep:
     """One registered sweep: the body pose at its start in the odometry frame, and the
     velocities the front end held before it (the back end's deskew falls back to them)."""
 
-    T: np.ndarray  # 4x4
-    velocity: np.ndarray  # (3,) m/s, body frame, before this sweep
-    omega: np.ndarray  # (3,) rad/s
+    T: FloatArray  # 4x4
+    velocity: FloatArray  # (3,) m/s, body frame, before this sweep
+    omega: FloatArray  # (3,) rad/s
 
 
 class KissFrontEnd:
@@ -37,7 +38,7 @@ class KissFrontEnd:
     def __init__(
         self,
         cfg: OdometryConfig,
-        T_imu_lidar: np.ndarray,
+        T_imu_lidar: FloatArray,
         min_range: float,
         max_range: float,
         imu: ImuData | None,
@@ -78,12 +79,12 @@ class KissFrontEnd:
         self.last_delta = np.eye(4)
         self.last_stamp: float | None = None
 
-    def velocities(self) -> tuple[np.ndarray, np.ndarray]:
+    def velocities(self) -> tuple[FloatArray, FloatArray]:
         """Body velocity and angular rate of the last step (constant-velocity model)."""
         dt = max(self.last_dt, 1e-3)
         return self.last_delta[:3, 3] / dt, so3_log(self.last_delta[:3, :3]) / dt
 
-    def prediction(self, stamp: float) -> np.ndarray:
+    def prediction(self, stamp: float) -> FloatArray:
         """Relative motion from the last registered instant to ``stamp``: constant velocity,
         gyro rotation if any."""
         if self.last_stamp is None:
@@ -95,7 +96,7 @@ class KissFrontEnd:
         R = rotation_between(self.imu, self.last_stamp, stamp) if self.imu is not None else None
         return pose_matrix(R if R is not None else Rotation.from_rotvec(w * dt).as_matrix(), v * dt)
 
-    def step(self, stamp: float, points: np.ndarray, times: np.ndarray) -> FrontEndStep:
+    def step(self, stamp: float, points: FloatArray, times: FloatArray) -> FrontEndStep:
         """Register one sweep (LiDAR-frame points within range, seconds from ``stamp``)."""
         from kiss_icp.voxelization import voxel_down_sample
 

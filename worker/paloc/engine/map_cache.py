@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.arrays import BoolArray, FloatArray
 from paloc.core.cache_root import cache_root
 from paloc.engine.config import MapFactorConfig
 
@@ -39,12 +40,12 @@ ARRAYS = ("cloud_points", "cloud_normals", "has_normal", "plane_spread")
 class MapStructure:
     """What a run keeps of the prior map (the arrays as ``PriorMap`` builds them)."""
 
-    cloud_points: np.ndarray  # (M, 4) float64: small_gicp's homogeneous layout
-    cloud_normals: np.ndarray  # (M, 4) float64
-    has_normal: np.ndarray  # (M,) bool
-    plane_spread: np.ndarray  # (M, 2) float64: thickness and width of each neighbourhood
+    cloud_points: FloatArray  # (M, 4) float64: small_gicp's homogeneous layout
+    cloud_normals: FloatArray  # (M, 4) float64
+    has_normal: BoolArray  # (M,) bool
+    plane_spread: FloatArray  # (M, 2) float64: thickness and width of each neighbourhood
     noise: float  # the map's own noise (PriorMap.noise)
-    origin: np.ndarray  # (3,) the map's local origin (map frame)
+    origin: FloatArray  # (3,) the map's local origin (map frame)
     raw_points: int  # points in the file
     warnings: list[str]
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Protocol, TypeAlias
 
 import numpy as np
 
+from paloc.core.arrays import BoolArray, FloatArray
 from paloc.core.geometry import pose_from_quaternion
 from paloc.engine.config import OdometryConfig
 from paloc.engine.deskew import deskew
@@ -29,8 +30,8 @@ if TYPE_CHECKING:
 @dataclass
 class OdometryStep:
     stamp: float
-    T: np.ndarray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
-    points: np.ndarray  # deskewed scan, body frame at ``stamp`` (float64)
+    T: FloatArray  # 4x4 body pose in the odometry frame at ``stamp`` (sweep start)
+    points: FloatArray  # deskewed scan, body frame at ``stamp`` (float64)
     seq: int = -1  # the sweep's number in its pass (front ends that number them)
 
 
@@ -45,14 +46,14 @@ class FrontEndRunner(Protocol):
 
     def begin(self) -> None: ...
 
-    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None: ...
+    def submit(self, seq: int, stamp: float, points: FloatArray, times: FloatArray) -> None: ...
 
     def result(self, seq: int) -> FrontEndStep: ...
 
     def reset(self, after: int) -> None: ...
 
     def map_share(
-        self, seq: int, points: np.ndarray, voxel: float, max_points: int
+        self, seq: int, points: FloatArray, voxel: float, max_points: int
     ) -> np.ndarray | PendingCloud: ...
 
 
@@ -61,15 +62,15 @@ class Odometry(Protocol):
 
     def reset(self) -> None: ...
 
-    def set_velocity(self, v_body: np.ndarray | None) -> None: ...
+    def set_velocity(self, v_body: FloatArray | None) -> None: ...
 
     def set_imu_state(
         self,
         stamp: float,
-        velocity_body: np.ndarray,
-        gravity_body: np.ndarray,
-        acc_bias: np.ndarray,
-        gyr_bias: np.ndarray,
+        velocity_body: FloatArray,
+        gravity_body: FloatArray,
+        acc_bias: FloatArray,
+        gyr_bias: FloatArray,
     ) -> None: ...
 
     def map_share(
@@ -98,7 +99,7 @@ class KissOdometry:
     def __init__(
         self,
         cfg: OdometryConfig,
-        T_imu_lidar: np.ndarray,
+        T_imu_lidar: FloatArray,
         min_range: float,
         max_range: float,
         imu: ImuData | None = None,
@@ -106,7 +107,7 @@ class KissOdometry:
         min_points: int = 1,
         runner: FrontEndRunner | None = None,
         release: Callable[[], None] | None = None,
-        clipped: np.ndarray | None = None,
+        clipped: BoolArray | None = None,
     ) -> None:
         """``clipped`` (M,): IMU samples whose specific force is saturated (kept as clipped);
         a sweep with any is deskewed with the back end's velocity and the gyro instead."""
@@ -124,8 +125,8 @@ class KissOdometry:
         self.clipped = clipped if clipped is not None and clipped.any() else None
         self.min_range, self.max_range = min_range, max_range
         self.max_points, self.min_points = max_points, min_points
-        self.velocity_hint: np.ndarray | None = None
-        self.imu_state: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.velocity_hint: FloatArray | None = None
+        self.imu_state: tuple[float, FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         self.submitted = 0
         self.consumed = -1
 
@@ -137,7 +138,7 @@ class KissOdometry:
         if self.runner is not None:
             self.runner.reset(self.consumed)
 
-    def set_velocity(self, v_body: np.ndarray | None) -> None:
+    def set_velocity(self, v_body: FloatArray | None) -> None:
         """Body-frame velocity from the back end (IMU + map), used for the next deskew instead
         of the front end's own: where the scan is degenerate the front end's velocity is wrong
         along the degenerate axis, and a wrong deskew velocity shifts the scan the map factor
@@ -149,10 +150,10 @@ class KissOdometry:
     def set_imu_state(
         self,
         stamp: float,
-        velocity_body: np.ndarray,
-        gravity_body: np.ndarray,
-        acc_bias: np.ndarray,
-        gyr_bias: np.ndarray,
+        velocity_body: FloatArray,
+        gravity_body: FloatArray,
+        acc_bias: FloatArray,
+        gyr_bias: FloatArray,
     ) -> None:
         """The back end's state at ``stamp``: the next sweep is deskewed by propagating it
         through the IMU samples (``imu_motion.py``) instead of a constant velocity."""
@@ -183,7 +184,7 @@ class KissOdometry:
 
         from paloc.engine.front_end_process import LOOKAHEAD
 
-        window: deque[tuple[int, Scan] | tuple[int, Scan, int, np.ndarray, np.ndarray]] = deque()
+        window: deque[tuple[int, Scan] | tuple[int, Scan, int, FloatArray, FloatArray]] = deque()
         try:
             for scan in reader.scans(start=start, stop=stop):
                 pts, times, valid = self._in_range(scan)
@@ -206,7 +207,7 @@ class KissOdometry:
             self.release()
             self.release, self.runner = None, None
 
-    def _in_range(self, scan: Scan) -> tuple[np.ndarray, np.ndarray, int]:
+    def _in_range(self, scan: Scan) -> tuple[FloatArray, FloatArray, int]:
         """The sweep's points within range (thinned to ``max_points``), their times, and how
         many were within range (``valid_points``)."""
         raw = np.asarray(scan.points)
@@ -218,8 +219,8 @@ class KissOdometry:
         return raw[keep].astype(np.float64), scan.times[keep], valid
 
     def _submit(
-        self, scan: Scan, pts: np.ndarray, times: np.ndarray
-    ) -> tuple[Scan, int, np.ndarray, np.ndarray]:
+        self, scan: Scan, pts: FloatArray, times: FloatArray
+    ) -> tuple[Scan, int, FloatArray, FloatArray]:
         seq = self.submitted
         self.submitted += 1
         assert self.runner is not None  # handed back by close()
@@ -231,15 +232,15 @@ class KissOdometry:
         valid: int,
         scan: Scan,
         seq: int | None = None,
-        pts: np.ndarray | None = None,
-        times: np.ndarray | None = None,
+        pts: FloatArray | None = None,
+        times: FloatArray | None = None,
     ) -> FrameItem:
         """``seq``, ``pts``, ``times``: what ``_submit`` gave; none of them: not submitted."""
         if seq is None or pts is None or times is None:
             return scan, valid, None
         return scan, valid, lambda: self._step(scan, seq, pts, times)
 
-    def _step(self, scan: Scan, seq: int, pts: np.ndarray, times: np.ndarray) -> OdometryStep:
+    def _step(self, scan: Scan, seq: int, pts: FloatArray, times: FloatArray) -> OdometryStep:
         assert self.runner is not None  # handed back by close()
         front = self.runner.result(seq)
         self.consumed = seq
@@ -303,10 +304,10 @@ class ExternalOdometry:
     def reset(self) -> None:
         """Recorded odometry cannot be restarted; its steps stay in one frame."""
 
-    def set_velocity(self, v_body: np.ndarray | None) -> None:
+    def set_velocity(self, v_body: FloatArray | None) -> None:
         """The recorded odometry is final; nothing to feed back."""
 
-    def set_imu_state(self, *state: float | np.ndarray) -> None:
+    def set_imu_state(self, *state: float | FloatArray) -> None:
         """The recorded clouds are already deskewed."""
 
     def map_share(self, step: OdometryStep, voxel: float, max_points: int) -> np.ndarray:

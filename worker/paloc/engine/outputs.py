@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.frame_clouds import FrameClouds, VoxelMerge
 from paloc.engine.live import LIVE_FILE
 from paloc.io.local_origin import FAR_M
@@ -108,7 +109,7 @@ class OutputWriter:
         self.staged.append(name)
         return self.dir / f"{name}.partial"
 
-    def trajectory(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+    def trajectory(self, stamps: FloatArray, poses: FloatArray) -> None:
         from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_kitti, write_tum
 
@@ -116,13 +117,13 @@ class OutputWriter:
         write_tum(self._tmp("trajectory.tum"), traj)
         write_kitti(self._tmp("trajectory.kitti"), traj, self._tmp("times.txt"))
 
-    def odometry(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+    def odometry(self, stamps: FloatArray, poses: FloatArray) -> None:
         from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_tum
 
         write_tum(self._tmp("odometry.tum"), Trajectory.from_matrices(stamps, poses))
 
-    def covariance(self, cov: np.ndarray) -> None:
+    def covariance(self, cov: FloatArray) -> None:
         with open(self._tmp("covariance.npy"), "wb") as fh:
             np.save(fh, np.asarray(cov, dtype=np.float64))
 
@@ -132,7 +133,7 @@ class OutputWriter:
             writer.writeheader()
             writer.writerows(rows)
 
-    def point_map(self, points: np.ndarray) -> None:
+    def point_map(self, points: FloatArray) -> None:
         """Binary PCD in float32, or float64 far from zero (UTM), where float32 steps are
         coarser than a millimetre."""
         from paloc.io.point_clouds import write_pcd
@@ -200,8 +201,8 @@ class ScanSample:
 
 
 def assemble_map(
-    clouds: FrameClouds, poses: np.ndarray, voxel: float, sample: ScanSample | None = None
-) -> np.ndarray:
+    clouds: FrameClouds, poses: FloatArray, voxel: float, sample: ScanSample | None = None
+) -> FloatArray:
     """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged a
     chunk of frames at a time (``frame_clouds``); ``sample`` is given each chunk too."""
     merge = VoxelMerge(voxel)
