@@ -76,7 +76,7 @@ class ImuOutliers:
 
 def _any_axis(flags: BoolArray) -> BoolArray:
     """(M,): whether any axis of each sample of ``flags`` (M, C) is flagged."""
-    # numpy's stub types any(axis=1) as np.bool | array: a 1-d input would give a scalar
+    # numpy's stub types any(axis=1) as np.bool | array (it does not know the shape)
     per_sample: BoolArray = flags.any(axis=1)  # type: ignore[assignment]
     return per_sample
 
