@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import OdometryConfig
 from paloc.engine.frame_clouds import map_share
 from paloc.engine.kiss_front_end import FrontEndStep, KissFrontEnd
@@ -45,9 +46,9 @@ class InlineFrontEnd:
 
     def __init__(self, front: KissFrontEnd):
         self.front = front
-        self.pending: dict[int, tuple] = {}
+        self.pending: dict[int, tuple[float, FloatArray, FloatArray]] = {}
 
-    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+    def submit(self, seq: int, stamp: float, points: FloatArray, times: FloatArray) -> None:
         self.pending[seq] = (stamp, points, times)
 
     def result(self, seq: int) -> FrontEndStep:
@@ -57,7 +58,7 @@ class InlineFrontEnd:
         """Start again from an empty local map for the sweeps after ``after``."""
         self.front.reset()
 
-    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+    def map_share(self, seq: int, points: FloatArray, voxel: float, max_points: int) -> np.ndarray:
         return map_share(points, voxel, max_points)
 
     def begin(self) -> None:
@@ -69,13 +70,13 @@ class InlineFrontEnd:
         self.pending.clear()
 
 
-def _serve(conn) -> None:
+def _serve(conn: Connection) -> None:
     """The child: register each sweep as it arrives; on a reset, start again and register the
     kept sweeps after the given one again, under the new epoch."""
     try:
         front = KissFrontEnd(*conn.recv())
         conn.send(("ready",))
-        kept: deque = deque(maxlen=LOOKAHEAD + 2)
+        kept: deque[tuple[int, float, FloatArray, FloatArray]] = deque(maxlen=LOOKAHEAD + 2)
         epoch = 0
         while True:
             msg = conn.recv()
@@ -111,7 +112,7 @@ class FrontEndProcess:
     def __init__(
         self,
         cfg: OdometryConfig,
-        T_imu_lidar: np.ndarray,
+        T_imu_lidar: FloatArray,
         min_range: float,
         max_range: float,
         imu: ImuData | None,
@@ -137,7 +138,7 @@ class FrontEndProcess:
         self.started: bool | None = None  # None: not yet known
         # a sweep is larger than the socket's buffer, so a send waits until the child reads,
         # which it does between registrations: a thread sends, and the back end goes on
-        self.outbox: queue.Queue = queue.Queue()
+        self.outbox: queue.Queue[tuple[object, ...] | None] = queue.Queue()
         self.send_error: OSError | None = None
         self.sender = threading.Thread(target=self._sending, name="paloc-front-end-send")
         self.sender.daemon = True
@@ -162,7 +163,7 @@ class FrontEndProcess:
                 self.started = False
         return self.started
 
-    def submit(self, seq: int, stamp: float, points: np.ndarray, times: np.ndarray) -> None:
+    def submit(self, seq: int, stamp: float, points: FloatArray, times: FloatArray) -> None:
         self._send(("sweep", seq, stamp, points, times))
 
     def result(self, seq: int) -> FrontEndStep:
@@ -170,7 +171,9 @@ class FrontEndProcess:
             self._receive()
         return self.ready.pop(seq)
 
-    def map_share(self, seq: int, points: np.ndarray, voxel: float, max_points: int):
+    def map_share(
+        self, seq: int, points: FloatArray, voxel: float, max_points: int
+    ) -> _PendingShare:
         """The sweep's share of the map, computed by the child: pending until it comes."""
         key = (self.passes, seq)
         self._send(("share", key, points, voxel, max_points))
@@ -203,7 +206,7 @@ class FrontEndProcess:
         self.shares.clear()  # an earlier pass's: its track was settled, or dropped
         self._send(("begin", self.epoch))
 
-    def _send(self, msg: tuple) -> None:
+    def _send(self, msg: tuple[object, ...]) -> None:
         if self.send_error is not None:
             raise PalocError(f"the front-end process stopped ({self.send_error})")
         self.outbox.put(msg)

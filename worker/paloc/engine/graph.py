@@ -20,11 +20,13 @@ from __future__ import annotations
 import bisect
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, G, V, X
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import EngineConfig
 from paloc.engine.graph_recovery import new_segment, restart
 from paloc.engine.gravity_factor import make_gravity_factor
@@ -57,7 +59,7 @@ class PalocGraph:
         self.segments: list[Segment] = []  # the closed ones, oldest first
         self.segment_first = 0  # first frame of the current segment
         # numerical failures that started a new segment: frame, t, error, solved
-        self.recoveries: list[dict] = []
+        self.recoveries: list[dict[str, Any]] = []
         self.n = 0
         self.stamps: list[float] = []
         self.has_gravity = False
@@ -75,7 +77,7 @@ class PalocGraph:
         frame, a bias at the last frame it serves, gravity (shared) at the newest frame;
         the newest bias and gravity are refreshed at each update."""
         newest = self.stamps[-1]
-        out = {}
+        out: dict[int, float] = {}
         for key in values.keys():  # noqa: SIM118 - gtsam.Values does not iterate
             sym = gtsam.Symbol(key)
             char, index = chr(sym.chr()), sym.index()
@@ -92,15 +94,17 @@ class PalocGraph:
         return out
 
     # -- building ---------------------------------------------------------------------------
-    def _add(self, name: str, factor) -> None:
+    def _add(self, name: str, factor: gtsam.NonlinearFactor) -> None:
         self.new_factors.add(factor)
         self.stats.count(name)
 
-    def _insert(self, key: int, value) -> None:
+    def _insert(
+        self, key: int, value: gtsam.Pose3 | gtsam.imuBias.ConstantBias | FloatArray
+    ) -> None:
         self.new_values.insert(key, value)
         self.initial.insert(key, value)
 
-    def add_first(self, stamp: float, T0: np.ndarray, cov0: np.ndarray | None = None) -> None:
+    def add_first(self, stamp: float, T0: FloatArray, cov0: FloatArray | None = None) -> None:
         g = self.cfg.graph
         noise = (
             gtsam.noiseModel.Gaussian.Covariance(cov0)
@@ -139,12 +143,12 @@ class PalocGraph:
     def add_frame(
         self,
         stamp: float,
-        T_guess: np.ndarray,
-        odom_delta: np.ndarray | None,
-        velocity_guess: np.ndarray,
-        pim=None,
-        extra_cov: np.ndarray | None = None,
-        anchor: np.ndarray | None = None,
+        T_guess: FloatArray,
+        odom_delta: FloatArray | None,
+        velocity_guess: FloatArray,
+        pim: gtsam.PreintegratedImuMeasurements | None = None,
+        extra_cov: FloatArray | None = None,
+        anchor: FloatArray | None = None,
     ) -> int:
         """New state k linked to k-1 by the odometry (and IMU when ``pim`` is given).
 
@@ -226,7 +230,7 @@ class PalocGraph:
         self.bias_last.append(stamp)
 
     def add_map_factor(
-        self, k: int, T_meas: np.ndarray, information: np.ndarray, robust_kernel: bool = True
+        self, k: int, T_meas: FloatArray, information: FloatArray, robust_kernel: bool = True
     ) -> None:
         """DM at frame k. ``robust_kernel`` False for a registration re-acquired after a gap:
         the bridged chain has drifted, and the factor-level kernel would reject the very
@@ -246,7 +250,7 @@ class PalocGraph:
             noise = diagonal(zc.sigma_nm_rot, zc.sigma_nm_trans)
             self._add("nm", gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), noise))
 
-    def add_gravity(self, k: int, acc_mean: np.ndarray | None) -> None:
+    def add_gravity(self, k: int, acc_mean: FloatArray | None) -> None:
         """NG for a still frame k whose accelerometer mean is known (``zupt.gravity``)."""
         zc = self.cfg.zupt
         if not zc.gravity or acc_mean is None:
@@ -303,7 +307,9 @@ class PalocGraph:
             values.insert(key, typed_value(source, key))
         return values
 
-    def solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+    def solve(
+        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
+    ) -> tuple[OnlineSolver, gtsam.Values]:
         """A fresh online solver over ``graph`` from ``values``: (solver, estimate of every
         state); raises on failure."""
         gc = self.cfg.graph
@@ -323,7 +329,7 @@ class PalocGraph:
         i = bisect.bisect_right([s.first for s in self.segments], k) - 1
         return self.segments[max(i, 0)]
 
-    def _state(self, k: int, key: int, kind: str):
+    def _state(self, k: int, key: int, kind: str) -> Any:
         """State ``key`` of frame k: from its closed segment, else the current estimate, else
         its initial value (None when there is none)."""
         closed = self._closed(k)
@@ -334,10 +340,11 @@ class PalocGraph:
             current = getattr(self.initial, f"at{kind}")(key)
         return current
 
-    def pose(self, k: int) -> np.ndarray:
-        return self._state(k, X(k), "Pose3").matrix()
+    def pose(self, k: int) -> FloatArray:
+        T: FloatArray = self._state(k, X(k), "Pose3").matrix()
+        return T
 
-    def velocity(self, k: int) -> np.ndarray:
+    def velocity(self, k: int) -> FloatArray:
         current = self._state(k, V(k), "Vector") if self.use_imu else None
         return np.asarray(current) if current is not None else np.zeros(3)
 
@@ -355,7 +362,7 @@ class PalocGraph:
         ends = [s.first for s in parts[1:]] + [self.n]
         return [(s.first, end, s) for s, end in zip(parts, ends, strict=True)]
 
-    def smooth(self) -> dict:
+    def smooth(self) -> dict[str, Any]:
         """Batch Levenberg-Marquardt over each segment, started from its ISAM2 estimate.
 
         A segment whose batch pass fails numerically, or ends with a higher error or
@@ -363,7 +370,7 @@ class PalocGraph:
         says why). The results replace the estimates ``poses`` and ``covariances`` read.
         """
         t0 = time.perf_counter()
-        info: dict = {"batch": False}
+        info: dict[str, Any] = {"batch": False}
         parts = self._parts()
         if self.cfg.graph.batch_smoothing and self.n > 1:
             info = smooth_segments([seg for _, _, seg in parts], self.cfg.graph)
@@ -372,7 +379,7 @@ class PalocGraph:
         info["ms"] = (time.perf_counter() - t0) * 1e3
         return info
 
-    def poses(self, n: int | None = None) -> np.ndarray:
+    def poses(self, n: int | None = None) -> FloatArray:
         """(n, 4, 4) poses of the first n frames (all by default), each from its segment."""
         n = self.n if n is None else n
         out = np.empty((n, 4, 4))
@@ -381,11 +388,11 @@ class PalocGraph:
                 out[k] = seg.values.atPose3(X(k)).matrix()
         return out
 
-    def covariances(self, n: int | None = None) -> tuple[np.ndarray, list[str]]:
+    def covariances(self, n: int | None = None) -> tuple[FloatArray, list[str]]:
         """(n, 6, 6) marginal pose covariances of the first n frames (``segments``)."""
         return covariances(self._parts(), self.n if n is None else n, self.cfg.graph)
 
-    def gravity(self) -> np.ndarray | None:
+    def gravity(self) -> FloatArray | None:
         for values in [self.estimate] + [s.values for s in reversed(self.segments)]:
             if values.exists(G(0)):
                 return values.atPoint3(G(0))

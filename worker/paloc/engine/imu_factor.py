@@ -23,6 +23,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import ImuConfig
 from paloc.engine.imu_outliers import ImuOutliers
 from paloc.io.types import ImuData
@@ -36,7 +37,7 @@ def preintegration_params(cfg: ImuConfig) -> gtsam.PreintegrationParams:
     return p
 
 
-def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> np.ndarray:
+def bias_link_sigmas(cfg: ImuConfig, seconds: float) -> FloatArray:
     """Sigmas [acc x3, gyro x3] of the bias change over ``seconds`` (random walk, floored)."""
     root = np.sqrt(max(seconds, 1e-3))
     acc = max(cfg.acc_bias_walk * root, cfg.acc_link_sigma_min)
@@ -79,16 +80,20 @@ def preintegrate(
     for k, dt in enumerate(dts):
         if dt <= 1e-6:
             continue
-        if acc_bad is not None and (acc_bad[k] or gyr_bad[k] or inflated):
+        if acc_bad is not None and gyr_bad is not None and (acc_bad[k] or gyr_bad[k] or inflated):
+            assert cfg is not None  # the flags are looked at only with a config
             inflated = bool(acc_bad[k] or gyr_bad[k])
             _noise(params, cfg, float(dt), bool(acc_bad[k]), bool(gyr_bad[k]))
         pim.integrateMeasurement(imu.acc[i0 + k], imu.gyr[i0 + k], float(dt))
     if inflated:
+        assert cfg is not None  # inflated only by the flags
         _noise(params, cfg, 1.0, False, False)  # what was integrated stays in the PIM
     return pim if pim.deltaTij() > 0 else None
 
 
-def _noise(p: gtsam.PreintegrationParams, cfg: ImuConfig, dt: float, acc_bad: bool, gyr_bad: bool):
+def _noise(
+    p: gtsam.PreintegrationParams, cfg: ImuConfig, dt: float, acc_bad: bool, gyr_bad: bool
+) -> None:
     """The noise of the next sample (held ``dt`` s): a flagged sensor's value is off by
     ``cfg.outlier_acc_sigma`` / ``outlier_gyr_sigma`` (gtsam takes a density: sigma^2 dt)."""
     acc = max(cfg.acc_noise**2, cfg.outlier_acc_sigma**2 * dt) if acc_bad else cfg.acc_noise**2

@@ -20,11 +20,13 @@ measurements in ``pose_verifier``; this module decides between the results.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import InitConfig
-from paloc.engine.pose_verifier import SearchScan, Verifier, verifier
+from paloc.engine.pose_verifier import Fit, SearchScan, Verifier, verifier
 from paloc.engine.prior_map import PriorMap
 from paloc.engine.start_search import (
     Region,
@@ -53,7 +55,7 @@ class DegenerateStartError(InitialisationError):
     (``relocalise``).
     """
 
-    def __init__(self, message: str, candidates: list[np.ndarray], directions: list[np.ndarray]):
+    def __init__(self, message: str, candidates: list[FloatArray], directions: list[FloatArray]):
         super().__init__(message)
         self.candidates = candidates
         self.directions = directions
@@ -61,7 +63,7 @@ class DegenerateStartError(InitialisationError):
 
 @dataclass
 class InitResult:
-    T: np.ndarray
+    T: FloatArray
     method: str  # "automatic" | "given"
     fitness: float
     rmse: float
@@ -71,21 +73,23 @@ class InitResult:
     degenerate_axes: str = ""  # translation axes the first scan cannot fix (given pose only)
     # other distinct places that fit well (refined poses, best first): where the run may be if
     # its start is not confirmed by the first seconds of tracking
-    alternatives: list = field(default_factory=list)
+    alternatives: list[FloatArray] = field(default_factory=list)
     # a distinct place fits within ``confirm_margin``: later scans must confirm this one
     tentative: bool = False
-    heights: list = field(default_factory=list)  # carrier heights searched above the floors
+    heights: list[float] = field(default_factory=list)  # carrier heights searched above the floors
     height_source: str = ""  # "config" | "scan ground" | "fallback"
-    up_sources: list = field(default_factory=list)  # the ways up searched (SearchSetup)
+    up_sources: list[str] = field(default_factory=list)  # the ways up searched (SearchSetup)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["T"] = np.asarray(self.T).round(6).tolist()
         d.pop("alternatives")
         return d
 
 
-def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) -> list:
+def _aligned(
+    ver: Verifier, probe: FloatArray | None, starts: list[FloatArray], cfg: InitConfig
+) -> list[FloatArray]:
     """Stage C: the best pre-scored hypotheses, each aligned by a few point-to-plane steps
     of the probe on the coarse map and ranked by the probe's fit at the fit gate; the best
     ``max_hypotheses_refined`` are refined in full.
@@ -97,7 +101,8 @@ def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) ->
     """
     if len(starts) <= cfg.max_hypotheses_refined:
         return starts
-    scored = []
+    assert probe is not None  # None only without a way up, and then there are no starts
+    scored: list[tuple[float, FloatArray]] = []
     for T in starts:
         T_a = ver.register(probe, T, 1.0)
         scored.append((ver.fit(probe, T_a)[0], T_a))
@@ -105,12 +110,19 @@ def _aligned(ver: Verifier, probe: np.ndarray, starts: list, cfg: InitConfig) ->
     return [T for _, T in scored[: cfg.max_hypotheses_refined]]
 
 
-def _refined(ver: Verifier, scan: SearchScan, starts: list, aligned: list, cfg, margin) -> list:
+def _refined(
+    ver: Verifier,
+    scan: SearchScan,
+    starts: list[FloatArray],
+    aligned: list[FloatArray],
+    cfg: InitConfig,
+    margin: float,
+) -> list[Fit]:
     """(T, fitness, rmse) of the aligned hypotheses refined in full; when none of them fits,
     the pre-score's best as they were too: outdoors a sparse probe can align away from the
     true place (a quadruped's low VLP-16 on a campus), where the pre-score's ranking held it.
     Only then, so that a start found by stage C is judged against the same runner-ups."""
-    results: list = []
+    results: list[Fit] = []
     for T in aligned:
         results.append(ver.refine(scan, T, _skip_below(results, cfg, margin)))
     if aligned is not starts and max(r[1] for r in results) < cfg.min_fitness:
@@ -121,10 +133,10 @@ def _refined(ver: Verifier, scan: SearchScan, starts: list, aligned: list, cfg, 
 
 def initialise(
     prior: PriorMap,
-    scan_body: np.ndarray,
+    scan_body: FloatArray,
     cfg: InitConfig,
-    acc_body: np.ndarray | None = None,
-    given: np.ndarray | None = None,
+    acc_body: FloatArray | None = None,
+    given: FloatArray | None = None,
     threads: int = 2,
     region: Region | None = None,
     confirm: bool = False,
@@ -196,7 +208,9 @@ def initialise(
     )
 
 
-def _refine_given(ver: Verifier, scan: SearchScan, given: np.ndarray, cfg: InitConfig):
+def _refine_given(
+    ver: Verifier, scan: SearchScan, given: FloatArray, cfg: InitConfig
+) -> InitResult:
     """A given pose refined, under the same fit and rmse tests as a found one."""
     T, fit, rmse = ver.refine(scan, given)
     if fit < cfg.min_fitness or rmse > cfg.max_rmse:
@@ -216,7 +230,7 @@ def _search(
     setup: SearchSetup,
     region: Region | None,
     margin: float,
-) -> tuple[list, int]:
+) -> tuple[list[Fit], int]:
     """(T, fitness, rmse) of the refined hypotheses of ``setup``, and how many were tried:
     the pre-score of every (position, yaw) per way up, the best aligned and refined."""
     centers = candidate_positions(prior, cfg, setup.heights, region)
@@ -226,7 +240,8 @@ def _search(
             f"initial pose: the map has no floor-like surface to search over{where}"
         )
     occ = ver.occupancy(cfg.probe_tolerance / 2)
-    starts, n_tried, probe = [], 0, None
+    starts: list[FloatArray] = []
+    n_tried, probe = 0, None
     for R0 in setup.rotations:
         probe_r = probe_points(scan.coarse, R0, cfg, setup.heights[0])
         found, n = search_starts(occ, centers, R0, probe_r, cfg, region)
@@ -235,11 +250,11 @@ def _search(
     return _refined(ver, scan, starts, _aligned(ver, probe, starts, cfg), cfg, margin), n_tried
 
 
-def _families(results: list, directions: list[np.ndarray], margin: float) -> list[np.ndarray]:
+def _families(results: list[Fit], directions: list[FloatArray], margin: float) -> list[FloatArray]:
     """One pose per family of fits within ``margin`` of the best (best first): poses that
     differ only by a slide along ``directions`` are one family."""
     best = results[0][1]
-    out: list[np.ndarray] = []
+    out: list[FloatArray] = []
     for T, fit, rmse in results:
         if fit < best - margin or not np.isfinite(rmse):
             continue
@@ -256,8 +271,8 @@ def _families(results: list, directions: list[np.ndarray], margin: float) -> lis
 
 def relocalise(
     prior: PriorMap,
-    scan_body: np.ndarray,
-    starts: list[tuple[np.ndarray, list[np.ndarray]]],
+    scan_body: FloatArray,
+    starts: list[tuple[FloatArray, list[FloatArray]]],
     cfg: InitConfig,
     threads: int = 2,
     family_margin: float | None = None,
@@ -273,7 +288,7 @@ def relocalise(
     """
     ver = verifier(prior, cfg, threads)
     scan = SearchScan(scan_body, cfg)
-    results: list = []
+    results: list[Fit] = []
     family: list[int] = []
     for i, (T, directions) in enumerate(starts):
         results.append(ver.refine(scan, np.asarray(T, float), _skip_below(results, cfg)))
@@ -302,19 +317,19 @@ def relocalise(
     return InitResult(T, "deferred", fit, rmse, len(results), len(results), runner)
 
 
-def _runner_up(results: list) -> float | None:
+def _runner_up(results: list[Fit]) -> float | None:
     """Fitness of the best result more than 1 m from the first (best) one."""
     T = results[0][0]
     return next((r[1] for r in results[1:] if np.linalg.norm(r[0][:3, 3] - T[:3, 3]) > 1.0), None)
 
 
-def yaw_between(A: np.ndarray, B: np.ndarray) -> float:
+def yaw_between(A: FloatArray, B: FloatArray) -> float:
     """Absolute yaw difference of two poses, rad."""
     d = np.arctan2(A[1, 0], A[0, 0]) - np.arctan2(B[1, 0], B[0, 0])
     return float(abs(np.angle(np.exp(1j * d))))
 
 
-def _skip_below(results: list, cfg: InitConfig, margin: float | None = None) -> float:
+def _skip_below(results: list[Fit], cfg: InitConfig, margin: float | None = None) -> float:
     """Fitness a hypothesis must be able to reach to matter: neither the best nor a runner-up
     close enough (``margin``, default the ambiguity margin) to make the start ambiguous."""
     best = max((r[1] for r in results if np.isfinite(r[2])), default=0.0)
@@ -323,8 +338,8 @@ def _skip_below(results: list, cfg: InitConfig, margin: float | None = None) -> 
 
 
 def _search_along_weak_directions(
-    ver: Verifier, scan: SearchScan, results: list, cfg: InitConfig, margin: float
-) -> list:
+    ver: Verifier, scan: SearchScan, results: list[Fit], cfg: InitConfig, margin: float
+) -> list[Fit]:
     """The best fit is weak along some direction (a corridor): slide each distinct-yaw good
     fit along its weak directions and return all refined poses, best first. Where the scan
     fits anywhere along the line, the hypotheses the pre-score picked are arbitrary points
@@ -332,7 +347,7 @@ def _search_along_weak_directions(
     equal places (refused as ambiguous or degenerate). Both yaws of a symmetric corridor are
     slid, so a mirror place that fits as well still trips the ambiguity test."""
     best_fit = results[0][1]
-    seeds: list[np.ndarray] = []
+    seeds: list[FloatArray] = []
     for T, fit, _ in results:
         yaw = np.arctan2(T[1, 0], T[0, 0])
         if fit < best_fit - cfg.slide_fit_margin:

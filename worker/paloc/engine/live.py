@@ -18,9 +18,14 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from paloc.core.arrays import FloatArray
+
+if TYPE_CHECKING:
+    from paloc.engine.quality import FrameTrust
 
 LIVE_FILE = "live.json"
 FORMAT = "paloc-live/1"
@@ -45,7 +50,7 @@ class LiveTrajectory:
     def __init__(
         self,
         out_dir: str | Path,
-        to_map: Callable[[np.ndarray], np.ndarray] | None = None,
+        to_map: Callable[[FloatArray], FloatArray] | None = None,
         every_s: float = EVERY_S,
         clock: Callable[[], float] = time.monotonic,
     ):
@@ -61,7 +66,7 @@ class LiveTrajectory:
         self._t: list[str] = []
         self._xyz: list[str] = []
         self._wxyz: list[str] = []
-        self._q: np.ndarray | None = None  # the last quaternion, for sign continuity
+        self._q: FloatArray | None = None  # the last quaternion, for sign continuity
         self.last = -np.inf
 
     @property
@@ -74,7 +79,7 @@ class LiveTrajectory:
         self.total = total
         self._reset()
 
-    def add(self, stamp: float, pose: np.ndarray, trust: list) -> None:
+    def add(self, stamp: float, pose: FloatArray, trust: list[FrameTrust]) -> None:
         """One tracked frame; ``trust`` is the pass's trust records so far (their states
         change when a gap closes, so they are read again at every write)."""
         from scipy.spatial.transform import Rotation
@@ -93,11 +98,11 @@ class LiveTrajectory:
         if self.clock() - self.last >= self.every_s:
             self.write(trust)
 
-    def write(self, trust: list, stage: str = "tracking") -> None:
+    def write(self, trust: list[FrameTrust], stage: str = "tracking") -> None:
         self.last = self.clock()
         write_live(self.path, self.text(trust, stage))
 
-    def text(self, trust: list, stage: str = "tracking") -> str:
+    def text(self, trust: list[FrameTrust], stage: str = "tracking") -> str:
         """The document as JSON text (``document`` parsed)."""
         n = self.frames
         states = [frame_state(r.trusted, r.state) for r in trust[:n]]
@@ -122,8 +127,9 @@ class LiveTrajectory:
             + "}"
         )
 
-    def document(self, trust: list, stage: str = "tracking") -> dict[str, Any]:
-        return json.loads(self.text(trust, stage))
+    def document(self, trust: list[FrameTrust], stage: str = "tracking") -> dict[str, Any]:
+        parsed: dict[str, Any] = json.loads(self.text(trust, stage))
+        return parsed
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)

@@ -16,9 +16,11 @@ import platform
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.frame_clouds import FrameClouds, VoxelMerge
 from paloc.engine.live import LIVE_FILE
 from paloc.io.local_origin import FAR_M
@@ -107,7 +109,7 @@ class OutputWriter:
         self.staged.append(name)
         return self.dir / f"{name}.partial"
 
-    def trajectory(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+    def trajectory(self, stamps: FloatArray, poses: FloatArray) -> None:
         from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_kitti, write_tum
 
@@ -115,23 +117,23 @@ class OutputWriter:
         write_tum(self._tmp("trajectory.tum"), traj)
         write_kitti(self._tmp("trajectory.kitti"), traj, self._tmp("times.txt"))
 
-    def odometry(self, stamps: np.ndarray, poses: np.ndarray) -> None:
+    def odometry(self, stamps: FloatArray, poses: FloatArray) -> None:
         from paloc.core.trajectory import Trajectory
         from paloc.io.trajectory_io import write_tum
 
         write_tum(self._tmp("odometry.tum"), Trajectory.from_matrices(stamps, poses))
 
-    def covariance(self, cov: np.ndarray) -> None:
+    def covariance(self, cov: FloatArray) -> None:
         with open(self._tmp("covariance.npy"), "wb") as fh:
             np.save(fh, np.asarray(cov, dtype=np.float64))
 
-    def diagnostics(self, rows: list[dict]) -> None:
+    def diagnostics(self, rows: list[dict[str, Any]]) -> None:
         with open(self._tmp("diagnostics.csv"), "w", newline="") as fh:
             writer = csv.DictWriter(fh, DIAG_COLUMNS, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(rows)
 
-    def point_map(self, points: np.ndarray) -> None:
+    def point_map(self, points: FloatArray) -> None:
         """Binary PCD in float32, or float64 far from zero (UTM), where float32 steps are
         coarser than a millimetre."""
         from paloc.io.point_clouds import write_pcd
@@ -146,7 +148,7 @@ class OutputWriter:
         with open(self._tmp("scans.npz"), "wb") as fh:
             np.savez(fh, frames=frames, offsets=offsets, points=points)
 
-    def commit(self, run_info: dict) -> None:
+    def commit(self, run_info: dict[str, Any]) -> None:
         """Rename every staged file into place, then write run.json (status=finished)."""
         for name in self.staged:
             os.replace(self.dir / f"{name}.partial", self.dir / name)
@@ -154,7 +156,7 @@ class OutputWriter:
         self.write_run_json(run_info)
         (self.dir / LIVE_FILE).unlink(missing_ok=True)  # the results replace the live view
 
-    def abort(self, run_info: dict) -> None:
+    def abort(self, run_info: dict[str, Any]) -> None:
         """Drop staged files; run.json records why (status failed/cancelled)."""
         for name in self.staged:
             (self.dir / f"{name}.partial").unlink(missing_ok=True)
@@ -163,7 +165,7 @@ class OutputWriter:
         self.write_run_json(run_info)
         (self.dir / LIVE_FILE).unlink(missing_ok=True)
 
-    def write_run_json(self, run_info: dict) -> None:
+    def write_run_json(self, run_info: dict[str, Any]) -> None:
         run_info = {**run_info, "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         tmp = self.dir / "run.json.partial"
         tmp.write_text(json.dumps(run_info, indent=2, default=_json_default))
@@ -199,8 +201,8 @@ class ScanSample:
 
 
 def assemble_map(
-    clouds: FrameClouds, poses: np.ndarray, voxel: float, sample: ScanSample | None = None
-) -> np.ndarray:
+    clouds: FrameClouds, poses: FloatArray, voxel: float, sample: ScanSample | None = None
+) -> FloatArray:
     """The frames' clouds (body frame, float32) placed at their final poses, voxel-merged a
     chunk of frames at a time (``frame_clouds``); ``sample`` is given each chunk too."""
     merge = VoxelMerge(voxel)
@@ -217,7 +219,7 @@ def assemble_map(
     return merge.centroids()
 
 
-def _json_default(obj):
+def _json_default(obj: object) -> object:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):

@@ -9,11 +9,13 @@ the online estimate: the run never ends on it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import X
 
+from paloc.core.arrays import FloatArray
 from paloc.engine.config import GraphConfig
 from paloc.engine.solver_failures import check_finite, describe
 
@@ -40,11 +42,11 @@ def isam2_params(gc: GraphConfig, factorization: str | None = None) -> gtsam.ISA
     return params
 
 
-def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict:
+def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict[str, Any]:
     """Batch Levenberg-Marquardt over each segment, started from its online estimate, which
     the result replaces (``values``). ``info["fallback"]`` says which kept their start."""
-    info: dict = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
-    fallbacks = []
+    info: dict[str, Any] = {"batch": True, "error_before": 0.0, "iterations": 0, "error_after": 0.0}
+    fallbacks: list[str] = []
     for i, seg in enumerate(parts):
         seg.values, why = smooth_segment(seg, gc, info)
         if why:
@@ -56,7 +58,7 @@ def smooth_segments(parts: list[Segment], gc: GraphConfig) -> dict:
     return info
 
 
-def smooth_segment(seg: Segment, gc: GraphConfig, info: dict) -> tuple[gtsam.Values, str]:
+def smooth_segment(seg: Segment, gc: GraphConfig, info: dict[str, Any]) -> tuple[gtsam.Values, str]:
     """One segment's batch pass: (its values, why it kept its start, or "")."""
     start = seg.values
     if seg.graph.size() == 0:
@@ -89,7 +91,7 @@ def _lm_params(gc: GraphConfig) -> gtsam.LevenbergMarquardtParams:
 
 def covariances(
     parts: list[tuple[int, int, Segment]], n: int, gc: GraphConfig
-) -> tuple[np.ndarray, list[str]]:
+) -> tuple[FloatArray, list[str]]:
     """(n, 6, 6) marginal pose covariances, gtsam order [rot, trans], body tangent, of each
     segment (first frame, end frame, segment) on its own; a segment whose marginals cannot
     be computed is NaN, and the warnings say so."""
@@ -107,7 +109,7 @@ def covariances(
     return cov, warnings
 
 
-def marginals(seg: Segment, frames: range, gc: GraphConfig) -> np.ndarray:
+def marginals(seg: Segment, frames: range, gc: GraphConfig) -> FloatArray:
     """(len(frames), 6, 6) marginal pose covariances: gtsam's ``Marginals`` (Cholesky),
     else, where its elimination calls the system indeterminate, a QR-eliminated ISAM2 at
     the same estimate. Raises when neither gives finite ones."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paloc.core.arrays import FloatArray, IntArray
 from paloc.core.geometry import pose_matrix
 from paloc.engine.carrier_height import ground_plane
 from paloc.engine.config import InitConfig
@@ -29,13 +30,13 @@ class Region:
     the scans show, so a place outside its drift envelope is not the run's, however well the
     scan fits there."""
 
-    position: np.ndarray
+    position: FloatArray
     radius: float
     yaw: float
     yaw_tolerance: float
     height_tolerance: float = 1.5
 
-    def contains(self, T: np.ndarray) -> bool:
+    def contains(self, T: FloatArray) -> bool:
         d = np.asarray(T[:3, 3]) - self.position
         dyaw = abs(np.angle(np.exp(1j * (np.arctan2(T[1, 0], T[0, 0]) - self.yaw))))
         return bool(
@@ -49,7 +50,7 @@ class Region:
 class SearchSetup:
     """Which ways up and at which carrier heights the search places its hypotheses."""
 
-    rotations: list[np.ndarray]  # levelling rotations (body -> level, zero yaw)
+    rotations: list[FloatArray]  # levelling rotations (body -> level, zero yaw)
     heights: list[float]  # m above the floors
     height_source: str  # "config" | "scan ground" | "fallback"
     up_sources: list[str]  # per rotation: "accelerometer" | "level" | "scan ground"
@@ -59,8 +60,8 @@ UP_DISAGREEMENT = np.radians(2.0)  # the ground's up this far from the accelerom
 
 
 def search_setup(
-    scan_body: np.ndarray,
-    acc_body: np.ndarray | None,
+    scan_body: FloatArray,
+    acc_body: FloatArray | None,
     cfg: InitConfig,
     every_height: bool = False,
 ) -> SearchSetup:
@@ -75,7 +76,11 @@ def search_setup(
     0.63-0.71) that later scans then confirmed; at the true height the true place fits
     better than any wrong one. A lost run's repeated search keeps to the plane's height."""
     has_acc = acc_body is not None and np.linalg.norm(acc_body) >= 1.0
-    up = np.asarray(acc_body, float) / np.linalg.norm(acc_body) if has_acc else np.eye(3)[2]
+    up = (
+        np.asarray(acc_body, float) / np.linalg.norm(acc_body)
+        if has_acc and acc_body is not None
+        else np.eye(3)[2]
+    )
     rotations, sources = [level_rotation(up)], ["accelerometer" if has_acc else "level"]
     plane = ground_plane(scan_body, up, cfg.max_height)
     if plane is not None and np.arccos(np.clip(plane.normal @ up, -1, 1)) > UP_DISAGREEMENT:
@@ -92,7 +97,7 @@ def search_setup(
     return SearchSetup(rotations, heights, "scan ground", sources)
 
 
-def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
+def level_rotation(acc_body: FloatArray | None) -> FloatArray:
     """Rotation that maps the measured 'up' (specific force at rest) onto world +z, zero yaw."""
     if acc_body is None or np.linalg.norm(acc_body) < 1.0:
         return np.eye(3)
@@ -104,7 +109,7 @@ def level_rotation(acc_body: np.ndarray | None) -> np.ndarray:
 
 def floor_cells(
     prior: PriorMap, grid_step: float, floor_bin: float = 1.0, min_points: int = 10
-) -> np.ndarray:
+) -> FloatArray:
     """(M, 3): for each grid cell and each floor in it, the mean floor point of the cell.
 
     Floors are found per cell rather than as global heights so that ramps, terrain and
@@ -124,8 +129,9 @@ def floor_cells(
     span = key.max(axis=0) - lo + 1
     code = ((key[:, 0] - lo[0]) * span[1] + (key[:, 1] - lo[1])) * span[2] + (key[:, 2] - lo[2])
     ucode, inv, count = np.unique(code, return_inverse=True, return_counts=True)
-    mean = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
-    mean /= count[:, None]
+    # numpy's stub types bincount as integer even with weights: divided out of place
+    sums = np.stack([np.bincount(inv.ravel(), weights=pts[:, i]) for i in range(3)], 1)
+    mean = sums / count[:, None]
     keep = count >= min_points
     if not keep.any():  # no cell holds a floor (a map of scattered points)
         return np.zeros((0, 3))
@@ -140,7 +146,7 @@ def floor_cells(
 HOLE_REACH = 4  # cells: a hole this wide in every direction is filled
 
 
-def enclosed_holes(floors: np.ndarray, grid_step: float) -> np.ndarray:
+def enclosed_holes(floors: FloatArray, grid_step: float) -> FloatArray:
     """(H, 3) a floor point for each empty cell enclosed by floor: a floor cell within
     ``HOLE_REACH`` cells along at least three of +x, -x, +y, -y, at the mean height of the
     nearest of them.
@@ -178,7 +184,7 @@ def enclosed_holes(floors: np.ndarray, grid_step: float) -> np.ndarray:
 
 def candidate_positions(
     prior: PriorMap, cfg: InitConfig, heights: list[float], region: Region | None = None
-) -> np.ndarray:
+) -> FloatArray:
     """(M, 3) sensor positions at each of ``heights`` above every floor cell, not inside
     the map; with a ``region``, only those in it."""
     floors = floor_cells(prior, cfg.grid_step, cfg.floor_bin, cfg.floor_min_points)
@@ -195,7 +201,7 @@ def candidate_positions(
     return centers
 
 
-def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: float) -> np.ndarray:
+def probe_points(coarse: FloatArray, R0: FloatArray, cfg: InitConfig, height: float) -> FloatArray:
     """Probe points: near ones first (a yaw or position off by half a grid step moves them
     least), and not the floor below the sensor (it fits every hypothesis on a floor alike):
     points further below than ``ground_below``, or half the carrier ``height`` when that is
@@ -214,16 +220,19 @@ def probe_points(coarse: np.ndarray, R0: np.ndarray, cfg: InitConfig, height: fl
     else:
         pool = coarse
     rng = np.random.default_rng(0)
-    return pool[rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)]
+    probe: FloatArray = pool[
+        rng.choice(len(pool), size=min(len(pool), cfg.probe_points), replace=False)
+    ]
+    return probe
 
 
 def _prescore(
     occ: Occupancy,
-    centers: np.ndarray,
-    Rs: np.ndarray,
-    probe: np.ndarray,
-    cand: np.ndarray,
-) -> np.ndarray:
+    centers: FloatArray,
+    Rs: FloatArray,
+    probe: FloatArray,
+    cand: IntArray,
+) -> FloatArray:
     """Share of probe points near the map for each (centre, yaw) pair in ``cand``."""
     rotated = np.einsum("yij,pj->ypi", Rs, probe)  # (yaw, point, 3)
     out = np.zeros(len(cand))
@@ -235,21 +244,22 @@ def _prescore(
     return out
 
 
-def _yaw_rotations(yaws: np.ndarray, R0: np.ndarray) -> np.ndarray:
+def _yaw_rotations(yaws: np.ndarray, R0: FloatArray) -> FloatArray:
     c, s_ = np.cos(yaws), np.sin(yaws)
     Rz = np.zeros((len(yaws), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
-    return Rz @ R0
+    rotations: FloatArray = Rz @ R0
+    return rotations
 
 
 def search_starts(
     occ: Occupancy,
-    centers: np.ndarray,
-    R0: np.ndarray,
-    probe: np.ndarray,
+    centers: FloatArray,
+    R0: FloatArray,
+    probe: FloatArray,
     cfg: InitConfig,
     region: Region | None = None,
-) -> tuple[list[np.ndarray], int]:
+) -> tuple[list[FloatArray], int]:
     """Start poses for refinement, best pre-score first, and the number of hypotheses.
 
     Stage A: a quarter of the probe on every (centre, yaw). Stage B: the whole probe on the
