@@ -14,7 +14,7 @@ def test_next_pose_comes_from_the_imu_once_the_velocity_is_settled():
 
     from paloc.engine.config import ImuConfig
     from paloc.engine.imu_factor import preintegrate, preintegration_params
-    from paloc.engine.tracking import predict
+    from paloc.engine.prediction import predict
 
     class Settled:  # the graph's estimate of frame k: at the origin, 1 m/s along x
         def pose(self, k):
