@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from provenance import Provenance  # noqa: E402
+
 from helpers.bag_variants import McapChunkWriter, join_split_ros2  # noqa: E402
 from paloc.io.bag_reader import SequenceReader  # noqa: E402
 from paloc.io.bag_writer import BagWriter  # noqa: E402
@@ -263,11 +265,12 @@ def _replace(doc: str, start: str, end: str, text: str) -> str:
     return re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: block, doc, flags=re.S)
 
 
-def table(rows: list[dict], source: str, repeat: int) -> str:
+def table(rows: list[dict], source: str, repeat: int, measured: Provenance) -> str:
     r0 = rows[0]
     what = "simulated OS1-128 (paloc.sim)" if source == "sim" else "synthetic random sweeps"
     head = (
-        f"{what}: {r0['scans']} scans of {ROWS} x {COLS} points (ouster layout, 48 B/point, "
+        f"{measured.line()} {what}: {r0['scans']} scans of {ROWS} x {COLS} points "
+        "(ouster layout, 48 B/point, "
         f"{r0['MB'] / r0['scans']:.1f} MB/scan) and {r0['imu']} IMU messages. Python "
         f"{platform.python_version()}, {platform.machine()}, 1 process, bag in the page cache "
         f"(written just before), best of {repeat} reads on a shared 2-core machine.\n\n"
@@ -294,6 +297,7 @@ def main() -> None:
     parser.add_argument("--write-docs", action="store_true")
     parser.add_argument("--variants", action="store_true", help="compressed/split/Livox bags")
     args = parser.parse_args()
+    measured = Provenance()
     if args.variants:
         with tempfile.TemporaryDirectory() as tmp:
             rows = run_variants(Path(tmp), args.scans, args.imu, args.repeat)
@@ -318,7 +322,7 @@ def main() -> None:
             if write_s is not None:
                 rows[-1]["write"] = f"{rows[-1]['MB'] / write_s:.0f}"
             print(rows[-1], flush=True)
-    text = table(rows, args.source, args.repeat)
+    text = table(rows, args.source, args.repeat, measured)
     print(text)
     if args.write_docs:
         DOCS.write_text(_replace(DOCS.read_text(), START, END, text))

@@ -21,6 +21,8 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from provenance import Provenance  # noqa: E402
+
 from helpers.service import start_service, stop_service, write_small_bag, write_small_map  # noqa: E402
 from paloc_server.client import Client, ServiceError  # noqa: E402
 
@@ -106,6 +108,7 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--requests", type=int, default=40)
     args = parser.parse_args()
+    measured = Provenance()
     with tempfile.TemporaryDirectory(prefix="bench_server_") as tmp:
         root = Path(tmp)
         service, token = start_service(root / "svc", "sqlite")
@@ -121,6 +124,7 @@ def main() -> None:
             status = bench_status(service.url, token, run_id, args.clients, args.requests)
         finally:
             stop_service(service)
+    print(measured.line() + "\n")
     print("| measurement | value |\n| --- | --- |")
     print(f"| upload size | {upload['bytes'] / 1e9:.2f} GB |")
     print(

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from provenance import Provenance
+
 from paloc.sim.lidar import LidarSimulator
 from paloc.sim.lidar_models import get_model
 from paloc.sim.scenes import build_scene
@@ -84,6 +86,7 @@ def main() -> None:
     ap.add_argument("--lidars", default="vlp16,os1-128", help="models for part 2")
     ap.add_argument("--write-docs", action="store_true")
     args = ap.parse_args()
+    measured = Provenance()
 
     rows = []
     for lidar, cols in (("os1-128", 1024), ("vlp16", None)):
@@ -110,7 +113,7 @@ def main() -> None:
 
     lines = [
         START,
-        f"Measured on {platform.machine()}, {platform.python_version()}, "
+        f"{measured.line()} Python {platform.python_version()}, "
         f"`benchmarks/bench_simulate.py --sweeps {args.sweeps} --seconds {args.seconds:g}`.",
         "",
         "| LiDAR | scene | scans/s | ms/scan | points/scan |",
