@@ -12,9 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from helpers.db import add_run
 from paloc_server import crud
 from paloc_server.core.storage import Storage
-from paloc_server.models import Artifact, PriorMap, RunAttempt, Sequence, utcnow
+from paloc_server.models import Artifact, RunAttempt, utcnow
 
 PASS = {
     "verdict": "pass",
@@ -82,23 +83,11 @@ def publish_run(sessions, storage: Storage, username: str, rows: np.ndarray) -> 
     certified), with the outputs a real run has; returns its id."""
     with sessions() as db:
         user = crud.user_by_name(db, username=username)
-        marker = f"{rows[0, 1]:.6f}{len(rows)}{utcnow().timestamp()}"
-        seq = Sequence(owner_id=user.id, name="walk", filename="walk.bag", sha256=marker[:64],
-                       size=1, storage_key="k", info={})  # fmt: skip
-        pmap = PriorMap(owner_id=user.id, name="hall", filename="hall.pcd", sha256=marker[:64],
-                        size=1, storage_key="k", info={})  # fmt: skip
-        db.add_all([seq, pmap])
-        db.flush()
-        run = crud.create_run(
-            db,
-            owner=user,
-            sequence=seq,
-            prior_map=pmap,
-            preset="",
-            overrides={},
+        marker = f"{rows[0, 1]:.6f}{len(rows)}{utcnow().timestamp()}"[:64]
+        run = add_run(
+            db, user, sha256=(marker, marker), names=("walk", "hall"),
             initial_pose=[0, 0, 1, 0, 0, 0, 1],
-            max_attempts=3,
-        )
+        )  # fmt: skip
         run.state, run.attempt, run.finished_at = "succeeded", 1, utcnow()
         run.quality_verdict, run.certified_coverage, run.quality = "pass", 1.0, PASS
         diagnostics = "frame,t,status\n" + "".join(
